@@ -1,0 +1,482 @@
+"""The implicit layer: f(P), grad f(P), territories, per part (sections 2.1, 4.1, 5.1).
+
+:class:`Layer` holds the skeletons, their packed primitives in world frame, the translations
+``eps`` of the volume controllers (section 4.2), the blending graph and the active contact
+deformations (section 3, applied by :mod:`flesh.deform`). Every query goes through one
+compiled evaluator, :func:`eval_point`, with *spatial culling*: a uniform grid over the
+skeletons' supports lists, per cell, the primitives whose support reaches it, so a point
+visits only those.
+
+Field sign as in the paper: f decreases with distance, inside is ``f >= c``, the outward
+normal is ``-grad f / |grad f|``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from flesh.blending import BlendingGraph, build_graph
+from flesh.errors import SpecError
+from flesh.kernels import KERNEL_WIDTH
+from flesh.skeletons import PRIM_WIDTH, Skeleton, prim_sdf, primitives, transform_prims
+
+_MAX_CELLS_PER_AXIS = 48  # bounds the culling grid's memory; finer buys little
+_CELL_PER_RADIUS = 1.0  # cell edge as a fraction of the median support radius
+
+
+@nb.njit(cache=True, inline="always")
+def kernel_eval(row, r):
+    """F(r), F'(r) of one packed kernel (see :mod:`flesh.kernels`); r < 0 acts as 0."""
+    if r < 0.0:
+        r = 0.0
+    R = row[4]
+    if r >= R:
+        return 0.0, 0.0
+    if int(row[0]) == 0:
+        e = row[2]
+        if r >= e:
+            D = R - e
+            s = (R - r) / D
+            s2 = s * s
+            return row[5] * s2 * s + row[6] * s2 * s2, -(3.0 * row[5] * s2 + 4.0 * row[6] * s2 * s) / D
+        return row[7] + row[8] * r * r + row[9] * r * r * r, 2.0 * row[8] * r + 3.0 * row[9] * r * r
+    q = r / R
+    q2 = q * q
+    a = row[5]
+    v = a * (1.0 - 22.0 / 9.0 * q2 + 17.0 / 9.0 * q2 * q2 - 4.0 / 9.0 * q2 * q2 * q2)
+    d = a * (-44.0 / 9.0 * q + 68.0 / 9.0 * q2 * q - 24.0 / 9.0 * q2 * q2 * q) / R
+    return v, d
+
+
+@nb.njit(cache=True)
+def build_grid(prims, prim_skel, kern, eps):
+    """Uniform culling grid over the primitives' supports.
+
+    Args:
+        prims: (P, PRIM_WIDTH) world-frame primitives.
+        prim_skel: (P,) int64 skeleton of each primitive.
+        kern: (n, KERNEL_WIDTH) packed kernels.
+        eps: (n,) translations, m.
+
+    Returns:
+        (geo, dims, cell_start, cell_items): ``geo = [ox, oy, oz, inv_h]`` (origin in m, 1/cell
+        edge in 1/m), ``dims`` (3,) int64, CSR arrays listing primitive indices per cell in
+        increasing order.
+    """
+    P = prims.shape[0]
+    lo = np.empty((P, 3))
+    hi = np.empty((P, 3))
+    reach = np.empty(P)
+    for p in range(P):
+        s = prim_skel[p]
+        # sdf < R - e + eps is where the primitive's field is non-zero
+        ext = max(prims[p, 10], prims[p, 11]) + kern[s, 4] - kern[s, 2] + eps[s]
+        if ext < 0.0:
+            ext = 0.0
+        reach[p] = ext
+        t = int(prims[p, 0])
+        npts = 1 if t == 0 else (2 if t == 1 else 3)
+        for a in range(3):
+            mn = prims[p, 1 + a]
+            mx = mn
+            for j in range(1, npts):
+                v = prims[p, 1 + 3 * j + a]
+                mn = min(mn, v)
+                mx = max(mx, v)
+            lo[p, a] = mn - ext
+            hi[p, a] = mx + ext
+    geo = np.zeros(4)
+    dims = np.ones(3, dtype=np.int64)
+    if P == 0:
+        return geo, dims, np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    glo = np.empty(3)
+    ghi = np.empty(3)
+    for a in range(3):
+        glo[a] = lo[:, a].min()
+        ghi[a] = hi[:, a].max()
+    h = np.median(reach) * _CELL_PER_RADIUS
+    span = max(ghi[0] - glo[0], max(ghi[1] - glo[1], ghi[2] - glo[2]))
+    h = max(h, span / _MAX_CELLS_PER_AXIS, 1e-9)
+    for a in range(3):
+        dims[a] = max(1, int(math.ceil((ghi[a] - glo[a]) / h)))
+    geo[0], geo[1], geo[2], geo[3] = glo[0], glo[1], glo[2], 1.0 / h
+    ncell = dims[0] * dims[1] * dims[2]
+    counts = np.zeros(ncell + 1, dtype=np.int64)
+    for pass_ in range(2):
+        if pass_ == 1:
+            for c in range(ncell):
+                counts[c + 1] += counts[c]
+            items = np.empty(counts[ncell], dtype=np.int64)
+            fill = counts[:-1].copy()
+        for p in range(P):
+            i0 = int((lo[p, 0] - glo[0]) / h)
+            j0 = int((lo[p, 1] - glo[1]) / h)
+            k0 = int((lo[p, 2] - glo[2]) / h)
+            i1 = min(int((hi[p, 0] - glo[0]) / h), dims[0] - 1)
+            j1 = min(int((hi[p, 1] - glo[1]) / h), dims[1] - 1)
+            k1 = min(int((hi[p, 2] - glo[2]) / h), dims[2] - 1)
+            for i in range(i0, i1 + 1):
+                for j in range(j0, j1 + 1):
+                    for k in range(k0, k1 + 1):
+                        c = (i * dims[1] + j) * dims[2] + k
+                        if pass_ == 0:
+                            counts[c + 1] += 1
+                        else:
+                            items[fill[c]] = p
+                            fill[c] += 1
+    return geo, dims, counts, items
+
+
+@nb.njit(cache=True, inline="always")
+def eval_point(px, py, pz, geo, dims, cell_start, cell_items, prims, prim_skel, kern, eps,
+               skel_group, vals, grads):
+    """Accumulate each group's own field sum and gradient at one point.
+
+    Args:
+        px, py, pz: the point, m.
+        geo, dims, cell_start, cell_items: the culling grid (:func:`build_grid`).
+        prims, prim_skel, kern, eps: packed layer (world frame).
+        skel_group: (n,) int64 output slot of each skeleton, -1 to ignore it.
+        vals: (G,) accumulated field values (zeroed by the caller).
+        grads: (G, 3) accumulated gradients.
+
+    Returns:
+        (dominant skeleton index or -1, its contribution): the territory (section 4.1) among
+        the evaluated skeletons.
+    """
+    inv_h = geo[3]
+    i = int(math.floor((px - geo[0]) * inv_h))
+    j = int(math.floor((py - geo[1]) * inv_h))
+    k = int(math.floor((pz - geo[2]) * inv_h))
+    best_s = -1
+    best_v = 0.0
+    if i < 0 or j < 0 or k < 0 or i >= dims[0] or j >= dims[1] or k >= dims[2]:
+        return best_s, best_v
+    c = (i * dims[1] + j) * dims[2] + k
+    cur = -1
+    cur_sd = 0.0
+    cgx = 0.0
+    cgy = 0.0
+    cgz = 0.0
+    for t in range(cell_start[c], cell_start[c + 1] + 1):
+        s = -1
+        if t < cell_start[c + 1]:
+            p = cell_items[t]
+            s = prim_skel[p]
+            if skel_group[s] < 0:
+                continue
+        if s != cur and cur >= 0:  # flush the previous skeleton (min over its primitives)
+            row = kern[cur]
+            v, d = kernel_eval(row, cur_sd + row[2] - eps[cur])
+            if v != 0.0 or d != 0.0:
+                g = skel_group[cur]
+                vals[g] += v
+                grads[g, 0] += d * cgx
+                grads[g, 1] += d * cgy
+                grads[g, 2] += d * cgz
+                if v > best_v:
+                    best_v = v
+                    best_s = cur
+        if s < 0:
+            break
+        r = prim_sdf(prims[p], px, py, pz)
+        if s != cur or r[0] < cur_sd:
+            cur = s
+            cur_sd = r[0]
+            cgx = r[1]
+            cgy = r[2]
+            cgz = r[3]
+    return best_s, best_v
+
+
+@nb.njit(cache=True)
+def eval_points(points, geo, dims, cell_start, cell_items, prims, prim_skel, kern, eps,
+                skel_group, n_groups):
+    """Batched :func:`eval_point`: (M, G) sums, (M, G, 3) gradients, (M,) territories."""
+    M = points.shape[0]
+    vals = np.zeros((M, n_groups))
+    grads = np.zeros((M, n_groups, 3))
+    dom = np.empty(M, dtype=np.int64)
+    for m in range(M):
+        s, _ = eval_point(points[m, 0], points[m, 1], points[m, 2], geo, dims, cell_start,
+                          cell_items, prims, prim_skel, kern, eps, skel_group, vals[m], grads[m])
+        dom[m] = s
+    return vals, grads, dom
+
+
+def check_points(points, name: str = "points") -> np.ndarray:
+    """Validate query points: (M, 3) finite floats. Returns a C-contiguous float64 array."""
+    p = np.asarray(points, dtype=float)
+    if p.ndim == 1 and p.shape == (3,):
+        p = p.reshape(1, 3)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise SpecError(f"{name}: expected an array of shape (M, 3), got shape {p.shape}")
+    if not np.all(np.isfinite(p)):
+        bad = int(np.nonzero(~np.isfinite(p).all(axis=1))[0][0])
+        raise SpecError(f"{name}: expected finite coordinates, row {bad} is {p[bad].tolist()}")
+    return np.ascontiguousarray(p)
+
+
+@dataclass(frozen=True)
+class Part:
+    """A connected component of the blending graph: one surface.
+
+    Attributes:
+        index: part index.
+        name: the name of its first group (or of the only one).
+        groups: (g,) int64 group indices.
+        skeletons: (s,) int64 skeleton indices.
+        closed_adjacency: (g, g) float64: 1 where groups blend, and on the diagonal.
+    """
+
+    index: int
+    name: str
+    groups: np.ndarray
+    skeletons: np.ndarray
+    closed_adjacency: np.ndarray
+
+
+class Layer:
+    """The implicit layer of one deformable model (section 2.2).
+
+    Args:
+        skeletons: the skeletons, each in its local frame; names unique; one isovalue c.
+        graph: blending graph (default: everything blends, one part).
+        n_frames: number of frames skeletons ride on (default ``1 + max frame index``).
+
+    Raises:
+        SpecError: no skeletons, repeated names, kernels with different isovalues, a frame
+            index out of range.
+    """
+
+    def __init__(self, skeletons: Sequence[Skeleton], graph: BlendingGraph | None = None,
+                 n_frames: int | None = None):
+        if len(skeletons) == 0:
+            raise SpecError("layer: expected at least one skeleton, got none")
+        self.skeletons = tuple(skeletons)
+        self.names = tuple(s.name for s in skeletons)
+        cs = {s.kernel.c for s in skeletons}
+        if len(cs) != 1:
+            raise SpecError(f"layer: every kernel must share one isovalue c, got {sorted(cs)}")
+        self.c = cs.pop()
+        frames = np.array([s.frame for s in skeletons], dtype=np.int64)
+        self.n_frames = int(frames.max()) + 1 if n_frames is None else int(n_frames)
+        if frames.min() < 0 or frames.max() >= self.n_frames:
+            raise SpecError(
+                f"layer: skeleton frame indices must lie in [0, {self.n_frames}), got "
+                f"{frames.min()}..{frames.max()}"
+            )
+        rows = [primitives(s) for s in skeletons]
+        self.prims_local = np.ascontiguousarray(np.vstack(rows))
+        self.prim_skel = np.concatenate(
+            [np.full(len(r), i, dtype=np.int64) for i, r in enumerate(rows)])
+        self.prim_frame = frames[self.prim_skel]
+        self.kern = np.ascontiguousarray(np.vstack([s.kernel.packed() for s in skeletons]))
+        assert self.kern.shape[1] == KERNEL_WIDTH and self.prims_local.shape[1] == PRIM_WIDTH
+        self.e = self.kern[:, 2].copy()
+        self.R = self.kern[:, 4].copy()
+        self.k = self.kern[:, 3].copy()
+        self.eps = np.zeros(len(skeletons))
+        self.deformations: list = []  # flesh.deform.Deformation records, set by contact
+        self.set_graph(graph if graph is not None else build_graph(self.names))
+        self.frame_pos = np.zeros((self.n_frames, 3))
+        self.frame_mat = np.tile(np.eye(3), (self.n_frames, 1, 1))
+        self._update_world()
+
+    # -- state ---------------------------------------------------------------------------
+    @property
+    def n_skeletons(self) -> int:
+        return len(self.skeletons)
+
+    def set_graph(self, graph: BlendingGraph) -> None:
+        """Install a (possibly new, section 6) blending graph and recompute the parts."""
+        if graph.n_skeletons != self.n_skeletons:
+            raise SpecError(
+                f"layer: blending graph covers {graph.n_skeletons} skeletons, layer has "
+                f"{self.n_skeletons}")
+        self.graph = graph
+        self.skel_group = graph.skeleton_group
+        parts = []
+        for i, gs in enumerate(graph.parts()):
+            g = np.array(gs, dtype=np.int64)
+            A = graph.adjacency[np.ix_(g, g)].astype(float) + np.eye(len(g))
+            sk = np.sort(np.concatenate([graph.groups[j] for j in g]))
+            parts.append(Part(i, graph.group_names[g[0]], g, sk, A))
+        self.parts = tuple(parts)
+        self.group_part = np.empty(graph.n_groups, dtype=np.int64)
+        for p in self.parts:
+            self.group_part[p.groups] = p.index
+
+    def set_frames(self, frame_pos, frame_mat) -> None:
+        """Move the frames the skeletons ride on.
+
+        Args:
+            frame_pos: (F, 3) world positions, m.
+            frame_mat: (F, 3, 3) or (F, 9) rotation matrices, local to world (MuJoCo xmat).
+        """
+        pos = np.asarray(frame_pos, dtype=float)
+        mat = np.asarray(frame_mat, dtype=float).reshape(-1, 3, 3)
+        if pos.shape != (self.n_frames, 3) or mat.shape != (self.n_frames, 3, 3):
+            raise SpecError(
+                f"layer.set_frames: expected frame_pos ({self.n_frames}, 3) and frame_mat "
+                f"({self.n_frames}, 3, 3), got {pos.shape} and {mat.shape}")
+        self.frame_pos = pos
+        self.frame_mat = mat
+        self._update_world()
+
+    def set_eps(self, eps) -> None:
+        """Set the translations eps_i (m) of section 4.2, (n,)."""
+        eps = np.asarray(eps, dtype=float)
+        if eps.shape != (self.n_skeletons,) or not np.all(np.isfinite(eps)):
+            raise SpecError(f"layer.set_eps: expected ({self.n_skeletons},) finite, got {eps.shape}")
+        self.eps = eps.copy()
+        self._update_grid()
+
+    def _update_world(self) -> None:
+        self.prims = np.ascontiguousarray(
+            transform_prims(self.prims_local, self.prim_frame, self.frame_pos, self.frame_mat))
+        self._update_grid()
+
+    def _update_grid(self) -> None:
+        self.grid = build_grid(self.prims, self.prim_skel, self.kern, self.eps)
+        self._bounds_cache = {}
+
+    # -- queries -------------------------------------------------------------------------
+    def compiled_args(self, skel_slot: np.ndarray) -> tuple:
+        """Arguments of :func:`eval_point` after the point, for other compiled kernels."""
+        geo, dims, start, items = self.grid
+        return (geo, dims, start, items, self.prims, self.prim_skel, self.kern, self.eps,
+                skel_slot)
+
+    def group_sums(self, points, groups: Sequence[int], deformed: bool = True):
+        """Each group's own field sum s_a and its gradient (before blending).
+
+        Args:
+            points: (M, 3) world points, m.
+            groups: group indices to evaluate.
+            deformed: add the active contact deformations of these groups (section 3).
+
+        Returns:
+            ((M, g) values, (M, g, 3) gradients in 1/m, (M,) dominant skeleton or -1).
+        """
+        pts = check_points(points)
+        groups = [int(g) for g in groups]
+        slot = np.full(self.n_skeletons, -1, dtype=np.int64)
+        for i, g in enumerate(groups):
+            slot[self.graph.groups[g]] = i
+        vals, grads, dom = eval_points(pts, *self.compiled_args(slot), len(groups))
+        if deformed and self.deformations:
+            for d in self.deformations:
+                if d.group in groups:
+                    col = groups.index(d.group)
+                    d.apply(pts, vals[:, col], grads[:, col])
+        return vals, grads, dom
+
+    def field(self, points, part: int | str | None = None, deformed: bool = True):
+        """The layer's field f(P) and grad f(P) (section 2.1 with section 5.1's blending).
+
+        Args:
+            points: (M, 3) world points, m.
+            part: a part index or name; ``None`` for the whole layer (max over parts).
+            deformed: include contact deformations (section 3).
+
+        Returns:
+            ((M,) values, (M, 3) gradients in 1/m).
+        """
+        pts = check_points(points)
+        parts = self.parts if part is None else (self.part(part),)
+        best_v = best_g = None
+        for p in parts:
+            v, g = self._part_field(pts, p, deformed)
+            if best_v is None:
+                best_v, best_g = v, g
+            else:
+                take = v > best_v
+                best_v = np.where(take, v, best_v)
+                best_g = np.where(take[:, None], g, best_g)
+        return best_v, best_g
+
+    def _part_field(self, pts, p: Part, deformed: bool):
+        vals, grads, _ = self.group_sums(pts, p.groups, deformed)
+        if len(p.groups) == 1:
+            return vals[:, 0], grads[:, 0]
+        blended = vals @ p.closed_adjacency  # (M, g): group a's closed-neighbourhood sum
+        a = np.argmax(blended, axis=1)
+        w = p.closed_adjacency[:, a].T  # (M, g) members of the predominant neighbourhood
+        return blended[np.arange(len(a)), a], np.einsum("mg,mgk->mk", w, grads)
+
+    def part(self, part: int | str) -> Part:
+        """Look a part up by index or by name (the name of its first group)."""
+        if isinstance(part, (int, np.integer)):
+            if not 0 <= part < len(self.parts):
+                raise SpecError(f"layer: part index must lie in [0, {len(self.parts)}), got {part}")
+            return self.parts[int(part)]
+        for p in self.parts:
+            if p.name == part or part in (self.graph.group_names[g] for g in p.groups):
+                return p
+        raise SpecError(f"layer: unknown part {part!r}; parts are {[p.name for p in self.parts]}")
+
+    def skeleton_fields(self, points, skeletons: Sequence[int]):
+        """Individual contributions f_i of the given skeletons (no blending, no deformation).
+
+        Returns:
+            ((M, s) values, (M, s, 3) gradients).
+        """
+        pts = check_points(points)
+        slot = np.full(self.n_skeletons, -1, dtype=np.int64)
+        slot[np.asarray(skeletons, dtype=np.int64)] = np.arange(len(skeletons))
+        vals, grads, _ = eval_points(pts, *self.compiled_args(slot), len(skeletons))
+        return vals, grads
+
+    def territories(self, points, part: int | str | None = None) -> np.ndarray:
+        """The skeleton whose contribution dominates at each point (section 4.1), -1 if none.
+
+        Args:
+            points: (M, 3) world points.
+            part: restrict to one part's skeletons.
+
+        Returns:
+            (M,) int64 skeleton indices.
+        """
+        pts = check_points(points)
+        slot = np.full(self.n_skeletons, -1, dtype=np.int64)
+        sk = np.arange(self.n_skeletons) if part is None else self.part(part).skeletons
+        slot[sk] = 0
+        _, _, dom = eval_points(pts, *self.compiled_args(slot), 1)
+        return dom
+
+    def group_bounds(self, group: int, level: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """World AABB outside which the group's own field is exactly 0 (its support).
+
+        ``level`` is accepted for API symmetry; the support box is returned whatever it is.
+        """
+        key = int(group)
+        if key not in self._bounds_cache:
+            sk = self.graph.groups[key]
+            sel = np.isin(self.prim_skel, sk)
+            self._bounds_cache[key] = _prim_bounds(self.prims[sel], self.prim_skel[sel],
+                                                   self.kern, self.eps)
+        return self._bounds_cache[key]
+
+    def part_bounds(self, part: int | str) -> tuple[np.ndarray, np.ndarray]:
+        """World AABB of a part's support (contains its surface)."""
+        p = self.part(part)
+        los, his = zip(*(self.group_bounds(g) for g in p.groups), strict=True)
+        return np.min(los, axis=0), np.max(his, axis=0)
+
+
+def _prim_bounds(prims, prim_skel, kern, eps):
+    ext = np.maximum(prims[:, 10], prims[:, 11]) + kern[prim_skel, 4] - kern[prim_skel, 2] \
+        + eps[prim_skel]
+    ext = np.maximum(ext, 0.0)
+    pts = prims[:, 1:10].reshape(-1, 3, 3)
+    npts = np.where(prims[:, 0] == 0, 1, np.where(prims[:, 0] == 1, 2, 3))
+    mask = np.arange(3)[None, :] < npts[:, None]
+    lo = np.where(mask[..., None], pts, np.inf).min(axis=1) - ext[:, None]
+    hi = np.where(mask[..., None], pts, -np.inf).max(axis=1) + ext[:, None]
+    return lo.min(axis=0), hi.max(axis=0)

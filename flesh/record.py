@@ -1,0 +1,759 @@
+"""Recording of a flesh simulation to a Rerun ``.rrd`` file.
+
+Owns every use of ``rerun`` in flesh (no other module imports it): the recording stream, the
+entity layout, the blueprint, the conversion of flesh's conventions to Rerun's (quaternions
+``wxyz`` -> ``xyzw``, MuJoCo geom sizes -> Rerun primitives, RGBA floats -> 8-bit colours), and
+the reading back of a file (:func:`read_rrd`) for tests and the CLI's self-checks.
+
+Entity layout (all positions in the world frame, metres; the world is z-up)::
+
+    world                      ViewCoordinates RIGHT_HAND_Z_UP (static)
+    world/geoms/<name>         MuJoCo geom shape (static) + Transform3D pose (per frame)
+    world/skin/<part>          Mesh3D skin (full mesh, or topology once + positions per frame)
+    world/skeletons/points     Points3D skeleton points with their radii
+    world/skeletons/segments   LineStrips3D skeleton segments
+    world/contacts/points      Points3D contact-surface samples
+    world/contacts/forces      Arrows3D contact reaction forces (scaled to metres)
+    plots/<key>                Scalars, e.g. ``plots/volume/total``
+
+Timelines: ``frame`` (sequence, render frame index) and ``sim_time`` (duration, seconds).
+
+Rerun 0.46 facts this module relies on (checked on rerun-sdk 0.46.1):
+
+- ``rr.RecordingStream(app_id).save(path, default_blueprint=...)`` writes a file, no viewer.
+- ``RERUN=off`` (or ``0``/``false``) in the environment makes ``is_enabled()`` false and every
+  call a no-op, ``save`` included: no file appears. :class:`Recorder` warns about it.
+- ``rr.Mesh3D.from_fields(vertex_positions=...)`` logs only the given components (a partial
+  update), so triangle indices are not resent.
+- ``rr.Scalars`` (plural) is the scalar archetype; ``rr.SeriesLines`` styles it.
+- ``rr.Capsules3D`` extends from the origin to ``(0, 0, length)``, not centred;
+  ``rr.Cylinders3D`` is centred.
+- ``rerun.chunk.RrdReader(path).stream()`` iterates :class:`rerun.chunk.Chunk` objects
+  (``entity_path`` with a leading ``/``, ``is_static``, ``to_record_batch()`` with one Arrow
+  column per timeline and per component, e.g. ``"Mesh3D:vertex_positions"``); it also reads a
+  truncated file up to its last complete message.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+import numpy.typing as npt
+import rerun as rr
+import rerun.blueprint as rrb
+from rerun.chunk import RrdReader
+
+from flesh.errors import SpecError
+
+__all__ = [
+    "GEOM_TYPES",
+    "STATIC",
+    "GeomShape",
+    "Recorder",
+    "read_rrd",
+    "read_rrd_components",
+]
+
+_log = logging.getLogger(__name__)
+
+GEOM_TYPES = ("plane", "sphere", "capsule", "ellipsoid", "box", "cylinder", "mesh")
+"""Geom types :meth:`Recorder.log_geoms_static` draws (MuJoCo's names)."""
+
+_RERUN_OFF = ("0", "false", "off", "no")
+"""Values of the ``RERUN`` environment variable that disable Rerun (the SDK's own parsing);
+checked before creating a stream, since a disabled stream warns on stderr when dropped."""
+
+STATIC = -1
+"""Frame value :func:`read_rrd_components` reports for a static component."""
+
+INFINITE_PLANE_HALF_SIZE = 5.0
+"""Half-size (m) drawn for a MuJoCo plane whose size is 0 (infinite): large for a scene of a
+few metres, small enough that the viewer's automatic framing still shows the bodies."""
+
+PLANE_GRID_LINES = 21
+"""Grid lines drawn across each axis of a plane (odd, so one passes through its centre)."""
+
+PLANE_LINE_RADIUS = 0.002
+"""Radius (m) of a plane's grid lines."""
+
+DEFAULT_SKIN_COLOR = (0.93, 0.73, 0.62, 1.0)
+"""RGBA in [0, 1] of a skin when no colour is given."""
+
+CONTACT_POINT_RADIUS = 0.004
+"""Radius (m) of a drawn contact sample."""
+
+FORCE_ARROW_RADIUS = 0.002
+"""Shaft radius (m) of a drawn contact force."""
+
+SKELETON_SEGMENT_RADIUS = 0.003
+"""Radius (m) of a drawn skeleton segment."""
+
+
+@dataclass(frozen=True, eq=False)
+class GeomShape:
+    """A MuJoCo geom as :meth:`Recorder.log_geoms_static` draws it, in the geom's own frame.
+
+    Attributes:
+        name: Entity name under ``world/geoms``; must be unique and non-empty.
+        type: One of :data:`GEOM_TYPES`.
+        size: (3,) float, metres, as MuJoCo gives ``geom_size``: sphere ``(r, -, -)``;
+            capsule ``(r, half_length, -)`` along local z; cylinder ``(r, half_height, -)``;
+            box half-sizes; ellipsoid radii; plane ``(half_x, half_y, grid_spacing)`` where a
+            half-size of 0 means infinite. Ignored for meshes.
+        rgba: (4,) float in [0, 1].
+        vertices: (V, 3) float, metres, in the geom frame; meshes only.
+        faces: (F, 3) int, indices into ``vertices``; meshes only.
+    """
+
+    name: str
+    type: str
+    size: npt.ArrayLike = field(default_factory=lambda: np.zeros(3))
+    rgba: npt.ArrayLike = field(default_factory=lambda: np.array([0.5, 0.5, 0.5, 1.0]))
+    vertices: npt.ArrayLike | None = None
+    faces: npt.ArrayLike | None = None
+
+
+def _rgba8(color: npt.ArrayLike | None, default: Sequence[float]) -> np.ndarray:
+    """Convert a colour to 8-bit RGBA.
+
+    Args:
+        color: (3,) or (4,) RGB(A); floats in [0, 1] or integers in [0, 255]; None for default.
+        default: (4,) float RGBA in [0, 1] used when ``color`` is None.
+
+    Returns:
+        (4,) uint8 RGBA.
+    """
+    c = np.asarray(default if color is None else color)
+    if c.shape not in ((3,), (4,)):
+        raise SpecError(f"color: expected shape (3,) or (4,), got {c.shape}")
+    if np.issubdtype(c.dtype, np.floating):
+        c = np.round(np.clip(c, 0.0, 1.0) * 255.0)
+    c = np.clip(c, 0, 255).astype(np.uint8)
+    if c.shape == (3,):
+        c = np.append(c, np.uint8(255))
+    return c
+
+
+def _array(
+    name: str, value: npt.ArrayLike, shape: tuple[int | None, ...], dtype: type
+) -> np.ndarray:
+    """Check an array's shape (None = any length) and convert it to ``dtype``.
+
+    Raises:
+        SpecError: If the shape does not match.
+    """
+    a = np.asarray(value)
+    if a.size == 0 and a.ndim <= 1 and len(shape) > 1:
+        # An empty list or array stands for zero rows whatever the trailing shape.
+        a = a.reshape((0, *[s or 0 for s in shape[1:]]))
+    ok = a.ndim == len(shape) and all(
+        s is None or s == n for s, n in zip(shape, a.shape, strict=True)
+    )
+    if not ok:
+        want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+        raise SpecError(f"{name}: expected shape {want}, got {a.shape}")
+    return np.ascontiguousarray(a, dtype=dtype)
+
+
+def _wxyz_to_xyzw(quat: np.ndarray) -> np.ndarray:
+    """Reorder quaternions ``(..., 4)`` from flesh/MuJoCo ``wxyz`` to Rerun ``xyzw``."""
+    return np.ascontiguousarray(quat[..., [1, 2, 3, 0]])
+
+
+@dataclass
+class _Topology:
+    """Fixed topology of a tracked skin, sent with the next positions that need it."""
+
+    faces: np.ndarray  # (F, 3) uint32
+    nvert: int  # number of vertices the faces index (max index + 1), 0 if no faces
+    pending: bool = True  # triangle indices not yet logged on the timeline
+
+
+class Recorder:
+    """Writes a flesh simulation to a Rerun ``.rrd`` file (no viewer).
+
+    Usable as a context manager; leaving the block (also by an exception) closes the file so
+    that everything logged up to the last good frame is kept and readable.
+
+    Args:
+        path: Destination ``.rrd`` file; its folder is created if missing.
+        application_id: Rerun application id stored in the file.
+        enabled: If False, every method is a no-op and no file is written.
+
+    Example:
+        >>> with Recorder("out.rrd") as rec:  # doctest: +SKIP
+        ...     rec.log_geoms_static(shapes)
+        ...     for i in range(n):
+        ...         rec.set_time(i, i * dt)
+        ...         rec.log_geom_poses(names, pos, quat)
+    """
+
+    def __init__(
+        self, path: str | Path, application_id: str = "flesh", enabled: bool = True
+    ) -> None:
+        self.path = Path(path)
+        self._rec: rr.RecordingStream | None = None
+        self._topology: dict[str, _Topology] = {}
+        self._plot_groups: list[str] = []
+        self._series_named: set[str] = set()
+        if not enabled:
+            return
+        env = os.environ.get("RERUN", "").strip().lower()
+        rec = None if env in _RERUN_OFF else rr.RecordingStream(application_id)
+        if rec is None or not rec.is_enabled():
+            _log.warning(
+                "Rerun logging is disabled by the environment (RERUN=off): no recording will "
+                "be written to %s; unset RERUN or set RERUN=on to record",
+                self.path,
+            )
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        rec.save(self.path, default_blueprint=self._blueprint())
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self._rec = rec
+
+    # -- lifecycle --------------------------------------------------------------------------
+
+    @property
+    def enabled(self) -> bool:
+        """True while the recorder writes to its file (False if disabled or closed)."""
+        return self._rec is not None
+
+    def close(self) -> None:
+        """Flush everything logged and close the file. Safe to call twice or after an error."""
+        rec, self._rec = self._rec, None
+        if rec is None:
+            return
+        try:
+            rec.flush()
+        finally:
+            rec.disconnect()
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        # Last resort so a forgotten close() still leaves a complete file.
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - never raise from a finalizer
+            pass
+
+    # -- time -------------------------------------------------------------------------------
+
+    def set_time(self, frame: int, sim_time: float) -> None:
+        """Set the time of everything logged next.
+
+        Args:
+            frame: Render frame index (timeline ``frame``, sequence).
+            sim_time: Simulated time in seconds (timeline ``sim_time``, duration).
+        """
+        if self._rec is None:
+            return
+        self._rec.set_time("frame", sequence=int(frame))
+        self._rec.set_time("sim_time", duration=float(sim_time))
+
+    # -- geoms ------------------------------------------------------------------------------
+
+    def log_geoms_static(self, geoms: Sequence[GeomShape]) -> None:
+        """Log the shapes of MuJoCo geoms once (static), each at ``world/geoms/<name>``.
+
+        Shapes are in the geom frame; :meth:`log_geom_poses` places them.
+
+        Args:
+            geoms: The geoms to draw.
+
+        Raises:
+            SpecError: For an unknown type, a wrong size, rgba or mesh array, or a duplicate
+                or empty name.
+        """
+        seen: set[str] = set()
+        checked = []
+        for g in geoms:
+            if not g.name:
+                raise SpecError(f"GeomShape.name: expected a non-empty name, got {g.name!r}")
+            if g.name in seen:
+                raise SpecError(f"GeomShape.name: expected unique names, got {g.name!r} twice")
+            seen.add(g.name)
+            if g.type not in GEOM_TYPES:
+                raise SpecError(f"geom {g.name!r}: expected type in {GEOM_TYPES}, got {g.type!r}")
+            size = _array(f"geom {g.name!r} size", g.size, (3,), np.float64)
+            if np.any(size < 0) or not np.all(np.isfinite(size)):
+                raise SpecError(f"geom {g.name!r} size: expected finite values >= 0, got {size}")
+            color = _rgba8(_array(f"geom {g.name!r} rgba", g.rgba, (4,), np.float64), (0, 0, 0, 1))
+            mesh = None
+            if g.type == "mesh":
+                if g.vertices is None or g.faces is None:
+                    raise SpecError(f"geom {g.name!r}: type 'mesh' needs vertices and faces")
+                v = _array(f"geom {g.name!r} vertices", g.vertices, (None, 3), np.float32)
+                f = _array(f"geom {g.name!r} faces", g.faces, (None, 3), np.int64)
+                if f.size and (f.min() < 0 or f.max() >= len(v)):
+                    raise SpecError(
+                        f"geom {g.name!r} faces: expected indices in [0, {len(v)}), "
+                        f"got [{f.min()}, {f.max()}]"
+                    )
+                mesh = (v, f.astype(np.uint32))
+            checked.append((g.name, g.type, size, color, mesh))
+        if self._rec is None:
+            return
+        for name, gtype, size, color, mesh in checked:
+            self._log_geom_shape(name, gtype, size, color, mesh)
+
+    def _log_geom_shape(
+        self,
+        name: str,
+        gtype: str,
+        size: np.ndarray,
+        color: np.ndarray,
+        mesh: tuple[np.ndarray, np.ndarray] | None,
+    ) -> None:
+        """Log one checked geom shape (see :meth:`log_geoms_static`)."""
+        assert self._rec is not None
+        path = ["world", "geoms", name]
+        solid = rr.components.FillMode.Solid
+        if gtype == "sphere":
+            arch = rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=[color], fill_mode=solid)
+        elif gtype == "ellipsoid":
+            arch = rr.Ellipsoids3D(half_sizes=[size], colors=[color], fill_mode=solid)
+        elif gtype == "box":
+            arch = rr.Boxes3D(half_sizes=[size], colors=[color], fill_mode=solid)
+        elif gtype == "capsule":
+            # Rerun's capsule runs from the origin to +z*length; MuJoCo's is centred.
+            arch = rr.Capsules3D(
+                lengths=[2.0 * size[1]],
+                radii=[size[0]],
+                translations=[[0.0, 0.0, -size[1]]],
+                colors=[color],
+                fill_mode=solid,
+            )
+        elif gtype == "cylinder":
+            arch = rr.Cylinders3D(
+                lengths=[2.0 * size[1]], radii=[size[0]], colors=[color], fill_mode=solid
+            )
+        elif gtype == "mesh":
+            assert mesh is not None
+            arch = rr.Mesh3D(
+                vertex_positions=mesh[0],
+                triangle_indices=mesh[1],
+                vertex_normals=_vertex_normals(mesh[0], mesh[1]),
+                albedo_factor=color,
+            )
+        else:  # plane
+            self._rec.log(path, *_plane(size, color), static=True)
+            return
+        self._rec.log(path, arch, static=True)
+
+    def log_geom_poses(self, names: Sequence[str], pos: npt.ArrayLike, quat: npt.ArrayLike) -> None:
+        """Log the world poses of geoms at the current time (Transform3D per geom).
+
+        Args:
+            names: (G,) geom names, as given to :meth:`log_geoms_static`.
+            pos: (G, 3) float, world-frame positions of the geom frames, metres.
+            quat: (G, 4) float, world-frame orientations, unit quaternions ``(w, x, y, z)``.
+
+        Raises:
+            SpecError: If the array shapes do not match ``names``.
+        """
+        g = len(names)
+        p = _array("pos", pos, (g, 3), np.float32)
+        q = _wxyz_to_xyzw(_array("quat", quat, (g, 4), np.float32))
+        if self._rec is None:
+            return
+        for i, name in enumerate(names):
+            self._rec.log(
+                ["world", "geoms", name],
+                rr.Transform3D(translation=p[i], quaternion=rr.Quaternion(xyzw=q[i])),
+            )
+
+    # -- skins ------------------------------------------------------------------------------
+
+    def log_skin(
+        self,
+        part: str,
+        vertices: npt.ArrayLike,
+        faces: npt.ArrayLike,
+        normals: npt.ArrayLike | None = None,
+        color: npt.ArrayLike | None = None,
+    ) -> None:
+        """Log a whole skin mesh (e.g. marching-cubes output) at ``world/skin/<part>``.
+
+        Use this when the topology changes from frame to frame; an empty mesh (0 vertices,
+        e.g. no surface found) is logged as an empty mesh and draws nothing.
+
+        Args:
+            part: Skin part name.
+            vertices: (V, 3) float, world-frame positions, metres.
+            faces: (F, 3) int, counter-clockwise seen from outside, indices into ``vertices``.
+            normals: (V, 3) float, outward unit normals, or None to let the viewer shade flat.
+            color: (4,) RGBA in [0, 1] (or uint8), or None for :data:`DEFAULT_SKIN_COLOR`.
+
+        Raises:
+            SpecError: For wrong shapes or out-of-range face indices.
+        """
+        v = _array(f"skin {part!r} vertices", vertices, (None, 3), np.float32)
+        f = _faces(part, faces, len(v))
+        n = (
+            None
+            if normals is None
+            else _array(f"skin {part!r} normals", normals, (len(v), 3), np.float32)
+        )
+        rgba = _rgba8(color, DEFAULT_SKIN_COLOR)
+        self._topology.pop(part, None)  # a full mesh supersedes a tracked topology
+        if self._rec is None:
+            return
+        if len(v) == 0 or len(f) == 0:
+            v, f, n = np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint32), None
+        self._rec.log(
+            ["world", "skin", part],
+            rr.Mesh3D.from_fields(
+                clear_unset=True,
+                vertex_positions=v,
+                triangle_indices=f,
+                vertex_normals=n,
+                albedo_factor=rgba,
+            ),
+        )
+
+    def log_skin_topology(
+        self, part: str, faces: npt.ArrayLike, color: npt.ArrayLike | None = None
+    ) -> None:
+        """Set the fixed topology of a tracked skin; positions come from :meth:`log_skin_positions`.
+
+        The triangle indices are logged once, with the next positions (at that frame), and
+        again only after an empty frame or a new call of this method. The colour is static.
+
+        Args:
+            part: Skin part name.
+            faces: (F, 3) int, counter-clockwise seen from outside.
+            color: (4,) RGBA in [0, 1] (or uint8), or None for :data:`DEFAULT_SKIN_COLOR`.
+
+        Raises:
+            SpecError: For a wrong shape or negative indices.
+        """
+        f = _faces(part, faces, None)
+        nvert = int(f.max()) + 1 if len(f) else 0
+        self._topology[part] = _Topology(faces=f, nvert=nvert)
+        if self._rec is None:
+            return
+        self._rec.log(
+            ["world", "skin", part],
+            rr.Mesh3D.from_fields(albedo_factor=_rgba8(color, DEFAULT_SKIN_COLOR)),
+            static=True,
+        )
+
+    def log_skin_positions(
+        self, part: str, vertices: npt.ArrayLike, normals: npt.ArrayLike | None = None
+    ) -> None:
+        """Log the vertex positions (and normals) of a tracked skin at the current time.
+
+        Args:
+            part: Skin part name, whose topology :meth:`log_skin_topology` set.
+            vertices: (V, 3) float, world-frame positions, metres; V must cover the topology's
+                indices, or be 0 (the part is drawn empty at this frame).
+            normals: (V, 3) float, outward unit normals, or None.
+
+        Raises:
+            SpecError: If the part has no topology or the shapes do not match it.
+        """
+        topo = self._topology.get(part)
+        if topo is None:
+            raise SpecError(
+                f"skin {part!r}: expected log_skin_topology({part!r}, ...) before positions, "
+                f"got none (parts with topology: {sorted(self._topology)})"
+            )
+        v = _array(f"skin {part!r} vertices", vertices, (None, 3), np.float32)
+        if len(v) and len(v) < topo.nvert:
+            raise SpecError(
+                f"skin {part!r} vertices: expected at least {topo.nvert} rows for its topology, "
+                f"got {len(v)}"
+            )
+        n = (
+            None
+            if normals is None
+            else _array(f"skin {part!r} normals", normals, (len(v), 3), np.float32)
+        )
+        if self._rec is None:
+            return
+        path = ["world", "skin", part]
+        if len(v) == 0:
+            # Empty surface: drop the triangles too so no index points past the vertices.
+            # (Not needed while the topology is pending: none is on the timeline then.)
+            empty = np.zeros((0, 3), np.float32)
+            tri = None if topo.pending else np.zeros((0, 3), np.uint32)
+            self._rec.log(
+                path,
+                rr.Mesh3D.from_fields(
+                    vertex_positions=empty, vertex_normals=empty, triangle_indices=tri
+                ),
+            )
+            topo.pending = True
+            return
+        tri = topo.faces if topo.pending else None
+        self._rec.log(
+            path,
+            rr.Mesh3D.from_fields(vertex_positions=v, vertex_normals=n, triangle_indices=tri),
+        )
+        topo.pending = False
+
+    # -- skeletons, contacts, scalars -------------------------------------------------------
+
+    def log_skeletons(
+        self, points: npt.ArrayLike, radii: npt.ArrayLike, segments: npt.ArrayLike
+    ) -> None:
+        """Log the skeletons at the current time under ``world/skeletons``.
+
+        Args:
+            points: (N, 3) float, world-frame point skeletons, metres.
+            radii: (N,) float, drawn radius of each point (e.g. its thickness), metres.
+            segments: (S, 2, 3) float, world-frame segment end points, metres.
+
+        Raises:
+            SpecError: For wrong shapes.
+        """
+        p = _array("skeleton points", points, (None, 3), np.float32)
+        r = _array("skeleton radii", radii, (len(p),), np.float32)
+        s = _array("skeleton segments", segments, (None, 2, 3), np.float32)
+        if self._rec is None:
+            return
+        self._rec.log("world/skeletons/points", rr.Points3D(p, radii=r))
+        self._rec.log(
+            "world/skeletons/segments",
+            rr.LineStrips3D(s, radii=np.full(len(s), SKELETON_SEGMENT_RADIUS, np.float32)),
+        )
+
+    def log_contacts(
+        self, points: npt.ArrayLike, forces: npt.ArrayLike, scale: float = 0.01
+    ) -> None:
+        """Log contact samples and their reaction forces at the current time.
+
+        No contact (K = 0) is normal and logs empty batches, so old arrows disappear.
+
+        Args:
+            points: (K, 3) float, world-frame contact-surface samples, metres.
+            forces: (K, 3) float, world-frame reaction force at each sample, newtons.
+            scale: Arrow length per unit force, metres per newton.
+
+        Raises:
+            SpecError: For wrong shapes or a non-finite scale.
+        """
+        p = _array("contact points", points, (None, 3), np.float32)
+        f = _array("contact forces", forces, (len(p), 3), np.float64)
+        if not math.isfinite(scale):
+            raise SpecError(f"contact scale: expected a finite float, got {scale}")
+        if self._rec is None:
+            return
+        self._rec.log(
+            "world/contacts/points",
+            rr.Points3D(p, radii=np.full(len(p), CONTACT_POINT_RADIUS, np.float32)),
+        )
+        self._rec.log(
+            "world/contacts/forces",
+            rr.Arrows3D(
+                origins=p,
+                vectors=(f * scale).astype(np.float32),
+                radii=np.full(len(p), FORCE_ARROW_RADIUS, np.float32),
+            ),
+        )
+
+    def log_scalars(self, values: Mapping[str, float]) -> None:
+        """Log scalar time series at the current time, each at ``plots/<key>``.
+
+        The first path part of a key (``volume`` in ``volume/arm``) is its plot group; the
+        blueprint shows one time-series view per group and is resent when a group appears.
+
+        Args:
+            values: Key (e.g. ``"volume/total"``, ``"force/max"``) to value (SI units).
+
+        Raises:
+            SpecError: For an empty key or a value that is not a real number.
+        """
+        items = []
+        for key, value in values.items():
+            parts = [p for p in str(key).split("/") if p]
+            if not parts:
+                raise SpecError(f"scalar key: expected a non-empty path, got {key!r}")
+            try:
+                x = float(value)
+            except (TypeError, ValueError):
+                raise SpecError(f"scalar {key!r}: expected a real number, got {value!r}") from None
+            items.append((parts, x))
+        if self._rec is None:
+            return
+        new_group = False
+        for parts, x in items:
+            if parts[0] not in self._plot_groups:
+                self._plot_groups.append(parts[0])
+                new_group = True
+            path = ["plots", *parts]
+            key = "/".join(parts)
+            if key not in self._series_named:
+                self._series_named.add(key)
+                self._rec.log(path, rr.SeriesLines(names=key), static=True)
+            self._rec.log(path, rr.Scalars(x))
+        if new_group:
+            self._rec.send_blueprint(self._blueprint())
+
+    # -- blueprint --------------------------------------------------------------------------
+
+    def _blueprint(self) -> rrb.Blueprint:
+        """The viewer layout: the 3D world beside the time series (one view per group)."""
+        if self._plot_groups:
+            plots = rrb.Grid(
+                *[rrb.TimeSeriesView(origin=f"plots/{g}", name=g) for g in self._plot_groups]
+            )
+        else:
+            plots = rrb.TimeSeriesView(origin="plots", name="plots")
+        return rrb.Blueprint(
+            rrb.Horizontal(
+                rrb.Spatial3DView(origin="world", name="world"),
+                plots,
+                column_shares=[3, 2],
+            ),
+            collapse_panels=False,
+        )
+
+
+# -- geometry helpers -------------------------------------------------------------------------
+
+
+def _faces(part: str, faces: npt.ArrayLike, nvert: int | None) -> np.ndarray:
+    """Check skin faces (F, 3) and return them as uint32; ``nvert`` bounds the indices."""
+    f = _array(f"skin {part!r} faces", faces, (None, 3), np.int64)
+    if f.size:
+        lo, hi = int(f.min()), int(f.max())
+        if lo < 0 or (nvert is not None and hi >= nvert):
+            bound = "N" if nvert is None else str(nvert)
+            raise SpecError(
+                f"skin {part!r} faces: expected indices in [0, {bound}), got [{lo}, {hi}]"
+            )
+    return f.astype(np.uint32)
+
+
+def _vertex_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray | None:
+    """Area-weighted vertex normals (V, 3) of a mesh, or None if it has no faces."""
+    if len(f) == 0:
+        return None
+    tri = v[f.astype(np.int64)].astype(np.float64)
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    vn = np.zeros((len(v), 3))
+    for k in range(3):
+        np.add.at(vn, f[:, k].astype(np.int64), fn)
+    norm = np.linalg.norm(vn, axis=1, keepdims=True)
+    return (vn / np.where(norm > 0, norm, 1.0)).astype(np.float32)
+
+
+def _plane(size: np.ndarray, color: np.ndarray) -> list[rr.AsComponents]:
+    """A MuJoCo plane (in its frame, normal +z) as a thin box and a grid of lines.
+
+    Args:
+        size: (3,) ``(half_x, half_y, spacing)``, metres; a half-size of 0 means infinite and
+            is drawn :data:`INFINITE_PLANE_HALF_SIZE` wide.
+        color: (4,) uint8 RGBA.
+    """
+    hx = size[0] if size[0] > 0 else INFINITE_PLANE_HALF_SIZE
+    hy = size[1] if size[1] > 0 else INFINITE_PLANE_HALF_SIZE
+    xs = np.linspace(-hx, hx, PLANE_GRID_LINES)
+    ys = np.linspace(-hy, hy, PLANE_GRID_LINES)
+    lines = [[[x, -hy, 0.0], [x, hy, 0.0]] for x in xs] + [
+        [[-hx, y, 0.0], [hx, y, 0.0]] for y in ys
+    ]
+    fill = color.copy()
+    fill[3] = min(int(fill[3]), 128)  # translucent, so what lies below stays visible
+    line_color = (np.asarray(color[:3], np.float64) * 0.6).astype(np.uint8)
+    return [
+        rr.Boxes3D(
+            half_sizes=[[hx, hy, 0.0]], colors=[fill], fill_mode=rr.components.FillMode.Solid
+        ),
+        rr.LineStrips3D(
+            np.asarray(lines, np.float32),
+            radii=np.full(len(lines), PLANE_LINE_RADIUS, np.float32),
+            colors=np.append(line_color, np.uint8(255)),
+        ),
+    ]
+
+
+# -- reading back -----------------------------------------------------------------------------
+
+
+def _strip(entity_path: str) -> str:
+    return entity_path[1:] if entity_path.startswith("/") else entity_path
+
+
+def read_rrd_components(path: str | Path) -> dict[str, dict[str, set[int]]]:
+    """Read which components were logged at which frames in an ``.rrd`` file.
+
+    Reads a truncated file (a crashed writer) up to its last complete message.
+
+    Args:
+        path: The ``.rrd`` file.
+
+    Returns:
+        Entity path (no leading ``/``, Rerun's escaping, e.g. ``"world/skin/arm"``) to
+        component name (e.g. ``"Mesh3D:vertex_positions"``) to the set of ``frame`` values
+        at which it was logged; a static component has :data:`STATIC` in its set.
+
+    Raises:
+        FileNotFoundError: If the file does not exist.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"rrd file not found: {path}")
+    out: dict[str, dict[str, set[int]]] = {}
+    for chunk in RrdReader(path).stream():
+        comps = out.setdefault(_strip(chunk.entity_path), {})
+        batch = chunk.to_record_batch()
+        names = [n for n in batch.schema.names if ":" in n]  # components are "Archetype:field"
+        if chunk.is_static:
+            frames = {STATIC}
+        elif "frame" in batch.schema.names:
+            frames = {int(x) for x in batch.column("frame").to_pylist() if x is not None}
+        else:
+            frames = set()
+        for name in names:
+            col = batch.column(name)
+            # A chunk can hold rows where this component is null (not logged at that row).
+            if chunk.is_static or "frame" not in batch.schema.names:
+                logged = frames if col.null_count < len(col) else set()
+            else:
+                fr = batch.column("frame").to_pylist()
+                logged = {
+                    int(t)
+                    for t, ok in zip(fr, col.is_valid().to_pylist(), strict=True)
+                    if ok and t is not None
+                }
+            comps.setdefault(name, set()).update(logged)
+    return out
+
+
+def read_rrd(path: str | Path) -> dict[str, set[int]]:
+    """Read which entities an ``.rrd`` file holds and at which ``frame`` values.
+
+    Args:
+        path: The ``.rrd`` file.
+
+    Returns:
+        Entity path (no leading ``/``, e.g. ``"world/geoms/floor"``) to the set of ``frame``
+        values logged there; an entity with static data only maps to an empty set.
+
+    Raises:
+        FileNotFoundError: If the file does not exist.
+    """
+    return {
+        entity: set().union(*comps.values()) - {STATIC} if comps else set()
+        for entity, comps in read_rrd_components(path).items()
+    }

@@ -1,0 +1,238 @@
+"""Tests of flesh.record: every entity and frame written is read back from the .rrd file."""
+
+from __future__ import annotations
+
+import logging
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from flesh.errors import SpecError
+from flesh.record import STATIC, GeomShape, Recorder, read_rrd, read_rrd_components
+
+NFRAMES = 5
+DT = 1.0 / 60.0
+
+
+def _geoms() -> list[GeomShape]:
+    box = trimesh.creation.box(extents=(0.1, 0.2, 0.3))
+    return [
+        GeomShape("floor", "plane", (0.0, 0.0, 0.05), (0.8, 0.8, 0.8, 1.0)),
+        GeomShape("ball", "sphere", (0.1, 0.0, 0.0), (1.0, 0.0, 0.0, 1.0)),
+        GeomShape("arm", "capsule", (0.05, 0.2, 0.0), (0.0, 1.0, 0.0, 1.0)),
+        GeomShape("egg", "ellipsoid", (0.1, 0.05, 0.08), (0.0, 0.0, 1.0, 1.0)),
+        GeomShape("crate", "box", (0.1, 0.1, 0.1), (1.0, 1.0, 0.0, 1.0)),
+        GeomShape("can", "cylinder", (0.05, 0.1, 0.0), (0.0, 1.0, 1.0, 1.0)),
+        GeomShape("rock", "mesh", (0.0, 0.0, 0.0), (0.5, 0.5, 0.5, 1.0), box.vertices, box.faces),
+    ]
+
+
+def _write_full(path: Path, rng: np.random.Generator) -> None:
+    """A recording with one of everything, NFRAMES frames."""
+    geoms = _geoms()
+    names = [g.name for g in geoms]
+    sphere = trimesh.creation.icosphere(subdivisions=2, radius=0.2)
+    tracked = trimesh.creation.icosphere(subdivisions=3, radius=0.1)
+    with Recorder(path) as rec:
+        assert rec.enabled
+        rec.log_geoms_static(geoms)
+        rec.log_skin_topology("tracked", tracked.faces)
+        for i in range(NFRAMES):
+            rec.set_time(i, i * DT)
+            pos = rng.normal(size=(len(names), 3))
+            quat = rng.normal(size=(len(names), 4))
+            quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+            rec.log_geom_poses(names, pos, quat)
+            # marching-cubes-like output: topology may change each frame
+            rec.log_skin(
+                "blob", sphere.vertices * (1 + 0.1 * i), sphere.faces, sphere.vertex_normals
+            )
+            rec.log_skin_positions("tracked", tracked.vertices + i * 0.01, tracked.vertex_normals)
+            rec.log_skeletons(rng.normal(size=(3, 3)), np.full(3, 0.05), rng.normal(size=(2, 2, 3)))
+            k = 0 if i == 2 else 4  # no contact at frame 2 is normal
+            rec.log_contacts(rng.normal(size=(k, 3)), rng.normal(size=(k, 3)), scale=0.01)
+            rec.log_scalars({"volume/total": 1.0 + i, "volume/arm": 0.5, "force/max": 2.0 * i})
+
+
+@pytest.mark.parametrize("seed", [0])
+def test_every_entity_and_frame_is_read_back(tmp_path: Path, seed: int) -> None:
+    path = tmp_path / "full.rrd"
+    _write_full(path, np.random.default_rng(seed))
+    frames = read_rrd(path)
+    every = set(range(NFRAMES))
+    expected = [f"world/geoms/{g.name}" for g in _geoms()] + [
+        "world/skin/blob",
+        "world/skin/tracked",
+        "world/skeletons/points",
+        "world/skeletons/segments",
+        "world/contacts/points",
+        "world/contacts/forces",
+        "plots/volume/total",
+        "plots/volume/arm",
+        "plots/force/max",
+    ]
+    for entity in expected:
+        assert frames.get(entity) == every, (entity, frames.get(entity))
+    assert frames["world"] == set()  # static view coordinates only
+
+    comps = read_rrd_components(path)
+    assert comps["world"]["ViewCoordinates:xyz"] == {STATIC}
+    for g in _geoms():
+        geom = comps[f"world/geoms/{g.name}"]
+        assert geom["Transform3D:translation"] == every
+        assert geom["Transform3D:quaternion"] == every
+        assert any(STATIC in v for k, v in geom.items() if not k.startswith("Transform3D"))
+    # tracked skin: triangle indices once (first frame), positions every frame
+    tracked = comps["world/skin/tracked"]
+    assert tracked["Mesh3D:triangle_indices"] == {0}
+    assert tracked["Mesh3D:vertex_positions"] == every
+    assert tracked["Mesh3D:vertex_normals"] == every
+    assert comps["world/skin/blob"]["Mesh3D:triangle_indices"] == every
+
+
+def test_geom_quaternion_is_converted_to_xyzw(tmp_path: Path) -> None:
+    from rerun.chunk import RrdReader
+
+    path = tmp_path / "quat.rrd"
+    wxyz = np.array([[0.5, 0.1, 0.2, 0.3]])
+    wxyz /= np.linalg.norm(wxyz)
+    with Recorder(path) as rec:
+        rec.set_time(0, 0.0)
+        rec.log_geom_poses(["g"], [[1.0, 2.0, 3.0]], wxyz)
+    (chunk,) = [c for c in RrdReader(path).stream() if c.entity_path == "/world/geoms/g"]
+    q = np.asarray(chunk.to_record_batch().column("Transform3D:quaternion").to_pylist()[0][0])
+    np.testing.assert_allclose(q, wxyz[0, [1, 2, 3, 0]], rtol=1e-6)
+
+
+@pytest.mark.parametrize("chunking", ["default", "chunk_per_frame"])
+def test_topology_once_is_smaller_than_full_meshes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, chunking: str
+) -> None:
+    """Sizes depend on Rerun's batcher: by default (a chunk every 200 ms or 2 MiB) the frames
+    of this fast loop share chunks and LZ4 compresses the repeated triangle indices away; with
+    one chunk per frame (a slow simulation) the indices are paid for every frame."""
+    if chunking == "chunk_per_frame":
+        monkeypatch.setenv("RERUN_FLUSH_NUM_ROWS", "1")
+    rng = np.random.default_rng(0)
+    mesh = trimesh.creation.icosphere(subdivisions=4, radius=0.1)  # 2562 vertices, 5120 faces
+    nframes = 30
+    frames = []
+    for i in range(nframes):
+        v = mesh.vertices * (1 + 0.01 * i) + rng.normal(scale=1e-3, size=mesh.vertices.shape)
+        n = v / np.linalg.norm(v, axis=1, keepdims=True)
+        frames.append((v, n))
+    full, tracked = tmp_path / "full.rrd", tmp_path / "tracked.rrd"
+    with Recorder(full) as rec:
+        for i, (v, n) in enumerate(frames):
+            rec.set_time(i, i * DT)
+            rec.log_skin("s", v, mesh.faces, n)
+    with Recorder(tracked) as rec:
+        rec.log_skin_topology("s", mesh.faces)
+        for i, (v, n) in enumerate(frames):
+            rec.set_time(i, i * DT)
+            rec.log_skin_positions("s", v, n)
+    size_full, size_tracked = full.stat().st_size, tracked.stat().st_size
+    print(
+        f"[{chunking}] {nframes} frames, {len(mesh.vertices)} vertices, {len(mesh.faces)} faces: "
+        f"full mesh each frame {size_full} B, topology once {size_tracked} B "
+        f"({size_full / size_tracked:.2f}x)"
+    )
+    every = set(range(nframes))
+    assert read_rrd(full)["world/skin/s"] == read_rrd(tracked)["world/skin/s"] == every
+    assert size_tracked < size_full
+
+
+def test_empty_meshes_and_contacts_do_not_crash(tmp_path: Path) -> None:
+    path = tmp_path / "empty.rrd"
+    mesh = trimesh.creation.icosphere(subdivisions=1)
+    with Recorder(path) as rec:
+        rec.log_skin_topology("t", mesh.faces)
+        for i in range(4):
+            rec.set_time(i, i * DT)
+            empty = i in (1, 2)
+            if empty:
+                rec.log_skin("mc", np.zeros((0, 3)), [])
+            else:
+                rec.log_skin("mc", mesh.vertices, mesh.faces)
+            rec.log_skin_positions("t", np.zeros((0, 3)) if empty else mesh.vertices)
+            rec.log_contacts(np.zeros((0, 3)), np.zeros((0, 3)))
+            rec.log_skeletons(np.zeros((0, 3)), np.zeros(0), np.zeros((0, 2, 3)))
+    comps = read_rrd_components(path)
+    assert comps["world/skin/mc"]["Mesh3D:vertex_positions"] == {0, 1, 2, 3}
+    # the tracked topology is cleared by the empty frames and resent after them
+    assert comps["world/skin/t"]["Mesh3D:triangle_indices"] == {0, 1, 3}
+    assert read_rrd(path)["world/contacts/forces"] == {0, 1, 2, 3}
+
+
+def test_recording_closed_after_an_exception_keeps_frames(tmp_path: Path) -> None:
+    path = tmp_path / "crash.rrd"
+    with pytest.raises(RuntimeError, match="diverged"):
+        with Recorder(path) as rec:
+            for i in range(NFRAMES):
+                if i == 3:
+                    raise RuntimeError("simulation diverged")
+                rec.set_time(i, i * DT)
+                rec.log_scalars({"energy/kinetic": float(i)})
+    assert not rec.enabled
+    rec.close()  # closing twice is harmless
+    assert read_rrd(path)["plots/energy/kinetic"] == {0, 1, 2}
+
+
+def test_killed_writer_leaves_readable_prefix(tmp_path: Path) -> None:
+    """A process that dies without close() still leaves the flushed frames readable."""
+    path = tmp_path / "killed.rrd"
+    code = (
+        "import os\n"
+        "from flesh.record import Recorder\n"
+        f"rec = Recorder({str(path)!r})\n"
+        "for i in range(3):\n"
+        "    rec.set_time(i, i / 60)\n"
+        "    rec.log_scalars({'energy/kinetic': float(i)})\n"
+        "rec._rec.flush()\n"
+        "os._exit(1)\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    subprocess.run([sys.executable, "-c", code], cwd=root, check=False, timeout=60)
+    with pytest.warns(Warning, match="footer"):  # Rerun notes the file is truncated
+        frames = read_rrd(path)
+    assert frames["plots/energy/kinetic"] == {0, 1, 2}
+
+
+def test_rerun_off_warns_and_writes_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    monkeypatch.setenv("RERUN", "off")
+    path = tmp_path / "off.rrd"
+    with caplog.at_level(logging.WARNING, logger="flesh.record"):
+        with Recorder(path) as rec:
+            rec.set_time(0, 0.0)
+            rec.log_scalars({"force/max": 1.0})
+    assert not rec.enabled
+    assert "RERUN=off" in caplog.text
+    assert not path.exists()
+
+
+def test_disabled_recorder_is_a_no_op(tmp_path: Path) -> None:
+    path = tmp_path / "none.rrd"
+    with Recorder(path, enabled=False) as rec:
+        rec.set_time(0, 0.0)
+        rec.log_skin("s", np.zeros((3, 3)), [[0, 1, 2]])
+    assert not path.exists()
+
+
+def test_bad_inputs_raise_spec_error(tmp_path: Path) -> None:
+    with Recorder(tmp_path / "bad.rrd") as rec:
+        with pytest.raises(SpecError, match="type"):
+            rec.log_geoms_static([GeomShape("x", "hfield", (1, 1, 1))])
+        with pytest.raises(SpecError, match="quat"):
+            rec.log_geom_poses(["a"], np.zeros((1, 3)), np.zeros((1, 3)))
+        with pytest.raises(SpecError, match="log_skin_topology"):
+            rec.log_skin_positions("nope", np.zeros((3, 3)))
+        with pytest.raises(SpecError, match="faces"):
+            rec.log_skin("s", np.zeros((3, 3)), [[0, 1, 3]])
+        with pytest.raises(SpecError, match="contact forces"):
+            rec.log_contacts(np.zeros((2, 3)), np.zeros((3, 3)))
