@@ -26,10 +26,10 @@ from flesh.kernels import KERNEL_WIDTH
 from flesh.skeletons import PRIM_WIDTH, Skeleton, prim_sdf, primitives, transform_prims
 
 _MAX_CELLS_PER_AXIS = 48  # bounds the culling grid's memory; finer buys little
-_CELL_PER_RADIUS = 1.0  # cell edge as a fraction of the median support radius
+_CELL_PER_RADIUS = 0.5  # cell edge / median support radius: fewer candidates per point
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def kernel_eval(row, r):
     """F(r), F'(r) of one packed kernel (see :mod:`flesh.kernels`); r < 0 acts as 0."""
     if r < 0.0:
@@ -64,14 +64,17 @@ def build_grid(prims, prim_skel, kern, eps):
         eps: (n,) translations, m.
 
     Returns:
-        (geo, dims, cell_start, cell_items): ``geo = [ox, oy, oz, inv_h]`` (origin in m, 1/cell
-        edge in 1/m), ``dims`` (3,) int64, CSR arrays listing primitive indices per cell in
-        increasing order.
+        (geo, dims, cell_start, cell_items, sph): ``geo = [ox, oy, oz, inv_h]`` (origin in m,
+        1/cell edge in 1/m), ``dims`` (3,) int64, CSR arrays listing primitive indices per cell
+        in increasing order, and ``sph`` (len(cell_items), 4) per cell entry, a bounding
+        sphere (centre, squared radius) of the primitive's support: the cheap test before a
+        distance evaluation.
     """
     P = prims.shape[0]
     lo = np.empty((P, 3))
     hi = np.empty((P, 3))
     reach = np.empty(P)
+    sph = np.empty((P, 4))
     for p in range(P):
         s = prim_skel[p]
         # sdf < R - e + eps is where the primitive's field is non-zero
@@ -90,10 +93,18 @@ def build_grid(prims, prim_skel, kern, eps):
                 mx = max(mx, v)
             lo[p, a] = mn - ext
             hi[p, a] = mx + ext
+            sph[p, a] = 0.5 * (mn + mx)
+        rad2 = 0.0
+        for j in range(npts):
+            d2 = 0.0
+            for a in range(3):
+                d2 += (prims[p, 1 + 3 * j + a] - sph[p, a]) ** 2
+            rad2 = max(rad2, d2)
+        sph[p, 3] = (math.sqrt(rad2) + ext) ** 2
     geo = np.zeros(4)
     dims = np.ones(3, dtype=np.int64)
     if P == 0:
-        return geo, dims, np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        return geo, dims, np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((0, 4))
     glo = np.empty(3)
     ghi = np.empty(3)
     for a in range(3):
@@ -129,17 +140,20 @@ def build_grid(prims, prim_skel, kern, eps):
                         else:
                             items[fill[c]] = p
                             fill[c] += 1
-    return geo, dims, counts, items
+    item_sph = np.empty((items.shape[0], 4))  # copied per cell entry: contiguous reads
+    for t in range(items.shape[0]):
+        item_sph[t] = sph[items[t]]
+    return geo, dims, counts, items, item_sph
 
 
-@nb.njit(cache=True, inline="always")
-def eval_point(px, py, pz, geo, dims, cell_start, cell_items, prims, prim_skel, kern, eps,
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def eval_point(px, py, pz, geo, dims, cell_start, cell_items, sph, prims, prim_skel, kern, eps,
                skel_group, vals, grads):
     """Accumulate each group's own field sum and gradient at one point.
 
     Args:
         px, py, pz: the point, m.
-        geo, dims, cell_start, cell_items: the culling grid (:func:`build_grid`).
+        geo, dims, cell_start, cell_items, sph: the culling grid (:func:`build_grid`).
         prims, prim_skel, kern, eps: packed layer (world frame).
         skel_group: (n,) int64 output slot of each skeleton, -1 to ignore it.
         vals: (G,) accumulated field values (zeroed by the caller).
@@ -170,6 +184,11 @@ def eval_point(px, py, pz, geo, dims, cell_start, cell_items, prims, prim_skel, 
             s = prim_skel[p]
             if skel_group[s] < 0:
                 continue
+            dx = px - sph[t, 0]
+            dy = py - sph[t, 1]
+            dz = pz - sph[t, 2]
+            if dx * dx + dy * dy + dz * dz >= sph[t, 3]:
+                continue
         if s != cur and cur >= 0:  # flush the previous skeleton (min over its primitives)
             row = kern[cur]
             v, d = kernel_eval(row, cur_sd + row[2] - eps[cur])
@@ -194,18 +213,27 @@ def eval_point(px, py, pz, geo, dims, cell_start, cell_items, prims, prim_skel, 
     return best_s, best_v
 
 
-@nb.njit(cache=True)
-def eval_points(points, geo, dims, cell_start, cell_items, prims, prim_skel, kern, eps,
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _eval_points_into(points, geo, dims, cell_start, cell_items, sph, prims, prim_skel, kern, eps,
+                      skel_group, vals, grads, dom):
+    # no NRT: array arguments are passed without reference counting, which otherwise costs
+    # more than the field itself (measured: ~100 ns per point)
+    for m in range(points.shape[0]):
+        s, _ = eval_point(points[m, 0], points[m, 1], points[m, 2], geo, dims, cell_start,
+                          cell_items, sph, prims, prim_skel, kern, eps, skel_group, vals[m],
+                          grads[m])
+        dom[m] = s
+
+
+def eval_points(points, geo, dims, cell_start, cell_items, sph, prims, prim_skel, kern, eps,
                 skel_group, n_groups):
     """Batched :func:`eval_point`: (M, G) sums, (M, G, 3) gradients, (M,) territories."""
     M = points.shape[0]
     vals = np.zeros((M, n_groups))
     grads = np.zeros((M, n_groups, 3))
     dom = np.empty(M, dtype=np.int64)
-    for m in range(M):
-        s, _ = eval_point(points[m, 0], points[m, 1], points[m, 2], geo, dims, cell_start,
-                          cell_items, prims, prim_skel, kern, eps, skel_group, vals[m], grads[m])
-        dom[m] = s
+    _eval_points_into(points, geo, dims, cell_start, cell_items, sph, prims, prim_skel, kern, eps,
+                      skel_group, vals, grads, dom)
     return vals, grads, dom
 
 
@@ -349,8 +377,8 @@ class Layer:
     # -- queries -------------------------------------------------------------------------
     def compiled_args(self, skel_slot: np.ndarray) -> tuple:
         """Arguments of :func:`eval_point` after the point, for other compiled kernels."""
-        geo, dims, start, items = self.grid
-        return (geo, dims, start, items, self.prims, self.prim_skel, self.kern, self.eps,
+        geo, dims, start, items, sph = self.grid
+        return (geo, dims, start, items, sph, self.prims, self.prim_skel, self.kern, self.eps,
                 skel_slot)
 
     def group_sums(self, points, groups: Sequence[int], deformed: bool = True):

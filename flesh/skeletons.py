@@ -206,7 +206,7 @@ def primitives(skel: Skeleton) -> np.ndarray:
     return rows
 
 
-@nb.njit(cache=True, fastmath=False, inline="always")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def prim_sdf(prim, px, py, pz):
     """Signed distance from P to a primitive's rounded shape, its gradient and a foot point.
 
