@@ -1,0 +1,610 @@
+"""Loading a scene: an MJCF plus the layer description beside it (``scene.xml`` +
+``scene.toml``, schema in :mod:`flesh.spec`), every name resolved once.
+
+:func:`load_scene` reads the MJCF, reads the TOML if present (else *auto-coats* the geoms),
+injects the flesh points (:mod:`flesh.fleshpoints`), compiles the model, builds the
+skeletons, the blending graph and the :class:`~flesh.field.Layer`, edits MuJoCo's collision
+filters, and loads the tracks. Everything that can be wrong with a scene is reported here
+as a :class:`~flesh.errors.SceneError` naming the file and the key (or MuJoCo's own message
+with its line), never later in the step loop.
+
+Skeletons from sites and geoms (local coordinates are in the frame of the site's or geom's
+*body*; one layer frame per skeleton-carrying body):
+
+* sphere -> point, thickness ``size[0]``;
+* capsule, cylinder -> segment along the local z axis, half-length ``size[1]``, radius
+  ``size[0]`` (a cylinder gets round caps);
+* ellipsoid, box -> segment along the longest axis with radius ``r`` = mean of the other two
+  half-sizes, ends at ``+-(a - r)``; a point of thickness mean(half-sizes) when
+  ``a - r < ROUND_TOL * r`` (nearly round);
+* plane, hfield, mesh: not coated. A mesh geom stays MuJoCo's: it is an obstacle if its body
+  carries no skeleton, coated (collisions off) if it does.
+
+Auto-coat (no TOML, or ``[layer].coat_geoms = true``): every collidable (contype or
+conaffinity non-zero) primitive geom of a non-world body becomes a skeleton named like the
+geom (``{body}_geom{id}`` if unnamed), one group per body, blend along the body tree.
+:func:`coat_description` writes that description as explicit TOML.
+
+Collisions (the default, and the only mode): a geom is *coated* when its body carries
+skeletons (world body, planes and hfields excepted). MuJoCo's collisions coated-vs-coated
+and coated-vs-obstacle are switched off, so the layer is their contact model. Obstacles are
+by default every collidable uncoated geom (floor, props): flesh handles their contacts with
+the layer, MuJoCo keeps obstacle-vs-obstacle. ``[contact].obstacles = "none"`` or a list of
+geoms keeps the other uncoated geoms MuJoCo's, colliding with coated geoms as before (a
+spare contype/conaffinity bit does this: coated geoms get ``contype = 0, conaffinity = bit``,
+MuJoCo-kept geoms gain ``bit`` in contype). Explicit ``<pair>`` elements are not edited
+(logged).
+
+Blending default: groups = one per body (a body's skeletons sum); groups of a body and of
+its nearest skeleton-carrying ancestor blend (a flesh point's ancestor is its parent);
+every other pair of groups collides, e.g. a hand and the torso.
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib.resources
+import logging
+import os
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from flesh.blending import build_graph
+from flesh.errors import SceneError, SpecError
+from flesh.field import Layer
+from flesh.fleshpoints import FleshPoint, add_flesh_points
+from flesh.kernels import make_kernel
+from flesh.skeletons import make_skeleton
+from flesh.spec import (
+    ContactSpec,
+    RenderSpec,
+    Spec,
+    VolumeSpec,
+    default_spec,
+    load_spec,
+    show,
+)
+from flesh.tracks import MotionClip, Track, VisemeTrack, load_track_file
+
+__all__ = ["Scene", "bundled_scenes", "coat_description", "load_scene"]
+
+log = logging.getLogger(__name__)
+
+ROUND_TOL = 0.1  # an ellipsoid/box whose long half-axis exceeds r by < 10% of r is a point
+
+_G = mujoco.mjtGeom
+_UNCOATABLE = (int(_G.mjGEOM_PLANE), int(_G.mjGEOM_HFIELD))
+_PRIMITIVES = (int(_G.mjGEOM_SPHERE), int(_G.mjGEOM_CAPSULE), int(_G.mjGEOM_CYLINDER),
+               int(_G.mjGEOM_ELLIPSOID), int(_G.mjGEOM_BOX))
+_QPOS_SIZE = {int(mujoco.mjtJoint.mjJNT_FREE): 7, int(mujoco.mjtJoint.mjJNT_BALL): 4,
+              int(mujoco.mjtJoint.mjJNT_SLIDE): 1, int(mujoco.mjtJoint.mjJNT_HINGE): 1}
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A loaded scene: the compiled model, the layer on it and everything the loop needs.
+
+    Attributes:
+        name: the MJCF's stem.
+        xml_path: the MJCF file.
+        toml_path: the layer description, or None (auto-coated).
+        spec: the parsed description (:func:`flesh.spec.default_spec` when auto-coated).
+        model: ``mujoco.MjModel`` with the flesh points injected and the collision filters
+            edited (see the module docstring).
+        layer: the implicit layer; skeleton ``i`` rides frame ``layer.skeletons[i].frame``.
+        frame_body: (F,) int64 MuJoCo body id of each layer frame (set the frames from
+            ``data.xpos[frame_body]``, ``data.xmat[frame_body]``).
+        coated_geoms: (n,) int64 geoms inside the flesh (MuJoCo contacts off).
+        obstacle_geoms: (n,) int64 uncoated geoms whose contacts with the layer flesh
+            handles.
+        flesh_points: records of the injected flesh points.
+        contact: ``[contact]`` parameters.
+        volume: ``[volume]`` parameters.
+        volume_targets: (skeleton index, track channel) pairs scaling rest volumes.
+        tracks: channel name -> Track from ``[tracks].files``.
+        visemes: the viseme track, or None.
+        viseme_shapes: viseme name -> (P, 3) control point offsets, m.
+        control_mocap_id: (P,) int64 mocap index of each viseme control point.
+        motion: the motion clip, or None; its columns are the qpos of the MJCF *without*
+            flesh points: ``data.qpos[base_qpos_adr] = motion.sample(t)``.
+        base_qpos_adr: (nq0,) int64 address in ``model`` qpos of each qpos entry of the
+            MJCF without flesh points.
+        kinematic: the motion clip drives qpos.
+        render: ``[render]`` parameters.
+        duration: s.
+    """
+
+    name: str
+    xml_path: Path
+    toml_path: Path | None
+    spec: Spec
+    model: mujoco.MjModel
+    layer: Layer
+    frame_body: np.ndarray
+    coated_geoms: np.ndarray
+    obstacle_geoms: np.ndarray
+    flesh_points: tuple[FleshPoint, ...]
+    contact: ContactSpec
+    volume: VolumeSpec
+    volume_targets: tuple[tuple[int, str], ...]
+    tracks: Mapping[str, Track]
+    visemes: VisemeTrack | None
+    viseme_shapes: Mapping[str, np.ndarray]
+    control_mocap_id: np.ndarray
+    motion: MotionClip | None
+    base_qpos_adr: np.ndarray
+    kinematic: bool
+    render: RenderSpec
+    duration: float
+    meta: dict = field(default_factory=dict, compare=False)
+
+
+# ============================================================================ bundled scenes
+def _models_dir():
+    try:
+        return importlib.resources.files("flesh.models")
+    except ModuleNotFoundError:  # a source tree that is not installed
+        return Path(__file__).resolve().parent.parent / "models"
+
+
+def bundled_scenes() -> dict[str, Path]:
+    """Scene name -> MJCF path of the scenes shipped in ``flesh.models``."""
+    out = {}
+    for entry in _models_dir().iterdir():
+        if entry.name.endswith(".xml"):
+            out[entry.name[:-4]] = Path(str(entry))
+    return dict(sorted(out.items()))
+
+
+def _resolve_path(path) -> tuple[Path, Path | None]:
+    p = Path(path)
+    if not p.exists() and p.suffix == "" and len(p.parts) == 1:
+        scenes = bundled_scenes()
+        if p.name in scenes:
+            p = scenes[p.name]
+        else:
+            raise SceneError(f"{path}: no such file or bundled scene; bundled scenes: "
+                             f"{', '.join(scenes) or '(none)'}{_close(p.name, scenes)}")
+    if p.suffix.lower() == ".toml":
+        p = p.with_suffix(".xml")
+    if not p.is_file():
+        raise SceneError(f"{p}: no such MJCF file")
+    t = p.with_suffix(".toml")
+    return p, (t if t.is_file() else None)
+
+
+def _close(name, candidates) -> str:
+    m = difflib.get_close_matches(str(name), [str(c) for c in candidates], n=3, cutoff=0.5)
+    return f"; close matches: {', '.join(repr(x) for x in m)}" if m else ""
+
+
+# ============================================================================ MJCF
+def _compile_file(path: Path) -> mujoco.MjModel:
+    try:
+        return mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as e:
+        raise SceneError(f"{path}: MuJoCo cannot load the MJCF: {str(e).strip()}") from e
+
+
+def _compile_text(xml: str, path: Path) -> mujoco.MjModel:
+    """Compile modified MJCF text so that relative paths resolve as for ``path``."""
+    try:
+        if "<include" in xml:  # includes resolve at parse time: compile from a sibling file
+            fd, tmp = tempfile.mkstemp(suffix=".xml", prefix=f".{path.stem}.flesh-",
+                                       dir=path.parent)
+            try:
+                with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                    fh.write(xml)
+                return mujoco.MjModel.from_xml_path(tmp)
+            finally:
+                os.unlink(tmp)
+        spec = mujoco.MjSpec.from_string(xml)
+        spec.modelfiledir = str(path.parent) + os.sep
+        return spec.compile()
+    except ValueError as e:
+        raise SceneError(f"{path}: MuJoCo cannot compile the MJCF with flesh points: "
+                         f"{str(e).strip()}") from e
+
+
+def _name(model, obj, i) -> str:
+    return mujoco.mj_id2name(model, obj, int(i)) or ""
+
+
+def _names(model, obj, n) -> list[str]:
+    return [x for x in (_name(model, obj, i) for i in range(n)) if x]
+
+
+def _lookup(model, obj, what: str, name: str, label: str, key: str) -> int:
+    i = mujoco.mj_name2id(model, obj, name)
+    if i < 0:
+        n = {mujoco.mjtObj.mjOBJ_BODY: model.nbody, mujoco.mjtObj.mjOBJ_SITE: model.nsite,
+             mujoco.mjtObj.mjOBJ_GEOM: model.ngeom}[obj]
+        raise SceneError(f"{label}: {key}: unknown {what} {show(name)}"
+                         f"{_close(name, _names(model, obj, n))}")
+    return int(i)
+
+
+def _rotate(q, v) -> np.ndarray:
+    q = np.asarray(q, dtype=float)
+    q = q / np.linalg.norm(q)
+    w, u = q[0], q[1:]
+    v = np.asarray(v, dtype=float)
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def shape_skeleton(gtype: int, size, pos, quat):
+    """A site's or geom's shape as a skeleton in its body frame (module docstring).
+
+    Returns:
+        (kind, (n, 3) points in the body frame, thickness e in m), or None if not coatable.
+    """
+    size = np.asarray(size, dtype=float)
+    pos = np.asarray(pos, dtype=float)
+    if gtype == _G.mjGEOM_SPHERE:
+        return "point", pos.reshape(1, 3), float(size[0])
+    if gtype in (_G.mjGEOM_CAPSULE, _G.mjGEOM_CYLINDER):
+        r, half = float(size[0]), float(size[1])
+        if half <= 0.0:
+            return "point", pos.reshape(1, 3), r
+        ax = _rotate(quat, [0.0, 0.0, half])
+        return "segment", np.stack([pos - ax, pos + ax]), r
+    if gtype in (_G.mjGEOM_ELLIPSOID, _G.mjGEOM_BOX):
+        a = int(np.argmax(size[:3]))
+        r = float(np.mean(np.delete(size[:3], a)))
+        half = float(size[a]) - r
+        if half < ROUND_TOL * r:
+            return "point", pos.reshape(1, 3), float(np.mean(size[:3]))
+        d = np.zeros(3)
+        d[a] = half
+        ax = _rotate(quat, d)
+        return "segment", np.stack([pos - ax, pos + ax]), r
+    return None
+
+
+@dataclass
+class _Raw:
+    """A skeleton before the layer is built."""
+
+    name: str
+    kind: str
+    body: int
+    points: np.ndarray
+    radii: np.ndarray | None
+    e: float
+    key: str
+    smooth: bool = False
+    influence: float | None = None
+    stiffness: float | None = None
+    group: str | None = None
+    tree_parent: int | None = None  # blend-tree parent body for flesh points
+
+
+def _collect(model, spec: Spec, label: str, fps: tuple[FleshPoint, ...]) -> list[_Raw]:
+    raws: list[_Raw] = []
+    lay = spec.layer
+    # sites selected by prefix or group
+    for s in range(model.nsite):
+        nm = _name(model, mujoco.mjtObj.mjOBJ_SITE, s)
+        by_prefix = bool(lay.site_prefix) and nm.startswith(lay.site_prefix)
+        by_group = lay.site_group >= 0 and int(model.site_group[s]) == lay.site_group
+        if not (by_prefix or by_group):
+            continue
+        sk = shape_skeleton(int(model.site_type[s]), model.site_size[s], model.site_pos[s],
+                            model.site_quat[s])
+        key = f"site {show(nm or f'#{s}')}"
+        if sk is None:
+            raise SceneError(f"{label}: {key}: selected as a skeleton by [layer] but its type "
+                             f"cannot be coated")
+        kind, pts, e = sk
+        raws.append(_Raw(nm or f"site{s}", kind, int(model.site_bodyid[s]), pts, None, e, key))
+    # explicit skeletons
+    for sp in spec.skeletons:
+        pts = np.array(sp.points, dtype=float)
+        if sp.site is not None:
+            s = _lookup(model, mujoco.mjtObj.mjOBJ_SITE, "site", sp.site, label, f"{sp.key}.site")
+            pts = model.site_pos[s] + np.array([_rotate(model.site_quat[s], p) for p in pts])
+            body = int(model.site_bodyid[s])
+        else:
+            body = _lookup(model, mujoco.mjtObj.mjOBJ_BODY, "body", sp.body, label,
+                           f"{sp.key}.body")
+        radii = None if sp.radii is None else np.array(sp.radii)
+        e = sp.radius if sp.radius is not None else float(np.max(radii))
+        raws.append(_Raw(sp.name, sp.kind, body, pts, radii, e, sp.key, sp.smooth,
+                         sp.influence, sp.stiffness))
+    # auto-coat
+    if lay.coat_geoms:
+        for g in range(model.ngeom):
+            b = int(model.geom_bodyid[g])
+            collidable = model.geom_contype[g] or model.geom_conaffinity[g]
+            if b == 0 or not collidable or int(model.geom_type[g]) not in _PRIMITIVES:
+                continue
+            kind, pts, e = shape_skeleton(int(model.geom_type[g]), model.geom_size[g],
+                                          model.geom_pos[g], model.geom_quat[g])
+            nm = _name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
+            nm = nm or f"{_name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f'body{b}'}_geom{g}"
+            raws.append(_Raw(nm, kind, b, pts, None, e, f"geom {show(nm)}"))
+    # flesh point skeletons
+    for fp, sp in zip(fps, spec.flesh_points, strict=True):
+        if sp.thickness > 0:
+            b = _lookup(model, mujoco.mjtObj.mjOBJ_BODY, "body", fp.name, label, sp.key)
+            parent = _lookup(model, mujoco.mjtObj.mjOBJ_BODY, "body", fp.parent, label,
+                             f"{sp.key}.parent")
+            raws.append(_Raw(fp.name, "point", b, np.zeros((1, 3)), None, sp.thickness,
+                             sp.key, group=sp.group or _body_group(model, parent),
+                             tree_parent=parent))
+    seen: dict[str, str] = {}
+    for r in raws:
+        if r.name in seen:
+            raise SceneError(f"{label}: {r.key}: skeleton name {show(r.name)} is already used "
+                             f"by {seen[r.name]}")
+        seen[r.name] = r.key
+    if not raws:
+        raise SceneError(f"{label}: no skeletons: expected sites named "
+                         f"{show(lay.site_prefix + '...')}, [[skeleton]] entries, "
+                         f"[[flesh_point]] thickness or [layer].coat_geoms = true")
+    return raws
+
+
+def _body_group(model, b: int) -> str:
+    return _name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
+
+
+def _build_layer(model, spec: Spec, label: str, raws: list[_Raw]):
+    carriers = sorted({r.body for r in raws})
+    frame_of = {b: i for i, b in enumerate(carriers)}
+    lay = spec.layer
+    skels = []
+    for r in raws:
+        infl = r.influence if r.influence is not None else lay.influence
+        k = r.stiffness if r.stiffness is not None else lay.stiffness
+        try:
+            kern = make_kernel(lay.kernel, c=lay.isovalue, e=r.e, R=infl * r.e, k=k or None,
+                               name=f"skeleton {r.name!r}")
+            skels.append(make_skeleton(r.name, r.kind, r.points, kern, radii=r.radii,
+                                       frame=frame_of[r.body], smooth=r.smooth, body=r.body))
+        except SpecError as e:
+            raise SceneError(f"{label}: {r.key}: {e}") from e
+    names = [r.name for r in raws]
+    # groups
+    groups: dict[str, list[str]] = {}
+    listed: dict[str, str] = {}
+    for g, members in spec.groups:
+        for m in members:
+            if m not in names:
+                raise SceneError(f"{label}: [groups].{g}: unknown skeleton {show(m)}"
+                                 f"{_close(m, names)}")
+            if m in listed:
+                raise SceneError(f"{label}: [groups].{g}: skeleton {show(m)} is already in "
+                                 f"group {show(listed[m])}")
+            listed[m] = g
+        groups[g] = list(members)
+    for r in raws:
+        if r.name not in listed:
+            g = r.group or _body_group(model, r.body)
+            groups.setdefault(g, []).append(r.name)
+            listed[r.name] = g
+    # blend along the body tree
+    body_groups: dict[int, set[str]] = {}
+    tree_parent: dict[int, int] = {}
+    for r in raws:
+        body_groups.setdefault(r.body, set()).add(listed[r.name])
+        if r.tree_parent is not None:
+            tree_parent[r.body] = r.tree_parent
+    blend: set[tuple[str, str]] = set()
+    if spec.blend_auto:
+        for b in carriers:
+            p = tree_parent.get(b, int(model.body_parentid[b]))
+            while p != 0 and p not in body_groups:
+                p = tree_parent.get(p, int(model.body_parentid[p]))
+            if p == 0 or b == 0:
+                continue
+            for ga in body_groups[p]:
+                for gb in body_groups[b]:
+                    if ga != gb:
+                        blend.add(tuple(sorted((ga, gb))))
+    gnames = list(groups)
+    for label_key, pairs in (("[blend].pairs", spec.blend), ("[exclude].pairs", spec.exclude)):
+        for a, b in pairs:
+            for x in (a, b):
+                if x not in groups:
+                    raise SceneError(f"{label}: {label_key}: unknown group {show(x)}"
+                                     f"{_close(x, gnames)} (groups: {', '.join(gnames)})")
+    blend.update(tuple(sorted(p)) for p in spec.blend)
+    try:
+        graph = build_graph(names, groups, sorted(blend), spec.exclude)
+        layer = Layer(skels, graph, n_frames=len(carriers))
+    except SpecError as e:
+        raise SceneError(f"{label}: {e}") from e
+    return layer, np.array(carriers, dtype=np.int64)
+
+
+def _collisions(model, spec: Spec, label: str, carriers: np.ndarray):
+    """Decide coated and obstacle geoms and edit the model's collision filters."""
+    carrier = np.zeros(model.nbody, dtype=bool)
+    carrier[carriers] = True
+    carrier[0] = False
+    gtype = model.geom_type
+    coated = carrier[model.geom_bodyid] & ~np.isin(gtype, _UNCOATABLE)
+    collidable = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
+    obs = spec.contact.obstacles
+    obstacle = np.zeros(model.ngeom, dtype=bool)
+    if obs == "uncoated":
+        obstacle = ~coated & collidable
+    elif obs != "none":
+        for i, nm in enumerate(obs):
+            g = _lookup(model, mujoco.mjtObj.mjOBJ_GEOM, "geom", nm, label,
+                        f"[contact].obstacles[{i}]")
+            if coated[g]:
+                raise SceneError(f"{label}: [contact].obstacles[{i}]: geom {show(nm)} is "
+                                 f"coated by flesh (its body carries skeletons); expected an "
+                                 f"uncoated geom")
+            obstacle[g] = True
+    kept = ~coated & ~obstacle & collidable
+    used = int(np.bitwise_or.reduce(np.concatenate(
+        [model.geom_contype, model.geom_conaffinity, [0]]).astype(np.int64)))
+    free = [b for b in range(32) if not used >> b & 1]
+    bit = (1 << free[0]) if (free and kept.any() and coated.any()) else 0
+    if kept.any() and coated.any() and not bit:
+        log.warning("%s: no spare contype bit: MuJoCo-kept geoms no longer collide with "
+                    "coated geoms", label)
+    model.geom_contype[coated] = 0
+    model.geom_conaffinity[coated] = bit
+    if bit:
+        model.geom_contype[kept] |= bit
+    if model.npair:
+        cg = np.nonzero(coated)[0]
+        if np.isin(model.pair_geom1, cg).any() or np.isin(model.pair_geom2, cg).any():
+            log.warning("%s: explicit <pair> contacts involving coated geoms are kept", label)
+    return (np.nonzero(coated)[0].astype(np.int64), np.nonzero(obstacle)[0].astype(np.int64))
+
+
+def _base_qpos_adr(model, fps: tuple[FleshPoint, ...]) -> np.ndarray:
+    flesh = {j for p in fps for j in p.joint_names}
+    adr = []
+    for j in range(model.njnt):
+        if _name(model, mujoco.mjtObj.mjOBJ_JOINT, j) in flesh:
+            continue
+        a = int(model.jnt_qposadr[j])
+        adr.extend(range(a, a + _QPOS_SIZE[int(model.jnt_type[j])]))
+    return np.array(adr, dtype=np.int64)
+
+
+# ============================================================================ entry points
+def load_scene(path, *, spec: Spec | None = None) -> Scene:
+    """Load an MJCF (``.xml``, its ``.toml`` or a bundled scene name) and its layer.
+
+    Args:
+        path: MJCF path, the TOML beside it, or a name from :func:`bundled_scenes`.
+        spec: use this description instead of the TOML file (None: the TOML beside the
+            MJCF, or the auto-coat default when there is none).
+
+    Raises:
+        SceneError: naming the file and the key (or MuJoCo's message with its line).
+    """
+    xml_path, toml_path = _resolve_path(path)
+    if spec is None:
+        spec = load_spec(toml_path) if toml_path is not None else default_spec()
+    else:
+        toml_path = spec.path
+    label = str(toml_path) if toml_path is not None else str(xml_path)
+    model0 = _compile_file(xml_path)  # MuJoCo's own messages for a malformed file
+    fps: tuple[FleshPoint, ...] = ()
+    model = model0
+    if spec.flesh_points:
+        xml = xml_path.read_text(encoding="utf-8")
+        try:
+            xml, recs = add_flesh_points(xml, [p.as_kwargs() for p in spec.flesh_points])
+        except (SceneError, SpecError) as e:
+            raise SceneError(f"{label}: [[flesh_point]]: {e}") from e
+        fps = tuple(recs)
+        model = _compile_text(xml, xml_path)
+    raws = _collect(model, spec, label, fps)
+    layer, frame_body = _build_layer(model, spec, label, raws)
+    coated, obstacles = _collisions(model, spec, label, frame_body)
+    base_adr = _base_qpos_adr(model, fps)
+    # tracks
+    tr = spec.tracks
+    tracks: dict[str, Track] = {}
+    for f in tr.files:
+        for ch, t in load_track_file(f, interp=tr.interp, ends=tr.ends).items():
+            if ch in tracks:
+                raise SceneError(f"{label}: [tracks].files: channel {show(ch)} of {f} is "
+                                 f"already defined by an earlier file")
+            tracks[ch] = t
+    motion = None
+    if tr.motion is not None:
+        motion = MotionClip.load(tr.motion, fps=tr.fps, interp=tr.interp, ends=tr.ends)
+        if motion.nq != model0.nq:
+            raise SceneError(f"{label}: [tracks].motion: {tr.motion} has {motion.nq} qpos "
+                             f"columns, expected the MJCF's nq = {model0.nq}")
+    targets = []
+    for t in spec.volume.targets:
+        if t.skeleton not in layer.names:
+            raise SceneError(f"{label}: {t.key}.skeleton: unknown skeleton {show(t.skeleton)}"
+                             f"{_close(t.skeleton, layer.names)}")
+        if t.track not in tracks:
+            raise SceneError(f"{label}: {t.key}.track: unknown track channel {show(t.track)}"
+                             f"{_close(t.track, tracks)} (channels: {', '.join(tracks)})")
+        targets.append((layer.names.index(t.skeleton), t.track))
+    vs = spec.visemes
+    visemes = VisemeTrack.load(vs.file) if vs.file is not None else None
+    mocap = []
+    for i, cp in enumerate(vs.control_points):
+        b = _lookup(model, mujoco.mjtObj.mjOBJ_BODY, "body", cp, label,
+                    f"[visemes].control_points[{i}]")
+        if model.body_mocapid[b] < 0:
+            raise SceneError(f"{label}: [visemes].control_points[{i}]: body {show(cp)} is not "
+                             f"a mocap body; expected a body with mocap=\"true\"")
+        mocap.append(int(model.body_mocapid[b]))
+    shapes = {v: np.array(o, dtype=float).reshape(-1, 3) for v, o in vs.shapes}
+    return Scene(
+        name=xml_path.stem, xml_path=xml_path, toml_path=toml_path, spec=spec, model=model,
+        layer=layer, frame_body=frame_body, coated_geoms=coated, obstacle_geoms=obstacles,
+        flesh_points=fps, contact=spec.contact, volume=spec.volume,
+        volume_targets=tuple(targets), tracks=tracks, visemes=visemes, viseme_shapes=shapes,
+        control_mocap_id=np.array(mocap, dtype=np.int64), motion=motion,
+        base_qpos_adr=base_adr, kinematic=tr.kinematic, render=spec.render,
+        duration=spec.duration,
+    )
+
+
+def _toml_str(s: str) -> str:
+    return show(str(s))
+
+
+def _toml_num(x: float) -> str:
+    return repr(float(x))
+
+
+def _toml_pts(a) -> str:
+    return "[" + ", ".join("[" + ", ".join(_toml_num(v) for v in p) + "]" for p in a) + "]"
+
+
+def coat_description(model_path) -> str:
+    """The auto-coat description of an MJCF (any TOML beside it ignored) as TOML text.
+
+    Every skeleton is written as an explicit ``[[skeleton]]`` on its body, with the groups
+    and blend pairs spelt out (``[blend].auto = false``), so that loading the text beside
+    the MJCF gives the same layer and graph. Edit it to taste.
+
+    Raises:
+        SceneError: as :func:`load_scene`; a skeleton-carrying body without a name.
+    """
+    xml_path, _ = _resolve_path(model_path)
+    sc = load_scene(xml_path, spec=default_spec())
+    m, lay, spec = sc.model, sc.layer, sc.spec.layer
+    out = [f"# layer description of {xml_path.name}, written by flesh coat", "",
+           "[layer]", f"isovalue = {_toml_num(spec.isovalue)}",
+           f"kernel = {_toml_str(spec.kernel)}", f"influence = {_toml_num(spec.influence)}",
+           f"stiffness = {_toml_num(spec.stiffness)}",
+           'site_prefix = ""   # the skeletons below are explicit', "coat_geoms = false", ""]
+    for s in lay.skeletons:
+        bname = _name(m, mujoco.mjtObj.mjOBJ_BODY, s.body)
+        if not bname:
+            raise SceneError(f"{xml_path}: body #{s.body} carries skeleton {s.name!r} but has "
+                             f"no name; name it in the MJCF")
+        out += ["[[skeleton]]", f"name = {_toml_str(s.name)}", f"kind = {_toml_str(s.kind)}",
+                f"body = {_toml_str(bname)}", f"points = {_toml_pts(s.points_local)}"]
+        if np.all(s.radii == s.kernel.e):
+            out.append(f"radius = {_toml_num(s.kernel.e)}")
+        else:
+            out.append("radii = [" + ", ".join(_toml_num(r) for r in s.radii) + "]")
+        if s.smooth:
+            out.append("smooth = true")
+        out.append("")
+    g = lay.graph
+    out.append("[groups]")
+    for name, ids in zip(g.group_names, g.groups, strict=True):
+        out.append(f"{_toml_str(name)} = [" + ", ".join(_toml_str(lay.names[i]) for i in ids)
+                   + "]")
+    a, b = np.nonzero(np.triu(g.adjacency, k=1))
+    pairs = ", ".join(f"[{_toml_str(g.group_names[i])}, {_toml_str(g.group_names[j])}]"
+                      for i, j in zip(a, b, strict=True))
+    out += ["", "[blend]", "auto = false", f"pairs = [{pairs}]", ""]
+    return "\n".join(out)
