@@ -1,0 +1,158 @@
+"""Skins: analytic shapes, narrow band == full grid, tracked skin on the isosurface."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from flesh.blending import build_graph
+from flesh.field import Layer
+from flesh.kernels import make_kernel
+from flesh.polygonize import (
+    DEFAULT_RESOLUTION,
+    TrackedSkin,
+    full_grid_skin,
+    kernel_slope_bounds,
+    skin,
+    skin_part,
+)
+from flesh.skeletons import make_skeleton
+
+VOLUME_TOL = 0.01  # the default resolution's promise
+RADIUS_TOL = 2e-3  # marching cubes puts vertices on grid edges by linear interpolation
+TRACK_TOL = 1e-6  # tracked vertices on the isosurface, in thicknesses e
+
+
+def _point_layer(centre, e=0.1):
+    return Layer([make_skeleton("p", "point", centre, make_kernel(e=e))])
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_point_sphere(seed):
+    rng = np.random.default_rng(seed)
+    e = 0.05 + 0.1 * rng.random()
+    centre = rng.normal(size=3)
+    m = skin_part(_point_layer(centre, e), 0, DEFAULT_RESOLUTION)
+    assert m.is_watertight
+    assert m.volume > 0
+    assert abs(m.volume / (4 / 3 * math.pi * e**3) - 1) < VOLUME_TOL
+    r = np.linalg.norm(m.vertices - centre, axis=1)
+    assert np.abs(r - e).max() < RADIUS_TOL * e
+    radial = (m.vertices - centre) / r[:, None]
+    assert np.einsum("ij,ij->i", m.vertex_normals, radial).min() > 1 - 1e-9
+
+
+def test_capsule_volume():
+    e, L = 0.08, 0.5
+    k = make_kernel(e=e)
+    layer = Layer([make_skeleton("s", "segment", [[0, 0, 0], [L, 0.1, -0.2]], k)])
+    Lr = math.dist([0, 0, 0], [L, 0.1, -0.2])
+    m = skin_part(layer)
+    assert m.is_watertight and m.volume > 0
+    assert abs(m.volume / (math.pi * e**2 * Lr + 4 / 3 * math.pi * e**3) - 1) < VOLUME_TOL
+
+
+def _blobby(seed, n=6):
+    rng = np.random.default_rng(seed)
+    sk = []
+    for i in range(n):
+        e = 0.05 + 0.05 * rng.random()
+        k = make_kernel(e=e, R=2.5 * e)
+        if i % 2:
+            p = rng.normal(scale=0.08, size=(2, 3))
+            sk.append(make_skeleton(f"s{i}", "segment", p, k, radii=[e, 0.8 * e]))
+        else:
+            sk.append(make_skeleton(f"s{i}", "point", rng.normal(scale=0.08, size=3), k))
+    return Layer(sk)
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_narrow_band_equals_full_grid(seed):
+    layer = _blobby(seed)
+    stats = {}
+    nb = skin_part(layer, 0, 48, stats=stats)
+    full = full_grid_skin(layer, 0, 48)
+    assert stats["active_blocks"] < stats["blocks"]  # the band did skip blocks
+    assert len(nb.vertices) == len(full.vertices) > 0
+    assert np.array_equal(nb.faces, full.faces)
+    assert abs(nb.volume - full.volume) < 1e-9
+    assert nb.is_watertight and nb.volume > 0
+
+
+def test_lipschitz_bound_holds():
+    layer = _blobby(1)
+    G = kernel_slope_bounds(layer).sum()
+    pts = np.random.default_rng(2).normal(scale=0.15, size=(4000, 3))
+    _, g = layer.field(pts)
+    assert np.linalg.norm(g, axis=1).max() <= G
+
+
+def test_empty_part_gives_empty_mesh():
+    # two parts: one is a sphere; the other's thickness is pushed below zero by eps
+    k = make_kernel(e=0.1)
+    sk = [make_skeleton("a", "point", [0, 0, 0], k), make_skeleton("b", "point", [1, 0, 0], k)]
+    layer = Layer(sk, build_graph(["a", "b"], groups={"a": ["a"], "b": ["b"]}))
+    layer.set_eps([0.0, -0.15])
+    meshes = skin(layer, 32)
+    assert set(meshes) == {"a", "b"}
+    assert len(meshes["b"].faces) == 0 and len(meshes["b"].vertices) == 0
+    assert meshes["a"].is_watertight
+    assert len(full_grid_skin(layer, "b", 32).faces) == 0
+
+
+def _rot_z(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+
+
+def _limb(e=0.06, L=0.35):
+    k = make_kernel(e=e)
+    sk = [make_skeleton("upper", "segment", [[0, 0, 0], [L, 0, 0]], k, radii=[e, 0.85 * e],
+                        frame=0),
+          make_skeleton("lower", "segment", [[0, 0, 0], [L, 0, 0]], k,
+                        radii=[0.85 * e, 0.7 * e], frame=1)]
+    return Layer(sk), e, L
+
+
+def _limb_pose(layer, L, t, bend):
+    R0 = _rot_z(0.3 * t) @ np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0.0]])  # tilted, moving
+    p0 = np.array([0.2 * t, -0.1 * t, 0.05 * t * t])
+    R1 = R0 @ _rot_z(bend)
+    p1 = p0 + R0 @ np.array([L, 0, 0])
+    layer.set_frames(np.stack([p0, p1]), np.stack([R0, R1]))
+
+
+@pytest.mark.parametrize("deformed_path", [False, True])
+def test_tracked_skin_on_bending_limb(deformed_path):
+    layer, e, L = _limb()
+    _limb_pose(layer, L, 0.0, 0.0)
+    ts = TrackedSkin(layer, 0, resolution=48)
+    faces0 = ts.faces.copy()
+    V = len(ts.vertices)
+    assert V > 500
+    for i, bend in enumerate(np.linspace(0.0, 1.2, 7)):
+        _limb_pose(layer, L, 0.1 * i, bend)
+        if deformed_path:  # force the general path (as with contact deformations)
+            x, n, res = ts._project_python(layer)
+            ts.vertices, ts.normals, ts.residuals = x, n, res
+        else:
+            ts.update(layer)
+        f, g = layer.field(ts.vertices, 0)
+        dist = np.abs(f - layer.c) / np.linalg.norm(g, axis=1)
+        assert dist.max() < TRACK_TOL * e
+        assert ts.residual < TRACK_TOL * e
+        assert np.allclose(ts.normals, -g / np.linalg.norm(g, axis=1)[:, None])
+        assert np.array_equal(ts.faces, faces0) and len(ts.vertices) == V
+    assert ts.mesh().volume > 0
+
+
+def test_tracked_skin_user_mesh_projects():
+    layer = _point_layer([0.1, 0.2, 0.3], 0.1)
+    rng = np.random.default_rng(5)
+    m = skin_part(layer, 0, 24)
+    v = m.vertices + rng.normal(scale=0.005, size=m.vertices.shape)
+    ts = TrackedSkin(layer, 0, vertices=v, faces=m.faces)
+    r = np.linalg.norm(ts.vertices - [0.1, 0.2, 0.3], axis=1)
+    assert np.abs(r - 0.1).max() < 1e-9
