@@ -208,3 +208,264 @@ def write_anchors(model, data, index: AnchorIndex, anchor_vel: np.ndarray | None
         if v.shape != index.pos_local.shape:
             raise SpecError(f"anchor_vel must have shape {index.pos_local.shape}, got {v.shape}")
         data.qfrc_applied[index.dof_adr] = index.damping[:, None] * v
+
+
+# ============================================================================ the step loop
+# Everything below is called by flesh.sim once per physics step (section 2.3); it is kept
+# here so that this module stays the only one touching MjData.
+
+GEOM_TYPE_NAMES = {0: "plane", 1: "hfield", 2: "sphere", 3: "capsule", 4: "ellipsoid",
+                   5: "cylinder", 6: "box", 7: "mesh", 8: "sdf"}
+
+
+def read_frames(data, frame_body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World poses of the bodies the layer's frames ride on (after ``mj_step1``).
+
+    Returns:
+        ((F, 3) positions in m, (F, 3, 3) rotations local -> world).
+    """
+    return data.xpos[frame_body], data.xmat[frame_body].reshape(-1, 3, 3)
+
+
+def body_velocities(model, data, body_ids: np.ndarray) -> np.ndarray:
+    """Rigid-body velocity fields of bodies as rows ``[v, w, o]`` (m/s, rad/s, m; world).
+
+    ``v`` is the linear velocity of the point ``o = xpos[b]``, so the velocity at x is
+    ``v + w x (x - o)``; -1 entries (no body) give zeros.
+    """
+    import mujoco
+
+    out = np.zeros((len(body_ids), 9))
+    vel6 = np.zeros(6)
+    for i, b in enumerate(np.asarray(body_ids, dtype=np.int64)):
+        if b < 0:
+            continue
+        mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, int(b), vel6, 0)
+        out[i, 0:3] = vel6[3:6]
+        out[i, 3:6] = vel6[0:3]
+        out[i, 6:9] = data.xpos[b]
+    return out
+
+
+@dataclass(frozen=True)
+class ObstacleGeoms:
+    """Static description of the geoms flesh treats as rigid obstacles.
+
+    Attributes:
+        geom_id: (n,) int64 geom ids.
+        type: n type names (see :data:`flesh.obstacles.TYPES`).
+        body: (n,) int64 body carrying each geom.
+        mesh: n (vertices (V, 3), faces (F, 3)) in the geom frame, or None.
+        names: n geom names (``geom<i>`` when unnamed).
+    """
+
+    geom_id: np.ndarray
+    type: tuple[str, ...]
+    body: np.ndarray
+    mesh: tuple
+    names: tuple[str, ...]
+
+
+def describe_obstacles(model, geom_ids: np.ndarray) -> ObstacleGeoms:
+    """Resolve obstacle geoms once (types, bodies, mesh vertices in the geom frame).
+
+    Raises:
+        SceneError: a geom type flesh cannot treat as an obstacle (hfield, sdf).
+    """
+    import mujoco
+
+    types, meshes, names = [], [], []
+    for g in np.asarray(geom_ids, dtype=np.int64):
+        t = GEOM_TYPE_NAMES.get(int(model.geom_type[g]), "unknown")
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g)) or f"geom{g}"
+        if t in ("hfield", "sdf", "unknown"):
+            raise SceneError(f"geom {name!r}: type {t!r} cannot be a flesh obstacle; expected "
+                             "plane, sphere, capsule, ellipsoid, box, cylinder or mesh")
+        mesh = None
+        if t == "mesh":
+            mid = int(model.geom_dataid[g])
+            v0, nv = int(model.mesh_vertadr[mid]), int(model.mesh_vertnum[mid])
+            f0, nf = int(model.mesh_faceadr[mid]), int(model.mesh_facenum[mid])
+            mesh = (model.mesh_vert[v0:v0 + nv].astype(float).copy(),
+                    model.mesh_face[f0:f0 + nf].astype(np.int64).copy())
+        types.append(t)
+        meshes.append(mesh)
+        names.append(name)
+    return ObstacleGeoms(np.asarray(geom_ids, dtype=np.int64), tuple(types),
+                         model.geom_bodyid[np.asarray(geom_ids, dtype=np.int64)].astype(np.int64),
+                         tuple(meshes), tuple(names))
+
+
+def read_obstacles(model, data, desc: ObstacleGeoms) -> list:
+    """Current poses and velocities of the obstacle geoms as :class:`flesh.obstacles.Obstacle`."""
+    import mujoco
+
+    from flesh.obstacles import Obstacle
+
+    out = []
+    vel6 = np.zeros(6)
+    for i, g in enumerate(desc.geom_id):
+        mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_GEOM, int(g), vel6, 0)
+        mesh = desc.mesh[i]
+        out.append(Obstacle(desc.type[i], model.geom_size[g].copy(), data.geom_xpos[g].copy(),
+                            data.geom_xmat[g].reshape(3, 3).copy(), vel6[3:6].copy(),
+                            vel6[0:3].copy(), None if mesh is None else mesh[0],
+                            None if mesh is None else mesh[1], desc.names[i],
+                            int(desc.body[i])))
+    return out
+
+
+@dataclass(frozen=True)
+class Channels:
+    """Track channels resolved against a model (names resolved once, at load).
+
+    Channel names: ``ctrl/<actuator>``, ``qpos/<joint>`` (1-dof joints: posed kinematically),
+    ``mocap/<body>`` (a 3-vector track) or ``mocap/<body>/x|y|z``; any other name is a free
+    channel (e.g. a volume target) and is not written to MuJoCo.
+    """
+
+    ctrl: tuple  # (track, actuator id)
+    qpos: tuple  # (track, qpos adr, dof adr)
+    mocap: tuple  # (track, mocap id, component or -1 for all three)
+
+
+def resolve_channels(model, tracks, source: str = "tracks") -> Channels:
+    """Map track channel names onto actuators, joints and mocap bodies.
+
+    Raises:
+        SceneError: an unknown actuator, joint or body name, a joint with more than one
+            dof, a body that is not mocap, a component other than x, y, z, a value shape
+            that does not fit.
+    """
+    import difflib
+
+    import mujoco
+
+    def lookup(obj, name, what, channel):
+        i = mujoco.mj_name2id(model, obj, name)
+        if i < 0:
+            n = {mujoco.mjtObj.mjOBJ_ACTUATOR: model.nu, mujoco.mjtObj.mjOBJ_JOINT: model.njnt,
+                 mujoco.mjtObj.mjOBJ_BODY: model.nbody}[obj]
+            names = [mujoco.mj_id2name(model, obj, j) or "" for j in range(n)]
+            close = difflib.get_close_matches(name, names, 3)
+            raise SceneError(f"{source}: channel {channel!r}: unknown {what} {name!r}"
+                             + (f"; did you mean {close}?" if close else ""))
+        return i
+
+    ctrl, qpos, mocap = [], [], []
+    for channel, tr in tracks.items():
+        head, _, rest = channel.partition("/")
+        shape = tuple(getattr(tr, "value_shape", ()))
+        if head == "ctrl" and rest:
+            ctrl.append((tr, lookup(mujoco.mjtObj.mjOBJ_ACTUATOR, rest, "actuator", channel)))
+        elif head == "qpos" and rest:
+            j = lookup(mujoco.mjtObj.mjOBJ_JOINT, rest, "joint", channel)
+            if int(model.jnt_type[j]) not in (2, 3):
+                raise SceneError(f"{source}: channel {channel!r}: joint {rest!r} must be a "
+                                 "hinge or slide joint (one dof)")
+            qpos.append((tr, int(model.jnt_qposadr[j]), int(model.jnt_dofadr[j])))
+        elif head == "mocap" and rest:
+            body, _, comp = rest.partition("/")
+            b = lookup(mujoco.mjtObj.mjOBJ_BODY, body, "body", channel)
+            mid = int(model.body_mocapid[b])
+            if mid < 0:
+                raise SceneError(f"{source}: channel {channel!r}: body {body!r} is not a mocap "
+                                 "body")
+            if comp and comp not in ("x", "y", "z"):
+                raise SceneError(f"{source}: channel {channel!r}: component must be x, y or z, "
+                                 f"got {comp!r}")
+            if not comp and shape not in ((3,),):
+                raise SceneError(f"{source}: channel {channel!r}: a whole mocap position "
+                                 f"needs 3-vector values, got value shape {shape}")
+            mocap.append((tr, mid, "xyz".index(comp) if comp else -1))
+    return Channels(tuple(ctrl), tuple(qpos), tuple(mocap))
+
+
+def apply_channels(data, ch: Channels, t: float, mocap_rest: np.ndarray,
+                   viseme_offset=None, control_mocap_id=None) -> None:
+    """Write the tracks at time t: controls, kinematic joint values, mocap positions.
+
+    Mocap positions start from ``mocap_rest`` (nmocap, 3); component tracks replace a
+    coordinate; a viseme offset (P, 3) is added to the control points ``control_mocap_id``.
+    """
+    for tr, a in ch.ctrl:
+        data.ctrl[a] = tr.sample(t)
+    for tr, qa, da in ch.qpos:
+        data.qpos[qa] = tr.sample(t)
+        data.qvel[da] = tr.derivative(t)
+    if ch.mocap or viseme_offset is not None:
+        pos = mocap_rest.copy()
+        for tr, mid, comp in ch.mocap:
+            if comp < 0:
+                pos[mid] = tr.sample(t)
+            else:
+                pos[mid, comp] = tr.sample(t)
+        if viseme_offset is not None:
+            pos[control_mocap_id] += viseme_offset
+        data.mocap_pos[:] = pos
+
+
+def pose_kinematic(model, data, qpos_adr: np.ndarray, q: np.ndarray, q_next: np.ndarray,
+                   dt: float) -> None:
+    """Pose the base kinematically (section 2.3's last paragraph): set the clip's qpos and
+    the matching qvel (``mj_differentiatePos`` between this step's and the next's pose), so
+    the base follows the clip whatever the reaction forces, while the other joints (flesh
+    points) stay dynamic.
+    """
+    import mujoco
+
+    qa = data.qpos.copy()
+    qa[qpos_adr] = q
+    qb = qa.copy()
+    qb[qpos_adr] = q_next
+    v = np.zeros(model.nv)
+    mujoco.mj_differentiatePos(model, v, dt, qa, qb)
+    dofs = _dofs_of_qpos(model, qpos_adr)
+    data.qpos[qpos_adr] = q
+    data.qvel[dofs] = v[dofs]
+
+
+def _dofs_of_qpos(model, qpos_adr: np.ndarray) -> np.ndarray:
+    adr = set(int(a) for a in qpos_adr)
+    dofs = []
+    for j in range(model.njnt):
+        q0, d0 = int(model.jnt_qposadr[j]), int(model.jnt_dofadr[j])
+        nd = {0: 6, 1: 3, 2: 1, 3: 1}[int(model.jnt_type[j])]
+        if q0 in adr:
+            dofs.extend(range(d0, d0 + nd))
+    return np.array(dofs, dtype=np.int64)
+
+
+def mechanical_energy(model, data) -> tuple[float, float]:
+    """(kinetic, potential) energy in J (gravity and MuJoCo springs), computed now."""
+    import mujoco
+
+    mujoco.mj_energyPos(model, data)
+    mujoco.mj_energyVel(model, data)
+    return float(data.energy[1]), float(data.energy[0])
+
+
+def warning_counts(data) -> np.ndarray:
+    """(mjNWARNING,) counts of MuJoCo's warnings so far (compare across steps)."""
+    return np.array([w.number for w in data.warning], dtype=np.int64)
+
+
+def state_is_finite(data) -> bool:
+    """False when MuJoCo's state holds NaN or inf (divergence)."""
+    return bool(np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))
+                and np.all(np.isfinite(data.qacc)))
+
+
+def geom_poses(data, geom_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World positions (G, 3) and quaternions (G, 4, wxyz) of geoms, for recording."""
+    import mujoco
+
+    quat = np.zeros((len(geom_ids), 4))
+    for i, g in enumerate(geom_ids):
+        mujoco.mju_mat2Quat(quat[i], data.geom_xmat[g])
+    return data.geom_xpos[geom_ids].copy(), quat
+
+
+def body_xipos(data) -> np.ndarray:
+    """(nbody, 3) world centres of mass, m (the point ``xfrc_applied`` acts at)."""
+    return data.xipos

@@ -161,6 +161,19 @@ def bundled_scenes() -> dict[str, Path]:
     return dict(sorted(out.items()))
 
 
+DEFAULT_SCENE = "ball"  # what `flesh run` runs with no SCENE
+
+
+def scene_description(path) -> str:
+    """The first sentence of the MJCF's leading comment (for ``flesh scenes``)."""
+    text = Path(path).read_text()
+    start = text.find("<!--")
+    if start < 0 or start > text.find("<mujoco"):
+        return ""
+    body = " ".join(text[start + 4:text.find("-->", start)].split())
+    return body.split(". ")[0].rstrip(".") + "."
+
+
 def _resolve_path(path) -> tuple[Path, Path | None]:
     p = Path(path)
     if not p.exists() and p.suffix == "" and len(p.parts) == 1:

@@ -1,0 +1,472 @@
+"""The orchestrator: one physics step of the layered model (section 2.3), read top to bottom.
+
+    tracks -> mj_step1 -> read poses -> layer frames -> obstacles -> contact (detection,
+    deformation, reaction forces) -> [volume control] -> xfrc_applied -> mj_step2
+
+and, at the render rate, local volumes (+ volume control when it runs at that rate), skins
+(tracked or marching cubes) and the Rerun recording. Section 2.3's loop applies the reaction
+forces at the *next* step; here they are computed between ``mj_step1`` and ``mj_step2`` from
+the poses of this step, so MuJoCo integrates them in the same step (no one-step lag).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from flesh import coupling
+from flesh.contact import ContactSolver, Material
+from flesh.deform import DeformParams
+from flesh.errors import SimulationError, SpecError
+from flesh.polygonize import TrackedSkin, skin_part
+from flesh.scene import Scene
+from flesh.tracks import keys_to_tracks
+from flesh.volume import LocalVolumes, VolumeController
+
+log = logging.getLogger(__name__)
+
+EXPORT_FORMATS = ("ply", "glb", "obj")
+
+
+@dataclass
+class FrameReport:
+    """What one rendered frame measured (also what goes to ``plots/``).
+
+    Attributes:
+        frame: rendered frame index.
+        time: simulated time, s.
+        part_volume: (n_parts,) m^3.
+        max_penetration: m, over this frame's physics steps.
+        max_force: N, largest total contact force of one patch over the steps.
+        kinetic, potential, contact_potential: J.
+        n_contacts: contact patches at the last step.
+    """
+
+    frame: int
+    time: float
+    part_volume: np.ndarray
+    max_penetration: float
+    max_force: float
+    kinetic: float
+    potential: float
+    contact_potential: float
+    n_contacts: int
+
+    @property
+    def energy(self) -> float:
+        """Mechanical energy: kinetic + gravity/springs + elastic contact potential, J."""
+        return self.kinetic + self.potential + self.contact_potential
+
+
+@dataclass
+class RunSummary:
+    """The end-of-run table (also written as JSON by ``flesh run --summary``)."""
+
+    scene: str
+    frames: int = 0
+    steps: int = 0
+    sim_time: float = 0.0
+    wall_time: float = 0.0
+    volume_drift: dict = field(default_factory=dict)
+    max_penetration: float = 0.0
+    max_force: float = 0.0
+    warnings: int = 0
+    stopped: str | None = None
+    recording: str | None = None
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.sim_time / self.wall_time if self.wall_time > 0 else math.inf
+
+    def as_dict(self) -> dict:
+        d = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        d["real_time_factor"] = self.real_time_factor
+        d["frames_per_second"] = self.frames / self.wall_time if self.wall_time > 0 else None
+        return d
+
+
+def deform_params(scene: Scene, c: float) -> DeformParams | None:
+    """The scene's ``[contact]`` bulge as :class:`~flesh.deform.DeformParams` (section 3.2).
+
+    ``bulge_height = 0`` means the middle of the admissible range of h for the chosen m.
+    """
+    cs = scene.contact
+    c1 = cs.c1_value(c)
+    m = cs.m_value(c)
+    h = cs.bulge_height if cs.bulge_height > 0 else 0.5 * (c - m)
+    p = DeformParams(c1, m, h, cs.anisotropy)
+    p.check(c, f"{scene.name}: [contact]")
+    return p
+
+
+class Simulation:
+    """A scene running: MuJoCo for the base structure, flesh for the layer (section 2).
+
+    Args:
+        scene: a loaded scene.
+        fps: render rate (default the scene's ``[render].fps``).
+        recorder: a :class:`flesh.record.Recorder` or None (no recording).
+        export_dir: write each rendered frame's skins there (``export_format``).
+        export_format: ``"ply"``, ``"glb"`` or ``"obj"``.
+        skin: ``"tracked"`` or ``"marching_cubes"`` (default the scene's).
+        resolution: marching-cubes resolution (default the scene's).
+    """
+
+    def __init__(self, scene: Scene, *, fps: float | None = None, recorder=None,
+                 export_dir: str | Path | None = None, export_format: str = "ply",
+                 skin: str | None = None, resolution: int | None = None):
+        self.scene = scene
+        self.model = scene.model
+        self.data = mujoco.MjData(self.model)
+        self.layer = scene.layer
+        self.recorder = recorder
+        self.fps = float(fps if fps is not None else scene.render.fps)
+        if not (math.isfinite(self.fps) and self.fps > 0):
+            raise SpecError(f"fps must be a number > 0, got {fps!r}")
+        dt = float(self.model.opt.timestep)
+        self.steps_per_frame = max(1, round(1.0 / (self.fps * dt)))
+        self.skin_kind = skin or scene.render.skin
+        if self.skin_kind not in ("tracked", "marching_cubes"):
+            raise SpecError(f"skin must be 'tracked' or 'marching_cubes', got {self.skin_kind!r}")
+        self.resolution = int(resolution or scene.render.resolution)
+        if export_format not in EXPORT_FORMATS:
+            raise SpecError(f"export format must be one of {EXPORT_FORMATS}, got {export_format!r}")
+        self.export_dir = Path(export_dir) if export_dir is not None else None
+        self.export_format = export_format
+        if self.export_dir is not None:
+            self.export_dir.mkdir(parents=True, exist_ok=True)
+
+        # tracks: MJCF keys, track files, visemes, a motion clip (names resolved once, here)
+        tracks = dict(scene.tracks)
+        if self.model.nkey >= 2 and not tracks and scene.motion is None:
+            tracks.update(self._key_channels())
+        self.channels = coupling.resolve_channels(self.model, tracks, scene.name)
+        self.free_tracks = tracks
+        self.anchors = coupling.resolve_anchors(self.model, scene.flesh_points)
+
+        # contact: the layer's groups against each other and against obstacle geoms
+        self.obstacle_desc = coupling.describe_obstacles(self.model, scene.obstacle_geoms)
+        c = self.layer.c
+        self.material = Material(scene.contact.pressure, scene.contact.damping,
+                                 deform_params(scene, c))
+        self.contact = ContactSolver([self.layer], (), materials=[self.material])
+        self.group_body = np.array(
+            [self.layer.skeletons[int(g[0])].body for g in self.layer.graph.groups],
+            dtype=np.int64)
+        bodies = {s.body for s in self.layer.skeletons if s.body > 0}
+        bodies |= {int(b) for b in self.obstacle_desc.body if b > 0}
+        self.owned_bodies = np.array(sorted(bodies), dtype=np.int64)
+
+        # volumes (section 4)
+        self.volumes = LocalVolumes(self.layer)
+        self.controller = None
+        self.volume_rate = scene.volume.rate
+        self._target_tracks = [(i, self.free_tracks.get(ch)) for i, ch in scene.volume_targets]
+        for (i, tr), (_, ch) in zip(self._target_tracks, scene.volume_targets, strict=True):
+            if tr is None:
+                raise SpecError(f"{scene.name}: volume target of skeleton "
+                                f"{self.layer.names[i]!r} names unknown track {ch!r}; tracks: "
+                                f"{sorted(self.free_tracks)}")
+
+        mujoco.mj_forward(self.model, self.data)
+        self.mocap_rest = self.data.mocap_pos.copy()
+        self._mocap_prev = None
+        self._pose_layer()
+        self.rest_volume = self.volumes.compute(self.layer)
+        self.rest_part_volume = self.volumes.part_volumes(self.layer, self.rest_volume)
+        if scene.volume.enabled:
+            self.controller = VolumeController(self.layer, scene.volume.alpha, scene.volume.beta,
+                                               targets=self.rest_volume.copy())
+        self.skins = {}
+        if self.skin_kind == "tracked":
+            for p in self.layer.parts:
+                self.skins[p.name] = TrackedSkin(self.layer, p.index, resolution=self.resolution)
+        self._warn0 = coupling.warning_counts(self.data)
+        self.step_count = 0
+        self.frame = 0
+        self.patches: list = []
+        self._frame_pen = 0.0
+        self._frame_force = 0.0
+        self.summary = RunSummary(scene.name)
+        self._topology_logged = set()
+        if self.recorder is not None:
+            self._record_static()
+
+    # -- inputs --------------------------------------------------------------------------
+    def _key_channels(self) -> dict:
+        """MJCF ``<key time=...>`` as tracks: ctrl and mocap when the model has them, else
+        the base qpos kinematically (flesh points stay dynamic)."""
+        m = self.model
+        nk = m.nkey
+        kt = keys_to_tracks(
+            m.key_time.copy(),
+            qpos=None,
+            ctrl=m.key_ctrl.copy() if m.nu else None,
+            mocap_pos=m.key_mpos.reshape(nk, -1, 3).copy() if m.nmocap else None,
+            interp="smooth")
+        out = {}
+        if "ctrl" in kt:
+            for a in range(m.nu):
+                name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
+                out[f"ctrl/{name}"] = _component(kt["ctrl"], a)
+        if "mocap_pos" in kt:
+            for mid in range(m.nmocap):
+                b = int(np.nonzero(m.body_mocapid == mid)[0][0])
+                name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)
+                out[f"mocap/{name}"] = _component(kt["mocap_pos"], mid)
+        return out
+
+    def _apply_inputs(self, t: float) -> None:
+        scene = self.scene
+        offset = None
+        if scene.visemes is not None and scene.viseme_shapes:
+            offset = scene.visemes.offsets(t, scene.viseme_shapes)
+        coupling.apply_channels(self.data, self.channels, t, self.mocap_rest, offset,
+                                scene.control_mocap_id)
+        if scene.kinematic and scene.motion is not None:
+            dt = float(self.model.opt.timestep)
+            coupling.pose_kinematic(self.model, self.data, scene.base_qpos_adr,
+                                    scene.motion.sample(t), scene.motion.sample(t + dt), dt)
+        if self.anchors.mocap_id.size:
+            pos = self.data.mocap_pos[self.anchors.mocap_id].copy()
+            vel = None if self._mocap_prev is None else (
+                (pos - self._mocap_prev) / float(self.model.opt.timestep))
+            self._mocap_prev = pos
+            coupling.write_anchors(self.model, self.data, self.anchors, vel)
+
+    def _pose_layer(self) -> None:
+        pos, mat = coupling.read_frames(self.data, self.scene.frame_body)
+        self.layer.set_frames(pos, mat)
+
+    # -- the step (section 2.3) ----------------------------------------------------------
+    def step(self) -> list:
+        """One physics step: inputs, mj_step1, layer, contacts, forces, mj_step2.
+
+        Returns:
+            The contact patches of this step.
+
+        Raises:
+            SimulationError: MuJoCo raised a warning or the state is not finite.
+        """
+        m, d = self.model, self.data
+        self._apply_inputs(d.time)
+        mujoco.mj_step1(m, d)
+        self._pose_layer()
+        obstacles = coupling.read_obstacles(m, d, self.obstacle_desc)
+        vel = coupling.body_velocities(m, d, self.group_body)
+        patches = self.contact.step([vel], obstacles)
+        wrench = self._wrenches(patches)
+        coupling.write_xfrc(d, self.owned_bodies, wrench)
+        if self.controller is not None and self.volume_rate == "physics":
+            self._control_volumes(float(m.opt.timestep))
+        mujoco.mj_step2(m, d)
+        self.step_count += 1
+        self._check()
+        self.patches = patches
+        for p in patches:
+            self._frame_pen = max(self._frame_pen, float(p.max_penetration))
+            self._frame_force = max(self._frame_force, float(np.linalg.norm(p.force)))
+        return patches
+
+    def _wrenches(self, patches) -> np.ndarray:
+        d = self.data
+        wrench = np.zeros((self.model.nbody, 6))
+        xipos = coupling.body_xipos(d)
+        for p in patches:
+            for side in (p.forces1, p.forces2):
+                keep = side.body > 0
+                if np.any(keep):
+                    wrench += coupling.point_forces_to_wrenches(
+                        xipos, side.body[keep], side.point[keep], side.force[keep])
+        return wrench
+
+    def _check(self) -> None:
+        w = coupling.warning_counts(self.data)
+        new = np.nonzero(w > self._warn0)[0]
+        t = float(self.data.time)
+        if new.size:
+            names = [mujoco.mjtWarning(int(i)).name for i in new]
+            self.summary.warnings += int((w - self._warn0)[new].sum())
+            raise SimulationError(f"{self.scene.name}: MuJoCo warning {', '.join(names)} at step "
+                                  f"{self.step_count} (t = {t:.4f} s); the simulation diverged "
+                                  "(try a smaller timestep or softer contact)")
+        if not coupling.state_is_finite(self.data):
+            raise SimulationError(f"{self.scene.name}: non-finite state at step "
+                                  f"{self.step_count} (t = {t:.4f} s)")
+
+    # -- volumes (section 4.2) -----------------------------------------------------------
+    def _targets(self, t: float) -> np.ndarray:
+        target = self.rest_volume.copy()
+        for i, tr in self._target_tracks:
+            target[i] = self.rest_volume[i] * float(tr.sample(t))
+        return target
+
+    def _control_volumes(self, dt: float) -> np.ndarray:
+        vol = self.volumes.compute(self.layer)
+        if self._target_tracks:
+            self.controller.set_targets(self._targets(float(self.data.time)))
+        self.controller.step(self.layer, vol, dt)
+        return vol
+
+    # -- a rendered frame ----------------------------------------------------------------
+    def render_frame(self) -> FrameReport:
+        """Run ``steps_per_frame`` physics steps, then volumes, skins and the recording."""
+        self._frame_pen = 0.0
+        self._frame_force = 0.0
+        for _ in range(self.steps_per_frame):
+            self.step()
+        dt_frame = self.steps_per_frame * float(self.model.opt.timestep)
+        if self.controller is not None and self.volume_rate == "render":
+            vol = self._control_volumes(dt_frame)
+        else:
+            vol = self.volumes.compute(self.layer)
+        part_vol = self.volumes.part_volumes(self.layer, vol)
+        kin, pot = coupling.mechanical_energy(self.model, self.data)
+        report = FrameReport(self.frame, float(self.data.time), part_vol, self._frame_pen,
+                             self._frame_force, kin, pot, self._contact_potential(),
+                             len(self.patches))
+        meshes = self._skins()
+        if self.recorder is not None:
+            self._record(report, meshes)
+        if self.export_dir is not None:
+            for name, mesh in meshes.items():
+                if len(mesh.faces):
+                    mesh.export(self.export_dir / f"{name}_{self.frame:05d}.{self.export_format}")
+        self._summarise(report)
+        self.frame += 1
+        return report
+
+    def _contact_potential(self) -> float:
+        """Elastic energy stored in the contacts, J: sum_k A_k P (f_k - c)^2 / (2 k), the
+        integral of the pressure P k s over the compression s up to depth (f - c)/k."""
+        k = float(np.median(self.layer.k))
+        return float(sum(np.sum(p.areas * self.material.pressure * p.depth**2) / (2 * k)
+                         for p in self.patches))
+
+    def _skins(self) -> dict:
+        if self.skin_kind == "tracked":
+            out = {}
+            for name, sk in self.skins.items():
+                sk.update(self.layer)
+                out[name] = sk.mesh()
+            return out
+        return {p.name: skin_part(self.layer, p.index, self.resolution) for p in self.layer.parts}
+
+    def _summarise(self, r: FrameReport) -> None:
+        s = self.summary
+        s.frames = self.frame + 1
+        s.steps = self.step_count
+        s.sim_time = float(self.data.time)
+        s.max_penetration = max(s.max_penetration, r.max_penetration)
+        s.max_force = max(s.max_force, r.max_force)
+        for p, v, v0 in zip(self.layer.parts, r.part_volume, self.rest_part_volume, strict=True):
+            drift = abs(v - v0) / v0 if v0 > 0 else 0.0
+            s.volume_drift[p.name] = max(s.volume_drift.get(p.name, 0.0), float(drift))
+
+    # -- recording -----------------------------------------------------------------------
+    def _record_static(self) -> None:
+        from flesh.record import GeomShape
+
+        m = self.model
+        shapes, ids = [], []
+        for g in range(m.ngeom):
+            t = coupling.GEOM_TYPE_NAMES.get(int(m.geom_type[g]))
+            if t in (None, "hfield", "sdf") or m.geom_rgba[g, 3] == 0:
+                continue
+            if g in set(self.scene.coated_geoms.tolist()):
+                continue  # the skin shows it
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+            verts = faces = None
+            if t == "mesh":
+                mid = int(m.geom_dataid[g])
+                v0, nv = int(m.mesh_vertadr[mid]), int(m.mesh_vertnum[mid])
+                f0, nf = int(m.mesh_faceadr[mid]), int(m.mesh_facenum[mid])
+                verts, faces = m.mesh_vert[v0:v0 + nv], m.mesh_face[f0:f0 + nf]
+            shapes.append(GeomShape(name, t, m.geom_size[g].copy(), m.geom_rgba[g].copy(),
+                                    verts, faces))
+            ids.append(g)
+        self._rec_geom_ids = np.array(ids, dtype=np.int64)
+        self._rec_geom_names = [s.name for s in shapes]
+        self.recorder.log_geoms_static(shapes)
+
+    def _record(self, r: FrameReport, meshes: dict) -> None:
+        rec = self.recorder
+        rec.set_time(r.frame, r.time)
+        if len(self._rec_geom_ids):
+            pos, quat = coupling.geom_poses(self.data, self._rec_geom_ids)
+            rec.log_geom_poses(self._rec_geom_names, pos, quat)
+        for name, mesh in meshes.items():
+            normals = mesh.vertex_normals if len(mesh.faces) else None
+            if self.skin_kind == "tracked":
+                if name not in self._topology_logged:
+                    rec.log_skin_topology(name, mesh.faces)
+                    self._topology_logged.add(name)
+                rec.log_skin_positions(name, mesh.vertices, self.skins[name].normals)
+            else:
+                rec.log_skin(name, mesh.vertices, mesh.faces, normals)
+        L = self.layer
+        pts = L.prims[L.prims[:, 0] == 0, 1:4]
+        rad = L.prims[L.prims[:, 0] == 0, 10]
+        seg = L.prims[L.prims[:, 0] == 1]
+        rec.log_skeletons(pts, rad, seg[:, 1:7].reshape(-1, 2, 3))
+        if self.patches:
+            cp = np.concatenate([p.points for p in self.patches])
+            cf = np.concatenate([p.normals * (p.areas * p.pressure)[:, None]
+                                 for p in self.patches])
+        else:
+            cp = cf = np.zeros((0, 3))
+        rec.log_contacts(cp, cf, scale=self._force_scale())
+        scalars = {f"volume/{p.name}": float(v) for p, v in zip(L.parts, r.part_volume,
+                                                                  strict=True)}
+        scalars["volume/total"] = float(r.part_volume.sum())
+        scalars["force/max"] = r.max_force
+        scalars["penetration/max"] = r.max_penetration
+        scalars["energy/kinetic"] = r.kinetic
+        scalars["energy/mechanical"] = r.energy
+        rec.log_scalars(scalars)
+
+    def _force_scale(self) -> float:
+        """Arrow length per newton: a body weight shows as about one thickness."""
+        weight = float(np.sum(self.model.body_mass) * abs(self.model.opt.gravity[2])) or 1.0
+        return float(np.median(self.layer.e)) / max(weight / 10.0, 1e-9)
+
+    # -- a run ---------------------------------------------------------------------------
+    def run(self, frames: int, progress=None) -> RunSummary:
+        """Render ``frames`` frames; stop cleanly on divergence (the summary says where).
+
+        Args:
+            frames: number of rendered frames.
+            progress: callable(frame_index) after each frame, or None.
+
+        Returns:
+            The summary; ``summary.stopped`` holds the divergence message if any.
+        """
+        t0 = time.perf_counter()
+        try:
+            for _ in range(frames):
+                self.render_frame()
+                if progress is not None:
+                    progress(self.frame)
+        except SimulationError as exc:
+            self.summary.stopped = str(exc)
+            log.error("%s", exc)
+        finally:
+            self.summary.wall_time = time.perf_counter() - t0
+            self.summary.steps = self.step_count
+            self.summary.sim_time = float(self.data.time)
+        return self.summary
+
+
+def _component(track, index):
+    """A sub-channel of a vector track (one actuator, one mocap body)."""
+    from flesh.tracks import Track
+
+    vals = np.asarray(track.sample(track.times))[:, index]
+    return Track(f"{track.name}[{index}]", track.times, vals, interp=track.interp,
+                 ends=track.ends)
