@@ -187,6 +187,12 @@ class Simulation:
         if self.skin_kind == "tracked":
             for p in self.layer.parts:
                 self.skins[p.name] = TrackedSkin(self.layer, p.index, resolution=self.resolution)
+        # a soft substance (section 6): particle forces and a time-varying blending graph
+        self.substance = None
+        if getattr(scene, "substance", None) is not None:
+            from flesh.substance import Substance
+
+            self.substance = Substance(self.layer, scene.substance)
         self._warn0 = coupling.warning_counts(self.data)
         self.step_count = 0
         self.frame = 0
@@ -262,6 +268,14 @@ class Simulation:
         vel = coupling.body_velocities(m, d, self.group_body)
         patches = self.contact.step([vel], obstacles)
         wrench = self._wrenches(patches)
+        if self.substance is not None:
+            # attraction/repulsion and friction between particles (section 6), then fusion of
+            # components whose contact compression exceeds the threshold
+            ids = self.substance.bodies
+            pv = coupling.body_velocities(m, d, ids)
+            frc = self.substance.forces(d.xipos[ids], pv[:, 0:3])
+            wrench[ids, 0:3] += frc
+            self.substance.fuse(self.layer, patches)
         coupling.write_xfrc(d, self.owned_bodies, wrench)
         if self.controller is not None and self.volume_rate == "physics":
             self._control_volumes(float(m.opt.timestep))
@@ -322,6 +336,8 @@ class Simulation:
         for _ in range(self.steps_per_frame):
             self.step()
         dt_frame = self.steps_per_frame * float(self.model.opt.timestep)
+        if self.substance is not None:
+            self.substance.separate(self.layer)  # split groups whose surface broke apart
         if self.controller is not None and self.volume_rate == "render":
             vol = self._control_volumes(dt_frame)
         else:
@@ -365,9 +381,13 @@ class Simulation:
         s.sim_time = float(self.data.time)
         s.max_penetration = max(s.max_penetration, r.max_penetration)
         s.max_force = max(s.max_force, r.max_force)
-        for p, v, v0 in zip(self.layer.parts, r.part_volume, self.rest_part_volume, strict=True):
-            drift = abs(v - v0) / v0 if v0 > 0 else 0.0
-            s.volume_drift[p.name] = max(s.volume_drift.get(p.name, 0.0), float(drift))
+        drift = {"total": abs(r.part_volume.sum() / self.rest_part_volume.sum() - 1.0)}
+        if len(r.part_volume) == len(self.rest_part_volume):  # parts persist (no split/fusion)
+            for p, v, v0 in zip(self.layer.parts, r.part_volume, self.rest_part_volume,
+                                strict=True):
+                drift[p.name] = abs(v - v0) / v0 if v0 > 0 else 0.0
+        for k, v in drift.items():
+            s.volume_drift[k] = max(s.volume_drift.get(k, 0.0), float(v))
 
     # -- recording -----------------------------------------------------------------------
     def _record_static(self) -> None:
