@@ -63,6 +63,7 @@ def main(argv=None) -> int:
                         format="flesh: %(levelname)s: %(message)s")
     from flesh.errors import FleshError
 
+    _route_mujoco_warnings()
     try:
         if args.command == "scenes":
             return _scenes()
@@ -77,6 +78,15 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("flesh: interrupted", file=sys.stderr)
         return 130
+
+
+def _route_mujoco_warnings() -> None:
+    """MuJoCo prints its warnings to stderr itself; flesh reports them as one error line
+    (step and time), so MuJoCo's own text goes to the debug log instead."""
+    import mujoco
+
+    mlog = logging.getLogger("flesh.mujoco")
+    mujoco.set_mju_user_warning(lambda msg: mlog.debug("MuJoCo: %s", msg.strip()))
 
 
 def _scenes() -> int:

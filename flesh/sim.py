@@ -279,9 +279,10 @@ class Simulation:
         coupling.write_xfrc(d, self.owned_bodies, wrench)
         if self.controller is not None and self.volume_rate == "physics":
             self._control_volumes(float(m.opt.timestep))
+        t_before = float(d.time)
         mujoco.mj_step2(m, d)
         self.step_count += 1
-        self._check()
+        self._check(t_before)
         self.patches = patches
         for p in patches:
             self._frame_pen = max(self._frame_pen, float(p.max_penetration))
@@ -300,10 +301,11 @@ class Simulation:
                         xipos, side.body[keep], side.point[keep], side.force[keep])
         return wrench
 
-    def _check(self) -> None:
+    def _check(self, t: float) -> None:
+        """Raise on a new MuJoCo warning or a non-finite state (MuJoCo resets the state when
+        it diverges, so ``t`` is the time at the start of the failed step)."""
         w = coupling.warning_counts(self.data)
         new = np.nonzero(w > self._warn0)[0]
-        t = float(self.data.time)
         if new.size:
             names = [mujoco.mjtWarning(int(i)).name for i in new]
             self.summary.warnings += int((w - self._warn0)[new].sum())
@@ -475,11 +477,8 @@ class Simulation:
                     progress(self.frame)
         except SimulationError as exc:
             self.summary.stopped = str(exc)
-            log.error("%s", exc)
         finally:
             self.summary.wall_time = time.perf_counter() - t0
-            self.summary.steps = self.step_count
-            self.summary.sim_time = float(self.data.time)
         return self.summary
 
 

@@ -1,0 +1,802 @@
+"""Local volumes by ray sampling (section 4.1) and their PD controllers (section 4.2).
+
+Owns two things:
+
+* :class:`LocalVolumes`: each skeleton ``s_i`` emits rays in directions fixed in its local
+  frame; a ray stops at the isosurface ``f = c`` or at the border of the skeleton's territory
+  ``T_i = {f >= c and f_i >= f_j for all j}``, whichever comes first, and the local volume
+  ``V_i`` is a weighted sum of powers of the ray lengths.
+* :class:`VolumeController`: one PD controller per skeleton acting on the field translation
+  ``eps_i`` of ``f_i = F_i(d - eps_i)`` (:meth:`flesh.field.Layer.set_eps`).
+
+Quadrature (derivation)
+-----------------------
+Every weight is the exact volume element of a coordinate system centred on the skeleton, so a
+region that is star-shaped along the rays is integrated exactly in the limit of many rays, and
+an *isolated* skeleton (constant ray length) is integrated exactly for any ray count.
+
+* Point: spherical coordinates around the centre, ``dV = r^2 dr dOmega``; a ray representing the
+  solid angle ``Omega_k`` and reaching ``d_k`` sweeps the cone ``Omega_k d_k^3 / 3``. With ``n``
+  equal-area (Fibonacci) directions ``Omega_k = 4 pi / n``, hence the paper's
+  ``V_i = b_i sum d^3`` with ``b_i = (4 pi / 3) / n``; an isolated point gives
+  ``(4 pi / 3) e^3`` exactly.
+* Segment (and each piece of a curve): space is split into the *slab* between the planes
+  through the ends perpendicular to the axis, and the two half-spaces behind the ends. In the
+  slab, cylindrical coordinates around the axis, ``dV = rho drho dphi dx``: a ray leaving the
+  axis perpendicularly at a station that stands for the length ``dx`` and the angle ``dphi``
+  sweeps the wedge ``dx dphi d^2 / 2``. Behind each end, spherical coordinates around the end
+  point over a hemisphere of directions: ``(2 pi / n_cap) d^3 / 3`` per ray. An isolated
+  uniform segment gives ``pi e^2 L + (4 pi / 3) e^3`` (the capsule) exactly; a tapered one
+  gives the exact round-cone volume in the limit (the slab part of the round cone is
+  star-shaped from the axis, each cap region from its end point).
+* Curve: stations are spread uniformly in arc length over all pieces (each ray perpendicular
+  to the piece it leaves from), hemispherical caps at the two free ends. At an interior vertex
+  turning by theta the slabs of the two pieces overlap on the inner side and leave a wedge
+  uncovered on the outer side. For a gentle joint (theta <= THETA_SHARP, e.g. a subdivided
+  Catmull-Rom curve) the two cancel by Pappus' theorem up to
+  ``theta * integral cos(phi) d(phi)^3 / 3 dphi``, zero for a round cross-section, so nothing
+  is added. At a sharp joint the inner overlap is not small (a ray of one piece runs along the
+  other's tube), so rays are clipped to their piece's Voronoi region (no other piece of the
+  skeleton closer: exact partition, each region star-shaped from its feature) and the outer
+  wedge is the lune ``{u . t1 >= 0, u . t2 <= 0}`` of solid angle ``2 theta`` sampled from the
+  vertex with cone weights. Non-adjacent pieces always clip (a curve curling back).
+* Triangle (thickness e): the Voronoi regions of the triangle split space into the prism over
+  its interior, three edge wedges and three vertex lunes. Prism: rays along +n and -n from the
+  centroids of ``k^2`` equal sub-triangles, ``(A / k^2) d`` each (``dV = dA dz``). Edge:
+  cylindrical coordinates around the edge over the outward half-space, ``dx dphi d^2 / 2``.
+  Vertex: the directions with ``u . e1 <= 0`` and ``u . e2 <= 0`` (edges leaving the vertex)
+  form a lune of dihedral angle ``pi - alpha`` (solid angle ``2 (pi - alpha)``, the three
+  summing to ``4 pi``), sampled on an equal-area (azimuth, z) grid, ``dOmega d^3 / 3`` each. An
+  isolated triangle gives the Steiner volume ``2 A e + (pi / 2) P e^2 + (4 pi / 3) e^3``.
+
+Rays are generated in the frame's local coordinates and rotated by the frame matrix every
+call, so they are fixed in the skeleton's local frame (section 4.1). ``n_rays`` is a budget
+per skeleton, spread over the regions above in proportion to their share of the isolated
+skeleton's surface area; the realised count can differ by a few rays.
+
+Root finding: each ray is marched in ``N_MARCH`` equal steps up to a bound ``t_max`` beyond
+which the skeleton's own field is exactly 0 (so the ray must have left its territory), then
+the first inside-to-outside bracket is refined to the tolerance of ``N_BISECT`` bisections
+(step / 2^N_BISECT) by the Illinois method on the continuous inside function
+``min(f - c, f_i - max_j f_j)``, which needs 3-6 evaluations instead of 16. A feature thinner
+than a step that a ray crosses and re-enters is stepped over (the ray's first *sampled* exit
+is kept).
+
+Contact deformations (section 3): when ``layer.deformations`` is non-empty, the inside test
+goes through :meth:`flesh.field.Layer.field` (Python, vectorised over rays) so volumes see the
+deformed field; territories use the undeformed individual contributions f_i.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from collections.abc import Callable
+
+import numba as nb
+import numpy as np
+
+from flesh.errors import SpecError
+from flesh.field import Layer, eval_point
+from flesh.skeletons import prim_sdf
+
+N_MARCH = 12  # equal steps up to t_max: resolves blended necks down to ~t_max/12 (~e/6)
+N_BISECT = 16  # step / 2^16: ray length error ~1e-6 e, far below the quadrature error
+MIN_RAYS = 8  # fewer rays cannot cover a sphere
+_MIN_PHI = 6  # perpendicular rays per station: a hexagon at least
+_MIN_CAP = 4  # rays per hemispherical cap
+_GOLDEN = (3.0 - math.sqrt(5.0)) * math.pi  # golden angle, rad
+THETA_SHARP = 0.35  # rad (20 deg): a curve joint turning more gets Voronoi clipping + a lune;
+# gentler joints rely on Pappus' cancellation (see the module docstring)
+_MARCH_OVERSHOOT = 3  # a curve piece's ray may stay inside its skeleton beyond t_max
+_TIE = 1e-12  # field units: two coincident skeletons' tie goes to the lower index
+_N_FIELD_ARGS = 10  # len(Layer.compiled_args(...)): checked below against eval_point
+EPS_FRACTION = 0.9  # |eps_i| <= 0.9 min(e_i, R_i - e_i): iso radius e + eps stays >= 0.1 e
+# and the translation stays below the kernel's falloff width, so the support never vanishes
+
+_sig = inspect.signature(eval_point.py_func).parameters
+if len(_sig) - 5 != _N_FIELD_ARGS:  # px, py, pz, ..., vals, grads
+    raise ImportError(f"flesh.volume expects flesh.field.eval_point to take {_N_FIELD_ARGS} "
+                      f"layer arguments, it takes {len(_sig) - 5}: update _gval")
+
+# --------------------------------------------------------------------------------------
+# Ray sets in a skeleton's local frame
+# --------------------------------------------------------------------------------------
+
+
+class RaySet:
+    """Rays of all skeletons of a layer, in frame-local coordinates (section 4.1).
+
+    Attributes:
+        orig: (N, 3) ray origins in the skeleton's frame, m.
+        dirs: (N, 3) unit directions in the skeleton's frame.
+        weight: (N,) volume weight: the ray contributes ``weight * t**power`` m^3.
+        power: (N,) int64 exponent (1: prism column, 2: cylindrical wedge, 3: cone).
+        tbase: (N,) m and tscale: (N,) the bound ``t_max = tbase + tscale (R - e + eps)``
+            beyond which the skeleton's own field is 0.
+        own0, own1: (N,) int64 first and last rows of ``layer.prims`` owning the ray (a curve's
+            piece, widened across gentle joints); -1: no clipping. A point of an owned ray counts
+            only while no other piece of its skeleton is closer (Voronoi regions of the pieces).
+        pstart: (n_skeletons + 1,) int64 offsets of each skeleton's rows in ``layer.prims``.
+        skel: (N,) int64 skeleton of each ray (rays of one skeleton are contiguous).
+        frame: (N,) int64 frame of each ray.
+        start: (n_skeletons + 1,) int64 offsets of each skeleton's rays.
+    """
+
+    def __init__(self, layer: Layer, n_rays: int):
+        parts = []
+        counts = np.bincount(layer.prim_skel, minlength=layer.n_skeletons)
+        self.pstart = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        if not np.all(np.diff(layer.prim_skel) >= 0):
+            raise SpecError("LocalVolumes: layer primitives must be grouped by skeleton")
+        for i, sk in enumerate(layer.skeletons):
+            rows = layer.prims_local[self.pstart[i]:self.pstart[i + 1]]
+            r = skeleton_rays(sk.kind, rows, sk.kernel.e, n_rays)
+            for k in ("own0", "own1"):
+                r[k] = np.where(r[k] >= 0, r[k] + self.pstart[i], -1)
+            parts.append(r)
+        cat = lambda k: np.ascontiguousarray(np.concatenate([p[k] for p in parts]))
+        self.orig, self.dirs, self.weight = cat("orig"), cat("dirs"), cat("weight")
+        self.power = cat("power").astype(np.int64)
+        self.own0, self.own1 = cat("own0").astype(np.int64), cat("own1").astype(np.int64)
+        self.tbase, self.tscale = cat("tbase"), cat("tscale")
+        counts = np.array([len(p["weight"]) for p in parts], dtype=np.int64)
+        self.start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        self.skel = np.repeat(np.arange(layer.n_skeletons, dtype=np.int64), counts)
+        self.frame = np.array([s.frame for s in layer.skeletons], dtype=np.int64)[self.skel]
+
+    @property
+    def n(self) -> int:
+        return len(self.weight)
+
+
+def fibonacci_directions(n: int, hemisphere: bool = False) -> np.ndarray:
+    """(n, 3) equal-area directions on the unit sphere (or the z >= 0 hemisphere)."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - k / n if hemisphere else 1.0 - 2.0 * k / n
+    rho = np.sqrt(np.maximum(0.0, 1.0 - z * z))
+    phi = _GOLDEN * np.arange(n)
+    return np.stack([rho * np.cos(phi), rho * np.sin(phi), z], axis=1)
+
+
+def _perp_basis(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    a = np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    v = np.cross(u, a)
+    v /= np.linalg.norm(v)
+    return v, np.cross(u, v)
+
+
+def _rot_z_to(w: np.ndarray) -> np.ndarray:
+    """A rotation matrix taking +z to the unit vector w (columns: v, b, w)."""
+    v, b = _perp_basis(w)
+    return np.stack([v, b, w], axis=1)
+
+
+def _rays(orig, dirs, weight, power, tbase, tscale, own=(-1, -1)) -> dict:
+    m = len(weight)
+    return {
+        "own0": np.full(m, own[0], dtype=np.int64),
+        "own1": np.full(m, own[1], dtype=np.int64),
+        "orig": np.broadcast_to(np.asarray(orig, float), (m, 3)).copy(),
+        "dirs": np.asarray(dirs, float).reshape(m, 3),
+        "weight": np.asarray(weight, float).reshape(m),
+        "power": np.full(m, power, dtype=np.int64),
+        "tbase": np.full(m, float(tbase)) if np.ndim(tbase) == 0 else np.asarray(tbase, float),
+        "tscale": np.full(m, float(tscale)) if np.ndim(tscale) == 0 else np.asarray(tscale, float),
+    }
+
+
+def _merge(items: list[dict]) -> dict:
+    return {k: np.concatenate([it[k] for it in items]) for k in items[0]}
+
+
+def skeleton_rays(kind: str, rows: np.ndarray, e: float, n_rays: int) -> dict:
+    """Rays of one skeleton in its frame (see the module docstring for the weights).
+
+    Args:
+        kind: skeleton kind.
+        rows: (p, PRIM_WIDTH) the skeleton's local primitives (:func:`flesh.skeletons.primitives`).
+        e: kernel thickness, m.
+        n_rays: ray budget.
+
+    Returns:
+        dict of arrays ``orig, dirs, weight, power, tbase, tscale`` (see :class:`RaySet`).
+    """
+    if kind == "point":
+        d = fibonacci_directions(n_rays)
+        return _rays(rows[0, 1:4], d, np.full(n_rays, 4.0 * math.pi / (3.0 * n_rays)), 3, e, 1.0)
+    if kind == "triangle":
+        return _triangle_rays(rows[0, 1:10].reshape(3, 3), e, n_rays)
+    return _polyline_rays(rows, n_rays)
+
+
+def _polyline_rays(rows: np.ndarray, n_rays: int) -> dict:
+    A, B = rows[:, 1:4], rows[:, 4:7]
+    ra, rb = rows[:, 10], rows[:, 11]
+    vec = B - A
+    L = np.linalg.norm(vec, axis=1)
+    u = vec / L[:, None]
+    s_ = (ra - rb) / L
+    c2 = 1.0 - s_ * s_  # cos^2 of the half-angle; t_max bound (rmax + R - e + eps) / c^2
+    rmax = np.maximum(ra, rb)
+    tb, ts = rmax / c2, 1.0 / c2
+    npc = len(L)
+    Ltot = float(L.sum())
+    rm = 0.5 * (ra + rb)
+    lateral = float(np.sum(2.0 * math.pi * rm * L))
+    capa, capb = 2.0 * math.pi * ra[0] ** 2, 2.0 * math.pi * rb[-1] ** 2
+    # interior vertices: turning angle theta, lune of solid angle 2 theta
+    theta = np.arccos(np.clip(np.einsum("ij,ij->i", u[:-1], u[1:]), -1.0, 1.0))
+    sharp = theta > THETA_SHARP
+    lunes = np.where(sharp, 2.0 * theta * rb[:-1] ** 2, 0.0)
+    lo = np.array([p - 1 if p > 0 and not sharp[p - 1] else p for p in range(npc)])
+    hi = np.array([p + 1 if p < npc - 1 and not sharp[p] else p for p in range(npc)])
+    own = (lambda a, b: (int(lo[a]), int(hi[b]))) if npc > 1 else (lambda a, b: (-1, -1))
+    S = lateral + capa + capb + float(lunes.sum())
+    n_ca = max(_MIN_CAP, int(round(n_rays * capa / S)))
+    n_cb = max(_MIN_CAP, int(round(n_rays * capb / S)))
+    n_lune = [max(1, int(round(n_rays * a / S))) if sh else 0
+              for sh, a in zip(sharp, lunes, strict=True)]
+    n_lat = max(_MIN_PHI, n_rays - n_ca - n_cb - sum(n_lune))
+    r_mean = lateral / (2.0 * math.pi * Ltot)
+    # square-ish cells: arc spacing 2 pi r / n_phi ~ station spacing Ltot / n_st
+    n_phi = max(_MIN_PHI, int(round(math.sqrt(n_lat * 2.0 * math.pi * r_mean / Ltot))))
+    n_st = max(1, int(round(n_lat / n_phi)))
+    out = []
+    edges = np.concatenate([[0.0], np.cumsum(L)])
+    s_st = (np.arange(n_st) + 0.5) * Ltot / n_st
+    piece = np.clip(np.searchsorted(edges, s_st, side="right") - 1, 0, npc - 1)
+    w_slab = (Ltot / n_st) * (2.0 * math.pi / n_phi) / 2.0
+    bases = [_perp_basis(ui) for ui in u]
+    for j in range(n_st):
+        p = piece[j]
+        o = A[p] + (s_st[j] - edges[p]) * u[p]
+        v, b = bases[p]
+        phi = 2.0 * math.pi * (np.arange(n_phi) + (j * 0.618033988749895) % 1.0) / n_phi
+        d = np.cos(phi)[:, None] * v + np.sin(phi)[:, None] * b
+        out.append(_rays(o, d, np.full(n_phi, w_slab), 2, tb[p], ts[p], own(p, p)))
+    hem_a = fibonacci_directions(n_ca, hemisphere=True) @ _rot_z_to(-u[0]).T
+    hem_b = fibonacci_directions(n_cb, hemisphere=True) @ _rot_z_to(u[-1]).T
+    out.append(_rays(A[0], hem_a, np.full(n_ca, 2.0 * math.pi / (3.0 * n_ca)), 3, tb[0], ts[0],
+                     own(0, 0)))
+    out.append(_rays(B[-1], hem_b, np.full(n_cb, 2.0 * math.pi / (3.0 * n_cb)), 3, tb[-1],
+                     ts[-1], own(npc - 1, npc - 1)))
+    for p in range(npc - 1):  # lune {u.t1 >= 0, u.t2 <= 0} left by the two slabs at vertex p+1
+        if n_lune[p] == 0:
+            continue
+        t1, t2, th = u[p], u[p + 1], float(theta[p])
+        ax = np.cross(t1, t2)
+        ax /= np.linalg.norm(ax)
+        w0 = np.cross(ax, t1)  # _|_ t1 and ax, with w0 . t2 < 0
+        if np.dot(w0, t2) > 0:
+            w0 = -w0
+        n_psi = max(1, int(round(math.sqrt(n_lune[p] * th / 2.0))))
+        n_z = max(1, int(round(n_lune[p] / n_psi)))
+        psi = th * (np.arange(n_psi) + 0.5) / n_psi
+        z = -1.0 + 2.0 * (np.arange(n_z) + 0.5) / n_z
+        PS, Z = np.meshgrid(psi, z, indexing="ij")
+        rho = np.sqrt(1.0 - Z * Z)
+        d = (rho * np.cos(PS))[..., None] * w0 + (rho * np.sin(PS))[..., None] * t1 \
+            + Z[..., None] * ax
+        w = 2.0 * th / (n_psi * n_z) / 3.0
+        out.append(_rays(B[p], d.reshape(-1, 3), np.full(n_psi * n_z, w), 3,
+                         max(tb[p], tb[p + 1]), max(ts[p], ts[p + 1]), own(p, p + 1)))
+    return _merge(out)
+
+
+def _triangle_rays(P: np.ndarray, e: float, n_rays: int) -> dict:
+    n = np.cross(P[1] - P[0], P[2] - P[0])
+    area = 0.5 * np.linalg.norm(n)
+    n = n / (2.0 * area)
+    L = np.array([np.linalg.norm(P[(i + 1) % 3] - P[i]) for i in range(3)])
+    S = 2.0 * area + math.pi * e * L.sum() + 4.0 * math.pi * e * e  # isolated surface area
+    out = []
+    # prism: k^2 equal sub-triangles, rays along +n and -n from their centroids
+    k = max(1, int(round(math.sqrt(n_rays * 2.0 * area / S / 2.0))))
+    cents = []
+    for i in range(k):
+        for j in range(k - i):
+            a, b = (i + 1 / 3) / k, (j + 1 / 3) / k  # upward sub-triangle
+            cents.append((a, b))
+            if i + j < k - 1:
+                cents.append(((i + 2 / 3) / k, (j + 2 / 3) / k))  # downward one
+    cents = np.array(cents)
+    st = P[0] + cents[:, :1] * (P[1] - P[0]) + cents[:, 1:] * (P[2] - P[0])
+    wp = area / len(st)
+    for sign in (1.0, -1.0):
+        out.append(_rays(st, np.tile(sign * n, (len(st), 1)), np.full(len(st), wp), 1, e, 1.0))
+    # edges: half-cylinders around each edge, over its outward side
+    for i in range(3):
+        a, b = P[i], P[(i + 1) % 3]
+        t = (b - a) / L[i]
+        m = np.cross(t, n)  # in-plane, perpendicular to the edge
+        if np.dot(m, P[(i + 2) % 3] - a) > 0:
+            m = -m
+        n_edge = max(4, n_rays * math.pi * e * L[i] / S)
+        n_s = max(1, int(round(math.sqrt(n_edge * L[i] / (math.pi * e)))))
+        n_phi = max(2, int(round(n_edge / n_s)))
+        phi = -0.5 * math.pi + math.pi * (np.arange(n_phi) + 0.5) / n_phi
+        d = np.cos(phi)[:, None] * m + np.sin(phi)[:, None] * n
+        w = (L[i] / n_s) * (math.pi / n_phi) / 2.0
+        for j in range(n_s):
+            o = a + (j + 0.5) / n_s * (b - a)
+            out.append(_rays(o, d, np.full(n_phi, w), 2, e, 1.0))
+    # vertices: lunes u.e1 <= 0, u.e2 <= 0, equal-area (azimuth about n, z = u.n) grid
+    for i in range(3):
+        v = P[i]
+        e1 = (P[(i + 1) % 3] - v) / L[i]
+        e2 = (P[(i + 2) % 3] - v) / L[(i + 2) % 3]
+        alpha = math.acos(float(np.clip(np.dot(e1, e2), -1.0, 1.0)))
+        width = math.pi - alpha  # dihedral angle of the lune
+        # the lune's azimuths run from the outward normal of edge e1 to that of edge e2
+        m1 = np.cross(e1, n)
+        if np.dot(m1, e2) > 0:
+            m1 = -m1
+        b1 = -e1  # rotating m1 toward -e1 sweeps the lune, reaching m2 _|_ e2 at pi - alpha
+        n_v = max(_MIN_CAP, n_rays * 2.0 * width * e * e / S)
+        n_psi = max(1, int(round(math.sqrt(n_v * width / 2.0))))
+        n_z = max(2, int(round(n_v / n_psi)))
+        psi = width * (np.arange(n_psi) + 0.5) / n_psi
+        z = -1.0 + 2.0 * (np.arange(n_z) + 0.5) / n_z
+        PS, Z = np.meshgrid(psi, z, indexing="ij")
+        rho = np.sqrt(1.0 - Z * Z)
+        d = (rho * np.cos(PS))[..., None] * m1 + (rho * np.sin(PS))[..., None] * b1 \
+            + Z[..., None] * n
+        w = width * 2.0 / (n_psi * n_z) / 3.0
+        out.append(_rays(v, d.reshape(-1, 3), np.full(n_psi * n_z, w), 3, e, 1.0))
+    return _merge(out)
+
+
+# --------------------------------------------------------------------------------------
+# Compiled ray marching
+# --------------------------------------------------------------------------------------
+
+
+@nb.njit(cache=True)
+def _gval(px, py, pz, sl, c, adj, sk_group, fargs, vals, grads, gsum):
+    """Continuous inside function of T_s: >= 0 exactly where P is in s's territory.
+
+    ``g = min(f - c, f_s - max_{j != s} f_j)`` with the part's blended field f (max over groups
+    of closed-neighbourhood sums, :mod:`flesh.blending`) and individual contributions f_j
+    (slot = one per skeleton of the part); a tie goes to the lower slot.
+    """
+    m = vals.shape[0]
+    for j in range(m):
+        vals[j] = 0.0
+        grads[j, 0] = 0.0
+        grads[j, 1] = 0.0
+        grads[j, 2] = 0.0
+    # explicit indexing: eval_point is inline="always", which Numba cannot call with *args
+    eval_point(px, py, pz, fargs[0], fargs[1], fargs[2], fargs[3], fargs[4], fargs[5],
+               fargs[6], fargs[7], fargs[8], fargs[9], vals, grads)
+    fs = vals[sl]
+    terr = np.inf
+    for j in range(m):
+        if j != sl:
+            d = fs - vals[j] - (_TIE if j < sl else 0.0)
+            if d < terr:
+                terr = d
+    ng = adj.shape[0]
+    for a in range(ng):
+        gsum[a] = 0.0
+    for j in range(m):
+        gsum[sk_group[j]] += vals[j]
+    best = -np.inf
+    for a in range(ng):  # max over groups of closed-neighbourhood sums (blending.py)
+        acc = 0.0
+        for b in range(ng):
+            acc += adj[b, a] * gsum[b]
+        if acc > best:
+            best = acc
+    return min(best - c, terr)
+
+
+@nb.njit(cache=True, inline="always")
+def _owned(px, py, pz, own0, own1, p_lo, p_hi, prims):
+    """Voronoi clipping: ``min_{q not in own0..own1} sdf_q - min_{own} sdf`` (m), >= 0 where
+    no piece of the skeleton outside rows own0..own1 is closer to P; +inf if unclipped."""
+    if own0 < 0:
+        return np.inf
+    so = np.inf
+    for q in range(own0, own1 + 1):
+        so = min(so, prim_sdf(prims[q], px, py, pz)[0])
+    other = np.inf
+    for q in range(p_lo, p_hi):
+        if q < own0 or q > own1:
+            other = min(other, prim_sdf(prims[q], px, py, pz)[0])
+    return other - so
+
+
+@nb.njit(cache=True)
+def owned_batch(points, ray_ids, own0, own1, ray_skel, pstart, prims):
+    """(m,) bool :func:`_owned` for points (m, 3) on rays ``ray_ids`` (m,)."""
+    m = points.shape[0]
+    out = np.empty(m, dtype=np.bool_)
+    for i in range(m):
+        r = ray_ids[i]
+        s = ray_skel[r]
+        out[i] = _owned(points[i, 0], points[i, 1], points[i, 2], own0[r], own1[r], pstart[s],
+                        pstart[s + 1], prims) >= 0.0
+    return out
+
+
+@nb.njit(cache=True)
+def march_rays(rays_idx, orig, dirs, weight, power, tbase, tscale, own0, own1, pstart,
+               ray_skel, ray_frame, frame_pos, frame_mat, prims, c, adj, sk_slot, sk_group,
+               n_march, n_bisect, kern, eps, t_out, vol_out, fargs):
+    """March the rays ``rays_idx`` of one part; write lengths and accumulate local volumes.
+
+    Args:
+        rays_idx: (m,) int64 rays to march.
+        orig, dirs: (N, 3) frame-local origins (m) and unit directions.
+        weight, power, tbase, tscale: (N,) quadrature weights and t_max bounds (RaySet).
+        own0, own1, pstart: Voronoi clipping of curve rays (RaySet).
+        ray_skel, ray_frame: (N,) int64 skeleton and frame of each ray.
+        frame_pos, frame_mat: (F, 3) and (F, 3, 3) world poses of the frames.
+        prims: (P, PRIM_WIDTH) world primitives.
+        c: isovalue. adj: (G, G) the part's closed adjacency.
+        sk_slot: (n_skeletons,) int64 slot of each skeleton in the part (-1: other parts).
+        sk_group: (m,) int64 group (index in the part) of each slot.
+        n_march, n_bisect: step and bisection counts.
+        t_out: (N,) ray lengths written, m. vol_out: (n_skeletons,) volumes accumulated, m^3.
+        kern, eps: (n, KERNEL_WIDTH) packed kernels and (n,) translations (for t_max).
+        fargs: the tuple :meth:`flesh.field.Layer.compiled_args(sk_slot)`,
+            passed through to :func:`flesh.field.eval_point`.
+    """
+    m = sk_group.shape[0]
+    vals = np.zeros(m)
+    grads = np.zeros((m, 3))
+    gsum = np.zeros(adj.shape[0])
+    for q in range(rays_idx.shape[0]):
+        r = rays_idx[q]
+        s = ray_skel[r]
+        sl = sk_slot[s]
+        f = ray_frame[r]
+        M = frame_mat[f]
+        lx, ly, lz = orig[r, 0], orig[r, 1], orig[r, 2]
+        ox = M[0, 0] * lx + M[0, 1] * ly + M[0, 2] * lz + frame_pos[f, 0]
+        oy = M[1, 0] * lx + M[1, 1] * ly + M[1, 2] * lz + frame_pos[f, 1]
+        oz = M[2, 0] * lx + M[2, 1] * ly + M[2, 2] * lz + frame_pos[f, 2]
+        lx, ly, lz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
+        ux = M[0, 0] * lx + M[0, 1] * ly + M[0, 2] * lz
+        uy = M[1, 0] * lx + M[1, 1] * ly + M[1, 2] * lz
+        uz = M[2, 0] * lx + M[2, 1] * ly + M[2, 2] * lz
+        o0, o1, p_lo, p_hi = own0[r], own1[r], pstart[s], pstart[s + 1]
+        row = kern[s]
+        ks = row[3]  # stiffness: converts the clipping distance (m) to field units
+        tmax = tbase[r] + tscale[r] * (row[4] - row[2] + eps[s])
+        h = tmax / n_march
+        t = 0.0
+        g_lo = -1.0
+        if h > 0.0:
+            g_lo = min(_gval(ox, oy, oz, sl, c, adj, sk_group, fargs, vals, grads, gsum),
+                       ks * _owned(ox, oy, oz, o0, o1, p_lo, p_hi, prims))
+        if g_lo >= 0.0:
+            lo = 0.0
+            hi = -1.0
+            g_hi = 0.0
+            for k in range(1, _MARCH_OVERSHOOT * n_march + 1):
+                tt = k * h
+                qx, qy, qz = ox + tt * ux, oy + tt * uy, oz + tt * uz
+                g = min(_gval(qx, qy, qz, sl, c, adj, sk_group, fargs, vals, grads, gsum),
+                        ks * _owned(qx, qy, qz, o0, o1, p_lo, p_hi, prims))
+                if g < 0.0:
+                    hi = tt
+                    g_hi = g
+                    break
+                lo = tt
+                g_lo = g
+            if hi < 0.0:
+                t = lo
+            else:
+                # Illinois (regula falsi with halving of the stale end): the inside function is
+                # continuous, so this reaches the bisection tolerance h / 2^n_bisect in a few
+                # evaluations instead of n_bisect
+                tol = h * 0.5 ** n_bisect
+                side = 0
+                width = 2.0 * (hi - lo)
+                for _ in range(2 * n_bisect):  # a bisection at least every other step
+                    if hi - lo <= tol:
+                        break
+                    den = g_lo - g_hi
+                    if den > 0.0 and hi - lo <= 0.5000001 * width:  # Illinois while it halves
+                        tn = lo + (hi - lo) * g_lo / den
+                    else:  # else bisect (flat g, e.g. a tie between coincident skeletons)
+                        tn = 0.5 * (lo + hi)
+                    width = hi - lo
+                    tn = min(max(tn, lo + 0.25 * tol), hi - 0.25 * tol)
+                    qx, qy, qz = ox + tn * ux, oy + tn * uy, oz + tn * uz
+                    g = min(_gval(qx, qy, qz, sl, c, adj, sk_group, fargs, vals, grads, gsum),
+                            ks * _owned(qx, qy, qz, o0, o1, p_lo, p_hi, prims))
+                    if g >= 0.0:
+                        lo, g_lo = tn, g
+                        if side == 1:
+                            g_hi *= 0.5
+                        side = 1
+                    else:
+                        hi, g_hi = tn, g
+                        if side == -1:
+                            g_lo *= 0.5
+                        side = -1
+                t = 0.5 * (lo + hi)
+        t_out[r] = t
+        p = power[r]
+        tp = t if p == 1 else (t * t if p == 2 else t * t * t)
+        vol_out[s] += weight[r] * tp
+
+
+# --------------------------------------------------------------------------------------
+# Public API
+# --------------------------------------------------------------------------------------
+
+
+class LocalVolumes:
+    """Local volumes V_i of every skeleton by ray sampling (section 4.1).
+
+    Args:
+        layer: the implicit layer (its skeletons define the rays; frames may move later).
+        n_rays: ray budget per skeleton (>= MIN_RAYS); see the module docstring.
+        n_march: marching steps up to the support bound.
+        n_bisect: bisections of the first exit bracket.
+
+    Raises:
+        SpecError: n_rays, n_march or n_bisect not a positive integer in range.
+    """
+
+    def __init__(self, layer: Layer, n_rays: int = 100, n_march: int = N_MARCH,
+                 n_bisect: int = N_BISECT):
+        for label, val, lo in (("n_rays", n_rays, MIN_RAYS), ("n_march", n_march, 1),
+                               ("n_bisect", n_bisect, 0)):
+            if not isinstance(val, (int, np.integer)) or isinstance(val, bool) or val < lo:
+                raise SpecError(f"LocalVolumes: {label} must be an integer >= {lo}, got {val!r}")
+        self.n_skeletons = layer.n_skeletons
+        self.n_rays = int(n_rays)
+        self.n_march = int(n_march)
+        self.n_bisect = int(n_bisect)
+        self.rays = RaySet(layer, self.n_rays)
+        self.t = np.zeros(self.rays.n)  # last ray lengths, m
+        self._graph = None
+        self._part_data: list = []
+
+    def _parts(self, layer: Layer) -> list:
+        if layer.graph is not self._graph:
+            data = []
+            for p in layer.parts:
+                gslot = np.full(layer.n_skeletons, -1, dtype=np.int64)
+                for i, g in enumerate(p.groups):
+                    gslot[layer.graph.groups[g]] = i
+                slot = np.full(layer.n_skeletons, -1, dtype=np.int64)
+                slot[p.skeletons] = np.arange(len(p.skeletons))
+                sk_group = np.ascontiguousarray(gslot[p.skeletons])
+                idx = np.concatenate([np.arange(self.rays.start[s], self.rays.start[s + 1])
+                                      for s in p.skeletons]).astype(np.int64)
+                data.append((p, slot, sk_group, np.ascontiguousarray(p.closed_adjacency), idx))
+            self._graph, self._part_data = layer.graph, data
+        return self._part_data
+
+    def _check(self, layer: Layer) -> None:
+        if layer.n_skeletons != self.n_skeletons:
+            raise SpecError(f"LocalVolumes: built for {self.n_skeletons} skeletons, layer has "
+                            f"{layer.n_skeletons}")
+
+    def compute(self, layer: Layer) -> np.ndarray:
+        """Local volumes at the layer's current pose, eps and deformations.
+
+        Returns:
+            (n_skeletons,) volumes, m^3.
+        """
+        self._check(layer)
+        if layer.deformations:
+            return self._compute_python(layer)
+        R = self.rays
+        vol = np.zeros(layer.n_skeletons)
+        fp = np.ascontiguousarray(layer.frame_pos, dtype=float)
+        fm = np.ascontiguousarray(layer.frame_mat, dtype=float)
+        for _p, slot, sk_group, adj, idx in self._parts(layer):
+            march_rays(idx, R.orig, R.dirs, R.weight, R.power, R.tbase, R.tscale, R.own0,
+                       R.own1, R.pstart, R.skel, R.frame, fp, fm, layer.prims, float(layer.c),
+                       adj, slot, sk_group, self.n_march, self.n_bisect, layer.kern, layer.eps,
+                       self.t, vol, layer.compiled_args(slot))
+        return vol
+
+    def _compute_python(self, layer: Layer) -> np.ndarray:
+        """Vectorised NumPy marching through ``layer.field`` (sees contact deformations)."""
+        R = self.rays
+        M = layer.frame_mat[R.frame]
+        o = np.einsum("nij,nj->ni", M, R.orig) + layer.frame_pos[R.frame]
+        u = np.einsum("nij,nj->ni", M, R.dirs)
+        tmax = R.tbase + R.tscale * (layer.R - layer.e + layer.eps)[R.skel]
+        h = np.maximum(tmax, 0.0) / self.n_march
+        t = np.zeros(R.n)
+        for p, *_rest in self._parts(layer):
+            idx = _rest[-1]
+            oo, uu, hh, sk = o[idx], u[idx], h[idx], R.skel[idx]
+
+            def inside(tt, sel, oo=oo, uu=uu, sk=sk, p=p, idx=idx):
+                pts = oo[sel] + tt[:, None] * uu[sel]
+                f, _ = layer.field(pts, p.index)
+                dom = layer.territories(pts, p.index)
+                own = owned_batch(pts, idx[sel], R.own0, R.own1, R.skel, R.pstart, layer.prims)
+                return (f >= layer.c) & (dom == sk[sel]) & own
+
+            m = len(idx)
+            allr = np.arange(m)
+            ok = (hh > 0) & inside(np.zeros(m), allr)
+            lo = np.zeros(m)
+            hi = np.full(m, -1.0)
+            active = ok.copy()
+            for k in range(1, _MARCH_OVERSHOOT * self.n_march + 1):
+                sel = np.nonzero(active)[0]
+                if sel.size == 0:
+                    break
+                tt = k * hh[sel]
+                ins = inside(tt, sel)
+                lo[sel[ins]] = tt[ins]
+                hi[sel[~ins]] = tt[~ins]
+                active[sel[~ins]] = False
+            br = np.nonzero(ok & (hi >= 0))[0]
+            for _ in range(self.n_bisect):
+                if br.size == 0:
+                    break
+                mid = 0.5 * (lo[br] + hi[br])
+                ins = inside(mid, br)
+                lo[br[ins]] = mid[ins]
+                hi[br[~ins]] = mid[~ins]
+            tp = np.where(hi >= 0, 0.5 * (lo + np.maximum(hi, 0)), lo)
+            t[idx] = np.where(ok, tp, 0.0)
+        self.t = t
+        vol = np.zeros(layer.n_skeletons)
+        np.add.at(vol, R.skel, R.weight * t ** R.power)
+        return vol
+
+    def part_volumes(self, layer: Layer, volumes: np.ndarray | None = None) -> np.ndarray:
+        """Total volume of each part (sum of its skeletons' local volumes).
+
+        Args:
+            layer: the layer.
+            volumes: (n_skeletons,) local volumes (m^3); computed now if omitted.
+
+        Returns:
+            (n_parts,) volumes, m^3.
+        """
+        v = self.compute(layer) if volumes is None else np.asarray(volumes, dtype=float)
+        if v.shape != (layer.n_skeletons,):
+            raise SpecError(f"part_volumes: volumes must have shape ({layer.n_skeletons},), got "
+                            f"{v.shape}")
+        return np.array([v[p.skeletons].sum() for p in layer.parts])
+
+    def hit_points(self, layer: Layer) -> np.ndarray:
+        """(N, 3) world end points of the last computed rays (for display), m."""
+        R = self.rays
+        M = layer.frame_mat[R.frame]
+        o = np.einsum("nij,nj->ni", M, R.orig) + layer.frame_pos[R.frame]
+        return o + self.t[:, None] * np.einsum("nij,nj->ni", M, R.dirs)
+
+
+def eps_limits(layer: Layer) -> np.ndarray:
+    """(n,) bound on |eps_i| (m): EPS_FRACTION * min(e_i, R_i - e_i)."""
+    return EPS_FRACTION * np.minimum(layer.e, layer.R - layer.e)
+
+
+def _gain(name: str, val, n: int) -> np.ndarray:
+    try:
+        a = np.broadcast_to(np.asarray(val, dtype=float), (n,)).copy()
+    except (TypeError, ValueError) as exc:
+        raise SpecError(f"VolumeController: {name} must be a number or an array of shape "
+                        f"({n},), got {val!r}") from exc
+    if not np.all(np.isfinite(a)) or np.any(a < 0):
+        raise SpecError(
+            f"VolumeController: {name} must be finite and >= 0 (the controller applies "
+            f"d eps/dt = -({name[0]}...), positive gains shrink a too-large volume), got {val!r}")
+    return a
+
+
+class VolumeController:
+    """One PD controller per skeleton on the field translation eps_i (section 4.2).
+
+    Sign convention: gains are positive and the output is negated,
+
+        d eps_i / dt = -(alpha * Delta_i + beta * dDelta_i/dt),
+        Delta_i = (V_i,t - V_i,0) / V_i,0,   dDelta_i/dt = (V_i,t - V_i,t-dt) / (V_i,0 dt),
+
+    so a too-large volume (Delta > 0) decreases eps and moves the isosurface inward (the
+    paper's formula with alpha, beta < 0). The derivative acts on the measured volume, as in
+    the paper, not on the error: a step of an animated target gives no derivative kick.
+    eps is integrated explicitly and clamped to ``|eps_i| <= eps_limit_i`` (default
+    :func:`eps_limits`), which also stops wind-up.
+
+    Tuning: for an isolated sphere dDelta/deps = 3/e, so the loop converges at the rate
+    ``3 alpha / (e + 3 beta)`` (1/s); explicit steps need ``3 alpha dt / e < 1`` and
+    ``3 beta / e < 1``. alpha is in m/s, beta in m.
+
+    Args:
+        layer: the layer whose eps are driven.
+        alpha: proportional gain(s), scalar or (n,), m/s, >= 0.
+        beta: derivative gain(s), scalar or (n,), m, >= 0.
+        targets: None (the first measured volumes), (n,) target volumes in m^3, or a callable
+            ``targets(t) -> (n,)`` of the controller's time t in s (animated muscles). A target
+            of 0 leaves that skeleton uncontrolled, as does a first measured volume of 0.
+        eps_limit: (n,) bound on |eps| in m (default :func:`eps_limits`).
+
+    Raises:
+        SpecError: non-finite or negative gains, targets of the wrong shape or negative.
+    """
+
+    def __init__(self, layer: Layer, alpha, beta, targets=None, eps_limit=None):
+        n = layer.n_skeletons
+        self.n_skeletons = n
+        self.alpha = _gain("alpha", alpha, n)
+        self.beta = _gain("beta", beta, n)
+        lim = eps_limits(layer) if eps_limit is None else np.asarray(eps_limit, dtype=float)
+        if lim.shape != (n,) or not np.all(np.isfinite(lim)) or np.any(lim < 0):
+            raise SpecError(f"VolumeController: eps_limit must be ({n},) finite >= 0, got "
+                            f"{np.shape(eps_limit)}")
+        self.eps_limit = lim
+        self.time = 0.0
+        self.prev: np.ndarray | None = None
+        self._targets: np.ndarray | Callable | None = None
+        if targets is not None:
+            self.set_targets(targets)
+
+    def set_targets(self, values) -> None:
+        """Set the targets V_i,0: (n,) volumes in m^3 or a callable of time (s)."""
+        if callable(values):
+            self._targets = values
+            return
+        self._targets = self._check_targets(values)
+
+    def _check_targets(self, values) -> np.ndarray:
+        v = np.asarray(values, dtype=float)
+        if v.shape != (self.n_skeletons,):
+            raise SpecError(f"VolumeController: targets must have shape ({self.n_skeletons},), "
+                            f"got {v.shape}")
+        if not np.all(np.isfinite(v)) or np.any(v < 0):
+            raise SpecError("VolumeController: targets must be finite volumes >= 0 (m^3), got "
+                            f"min {np.nanmin(v) if v.size else v}")
+        return v.copy()
+
+    def targets(self, t: float | None = None) -> np.ndarray | None:
+        """(n,) targets at time t (default: the controller's time); None before the first step."""
+        if callable(self._targets):
+            return self._check_targets(self._targets(self.time if t is None else t))
+        return None if self._targets is None else self._targets.copy()
+
+    def reset(self) -> None:
+        """Forget the previous volume and the time (targets are kept)."""
+        self.time = 0.0
+        self.prev = None
+
+    def step(self, layer: Layer, volumes, dt: float) -> np.ndarray:
+        """Advance eps by one step and install it with ``layer.set_eps``.
+
+        Args:
+            layer: the layer (its eps is read and written).
+            volumes: (n,) current local volumes V_i,t, m^3.
+            dt: time step, s, > 0.
+
+        Returns:
+            (n,) new eps, m.
+
+        Raises:
+            SpecError: dt not finite > 0, volumes of the wrong shape or not finite.
+        """
+        if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
+            raise SpecError(f"VolumeController.step: dt must be a finite number > 0 s, got {dt!r}")
+        V = np.asarray(volumes, dtype=float)
+        if V.shape != (self.n_skeletons,) or not np.all(np.isfinite(V)):
+            raise SpecError(f"VolumeController.step: volumes must be ({self.n_skeletons},) "
+                            f"finite, got shape {V.shape}")
+        if self._targets is None:
+            self._targets = V.copy()
+        V0 = self.targets()
+        prev = V if self.prev is None else self.prev
+        on = V0 > 0
+        safe = np.where(on, V0, 1.0)
+        delta = (V - V0) / safe
+        ddelta = (V - prev) / (safe * dt)
+        rate = np.where(on, -(self.alpha * delta + self.beta * ddelta), 0.0)
+        eps = np.clip(layer.eps + rate * dt, -self.eps_limit, self.eps_limit)
+        layer.set_eps(eps)
+        self.prev = V.copy()
+        self.time += dt
+        return eps

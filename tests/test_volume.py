@@ -1,0 +1,251 @@
+"""Local volumes (section 4.1) and volume control (section 4.2) vs analytic and mesh oracles."""
+
+import math
+
+import numpy as np
+import pytest
+import trimesh
+from skimage.measure import marching_cubes
+
+from flesh.errors import SpecError
+from flesh.field import Layer
+from flesh.kernels import make_kernel
+from flesh.skeletons import make_skeleton
+from flesh.volume import LocalVolumes, VolumeController, eps_limits
+
+ANALYTIC_TOL = 0.01  # brief: ray volumes of isolated skeletons within 1% (we get ~1e-5)
+MESH_TOL = 0.03  # brief: blended shapes within 3% of the polygonized volume
+DRIFT_ON = 0.02  # total volume held within +-2% with the controllers on
+DRIFT_OFF = 0.10  # and varying by more than 10% with them off
+E = 0.1
+
+
+def mesh_volume(layer, n=160, pad=0.02):
+    """Volume of f >= c by marching cubes on a full grid over the support, m^3."""
+    lo, hi = layer.part_bounds(0)
+    lo, hi = lo - pad, hi + pad
+    h = float((hi - lo).max()) / (n - 1)
+    ax = [lo[a] + h * np.arange(int(np.ceil((hi[a] - lo[a]) / h)) + 1) for a in range(3)]
+    X = np.stack(np.meshgrid(*ax, indexing="ij"), -1).reshape(-1, 3)
+    f, _ = layer.field(X)
+    f = f.reshape([len(a) for a in ax])
+    v, faces, _, _ = marching_cubes(f, layer.c, spacing=(h, h, h), gradient_direction="ascent")
+    return float(trimesh.Trimesh(v, faces, process=False).volume)
+
+
+def two_points(d, family="poly", R=0.25):
+    k = make_kernel(family, c=0.5, e=E, R=R)
+    skels = [make_skeleton("a", "point", [0, 0, 0], k, frame=0),
+             make_skeleton("b", "point", [0, 0, 0], k, frame=1)]
+    layer = Layer(skels)
+    place(layer, d)
+    return layer
+
+
+def place(layer, d):
+    layer.set_frames(np.array([[-d / 2, 0, 0], [d / 2, 0, 0]]), np.tile(np.eye(3), (2, 1, 1)))
+
+
+def rotation(rng):
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+@pytest.mark.parametrize("n_rays", [None, 20, 400])
+@pytest.mark.parametrize("family", ["poly", "wyvill"])
+def test_isolated_point_is_a_ball(n_rays, family):
+    layer = Layer([make_skeleton("p", "point", [0.1, -0.2, 0.3], make_kernel(family, e=E))])
+    lv = LocalVolumes(layer) if n_rays is None else LocalVolumes(layer, n_rays=n_rays)
+    v = lv.compute(layer)
+    exact = 4 / 3 * math.pi * E**3
+    assert v.shape == (1,)
+    assert abs(v[0] / exact - 1) < ANALYTIC_TOL
+
+
+@pytest.mark.parametrize("n_rays", [None, 30, 400])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_isolated_uniform_segment_is_a_capsule(n_rays, seed):
+    rng = np.random.default_rng(seed)
+    k = make_kernel("poly", e=E, R=0.3)
+    layer = Layer([make_skeleton("s", "segment", [[0, 0, 0], [0.4, 0.1, -0.05]], k)])
+    layer.set_frames(rng.normal(size=(1, 3)), rotation(rng)[None])  # rays ride on the frame
+    lv = LocalVolumes(layer) if n_rays is None else LocalVolumes(layer, n_rays=n_rays)
+    L = math.sqrt(0.4**2 + 0.1**2 + 0.05**2)
+    exact = math.pi * E**2 * L + 4 / 3 * math.pi * E**3
+    assert abs(lv.compute(layer)[0] / exact - 1) < ANALYTIC_TOL
+
+
+def test_isolated_triangle_is_the_steiner_volume():
+    P = np.array([[0, 0, 0], [0.3, 0, 0], [0.1, 0.25, 0.05]])
+    layer = Layer([make_skeleton("t", "triangle", P, make_kernel("poly", e=E, R=0.3))])
+    A = 0.5 * np.linalg.norm(np.cross(P[1] - P[0], P[2] - P[0]))
+    per = sum(np.linalg.norm(P[(i + 1) % 3] - P[i]) for i in range(3))
+    exact = 2 * A * E + math.pi / 2 * per * E**2 + 4 / 3 * math.pi * E**3
+    assert abs(LocalVolumes(layer).compute(layer)[0] / exact - 1) < ANALYTIC_TOL
+
+
+@pytest.mark.parametrize("kind", ["tapered", "curve", "smooth-curve"])
+def test_tapered_and_curved_skeletons_match_the_mesh(kind):
+    k = make_kernel("poly", c=0.5, e=E, R=0.3)
+    skel = {
+        "tapered": make_skeleton("t", "segment", [[0, 0, 0], [0.4, 0.1, 0]], k, radii=[0.1, 0.05]),
+        "curve": make_skeleton("c", "curve", [[0, 0, 0], [0.2, 0.1, 0], [0.4, 0.0, 0.05]], k,
+                               radii=[0.1, 0.08, 0.06]),
+        "smooth-curve": make_skeleton("sc", "curve", [[0, 0, 0], [0.2, 0.1, 0], [0.4, 0.0, 0.1],
+                                                      [0.6, 0.05, 0.1]], k, smooth=True),
+    }[kind]
+    layer = Layer([skel])
+    v = LocalVolumes(layer).compute(layer)[0]
+    mv = mesh_volume(layer, n=160)
+    print(f"{kind}: rays {v:.6g} mesh {mv:.6g} rel {v / mv - 1:+.4f}")
+    assert abs(v / mv - 1) < MESH_TOL
+
+
+@pytest.mark.parametrize("family", ["poly", "wyvill"])
+def test_two_blending_points_sum_to_the_mesh_volume(family):
+    worst = 0.0
+    for d in [0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.6]:
+        layer = two_points(d, family)
+        lv = LocalVolumes(layer)
+        v = lv.compute(layer)
+        mv = mesh_volume(layer)
+        rel = v.sum() / mv - 1
+        worst = max(worst, abs(rel))
+        print(f"{family} d={d:.2f}: rays {v.sum():.6g} mesh {mv:.6g} rel {rel:+.4f}")
+        assert abs(rel) < MESH_TOL
+        if d > 0:  # symmetric territories
+            assert abs(v[0] - v[1]) < 0.02 * v.sum()
+    print(f"{family}: worst {worst:.4f}")
+
+
+def test_part_volumes_and_non_blending_parts():
+    from flesh.blending import build_graph
+
+    k = make_kernel("poly", e=E, R=0.25)
+    skels = [make_skeleton(n, "point", [x, 0, 0], k) for n, x in
+             (("a", 0.0), ("b", 0.12), ("c", 0.2))]
+    # c does not blend with a, b: its own part; an overlapping non-blending part does not
+    # steal territory from the other part's rays
+    g = build_graph(["a", "b", "c"], groups={"ab": ["a", "b"], "c": ["c"]})
+    layer = Layer(skels, g)
+    lv = LocalVolumes(layer)
+    v = lv.compute(layer)
+    pv = lv.part_volumes(layer, v)
+    assert pv.shape == (2,)
+    assert np.isclose(pv.sum(), v.sum())
+    assert abs(v[2] / (4 / 3 * math.pi * E**3) - 1) < ANALYTIC_TOL
+
+
+def test_rays_are_fixed_in_the_local_frame(rng):
+    k = make_kernel("poly", e=E, R=0.3)
+    layer = Layer([make_skeleton("s", "segment", [[0, 0, 0], [0.3, 0, 0]], k, frame=0),
+                   make_skeleton("p", "point", [0.2, 0.12, 0], k, frame=0)])
+    lv = LocalVolumes(layer)
+    v0 = lv.compute(layer)
+    layer.set_frames(rng.normal(size=(1, 3)), rotation(rng)[None])
+    assert np.allclose(lv.compute(layer), v0, rtol=1e-6)
+
+
+def run_separation(control, seconds=2.0, dt=1 / 60, d0=0.1, d1=0.5):
+    layer = two_points(d0)
+    lv = LocalVolumes(layer)
+    ctrl = VolumeController(layer, alpha=1.5, beta=0.01) if control else None
+    totals = []
+    n = int(round(seconds / dt))
+    for i in range(n + 1):
+        place(layer, d0 + (d1 - d0) * i / n)
+        v = lv.compute(layer)
+        totals.append(v.sum())
+        if ctrl is not None:
+            ctrl.step(layer, v, dt)
+    totals = np.array(totals)
+    return totals / totals[0] - 1, layer
+
+
+def test_volume_control_keeps_separating_blobs_constant():
+    off, _ = run_separation(False)
+    on, layer = run_separation(True)
+    print(f"separation over 2 s: drift off {off.min():+.4f}..{off.max():+.4f}, "
+          f"on {on.min():+.4f}..{on.max():+.4f}, final eps {layer.eps}")
+    assert np.abs(off).max() > DRIFT_OFF
+    assert np.abs(on).max() < DRIFT_ON
+    assert np.all(np.abs(layer.eps) <= eps_limits(layer) + 1e-15)
+
+
+def test_animated_target_is_followed():
+    layer = Layer([make_skeleton("m", "point", [0, 0, 0], make_kernel("poly", e=E))])
+    lv = LocalVolumes(layer)
+    V0 = lv.compute(layer)
+    ramp = lambda t: V0 * (1.0 + 0.3 * min(t, 1.0))  # +30% over 1 s, then held
+    ctrl = VolumeController(layer, alpha=0.5, beta=0.005, targets=ramp)
+    dt = 1 / 60
+    errs = []
+    for i in range(int(2.0 / dt)):
+        t = i * dt
+        v = lv.compute(layer)
+        errs.append((t, v[0] / ctrl.targets()[0] - 1))
+        ctrl.step(layer, v, dt)
+    errs = np.array(errs)
+    late_ramp = np.abs(errs[(errs[:, 0] > 0.5) & (errs[:, 0] <= 1.0), 1]).max()
+    held = np.abs(errs[errs[:, 0] > 1.5, 1]).max()
+    print(f"ramp +30%/s: tracking error during ramp {late_ramp:.4f}, after settling {held:.4f}")
+    assert late_ramp < 0.03
+    assert held < 0.01
+    ctrl.set_targets(V0)  # fixed targets can replace the callable
+    assert np.allclose(ctrl.targets(), V0)
+
+
+@pytest.mark.parametrize("alpha,beta", [(-1.0, 0.0), (np.nan, 0.0), (1.0, np.inf),
+                                        ([1.0, 2.0, 3.0], 0.0), ("a", 0.0)])
+def test_bad_gains_raise(alpha, beta):
+    layer = two_points(0.2)
+    with pytest.raises(SpecError):
+        VolumeController(layer, alpha, beta)
+
+
+def test_bad_step_inputs_raise():
+    layer = two_points(0.2)
+    ctrl = VolumeController(layer, 0.5, 0.0)
+    v = LocalVolumes(layer).compute(layer)
+    for dt in (0.0, -1.0, math.nan):
+        with pytest.raises(SpecError):
+            ctrl.step(layer, v, dt)
+    with pytest.raises(SpecError):
+        ctrl.step(layer, v[:1], 0.01)
+    with pytest.raises(SpecError):
+        ctrl.set_targets([1.0, 2.0, 3.0])
+    with pytest.raises(SpecError):
+        LocalVolumes(layer, n_rays=2)
+
+
+def test_deformed_layer_takes_the_field_path():
+    """With contact deformations active, volumes come from layer.field (section 3)."""
+    layer = two_points(0.2)
+    lv = LocalVolumes(layer)
+    v_fast = lv.compute(layer)
+
+    class Shrink:  # a stand-in deformation: subtracts a constant from group 0's sum
+        group = 0
+
+        def apply(self, pts, vals, grads):
+            vals -= 0.05
+
+    layer.deformations = [Shrink()]
+    v_def = lv.compute(layer)
+    layer.deformations = []
+
+    class Nothing:
+        group = 0
+
+        def apply(self, pts, vals, grads):
+            pass
+
+    layer.deformations = [Nothing()]
+    v_py = lv.compute(layer)
+    layer.deformations = []
+    assert np.allclose(v_py, v_fast, rtol=1e-9)
+    assert np.all(v_def < v_fast)
