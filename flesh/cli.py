@@ -73,7 +73,8 @@ def main(argv=None) -> int:
     except FleshError as exc:
         if args.debug:
             raise
-        print(f"flesh: error: {exc}", file=sys.stderr)
+        one_line = " ".join(str(exc).split())  # MuJoCo's messages span lines; keep their words
+        print(f"flesh: error: {one_line}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("flesh: interrupted", file=sys.stderr)

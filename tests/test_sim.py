@@ -1,0 +1,79 @@
+"""The coupled loop (section 2.3) on the bundled soft ball: rest, reaction, shape, energy."""
+
+import numpy as np
+import pytest
+
+from flesh.record import Recorder, read_rrd
+from flesh.scene import load_scene
+from flesh.sim import Simulation
+
+REST_FRAMES = 90  # 1.5 s at 60 fps: the ball lands at ~0.33 s and settles within ~0.3 s
+
+
+@pytest.fixture(scope="module")
+def dropped_ball(tmp_path_factory):
+    """Run the ball scene once with a tracked skin and a recording; keep what tests need."""
+    path = tmp_path_factory.mktemp("ball") / "ball.rrd"
+    rec = Recorder(path)
+    sim = Simulation(load_scene("ball"), recorder=rec, skin="tracked")
+    reports, fz, first_contact = [], [], None
+    for f in range(REST_FRAMES):
+        r = sim.render_frame()
+        reports.append(r)
+        fz.append(sum(float(p.force[2]) for p in sim.patches))
+        if first_contact is None and sim.patches:
+            first_contact = f
+    rec.close()
+    return sim, reports, np.array(fz), first_contact, path
+
+
+def test_ball_comes_to_rest_with_reaction_equal_to_weight(dropped_ball):
+    sim, reports, fz, first, _ = dropped_ball
+    assert first is not None, "the ball never touched the floor"
+    mass = float(sim.model.body_mass.sum())
+    g = abs(float(sim.model.opt.gravity[2]))
+    assert reports[-1].kinetic < 1e-6 * mass * g * 0.1  # at rest
+    assert fz[-1] == pytest.approx(mass * g, rel=0.02)
+    print(f"rest reaction {fz[-1]:.4f} N vs m g {mass * g:.4f} N")
+
+
+def test_mechanical_energy_never_rises_after_first_contact(dropped_ball):
+    _, reports, _, first, _ = dropped_ball
+    E = np.array([r.energy for r in reports[first:]])
+    rise = np.max(np.diff(E) / np.abs(E[:-1]))
+    print(f"largest frame-to-frame rise of mechanical energy after contact: {100 * rise:.3f} %")
+    assert rise <= 0.01
+
+
+def test_skin_is_flat_in_the_contact_with_a_bulge_around_it(dropped_ball):
+    sim, *_ = dropped_ball
+    skin = next(iter(sim.skins.values()))
+    v = skin.vertices
+    e = float(sim.layer.e[0])
+    centre = sim.layer.prims[0, 1:4]
+    # flat: inside the contact patch (the obstacle's surface samples), the skin lies on the
+    # floor plane z = 0, neither above nor below it
+    patch = sim.patches[0].points
+    rho = np.linalg.norm(patch[:, :2] - centre[:2], axis=1).max()
+    disc = (np.linalg.norm(v[:, :2] - centre[:2], axis=1) < 0.9 * rho) & (v[:, 2] < centre[2])
+    assert disc.sum() > 10
+    assert np.all(np.abs(v[disc, 2]) <= 0.01 * e)
+    low = v[disc]
+    # a bulge: around the contact, the skin lies outside the undeformed sphere of radius e
+    r = np.linalg.norm(v - centre, axis=1)
+    near = (v[:, 2] > 0.0) & (v[:, 2] < centre[2])
+    bulge = (r[near] - e).max()
+    print(f"flat disc of {len(low)} vertices; bulge {bulge * 1e3:.3f} mm")
+    assert bulge > 1e-4 * e
+
+
+def test_recording_holds_every_entity_for_every_frame(dropped_ball):
+    sim, reports, *_, path = dropped_ball
+    frames = set(range(len(reports)))
+    got = read_rrd(path)
+    need = ["world/geoms/floor", "world/skin/ball", "world/skeletons/points",
+            "world/contacts/points", "world/contacts/forces", "plots/volume/total",
+            "plots/volume/ball", "plots/force/max", "plots/energy/kinetic"]
+    for entity in need:
+        assert entity in got, f"{entity} missing from the recording"
+        assert got[entity] >= frames, f"{entity}: frames missing {sorted(frames - got[entity])[:5]}"
