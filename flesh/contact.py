@@ -54,6 +54,8 @@ log = logging.getLogger(__name__)
 _SQRT3 = math.sqrt(3.0)
 _TINY = 1e-300
 _RIGID_PAD = 0.05  # obstacle boxes are padded by this fraction of the group box for sampling
+_PEN_SAMPLES = 4  # deepest samples whose penetration is root-found along the normal
+_PEN_BISECT = 24  # bisections: span / 2^24 is far below any tolerance we report
 _GROW_RIGID = 2.0  # rigid deformation box: obstacle AABB grown by GROW c / kappa (deform.py)
 
 
@@ -399,11 +401,7 @@ class ContactSolver:
         pressure = np.maximum(P * depth + D * vapp, 0.0)
         fk = (areas * pressure)[:, None] * n
         total = fk.sum(axis=0)
-        # penetration (m)
-        pen = (f1 - c) / np.maximum(_norm(g1), _TINY)
-        if not rigid:
-            pen = pen + (f2 - c) / np.maximum(_norm(g2), _TINY)
-        max_pen = float(pen.max())
+        max_pen = self._penetration(la, a, lb, b, obst, x, n, depth, A, B)
         # 5. distribute to skeletons
         F1 = self._distribute(la, a, x, fk)
         if rigid:
@@ -420,6 +418,34 @@ class ContactSolver:
         side2 = ("obstacle", b) if rigid else ("layer", lb, b)
         return ContactPatch(("layer", la, a), side2, x, areas, n, depth, pressure, total,
                             max_pen, F1, F2, n_points)
+
+    def _penetration(self, la, a, lb, b, obst, x, n, depth, A, B) -> float:
+        """Largest interpenetration of the undeformed objects, m, measured along the contact
+        normal through the deepest samples: rigid, the distance from the obstacle's surface
+        to side 1's surface (f1 = c) inside the obstacle; deformable, the thickness of the
+        lens between f1 = c and f2 = c. (f - c)/|grad f| overestimates it badly where blended
+        fields flatten inside a part, which is why it is root-found instead.)"""
+        top = np.argsort(depth)[-_PEN_SAMPLES:]
+        x0, n0 = x[top], n[top]
+        span = float(np.linalg.norm(np.minimum(A[3:], B[3:]) - np.maximum(A[:3], B[:3])))
+
+        def exit_distance(which, sign):
+            # inside object `which` at t = 0; distance along sign*n0 to where it drops below c
+            def inside(t):
+                f1, _, f2, _ = self._fields(la, a, lb, b, obst, x0 + sign * t[:, None] * n0)
+                return (f1 if which == 1 else f2) >= self.c
+            lo = np.zeros(len(x0))
+            hi = np.full(len(x0), span)  # still inside at the box's diagonal: the span
+            for _ in range(_PEN_BISECT):
+                mid = 0.5 * (lo + hi)
+                ins = inside(mid)
+                lo, hi = np.where(ins, mid, lo), np.where(ins, hi, mid)
+            return 0.5 * (lo + hi)
+
+        pen = exit_distance(1, -1.0)
+        if obst is None:
+            pen = pen + exit_distance(2, 1.0)
+        return float(pen.max())
 
     def _distribute(self, li, g, x, fk) -> ContactForce:
         L = self.layers[li]
