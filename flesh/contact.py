@@ -55,7 +55,7 @@ _SQRT3 = math.sqrt(3.0)
 _TINY = 1e-300
 _RIGID_PAD = 0.05  # obstacle boxes are padded by this fraction of the group box for sampling
 _PEN_SAMPLES = 4  # deepest samples whose penetration is root-found along the normal
-_PEN_BISECT = 24  # bisections: span / 2^24 is far below any tolerance we report
+_PEN_GRID = 24  # samples per ray and refinement: span / 24^3 ~ 1e-5 of the box diagonal
 _GROW_RIGID = 2.0  # rigid deformation box: obstacle AABB grown by GROW c / kappa (deform.py)
 
 
@@ -430,17 +430,20 @@ class ContactSolver:
         span = float(np.linalg.norm(np.minimum(A[3:], B[3:]) - np.maximum(A[:3], B[:3])))
 
         def exit_distance(which, sign):
-            # inside object `which` at t = 0; distance along sign*n0 to where it drops below c
-            def inside(t):
-                f1, _, f2, _ = self._fields(la, a, lb, b, obst, x0 + sign * t[:, None] * n0)
-                return (f1 if which == 1 else f2) >= self.c
-            lo = np.zeros(len(x0))
-            hi = np.full(len(x0), span)  # still inside at the box's diagonal: the span
-            for _ in range(_PEN_BISECT):
-                mid = 0.5 * (lo + hi)
-                ins = inside(mid)
-                lo, hi = np.where(ins, mid, lo), np.where(ins, hi, mid)
-            return 0.5 * (lo + hi)
+            # inside object `which` at t = 0; distance along sign*n0 to where it drops below c,
+            # bracketed on a grid of _PEN_GRID distances, refined twice on sub-grids (span /
+            # _PEN_GRID^3 resolution in three field calls)
+            lo, width = np.zeros(len(x0)), span
+            for _ in range(3):
+                t = lo[:, None] + width * np.linspace(0.0, 1.0, _PEN_GRID)[None, :]
+                p = (x0[:, None, :] + sign * t[..., None] * n0[:, None, :]).reshape(-1, 3)
+                f1, _, f2, _ = self._fields(la, a, lb, b, obst, p)
+                ins = ((f1 if which == 1 else f2) >= self.c).reshape(len(x0), _PEN_GRID)
+                last = np.where(ins.all(axis=1), _PEN_GRID - 1,
+                                np.argmin(ins, axis=1) - 1).clip(0)  # last inside sample
+                lo = t[np.arange(len(x0)), last]
+                width = width / (_PEN_GRID - 1)
+            return lo + 0.5 * width
 
         pen = exit_distance(1, -1.0)
         if obst is None:
