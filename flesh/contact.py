@@ -54,6 +54,8 @@ log = logging.getLogger(__name__)
 _SQRT3 = math.sqrt(3.0)
 _TINY = 1e-300
 _RIGID_PAD = 0.05  # obstacle boxes are padded by this fraction of the group box for sampling
+_REFINE = 2  # zooms of the fine grid onto a contact thinner than a few cells
+_MIN_INSIDE = 8  # grid points inside both objects below which the grid zooms in
 _PEN_SAMPLES = 4  # deepest samples whose penetration is root-found along the normal
 _PEN_GRID = 24  # samples per ray and refinement: span / 24^3 ~ 1e-5 of the box diagonal
 _GROW_RIGID = 2.0  # rigid deformation box: obstacle AABB grown by GROW c / kappa (deform.py)
@@ -150,19 +152,19 @@ def _norm(v):
     return np.sqrt(np.einsum("ij,ij->i", v, v))
 
 
-def _check_velocity(v, n_groups, li):
+def _check_velocity(v, n_skel, li):
     if v is None:
         return None
     a = np.asarray(v, dtype=float)
-    if a.ndim != 2 or a.shape[0] != n_groups or a.shape[1] not in (3, 9):
-        raise SpecError(f"contact: velocities[{li}] must have shape ({n_groups}, 3) or "
-                        f"({n_groups}, 9) [v, w, origin], got {a.shape}")
+    if a.ndim != 2 or a.shape[0] != n_skel or a.shape[1] not in (3, 9):
+        raise SpecError(f"contact: velocities[{li}] must have shape ({n_skel}, 3) or "
+                        f"({n_skel}, 9) [v, w, origin], one row per skeleton, got {a.shape}")
     if not np.all(np.isfinite(a)):
         row = int(np.nonzero(~np.isfinite(a).all(axis=1))[0][0])
-        raise SpecError(f"contact: velocities[{li}] must be finite (m/s, rad/s, m), group "
+        raise SpecError(f"contact: velocities[{li}] must be finite (m/s, rad/s, m), skeleton "
                         f"{row} is {a[row].tolist()}")
     if a.shape[1] == 3:
-        a = np.concatenate([a, np.zeros((n_groups, 6))], axis=1)
+        a = np.concatenate([a, np.zeros((n_skel, 6))], axis=1)
     return a
 
 
@@ -254,9 +256,11 @@ class ContactSolver:
         """Detect every contact, compute forces, install deformations.
 
         Args:
-            velocities: per layer None (at rest) or (G, 3) linear velocities (m/s) or (G, 9)
-                rows ``[v, w, o]``: group g's rigid-body velocity field is
-                ``v + w x (x - o)`` (m/s, rad/s, m; world).
+            velocities: per layer None (at rest) or, one row per skeleton, (n, 3) linear
+                velocities (m/s) or (n, 9) rows ``[v, w, o]``: the rigid-body velocity field
+                ``v + w x (x - o)`` of the body skeleton i rides (m/s, rad/s, m; world). A
+                contact sample moves with the skeletons of its side, weighted by their field
+                contributions there (as the forces are distributed).
             obstacles: replace the obstacles (new poses) for this and later steps.
 
         Returns:
@@ -273,7 +277,7 @@ class ContactSolver:
             if len(velocities) != len(self.layers):
                 raise SpecError(f"contact: expected {len(self.layers)} velocity entries (one "
                                 f"per layer), got {len(velocities)}")
-            vels = [_check_velocity(v, L.graph.n_groups, i)
+            vels = [_check_velocity(v, L.n_skeletons, i)
                     for i, (v, L) in enumerate(zip(velocities, self.layers, strict=True))]
         self.clear()
         self._refresh()
@@ -353,14 +357,32 @@ class ContactSolver:
         h = (float(np.prod(ext)) / (res - 1) ** 3) ** (1.0 / 3.0)
         h = max(h, float(ext.max()) / (4 * res))  # a flat box: keep the count bounded
         dims = tuple(int(max(3, math.ceil(e / h) + 1)) for e in ext)
-        fpts = _grid(tlo, thi, dims)
-        f1, g1, f2, g2 = self._fields(la, a, lb, b, obst, fpts)
-        n_points = len(pts) + len(fpts)
-        both = (f1 >= c) & ((f2 <= 0.0) if rigid else (f2 >= c))
-        if not both.any():
-            return None
+        n_points = len(pts)
+        for refine in range(_REFINE + 1):
+            fpts = _grid(tlo, thi, dims)
+            f1, g1, f2, g2 = self._fields(la, a, lb, b, obst, fpts)
+            n_points += len(fpts)
+            spacing = tuple(float(e / (n - 1)) for e, n in zip(ext, dims, strict=True))
+            # a lens thinner than a cell holds no grid point: test within half a cell
+            # diagonal to first order (false positives die below: depth > 0 on the surface)
+            rh = 0.5 * float(np.linalg.norm(spacing))
+            near = (f1 + _norm(g1) * rh >= c) & ((f2 - rh <= 0.0) if rigid
+                                                 else (f2 + _norm(g2) * rh >= c))
+            if not near.any():
+                return None
+            both = (f1 >= c) & ((f2 <= 0.0) if rigid else (f2 >= c))
+            if both.sum() >= _MIN_INSIDE or refine == _REFINE:
+                break
+            # too few grid points inside both: zoom the grid onto the near-contact region
+            q = fpts[near]
+            sp = np.asarray(spacing)
+            tlo = np.maximum(q.min(axis=0) - sp, lo)
+            thi = np.minimum(q.max(axis=0) + sp, hi)
+            ext = np.maximum(thi - tlo, 1e-12)
+            h = (float(np.prod(ext)) / (res - 1) ** 3) ** (1.0 / 3.0)
+            h = max(h, float(ext.max()) / (4 * res))
+            dims = tuple(int(max(3, math.ceil(e / h) + 1)) for e in ext)
         # 3. contact surface
-        spacing = tuple(float(e / (n - 1)) for e, n in zip(ext, dims, strict=True))
         vol = (f2 if rigid else f1 - f2).reshape(dims)
         margin = _norm(g1) * float(np.linalg.norm(spacing))
         mask = (f1 + margin >= c).reshape(dims)
@@ -395,25 +417,30 @@ class ContactSolver:
         else:
             m2 = self.materials[lb]
             P, D = 0.5 * (m1.pressure + m2.pressure), 0.5 * (m1.damping + m2.damping)
-        v1 = _vel(vels[la], a, x)
-        v2 = obst.velocity_at(x) if rigid else _vel(vels[lb], b, x)
+        sk1, W1 = self._weights(la, a, x)
+        v1 = _vel(vels[la], sk1, W1, x)
+        if rigid:
+            v2 = obst.velocity_at(x)
+        else:
+            sk2, W2 = self._weights(lb, b, x)
+            v2 = _vel(vels[lb], sk2, W2, x)
         vapp = np.einsum("ij,ij->i", v2 - v1, n)
         pressure = np.maximum(P * depth + D * vapp, 0.0)
         fk = (areas * pressure)[:, None] * n
         total = fk.sum(axis=0)
         max_pen = self._penetration(la, a, lb, b, obst, x, n, depth, A, B)
         # 5. distribute to skeletons
-        F1 = self._distribute(la, a, x, fk)
+        F1 = self._distribute(la, sk1, W1, x, fk)
         if rigid:
             F2 = ContactForce(-1, np.full(len(x), -1, dtype=np.int64),
                               np.full(len(x), obst.body, dtype=np.int64), x, -fk)
         else:
-            F2 = self._distribute(lb, b, x, -fk)
+            F2 = self._distribute(lb, sk2, W2, x, -fk)
         # 6. deformations
         wts = areas * pressure
         xc = (wts @ x) / wts.sum() if wts.sum() > 0 else x.mean(axis=0)
-        D2 = (_vel(vels[lb], b, xc[None])[0] if not rigid else obst.velocity_at(xc[None])[0]) \
-            - _vel(vels[la], a, xc[None])[0]
+        wn = wts / wts.sum() if wts.sum() > 0 else np.full(len(x), 1.0 / len(x))
+        D2 = wn @ (v2 - v1)  # relative velocity of side 2, averaged over the patch
         self._install(la, a, lb, b, obst, A, B, D2)
         side2 = ("obstacle", b) if rigid else ("layer", lb, b)
         return ContactPatch(("layer", la, a), side2, x, areas, n, depth, pressure, total,
@@ -450,15 +477,19 @@ class ContactSolver:
             pen = pen + exit_distance(2, 1.0)
         return float(pen.max())
 
-    def _distribute(self, li, g, x, fk) -> ContactForce:
+    def _weights(self, li, g, x):
+        """Skeletons of group g and their normalised field contributions at x, (K, s)."""
         L = self.layers[li]
         sk = np.asarray(L.graph.groups[g], dtype=np.int64)
         if len(sk) == 1:
-            w = np.ones((len(x), 1))
-        else:
-            w, _ = L.skeleton_fields(x, sk)
-            tot = w.sum(axis=1, keepdims=True)
-            w = np.where(tot > 0, w / np.maximum(tot, _TINY), 1.0 / len(sk))
+            return sk, np.ones((len(x), 1))
+        w, _ = L.skeleton_fields(x, sk)
+        tot = w.sum(axis=1, keepdims=True)
+        return sk, np.where(tot > 0, w / np.maximum(tot, _TINY), 1.0 / len(sk))
+
+    def _distribute(self, li, sk, w, x, fk) -> ContactForce:
+        """Split sample forces among skeletons by their contributions (weights w)."""
+        L = self.layers[li]
         ki, si = np.nonzero(w > 0)
         bodies = self._bodies.get(li)
         if bodies is None or len(bodies) != L.n_skeletons:
@@ -499,9 +530,14 @@ class ContactSolver:
                                                     tag=self)))
 
 
-def _vel(v, g, x):
-    """(K, 3) rigid-body velocity of group g at points x from a (G, 9) table (or zeros)."""
+def _vel(v, sk, w, x):
+    """(K, 3) velocity of contact samples x moving with skeletons sk, weights w (K, s), from a
+    per-skeleton (n, 9) table of rigid-body velocity fields (or zeros)."""
     if v is None:
         return np.zeros_like(x)
-    row = v[g]
-    return row[:3] + np.cross(row[3:6], x - row[6:9])
+    rows = v[sk]  # (s, 9)
+    out = np.zeros_like(x)
+    for j in range(len(sk)):
+        r = rows[j]
+        out += w[:, j:j + 1] * (r[:3] + np.cross(r[3:6], x - r[6:9]))
+    return out

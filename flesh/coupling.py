@@ -230,20 +230,18 @@ def read_frames(data, frame_body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def body_velocities(model, data, body_ids: np.ndarray) -> np.ndarray:
     """Rigid-body velocity fields of bodies as rows ``[v, w, o]`` (m/s, rad/s, m; world).
 
-    ``v`` is the linear velocity of the point ``o = xpos[b]``, so the velocity at x is
-    ``v + w x (x - o)``; -1 entries (no body) give zeros.
+    The velocity at x is ``v + w x (x - o)``. Read from ``cvel`` (valid after
+    ``mj_step1``): MuJoCo's spatial velocity [rot, lin] with world orientation about the
+    subtree centre of mass of the body's root, so ``o`` is that point. -1 entries (no body)
+    give zeros. Vectorised: one call for all bodies.
     """
-    import mujoco
-
-    out = np.zeros((len(body_ids), 9))
-    vel6 = np.zeros(6)
-    for i, b in enumerate(np.asarray(body_ids, dtype=np.int64)):
-        if b < 0:
-            continue
-        mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, int(b), vel6, 0)
-        out[i, 0:3] = vel6[3:6]
-        out[i, 3:6] = vel6[0:3]
-        out[i, 6:9] = data.xpos[b]
+    b = np.asarray(body_ids, dtype=np.int64)
+    out = np.zeros((len(b), 9))
+    ok = b >= 0
+    cv = data.cvel[b[ok]]
+    out[ok, 0:3] = cv[:, 3:6]
+    out[ok, 3:6] = cv[:, 0:3]
+    out[ok, 6:9] = data.subtree_com[model.body_rootid[b[ok]]]
     return out
 
 
@@ -298,18 +296,17 @@ def describe_obstacles(model, geom_ids: np.ndarray) -> ObstacleGeoms:
 
 def read_obstacles(model, data, desc: ObstacleGeoms) -> list:
     """Current poses and velocities of the obstacle geoms as :class:`flesh.obstacles.Obstacle`."""
-    import mujoco
-
     from flesh.obstacles import Obstacle
 
     out = []
-    vel6 = np.zeros(6)
+    vel = body_velocities(model, data, desc.body)
     for i, g in enumerate(desc.geom_id):
-        mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_GEOM, int(g), vel6, 0)
         mesh = desc.mesh[i]
-        out.append(Obstacle(desc.type[i], model.geom_size[g].copy(), data.geom_xpos[g].copy(),
-                            data.geom_xmat[g].reshape(3, 3).copy(), vel6[3:6].copy(),
-                            vel6[0:3].copy(), None if mesh is None else mesh[0],
+        pos = data.geom_xpos[g].copy()
+        v, w, o = vel[i, 0:3], vel[i, 3:6], vel[i, 6:9]
+        out.append(Obstacle(desc.type[i], model.geom_size[g].copy(), pos,
+                            data.geom_xmat[g].reshape(3, 3).copy(), v + np.cross(w, pos - o),
+                            w.copy(), None if mesh is None else mesh[0],
                             None if mesh is None else mesh[1], desc.names[i],
                             int(desc.body[i])))
     return out

@@ -64,6 +64,7 @@ from flesh.spec import (
     ContactSpec,
     RenderSpec,
     Spec,
+    SubstanceSpec,
     VolumeSpec,
     default_spec,
     load_spec,
@@ -117,6 +118,8 @@ class Scene:
         kinematic: the motion clip drives qpos.
         render: ``[render]`` parameters.
         duration: s.
+        substance: ``[substance]`` parameters (section 6), or None (no soft substance);
+            its groups are checked against the layer's groups.
     """
 
     name: str
@@ -141,6 +144,7 @@ class Scene:
     kinematic: bool
     render: RenderSpec
     duration: float
+    substance: SubstanceSpec | None = None
     meta: dict = field(default_factory=dict, compare=False)
 
 
@@ -161,7 +165,7 @@ def bundled_scenes() -> dict[str, Path]:
     return dict(sorted(out.items()))
 
 
-DEFAULT_SCENE = "ball"  # what `flesh run` runs with no SCENE
+DEFAULT_SCENE = "character"  # what `flesh run` runs with no SCENE
 
 
 def scene_description(path) -> str:
@@ -556,6 +560,14 @@ def load_scene(path, *, spec: Spec | None = None) -> Scene:
                              f"a mocap body; expected a body with mocap=\"true\"")
         mocap.append(int(model.body_mocapid[b]))
     shapes = {v: np.array(o, dtype=float).reshape(-1, 3) for v, o in vs.shapes}
+    sub = spec.substance
+    if sub is not None:
+        gnames = list(layer.graph.group_names)
+        for i, gname in enumerate(sub.groups):
+            if gname not in gnames:
+                raise SceneError(f"{label}: [substance].groups[{i}]: unknown group "
+                                 f"{show(gname)}{_close(gname, gnames)} (groups: "
+                                 f"{', '.join(gnames[:12])}{'...' if len(gnames) > 12 else ''})")
     return Scene(
         name=xml_path.stem, xml_path=xml_path, toml_path=toml_path, spec=spec, model=model,
         layer=layer, frame_body=frame_body, coated_geoms=coated, obstacle_geoms=obstacles,
@@ -563,7 +575,7 @@ def load_scene(path, *, spec: Spec | None = None) -> Scene:
         volume_targets=tuple(targets), tracks=tracks, visemes=visemes, viseme_shapes=shapes,
         control_mocap_id=np.array(mocap, dtype=np.int64), motion=motion,
         base_qpos_adr=base_adr, kinematic=tr.kinematic, render=spec.render,
-        duration=spec.duration,
+        duration=spec.duration, substance=sub,
     )
 
 

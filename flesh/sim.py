@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from flesh import coupling
-from flesh.contact import ContactSolver, Material
+from flesh.contact import ContactParams, ContactSolver, Material
 from flesh.deform import DeformParams
 from flesh.errors import SimulationError, SpecError
 from flesh.polygonize import TrackedSkin, skin_part
@@ -155,16 +155,16 @@ class Simulation:
         c = self.layer.c
         self.material = Material(scene.contact.pressure, scene.contact.damping,
                                  deform_params(scene, c))
-        self.contact = ContactSolver([self.layer], (), materials=[self.material])
-        self.group_body = np.array(
-            [self.layer.skeletons[int(g[0])].body for g in self.layer.graph.groups],
-            dtype=np.int64)
+        self.contact = ContactSolver([self.layer], (), ContactParams(scene.contact.resolution,
+                                                                    scene.contact.coarse),
+                                     materials=[self.material])
+        self.skeleton_body = np.array([s.body for s in self.layer.skeletons], dtype=np.int64)
         bodies = {s.body for s in self.layer.skeletons if s.body > 0}
         bodies |= {int(b) for b in self.obstacle_desc.body if b > 0}
         self.owned_bodies = np.array(sorted(bodies), dtype=np.int64)
 
         # volumes (section 4)
-        self.volumes = LocalVolumes(self.layer)
+        self.volumes = LocalVolumes(self.layer, n_rays=scene.volume.rays)
         self.controller = None
         self.volume_rate = scene.volume.rate
         self._target_tracks = [(i, self.free_tracks.get(ch)) for i, ch in scene.volume_targets]
@@ -265,7 +265,7 @@ class Simulation:
         mujoco.mj_step1(m, d)
         self._pose_layer()
         obstacles = coupling.read_obstacles(m, d, self.obstacle_desc)
-        vel = coupling.body_velocities(m, d, self.group_body)
+        vel = coupling.body_velocities(m, d, self.skeleton_body)  # each skeleton's body
         patches = self.contact.step([vel], obstacles)
         wrench = self._wrenches(patches)
         if self.substance is not None:

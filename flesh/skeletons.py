@@ -39,8 +39,10 @@ KIND_SEGMENT = 1
 KIND_TRIANGLE = 2
 KINDS = ("point", "segment", "curve", "triangle")
 
-# Primitive row: [type, A(3), B(3), C(3), rA, rB]
-PRIM_WIDTH = 12
+# Primitive row: [type, A(3), B(3), C(3), rA, rB, u(3), L, sin, cos]; the segment constants
+# (unit axis u, length L, sine and cosine of the round cone's half-angle) are precomputed
+# once per pose so the distance kernel does no square roots or divisions for them.
+PRIM_WIDTH = 18
 
 _SUBDIVISIONS = 8  # polyline pieces per Catmull-Rom span of a smooth curve
 
@@ -180,7 +182,7 @@ def primitives(skel: Skeleton) -> np.ndarray:
     """Pack a skeleton into primitive rows (local frame).
 
     Returns:
-        (p, PRIM_WIDTH) float64 rows ``[type, A, B, C, rA, rB]``.
+        (p, PRIM_WIDTH) float64 rows ``[type, A, B, C, rA, rB, u, L, sin, cos]``.
     """
     pts, r = skel.points_local, skel.radii
     if skel.kind == "point":
@@ -203,6 +205,12 @@ def primitives(skel: Skeleton) -> np.ndarray:
     rows[:, 4:7] = pts[1:]
     rows[:, 10] = r[:-1]
     rows[:, 11] = r[1:]
+    axis = pts[1:] - pts[:-1]
+    L = np.linalg.norm(axis, axis=1)
+    rows[:, 12:15] = axis / L[:, None]
+    rows[:, 15] = L
+    rows[:, 16] = (r[:-1] - r[1:]) / L
+    rows[:, 17] = np.sqrt(1.0 - rows[:, 16] ** 2)
     return rows
 
 
@@ -229,15 +237,14 @@ def prim_sdf(prim, px, py, pz):
     if t == 1:
         bx, by, bz = prim[4], prim[5], prim[6]
         ra, rb = prim[10], prim[11]
-        ux, uy, uz = bx - ax, by - ay, bz - az
-        L = math.sqrt(ux * ux + uy * uy + uz * uz)
-        ux, uy, uz = ux / L, uy / L, uz / L
+        ux, uy, uz = prim[12], prim[13], prim[14]
+        L = prim[15]
         wx, wy, wz = px - ax, py - ay, pz - az
         x = wx * ux + wy * uy + wz * uz
         vx, vy, vz = wx - x * ux, wy - x * uy, wz - x * uz
         y = math.sqrt(vx * vx + vy * vy + vz * vz)
-        s_ = (ra - rb) / L  # sin of the cone's half-angle
-        c_ = math.sqrt(1.0 - s_ * s_)
+        s_ = prim[16]  # sin of the cone's half-angle
+        c_ = prim[17]
         tang = x * c_ - y * s_  # coordinate along the cone's side line
         if tang <= 0.0:  # the sphere at A
             d = math.sqrt(wx * wx + wy * wy + wz * wz)
@@ -365,11 +372,12 @@ def transform_prims(prims_local: np.ndarray, prim_frame: np.ndarray, frame_pos: 
         frame_mat: (F, 3, 3) world rotation matrices (local -> world).
 
     Returns:
-        (P, PRIM_WIDTH) world rows (radii and types unchanged).
+        (P, PRIM_WIDTH) world rows (radii, lengths, angles and types unchanged).
     """
     out = prims_local.copy()
     R = frame_mat[prim_frame]
     t = frame_pos[prim_frame]
     for j in (1, 4, 7):
         out[:, j:j + 3] = np.einsum("pij,pj->pi", R, prims_local[:, j:j + 3]) + t
+    out[:, 12:15] = np.einsum("pij,pj->pi", R, prims_local[:, 12:15])  # a direction
     return out

@@ -49,6 +49,8 @@ Schema (every table and key is optional; defaults shown)::
     bulge_height = 0.0        # h: maximal height of the dilation b(f2), field units (0 = off)
     bulge_peak = 0.5          # m as a fraction of the way from c1 to c
     anisotropy = false        # section 3.3: c1 varies with the relative velocity
+    resolution = 16           # contact sampling: about resolution^3 points per contact box
+    coarse = 8                # points per axis of the coarse detection grid
     obstacles = "uncoated"    # "uncoated" | "none" | ["floor", ...] (geom names)
 
     [volume]                  # section 4
@@ -56,6 +58,7 @@ Schema (every table and key is optional; defaults shown)::
     alpha = 1.0               # m/s per unit relative volume error
     beta = 0.0                # m per unit relative volume error rate
     rate = "render"           # "render" | "physics": how often volumes are measured
+    rays = 100                # rays per skeleton for the local volumes (section 4.1)
     [[volume.target]]         # a track channel scales a skeleton's rest volume (muscles)
     skeleton = "biceps"
     track = "biceps_flex"
@@ -86,6 +89,15 @@ Schema (every table and key is optional; defaults shown)::
     [visemes.shapes]          # viseme name -> (P, 3) offsets of the control points, m
     PP = [[0, 0, 0.002], [0, 0, -0.002]]
 
+    [substance]               # a soft substance (section 6): particles, separation, fusion
+    groups = ["dough"]        # layer groups made of particles (point skeletons, one per
+                              # free-moving body); [] = every group
+    stiffness = 100.0         # k, N/m: pair spring (repulsion below rest, attraction above)
+    rest = 0.0                # r0, m: pair rest distance (0 = median neighbour distance)
+    cutoff = 0.0              # rc, m: no interaction beyond (0 = 1.35 r0; must exceed r0)
+    friction = 0.1            # mu, N s/m: pairwise relative-velocity damping
+    fusion_threshold = 0.0    # N: contact force above which two components merge (0 = at once)
+
     [render]
     fps = 60.0
     skin = "marching_cubes"   # "marching_cubes" | "tracked"
@@ -113,6 +125,7 @@ __all__ = [
     "RenderSpec",
     "SkeletonSpec",
     "Spec",
+    "SubstanceSpec",
     "TracksSpec",
     "VisemeSpec",
     "VolumeSpec",
@@ -188,6 +201,8 @@ class ContactSpec:
     bulge_peak: float = 0.5
     anisotropy: bool = False
     obstacles: str | tuple[str, ...] = "uncoated"
+    resolution: int = 16
+    coarse: int = 8
 
     def c1_value(self, c: float) -> float:
         """Absolute c1 (or c0 when anisotropic) for isovalue c."""
@@ -217,6 +232,7 @@ class VolumeSpec:
     beta: float = 0.0
     rate: str = "render"
     targets: tuple[VolumeTarget, ...] = ()
+    rays: int = 100
 
 
 @dataclass(frozen=True)
@@ -269,6 +285,19 @@ class VisemeSpec:
 
 
 @dataclass(frozen=True)
+class SubstanceSpec:
+    """``[substance]`` (section 6): the particle system of a soft substance and its fusion
+    threshold; see :class:`flesh.substance.SubstanceParams` for the meaning and units."""
+
+    groups: tuple[str, ...] = ()
+    stiffness: float = 100.0
+    rest: float = 0.0
+    cutoff: float = 0.0
+    friction: float = 0.1
+    fusion_threshold: float = 0.0
+
+
+@dataclass(frozen=True)
 class RenderSpec:
     """``[render]``."""
 
@@ -304,6 +333,7 @@ class Spec:
     visemes: VisemeSpec = field(default_factory=VisemeSpec)
     render: RenderSpec = field(default_factory=RenderSpec)
     duration: float = 4.0
+    substance: SubstanceSpec | None = None
 
     @property
     def label(self) -> str:
@@ -471,7 +501,7 @@ def _array_of_tables(file: str, name: str, v: object) -> list:
 
 # ============================================================================ sections
 _TOP = ("layer", "skeleton", "groups", "blend", "exclude", "contact", "volume", "flesh_point",
-        "tracks", "visemes", "render", "simulation")
+        "tracks", "visemes", "render", "simulation", "substance")
 
 
 def _layer(f, d) -> LayerSpec:
@@ -539,7 +569,7 @@ def _groups(f, d) -> tuple:
 
 def _contact(f, d) -> ContactSpec:
     t = _Table(f, "[contact]", d, ("pressure", "damping", "c1", "bulge_height", "bulge_peak",
-                                   "anisotropy", "obstacles"))
+                                   "anisotropy", "obstacles", "resolution", "coarse"))
     obstacles = t.data.get("obstacles", "uncoated")
     if isinstance(obstacles, list):
         obstacles = t.names("obstacles")
@@ -553,11 +583,13 @@ def _contact(f, d) -> ContactSpec:
         bulge_peak=t.number("bulge_peak", 0.5, lo=0.0, hi=1.0, lo_open=True, hi_open=True),
         anisotropy=t.boolean("anisotropy", False),
         obstacles=obstacles,
+        resolution=t.integer("resolution", 16, lo=4),
+        coarse=t.integer("coarse", 8, lo=2),
     )
 
 
 def _volume(f, d) -> VolumeSpec:
-    t = _Table(f, "[volume]", d, ("enabled", "alpha", "beta", "rate", "target"))
+    t = _Table(f, "[volume]", d, ("enabled", "alpha", "beta", "rate", "target", "rays"))
     targets = []
     for i, e in enumerate(_array_of_tables(f, "volume.target", t.data.get("target", []))):
         tt = _Table(f, f"[[volume.target]][{i}]", e, ("skeleton", "track"))
@@ -567,7 +599,7 @@ def _volume(f, d) -> VolumeSpec:
     return VolumeSpec(
         enabled=t.boolean("enabled", False), alpha=t.number("alpha", 1.0, lo=0.0),
         beta=t.number("beta", 0.0, lo=0.0), rate=t.string("rate", "render", choices=VOLUME_RATES),
-        targets=tuple(targets))
+        targets=tuple(targets), rays=t.integer("rays", 100, lo=8))
 
 
 def _flesh_point(f, i, d) -> FleshPointSpec:
@@ -619,6 +651,21 @@ def _visemes(f, d, base: Path) -> VisemeSpec:
     return VisemeSpec(file=t.path("file", base), control_points=cps, shapes=tuple(shapes))
 
 
+def _substance(f, d) -> SubstanceSpec | None:
+    if d is None:
+        return None
+    t = _Table(f, "[substance]", d, ("groups", "stiffness", "rest", "cutoff", "friction",
+                                     "fusion_threshold"))
+    rest = t.number("rest", 0.0, lo=0.0)
+    cutoff = t.number("cutoff", 0.0, lo=0.0)
+    if rest > 0 and cutoff > 0 and cutoff <= rest:
+        raise t.fail("cutoff", f"a number > rest = {rest:g} m (or 0)", cutoff)
+    return SubstanceSpec(
+        groups=t.names("groups"), stiffness=t.number("stiffness", 100.0, lo=0.0, lo_open=True),
+        rest=rest, cutoff=cutoff, friction=t.number("friction", 0.1, lo=0.0),
+        fusion_threshold=t.number("fusion_threshold", 0.0, lo=0.0))
+
+
 def _render(f, d) -> RenderSpec:
     t = _Table(f, "[render]", d, ("fps", "skin", "resolution"))
     return RenderSpec(fps=t.number("fps", 60.0, lo=0.0, lo_open=True),
@@ -664,6 +711,7 @@ def parse_spec(doc: Mapping, path: str | Path | None = None) -> Spec:
         visemes=_visemes(f, doc.get("visemes", {}), base),
         render=_render(f, doc.get("render", {})),
         duration=sim.number("duration", 4.0, lo=0.0, lo_open=True),
+        substance=_substance(f, doc.get("substance")),
     )
 
 

@@ -86,7 +86,7 @@ def test_newton_third_law_forces_and_torques(seed):
         else:
             L = chain_pair(seed=seed)
             S = ContactSolver([L], materials=[Material(1e4, 10.0, DEF)])
-            patches = S.step([rng.normal(size=(2, 9)) * 0.1])
+            patches = S.step([rng.normal(size=(L.n_skeletons, 9)) * 0.1])  # per skeleton
         assert len(patches) == 1
         p = patches[0]
         F1, F2 = p.forces1, p.forces2

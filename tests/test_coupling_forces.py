@@ -113,3 +113,24 @@ def test_wrench_sum_and_errors():
         point_forces_to_wrenches(xipos, np.array([3]), p[:1], f[:1])
     with pytest.raises(SpecError, match="shape"):
         point_forces_to_wrenches(xipos, np.array([1]), p[:2], f[:1])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_body_velocities_match_mj_objectVelocity(model, seed):
+    """The vectorised cvel reading gives MuJoCo's own point velocities (oracle: mj_objectVelocity
+    of each body at its origin, and mj_objectVelocity of a site-free point via the rigid field)."""
+    from flesh.coupling import body_velocities
+
+    data = _state(model, seed)
+    mujoco.mj_forward(model, data)
+    bodies = np.arange(model.nbody)
+    rows = body_velocities(model, data, bodies)
+    vel6 = np.zeros(6)
+    for b in bodies:
+        v, w, o = rows[b, 0:3], rows[b, 3:6], rows[b, 6:9]
+        # mjOBJ_BODY is the inertial frame (xipos), mjOBJ_XBODY the body frame (xpos)
+        for obj, point in ((mujoco.mjtObj.mjOBJ_BODY, data.xipos[b]),
+                           (mujoco.mjtObj.mjOBJ_XBODY, data.xpos[b])):
+            mujoco.mj_objectVelocity(model, data, obj, int(b), vel6, 0)
+            assert np.allclose(w, vel6[0:3], atol=1e-12)
+            assert np.allclose(v + np.cross(w, point - o), vel6[3:6], atol=1e-12)

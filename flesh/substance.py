@@ -1,0 +1,369 @@
+"""Soft substances (section 6): a particle system coated by point skeletons, with separation
+and fusion through a time-varying blending graph.
+
+This module owns three things:
+
+* the **particle interactions** of the base structure, computed by flesh and applied through
+  ``xfrc_applied`` (:meth:`Substance.forces`): a smooth spring-like pair force with a compact
+  cutoff (attraction/repulsion) plus pairwise relative-velocity damping (friction). For two
+  particles at distance r, along the unit vector u from j to i::
+
+      F_i = k (r0 - r) w(r) u  -  mu w(r) (v_i - v_j),      w(r) = (1 - (r / rc)^2)^2, r < rc
+
+  so the force repels below the rest distance r0, attracts between r0 and the cutoff rc and
+  vanishes with zero slope at rc (no jolt when a bond breaks: a stretched piece tears off
+  once its particles are farther than rc). Forces are equal and opposite (momentum is
+  conserved). Only particles of one *part* (groups that blend) interact: chunks that have
+  separated do not attract each other, they collide through the layer (section 3); after a
+  fusion they bond again. Neighbours come from a ``scipy.spatial.cKDTree`` rebuilt at every
+  call: for the ~1000 particles of a substance that costs ~0.3 ms (DESIGN's 26 ms was for
+  100k points), cheaper than maintaining a cell list in Python.
+* **separation** (:meth:`Substance.separate`, at the render rate): the components of each
+  particle group's surface. Two particles of a group are *connected* when the group's own
+  field at the midpoint of the segment joining them is ``>= c`` (the surface encloses the
+  midpoint). For two particles alone the field along the segment is smallest at the
+  midpoint, so the test is exact for a pair and a close first-order test in a crowd
+  (neighbours only add field). Candidate pairs are those closer than ``d_conn`` =
+  ``2 F^-1(c / 2)``, the farthest distance at which two isolated particles still blend into
+  one surface (beyond it the midpoint value is below c unless other particles lie between
+  them, and then those particles form a chain of closer connected pairs). Inside a crowd
+  the summed field reaches farther, so when these pairs leave several components the pairs
+  up to ``2 R`` (beyond which the midpoint gets no field) that join two of them are tested
+  too: a split is declared only when no particle pair of one piece and the other encloses
+  its midpoint (consistent with contact: overlapping pieces are still one). A union-find
+  (``scipy.sparse.csgraph.connected_components``) over the connected pairs gives the
+  components; when a group has several, :meth:`flesh.blending.BlendingGraph.split` gives one
+  group per component (largest first, keeping the name), so the blending lists shrink and
+  chunks that come back together collide instead of blending.
+* **fusion** (:meth:`Substance.fuse`, at every physics step; pieces that just tore apart
+  must first lose contact once, so that a piece on the verge of tearing does not flicker
+  between split and fused): when the compression force
+  (the magnitude of the total contact force of a patch, N) across the contact surface
+  between two particle groups exceeds the substance's fusion threshold, the two groups merge
+  (:meth:`flesh.blending.BlendingGraph.merge`): their blending lists are merged and at the
+  next step their fields blend. A threshold of 0 merges at first touch (Figure 9).
+
+Particle-world contact: each particle body carries a small collision sphere that MuJoCo keeps
+against the floor (``[contact].obstacles`` lists only the moving props, e.g. the pliers, so
+the floor stays MuJoCo's and collides with the coated particle spheres through the spare
+contype bit of :mod:`flesh.scene`); particle-particle contacts are off in MuJoCo (coated
+geoms have ``contype = 0``) and are the pair forces above; props (pliers, plates) are flesh
+obstacles whose contact forces reach the particles through the layer.
+
+Volume preservation: the local volume controllers of section 4.2 (``[volume] enabled``) act
+on each particle's skeleton; they are what keeps a fusion from inflating the substance.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from flesh.errors import SpecError
+
+log = logging.getLogger(__name__)
+
+_FUSION_EPS = 0.0  # a threshold of 0 fuses on any contact (force > 0)
+# rc / r0 by default: below sqrt(2), so a cubic lattice at spacing r0 is at rest (diagonal
+# neighbours would otherwise pull it together and the substance would shrink)
+DEFAULT_CUTOFF = 1.35
+
+
+@dataclass(frozen=True)
+class SubstanceParams:
+    """Parameters of a soft substance (``[substance]`` of :mod:`flesh.spec`).
+
+    Attributes:
+        groups: names of the layer groups made of particles (point skeletons, one per
+            free-moving body).
+        stiffness: k, N/m, pair spring stiffness.
+        rest: r0, m, pair rest distance (0: the median nearest-neighbour distance at load).
+        cutoff: rc, m, beyond which particles do not interact (0: ``DEFAULT_CUTOFF`` r0).
+        friction: mu, N s/m, pairwise relative-velocity damping.
+        fusion_threshold: N; contact force above which two particle groups merge (0: at once).
+    """
+
+    groups: tuple[str, ...] = ()
+    stiffness: float = 100.0
+    rest: float = 0.0
+    cutoff: float = 0.0
+    friction: float = 0.1
+    fusion_threshold: float = 0.0
+
+
+@dataclass(frozen=True)
+class Event:
+    """A change of the blending graph: ``kind`` is ``"split"`` or ``"fuse"``; ``groups`` the
+    group names involved (after a split: the new groups; for a fusion: the two merged);
+    ``force`` the compression force of a fusion, N."""
+
+    kind: str
+    groups: tuple[str, ...]
+    force: float = 0.0
+
+
+def pair_forces(pos, vel, pairs, k, r0, rc, mu):
+    """Pair forces (module docstring) on every particle.
+
+    Args:
+        pos: (N, 3) world positions, m.
+        vel: (N, 3) world linear velocities, m/s.
+        pairs: (P, 2) int64 interacting pairs (i < j).
+        k: N/m; r0, rc: m; mu: N s/m.
+
+    Returns:
+        (N, 3) world forces, N.
+    """
+    out = np.zeros_like(pos)
+    if len(pairs) == 0:
+        return out
+    i, j = pairs[:, 0], pairs[:, 1]
+    d = pos[i] - pos[j]
+    r = np.sqrt(np.einsum("ij,ij->i", d, d))
+    keep = (r < rc) & (r > 1e-12)
+    i, j, d, r = i[keep], j[keep], d[keep], r[keep]
+    q = r / rc
+    w = (1.0 - q * q) ** 2
+    f = (k * (r0 - r) * w / r)[:, None] * d - (mu * w)[:, None] * (vel[i] - vel[j])
+    for a in range(3):
+        out[:, a] += np.bincount(i, f[:, a], minlength=len(pos))
+        out[:, a] -= np.bincount(j, f[:, a], minlength=len(pos))
+    return out
+
+
+def connect_distance(kernel) -> float:
+    """``2 F^-1(c / 2)``: the largest distance at which two isolated particles blend (m)."""
+    lo, hi = 0.0, float(kernel.R)
+    half = 0.5 * kernel.c
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if float(kernel.value(np.array([mid]))[0]) >= half:
+            lo = mid
+        else:
+            hi = mid
+    return 2.0 * lo
+
+
+class Substance:
+    """A soft substance on a layer (section 6).
+
+    Args:
+        layer: the implicit layer; the groups named in ``params.groups`` must hold point
+            skeletons, each on its own body.
+        params: :class:`SubstanceParams` (or any object with the same attributes).
+
+    Attributes:
+        bodies: (N,) int64 MuJoCo body ids of the particles.
+        skeletons: (N,) int64 layer skeleton index of each particle.
+        events: the :class:`Event` list, in order.
+
+    Raises:
+        SpecError: an unknown group, a group that is not made of point skeletons on distinct
+            bodies, non-positive stiffness, a cutoff not above the rest distance.
+    """
+
+    def __init__(self, layer, params):
+        g = layer.graph
+        names = list(g.group_names)
+        groups = tuple(params.groups) or tuple(names)
+        sk = []
+        for name in groups:
+            if name not in names:
+                raise SpecError(f"[substance].groups: unknown group {name!r}; groups are "
+                                f"{names}")
+            sk.extend(int(s) for s in g.groups[names.index(name)])
+        sk = np.array(sorted(sk), dtype=np.int64)
+        for s in sk:
+            if layer.skeletons[s].kind != "point":
+                raise SpecError(f"[substance]: skeleton {layer.names[s]!r} is a "
+                                f"{layer.skeletons[s].kind}; particles must be point skeletons")
+        self.skeletons = sk
+        self.bodies = np.array([layer.skeletons[s].body for s in sk], dtype=np.int64)
+        if len(set(self.bodies.tolist())) != len(sk) or np.any(self.bodies <= 0):
+            raise SpecError("[substance]: every particle skeleton must ride its own body")
+        self.is_particle = np.zeros(layer.n_skeletons, dtype=bool)
+        self.is_particle[sk] = True
+        self.local = -np.ones(layer.n_skeletons, dtype=np.int64)
+        self.local[sk] = np.arange(len(sk))
+        pos = self._positions(layer)
+        r0 = float(params.rest)
+        if r0 <= 0:
+            if len(sk) < 2:
+                raise SpecError("[substance].rest: 0 needs at least two particles")
+            dist, _ = cKDTree(pos).query(pos, k=2)
+            r0 = float(np.median(dist[:, 1]))
+        rc = float(params.cutoff) if params.cutoff > 0 else DEFAULT_CUTOFF * r0
+        if not (params.stiffness > 0 and math.isfinite(params.stiffness)):
+            raise SpecError(f"[substance].stiffness: expected a number > 0 N/m, got "
+                            f"{params.stiffness!r}")
+        if rc <= r0:
+            raise SpecError(f"[substance].cutoff: expected > rest = {r0:g} m, got {rc:g}")
+        self.k = float(params.stiffness)
+        self.r0 = r0
+        self.rc = rc
+        self.mu = float(params.friction)
+        self.threshold = float(params.fusion_threshold)
+        self.c = float(layer.c)
+        self.d_conn = max(connect_distance(layer.skeletons[s].kernel) for s in sk)
+        self.d_far = 2.0 * max(float(layer.skeletons[s].kernel.R) for s in sk)
+        self.events: list[Event] = []
+        self.n_splits = 0
+        self.n_fusions = 0
+        # pieces that just tore apart, as (skeleton, skeleton) representatives: they may not
+        # fuse again before their contact has opened once (else a piece on the verge of
+        # tearing flickers split/fuse every frame with a threshold of 0)
+        self._torn: set[tuple[int, int]] = set()
+
+    # -- state -----------------------------------------------------------------------------
+    def _positions(self, layer) -> np.ndarray:
+        """(N, 3) world centres of the particle skeletons (their point primitives), m."""
+        rows = np.searchsorted(layer.prim_skel, self.skeletons)
+        return np.ascontiguousarray(layer.prims[rows, 1:4])
+
+    def _particle_groups(self, layer) -> list[int]:
+        return [g for g, ids in enumerate(layer.graph.groups)
+                if len(ids) and np.all(self.is_particle[ids])]
+
+    def n_components(self, layer) -> int:
+        """Number of particle groups (separate blending lists) in the layer's graph."""
+        return len(self._particle_groups(layer))
+
+    # -- base structure ----------------------------------------------------------------------
+    def forces(self, pos, vel, layer=None) -> np.ndarray:
+        """Attraction/repulsion and friction forces on the particles (module docstring).
+
+        Args:
+            pos: (N, 3) world positions of ``bodies`` (MuJoCo ``xipos``), m.
+            vel: (N, 3) world linear velocities, m/s.
+            layer: restrict interactions to particles of one part (default: the layer the
+                substance was last given to :meth:`fuse` / :meth:`separate`).
+
+        Returns:
+            (N, 3) world forces, N.
+        """
+        pos = np.ascontiguousarray(pos, dtype=float)
+        vel = np.ascontiguousarray(vel, dtype=float)
+        pairs = cKDTree(pos).query_pairs(self.rc, output_type="ndarray")
+        layer = layer if layer is not None else getattr(self, "_layer", None)
+        if layer is not None and len(pairs):
+            part = layer.group_part[layer.skel_group[self.skeletons]]
+            pairs = pairs[part[pairs[:, 0]] == part[pairs[:, 1]]]
+        return pair_forces(pos, vel, pairs.astype(np.int64), self.k, self.r0, self.rc, self.mu)
+
+    # -- time-varying blending graph ---------------------------------------------------------
+    def components(self, layer, group: int) -> list[np.ndarray]:
+        """Components of one particle group's surface, largest first (skeleton indices)."""
+        ids = np.asarray(layer.graph.groups[group], dtype=np.int64)
+        if len(ids) < 2:
+            return [ids]
+        pos = self._positions(layer)[self.local[ids]]
+        tree = cKDTree(pos)
+        n = len(ids)
+
+        def linked(pairs):
+            if len(pairs) == 0:
+                return pairs
+            mid = 0.5 * (pos[pairs[:, 0]] + pos[pairs[:, 1]])
+            vals, _, _ = layer.group_sums(mid, [group], deformed=False)
+            return pairs[vals[:, 0] >= self.c]
+
+        def label(pairs):
+            A = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)) \
+                if len(pairs) else coo_matrix((n, n))
+            return connected_components(A, directed=False)
+
+        edges = linked(tree.query_pairs(self.d_conn, output_type="ndarray"))
+        nc, lab = label(edges)
+        if nc > 1:
+            # in a crowd the surface reaches farther than for an isolated pair: test the
+            # longer pairs (up to 2 R, beyond which the midpoint gets no field) that join
+            # different components found so far
+            far = tree.query_pairs(self.d_far, output_type="ndarray")
+            if len(far):
+                far = linked(far[lab[far[:, 0]] != lab[far[:, 1]]])
+                if len(far):
+                    nc, lab = label(np.concatenate([edges.reshape(-1, 2), far]))
+        comps = [ids[lab == c] for c in range(nc)]
+        comps.sort(key=lambda c: (-len(c), int(c[0])))
+        return comps
+
+    def separate(self, layer) -> int:
+        """Split every particle group whose surface broke into disconnected components.
+
+        Returns:
+            The number of new groups created (0: nothing broke).
+        """
+        self._layer = layer
+        added = 0
+        graph = layer.graph
+        for g in self._particle_groups(layer):
+            comps = self.components(layer, g)
+            if len(comps) > 1:
+                base = graph.group_names[g]
+                g_new = graph.split(g, comps)
+                new = (g_new.group_names[g],) + g_new.group_names[graph.n_groups:]
+                reps = [int(c[0]) for c in comps]
+                self._torn.update((min(x, y), max(x, y)) for x in reps for y in reps if x != y)
+                graph = g_new
+                layer.set_graph(graph)
+                added += len(comps) - 1
+                self.n_splits += 1
+                self.events.append(Event("split", new))
+                log.info("substance: %s split into %d components", base, len(comps))
+        return added
+
+    def _torn_pair(self, layer, a: int, b: int):
+        sg = layer.skel_group
+        for pair in self._torn:
+            ga, gb = int(sg[pair[0]]), int(sg[pair[1]])
+            if (ga, gb) in ((a, b), (b, a)):
+                return pair
+        return None
+
+    def fuse(self, layer, patches) -> int:
+        """Merge particle groups whose contact force exceeds the fusion threshold.
+
+        Args:
+            layer: the layer (layer index 0 of the patches).
+            patches: this step's :class:`flesh.contact.ContactPatch` list.
+
+        Returns:
+            The number of fusions performed.
+        """
+        self._layer = layer
+        todo = []
+        touching = set()
+        for p in patches:
+            if p.side1[0] != "layer" or p.side2[0] != "layer":
+                continue
+            a, b = int(p.side1[2]), int(p.side2[2])
+            ga, gb = layer.graph.groups[a], layer.graph.groups[b]
+            if not (np.all(self.is_particle[ga]) and np.all(self.is_particle[gb])):
+                continue
+            force = float(np.linalg.norm(p.force))
+            torn = self._torn_pair(layer, a, b)
+            if torn is not None:
+                touching.add(torn)
+                continue
+            if force > self.threshold + _FUSION_EPS:
+                # remember the groups by a member skeleton: indices change as groups merge
+                todo.append((int(ga[0]), int(gb[0]), force))
+        self._torn &= touching  # pieces whose contact opened may fuse from now on
+        n = 0
+        for sa, sb, force in todo:
+            a, b = int(layer.skel_group[sa]), int(layer.skel_group[sb])
+            if a == b:
+                continue
+            names = (layer.graph.group_names[a], layer.graph.group_names[b])
+            layer.set_graph(layer.graph.merge(a, b))
+            self.n_fusions += 1
+            n += 1
+            self.events.append(Event("fuse", names, force))
+            log.info("substance: %s and %s fused under %.3g N", *names, force)
+        return n

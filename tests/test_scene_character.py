@@ -1,0 +1,204 @@
+"""The bundled character (section 5.1): hand-belly contact with a bulge, a smooth shoulder
+junction, jiggling flesh points that settle, a biceps whose local volume follows the elbow.
+
+One headless run of the clip (up to 3.9 s) is shared by the tests (module fixture); the
+skins are not built in it (they are the CLI test's and test_polygonize's business): every
+measure below queries the layer's field directly.
+
+Workaround (see the report): the default narrow phase of flesh.contact samples a 16^3 grid
+over a candidate box several cm wide, so a hand-belly lens thinner than ~2 mm is not seen
+and the contact flickers at ~2 mm. The fixture runs the solver with a finer grid
+(ContactParams(resolution=32, coarse=12)) until [contact] exposes it or the narrow phase
+refines itself.
+"""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+
+from flesh.contact import ContactParams  # noqa: E402
+from flesh.scene import load_scene  # noqa: E402
+from flesh.sim import Simulation  # noqa: E402
+
+T_END = 3.9           # s: motion stops at 3.5 s (last pose)
+PRESS = (2.35, 2.85)  # s: the right hand held in the belly
+SWING = (0.3, 1.6)    # s: bouncing and swinging
+BELLY_E = 0.085       # m: the belly flesh point's thickness, the "thickness" of the 1 % bound
+PEN_TOL = 0.01 * BELLY_E
+
+
+def _surface_on_rays(L, gi, origin, dirs, tmax, deformed):
+    """Where the group's field crosses c going out along each ray (bisection), (n, 3)."""
+    c = L.c
+    lo = np.zeros(len(dirs))
+    hi = np.full(len(dirs), tmax)
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        v, _, _ = L.group_sums(origin + mid[:, None] * dirs, [gi], deformed=deformed)
+        inside = v[:, 0] >= c
+        lo = np.where(inside, mid, lo)
+        hi = np.where(inside, hi, mid)
+    return origin + (0.5 * (lo + hi))[:, None] * dirs
+
+
+@pytest.fixture(scope="module")
+def run():
+    sc = load_scene("character")
+    sim = Simulation(sc)
+    sim._skins = lambda: {}  # no skin in this run (see the module docstring)
+    sim.contact.params = ContactParams(resolution=32, coarse=12)
+    L, m, d = sim.layer, sim.model, sim.data
+    gn = L.graph.group_names
+    gt, gh = gn.index("torso"), gn.index("hand_r")
+    bid = {n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n)
+           for n in ("torso", "belly", "buttock_r", "buttock_l")}
+    fp = {p.name: np.array(p.pos_local) for p in sc.flesh_points}
+    ib = L.names.index("biceps")
+    out = dict(t=[], lag=[], pen=[], skin_pen=[], bulge=[], biceps=[], biceps_target=[])
+    while sim.data.time < T_END - 1e-9:
+        r = sim.render_frame()
+        t = r.time
+        R = d.xmat[bid["torso"]].reshape(3, 3)
+        out["t"].append(t)
+        out["lag"].append([float(np.linalg.norm(d.xpos[bid[n]] - (d.xpos[bid["torso"]]
+                                                                   + R @ fp[n])))
+                           for n in ("belly", "buttock_r", "buttock_l")])
+        vol = sim.volumes.compute(L)
+        out["biceps"].append(vol[ib])
+        out["biceps_target"].append(sim.rest_volume[ib] * sim.free_tracks["biceps_flex"].sample(t))
+        pats = [p for p in sim.patches if {p.side1[2], p.side2[2]} == {gt, gh}]
+        out["pen"].append(max([p.max_penetration for p in pats], default=0.0))
+        if not (PRESS[0] <= t <= PRESS[1]) or not pats:
+            out["skin_pen"].append(np.nan)
+            out["bulge"].append(np.nan)
+            continue
+        p = pats[0]
+        xc = np.average(p.points, axis=0, weights=p.areas)
+        nrm = p.normals.mean(axis=0)
+        nrm /= np.linalg.norm(nrm)
+        if p.side1[2] == gt:
+            nrm = -nrm  # patch normals push side 1 away: now the belly's outward normal
+        # deformed skins: grid of 1 mm around the contact; depth inside both deformed groups
+        ax = np.linspace(-0.012, 0.012, 25)
+        g = np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), -1).reshape(-1, 3) + xc
+        v, gr, _ = L.group_sums(g, [gt, gh], deformed=True)
+        depth = (v - L.c) / np.maximum(np.linalg.norm(gr, axis=2), 1e-12)
+        out["skin_pen"].append(float(max(0.0, np.max(np.min(depth, axis=1))) * 2.0))
+        # bulge: rays from inside the belly through a cone around the contact normal
+        o = xc - 0.08 * nrm
+        u = np.cross(nrm, [0, 0, 1.0])
+        u /= np.linalg.norm(u)
+        w = np.cross(nrm, u)
+        ang = np.deg2rad(np.linspace(2, 45, 30))
+        phi = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+        A, P = np.meshgrid(ang, phi, indexing="ij")
+        dirs = (np.cos(A)[..., None] * nrm + np.sin(A)[..., None]
+                * (np.cos(P)[..., None] * u + np.sin(P)[..., None] * w)).reshape(-1, 3)
+        s0 = _surface_on_rays(L, gt, o, dirs, 0.2, deformed=False)
+        s1 = _surface_on_rays(L, gt, o, dirs, 0.2, deformed=True)
+        out["bulge"].append(float(np.max(np.einsum("ij,ij->i", s1 - o, dirs)
+                                         - np.einsum("ij,ij->i", s0 - o, dirs))))
+    out = {k: np.array(v) for k, v in out.items()}
+    out["sim"] = sim
+    return out
+
+
+def test_press_no_interpenetration_and_bulge(run):
+    t = run["t"]
+    press = (t >= PRESS[0]) & (t <= PRESS[1])
+    contact = press & (run["pen"] > 0)
+    print(f"\npress: contact in {contact.sum()}/{press.sum()} frames; max lens "
+          f"penetration {run['pen'][press].max() * 1e3:.3f} mm, max deformed-skin overlap "
+          f"{np.nanmax(run['skin_pen']) * 1e3:.3f} mm (bound {PEN_TOL * 1e3:.3f} mm); "
+          f"bulge max {np.nanmax(run['bulge']) * 1e3:.2f} mm")
+    big = run["pen"] > 0.5 * PEN_TOL
+    print("frames with lens > 0.5 bound (t s, mm):",
+          [(round(a, 3), round(b * 1e3, 3)) for a, b in zip(t[big], run["pen"][big])])
+    assert contact.sum() >= 0.3 * press.sum()       # the contact surface forms
+    assert run["pen"].max() <= PEN_TOL               # whole run, hand_r-torso lens
+    assert np.nanmax(run["skin_pen"]) <= PEN_TOL
+    assert np.nanmax(run["bulge"]) > 0.5e-3           # the belly rises around the hand
+    assert run["sim"].summary.warnings == 0
+
+
+def test_shoulder_junction_smooth(run):
+    sim = run["sim"]
+    L = sim.layer
+    m, d = sim.model, sim.data
+    b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "upper_arm_r")
+    sh = d.xpos[b].copy()
+    axis = d.xmat[b].reshape(3, 3)[:, 2]  # the arm runs along -z of its body
+    # no gap: along the arm axis from mid upper arm into the chest, f >= c
+    chest = d.xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "torso")] + [0, 0, 0.14]
+    path = np.concatenate([sh - np.outer(np.linspace(0.13, 0, 30), axis),
+                           sh + np.outer(np.linspace(0, 1, 30), chest - sh)])
+    f, _ = L.field(path, 0)
+    # no crease: the normal along a surface path over the shoulder (plane through the
+    # shoulder joint, from the top of the shoulder down the outside of the arm)
+    ang = np.deg2rad(np.arange(-20, 120, 1.0))
+    e_y = np.array([0, -1.0, 0])
+    dirs = np.cos(ang)[:, None] * np.array([0, 0, 1.0]) + np.sin(ang)[:, None] * e_y
+    o = sh + np.array([0, 0.02, 0])
+    lo, hi = np.zeros(len(dirs)), np.full(len(dirs), 0.12)
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        v, _ = L.field(o + mid[:, None] * dirs, 0)
+        lo, hi = np.where(v >= L.c, mid, lo), np.where(v >= L.c, hi, mid)
+    pts = o + (0.5 * (lo + hi))[:, None] * dirs
+    _, g = L.field(pts, 0)
+    n = -g / np.linalg.norm(g, axis=1, keepdims=True)
+    turn = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", n[1:], n[:-1]), -1, 1)))
+    step = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    # finite-difference gradient at the path points vs the returned gradient
+    h = 1e-5
+    fd = np.stack([(L.field(pts + h * ei, 0)[0] - L.field(pts - h * ei, 0)[0]) / (2 * h)
+                   for ei in np.eye(3)], axis=1)
+    fd_err = np.linalg.norm(fd - g, axis=1) / np.linalg.norm(g, axis=1)
+    print(f"\nshoulder: min f along arm axis into torso {f.min():.3f} (c = {L.c}); max normal "
+          f"turn {turn.max():.2f} deg over {step.max() * 1e3:.1f} mm steps; max FD gradient "
+          f"rel. error {fd_err.max():.2e}")
+    assert f.min() >= L.c
+    assert step.max() < 0.01  # one connected path over the surface
+    assert turn.max() < 10.0
+    assert fd_err.max() < 1e-3
+
+
+def test_flesh_points_lag_then_settle(run):
+    t, lag = run["t"], run["lag"] * 1e3
+    swing = (t >= SWING[0]) & (t <= SWING[1])
+    end = t >= T_END - 0.15
+    print("\nflesh point lag (mm) peak during swing / last 0.15 s: " + ", ".join(
+        f"{n} {lag[swing, i].max():.2f} / {lag[end, i].max():.3f}"
+        for i, n in enumerate(("belly", "buttock_r", "buttock_l"))))
+    assert np.all(lag[swing].max(axis=0) > 1.0)        # they lag behind the bouncing torso
+    assert np.all(lag[end].max(axis=0) < 0.25 * lag[swing].max(axis=0))
+    assert np.all(lag[end].max(axis=0) < 1.0)          # settled within 1 mm
+
+
+def test_biceps_tracks_target(run):
+    t, v, v0 = run["t"], run["biceps"], run["biceps_target"]
+    err = np.abs(v / v0 - 1)
+    held = ((t >= 2.55) & (t <= 2.85)) | (t >= 3.75)
+    ratio = v / run["sim"].rest_volume[run["sim"].layer.names.index("biceps")]
+    print(f"\nbiceps volume / rest: max {ratio.max():.3f}; tracking error after settling "
+          f"max {100 * err[held].max():.2f} %")
+    assert ratio.max() > 1.45
+    assert err[held].max() < 0.03
+
+
+def test_cli_run(tmp_path):
+    out = tmp_path / "s.json"
+    r = subprocess.run([sys.executable, "-m", "flesh.cli", "run", "character", "--frames", "10",
+                        "--summary", str(out), "--out", str(tmp_path / "c.rrd"),
+                        "--no-progress"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    s = json.loads(out.read_text())
+    for k in ("scene", "frames", "steps", "max_penetration", "max_force", "warnings",
+              "volume_drift", "real_time_factor", "frames_per_second"):
+        assert k in s
+    assert s["frames"] == 10 and s["warnings"] == 0 and s["scene"] == "character"

@@ -1,0 +1,201 @@
+"""Soft substance (section 6): particle forces, separation, collision then fusion, volume."""
+
+import numpy as np
+import pytest
+
+from flesh.blending import build_graph
+from flesh.contact import ContactSolver, Material
+from flesh.errors import SceneError
+from flesh.field import Layer
+from flesh.kernels import make_kernel
+from flesh.skeletons import make_skeleton
+from flesh.spec import parse_spec
+from flesh.substance import Substance, SubstanceParams, connect_distance, pair_forces
+from flesh.volume import LocalVolumes, VolumeController
+
+S = 0.03  # particle spacing, m
+E = 0.03  # thickness, m
+VOLUME_TOL = 0.05  # the brief's bound on total volume drift with controllers on
+
+
+def _grid(counts, centre):
+    n = np.asarray(counts)
+    ijk = np.stack(np.meshgrid(*(np.arange(k) for k in counts), indexing="ij"), -1)
+    return (ijk.reshape(-1, 3) - (n - 1) / 2) * S + np.asarray(centre, float)
+
+
+def _layer(pos, groups):
+    kern = make_kernel("poly", c=0.5, e=E, R=2.5 * E)
+    sk = [make_skeleton(f"p{i}", "point", [[0, 0, 0]], kern, frame=i, body=i + 1)
+          for i in range(len(pos))]
+    graph = build_graph([s.name for s in sk], {g: [f"p{i}" for i in ids]
+                                               for g, ids in groups.items()})
+    L = Layer(sk, graph, n_frames=len(pos))
+    _move(L, pos)
+    return L
+
+
+def _move(L, pos):
+    L.set_frames(np.asarray(pos, float), np.tile(np.eye(3), (len(pos), 1, 1)))
+
+
+def _params(threshold=0.0):
+    return SubstanceParams(groups=(), stiffness=100.0, rest=S, cutoff=1.35 * S, friction=0.2,
+                           fusion_threshold=threshold)
+
+
+# -- spec ----------------------------------------------------------------------------------
+def test_spec_substance_section():
+    s = parse_spec({"substance": {"groups": ["a"], "fusion_threshold": 2.0}})
+    assert s.substance.groups == ("a",) and s.substance.fusion_threshold == 2.0
+    assert parse_spec({}).substance is None
+    with pytest.raises(SceneError, match=r"\[substance\]: unknown key"):
+        parse_spec({"substance": {"treshold": 1.0}})
+    with pytest.raises(SceneError, match="cutoff"):
+        parse_spec({"substance": {"rest": 0.03, "cutoff": 0.02}})
+
+
+# -- pair forces ---------------------------------------------------------------------------
+@pytest.mark.parametrize("seed", [0, 1])
+def test_pair_forces_sum_to_zero_and_change_sign(seed):
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(-0.05, 0.05, (40, 3))
+    vel = rng.normal(size=(40, 3))
+    i, j = np.triu_indices(40, 1)
+    f = pair_forces(pos, vel, np.stack([i, j], 1), 100.0, S, 1.35 * S, 0.2)
+    assert np.allclose(f.sum(axis=0), 0.0, atol=1e-12)
+    two = np.array([[0.0, 0, 0], [1.0, 0, 0]])
+    pr = np.array([[0, 1]])
+    for r, sign in ((0.8 * S, -1), (1.2 * S, 1), (1.4 * S, 0)):
+        f = pair_forces(two * r, np.zeros((2, 3)), pr, 100.0, S, 1.35 * S, 0.0)
+        assert np.sign(f[0, 0]) == sign  # repulsion pushes particle 0 to -x
+
+
+def test_connect_distance_is_where_two_particles_blend():
+    L = _layer(np.array([[0.0, 0, 0], [1.0, 0, 0]]), {"g": [0, 1]})
+    d = connect_distance(L.skeletons[0].kernel)
+    for dist, inside in ((0.99 * d, True), (1.01 * d, False)):
+        _move(L, [[0, 0, 0], [dist, 0, 0]])
+        v, _ = L.field([[dist / 2, 0, 0]])
+        assert (v[0] >= L.c) == inside
+
+
+# -- separation and fusion -----------------------------------------------------------------
+def _stretched_piece():
+    pos = _grid((6, 2, 2), (0, 0, 0))
+    L = _layer(pos, {"dough": range(len(pos))})
+    return L, pos
+
+
+def test_stretched_piece_splits_and_blending_lists_shrink():
+    L, pos = _stretched_piece()
+    sub = Substance(L, _params())
+    assert sub.separate(L) == 0 and sub.n_components(L) == 1
+    before = L.graph.blending_list(0)
+    assert len(before) == len(pos)
+    right = pos[:, 0] > 0
+    far = pos.copy()
+    far[right, 0] += 0.10  # pulled 10 cm apart: the neck breaks
+    _move(L, far)
+    assert sub.separate(L) == 1
+    assert sub.n_components(L) == 2 and len(L.parts) == 2
+    assert [e.kind for e in sub.events] == ["split"]
+    assert len(L.graph.blending_list(0)) == int((~right).sum())
+    assert set(L.graph.blending_list(int(np.nonzero(right)[0][0]))) == set(
+        np.nonzero(right)[0].tolist())
+    # particles of separate chunks do not attract each other any more: pushed back within
+    # the cutoff, the forces are those of each chunk alone
+    back = pos.copy()
+    back[right, 0] += 0.01
+    f = sub.forces(back, np.zeros_like(back), L)
+    for side in (right, ~right):
+        alone = pair_forces(back[side], np.zeros((side.sum(), 3)),
+                            np.stack(np.triu_indices(int(side.sum()), 1), 1), sub.k, sub.r0,
+                            sub.rc, sub.mu)
+        assert np.allclose(f[side], alone, atol=1e-12)
+
+
+@pytest.mark.parametrize("gap", [0.0, -0.004])
+def test_chunks_pushed_back_collide_then_fuse_over_threshold(gap):
+    L, pos = _stretched_piece()
+    right = pos[:, 0] > 0
+    far = pos.copy()
+    far[right, 0] += 0.10
+    _move(L, far)
+    sub = Substance(L, _params(threshold=1e9))
+    sub.separate(L)
+    assert L.graph.n_groups == 2
+    assert sub.fuse(L, []) == 0  # a step 10 cm apart: the tear is open, no contact
+    # push the chunks back so that their surfaces overlap (surface of a row end ~ e beyond)
+    back = pos.copy()
+    back[right, 0] += 0.03 + gap
+    _move(L, back)
+    solver = ContactSolver([L], (), materials=[Material(2000.0)])
+    patches = solver.step()
+    pair = [p for p in patches if p.side2[0] == "layer"]
+    assert len(pair) == 1 and not L.graph.adjacency[pair[0].side1[2], pair[0].side2[2]]
+    force = float(np.linalg.norm(pair[0].force))
+    assert force > 0
+    # under the threshold: they keep colliding (two groups, two parts, no blending)
+    assert sub.fuse(L, patches) == 0 and L.graph.n_groups == 2
+    # over it: blending lists merge
+    sub.threshold = 0.5 * force
+    assert sub.fuse(L, patches) == 1
+    assert L.graph.n_groups == 1 and len(L.parts) == 1
+    assert len(L.graph.blending_list(0)) == len(pos)
+    assert sub.events[-1].kind == "fuse" and sub.events[-1].force == pytest.approx(force)
+
+
+def _volume_run(controlled: bool):
+    """Stretch a piece until it splits, bring the chunks back and fuse them (threshold 0),
+    stepping the volume controllers at 60 Hz; returns the total volumes and the events."""
+    L, pos = _stretched_piece()
+    sub = Substance(L, _params(threshold=0.0))
+    vols = LocalVolumes(L, n_rays=60)
+    V0 = vols.compute(L)
+    ctrl = VolumeController(L, 0.2, 0.0, targets=V0.copy()) if controlled else None
+    solver = ContactSolver([L], (), materials=[Material(2000.0)])
+    right = pos[:, 0] > 0
+    # out: 0 -> 10 cm in 0.5 s, hold 0.25 s, back to 1.8 cm (overlapping) in 0.5 s, hold 0.5 s
+    sep = np.concatenate([np.linspace(0, 0.10, 30), np.full(15, 0.10),
+                          np.linspace(0.10, 0.018, 30), np.full(30, 0.018)])
+    totals = []
+    for s in sep:
+        p = pos.copy()
+        p[right, 0] += s
+        _move(L, p)
+        sub.separate(L)
+        sub.fuse(L, solver.step())
+        solver.clear()
+        V = vols.compute(L)
+        totals.append(V.sum() / V0.sum())
+        if ctrl is not None:
+            ctrl.step(L, V, 1 / 60)
+    return np.array(totals), [e.kind for e in sub.events]
+
+
+def test_volume_through_split_and_fusion():
+    on, ev_on = _volume_run(True)
+    off, ev_off = _volume_run(False)
+    assert ev_on == ["split", "fuse"] and ev_off == ["split", "fuse"]
+    drift_on = float(np.max(np.abs(on - 1)))
+    drift_off = float(np.max(np.abs(off - 1)))
+    print(f"total volume drift: controllers on {drift_on:.3f}, off {drift_off:.3f}")
+    assert drift_on < VOLUME_TOL
+    assert drift_on < drift_off
+
+
+# -- bundled scenes ------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["fusion", "pliers"])
+def test_substance_scene_runs_headless(name):
+    pytest.importorskip("mujoco")
+    from flesh.scene import load_scene
+    from flesh.sim import Simulation
+
+    sc = load_scene(name)
+    assert sc.substance is not None
+    sim = Simulation(sc)
+    assert sim.substance is not None and len(sim.substance.bodies) >= 50
+    for _ in range(2):
+        r = sim.render_frame()
+    assert np.all(np.isfinite(sim.data.qpos)) and r.part_volume.sum() > 0
