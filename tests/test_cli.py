@@ -123,7 +123,7 @@ def test_wrong_arguments_exit_2(tmp_path):
 
 def test_divergence_stops_with_step_and_time_and_keeps_the_recording(tmp_path):
     scene = ball_scene(tmp_path, toml_edit=lambda t: t.replace("pressure = 1.25e5",
-                                                                 "pressure = 1.0e14"))
+                                                                 "pressure = 1.0e20"))  # qacc > mjMAXVAL
     res = flesh("run", scene, "--frames", "60", "--out", "d.rrd", cwd=tmp_path)
     assert res.returncode == 3, res.stderr
     assert "Traceback" not in res.stderr
