@@ -48,7 +48,7 @@ import logging
 import os
 import tempfile
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import mujoco
@@ -568,15 +568,48 @@ def load_scene(path, *, spec: Spec | None = None) -> Scene:
                 raise SceneError(f"{label}: [substance].groups[{i}]: unknown group "
                                  f"{show(gname)}{_close(gname, gnames)} (groups: "
                                  f"{', '.join(gnames[:12])}{'...' if len(gnames) > 12 else ''})")
+    contact = spec.contact if toml_path is not None else autocoat_contact(model, layer)
     return Scene(
         name=xml_path.stem, xml_path=xml_path, toml_path=toml_path, spec=spec, model=model,
         layer=layer, frame_body=frame_body, coated_geoms=coated, obstacle_geoms=obstacles,
-        flesh_points=fps, contact=spec.contact, volume=spec.volume,
+        flesh_points=fps, contact=contact, volume=spec.volume,
         volume_targets=tuple(targets), tracks=tracks, visemes=visemes, viseme_shapes=shapes,
         control_mocap_id=np.array(mocap, dtype=np.int64), motion=motion,
         base_qpos_adr=base_adr, kinematic=tr.kinematic, render=spec.render,
         duration=spec.duration, substance=sub,
     )
+
+
+AUTOCOAT_DEPTH = 0.1  # auto-coat: the model's weight on one contact sinks 10 % of a thickness
+AUTOCOAT_ZETA = 0.5  # auto-coat: damping ratio of that contact
+AUTOCOAT_OMEGA_DT = 0.3  # auto-coat: contact frequency x timestep, well inside the explicit
+# stability limit (the reaction goes through xfrc_applied, which MuJoCo integrates explicitly)
+
+
+def autocoat_contact(model, layer) -> ContactSpec:
+    """Contact pressure and damping for an auto-coated model, scaled to it.
+
+    A point-like contact of a skeleton of thickness e and stiffness k pressed by delta gives
+    ``F ~ P k pi e delta^2`` (area ``2 pi e delta`` at mean depth ``k delta / 2``, section 3.1's
+    ``(f - c)``), so its stiffness is ``K = 2 P k pi e delta``. P is chosen so the whole weight
+    M g rests at ``delta = AUTOCOAT_DEPTH e`` (median e and k), but no stiffer than what the
+    timestep integrates stably for a typical coated body of mass m (``sqrt(K / m) dt <=
+    AUTOCOAT_OMEGA_DT``). The damping D gives that contact the ratio ``AUTOCOAT_ZETA``.
+    """
+    carriers = np.unique([s.body for s in layer.skeletons if s.body > 0])
+    m = float(np.median(model.body_mass[carriers])) if carriers.size else 1.0
+    mass = float(np.sum(model.body_mass))
+    g = float(np.linalg.norm(model.opt.gravity)) or 9.81
+    dt = float(model.opt.timestep)
+    e = float(np.median(layer.e))
+    k = float(np.median(layer.k))
+    delta = AUTOCOAT_DEPTH * e
+    per_stiffness = 2.0 * k * np.pi * e * delta  # K / P
+    P = min(mass * g / (k * np.pi * e * delta**2),
+            (AUTOCOAT_OMEGA_DT / dt) ** 2 * m / per_stiffness)
+    area = 2.0 * np.pi * e * delta
+    D = 2.0 * AUTOCOAT_ZETA * np.sqrt(P * per_stiffness * m) / area
+    return replace(ContactSpec(), pressure=float(P), damping=float(D))
 
 
 def _toml_str(s: str) -> str:
