@@ -31,6 +31,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate a scene and write a Rerun recording")
+    run.set_defaults(parser=run)
     run.add_argument("scene", nargs="?", default=None,
                      help="an MJCF file (a TOML layer description beside it is used) or a "
                           "bundled scene name; default: the bundled default scene")
@@ -69,7 +70,7 @@ def main(argv=None) -> int:
             return _scenes()
         if args.command == "coat":
             return _coat(args)
-        return _run(args, ap)
+        return _run(args, args.parser)
     except FleshError as exc:
         if args.debug:
             raise
