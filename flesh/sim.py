@@ -236,15 +236,19 @@ class Simulation:
         coupling.apply_channels(self.data, self.channels, t, self.mocap_rest, offset,
                                 scene.control_mocap_id)
         if scene.kinematic and scene.motion is not None:
-            dt = float(self.model.opt.timestep)
-            coupling.pose_kinematic(self.model, self.data, scene.base_qpos_adr,
-                                    scene.motion.sample(t), scene.motion.sample(t + dt), dt)
+            self._pose_clip(t)
         if self.anchors.mocap_id.size:
             pos = self.data.mocap_pos[self.anchors.mocap_id].copy()
             vel = None if self._mocap_prev is None else (
                 (pos - self._mocap_prev) / float(self.model.opt.timestep))
             self._mocap_prev = pos
             coupling.write_anchors(self.model, self.data, self.anchors, vel)
+
+    def _pose_clip(self, t: float) -> None:
+        dt = float(self.model.opt.timestep)
+        motion = self.scene.motion
+        coupling.pose_kinematic(self.model, self.data, self.scene.base_qpos_adr,
+                                motion.sample(t), motion.sample(t + dt), dt)
 
     def _pose_layer(self) -> None:
         pos, mat = coupling.read_frames(self.data, self.scene.frame_body)
@@ -283,6 +287,11 @@ class Simulation:
         mujoco.mj_step2(m, d)
         self.step_count += 1
         self._check(t_before)
+        if self.scene.kinematic and self.scene.motion is not None:
+            # the clip, not the reaction forces, says where the base is (section 2.3's last
+            # paragraph): undo what integration did to the posed joints
+            self._pose_clip(float(d.time))
+            mujoco.mj_kinematics(m, d)
         self.patches = patches
         for p in patches:
             self._frame_pen = max(self._frame_pen, float(p.max_penetration))
