@@ -43,7 +43,8 @@ def kernel_eval(row, r):
             D = R - e
             s = (R - r) / D
             s2 = s * s
-            return row[5] * s2 * s + row[6] * s2 * s2, -(3.0 * row[5] * s2 + 4.0 * row[6] * s2 * s) / D
+            value = row[5] * s2 * s + row[6] * s2 * s2
+            return value, -(3.0 * row[5] * s2 + 4.0 * row[6] * s2 * s) / D
         return row[7] + row[8] * r * r + row[9] * r * r * r, 2.0 * row[8] * r + 3.0 * row[9] * r * r
     q = r / R
     q2 = q * q
@@ -361,7 +362,8 @@ class Layer:
         """Set the translations eps_i (m) of section 4.2, (n,)."""
         eps = np.asarray(eps, dtype=float)
         if eps.shape != (self.n_skeletons,) or not np.all(np.isfinite(eps)):
-            raise SpecError(f"layer.set_eps: expected ({self.n_skeletons},) finite, got {eps.shape}")
+            raise SpecError(f"layer.set_eps: expected ({self.n_skeletons},) finite values, got "
+                            f"shape {eps.shape}")
         self.eps = eps.copy()
         self._update_grid()
 

@@ -101,7 +101,8 @@ def test_bad_input_gives_exit_2_and_one_clear_line(tmp_path, case):
 
 
 def test_bad_track_files_give_exit_2(tmp_path):
-    (tmp_path / "t.csv").write_text("time,channel,value\n0.0,ctrl/a,1\n0.5,ctrl/a,2\n0.4,ctrl/a,3\n")
+    (tmp_path / "t.csv").write_text(
+        "time,channel,value\n0.0,ctrl/a,1\n0.5,ctrl/a,2\n0.4,ctrl/a,3\n")
     line = one_error_line(flesh("run", "ball", "--track", "t.csv", "--frames", "2", cwd=tmp_path))
     assert "t.csv" in line and "increasing" in line
     (tmp_path / "v.json").write_text(json.dumps(
@@ -122,8 +123,9 @@ def test_wrong_arguments_exit_2(tmp_path):
 
 
 def test_divergence_stops_with_step_and_time_and_keeps_the_recording(tmp_path):
+    # qacc beyond MuJoCo's limit: it warns and resets
     scene = ball_scene(tmp_path, toml_edit=lambda t: t.replace("pressure = 1.25e5",
-                                                                 "pressure = 1.0e20"))  # qacc > mjMAXVAL
+                                                                 "pressure = 1.0e20"))
     res = flesh("run", scene, "--frames", "60", "--out", "d.rrd", cwd=tmp_path)
     assert res.returncode == 3, res.stderr
     assert "Traceback" not in res.stderr

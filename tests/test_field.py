@@ -119,7 +119,8 @@ def test_uniform_segment_is_an_exact_capsule():
 
 def test_tapered_segment_surface_is_the_round_cone():
     kern = make_kernel("poly", c=0.5, e=0.1, R=0.3)
-    layer = Layer([make_skeleton("t", "segment", [[0, 0, 0], [0.5, 0, 0]], kern, radii=[0.1, 0.04])])
+    layer = Layer([make_skeleton("t", "segment", [[0, 0, 0], [0.5, 0, 0]], kern,
+                                 radii=[0.1, 0.04])])
     # tangent points of the side line on both end spheres, and the two end caps
     sin = (0.1 - 0.04) / 0.5
     n = np.array([sin, 0.0, np.sqrt(1 - sin**2)])  # outward normal of the side line

@@ -53,7 +53,8 @@ def test_poly_is_c2_at_the_junction_and_the_support_edge():
     h = 1e-7  # FD of the analytic derivative; the third derivative is O(1e4) here
 
     def second(r):
-        return (kern.derivative(np.array([r + h])) - kern.derivative(np.array([r - h])))[0] / (2 * h)
+        d = kern.derivative(np.array([r + h])) - kern.derivative(np.array([r - h]))
+        return d[0] / (2 * h)
 
     left, right = second(kern.e - 2 * h), second(kern.e + 2 * h)
     assert left == pytest.approx(right, rel=1e-3)
