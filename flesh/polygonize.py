@@ -5,8 +5,8 @@ solid is ``f >= c``; section 2.2: the layer "coats the base structure with a smo
 that can be used for rendering"). Two ways:
 
 * :func:`skin_part` / :func:`skin`: marching cubes (scikit-image, Lewiner) on a regular grid
-  over the part's support, evaluated only in the *narrow band* of blocks that can straddle the
-  isovalue (a Lipschitz test, :func:`skin_part`). Topology follows the field (blending,
+  over the part's support, evaluated only in the *narrow band* of boxes that can straddle the
+  isovalue (an interval bound, :func:`skin_part`). Topology follows the field (blending,
   separation, section 6). :func:`full_grid_skin` is the plain full-grid reference.
 * :class:`TrackedSkin`: a mesh of fixed topology bound at rest to the skeletons' territories
   (section 4.1), carried rigidly by each vertex's skeleton frame (section 2.2) and projected
@@ -29,17 +29,28 @@ import trimesh
 from skimage.measure import marching_cubes
 
 from flesh.errors import SpecError
-from flesh.field import Layer, _prim_bounds, eval_point
+from flesh.field import Layer, _prim_bounds, eval_point, kernel_eval
 from flesh.kernels import evaluate
+from flesh.skeletons import prim_sdf
 
 # Default cells across a part's largest extent. Measured: an isolated point skeleton
 # (R = 2e, support box 4e wide) gives a sphere volume error of -0.23% at 64 (-0.92% at 32,
 # -0.41% at 48), under the 1% the tests hold; see tests/test_polygonize.py.
 DEFAULT_RESOLUTION = 64
-# Cells per edge of a classification block: small blocks give a thin band (fewer exact
-# evaluations). 20-skeleton character at 128: 204k points evaluated with 4 (7.4k blocks),
-# 297k with 8, 140k with 2 but 55k block centres.
+# Cells per edge of a grid block: the grid is a whole number of blocks (its shape, hence the
+# mesh, depends on it; kept at 4 so meshes are unchanged).
 BLOCK = 4
+# Which cells can straddle c is decided by an interval bound (:func:`_block_interval`) on
+# an octree of boxes: a box decided at a coarse level skips its children's tests, and the
+# primitives that reach it are the only candidates for its children. Edges in cells.
+CLASSIFY_LEVELS = (16, 8, 4)
+# Cells per edge of the finest boxes (sub-blocks of a block). 20-skeleton character at 128:
+# Lipschitz test on 4^3 blocks (before): 2971 of 7425 blocks active, 204k points evaluated;
+# interval test on 4^3: 1005 active, 76k points; on 2^3: 4077 of 59400, 45k points.
+SUB_BLOCK = 2
+# The interval test of a block decides only with this margin (field units, relative to c):
+# it covers the rounding of the evaluated sums, which the interval arithmetic does not see.
+_INTERVAL_MARGIN_REL = 1e-9
 # Samples of F' over [0, R] for the bound on |F'|; the bound adds the largest change between
 # consecutive samples, which covers the variation of the C1 piecewise polynomial in between.
 _DERIV_SAMPLES = 4097
@@ -129,6 +140,243 @@ def _lattice(origin, h, n):
     return out.reshape(-1, 3)
 
 
+def _support_spheres(layer: Layer, prim_ids: np.ndarray):
+    """Bounding spheres of the primitives' supports: (P, 3) centres (m), (P,) radii (m).
+
+    A point outside a primitive's sphere has ``sdf >= R - e + eps`` (the kernel's argument is
+    at least R: the primitive contributes nothing there), as ``flesh.field.build_grid``'s.
+    """
+    pr = layer.prims[prim_ids]
+    s = layer.prim_skel[prim_ids]
+    npts = np.where(pr[:, 0] == 0, 1, np.where(pr[:, 0] == 1, 2, 3))
+    pts = pr[:, 1:10].reshape(-1, 3, 3)
+    mask = (np.arange(3)[None, :] < npts[:, None])[..., None]
+    lo = np.where(mask, pts, np.inf).min(axis=1)
+    hi = np.where(mask, pts, -np.inf).max(axis=1)
+    centre = 0.5 * (lo + hi)
+    rad = np.sqrt(np.where(mask[..., 0], ((pts - centre[:, None]) ** 2).sum(axis=2), 0.0)
+                  .max(axis=1))
+    ext = np.maximum(np.maximum(pr[:, 10], pr[:, 11]) + layer.kern[s, 4] - layer.kern[s, 2]
+                     + layer.eps[s], 0.0)
+    return np.ascontiguousarray(centre), (rad + ext) * (1.0 + 1e-12) + 1e-12
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _block_interval(px, py, pz, rho, cand, ncand, prims, prim_skel, kern, eps, slot, adj,
+                    slo, shi):
+    """Range [lower, upper] of a part's field over the ball (centre P, radius rho).
+
+    Each skeleton's distance is 1-Lipschitz and F decreasing, so over the ball its field lies
+    in ``[F(d + rho), F(d - rho)]`` (arguments translated by e - eps); the group sums add
+    these, and the blended max of section 5.1 is monotone in every sum. ``cand[:ncand]``
+    lists (in increasing order) every primitive of the part whose support meets the ball.
+    """
+    G = slo.shape[0]
+    for b in range(G):
+        slo[b] = 0.0
+        shi[b] = 0.0
+    cur = -1
+    cur_sd = 0.0
+    for t in range(ncand + 1):
+        s = -1
+        p = 0
+        if t < ncand:
+            p = cand[t]
+            s = prim_skel[p]
+        if s != cur and cur >= 0:
+            row = kern[cur]
+            a = cur_sd + row[2] - eps[cur]
+            vlo, _ = kernel_eval(row, a + rho)
+            vhi, _ = kernel_eval(row, a - rho)
+            g = slot[cur]
+            slo[g] += vlo
+            shi[g] += vhi
+        if s < 0:
+            break
+        r = prim_sdf(prims[p], px, py, pz)
+        if s != cur or r[0] < cur_sd:
+            cur = s
+            cur_sd = r[0]
+    if G == 1:
+        return slo[0], shi[0]
+    lower = -math.inf
+    upper = -math.inf
+    for a in range(G):
+        u = 0.0
+        w = 0.0
+        for b in range(G):
+            u += shi[b] * adj[b, a]
+            w += slo[b] * adj[b, a]
+        upper = max(upper, u)
+        lower = max(lower, w)
+    return lower, upper
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _test_box(lo0, lo1, lo2, hi0, hi1, hi2, cq_in, n_in, cq_out, cand, part_prims, sc, sr,
+              prims, prim_skel, kern, eps, slot, adj, c, margin, boxes, slo, shi):
+    """Classify one box: (-1 outside, +1 inside, 0 undecided, 2 meets a deformation box,
+    number of candidates kept in ``cq_out``: part-prim positions whose support meets it)."""
+    px, py, pz = 0.5 * (lo0 + hi0), 0.5 * (lo1 + hi1), 0.5 * (lo2 + hi2)
+    rho = 0.5 * math.sqrt((hi0 - lo0) ** 2 + (hi1 - lo1) ** 2 + (hi2 - lo2) ** 2) \
+        * (1.0 + 1e-12)
+    n = 0
+    for t in range(n_in):
+        q = cq_in[t]
+        dx, dy, dz = px - sc[q, 0], py - sc[q, 1], pz - sc[q, 2]
+        if dx * dx + dy * dy + dz * dz < (sr[q] + rho) ** 2:
+            cq_out[n] = q
+            cand[n] = part_prims[q]
+            n += 1
+    for b in range(boxes.shape[0]):
+        if lo0 <= boxes[b, 3] and hi0 >= boxes[b, 0] and lo1 <= boxes[b, 4] \
+                and hi1 >= boxes[b, 1] and lo2 <= boxes[b, 5] and hi2 >= boxes[b, 2]:
+            return 2, n
+    lower, upper = _block_interval(px, py, pz, rho, cand, n, prims, prim_skel, kern, eps,
+                                   slot, adj, slo, shi)
+    if upper < c - margin:
+        return -1, n
+    if lower > c + margin:
+        return 1, n
+    return 0, n
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _classify_blocks(origin, h, sub, nsub, levels, part_prims, sc, sr, prims, prim_skel,
+                     kern, eps, slot, adj, c, boxes, side):
+    """Which sub-blocks can straddle c: interval bounds on coarse, middle, fine boxes.
+
+    Args:
+        origin: (3,) grid origin, m; h: cell edge, m; sub: cells per sub-block edge;
+        nsub: (3,) int64 sub-blocks per axis; levels: (coarse, middle) box edges in
+            sub-blocks (the middle divides the coarse).
+        part_prims: (P,) increasing primitive indices of the part; sc, sr: their support
+            spheres (:func:`_support_spheres`).
+        prims, prim_skel, kern, eps: packed layer; slot: (n,) group slot of each skeleton.
+        adj: (g, g) closed adjacency; c: isovalue.
+        boxes: (K, 6) deformation boxes [lo, hi] of the part's groups: a box meeting one is
+            not decided by the bound (which does not see deformations).
+        side: (nsub) int8 output: 0 active, -1 every point outside (f < c), +1 inside.
+    """
+    P = part_prims.shape[0]
+    G = adj.shape[0]
+    slo = np.zeros(G)
+    shi = np.zeros(G)
+    nlev = levels.shape[0]
+    q = np.empty((nlev + 2, P), dtype=np.int64)  # candidates of the box being tested per level
+    nq = np.zeros(nlev + 2, dtype=np.int64)
+    q[0, :] = np.arange(P)
+    nq[0] = P
+    cand = np.empty(P, dtype=np.int64)
+    margin = _INTERVAL_MARGIN_REL * c
+    eh = sub * h
+    # depth-first over an octree of boxes: (i, j, k, level); level l has edge levels[l]
+    # sub-blocks, level nlev is a single sub-block
+    stack = np.empty((8 * (nlev + 2) + 1, 4), dtype=np.int64)
+    L0 = levels[0]
+    for ci in range(0, nsub[0], L0):
+        for cj in range(0, nsub[1], L0):
+            for ck in range(0, nsub[2], L0):
+                top = 0
+                stack[0, 0], stack[0, 1], stack[0, 2], stack[0, 3] = ci, cj, ck, 0
+                top = 1
+                while top > 0:
+                    top -= 1
+                    i, j, k, lev = stack[top, 0], stack[top, 1], stack[top, 2], stack[top, 3]
+                    edge = levels[lev] if lev < nlev else 1
+                    i1, j1, k1 = min(i + edge, nsub[0]), min(j + edge, nsub[1]), \
+                        min(k + edge, nsub[2])
+                    d, n = _test_box(origin[0] + i * eh, origin[1] + j * eh,
+                                     origin[2] + k * eh, origin[0] + i1 * eh,
+                                     origin[1] + j1 * eh, origin[2] + k1 * eh, q[lev],
+                                     nq[lev], q[lev + 1], cand, part_prims, sc, sr, prims,
+                                     prim_skel, kern, eps, slot, adj, c, margin, boxes, slo,
+                                     shi)
+                    if d == 1 or d == -1:
+                        side[i:i1, j:j1, k:k1] = d
+                        continue
+                    if lev == nlev:
+                        side[i, j, k] = 0
+                        continue
+                    nq[lev + 1] = n
+                    ce = levels[lev + 1] if lev + 1 < nlev else 1
+                    for a in range(i, i1, ce):
+                        for b in range(j, j1, ce):
+                            for e in range(k, k1, ce):
+                                stack[top, 0], stack[top, 1], stack[top, 2] = a, b, e
+                                stack[top, 3] = lev + 1
+                                top += 1
+
+
+@nb.njit(cache=True)
+def _band_setup(side, sub, c):
+    """Volume, marching-cubes mask and grid points to evaluate of a classified grid.
+
+    Args:
+        side: (a, b, d) int8 classification of sub-blocks of ``sub^3`` cells (0 active, -1
+            outside, +1 inside).
+        sub: cells per sub-block edge; c: isovalue.
+
+    Returns:
+        (vol (n) float32 filled with ``side * c`` (the sign is all a skipped cell needs),
+        mask (n) bool of active cells at their max corner (skimage 0.26's convention),
+        idx (M, 3) int64 corners of active cells, to evaluate).
+    """
+    na, nb_, nd = side.shape
+    n0, n1, n2 = na * sub + 1, nb_ * sub + 1, nd * sub + 1
+    vol = np.empty((n0, n1, n2), dtype=np.float32)
+    mask = np.zeros((n0, n1, n2), dtype=np.bool_)
+    mark = np.zeros((n0, n1, n2), dtype=np.bool_)
+    out = np.float32(-c)  # the last planes lie in the padding, outside every support
+    vol[n0 - 1, :, :] = out
+    vol[:, n1 - 1, :] = out
+    vol[:, :, n2 - 1] = out
+    M = 0
+    for bi in range(na):
+        for bj in range(nb_):
+            for bk in range(nd):
+                s = side[bi, bj, bk]
+                fill = np.float32(c * s)
+                for i in range(bi * sub, bi * sub + sub):
+                    for j in range(bj * sub, bj * sub + sub):
+                        for k in range(bk * sub, bk * sub + sub):
+                            vol[i, j, k] = fill
+                if s != 0:
+                    continue
+                for i in range(bi * sub, bi * sub + sub + 1):
+                    for j in range(bj * sub, bj * sub + sub + 1):
+                        for k in range(bk * sub, bk * sub + sub + 1):
+                            if i > bi * sub and j > bj * sub and k > bk * sub:
+                                mask[i, j, k] = True
+                            if not mark[i, j, k]:
+                                mark[i, j, k] = True
+                                M += 1
+    idx = np.empty((M, 3), dtype=np.int64)
+    m = 0
+    for bi in range(na):
+        for bj in range(nb_):
+            for bk in range(nd):
+                if side[bi, bj, bk] != 0:
+                    continue
+                for i in range(bi * sub, bi * sub + sub + 1):
+                    for j in range(bj * sub, bj * sub + sub + 1):
+                        for k in range(bk * sub, bk * sub + sub + 1):
+                            if mark[i, j, k]:
+                                mark[i, j, k] = False
+                                idx[m, 0] = i
+                                idx[m, 1] = j
+                                idx[m, 2] = k
+                                m += 1
+    return vol, mask, idx
+
+
+@nb.njit(cache=True)
+def _band_scatter(vol, idx, f, c):
+    """``vol[idx] = float32(f - c)`` (the same rounding as the full grid's cast)."""
+    for m in range(idx.shape[0]):
+        vol[idx[m, 0], idx[m, 1], idx[m, 2]] = np.float32(f[m] - c)
+
+
 def _check_resolution(resolution) -> int:
     if not isinstance(resolution, (int, np.integer)) or resolution < 2:
         raise SpecError(f"skin: resolution must be an integer >= 2 (cells across the part's "
@@ -145,7 +393,7 @@ def _mesh_from_volume(layer: Layer, part, vol: np.ndarray, origin, h,
     if not (vol.max() >= 0.0 and vol.min() <= 0.0) or vol.max() == vol.min():
         return trimesh.Trimesh()
     try:
-        verts, faces, _, _ = marching_cubes(vol.astype(np.float32), 0.0, mask=mask,
+        verts, faces, _, _ = marching_cubes(np.asarray(vol, dtype=np.float32), 0.0, mask=mask,
                                             gradient_direction="ascent")
     except (RuntimeError, ValueError):  # no surface at the isovalue
         return trimesh.Trimesh()
@@ -202,19 +450,17 @@ def skin_part(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
               block: int = BLOCK, stats: dict | None = None) -> trimesh.Trimesh:
     """Narrow-band marching cubes of one part (sections 2.1, 2.2).
 
-    The grid (``resolution`` cells across the largest extent of the part's support box) is cut
-    into blocks of ``block^3`` cells. A block is *skipped* when it cannot straddle c:
-    ``|f(centre) - c| > L * rho``, with ``rho`` the block's half-diagonal and ``L`` the sum of
-    :func:`kernel_slope_bounds` over the skeletons whose support box meets the block (a bound
-    of |grad f| there, section 5.1's max of sums included). A skipped block has every point on
-    one side of c, so filling its grid points with ``f(centre) - c`` leaves marching cubes'
-    output unchanged: only points of active blocks are evaluated, and the mesh is *identical*
-    to :func:`full_grid_skin`'s. Marching cubes itself runs once with a cell mask of the active
-    blocks: measured on a 128^3 sphere, 20 ms vs 29 ms unmasked, about as fast as per-chunk
-    calls (19 ms for 16^3 chunks, 24 ms for 8^3 or 32^3) and with no welding across chunks.
-
-    When contact deformations are active (``layer.deformations``, section 3) no slope bound is
-    known for them, so every block is evaluated (still through ``layer.field``).
+    The grid (``resolution`` cells across the largest extent of the part's support box, a
+    whole number of ``block^3`` blocks) is classified by an interval bound on an octree of
+    boxes (``CLASSIFY_LEVELS`` down to ``SUB_BLOCK^3`` cells, :func:`_classify_blocks`): over
+    a ball of radius rho each skeleton's field lies in ``[F(d + rho), F(d - rho)]`` (its
+    distance d at the centre is 1-Lipschitz, F decreasing), the group sums and section 5.1's
+    blended max are monotone in these, so a box whose range lies strictly on one side of c
+    cannot straddle it. Only the corners of cells in undecided boxes are evaluated (through
+    ``layer.field``); marching cubes runs once with a cell mask of them, and skipped points
+    get a value of the right sign. The mesh is *identical* to :func:`full_grid_skin`'s
+    (tested). With contact deformations (section 3) the bound holds outside their boxes:
+    boxes meeting one are evaluated.
 
     Args:
         layer: the implicit layer.
@@ -233,50 +479,32 @@ def skin_part(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     p = layer.part(part)
     origin, h, nb_ = _grid(layer, p.index, resolution, block)
     c = layer.c
-    centres = _lattice(origin + 0.5 * block * h, h * block, nb_)
-    fc, _ = layer.field(centres, p.index)
-    if layer.deformations:
-        active = np.ones(len(centres), dtype=bool)
-    else:
-        slope = kernel_slope_bounds(layer)
-        slo, shi = skeleton_support_bounds(layer)
-        sk = p.skeletons
-        blo = centres - 0.5 * block * h
-        bhi = centres + 0.5 * block * h
-        meets = np.all((blo[:, None, :] <= shi[sk][None]) & (bhi[:, None, :] >= slo[sk][None]),
-                       axis=2)  # (blocks, s)
-        L = meets.astype(float) @ slope[sk]
-        rho = 0.5 * math.sqrt(3.0) * block * h
-        active = np.abs(fc - c) <= L * rho
-    n = nb_ * block + 1
+    part_prims = np.nonzero(np.isin(layer.prim_skel, p.skeletons))[0]
+    sc, sr = _support_spheres(layer, part_prims)
+    slot = np.full(layer.n_skeletons, -1, dtype=np.int64)
+    for i, g in enumerate(p.groups):
+        slot[layer.graph.groups[g]] = i
+    boxes = np.array([np.concatenate([d.lo, d.hi]) for d in layer.deformations
+                      if layer.group_part[d.group] == p.index], dtype=float).reshape(-1, 6)
+    sub = SUB_BLOCK if block % SUB_BLOCK == 0 else block
+    nsub = (nb_ * (block // sub)).astype(np.int64)
+    side = np.empty(tuple(int(b) for b in nsub), dtype=np.int8)
+    levels = np.array([max(1, e // sub) for e in CLASSIFY_LEVELS if e > sub], dtype=np.int64)
+    _classify_blocks(origin, float(h), int(sub), nsub, levels, part_prims,
+                     sc, sr, layer.prims, layer.prim_skel, layer.kern, layer.eps, slot,
+                     np.ascontiguousarray(p.closed_adjacency), float(c), boxes, side)
+    active = side == 0
     if stats is not None:
-        stats.update(blocks=int(len(centres)), active_blocks=int(active.sum()))
+        stats.update(blocks=int(active.size), active_blocks=int(active.sum()))
     if not active.any():
         if stats is not None:
             stats["evaluated_points"] = 0
         return trimesh.Trimesh()
-    act3 = active.reshape(nb_)
-    vol = np.empty(n)
-    vol[:-1, :-1, :-1].reshape(nb_[0], block, nb_[1], block, nb_[2], block)[:] = \
-        (fc - c).reshape(nb_)[:, None, :, None, :, None]
-    vol[-1, :, :] = -c  # padding planes lie outside every support
-    vol[:, -1, :] = -c
-    vol[:, :, -1] = -c
-    cells = np.zeros(n - 1, dtype=bool)
-    cells.reshape(nb_[0], block, nb_[1], block, nb_[2], block)[:] = \
-        act3[:, None, :, None, :, None]
-    pts = np.zeros(n, dtype=bool)  # grid points that are corners of active cells
-    for di in (0, 1):
-        for dj in (0, 1):
-            for dk in (0, 1):
-                pts[di:n[0] - 1 + di, dj:n[1] - 1 + dj, dk:n[2] - 1 + dk] |= cells
-    idx = np.argwhere(pts)
+    vol, mask, idx = _band_setup(side, int(sub), float(c))
     f, _ = layer.field(_points(origin, h, idx), p.index)
-    vol[idx[:, 0], idx[:, 1], idx[:, 2]] = f - c
+    _band_scatter(vol, idx, f, float(c))
     if stats is not None:
         stats["evaluated_points"] = int(len(idx))
-    mask = np.zeros(n, dtype=bool)  # skimage 0.26 reads a cell's flag at its max corner
-    mask[1:, 1:, 1:] = cells
     return _mesh_from_volume(layer, p.index, vol, origin, h, mask)
 
 
@@ -288,29 +516,84 @@ def skin(layer: Layer, resolution: int = DEFAULT_RESOLUTION) -> dict[str, trimes
 # ---------------------------------------------------------------------------------------
 # Tracked skin
 # ---------------------------------------------------------------------------------------
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _blended_at(x, y, z, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, adj, vals, grads):
+    """A part's field at one point: f - 0 and grad f (section 5.1), as ``Layer.field``.
+
+    ``adj`` is the part's closed adjacency (g, g); the group sums go through the slots of
+    ``a9``. The value is the largest closed-neighbourhood sum (the first on a tie, like
+    ``np.argmax``) and the gradient that neighbourhood's, the same as ``Layer._part_field``.
+    """
+    G = vals.shape[0]
+    for b in range(G):
+        vals[b] = 0.0
+        grads[b, 0] = 0.0
+        grads[b, 1] = 0.0
+        grads[b, 2] = 0.0
+    eval_point(x, y, z, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, vals, grads)
+    if G == 1:
+        return vals[0], grads[0, 0], grads[0, 1], grads[0, 2]
+    best = -math.inf
+    ba = 0
+    for a in range(G):
+        s = 0.0
+        for b in range(G):
+            s += vals[b] * adj[b, a]
+        if s > best:
+            best = s
+            ba = a
+    gx = gy = gz = 0.0
+    for b in range(G):
+        w = adj[b, ba]
+        gx += w * grads[b, 0]
+        gy += w * grads[b, 1]
+        gz += w * grads[b, 2]
+    return best, gx, gy, gz
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _in_boxes(x, y, z, boxes):
+    """True if (x, y, z) lies in one of the closed boxes ``boxes`` (K, 6) = [lo, hi]."""
+    for k in range(boxes.shape[0]):
+        if boxes[k, 0] <= x <= boxes[k, 3] and boxes[k, 1] <= y <= boxes[k, 4] \
+                and boxes[k, 2] <= z <= boxes[k, 5]:
+            return True
+    return False
+
+
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
 def _project_compiled(local, vframe, vmaxstep, normal_local, frame_pos, frame_mat, c, tol,
-                      n_newton, bracket, args, vals, grads, out_x, out_n, out_res):
-    """Ride rigidly, then project onto f = c (one group, no deformation; section 2.2).
+                      n_newton, bracket, args, adj, boxes, vals, grads, out_x, out_n, out_res,
+                      out_nev, rebind):
+    """Ride rigidly, then project onto f = c (section 2.2): any part, outside deformations.
 
-    No allocation and no array views in the loop (``_nrt=False``: reference counting of views
-    costs more than the field itself).
+    The same algorithm as :meth:`TrackedSkin._project_python`, vertex by vertex. A vertex
+    any of whose evaluation points falls in a deformation box (``boxes``; a record changes
+    nothing outside its box) is abandoned: ``out_nev[v] = -1``, for the general path.
+    No allocation and no array views in the loop (``_nrt=False``: reference counting of
+    views costs more than the field itself).
 
     Args:
-        local: (V, 3) positions in their frames, m.
+        local: (V, 3) positions in their frames, m (overwritten with the projected positions
+            in the same frames when ``rebind``; also ``normal_local``).
         vframe: (V,) int64 frame of each vertex.
         vmaxstep: (V,) Newton step limit, m.
         normal_local: (V, 3) outward normals in their frames.
         frame_pos, frame_mat: (F, 3), (F, 3, 3) world frames.
         c: isovalue; tol: stop distance |f - c|/|grad f| in m; n_newton: Newton iterations;
         bracket: (V,) half-length of the fallback search along the normal, m.
-        args: :meth:`Layer.compiled_args` (one output slot), passed on to ``eval_point``.
-        vals, grads: (1,), (1, 3) scratch.
+        args: :meth:`Layer.compiled_args` with a slot per group of the part.
+        adj: (g, g) the part's closed adjacency.
+        boxes: (K, 6) world boxes [lo, hi] of the deformations of the part's groups, m.
+        vals, grads: (g,), (g, 3) scratch.
         out_x, out_n: (V, 3) projected positions (m), outward unit normals.
         out_res: (V,) final |f - c| / |grad f|, m.
+        out_nev: (V,) int64 field evaluations per vertex, -1 for an abandoned vertex.
+        rebind: store the result in ``local`` / ``normal_local`` (warm start).
     """
     # eval_point is inline="always", which numba cannot call with *args
     a0, a1, a2, a3, a4, a5, a6, a7, a8, a9 = args
+    nbox = boxes.shape[0]
     for v in range(local.shape[0]):
         fr = vframe[v]
         lx, ly, lz = local[v, 0], local[v, 1], local[v, 2]
@@ -321,6 +604,8 @@ def _project_compiled(local, vframe, vmaxstep, normal_local, frame_pos, frame_ma
         z = frame_mat[fr, 2, 0] * lx + frame_mat[fr, 2, 1] * ly + frame_mat[fr, 2, 2] * lz \
             + frame_pos[fr, 2]
         ok = False
+        bad = False
+        nev = 0
         fv = gx = gy = gz = 0.0
         xp = x
         yp = y
@@ -328,12 +613,13 @@ def _project_compiled(local, vframe, vmaxstep, normal_local, frame_pos, frame_ma
         sx = sy = sz = 0.0
         prev = math.inf
         for it in range(n_newton + 1):
-            vals[0] = 0.0
-            grads[0, 0] = 0.0
-            grads[0, 1] = 0.0
-            grads[0, 2] = 0.0
-            eval_point(x, y, z, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, vals, grads)
-            fv, gx, gy, gz = vals[0] - c, grads[0, 0], grads[0, 1], grads[0, 2]
+            if nbox and _in_boxes(x, y, z, boxes):
+                bad = True
+                break
+            fv, gx, gy, gz = _blended_at(x, y, z, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9,
+                                         adj, vals, grads)
+            nev += 1
+            fv -= c
             gg = gx * gx + gy * gy + gz * gz
             if gg < _GRAD_TINY:
                 break
@@ -357,7 +643,7 @@ def _project_compiled(local, vframe, vmaxstep, normal_local, frame_pos, frame_ma
             x -= sx
             y -= sy
             z -= sz
-        if not ok:  # bracket along the rigidly carried rest normal, then bisect
+        if not ok and not bad:  # bracket along the rigidly carried rest normal, then bisect
             nx, ny, nz = normal_local[v, 0], normal_local[v, 1], normal_local[v, 2]
             dx = frame_mat[fr, 0, 0] * nx + frame_mat[fr, 0, 1] * ny + frame_mat[fr, 0, 2] * nz
             dy = frame_mat[fr, 1, 0] * nx + frame_mat[fr, 1, 1] * ny + frame_mat[fr, 1, 2] * nz
@@ -371,13 +657,13 @@ def _project_compiled(local, vframe, vmaxstep, normal_local, frame_pos, frame_ma
                 t_prev = 0.0
                 for j in range(1, _TRACK_BRACKET_SAMPLES + 1):
                     t = sgn * L * j / _TRACK_BRACKET_SAMPLES
-                    vals[0] = 0.0
-                    grads[0, 0] = 0.0
-                    grads[0, 1] = 0.0
-                    grads[0, 2] = 0.0
-                    eval_point(x + t * dx, y + t * dy, z + t * dz, a0, a1, a2, a3, a4, a5,
-                               a6, a7, a8, a9, vals, grads)
-                    fj = vals[0] - c
+                    if nbox and _in_boxes(x + t * dx, y + t * dy, z + t * dz, boxes):
+                        bad = True
+                        break
+                    fj, _, _, _ = _blended_at(x + t * dx, y + t * dy, z + t * dz, a0, a1, a2,
+                                              a3, a4, a5, a6, a7, a8, a9, adj, vals, grads)
+                    nev += 1
+                    fj -= c
                     if (fj >= 0.0) != (f_prev >= 0.0):
                         if fj >= 0.0:
                             t_in, t_out = t, t_prev
@@ -387,18 +673,19 @@ def _project_compiled(local, vframe, vmaxstep, normal_local, frame_pos, frame_ma
                         break
                     f_prev = fj
                     t_prev = t
-                if found:
+                if found or bad:
                     break
-            if found:
+            if found and not bad:
                 for _ in range(_TRACK_BISECTIONS):
                     tm = 0.5 * (t_in + t_out)
-                    vals[0] = 0.0
-                    grads[0, 0] = 0.0
-                    grads[0, 1] = 0.0
-                    grads[0, 2] = 0.0
-                    eval_point(x + tm * dx, y + tm * dy, z + tm * dz, a0, a1, a2, a3, a4,
-                               a5, a6, a7, a8, a9, vals, grads)
-                    if vals[0] >= c:
+                    if nbox and _in_boxes(x + tm * dx, y + tm * dy, z + tm * dz, boxes):
+                        bad = True
+                        break
+                    fm, _, _, _ = _blended_at(x + tm * dx, y + tm * dy, z + tm * dz, a0, a1,
+                                              a2, a3, a4, a5, a6, a7, a8, a9, adj, vals,
+                                              grads)
+                    nev += 1
+                    if fm >= c:
                         t_in = tm
                     else:
                         t_out = tm
@@ -406,26 +693,38 @@ def _project_compiled(local, vframe, vmaxstep, normal_local, frame_pos, frame_ma
                 x += tm * dx
                 y += tm * dy
                 z += tm * dz
-            vals[0] = 0.0
-            grads[0, 0] = 0.0
-            grads[0, 1] = 0.0
-            grads[0, 2] = 0.0
-            eval_point(x, y, z, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, vals, grads)
-            fv, gx, gy, gz = vals[0] - c, grads[0, 0], grads[0, 1], grads[0, 2]
+            if not bad:
+                if nbox and _in_boxes(x, y, z, boxes):
+                    bad = True
+                else:
+                    fv, gx, gy, gz = _blended_at(x, y, z, a0, a1, a2, a3, a4, a5, a6, a7, a8,
+                                                 a9, adj, vals, grads)
+                    nev += 1
+                    fv -= c
+        if bad:
+            out_nev[v] = -1
+            continue
+        out_nev[v] = nev
         gn = math.sqrt(gx * gx + gy * gy + gz * gz)
         out_x[v, 0] = x
         out_x[v, 1] = y
         out_x[v, 2] = z
         if gn > 0.0:
-            out_n[v, 0] = -gx / gn
-            out_n[v, 1] = -gy / gn
-            out_n[v, 2] = -gz / gn
+            nx, ny, nz = -gx / gn, -gy / gn, -gz / gn
             out_res[v] = abs(fv) / gn
         else:
-            out_n[v, 0] = 0.0
-            out_n[v, 1] = 0.0
-            out_n[v, 2] = 0.0
+            nx = ny = nz = 0.0
             out_res[v] = math.inf if fv != 0.0 else 0.0
+        out_n[v, 0] = nx
+        out_n[v, 1] = ny
+        out_n[v, 2] = nz
+        if rebind:  # local = M^T (x - t), normal_local = M^T n
+            ex, ey, ez = x - frame_pos[fr, 0], y - frame_pos[fr, 1], z - frame_pos[fr, 2]
+            for a in range(3):
+                local[v, a] = frame_mat[fr, 0, a] * ex + frame_mat[fr, 1, a] * ey \
+                    + frame_mat[fr, 2, a] * ez
+                normal_local[v, a] = frame_mat[fr, 0, a] * nx + frame_mat[fr, 1, a] * ny \
+                    + frame_mat[fr, 2, a] * nz
 
 
 class TrackedSkin:
@@ -439,8 +738,12 @@ class TrackedSkin:
     f|^2`` (each at most ``TRACK_MAX_STEP_REL`` e long), falling back to a bracketed bisection
     along the carried normal when Newton fails. Faces and vertex order never change.
 
-    A compiled kernel serves a part of one group with no contact deformation; otherwise the
-    same algorithm runs vectorised through ``layer.field`` (deformed fields included).
+    A compiled kernel (:func:`_project_compiled`) serves every part (blended groups
+    included); a vertex one of whose evaluation points falls in a contact deformation's box
+    (section 3: outside it the record changes nothing) is redone by the same algorithm
+    vectorised through ``layer.field``. Marching-cubes vertices (the default mesh) are
+    projected onto the rest surface before binding, so a rigidly carried vertex costs one
+    field evaluation (``evaluations``: per vertex in the last update).
 
     Args:
         layer: the implicit layer, posed at rest.
@@ -470,10 +773,9 @@ class TrackedSkin:
         self.part = layer.part(part).index
         self.warm_start = bool(warm_start)
         p = layer.parts[self.part]
-        if vertices is None:
-            mesh = skin_part(layer, self.part, resolution)
-            vertices, faces = mesh.vertices, mesh.faces
-            project_rest = False
+        if vertices is None:  # marching-cubes vertices lie on grid edges, off the surface:
+            mesh = skin_part(layer, self.part, resolution)  # bind them projected (1 evaluation
+            vertices, faces = mesh.vertices, mesh.faces  # per rigidly carried vertex, not 3)
         elif faces is None:
             raise SpecError("TrackedSkin: faces (T, 3) must be given with vertices")
         v = np.array(vertices, dtype=float)
@@ -494,7 +796,9 @@ class TrackedSkin:
         self.bracket = np.ascontiguousarray(TRACK_BRACKET_REL * layer.e[ske])
         self.tol = TRACK_TOL_REL * float(layer.e[p.skeletons].min())
         self._slot = np.full(layer.n_skeletons, -1, dtype=np.int64)
-        self._slot[p.skeletons] = 0
+        for i, g in enumerate(p.groups):  # one slot per group: blending in the kernel
+            self._slot[layer.graph.groups[g]] = i
+        self.evaluations = 0.0  # field evaluations per vertex in the last update
         self.local = np.zeros((len(v), 3))
         self.normal_local = np.zeros((len(v), 3))
         if len(v):
@@ -537,31 +841,56 @@ class TrackedSkin:
         x = np.empty((V, 3))
         n = np.empty((V, 3))
         res = np.empty(V)
+        nev = np.zeros(V, dtype=np.int64)
         p = layer.parts[self.part]
-        if V and not layer.deformations and len(p.groups) == 1:
+        if V:
+            boxes = [np.concatenate([d.lo, d.hi]) for d in layer.deformations
+                     if layer.group_part[d.group] == self.part]
+            boxes = np.array(boxes, dtype=float).reshape(-1, 6)
+            G = len(p.groups)
+            # rebinding in the kernel would lose the rest binding of abandoned vertices
+            rebind = self.warm_start and not len(boxes)
             _project_compiled(self.local, self.vframe, self.max_step, self.normal_local,
                               layer.frame_pos, layer.frame_mat, layer.c, self.tol,
-                              TRACK_NEWTON_ITERS, self.bracket,
-                              layer.compiled_args(self._slot), np.zeros(1), np.zeros((1, 3)),
-                              x, n, res)
-        elif V:
-            x, n, res = self._project_python(layer)
+                              TRACK_NEWTON_ITERS, self.bracket, layer.compiled_args(self._slot),
+                              np.ascontiguousarray(p.closed_adjacency), boxes, np.zeros(G),
+                              np.zeros((G, 3)), x, n, res, nev, rebind)
+            slow = np.nonzero(nev < 0)[0]
+            if len(slow):  # vertices that met a deformation box: the general path
+                x[slow], n[slow], res[slow], nev[slow] = self._project_python(
+                    layer, slow, count=True)
+            if self.warm_start and not rebind:
+                self._bind(layer, x, n)
+            self.evaluations = float(nev.mean())
         self.vertices, self.normals, self.residuals = x, n, res
-        if self.warm_start and V:
-            self._bind(layer, x, n)
         return x
 
-    def _project_python(self, layer: Layer):
-        """The general path (blended parts, contact deformations) through ``layer.field``."""
+    def _project_python(self, layer: Layer, idx=None, count: bool = False):
+        """The general path (contact deformations) through ``layer.field``.
+
+        Args:
+            layer: the layer.
+            idx: (m,) vertex indices (default all).
+            count: also return the field evaluations per vertex.
+
+        Returns:
+            (m, 3) positions, (m, 3) normals, (m,) residuals[, (m,) int64 evaluations].
+        """
         c = layer.c
-        M = layer.frame_mat[self.vframe]
-        x = np.einsum("vij,vj->vi", M, self.local) + layer.frame_pos[self.vframe]
+        if idx is None:
+            idx = np.arange(len(self.local))
+        vframe = self.vframe[idx]
+        max_step = self.max_step[idx]
+        M = layer.frame_mat[vframe]
+        x = np.einsum("vij,vj->vi", M, self.local[idx]) + layer.frame_pos[vframe]
+        nev = np.zeros(len(x), dtype=np.int64)
         todo = np.arange(len(x))
         xp = x.copy()
         step = np.zeros_like(x)
         prev = np.full(len(x), np.inf)
         for _ in range(TRACK_NEWTON_ITERS):
             f, g = layer.field(x[todo], self.part)
+            nev[todo] += 1
             gg = np.einsum("ij,ij->i", g, g)
             done = (gg >= _GRAD_TINY) & (np.abs(f - c) < self.tol * np.sqrt(gg))
             keep = ~(done | (gg < _GRAD_TINY))
@@ -575,22 +904,24 @@ class TrackedSkin:
             xp[ok] = x[ok]
             st = ((f[~worse] - c) / gg[~worse])[:, None] * g[~worse]
             ln = np.linalg.norm(st, axis=1)
-            step[ok] = st * np.minimum(1.0, self.max_step[ok] / np.maximum(ln, 1e-300))[:, None]
+            step[ok] = st * np.minimum(1.0, max_step[ok] / np.maximum(ln, 1e-300))[:, None]
             x[todo] = xp[todo] - step[todo]
         f, g = layer.field(x, self.part)
+        nev += 1
         gn = np.linalg.norm(g, axis=1)
         fail = ~((gn * gn >= _GRAD_TINY) & (np.abs(f - c) < self.tol * gn))
         if fail.any():
             i = np.nonzero(fail)[0]
-            d = np.einsum("vij,vj->vi", M[i], self.normal_local[i])
-            x[i] = self._bisect(layer, x[i], d, f[i] - c, self.bracket[i])
+            d = np.einsum("vij,vj->vi", M[i], self.normal_local[idx[i]])
+            x[i] = self._bisect(layer, x[i], d, f[i] - c, self.bracket[idx[i]])
             f[i], g[i] = layer.field(x[i], self.part)
+            nev[i] += 1 + 2 * _TRACK_BRACKET_SAMPLES + _TRACK_BISECTIONS
             gn = np.linalg.norm(g, axis=1)
         n = -g / np.maximum(gn, 1e-300)[:, None]
         with np.errstate(divide="ignore", invalid="ignore"):
             res = np.where(gn > 0, np.abs(f - c) / np.maximum(gn, 1e-300),
                            np.where(f == c, 0.0, np.inf))
-        return x, n, res
+        return (x, n, res, nev) if count else (x, n, res)
 
     def _bisect(self, layer: Layer, x0, d, f0, L):
         """Vectorised bracket search along d (+ side first) and bisection; (m, 3) points."""

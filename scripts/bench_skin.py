@@ -102,13 +102,14 @@ def _median_ms(fn, reps):
 
 
 def bench_skins(resolution: int = 128, track_vertices: int = 20000,
-                frames: int = 60) -> list[dict]:
+                frames: int = 60, reps: int = 15) -> list[dict]:
     """Run the two skin benchmarks.
 
     Args:
         resolution: marching-cubes cells across the character's largest extent.
         track_vertices: approximate vertex count of the tracked skin.
-        frames: frames of the tracked-skin run (a small pose change each).
+        frames: frames of the tracked-skin run (a small pose change each; run twice).
+        reps: repeats of each marching-cubes run.
 
     Returns:
         Rows with times in ms (medians); ``speedup = baseline_ms / flesh_ms``.
@@ -123,8 +124,17 @@ def bench_skins(resolution: int = 128, track_vertices: int = 20000,
     stats: dict = {}
     nb_mesh = skin_part(layer, 0, resolution, stats=stats)
     full = full_grid_skin(layer, 0, resolution)
-    t_nb = _median_ms(lambda: skin_part(layer, 0, resolution), 5)
-    t_full = _median_ms(lambda: full_grid_skin(layer, 0, resolution), 3)
+    # interleaved, many repeats: the machine is shared, so both see the same load
+    t_nb_s, t_full_s = [], []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        skin_part(layer, 0, resolution)
+        t1 = time.perf_counter()
+        full_grid_skin(layer, 0, resolution)
+        t_nb_s.append(t1 - t0)
+        t_full_s.append(time.perf_counter() - t1)
+    t_nb = 1e3 * float(np.median(t_nb_s))
+    t_full = 1e3 * float(np.median(t_full_s))
     rows.append({
         "name": f"skin: narrow-band MC, 20-skeleton character, {resolution}^3 effective",
         "flesh_ms": t_nb, "baseline_ms": t_full, "speedup": t_full / t_nb,
@@ -141,12 +151,12 @@ def bench_skins(resolution: int = 128, track_vertices: int = 20000,
     res = max(16, int(round(resolution * np.sqrt(track_vertices / len(nb_mesh.vertices)))))
     t_mc = _median_ms(lambda: skin_part(layer, 0, res), 3)
     dt = 1.0 / 60.0
-    poses = [pose(dt * (i + 1)) for i in range(frames)]
+    poses = [pose(dt * (i + 1)) for i in range(2 * frames)]  # continuous motion
     for warm in (False, True):
         layer.set_frames(*pose(0.0))
         ts = TrackedSkin(layer, 0, resolution=res, warm_start=warm)
-        t_up, t_frames, res_max = [], [], 0.0
-        for i in range(frames):
+        t_up, t_frames, res_max, evals = [], [], 0.0, []
+        for i in range(2 * frames):
             t0 = time.perf_counter()
             layer.set_frames(*poses[i])
             t1 = time.perf_counter()
@@ -155,6 +165,7 @@ def bench_skins(resolution: int = 128, track_vertices: int = 20000,
             t_frames.append(t1 - t0)
             t_up.append(t2 - t1)
             res_max = max(res_max, ts.residual)
+            evals.append(ts.evaluations)
         t_track = 1e3 * float(np.median(t_up[1:]))
         rows.append({
             "name": f"skin: tracked skin update ({'warm start' if warm else 'from rest'}), "
@@ -165,6 +176,7 @@ def bench_skins(resolution: int = 128, track_vertices: int = 20000,
             "ok": t_track <= 2.0,
             "set_frames_ms": 1e3 * float(np.median(t_frames[1:])),
             "max_residual_m": res_max,
+            "evaluations_per_vertex": float(np.mean(evals)),
             "mc_resolution": res,
         })
     return rows

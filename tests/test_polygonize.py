@@ -156,3 +156,71 @@ def test_tracked_skin_user_mesh_projects():
     ts = TrackedSkin(layer, 0, vertices=v, faces=m.faces)
     r = np.linalg.norm(ts.vertices - [0.1, 0.2, 0.3], axis=1)
     assert np.abs(r - 0.1).max() < 1e-9
+
+
+def _blended_limb():
+    """Three groups, a chain a - b - c (a and c do not blend): blended max of section 5.1."""
+    e = 0.06
+    k = make_kernel(e=e)
+    sk = [make_skeleton("a", "segment", [[0, 0, 0], [0.3, 0, 0]], k, frame=0),
+          make_skeleton("b", "point", [0.35, 0.0, 0.0], k, frame=1),
+          make_skeleton("c", "segment", [[0.4, 0, 0], [0.7, 0, 0]], k, frame=1)]
+    g = build_graph(["a", "b", "c"], groups={"a": ["a"], "b": ["b"], "c": ["c"]},
+                    blend=[("a", "b"), ("b", "c")])
+    return Layer(sk, g), e
+
+
+def test_narrow_band_equals_full_grid_blended():
+    layer, _ = _blended_limb()
+    assert len(layer.parts) == 1 and len(layer.parts[0].groups) == 3
+    stats = {}
+    nb = skin_part(layer, 0, 48, stats=stats)
+    full = full_grid_skin(layer, 0, 48)
+    assert stats["active_blocks"] < stats["blocks"]
+    assert np.array_equal(nb.faces, full.faces) and np.array_equal(nb.vertices, full.vertices)
+
+
+def _rigid_partner_deformation(layer, group, centre, radius):
+    from flesh.deform import Deformation, DeformParams
+
+    centre = np.asarray(centre, float)
+
+    def partner(p):  # a rigid ball: f2 = c - kappa sdf
+        d = np.linalg.norm(p - centre, axis=1)
+        g = -(p - centre) / np.maximum(d, 1e-12)[:, None] * layer.k[0]
+        return layer.c - layer.k[0] * (d - radius), g
+
+    pad = radius + 0.05
+    return Deformation(group, partner, layer.c, DeformParams.from_fractions(layer.c),
+                       rigid=True, lo=centre - pad, hi=centre + pad)
+
+
+def test_narrow_band_with_deformation_equals_full_grid():
+    layer, e = _blended_limb()
+    layer.deformations = [_rigid_partner_deformation(layer, 0, [0.15, 0.0, 0.08], 0.04)]
+    stats = {}
+    nb = skin_part(layer, 0, 48, stats=stats)
+    full = full_grid_skin(layer, 0, 48)
+    assert stats["active_blocks"] < stats["blocks"]
+    assert np.array_equal(nb.faces, full.faces) and np.array_equal(nb.vertices, full.vertices)
+
+
+@pytest.mark.parametrize("deformed", [False, True])
+def test_tracked_compiled_matches_general_path(deformed):
+    """Multi-group parts and deformations: the compiled kernel (and its hybrid with the
+    general path) gives the general path's result within rounding."""
+    layer, e = _blended_limb()
+    layer.set_frames(np.zeros((2, 3)), np.tile(np.eye(3), (2, 1, 1)))
+    ts = TrackedSkin(layer, 0, resolution=40)
+    R = _rot_z(0.4)
+    layer.set_frames(np.array([[0, 0, 0], [0.01, 0.02, 0.0]]), np.stack([np.eye(3), R]))
+    if deformed:
+        layer.deformations = [_rigid_partner_deformation(layer, 0, [0.15, 0.0, 0.08], 0.04)]
+    ts.update(layer)
+    x, n, res = ts._project_python(layer)
+    assert np.abs(ts.vertices - x).max() < 1e-9 * e
+    assert np.abs(ts.normals - n).max() < 1e-7
+    assert ts.residual < TRACK_TOL * e
+    f, g = layer.field(ts.vertices, 0)
+    assert (np.abs(f - layer.c) / np.linalg.norm(g, axis=1)).max() < TRACK_TOL * e
+    assert 1.0 <= ts.evaluations < 10.0
