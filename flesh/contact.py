@@ -42,12 +42,14 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 from skimage.measure import marching_cubes
 
 from flesh.deform import Deformation, DeformParams
 from flesh.errors import SpecError
-from flesh.obstacles import Obstacle
+from flesh.field import eval_point
+from flesh.obstacles import Obstacle, sdf_point
 
 log = logging.getLogger(__name__)
 
@@ -59,6 +61,7 @@ _MIN_INSIDE = 8  # grid points inside both objects below which the grid zooms in
 _PEN_SAMPLES = 4  # deepest samples whose penetration is root-found along the normal
 _PEN_GRID = 24  # samples per ray and refinement: span / 24^3 ~ 1e-5 of the box diagonal
 _GROW_RIGID = 2.0  # rigid deformation box: obstacle AABB grown by GROW c / kappa (deform.py)
+_PEN_LIN = np.linspace(0.0, 1.0, _PEN_GRID)
 
 
 @dataclass(frozen=True)
@@ -152,6 +155,451 @@ def _norm(v):
     return np.sqrt(np.einsum("ij,ij->i", v, v))
 
 
+# -- compiled narrow phase ---------------------------------------------------------------
+# Every kernel takes side 1 as the 10 arrays of ``Layer.compiled_args(slot)`` (A1), side 2
+# the same for its layer (A2; for a pair in one layer the same arrays with another slot map)
+# and an obstacle as ``Obstacle.compiled_args()`` (O; a dummy when side 2 is deformable).
+# No NRT: array arguments are passed without reference counting (see flesh.field).
+
+_NB = dict(cache=True, _nrt=False, error_model="numpy")
+_NBI = dict(cache=True, inline="always", error_model="numpy")
+
+
+@nb.njit(**_NBI)
+def _lin(i, n, lo, hi):
+    """np.linspace(lo, hi, n)[i], bit for bit (i * step + lo, the last one exactly hi)."""
+    if i == n - 1:
+        return hi
+    return i * ((hi - lo) / (n - 1)) + lo
+
+
+@nb.njit(**_NBI)
+def _side(px, py, pz, geo, dims, start, items, sph, prims, pskel, kern, eps, slot, vb, gb):
+    """(f, gx, gy, gz): the one-slot field sum of a layer at p (slot map: 0 or -1)."""
+    vb[0] = 0.0
+    gb[0, 0] = 0.0
+    gb[0, 1] = 0.0
+    gb[0, 2] = 0.0
+    eval_point(px, py, pz, geo, dims, start, items, sph, prims, pskel, kern, eps, slot, vb, gb)
+    return vb[0], gb[0, 0], gb[0, 1], gb[0, 2]
+
+
+@nb.njit(**_NB)
+def _coarse_kernel(lo, hi, n, c, r, rigid,
+                   geo1, dims1, start1, items1, sph1, prims1, pskel1, kern1, eps1, slot1,
+                   geo2, dims2, start2, items2, sph2, prims2, pskel2, kern2, eps2, slot2,
+                   ot, osize, opos, omat, ohn, ohoff, ohtri, vb, gb, box):
+    """Candidates of the coarse grid (n^3 points over [lo, hi]): first-order cell bound of
+    both sides; returns their count and writes their bounding box (lo, hi) into box (6,)."""
+    cnt = 0
+    for a in range(3):
+        box[a] = np.inf
+        box[3 + a] = -np.inf
+    for i in range(n):
+        px = _lin(i, n, lo[0], hi[0])
+        for j in range(n):
+            py = _lin(j, n, lo[1], hi[1])
+            for k in range(n):
+                pz = _lin(k, n, lo[2], hi[2])
+                f1, gx, gy, gz = _side(px, py, pz, geo1, dims1, start1, items1, sph1, prims1,
+                                       pskel1, kern1, eps1, slot1, vb, gb)
+                if not f1 + math.sqrt(gx * gx + gy * gy + gz * gz) * r >= c:
+                    continue
+                if rigid:
+                    f2, gx, gy, gz = sdf_point(px, py, pz, ot, osize, opos, omat, ohn, ohoff,
+                                               ohtri)
+                    ok = f2 - r <= 0.0
+                else:
+                    f2, gx, gy, gz = _side(px, py, pz, geo2, dims2, start2, items2, sph2,
+                                           prims2, pskel2, kern2, eps2, slot2, vb, gb)
+                    ok = f2 + math.sqrt(gx * gx + gy * gy + gz * gz) * r >= c
+                if ok:
+                    cnt += 1
+                    box[0] = min(box[0], px)
+                    box[1] = min(box[1], py)
+                    box[2] = min(box[2], pz)
+                    box[3] = max(box[3], px)
+                    box[4] = max(box[4], py)
+                    box[5] = max(box[5], pz)
+    return cnt
+
+
+@nb.njit(**_NB)
+def _fine_side2(i, j, k, idx, lo, hi, dims, c, rh, rigid,
+                geo2, dims2, start2, items2, sph2, prims2, pskel2, kern2, eps2, slot2,
+                ot, osize, opos, omat, ohn, ohoff, ohtri, vb, gb, f1, n1, vol):
+    """Side 2 at fine point (i, j, k): writes vol, returns (near, both)."""
+    px = _lin(i, dims[0], lo[0], hi[0])
+    py = _lin(j, dims[1], lo[1], hi[1])
+    pz = _lin(k, dims[2], lo[2], hi[2])
+    v1 = f1[idx]
+    if rigid:
+        v2, gx, gy, gz = sdf_point(px, py, pz, ot, osize, opos, omat, ohn, ohoff, ohtri)
+        vol[idx] = v2
+        return v1 + n1[idx] * rh >= c and v2 - rh <= 0.0, v1 >= c and v2 <= 0.0
+    v2, gx, gy, gz = _side(px, py, pz, geo2, dims2, start2, items2, sph2, prims2, pskel2,
+                           kern2, eps2, slot2, vb, gb)
+    vol[idx] = v1 - v2
+    return (v1 + n1[idx] * rh >= c and v2 + math.sqrt(gx * gx + gy * gy + gz * gz) * rh >= c,
+            v1 >= c and v2 >= c)
+
+
+@nb.njit(**_NB)
+def _fine_kernel(lo, hi, dims, c, rh, msp, rigid,
+                 geo1, dims1, start1, items1, sph1, prims1, pskel1, kern1, eps1, slot1,
+                 geo2, dims2, start2, items2, sph2, prims2, pskel2, kern2, eps2, slot2,
+                 ot, osize, opos, omat, ohn, ohoff, ohtri, vb, gb,
+                 f1, n1, vol, mask, done, box, counts):
+    """The fine grid (dims over [lo, hi], C order as np.meshgrid(indexing="ij")), first part.
+
+    Side 1 everywhere: f1, n1 = |grad f1|, mask = f1 + n1 msp >= c (the marching-cubes mask).
+    Side 2 only where f1 + n1 rh >= c: the near test (within half a cell diagonal of both
+    insides) and the both test (f1 >= c, f2 >= c) are false elsewhere. Writes counts = (near,
+    both), the bounding box of the near points into box (6,), vol (float32: f1 - f2, rigid
+    sdf) and done where side 2 was evaluated; :func:`_fine_vol_kernel` completes vol.
+    """
+    d0, d1, d2 = dims[0], dims[1], dims[2]
+    nn = 0
+    nb_ = 0
+    for a in range(3):
+        box[a] = np.inf
+        box[3 + a] = -np.inf
+    idx = 0
+    for i in range(d0):
+        px = _lin(i, d0, lo[0], hi[0])
+        for j in range(d1):
+            py = _lin(j, d1, lo[1], hi[1])
+            for k in range(d2):
+                pz = _lin(k, d2, lo[2], hi[2])
+                v, gx, gy, gz = _side(px, py, pz, geo1, dims1, start1, items1, sph1, prims1,
+                                      pskel1, kern1, eps1, slot1, vb, gb)
+                g = math.sqrt(gx * gx + gy * gy + gz * gz)
+                f1[idx] = v
+                n1[idx] = g
+                mask[idx] = v + g * msp >= c
+                done[idx] = False
+                if v + g * rh >= c:
+                    done[idx] = True
+                    near, both = _fine_side2(i, j, k, idx, lo, hi, dims, c, rh, rigid,
+                                             geo2, dims2, start2, items2, sph2, prims2, pskel2,
+                                             kern2, eps2, slot2, ot, osize, opos, omat, ohn,
+                                             ohoff, ohtri, vb, gb, f1, n1, vol)
+                    if near:
+                        nn += 1
+                        box[0] = min(box[0], px)
+                        box[1] = min(box[1], py)
+                        box[2] = min(box[2], pz)
+                        box[3] = max(box[3], px)
+                        box[4] = max(box[4], py)
+                        box[5] = max(box[5], pz)
+                    if both:
+                        nb_ += 1
+                idx += 1
+    counts[0] = nn
+    counts[1] = nb_
+
+
+@nb.njit(**_NB)
+def _fine_vol_kernel(lo, hi, dims, c, rh, rigid,
+                     geo2, dims2, start2, items2, sph2, prims2, pskel2, kern2, eps2, slot2,
+                     ot, osize, opos, omat, ohn, ohoff, ohtri, vb, gb, f1, n1, vol, mask, done):
+    """Complete vol for marching cubes: side 2 wherever a cell with a masked origin has the
+    point as a corner (marching cubes reads no other value); 0 at the points it never reads."""
+    d0, d1, d2 = dims[0], dims[1], dims[2]
+    idx = 0
+    for i in range(d0):
+        for j in range(d1):
+            for k in range(d2):
+                if not done[idx]:
+                    nd = False
+                    for di in range(2):
+                        if i - di < 0:
+                            continue
+                        for dj in range(2):
+                            if j - dj < 0:
+                                continue
+                            for dk in range(2):
+                                if k - dk >= 0 and mask[idx - (di * d1 + dj) * d2 - dk]:
+                                    nd = True
+                    if nd:
+                        _fine_side2(i, j, k, idx, lo, hi, dims, c, rh, rigid,
+                                    geo2, dims2, start2, items2, sph2, prims2, pskel2, kern2,
+                                    eps2, slot2, ot, osize, opos, omat, ohn, ohoff, ohtri, vb,
+                                    gb, f1, n1, vol)
+                    else:
+                        vol[idx] = 0.0
+                idx += 1
+
+
+@nb.njit(**_NB)
+def _fine_rigid_kernel(lo, hi, dims, c, rh, msp, final,
+                       geo1, dims1, start1, items1, sph1, prims1, pskel1, kern1, eps1, slot1,
+                       ot, osize, opos, omat, ohn, ohoff, ohtri, vb, gb,
+                       sd, vol, mask, done, box, counts):
+    """:func:`_fine_kernel` against an obstacle, where vol = sdf alone: the sdf everywhere;
+    side 1 where sdf <= rh (the near and both tests are false elsewhere) and, when ``final``,
+    at the origins of the cells whose sdf changes sign (or touches 0), the only cells where
+    marching cubes reads the mask (elsewhere the mask is left False: no triangle either way).
+    Call with final=False first; a later call with final=True completes the mask."""
+    d0, d1, d2 = dims[0], dims[1], dims[2]
+    if not final:
+        idx = 0
+        for i in range(d0):
+            px = _lin(i, d0, lo[0], hi[0])
+            for j in range(d1):
+                py = _lin(j, d1, lo[1], hi[1])
+                for k in range(d2):
+                    pz = _lin(k, d2, lo[2], hi[2])
+                    v2, gx, gy, gz = sdf_point(px, py, pz, ot, osize, opos, omat, ohn, ohoff,
+                                               ohtri)
+                    sd[idx] = v2
+                    vol[idx] = v2
+                    idx += 1
+        nn = 0
+        nb_ = 0
+        for a in range(3):
+            box[a] = np.inf
+            box[3 + a] = -np.inf
+        idx = 0
+        for i in range(d0):
+            px = _lin(i, d0, lo[0], hi[0])
+            for j in range(d1):
+                py = _lin(j, d1, lo[1], hi[1])
+                for k in range(d2):
+                    mask[idx] = False
+                    done[idx] = False
+                    v2 = sd[idx]
+                    if v2 - rh <= 0.0:
+                        pz = _lin(k, d2, lo[2], hi[2])
+                        v, gx, gy, gz = _side(px, py, pz, geo1, dims1, start1, items1, sph1,
+                                              prims1, pskel1, kern1, eps1, slot1, vb, gb)
+                        g = math.sqrt(gx * gx + gy * gy + gz * gz)
+                        mask[idx] = v + g * msp >= c
+                        done[idx] = True
+                        if v + g * rh >= c:
+                            nn += 1
+                            box[0] = min(box[0], px)
+                            box[1] = min(box[1], py)
+                            box[2] = min(box[2], pz)
+                            box[3] = max(box[3], px)
+                            box[4] = max(box[4], py)
+                            box[5] = max(box[5], pz)
+                        if v >= c and v2 <= 0.0:
+                            nb_ += 1
+                    idx += 1
+        counts[0] = nn
+        counts[1] = nb_
+        return
+    idx = 0
+    for i in range(d0):
+        px = _lin(i, d0, lo[0], hi[0])
+        for j in range(d1):
+            py = _lin(j, d1, lo[1], hi[1])
+            for k in range(d2):
+                if not done[idx] and i < d0 - 1 and j < d1 - 1 and k < d2 - 1:
+                    pos = False
+                    neg = False
+                    for di in range(2):
+                        for dj in range(2):
+                            for dk in range(2):
+                                w = vol[idx + (di * d1 + dj) * d2 + dk]
+                                if w > 0.0:
+                                    pos = True
+                                elif w < 0.0:
+                                    neg = True
+                                else:
+                                    pos = True
+                                    neg = True
+                    if pos and neg:
+                        pz = _lin(k, d2, lo[2], hi[2])
+                        v, gx, gy, gz = _side(px, py, pz, geo1, dims1, start1, items1, sph1,
+                                              prims1, pskel1, kern1, eps1, slot1, vb, gb)
+                        mask[idx] = v + math.sqrt(gx * gx + gy * gy + gz * gz) * msp >= c
+                idx += 1
+
+
+@nb.njit(**_NB)
+def _samples_kernel(x, rigid, same, s1, ord1, ord2,
+                    geo1, dims1, start1, items1, sph1, prims1, pskel1, kern1, eps1, sk1,
+                    geo2, dims2, start2, items2, sph2, prims2, pskel2, kern2, eps2, sk2,
+                    ot, osize, opos, omat, ohn, ohoff, ohtri, wgb,
+                    f1, g1, f2, g2, W):
+    """One Newton step of each sample x (K, 3) onto the contact surface (in place), then
+    both sides' fields and the per-skeleton contributions W (K, S) at the snapped points.
+
+    sk1/sk2 map skeletons onto the columns of W (side 2's from s1 on); each side's sum adds
+    its columns in increasing skeleton order, as eval_point adds them, so the sums equal
+    ``Layer.group_sums`` bit for bit."""
+    S = W.shape[1]
+    for m in range(x.shape[0]):
+        px, py, pz = x[m, 0], x[m, 1], x[m, 2]
+        w = W[m]
+        for it in range(2):
+            for t in range(S):
+                w[t] = 0.0
+                wgb[t, 0] = 0.0
+                wgb[t, 1] = 0.0
+                wgb[t, 2] = 0.0
+            eval_point(px, py, pz, geo1, dims1, start1, items1, sph1, prims1, pskel1, kern1,
+                       eps1, sk1, w, wgb)
+            if not rigid and not same:
+                eval_point(px, py, pz, geo2, dims2, start2, items2, sph2, prims2, pskel2,
+                           kern2, eps2, sk2, w, wgb)
+            v1 = 0.0
+            a0 = 0.0
+            a1 = 0.0
+            a2 = 0.0
+            for t in ord1:
+                v1 += w[t]
+                a0 += wgb[t, 0]
+                a1 += wgb[t, 1]
+                a2 += wgb[t, 2]
+            if rigid:
+                v2, b0, b1, b2 = sdf_point(px, py, pz, ot, osize, opos, omat, ohn, ohoff, ohtri)
+            else:
+                v2 = 0.0
+                b0 = 0.0
+                b1 = 0.0
+                b2 = 0.0
+                for t in ord2:
+                    v2 += w[s1 + t]
+                    b0 += wgb[s1 + t, 0]
+                    b1 += wgb[s1 + t, 1]
+                    b2 += wgb[s1 + t, 2]
+            if it == 1:
+                break
+            if rigid:
+                s, q0, q1, q2 = v2, b0, b1, b2
+            else:
+                s, q0, q1, q2 = v1 - v2, a0 - b0, a1 - b1, a2 - b2
+            u = s / max(q0 * q0 + q1 * q1 + q2 * q2, _TINY)
+            px = px - u * q0
+            py = py - u * q1
+            pz = pz - u * q2
+        x[m, 0], x[m, 1], x[m, 2] = px, py, pz
+        f1[m] = v1
+        g1[m, 0], g1[m, 1], g1[m, 2] = a0, a1, a2
+        f2[m] = v2
+        g2[m, 0], g2[m, 1], g2[m, 2] = b0, b1, b2
+
+
+@nb.njit(**_NB)
+def _exit_kernel(x0, n0, sign, span, c, lin,
+                 geo, dims, start, items, sph, prims, pskel, kern, eps, slot, vb, gb, out):
+    """Distance along sign*n0 from each x0 (inside the one-slot field) to where the field
+    drops below c: a grid of len(lin) distances, refined twice on sub-grids (the first
+    sample outside ends a scan)."""
+    G = lin.shape[0]
+    for m in range(x0.shape[0]):
+        lo = 0.0
+        width = span
+        for _ in range(3):
+            last = G - 1
+            for j in range(G):
+                t = lo + width * lin[j]
+                st = sign * t
+                f, _gx, _gy, _gz = _side(x0[m, 0] + st * n0[m, 0], x0[m, 1] + st * n0[m, 1],
+                                        x0[m, 2] + st * n0[m, 2], geo, dims, start, items,
+                                        sph, prims, pskel, kern, eps, slot, vb, gb)
+                if not f >= c:
+                    last = max(j - 1, 0)
+                    break
+            lo = lo + width * lin[last]
+            width = width / (G - 1)
+        out[m] = lo + 0.5 * width
+
+
+@nb.njit(**_NB)
+def _vel_kernel(v, sk, w, x, out):
+    """out (K, 3) = sum_j w[:, j] (v_j + omega_j x (x - o_j)), rows v[sk[j]] = [v, omega, o]."""
+    for k in range(x.shape[0]):
+        out[k, 0] = 0.0
+        out[k, 1] = 0.0
+        out[k, 2] = 0.0
+    for j in range(sk.shape[0]):
+        r = v[sk[j]]
+        for k in range(x.shape[0]):
+            dx, dy, dz = x[k, 0] - r[6], x[k, 1] - r[7], x[k, 2] - r[8]
+            ww = w[k, j]
+            out[k, 0] += ww * (r[0] + (r[4] * dz - r[5] * dy))
+            out[k, 1] += ww * (r[1] + (r[5] * dx - r[3] * dz))
+            out[k, 2] += ww * (r[2] + (r[3] * dy - r[4] * dx))
+
+
+@nb.njit(**_NB)
+def _bounds_kernel(prims, prim_skel, kern, eps, skel_group, out):
+    """Support AABB (lo, hi) of each group's primitives into out (G, 6), as
+    ``Layer.group_bounds`` computes them (inf / -inf for an empty group)."""
+    for g in range(out.shape[0]):
+        for a in range(3):
+            out[g, a] = np.inf
+            out[g, 3 + a] = -np.inf
+    for p in range(prims.shape[0]):
+        s = prim_skel[p]
+        g = skel_group[s]
+        if g < 0:
+            continue
+        ext = max(prims[p, 10], prims[p, 11]) + kern[s, 4] - kern[s, 2] + eps[s]
+        ext = max(ext, 0.0)
+        t = prims[p, 0]
+        npts = 1 if t == 0 else (2 if t == 1 else 3)
+        for a in range(3):
+            mn = prims[p, 1 + a]
+            mx = mn
+            for q in range(1, npts):
+                mn = min(mn, prims[p, 1 + 3 * q + a])
+                mx = max(mx, prims[p, 1 + 3 * q + a])
+            out[g, a] = min(out[g, a], mn - ext)
+            out[g, 3 + a] = max(out[g, 3 + a], mx + ext)
+
+
+@nb.njit(**_NB)
+def _tri_kernel(verts, faces, tlo, x, areas):
+    """Centroids x (T, 3) and areas (T,) of the marching-cubes triangles (verts in the grid
+    frame, float32; tlo the grid origin)."""
+    for t in range(faces.shape[0]):
+        a, b, d = faces[t, 0], faces[t, 1], faces[t, 2]
+        ax = np.float64(verts[a, 0]) + tlo[0]
+        ay = np.float64(verts[a, 1]) + tlo[1]
+        az = np.float64(verts[a, 2]) + tlo[2]
+        bx = np.float64(verts[b, 0]) + tlo[0]
+        by = np.float64(verts[b, 1]) + tlo[1]
+        bz = np.float64(verts[b, 2]) + tlo[2]
+        cx = np.float64(verts[d, 0]) + tlo[0]
+        cy = np.float64(verts[d, 1]) + tlo[1]
+        cz = np.float64(verts[d, 2]) + tlo[2]
+        x[t, 0] = (ax + bx + cx) / 3.0
+        x[t, 1] = (ay + by + cy) / 3.0
+        x[t, 2] = (az + bz + cz) / 3.0
+        ux, uy, uz = bx - ax, by - ay, bz - az
+        vx, vy, vz = cx - ax, cy - ay, cz - az
+        nx = uy * vz - uz * vy
+        ny = uz * vx - ux * vz
+        nz = ux * vy - uy * vx
+        areas[t] = 0.5 * math.sqrt(nx * nx + ny * ny + nz * nz)
+
+
+@nb.njit(**_NB)
+def _distribute_kernel(sk, bodies, w, x, fk, o_sk, o_body, o_x, o_f):
+    """Rows (sample k, skeleton j) with w[k, j] > 0, in row-major order: skeleton, body,
+    point x[k] and force w[k, j] fk[k]. Returns the number of rows written."""
+    n = 0
+    for k in range(w.shape[0]):
+        for j in range(w.shape[1]):
+            ww = w[k, j]
+            if ww > 0:
+                s = sk[j]
+                o_sk[n] = s
+                o_body[n] = bodies[s]
+                o_x[n, 0], o_x[n, 1], o_x[n, 2] = x[k, 0], x[k, 1], x[k, 2]
+                o_f[n, 0], o_f[n, 1], o_f[n, 2] = ww * fk[k, 0], ww * fk[k, 1], ww * fk[k, 2]
+                n += 1
+    return n
+
+
+_NO_OBSTACLE = Obstacle("sphere", [1.0, 0.0, 0.0]).compiled_args()
+
+
 def _check_velocity(v, n_skel, li):
     if v is None:
         return None
@@ -213,6 +661,7 @@ class ContactSolver:
         self._graphs: list = [None] * len(self.layers)
         self._pairs: list = []
         self._bodies: dict[int, np.ndarray] = {}
+        self._plans: dict = {}
 
     # -- bookkeeping ---------------------------------------------------------------------
     def _refresh(self) -> None:
@@ -221,11 +670,11 @@ class ContactSolver:
             key = (L.grid, L.graph)
             if self._bounds[li] is None or self._bounds[li][0][0] is not key[0] \
                     or self._bounds[li][0][1] is not key[1]:
-                bb = []
-                for g in range(L.graph.n_groups):
-                    lo, hi = L.group_bounds(g)
-                    bb.append(tuple(float(v) for v in (*lo, *hi)))
-                self._bounds[li] = (key, bb)
+                # Layer.group_bounds of every group in one compiled pass
+                out = np.empty((L.graph.n_groups, 6))
+                _bounds_kernel(L.prims, L.prim_skel, L.kern, L.eps,
+                               np.ascontiguousarray(L.graph.skeleton_group, dtype=np.int64), out)
+                self._bounds[li] = (key, [tuple(row) for row in out.tolist()])
             if self._graphs[li] is not L.graph:
                 self._graphs[li] = L.graph
                 changed = True
@@ -330,62 +779,114 @@ class ContactSolver:
         v2, g2, _ = self.layers[lb].group_sums(pts, [b], deformed=False)
         return v1[:, 0], g1[:, 0], v2[:, 0], g2[:, 0]
 
+    def _plan(self, la, a, lb, b, rigid):
+        """Per-pair slot maps, cached while the blending graphs stay the same objects:
+        one-slot maps of each side (coarse/fine grids, penetration), per-skeleton column maps
+        (samples: sums and weights in one pass) and the columns in increasing skeleton order."""
+        key = (la, a, lb, b, rigid)
+        L1 = self.layers[la]
+        L2 = L1 if rigid else self.layers[lb]
+        p = self._plans.get(key)
+        if p is not None and p[0] is L1.graph and p[1] is L2.graph:
+            return p[2]
+        g1 = np.asarray(L1.graph.groups[a], dtype=np.int64)
+        one1 = np.full(L1.n_skeletons, -1, dtype=np.int64)
+        one1[g1] = 0
+        sk1 = np.full(L1.n_skeletons, -1, dtype=np.int64)
+        sk1[g1] = np.arange(len(g1))
+        ord1 = np.argsort(g1, kind="stable").astype(np.int64)
+        if rigid:
+            g2 = np.zeros(0, dtype=np.int64)
+            one2, sk2, ord2 = one1, sk1, np.zeros(0, dtype=np.int64)
+        else:
+            g2 = np.asarray(L2.graph.groups[b], dtype=np.int64)
+            one2 = np.full(L2.n_skeletons, -1, dtype=np.int64)
+            one2[g2] = 0
+            ord2 = np.argsort(g2, kind="stable").astype(np.int64)
+            if la == lb:  # one pass: both groups' skeletons in one column map
+                sk1 = sk1.copy()
+                sk1[g2] = len(g1) + np.arange(len(g2))
+                sk2 = sk1
+            else:
+                sk2 = np.full(L2.n_skeletons, -1, dtype=np.int64)
+                sk2[g2] = len(g1) + np.arange(len(g2))
+        S = len(g1) + len(g2)
+        plan = (g1, g2, one1, one2, sk1, sk2, ord1, ord2, S,
+                np.zeros(1), np.zeros((1, 3)), np.zeros(S), np.zeros((S, 3)))
+        self._plans[key] = (L1.graph, L2.graph, plan)
+        return plan
+
     def _narrow(self, la, a, lb, b, obst, A, B, vels):
         c = self.c
         rigid = obst is not None
+        same = (not rigid) and la == lb
+        L1 = self.layers[la]
+        L2 = L1 if rigid else self.layers[lb]
+        g1s, g2s, one1, one2, sk1, sk2, ord1, ord2, S, vb, gb, wb, wgb = \
+            self._plan(la, a, lb, b, rigid)
+        A1 = L1.compiled_args(one1)
+        A2 = L2.compiled_args(one2)
+        O = obst.compiled_args() if rigid else _NO_OBSTACLE
         lo = np.maximum(A[:3], B[:3])
         hi = np.minimum(A[3:], B[3:])
         # 1. coarse candidates
         nc = self.params.coarse
-        pts = _grid(lo, hi, (nc, nc, nc))
         hc = (hi - lo) / (nc - 1)
         r = float(np.linalg.norm(hc))
-        f1, g1, f2, g2 = self._fields(la, a, lb, b, obst, pts)
-        cand = f1 + _norm(g1) * r >= c
-        if rigid:
-            cand &= f2 - r <= 0.0
-        else:
-            cand &= f2 + _norm(g2) * r >= c
-        if not cand.any():
+        box = np.empty(6)
+        if _coarse_kernel(lo, hi, nc, c, r, rigid, *A1, *A2, *O, vb, gb, box) == 0:
             return None
-        q = pts[cand]
-        tlo = np.maximum(q.min(axis=0) - hc, lo)
-        thi = np.minimum(q.max(axis=0) + hc, hi)
+        tlo = np.maximum(box[:3] - hc, lo)
+        thi = np.minimum(box[3:] + hc, hi)
         # 2. fine grid, about resolution^3 points, near-cubic cells
         ext = np.maximum(thi - tlo, 1e-12)
         res = self.params.resolution
         h = (float(np.prod(ext)) / (res - 1) ** 3) ** (1.0 / 3.0)
         h = max(h, float(ext.max()) / (4 * res))  # a flat box: keep the count bounded
         dims = tuple(int(max(3, math.ceil(e / h) + 1)) for e in ext)
-        n_points = len(pts)
+        n_points = nc ** 3
+        counts = np.zeros(2, dtype=np.int64)
         for refine in range(_REFINE + 1):
-            fpts = _grid(tlo, thi, dims)
-            f1, g1, f2, g2 = self._fields(la, a, lb, b, obst, fpts)
-            n_points += len(fpts)
+            N = dims[0] * dims[1] * dims[2]
+            f1 = np.empty(N)
+            n1 = np.empty(N)
+            vol = np.empty(dims, dtype=np.float32)
+            mask = np.empty(dims, dtype=np.bool_)
+            need = np.empty(N, dtype=np.bool_)
+            n_points += N
             spacing = tuple(float(e / (n - 1)) for e, n in zip(ext, dims, strict=True))
             # a lens thinner than a cell holds no grid point: test within half a cell
             # diagonal to first order (false positives die below: depth > 0 on the surface)
-            rh = 0.5 * float(np.linalg.norm(spacing))
-            near = (f1 + _norm(g1) * rh >= c) & ((f2 - rh <= 0.0) if rigid
-                                                 else (f2 + _norm(g2) * rh >= c))
-            if not near.any():
-                return None
-            both = (f1 >= c) & ((f2 <= 0.0) if rigid else (f2 >= c))
-            if both.sum() >= _MIN_INSIDE or refine == _REFINE:
-                break
+            msp = float(np.linalg.norm(spacing))
+            rh = 0.5 * msp
+            dd = np.asarray(dims, dtype=np.int64)
+            if rigid:
+                _fine_rigid_kernel(tlo, thi, dd, c, rh, msp, False, *A1, *O, vb, gb, f1,
+                                   vol.reshape(-1), mask.reshape(-1), need, box, counts)
+                if counts[0] == 0:
+                    return None
+                if counts[1] >= _MIN_INSIDE or refine == _REFINE:
+                    _fine_rigid_kernel(tlo, thi, dd, c, rh, msp, True, *A1, *O, vb, gb, f1,
+                                       vol.reshape(-1), mask.reshape(-1), need, box, counts)
+                    break
+            else:
+                _fine_kernel(tlo, thi, dd, c, rh, msp, rigid, *A1, *A2, *O, vb, gb, f1, n1,
+                             vol.reshape(-1), mask.reshape(-1), need, box, counts)
+                if counts[0] == 0:
+                    return None
+                if counts[1] >= _MIN_INSIDE or refine == _REFINE:
+                    _fine_vol_kernel(tlo, thi, dd, c, rh, rigid, *A2, *O, vb, gb, f1, n1,
+                                     vol.reshape(-1), mask.reshape(-1), need)
+                    break
             # too few grid points inside both: zoom the grid onto the near-contact region
-            q = fpts[near]
             sp = np.asarray(spacing)
-            tlo = np.maximum(q.min(axis=0) - sp, lo)
-            thi = np.minimum(q.max(axis=0) + sp, hi)
+            tlo = np.maximum(box[:3] - sp, lo)
+            thi = np.minimum(box[3:] + sp, hi)
             ext = np.maximum(thi - tlo, 1e-12)
             h = (float(np.prod(ext)) / (res - 1) ** 3) ** (1.0 / 3.0)
             h = max(h, float(ext.max()) / (4 * res))
             dims = tuple(int(max(3, math.ceil(e / h) + 1)) for e in ext)
-        # 3. contact surface
-        vol = (f2 if rigid else f1 - f2).reshape(dims)
-        margin = _norm(g1) * float(np.linalg.norm(spacing))
-        mask = (f1 + margin >= c).reshape(dims)
+        # 3. contact surface (vol holds f1 - f2, rigid sdf, wherever the masked cells read)
         try:
             verts, faces, _, _ = marching_cubes(vol, 0.0, spacing=spacing, mask=mask,
                                                 allow_degenerate=True)
@@ -393,21 +894,26 @@ class ContactSolver:
             return None
         if len(faces) == 0:
             return None
-        v = verts.astype(np.float64) + tlo
-        tri = v[faces]
-        x = tri.mean(axis=1)
-        areas = 0.5 * _norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
-        # one Newton step onto the surface
-        f1, g1, f2, g2 = self._fields(la, a, lb, b, obst, x)
-        s, gs = (f2, g2) if rigid else (f1 - f2, g1 - g2)
-        x = x - (s / np.maximum(np.einsum("ij,ij->i", gs, gs), _TINY))[:, None] * gs
-        f1, g1, f2, g2 = self._fields(la, a, lb, b, obst, x)
+        x = np.empty((len(faces), 3))
+        areas = np.empty(len(faces))
+        _tri_kernel(verts, faces, tlo, x, areas)
+        # one Newton step onto the surface, then both fields and the per-skeleton weights
+        K = len(x)
+        f1 = np.empty(K)
+        g1 = np.empty((K, 3))
+        f2 = np.empty(K)
+        g2 = np.empty((K, 3))
+        Wall = np.empty((K, S))
+        _samples_kernel(x, rigid, same, len(g1s), ord1, ord2,
+                        *L1.compiled_args(sk1), *L2.compiled_args(sk2), *O, wgb,
+                        f1, g1, f2, g2, Wall)
         depth = f1 - c if rigid else 0.5 * (f1 + f2) - c
         keep = (depth > 0.0) & (areas > 0.0)
         if not keep.any():
             return None
-        x, areas, depth = x[keep], areas[keep], depth[keep]
-        f1, g1, f2, g2 = f1[keep], g1[keep], f2[keep], g2[keep]
+        if not keep.all():
+            x, areas, depth = x[keep], areas[keep], depth[keep]
+            f1, g1, f2, g2, Wall = f1[keep], g1[keep], f2[keep], g2[keep], Wall[keep]
         gs = g2 if rigid else g1 - g2
         n = gs / np.maximum(_norm(gs), _TINY)[:, None]
         # 4. pressure with damping
@@ -417,28 +923,27 @@ class ContactSolver:
         else:
             m2 = self.materials[lb]
             P, D = 0.5 * (m1.pressure + m2.pressure), 0.5 * (m1.damping + m2.damping)
-        sk1, W1 = self._weights(la, a, x)
-        v1 = _vel(vels[la], sk1, W1, x)
+        W1 = _normalise(Wall[:, :len(g1s)])
+        v1 = _vel(vels[la], g1s, W1, x)
         if rigid:
             v2 = obst.velocity_at(x)
         else:
-            sk2, W2 = self._weights(lb, b, x)
-            v2 = _vel(vels[lb], sk2, W2, x)
+            W2 = _normalise(Wall[:, len(g1s):])
+            v2 = _vel(vels[lb], g2s, W2, x)
         vapp = np.einsum("ij,ij->i", v2 - v1, n)
         pressure = np.maximum(P * depth + D * vapp, 0.0)
         fk = (areas * pressure)[:, None] * n
         total = fk.sum(axis=0)
-        max_pen = self._penetration(la, a, lb, b, obst, x, n, depth, A, B)
+        max_pen = self._penetration(A1, A2, vb, gb, rigid, x, n, depth, A, B)
         # 5. distribute to skeletons
-        F1 = self._distribute(la, sk1, W1, x, fk)
+        F1 = self._distribute(la, g1s, W1, x, fk)
         if rigid:
             F2 = ContactForce(-1, np.full(len(x), -1, dtype=np.int64),
                               np.full(len(x), obst.body, dtype=np.int64), x, -fk)
         else:
-            F2 = self._distribute(lb, sk2, W2, x, -fk)
+            F2 = self._distribute(lb, g2s, W2, x, -fk)
         # 6. deformations
         wts = areas * pressure
-        xc = (wts @ x) / wts.sum() if wts.sum() > 0 else x.mean(axis=0)
         wn = wts / wts.sum() if wts.sum() > 0 else np.full(len(x), 1.0 / len(x))
         D2 = wn @ (v2 - v1)  # relative velocity of side 2, averaged over the patch
         self._install(la, a, lb, b, obst, A, B, D2)
@@ -446,55 +951,39 @@ class ContactSolver:
         return ContactPatch(("layer", la, a), side2, x, areas, n, depth, pressure, total,
                             max_pen, F1, F2, n_points)
 
-    def _penetration(self, la, a, lb, b, obst, x, n, depth, A, B) -> float:
+    def _penetration(self, A1, A2, vb, gb, rigid, x, n, depth, A, B) -> float:
         """Largest interpenetration of the undeformed objects, m, measured along the contact
         normal through the deepest samples: rigid, the distance from the obstacle's surface
         to side 1's surface (f1 = c) inside the obstacle; deformable, the thickness of the
         lens between f1 = c and f2 = c. (f - c)/|grad f| overestimates it badly where blended
-        fields flatten inside a part, which is why it is root-found instead.)"""
+        fields flatten inside a part, which is why it is root-found instead.)
+
+        Along each ray the distance is bracketed on a grid of _PEN_GRID distances, refined
+        twice on sub-grids (span / _PEN_GRID^3 resolution)."""
         top = np.argsort(depth)[-_PEN_SAMPLES:]
         x0, n0 = x[top], n[top]
         span = float(np.linalg.norm(np.minimum(A[3:], B[3:]) - np.maximum(A[:3], B[:3])))
-
-        def exit_distance(which, sign):
-            # inside object `which` at t = 0; distance along sign*n0 to where it drops below c,
-            # bracketed on a grid of _PEN_GRID distances, refined twice on sub-grids (span /
-            # _PEN_GRID^3 resolution in three field calls)
-            lo, width = np.zeros(len(x0)), span
-            for _ in range(3):
-                t = lo[:, None] + width * np.linspace(0.0, 1.0, _PEN_GRID)[None, :]
-                p = (x0[:, None, :] + sign * t[..., None] * n0[:, None, :]).reshape(-1, 3)
-                f1, _, f2, _ = self._fields(la, a, lb, b, obst, p)
-                ins = ((f1 if which == 1 else f2) >= self.c).reshape(len(x0), _PEN_GRID)
-                last = np.where(ins.all(axis=1), _PEN_GRID - 1,
-                                np.argmin(ins, axis=1) - 1).clip(0)  # last inside sample
-                lo = t[np.arange(len(x0)), last]
-                width = width / (_PEN_GRID - 1)
-            return lo + 0.5 * width
-
-        pen = exit_distance(1, -1.0)
-        if obst is None:
-            pen = pen + exit_distance(2, 1.0)
+        pen = np.empty(len(x0))
+        _exit_kernel(x0, n0, -1.0, span, self.c, _PEN_LIN, *A1, vb, gb, pen)
+        if not rigid:
+            pen2 = np.empty(len(x0))
+            _exit_kernel(x0, n0, 1.0, span, self.c, _PEN_LIN, *A2, vb, gb, pen2)
+            pen = pen + pen2
         return float(pen.max())
-
-    def _weights(self, li, g, x):
-        """Skeletons of group g and their normalised field contributions at x, (K, s)."""
-        L = self.layers[li]
-        sk = np.asarray(L.graph.groups[g], dtype=np.int64)
-        if len(sk) == 1:
-            return sk, np.ones((len(x), 1))
-        w, _ = L.skeleton_fields(x, sk)
-        tot = w.sum(axis=1, keepdims=True)
-        return sk, np.where(tot > 0, w / np.maximum(tot, _TINY), 1.0 / len(sk))
 
     def _distribute(self, li, sk, w, x, fk) -> ContactForce:
         """Split sample forces among skeletons by their contributions (weights w)."""
         L = self.layers[li]
-        ki, si = np.nonzero(w > 0)
         bodies = self._bodies.get(li)
         if bodies is None or len(bodies) != L.n_skeletons:
             bodies = self._bodies[li] = np.array([s.body for s in L.skeletons], dtype=np.int64)
-        return ContactForce(li, sk[si], bodies[sk[si]], x[ki], w[ki, si, None] * fk[ki])
+        m = w.size
+        o_sk = np.empty(m, dtype=np.int64)
+        o_body = np.empty(m, dtype=np.int64)
+        o_x = np.empty((m, 3))
+        o_f = np.empty((m, 3))
+        n = _distribute_kernel(sk, bodies, np.ascontiguousarray(w), x, fk, o_sk, o_body, o_x, o_f)
+        return ContactForce(li, o_sk[:n], o_body[:n], o_x[:n], o_f[:n])
 
     def _install(self, la, a, lb, b, obst, A, B, D2) -> None:
         c = self.c
@@ -530,14 +1019,20 @@ class ContactSolver:
                                                     tag=self)))
 
 
+def _normalise(w):
+    """Per-sample weights (K, s) from the skeletons' contributions: normalised to sum 1,
+    uniform where no skeleton contributes (a single skeleton: all ones)."""
+    if w.shape[1] == 1:
+        return np.ones((len(w), 1))
+    tot = w.sum(axis=1, keepdims=True)
+    return np.where(tot > 0, w / np.maximum(tot, _TINY), 1.0 / w.shape[1])
+
+
 def _vel(v, sk, w, x):
     """(K, 3) velocity of contact samples x moving with skeletons sk, weights w (K, s), from a
     per-skeleton (n, 9) table of rigid-body velocity fields (or zeros)."""
     if v is None:
         return np.zeros_like(x)
-    rows = v[sk]  # (s, 9)
-    out = np.zeros_like(x)
-    for j in range(len(sk)):
-        r = rows[j]
-        out += w[:, j:j + 1] * (r[:3] + np.cross(r[3:6], x - r[6:9]))
+    out = np.empty_like(x)
+    _vel_kernel(v, sk, np.ascontiguousarray(w), x, out)
     return out

@@ -37,6 +37,10 @@ from flesh.errors import SpecError
 
 TYPES = ("plane", "sphere", "capsule", "ellipsoid", "box", "cylinder", "mesh")
 _TINY = 1e-12  # m: below this a distance has no direction
+TYPE_CODE = {t: i for i, t in enumerate(TYPES)}  # the type argument of the compiled sdf
+_EYE = np.eye(3)
+_ORTHO_TOL = 1e-6 + 1e-5 * _EYE  # np.allclose(mat mat^T, I, atol=1e-6): atol + rtol |I|
+_NO_HULL = (np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3, 3)))
 
 
 @dataclass
@@ -80,7 +84,7 @@ class Obstacle:
             raise SpecError(f"obstacle {self.name!r}: mat must be a finite (3, 3) rotation, "
                             f"got shape {np.asarray(self.mat).shape}")
         self.mat = np.ascontiguousarray(mat.reshape(3, 3))
-        if not np.allclose(self.mat @ self.mat.T, np.eye(3), atol=1e-6):
+        if not np.all(np.abs(self.mat @ self.mat.T - _EYE) <= _ORTHO_TOL):
             raise SpecError(f"obstacle {self.name!r}: mat must be a rotation (orthonormal), "
                             f"got {self.mat.tolist()}")
         need = {"sphere": 1, "capsule": 2, "cylinder": 2, "ellipsoid": 3, "box": 3}
@@ -158,27 +162,17 @@ class Obstacle:
         P = np.asarray(points, dtype=float)
         if P.ndim != 2 or P.shape[1] != 3:
             raise SpecError(f"obstacle {self.name!r}: points must have shape (M, 3), got {P.shape}")
-        q = (P - self.pos) @ self.mat  # local coordinates
-        t = self.type
-        if t == "plane":
-            d, g = q[:, 2].copy(), np.tile([0.0, 0.0, 1.0], (len(q), 1))
-        elif t == "sphere":
-            d, g = _sphere(q, self.size[0])
-        elif t == "capsule":
-            z = np.clip(q[:, 2], -self.size[1], self.size[1])
-            d, g = _sphere(q - np.stack([np.zeros_like(z), np.zeros_like(z), z], 1), self.size[0])
-        elif t == "ellipsoid":
-            d, g = _ellipsoid(q, self.size)
-        elif t == "box":
-            d, g = _box(q, self.size)
-        elif t == "cylinder":
-            d, g = _cylinder(q, self.size[0], self.size[1])
-        else:
-            n, off, tri = self._hull
-            d = np.empty(len(q))
-            g = np.empty((len(q), 3))
-            _hull_sdf(np.ascontiguousarray(q), n, off, tri, d, g)
-        return d, g @ self.mat.T
+        P = np.ascontiguousarray(P)
+        d = np.empty(len(P))
+        g = np.empty((len(P), 3))
+        sdf_into(P, *self.compiled_args(), d, g)
+        return d, g
+
+    def compiled_args(self) -> tuple:
+        """Arguments of :func:`sdf_point` after the point, for other compiled kernels:
+        ``(type code, size, pos, mat, hull normals, hull offsets, hull triangles)``."""
+        n, off, tri = self._hull if self._hull is not None else _NO_HULL
+        return (TYPE_CODE[self.type], self.size, self.pos, self.mat, n, off, tri)
 
 
 def _vec(v, n, name, label):
@@ -189,96 +183,149 @@ def _vec(v, n, name, label):
     return a.copy()
 
 
-def _sphere(q, r):
-    n = np.sqrt(np.einsum("ij,ij->i", q, q))
-    safe = np.maximum(n, _TINY)
-    g = np.where(n[:, None] > _TINY, q / safe[:, None], np.array([0.0, 0.0, 1.0]))
-    return n - r, g
+# -- compiled distances (one function per type, local frame) ---------------------------
+# Each returns (d, gx, gy, gz) at the local point q; the same formulas as the closed forms
+# in the module docstring, point by point.
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _sphere(qx, qy, qz, r):
+    n = math.sqrt(qx * qx + qy * qy + qz * qz)
+    if n > _TINY:
+        return n - r, qx / n, qy / n, qz / n
+    return n - r, 0.0, 0.0, 1.0
 
 
-def _ellipsoid(q, r):
-    a = q / r
-    b = q / (r * r)
-    k0 = np.sqrt(np.einsum("ij,ij->i", a, a))
-    k1 = np.sqrt(np.einsum("ij,ij->i", b, b))
-    k0s = np.maximum(k0, _TINY)
-    k1s = np.maximum(k1, _TINY)
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _ellipsoid(qx, qy, qz, r):
+    ax, ay, az = qx / r[0], qy / r[1], qz / r[2]
+    bx, by, bz = qx / (r[0] * r[0]), qy / (r[1] * r[1]), qz / (r[2] * r[2])
+    k0 = math.sqrt(ax * ax + ay * ay + az * az)
+    k1 = math.sqrt(bx * bx + by * by + bz * bz)
+    k0s = max(k0, _TINY)
+    k1s = max(k1, _TINY)
     d = k0 * (k0 - 1.0) / k1s
-    dk0 = b / k0s[:, None]  # grad k0 = (q/r^2)/k0
-    dk1 = (q / r ** 4) / k1s[:, None]
-    g = ((2.0 * k0 - 1.0) * k1)[:, None] * dk0 - (k0 * (k0 - 1.0))[:, None] * dk1
-    g = g / (k1s * k1s)[:, None]
-    gn = np.sqrt(np.einsum("ij,ij->i", g, g))
-    g = np.where(gn[:, None] > _TINY, g / np.maximum(gn, _TINY)[:, None], np.array([0.0, 0, 1]))
-    d = np.where(k0 > _TINY, d, -float(np.min(r)))
-    return d, g
+    a = (2.0 * k0 - 1.0) * k1 / k0s  # grad k0 = (q/r^2)/k0
+    b = k0 * (k0 - 1.0) / k1s  # grad k1 = (q/r^4)/k1
+    k2 = k1s * k1s
+    gx = (a * bx - b * (qx / r[0] ** 4)) / k2
+    gy = (a * by - b * (qy / r[1] ** 4)) / k2
+    gz = (a * bz - b * (qz / r[2] ** 4)) / k2
+    gn = math.sqrt(gx * gx + gy * gy + gz * gz)
+    if gn > _TINY:
+        gx, gy, gz = gx / gn, gy / gn, gz / gn
+    else:
+        gx, gy, gz = 0.0, 0.0, 1.0
+    if not k0 > _TINY:
+        d = -min(r[0], min(r[1], r[2]))
+    return d, gx, gy, gz
 
 
-def _box(q, b):
-    s = np.where(q >= 0, 1.0, -1.0)
-    w = np.abs(q) - b
-    out = np.maximum(w, 0.0)
-    no = np.sqrt(np.einsum("ij,ij->i", out, out))
-    inside = no <= 0.0
-    ax = np.argmax(w, axis=1)
-    d = np.where(inside, w[np.arange(len(q)), ax], no)
-    g_out = s * out / np.maximum(no, _TINY)[:, None]
-    g_in = np.zeros_like(q)
-    g_in[np.arange(len(q)), ax] = s[np.arange(len(q)), ax]
-    return d, np.where(inside[:, None], g_in, g_out)
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _box(qx, qy, qz, b):
+    sx = 1.0 if qx >= 0 else -1.0
+    sy = 1.0 if qy >= 0 else -1.0
+    sz = 1.0 if qz >= 0 else -1.0
+    wx, wy, wz = abs(qx) - b[0], abs(qy) - b[1], abs(qz) - b[2]
+    ox, oy, oz = max(wx, 0.0), max(wy, 0.0), max(wz, 0.0)
+    no = math.sqrt(ox * ox + oy * oy + oz * oz)
+    if no <= 0.0:  # inside: the nearest face (first of the largest w)
+        if wx >= wy and wx >= wz:
+            return wx, sx, 0.0, 0.0
+        if wy >= wz:
+            return wy, 0.0, sy, 0.0
+        return wz, 0.0, 0.0, sz
+    return no, sx * ox / no, sy * oy / no, sz * oz / no
 
 
-def _cylinder(q, r, hh):
-    rho = np.sqrt(q[:, 0] ** 2 + q[:, 1] ** 2)
-    ur = np.where(rho[:, None] > _TINY, q[:, :2] / np.maximum(rho, _TINY)[:, None],
-                  np.array([1.0, 0.0]))
-    sz = np.where(q[:, 2] >= 0, 1.0, -1.0)
-    w = np.stack([rho - r, np.abs(q[:, 2]) - hh], axis=1)
-    out = np.maximum(w, 0.0)
-    no = np.sqrt(np.einsum("ij,ij->i", out, out))
-    inside = no <= 0.0
-    radial = w[:, 0] >= w[:, 1]
-    d = np.where(inside, np.max(w, axis=1), no)
-    a = np.where(inside, np.where(radial, 1.0, 0.0), out[:, 0] / np.maximum(no, _TINY))
-    bz = np.where(inside, np.where(radial, 0.0, 1.0), out[:, 1] / np.maximum(no, _TINY))
-    g = np.concatenate([a[:, None] * ur, (bz * sz)[:, None]], axis=1)
-    return d, g
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _cylinder(qx, qy, qz, r, hh):
+    rho = math.sqrt(qx * qx + qy * qy)
+    if rho > _TINY:
+        ux, uy = qx / rho, qy / rho
+    else:
+        ux, uy = 1.0, 0.0
+    sz = 1.0 if qz >= 0 else -1.0
+    w0, w1 = rho - r, abs(qz) - hh
+    o0, o1 = max(w0, 0.0), max(w1, 0.0)
+    no = math.sqrt(o0 * o0 + o1 * o1)
+    if no <= 0.0:
+        if w0 >= w1:
+            return w0, ux, uy, 0.0
+        return w1, 0.0, 0.0, sz
+    a = o0 / no
+    return no, a * ux, a * uy, o1 / no * sz
 
 
-@nb.njit(cache=True)
-def _hull_sdf(q, n, off, tri, d, g):
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _hull(px, py, pz, n, off, tri):
     """Exact signed distance to a convex polytope given by facet planes and triangles."""
-    M = q.shape[0]
     F = n.shape[0]
-    for i in range(M):
-        px, py, pz = q[i, 0], q[i, 1], q[i, 2]
-        best = -1e300
-        bf = 0
-        for f in range(F):
-            s = n[f, 0] * px + n[f, 1] * py + n[f, 2] * pz + off[f]
-            if s > best:
-                best = s
-                bf = f
-        if best <= 0.0:
-            d[i] = best
-            g[i, 0], g[i, 1], g[i, 2] = n[bf, 0], n[bf, 1], n[bf, 2]
-            continue
-        bd = 1e300
-        bx = by = bz = 0.0
-        for f in range(F):
-            if n[f, 0] * px + n[f, 1] * py + n[f, 2] * pz + off[f] <= 0.0:
-                continue  # the closest point lies on a facet the point is outside of
-            qx, qy, qz = _closest_on_triangle(px, py, pz, tri[f])
-            dd = (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2
-            if dd < bd:
-                bd = dd
-                bx, by, bz = qx, qy, qz
-        dist = math.sqrt(bd)
-        d[i] = dist
-        if dist > _TINY:
-            g[i, 0], g[i, 1], g[i, 2] = (px - bx) / dist, (py - by) / dist, (pz - bz) / dist
-        else:
-            g[i, 0], g[i, 1], g[i, 2] = n[bf, 0], n[bf, 1], n[bf, 2]
+    best = -1e300
+    bf = 0
+    for f in range(F):
+        s = n[f, 0] * px + n[f, 1] * py + n[f, 2] * pz + off[f]
+        if s > best:
+            best = s
+            bf = f
+    if best <= 0.0:
+        return best, n[bf, 0], n[bf, 1], n[bf, 2]
+    bd = 1e300
+    bx = by = bz = 0.0
+    for f in range(F):
+        if n[f, 0] * px + n[f, 1] * py + n[f, 2] * pz + off[f] <= 0.0:
+            continue  # the closest point lies on a facet the point is outside of
+        qx, qy, qz = _closest_on_triangle(px, py, pz, tri[f])
+        dd = (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2
+        if dd < bd:
+            bd = dd
+            bx, by, bz = qx, qy, qz
+    dist = math.sqrt(bd)
+    if dist > _TINY:
+        return dist, (px - bx) / dist, (py - by) / dist, (pz - bz) / dist
+    return dist, n[bf, 0], n[bf, 1], n[bf, 2]
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def sdf_point(px, py, pz, t, size, pos, mat, hn, hoff, htri):
+    """Signed distance and unit world gradient of one obstacle at the world point p.
+
+    Args:
+        px, py, pz: world point, m.
+        t, size, pos, mat, hn, hoff, htri: :meth:`Obstacle.compiled_args`.
+
+    Returns:
+        (d, gx, gy, gz): m and the world gradient.
+    """
+    dx, dy, dz = px - pos[0], py - pos[1], pz - pos[2]
+    qx = dx * mat[0, 0] + dy * mat[1, 0] + dz * mat[2, 0]  # (p - pos) @ mat
+    qy = dx * mat[0, 1] + dy * mat[1, 1] + dz * mat[2, 1]
+    qz = dx * mat[0, 2] + dy * mat[1, 2] + dz * mat[2, 2]
+    if t == 0:  # plane
+        d, gx, gy, gz = qz, 0.0, 0.0, 1.0
+    elif t == 1:
+        d, gx, gy, gz = _sphere(qx, qy, qz, size[0])
+    elif t == 2:  # capsule: sphere around the closest point of the segment
+        z = min(max(qz, -size[1]), size[1])
+        d, gx, gy, gz = _sphere(qx, qy, qz - z, size[0])
+    elif t == 3:
+        d, gx, gy, gz = _ellipsoid(qx, qy, qz, size)
+    elif t == 4:
+        d, gx, gy, gz = _box(qx, qy, qz, size)
+    elif t == 5:
+        d, gx, gy, gz = _cylinder(qx, qy, qz, size[0], size[1])
+    else:
+        d, gx, gy, gz = _hull(qx, qy, qz, hn, hoff, htri)
+    return (d, mat[0, 0] * gx + mat[0, 1] * gy + mat[0, 2] * gz,  # g @ mat.T
+            mat[1, 0] * gx + mat[1, 1] * gy + mat[1, 2] * gz,
+            mat[2, 0] * gx + mat[2, 1] * gy + mat[2, 2] * gz)
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def sdf_into(P, t, size, pos, mat, hn, hoff, htri, d, g):
+    """Batched :func:`sdf_point`: P (M, 3) world -> d (M,), g (M, 3) (preallocated)."""
+    for i in range(P.shape[0]):
+        d[i], g[i, 0], g[i, 1], g[i, 2] = sdf_point(P[i, 0], P[i, 1], P[i, 2], t, size, pos,
+                                                    mat, hn, hoff, htri)
 
 
 @nb.njit(cache=True, inline="always")

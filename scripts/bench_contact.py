@@ -55,7 +55,7 @@ def _scene(gap: float):
 def bench_contact() -> list[dict]:
     rows = []
     L, S = _scene(0.0)
-    vel = [np.tile([0.0, 0.0, 0.1, 0, 0, 0, 0, 0, 0], (2, 1))]
+    vel = [np.tile([0.0, 0.0, 0.1, 0, 0, 0, 0, 0, 0], (L.n_skeletons, 1))]
     (p,) = S.step(vel)
     rows.append({"name": f"contact 20x20 skeletons, {p.n_points} points, forces",
                  "flesh_ms": _median_ms(lambda: S.step(vel)), "baseline_ms": None,
