@@ -60,11 +60,15 @@ the first inside-to-outside bracket is refined to the tolerance of ``N_BISECT`` 
 (step / 2^N_BISECT) by the Illinois method on the continuous inside function
 ``min(f - c, f_i - max_j f_j)``, which needs 3-6 evaluations instead of 16. A feature thinner
 than a step that a ray crosses and re-enters is stepped over (the ray's first *sampled* exit
-is kept).
+is kept). Later calls start each ray from its previous length (warm start,
+:func:`march_all`): ~3 evaluations per moving ray instead of ~12; ``warm=False`` restores the
+cold march every call.
 
-Contact deformations (section 3): when ``layer.deformations`` is non-empty, the inside test
-goes through :meth:`flesh.field.Layer.field` (Python, vectorised over rays) so volumes see the
-deformed field; territories use the undeformed individual contributions f_i.
+Contact deformations (section 3): every ray is first marched compiled on the undeformed field;
+a ray that evaluates a point inside the box ``[lo, hi]`` of a deformation of its part (outside
+it the record changes nothing) is redone through :meth:`flesh.field.Layer.field` (Python,
+vectorised over rays, warm-started too) so volumes see the deformed field; territories use
+the undeformed individual contributions f_i.
 """
 
 from __future__ import annotations
@@ -81,6 +85,11 @@ from flesh.field import Layer, eval_point
 from flesh.skeletons import prim_sdf
 
 N_MARCH = 12  # equal steps up to t_max: resolves blended necks down to ~t_max/12 (~e/6)
+
+
+
+
+_STALL = 3  # Illinois steps without halving the bracket before one bisection (safeguard)
 N_BISECT = 16  # step / 2^16: ray length error ~1e-6 e, far below the quadrature error
 MIN_RAYS = 8  # fewer rays cannot cover a sphere
 _MIN_PHI = 6  # perpendicular rays per station: a hexagon at least
@@ -97,7 +106,7 @@ EPS_FRACTION = 0.9  # |eps_i| <= 0.9 min(e_i, R_i - e_i): iso radius e + eps sta
 _sig = inspect.signature(eval_point.py_func).parameters
 if len(_sig) - 5 != _N_FIELD_ARGS:  # px, py, pz, ..., vals, grads
     raise ImportError(f"flesh.volume expects flesh.field.eval_point to take {_N_FIELD_ARGS} "
-                      f"layer arguments, it takes {len(_sig) - 5}: update _gval")
+                      f"layer arguments, it takes {len(_sig) - 5}: update march_all")
 
 # --------------------------------------------------------------------------------------
 # Ray sets in a skeleton's local frame
@@ -352,45 +361,6 @@ def _triangle_rays(P: np.ndarray, e: float, n_rays: int) -> dict:
 # --------------------------------------------------------------------------------------
 
 
-@nb.njit(cache=True)
-def _gval(px, py, pz, sl, c, adj, sk_group, fargs, vals, grads, gsum):
-    """Continuous inside function of T_s: >= 0 exactly where P is in s's territory.
-
-    ``g = min(f - c, f_s - max_{j != s} f_j)`` with the part's blended field f (max over groups
-    of closed-neighbourhood sums, :mod:`flesh.blending`) and individual contributions f_j
-    (slot = one per skeleton of the part); a tie goes to the lower slot.
-    """
-    m = vals.shape[0]
-    for j in range(m):
-        vals[j] = 0.0
-        grads[j, 0] = 0.0
-        grads[j, 1] = 0.0
-        grads[j, 2] = 0.0
-    # explicit indexing: eval_point is inline="always", which Numba cannot call with *args
-    eval_point(px, py, pz, fargs[0], fargs[1], fargs[2], fargs[3], fargs[4], fargs[5],
-               fargs[6], fargs[7], fargs[8], fargs[9], vals, grads)
-    fs = vals[sl]
-    terr = np.inf
-    for j in range(m):
-        if j != sl:
-            d = fs - vals[j] - (_TIE if j < sl else 0.0)
-            if d < terr:
-                terr = d
-    ng = adj.shape[0]
-    for a in range(ng):
-        gsum[a] = 0.0
-    for j in range(m):
-        gsum[sk_group[j]] += vals[j]
-    best = -np.inf
-    for a in range(ng):  # max over groups of closed-neighbourhood sums (blending.py)
-        acc = 0.0
-        for b in range(ng):
-            acc += adj[b, a] * gsum[b]
-        if acc > best:
-            best = acc
-    return min(best - c, terr)
-
-
 @nb.njit(cache=True, inline="always")
 def _owned(px, py, pz, own0, own1, p_lo, p_hi, prims):
     """Voronoi clipping: ``min_{q not in own0..own1} sdf_q - min_{own} sdf`` (m), >= 0 where
@@ -420,109 +390,265 @@ def owned_batch(points, ray_ids, own0, own1, ray_skel, pstart, prims):
     return out
 
 
-@nb.njit(cache=True)
-def march_rays(rays_idx, orig, dirs, weight, power, tbase, tscale, own0, own1, pstart,
-               ray_skel, ray_frame, frame_pos, frame_mat, prims, c, adj, sk_slot, sk_group,
-               n_march, n_bisect, kern, eps, t_out, vol_out, fargs):
-    """March the rays ``rays_idx`` of one part; write lengths and accumulate local volumes.
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def march_all(part_rays_ptr, part_rays, part_skel_ptr, part_skels, part_skel_group, adj_ptr,
+              adj_flat, box_ptr, boxes, hit, orig, dirs, weight, power, tbase, tscale, own0,
+              own1, pstart,
+              ray_skel, ray_frame, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io,
+              dt_io, vol_out, vals, grads, gsum, stats,
+              geo, dims, cell_start, cell_items, sph, prims, prim_skel, kern, eps, skel_slot):
+    """March the rays of every part in one call; write lengths, accumulate local volumes.
+
+    No NRT (no allocation, no reference counting of the ~40 array arguments): every buffer
+    is preallocated by the caller, and ``skel_slot`` (all -1 on entry and on exit) is set to
+    the part's slots while its rays are marched, so one call covers every part.
+
+    Per ray (section 4.1), the inside function ``g = min(f - c, f_s - max_j f_j, k_s own)``
+    (blended field of the part, territory, Voronoi clipping :func:`_owned`) is searched for its
+    first exit on ``(0, t_lim]``, ``t_lim = _MARCH_OVERSHOOT t_max``, and the exit bracket is
+    refined to ``tol = h / 2^n_bisect`` (``h = t_max / n_march``); the length is the bracket's
+    midpoint.
+
+    * Cold (``warm`` false, or no previous length): the origin, then equal steps h.
+    * Warm: the previous length ``t_p`` and its last change ``d`` give the bracket
+      ``[t_p - delta, t_p + delta]``, ``delta = min(2 d + tol / 2, h / 2)``; an end on the
+      wrong side is pushed outward in doubling steps (at most h) until the bracket holds; a
+      backward search reaching the origin falls back to the cold march. This follows the
+      crossing found last time: a new exit that opens before it (a thin neck appearing along
+      the ray) is not seen until the bracket fails, where the cold march would see it once it
+      is wider than a step. A static ray costs 2 evaluations, a moving one 3-5, a cold one
+      ~15.
+    * Refinement: Illinois (regula falsi halving the stale end), with one bisection after
+      ``_STALL`` steps that did not halve the bracket (or when g is flat); each estimate is
+      nudged by 0.4 tol toward the stale end so that, once it is accurate, the next
+      evaluation closes the bracket.
 
     Args:
-        rays_idx: (m,) int64 rays to march.
-        orig, dirs: (N, 3) frame-local origins (m) and unit directions.
-        weight, power, tbase, tscale: (N,) quadrature weights and t_max bounds (RaySet).
-        own0, own1, pstart: Voronoi clipping of curve rays (RaySet).
-        ray_skel, ray_frame: (N,) int64 skeleton and frame of each ray.
+        part_rays_ptr, part_rays: CSR lists of the rays of each part.
+        part_skel_ptr, part_skels, part_skel_group: CSR lists of each part's skeletons (their
+            slot is their rank in the list) and the part-local group of each.
+        adj_ptr, adj_flat: each part's (g, g) closed adjacency, flattened row-major.
+        box_ptr, boxes: CSR list per part of (6,) world boxes ``lo, hi`` (m) of its contact
+            deformations, where this undeformed field is not the layer's.
+        hit: (N,) bool set for a ray that evaluates a point inside a box of its part; its
+            length and volume are left for the caller. A ray not set never saw a deformed
+            point, so its result is the one this search gives on the deformed field.
+        orig, dirs, weight, power, tbase, tscale, own0, own1, pstart, ray_skel, ray_frame:
+            the :class:`RaySet` arrays.
         frame_pos, frame_mat: (F, 3) and (F, 3, 3) world poses of the frames.
-        prims: (P, PRIM_WIDTH) world primitives.
-        c: isovalue. adj: (G, G) the part's closed adjacency.
-        sk_slot: (n_skeletons,) int64 slot of each skeleton in the part (-1: other parts).
-        sk_group: (m,) int64 group (index in the part) of each slot.
-        n_march, n_bisect: step and bisection counts.
-        t_out: (N,) ray lengths written, m. vol_out: (n_skeletons,) volumes accumulated, m^3.
-        kern, eps: (n, KERNEL_WIDTH) packed kernels and (n,) translations (for t_max).
-        fargs: the tuple :meth:`flesh.field.Layer.compiled_args(sk_slot)`,
-            passed through to :func:`flesh.field.eval_point`.
+        c: isovalue. n_march, n_bisect: step and tolerance counts. warm: use t_io, dt_io.
+        t_io: (N,) ray lengths (m), read as the warm start and written.
+        dt_io: (N,) last change of each length (m), read and written.
+        vol_out: (n_skeletons,) volumes accumulated, m^3.
+        vals, grads, gsum: work buffers (>= largest part's skeletons, x3, >= its groups).
+        stats: (2,) int64 accumulated [field evaluations, cold marches].
+        geo ... skel_slot: :meth:`flesh.field.Layer.compiled_args` (10 arrays) with skel_slot
+            all -1.
     """
-    m = sk_group.shape[0]
-    vals = np.zeros(m)
-    grads = np.zeros((m, 3))
-    gsum = np.zeros(adj.shape[0])
-    for q in range(rays_idx.shape[0]):
-        r = rays_idx[q]
-        s = ray_skel[r]
-        sl = sk_slot[s]
-        f = ray_frame[r]
-        M = frame_mat[f]
-        lx, ly, lz = orig[r, 0], orig[r, 1], orig[r, 2]
-        ox = M[0, 0] * lx + M[0, 1] * ly + M[0, 2] * lz + frame_pos[f, 0]
-        oy = M[1, 0] * lx + M[1, 1] * ly + M[1, 2] * lz + frame_pos[f, 1]
-        oz = M[2, 0] * lx + M[2, 1] * ly + M[2, 2] * lz + frame_pos[f, 2]
-        lx, ly, lz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
-        ux = M[0, 0] * lx + M[0, 1] * ly + M[0, 2] * lz
-        uy = M[1, 0] * lx + M[1, 1] * ly + M[1, 2] * lz
-        uz = M[2, 0] * lx + M[2, 1] * ly + M[2, 2] * lz
-        o0, o1, p_lo, p_hi = own0[r], own1[r], pstart[s], pstart[s + 1]
-        row = kern[s]
-        ks = row[3]  # stiffness: converts the clipping distance (m) to field units
-        tmax = tbase[r] + tscale[r] * (row[4] - row[2] + eps[s])
-        h = tmax / n_march
-        t = 0.0
-        g_lo = -1.0
-        if h > 0.0:
-            g_lo = min(_gval(ox, oy, oz, sl, c, adj, sk_group, fargs, vals, grads, gsum),
-                       ks * _owned(ox, oy, oz, o0, o1, p_lo, p_hi, prims))
-        if g_lo >= 0.0:
-            lo = 0.0
-            hi = -1.0
-            g_hi = 0.0
-            for k in range(1, _MARCH_OVERSHOOT * n_march + 1):
-                tt = k * h
-                qx, qy, qz = ox + tt * ux, oy + tt * uy, oz + tt * uz
-                g = min(_gval(qx, qy, qz, sl, c, adj, sk_group, fargs, vals, grads, gsum),
-                        ks * _owned(qx, qy, qz, o0, o1, p_lo, p_hi, prims))
-                if g < 0.0:
-                    hi = tt
-                    g_hi = g
-                    break
-                lo = tt
-                g_lo = g
-            if hi < 0.0:
-                t = lo
-            else:
-                # Illinois (regula falsi with halving of the stale end): the inside function is
-                # continuous, so this reaches the bisection tolerance h / 2^n_bisect in a few
-                # evaluations instead of n_bisect
+    kmax = _MARCH_OVERSHOOT * n_march
+    for p in range(part_rays_ptr.shape[0] - 1):
+        s0, s1 = part_skel_ptr[p], part_skel_ptr[p + 1]
+        m = s1 - s0
+        for j in range(m):
+            skel_slot[part_skels[s0 + j]] = j
+            vals[j] = 0.0
+            grads[j, 0] = 0.0
+            grads[j, 1] = 0.0
+            grads[j, 2] = 0.0
+        ng = int(round(math.sqrt(adj_ptr[p + 1] - adj_ptr[p])))
+        a0 = adj_ptr[p]
+        for q in range(part_rays_ptr[p], part_rays_ptr[p + 1]):
+            r = part_rays[q]
+            s = ray_skel[r]
+            sl = skel_slot[s]
+            f = ray_frame[r]
+            lx, ly, lz = orig[r, 0], orig[r, 1], orig[r, 2]
+            ox = frame_mat[f, 0, 0] * lx + frame_mat[f, 0, 1] * ly + frame_mat[f, 0, 2] * lz \
+                + frame_pos[f, 0]
+            oy = frame_mat[f, 1, 0] * lx + frame_mat[f, 1, 1] * ly + frame_mat[f, 1, 2] * lz \
+                + frame_pos[f, 1]
+            oz = frame_mat[f, 2, 0] * lx + frame_mat[f, 2, 1] * ly + frame_mat[f, 2, 2] * lz \
+                + frame_pos[f, 2]
+            lx, ly, lz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
+            ux = frame_mat[f, 0, 0] * lx + frame_mat[f, 0, 1] * ly + frame_mat[f, 0, 2] * lz
+            uy = frame_mat[f, 1, 0] * lx + frame_mat[f, 1, 1] * ly + frame_mat[f, 1, 2] * lz
+            uz = frame_mat[f, 2, 0] * lx + frame_mat[f, 2, 1] * ly + frame_mat[f, 2, 2] * lz
+            o0, o1, p_lo, p_hi = own0[r], own1[r], pstart[s], pstart[s + 1]
+            ks = kern[s, 3]  # stiffness: converts the clipping distance (m) to field units
+            tmax = tbase[r] + tscale[r] * (kern[s, 4] - kern[s, 2] + eps[s])
+            h = tmax / n_march
+            t = 0.0
+            if h > 0.0:
                 tol = h * 0.5 ** n_bisect
+                tlim = kmax * h
+                tp = t_io[r]
+                delta = min(2.0 * dt_io[r] + 0.5 * tol, 0.5 * h)
+                # phase 0: origin, 1: cold march, 2: warm lower end, 3: warm upper end or
+                # forward search, 5: backward search, 4: refinement
+                phase = 0
+                tn = 0.0
+                if warm and tp > 0.0 and tp <= tlim and tp - delta > 0.0:
+                    phase = 2
+                    tn = tp - delta
+                k = 0
+                lo = 0.0
+                hi = 0.0
+                g_lo = 0.0
+                g_hi = 0.0
+                step = 0.0
                 side = 0
-                width = 2.0 * (hi - lo)
-                for _ in range(2 * n_bisect):  # a bisection at least every other step
-                    if hi - lo <= tol:
+                width = 0.0
+                stall = 0
+                it = 0
+                while True:
+                    px, py, pz = ox + tn * ux, oy + tn * uy, oz + tn * uz
+                    for bi in range(box_ptr[p], box_ptr[p + 1]):
+                        if (boxes[bi, 0] <= px <= boxes[bi, 3] and boxes[bi, 1] <= py
+                                <= boxes[bi, 4] and boxes[bi, 2] <= pz <= boxes[bi, 5]):
+                            hit[r] = True
+                    if hit[r]:
+                        break
+                    # g = min(f - c, f_s - max_j f_j): one evaluation site keeps the kernel
+                    # small (eval_point is inlined)
+                    # the cell eval_point visits (flesh.field.build_grid's layout): its slots
+                    # are the only ones written, so only they are read and zeroed again (vals
+                    # and grads are all 0 between evaluations): O(cell), not O(part)
+                    ci = int(math.floor((px - geo[0]) * geo[3]))
+                    cj = int(math.floor((py - geo[1]) * geo[3]))
+                    ck = int(math.floor((pz - geo[2]) * geo[3]))
+                    t0 = 0
+                    t1 = 0
+                    if 0 <= ci < dims[0] and 0 <= cj < dims[1] and 0 <= ck < dims[2]:
+                        cc = (ci * dims[1] + cj) * dims[2] + ck
+                        t0, t1 = cell_start[cc], cell_start[cc + 1]
+                    eval_point(px, py, pz, geo, dims, cell_start, cell_items, sph, prims,
+                               prim_skel, kern, eps, skel_slot, vals, grads)
+                    stats[0] += 1
+                    fs = vals[sl]
+                    g = np.inf  # territory: f_s - max_{j != s} f_j (0-valued j never decide)
+                    for tt in range(t0, t1):
+                        j = skel_slot[prim_skel[cell_items[tt]]]
+                        if j >= 0 and j != sl:
+                            dd = fs - vals[j] - (_TIE if j < sl else 0.0)
+                            if dd < g:
+                                g = dd
+                    best = 0.0
+                    if ng > 1:
+                        for a in range(ng):
+                            gsum[a] = 0.0
+                    for tt in range(t0, t1):  # in slot order, each slot once (then zeroed)
+                        j = skel_slot[prim_skel[cell_items[tt]]]
+                        if j >= 0:
+                            if ng == 1:
+                                best += vals[j]
+                            else:
+                                gsum[part_skel_group[s0 + j]] += vals[j]
+                            vals[j] = 0.0
+                            grads[j, 0] = 0.0
+                            grads[j, 1] = 0.0
+                            grads[j, 2] = 0.0
+                    if ng > 1:
+                        best = -np.inf
+                        for a in range(ng):  # max over groups of closed-neighbourhood sums
+                            acc = 0.0
+                            for b in range(ng):
+                                acc += adj_flat[a0 + b * ng + a] * gsum[b]
+                            if acc > best:
+                                best = acc
+                    g = min(g, best - c)
+                    if o0 >= 0:
+                        g = min(g, ks * _owned(px, py, pz, o0, o1, p_lo, p_hi, prims))
+                    # advance the search
+                    if phase == 0:
+                        stats[1] += 1
+                        if g < 0.0:
+                            break  # the origin is outside its territory: t = 0
+                        lo, g_lo, k, phase = 0.0, g, 1, 1
+                        tn = h
+                        continue
+                    if phase == 1:
+                        if g >= 0.0:
+                            lo, g_lo = tn, g
+                            k += 1
+                            if k > kmax:
+                                t = lo  # still inside at t_lim
+                                break
+                            tn = k * h
+                            continue
+                        hi, g_hi, phase = tn, g, 4
+                        width = hi - lo
+                    elif phase == 2:
+                        step = 2.0 * delta
+                        if g < 0.0:  # moved inward by more than delta: search backward
+                            hi, g_hi, phase = tn, g, 5
+                            step = min(2.0 * step, h)
+                            tn = hi - step
+                            if tn <= 0.0:  # back at the origin: cold march
+                                phase = 0
+                                tn = 0.0
+                            continue
+                        lo, g_lo, phase = tn, g, 3
+                        tn = min(tp + delta, tlim)
+                        continue
+                    elif phase == 5:
+                        if g < 0.0:
+                            hi, g_hi = tn, g
+                            step = min(2.0 * step, h)
+                            tn = hi - step
+                            if tn <= 0.0:
+                                phase = 0
+                                tn = 0.0
+                            continue
+                        lo, g_lo, phase = tn, g, 4
+                        width = hi - lo
+                    elif phase == 3:
+                        if g >= 0.0:
+                            lo, g_lo = tn, g
+                            if tn >= tlim:
+                                t = tlim
+                                break
+                            step = min(2.0 * step, h)
+                            tn = min(tn + step, tlim)
+                            continue
+                        hi, g_hi, phase = tn, g, 4
+                        width = hi - lo
+                    else:  # refinement: Illinois update of the bracket
+                        if g >= 0.0:
+                            lo, g_lo = tn, g
+                            if side == 1:
+                                g_hi *= 0.5
+                            side = 1
+                        else:
+                            hi, g_hi = tn, g
+                            if side == -1:
+                                g_lo *= 0.5
+                            side = -1
+                        it += 1
+                        if hi - lo <= 0.5 * width:
+                            width = hi - lo
+                            stall = 0
+                        else:
+                            stall += 1
+                    if hi - lo <= tol or it >= 2 * n_bisect:
+                        t = 0.5 * (lo + hi)
                         break
                     den = g_lo - g_hi
-                    if den > 0.0 and hi - lo <= 0.5000001 * width:  # Illinois while it halves
+                    if den > 0.0 and stall < _STALL:  # Illinois
                         tn = lo + (hi - lo) * g_lo / den
-                    else:  # else bisect (flat g, e.g. a tie between coincident skeletons)
+                        tn += 0.4 * tol * side  # toward the stale end: closes the bracket
+                    else:  # bisect: flat g (a tie of coincident skeletons) or no halving
                         tn = 0.5 * (lo + hi)
-                    width = hi - lo
+                        stall = 0
                     tn = min(max(tn, lo + 0.25 * tol), hi - 0.25 * tol)
-                    qx, qy, qz = ox + tn * ux, oy + tn * uy, oz + tn * uz
-                    g = min(_gval(qx, qy, qz, sl, c, adj, sk_group, fargs, vals, grads, gsum),
-                            ks * _owned(qx, qy, qz, o0, o1, p_lo, p_hi, prims))
-                    if g >= 0.0:
-                        lo, g_lo = tn, g
-                        if side == 1:
-                            g_hi *= 0.5
-                        side = 1
-                    else:
-                        hi, g_hi = tn, g
-                        if side == -1:
-                            g_lo *= 0.5
-                        side = -1
-                t = 0.5 * (lo + hi)
-        t_out[r] = t
-        p = power[r]
-        tp = t if p == 1 else (t * t if p == 2 else t * t * t)
-        vol_out[s] += weight[r] * tp
+            if hit[r]:
+                continue
+            # a length without history (0) or a cold march tells nothing about the motion
+            dt_io[r] = abs(t - t_io[r]) if t_io[r] > 0.0 else 0.0
+            t_io[r] = t
+            pw = power[r]
+            vol_out[s] += weight[r] * (t if pw == 1 else (t * t if pw == 2 else t * t * t))
+        for j in range(m):
+            skel_slot[part_skels[s0 + j]] = -1
 
 
 # --------------------------------------------------------------------------------------
@@ -537,14 +663,16 @@ class LocalVolumes:
         layer: the implicit layer (its skeletons define the rays; frames may move later).
         n_rays: ray budget per skeleton (>= MIN_RAYS); see the module docstring.
         n_march: marching steps up to the support bound.
-        n_bisect: bisections of the first exit bracket.
+        n_bisect: the exit bracket is refined to step / 2^n_bisect.
+        warm: start each ray from its previous length (:func:`march_all`); False marches
+            every ray from its origin every call.
 
     Raises:
         SpecError: n_rays, n_march or n_bisect not a positive integer in range.
     """
 
     def __init__(self, layer: Layer, n_rays: int = 100, n_march: int = N_MARCH,
-                 n_bisect: int = N_BISECT):
+                 n_bisect: int = N_BISECT, warm: bool = True):
         for label, val, lo in (("n_rays", n_rays, MIN_RAYS), ("n_march", n_march, 1),
                                ("n_bisect", n_bisect, 0)):
             if not isinstance(val, (int, np.integer)) or isinstance(val, bool) or val < lo:
@@ -553,10 +681,16 @@ class LocalVolumes:
         self.n_rays = int(n_rays)
         self.n_march = int(n_march)
         self.n_bisect = int(n_bisect)
+        self.warm = bool(warm)
         self.rays = RaySet(layer, self.n_rays)
-        self.t = np.zeros(self.rays.n)  # last ray lengths, m
+        self.t = np.zeros(self.rays.n)  # last ray lengths, m (the warm start)
+        self.dt = np.zeros(self.rays.n)  # their last change, m (the warm bracket's half-width)
+        self.stats = np.zeros(2, dtype=np.int64)  # [field evaluations, cold marches], cumulative
+        self.n_deformed = 0  # rays that went through layer.field at the last call
+        self._slot = np.full(layer.n_skeletons, -1, dtype=np.int64)
         self._graph = None
         self._part_data: list = []
+        self._csr: tuple = ()
 
     def _parts(self, layer: Layer) -> list:
         if layer.graph is not self._graph:
@@ -565,12 +699,21 @@ class LocalVolumes:
                 gslot = np.full(layer.n_skeletons, -1, dtype=np.int64)
                 for i, g in enumerate(p.groups):
                     gslot[layer.graph.groups[g]] = i
-                slot = np.full(layer.n_skeletons, -1, dtype=np.int64)
-                slot[p.skeletons] = np.arange(len(p.skeletons))
                 sk_group = np.ascontiguousarray(gslot[p.skeletons])
                 idx = np.concatenate([np.arange(self.rays.start[s], self.rays.start[s + 1])
                                       for s in p.skeletons]).astype(np.int64)
-                data.append((p, slot, sk_group, np.ascontiguousarray(p.closed_adjacency), idx))
+                data.append((p, sk_group, np.ascontiguousarray(p.closed_adjacency), idx))
+            ptr = lambda sizes: np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+            cat = lambda xs, dt: np.ascontiguousarray(np.concatenate(xs).astype(dt))
+            self._csr = (
+                ptr([len(d[3]) for d in data]), cat([d[3] for d in data], np.int64),
+                ptr([len(d[0].skeletons) for d in data]),
+                cat([d[0].skeletons for d in data], np.int64), cat([d[1] for d in data], np.int64),
+                ptr([d[2].size for d in data]), cat([d[2].ravel() for d in data], np.float64),
+            )
+            m = max(len(d[0].skeletons) for d in data)
+            self._work = (np.zeros(m), np.zeros((m, 3)),
+                          np.zeros(max(len(d[0].groups) for d in data)))
             self._graph, self._part_data = layer.graph, data
         return self._part_data
 
@@ -579,37 +722,75 @@ class LocalVolumes:
             raise SpecError(f"LocalVolumes: built for {self.n_skeletons} skeletons, layer has "
                             f"{layer.n_skeletons}")
 
-    def compute(self, layer: Layer) -> np.ndarray:
-        """Local volumes at the layer's current pose, eps and deformations.
-
-        Returns:
-            (n_skeletons,) volumes, m^3.
-        """
-        self._check(layer)
-        if layer.deformations:
-            return self._compute_python(layer)
-        R = self.rays
-        vol = np.zeros(layer.n_skeletons)
-        fp = np.ascontiguousarray(layer.frame_pos, dtype=float)
-        fm = np.ascontiguousarray(layer.frame_mat, dtype=float)
-        for _p, slot, sk_group, adj, idx in self._parts(layer):
-            march_rays(idx, R.orig, R.dirs, R.weight, R.power, R.tbase, R.tscale, R.own0,
-                       R.own1, R.pstart, R.skel, R.frame, fp, fm, layer.prims, float(layer.c),
-                       adj, slot, sk_group, self.n_march, self.n_bisect, layer.kern, layer.eps,
-                       self.t, vol, layer.compiled_args(slot))
-        return vol
-
-    def _compute_python(self, layer: Layer) -> np.ndarray:
-        """Vectorised NumPy marching through ``layer.field`` (sees contact deformations)."""
+    def _world_rays(self, layer: Layer):
         R = self.rays
         M = layer.frame_mat[R.frame]
         o = np.einsum("nij,nj->ni", M, R.orig) + layer.frame_pos[R.frame]
         u = np.einsum("nij,nj->ni", M, R.dirs)
         tmax = R.tbase + R.tscale * (layer.R - layer.e + layer.eps)[R.skel]
+        return o, u, tmax
+
+    def _boxes(self, layer: Layer) -> tuple[np.ndarray, np.ndarray]:
+        """Per part (CSR), the world boxes of its groups' contact deformations, (K, 6) m.
+        A :class:`flesh.deform.Deformation` changes the field only inside ``[lo, hi]``; a
+        record without a box counts as unbounded."""
+        per_part: list[list] = [[] for _ in layer.parts]
+        for d in layer.deformations:
+            lo, hi = getattr(d, "lo", None), getattr(d, "hi", None)
+            lo = np.full(3, -np.inf) if lo is None else np.asarray(lo, float).reshape(3)
+            hi = np.full(3, np.inf) if hi is None else np.asarray(hi, float).reshape(3)
+            per_part[int(layer.group_part[int(d.group)])].append(np.concatenate([lo, hi]))
+        ptr = np.concatenate([[0], np.cumsum([len(b) for b in per_part])]).astype(np.int64)
+        rows = [b for bs in per_part for b in bs]
+        boxes = np.array(rows, dtype=float).reshape(-1, 6) if rows else np.zeros((0, 6))
+        return ptr, np.ascontiguousarray(boxes)
+
+    def compute(self, layer: Layer) -> np.ndarray:
+        """Local volumes at the layer's current pose, eps and deformations.
+
+        Every ray is marched by the compiled :func:`march_all` on the undeformed field; a ray
+        that evaluates a point inside the box of a contact deformation of its part is
+        redone through :meth:`flesh.field.Layer.field` (NumPy, sees the deformations). The
+        others never met a deformed point: their result is the deformed field's.
+
+        Returns:
+            (n_skeletons,) volumes, m^3.
+        """
+        self._check(layer)
+        R = self.rays
+        self._parts(layer)
+        vol = np.zeros(layer.n_skeletons)
+        box_ptr, boxes = self._boxes(layer)
+        hit = np.zeros(R.n, dtype=bool)
+        fp = np.ascontiguousarray(layer.frame_pos, dtype=float)
+        fm = np.ascontiguousarray(layer.frame_mat, dtype=float)
+        self._slot.fill(-1)
+        march_all(*self._csr, box_ptr, boxes, hit, R.orig, R.dirs, R.weight, R.power, R.tbase,
+                  R.tscale, R.own0, R.own1, R.pstart, R.skel, R.frame, fp, fm, float(layer.c),
+                  self.n_march, self.n_bisect, self.warm, self.t, self.dt, vol, *self._work,
+                  self.stats, *layer.compiled_args(self._slot))
+        self.n_deformed = int(hit.sum())  # rays redone through layer.field at the last call
+        if self.n_deformed:
+            self._compute_python(layer, hit, vol)
+        return vol
+
+    def _compute_python(self, layer: Layer, mask: np.ndarray, vol: np.ndarray) -> None:
+        """Vectorised NumPy marching of the rays in ``mask`` through ``layer.field`` (sees
+        contact deformations); writes their lengths and adds their volumes to ``vol``.
+
+        Same search as :func:`march_all` with bisection for the refinement: warm rays check
+        the bracket ``[t_p - delta, t_p + delta]`` (2 batched evaluations) and bisect it to
+        the tolerance; the others, and warm rays whose bracket fails, march from the origin.
+        """
+        R = self.rays
+        o, u, tmax = self._world_rays(layer)
         h = np.maximum(tmax, 0.0) / self.n_march
-        t = np.zeros(R.n)
+        kmax = _MARCH_OVERSHOOT * self.n_march
         for p, *_rest in self._parts(layer):
             idx = _rest[-1]
+            idx = idx[mask[idx]]
+            if idx.size == 0:
+                continue
             oo, uu, hh, sk = o[idx], u[idx], h[idx], R.skel[idx]
 
             def inside(tt, sel, oo=oo, uu=uu, sk=sk, p=p, idx=idx):
@@ -620,34 +801,56 @@ class LocalVolumes:
                 return (f >= layer.c) & (dom == sk[sel]) & own
 
             m = len(idx)
-            allr = np.arange(m)
-            ok = (hh > 0) & inside(np.zeros(m), allr)
+            tol = hh * 0.5 ** self.n_bisect
+            tlim = kmax * hh
+            tp = self.t[idx]
+            delta = np.minimum(2.0 * self.dt[idx] + 0.5 * tol, 0.5 * hh)
             lo = np.zeros(m)
             hi = np.full(m, -1.0)
-            active = ok.copy()
-            for k in range(1, _MARCH_OVERSHOOT * self.n_march + 1):
-                sel = np.nonzero(active)[0]
-                if sel.size == 0:
-                    break
-                tt = k * hh[sel]
-                ins = inside(tt, sel)
-                lo[sel[ins]] = tt[ins]
-                hi[sel[~ins]] = tt[~ins]
-                active[sel[~ins]] = False
+            ok = np.zeros(m, dtype=bool)
+            cold = np.ones(m, dtype=bool)
+            if self.warm:
+                w = np.nonzero((hh > 0) & (tp > 0) & (tp <= tlim) & (tp - delta > 0))[0]
+                if w.size:
+                    a = tp[w] - delta[w]
+                    in_a = inside(a, w)
+                    w, a = w[in_a], a[in_a]
+                    b = np.minimum(tp[w] + delta[w], tlim[w])
+                    in_b = inside(b, w)
+                    edge = in_b & (b >= tlim[w])  # still inside at t_lim
+                    good = ~in_b | edge
+                    w, a, b, in_b = w[good], a[good], b[good], in_b[good]
+                    lo[w] = np.where(in_b, b, a)
+                    hi[w] = np.where(in_b, -1.0, b)
+                    ok[w] = True
+                    cold[w] = False
+            c_ = np.nonzero(cold)[0]
+            if c_.size:
+                okc = (hh[c_] > 0) & inside(np.zeros(c_.size), c_)
+                ok[c_] = okc
+                active = c_[okc]
+                for k in range(1, kmax + 1):
+                    if active.size == 0:
+                        break
+                    tt = k * hh[active]
+                    ins = inside(tt, active)
+                    lo[active[ins]] = tt[ins]
+                    hi[active[~ins]] = tt[~ins]
+                    active = active[ins]
             br = np.nonzero(ok & (hi >= 0))[0]
-            for _ in range(self.n_bisect):
+            for _ in range(4 * self.n_bisect):  # warm brackets need fewer, cold ones n_bisect
+                br = br[hi[br] - lo[br] > tol[br]]
                 if br.size == 0:
                     break
                 mid = 0.5 * (lo[br] + hi[br])
                 ins = inside(mid, br)
                 lo[br[ins]] = mid[ins]
                 hi[br[~ins]] = mid[~ins]
-            tp = np.where(hi >= 0, 0.5 * (lo + np.maximum(hi, 0)), lo)
-            t[idx] = np.where(ok, tp, 0.0)
-        self.t = t
-        vol = np.zeros(layer.n_skeletons)
-        np.add.at(vol, R.skel, R.weight * t ** R.power)
-        return vol
+            tr = np.where(hi >= 0, 0.5 * (lo + np.maximum(hi, 0)), lo)
+            t = np.where(ok, tr, 0.0)
+            self.dt[idx] = np.where(tp > 0, np.abs(t - tp), 0.0)
+            self.t[idx] = t
+            np.add.at(vol, sk, R.weight[idx] * t ** R.power[idx])
 
     def part_volumes(self, layer: Layer, volumes: np.ndarray | None = None) -> np.ndarray:
         """Total volume of each part (sum of its skeletons' local volumes).

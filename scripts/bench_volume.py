@@ -1,6 +1,7 @@
 """Benchmark of local volumes (section 4.1): compiled ray marching vs a plain NumPy baseline.
 
-``bench_volumes()`` returns rows ``{"name", "flesh_ms", "baseline_ms", "speedup", "target"}``
+``bench_volumes()`` returns rows ``{"name", "flesh_ms", "baseline_ms", "speedup", "value",
+"target", "ok"}``
 for the lead's ``scripts/bench.py``. Run alone: ``NUMBA_NUM_THREADS=1 python
 scripts/bench_volume.py``. Both sides march the same rays with the same step and bisection
 counts; the baseline evaluates the field by NumPy broadcasting over (rays, skeletons).
@@ -98,34 +99,67 @@ def _median_ms(fn, repeat: int) -> float:
     return float(np.median(times))
 
 
+def _wave(layer: Layer, i: int, base: np.ndarray, amp: float = 0.005) -> None:
+    """Frame i of a motion: each skeleton oscillates by ``amp`` (m) with its own phase, about
+    0.1 e per call (a limb at a few m/s sampled at 60 Hz)."""
+    ph = 0.3 * i + np.arange(layer.n_frames)
+    off = amp * np.stack([np.sin(ph), 0.5 * np.cos(1.3 * ph), 0.3 * np.sin(0.7 * ph)], axis=1)
+    layer.set_frames(base + off, layer.frame_mat)
+
+
 def bench_volumes(repeat: int = 30) -> list[dict]:
     """Local volumes of 20 skeletons x 100 rays: flesh (Numba) vs NumPy, median ms.
 
     Layouts: a chain (each point sees ~5 skeletons' supports, a limb) and a dense sheet (every
-    point sees all 20: worst case for the field evaluator).
+    point sees all 20: worst case for the field evaluator). Per layout two rows:
+
+    * ``moving``: the skeletons move every call (:func:`_wave`), rays warm-started from the
+      previous call (the simulation's case; the target applies here). Only compute is timed.
+    * ``cold``: ``warm=False``, every ray marched from its origin (the first frame).
+
+    ``value`` is field evaluations per ray. Results are checked against the NumPy baseline.
     """
     rows = []
     for kind, layout in (("point", "chain"), ("segment", "chain"), ("point", "sheet")):
         layer = _layer(kind, layout)
-        lv = LocalVolumes(layer, n_rays=100)
-        v = lv.compute(layer)  # compile / load the cache
-        vb = _numpy_volumes(layer, lv, kind)
+        base = layer.frame_pos.copy()
+        cold = LocalVolumes(layer, n_rays=100, warm=False)
+        v = cold.compute(layer)  # compile / load the cache
+        vb = _numpy_volumes(layer, cold, kind)
         if not np.allclose(v, vb, rtol=1e-3, atol=1e-9):
             raise AssertionError(f"baseline disagrees: {v} vs {vb}")
-        flesh_ms = _median_ms(lambda layer=layer, lv=lv: lv.compute(layer), repeat)
-        base_ms = _median_ms(lambda layer=layer, lv=lv, kind=kind: _numpy_volumes(layer, lv, kind),
-                             max(3, repeat // 5))
-        rows.append({
-            "name": f"local volumes, {layout} of 20 {kind}s x {lv.rays.n // 20} rays",
-            "flesh_ms": flesh_ms,
-            "baseline_ms": base_ms,
-            "speedup": base_ms / flesh_ms,
-            "target": f"<= {TARGET_MS:g} ms",
-        })
+        base_ms = _median_ms(
+            lambda layer=layer, lv=cold, kind=kind: _numpy_volumes(layer, lv, kind),
+            max(3, repeat // 5))
+        n0 = cold.stats[0]
+        cold_ms = _median_ms(lambda layer=layer, lv=cold: lv.compute(layer), repeat)
+        cold_ev = (cold.stats[0] - n0) / (repeat * cold.rays.n)
+        lv = LocalVolumes(layer, n_rays=100)
+        lv.compute(layer)
+        times = []
+        n0 = lv.stats[0]
+        for i in range(1, repeat + 1):
+            _wave(layer, i, base)
+            t0 = time.perf_counter()
+            v = lv.compute(layer)
+            times.append((time.perf_counter() - t0) * 1e3)
+        warm_ev = (lv.stats[0] - n0) / (repeat * lv.rays.n)
+        vc = cold.compute(layer)
+        if not np.allclose(v, vc, rtol=1e-5, atol=1e-12):  # the bisection tolerance, ~2e-6
+            raise AssertionError(f"warm start disagrees with the cold march: {v} vs {vc}")
+        layer.set_frames(base, layer.frame_mat)
+        moving_ms = float(np.median(times))
+        label = f"local volumes, {layout} of 20 {kind}s x {lv.rays.n // 20} rays"
+        rows.append({"name": f"{label}, moving", "flesh_ms": moving_ms, "baseline_ms": base_ms,
+                     "speedup": base_ms / moving_ms, "value": warm_ev,
+                     "target": f"<= {TARGET_MS:g} ms", "ok": moving_ms <= TARGET_MS})
+        rows.append({"name": f"{label}, cold", "flesh_ms": cold_ms, "baseline_ms": base_ms,
+                     "speedup": base_ms / cold_ms, "value": cold_ev,
+                     "target": "first frame (none)", "ok": None})
     return rows
 
 
 if __name__ == "__main__":
     for r in bench_volumes():
-        print(f"{r['name']:52s} flesh {r['flesh_ms']:7.3f} ms  numpy {r['baseline_ms']:8.2f} ms  "
-              f"x{r['speedup']:.0f}  (target {r['target']})")
+        print(f"{r['name']:60s} flesh {r['flesh_ms']:7.3f} ms  numpy {r['baseline_ms']:8.2f} ms  "
+              f"x{r['speedup']:<4.0f} {r['value']:5.1f} evals/ray  (target {r['target']})")

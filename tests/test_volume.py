@@ -249,3 +249,52 @@ def test_deformed_layer_takes_the_field_path():
     layer.deformations = []
     assert np.allclose(v_py, v_fast, rtol=1e-9)
     assert np.all(v_def < v_fast)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_warm_start_matches_the_cold_march(seed):
+    """Rays started from their previous length give the cold march's volumes (to the
+    bisection tolerance) on a moving, blending chain, with far fewer field evaluations."""
+    rng = np.random.default_rng(seed)
+    k = make_kernel("poly", c=0.5, e=E, R=0.25)
+    skels = [make_skeleton(f"s{i}", "segment" if i % 2 else "point",
+                           [[0.12 * i, 0, 0], [0.12 * i, 0, 0.1]] if i % 2 else [0.12 * i, 0, 0],
+                           k, frame=i) for i in range(6)]
+    layer = Layer(skels)
+    warm, cold = LocalVolumes(layer, n_rays=60), LocalVolumes(layer, n_rays=60, warm=False)
+    base = layer.frame_pos.copy()
+    for i in range(40):
+        step = 0.004 if i < 30 else 0.03  # then jumps larger than a bracket
+        base = base + rng.normal(scale=step, size=base.shape)
+        layer.set_frames(base, np.tile(np.eye(3), (6, 1, 1)))
+        vw, vc = warm.compute(layer), cold.compute(layer)
+        assert np.allclose(vw, vc, rtol=1e-5, atol=0.0), i
+    assert warm.stats[0] < 0.75 * cold.stats[0]  # random walk: ~0.6; smooth motion: ~0.25
+
+
+def test_only_rays_meeting_a_deformation_box_take_the_field_path():
+    """A box around one blob: the other blob's rays stay compiled and unchanged; the rays
+    redone through layer.field match the all-NumPy path."""
+    layer = two_points(0.6)  # apart: each blob isolated
+    lv = LocalVolumes(layer, warm=False)
+    v0 = lv.compute(layer)
+
+    class Shrink:  # subtracts a constant inside a box around blob b (x = +0.3)
+        group = 0
+        lo = np.array([0.15, -0.3, -0.3])
+        hi = np.array([0.6, 0.3, 0.3])
+
+        def apply(self, pts, vals, grads):
+            inside = np.all((pts >= self.lo) & (pts <= self.hi), axis=1)
+            vals[inside] -= 0.05
+
+    layer.deformations = [Shrink()]
+    v = lv.compute(layer)
+    n_b = lv.rays.start[2] - lv.rays.start[1]
+    assert 0 < lv.n_deformed <= n_b  # only b's rays reach the box
+    assert v[0] == v0[0]
+    assert v[1] < v0[1]
+    ref = np.zeros(2)
+    lv._compute_python(layer, np.ones(lv.rays.n, dtype=bool), ref)  # every ray through NumPy
+    layer.deformations = []
+    assert np.allclose(v, ref, rtol=1e-5)
