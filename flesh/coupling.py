@@ -321,7 +321,7 @@ class Channels:
     channel (e.g. a volume target) and is not written to MuJoCo.
     """
 
-    ctrl: tuple  # (track, actuator id)
+    ctrl: tuple  # (track, actuator ids): scalar tracks with the same keys are joined
     qpos: tuple  # (track, qpos adr, dof adr)
     mocap: tuple  # (track, mocap id, component or -1 for all three)
 
@@ -375,7 +375,34 @@ def resolve_channels(model, tracks, source: str = "tracks") -> Channels:
                 raise SceneError(f"{source}: channel {channel!r}: a whole mocap position "
                                  f"needs 3-vector values, got value shape {shape}")
             mocap.append((tr, mid, "xyz".index(comp) if comp else -1))
-    return Channels(tuple(ctrl), tuple(qpos), tuple(mocap))
+    return Channels(_merge_scalar_tracks(ctrl), tuple(qpos), tuple(mocap))
+
+
+def _merge_scalar_tracks(entries):
+    """Join scalar tracks that share key times, interpolation and ends into one vector track
+    per set, so a step samples them in one call (13 actuator channels cost ~0.5 ms one by
+    one). Returns (track, index array) pairs; the values are the same to the last bit."""
+    from flesh.tracks import Track
+
+    sets: dict = {}
+    for tr, idx in entries:
+        if tuple(getattr(tr, "value_shape", ())) != ():
+            sets[id(tr)] = ([tr], [idx], True)
+            continue
+        key = (np.asarray(tr.times).tobytes(), tr.interp, tr.ends)
+        sets.setdefault(key, ([], [], False))
+        sets[key][0].append(tr)
+        sets[key][1].append(idx)
+    out = []
+    for trs, ids, alone in sets.values():
+        if alone or len(trs) == 1:
+            out.extend((t, np.array([i], dtype=np.int64)) for t, i in zip(trs, ids, strict=True))
+            continue
+        values = np.stack([t.sample(t.times) for t in trs], axis=1)
+        joined = Track("+".join(t.name for t in trs), trs[0].times, values, interp=trs[0].interp,
+                       ends=trs[0].ends)
+        out.append((joined, np.array(ids, dtype=np.int64)))
+    return tuple(out)
 
 
 def apply_channels(data, ch: Channels, t: float, mocap_rest: np.ndarray,
@@ -386,7 +413,7 @@ def apply_channels(data, ch: Channels, t: float, mocap_rest: np.ndarray,
     coordinate; a viseme offset (P, 3) is added to the control points ``control_mocap_id``.
     """
     for tr, a in ch.ctrl:
-        data.ctrl[a] = tr.sample(t)
+        data.ctrl[a] = np.reshape(tr.sample(t), -1)
     for tr, qa, da in ch.qpos:
         data.qpos[qa] = tr.sample(t)
         data.qvel[da] = tr.derivative(t)
@@ -444,7 +471,7 @@ def mechanical_energy(model, data) -> tuple[float, float]:
 
 def warning_counts(data) -> np.ndarray:
     """(mjNWARNING,) counts of MuJoCo's warnings so far (compare across steps)."""
-    return np.array([w.number for w in data.warning], dtype=np.int64)
+    return np.array(data.warning.number, dtype=np.int64)  # one read (a loop costs ~65 us)
 
 
 def state_is_finite(data) -> bool:
