@@ -56,6 +56,7 @@ log = logging.getLogger(__name__)
 _SQRT3 = math.sqrt(3.0)
 _TINY = 1e-300
 _RIGID_PAD = 0.05  # obstacle boxes are padded by this fraction of the group box for sampling
+_SECOND_PASS = 0.8  # a second coarse pass when the candidates shrank the box at least this much
 _REFINE = 2  # zooms of the fine grid onto a contact thinner than a few cells
 _MIN_INSIDE = 8  # grid points inside both objects below which the grid zooms in
 _PEN_SAMPLES = 4  # deepest samples whose penetration is root-found along the normal
@@ -838,6 +839,15 @@ class ContactSolver:
             return None
         tlo = np.maximum(box[:3] - hc, lo)
         thi = np.minimum(box[3:] + hc, hi)
+        # a second coarse pass on the candidate box, with cells as much smaller: near misses
+        # (a hand hanging beside a thigh) end here instead of on the fine grid
+        hc2 = (thi - tlo) / (nc - 1)
+        r2 = float(np.linalg.norm(hc2))
+        if r2 < _SECOND_PASS * r:
+            if _coarse_kernel(tlo, thi, nc, c, r2, rigid, *A1, *A2, *O, vb, gb, box) == 0:
+                return None
+            tlo = np.maximum(box[:3] - hc2, tlo)
+            thi = np.minimum(box[3:] + hc2, thi)
         # 2. fine grid, about resolution^3 points, near-cubic cells
         ext = np.maximum(thi - tlo, 1e-12)
         res = self.params.resolution

@@ -5,11 +5,7 @@ One headless run of the clip (up to 3.9 s) is shared by the tests (module fixtur
 skins are not built in it (they are the CLI test's and test_polygonize's business): every
 measure below queries the layer's field directly.
 
-Workaround (see the report): the default narrow phase of flesh.contact samples a 16^3 grid
-over a candidate box several cm wide, so a hand-belly lens thinner than ~2 mm is not seen
-and the contact flickers at ~2 mm. The fixture runs the solver with a finer grid
-(ContactParams(resolution=32, coarse=12)) until [contact] exposes it or the narrow phase
-refines itself.
+The scene runs as shipped: its [contact] sampling is what `flesh run character` uses.
 """
 
 import json
@@ -21,7 +17,6 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-from flesh.contact import ContactParams  # noqa: E402
 from flesh.scene import load_scene  # noqa: E402
 from flesh.sim import Simulation  # noqa: E402
 
@@ -51,7 +46,6 @@ def run():
     sc = load_scene("character")
     sim = Simulation(sc)
     sim._skins = lambda: {}  # no skin in this run (see the module docstring)
-    sim.contact.params = ContactParams(resolution=32, coarse=12)
     L, m, d = sim.layer, sim.model, sim.data
     gn = L.graph.group_names
     gt, gh = gn.index("torso"), gn.index("hand_r")
