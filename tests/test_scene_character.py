@@ -112,7 +112,7 @@ def test_press_no_interpenetration_and_bulge(run):
           f"bulge max {np.nanmax(run['bulge']) * 1e3:.2f} mm")
     big = run["pen"] > 0.5 * PEN_TOL
     print("frames with lens > 0.5 bound (t s, mm):",
-          [(round(a, 3), round(b * 1e3, 3)) for a, b in zip(t[big], run["pen"][big])])
+          [(round(a, 3), round(b * 1e3, 3)) for a, b in zip(t[big], run["pen"][big], strict=True)])
     assert contact.sum() >= 0.3 * press.sum()       # the contact surface forms
     assert run["pen"].max() <= PEN_TOL               # whole run, hand_r-torso lens
     assert np.nanmax(run["skin_pen"]) <= PEN_TOL

@@ -199,3 +199,43 @@ def test_substance_scene_runs_headless(name):
     for _ in range(2):
         r = sim.render_frame()
     assert np.all(np.isfinite(sim.data.qpos)) and r.part_volume.sum() > 0
+
+
+def test_pliers_grab_a_piece_split_then_fuse_at_contact():
+    """Figure 9: the jaws pull the right blob away until the surface splits (one part -> two,
+    blending lists shrink), bring it back and it fuses at first contact (threshold 0); the
+    volume controllers keep the total volume within VOLUME_TOL of its start."""
+    pytest.importorskip("mujoco")
+    from flesh.scene import load_scene
+    from flesh.sim import Simulation
+
+    sc = load_scene("pliers")
+    assert sc.substance.fusion_threshold == 0.0 and sc.volume.enabled
+    sim = Simulation(sc, resolution=16)  # coarse skins: the test checks physics, not meshes
+    sub, L = sim.substance, sim.layer
+    n = len(sub.bodies)
+    V0 = float(sim.rest_part_volume.sum())
+    t_split = t_fuse = None
+    drift = 0.0
+    for _ in range(round(sc.duration * sim.fps)):
+        n_ev = len(sub.events)
+        r = sim.render_frame()
+        drift = max(drift, abs(float(r.part_volume.sum()) / V0 - 1.0))
+        longest = max(len(L.graph.blending_list(int(s))) for s in sub.skeletons)
+        for ev in sub.events[n_ev:]:
+            if ev.kind == "split" and t_split is None:
+                t_split = r.time
+                assert len(L.parts) == 2 and sub.n_components(L) == 2
+                assert longest < n  # the blending lists shrank: no list holds every particle
+            elif ev.kind == "fuse" and t_split is not None and t_fuse is None:
+                t_fuse = r.time
+                assert ev.force > 0.0  # merged at first touch, under a contact force
+        if t_split is not None and t_fuse is None:
+            assert len(L.parts) >= 2 or sub.events[-1].kind == "fuse"
+    assert np.all(np.isfinite(sim.data.qpos)) and sim.summary.stopped is None
+    print(f"pliers: split at {t_split} s, fusion at {t_fuse} s, total volume drift {drift:.3f}")
+    assert t_split is not None and t_fuse is not None and t_fuse > t_split
+    assert [e.kind for e in sub.events] == ["split", "fuse"]
+    assert len(L.parts) == 1 and sub.n_components(L) == 1
+    assert len(L.graph.blending_list(int(sub.skeletons[0]))) == n
+    assert drift < VOLUME_TOL
