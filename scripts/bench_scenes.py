@@ -44,8 +44,10 @@ def substance_files(folder: Path, n_side=(10, 10, 10), s=0.03) -> Path:
                       f'<geom/><site name="flesh_{nm}"/></body>')
     xml = f"""<mujoco model="substance1000"><option timestep="0.002"/>
 <default><default class="particle"><joint type="slide"/>
-<geom type="sphere" size="0.012" mass="0.01"/><site type="sphere" size="{s}"/></default></default>
-<worldbody><geom name="floor" type="plane" size="2 2 0.05"/>{''.join(bodies)}</worldbody></mujoco>"""
+<geom type="sphere" size="0.012" mass="0.01"/><site type="sphere" size="{s}"/>
+</default></default>
+<worldbody><geom name="floor" type="plane" size="2 2 0.05"/>{''.join(bodies)}</worldbody>
+</mujoco>"""
     toml = f"""[layer]
 influence = 2.5
 [groups]
