@@ -1,4 +1,4 @@
-<!-- Figure 9: a chunk of soft substance (6x3x3 particles on the floor) pinched by two capsule jaws on slide joints and pulled up and away so that it separates, then brought back so it fuses at once (fusion threshold 0). The jaws are flesh obstacles; MuJoCo keeps the particle-floor contacts on small collision spheres -->
+<!-- Figure 9: a chunk of soft substance (two blobs of particles joined by a thin neck, on the floor) whose right blob is grabbed by two toothed jaws on slide joints and pulled away so that the neck tears and the surface separates, then brought back so it fuses at once (fusion threshold 0), and released. The jaws close in plan around the right blob (a tooth behind it, one in front: flesh contact has no friction, so the grip is geometric); their teeth are flesh obstacles. MuJoCo keeps the particle-floor contacts on small collision spheres: the left blob's are rough (it stays put), the neck's and right blob's slippery (it slides) -->
 <mujoco model="pliers">
   <option timestep="0.002" gravity="0 0 -9.81"/>
   <visual><headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3"/></visual>
@@ -10,259 +10,258 @@
   <default>
     <default class="particle">
       <joint type="slide" damping="0.0" armature="0"/>
-      <geom type="sphere" size="0.012" mass="0.01" rgba="0.9 0.8 0.5 0.2" friction="0.8"/>
+      <geom type="sphere" size="0.012" mass="0.01" rgba="0.9 0.8 0.5 0.2" friction="1.0"/>
       <site type="sphere" size="0.03"/>
     </default>
   </default>
   <worldbody>
     <light pos="0 0 3" dir="0 0 -1"/>
-    <geom name="floor" type="plane" size="2 2 0.05" material="grid"/>
-    <body name="d0_0_0" pos="-0.07500 -0.03000 0.01300" childclass="particle">
-      <joint name="d0_0_0_x" axis="1 0 0"/><joint name="d0_0_0_y" axis="0 1 0"/><joint name="d0_0_0_z" axis="0 0 1"/>
-      <geom name="d0_0_0_g"/><site name="flesh_d0_0_0"/>
+    <geom name="floor" type="plane" size="2 2 0.05" material="grid" friction="0.05"/>
+    <body name="l0_0_0" pos="-0.15000 -0.04500 0.01300" childclass="particle">
+      <joint name="l0_0_0_x" axis="1 0 0"/><joint name="l0_0_0_y" axis="0 1 0"/><joint name="l0_0_0_z" axis="0 0 1"/>
+      <geom name="l0_0_0_g"/><site name="flesh_l0_0_0"/>
     </body>
-    <body name="d0_0_1" pos="-0.07500 -0.03000 0.04300" childclass="particle">
-      <joint name="d0_0_1_x" axis="1 0 0"/><joint name="d0_0_1_y" axis="0 1 0"/><joint name="d0_0_1_z" axis="0 0 1"/>
-      <geom name="d0_0_1_g"/><site name="flesh_d0_0_1"/>
+    <body name="l0_1_0" pos="-0.15000 -0.01500 0.01300" childclass="particle">
+      <joint name="l0_1_0_x" axis="1 0 0"/><joint name="l0_1_0_y" axis="0 1 0"/><joint name="l0_1_0_z" axis="0 0 1"/>
+      <geom name="l0_1_0_g"/><site name="flesh_l0_1_0"/>
     </body>
-    <body name="d0_0_2" pos="-0.07500 -0.03000 0.07300" childclass="particle">
-      <joint name="d0_0_2_x" axis="1 0 0"/><joint name="d0_0_2_y" axis="0 1 0"/><joint name="d0_0_2_z" axis="0 0 1"/>
-      <geom name="d0_0_2_g"/><site name="flesh_d0_0_2"/>
+    <body name="l0_2_0" pos="-0.15000 0.01500 0.01300" childclass="particle">
+      <joint name="l0_2_0_x" axis="1 0 0"/><joint name="l0_2_0_y" axis="0 1 0"/><joint name="l0_2_0_z" axis="0 0 1"/>
+      <geom name="l0_2_0_g"/><site name="flesh_l0_2_0"/>
     </body>
-    <body name="d0_1_0" pos="-0.07500 0.00000 0.01300" childclass="particle">
-      <joint name="d0_1_0_x" axis="1 0 0"/><joint name="d0_1_0_y" axis="0 1 0"/><joint name="d0_1_0_z" axis="0 0 1"/>
-      <geom name="d0_1_0_g"/><site name="flesh_d0_1_0"/>
+    <body name="l0_3_0" pos="-0.15000 0.04500 0.01300" childclass="particle">
+      <joint name="l0_3_0_x" axis="1 0 0"/><joint name="l0_3_0_y" axis="0 1 0"/><joint name="l0_3_0_z" axis="0 0 1"/>
+      <geom name="l0_3_0_g"/><site name="flesh_l0_3_0"/>
     </body>
-    <body name="d0_1_1" pos="-0.07500 0.00000 0.04300" childclass="particle">
-      <joint name="d0_1_1_x" axis="1 0 0"/><joint name="d0_1_1_y" axis="0 1 0"/><joint name="d0_1_1_z" axis="0 0 1"/>
-      <geom name="d0_1_1_g"/><site name="flesh_d0_1_1"/>
+    <body name="l1_0_0" pos="-0.12000 -0.04500 0.01300" childclass="particle">
+      <joint name="l1_0_0_x" axis="1 0 0"/><joint name="l1_0_0_y" axis="0 1 0"/><joint name="l1_0_0_z" axis="0 0 1"/>
+      <geom name="l1_0_0_g"/><site name="flesh_l1_0_0"/>
     </body>
-    <body name="d0_1_2" pos="-0.07500 0.00000 0.07300" childclass="particle">
-      <joint name="d0_1_2_x" axis="1 0 0"/><joint name="d0_1_2_y" axis="0 1 0"/><joint name="d0_1_2_z" axis="0 0 1"/>
-      <geom name="d0_1_2_g"/><site name="flesh_d0_1_2"/>
+    <body name="l1_1_0" pos="-0.12000 -0.01500 0.01300" childclass="particle">
+      <joint name="l1_1_0_x" axis="1 0 0"/><joint name="l1_1_0_y" axis="0 1 0"/><joint name="l1_1_0_z" axis="0 0 1"/>
+      <geom name="l1_1_0_g"/><site name="flesh_l1_1_0"/>
     </body>
-    <body name="d0_2_0" pos="-0.07500 0.03000 0.01300" childclass="particle">
-      <joint name="d0_2_0_x" axis="1 0 0"/><joint name="d0_2_0_y" axis="0 1 0"/><joint name="d0_2_0_z" axis="0 0 1"/>
-      <geom name="d0_2_0_g"/><site name="flesh_d0_2_0"/>
+    <body name="l1_2_0" pos="-0.12000 0.01500 0.01300" childclass="particle">
+      <joint name="l1_2_0_x" axis="1 0 0"/><joint name="l1_2_0_y" axis="0 1 0"/><joint name="l1_2_0_z" axis="0 0 1"/>
+      <geom name="l1_2_0_g"/><site name="flesh_l1_2_0"/>
     </body>
-    <body name="d0_2_1" pos="-0.07500 0.03000 0.04300" childclass="particle">
-      <joint name="d0_2_1_x" axis="1 0 0"/><joint name="d0_2_1_y" axis="0 1 0"/><joint name="d0_2_1_z" axis="0 0 1"/>
-      <geom name="d0_2_1_g"/><site name="flesh_d0_2_1"/>
+    <body name="l1_3_0" pos="-0.12000 0.04500 0.01300" childclass="particle">
+      <joint name="l1_3_0_x" axis="1 0 0"/><joint name="l1_3_0_y" axis="0 1 0"/><joint name="l1_3_0_z" axis="0 0 1"/>
+      <geom name="l1_3_0_g"/><site name="flesh_l1_3_0"/>
     </body>
-    <body name="d0_2_2" pos="-0.07500 0.03000 0.07300" childclass="particle">
-      <joint name="d0_2_2_x" axis="1 0 0"/><joint name="d0_2_2_y" axis="0 1 0"/><joint name="d0_2_2_z" axis="0 0 1"/>
-      <geom name="d0_2_2_g"/><site name="flesh_d0_2_2"/>
+    <body name="l2_0_0" pos="-0.09000 -0.04500 0.01300" childclass="particle">
+      <joint name="l2_0_0_x" axis="1 0 0"/><joint name="l2_0_0_y" axis="0 1 0"/><joint name="l2_0_0_z" axis="0 0 1"/>
+      <geom name="l2_0_0_g"/><site name="flesh_l2_0_0"/>
     </body>
-    <body name="d1_0_0" pos="-0.04500 -0.03000 0.01300" childclass="particle">
-      <joint name="d1_0_0_x" axis="1 0 0"/><joint name="d1_0_0_y" axis="0 1 0"/><joint name="d1_0_0_z" axis="0 0 1"/>
-      <geom name="d1_0_0_g"/><site name="flesh_d1_0_0"/>
+    <body name="l2_1_0" pos="-0.09000 -0.01500 0.01300" childclass="particle">
+      <joint name="l2_1_0_x" axis="1 0 0"/><joint name="l2_1_0_y" axis="0 1 0"/><joint name="l2_1_0_z" axis="0 0 1"/>
+      <geom name="l2_1_0_g"/><site name="flesh_l2_1_0"/>
     </body>
-    <body name="d1_0_1" pos="-0.04500 -0.03000 0.04300" childclass="particle">
-      <joint name="d1_0_1_x" axis="1 0 0"/><joint name="d1_0_1_y" axis="0 1 0"/><joint name="d1_0_1_z" axis="0 0 1"/>
-      <geom name="d1_0_1_g"/><site name="flesh_d1_0_1"/>
+    <body name="l2_2_0" pos="-0.09000 0.01500 0.01300" childclass="particle">
+      <joint name="l2_2_0_x" axis="1 0 0"/><joint name="l2_2_0_y" axis="0 1 0"/><joint name="l2_2_0_z" axis="0 0 1"/>
+      <geom name="l2_2_0_g"/><site name="flesh_l2_2_0"/>
     </body>
-    <body name="d1_0_2" pos="-0.04500 -0.03000 0.07300" childclass="particle">
-      <joint name="d1_0_2_x" axis="1 0 0"/><joint name="d1_0_2_y" axis="0 1 0"/><joint name="d1_0_2_z" axis="0 0 1"/>
-      <geom name="d1_0_2_g"/><site name="flesh_d1_0_2"/>
+    <body name="l2_3_0" pos="-0.09000 0.04500 0.01300" childclass="particle">
+      <joint name="l2_3_0_x" axis="1 0 0"/><joint name="l2_3_0_y" axis="0 1 0"/><joint name="l2_3_0_z" axis="0 0 1"/>
+      <geom name="l2_3_0_g"/><site name="flesh_l2_3_0"/>
     </body>
-    <body name="d1_1_0" pos="-0.04500 0.00000 0.01300" childclass="particle">
-      <joint name="d1_1_0_x" axis="1 0 0"/><joint name="d1_1_0_y" axis="0 1 0"/><joint name="d1_1_0_z" axis="0 0 1"/>
-      <geom name="d1_1_0_g"/><site name="flesh_d1_1_0"/>
+    <body name="l3_0_0" pos="-0.06000 -0.04500 0.01300" childclass="particle">
+      <joint name="l3_0_0_x" axis="1 0 0"/><joint name="l3_0_0_y" axis="0 1 0"/><joint name="l3_0_0_z" axis="0 0 1"/>
+      <geom name="l3_0_0_g"/><site name="flesh_l3_0_0"/>
     </body>
-    <body name="d1_1_1" pos="-0.04500 0.00000 0.04300" childclass="particle">
-      <joint name="d1_1_1_x" axis="1 0 0"/><joint name="d1_1_1_y" axis="0 1 0"/><joint name="d1_1_1_z" axis="0 0 1"/>
-      <geom name="d1_1_1_g"/><site name="flesh_d1_1_1"/>
+    <body name="l3_1_0" pos="-0.06000 -0.01500 0.01300" childclass="particle">
+      <joint name="l3_1_0_x" axis="1 0 0"/><joint name="l3_1_0_y" axis="0 1 0"/><joint name="l3_1_0_z" axis="0 0 1"/>
+      <geom name="l3_1_0_g"/><site name="flesh_l3_1_0"/>
     </body>
-    <body name="d1_1_2" pos="-0.04500 0.00000 0.07300" childclass="particle">
-      <joint name="d1_1_2_x" axis="1 0 0"/><joint name="d1_1_2_y" axis="0 1 0"/><joint name="d1_1_2_z" axis="0 0 1"/>
-      <geom name="d1_1_2_g"/><site name="flesh_d1_1_2"/>
+    <body name="l3_2_0" pos="-0.06000 0.01500 0.01300" childclass="particle">
+      <joint name="l3_2_0_x" axis="1 0 0"/><joint name="l3_2_0_y" axis="0 1 0"/><joint name="l3_2_0_z" axis="0 0 1"/>
+      <geom name="l3_2_0_g"/><site name="flesh_l3_2_0"/>
     </body>
-    <body name="d1_2_0" pos="-0.04500 0.03000 0.01300" childclass="particle">
-      <joint name="d1_2_0_x" axis="1 0 0"/><joint name="d1_2_0_y" axis="0 1 0"/><joint name="d1_2_0_z" axis="0 0 1"/>
-      <geom name="d1_2_0_g"/><site name="flesh_d1_2_0"/>
+    <body name="l3_3_0" pos="-0.06000 0.04500 0.01300" childclass="particle">
+      <joint name="l3_3_0_x" axis="1 0 0"/><joint name="l3_3_0_y" axis="0 1 0"/><joint name="l3_3_0_z" axis="0 0 1"/>
+      <geom name="l3_3_0_g"/><site name="flesh_l3_3_0"/>
     </body>
-    <body name="d1_2_1" pos="-0.04500 0.03000 0.04300" childclass="particle">
-      <joint name="d1_2_1_x" axis="1 0 0"/><joint name="d1_2_1_y" axis="0 1 0"/><joint name="d1_2_1_z" axis="0 0 1"/>
-      <geom name="d1_2_1_g"/><site name="flesh_d1_2_1"/>
+    <body name="l4_0_0" pos="-0.03000 -0.04500 0.01300" childclass="particle">
+      <joint name="l4_0_0_x" axis="1 0 0"/><joint name="l4_0_0_y" axis="0 1 0"/><joint name="l4_0_0_z" axis="0 0 1"/>
+      <geom name="l4_0_0_g"/><site name="flesh_l4_0_0"/>
     </body>
-    <body name="d1_2_2" pos="-0.04500 0.03000 0.07300" childclass="particle">
-      <joint name="d1_2_2_x" axis="1 0 0"/><joint name="d1_2_2_y" axis="0 1 0"/><joint name="d1_2_2_z" axis="0 0 1"/>
-      <geom name="d1_2_2_g"/><site name="flesh_d1_2_2"/>
+    <body name="l4_1_0" pos="-0.03000 -0.01500 0.01300" childclass="particle">
+      <joint name="l4_1_0_x" axis="1 0 0"/><joint name="l4_1_0_y" axis="0 1 0"/><joint name="l4_1_0_z" axis="0 0 1"/>
+      <geom name="l4_1_0_g"/><site name="flesh_l4_1_0"/>
     </body>
-    <body name="d2_0_0" pos="-0.01500 -0.03000 0.01300" childclass="particle">
-      <joint name="d2_0_0_x" axis="1 0 0"/><joint name="d2_0_0_y" axis="0 1 0"/><joint name="d2_0_0_z" axis="0 0 1"/>
-      <geom name="d2_0_0_g"/><site name="flesh_d2_0_0"/>
+    <body name="l4_2_0" pos="-0.03000 0.01500 0.01300" childclass="particle">
+      <joint name="l4_2_0_x" axis="1 0 0"/><joint name="l4_2_0_y" axis="0 1 0"/><joint name="l4_2_0_z" axis="0 0 1"/>
+      <geom name="l4_2_0_g"/><site name="flesh_l4_2_0"/>
     </body>
-    <body name="d2_0_1" pos="-0.01500 -0.03000 0.04300" childclass="particle">
-      <joint name="d2_0_1_x" axis="1 0 0"/><joint name="d2_0_1_y" axis="0 1 0"/><joint name="d2_0_1_z" axis="0 0 1"/>
-      <geom name="d2_0_1_g"/><site name="flesh_d2_0_1"/>
+    <body name="l4_3_0" pos="-0.03000 0.04500 0.01300" childclass="particle">
+      <joint name="l4_3_0_x" axis="1 0 0"/><joint name="l4_3_0_y" axis="0 1 0"/><joint name="l4_3_0_z" axis="0 0 1"/>
+      <geom name="l4_3_0_g"/><site name="flesh_l4_3_0"/>
     </body>
-    <body name="d2_0_2" pos="-0.01500 -0.03000 0.07300" childclass="particle">
-      <joint name="d2_0_2_x" axis="1 0 0"/><joint name="d2_0_2_y" axis="0 1 0"/><joint name="d2_0_2_z" axis="0 0 1"/>
-      <geom name="d2_0_2_g"/><site name="flesh_d2_0_2"/>
+    <body name="l0_0_1" pos="-0.13500 -0.03000 0.03421" childclass="particle">
+      <joint name="l0_0_1_x" axis="1 0 0"/><joint name="l0_0_1_y" axis="0 1 0"/><joint name="l0_0_1_z" axis="0 0 1"/>
+      <geom name="l0_0_1_g"/><site name="flesh_l0_0_1"/>
     </body>
-    <body name="d2_1_0" pos="-0.01500 0.00000 0.01300" childclass="particle">
-      <joint name="d2_1_0_x" axis="1 0 0"/><joint name="d2_1_0_y" axis="0 1 0"/><joint name="d2_1_0_z" axis="0 0 1"/>
-      <geom name="d2_1_0_g"/><site name="flesh_d2_1_0"/>
+    <body name="l0_1_1" pos="-0.13500 0.00000 0.03421" childclass="particle">
+      <joint name="l0_1_1_x" axis="1 0 0"/><joint name="l0_1_1_y" axis="0 1 0"/><joint name="l0_1_1_z" axis="0 0 1"/>
+      <geom name="l0_1_1_g"/><site name="flesh_l0_1_1"/>
     </body>
-    <body name="d2_1_1" pos="-0.01500 0.00000 0.04300" childclass="particle">
-      <joint name="d2_1_1_x" axis="1 0 0"/><joint name="d2_1_1_y" axis="0 1 0"/><joint name="d2_1_1_z" axis="0 0 1"/>
-      <geom name="d2_1_1_g"/><site name="flesh_d2_1_1"/>
+    <body name="l0_2_1" pos="-0.13500 0.03000 0.03421" childclass="particle">
+      <joint name="l0_2_1_x" axis="1 0 0"/><joint name="l0_2_1_y" axis="0 1 0"/><joint name="l0_2_1_z" axis="0 0 1"/>
+      <geom name="l0_2_1_g"/><site name="flesh_l0_2_1"/>
     </body>
-    <body name="d2_1_2" pos="-0.01500 0.00000 0.07300" childclass="particle">
-      <joint name="d2_1_2_x" axis="1 0 0"/><joint name="d2_1_2_y" axis="0 1 0"/><joint name="d2_1_2_z" axis="0 0 1"/>
-      <geom name="d2_1_2_g"/><site name="flesh_d2_1_2"/>
+    <body name="l1_0_1" pos="-0.10500 -0.03000 0.03421" childclass="particle">
+      <joint name="l1_0_1_x" axis="1 0 0"/><joint name="l1_0_1_y" axis="0 1 0"/><joint name="l1_0_1_z" axis="0 0 1"/>
+      <geom name="l1_0_1_g"/><site name="flesh_l1_0_1"/>
     </body>
-    <body name="d2_2_0" pos="-0.01500 0.03000 0.01300" childclass="particle">
-      <joint name="d2_2_0_x" axis="1 0 0"/><joint name="d2_2_0_y" axis="0 1 0"/><joint name="d2_2_0_z" axis="0 0 1"/>
-      <geom name="d2_2_0_g"/><site name="flesh_d2_2_0"/>
+    <body name="l1_1_1" pos="-0.10500 0.00000 0.03421" childclass="particle">
+      <joint name="l1_1_1_x" axis="1 0 0"/><joint name="l1_1_1_y" axis="0 1 0"/><joint name="l1_1_1_z" axis="0 0 1"/>
+      <geom name="l1_1_1_g"/><site name="flesh_l1_1_1"/>
     </body>
-    <body name="d2_2_1" pos="-0.01500 0.03000 0.04300" childclass="particle">
-      <joint name="d2_2_1_x" axis="1 0 0"/><joint name="d2_2_1_y" axis="0 1 0"/><joint name="d2_2_1_z" axis="0 0 1"/>
-      <geom name="d2_2_1_g"/><site name="flesh_d2_2_1"/>
+    <body name="l1_2_1" pos="-0.10500 0.03000 0.03421" childclass="particle">
+      <joint name="l1_2_1_x" axis="1 0 0"/><joint name="l1_2_1_y" axis="0 1 0"/><joint name="l1_2_1_z" axis="0 0 1"/>
+      <geom name="l1_2_1_g"/><site name="flesh_l1_2_1"/>
     </body>
-    <body name="d2_2_2" pos="-0.01500 0.03000 0.07300" childclass="particle">
-      <joint name="d2_2_2_x" axis="1 0 0"/><joint name="d2_2_2_y" axis="0 1 0"/><joint name="d2_2_2_z" axis="0 0 1"/>
-      <geom name="d2_2_2_g"/><site name="flesh_d2_2_2"/>
+    <body name="l2_0_1" pos="-0.07500 -0.03000 0.03421" childclass="particle">
+      <joint name="l2_0_1_x" axis="1 0 0"/><joint name="l2_0_1_y" axis="0 1 0"/><joint name="l2_0_1_z" axis="0 0 1"/>
+      <geom name="l2_0_1_g"/><site name="flesh_l2_0_1"/>
     </body>
-    <body name="d3_0_0" pos="0.01500 -0.03000 0.01300" childclass="particle">
-      <joint name="d3_0_0_x" axis="1 0 0"/><joint name="d3_0_0_y" axis="0 1 0"/><joint name="d3_0_0_z" axis="0 0 1"/>
-      <geom name="d3_0_0_g"/><site name="flesh_d3_0_0"/>
+    <body name="l2_1_1" pos="-0.07500 0.00000 0.03421" childclass="particle">
+      <joint name="l2_1_1_x" axis="1 0 0"/><joint name="l2_1_1_y" axis="0 1 0"/><joint name="l2_1_1_z" axis="0 0 1"/>
+      <geom name="l2_1_1_g"/><site name="flesh_l2_1_1"/>
     </body>
-    <body name="d3_0_1" pos="0.01500 -0.03000 0.04300" childclass="particle">
-      <joint name="d3_0_1_x" axis="1 0 0"/><joint name="d3_0_1_y" axis="0 1 0"/><joint name="d3_0_1_z" axis="0 0 1"/>
-      <geom name="d3_0_1_g"/><site name="flesh_d3_0_1"/>
+    <body name="l2_2_1" pos="-0.07500 0.03000 0.03421" childclass="particle">
+      <joint name="l2_2_1_x" axis="1 0 0"/><joint name="l2_2_1_y" axis="0 1 0"/><joint name="l2_2_1_z" axis="0 0 1"/>
+      <geom name="l2_2_1_g"/><site name="flesh_l2_2_1"/>
     </body>
-    <body name="d3_0_2" pos="0.01500 -0.03000 0.07300" childclass="particle">
-      <joint name="d3_0_2_x" axis="1 0 0"/><joint name="d3_0_2_y" axis="0 1 0"/><joint name="d3_0_2_z" axis="0 0 1"/>
-      <geom name="d3_0_2_g"/><site name="flesh_d3_0_2"/>
+    <body name="l3_0_1" pos="-0.04500 -0.03000 0.03421" childclass="particle">
+      <joint name="l3_0_1_x" axis="1 0 0"/><joint name="l3_0_1_y" axis="0 1 0"/><joint name="l3_0_1_z" axis="0 0 1"/>
+      <geom name="l3_0_1_g"/><site name="flesh_l3_0_1"/>
     </body>
-    <body name="d3_1_0" pos="0.01500 0.00000 0.01300" childclass="particle">
-      <joint name="d3_1_0_x" axis="1 0 0"/><joint name="d3_1_0_y" axis="0 1 0"/><joint name="d3_1_0_z" axis="0 0 1"/>
-      <geom name="d3_1_0_g"/><site name="flesh_d3_1_0"/>
+    <body name="l3_1_1" pos="-0.04500 0.00000 0.03421" childclass="particle">
+      <joint name="l3_1_1_x" axis="1 0 0"/><joint name="l3_1_1_y" axis="0 1 0"/><joint name="l3_1_1_z" axis="0 0 1"/>
+      <geom name="l3_1_1_g"/><site name="flesh_l3_1_1"/>
     </body>
-    <body name="d3_1_1" pos="0.01500 0.00000 0.04300" childclass="particle">
-      <joint name="d3_1_1_x" axis="1 0 0"/><joint name="d3_1_1_y" axis="0 1 0"/><joint name="d3_1_1_z" axis="0 0 1"/>
-      <geom name="d3_1_1_g"/><site name="flesh_d3_1_1"/>
+    <body name="l3_2_1" pos="-0.04500 0.03000 0.03421" childclass="particle">
+      <joint name="l3_2_1_x" axis="1 0 0"/><joint name="l3_2_1_y" axis="0 1 0"/><joint name="l3_2_1_z" axis="0 0 1"/>
+      <geom name="l3_2_1_g"/><site name="flesh_l3_2_1"/>
     </body>
-    <body name="d3_1_2" pos="0.01500 0.00000 0.07300" childclass="particle">
-      <joint name="d3_1_2_x" axis="1 0 0"/><joint name="d3_1_2_y" axis="0 1 0"/><joint name="d3_1_2_z" axis="0 0 1"/>
-      <geom name="d3_1_2_g"/><site name="flesh_d3_1_2"/>
+    <body name="n0" pos="0.00000 0.00000 0.01300" childclass="particle">
+      <joint name="n0_x" axis="1 0 0"/><joint name="n0_y" axis="0 1 0"/><joint name="n0_z" axis="0 0 1"/>
+      <geom name="n0_g" friction="0.05"/><site name="flesh_n0"/>
     </body>
-    <body name="d3_2_0" pos="0.01500 0.03000 0.01300" childclass="particle">
-      <joint name="d3_2_0_x" axis="1 0 0"/><joint name="d3_2_0_y" axis="0 1 0"/><joint name="d3_2_0_z" axis="0 0 1"/>
-      <geom name="d3_2_0_g"/><site name="flesh_d3_2_0"/>
+    <body name="n1" pos="0.03000 0.00000 0.01300" childclass="particle">
+      <joint name="n1_x" axis="1 0 0"/><joint name="n1_y" axis="0 1 0"/><joint name="n1_z" axis="0 0 1"/>
+      <geom name="n1_g" friction="0.05"/><site name="flesh_n1"/>
     </body>
-    <body name="d3_2_1" pos="0.01500 0.03000 0.04300" childclass="particle">
-      <joint name="d3_2_1_x" axis="1 0 0"/><joint name="d3_2_1_y" axis="0 1 0"/><joint name="d3_2_1_z" axis="0 0 1"/>
-      <geom name="d3_2_1_g"/><site name="flesh_d3_2_1"/>
+    <body name="r0_0_0" pos="0.06000 -0.04500 0.01300" childclass="particle">
+      <joint name="r0_0_0_x" axis="1 0 0"/><joint name="r0_0_0_y" axis="0 1 0"/><joint name="r0_0_0_z" axis="0 0 1"/>
+      <geom name="r0_0_0_g" friction="0.05"/><site name="flesh_r0_0_0"/>
     </body>
-    <body name="d3_2_2" pos="0.01500 0.03000 0.07300" childclass="particle">
-      <joint name="d3_2_2_x" axis="1 0 0"/><joint name="d3_2_2_y" axis="0 1 0"/><joint name="d3_2_2_z" axis="0 0 1"/>
-      <geom name="d3_2_2_g"/><site name="flesh_d3_2_2"/>
+    <body name="r0_1_0" pos="0.06000 -0.01500 0.01300" childclass="particle">
+      <joint name="r0_1_0_x" axis="1 0 0"/><joint name="r0_1_0_y" axis="0 1 0"/><joint name="r0_1_0_z" axis="0 0 1"/>
+      <geom name="r0_1_0_g" friction="0.05"/><site name="flesh_r0_1_0"/>
     </body>
-    <body name="d4_0_0" pos="0.04500 -0.03000 0.01300" childclass="particle">
-      <joint name="d4_0_0_x" axis="1 0 0"/><joint name="d4_0_0_y" axis="0 1 0"/><joint name="d4_0_0_z" axis="0 0 1"/>
-      <geom name="d4_0_0_g"/><site name="flesh_d4_0_0"/>
+    <body name="r0_2_0" pos="0.06000 0.01500 0.01300" childclass="particle">
+      <joint name="r0_2_0_x" axis="1 0 0"/><joint name="r0_2_0_y" axis="0 1 0"/><joint name="r0_2_0_z" axis="0 0 1"/>
+      <geom name="r0_2_0_g" friction="0.05"/><site name="flesh_r0_2_0"/>
     </body>
-    <body name="d4_0_1" pos="0.04500 -0.03000 0.04300" childclass="particle">
-      <joint name="d4_0_1_x" axis="1 0 0"/><joint name="d4_0_1_y" axis="0 1 0"/><joint name="d4_0_1_z" axis="0 0 1"/>
-      <geom name="d4_0_1_g"/><site name="flesh_d4_0_1"/>
+    <body name="r0_3_0" pos="0.06000 0.04500 0.01300" childclass="particle">
+      <joint name="r0_3_0_x" axis="1 0 0"/><joint name="r0_3_0_y" axis="0 1 0"/><joint name="r0_3_0_z" axis="0 0 1"/>
+      <geom name="r0_3_0_g" friction="0.05"/><site name="flesh_r0_3_0"/>
     </body>
-    <body name="d4_0_2" pos="0.04500 -0.03000 0.07300" childclass="particle">
-      <joint name="d4_0_2_x" axis="1 0 0"/><joint name="d4_0_2_y" axis="0 1 0"/><joint name="d4_0_2_z" axis="0 0 1"/>
-      <geom name="d4_0_2_g"/><site name="flesh_d4_0_2"/>
+    <body name="r1_0_0" pos="0.09000 -0.04500 0.01300" childclass="particle">
+      <joint name="r1_0_0_x" axis="1 0 0"/><joint name="r1_0_0_y" axis="0 1 0"/><joint name="r1_0_0_z" axis="0 0 1"/>
+      <geom name="r1_0_0_g" friction="0.05"/><site name="flesh_r1_0_0"/>
     </body>
-    <body name="d4_1_0" pos="0.04500 0.00000 0.01300" childclass="particle">
-      <joint name="d4_1_0_x" axis="1 0 0"/><joint name="d4_1_0_y" axis="0 1 0"/><joint name="d4_1_0_z" axis="0 0 1"/>
-      <geom name="d4_1_0_g"/><site name="flesh_d4_1_0"/>
+    <body name="r1_1_0" pos="0.09000 -0.01500 0.01300" childclass="particle">
+      <joint name="r1_1_0_x" axis="1 0 0"/><joint name="r1_1_0_y" axis="0 1 0"/><joint name="r1_1_0_z" axis="0 0 1"/>
+      <geom name="r1_1_0_g" friction="0.05"/><site name="flesh_r1_1_0"/>
     </body>
-    <body name="d4_1_1" pos="0.04500 0.00000 0.04300" childclass="particle">
-      <joint name="d4_1_1_x" axis="1 0 0"/><joint name="d4_1_1_y" axis="0 1 0"/><joint name="d4_1_1_z" axis="0 0 1"/>
-      <geom name="d4_1_1_g"/><site name="flesh_d4_1_1"/>
+    <body name="r1_2_0" pos="0.09000 0.01500 0.01300" childclass="particle">
+      <joint name="r1_2_0_x" axis="1 0 0"/><joint name="r1_2_0_y" axis="0 1 0"/><joint name="r1_2_0_z" axis="0 0 1"/>
+      <geom name="r1_2_0_g" friction="0.05"/><site name="flesh_r1_2_0"/>
     </body>
-    <body name="d4_1_2" pos="0.04500 0.00000 0.07300" childclass="particle">
-      <joint name="d4_1_2_x" axis="1 0 0"/><joint name="d4_1_2_y" axis="0 1 0"/><joint name="d4_1_2_z" axis="0 0 1"/>
-      <geom name="d4_1_2_g"/><site name="flesh_d4_1_2"/>
+    <body name="r1_3_0" pos="0.09000 0.04500 0.01300" childclass="particle">
+      <joint name="r1_3_0_x" axis="1 0 0"/><joint name="r1_3_0_y" axis="0 1 0"/><joint name="r1_3_0_z" axis="0 0 1"/>
+      <geom name="r1_3_0_g" friction="0.05"/><site name="flesh_r1_3_0"/>
     </body>
-    <body name="d4_2_0" pos="0.04500 0.03000 0.01300" childclass="particle">
-      <joint name="d4_2_0_x" axis="1 0 0"/><joint name="d4_2_0_y" axis="0 1 0"/><joint name="d4_2_0_z" axis="0 0 1"/>
-      <geom name="d4_2_0_g"/><site name="flesh_d4_2_0"/>
+    <body name="r2_0_0" pos="0.12000 -0.04500 0.01300" childclass="particle">
+      <joint name="r2_0_0_x" axis="1 0 0"/><joint name="r2_0_0_y" axis="0 1 0"/><joint name="r2_0_0_z" axis="0 0 1"/>
+      <geom name="r2_0_0_g" friction="0.05"/><site name="flesh_r2_0_0"/>
     </body>
-    <body name="d4_2_1" pos="0.04500 0.03000 0.04300" childclass="particle">
-      <joint name="d4_2_1_x" axis="1 0 0"/><joint name="d4_2_1_y" axis="0 1 0"/><joint name="d4_2_1_z" axis="0 0 1"/>
-      <geom name="d4_2_1_g"/><site name="flesh_d4_2_1"/>
+    <body name="r2_1_0" pos="0.12000 -0.01500 0.01300" childclass="particle">
+      <joint name="r2_1_0_x" axis="1 0 0"/><joint name="r2_1_0_y" axis="0 1 0"/><joint name="r2_1_0_z" axis="0 0 1"/>
+      <geom name="r2_1_0_g" friction="0.05"/><site name="flesh_r2_1_0"/>
     </body>
-    <body name="d4_2_2" pos="0.04500 0.03000 0.07300" childclass="particle">
-      <joint name="d4_2_2_x" axis="1 0 0"/><joint name="d4_2_2_y" axis="0 1 0"/><joint name="d4_2_2_z" axis="0 0 1"/>
-      <geom name="d4_2_2_g"/><site name="flesh_d4_2_2"/>
+    <body name="r2_2_0" pos="0.12000 0.01500 0.01300" childclass="particle">
+      <joint name="r2_2_0_x" axis="1 0 0"/><joint name="r2_2_0_y" axis="0 1 0"/><joint name="r2_2_0_z" axis="0 0 1"/>
+      <geom name="r2_2_0_g" friction="0.05"/><site name="flesh_r2_2_0"/>
     </body>
-    <body name="d5_0_0" pos="0.07500 -0.03000 0.01300" childclass="particle">
-      <joint name="d5_0_0_x" axis="1 0 0"/><joint name="d5_0_0_y" axis="0 1 0"/><joint name="d5_0_0_z" axis="0 0 1"/>
-      <geom name="d5_0_0_g"/><site name="flesh_d5_0_0"/>
+    <body name="r2_3_0" pos="0.12000 0.04500 0.01300" childclass="particle">
+      <joint name="r2_3_0_x" axis="1 0 0"/><joint name="r2_3_0_y" axis="0 1 0"/><joint name="r2_3_0_z" axis="0 0 1"/>
+      <geom name="r2_3_0_g" friction="0.05"/><site name="flesh_r2_3_0"/>
     </body>
-    <body name="d5_0_1" pos="0.07500 -0.03000 0.04300" childclass="particle">
-      <joint name="d5_0_1_x" axis="1 0 0"/><joint name="d5_0_1_y" axis="0 1 0"/><joint name="d5_0_1_z" axis="0 0 1"/>
-      <geom name="d5_0_1_g"/><site name="flesh_d5_0_1"/>
+    <body name="r0_0_1" pos="0.07500 -0.03000 0.03421" childclass="particle">
+      <joint name="r0_0_1_x" axis="1 0 0"/><joint name="r0_0_1_y" axis="0 1 0"/><joint name="r0_0_1_z" axis="0 0 1"/>
+      <geom name="r0_0_1_g" friction="0.05"/><site name="flesh_r0_0_1"/>
     </body>
-    <body name="d5_0_2" pos="0.07500 -0.03000 0.07300" childclass="particle">
-      <joint name="d5_0_2_x" axis="1 0 0"/><joint name="d5_0_2_y" axis="0 1 0"/><joint name="d5_0_2_z" axis="0 0 1"/>
-      <geom name="d5_0_2_g"/><site name="flesh_d5_0_2"/>
+    <body name="r0_1_1" pos="0.07500 0.00000 0.03421" childclass="particle">
+      <joint name="r0_1_1_x" axis="1 0 0"/><joint name="r0_1_1_y" axis="0 1 0"/><joint name="r0_1_1_z" axis="0 0 1"/>
+      <geom name="r0_1_1_g" friction="0.05"/><site name="flesh_r0_1_1"/>
     </body>
-    <body name="d5_1_0" pos="0.07500 0.00000 0.01300" childclass="particle">
-      <joint name="d5_1_0_x" axis="1 0 0"/><joint name="d5_1_0_y" axis="0 1 0"/><joint name="d5_1_0_z" axis="0 0 1"/>
-      <geom name="d5_1_0_g"/><site name="flesh_d5_1_0"/>
+    <body name="r0_2_1" pos="0.07500 0.03000 0.03421" childclass="particle">
+      <joint name="r0_2_1_x" axis="1 0 0"/><joint name="r0_2_1_y" axis="0 1 0"/><joint name="r0_2_1_z" axis="0 0 1"/>
+      <geom name="r0_2_1_g" friction="0.05"/><site name="flesh_r0_2_1"/>
     </body>
-    <body name="d5_1_1" pos="0.07500 0.00000 0.04300" childclass="particle">
-      <joint name="d5_1_1_x" axis="1 0 0"/><joint name="d5_1_1_y" axis="0 1 0"/><joint name="d5_1_1_z" axis="0 0 1"/>
-      <geom name="d5_1_1_g"/><site name="flesh_d5_1_1"/>
+    <body name="r1_0_1" pos="0.10500 -0.03000 0.03421" childclass="particle">
+      <joint name="r1_0_1_x" axis="1 0 0"/><joint name="r1_0_1_y" axis="0 1 0"/><joint name="r1_0_1_z" axis="0 0 1"/>
+      <geom name="r1_0_1_g" friction="0.05"/><site name="flesh_r1_0_1"/>
     </body>
-    <body name="d5_1_2" pos="0.07500 0.00000 0.07300" childclass="particle">
-      <joint name="d5_1_2_x" axis="1 0 0"/><joint name="d5_1_2_y" axis="0 1 0"/><joint name="d5_1_2_z" axis="0 0 1"/>
-      <geom name="d5_1_2_g"/><site name="flesh_d5_1_2"/>
+    <body name="r1_1_1" pos="0.10500 0.00000 0.03421" childclass="particle">
+      <joint name="r1_1_1_x" axis="1 0 0"/><joint name="r1_1_1_y" axis="0 1 0"/><joint name="r1_1_1_z" axis="0 0 1"/>
+      <geom name="r1_1_1_g" friction="0.05"/><site name="flesh_r1_1_1"/>
     </body>
-    <body name="d5_2_0" pos="0.07500 0.03000 0.01300" childclass="particle">
-      <joint name="d5_2_0_x" axis="1 0 0"/><joint name="d5_2_0_y" axis="0 1 0"/><joint name="d5_2_0_z" axis="0 0 1"/>
-      <geom name="d5_2_0_g"/><site name="flesh_d5_2_0"/>
+    <body name="r1_2_1" pos="0.10500 0.03000 0.03421" childclass="particle">
+      <joint name="r1_2_1_x" axis="1 0 0"/><joint name="r1_2_1_y" axis="0 1 0"/><joint name="r1_2_1_z" axis="0 0 1"/>
+      <geom name="r1_2_1_g" friction="0.05"/><site name="flesh_r1_2_1"/>
     </body>
-    <body name="d5_2_1" pos="0.07500 0.03000 0.04300" childclass="particle">
-      <joint name="d5_2_1_x" axis="1 0 0"/><joint name="d5_2_1_y" axis="0 1 0"/><joint name="d5_2_1_z" axis="0 0 1"/>
-      <geom name="d5_2_1_g"/><site name="flesh_d5_2_1"/>
-    </body>
-    <body name="d5_2_2" pos="0.07500 0.03000 0.07300" childclass="particle">
-      <joint name="d5_2_2_x" axis="1 0 0"/><joint name="d5_2_2_y" axis="0 1 0"/><joint name="d5_2_2_z" axis="0 0 1"/>
-      <geom name="d5_2_2_g"/><site name="flesh_d5_2_2"/>
-    </body>
-    <body name="pliers" pos="0.06 0 0.0430">
+    <body name="pliers" pos="0 0 0.025">
       <joint name="pliers_x" type="slide" axis="1 0 0" damping="50"/>
-      <joint name="pliers_z" type="slide" axis="0 0 1" damping="50"/>
-      <geom name="pliers_hinge" type="sphere" size="0.01" pos="0 0 0.25" mass="0.5"
+      <geom name="pliers_hinge" type="sphere" size="0.01" pos="0.1050 0 0.2" mass="0.5"
             contype="0" conaffinity="0" rgba="0.5 0.5 0.5 1"/>
-      <body name="jaw_l" pos="0 -0.09 0">
+      <body name="jaw_l" pos="0 -0.190 0">
         <joint name="jaw_l_y" type="slide" axis="0 1 0" damping="50"/>
-        <geom name="jaw_l" type="capsule" fromto="-0.05 0 0 0.05 0 0" size="0.012" mass="0.3"
-              contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/>
+        <geom name="jaw_l_bar" type="capsule" fromto="0.0420 0 0 0.1680 0 0" size="0.008"
+              mass="0.3" contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/>
+        <geom name="jaw_l_a" type="capsule" fromto="0.0420 0 0 0.0420 0.090 0" size="0.007"
+              mass="0.05" contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/>
+        <geom name="jaw_l_b" type="capsule" fromto="0.1680 0 0 0.1680 0.090 0" size="0.007"
+              mass="0.05" contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/>
       </body>
-      <body name="jaw_r" pos="0 0.09 0">
+      <body name="jaw_r" pos="0 0.190 0">
         <joint name="jaw_r_y" type="slide" axis="0 1 0" damping="50"/>
-        <geom name="jaw_r" type="capsule" fromto="-0.05 0 0 0.05 0 0" size="0.012" mass="0.3"
-              contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/>
+        <geom name="jaw_r_bar" type="capsule" fromto="0.0420 0 0 0.1680 0 0" size="0.008"
+              mass="0.3" contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/>
+        <geom name="jaw_r_a" type="capsule" fromto="0.0420 0 0 0.0420 -0.090 0" size="0.007"
+              mass="0.05" contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/>
+        <geom name="jaw_r_b" type="capsule" fromto="0.1680 0 0 0.1680 -0.090 0" size="0.007"
+              mass="0.05" contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/>
       </body>
     </body>
   </worldbody>
   <actuator>
     <position name="pliers_x" joint="pliers_x" kp="4000" ctrlrange="-1 1"/>
-    <position name="pliers_z" joint="pliers_z" kp="4000" ctrlrange="-1 1"/>
     <position name="jaw_l" joint="jaw_l_y" kp="4000" ctrlrange="-1 1"/>
     <position name="jaw_r" joint="jaw_r_y" kp="4000" ctrlrange="-1 1"/>
   </actuator>
   <keyframe>
-    <key name="open" time="0" ctrl="0 0 0 0"/>
-    <key name="settle" time="0.3" ctrl="0 0 0 0"/>
-    <key name="pinch" time="1.0" ctrl="0 0 0.077 -0.077"/>
-    <key name="lift" time="2.0" ctrl="0.12 0.12 0.077 -0.077"/>
-    <key name="hold" time="2.5" ctrl="0.12 0.12 0.077 -0.077"/>
-    <key name="back" time="3.5" ctrl="0.0 0.02 0.077 -0.077"/>
-    <key name="rest" time="4.0" ctrl="0.0 0.02 0.077 -0.077"/>
+    <key name="open" time="0" ctrl="0 0 0"/>
+    <key name="settle" time="0.2" ctrl="0 0 0"/>
+    <key name="close" time="0.7" ctrl="0 0.065 -0.065"/>
+    <key name="pull" time="1.4" ctrl="0.12 0.065 -0.065"/>
+    <key name="hold" time="1.7" ctrl="0.12 0.065 -0.065"/>
+    <key name="back" time="2.6" ctrl="-0.025 0.065 -0.065"/>
+    <key name="fused" time="2.75" ctrl="-0.025 0.065 -0.065"/>
+    <key name="release" time="3.2" ctrl="-0.025 0 0"/>
   </keyframe>
 </mujoco>
