@@ -125,19 +125,20 @@ def main(argv=None):
                 cpus=os.cpu_count(), threads=args.threads,
                 time=time.strftime("%Y-%m-%dT%H:%M:%S"))
     Path(args.out).write_text(json.dumps(dict(meta=meta, rows=rows), indent=2, default=float))
-    print(f"\nwrote {args.out}: {sum(r.get('ok', False) for r in rows)}/{len(rows)} targets met")
+    judged = [r for r in rows if r.get("ok") is not None]
+    print(f"\nwrote {args.out}: {sum(bool(r['ok']) for r in judged)}/{len(judged)} targets met")
 
 
 def _print_row(r):
     def f(x):
-        return "-" if x is None else f"{x:9.3f}"
+        return "        -" if x is None else f"{x:9.3f}"
 
     base = r.get("baseline_ms")
     speed = (base / r["flesh_ms"]) if base else None
-    val = r.get("value")
-    print(f"{r['name'][:58]:58s} flesh {f(r['flesh_ms'])} ms  base {f(base)} ms  "
-          f"x{f(speed)}  value {f(val)}  target {r['target']:28s} "
-          f"{'ok' if r.get('ok') else 'MISS'}", flush=True)
+    verdict = {True: "ok", False: "MISS", None: "-"}[r.get("ok")]
+    print(f"{r['name'][:60]:60s} flesh {f(r['flesh_ms'])} ms  base {f(base)} ms  "
+          f"x{f(speed)}  value {f(r.get('value'))}  target {str(r.get('target')):24.24s} "
+          f"{verdict}", flush=True)
 
 
 if __name__ == "__main__":

@@ -57,14 +57,15 @@ def bench_contact() -> list[dict]:
     L, S = _scene(0.0)
     vel = [np.tile([0.0, 0.0, 0.1, 0, 0, 0, 0, 0, 0], (L.n_skeletons, 1))]
     (p,) = S.step(vel)
+    t = _median_ms(lambda: S.step(vel))
     rows.append({"name": f"contact 20x20 skeletons, {p.n_points} points, forces",
-                 "flesh_ms": _median_ms(lambda: S.step(vel)), "baseline_ms": None,
-                 "target": "<= 1 ms"})
+                 "flesh_ms": t, "baseline_ms": None, "value": p.n_points,
+                 "target": "<= 1 ms", "ok": t <= 1.0})
     L2, S2 = _scene(1.0)
     assert S2.step() == []
+    t = _median_ms(S2.step, n=2000)
     rows.append({"name": "contact broad phase, disjoint bounds",
-                 "flesh_ms": _median_ms(S2.step, n=2000), "baseline_ms": None,
-                 "target": "< 0.01 ms"})
+                 "flesh_ms": t, "baseline_ms": None, "target": "< 0.01 ms", "ok": t < 0.01})
     return rows
 
 
