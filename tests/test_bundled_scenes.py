@@ -1,0 +1,34 @@
+"""Every bundled scene loads, runs a few frames headless and is listed by `flesh scenes`."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from flesh.scene import bundled_scenes, load_scene
+from flesh.sim import Simulation
+
+SCENES = sorted(bundled_scenes())
+
+
+def test_there_are_scenes_for_every_application():
+    for name in ("character", "lips", "fusion", "pliers", "block", "block_right", "ball"):
+        assert name in SCENES
+
+
+@pytest.mark.parametrize("name", SCENES)
+def test_bundled_scene_runs_a_few_frames(name):
+    sim = Simulation(load_scene(name), resolution=16)
+    for _ in range(3):
+        report = sim.render_frame()
+    assert sim.summary.stopped is None and sim.summary.warnings == 0
+    assert np.all(np.isfinite(report.part_volume)) and np.all(report.part_volume > 0)
+    assert sim.data.time > 0
+
+
+def test_flesh_scenes_lists_them_all():
+    out = subprocess.run([sys.executable, "-m", "flesh.cli", "scenes"], capture_output=True,
+                         text=True, check=True).stdout
+    listed = {line.split()[0] for line in out.splitlines() if line.strip()}
+    assert listed == set(SCENES)
