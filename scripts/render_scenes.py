@@ -132,12 +132,12 @@ SHOTS = {
         after_fusion(0), 2.5,
         [View(25, -70, "all", margin=1.05)]),
     "pliers": Shot(
-        "The jaws squeeze the dough and start to lift: it takes their shape on the contact "
-        "and bulges beside it (in this run the chunk then slips out; it does not tear off).",
-        1.15, 1.15,
-        [View(18, -65, "skin", margin=1.1, zoom=1.2, label="dough and jaws"),
-         View(focus="contact", half=0.06, section=(1, 0, 0),
-              label="vertical cut across the jaws")]),
+        "The jaws' teeth cage the right piece and drag it away: the neck has torn, the two "
+        "chunks are separate parts that will collide, not blend, until they fuse at contact.",
+        1.3, 1.3,
+        [View(35, -70, "all", margin=1.05, zoom=1.1, label="dough and jaws (teeth)"),
+         View(focus="contact", half=0.06, section=(0, 1, 0),
+              label="vertical cut through the teeth")]),
     "block": Shot(
         "A rigid sphere dropped on a soft block, two frames after the first contact: a "
         "dent and a symmetric bulge around it.",
