@@ -480,11 +480,8 @@ class Layer:
         _, _, dom = eval_points(pts, *self.compiled_args(slot), 1)
         return dom
 
-    def group_bounds(self, group: int, level: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        """World AABB outside which the group's own field is exactly 0 (its support).
-
-        ``level`` is accepted for API symmetry; the support box is returned whatever it is.
-        """
+    def group_bounds(self, group: int) -> tuple[np.ndarray, np.ndarray]:
+        """World AABB outside which the group's own field is exactly 0 (its support)."""
         key = int(group)
         if key not in self._bounds_cache:
             sk = self.graph.groups[key]
