@@ -206,8 +206,9 @@ class Simulation:
 
     # -- inputs --------------------------------------------------------------------------
     def _key_channels(self) -> dict:
-        """MJCF ``<key time=...>`` as tracks: ctrl and mocap when the model has them, else
-        the base qpos kinematically (flesh points stay dynamic)."""
+        """MJCF ``<key time=...>`` as tracks: one ``ctrl/<actuator>`` channel per actuator and
+        one ``mocap/<body>`` per mocap body, smooth. The keys' qpos is not used (to pose the
+        base kinematically, give a motion clip with ``kinematic = true``)."""
         m = self.model
         nk = m.nkey
         kt = keys_to_tracks(
