@@ -74,7 +74,31 @@ def bench_sim(repeat_steps=200, repeat_frames=30):
                           "tracked skin + volumes + recording",
                      flesh_ms=frame_ms, baseline_ms=None, value=1e3 / frame_ms,
                      target="<= 10 ms (>= 100 frames/s)", ok=frame_ms <= 10.0))
+    rows += bench_lips(repeat_frames)
     return rows
+
+
+def bench_lips(frames=60):
+    """Issue-5 target: the lips with skins and recording, frames/s of 60 fps animation,
+    timed over the utterance (visemes PP and aa: lip-lip contacts) after a warm-up frame."""
+    from flesh.record import Recorder
+    from flesh.scene import load_scene
+    from flesh.sim import Simulation
+
+    with tempfile.TemporaryDirectory() as tmp:
+        rec = Recorder(Path(tmp) / "lips.rrd")
+        sim = Simulation(load_scene("lips"), recorder=rec, fps=60.0)
+        sim.render_frame()
+        ts = []
+        for _ in range(frames):
+            t0 = time.perf_counter()
+            sim.render_frame()
+            ts.append(time.perf_counter() - t0)
+        rec.close()
+    ms = float(np.median(ts) * 1e3)
+    return [dict(name=f"lips frame ({sim.skin_kind} skin + recording, "
+                      f"{sim.steps_per_frame} steps)", flesh_ms=ms, baseline_ms=None,
+                 value=1e3 / ms, target=">= 120 frames/s", ok=1e3 / ms >= 120.0)]
 
 
 def _resolution_for(scene, n_vertices):
