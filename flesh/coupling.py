@@ -294,21 +294,34 @@ def describe_obstacles(model, geom_ids: np.ndarray) -> ObstacleGeoms:
                          tuple(meshes), tuple(names))
 
 
-def read_obstacles(model, data, desc: ObstacleGeoms) -> list:
-    """Current poses and velocities of the obstacle geoms as :class:`flesh.obstacles.Obstacle`."""
+def read_obstacles(model, data, desc: ObstacleGeoms, cache: list | None = None) -> list:
+    """Current poses and velocities of the obstacle geoms as :class:`flesh.obstacles.Obstacle`.
+
+    With ``cache`` (a list kept by the caller), the records are built once (a mesh's convex
+    hull, in its local frame, is computed then) and later calls only update their poses and
+    velocities in place.
+    """
     from flesh.obstacles import Obstacle
 
-    out = []
     vel = body_velocities(model, data, desc.body)
+    fresh = cache is None or len(cache) != len(desc.geom_id)
+    out = [] if fresh else cache
     for i, g in enumerate(desc.geom_id):
-        mesh = desc.mesh[i]
         pos = data.geom_xpos[g].copy()
+        mat = data.geom_xmat[g].reshape(3, 3).copy()
         v, w, o = vel[i, 0:3], vel[i, 3:6], vel[i, 6:9]
-        out.append(Obstacle(desc.type[i], model.geom_size[g].copy(), pos,
-                            data.geom_xmat[g].reshape(3, 3).copy(), v + np.cross(w, pos - o),
-                            w.copy(), None if mesh is None else mesh[0],
-                            None if mesh is None else mesh[1], desc.names[i],
-                            int(desc.body[i])))
+        lin = v + np.cross(w, pos - o)
+        if fresh:
+            mesh = desc.mesh[i]
+            out.append(Obstacle(desc.type[i], model.geom_size[g].copy(), pos, mat, lin,
+                                w.copy(), None if mesh is None else mesh[0],
+                                None if mesh is None else mesh[1], desc.names[i],
+                                int(desc.body[i])))
+        else:
+            ob = out[i]
+            ob.pos, ob.mat, ob.vel, ob.angvel = pos, mat, lin, w.copy()
+    if fresh and cache is not None:
+        cache[:] = out
     return out
 
 

@@ -152,6 +152,7 @@ class Simulation:
 
         # contact: the layer's groups against each other and against obstacle geoms
         self.obstacle_desc = coupling.describe_obstacles(self.model, scene.obstacle_geoms)
+        self._obstacles: list = []  # built once, poses updated in place every step
         c = self.layer.c
         self.material = Material(scene.contact.pressure, scene.contact.damping,
                                  deform_params(scene, c))
@@ -269,7 +270,7 @@ class Simulation:
         self._apply_inputs(d.time)
         mujoco.mj_step1(m, d)
         self._pose_layer()
-        obstacles = coupling.read_obstacles(m, d, self.obstacle_desc)
+        obstacles = coupling.read_obstacles(m, d, self.obstacle_desc, self._obstacles)
         vel = coupling.body_velocities(m, d, self.skeleton_body)  # each skeleton's body
         patches = self.contact.step([vel], obstacles)
         wrench = self._wrenches(patches)
