@@ -286,8 +286,18 @@ class VisemeSpec:
 
 @dataclass(frozen=True)
 class SubstanceSpec:
-    """``[substance]`` (section 6): the particle system of a soft substance and its fusion
-    threshold; see :class:`flesh.substance.SubstanceParams` for the meaning and units."""
+    """``[substance]`` (section 6): the particle system of a soft substance.
+
+    Attributes:
+        groups: names of the layer groups made of particles (point skeletons, one per
+            free-moving body).
+        stiffness: k, N/m, pair spring stiffness.
+        rest: r0, m, pair rest distance (0: the median nearest-neighbour distance at load).
+        cutoff: rc, m, beyond which particles do not interact (0: ``DEFAULT_CUTOFF`` r0 of
+            :mod:`flesh.substance`).
+        friction: mu, N s/m, pairwise relative-velocity damping.
+        fusion_threshold: N; contact force above which two particle groups merge (0: at once).
+    """
 
     groups: tuple[str, ...] = ()
     stiffness: float = 100.0

@@ -66,6 +66,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from flesh.errors import SpecError
+from flesh.spec import SubstanceSpec
 
 log = logging.getLogger(__name__)
 
@@ -75,26 +76,8 @@ _FUSION_EPS = 0.0  # a threshold of 0 fuses on any contact (force > 0)
 DEFAULT_CUTOFF = 1.35
 
 
-@dataclass(frozen=True)
-class SubstanceParams:
-    """Parameters of a soft substance (``[substance]`` of :mod:`flesh.spec`).
-
-    Attributes:
-        groups: names of the layer groups made of particles (point skeletons, one per
-            free-moving body).
-        stiffness: k, N/m, pair spring stiffness.
-        rest: r0, m, pair rest distance (0: the median nearest-neighbour distance at load).
-        cutoff: rc, m, beyond which particles do not interact (0: ``DEFAULT_CUTOFF`` r0).
-        friction: mu, N s/m, pairwise relative-velocity damping.
-        fusion_threshold: N; contact force above which two particle groups merge (0: at once).
-    """
-
-    groups: tuple[str, ...] = ()
-    stiffness: float = 100.0
-    rest: float = 0.0
-    cutoff: float = 0.0
-    friction: float = 0.1
-    fusion_threshold: float = 0.0
+# The parameters are parsed and checked by flesh.spec ([substance]); one record serves both.
+SubstanceParams = SubstanceSpec
 
 
 @dataclass(frozen=True)
