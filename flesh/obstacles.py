@@ -34,6 +34,7 @@ import numba as nb
 import numpy as np
 
 from flesh.errors import SpecError
+from flesh.skeletons import closest_point_on_triangle
 
 TYPES = ("plane", "sphere", "capsule", "ellipsoid", "box", "cylinder", "mesh")
 _TINY = 1e-12  # m: below this a distance has no direction
@@ -330,40 +331,6 @@ def sdf_into(P, t, size, pos, mat, hn, hoff, htri, d, g):
 
 @nb.njit(cache=True, inline="always")
 def _closest_on_triangle(px, py, pz, t):
-    """Closest point of triangle t (3, 3) to P (Ericson, Real-Time Collision Detection 5.1.5)."""
-    ax, ay, az = t[0, 0], t[0, 1], t[0, 2]
-    bx, by, bz = t[1, 0], t[1, 1], t[1, 2]
-    cx, cy, cz = t[2, 0], t[2, 1], t[2, 2]
-    abx, aby, abz = bx - ax, by - ay, bz - az
-    acx, acy, acz = cx - ax, cy - ay, cz - az
-    apx, apy, apz = px - ax, py - ay, pz - az
-    d1 = abx * apx + aby * apy + abz * apz
-    d2 = acx * apx + acy * apy + acz * apz
-    if d1 <= 0.0 and d2 <= 0.0:
-        return ax, ay, az
-    bpx, bpy, bpz = px - bx, py - by, pz - bz
-    d3 = abx * bpx + aby * bpy + abz * bpz
-    d4 = acx * bpx + acy * bpy + acz * bpz
-    if d3 >= 0.0 and d4 <= d3:
-        return bx, by, bz
-    vc = d1 * d4 - d3 * d2
-    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
-        v = d1 / (d1 - d3)
-        return ax + v * abx, ay + v * aby, az + v * abz
-    cpx, cpy, cpz = px - cx, py - cy, pz - cz
-    d5 = abx * cpx + aby * cpy + abz * cpz
-    d6 = acx * cpx + acy * cpy + acz * cpz
-    if d6 >= 0.0 and d5 <= d6:
-        return cx, cy, cz
-    vb = d5 * d2 - d1 * d6
-    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
-        w = d2 / (d2 - d6)
-        return ax + w * acx, ay + w * acy, az + w * acz
-    va = d3 * d6 - d5 * d4
-    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
-        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        return bx + w * (cx - bx), by + w * (cy - by), bz + w * (cz - bz)
-    den = 1.0 / (va + vb + vc)
-    v = vb * den
-    w = vc * den
-    return ax + abx * v + acx * w, ay + aby * v + acy * w, az + abz * v + acz * w
+    """Closest point of triangle t (3, 3) to P."""
+    return closest_point_on_triangle(px, py, pz, t[0, 0], t[0, 1], t[0, 2], t[1, 0], t[1, 1],
+                                     t[1, 2], t[2, 0], t[2, 1], t[2, 2])
