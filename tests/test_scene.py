@@ -1,9 +1,8 @@
 """Scene loading: the bundled ball, auto-coating a humanoid, the TOML round trip, errors."""
 
+import mujoco  # noqa: E402
 import numpy as np
 import pytest
-
-mujoco = pytest.importorskip("mujoco")
 
 from flesh.errors import SceneError  # noqa: E402
 from flesh.scene import bundled_scenes, coat_description, load_scene  # noqa: E402

@@ -5,8 +5,6 @@ from the right (section 3.3, [contact] anisotropy = true)."""
 import numpy as np
 import pytest
 
-pytest.importorskip("mujoco")
-
 from flesh.scene import load_scene  # noqa: E402
 from flesh.sim import Simulation  # noqa: E402
 

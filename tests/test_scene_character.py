@@ -12,10 +12,9 @@ import json
 import subprocess
 import sys
 
+import mujoco  # noqa: E402
 import numpy as np
 import pytest
-
-mujoco = pytest.importorskip("mujoco")
 
 from flesh.scene import load_scene  # noqa: E402
 from flesh.sim import Simulation  # noqa: E402

@@ -188,7 +188,6 @@ def test_volume_through_split_and_fusion():
 # -- bundled scenes ------------------------------------------------------------------------
 @pytest.mark.parametrize("name", ["fusion", "pliers"])
 def test_substance_scene_runs_headless(name):
-    pytest.importorskip("mujoco")
     from flesh.scene import load_scene
     from flesh.sim import Simulation
 
@@ -205,7 +204,6 @@ def test_pliers_grab_a_piece_split_then_fuse_at_contact():
     """Figure 9: the jaws pull the right blob away until the surface splits (one part -> two,
     blending lists shrink), bring it back and it fuses at first contact (threshold 0); the
     volume controllers keep the total volume within VOLUME_TOL of its start."""
-    pytest.importorskip("mujoco")
     from flesh.scene import load_scene
     from flesh.sim import Simulation
 
