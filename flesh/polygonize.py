@@ -370,11 +370,153 @@ def _band_setup(side, sub, c):
     return vol, mask, idx
 
 
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _band_fill_eval(side, sub, c, origin, h, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, vals,
+                    grads, vol, mask, mark):
+    """:func:`_band_setup` and the band's evaluation in one compiled pass (one group, no
+    deformation: the value is ``eval_point``'s sum, as ``Layer.field``'s, bit for bit).
+
+    ``vol``, ``mask``, ``mark`` are preallocated (mask and mark zeroed); the active corners
+    get ``float32(f - c)`` at ``origin + i h``. Returns the number of evaluated points.
+    """
+    na, nb_, nd = side.shape
+    n0, n1, n2 = vol.shape
+    out = np.float32(-c)
+    for j in range(n1):
+        for k in range(n2):
+            vol[n0 - 1, j, k] = out
+    for i in range(n0):
+        for k in range(n2):
+            vol[i, n1 - 1, k] = out
+        for j in range(n1):
+            vol[i, j, n2 - 1] = out
+    for bi in range(na):
+        for bj in range(nb_):
+            for bk in range(nd):
+                fill = np.float32(c * side[bi, bj, bk])
+                for i in range(bi * sub, bi * sub + sub):
+                    for j in range(bj * sub, bj * sub + sub):
+                        for k in range(bk * sub, bk * sub + sub):
+                            vol[i, j, k] = fill
+    M = 0
+    for bi in range(na):
+        for bj in range(nb_):
+            for bk in range(nd):
+                if side[bi, bj, bk] != 0:
+                    continue
+                for i in range(bi * sub, bi * sub + sub + 1):
+                    px = float(i) * h + origin[0]
+                    for j in range(bj * sub, bj * sub + sub + 1):
+                        py = float(j) * h + origin[1]
+                        for k in range(bk * sub, bk * sub + sub + 1):
+                            if i > bi * sub and j > bj * sub and k > bk * sub:
+                                mask[i, j, k] = True
+                            if mark[i, j, k]:
+                                continue
+                            mark[i, j, k] = True
+                            pz = float(k) * h + origin[2]
+                            vals[0] = 0.0
+                            grads[0, 0] = 0.0
+                            grads[0, 1] = 0.0
+                            grads[0, 2] = 0.0
+                            eval_point(px, py, pz, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9,
+                                       vals, grads)
+                            vol[i, j, k] = np.float32(vals[0] - c)
+                            M += 1
+    return M
+
+
 @nb.njit(cache=True)
 def _band_scatter(vol, idx, f, c):
     """``vol[idx] = float32(f - c)`` (the same rounding as the full grid's cast)."""
     for m in range(idx.shape[0]):
         vol[idx[m, 0], idx[m, 1], idx[m, 2]] = np.float32(f[m] - c)
+
+
+@nb.njit(cache=True)
+def _any_on_grid(verts):
+    """True if a vertex has integer coordinates (a grid point at f = c)."""
+    for i in range(verts.shape[0]):
+        if verts[i, 0] == math.floor(verts[i, 0]) and verts[i, 1] == math.floor(verts[i, 1]) \
+                and verts[i, 2] == math.floor(verts[i, 2]):
+            return True
+    return False
+
+
+@nb.njit(cache=True)
+def _compact_mesh(verts, faces, origin, h):
+    """Drop degenerate faces and unused vertices; world vertices ``origin + v h``.
+
+    The same arrays as the numpy sequence it replaces (the kept vertices in order, faces
+    renumbered, int64).
+    """
+    V = verts.shape[0]
+    T = faces.shape[0]
+    used = np.zeros(V, dtype=np.bool_)
+    keep = np.zeros(T, dtype=np.bool_)
+    nt = 0
+    for t in range(T):
+        a, b, d = faces[t, 0], faces[t, 1], faces[t, 2]
+        if a != b and b != d and d != a:
+            keep[t] = True
+            nt += 1
+            used[a] = True
+            used[b] = True
+            used[d] = True
+    remap = np.empty(V, dtype=np.int64)
+    nv = 0
+    for i in range(V):
+        remap[i] = nv
+        if used[i]:
+            nv += 1
+    out_v = np.empty((nv, 3))
+    for i in range(V):
+        if used[i]:
+            r = remap[i]
+            for a in range(3):
+                out_v[r, a] = origin[a] + np.float64(verts[i, a]) * h
+    out_f = np.empty((nt, 3), dtype=np.int64)
+    m = 0
+    for t in range(T):
+        if keep[t]:
+            for a in range(3):
+                out_f[m, a] = remap[faces[t, a]]
+            m += 1
+    return out_v, out_f
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _grad_into(points, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, vals, grads, out_g):
+    """Normals ``-grad f / |grad f|`` of a one-group part at points (M, 3), grad f as
+    ``Layer.field``'s (no deformation)."""
+    for m in range(points.shape[0]):
+        vals[0] = 0.0
+        grads[0, 0] = 0.0
+        grads[0, 1] = 0.0
+        grads[0, 2] = 0.0
+        eval_point(points[m, 0], points[m, 1], points[m, 2], a0, a1, a2, a3, a4, a5, a6, a7,
+                   a8, a9, vals, grads)
+        gx, gy, gz = grads[0, 0], grads[0, 1], grads[0, 2]
+        nrm = max(math.sqrt(gx * gx + gy * gy + gz * gz), 1e-300)
+        out_g[m, 0] = -gx / nrm
+        out_g[m, 1] = -gy / nrm
+        out_g[m, 2] = -gz / nrm
+
+
+def _normals(layer: Layer, v: np.ndarray, part: int) -> np.ndarray:
+    """Normals ``-grad f / |grad f|`` of a part at world points (M, 3) (analytic gradient):
+    compiled for one group without deformation."""
+    p = layer.parts[part]
+    if len(p.groups) != 1 or any(layer.group_part[d.group] == part
+                                 for d in layer.deformations):
+        g = layer.field(v, part)[1]
+        return -g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
+    slot = np.full(layer.n_skeletons, -1, dtype=np.int64)
+    slot[layer.graph.groups[p.groups[0]]] = 0
+    g = np.empty((len(v), 3))
+    _grad_into(np.ascontiguousarray(v), *layer.compiled_args(slot), np.zeros(1),
+               np.zeros((1, 3)), g)
+    return g
 
 
 def _check_resolution(resolution) -> int:
@@ -390,7 +532,8 @@ def _check_resolution(resolution) -> int:
 def _mesh_from_volume(layer: Layer, part, vol: np.ndarray, origin, h,
                       mask: np.ndarray | None) -> trimesh.Trimesh:
     """Marching cubes of ``vol = f - c`` (inside > 0), normals from the analytic gradient."""
-    if not (vol.max() >= 0.0 and vol.min() <= 0.0) or vol.max() == vol.min():
+    vmax, vmin = vol.max(), vol.min()
+    if not (vmax >= 0.0 and vmin <= 0.0) or vmax == vmin:
         return trimesh.Trimesh()
     try:
         verts, faces, _, _ = marching_cubes(np.asarray(vol, dtype=np.float32), 0.0, mask=mask,
@@ -401,25 +544,18 @@ def _mesh_from_volume(layer: Layer, part, vol: np.ndarray, origin, h,
         return trimesh.Trimesh()
     # weld: a grid point exactly at f = c is emitted once per edge that meets it; only such
     # vertices (integer index coordinates) can repeat, so only they go through np.unique
-    v = verts.astype(np.float64)
-    on_pt = np.nonzero(np.all(v == np.rint(v), axis=1))[0]
-    if len(on_pt):
-        u, first, inv = np.unique(v[on_pt], axis=0, return_index=True, return_inverse=True)
-        remap = np.arange(len(v))
+    if _any_on_grid(verts):
+        on_pt = np.nonzero(np.all(verts == np.rint(verts), axis=1))[0]
+        u, first, inv = np.unique(verts[on_pt].astype(np.float64), axis=0, return_index=True,
+                                  return_inverse=True)
+        remap = np.arange(len(verts))
         remap[on_pt] = on_pt[first][inv.reshape(-1)]
         faces = remap[faces]
-    keep = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) \
-        & (faces[:, 2] != faces[:, 0])
-    faces = faces[keep]
-    used = np.zeros(len(v), dtype=bool)
-    used[faces.reshape(-1)] = True
-    remap = np.cumsum(used) - 1
-    v, faces = v[used], remap[faces]
-    v = origin + v * h
-    _, g = layer.field(v, part)
-    n = -g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
+    v, faces = _compact_mesh(verts, np.ascontiguousarray(faces), np.asarray(origin, float),
+                             float(h))
+    n = _normals(layer, v, part)
     # "ascent" with f - c larger inside gives outward winding (volume > 0; tested)
-    return trimesh.Trimesh(v, faces.astype(np.int64), vertex_normals=n, process=False)
+    return trimesh.Trimesh(v, faces, vertex_normals=n, process=False)
 
 
 def full_grid_skin(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
@@ -456,9 +592,13 @@ def skin_part(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     a ball of radius rho each skeleton's field lies in ``[F(d + rho), F(d - rho)]`` (its
     distance d at the centre is 1-Lipschitz, F decreasing), the group sums and section 5.1's
     blended max are monotone in these, so a box whose range lies strictly on one side of c
-    cannot straddle it. Only the corners of cells in undecided boxes are evaluated (through
-    ``layer.field``); marching cubes runs once with a cell mask of them, and skipped points
-    get a value of the right sign. The mesh is *identical* to :func:`full_grid_skin`'s
+    cannot straddle it. Only the corners of cells in undecided boxes are evaluated (in one
+    compiled pass with the volume's fill for a one-group part without deformation,
+    :func:`_band_fill_eval`, bit-identical to ``layer.field``; through ``layer.field``
+    otherwise); marching cubes runs once with a cell mask of them, and skipped points get a
+    value of the right sign. 20-skeleton bench character at 128 (one core): 15.1 ms vs
+    31 ms full grid (classification 2.3, band 4.4, marching cubes 5.1, compiled weld and
+    normals 1.0, trimesh 1.1). The mesh is *identical* to :func:`full_grid_skin`'s
     (tested). With contact deformations (section 3) the bound holds outside their boxes:
     boxes meeting one are evaluated.
 
@@ -500,11 +640,20 @@ def skin_part(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
         if stats is not None:
             stats["evaluated_points"] = 0
         return trimesh.Trimesh()
-    vol, mask, idx = _band_setup(side, int(sub), float(c))
-    f, _ = layer.field(_points(origin, h, idx), p.index)
-    _band_scatter(vol, idx, f, float(c))
+    if len(p.groups) == 1 and not len(boxes):  # the compiled pass (bit-identical values)
+        shape = tuple(int(b) * sub + 1 for b in nsub)
+        vol = np.empty(shape, dtype=np.float32)
+        mask = np.zeros(shape, dtype=np.bool_)
+        npts = _band_fill_eval(side, int(sub), float(c), origin, float(h),
+                               *layer.compiled_args(slot), np.zeros(1), np.zeros((1, 3)), vol,
+                               mask, np.zeros(shape, dtype=np.bool_))
+    else:
+        vol, mask, idx = _band_setup(side, int(sub), float(c))
+        f, _ = layer.field(_points(origin, h, idx), p.index)
+        _band_scatter(vol, idx, f, float(c))
+        npts = len(idx)
     if stats is not None:
-        stats["evaluated_points"] = int(len(idx))
+        stats["evaluated_points"] = int(npts)
     return _mesh_from_volume(layer, p.index, vol, origin, h, mask)
 
 

@@ -223,4 +223,17 @@ def test_tracked_compiled_matches_general_path(deformed):
     assert ts.residual < TRACK_TOL * e
     f, g = layer.field(ts.vertices, 0)
     assert (np.abs(f - layer.c) / np.linalg.norm(g, axis=1)).max() < TRACK_TOL * e
-    assert 1.0 <= ts.evaluations < 10.0
+    assert ts.evaluations >= 1.0 and ts.evaluations < 10.0  # at least one per vertex
+
+
+def test_compiled_normals_match_field():
+    """The compiled normals of the mesh build equal ``Layer.field``'s gradient normalised."""
+    from flesh.polygonize import _normals
+
+    layer = _blobby(3)
+    m = skin_part(layer, 0, 32)
+    pts = m.vertices + np.random.default_rng(0).normal(scale=0.01, size=m.vertices.shape)
+    _, g = layer.field(pts, 0)
+    ref = -g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
+    assert np.abs(_normals(layer, pts, 0) - ref).max() <= 1e-15
+    assert np.abs(m.vertex_normals - _normals(layer, m.vertices, 0)).max() == 0.0
