@@ -156,8 +156,9 @@ def _run(args, ap) -> int:
         sim = Simulation(scene, fps=args.fps, recorder=recorder, export_dir=args.export,
                          export_format=args.format, skin=args.skin)
         frames = args.frames
-        if frames is None:
-            frames = max(1, round((args.duration or scene.duration) * sim.fps))
+        if frames is None:  # a frame is a whole number of physics steps
+            frame_dt = sim.steps_per_frame * float(sim.model.opt.timestep)
+            frames = max(1, round((args.duration or scene.duration) / frame_dt))
         bar = None
         if not args.no_progress and sys.stderr.isatty():
             from tqdm import tqdm
