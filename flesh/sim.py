@@ -408,11 +408,12 @@ class Simulation:
 
         m = self.model
         shapes, ids = [], []
+        coated = set(self.scene.coated_geoms.tolist())
         for g in range(m.ngeom):
             t = coupling.GEOM_TYPE_NAMES.get(int(m.geom_type[g]))
             if t in (None, "hfield", "sdf") or m.geom_rgba[g, 3] == 0:
                 continue
-            if g in set(self.scene.coated_geoms.tolist()):
+            if g in coated:
                 continue  # the skin shows it
             name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
             verts = faces = None
