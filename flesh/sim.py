@@ -281,7 +281,7 @@ class Simulation:
             pv = coupling.body_velocities(m, d, ids)
             frc = self.substance.forces(d.xipos[ids], pv[:, 0:3])
             wrench[ids, 0:3] += frc
-            self.substance.fuse(self.layer, patches)
+            self._regraph(lambda: self.substance.fuse(self.layer, patches))
         coupling.write_xfrc(d, self.owned_bodies, wrench)
         if self.controller is not None and self.volume_rate == "physics":
             self._control_volumes(float(m.opt.timestep))
@@ -299,6 +299,15 @@ class Simulation:
             self._frame_pen = max(self._frame_pen, float(p.max_penetration))
             self._frame_force = max(self._frame_force, float(np.linalg.norm(p.force)))
         return patches
+
+    def _regraph(self, change) -> None:
+        """Run a change of the blending graph (fusion, separation; section 6). The contact
+        deformations name groups by index, which a new graph renumbers: they are removed
+        (the next contact step installs them for the new groups)."""
+        graph = self.layer.graph
+        change()
+        if self.layer.graph is not graph:
+            self.contact.clear()
 
     def _wrenches(self, patches) -> np.ndarray:
         d = self.data
@@ -349,8 +358,8 @@ class Simulation:
         for _ in range(self.steps_per_frame):
             self.step()
         dt_frame = self.steps_per_frame * float(self.model.opt.timestep)
-        if self.substance is not None:
-            self.substance.separate(self.layer)  # split groups whose surface broke apart
+        if self.substance is not None:  # split groups whose surface broke apart
+            self._regraph(lambda: self.substance.separate(self.layer))
         if self.controller is not None and self.volume_rate == "render":
             vol = self._control_volumes(dt_frame)
         else:
