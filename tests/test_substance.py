@@ -237,3 +237,22 @@ def test_pliers_grab_a_piece_split_then_fuse_at_contact():
     assert len(L.parts) == 1 and sub.n_components(L) == 1
     assert len(L.graph.blending_list(int(sub.skeletons[0]))) == n
     assert drift < VOLUME_TOL
+
+
+def test_a_fusion_inside_the_step_drops_the_deformations_of_the_old_groups():
+    """Regression: a fusion renumbers groups; contact deformations installed before it named
+    the old numbers and made the next volume computation fail (volume control at the
+    physics rate runs right after the fusion)."""
+    from flesh.scene import load_scene
+    from flesh.sim import Simulation
+
+    sim = Simulation(load_scene("fusion"), resolution=16)
+    last = sim.layer.graph.n_groups - 1
+    while not any(d.group == last for d in sim.layer.deformations):  # a plate presses "right"
+        sim.step()
+        assert sim.data.time < 2.0
+    sim._regraph(lambda: sim.layer.set_graph(sim.layer.graph.merge(0, last)))
+    assert all(d.group < sim.layer.graph.n_groups for d in sim.layer.deformations)
+    vol = sim.volumes.compute(sim.layer)  # raised IndexError before the fix
+    assert vol.shape == (sim.layer.n_skeletons,) and vol.sum() > 0
+    sim.step()  # the next contact step installs deformations for the new groups
