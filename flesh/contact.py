@@ -28,8 +28,9 @@ layer group and an :class:`~flesh.obstacles.Obstacle`):
    same points (Newton's third law holds to rounding, torques too).
 5. Each side's sample forces are split among its skeletons in proportion to their individual
    contributions ``f_i(x_k)`` (``Layer.skeleton_fields``), so they reach ``skeleton.body``.
-6. A :class:`~flesh.deform.Deformation` is installed on each deformable side whose material
-   has ``deform`` set; the solver removes the records it installed at the previous step.
+6. A deformation row (:func:`flesh.deform.deformation_row`) is queued for each deformable
+   side whose material has ``deform`` set, and each layer gets the table of this step
+   (:meth:`flesh.field.Layer.set_deformations`), replacing the previous step's.
 
 Max penetration (m): deformable ``max_k (f1 - c)/|grad f1| + (f2 - c)/|grad f2|`` (first-order
 thickness of the lens through the sample); rigid ``max_k (f1 - c)/|grad f1|``.
@@ -46,10 +47,11 @@ import numba as nb
 import numpy as np
 from skimage.measure import marching_cubes
 
-from flesh.deform import Deformation, DeformParams
+from flesh.deform import DeformParams, deformation_row, make_table
 from flesh.errors import SpecError
-from flesh.field import eval_point
-from flesh.obstacles import Obstacle, sdf_point
+from flesh.field import eval_point, merge_layers
+from flesh.layout import PartnerKind
+from flesh.obstacles import Obstacle, pack_obstacles, sdf_point
 
 log = logging.getLogger(__name__)
 
@@ -657,7 +659,8 @@ class ContactSolver:
                 m.deform.check(self.c, f"materials[{i}].deform")
         self.materials = mats
         self.obstacles = list(obstacles)
-        self._installed: list[tuple[int, Deformation]] = []
+        self._installed_on: set[int] = set()
+        self.clear()
         self._bounds: list = [None] * len(self.layers)
         self._graphs: list = [None] * len(self.layers)
         self._pairs: list = []
@@ -692,13 +695,12 @@ class ContactSolver:
 
     def clear(self) -> None:
         """Remove the deformations this solver installed."""
-        for li, d in self._installed:
-            defs = self.layers[li].deformations
-            for i, x in enumerate(defs):
-                if x is d:
-                    del defs[i]
-                    break
-        self._installed = []
+        for li in self._installed_on:
+            self.layers[li].clear_deformations()
+        self._installed_on = set()
+        self._rows = [[] for _ in self.layers]
+        self._pslot = [np.full(L.n_skeletons, -1, dtype=np.int64) for L in self.layers]
+        self._foreign = [{} for _ in self.layers]
 
     # -- step ----------------------------------------------------------------------------
     def step(self, velocities: Sequence | None = None,
@@ -756,30 +758,10 @@ class ContactSolver:
                         p = self._narrow(la, a, -1, oi, self.obstacles[oi], A, B, vels)
                         if p is not None:
                             patches.append(p)
-        # rigid records go first: their x = f1 + f2 - c reads the group's value as it stands
-        for li, d in self._installed:
-            defs = self.layers[li].deformations
-            if d.rigid:
-                defs.insert(0, d)
-            else:
-                defs.append(d)
+        self._install_tables()
         return patches
 
     # -- narrow phase --------------------------------------------------------------------
-    def _fields(self, la, a, lb, b, obst, pts):
-        """(f1, g1, f2, g2) at pts; rigid: f2, g2 = sdf, grad sdf."""
-        L1 = self.layers[la]
-        if obst is not None:
-            v, g, _ = L1.group_sums(pts, [a], deformed=False)
-            d, gd = obst.sdf(pts)
-            return v[:, 0], g[:, 0], d, gd
-        if la == lb:
-            v, g, _ = L1.group_sums(pts, [a, b], deformed=False)
-            return v[:, 0], g[:, 0], v[:, 1], g[:, 1]
-        v1, g1, _ = L1.group_sums(pts, [a], deformed=False)
-        v2, g2, _ = self.layers[lb].group_sums(pts, [b], deformed=False)
-        return v1[:, 0], g1[:, 0], v2[:, 0], g2[:, 0]
-
     def _plan(self, la, a, lb, b, rigid):
         """Per-pair slot maps, cached while the blending graphs stay the same objects:
         one-slot maps of each side (coarse/fine grids, penetration), per-skeleton column maps
@@ -956,7 +938,7 @@ class ContactSolver:
         wts = areas * pressure
         wn = wts / wts.sum() if wts.sum() > 0 else np.full(len(x), 1.0 / len(x))
         D2 = wn @ (v2 - v1)  # relative velocity of side 2, averaged over the patch
-        self._install(la, a, lb, b, obst, A, B, D2)
+        self._install(la, a, lb, b, A, B, D2)
         side2 = ("obstacle", b) if rigid else ("layer", lb, b)
         return ContactPatch(("layer", la, a), side2, x, areas, n, depth, pressure, total,
                             max_pen, F1, F2, n_points)
@@ -995,10 +977,13 @@ class ContactSolver:
         n = _distribute_kernel(sk, bodies, np.ascontiguousarray(w), x, fk, o_sk, o_body, o_x, o_f)
         return ContactForce(li, o_sk[:n], o_body[:n], o_x[:n], o_f[:n])
 
-    def _install(self, la, a, lb, b, obst, A, B, D2) -> None:
+    def _install(self, la, a, lb, b, A, B, D2) -> None:
+        """Queue the deformation rows of one patch (installed by :meth:`_install_tables`):
+        side 1's group a against obstacle ``b`` (``lb = -1``) or both groups of a
+        deformable pair against each other."""
         c = self.c
         m1 = self.materials[la]
-        if obst is not None:
+        if lb < 0:
             if m1.deform is None:
                 return
             L1 = self.layers[la]
@@ -1006,13 +991,8 @@ class ContactSolver:
             grow = _GROW_RIGID * c / kappa
             lo = np.maximum(A[:3], np.asarray(B[:3]) - grow)
             hi = np.minimum(A[3:], np.asarray(B[3:]) + grow)
-
-            def partner(p, o=obst, k=kappa):
-                d, g = o.sdf(p)
-                return c - k * d, -k * g
-
-            self._installed.append((la, Deformation(a, partner, c, m1.deform, D2, True, lo, hi,
-                                                    tag=self)))
+            self._rows[la].append(deformation_row(a, PartnerKind.OBSTACLE, b, m1.deform, D2, lo,
+                                                  hi, kappa))
             return
         lo = np.maximum(A[:3], B[:3])
         hi = np.minimum(A[3:], B[3:])
@@ -1020,13 +1000,42 @@ class ContactSolver:
                                                               self.materials[lb])):
             if mat.deform is None:
                 continue
+            if li == lj:
+                kind = PartnerKind.LAYER
+                sk = self.layers[li].graph.groups[h]
+                ps = self._pslot[li]
+                if ps[sk[0]] < 0:
+                    ps[sk] = self._n_slots(li)
+                slot = int(ps[sk[0]])
+            else:
+                kind = PartnerKind.FOREIGN
+                fo = self._foreign[li]
+                if (lj, h) not in fo:
+                    fo[(lj, h)] = self._n_slots(li)
+                slot = fo[(lj, h)]
+            self._rows[li].append(deformation_row(g, kind, slot, mat.deform, D, lo, hi))
 
-            def partner(p, L=self.layers[lj], gg=h):
-                v, gr, _ = L.group_sums(p, [gg], deformed=False)
-                return v[:, 0], gr[:, 0]
+    def _n_slots(self, li) -> int:
+        """Partner slots of layer li handed out so far."""
+        return int(self._pslot[li].max(initial=-1) + 1) + len(self._foreign[li])
 
-            self._installed.append((li, Deformation(g, partner, c, mat.deform, D, False, lo, hi,
-                                                    tag=self)))
+    def _install_tables(self) -> None:
+        """Give each layer its :class:`~flesh.layout.DeformTable` of this step."""
+        obst = pack_obstacles(self.obstacles) if self.obstacles else None
+        for li, L in enumerate(self.layers):
+            if not self._rows[li]:
+                continue
+            foreign = fslot = None
+            if self._foreign[li]:
+                others = [j for j in range(len(self.layers)) if j != li]
+                foreign, off = merge_layers([self.layers[j] for j in others])
+                fslot = np.full(int(off[-1]), -1, dtype=np.int64)
+                for (lj, h), slot in self._foreign[li].items():
+                    k = others.index(lj)
+                    fslot[off[k] + np.asarray(self.layers[lj].graph.groups[h])] = slot
+            L.set_deformations(make_table(self._rows[li], L.n_skeletons, self._pslot[li],
+                                          foreign, fslot, obst))
+            self._installed_on.add(li)
 
 
 def _normalise(w):

@@ -47,12 +47,33 @@ the field is C1 across them; inside the region the returned gradient is approxim
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from flesh.errors import SpecError
+from flesh.kernels import KERNEL_WIDTH
+from flesh.layout import (
+    DEF_ANISO,
+    DEF_C1,
+    DEF_D2,
+    DEF_GROUP,
+    DEF_H,
+    DEF_HI,
+    DEF_KAPPA,
+    DEF_KIND,
+    DEF_LO,
+    DEF_M,
+    DEF_PARTNER,
+    DEF_WIDTH,
+    DeformTable,
+    LayerArrays,
+    ObstacleTable,
+    PartnerKind,
+    empty_obstacles,
+)
+from flesh.skeletons import PRIM_WIDTH
 
 SPEED_EPS = 1e-3  # m/s: relative speeds below this fade the anisotropy out linearly
 _GRAD_EPS = 1e-12  # |grad f2| below this has no direction: the isotropic c1 is used
@@ -108,136 +129,110 @@ class DeformParams:
                 f"partner's at the contact border), got {self.h!r}")
 
 
-def dilation(x, c, c1, m, h):
-    """The dilation b(x) of section 3.2 and its derivative (figure 2), broadcasting.
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def phi_at(x, c, c1, m, h):
+    """The deformation term phi(x) and phi'(x) of sections 3.1-3.2 at one argument.
 
-    Args:
-        x: (...) argument (field units), expected in [c1, c].
-        c, c1, m, h: isovalue, region start, peak position, peak height (scalars or arrays
-            broadcasting with x).
-
-    Returns:
-        (b, db/dx) arrays.
+    ``c - x`` in the interpenetration region (``x >= c``), the dilation ``b(x)`` of figure 2
+    on ``[c1, c)`` (two cubic Hermite pieces meeting at the peak ``(m, h)``), 0 below c1.
     """
-    x = np.asarray(x, dtype=float)
-    lo = x < m
-    w1 = m - c1
-    t1 = (x - c1) / w1
-    b1 = h * t1 * t1 * (3.0 - 2.0 * t1)
-    d1 = h * 6.0 * t1 * (1.0 - t1) / w1
+    if x >= c:
+        return c - x, -1.0
+    if x < c1:
+        return 0.0, 0.0
+    if x < m:
+        w1 = m - c1
+        t1 = (x - c1) / w1
+        return h * t1 * t1 * (3.0 - 2.0 * t1), h * 6.0 * t1 * (1.0 - t1) / w1
     L = c - m
     t = (x - m) / L
-    b2 = h * (2.0 * t ** 3 - 3.0 * t * t + 1.0) - L * (t ** 3 - t * t)
-    d2 = (h * (6.0 * t * t - 6.0 * t) - L * (3.0 * t * t - 2.0 * t)) / L
-    return np.where(lo, b1, b2), np.where(lo, d1, d2)
+    t2 = t * t
+    return (h * (2.0 * t2 * t - 3.0 * t2 + 1.0) - L * (t2 * t - t2),
+            (h * (6.0 * t2 - 6.0 * t) - L * (3.0 * t2 - 2.0 * t)) / L)
 
 
-def phi(x, c, c1, m, h):
-    """The whole deformation term phi(x) and phi'(x) (section 3.1-3.2), broadcasting."""
-    x = np.asarray(x, dtype=float)
-    b, db = dilation(np.clip(x, c1, c), c, c1, m, h)
-    val = np.where(x >= c, c - x, np.where(x >= c1, b, 0.0))
-    der = np.where(x >= c, -1.0, np.where(x >= c1, db, 0.0))
-    return val, der
-
-
-def anisotropic_shape(c, params: DeformParams, D2, g):
-    """Per-point (c1, m, h) of section 3.3.
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def anisotropic_shape_at(c, c1, m, h, anisotropic, d2x, d2y, d2z, gx, gy, gz):
+    """(c1, m, h) at one point (section 3.3; module docstring).
 
     Args:
-        c: isovalue.
-        params: the isotropic shape.
-        D2: (3,) velocity of the partner relative to this object, m/s (world).
-        g: (M, 3) direction field ``-grad f2`` (any positive scale).
-
-    Returns:
-        ((M,) c1, (M,) m, (M,) h).
+        c: isovalue; c1, m, h: the isotropic shape (field units).
+        anisotropic: vary c1 with the relative velocity.
+        d2x, d2y, d2z: velocity of the partner relative to this object, m/s, world.
+        gx, gy, gz: the direction ``-grad f2`` (any positive scale).
     """
-    M = g.shape[0]
-    c1i, mi, hi = params.c1, params.m, params.h
-    speed = float(np.linalg.norm(D2))
-    if not params.anisotropic or speed <= 0.0:
-        return np.full(M, c1i), np.full(M, mi), np.full(M, hi)
+    speed = math.sqrt(d2x * d2x + d2y * d2y + d2z * d2z)
+    if not anisotropic or speed <= 0.0:
+        return c1, m, h
     w = min(1.0, speed / SPEED_EPS)
-    gn = np.sqrt(np.einsum("ij,ij->i", g, g))
-    cos = np.where(gn > _GRAD_EPS, (g @ D2) / (speed * np.maximum(gn, _GRAD_EPS)), 0.0)
-    c1 = c1i * (1.0 + w * cos)  # c0/2 (1 + cos) with c0 = 2 c1_iso
-    L = c - mi
-    h = np.clip(hi * (c - c1i) / (c - c1), L / 3.0, 2.0 * L / 3.0)
-    return c1, np.full(M, mi), h
+    gn = math.sqrt(gx * gx + gy * gy + gz * gz)
+    cos = (gx * d2x + gy * d2y + gz * d2z) / (speed * gn) if gn > _GRAD_EPS else 0.0
+    c1p = c1 * (1.0 + w * cos)  # c0/2 (1 + cos) with c0 = 2 c1_iso
+    L = c - m
+    hp = min(max(h * (c - c1) / (c - c1p), L / 3.0), 2.0 * L / 3.0)
+    return c1p, m, hp
 
 
-Partner = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+def deformation_row(group: int, kind: PartnerKind, partner: int, params: DeformParams,
+                    D2, lo, hi, kappa: float = 0.0) -> np.ndarray:
+    """One packed row of a :class:`~flesh.layout.DeformTable` (columns in flesh.layout).
 
-
-@dataclass
-class Deformation:
-    """One contact deformation of a layer group, applied by ``Layer.group_sums`` (section 3).
-
-    Attributes:
-        group: the deformed group of the layer.
-        partner: ``partner(points (M, 3)) -> (f2 (M,), grad f2 (M, 3))``: the partner's
-            *undeformed* field (another group's own sum, or ``c - kappa sdf`` of an obstacle).
-        c: isovalue.
-        params: dilation shape.
-        D2: (3,) velocity of the partner relative to this object, m/s, world.
-        rigid: the partner is an obstacle (``x = f1 + f2 - c``) rather than a deformable
-            (``x = f2``).
-        lo, hi: (3,) world AABB, m, outside which the term is zero (or irrelevant, module
-            :mod:`flesh.contact`); points outside are culled before calling ``partner``.
-        tag: who installed the record (the contact solver removes its own).
+    Args:
+        group: the deformed group.
+        kind: who deforms it.
+        partner: the partner slot (LAYER, FOREIGN) or the obstacle's row (OBSTACLE).
+        params: the dilation shape (checked by the caller against c).
+        D2: (3,) velocity of the partner relative to the group, m/s, world.
+        lo, hi: (3,) world box outside which the row changes nothing, m.
+        kappa: OBSTACLE rows: stiffness of ``f2 = c - kappa sdf``.
     """
+    row = np.zeros(DEF_WIDTH)
+    row[DEF_GROUP] = group
+    row[DEF_KIND] = int(kind)
+    row[DEF_PARTNER] = partner
+    row[DEF_C1], row[DEF_M], row[DEF_H] = params.c1, params.m, params.h
+    row[DEF_ANISO] = 1.0 if params.anisotropic else 0.0
+    row[DEF_D2:DEF_D2 + 3] = D2
+    row[DEF_LO:DEF_LO + 3] = lo
+    row[DEF_HI:DEF_HI + 3] = hi
+    row[DEF_KAPPA] = kappa
+    return row
 
-    group: int
-    partner: Partner
-    c: float
-    params: DeformParams
-    D2: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    rigid: bool = False
-    lo: np.ndarray = field(default_factory=lambda: np.full(3, -np.inf))
-    hi: np.ndarray = field(default_factory=lambda: np.full(3, np.inf))
-    tag: object = None
 
-    def __post_init__(self):
-        self.params.check(self.c, f"deformation of group {self.group}")
-        D2 = np.asarray(self.D2, dtype=float).reshape(-1)
-        if D2.shape != (3,) or not np.all(np.isfinite(D2)):
-            raise SpecError(
-                f"deformation of group {self.group}: D2 must be a finite (3,) velocity in m/s, "
-                f"got {np.asarray(self.D2).tolist()}")
-        self.D2 = D2
-        self.lo = np.asarray(self.lo, dtype=float)
-        self.hi = np.asarray(self.hi, dtype=float)
+def make_table(rows, n_skeletons: int, pslot=None, foreign: LayerArrays | None = None,
+               fslot=None, obstacles: ObstacleTable | None = None) -> DeformTable:
+    """Assemble a :class:`~flesh.layout.DeformTable` (obstacle rows are moved first).
 
-    def term(self, points: np.ndarray, vals: np.ndarray, grads: np.ndarray):
-        """phi and grad phi at points (no culling).
+    Args:
+        rows: sequence of (DEF_WIDTH,) rows (:func:`deformation_row`), or a (K, DEF_WIDTH)
+            array.
+        n_skeletons: skeletons of the layer.
+        pslot: (n_skeletons,) int64 partner slot of each skeleton of the layer (-1 none).
+        foreign: merged other layers for FOREIGN rows (:func:`flesh.field.merge_layers`).
+        fslot: int64 partner slot of each skeleton of ``foreign``.
+        obstacles: the obstacles OBSTACLE rows name.
+    """
+    R = np.asarray(rows, dtype=float).reshape(-1, DEF_WIDTH)
+    if len(R):  # stable: obstacle rows first (they read the owner's value as it stands)
+        R = R[np.argsort(R[:, DEF_KIND] != int(PartnerKind.OBSTACLE), kind="stable")]
+    pslot = np.full(n_skeletons, -1, np.int64) if pslot is None else np.asarray(pslot,
+                                                                                np.int64)
+    if foreign is None:
+        foreign, fslot = _EMPTY_LAYER, np.zeros(0, np.int64)
+    n_partner = int(max(pslot.max(initial=-1), np.max(fslot, initial=-1)) + 1)
+    P = max(n_partner, 1)
+    return DeformTable(np.ascontiguousarray(R), n_partner, np.ascontiguousarray(pslot), foreign,
+                       np.ascontiguousarray(np.asarray(fslot, np.int64)),
+                       obstacles if obstacles is not None else empty_obstacles(),
+                       np.zeros(P), np.zeros((P, 3)))
 
-        Args:
-            points: (M, 3) world, m.
-            vals: (M,) undeformed f1 (used by the rigid case only).
-            grads: (M, 3) grad f1, 1/m.
 
-        Returns:
-            ((M,) phi, (M, 3) grad phi).
-        """
-        f2, g2 = self.partner(points)
-        if self.rigid:
-            x = vals + f2 - self.c
-            gx = grads + g2
-        else:
-            x = f2
-            gx = g2
-        c1, m, h = anisotropic_shape(self.c, self.params, self.D2, -g2)
-        p, dp = phi(x, self.c, c1, m, h)
-        return p, dp[:, None] * gx
+def empty_table(n_skeletons: int) -> DeformTable:
+    """A table with no deformation."""
+    return make_table((), n_skeletons)
 
-    def apply(self, points: np.ndarray, vals: np.ndarray, grads: np.ndarray) -> None:
-        """Add the deformation to ``vals`` (M,) and ``grads`` (M, 3) in place (views)."""
-        lo, hi = self.lo, self.hi
-        inside = np.all((points >= lo) & (points <= hi), axis=1)
-        idx = np.nonzero(inside)[0]
-        if idx.size == 0:
-            return
-        p, gp = self.term(points[idx], vals[idx], grads[idx])
-        vals[idx] += p
-        grads[idx] += gp
+
+_EMPTY_LAYER = LayerArrays(np.zeros(4), np.ones(3, np.int64), np.zeros(2, np.int64),
+                           np.zeros(0, np.int64), np.zeros((0, 4)),
+                           np.zeros((0, PRIM_WIDTH)), np.zeros(0, np.int64),
+                           np.zeros((1, KERNEL_WIDTH)), np.zeros(1))

@@ -21,8 +21,27 @@ import numba as nb
 import numpy as np
 
 from flesh.blending import BlendingGraph, build_graph
+from flesh.deform import anisotropic_shape_at, empty_table, phi_at
 from flesh.errors import SpecError
 from flesh.kernels import KERNEL_WIDTH
+from flesh.layout import (
+    DEF_ANISO,
+    DEF_C1,
+    DEF_D2,
+    DEF_GROUP,
+    DEF_H,
+    DEF_HI,
+    DEF_KAPPA,
+    DEF_KIND,
+    DEF_LO,
+    DEF_M,
+    DEF_PARTNER,
+    DEF_WIDTH,
+    DeformTable,
+    LayerArrays,
+    PartnerKind,
+)
+from flesh.obstacles import table_sdf
 from flesh.skeletons import PRIM_WIDTH, Skeleton, prim_sdf, primitives, transform_prims
 
 _MAX_CELLS_PER_AXIS = 48  # bounds the culling grid's memory; finer buys little
@@ -238,6 +257,148 @@ def eval_points(points, geo, dims, cell_start, cell_items, sph, prims, prim_skel
     return vals, grads, dom
 
 
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def eval_layer(px, py, pz, L, slot, vals, grads):
+    """:func:`eval_point` with the layer as one :class:`~flesh.layout.LayerArrays` bundle."""
+    return eval_point(px, py, pz, L.geo, L.dims, L.cell_start, L.cell_items, L.sph, L.prims,
+                      L.prim_skel, L.kern, L.eps, slot, vals, grads)
+
+
+_LAYER = int(PartnerKind.LAYER)
+_OBSTACLE = int(PartnerKind.OBSTACLE)
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def apply_deformations(px, py, pz, c, L, gslot, D, vals, grads):
+    """Add the contact deformations (section 3) to the undeformed group sums at one point.
+
+    Each row whose owner group has a slot (``gslot``) and whose box holds the point adds
+    ``phi(x)`` and ``phi'(x) grad x`` (:func:`flesh.deform.phi_at`) to its owner's slot, in
+    row order: an obstacle row reads the owner's value as it stands (``x = f1 + f2 - c``,
+    ``f2 = c - kappa sdf``), a layer row its partner's *undeformed* sum (``x = f2``),
+    evaluated once per point for every partner slot on the first row that needs it.
+
+    Args:
+        px, py, pz: the point, m.
+        c: isovalue.
+        L: this layer's :class:`~flesh.layout.LayerArrays` (the partner sums of LAYER rows).
+        gslot: (n_groups,) int64 slot of each group in ``vals``, -1 if not evaluated.
+        D: the :class:`~flesh.layout.DeformTable` (with its partner scratch).
+        vals, grads: (G,), (G, 3) group sums and gradients, updated in place.
+    """
+    rows = D.rows
+    pv = D.pval
+    pg = D.pgrad
+    partners = False
+    for k in range(rows.shape[0]):
+        row = rows[k]
+        o = gslot[int(row[DEF_GROUP])]
+        if o < 0:
+            continue
+        if not (row[DEF_LO] <= px <= row[DEF_HI] and row[DEF_LO + 1] <= py <= row[DEF_HI + 1]
+                and row[DEF_LO + 2] <= pz <= row[DEF_HI + 2]):
+            continue
+        kind = int(row[DEF_KIND])
+        if kind == _OBSTACLE:
+            d, dx, dy, dz = table_sdf(px, py, pz, D.obstacles, int(row[DEF_PARTNER]))
+            kap = row[DEF_KAPPA]
+            f2, g2x, g2y, g2z = c - kap * d, -kap * dx, -kap * dy, -kap * dz
+            x = vals[o] + f2 - c
+            gx, gy, gz = grads[o, 0] + g2x, grads[o, 1] + g2y, grads[o, 2] + g2z
+        else:
+            if not partners:
+                for a in range(pv.shape[0]):
+                    pv[a] = 0.0
+                    pg[a, 0] = 0.0
+                    pg[a, 1] = 0.0
+                    pg[a, 2] = 0.0
+                eval_layer(px, py, pz, L, D.pslot, pv, pg)
+                eval_layer(px, py, pz, D.foreign, D.fslot, pv, pg)
+                partners = True
+            ps = int(row[DEF_PARTNER])
+            x, g2x, g2y, g2z = pv[ps], pg[ps, 0], pg[ps, 1], pg[ps, 2]
+            gx, gy, gz = g2x, g2y, g2z
+        c1, m, h = anisotropic_shape_at(c, row[DEF_C1], row[DEF_M], row[DEF_H],
+                                        row[DEF_ANISO] != 0.0, row[DEF_D2], row[DEF_D2 + 1],
+                                        row[DEF_D2 + 2], -g2x, -g2y, -g2z)
+        p, dp = phi_at(x, c, c1, m, h)
+        vals[o] += p
+        grads[o, 0] += dp * gx
+        grads[o, 1] += dp * gy
+        grads[o, 2] += dp * gz
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def group_sums_at(px, py, pz, L, slot, gslot, D, c, vals, grads):
+    """Deformed group sums at one point (sections 2.1 and 3): zero, sum, deform.
+
+    Args:
+        px, py, pz: the point, m.
+        L: the layer's :class:`~flesh.layout.LayerArrays`.
+        slot: (n,) int64 output slot of each skeleton (its group's), -1 to ignore.
+        gslot: (n_groups,) int64 the same per group, for the deformation rows.
+        D: the layer's :class:`~flesh.layout.DeformTable`.
+        c: isovalue.
+        vals, grads: (G,), (G, 3) outputs.
+
+    Returns:
+        The dominant skeleton (territory, undeformed contributions) or -1.
+    """
+    for a in range(vals.shape[0]):
+        vals[a] = 0.0
+        grads[a, 0] = 0.0
+        grads[a, 1] = 0.0
+        grads[a, 2] = 0.0
+    dom, _ = eval_layer(px, py, pz, L, slot, vals, grads)
+    if D.rows.shape[0]:
+        apply_deformations(px, py, pz, c, L, gslot, D, vals, grads)
+    return dom
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def part_field_at(px, py, pz, L, slot, gslot, D, c, adj, vals, grads):
+    """A part's deformed field at one point: (f, gx, gy, gz) (section 5.1 over section 3).
+
+    The group sums go through ``slot``/``gslot`` (one slot per group of the part); ``adj``
+    is the part's (g, g) closed adjacency. The value is the largest closed-neighbourhood sum
+    (the first on a tie, like ``np.argmax``) and the gradient that neighbourhood's.
+    """
+    group_sums_at(px, py, pz, L, slot, gslot, D, c, vals, grads)
+    G = adj.shape[0]
+    if G == 1:
+        return vals[0], grads[0, 0], grads[0, 1], grads[0, 2]
+    best = -math.inf
+    ba = 0
+    for a in range(G):
+        s = 0.0
+        for b in range(G):
+            s += vals[b] * adj[b, a]
+        if s > best:
+            best = s
+            ba = a
+    gx = gy = gz = 0.0
+    for b in range(G):
+        w = adj[b, ba]
+        gx += w * grads[b, 0]
+        gy += w * grads[b, 1]
+        gz += w * grads[b, 2]
+    return best, gx, gy, gz
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _group_sums_into(points, L, slot, gslot, D, c, vals, grads, dom):
+    for m in range(points.shape[0]):
+        dom[m] = group_sums_at(points[m, 0], points[m, 1], points[m, 2], L, slot, gslot, D, c,
+                               vals[m], grads[m])
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _part_field_into(points, L, slot, gslot, D, c, adj, vals, grads, out_f, out_g):
+    for m in range(points.shape[0]):
+        out_f[m], out_g[m, 0], out_g[m, 1], out_g[m, 2] = part_field_at(
+            points[m, 0], points[m, 1], points[m, 2], L, slot, gslot, D, c, adj, vals, grads)
+
+
 def check_points(points, name: str = "points") -> np.ndarray:
     """Validate query points: (M, 3) finite floats. Returns a C-contiguous float64 array."""
     p = np.asarray(points, dtype=float)
@@ -311,7 +472,9 @@ class Layer:
         self.R = self.kern[:, 4].copy()
         self.k = self.kern[:, 3].copy()
         self.eps = np.zeros(len(skeletons))
-        self.deformations: list = []  # flesh.deform.Deformation records, set by contact
+        self.graph = None
+        self.deform = self._undeformed = empty_table(len(skeletons))  # section 3
+        self.deform_version = 0  # counts set_deformations calls: caches key on it
         self.set_graph(graph if graph is not None else build_graph(self.names))
         self.frame_pos = np.zeros((self.n_frames, 3))
         self.frame_mat = np.tile(np.eye(3), (self.n_frames, 1, 1))
@@ -328,6 +491,8 @@ class Layer:
             raise SpecError(
                 f"layer: blending graph covers {graph.n_skeletons} skeletons, layer has "
                 f"{self.n_skeletons}")
+        if getattr(self, "graph", None) is not None and self.deform.rows.shape[0]:
+            self.clear_deformations()  # rows name groups by index, which a new graph renumbers
         self.graph = graph
         self.skel_group = graph.skeleton_group
         parts = []
@@ -367,6 +532,53 @@ class Layer:
         self.eps = eps.copy()
         self._update_grid()
 
+    def set_deformations(self, table: DeformTable) -> None:
+        """Install the contact deformations of section 3 (replacing the previous ones).
+
+        Args:
+            table: a :class:`~flesh.layout.DeformTable` (:func:`flesh.deform.make_table`):
+                finite rows naming groups of this layer, boxes with ``lo <= hi``.
+
+        Raises:
+            SpecError: a row of the wrong width, a non-finite entry, an unknown group, a
+                partner slot out of range or a slot map of the wrong length.
+        """
+        rows = np.asarray(table.rows)
+        if rows.ndim != 2 or rows.shape[1] != DEF_WIDTH:
+            raise SpecError(f"layer.set_deformations: rows must have shape (K, {DEF_WIDTH}), "
+                            f"got {rows.shape}")
+        box = rows[:, DEF_LO:DEF_HI + 3]
+        core = np.delete(rows, np.s_[DEF_LO:DEF_HI + 3], axis=1)
+        if not (np.all(np.isfinite(core)) and not np.any(np.isnan(box))):
+            bad = int(np.nonzero(~np.isfinite(core).all(axis=1) | np.isnan(box).any(axis=1))[0][0])
+            raise SpecError(f"layer.set_deformations: row {bad} is not finite: "
+                            f"{rows[bad].tolist()}")
+        g = rows[:, DEF_GROUP]
+        if len(rows) and (g.min() < 0 or g.max() >= self.graph.n_groups):
+            raise SpecError(f"layer.set_deformations: groups must lie in [0, "
+                            f"{self.graph.n_groups}), got {sorted(set(g.astype(int)))}")
+        if len(table.pslot) != self.n_skeletons:
+            raise SpecError(f"layer.set_deformations: pslot must have {self.n_skeletons} "
+                            f"entries, got {len(table.pslot)}")
+        partner = rows[rows[:, DEF_KIND] != int(PartnerKind.OBSTACLE), DEF_PARTNER]
+        if len(partner) and (partner.min() < 0 or partner.max() >= table.n_partner):
+            raise SpecError(f"layer.set_deformations: partner slots must lie in [0, "
+                            f"{table.n_partner}), got {sorted(set(partner.astype(int)))}")
+        self.deform = table
+        self.deform_version += 1
+
+    def clear_deformations(self) -> None:
+        """Remove every contact deformation."""
+        self.set_deformations(self._undeformed)
+
+    def deformation_boxes(self, part: int | None = None) -> np.ndarray:
+        """(K, 6) world boxes ``[lo, hi]`` (m) of the deformations of a part's groups (all
+        parts when None): outside them the field is the undeformed one."""
+        rows = self.deform.rows
+        if part is not None:
+            rows = rows[self.group_part[rows[:, DEF_GROUP].astype(np.int64)] == part]
+        return np.ascontiguousarray(rows[:, DEF_LO:DEF_HI + 3])
+
     def _update_world(self) -> None:
         self.prims = np.ascontiguousarray(
             transform_prims(self.prims_local, self.prim_frame, self.frame_pos, self.frame_mat))
@@ -374,6 +586,7 @@ class Layer:
 
     def _update_grid(self) -> None:
         self.grid = build_grid(self.prims, self.prim_skel, self.kern, self.eps)
+        self.arrays = LayerArrays(*self.grid, self.prims, self.prim_skel, self.kern, self.eps)
         self._bounds_cache = {}
 
     # -- queries -------------------------------------------------------------------------
@@ -382,6 +595,16 @@ class Layer:
         geo, dims, start, items, sph = self.grid
         return (geo, dims, start, items, sph, self.prims, self.prim_skel, self.kern, self.eps,
                 skel_slot)
+
+    def slots(self, groups: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        """Slot maps that put the given groups in output slots 0, 1, ...
+
+        Returns:
+            ((n,) int64 slot per skeleton, (n_groups,) int64 slot per group), -1 elsewhere.
+        """
+        gslot = np.full(self.graph.n_groups, -1, dtype=np.int64)
+        gslot[np.asarray(groups, dtype=np.int64)] = np.arange(len(groups))
+        return np.ascontiguousarray(gslot[self.skel_group]), gslot
 
     def group_sums(self, points, groups: Sequence[int], deformed: bool = True):
         """Each group's own field sum s_a and its gradient (before blending).
@@ -396,15 +619,12 @@ class Layer:
         """
         pts = check_points(points)
         groups = [int(g) for g in groups]
-        slot = np.full(self.n_skeletons, -1, dtype=np.int64)
-        for i, g in enumerate(groups):
-            slot[self.graph.groups[g]] = i
-        vals, grads, dom = eval_points(pts, *self.compiled_args(slot), len(groups))
-        if deformed and self.deformations:
-            for d in self.deformations:
-                if d.group in groups:
-                    col = groups.index(d.group)
-                    d.apply(pts, vals[:, col], grads[:, col])
+        slot, gslot = self.slots(groups)
+        D = self.deform if deformed else self._undeformed
+        vals = np.empty((len(pts), len(groups)))
+        grads = np.empty((len(pts), len(groups), 3))
+        dom = np.empty(len(pts), dtype=np.int64)
+        _group_sums_into(pts, self.arrays, slot, gslot, D, float(self.c), vals, grads, dom)
         return vals, grads, dom
 
     def field(self, points, part: int | str | None = None, deformed: bool = True):
@@ -422,7 +642,7 @@ class Layer:
         parts = self.parts if part is None else (self.part(part),)
         best_v = best_g = None
         for p in parts:
-            v, g = self._part_field(pts, p, deformed)
+            v, g = self.part_field(pts, p.index, deformed)
             if best_v is None:
                 best_v, best_g = v, g
             else:
@@ -431,14 +651,18 @@ class Layer:
                 best_g = np.where(take[:, None], g, best_g)
         return best_v, best_g
 
-    def _part_field(self, pts, p: Part, deformed: bool):
-        vals, grads, _ = self.group_sums(pts, p.groups, deformed)
-        if len(p.groups) == 1:
-            return vals[:, 0], grads[:, 0]
-        blended = vals @ p.closed_adjacency  # (M, g): group a's closed-neighbourhood sum
-        a = np.argmax(blended, axis=1)
-        w = p.closed_adjacency[:, a].T  # (M, g) members of the predominant neighbourhood
-        return blended[np.arange(len(a)), a], np.einsum("mg,mgk->mk", w, grads)
+    def part_field(self, pts: np.ndarray, part: int, deformed: bool = True):
+        """One part's field and gradient at checked points (M, 3): ((M,), (M, 3))."""
+        p = self.parts[part]
+        slot, gslot = self.slots(p.groups)
+        D = self.deform if deformed else self._undeformed
+        G = len(p.groups)
+        f = np.empty(len(pts))
+        g = np.empty((len(pts), 3))
+        _part_field_into(pts, self.arrays, slot, gslot, D, float(self.c),
+                         np.ascontiguousarray(p.closed_adjacency), np.empty(G),
+                         np.empty((G, 3)), f, g)
+        return f, g
 
     def part(self, part: int | str) -> Part:
         """Look a part up by index or by name (the name of its first group)."""
@@ -495,6 +719,21 @@ class Layer:
         p = self.part(part)
         los, his = zip(*(self.group_bounds(g) for g in p.groups), strict=True)
         return np.min(los, axis=0), np.max(his, axis=0)
+
+
+def merge_layers(layers: Sequence[Layer]) -> tuple[LayerArrays, np.ndarray]:
+    """One :class:`~flesh.layout.LayerArrays` over the skeletons of several layers (their
+    current world primitives), for FOREIGN deformation partners.
+
+    Returns:
+        (arrays, (len(layers) + 1,) int64 skeleton offset of each layer in the merge).
+    """
+    off = np.concatenate([[0], np.cumsum([L.n_skeletons for L in layers])]).astype(np.int64)
+    prims = np.ascontiguousarray(np.vstack([L.prims for L in layers]))
+    prim_skel = np.concatenate([L.prim_skel + o for L, o in zip(layers, off, strict=False)])
+    kern = np.ascontiguousarray(np.vstack([L.kern for L in layers]))
+    eps = np.concatenate([L.eps for L in layers])
+    return LayerArrays(*build_grid(prims, prim_skel, kern, eps), prims, prim_skel, kern, eps), off
 
 
 def _prim_bounds(prims, prim_skel, kern, eps):

@@ -34,6 +34,17 @@ import numba as nb
 import numpy as np
 
 from flesh.errors import SpecError
+from flesh.layout import (
+    OBS_HULL0,
+    OBS_HULL1,
+    OBS_MAT,
+    OBS_POS,
+    OBS_SIZE,
+    OBS_TYPE,
+    OBS_WIDTH,
+    ObstacleTable,
+    empty_obstacles,
+)
 from flesh.skeletons import closest_point_on_triangle
 
 TYPES = ("plane", "sphere", "capsule", "ellipsoid", "box", "cylinder", "mesh")
@@ -173,7 +184,7 @@ class Obstacle:
         """Arguments of :func:`sdf_point` after the point, for other compiled kernels:
         ``(type code, size, pos, mat, hull normals, hull offsets, hull triangles)``."""
         n, off, tri = self._hull if self._hull is not None else _NO_HULL
-        return (TYPE_CODE[self.type], self.size, self.pos, self.mat, n, off, tri)
+        return (TYPE_CODE[self.type], self.size, self.pos, self.mat.reshape(9), n, off, tri)
 
 
 def _vec(v, n, name, label):
@@ -258,12 +269,11 @@ def _cylinder(qx, qy, qz, r, hh):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _hull(px, py, pz, n, off, tri):
-    """Exact signed distance to a convex polytope given by facet planes and triangles."""
-    F = n.shape[0]
+def _hull(px, py, pz, n, off, tri, h0, h1):
+    """Exact signed distance to a convex polytope given by facets ``h0 .. h1 - 1``."""
     best = -1e300
-    bf = 0
-    for f in range(F):
+    bf = h0
+    for f in range(h0, h1):
         s = n[f, 0] * px + n[f, 1] * py + n[f, 2] * pz + off[f]
         if s > best:
             best = s
@@ -272,7 +282,7 @@ def _hull(px, py, pz, n, off, tri):
         return best, n[bf, 0], n[bf, 1], n[bf, 2]
     bd = 1e300
     bx = by = bz = 0.0
-    for f in range(F):
+    for f in range(h0, h1):
         if n[f, 0] * px + n[f, 1] * py + n[f, 2] * pz + off[f] <= 0.0:
             continue  # the closest point lies on a facet the point is outside of
         qx, qy, qz = _closest_on_triangle(px, py, pz, tri[f])
@@ -287,20 +297,16 @@ def _hull(px, py, pz, n, off, tri):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def sdf_point(px, py, pz, t, size, pos, mat, hn, hoff, htri):
+def _sdf(px, py, pz, t, size, pos, mat, hn, hoff, htri, h0, h1):
     """Signed distance and unit world gradient of one obstacle at the world point p.
 
-    Args:
-        px, py, pz: world point, m.
-        t, size, pos, mat, hn, hoff, htri: :meth:`Obstacle.compiled_args`.
-
-    Returns:
-        (d, gx, gy, gz): m and the world gradient.
+    ``mat`` is the (9,) row-major rotation local -> world; hull facets ``h0 .. h1 - 1`` of
+    ``hn, hoff, htri`` (local frame) serve a mesh.
     """
     dx, dy, dz = px - pos[0], py - pos[1], pz - pos[2]
-    qx = dx * mat[0, 0] + dy * mat[1, 0] + dz * mat[2, 0]  # (p - pos) @ mat
-    qy = dx * mat[0, 1] + dy * mat[1, 1] + dz * mat[2, 1]
-    qz = dx * mat[0, 2] + dy * mat[1, 2] + dz * mat[2, 2]
+    qx = dx * mat[0] + dy * mat[3] + dz * mat[6]  # (p - pos) @ mat
+    qy = dx * mat[1] + dy * mat[4] + dz * mat[7]
+    qz = dx * mat[2] + dy * mat[5] + dz * mat[8]
     if t == 0:  # plane
         d, gx, gy, gz = qz, 0.0, 0.0, 1.0
     elif t == 1:
@@ -315,10 +321,55 @@ def sdf_point(px, py, pz, t, size, pos, mat, hn, hoff, htri):
     elif t == 5:
         d, gx, gy, gz = _cylinder(qx, qy, qz, size[0], size[1])
     else:
-        d, gx, gy, gz = _hull(qx, qy, qz, hn, hoff, htri)
-    return (d, mat[0, 0] * gx + mat[0, 1] * gy + mat[0, 2] * gz,  # g @ mat.T
-            mat[1, 0] * gx + mat[1, 1] * gy + mat[1, 2] * gz,
-            mat[2, 0] * gx + mat[2, 1] * gy + mat[2, 2] * gz)
+        d, gx, gy, gz = _hull(qx, qy, qz, hn, hoff, htri, h0, h1)
+    return (d, mat[0] * gx + mat[1] * gy + mat[2] * gz,  # g @ mat.T
+            mat[3] * gx + mat[4] * gy + mat[5] * gz,
+            mat[6] * gx + mat[7] * gy + mat[8] * gz)
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def sdf_point(px, py, pz, t, size, pos, mat, hn, hoff, htri):
+    """Signed distance and unit world gradient of one obstacle at the world point p.
+
+    Args:
+        px, py, pz: world point, m.
+        t, size, pos, mat, hn, hoff, htri: :meth:`Obstacle.compiled_args`.
+
+    Returns:
+        (d, gx, gy, gz): m and the world gradient.
+    """
+    return _sdf(px, py, pz, t, size, pos, mat, hn, hoff, htri, 0, hn.shape[0])
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def table_sdf(px, py, pz, obst, k):
+    """:func:`sdf_point` of row k of an :class:`~flesh.layout.ObstacleTable`."""
+    row = obst.rows[k]
+    return _sdf(px, py, pz, int(row[OBS_TYPE]), row[OBS_SIZE:OBS_SIZE + 3],
+                row[OBS_POS:OBS_POS + 3], row[OBS_MAT:OBS_MAT + 9], obst.hull_n,
+                obst.hull_off, obst.hull_tri, int(row[OBS_HULL0]), int(row[OBS_HULL1]))
+
+
+def pack_obstacles(obstacles) -> ObstacleTable:
+    """Pack obstacles into one :class:`~flesh.layout.ObstacleTable` (rows in order)."""
+    if not len(obstacles):
+        return empty_obstacles()
+    rows = np.zeros((len(obstacles), OBS_WIDTH))
+    hulls = []
+    h = 0
+    for k, o in enumerate(obstacles):
+        rows[k, OBS_TYPE] = TYPE_CODE[o.type]
+        rows[k, OBS_SIZE:OBS_SIZE + 3] = o.size
+        rows[k, OBS_POS:OBS_POS + 3] = o.pos
+        rows[k, OBS_MAT:OBS_MAT + 9] = o.mat.reshape(9)
+        hull = o._hull if o._hull is not None else _NO_HULL
+        rows[k, OBS_HULL0] = h
+        h += len(hull[0])
+        rows[k, OBS_HULL1] = h
+        hulls.append(hull)
+    cat = lambda i, shape: np.ascontiguousarray(
+        np.concatenate([x[i] for x in hulls]).reshape(shape))
+    return ObstacleTable(rows, cat(0, (-1, 3)), cat(1, (-1,)), cat(2, (-1, 3, 3)))
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")

@@ -29,7 +29,7 @@ import trimesh
 from skimage.measure import marching_cubes
 
 from flesh.errors import SpecError
-from flesh.field import Layer, _prim_bounds, eval_point, kernel_eval
+from flesh.field import Layer, _prim_bounds, kernel_eval, part_field_at
 from flesh.kernels import evaluate
 from flesh.skeletons import prim_sdf
 
@@ -308,76 +308,17 @@ def _classify_blocks(origin, h, sub, nsub, levels, part_prims, sc, sr, prims, pr
                                 top += 1
 
 
-@nb.njit(cache=True)
-def _band_setup(side, sub, c):
-    """Volume, marching-cubes mask and grid points to evaluate of a classified grid.
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _band_fill(side, sub, c, vol, mask):
+    """Fill a classified grid's volume with ``float32(side * c)`` per sub-block (the sign is
+    all a skipped cell needs) and ``-c`` on the padding planes; set the marching-cubes mask
+    of active cells at their max corner (skimage 0.26's convention).
 
     Args:
         side: (a, b, d) int8 classification of sub-blocks of ``sub^3`` cells (0 active, -1
             outside, +1 inside).
         sub: cells per sub-block edge; c: isovalue.
-
-    Returns:
-        (vol (n) float32 filled with ``side * c`` (the sign is all a skipped cell needs),
-        mask (n) bool of active cells at their max corner (skimage 0.26's convention),
-        idx (M, 3) int64 corners of active cells, to evaluate).
-    """
-    na, nb_, nd = side.shape
-    n0, n1, n2 = na * sub + 1, nb_ * sub + 1, nd * sub + 1
-    vol = np.empty((n0, n1, n2), dtype=np.float32)
-    mask = np.zeros((n0, n1, n2), dtype=np.bool_)
-    mark = np.zeros((n0, n1, n2), dtype=np.bool_)
-    out = np.float32(-c)  # the last planes lie in the padding, outside every support
-    vol[n0 - 1, :, :] = out
-    vol[:, n1 - 1, :] = out
-    vol[:, :, n2 - 1] = out
-    M = 0
-    for bi in range(na):
-        for bj in range(nb_):
-            for bk in range(nd):
-                s = side[bi, bj, bk]
-                fill = np.float32(c * s)
-                for i in range(bi * sub, bi * sub + sub):
-                    for j in range(bj * sub, bj * sub + sub):
-                        for k in range(bk * sub, bk * sub + sub):
-                            vol[i, j, k] = fill
-                if s != 0:
-                    continue
-                for i in range(bi * sub, bi * sub + sub + 1):
-                    for j in range(bj * sub, bj * sub + sub + 1):
-                        for k in range(bk * sub, bk * sub + sub + 1):
-                            if i > bi * sub and j > bj * sub and k > bk * sub:
-                                mask[i, j, k] = True
-                            if not mark[i, j, k]:
-                                mark[i, j, k] = True
-                                M += 1
-    idx = np.empty((M, 3), dtype=np.int64)
-    m = 0
-    for bi in range(na):
-        for bj in range(nb_):
-            for bk in range(nd):
-                if side[bi, bj, bk] != 0:
-                    continue
-                for i in range(bi * sub, bi * sub + sub + 1):
-                    for j in range(bj * sub, bj * sub + sub + 1):
-                        for k in range(bk * sub, bk * sub + sub + 1):
-                            if mark[i, j, k]:
-                                mark[i, j, k] = False
-                                idx[m, 0] = i
-                                idx[m, 1] = j
-                                idx[m, 2] = k
-                                m += 1
-    return vol, mask, idx
-
-
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _band_fill_eval(side, sub, c, origin, h, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, vals,
-                    grads, vol, mask, mark):
-    """:func:`_band_setup` and the band's evaluation in one compiled pass (one group, no
-    deformation: the value is ``eval_point``'s sum, as ``Layer.field``'s, bit for bit).
-
-    ``vol``, ``mask``, ``mark`` are preallocated (mask and mark zeroed); the active corners
-    get ``float32(f - c)`` at ``origin + i h``. Returns the number of evaluated points.
+        vol: (a sub + 1, b sub + 1, d sub + 1) float32 out; mask: same shape bool, zeroed.
     """
     na, nb_, nd = side.shape
     n0, n1, n2 = vol.shape
@@ -393,11 +334,22 @@ def _band_fill_eval(side, sub, c, origin, h, a0, a1, a2, a3, a4, a5, a6, a7, a8,
     for bi in range(na):
         for bj in range(nb_):
             for bk in range(nd):
-                fill = np.float32(c * side[bi, bj, bk])
+                s = side[bi, bj, bk]
+                fill = np.float32(c * s)
                 for i in range(bi * sub, bi * sub + sub):
                     for j in range(bj * sub, bj * sub + sub):
                         for k in range(bk * sub, bk * sub + sub):
                             vol[i, j, k] = fill
+                            if s == 0:
+                                mask[i + 1, j + 1, k + 1] = True
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _band_eval(side, sub, origin, h, F, vol, mark):
+    """Evaluate ``float32(f - c)`` of the part (deformed, :func:`flesh.field.part_field_at`)
+    at every corner of the active sub-blocks, once each. Returns the number of points."""
+    L, slot, gslot, D, c, adj, vals, grads = F
+    na, nb_, nd = side.shape
     M = 0
     for bi in range(na):
         for bj in range(nb_):
@@ -409,28 +361,15 @@ def _band_fill_eval(side, sub, c, origin, h, a0, a1, a2, a3, a4, a5, a6, a7, a8,
                     for j in range(bj * sub, bj * sub + sub + 1):
                         py = float(j) * h + origin[1]
                         for k in range(bk * sub, bk * sub + sub + 1):
-                            if i > bi * sub and j > bj * sub and k > bk * sub:
-                                mask[i, j, k] = True
                             if mark[i, j, k]:
                                 continue
                             mark[i, j, k] = True
                             pz = float(k) * h + origin[2]
-                            vals[0] = 0.0
-                            grads[0, 0] = 0.0
-                            grads[0, 1] = 0.0
-                            grads[0, 2] = 0.0
-                            eval_point(px, py, pz, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9,
-                                       vals, grads)
-                            vol[i, j, k] = np.float32(vals[0] - c)
+                            f = part_field_at(px, py, pz, L, slot, gslot, D, c, adj, vals,
+                                              grads)[0]
+                            vol[i, j, k] = np.float32(f - c)
                             M += 1
     return M
-
-
-@nb.njit(cache=True)
-def _band_scatter(vol, idx, f, c):
-    """``vol[idx] = float32(f - c)`` (the same rounding as the full grid's cast)."""
-    for m in range(idx.shape[0]):
-        vol[idx[m, 0], idx[m, 1], idx[m, 2]] = np.float32(f[m] - c)
 
 
 @nb.njit(cache=True)
@@ -486,37 +425,24 @@ def _compact_mesh(verts, faces, origin, h):
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _grad_into(points, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, vals, grads, out_g):
-    """Normals ``-grad f / |grad f|`` of a one-group part at points (M, 3), grad f as
-    ``Layer.field``'s (no deformation)."""
+def _normals_into(points, F, out_n):
+    """Normals ``-grad f / |grad f|`` of a part at points (M, 3), the deformed gradient of
+    :func:`flesh.field.part_field_at`."""
+    L, slot, gslot, D, c, adj, vals, grads = F
     for m in range(points.shape[0]):
-        vals[0] = 0.0
-        grads[0, 0] = 0.0
-        grads[0, 1] = 0.0
-        grads[0, 2] = 0.0
-        eval_point(points[m, 0], points[m, 1], points[m, 2], a0, a1, a2, a3, a4, a5, a6, a7,
-                   a8, a9, vals, grads)
-        gx, gy, gz = grads[0, 0], grads[0, 1], grads[0, 2]
+        _, gx, gy, gz = part_field_at(points[m, 0], points[m, 1], points[m, 2], L, slot, gslot,
+                                      D, c, adj, vals, grads)
         nrm = max(math.sqrt(gx * gx + gy * gy + gz * gz), 1e-300)
-        out_g[m, 0] = -gx / nrm
-        out_g[m, 1] = -gy / nrm
-        out_g[m, 2] = -gz / nrm
+        out_n[m, 0] = -gx / nrm
+        out_n[m, 1] = -gy / nrm
+        out_n[m, 2] = -gz / nrm
 
 
 def _normals(layer: Layer, v: np.ndarray, part: int) -> np.ndarray:
-    """Normals ``-grad f / |grad f|`` of a part at world points (M, 3) (analytic gradient):
-    compiled for one group without deformation."""
-    p = layer.parts[part]
-    if len(p.groups) != 1 or any(layer.group_part[d.group] == part
-                                 for d in layer.deformations):
-        g = layer.field(v, part)[1]
-        return -g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
-    slot = np.full(layer.n_skeletons, -1, dtype=np.int64)
-    slot[layer.graph.groups[p.groups[0]]] = 0
-    g = np.empty((len(v), 3))
-    _grad_into(np.ascontiguousarray(v), *layer.compiled_args(slot), np.zeros(1),
-               np.zeros((1, 3)), g)
-    return g
+    """Normals ``-grad f / |grad f|`` of a part at world points (M, 3) (analytic gradient)."""
+    n = np.empty((len(v), 3))
+    _normals_into(np.ascontiguousarray(v, dtype=float), part_bundle(layer, part), n)
+    return n
 
 
 def _check_resolution(resolution) -> int:
@@ -621,11 +547,8 @@ def skin_part(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     c = layer.c
     part_prims = np.nonzero(np.isin(layer.prim_skel, p.skeletons))[0]
     sc, sr = _support_spheres(layer, part_prims)
-    slot = np.full(layer.n_skeletons, -1, dtype=np.int64)
-    for i, g in enumerate(p.groups):
-        slot[layer.graph.groups[g]] = i
-    boxes = np.array([np.concatenate([d.lo, d.hi]) for d in layer.deformations
-                      if layer.group_part[d.group] == p.index], dtype=float).reshape(-1, 6)
+    slot, _ = layer.slots(p.groups)
+    boxes = layer.deformation_boxes(p.index)
     sub = SUB_BLOCK if block % SUB_BLOCK == 0 else block
     nsub = (nb_ * (block // sub)).astype(np.int64)
     side = np.empty(tuple(int(b) for b in nsub), dtype=np.int8)
@@ -640,18 +563,12 @@ def skin_part(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
         if stats is not None:
             stats["evaluated_points"] = 0
         return trimesh.Trimesh()
-    if len(p.groups) == 1 and not len(boxes):  # the compiled pass (bit-identical values)
-        shape = tuple(int(b) * sub + 1 for b in nsub)
-        vol = np.empty(shape, dtype=np.float32)
-        mask = np.zeros(shape, dtype=np.bool_)
-        npts = _band_fill_eval(side, int(sub), float(c), origin, float(h),
-                               *layer.compiled_args(slot), np.zeros(1), np.zeros((1, 3)), vol,
-                               mask, np.zeros(shape, dtype=np.bool_))
-    else:
-        vol, mask, idx = _band_setup(side, int(sub), float(c))
-        f, _ = layer.field(_points(origin, h, idx), p.index)
-        _band_scatter(vol, idx, f, float(c))
-        npts = len(idx)
+    shape = tuple(int(b) * sub + 1 for b in nsub)
+    vol = np.empty(shape, dtype=np.float32)
+    mask = np.zeros(shape, dtype=np.bool_)
+    _band_fill(side, int(sub), float(c), vol, mask)
+    npts = _band_eval(side, int(sub), origin, float(h), part_bundle(layer, p.index), vol,
+                      np.zeros(shape, dtype=np.bool_))
     if stats is not None:
         stats["evaluated_points"] = int(npts)
     return _mesh_from_volume(layer, p.index, vol, origin, h, mask)
@@ -666,207 +583,142 @@ def skin(layer: Layer, resolution: int = DEFAULT_RESOLUTION) -> dict[str, trimes
 # Tracked skin
 # ---------------------------------------------------------------------------------------
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _blended_at(x, y, z, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, adj, vals, grads):
-    """A part's field at one point: f - 0 and grad f (section 5.1), as ``Layer.field``.
-
-    ``adj`` is the part's closed adjacency (g, g); the group sums go through the slots of
-    ``a9``. The value is the largest closed-neighbourhood sum (the first on a tie, like
-    ``np.argmax``) and the gradient that neighbourhood's, the same as ``Layer._part_field``.
-    """
-    G = vals.shape[0]
-    for b in range(G):
-        vals[b] = 0.0
-        grads[b, 0] = 0.0
-        grads[b, 1] = 0.0
-        grads[b, 2] = 0.0
-    eval_point(x, y, z, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, vals, grads)
-    if G == 1:
-        return vals[0], grads[0, 0], grads[0, 1], grads[0, 2]
-    best = -math.inf
-    ba = 0
-    for a in range(G):
-        s = 0.0
-        for b in range(G):
-            s += vals[b] * adj[b, a]
-        if s > best:
-            best = s
-            ba = a
-    gx = gy = gz = 0.0
-    for b in range(G):
-        w = adj[b, ba]
-        gx += w * grads[b, 0]
-        gy += w * grads[b, 1]
-        gz += w * grads[b, 2]
-    return best, gx, gy, gz
+def _rotate(mat, fr, x, y, z):
+    """``mat[fr] @ (x, y, z)``."""
+    return (mat[fr, 0, 0] * x + mat[fr, 0, 1] * y + mat[fr, 0, 2] * z,
+            mat[fr, 1, 0] * x + mat[fr, 1, 1] * y + mat[fr, 1, 2] * z,
+            mat[fr, 2, 0] * x + mat[fr, 2, 1] * y + mat[fr, 2, 2] * z)
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _in_boxes(x, y, z, boxes):
-    """True if (x, y, z) lies in one of the closed boxes ``boxes`` (K, 6) = [lo, hi]."""
-    for k in range(boxes.shape[0]):
-        if boxes[k, 0] <= x <= boxes[k, 3] and boxes[k, 1] <= y <= boxes[k, 4] \
-                and boxes[k, 2] <= z <= boxes[k, 5]:
-            return True
-    return False
+def _newton(x, y, z, maxstep, tol, n_newton, F):
+    """Damped Newton steps toward f = c from (x, y, z) (a worsening step is halved).
+
+    Returns:
+        (x, y, z, f - c, gx, gy, gz, converged, evaluations).
+    """
+    L, slot, gslot, D, c, adj, vals, grads = F
+    nev = 0
+    fv = gx = gy = gz = 0.0
+    xp, yp, zp = x, y, z
+    sx = sy = sz = 0.0
+    prev = math.inf
+    for it in range(n_newton + 1):
+        fv, gx, gy, gz = part_field_at(x, y, z, L, slot, gslot, D, c, adj, vals, grads)
+        nev += 1
+        fv -= c
+        gg = gx * gx + gy * gy + gz * gz
+        if gg < _GRAD_TINY:
+            break
+        if abs(fv) < tol * math.sqrt(gg):
+            return x, y, z, fv, gx, gy, gz, True, nev
+        if it == n_newton:
+            break
+        if abs(fv) >= prev:  # the last step made it worse (a crease): backtrack
+            sx, sy, sz = 0.5 * sx, 0.5 * sy, 0.5 * sz
+            x, y, z = xp - sx, yp - sy, zp - sz
+            continue
+        prev = abs(fv)
+        xp, yp, zp = x, y, z
+        s = fv / gg
+        sx, sy, sz = s * gx, s * gy, s * gz
+        ln = math.sqrt(sx * sx + sy * sy + sz * sz)
+        if ln > maxstep:
+            k = maxstep / ln
+            sx, sy, sz = sx * k, sy * k, sz * k
+        x, y, z = x - sx, y - sy, z - sz
+    return x, y, z, fv, gx, gy, gz, False, nev
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F):
+    """Search f = c along +-(dx, dy, dz) up to ``half`` (+ side first), then bisect.
+
+    Returns:
+        (t, found, evaluations): the point is ``(x, y, z) + t d``.
+    """
+    L, slot, gslot, D, c, adj, vals, grads = F
+    nev = 0
+    t_in = t_out = 0.0
+    found = False
+    for side in range(2):
+        sgn = 1.0 if side == 0 else -1.0
+        f_prev = fv
+        t_prev = 0.0
+        for j in range(1, _TRACK_BRACKET_SAMPLES + 1):
+            t = sgn * half * j / _TRACK_BRACKET_SAMPLES
+            fj = part_field_at(x + t * dx, y + t * dy, z + t * dz, L, slot, gslot, D, c, adj,
+                               vals, grads)[0] - c
+            nev += 1
+            if (fj >= 0.0) != (f_prev >= 0.0):
+                t_in, t_out = (t, t_prev) if fj >= 0.0 else (t_prev, t)
+                found = True
+                break
+            f_prev = fj
+            t_prev = t
+        if found:
+            break
+    if not found:
+        return 0.0, False, nev
+    for _ in range(_TRACK_BISECTIONS):
+        tm = 0.5 * (t_in + t_out)
+        fm = part_field_at(x + tm * dx, y + tm * dy, z + tm * dz, L, slot, gslot, D, c, adj,
+                           vals, grads)[0]
+        nev += 1
+        if fm >= c:
+            t_in = tm
+        else:
+            t_out = tm
+    return 0.5 * (t_in + t_out), True, nev
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _project_compiled(local, vframe, vmaxstep, normal_local, frame_pos, frame_mat, c, tol,
-                      n_newton, bracket, args, adj, boxes, vals, grads, out_x, out_n, out_res,
+def _project_compiled(skin, frame_pos, frame_mat, tol, n_newton, F, out_x, out_n, out_res,
                       out_nev, rebind):
-    """Ride rigidly, then project onto f = c (section 2.2): any part, outside deformations.
+    """Ride rigidly, then project onto f = c (section 2.2), the deformed field included.
 
-    The same algorithm as :meth:`TrackedSkin._project_python`, vertex by vertex. A vertex
-    any of whose evaluation points falls in a deformation box (``boxes``; a record changes
-    nothing outside its box) is abandoned: ``out_nev[v] = -1``, for the general path.
-    No allocation and no array views in the loop (``_nrt=False``: reference counting of
-    views costs more than the field itself).
+    Per vertex: carried by its frame, damped Newton (:func:`_newton`); if it fails, a
+    bracket search along the rigidly carried rest normal and bisection
+    (:func:`_bracket_bisect`). No allocation in the loop (``_nrt=False``).
 
     Args:
-        local: (V, 3) positions in their frames, m (overwritten with the projected positions
-            in the same frames when ``rebind``; also ``normal_local``).
-        vframe: (V,) int64 frame of each vertex.
-        vmaxstep: (V,) Newton step limit, m.
-        normal_local: (V, 3) outward normals in their frames.
+        skin: (local (V, 3) positions in their frames, m; vframe (V,) int64; maxstep (V,) m;
+            normal_local (V, 3); bracket (V,) half-length of the fallback search, m).
+            ``local`` and ``normal_local`` are overwritten when ``rebind``.
         frame_pos, frame_mat: (F, 3), (F, 3, 3) world frames.
-        c: isovalue; tol: stop distance |f - c|/|grad f| in m; n_newton: Newton iterations;
-        bracket: (V,) half-length of the fallback search along the normal, m.
-        args: :meth:`Layer.compiled_args` with a slot per group of the part.
-        adj: (g, g) the part's closed adjacency.
-        boxes: (K, 6) world boxes [lo, hi] of the deformations of the part's groups, m.
-        vals, grads: (g,), (g, 3) scratch.
+        tol: stop distance |f - c| / |grad f|, m. n_newton: Newton iterations.
+        F: the part's field bundle ``(LayerArrays, slot, gslot, DeformTable, c, adj, vals,
+            grads)`` for :func:`flesh.field.part_field_at`.
         out_x, out_n: (V, 3) projected positions (m), outward unit normals.
         out_res: (V,) final |f - c| / |grad f|, m.
-        out_nev: (V,) int64 field evaluations per vertex, -1 for an abandoned vertex.
+        out_nev: (V,) int64 field evaluations per vertex.
         rebind: store the result in ``local`` / ``normal_local`` (warm start).
     """
-    # eval_point is inline="always", which numba cannot call with *args
-    a0, a1, a2, a3, a4, a5, a6, a7, a8, a9 = args
-    nbox = boxes.shape[0]
+    local, vframe, vmaxstep, normal_local, bracket = skin
+    L, slot, gslot, D, c, adj, vals, grads = F
     for v in range(local.shape[0]):
         fr = vframe[v]
-        lx, ly, lz = local[v, 0], local[v, 1], local[v, 2]
-        x = frame_mat[fr, 0, 0] * lx + frame_mat[fr, 0, 1] * ly + frame_mat[fr, 0, 2] * lz \
-            + frame_pos[fr, 0]
-        y = frame_mat[fr, 1, 0] * lx + frame_mat[fr, 1, 1] * ly + frame_mat[fr, 1, 2] * lz \
-            + frame_pos[fr, 1]
-        z = frame_mat[fr, 2, 0] * lx + frame_mat[fr, 2, 1] * ly + frame_mat[fr, 2, 2] * lz \
-            + frame_pos[fr, 2]
-        ok = False
-        bad = False
-        nev = 0
-        fv = gx = gy = gz = 0.0
-        xp = x
-        yp = y
-        zp = z
-        sx = sy = sz = 0.0
-        prev = math.inf
-        for it in range(n_newton + 1):
-            if nbox and _in_boxes(x, y, z, boxes):
-                bad = True
-                break
-            fv, gx, gy, gz = _blended_at(x, y, z, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9,
-                                         adj, vals, grads)
-            nev += 1
+        x, y, z = _rotate(frame_mat, fr, local[v, 0], local[v, 1], local[v, 2])
+        x, y, z = x + frame_pos[fr, 0], y + frame_pos[fr, 1], z + frame_pos[fr, 2]
+        x, y, z, fv, gx, gy, gz, ok, nev = _newton(x, y, z, vmaxstep[v], tol, n_newton, F)
+        if not ok:
+            dx, dy, dz = _rotate(frame_mat, fr, normal_local[v, 0], normal_local[v, 1],
+                                 normal_local[v, 2])
+            t, found, n2 = _bracket_bisect(x, y, z, fv, dx, dy, dz, bracket[v], F)
+            x, y, z = x + t * dx, y + t * dy, z + t * dz
+            fv, gx, gy, gz = part_field_at(x, y, z, L, slot, gslot, D, c, adj, vals, grads)
             fv -= c
-            gg = gx * gx + gy * gy + gz * gz
-            if gg < _GRAD_TINY:
-                break
-            if abs(fv) < tol * math.sqrt(gg):
-                ok = True
-                break
-            if it == n_newton:
-                break
-            if abs(fv) >= prev:  # the last step made it worse (a crease): backtrack
-                sx, sy, sz = 0.5 * sx, 0.5 * sy, 0.5 * sz
-                x, y, z = xp - sx, yp - sy, zp - sz
-                continue
-            prev = abs(fv)
-            xp, yp, zp = x, y, z
-            s = fv / gg
-            sx, sy, sz = s * gx, s * gy, s * gz
-            ln = math.sqrt(sx * sx + sy * sy + sz * sz)
-            if ln > vmaxstep[v]:
-                k = vmaxstep[v] / ln
-                sx, sy, sz = sx * k, sy * k, sz * k
-            x -= sx
-            y -= sy
-            z -= sz
-        if not ok and not bad:  # bracket along the rigidly carried rest normal, then bisect
-            nx, ny, nz = normal_local[v, 0], normal_local[v, 1], normal_local[v, 2]
-            dx = frame_mat[fr, 0, 0] * nx + frame_mat[fr, 0, 1] * ny + frame_mat[fr, 0, 2] * nz
-            dy = frame_mat[fr, 1, 0] * nx + frame_mat[fr, 1, 1] * ny + frame_mat[fr, 1, 2] * nz
-            dz = frame_mat[fr, 2, 0] * nx + frame_mat[fr, 2, 1] * ny + frame_mat[fr, 2, 2] * nz
-            L = bracket[v]
-            found = False
-            t_in = t_out = 0.0
-            for side in range(2):
-                sgn = 1.0 if side == 0 else -1.0
-                f_prev = fv
-                t_prev = 0.0
-                for j in range(1, _TRACK_BRACKET_SAMPLES + 1):
-                    t = sgn * L * j / _TRACK_BRACKET_SAMPLES
-                    if nbox and _in_boxes(x + t * dx, y + t * dy, z + t * dz, boxes):
-                        bad = True
-                        break
-                    fj, _, _, _ = _blended_at(x + t * dx, y + t * dy, z + t * dz, a0, a1, a2,
-                                              a3, a4, a5, a6, a7, a8, a9, adj, vals, grads)
-                    nev += 1
-                    fj -= c
-                    if (fj >= 0.0) != (f_prev >= 0.0):
-                        if fj >= 0.0:
-                            t_in, t_out = t, t_prev
-                        else:
-                            t_in, t_out = t_prev, t
-                        found = True
-                        break
-                    f_prev = fj
-                    t_prev = t
-                if found or bad:
-                    break
-            if found and not bad:
-                for _ in range(_TRACK_BISECTIONS):
-                    tm = 0.5 * (t_in + t_out)
-                    if nbox and _in_boxes(x + tm * dx, y + tm * dy, z + tm * dz, boxes):
-                        bad = True
-                        break
-                    fm, _, _, _ = _blended_at(x + tm * dx, y + tm * dy, z + tm * dz, a0, a1,
-                                              a2, a3, a4, a5, a6, a7, a8, a9, adj, vals,
-                                              grads)
-                    nev += 1
-                    if fm >= c:
-                        t_in = tm
-                    else:
-                        t_out = tm
-                tm = 0.5 * (t_in + t_out)
-                x += tm * dx
-                y += tm * dy
-                z += tm * dz
-            if not bad:
-                if nbox and _in_boxes(x, y, z, boxes):
-                    bad = True
-                else:
-                    fv, gx, gy, gz = _blended_at(x, y, z, a0, a1, a2, a3, a4, a5, a6, a7, a8,
-                                                 a9, adj, vals, grads)
-                    nev += 1
-                    fv -= c
-        if bad:
-            out_nev[v] = -1
-            continue
+            nev += n2 + 1
         out_nev[v] = nev
         gn = math.sqrt(gx * gx + gy * gy + gz * gz)
-        out_x[v, 0] = x
-        out_x[v, 1] = y
-        out_x[v, 2] = z
+        out_x[v, 0], out_x[v, 1], out_x[v, 2] = x, y, z
         if gn > 0.0:
             nx, ny, nz = -gx / gn, -gy / gn, -gz / gn
             out_res[v] = abs(fv) / gn
         else:
             nx = ny = nz = 0.0
             out_res[v] = math.inf if fv != 0.0 else 0.0
-        out_n[v, 0] = nx
-        out_n[v, 1] = ny
-        out_n[v, 2] = nz
+        out_n[v, 0], out_n[v, 1], out_n[v, 2] = nx, ny, nz
         if rebind:  # local = M^T (x - t), normal_local = M^T n
             ex, ey, ez = x - frame_pos[fr, 0], y - frame_pos[fr, 1], z - frame_pos[fr, 2]
             for a in range(3):
@@ -874,6 +726,16 @@ def _project_compiled(local, vframe, vmaxstep, normal_local, frame_pos, frame_ma
                     + frame_mat[fr, 2, a] * ez
                 normal_local[v, a] = frame_mat[fr, 0, a] * nx + frame_mat[fr, 1, a] * ny \
                     + frame_mat[fr, 2, a] * nz
+
+
+def part_bundle(layer: Layer, part: int) -> tuple:
+    """The field bundle of one part for the compiled skin kernels: ``(LayerArrays, slot,
+    gslot, DeformTable, c, adj, vals, grads)`` (:func:`flesh.field.part_field_at`)."""
+    p = layer.parts[part]
+    slot, gslot = layer.slots(p.groups)
+    G = len(p.groups)
+    return (layer.arrays, slot, gslot, layer.deform, float(layer.c),
+            np.ascontiguousarray(p.closed_adjacency), np.zeros(G), np.zeros((G, 3)))
 
 
 class TrackedSkin:
@@ -944,9 +806,6 @@ class TrackedSkin:
         self.max_step = np.ascontiguousarray(TRACK_MAX_STEP_REL * layer.e[ske])
         self.bracket = np.ascontiguousarray(TRACK_BRACKET_REL * layer.e[ske])
         self.tol = TRACK_TOL_REL * float(layer.e[p.skeletons].min())
-        self._slot = np.full(layer.n_skeletons, -1, dtype=np.int64)
-        for i, g in enumerate(p.groups):  # one slot per group: blending in the kernel
-            self._slot[layer.graph.groups[g]] = i
         self.evaluations = 0.0  # field evaluations per vertex in the last update
         self.local = np.zeros((len(v), 3))
         self.normal_local = np.zeros((len(v), 3))
@@ -991,109 +850,12 @@ class TrackedSkin:
         n = np.empty((V, 3))
         res = np.empty(V)
         nev = np.zeros(V, dtype=np.int64)
-        p = layer.parts[self.part]
         if V:
-            boxes = [np.concatenate([d.lo, d.hi]) for d in layer.deformations
-                     if layer.group_part[d.group] == self.part]
-            boxes = np.array(boxes, dtype=float).reshape(-1, 6)
-            G = len(p.groups)
-            # rebinding in the kernel would lose the rest binding of abandoned vertices
-            rebind = self.warm_start and not len(boxes)
-            _project_compiled(self.local, self.vframe, self.max_step, self.normal_local,
-                              layer.frame_pos, layer.frame_mat, layer.c, self.tol,
-                              TRACK_NEWTON_ITERS, self.bracket, layer.compiled_args(self._slot),
-                              np.ascontiguousarray(p.closed_adjacency), boxes, np.zeros(G),
-                              np.zeros((G, 3)), x, n, res, nev, rebind)
-            slow = np.nonzero(nev < 0)[0]
-            if len(slow):  # vertices that met a deformation box: the general path
-                x[slow], n[slow], res[slow], nev[slow] = self._project_python(
-                    layer, slow, count=True)
-            if self.warm_start and not rebind:
-                self._bind(layer, x, n)
+            mat = np.ascontiguousarray(layer.frame_mat, dtype=float)
+            _project_compiled((self.local, self.vframe, self.max_step, self.normal_local,
+                               self.bracket), np.ascontiguousarray(layer.frame_pos, dtype=float),
+                              mat, self.tol, TRACK_NEWTON_ITERS, part_bundle(layer, self.part),
+                              x, n, res, nev, self.warm_start)
             self.evaluations = float(nev.mean())
         self.vertices, self.normals, self.residuals = x, n, res
         return x
-
-    def _project_python(self, layer: Layer, idx=None, count: bool = False):
-        """The general path (contact deformations) through ``layer.field``.
-
-        Args:
-            layer: the layer.
-            idx: (m,) vertex indices (default all).
-            count: also return the field evaluations per vertex.
-
-        Returns:
-            (m, 3) positions, (m, 3) normals, (m,) residuals[, (m,) int64 evaluations].
-        """
-        c = layer.c
-        if idx is None:
-            idx = np.arange(len(self.local))
-        vframe = self.vframe[idx]
-        max_step = self.max_step[idx]
-        M = layer.frame_mat[vframe]
-        x = np.einsum("vij,vj->vi", M, self.local[idx]) + layer.frame_pos[vframe]
-        nev = np.zeros(len(x), dtype=np.int64)
-        todo = np.arange(len(x))
-        xp = x.copy()
-        step = np.zeros_like(x)
-        prev = np.full(len(x), np.inf)
-        for _ in range(TRACK_NEWTON_ITERS):
-            f, g = layer.field(x[todo], self.part)
-            nev[todo] += 1
-            gg = np.einsum("ij,ij->i", g, g)
-            done = (gg >= _GRAD_TINY) & (np.abs(f - c) < self.tol * np.sqrt(gg))
-            keep = ~(done | (gg < _GRAD_TINY))
-            todo, f, g, gg = todo[keep], f[keep], g[keep], gg[keep]
-            if not len(todo):
-                break
-            worse = np.abs(f - c) >= prev[todo]  # a crease: halve the last step (damping)
-            w, ok = todo[worse], todo[~worse]
-            step[w] *= 0.5
-            prev[ok] = np.abs(f[~worse] - c)
-            xp[ok] = x[ok]
-            st = ((f[~worse] - c) / gg[~worse])[:, None] * g[~worse]
-            ln = np.linalg.norm(st, axis=1)
-            step[ok] = st * np.minimum(1.0, max_step[ok] / np.maximum(ln, 1e-300))[:, None]
-            x[todo] = xp[todo] - step[todo]
-        f, g = layer.field(x, self.part)
-        nev += 1
-        gn = np.linalg.norm(g, axis=1)
-        fail = ~((gn * gn >= _GRAD_TINY) & (np.abs(f - c) < self.tol * gn))
-        if fail.any():
-            i = np.nonzero(fail)[0]
-            d = np.einsum("vij,vj->vi", M[i], self.normal_local[idx[i]])
-            x[i] = self._bisect(layer, x[i], d, f[i] - c, self.bracket[idx[i]])
-            f[i], g[i] = layer.field(x[i], self.part)
-            nev[i] += 1 + 2 * _TRACK_BRACKET_SAMPLES + _TRACK_BISECTIONS
-            gn = np.linalg.norm(g, axis=1)
-        n = -g / np.maximum(gn, 1e-300)[:, None]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            res = np.where(gn > 0, np.abs(f - c) / np.maximum(gn, 1e-300),
-                           np.where(f == c, 0.0, np.inf))
-        return (x, n, res, nev) if count else (x, n, res)
-
-    def _bisect(self, layer: Layer, x0, d, f0, L):
-        """Vectorised bracket search along d (+ side first) and bisection; (m, 3) points."""
-        c = layer.c
-        m = len(x0)
-        t_in = np.zeros(m)
-        t_out = np.zeros(m)
-        found = np.zeros(m, dtype=bool)
-        for sgn in (1.0, -1.0):
-            f_prev = f0.copy()
-            t_prev = np.zeros(m)
-            for j in range(1, _TRACK_BRACKET_SAMPLES + 1):
-                t = sgn * L * j / _TRACK_BRACKET_SAMPLES
-                fj = layer.field(x0 + t[:, None] * d, self.part)[0] - c
-                hit = ~found & ((fj >= 0) != (f_prev >= 0))
-                t_in = np.where(hit, np.where(fj >= 0, t, t_prev), t_in)
-                t_out = np.where(hit, np.where(fj >= 0, t_prev, t), t_out)
-                found |= hit
-                f_prev, t_prev = fj, t
-        for _ in range(_TRACK_BISECTIONS):
-            tm = 0.5 * (t_in + t_out)
-            inside = layer.field(x0 + tm[:, None] * d, self.part)[0] >= c
-            t_in = np.where(inside, tm, t_in)
-            t_out = np.where(inside, t_out, tm)
-        tm = np.where(found, 0.5 * (t_in + t_out), 0.0)
-        return x0 + tm[:, None] * d

@@ -64,16 +64,14 @@ is kept). Later calls start each ray from its previous length (warm start,
 :func:`march_all`): ~3 evaluations per moving ray instead of ~12; ``warm=False`` restores the
 cold march every call.
 
-Contact deformations (section 3): every ray is first marched compiled on the undeformed field;
-a ray that evaluates a point inside the box ``[lo, hi]`` of a deformation of its part (outside
-it the record changes nothing) is redone through :meth:`flesh.field.Layer.field` (Python,
-vectorised over rays, warm-started too) so volumes see the deformed field; territories use
-the undeformed individual contributions f_i.
+Contact deformations (section 3): the blended field a ray searches is the deformed one (the
+layer's :class:`~flesh.layout.DeformTable`, evaluated in the same compiled pass,
+:func:`flesh.field.apply_deformations`); territories use the undeformed individual
+contributions f_i.
 """
 
 from __future__ import annotations
 
-import inspect
 import math
 from collections.abc import Callable
 
@@ -81,7 +79,8 @@ import numba as nb
 import numpy as np
 
 from flesh.errors import SpecError
-from flesh.field import Layer, eval_point
+from flesh.field import Layer, apply_deformations, eval_layer
+from flesh.layout import DEF_GROUP
 from flesh.skeletons import prim_sdf
 
 N_MARCH = 12  # equal steps up to t_max: resolves blended necks down to ~t_max/12 (~e/6)
@@ -99,14 +98,8 @@ THETA_SHARP = 0.35  # rad (20 deg): a curve joint turning more gets Voronoi clip
 # gentler joints rely on Pappus' cancellation (see the module docstring)
 _MARCH_OVERSHOOT = 3  # a curve piece's ray may stay inside its skeleton beyond t_max
 _TIE = 1e-12  # field units: two coincident skeletons' tie goes to the lower index
-_N_FIELD_ARGS = 10  # len(Layer.compiled_args(...)): checked below against eval_point
 EPS_FRACTION = 0.9  # |eps_i| <= 0.9 min(e_i, R_i - e_i): iso radius e + eps stays >= 0.1 e
 # and the translation stays below the kernel's falloff width, so the support never vanishes
-
-_sig = inspect.signature(eval_point.py_func).parameters
-if len(_sig) - 5 != _N_FIELD_ARGS:  # px, py, pz, ..., vals, grads
-    raise ImportError(f"flesh.volume expects flesh.field.eval_point to take {_N_FIELD_ARGS} "
-                      f"layer arguments, it takes {len(_sig) - 5}: update march_all")
 
 # --------------------------------------------------------------------------------------
 # Ray sets in a skeleton's local frame
@@ -377,26 +370,68 @@ def _owned(px, py, pz, own0, own1, p_lo, p_hi, prims):
     return other - so
 
 
-@nb.njit(cache=True)
-def owned_batch(points, ray_ids, own0, own1, ray_skel, pstart, prims):
-    """(m,) bool :func:`_owned` for points (m, 3) on rays ``ray_ids`` (m,)."""
-    m = points.shape[0]
-    out = np.empty(m, dtype=np.bool_)
-    for i in range(m):
-        r = ray_ids[i]
-        s = ray_skel[r]
-        out[i] = _owned(points[i, 0], points[i, 1], points[i, 2], own0[r], own1[r], pstart[s],
-                        pstart[s + 1], prims) >= 0.0
-    return out
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L, skel_slot, D,
+            vals, grads, gsum, ggrad):
+    """The inside function ``min(f - c, f_s - max_j f_j)`` of a ray of skeleton slot ``sl``
+    (section 4.1): the part's deformed blended field against c, and the territory of the
+    undeformed individual contributions. ``vals``/``grads`` are left zeroed.
+
+    Only the slots of the cell :func:`flesh.field.eval_point` visits are written, so only they
+    are read and zeroed again: O(cell), not O(part).
+    """
+    geo, dims, cell_start = L.geo, L.dims, L.cell_start
+    ci = int(math.floor((px - geo[0]) * geo[3]))
+    cj = int(math.floor((py - geo[1]) * geo[3]))
+    ck = int(math.floor((pz - geo[2]) * geo[3]))
+    t0 = 0
+    t1 = 0
+    if 0 <= ci < dims[0] and 0 <= cj < dims[1] and 0 <= ck < dims[2]:
+        cc = (ci * dims[1] + cj) * dims[2] + ck
+        t0, t1 = cell_start[cc], cell_start[cc + 1]
+    eval_layer(px, py, pz, L, skel_slot, vals, grads)
+    fs = vals[sl]
+    g = np.inf  # territory: f_s - max_{j != s} f_j (0-valued j never decide)
+    for tt in range(t0, t1):
+        j = skel_slot[L.prim_skel[L.cell_items[tt]]]
+        if j >= 0 and j != sl:
+            dd = fs - vals[j] - (_TIE if j < sl else 0.0)
+            if dd < g:
+                g = dd
+    for a in range(ng):
+        gsum[a] = 0.0
+    for tt in range(t0, t1):  # in slot order, each slot once (then zeroed)
+        j = skel_slot[L.prim_skel[L.cell_items[tt]]]
+        if j >= 0:
+            gsum[part_skel_group[s0 + j]] += vals[j]
+            vals[j] = 0.0
+            grads[j, 0] = 0.0
+            grads[j, 1] = 0.0
+            grads[j, 2] = 0.0
+    if deformed:  # section 3: the deformed group sums (their gradients are not needed)
+        for a in range(ng):
+            ggrad[a, 0] = 0.0
+            ggrad[a, 1] = 0.0
+            ggrad[a, 2] = 0.0
+        apply_deformations(px, py, pz, c, L, gslot, D, gsum, ggrad)
+    best = gsum[0]
+    if ng > 1:
+        best = -np.inf
+        for a in range(ng):  # max over groups of closed-neighbourhood sums
+            acc = 0.0
+            for b in range(ng):
+                acc += adj[b * ng + a] * gsum[b]
+            if acc > best:
+                best = acc
+    return min(g, best - c)
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
 def march_all(part_rays_ptr, part_rays, part_skel_ptr, part_skels, part_skel_group, adj_ptr,
-              adj_flat, box_ptr, boxes, hit, orig, dirs, weight, power, tbase, tscale, own0,
+              adj_flat, part_gslot, has_def, orig, dirs, weight, power, tbase, tscale, own0,
               own1, pstart,
               ray_skel, ray_frame, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io,
-              dt_io, vol_out, vals, grads, gsum, stats,
-              geo, dims, cell_start, cell_items, sph, prims, prim_skel, kern, eps, skel_slot):
+              dt_io, vol_out, vals, grads, gsum, ggrad, stats, L, skel_slot, D):
     """March the rays of every part in one call; write lengths, accumulate local volumes.
 
     No NRT (no allocation, no reference counting of the ~40 array arguments): every buffer
@@ -428,11 +463,8 @@ def march_all(part_rays_ptr, part_rays, part_skel_ptr, part_skels, part_skel_gro
         part_skel_ptr, part_skels, part_skel_group: CSR lists of each part's skeletons (their
             slot is their rank in the list) and the part-local group of each.
         adj_ptr, adj_flat: each part's (g, g) closed adjacency, flattened row-major.
-        box_ptr, boxes: CSR list per part of (6,) world boxes ``lo, hi`` (m) of its contact
-            deformations, where this undeformed field is not the layer's.
-        hit: (N,) bool set for a ray that evaluates a point inside a box of its part; its
-            length and volume are left for the caller. A ray not set never saw a deformed
-            point, so its result is the one this search gives on the deformed field.
+        part_gslot: (n_parts, n_groups) int64 part-local slot of each group (-1 outside).
+        has_def: (n_parts,) bool: the part has contact deformations (section 3).
         orig, dirs, weight, power, tbase, tscale, own0, own1, pstart, ray_skel, ray_frame:
             the :class:`RaySet` arrays.
         frame_pos, frame_mat: (F, 3) and (F, 3, 3) world poses of the frames.
@@ -440,11 +472,13 @@ def march_all(part_rays_ptr, part_rays, part_skel_ptr, part_skels, part_skel_gro
         t_io: (N,) ray lengths (m), read as the warm start and written.
         dt_io: (N,) last change of each length (m), read and written.
         vol_out: (n_skeletons,) volumes accumulated, m^3.
-        vals, grads, gsum: work buffers (>= largest part's skeletons, x3, >= its groups).
+        vals, grads, gsum, ggrad: work buffers (>= largest part's skeletons, x3, >= its
+            groups, x3).
         stats: (2,) int64 accumulated [field evaluations, cold marches].
-        geo ... skel_slot: :meth:`flesh.field.Layer.compiled_args` (10 arrays) with skel_slot
-            all -1.
+        L: the layer's :class:`~flesh.layout.LayerArrays`; skel_slot: (n,) int64 all -1.
+        D: the layer's :class:`~flesh.layout.DeformTable`.
     """
+    prims, kern, eps = L.prims, L.kern, L.eps
     kmax = _MARCH_OVERSHOOT * n_march
     for p in range(part_rays_ptr.shape[0] - 1):
         s0, s1 = part_skel_ptr[p], part_skel_ptr[p + 1]
@@ -502,60 +536,10 @@ def march_all(part_rays_ptr, part_rays, part_skel_ptr, part_skels, part_skel_gro
                 it = 0
                 while True:
                     px, py, pz = ox + tn * ux, oy + tn * uy, oz + tn * uz
-                    for bi in range(box_ptr[p], box_ptr[p + 1]):
-                        if (boxes[bi, 0] <= px <= boxes[bi, 3] and boxes[bi, 1] <= py
-                                <= boxes[bi, 4] and boxes[bi, 2] <= pz <= boxes[bi, 5]):
-                            hit[r] = True
-                    if hit[r]:
-                        break
-                    # g = min(f - c, f_s - max_j f_j): one evaluation site keeps the kernel
-                    # small (eval_point is inlined)
-                    # the cell eval_point visits (flesh.field.build_grid's layout): its slots
-                    # are the only ones written, so only they are read and zeroed again (vals
-                    # and grads are all 0 between evaluations): O(cell), not O(part)
-                    ci = int(math.floor((px - geo[0]) * geo[3]))
-                    cj = int(math.floor((py - geo[1]) * geo[3]))
-                    ck = int(math.floor((pz - geo[2]) * geo[3]))
-                    t0 = 0
-                    t1 = 0
-                    if 0 <= ci < dims[0] and 0 <= cj < dims[1] and 0 <= ck < dims[2]:
-                        cc = (ci * dims[1] + cj) * dims[2] + ck
-                        t0, t1 = cell_start[cc], cell_start[cc + 1]
-                    eval_point(px, py, pz, geo, dims, cell_start, cell_items, sph, prims,
-                               prim_skel, kern, eps, skel_slot, vals, grads)
+                    g = _inside(px, py, pz, sl, s0, ng, adj_flat[a0:a0 + ng * ng],
+                                part_skel_group, part_gslot[p], has_def[p], c, L, skel_slot, D,
+                                vals, grads, gsum, ggrad)
                     stats[0] += 1
-                    fs = vals[sl]
-                    g = np.inf  # territory: f_s - max_{j != s} f_j (0-valued j never decide)
-                    for tt in range(t0, t1):
-                        j = skel_slot[prim_skel[cell_items[tt]]]
-                        if j >= 0 and j != sl:
-                            dd = fs - vals[j] - (_TIE if j < sl else 0.0)
-                            if dd < g:
-                                g = dd
-                    best = 0.0
-                    if ng > 1:
-                        for a in range(ng):
-                            gsum[a] = 0.0
-                    for tt in range(t0, t1):  # in slot order, each slot once (then zeroed)
-                        j = skel_slot[prim_skel[cell_items[tt]]]
-                        if j >= 0:
-                            if ng == 1:
-                                best += vals[j]
-                            else:
-                                gsum[part_skel_group[s0 + j]] += vals[j]
-                            vals[j] = 0.0
-                            grads[j, 0] = 0.0
-                            grads[j, 1] = 0.0
-                            grads[j, 2] = 0.0
-                    if ng > 1:
-                        best = -np.inf
-                        for a in range(ng):  # max over groups of closed-neighbourhood sums
-                            acc = 0.0
-                            for b in range(ng):
-                                acc += adj_flat[a0 + b * ng + a] * gsum[b]
-                            if acc > best:
-                                best = acc
-                    g = min(g, best - c)
                     if o0 >= 0:
                         g = min(g, ks * _owned(px, py, pz, o0, o1, p_lo, p_hi, prims))
                     # advance the search
@@ -640,8 +624,6 @@ def march_all(part_rays_ptr, part_rays, part_skel_ptr, part_skels, part_skel_gro
                         tn = 0.5 * (lo + hi)
                         stall = 0
                     tn = min(max(tn, lo + 0.25 * tol), hi - 0.25 * tol)
-            if hit[r]:
-                continue
             # a length without history (0) or a cold march tells nothing about the motion
             dt_io[r] = abs(t - t_io[r]) if t_io[r] > 0.0 else 0.0
             t_io[r] = t
@@ -686,7 +668,6 @@ class LocalVolumes:
         self.t = np.zeros(self.rays.n)  # last ray lengths, m (the warm start)
         self.dt = np.zeros(self.rays.n)  # their last change, m (the warm bracket's half-width)
         self.stats = np.zeros(2, dtype=np.int64)  # [field evaluations, cold marches], cumulative
-        self.n_deformed = 0  # rays that went through layer.field at the last call
         self._slot = np.full(layer.n_skeletons, -1, dtype=np.int64)
         self._graph = None
         self._part_data: list = []
@@ -712,8 +693,11 @@ class LocalVolumes:
                 ptr([d[2].size for d in data]), cat([d[2].ravel() for d in data], np.float64),
             )
             m = max(len(d[0].skeletons) for d in data)
-            self._work = (np.zeros(m), np.zeros((m, 3)),
-                          np.zeros(max(len(d[0].groups) for d in data)))
+            ng = max(len(d[0].groups) for d in data)
+            self._work = (np.zeros(m), np.zeros((m, 3)), np.zeros(ng), np.zeros((ng, 3)))
+            self._part_gslot = np.full((len(data), layer.graph.n_groups), -1, dtype=np.int64)
+            for i, d in enumerate(data):
+                self._part_gslot[i, d[0].groups] = np.arange(len(d[0].groups))
             self._graph, self._part_data = layer.graph, data
         return self._part_data
 
@@ -730,28 +714,8 @@ class LocalVolumes:
         tmax = R.tbase + R.tscale * (layer.R - layer.e + layer.eps)[R.skel]
         return o, u, tmax
 
-    def _boxes(self, layer: Layer) -> tuple[np.ndarray, np.ndarray]:
-        """Per part (CSR), the world boxes of its groups' contact deformations, (K, 6) m.
-        A :class:`flesh.deform.Deformation` changes the field only inside ``[lo, hi]``; a
-        record without a box counts as unbounded."""
-        per_part: list[list] = [[] for _ in layer.parts]
-        for d in layer.deformations:
-            lo, hi = getattr(d, "lo", None), getattr(d, "hi", None)
-            lo = np.full(3, -np.inf) if lo is None else np.asarray(lo, float).reshape(3)
-            hi = np.full(3, np.inf) if hi is None else np.asarray(hi, float).reshape(3)
-            per_part[int(layer.group_part[int(d.group)])].append(np.concatenate([lo, hi]))
-        ptr = np.concatenate([[0], np.cumsum([len(b) for b in per_part])]).astype(np.int64)
-        rows = [b for bs in per_part for b in bs]
-        boxes = np.array(rows, dtype=float).reshape(-1, 6) if rows else np.zeros((0, 6))
-        return ptr, np.ascontiguousarray(boxes)
-
     def compute(self, layer: Layer) -> np.ndarray:
-        """Local volumes at the layer's current pose, eps and deformations.
-
-        Every ray is marched by the compiled :func:`march_all` on the undeformed field; a ray
-        that evaluates a point inside the box of a contact deformation of its part is
-        redone through :meth:`flesh.field.Layer.field` (NumPy, sees the deformations). The
-        others never met a deformed point: their result is the deformed field's.
+        """Local volumes at the layer's current pose, eps and contact deformations.
 
         Returns:
             (n_skeletons,) volumes, m^3.
@@ -760,97 +724,17 @@ class LocalVolumes:
         R = self.rays
         self._parts(layer)
         vol = np.zeros(layer.n_skeletons)
-        box_ptr, boxes = self._boxes(layer)
-        hit = np.zeros(R.n, dtype=bool)
+        rows = layer.deform.rows
+        has_def = np.zeros(len(layer.parts), dtype=np.bool_)
+        has_def[layer.group_part[rows[:, DEF_GROUP].astype(np.int64)]] = True
         fp = np.ascontiguousarray(layer.frame_pos, dtype=float)
         fm = np.ascontiguousarray(layer.frame_mat, dtype=float)
         self._slot.fill(-1)
-        march_all(*self._csr, box_ptr, boxes, hit, R.orig, R.dirs, R.weight, R.power, R.tbase,
-                  R.tscale, R.own0, R.own1, R.pstart, R.skel, R.frame, fp, fm, float(layer.c),
-                  self.n_march, self.n_bisect, self.warm, self.t, self.dt, vol, *self._work,
-                  self.stats, *layer.compiled_args(self._slot))
-        self.n_deformed = int(hit.sum())  # rays redone through layer.field at the last call
-        if self.n_deformed:
-            self._compute_python(layer, hit, vol)
+        march_all(*self._csr, self._part_gslot, has_def, R.orig, R.dirs, R.weight, R.power,
+                  R.tbase, R.tscale, R.own0, R.own1, R.pstart, R.skel, R.frame, fp, fm,
+                  float(layer.c), self.n_march, self.n_bisect, self.warm, self.t, self.dt, vol,
+                  *self._work, self.stats, layer.arrays, self._slot, layer.deform)
         return vol
-
-    def _compute_python(self, layer: Layer, mask: np.ndarray, vol: np.ndarray) -> None:
-        """Vectorised NumPy marching of the rays in ``mask`` through ``layer.field`` (sees
-        contact deformations); writes their lengths and adds their volumes to ``vol``.
-
-        Same search as :func:`march_all` with bisection for the refinement: warm rays check
-        the bracket ``[t_p - delta, t_p + delta]`` (2 batched evaluations) and bisect it to
-        the tolerance; the others, and warm rays whose bracket fails, march from the origin.
-        """
-        R = self.rays
-        o, u, tmax = self._world_rays(layer)
-        h = np.maximum(tmax, 0.0) / self.n_march
-        kmax = _MARCH_OVERSHOOT * self.n_march
-        for p, *_rest in self._parts(layer):
-            idx = _rest[-1]
-            idx = idx[mask[idx]]
-            if idx.size == 0:
-                continue
-            oo, uu, hh, sk = o[idx], u[idx], h[idx], R.skel[idx]
-
-            def inside(tt, sel, oo=oo, uu=uu, sk=sk, p=p, idx=idx):
-                pts = oo[sel] + tt[:, None] * uu[sel]
-                f, _ = layer.field(pts, p.index)
-                dom = layer.territories(pts, p.index)
-                own = owned_batch(pts, idx[sel], R.own0, R.own1, R.skel, R.pstart, layer.prims)
-                return (f >= layer.c) & (dom == sk[sel]) & own
-
-            m = len(idx)
-            tol = hh * 0.5 ** self.n_bisect
-            tlim = kmax * hh
-            tp = self.t[idx]
-            delta = np.minimum(2.0 * self.dt[idx] + 0.5 * tol, 0.5 * hh)
-            lo = np.zeros(m)
-            hi = np.full(m, -1.0)
-            ok = np.zeros(m, dtype=bool)
-            cold = np.ones(m, dtype=bool)
-            if self.warm:
-                w = np.nonzero((hh > 0) & (tp > 0) & (tp <= tlim) & (tp - delta > 0))[0]
-                if w.size:
-                    a = tp[w] - delta[w]
-                    in_a = inside(a, w)
-                    w, a = w[in_a], a[in_a]
-                    b = np.minimum(tp[w] + delta[w], tlim[w])
-                    in_b = inside(b, w)
-                    edge = in_b & (b >= tlim[w])  # still inside at t_lim
-                    good = ~in_b | edge
-                    w, a, b, in_b = w[good], a[good], b[good], in_b[good]
-                    lo[w] = np.where(in_b, b, a)
-                    hi[w] = np.where(in_b, -1.0, b)
-                    ok[w] = True
-                    cold[w] = False
-            c_ = np.nonzero(cold)[0]
-            if c_.size:
-                okc = (hh[c_] > 0) & inside(np.zeros(c_.size), c_)
-                ok[c_] = okc
-                active = c_[okc]
-                for k in range(1, kmax + 1):
-                    if active.size == 0:
-                        break
-                    tt = k * hh[active]
-                    ins = inside(tt, active)
-                    lo[active[ins]] = tt[ins]
-                    hi[active[~ins]] = tt[~ins]
-                    active = active[ins]
-            br = np.nonzero(ok & (hi >= 0))[0]
-            for _ in range(4 * self.n_bisect):  # warm brackets need fewer, cold ones n_bisect
-                br = br[hi[br] - lo[br] > tol[br]]
-                if br.size == 0:
-                    break
-                mid = 0.5 * (lo[br] + hi[br])
-                ins = inside(mid, br)
-                lo[br[ins]] = mid[ins]
-                hi[br[~ins]] = mid[~ins]
-            tr = np.where(hi >= 0, 0.5 * (lo + np.maximum(hi, 0)), lo)
-            t = np.where(ok, tr, 0.0)
-            self.dt[idx] = np.where(tp > 0, np.abs(t - tp), 0.0)
-            self.t[idx] = t
-            np.add.at(vol, sk, R.weight[idx] * t ** R.power[idx])
 
     def part_volumes(self, layer: Layer, volumes: np.ndarray | None = None) -> np.ndarray:
         """Total volume of each part (sum of its skeletons' local volumes).

@@ -153,18 +153,18 @@ def test_forces_are_distributed_to_skeletons_and_bodies():
     assert set(F1.body.tolist()) <= {1, 2} and set(p.forces2.body.tolist()) <= {3, 4}
     assert np.allclose(F1.force.sum(0), p.force, rtol=1e-12)
     # deformations installed on both groups, and removed when contact ends
-    assert len(L.deformations) == 2
+    assert len(L.deform.rows) == 2
     L.set_frames(np.array([[0.0, 0.0, 5.0]]), np.eye(3)[None])  # one frame: all move together
     S.step()
-    assert len(L.deformations) == 2  # still touching (both groups moved)
+    assert len(L.deform.rows) == 2  # still touching (both groups moved)
 
 
 def test_no_contact_when_apart_and_records_cleared():
     L1, L2, S = spheres(d=0.09)
-    assert len(S.step()) == 1 and len(L1.deformations) == 1 and len(L2.deformations) == 1
+    assert len(S.step()) == 1 and len(L1.deform.rows) == 1 and len(L2.deform.rows) == 1
     L2.set_frames(np.array([[1.0, 0, 0]]), np.eye(3)[None])
     assert S.step() == []
-    assert L1.deformations == [] and L2.deformations == []
+    assert len(L1.deform.rows) == 0 and len(L2.deform.rows) == 0
     # supports overlap but skins do not touch (gap 0.01 m): no contact
     L2.set_frames(np.array([[0.02, 0, 0]]), np.eye(3)[None])
     assert S.step() == []

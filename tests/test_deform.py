@@ -5,13 +5,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracles import anisotropic_shape, dilation, phi
 
 from flesh.blending import build_graph
 from flesh.contact import ContactSolver, Material
-from flesh.deform import Deformation, DeformParams, anisotropic_shape, dilation, phi
+from flesh.deform import DeformParams, deformation_row, make_table, phi_at
 from flesh.errors import SpecError
 from flesh.field import Layer
 from flesh.kernels import make_kernel
+from flesh.layout import PartnerKind
 from flesh.skeletons import make_skeleton
 
 C = 0.5
@@ -103,9 +105,19 @@ def test_bad_parameters(kw, match):
 
 
 def test_non_finite_velocity_is_refused():
-    with pytest.raises(SpecError, match="D2"):
-        Deformation(0, lambda p: (np.zeros(len(p)), np.zeros((len(p), 3))), C, ANISO,
-                    D2=np.array([np.nan, 0, 0]))
+    L = Layer([make_skeleton("a", "point", [0, 0, 0], KERNEL)])
+    row = deformation_row(0, PartnerKind.OBSTACLE, 0, ANISO, [np.nan, 0, 0], [-1] * 3, [1] * 3)
+    with pytest.raises(SpecError, match="not finite"):
+        L.set_deformations(make_table([row], 1))
+
+
+@pytest.mark.parametrize("c1,m,h", [(0.25, 0.375, 0.0625), (0.0, 0.2, 0.15), (0.1, 0.45, 0.03)])
+def test_compiled_phi_equals_the_oracle(c1, m, h):
+    """The production phi (compiled, one argument at a time) is the oracle's to 1e-12."""
+    x = np.concatenate([np.linspace(-0.2, 1.2, 5001), [c1, m, C], np.nextafter([c1, m, C], 0)])
+    ref, dref = phi(x, C, c1, m, h)
+    got = np.array([phi_at(float(v), C, c1, m, h) for v in x])
+    assert np.abs(got[:, 0] - ref).max() <= 1e-12 and np.abs(got[:, 1] - dref).max() <= 1e-12
 
 
 # -- C1 across the borders ---------------------------------------------------------------
@@ -135,7 +147,8 @@ def test_c1_across_interpenetration_and_propagation_borders(params, vel, theta_d
     th = np.radians(theta_deg)
     u = np.array([-np.cos(th), np.sin(th), 0.0])  # from centre 2 toward object 1's side
     D2 = np.array(vel if vel is not None else [0, 0, 0], dtype=float)
-    c1, _, _ = anisotropic_shape(C, params, D2, u[None])  # c1 is constant along the ray
+    c1, _, _ = anisotropic_shape(C, params.c1, params.m, params.h, params.anisotropic, D2,
+                                 u[None])  # c1 is constant along the ray
     jumps = {}
     for label, level in (("x=c", C), ("x=c1", float(c1[0]))):
         r = inverse_kernel(level)

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from oracles import project_tracked
 
 from flesh.blending import build_graph
 from flesh.field import Layer
@@ -134,8 +135,8 @@ def test_tracked_skin_on_bending_limb(deformed_path):
     assert V > 500
     for i, bend in enumerate(np.linspace(0.0, 1.2, 7)):
         _limb_pose(layer, L, 0.1 * i, bend)
-        if deformed_path:  # force the general path (as with contact deformations)
-            x, n, res = ts._project_python(layer)
+        if deformed_path:  # the NumPy oracle of the projection
+            x, n, res = project_tracked(ts, layer)
             ts.vertices, ts.normals, ts.residuals = x, n, res
         else:
             ts.update(layer)
@@ -181,23 +182,22 @@ def test_narrow_band_equals_full_grid_blended():
 
 
 def _rigid_partner_deformation(layer, group, centre, radius):
-    from flesh.deform import Deformation, DeformParams
+    """A rigid ball pressed into the group: f2 = c - kappa sdf (section 3.1)."""
+    from flesh.deform import DeformParams, deformation_row, make_table
+    from flesh.layout import PartnerKind
+    from flesh.obstacles import Obstacle, pack_obstacles
 
     centre = np.asarray(centre, float)
-
-    def partner(p):  # a rigid ball: f2 = c - kappa sdf
-        d = np.linalg.norm(p - centre, axis=1)
-        g = -(p - centre) / np.maximum(d, 1e-12)[:, None] * layer.k[0]
-        return layer.c - layer.k[0] * (d - radius), g
-
     pad = radius + 0.05
-    return Deformation(group, partner, layer.c, DeformParams.from_fractions(layer.c),
-                       rigid=True, lo=centre - pad, hi=centre + pad)
+    row = deformation_row(group, PartnerKind.OBSTACLE, 0, DeformParams.from_fractions(layer.c),
+                          np.zeros(3), centre - pad, centre + pad, layer.k[0])
+    ball = Obstacle("sphere", [radius, 0, 0], pos=centre)
+    return make_table([row], layer.n_skeletons, obstacles=pack_obstacles([ball]))
 
 
 def test_narrow_band_with_deformation_equals_full_grid():
     layer, e = _blended_limb()
-    layer.deformations = [_rigid_partner_deformation(layer, 0, [0.15, 0.0, 0.08], 0.04)]
+    layer.set_deformations(_rigid_partner_deformation(layer, 0, [0.15, 0.0, 0.08], 0.04))
     stats = {}
     nb = skin_part(layer, 0, 48, stats=stats)
     full = full_grid_skin(layer, 0, 48)
@@ -215,9 +215,9 @@ def test_tracked_compiled_matches_general_path(deformed):
     R = _rot_z(0.4)
     layer.set_frames(np.array([[0, 0, 0], [0.01, 0.02, 0.0]]), np.stack([np.eye(3), R]))
     if deformed:
-        layer.deformations = [_rigid_partner_deformation(layer, 0, [0.15, 0.0, 0.08], 0.04)]
+        layer.set_deformations(_rigid_partner_deformation(layer, 0, [0.15, 0.0, 0.08], 0.04))
     ts.update(layer)
-    x, n, res = ts._project_python(layer)
+    x, n, res = project_tracked(ts, layer)
     assert np.abs(ts.vertices - x).max() < 1e-9 * e
     assert np.abs(ts.normals - n).max() < 1e-7
     assert ts.residual < TRACK_TOL * e

@@ -8,6 +8,7 @@ from flesh.contact import ContactSolver, Material
 from flesh.errors import SceneError
 from flesh.field import Layer
 from flesh.kernels import make_kernel
+from flesh.layout import DEF_GROUP
 from flesh.skeletons import make_skeleton
 from flesh.spec import parse_spec
 from flesh.substance import Substance, SubstanceParams, connect_distance, pair_forces
@@ -248,11 +249,11 @@ def test_a_fusion_inside_the_step_drops_the_deformations_of_the_old_groups():
 
     sim = Simulation(load_scene("fusion"), resolution=16)
     last = sim.layer.graph.n_groups - 1
-    while not any(d.group == last for d in sim.layer.deformations):  # a plate presses "right"
+    while not np.any(sim.layer.deform.rows[:, DEF_GROUP] == last):  # a plate presses "right"
         sim.step()
         assert sim.data.time < 2.0
     sim._regraph(lambda: sim.layer.set_graph(sim.layer.graph.merge(0, last)))
-    assert all(d.group < sim.layer.graph.n_groups for d in sim.layer.deformations)
+    assert np.all(sim.layer.deform.rows[:, DEF_GROUP] < sim.layer.graph.n_groups)
     vol = sim.volumes.compute(sim.layer)  # raised IndexError before the fix
     assert vol.shape == (sim.layer.n_skeletons,) and vol.sum() > 0
     sim.step()  # the next contact step installs deformations for the new groups

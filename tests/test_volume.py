@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 import trimesh
+from oracles import march_volumes
 from skimage.measure import marching_cubes
 
 from flesh.errors import SpecError
@@ -222,33 +223,32 @@ def test_bad_step_inputs_raise():
         LocalVolumes(layer, n_rays=2)
 
 
-def test_deformed_layer_takes_the_field_path():
-    """With contact deformations active, volumes come from layer.field (section 3)."""
+def _ball_deformation(layer, group, centre, radius):
+    """A rigid ball pressed into the group (section 3.1): an obstacle deformation row."""
+    from flesh.deform import DeformParams, deformation_row, make_table
+    from flesh.layout import PartnerKind
+    from flesh.obstacles import Obstacle, pack_obstacles
+
+    centre = np.asarray(centre, float)
+    pad = radius + 0.1
+    row = deformation_row(group, PartnerKind.OBSTACLE, 0, DeformParams.from_fractions(layer.c),
+                          np.zeros(3), centre - pad, centre + pad, layer.k[0])
+    return make_table([row], layer.n_skeletons,
+                      obstacles=pack_obstacles([Obstacle("sphere", [radius, 0, 0], pos=centre)]))
+
+
+def test_deformed_volumes_equal_the_numpy_oracle():
+    """With a contact deformation, the compiled march sees the deformed field (section 3):
+    a ball pressed into one blob changes its volume, and every volume equals the NumPy oracle
+    (bisection on the oracle's deformed field) to the bisection tolerance."""
     layer = two_points(0.2)
-    lv = LocalVolumes(layer)
-    v_fast = lv.compute(layer)
-
-    class Shrink:  # a stand-in deformation: subtracts a constant from group 0's sum
-        group = 0
-
-        def apply(self, pts, vals, grads):
-            vals -= 0.05
-
-    layer.deformations = [Shrink()]
-    v_def = lv.compute(layer)
-    layer.deformations = []
-
-    class Nothing:
-        group = 0
-
-        def apply(self, pts, vals, grads):
-            pass
-
-    layer.deformations = [Nothing()]
-    v_py = lv.compute(layer)
-    layer.deformations = []
-    assert np.allclose(v_py, v_fast, rtol=1e-9)
-    assert np.all(v_def < v_fast)
+    lv = LocalVolumes(layer, warm=False)
+    v0 = lv.compute(layer)
+    layer.set_deformations(_ball_deformation(layer, 0, [-0.1, 0.0, 0.09], 0.03))
+    v = lv.compute(layer)
+    ref = march_volumes(lv, layer)
+    assert np.abs(v - v0).max() > 1e-3 * v0.max()  # the deformation is seen
+    assert np.allclose(v, ref, rtol=1e-5)
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -272,29 +272,14 @@ def test_warm_start_matches_the_cold_march(seed):
     assert warm.stats[0] < 0.75 * cold.stats[0]  # random walk: ~0.6; smooth motion: ~0.25
 
 
-def test_only_rays_meeting_a_deformation_box_take_the_field_path():
-    """A box around one blob: the other blob's rays stay compiled and unchanged; the rays
-    redone through layer.field match the all-NumPy path."""
+def test_a_deformation_changes_only_the_volumes_its_box_reaches():
+    """A ball pressed into blob b (x = +0.3): blob a's rays never reach the row's box and
+    keep their volume bit for bit; b's changes and equals the NumPy oracle."""
     layer = two_points(0.6)  # apart: each blob isolated
     lv = LocalVolumes(layer, warm=False)
     v0 = lv.compute(layer)
-
-    class Shrink:  # subtracts a constant inside a box around blob b (x = +0.3)
-        group = 0
-        lo = np.array([0.15, -0.3, -0.3])
-        hi = np.array([0.6, 0.3, 0.3])
-
-        def apply(self, pts, vals, grads):
-            inside = np.all((pts >= self.lo) & (pts <= self.hi), axis=1)
-            vals[inside] -= 0.05
-
-    layer.deformations = [Shrink()]
+    layer.set_deformations(_ball_deformation(layer, 0, [0.3, 0.0, 0.09], 0.03))
     v = lv.compute(layer)
-    n_b = lv.rays.start[2] - lv.rays.start[1]
-    assert 0 < lv.n_deformed <= n_b  # only b's rays reach the box
     assert v[0] == v0[0]
-    assert v[1] < v0[1]
-    ref = np.zeros(2)
-    lv._compute_python(layer, np.ones(lv.rays.n, dtype=bool), ref)  # every ray through NumPy
-    layer.deformations = []
-    assert np.allclose(v, ref, rtol=1e-5)
+    assert abs(v[1] - v0[1]) > 1e-3 * v0[1]
+    assert np.allclose(v, march_volumes(lv, layer), rtol=1e-5)

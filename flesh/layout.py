@@ -1,0 +1,131 @@
+"""Kernel contracts: the packed row layouts and the argument bundles of compiled code.
+
+Every array that crosses into a Numba kernel is described here, once: the columns of a
+packed row as named constants, the bundles as ``NamedTuple``s of arrays (Numba passes them
+as one typed argument), and the small integer codes as ``IntEnum``s. A kernel reads
+``row[DEF_C1]``, never ``row[5]``.
+
+Packed rows (float64 unless said otherwise):
+
+* skeleton primitive, ``PRIM_WIDTH`` columns (:func:`flesh.skeletons.primitives`);
+* kernel, ``KERNEL_WIDTH`` columns (:meth:`flesh.kernels.Kernel.packed`);
+* contact deformation, ``DEF_WIDTH`` columns (:class:`DeformTable`, section 3);
+* obstacle, ``OBS_WIDTH`` columns (:class:`ObstacleTable`).
+"""
+
+from __future__ import annotations
+
+import enum
+from typing import NamedTuple
+
+import numpy as np
+
+# -- contact deformation rows (section 3) ----------------------------------------------
+DEF_GROUP = 0  # deformed (owner) group of this layer
+DEF_KIND = 1  # PartnerKind
+DEF_PARTNER = 2  # partner slot (LAYER, FOREIGN: DeformTable.pslot / fslot) or obstacle row
+DEF_C1 = 3  # isotropic end of the propagation region, field units (section 3.2)
+DEF_M = 4  # where the bulge peaks, field units
+DEF_H = 5  # bulge height, field units
+DEF_ANISO = 6  # 1.0: c1 varies with the relative velocity (section 3.3)
+DEF_D2 = 7  # 3 columns: velocity of the partner relative to the owner, m/s, world
+DEF_LO = 10  # 3 columns: world box [lo, hi] outside which the row changes nothing, m
+DEF_HI = 13
+DEF_KAPPA = 16  # obstacle rows: the stiffness of f2 = c - kappa sdf, field units / m
+DEF_WIDTH = 17
+
+
+class PartnerKind(enum.IntEnum):
+    """Who deforms the owner group of a deformation row."""
+
+    LAYER = 0  # a group of the same layer: x = f2, its undeformed sum
+    OBSTACLE = 1  # a rigid obstacle: f2 = c - kappa sdf, x = f1 + f2 - c
+    FOREIGN = 2  # a group of another layer: x = f2 from DeformTable.foreign
+
+
+# -- obstacle rows -----------------------------------------------------------------------
+OBS_TYPE = 0  # flesh.obstacles.TYPE_CODE
+OBS_SIZE = 1  # 3 columns: MuJoCo geom size (half-sizes), m
+OBS_POS = 4  # 3 columns: world position, m
+OBS_MAT = 7  # 9 columns: rotation local -> world, row-major
+OBS_HULL0 = 16  # first hull facet (mesh) in ObstacleTable.hull_*
+OBS_HULL1 = 17  # one past the last
+OBS_WIDTH = 18
+
+
+class LayerArrays(NamedTuple):
+    """The arrays of one layer that :func:`flesh.field.eval_point` reads (world frame).
+
+    Attributes:
+        geo: (4,) culling grid origin (m) and 1 / cell edge (1/m).
+        dims: (3,) int64 cells per axis.
+        cell_start: (ncell + 1,) int64 CSR offsets into ``cell_items``.
+        cell_items: (K,) int64 primitive indices per cell.
+        sph: (K, 4) bounding sphere of each cell entry's support (centre m, radius^2 m^2).
+        prims: (P, PRIM_WIDTH) world primitives.
+        prim_skel: (P,) int64 skeleton of each primitive.
+        kern: (n, KERNEL_WIDTH) packed kernels.
+        eps: (n,) field translations (section 4.2), m.
+    """
+
+    geo: np.ndarray
+    dims: np.ndarray
+    cell_start: np.ndarray
+    cell_items: np.ndarray
+    sph: np.ndarray
+    prims: np.ndarray
+    prim_skel: np.ndarray
+    kern: np.ndarray
+    eps: np.ndarray
+
+
+class ObstacleTable(NamedTuple):
+    """Rigid obstacles packed for compiled signed distances (:mod:`flesh.obstacles`).
+
+    Attributes:
+        rows: (K, OBS_WIDTH) one row per obstacle.
+        hull_n: (H, 3) outward unit facet normals of the mesh hulls, in each obstacle's
+            local frame.
+        hull_off: (H,) facet offsets: ``n . q + off`` is the signed facet distance, m.
+        hull_tri: (H, 3, 3) facet triangles, local frame, m.
+    """
+
+    rows: np.ndarray
+    hull_n: np.ndarray
+    hull_off: np.ndarray
+    hull_tri: np.ndarray
+
+
+class DeformTable(NamedTuple):
+    """The contact deformations of one layer as data (section 3), read by compiled code.
+
+    Rows are applied in order to the owner group's sum; obstacle rows come first (their
+    ``x = f1 + f2 - c`` reads the owner's value as it stands). A layer partner's field is its
+    *undeformed* sum, evaluated through the partner slot maps.
+
+    Attributes:
+        rows: (K, DEF_WIDTH) one row per deformation.
+        n_partner: number of partner slots (LAYER and FOREIGN rows together).
+        pslot: (n,) int64 partner slot of each skeleton of this layer, -1 if none.
+        foreign: the other layers' skeletons merged (:func:`flesh.field.merge_layers`), or an
+            empty layer.
+        fslot: int64 partner slot of each skeleton of ``foreign``, -1 if none.
+        obstacles: the obstacles that OBSTACLE rows name.
+        pval, pgrad: (max(n_partner, 1),), (max(n_partner, 1), 3) scratch for the partner
+            sums at one point (written by the evaluator).
+    """
+
+    rows: np.ndarray
+    n_partner: int
+    pslot: np.ndarray
+    foreign: LayerArrays
+    fslot: np.ndarray
+    obstacles: ObstacleTable
+    pval: np.ndarray
+    pgrad: np.ndarray
+
+
+def empty_obstacles() -> ObstacleTable:
+    """An obstacle table with no rows."""
+    return ObstacleTable(np.zeros((0, OBS_WIDTH)), np.zeros((0, 3)), np.zeros(0),
+                         np.zeros((0, 3, 3)))

@@ -1,0 +1,304 @@
+"""Reference implementations (NumPy), the oracles of the compiled production paths.
+
+The package has one production path per algorithm (compiled); these are written for
+clarity, vectorised over points, and are compared with it in the tests:
+
+* :func:`dilation`, :func:`phi`, :func:`anisotropic_shape`: section 3's deformation term;
+* :func:`deformed_group_sums`, :func:`part_field`: a layer's deformed field from its
+  :class:`~flesh.layout.DeformTable` (undeformed sums from the layer, the deformation logic
+  here);
+* :func:`project_tracked`: the tracked skin's Newton projection with bisection fallback;
+* :func:`march_volumes`: local volumes by bisection along every ray.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flesh.deform import SPEED_EPS
+from flesh.field import eval_points
+from flesh.layout import (
+    DEF_ANISO,
+    DEF_C1,
+    DEF_D2,
+    DEF_GROUP,
+    DEF_H,
+    DEF_HI,
+    DEF_KAPPA,
+    DEF_KIND,
+    DEF_LO,
+    DEF_M,
+    DEF_PARTNER,
+    OBS_HULL0,
+    OBS_HULL1,
+    OBS_MAT,
+    OBS_POS,
+    OBS_SIZE,
+    OBS_TYPE,
+    PartnerKind,
+)
+from flesh.obstacles import sdf_into
+
+_GRAD_EPS = 1e-12
+
+
+# -- section 3 -----------------------------------------------------------------------------
+def dilation(x, c, c1, m, h):
+    """The dilation b(x) of section 3.2 and its derivative (figure 2), broadcasting."""
+    x = np.asarray(x, dtype=float)
+    lo = x < m
+    w1 = m - c1
+    t1 = (x - c1) / w1
+    b1 = h * t1 * t1 * (3.0 - 2.0 * t1)
+    d1 = h * 6.0 * t1 * (1.0 - t1) / w1
+    L = c - m
+    t = (x - m) / L
+    b2 = h * (2.0 * t ** 3 - 3.0 * t * t + 1.0) - L * (t ** 3 - t * t)
+    d2 = (h * (6.0 * t * t - 6.0 * t) - L * (3.0 * t * t - 2.0 * t)) / L
+    return np.where(lo, b1, b2), np.where(lo, d1, d2)
+
+
+def phi(x, c, c1, m, h):
+    """The whole deformation term phi(x) and phi'(x) (section 3.1-3.2), broadcasting."""
+    x = np.asarray(x, dtype=float)
+    b, db = dilation(np.clip(x, c1, c), c, c1, m, h)
+    val = np.where(x >= c, c - x, np.where(x >= c1, b, 0.0))
+    der = np.where(x >= c, -1.0, np.where(x >= c1, db, 0.0))
+    return val, der
+
+
+def anisotropic_shape(c, c1i, mi, hi, anisotropic, D2, g):
+    """Per-point (c1, m, h) of section 3.3 for direction field g = -grad f2, (M, 3)."""
+    M = g.shape[0]
+    speed = float(np.linalg.norm(D2))
+    if not anisotropic or speed <= 0.0:
+        return np.full(M, c1i), np.full(M, mi), np.full(M, hi)
+    w = min(1.0, speed / SPEED_EPS)
+    gn = np.sqrt(np.einsum("ij,ij->i", g, g))
+    cos = np.where(gn > _GRAD_EPS, (g @ D2) / (speed * np.maximum(gn, _GRAD_EPS)), 0.0)
+    c1 = c1i * (1.0 + w * cos)
+    L = c - mi
+    h = np.clip(hi * (c - c1i) / (c - c1), L / 3.0, 2.0 * L / 3.0)
+    return c1, np.full(M, mi), h
+
+
+def _obstacle_sdf(obst, k, pts):
+    row = obst.rows[k]
+    h0, h1 = int(row[OBS_HULL0]), int(row[OBS_HULL1])
+    d = np.empty(len(pts))
+    g = np.empty((len(pts), 3))
+    sdf_into(np.ascontiguousarray(pts), int(row[OBS_TYPE]), row[OBS_SIZE:OBS_SIZE + 3].copy(),
+             row[OBS_POS:OBS_POS + 3].copy(), row[OBS_MAT:OBS_MAT + 9].copy(),
+             np.ascontiguousarray(obst.hull_n[h0:h1]), np.ascontiguousarray(obst.hull_off[h0:h1]),
+             np.ascontiguousarray(obst.hull_tri[h0:h1]), d, g)
+    return d, g
+
+
+def _partner_sums(arrays, slot, n_partner, pts):
+    v, g, _ = eval_points(pts, *arrays, np.ascontiguousarray(slot), max(n_partner, 1))
+    return v, g
+
+
+def deformed_group_sums(layer, points, groups):
+    """NumPy oracle of ``layer.group_sums(points, groups, deformed=True)``.
+
+    The undeformed sums come from the layer; each row of ``layer.deform`` is applied in
+    order as section 3 says, vectorised over the points inside its box.
+    """
+    pts = np.ascontiguousarray(points, dtype=float)
+    groups = [int(g) for g in groups]
+    vals, grads, dom = layer.group_sums(pts, groups, deformed=False)
+    D = layer.deform
+    c = layer.c
+    pv, pg = _partner_sums(layer.arrays, D.pslot, D.n_partner, pts)
+    fv, fg = _partner_sums(D.foreign, D.fslot, D.n_partner, pts)
+    pv, pg = pv + fv, pg + fg
+    for row in D.rows:
+        grp = int(row[DEF_GROUP])
+        if grp not in groups:
+            continue
+        col = groups.index(grp)
+        lo, hi = row[DEF_LO:DEF_LO + 3], row[DEF_HI:DEF_HI + 3]
+        idx = np.nonzero(np.all((pts >= lo) & (pts <= hi), axis=1))[0]
+        if not len(idx):
+            continue
+        if int(row[DEF_KIND]) == PartnerKind.OBSTACLE:
+            d, gd = _obstacle_sdf(D.obstacles, int(row[DEF_PARTNER]), pts[idx])
+            kap = row[DEF_KAPPA]
+            f2, g2 = c - kap * d, -kap * gd
+            x = vals[idx, col] + f2 - c
+            gx = grads[idx, col] + g2
+        else:
+            s = int(row[DEF_PARTNER])
+            f2, g2 = pv[idx, s], pg[idx, s]
+            x, gx = f2, g2
+        c1, m, h = anisotropic_shape(c, row[DEF_C1], row[DEF_M], row[DEF_H], row[DEF_ANISO] != 0,
+                                     row[DEF_D2:DEF_D2 + 3], -g2)
+        p, dp = phi(x, c, c1, m, h)
+        vals[idx, col] += p
+        grads[idx, col] += dp[:, None] * gx
+    return vals, grads, dom
+
+
+def part_field(layer, points, part, deformed=True):
+    """NumPy oracle of ``layer.field(points, part)``: section 5.1's blended max."""
+    p = layer.parts[layer.part(part).index]
+    if deformed:
+        vals, grads, _ = deformed_group_sums(layer, points, p.groups)
+    else:
+        vals, grads, _ = layer.group_sums(points, p.groups, deformed=False)
+    if len(p.groups) == 1:
+        return vals[:, 0], grads[:, 0]
+    blended = vals @ p.closed_adjacency
+    a = np.argmax(blended, axis=1)
+    w = p.closed_adjacency[:, a].T
+    return blended[np.arange(len(a)), a], np.einsum("mg,mgk->mk", w, grads)
+
+
+# -- tracked skin (section 2.2) ------------------------------------------------------------
+def project_tracked(skin, layer):
+    """NumPy oracle of :meth:`flesh.polygonize.TrackedSkin.update` (from the rest binding):
+    carry each vertex with its frame, damped Newton onto f = c through :func:`part_field`,
+    bracket and bisection along the carried rest normal where Newton fails.
+
+    Returns:
+        ((V, 3) positions m, (V, 3) outward normals, (V,) |f - c| / |grad f| m).
+    """
+    from flesh.polygonize import (
+        _GRAD_TINY,
+        _TRACK_BISECTIONS,
+        _TRACK_BRACKET_SAMPLES,
+        TRACK_NEWTON_ITERS,
+    )
+
+    c = layer.c
+    field = lambda x: part_field(layer, x, skin.part)
+    M = layer.frame_mat[skin.vframe]
+    x = np.einsum("vij,vj->vi", M, skin.local) + layer.frame_pos[skin.vframe]
+    todo = np.arange(len(x))
+    xp = x.copy()
+    step = np.zeros_like(x)
+    prev = np.full(len(x), np.inf)
+    for _ in range(TRACK_NEWTON_ITERS):
+        f, g = field(x[todo])
+        gg = np.einsum("ij,ij->i", g, g)
+        done = (gg >= _GRAD_TINY) & (np.abs(f - c) < skin.tol * np.sqrt(gg))
+        keep = ~(done | (gg < _GRAD_TINY))
+        todo, f, g, gg = todo[keep], f[keep], g[keep], gg[keep]
+        if not len(todo):
+            break
+        worse = np.abs(f - c) >= prev[todo]  # a crease: halve the last step
+        w, ok = todo[worse], todo[~worse]
+        step[w] *= 0.5
+        prev[ok] = np.abs(f[~worse] - c)
+        xp[ok] = x[ok]
+        st = ((f[~worse] - c) / gg[~worse])[:, None] * g[~worse]
+        ln = np.linalg.norm(st, axis=1)
+        step[ok] = st * np.minimum(1.0, skin.max_step[ok] / np.maximum(ln, 1e-300))[:, None]
+        x[todo] = xp[todo] - step[todo]
+    f, g = field(x)
+    gn = np.linalg.norm(g, axis=1)
+    fail = ~((gn * gn >= _GRAD_TINY) & (np.abs(f - c) < skin.tol * gn))
+    if fail.any():
+        i = np.nonzero(fail)[0]
+        d = np.einsum("vij,vj->vi", M[i], skin.normal_local[i])
+        x0, f0, L = x[i], f[i] - c, skin.bracket[i]
+        m = len(i)
+        t_in, t_out, found = np.zeros(m), np.zeros(m), np.zeros(m, dtype=bool)
+        for sgn in (1.0, -1.0):
+            f_prev, t_prev = f0.copy(), np.zeros(m)
+            for j in range(1, _TRACK_BRACKET_SAMPLES + 1):
+                t = sgn * L * j / _TRACK_BRACKET_SAMPLES
+                fj = field(x0 + t[:, None] * d)[0] - c
+                hit = ~found & ((fj >= 0) != (f_prev >= 0))
+                t_in = np.where(hit, np.where(fj >= 0, t, t_prev), t_in)
+                t_out = np.where(hit, np.where(fj >= 0, t_prev, t), t_out)
+                found |= hit
+                f_prev, t_prev = fj, t
+        for _ in range(_TRACK_BISECTIONS):
+            tm = 0.5 * (t_in + t_out)
+            inside = field(x0 + tm[:, None] * d)[0] >= c
+            t_in = np.where(inside, tm, t_in)
+            t_out = np.where(inside, t_out, tm)
+        x[i] = x0 + np.where(found, 0.5 * (t_in + t_out), 0.0)[:, None] * d
+        f[i], g[i] = field(x[i])
+        gn = np.linalg.norm(g, axis=1)
+    n = -g / np.maximum(gn, 1e-300)[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        res = np.where(gn > 0, np.abs(f - c) / np.maximum(gn, 1e-300),
+                       np.where(f == c, 0.0, np.inf))
+    return x, n, res
+
+
+# -- local volumes (section 4.1) -----------------------------------------------------------
+def _owned(lv, layer, pts, rays):
+    """(m,) bool: points on rays are in their piece's Voronoi region (unclipped rays: all)."""
+    from flesh.skeletons import prim_sdf_batch
+
+    R = lv.rays
+    out = np.ones(len(pts), dtype=bool)
+    for i, r in enumerate(rays):
+        o0, o1 = R.own0[r], R.own1[r]
+        if o0 < 0:
+            continue
+        s = R.skel[r]
+        own = min(prim_sdf_batch(layer.prims[q], pts[i:i + 1])[0][0] for q in range(o0, o1 + 1))
+        other = [prim_sdf_batch(layer.prims[q], pts[i:i + 1])[0][0]
+                 for q in range(R.pstart[s], R.pstart[s + 1]) if q < o0 or q > o1]
+        out[i] = (min(other) if other else np.inf) - own >= 0.0
+    return out
+
+
+def march_volumes(lv, layer):
+    """NumPy oracle of :meth:`flesh.volume.LocalVolumes.compute` (cold): every ray marched
+    in equal steps on the deformed field of :func:`part_field` (section 3) and the undeformed
+    territories, its first exit bisected to the same tolerance.
+
+    Returns:
+        (n_skeletons,) volumes, m^3.
+    """
+    from flesh.volume import _MARCH_OVERSHOOT
+
+    R = lv.rays
+    M = layer.frame_mat[R.frame]
+    o = np.einsum("nij,nj->ni", M, R.orig) + layer.frame_pos[R.frame]
+    u = np.einsum("nij,nj->ni", M, R.dirs)
+    tmax = R.tbase + R.tscale * (layer.R - layer.e + layer.eps)[R.skel]
+    h = np.maximum(tmax, 0.0) / lv.n_march
+    kmax = _MARCH_OVERSHOOT * lv.n_march
+    vol = np.zeros(layer.n_skeletons)
+    for p in layer.parts:
+        idx = np.concatenate([np.arange(R.start[s], R.start[s + 1]) for s in p.skeletons])
+        oo, uu, hh, sk = o[idx], u[idx], h[idx], R.skel[idx]
+
+        def inside(tt, sel, oo=oo, uu=uu, sk=sk, p=p, idx=idx):
+            pts = oo[sel] + tt[:, None] * uu[sel]
+            f, _ = part_field(layer, pts, p.index)
+            dom = layer.territories(pts, p.index)
+            return (f >= layer.c) & (dom == sk[sel]) & _owned(lv, layer, pts, idx[sel])
+
+        m = len(idx)
+        tol = hh * 0.5 ** lv.n_bisect
+        lo, hi = np.zeros(m), np.full(m, -1.0)
+        ok = (hh > 0) & inside(np.zeros(m), np.arange(m))
+        active = np.nonzero(ok)[0]
+        for k in range(1, kmax + 1):
+            if active.size == 0:
+                break
+            tt = k * hh[active]
+            ins = inside(tt, active)
+            lo[active[ins]] = tt[ins]
+            hi[active[~ins]] = tt[~ins]
+            active = active[ins]
+        br = np.nonzero(ok & (hi >= 0))[0]
+        for _ in range(4 * lv.n_bisect):
+            br = br[hi[br] - lo[br] > tol[br]]
+            if br.size == 0:
+                break
+            mid = 0.5 * (lo[br] + hi[br])
+            ins = inside(mid, br)
+            lo[br[ins]] = mid[ins]
+            hi[br[~ins]] = mid[~ins]
+        t = np.where(ok, np.where(hi >= 0, 0.5 * (lo + np.maximum(hi, 0)), lo), 0.0)
+        np.add.at(vol, sk, R.weight[idx] * t ** R.power[idx])
+    return vol
