@@ -138,8 +138,8 @@ def bench_skins(resolution: int = 128, track_vertices: int = 20000,
     rows.append({
         "name": f"skin: narrow-band MC, 20-skeleton character, {resolution}^3 effective",
         "flesh_ms": t_nb, "baseline_ms": t_full, "speedup": t_full / t_nb,
-        "target": "speedup >= 2 (vs full-grid skimage MC, field sampling included)",
-        "ok": t_full / t_nb >= 2.0,
+        "target": "speedup >= 3 (vs full-grid skimage MC, field sampling included)",
+        "ok": t_full / t_nb >= 3.0,
         "vertices": len(nb_mesh.vertices),
         "same_mesh": bool(len(nb_mesh.vertices) == len(full.vertices)
                           and abs(nb_mesh.volume - full.volume) < 1e-9),
@@ -179,7 +179,33 @@ def bench_skins(resolution: int = 128, track_vertices: int = 20000,
             "evaluations_per_vertex": float(np.mean(evals)),
             "mc_resolution": res,
         })
+    rows.append(_tracked_in_contact(layer, res, pose(0.0), nb_mesh, frames))
     return rows
+
+
+def _tracked_in_contact(layer, res, rest, mesh, frames):
+    """The tracked skin's update while a rigid ball (an obstacle deformation, section 3) is
+    pressed into the character: the deformed field is evaluated in the same kernel."""
+    from flesh.deform import DeformParams, deformation_row, make_table
+    from flesh.layout import PartnerKind
+    from flesh.obstacles import Obstacle, pack_obstacles
+
+    layer.set_frames(*rest)
+    ts = TrackedSkin(layer, 0, resolution=res)
+    i = int(np.argmax(mesh.vertices[:, 0]))  # a point of the skin, pressed along its normal
+    r = 0.05
+    centre = mesh.vertices[i] + 0.6 * r * mesh.vertex_normals[i]
+    pad = r + 2.0 * float(np.max(layer.e))
+    row = deformation_row(0, PartnerKind.OBSTACLE, 0, DeformParams.from_fractions(layer.c),
+                          np.zeros(3), centre - pad, centre + pad, float(np.mean(layer.k)))
+    layer.set_deformations(make_table([row], layer.n_skeletons, obstacles=pack_obstacles(
+        [Obstacle("sphere", [r, 0, 0], pos=centre)])))
+    t = _median_ms(lambda: ts.update(layer), 2 * frames)
+    layer.clear_deformations()
+    return {"name": f"skin: tracked skin update in contact, {len(ts.vertices)} vertices, "
+                    "20 skeletons, a ball pressed in",
+            "flesh_ms": t, "baseline_ms": None, "target": "<= 2 ms per frame", "ok": t <= 2.0,
+            "max_residual_m": ts.residual}
 
 
 if __name__ == "__main__":

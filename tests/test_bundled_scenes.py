@@ -6,6 +6,7 @@ import sys
 import numpy as np
 import pytest
 
+from flesh.field import Layer
 from flesh.scene import bundled_scenes, load_scene
 from flesh.sim import Simulation
 
@@ -18,10 +19,19 @@ def test_there_are_scenes_for_every_application():
 
 
 @pytest.mark.parametrize("name", SCENES)
-def test_bundled_scene_runs_a_few_frames(name):
+def test_bundled_scene_runs_a_few_frames(name, monkeypatch):
+    """... and every production path evaluates the (deformed) field in compiled kernels:
+    the Python-level per-point API (Layer.field, Layer.part_field) is never called while
+    frames run (the rest meshes are built with it, before)."""
     sim = Simulation(load_scene(name), resolution=16)
+    calls = []
+    for meth in ("field", "part_field"):
+        orig = getattr(Layer, meth)
+        monkeypatch.setattr(Layer, meth, lambda self, *a, _o=orig, _m=meth, **k:
+                            calls.append(_m) or _o(self, *a, **k))
     for _ in range(3):
         report = sim.render_frame()
+    assert calls == []
     assert sim.summary.stopped is None and sim.summary.warnings == 0
     assert np.all(np.isfinite(report.part_volume)) and np.all(report.part_volume > 0)
     assert sim.data.time > 0
