@@ -136,6 +136,15 @@ def _load_with_tracks(scene_arg, track_files):
     return dataclasses.replace(scene, tracks=tracks, visemes=visemes)
 
 
+def _kernels_cold() -> bool:
+    """True when Numba's cache holds none of flesh's compiled field kernels (a first run)."""
+    import numba
+
+    root = Path(numba.config.CACHE_DIR) if numba.config.CACHE_DIR else \
+        Path(__file__).resolve().parent / "__pycache__"
+    return not any(root.rglob("field.*.nbi"))
+
+
 def _run(args, ap) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     if args.frames is not None and args.frames <= 0:
@@ -143,6 +152,9 @@ def _run(args, ap) -> int:
     for label, v in (("--duration", args.duration), ("--fps", args.fps)):
         if v is not None and not (math.isfinite(v) and v > 0):
             ap.error(f"{label} must be a number > 0, got {v}")
+    if _kernels_cold():
+        print("flesh: compiling the kernels (first run only; later runs start in seconds)",
+              file=sys.stderr)
     from flesh.record import Recorder
     from flesh.sim import Simulation
 

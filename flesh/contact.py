@@ -671,8 +671,8 @@ class ContactSolver:
     def _refresh(self) -> None:
         changed = False
         for li, L in enumerate(self.layers):
-            key = (L.grid, L.graph)
-            if self._bounds[li] is None or self._bounds[li][0][0] is not key[0] \
+            key = (L.pose_version, L.graph)
+            if self._bounds[li] is None or self._bounds[li][0][0] != key[0] \
                     or self._bounds[li][0][1] is not key[1]:
                 # Layer.group_bounds of every group in one compiled pass
                 out = np.empty((L.graph.n_groups, 6))

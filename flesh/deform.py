@@ -55,6 +55,7 @@ import numpy as np
 from flesh.errors import SpecError
 from flesh.kernels import KERNEL_WIDTH
 from flesh.layout import (
+    CULL_WIDTH,
     DEF_ANISO,
     DEF_C1,
     DEF_D2,
@@ -233,6 +234,6 @@ def empty_table(n_skeletons: int) -> DeformTable:
 
 
 _EMPTY_LAYER = LayerArrays(np.zeros(4), np.ones(3, np.int64), np.zeros(2, np.int64),
-                           np.zeros(0, np.int64), np.zeros((0, 4)),
+                           np.zeros(0, np.int64), np.zeros((0, CULL_WIDTH)),
                            np.zeros((0, PRIM_WIDTH)), np.zeros(0, np.int64),
                            np.zeros((1, KERNEL_WIDTH)), np.zeros(1))

@@ -25,6 +25,11 @@ from flesh.deform import anisotropic_shape_at, empty_table, phi_at
 from flesh.errors import SpecError
 from flesh.kernels import KERNEL_WIDTH
 from flesh.layout import (
+    CULL_A,
+    CULL_AB,
+    CULL_INV_AB2,
+    CULL_R2,
+    CULL_WIDTH,
     DEF_ANISO,
     DEF_C1,
     DEF_D2,
@@ -39,6 +44,7 @@ from flesh.layout import (
     DEF_WIDTH,
     DeformTable,
     LayerArrays,
+    PartField,
     PartnerKind,
 )
 from flesh.obstacles import table_sdf
@@ -46,6 +52,9 @@ from flesh.skeletons import PRIM_WIDTH, Skeleton, prim_sdf, primitives, transfor
 
 _MAX_CELLS_PER_AXIS = 48  # bounds the culling grid's memory; finer buys little
 _CELL_PER_RADIUS = 0.5  # cell edge / median support radius: fewer candidates per point
+# Supports are grown by this fraction of the median falloff width R - e when the culling
+# grid is built, so it is rebuilt only after a primitive moved that far (not every step).
+GRID_MARGIN_REL = 0.25
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -74,27 +83,33 @@ def kernel_eval(row, r):
 
 
 @nb.njit(cache=True)
-def build_grid(prims, prim_skel, kern, eps):
-    """Uniform culling grid over the primitives' supports.
+def build_grid(prims, prim_skel, kern, eps, margin, cell_rel=0.5, max_cells=48):
+    """Uniform culling grid over the primitives' supports, each grown by ``margin``.
 
     Args:
         prims: (P, PRIM_WIDTH) world-frame primitives.
         prim_skel: (P,) int64 skeleton of each primitive.
         kern: (n, KERNEL_WIDTH) packed kernels.
         eps: (n,) translations, m.
+        margin: m added to every support reach: the grid stays valid while no primitive
+            point moves, and no eps grows, by more than ``margin`` in all (:class:`Layer`).
+        cell_rel: cell edge / median support reach (smaller: fewer candidates per point,
+            more cell entries).
+        max_cells: cells per axis at most (bounds the grid's memory).
 
     Returns:
         (geo, dims, cell_start, cell_items, sph): ``geo = [ox, oy, oz, inv_h]`` (origin in m,
         1/cell edge in 1/m), ``dims`` (3,) int64, CSR arrays listing primitive indices per cell
-        in increasing order, and ``sph`` (len(cell_items), 4) per cell entry, a bounding
-        sphere (centre, squared radius) of the primitive's support: the cheap test before a
-        distance evaluation.
+        in increasing order, and ``sph`` (len(cell_items), CULL_WIDTH) per cell entry, a
+        bounding capsule of the primitive's support (``CULL_*`` columns: a segment ``A, B - A``
+        with ``1 / |B - A|^2``, 0 for a point, and the squared radius; a triangle's bounding
+        sphere as a point): the cheap test before a distance evaluation.
     """
     P = prims.shape[0]
     lo = np.empty((P, 3))
     hi = np.empty((P, 3))
     reach = np.empty(P)
-    sph = np.empty((P, 4))
+    sph = np.zeros((P, CULL_WIDTH))
     for p in range(P):
         s = prim_skel[p]
         # sdf < R - e + eps is where the primitive's field is non-zero
@@ -102,6 +117,7 @@ def build_grid(prims, prim_skel, kern, eps):
         if ext < 0.0:
             ext = 0.0
         reach[p] = ext
+        ext += margin
         t = int(prims[p, 0])
         npts = 1 if t == 0 else (2 if t == 1 else 3)
         for a in range(3):
@@ -114,25 +130,35 @@ def build_grid(prims, prim_skel, kern, eps):
             lo[p, a] = mn - ext
             hi[p, a] = mx + ext
             sph[p, a] = 0.5 * (mn + mx)
-        rad2 = 0.0
+        if t == 1:  # the segment itself: its support lies within ext of it
+            ab2 = 0.0
+            for a in range(3):
+                sph[p, CULL_A + a] = prims[p, 1 + a]
+                sph[p, CULL_AB + a] = prims[p, 4 + a] - prims[p, 1 + a]
+                ab2 += sph[p, CULL_AB + a] ** 2
+            sph[p, CULL_INV_AB2] = 1.0 / ab2 if ab2 > 0.0 else 0.0
+            sph[p, CULL_R2] = ext * ext
+            continue
+        rad2 = 0.0  # a point or a triangle: the bounding sphere of its points
         for j in range(npts):
             d2 = 0.0
             for a in range(3):
                 d2 += (prims[p, 1 + 3 * j + a] - sph[p, a]) ** 2
             rad2 = max(rad2, d2)
-        sph[p, 3] = (math.sqrt(rad2) + ext) ** 2
+        sph[p, CULL_R2] = (math.sqrt(rad2) + ext) ** 2
     geo = np.zeros(4)
     dims = np.ones(3, dtype=np.int64)
     if P == 0:
-        return geo, dims, np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((0, 4))
+        return (geo, dims, np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int64),
+                np.zeros((0, CULL_WIDTH)))
     glo = np.empty(3)
     ghi = np.empty(3)
     for a in range(3):
         glo[a] = lo[:, a].min()
         ghi[a] = hi[:, a].max()
-    h = np.median(reach) * _CELL_PER_RADIUS
+    h = np.median(reach) * cell_rel
     span = max(ghi[0] - glo[0], max(ghi[1] - glo[1], ghi[2] - glo[2]))
-    h = max(h, span / _MAX_CELLS_PER_AXIS, 1e-9)
+    h = max(h, span / max_cells, 1e-9)
     for a in range(3):
         dims[a] = max(1, int(math.ceil((ghi[a] - glo[a]) / h)))
     geo[0], geo[1], geo[2], geo[3] = glo[0], glo[1], glo[2], 1.0 / h
@@ -160,10 +186,21 @@ def build_grid(prims, prim_skel, kern, eps):
                         else:
                             items[fill[c]] = p
                             fill[c] += 1
-    item_sph = np.empty((items.shape[0], 4))  # copied per cell entry: contiguous reads
+    item_sph = np.empty((items.shape[0], CULL_WIDTH))  # per cell entry: contiguous reads
     for t in range(items.shape[0]):
         item_sph[t] = sph[items[t]]
     return geo, dims, counts, items, item_sph
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _culled(px, py, pz, cap):
+    """True if P lies outside a cell entry's bounding capsule (a point for points and
+    triangles): squared distance to the segment ``A + t (B - A)``, t clamped to [0, 1]."""
+    wx, wy, wz = px - cap[CULL_A], py - cap[CULL_A + 1], pz - cap[CULL_A + 2]
+    ux, uy, uz = cap[CULL_AB], cap[CULL_AB + 1], cap[CULL_AB + 2]
+    t = min(max((wx * ux + wy * uy + wz * uz) * cap[CULL_INV_AB2], 0.0), 1.0)
+    wx, wy, wz = wx - t * ux, wy - t * uy, wz - t * uz
+    return wx * wx + wy * wy + wz * wz >= cap[CULL_R2]
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -204,10 +241,7 @@ def eval_point(px, py, pz, geo, dims, cell_start, cell_items, sph, prims, prim_s
             s = prim_skel[p]
             if skel_group[s] < 0:
                 continue
-            dx = px - sph[t, 0]
-            dy = py - sph[t, 1]
-            dz = pz - sph[t, 2]
-            if dx * dx + dy * dy + dz * dz >= sph[t, 3]:
+            if _culled(px, py, pz, sph[t]):
                 continue
         if s != cur and cur >= 0:  # flush the previous skeleton (min over its primitives)
             row = kern[cur]
@@ -355,29 +389,43 @@ def group_sums_at(px, py, pz, L, slot, gslot, D, c, vals, grads):
     return dom
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
-def part_field_at(px, py, pz, L, slot, gslot, D, c, adj, vals, grads):
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def part_field_at(px, py, pz, F):
     """A part's deformed field at one point: (f, gx, gy, gz) (section 5.1 over section 3).
 
-    The group sums go through ``slot``/``gslot`` (one slot per group of the part); ``adj``
-    is the part's (g, g) closed adjacency. The value is the largest closed-neighbourhood sum
-    (the first on a tie, like ``np.argmax``) and the gradient that neighbourhood's.
+    Args:
+        px, py, pz: the point, m.
+        F: the part's :class:`~flesh.layout.PartField`.
+
+    The value is the largest closed-neighbourhood sum of the group sums (the first on a tie,
+    like ``np.argmax``) and the gradient that neighbourhood's. Only the groups that
+    contribute at the point enter the sums (the others add exact zeros).
+
+    Not inlined: the skin kernels call it from several sites, and one compiled copy keeps
+    their compilation short (the call costs a few ns against hundreds for the field).
     """
-    group_sums_at(px, py, pz, L, slot, gslot, D, c, vals, grads)
+    vals, grads, adj, touched = F.vals, F.grads, F.adj, F.touched
+    group_sums_at(px, py, pz, F.layer, F.slot, F.gslot, F.deform, F.c, vals, grads)
     G = adj.shape[0]
     if G == 1:
         return vals[0], grads[0, 0], grads[0, 1], grads[0, 2]
+    nt = 0
+    for b in range(G):
+        if vals[b] != 0.0 or grads[b, 0] != 0.0 or grads[b, 1] != 0.0 or grads[b, 2] != 0.0:
+            touched[nt] = b
+            nt += 1
     best = -math.inf
     ba = 0
     for a in range(G):
         s = 0.0
-        for b in range(G):
-            s += vals[b] * adj[b, a]
+        for i in range(nt):
+            s += vals[touched[i]] * adj[touched[i], a]
         if s > best:
             best = s
             ba = a
     gx = gy = gz = 0.0
-    for b in range(G):
+    for i in range(nt):
+        b = touched[i]
         w = adj[b, ba]
         gx += w * grads[b, 0]
         gy += w * grads[b, 1]
@@ -393,10 +441,10 @@ def _group_sums_into(points, L, slot, gslot, D, c, vals, grads, dom):
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _part_field_into(points, L, slot, gslot, D, c, adj, vals, grads, out_f, out_g):
+def _part_field_into(points, F, out_f, out_g):
     for m in range(points.shape[0]):
         out_f[m], out_g[m, 0], out_g[m, 1], out_g[m, 2] = part_field_at(
-            points[m, 0], points[m, 1], points[m, 2], L, slot, gslot, D, c, adj, vals, grads)
+            points[m, 0], points[m, 1], points[m, 2], F)
 
 
 def check_points(points, name: str = "points") -> np.ndarray:
@@ -478,6 +526,8 @@ class Layer:
         self.set_graph(graph if graph is not None else build_graph(self.names))
         self.frame_pos = np.zeros((self.n_frames, 3))
         self.frame_mat = np.tile(np.eye(3), (self.n_frames, 1, 1))
+        self.pose_version = 0  # counts pose and eps changes: caches key on it
+        self._grid_pts = None
         self._update_world()
 
     # -- state ---------------------------------------------------------------------------
@@ -585,8 +635,23 @@ class Layer:
         self._update_grid()
 
     def _update_grid(self) -> None:
-        self.grid = build_grid(self.prims, self.prim_skel, self.kern, self.eps)
+        """Refit the culling grid to the new pose and eps, rebuilding it only when a
+        primitive point has moved, or an eps grown, by more than the grid's margin since it
+        was built (the grid lists each support grown by the margin, so it still covers
+        them); a revision counter tells caches that the pose changed."""
+        pts = self.prims[:, 1:10]
+        drift = 0.0
+        if self._grid_pts is not None:
+            drift = float(np.sqrt(((pts - self._grid_pts) ** 2).reshape(-1, 3, 3).sum(2)).max()
+                          + max(float((self.eps - self._grid_eps).max()), 0.0))
+        if self._grid_pts is None or not drift <= self._grid_margin:
+            self._grid_margin = GRID_MARGIN_REL * float(np.median(self.R - self.e))
+            self.grid = build_grid(self.prims, self.prim_skel, self.kern, self.eps,
+                                   self._grid_margin, _CELL_PER_RADIUS, _MAX_CELLS_PER_AXIS)
+            self._grid_pts = pts.copy()
+            self._grid_eps = self.eps.copy()
         self.arrays = LayerArrays(*self.grid, self.prims, self.prim_skel, self.kern, self.eps)
+        self.pose_version += 1
         self._bounds_cache = {}
 
     # -- queries -------------------------------------------------------------------------
@@ -653,16 +718,20 @@ class Layer:
 
     def part_field(self, pts: np.ndarray, part: int, deformed: bool = True):
         """One part's field and gradient at checked points (M, 3): ((M,), (M, 3))."""
-        p = self.parts[part]
-        slot, gslot = self.slots(p.groups)
-        D = self.deform if deformed else self._undeformed
-        G = len(p.groups)
         f = np.empty(len(pts))
         g = np.empty((len(pts), 3))
-        _part_field_into(pts, self.arrays, slot, gslot, D, float(self.c),
-                         np.ascontiguousarray(p.closed_adjacency), np.empty(G),
-                         np.empty((G, 3)), f, g)
+        _part_field_into(pts, self.part_bundle(part, deformed), f, g)
         return f, g
+
+    def part_bundle(self, part: int, deformed: bool = True) -> PartField:
+        """The :class:`~flesh.layout.PartField` of one part at the current state, for
+        compiled kernels (:func:`part_field_at`)."""
+        p = self.parts[part]
+        slot, gslot = self.slots(p.groups)
+        G = len(p.groups)
+        return PartField(self.arrays, slot, gslot, self.deform if deformed else self._undeformed,
+                         float(self.c), np.ascontiguousarray(p.closed_adjacency), np.zeros(G),
+                         np.zeros((G, 3)), np.zeros(G, dtype=np.int64))
 
     def part(self, part: int | str) -> Part:
         """Look a part up by index or by name (the name of its first group)."""
@@ -733,7 +802,8 @@ def merge_layers(layers: Sequence[Layer]) -> tuple[LayerArrays, np.ndarray]:
     prim_skel = np.concatenate([L.prim_skel + o for L, o in zip(layers, off, strict=False)])
     kern = np.ascontiguousarray(np.vstack([L.kern for L in layers]))
     eps = np.concatenate([L.eps for L in layers])
-    return LayerArrays(*build_grid(prims, prim_skel, kern, eps), prims, prim_skel, kern, eps), off
+    grid = build_grid(prims, prim_skel, kern, eps, 0.0)
+    return LayerArrays(*grid, prims, prim_skel, kern, eps), off
 
 
 def _prim_bounds(prims, prim_skel, kern, eps):

@@ -20,6 +20,13 @@ from typing import NamedTuple
 
 import numpy as np
 
+# -- culling-grid entries (flesh.field.build_grid) -------------------------------------
+CULL_A = 0  # 3 columns: segment start (or bounding-sphere centre), m
+CULL_AB = 3  # 3 columns: B - A, m (0 for a sphere)
+CULL_INV_AB2 = 6  # 1 / |B - A|^2, 1/m^2 (0 for a sphere)
+CULL_R2 = 7  # squared radius of the capsule (support reach + grid margin), m^2
+CULL_WIDTH = 8
+
 # -- contact deformation rows (section 3) ----------------------------------------------
 DEF_GROUP = 0  # deformed (owner) group of this layer
 DEF_KIND = 1  # PartnerKind
@@ -61,7 +68,7 @@ class LayerArrays(NamedTuple):
         dims: (3,) int64 cells per axis.
         cell_start: (ncell + 1,) int64 CSR offsets into ``cell_items``.
         cell_items: (K,) int64 primitive indices per cell.
-        sph: (K, 4) bounding sphere of each cell entry's support (centre m, radius^2 m^2).
+        sph: (K, CULL_WIDTH) bounding capsule of each cell entry's support (CULL_* columns).
         prims: (P, PRIM_WIDTH) world primitives.
         prim_skel: (P,) int64 skeleton of each primitive.
         kern: (n, KERNEL_WIDTH) packed kernels.
@@ -123,6 +130,31 @@ class DeformTable(NamedTuple):
     obstacles: ObstacleTable
     pval: np.ndarray
     pgrad: np.ndarray
+
+
+class PartField(NamedTuple):
+    """One part's deformed field for compiled code (:func:`flesh.field.part_field_at`).
+
+    Attributes:
+        layer: the layer's :class:`LayerArrays`.
+        slot: (n,) int64 slot of each skeleton (its group's rank in the part), -1 outside.
+        gslot: (n_groups,) int64 the same per group.
+        deform: the layer's :class:`DeformTable`.
+        c: isovalue.
+        adj: (g, g) the part's closed adjacency (section 5.1), float64.
+        vals, grads: (g,), (g, 3) scratch for the group sums.
+        touched: (g,) int64 scratch: the groups that contribute at a point.
+    """
+
+    layer: LayerArrays
+    slot: np.ndarray
+    gslot: np.ndarray
+    deform: DeformTable
+    c: float
+    adj: np.ndarray
+    vals: np.ndarray
+    grads: np.ndarray
+    touched: np.ndarray
 
 
 def empty_obstacles() -> ObstacleTable:

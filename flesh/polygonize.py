@@ -348,7 +348,7 @@ def _band_fill(side, sub, c, vol, mask):
 def _band_eval(side, sub, origin, h, F, vol, mark):
     """Evaluate ``float32(f - c)`` of the part (deformed, :func:`flesh.field.part_field_at`)
     at every corner of the active sub-blocks, once each. Returns the number of points."""
-    L, slot, gslot, D, c, adj, vals, grads = F
+    c = F.c
     na, nb_, nd = side.shape
     M = 0
     for bi in range(na):
@@ -365,8 +365,7 @@ def _band_eval(side, sub, origin, h, F, vol, mark):
                                 continue
                             mark[i, j, k] = True
                             pz = float(k) * h + origin[2]
-                            f = part_field_at(px, py, pz, L, slot, gslot, D, c, adj, vals,
-                                              grads)[0]
+                            f = part_field_at(px, py, pz, F)[0]
                             vol[i, j, k] = np.float32(f - c)
                             M += 1
     return M
@@ -428,10 +427,8 @@ def _compact_mesh(verts, faces, origin, h):
 def _normals_into(points, F, out_n):
     """Normals ``-grad f / |grad f|`` of a part at points (M, 3), the deformed gradient of
     :func:`flesh.field.part_field_at`."""
-    L, slot, gslot, D, c, adj, vals, grads = F
     for m in range(points.shape[0]):
-        _, gx, gy, gz = part_field_at(points[m, 0], points[m, 1], points[m, 2], L, slot, gslot,
-                                      D, c, adj, vals, grads)
+        _, gx, gy, gz = part_field_at(points[m, 0], points[m, 1], points[m, 2], F)
         nrm = max(math.sqrt(gx * gx + gy * gy + gz * gz), 1e-300)
         out_n[m, 0] = -gx / nrm
         out_n[m, 1] = -gy / nrm
@@ -441,7 +438,7 @@ def _normals_into(points, F, out_n):
 def _normals(layer: Layer, v: np.ndarray, part: int) -> np.ndarray:
     """Normals ``-grad f / |grad f|`` of a part at world points (M, 3) (analytic gradient)."""
     n = np.empty((len(v), 3))
-    _normals_into(np.ascontiguousarray(v, dtype=float), part_bundle(layer, part), n)
+    _normals_into(np.ascontiguousarray(v, dtype=float), layer.part_bundle(part), n)
     return n
 
 
@@ -567,7 +564,7 @@ def skin_part(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     vol = np.empty(shape, dtype=np.float32)
     mask = np.zeros(shape, dtype=np.bool_)
     _band_fill(side, int(sub), float(c), vol, mask)
-    npts = _band_eval(side, int(sub), origin, float(h), part_bundle(layer, p.index), vol,
+    npts = _band_eval(side, int(sub), origin, float(h), layer.part_bundle(p.index), vol,
                       np.zeros(shape, dtype=np.bool_))
     if stats is not None:
         stats["evaluated_points"] = int(npts)
@@ -597,14 +594,14 @@ def _newton(x, y, z, maxstep, tol, n_newton, F):
     Returns:
         (x, y, z, f - c, gx, gy, gz, converged, evaluations).
     """
-    L, slot, gslot, D, c, adj, vals, grads = F
+    c = F.c
     nev = 0
     fv = gx = gy = gz = 0.0
     xp, yp, zp = x, y, z
     sx = sy = sz = 0.0
     prev = math.inf
     for it in range(n_newton + 1):
-        fv, gx, gy, gz = part_field_at(x, y, z, L, slot, gslot, D, c, adj, vals, grads)
+        fv, gx, gy, gz = part_field_at(x, y, z, F)
         nev += 1
         fv -= c
         gg = gx * gx + gy * gy + gz * gz
@@ -637,7 +634,7 @@ def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F):
     Returns:
         (t, found, evaluations): the point is ``(x, y, z) + t d``.
     """
-    L, slot, gslot, D, c, adj, vals, grads = F
+    c = F.c
     nev = 0
     t_in = t_out = 0.0
     found = False
@@ -647,8 +644,7 @@ def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F):
         t_prev = 0.0
         for j in range(1, _TRACK_BRACKET_SAMPLES + 1):
             t = sgn * half * j / _TRACK_BRACKET_SAMPLES
-            fj = part_field_at(x + t * dx, y + t * dy, z + t * dz, L, slot, gslot, D, c, adj,
-                               vals, grads)[0] - c
+            fj = part_field_at(x + t * dx, y + t * dy, z + t * dz, F)[0] - c
             nev += 1
             if (fj >= 0.0) != (f_prev >= 0.0):
                 t_in, t_out = (t, t_prev) if fj >= 0.0 else (t_prev, t)
@@ -662,8 +658,7 @@ def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F):
         return 0.0, False, nev
     for _ in range(_TRACK_BISECTIONS):
         tm = 0.5 * (t_in + t_out)
-        fm = part_field_at(x + tm * dx, y + tm * dy, z + tm * dz, L, slot, gslot, D, c, adj,
-                           vals, grads)[0]
+        fm = part_field_at(x + tm * dx, y + tm * dy, z + tm * dz, F)[0]
         nev += 1
         if fm >= c:
             t_in = tm
@@ -687,15 +682,14 @@ def _project_compiled(skin, frame_pos, frame_mat, tol, n_newton, F, out_x, out_n
             ``local`` and ``normal_local`` are overwritten when ``rebind``.
         frame_pos, frame_mat: (F, 3), (F, 3, 3) world frames.
         tol: stop distance |f - c| / |grad f|, m. n_newton: Newton iterations.
-        F: the part's field bundle ``(LayerArrays, slot, gslot, DeformTable, c, adj, vals,
-            grads)`` for :func:`flesh.field.part_field_at`.
+        F: the part's :class:`~flesh.layout.PartField`.
         out_x, out_n: (V, 3) projected positions (m), outward unit normals.
         out_res: (V,) final |f - c| / |grad f|, m.
         out_nev: (V,) int64 field evaluations per vertex.
         rebind: store the result in ``local`` / ``normal_local`` (warm start).
     """
+    c = F.c
     local, vframe, vmaxstep, normal_local, bracket = skin
-    L, slot, gslot, D, c, adj, vals, grads = F
     for v in range(local.shape[0]):
         fr = vframe[v]
         x, y, z = _rotate(frame_mat, fr, local[v, 0], local[v, 1], local[v, 2])
@@ -706,7 +700,7 @@ def _project_compiled(skin, frame_pos, frame_mat, tol, n_newton, F, out_x, out_n
                                  normal_local[v, 2])
             t, found, n2 = _bracket_bisect(x, y, z, fv, dx, dy, dz, bracket[v], F)
             x, y, z = x + t * dx, y + t * dy, z + t * dz
-            fv, gx, gy, gz = part_field_at(x, y, z, L, slot, gslot, D, c, adj, vals, grads)
+            fv, gx, gy, gz = part_field_at(x, y, z, F)
             fv -= c
             nev += n2 + 1
         out_nev[v] = nev
@@ -726,16 +720,6 @@ def _project_compiled(skin, frame_pos, frame_mat, tol, n_newton, F, out_x, out_n
                     + frame_mat[fr, 2, a] * ez
                 normal_local[v, a] = frame_mat[fr, 0, a] * nx + frame_mat[fr, 1, a] * ny \
                     + frame_mat[fr, 2, a] * nz
-
-
-def part_bundle(layer: Layer, part: int) -> tuple:
-    """The field bundle of one part for the compiled skin kernels: ``(LayerArrays, slot,
-    gslot, DeformTable, c, adj, vals, grads)`` (:func:`flesh.field.part_field_at`)."""
-    p = layer.parts[part]
-    slot, gslot = layer.slots(p.groups)
-    G = len(p.groups)
-    return (layer.arrays, slot, gslot, layer.deform, float(layer.c),
-            np.ascontiguousarray(p.closed_adjacency), np.zeros(G), np.zeros((G, 3)))
 
 
 class TrackedSkin:
@@ -854,7 +838,7 @@ class TrackedSkin:
             mat = np.ascontiguousarray(layer.frame_mat, dtype=float)
             _project_compiled((self.local, self.vframe, self.max_step, self.normal_local,
                                self.bracket), np.ascontiguousarray(layer.frame_pos, dtype=float),
-                              mat, self.tol, TRACK_NEWTON_ITERS, part_bundle(layer, self.part),
+                              mat, self.tol, TRACK_NEWTON_ITERS, layer.part_bundle(self.part),
                               x, n, res, nev, self.warm_start)
             self.evaluations = float(nev.mean())
         self.vertices, self.normals, self.residuals = x, n, res

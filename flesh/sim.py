@@ -445,14 +445,14 @@ class Simulation:
             pos, quat = coupling.geom_poses(self.data, self._rec_geom_ids)
             rec.log_geom_poses(self._rec_geom_names, pos, quat)
         for name, mesh in meshes.items():
-            normals = mesh.vertex_normals if len(mesh.faces) else None
             if self.skin_kind == "tracked":
                 if name not in self._topology_logged:
                     rec.log_skin_topology(name, mesh.faces)
                     self._topology_logged.add(name)
                 rec.log_skin_positions(name, mesh.vertices, self.skins[name].normals)
             else:
-                rec.log_skin(name, mesh.vertices, mesh.faces, normals)
+                rec.log_skin(name, mesh.vertices, mesh.faces,
+                             mesh.vertex_normals if len(mesh.faces) else None)
         L = self.layer
         pts = L.prims[L.prims[:, 0] == 0, 1:4]
         rad = L.prims[L.prims[:, 0] == 0, 10]
