@@ -54,6 +54,18 @@ def kernel_eval(row, r):
     return v, d
 
 
+@nb.njit(cache=True, inline="always")
+def _cell_index(x, n):
+    """Cell index of a grid coordinate x (cells), clamped to [0, n - 1]; NaN gives 0.
+
+    The clamp happens on the float: casting NaN or a value beyond int64 is undefined."""
+    if not x >= 0.0:
+        return 0
+    if x >= n - 1:
+        return n - 1
+    return int(x)
+
+
 @nb.njit(cache=True)
 def build_grid(prims, prim_skel, kern, eps):
     """Uniform culling grid over the primitives' supports.
@@ -114,8 +126,8 @@ def build_grid(prims, prim_skel, kern, eps):
     h = np.median(reach) * _CELL_PER_RADIUS
     span = max(ghi[0] - glo[0], max(ghi[1] - glo[1], ghi[2] - glo[2]))
     h = max(h, span / _MAX_CELLS_PER_AXIS, 1e-9)
-    for a in range(3):
-        dims[a] = max(1, int(math.ceil((ghi[a] - glo[a]) / h)))
+    for a in range(3):  # clamped before the cast: a NaN or inf extent gives one cell
+        dims[a] = max(1, _cell_index(np.ceil((ghi[a] - glo[a]) / h), _MAX_CELLS_PER_AXIS + 1))
     geo[0], geo[1], geo[2], geo[3] = glo[0], glo[1], glo[2], 1.0 / h
     ncell = dims[0] * dims[1] * dims[2]
     counts = np.zeros(ncell + 1, dtype=np.int64)
@@ -126,12 +138,12 @@ def build_grid(prims, prim_skel, kern, eps):
             items = np.empty(counts[ncell], dtype=np.int64)
             fill = counts[:-1].copy()
         for p in range(P):
-            i0 = int((lo[p, 0] - glo[0]) / h)
-            j0 = int((lo[p, 1] - glo[1]) / h)
-            k0 = int((lo[p, 2] - glo[2]) / h)
-            i1 = min(int((hi[p, 0] - glo[0]) / h), dims[0] - 1)
-            j1 = min(int((hi[p, 1] - glo[1]) / h), dims[1] - 1)
-            k1 = min(int((hi[p, 2] - glo[2]) / h), dims[2] - 1)
+            i0 = _cell_index((lo[p, 0] - glo[0]) / h, dims[0])
+            j0 = _cell_index((lo[p, 1] - glo[1]) / h, dims[1])
+            k0 = _cell_index((lo[p, 2] - glo[2]) / h, dims[2])
+            i1 = _cell_index((hi[p, 0] - glo[0]) / h, dims[0])
+            j1 = _cell_index((hi[p, 1] - glo[1]) / h, dims[1])
+            k1 = _cell_index((hi[p, 2] - glo[2]) / h, dims[2])
             for i in range(i0, i1 + 1):
                 for j in range(j0, j1 + 1):
                     for k in range(k0, k1 + 1):
@@ -354,6 +366,11 @@ class Layer:
             raise SpecError(
                 f"layer.set_frames: expected frame_pos ({self.n_frames}, 3) and frame_mat "
                 f"({self.n_frames}, 3, 3), got {pos.shape} and {mat.shape}")
+        for what, a in (("frame_pos", pos), ("frame_mat", mat)):
+            if not np.all(np.isfinite(a)):  # compiled code bins and indexes by these
+                bad = np.argwhere(~np.isfinite(a))[0]
+                raise SpecError(f"layer.set_frames: expected finite {what}, got "
+                                f"{a[tuple(bad)]} at frame {bad[0]}")
         self.frame_pos = pos
         self.frame_mat = mat
         self._update_world()
@@ -363,7 +380,10 @@ class Layer:
         eps = np.asarray(eps, dtype=float)
         if eps.shape != (self.n_skeletons,) or not np.all(np.isfinite(eps)):
             raise SpecError(f"layer.set_eps: expected ({self.n_skeletons},) finite values, got "
-                            f"shape {eps.shape}")
+                            f"shape {eps.shape}"
+                            + ("" if eps.shape != (self.n_skeletons,) else
+                               f" with {eps[~np.isfinite(eps)][0]} for skeleton "
+                               f"{self.names[int(np.argmax(~np.isfinite(eps)))]!r}"))
         self.eps = eps.copy()
         self._update_grid()
 

@@ -116,7 +116,11 @@ def _grid(layer: Layer, part, resolution: int, block: int):
     lo, hi = layer.part_bounds(part)
     ext = hi - lo
     h = float(ext.max()) / resolution
-    nblocks = np.ceil((ext + 2.0 * h) / (h * block)).astype(np.int64)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and math.isfinite(h) and h > 0):
+        # NaN or inf cast to int64 would size and index the compiled kernels' arrays
+        raise SpecError(f"skin: part {layer.part(part).name!r} has a "
+                        f"non-finite or empty support box {lo.tolist()}..{hi.tolist()}")
+    nblocks = np.ceil(np.minimum((ext + 2.0 * h) / (h * block), resolution + 2)).astype(np.int64)
     centre = 0.5 * (lo + hi)
     origin = centre - 0.5 * nblocks * block * h
     return origin, h, nblocks
