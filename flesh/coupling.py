@@ -15,6 +15,7 @@ All values are world frame, SI (N, N m, m, m/s).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -363,9 +364,19 @@ def resolve_channels(model, tracks, source: str = "tracks") -> Channels:
         return i
 
     ctrl, qpos, mocap = [], [], []
+    heads = ("ctrl", "qpos", "mocap")
     for channel, tr in tracks.items():
-        head, _, rest = channel.partition("/")
+        head, slash, rest = channel.partition("/")
         shape = tuple(getattr(tr, "value_shape", ()))
+        if head in heads and not rest:
+            raise SceneError(f"{source}: channel {channel!r}: expected a name after "
+                             f"'{head}/', got none")
+        close = difflib.get_close_matches(head.lower(), heads, 1, 0.6)
+        if head not in heads and slash and close:
+            # a free channel (volume targets) must not be a typo of a MuJoCo channel head
+            raise SceneError(f"{source}: channel {channel!r}: unknown channel head {head!r}; "
+                             f"did you mean '{close[0]}/'? (heads: ctrl/, qpos/, mocap/; "
+                             f"a free channel needs a name unlike these)")
         if head == "ctrl" and rest:
             ctrl.append((tr, lookup(mujoco.mjtObj.mjOBJ_ACTUATOR, rest, "actuator", channel)))
         elif head == "qpos" and rest:
@@ -487,12 +498,6 @@ def warning_counts(data) -> np.ndarray:
     return np.array(data.warning.number, dtype=np.int64)  # one read (a loop costs ~65 us)
 
 
-def state_is_finite(data) -> bool:
-    """False when MuJoCo's state holds NaN or inf (divergence)."""
-    return bool(np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))
-                and np.all(np.isfinite(data.qacc)))
-
-
 def geom_poses(data, geom_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """World positions (G, 3) and quaternions (G, 4, wxyz) of geoms, for recording."""
     import mujoco
@@ -506,3 +511,44 @@ def geom_poses(data, geom_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def body_xipos(data) -> np.ndarray:
     """(nbody, 3) world centres of mass, m (the point ``xfrc_applied`` acts at)."""
     return data.xipos
+
+
+def first_invalid(model, data, fields=("ctrl", "mocap_pos", "mocap_quat", "qpos", "qvel",
+                                       "qacc", "xfrc_applied"), bound=math.inf) -> str | None:
+    """The first NaN, inf or value beyond ``+-bound`` among MuJoCo's inputs and state, named,
+    or None when all are valid.
+
+    Args:
+        fields: ``MjData`` arrays to check, in this order.
+        bound: largest magnitude accepted.
+
+    Returns:
+        e.g. ``"mocap_pos[0] of body 'target' = inf"``.
+    """
+    import mujoco
+
+    def body(b):
+        return f"body {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(b))!r}"
+
+    def joint(j):
+        return f"joint {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(j))!r}"
+
+    owners = {
+        "ctrl": lambda i: "actuator "
+        f"{mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i)!r}",
+        "mocap_pos": lambda i: body(np.nonzero(model.body_mocapid == i)[0][0]),
+        "mocap_quat": lambda i: body(np.nonzero(model.body_mocapid == i)[0][0]),
+        "qpos": lambda i: joint(np.nonzero(model.jnt_qposadr <= i)[0][-1]),
+        "qvel": lambda i: joint(model.dof_jntid[i]),
+        "qacc": lambda i: joint(model.dof_jntid[i]),
+        "xfrc_applied": body,
+    }
+    for name in fields:
+        a = np.asarray(getattr(data, name))
+        bad = ~np.isfinite(a) | (np.abs(a) > bound)
+        if bad.any():
+            idx = np.argwhere(bad)[0]
+            return (f"{name}[{int(idx[0])}] of {owners[name](int(idx[0]))} = "
+                    f"{a[tuple(idx)]}")
+    return None
+

@@ -14,7 +14,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
@@ -23,15 +23,20 @@ import numpy as np
 from flesh import coupling
 from flesh.contact import ContactParams, ContactSolver, Material
 from flesh.deform import DeformParams
-from flesh.errors import SimulationError, SpecError
+from flesh.errors import FleshError, SimulationError, SpecError
 from flesh.polygonize import TrackedSkin, skin_part
 from flesh.scene import Scene
+from flesh.spec import MAX_RESOLUTION, MIN_FPS, MIN_RESOLUTION
+from flesh.summary import RunSummary
 from flesh.tracks import keys_to_tracks
 from flesh.volume import LocalVolumes, VolumeController
 
 log = logging.getLogger(__name__)
 
 EXPORT_FORMATS = ("ply", "glb", "obj")
+MAX_COORD = 1e10  # m: MuJoCo's mjMAXVAL, beyond which it resets a diverged state
+WATCHDOG_EXTENTS = 10.0  # energy watchdog: the whole mass lifted by, or moving at (per
+# second), this many model extents is far beyond what any bundled input injects
 
 
 @dataclass
@@ -62,33 +67,6 @@ class FrameReport:
     def energy(self) -> float:
         """Mechanical energy: kinetic + gravity/springs + elastic contact potential, J."""
         return self.kinetic + self.potential + self.contact_potential
-
-
-@dataclass
-class RunSummary:
-    """The end-of-run table (also written as JSON by ``flesh run --summary``)."""
-
-    scene: str
-    frames: int = 0
-    steps: int = 0
-    sim_time: float = 0.0
-    wall_time: float = 0.0
-    volume_drift: dict = field(default_factory=dict)
-    max_penetration: float = 0.0
-    max_force: float = 0.0
-    warnings: int = 0
-    stopped: str | None = None
-    recording: str | None = None
-
-    @property
-    def real_time_factor(self) -> float:
-        return self.sim_time / self.wall_time if self.wall_time > 0 else math.inf
-
-    def as_dict(self) -> dict:
-        d = {k: getattr(self, k) for k in self.__dataclass_fields__}
-        d["real_time_factor"] = self.real_time_factor
-        d["frames_per_second"] = self.frames / self.wall_time if self.wall_time > 0 else None
-        return d
 
 
 def deform_params(scene: Scene, c: float) -> DeformParams | None:
@@ -127,14 +105,22 @@ class Simulation:
         self.layer = scene.layer
         self.recorder = recorder
         self.fps = float(fps if fps is not None else scene.render.fps)
-        if not (math.isfinite(self.fps) and self.fps > 0):
-            raise SpecError(f"fps must be a number > 0, got {fps!r}")
         dt = float(self.model.opt.timestep)
+        if not (math.isfinite(self.fps) and MIN_FPS <= self.fps <= 1.0 / dt):
+            where = "fps" if fps is not None else f"{scene.toml_path}: [render].fps"
+            raise SpecError(f"{where}: expected a number in [{MIN_FPS:g}, {1.0 / dt:g}] (at "
+                            f"most the physics rate 1/timestep), got {self.fps:g}")
+        # nominal; frame k renders at the step nearest (k + 1) / fps (see render_frame)
         self.steps_per_frame = max(1, round(1.0 / (self.fps * dt)))
         self.skin_kind = skin or scene.render.skin
         if self.skin_kind not in ("tracked", "marching_cubes"):
             raise SpecError(f"skin must be 'tracked' or 'marching_cubes', got {self.skin_kind!r}")
-        self.resolution = int(resolution or scene.render.resolution)
+        self.resolution = resolution if resolution is not None else scene.render.resolution
+        if (not isinstance(self.resolution, int | np.integer)
+                or not MIN_RESOLUTION <= self.resolution <= MAX_RESOLUTION):
+            raise SpecError(f"skin resolution must be an integer in [{MIN_RESOLUTION}, "
+                            f"{MAX_RESOLUTION}], got {self.resolution!r}")
+        self.resolution = int(self.resolution)
         if export_format not in EXPORT_FORMATS:
             raise SpecError(f"export format must be one of {EXPORT_FORMATS}, got {export_format!r}")
         self.export_dir = Path(export_dir) if export_dir is not None else None
@@ -144,7 +130,10 @@ class Simulation:
 
         # tracks: MJCF keys, track files, visemes, a motion clip (names resolved once, here)
         tracks = dict(scene.tracks)
-        if self.model.nkey >= 2 and not tracks and scene.motion is None:
+        if (self.model.nkey >= 2 and not tracks and scene.motion is None
+                and np.all(np.diff(self.model.key_time) > 0)):
+            # keys at increasing times are an animation; equal times (e.g. the snapshots of
+            # <size nkey="5"/>) are poses to reset to, not a track
             tracks.update(self._key_channels())
         self.channels = coupling.resolve_channels(self.model, tracks, scene.name)
         self.free_tracks = tracks
@@ -195,12 +184,19 @@ class Simulation:
 
             self.substance = Substance(self.layer, scene.substance)
         self._warn0 = coupling.warning_counts(self.data)
+        kin, pot = coupling.mechanical_energy(self.model, self.data)
+        self._energy0 = kin + pot
+        lift = WATCHDOG_EXTENTS * float(self.model.stat.extent)
+        self._energy_limit = float(np.sum(self.model.body_mass)) * (
+            float(np.linalg.norm(self.model.opt.gravity)) * lift + 0.5 * lift**2)
         self.step_count = 0
+        self._step_time = 0.0
+        self._failed = (0, 0.0)  # (step, time) of the failure that stopped the run
         self.frame = 0
         self.patches: list = []
         self._frame_pen = 0.0
         self._frame_force = 0.0
-        self.summary = RunSummary(scene.name)
+        self.summary = RunSummary(scene.name, scene_file=str(scene.xml_path))
         self._topology_logged = set()
         if self.recorder is not None:
             self._record_static()
@@ -254,6 +250,12 @@ class Simulation:
 
     def _pose_layer(self) -> None:
         pos, mat = coupling.read_frames(self.data, self.scene.frame_body)
+        bad = ~(np.abs(pos) <= MAX_COORD).all(axis=1)  # NaN too
+        if np.any(bad):
+            b = int(self.scene.frame_body[int(np.argmax(bad))])
+            name = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, b)
+            raise self._failure(f"frame of body {name!r} at {pos[bad][0].tolist()} m, expected "
+                                f"finite coordinates within +-{MAX_COORD:g} m")
         self.layer.set_frames(pos, mat)
 
     # -- the step (section 2.3) ----------------------------------------------------------
@@ -266,11 +268,59 @@ class Simulation:
         Raises:
             SimulationError: MuJoCo raised a warning or the state is not finite.
         """
+        d = self.data
+        self._step_time = float(d.time)  # MuJoCo resets d.time when it diverges
+        try:
+            return self._step()
+        except SimulationError:
+            raise
+        except FleshError as exc:  # a state that became invalid mid-run
+            raise self._failure(str(exc)) from exc
+
+    def _failure(self, what: str, frame: int | None = None) -> SimulationError:
+        """The error of the running step (``frame`` None) or of rendering ``frame``; the
+        step and time are kept for the summary."""
+        if frame is None:
+            self._failed = (self.step_count + 1, self._step_time)
+            where = f"at step {self._failed[0]}"
+        else:
+            self._failed = (self.step_count, float(self.data.time))
+            where = f"at frame {frame}, step {self._failed[0]}"
+        return SimulationError(f"{self.scene.name}: {where} (t = {self._failed[1]:.4f} s): "
+                               f"{what}")
+
+    def _check_finite(self, fields, stage: str, bound: float = math.inf) -> None:
+        bad = coupling.first_invalid(self.model, self.data, fields, bound)
+        if bad is not None:
+            limit = "" if bound == math.inf else f", expected finite within +-{bound:g}"
+            raise self._failure(f"invalid {bad} {stage}{limit}")
+
+    def _check_eps(self, frame: int | None = None) -> None:
+        """eps enters every compiled kernel; a translation beyond the support is garbage."""
+        bad = ~(np.abs(self.layer.eps) <= self.layer.R)  # NaN too
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            raise self._failure(f"eps of skeleton {self.layer.names[i]!r} = "
+                                f"{self.layer.eps[i]}, expected a finite value within "
+                                f"+-{self.layer.R[i]:g} m (its support radius R)", frame)
+
+    def _step(self) -> list:
         m, d = self.model, self.data
+        self._check_eps()
         self._apply_inputs(d.time)
+        self._check_finite(("ctrl", "mocap_pos", "mocap_quat", "qpos", "qvel"),
+                           "after the tracks", MAX_COORD)
         mujoco.mj_step1(m, d)
+        self._check_warnings()
+        self._check_finite(("qpos", "qvel"), "after mj_step1")
         self._pose_layer()
         obstacles = coupling.read_obstacles(m, d, self.obstacle_desc, self._obstacles)
+        for ob in obstacles:  # they enter the compiled contact kernels
+            if not (np.all(np.abs(ob.pos) <= MAX_COORD) and np.all(np.isfinite(ob.mat))
+                    and np.all(np.isfinite(ob.vel)) and np.all(np.isfinite(ob.angvel))):
+                raise self._failure(f"obstacle {ob.name!r} at {ob.pos.tolist()} m has an "
+                                    f"invalid pose or velocity (expected finite, within "
+                                    f"+-{MAX_COORD:g} m)")
         vel = coupling.body_velocities(m, d, self.skeleton_body)  # each skeleton's body
         patches = self.contact.step([vel], obstacles)
         wrench = self._wrenches(patches)
@@ -283,12 +333,14 @@ class Simulation:
             wrench[ids, 0:3] += frc
             self._regraph(lambda: self.substance.fuse(self.layer, patches))
         coupling.write_xfrc(d, self.owned_bodies, wrench)
+        self._check_finite(("xfrc_applied",), "(the contact and substance forces)")
         if self.controller is not None and self.volume_rate == "physics":
             self._control_volumes(float(m.opt.timestep))
-        t_before = float(d.time)
+        self._check_eps()
         mujoco.mj_step2(m, d)
+        self._check_warnings()
+        self._check_finite(("qpos", "qvel", "qacc"), "after mj_step2")
         self.step_count += 1
-        self._check(t_before)
         if self.scene.kinematic and self.scene.motion is not None:
             # the clip, not the reaction forces, says where the base is (section 2.3's last
             # paragraph): undo what integration did to the posed joints
@@ -321,20 +373,17 @@ class Simulation:
                         xipos, side.body[keep], side.point[keep], side.force[keep])
         return wrench
 
-    def _check(self, t: float) -> None:
-        """Raise on a new MuJoCo warning or a non-finite state (MuJoCo resets the state when
-        it diverges, so ``t`` is the time at the start of the failed step)."""
+    def _check_warnings(self) -> None:
+        """Raise on a new MuJoCo warning (MuJoCo resets the state when it diverges: the
+        message gives the time at the start of the failed step)."""
         w = coupling.warning_counts(self.data)
         new = np.nonzero(w > self._warn0)[0]
         if new.size:
             names = [mujoco.mjtWarning(int(i)).name for i in new]
             self.summary.warnings += int((w - self._warn0)[new].sum())
-            raise SimulationError(f"{self.scene.name}: MuJoCo warning {', '.join(names)} at step "
-                                  f"{self.step_count} (t = {t:.4f} s); the simulation diverged "
-                                  "(try a smaller timestep or softer contact)")
-        if not coupling.state_is_finite(self.data):
-            raise SimulationError(f"{self.scene.name}: non-finite state at step "
-                                  f"{self.step_count} (t = {t:.4f} s)")
+            self._warn0 = w
+            raise self._failure(f"MuJoCo warning {', '.join(names)}; the simulation diverged "
+                                "(try a smaller timestep or softer contact)")
 
     # -- volumes (section 4.2) -----------------------------------------------------------
     def _targets(self, t: float) -> np.ndarray:
@@ -352,16 +401,38 @@ class Simulation:
 
     # -- a rendered frame ----------------------------------------------------------------
     def render_frame(self) -> FrameReport:
-        """Run ``steps_per_frame`` physics steps, then volumes, skins and the recording."""
+        """Run the physics steps up to frame k's time, then volumes, skins and recording.
+
+        Frame k renders at the physics step nearest ``(k + 1) / fps``: the number of steps
+        between frames varies by one when ``1 / (fps timestep)`` is not whole, and frame times
+        never drift from the render rate (lip-sync against audio).
+
+        Raises:
+            SimulationError: a step diverged, or a state turned invalid (step and time named).
+        """
         self._frame_pen = 0.0
         self._frame_force = 0.0
-        for _ in range(self.steps_per_frame):
+        dt = float(self.model.opt.timestep)
+        n = self.frame_step(self.frame + 1) - self.frame_step(self.frame)
+        for _ in range(n):
             self.step()
-        dt_frame = self.steps_per_frame * float(self.model.opt.timestep)
+        try:
+            return self._render(n * dt)
+        except SimulationError:
+            raise
+        except FleshError as exc:
+            raise self._failure(str(exc), self.frame) from exc
+
+    def frame_step(self, k: int) -> int:
+        """Physics steps before frame k - 1 renders: the step nearest ``k / fps``."""
+        return round(k / (self.fps * float(self.model.opt.timestep)))
+
+    def _render(self, dt_frame: float) -> FrameReport:
         if self.substance is not None:  # split groups whose surface broke apart
             self._regraph(lambda: self.substance.separate(self.layer))
         if self.controller is not None and self.volume_rate == "render":
             vol = self._control_volumes(dt_frame)
+            self._check_eps(self.frame)
         else:
             vol = self.volumes.compute(self.layer)
         part_vol = self.volumes.part_volumes(self.layer, vol)
@@ -369,6 +440,12 @@ class Simulation:
         report = FrameReport(self.frame, float(self.data.time), part_vol, self._frame_pen,
                              self._frame_force, kin, pot, self._contact_potential(),
                              len(self.patches))
+        if report.energy - self._energy0 > self._energy_limit:
+            raise self._failure(
+                f"mechanical energy rose by {report.energy - self._energy0:.3g} J, beyond the "
+                f"{self._energy_limit:.3g} J of the whole mass lifted, or moving per second, "
+                f"by {WATCHDOG_EXTENTS:g} model extents; the simulation is unstable (try a "
+                "smaller timestep or softer contact)", self.frame)
         meshes = self._skins()
         if self.recorder is not None:
             self._record(report, meshes)
@@ -480,12 +557,14 @@ class Simulation:
         return float(np.median(self.layer.e)) / max(weight / 10.0, 1e-9)
 
     # -- a run ---------------------------------------------------------------------------
-    def run(self, frames: int, progress=None) -> RunSummary:
+    def run(self, frames: int, progress=None, stop=None) -> RunSummary:
         """Render ``frames`` frames; stop cleanly on divergence (the summary says where).
 
         Args:
             frames: number of rendered frames.
             progress: callable(frame_index) after each frame, or None.
+            stop: callable() -> reason or None, asked after each frame (e.g. a signal came):
+                a reason stops the run after that frame, ``summary.stopped = reason``.
 
         Returns:
             The summary; ``summary.stopped`` holds the divergence message if any.
@@ -496,11 +575,25 @@ class Simulation:
                 self.render_frame()
                 if progress is not None:
                     progress(self.frame)
+                reason = stop() if stop is not None else None
+                if reason:
+                    self.summary.stopped = reason
+                    break
         except SimulationError as exc:
-            self.summary.stopped = str(exc)
+            self._summarise_failure(str(exc))
         finally:
             self.summary.wall_time = time.perf_counter() - t0
         return self.summary
+
+    def _summarise_failure(self, message: str) -> None:
+        """The summary of a stopped run covers the failing frame's steps too."""
+        s = self.summary
+        s.stopped = message
+        s.stopped_step, s.stopped_time = self._failed
+        s.steps = s.stopped_step
+        s.sim_time = s.stopped_time
+        s.max_penetration = max(s.max_penetration, self._frame_pen)
+        s.max_force = max(s.max_force, self._frame_force)
 
 
 def _component(track, index):

@@ -1,0 +1,65 @@
+"""Fault injection for the reliability tests: corrupt one quantity at one physics step.
+
+Run as ``python tests/faults.py KIND VALUE STEP -- FLESH-RUN-ARGS...`` (a subprocess, e.g.
+under ``NUMBA_BOUNDSCHECK=1``), or call :func:`inject` in-process before ``flesh.cli.main``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+
+import numpy as np
+
+KINDS = ("qpos", "qvel", "eps", "frames", "wrench")
+
+
+@contextlib.contextmanager
+def inject(kind: str, value: float, step: int):
+    """While active, every Simulation writes ``value`` into ``kind`` at physics step ``step``
+    (1-based): MuJoCo's qpos/qvel before the step, the layer's eps (bypassing ``set_eps``),
+    the frames read from MuJoCo, or the wrenches written to ``xfrc_applied``."""
+    from flesh import coupling, sim
+
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    orig_step, orig_frames, orig_wrench = (sim.Simulation._step, coupling.read_frames,
+                                           sim.Simulation._wrenches)
+    state = {"now": False}
+
+    def _step(self):
+        state["now"] = self.step_count + 1 == step
+        if state["now"] and kind in ("qpos", "qvel"):
+            getattr(self.data, kind)[:] = value
+        if state["now"] and kind == "eps":
+            self.layer.eps[:] = value
+        return orig_step(self)
+
+    def read_frames(data, frame_body):
+        pos, mat = orig_frames(data, frame_body)
+        if state["now"] and kind == "frames":
+            pos = np.full_like(pos, value)
+        return pos, mat
+
+    def _wrenches(self, patches):
+        w = orig_wrench(self, patches)
+        if state["now"] and kind == "wrench":
+            w = w.copy()
+            w[self.owned_bodies] = value
+        return w
+
+    sim.Simulation._step, coupling.read_frames = _step, read_frames
+    sim.Simulation._wrenches = _wrenches
+    try:
+        yield
+    finally:
+        sim.Simulation._step, coupling.read_frames = orig_step, orig_frames
+        sim.Simulation._wrenches = orig_wrench
+
+
+if __name__ == "__main__":
+    from flesh.cli import main
+
+    kind, value, step = sys.argv[1], float(sys.argv[2]), int(sys.argv[3])
+    with inject(kind, value, step):
+        sys.exit(main(sys.argv[5:]))
