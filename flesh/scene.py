@@ -45,8 +45,10 @@ from __future__ import annotations
 import difflib
 import importlib.resources
 import logging
+import math
 import os
 import tempfile
+from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -55,6 +57,7 @@ import mujoco
 import numpy as np
 
 from flesh.blending import build_graph
+from flesh.coupling import resolve_channels
 from flesh.errors import SceneError, SpecError
 from flesh.field import Layer
 from flesh.fleshpoints import FleshPoint, add_flesh_points
@@ -68,6 +71,7 @@ from flesh.spec import (
     VolumeSpec,
     default_spec,
     load_spec,
+    read_utf8,
     show,
 )
 from flesh.tracks import MotionClip, Track, VisemeTrack, load_track_file
@@ -179,8 +183,13 @@ def scene_description(path) -> str:
 
 
 def _resolve_path(path) -> tuple[Path, Path | None]:
+    """The MJCF and its TOML (None when there is none) for a path or a bundled scene name.
+
+    An existing file wins; a bare name that is not a file (nothing there, or a folder such
+    as the one ``--export ball`` leaves) is a bundled scene name.
+    """
     p = Path(path)
-    if not p.exists() and p.suffix == "" and len(p.parts) == 1:
+    if not p.is_file() and p.suffix == "" and len(p.parts) == 1:
         scenes = bundled_scenes()
         if p.name in scenes:
             p = scenes[p.name]
@@ -190,8 +199,12 @@ def _resolve_path(path) -> tuple[Path, Path | None]:
     if p.suffix.lower() == ".toml":
         p = p.with_suffix(".xml")
     if not p.is_file():
-        raise SceneError(f"{p}: no such MJCF file")
+        what = "is a directory, not" if p.is_dir() else "no such"
+        raise SceneError(f"{p}: {what} MJCF file")
     t = p.with_suffix(".toml")
+    if os.path.lexists(t) and not t.is_file():  # never auto-coat in place of a broken TOML
+        what = "a directory" if t.is_dir() else "a broken link"
+        raise SceneError(f"{t}: expected the scene's layer description file, got {what}")
     return p, (t if t.is_file() else None)
 
 
@@ -300,6 +313,7 @@ class _Raw:
     stiffness: float | None = None
     group: str | None = None
     tree_parent: int | None = None  # blend-tree parent body for flesh points
+    group_key: str | None = None  # the TOML key that named ``group`` explicitly
 
 
 def _collect(model, spec: Spec, label: str, fps: tuple[FleshPoint, ...]) -> list[_Raw]:
@@ -354,7 +368,8 @@ def _collect(model, spec: Spec, label: str, fps: tuple[FleshPoint, ...]) -> list
                              f"{sp.key}.parent")
             raws.append(_Raw(fp.name, "point", b, np.zeros((1, 3)), None, sp.thickness,
                              sp.key, group=sp.group or _body_group(model, parent),
-                             tree_parent=parent))
+                             tree_parent=parent,
+                             group_key=f"{sp.key}.group" if sp.group else None))
     seen: dict[str, str] = {}
     for r in raws:
         if r.name in seen:
@@ -401,6 +416,15 @@ def _build_layer(model, spec: Spec, label: str, raws: list[_Raw]):
                                  f"group {show(listed[m])}")
             listed[m] = g
         groups[g] = list(members)
+    named = Counter(r.group for r in raws if r.group_key is not None and r.name not in listed)
+    known = set(groups) | {r.group or _body_group(model, r.body) for r in raws
+                           if r.group_key is None and r.name not in listed}
+    known |= {g for g, n in named.items() if n >= 2}  # a group made of flesh points
+    for r in raws:  # a group named explicitly must exist: a typo must not make a new group
+        if r.group_key is not None and r.name not in listed and r.group not in known:
+            raise SceneError(f"{label}: {r.group_key}: unknown group {show(r.group)}"
+                             f"{_close(r.group, known)} (groups: {', '.join(sorted(known))}; "
+                             f"a group of one flesh point is declared in [groups])")
     for r in raws:
         if r.name not in listed:
             g = r.group or _body_group(model, r.body)
@@ -481,6 +505,31 @@ def _collisions(model, spec: Spec, label: str, carriers: np.ndarray):
     return (np.nonzero(coated)[0].astype(np.int64), np.nonzero(obstacle)[0].astype(np.int64))
 
 
+def _keyed(label: str, key: str, load, *args, **kwargs):
+    """``load(*args, **kwargs)``; its SceneError names the TOML file and key first."""
+    try:
+        return load(*args, **kwargs)
+    except SceneError as e:
+        raise SceneError(f"{label}: {key}: {e}") from e
+
+
+def _check_clip_quaternions(model, motion, where: str) -> None:
+    """A free or ball joint's quaternion in every clip frame must have a length (a zero
+    quaternion is no rotation at all, and normalising it gives NaN)."""
+    for j in range(model.njnt):
+        t = int(model.jnt_type[j])
+        if t not in (mujoco.mjtJoint.mjJNT_FREE, mujoco.mjtJoint.mjJNT_BALL):
+            continue
+        a = int(model.jnt_qposadr[j]) + (3 if t == mujoco.mjtJoint.mjJNT_FREE else 0)
+        norm = np.linalg.norm(motion.track.values[:, a:a + 4], axis=1)
+        bad = np.nonzero(~(norm > 1e-9))[0]
+        if bad.size:
+            raise SceneError(f"{where}: frame {int(bad[0])}: the quaternion of joint "
+                             f"{show(_name(model, mujoco.mjtObj.mjOBJ_JOINT, j))} (columns "
+                             f"{a}..{a + 3}) must have a non-zero length, got "
+                             f"{motion.track.values[bad[0], a:a + 4].tolist()}")
+
+
 def _base_qpos_adr(model, fps: tuple[FleshPoint, ...]) -> np.ndarray:
     flesh = {j for p in fps for j in p.joint_names}
     adr = []
@@ -510,11 +559,12 @@ def load_scene(path, *, spec: Spec | None = None) -> Scene:
     else:
         toml_path = spec.path
     label = str(toml_path) if toml_path is not None else str(xml_path)
+    read_utf8(xml_path, "MJCF")  # MuJoCo's parse error would not say why
     model0 = _compile_file(xml_path)  # MuJoCo's own messages for a malformed file
     fps: tuple[FleshPoint, ...] = ()
     model = model0
     if spec.flesh_points:
-        xml = xml_path.read_text(encoding="utf-8")
+        xml = read_utf8(xml_path, "MJCF")
         try:
             xml, recs = add_flesh_points(xml, [p.as_kwargs() for p in spec.flesh_points])
         except (SceneError, SpecError) as e:
@@ -529,17 +579,22 @@ def load_scene(path, *, spec: Spec | None = None) -> Scene:
     tr = spec.tracks
     tracks: dict[str, Track] = {}
     for f in tr.files:
-        for ch, t in load_track_file(f, interp=tr.interp, ends=tr.ends).items():
+        loaded = _keyed(label, "[tracks].files", load_track_file, f, interp=tr.interp,
+                        ends=tr.ends)
+        resolve_channels(model, loaded, f"{label}: [tracks].files: {f}")  # name the file
+        for ch, t in loaded.items():
             if ch in tracks:
                 raise SceneError(f"{label}: [tracks].files: channel {show(ch)} of {f} is "
                                  f"already defined by an earlier file")
             tracks[ch] = t
     motion = None
     if tr.motion is not None:
-        motion = MotionClip.load(tr.motion, fps=tr.fps, interp=tr.interp, ends=tr.ends)
+        motion = _keyed(label, "[tracks].motion", MotionClip.load, tr.motion, fps=tr.fps,
+                        interp=tr.interp, ends=tr.ends)
         if motion.nq != model0.nq:
             raise SceneError(f"{label}: [tracks].motion: {tr.motion} has {motion.nq} qpos "
                              f"columns, expected the MJCF's nq = {model0.nq}")
+        _check_clip_quaternions(model0, motion, f"{label}: [tracks].motion: {tr.motion}")
     targets = []
     for t in spec.volume.targets:
         if t.skeleton not in layer.names:
@@ -550,7 +605,8 @@ def load_scene(path, *, spec: Spec | None = None) -> Scene:
                              f"{_close(t.track, tracks)} (channels: {', '.join(tracks)})")
         targets.append((layer.names.index(t.skeleton), t.track))
     vs = spec.visemes
-    visemes = VisemeTrack.load(vs.file) if vs.file is not None else None
+    visemes = (_keyed(label, "[visemes].file", VisemeTrack.load, vs.file)
+               if vs.file is not None else None)
     mocap = []
     for i, cp in enumerate(vs.control_points):
         b = _lookup(model, mujoco.mjtObj.mjOBJ_BODY, "body", cp, label,
@@ -569,6 +625,7 @@ def load_scene(path, *, spec: Spec | None = None) -> Scene:
                                  f"{show(gname)}{_close(gname, gnames)} (groups: "
                                  f"{', '.join(gnames[:12])}{'...' if len(gnames) > 12 else ''})")
     contact = spec.contact if toml_path is not None else autocoat_contact(model, layer)
+    _check_contact_stability(model, layer, contact, label)
     return Scene(
         name=xml_path.stem, xml_path=xml_path, toml_path=toml_path, spec=spec, model=model,
         layer=layer, frame_body=frame_body, coated_geoms=coated, obstacle_geoms=obstacles,
@@ -582,6 +639,9 @@ def load_scene(path, *, spec: Spec | None = None) -> Scene:
 
 AUTOCOAT_DEPTH = 0.1  # auto-coat: the model's weight on one contact sinks 10 % of a thickness
 AUTOCOAT_ZETA = 0.5  # auto-coat: damping ratio of that contact
+STABILITY_MARGIN = 100.0  # refuse contact beyond 100x the estimated explicit stability limit:
+# an order-of-magnitude estimate (the bundled lips run stably at 12x it, their contacts being
+# shallower than the estimate's); 1e12 Pa on the ball, the absurd run reported, is 6e4x it
 AUTOCOAT_OMEGA_DT = 0.3  # auto-coat: contact frequency x timestep, well inside the explicit
 # stability limit (the reaction goes through xfrc_applied, which MuJoCo integrates explicitly)
 
@@ -596,20 +656,59 @@ def autocoat_contact(model, layer) -> ContactSpec:
     timestep integrates stably for a typical coated body of mass m (``sqrt(K / m) dt <=
     AUTOCOAT_OMEGA_DT``). The damping D gives that contact the ratio ``AUTOCOAT_ZETA``.
     """
-    carriers = np.unique([s.body for s in layer.skeletons if s.body > 0])
-    m = float(np.median(model.body_mass[carriers])) if carriers.size else 1.0
+    m, per_stiffness, area = _contact_scales(model, layer)
     mass = float(np.sum(model.body_mass))
     g = float(np.linalg.norm(model.opt.gravity)) or 9.81
     dt = float(model.opt.timestep)
     e = float(np.median(layer.e))
     k = float(np.median(layer.k))
     delta = AUTOCOAT_DEPTH * e
-    per_stiffness = 2.0 * k * np.pi * e * delta  # K / P
     P = min(mass * g / (k * np.pi * e * delta**2),
-            (AUTOCOAT_OMEGA_DT / dt) ** 2 * m / per_stiffness)
-    area = 2.0 * np.pi * e * delta
-    D = 2.0 * AUTOCOAT_ZETA * np.sqrt(P * per_stiffness * m) / area
+            (AUTOCOAT_OMEGA_DT / dt) ** 2 * (m or 1.0) / per_stiffness)
+    D = 2.0 * AUTOCOAT_ZETA * np.sqrt(P * per_stiffness * (m or 1.0)) / area
     return replace(ContactSpec(), pressure=float(P), damping=float(D))
+
+
+def _contact_scales(model, layer) -> tuple[float, float, float]:
+    """(m, K / P, A): the median mass of the dynamic coated bodies (kg, 0 when none), and
+    the stiffness per unit pressure (N/m per Pa) and the area (m^2) of a point-like
+    contact sunk ``AUTOCOAT_DEPTH`` of a thickness (:func:`autocoat_contact`)."""
+    carriers = np.unique([s.body for s in layer.skeletons if s.body > 0])
+    masses = model.body_mass[carriers] if carriers.size else np.zeros(0)
+    masses = masses[masses > 0]
+    m = float(np.median(masses)) if masses.size else 0.0
+    e = float(np.median(layer.e))
+    k = float(np.median(layer.k))
+    delta = AUTOCOAT_DEPTH * e
+    return m, 2.0 * k * np.pi * e * delta, 2.0 * np.pi * e * delta
+
+
+def contact_stability_limits(model, layer) -> tuple[float, float]:
+    """Largest pressure (Pa per field unit) and damping (Pa s/m) a timestep integrates.
+
+    The reaction goes through ``xfrc_applied``, which MuJoCo integrates explicitly: a contact
+    of stiffness K and damping C on a mass m is stable for ``sqrt(K / m) dt < 2`` and
+    ``C dt / m < 2``, with the contact of :func:`autocoat_contact` (``K = P K/P``,
+    ``C = D A``). That contact is an estimate within an order of magnitude: the returned
+    limits are ``STABILITY_MARGIN`` times its limits. ``inf`` when no coated body is dynamic.
+    """
+    m, per_stiffness, area = _contact_scales(model, layer)
+    if m <= 0:
+        return math.inf, math.inf
+    dt = float(model.opt.timestep)
+    return (STABILITY_MARGIN * (2.0 / dt) ** 2 * m / per_stiffness,
+            STABILITY_MARGIN * 2.0 * m / (area * dt))
+
+
+def _check_contact_stability(model, layer, contact: ContactSpec, label: str) -> None:
+    p_max, d_max = contact_stability_limits(model, layer)
+    for key, v, lim, unit in (("pressure", contact.pressure, p_max, "Pa"),
+                              ("damping", contact.damping, d_max, "Pa s/m")):
+        if v > lim:
+            raise SceneError(f"{label}: [contact].{key}: expected at most {lim:.3g} {unit} (the "
+                             f"explicit-integration stability limit of timestep "
+                             f"{float(model.opt.timestep):g} s for coated bodies of "
+                             f"{_contact_scales(model, layer)[0]:.3g} kg), got {v:g}")
 
 
 def _toml_str(s: str) -> str:

@@ -146,6 +146,14 @@ ENDS = ("clamp", "loop")
 VISEME_NAMES = ("sil", "PP", "FF", "TH", "DD", "kk", "CH", "SS", "nn", "RR", "aa", "E", "I", "O",
                 "U")  # same set as flesh.tracks.VISEMES (not imported: spec stays light)
 MIN_RESOLUTION = 8  # coarser marching-cubes grids cannot resolve a sphere
+# upper bounds of the size-like parameters: what a 2-core machine with a few GB holds
+MAX_RESOLUTION = 512  # skin grid (resolution + pad)^3 float64 samples: about 1.1 GB at 512
+MAX_CONTACT_RESOLUTION = 64  # contact sampling: 64^3 = 262k points (about 25 MB) per box
+MAX_COARSE = 32  # coarse detection grid per axis
+MAX_DURATION = 86_400.0  # s: one simulated day (frames and steps stay far from int overflow)
+MIN_FPS = 1.0  # a slower render rate makes one frame seconds of physics with no output
+MAX_FPS = 10_000.0  # also bounded by the physics rate 1/timestep (flesh.sim)
+MAX_RAYS = 10_000  # rays per skeleton: (n, rays) float64 per march, about 80 kB each
 
 
 # ============================================================================ records
@@ -423,12 +431,14 @@ class _Table:
             raise self.fail(k, what, v)
         return float(v)
 
-    def integer(self, k, default, *, lo=None):
+    def integer(self, k, default, *, lo=None, hi=None, why=""):
         if k not in self.data:
             return default
         v = self.data[k]
-        what = "an integer" + (f" >= {lo}" if lo is not None else "")
-        if not isinstance(v, int) or isinstance(v, bool) or (lo is not None and v < lo):
+        what = "an integer" + (f" >= {lo}" if lo is not None else "") + (
+            f"{' and' if lo is not None else ''} <= {hi}{why}" if hi is not None else "")
+        if (not isinstance(v, int) or isinstance(v, bool) or (lo is not None and v < lo)
+                or (hi is not None and v > hi)):
             raise self.fail(k, what, v)
         return int(v)
 
@@ -593,8 +603,9 @@ def _contact(f, d) -> ContactSpec:
         bulge_peak=t.number("bulge_peak", 0.5, lo=0.0, hi=1.0, lo_open=True, hi_open=True),
         anisotropy=t.boolean("anisotropy", False),
         obstacles=obstacles,
-        resolution=t.integer("resolution", 16, lo=4),
-        coarse=t.integer("coarse", 8, lo=2),
+        resolution=t.integer("resolution", 16, lo=4, hi=MAX_CONTACT_RESOLUTION,
+                             why=" (about resolution^3 sample points per contact)"),
+        coarse=t.integer("coarse", 8, lo=2, hi=MAX_COARSE),
     )
 
 
@@ -609,7 +620,7 @@ def _volume(f, d) -> VolumeSpec:
     return VolumeSpec(
         enabled=t.boolean("enabled", False), alpha=t.number("alpha", 1.0, lo=0.0),
         beta=t.number("beta", 0.0, lo=0.0), rate=t.string("rate", "render", choices=VOLUME_RATES),
-        targets=tuple(targets), rays=t.integer("rays", 100, lo=8))
+        targets=tuple(targets), rays=t.integer("rays", 100, lo=8, hi=MAX_RAYS))
 
 
 def _flesh_point(f, i, d) -> FleshPointSpec:
@@ -635,7 +646,7 @@ def _tracks(f, d, base: Path) -> TracksSpec:
     t = _Table(f, "[tracks]", d, ("files", "motion", "fps", "kinematic", "interp", "ends"))
     files = tuple(base / s for s in t.names("files"))
     motion = t.path("motion", base)
-    fps = t.number("fps", lo=0.0, lo_open=True)
+    fps = t.number("fps", lo=0.0, lo_open=True, hi=1e6)
     if motion is not None and motion.suffix.lower() == ".npy" and fps is None:
         raise SceneError(f"{f}: [tracks].fps: a .npy motion clip needs its frame rate, "
                          f"expected a number > 0, got nothing")
@@ -678,9 +689,10 @@ def _substance(f, d) -> SubstanceSpec | None:
 
 def _render(f, d) -> RenderSpec:
     t = _Table(f, "[render]", d, ("fps", "skin", "resolution"))
-    return RenderSpec(fps=t.number("fps", 60.0, lo=0.0, lo_open=True),
+    return RenderSpec(fps=t.number("fps", 60.0, lo=MIN_FPS, hi=MAX_FPS),
                       skin=t.string("skin", "marching_cubes", choices=SKINS),
-                      resolution=t.integer("resolution", 64, lo=MIN_RESOLUTION))
+                      resolution=t.integer("resolution", 64, lo=MIN_RESOLUTION, hi=MAX_RESOLUTION,
+                                           why=" (about 1 GB of samples at the maximum)"))
 
 
 def parse_spec(doc: Mapping, path: str | Path | None = None) -> Spec:
@@ -720,9 +732,21 @@ def parse_spec(doc: Mapping, path: str | Path | None = None) -> Spec:
         tracks=_tracks(f, doc.get("tracks", {}), base),
         visemes=_visemes(f, doc.get("visemes", {}), base),
         render=_render(f, doc.get("render", {})),
-        duration=sim.number("duration", 4.0, lo=0.0, lo_open=True),
+        duration=sim.number("duration", 4.0, lo=0.0, lo_open=True, hi=MAX_DURATION),
         substance=_substance(f, doc.get("substance")),
     )
+
+
+def read_utf8(path: str | Path, what: str) -> str:
+    """A text file's contents; SceneError naming the file when unreadable or not UTF-8."""
+    p = Path(path)
+    try:
+        return p.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise SceneError(f"{p}: {what} must be UTF-8 text, got byte 0x{e.object[e.start]:02x} "
+                         f"at offset {e.start}") from e
+    except OSError as e:
+        raise SceneError(f"{p}: cannot read the {what}: {e.strerror or e}") from e
 
 
 def load_spec(path: str | Path) -> Spec:
@@ -733,10 +757,7 @@ def load_spec(path: str | Path) -> Spec:
             invalid key (naming the file and the key).
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as e:
-        raise SceneError(f"{p}: cannot read the layer description: {e.strerror or e}") from e
+    text = read_utf8(p, "layer description")
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

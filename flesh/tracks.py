@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from flesh.errors import SceneError, SpecError
+from flesh.spec import read_utf8
 
 __all__ = [
     "ENDS",
@@ -55,6 +56,16 @@ VISEMES = ("sil", "PP", "FF", "TH", "DD", "kk", "CH", "SS", "nn", "RR", "aa", "E
 LOOP_SEAM_RTOL = 1e-9
 """Relative tolerance below which a looping track's last key counts as equal to its first
 (a larger mismatch is a visible jump at every period, so it is logged)."""
+
+
+def _is_number(v: object) -> bool:
+    """An int or float from a JSON document; ``true``/``false`` are not numbers."""
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _numbers(v: object) -> bool:
+    """A number or a (nested) list of numbers, no booleans."""
+    return _is_number(v) or (isinstance(v, list) and all(_numbers(x) for x in v))
 
 
 def _check_mode(name: str, what: str, value: str, allowed: Sequence[str]) -> None:
@@ -326,11 +337,20 @@ def load_track_file(
     raise SceneError(f"{path}: track file suffix must be .csv or .json, got {suffix!r}")
 
 
+def track_file_kind(path: str | Path) -> str:
+    """``"visemes"`` for a viseme JSON (an object with a ``keys`` list and no ``channels``),
+    else ``"channels"``: decided by the document's structure, not by its text."""
+    path = Path(path)
+    if path.suffix.lower() != ".json":
+        return "channels"
+    doc = _load_json_obj(path)
+    if isinstance(doc, dict) and "channels" not in doc and isinstance(doc.get("keys"), list):
+        return "visemes"
+    return "channels"
+
+
 def _read_text(path: Path) -> str:
-    try:
-        return path.read_text(encoding="utf-8")
-    except OSError as e:
-        raise SceneError(f"{path}: cannot read track file: {e}") from e
+    return read_utf8(path, "track file")
 
 
 def _load_csv(path: Path, interp: str, ends: str) -> dict[str, Track]:
@@ -401,6 +421,10 @@ def _load_json(path: Path, interp: str, ends: str) -> dict[str, Track]:
         if unknown:
             raise SceneError(f"{path}: key {key!r} has unknown fields {sorted(unknown)}; "
                              f"allowed: times, values, interp, ends")
+        for field in ("times", "values"):
+            if not isinstance(ch[field], list) or not _numbers(ch[field]):
+                raise SceneError(f"{path}: key '{key}.{field}' must be a list of numbers, got "
+                                 f"{json.dumps(ch[field])[:60]}")
         try:
             times = np.asarray(ch["times"], dtype=np.float64)
             values = np.asarray(ch["values"], dtype=np.float64)
@@ -514,7 +538,7 @@ class VisemeTrack:
             raise SceneError(f"{path}: key 'keys' must be a list of "
                              f"{{time, viseme, weight}} objects")
         fps = doc.get("fps")
-        if fps is not None and (not isinstance(fps, int | float) or not fps > 0):
+        if fps is not None and (not _is_number(fps) or not fps > 0):
             raise SceneError(f"{path}: key 'fps' must be a positive number, got {fps!r}")
         events = []
         for i, k in enumerate(doc["keys"]):
@@ -526,16 +550,16 @@ class VisemeTrack:
             elif "frame" in k:
                 if fps is None:
                     raise SceneError(f"{path}: key '{key}.frame' needs a top-level 'fps'")
-                t = k["frame"] / fps if isinstance(k["frame"], int | float) else None
+                t = k["frame"] / fps if _is_number(k["frame"]) else None
             else:
                 raise SceneError(f"{path}: key '{key}' needs 'time' or 'frame'")
-            if not isinstance(t, int | float) or not math.isfinite(t):
+            if not _is_number(t) or not math.isfinite(t):
                 raise SceneError(f"{path}: key '{key}.time' must be a finite number, got {t!r}")
             if k.get("viseme") not in VISEMES:
                 raise SceneError(f"{path}: key '{key}.viseme': unknown viseme "
                                  f"{k.get('viseme')!r}; valid visemes: {', '.join(VISEMES)}")
             w = k.get("weight", 1.0)
-            if not isinstance(w, int | float) or not math.isfinite(w):
+            if not _is_number(w) or not math.isfinite(w):
                 raise SceneError(f"{path}: key '{key}.weight' must be a finite number, "
                                  f"got {w!r}")
             events.append((float(t), k["viseme"], float(w)))
