@@ -5,8 +5,12 @@
     flesh scenes
     flesh coat MODEL.xml [-o FILE.toml]
 
-Exit codes: 0 success; 2 bad input (a file, a name, a parameter: one line on stderr);
-3 the simulation diverged (the recording up to the last good frame is kept).
+Exit codes: 0 success; 2 bad input (a file, a name, a parameter, an output path: one line on
+stderr, nothing simulated); 3 the run stopped (diverged, non-finite state, energy watchdog: one
+line with the step and time; the recording up to the last good frame and the summary are
+kept); 130 / 143 interrupted by SIGINT / SIGTERM (the current frame finishes, the recording is
+closed, the summary says ``stopped = "interrupted"``); 1 an internal error (a bug: one line,
+``--debug`` shows the traceback).
 """
 
 from __future__ import annotations
@@ -17,16 +21,64 @@ import json
 import logging
 import math
 import os
+import signal
 import sys
 from pathlib import Path
 
+EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
+EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}  # 128 + signal number
+MAX_FRAMES = 10_000_000  # with MAX_DURATION: loops and frame numbers stay small integers
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with flesh's one-line errors (no usage block; ``--help`` shows it)."""
+
+    def error(self, message):
+        raise _ArgError(f"{self.prog}: {message}")
+
+
+class _ArgError(Exception):
+    """A command-line error (argparse's or a bound checked by flesh): exit 2, one line."""
+
+
+class _Interrupt:
+    """SIGINT/SIGTERM handling of ``flesh run``, the same at any moment.
+
+    The handler never raises (code that catches BaseException, such as trimesh's optional
+    imports, would swallow a KeyboardInterrupt, and one raised inside an extension module's
+    initialisation turns into an ImportError). It remembers the signal and, while nothing is
+    in progress that must finish (loading, before the first frame), calls ``exit_now``: close
+    the recording, write the summary, exit. During the frame loop the current frame finishes
+    and the loop stops (:meth:`stop_reason`).
+    """
+
+    def __init__(self):
+        self.signum = None
+        self.exit_now = None  # callable() -> never returns; None: only remember the signal
+
+    def install(self):
+        for sig in EXIT_SIGNAL:
+            signal.signal(sig, self._handle)
+
+    def _handle(self, signum, _frame):
+        if self.signum is None:
+            self.signum = signum
+        if self.exit_now is not None:
+            exit_now, self.exit_now = self.exit_now, None
+            exit_now()
+
+    def stop_reason(self):
+        return "interrupted" if self.signum is not None else None
+
+    def code(self) -> int:
+        return EXIT_SIGNAL.get(self.signum, 130)
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="flesh", description="Layered deformable models with "
-                                 "implicit surfaces (Cani-Gascuel 1998) on MuJoCo.")
+    ap = _Parser(prog="flesh", description="Layered deformable models with "
+                 "implicit surfaces (Cani-Gascuel 1998) on MuJoCo.")
     ap.add_argument("--debug", action="store_true", help="show tracebacks and debug logs")
     sub = ap.add_subparsers(dest="command", required=True)
 
@@ -57,29 +109,62 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def main(argv=None) -> int:
-    ap = _parser()
-    args = ap.parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.debug else logging.WARNING,
-                        format="flesh: %(levelname)s: %(message)s")
-    from flesh.errors import FleshError
+def _error(message: str) -> None:
+    one_line = " ".join(str(message).split())  # MuJoCo's messages span lines; keep the words
+    print(f"flesh: error: {one_line}", file=sys.stderr)
 
-    _route_mujoco_warnings()
+
+def main(argv=None) -> int:
+    interrupt = _Interrupt()
+    previous = {sig: signal.getsignal(sig) for sig in EXIT_SIGNAL}
     try:
-        if args.command == "scenes":
-            return _scenes()
-        if args.command == "coat":
-            return _coat(args)
-        return _run(args, args.parser)
-    except FleshError as exc:
-        if args.debug:
-            raise
-        one_line = " ".join(str(exc).split())  # MuJoCo's messages span lines; keep their words
-        print(f"flesh: error: {one_line}", file=sys.stderr)
+        interrupt.install()
+    except ValueError:  # not the main thread (an embedding application): its own handlers
+        interrupt = None
+    try:
+        return _main(argv, interrupt)
+    finally:
+        if interrupt is not None:
+            for sig, h in previous.items():
+                signal.signal(sig, h)
+
+
+def _main(argv, interrupt) -> int:
+    debug = argv is not None and "--debug" in argv or argv is None and "--debug" in sys.argv
+    try:
+        args = _parser().parse_args(argv)
+        logging.basicConfig(level=logging.DEBUG if args.debug else logging.WARNING,
+                            format="flesh: %(levelname)s: %(message)s")
+        # numpy's RuntimeWarnings (an overflowing track...) are followed by flesh's own
+        # one-line error; they show with --debug only
+        logging.captureWarnings(True)
+        logging.getLogger("py.warnings").setLevel(logging.DEBUG if args.debug else
+                                                  logging.ERROR)
+        from flesh.errors import FleshError
+
+        try:
+            if args.command == "scenes":
+                return _scenes()
+            if args.command == "coat":
+                _route_mujoco_warnings()
+                return _coat(args)
+            return _run(args, interrupt)
+        except FleshError as exc:
+            if args.debug:
+                raise
+            _error(exc)
+            return EXIT_BAD_INPUT
+    except _ArgError as exc:
+        _error(exc)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # flesh's own handler is not installed (not the main thread)
         print("flesh: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a bug: one line, not a traceback, unless --debug
+        if debug:
+            raise
+        _error(f"internal error: {type(exc).__name__}: {exc} (--debug shows the traceback)")
+        return EXIT_INTERNAL
 
 
 def _route_mujoco_warnings() -> None:
@@ -103,9 +188,11 @@ def _scenes() -> int:
 def _coat(args) -> int:
     from flesh.scene import coat_description
 
+    if args.output:
+        _check_output_file(args.output, "-o")
     text = coat_description(args.model)
     if args.output:
-        Path(args.output).write_text(text)
+        Path(args.output).write_text(text, encoding="utf-8")
         print(f"wrote {args.output}", file=sys.stderr)
     else:
         sys.stdout.write(text)
@@ -113,9 +200,10 @@ def _coat(args) -> int:
 
 
 def _load_with_tracks(scene_arg, track_files):
+    from flesh.coupling import resolve_channels
     from flesh.errors import SceneError
     from flesh.scene import DEFAULT_SCENE, load_scene
-    from flesh.tracks import VisemeTrack, load_track_file
+    from flesh.tracks import VisemeTrack, load_track_file, track_file_kind
 
     scene = load_scene(scene_arg if scene_arg is not None else DEFAULT_SCENE)
     if not track_files:
@@ -126,63 +214,153 @@ def _load_with_tracks(scene_arg, track_files):
         p = Path(f)
         if not p.is_file():
             raise SceneError(f"--track {f}: no such file")
-        if p.suffix == ".json" and '"keys"' in p.read_text():
+        if track_file_kind(p) == "visemes":
             visemes = VisemeTrack.load(p)
             if not scene.viseme_shapes:
                 raise SceneError(f"--track {f}: a viseme track needs [visemes] shapes in the "
                                  f"scene {scene.name!r}, which has none")
         else:
-            tracks.update(load_track_file(p))
+            loaded = load_track_file(p)
+            resolve_channels(scene.model, loaded, f"--track {f}")  # errors name the file
+            tracks.update(loaded)
     return dataclasses.replace(scene, tracks=tracks, visemes=visemes)
 
 
-def _run(args, ap) -> int:
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    if args.frames is not None and args.frames <= 0:
-        ap.error(f"--frames must be a positive integer, got {args.frames}")
-    for label, v in (("--duration", args.duration), ("--fps", args.fps)):
-        if v is not None and not (math.isfinite(v) and v > 0):
-            ap.error(f"{label} must be a number > 0, got {v}")
-    from flesh.record import Recorder
-    from flesh.sim import Simulation
+def _check_output_file(path: str, flag: str) -> None:
+    """Fail before simulating when ``path`` cannot be written (exit 2, one line)."""
+    from flesh.errors import SceneError
 
-    scene = _load_with_tracks(args.scene, args.track)
-    out = Path(args.out)
-    if out.suffix != ".rrd":
-        ap.error(f"--out must name a .rrd file, got {args.out!r}")
-    recorder = Recorder(out)
-    recording = recorder.enabled
+    p = Path(path)
+    if p.is_dir():
+        raise SceneError(f"{flag} {path}: is a directory; expected a file name")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise SceneError(f"{flag} {path}: folder {str(parent)!r} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise SceneError(f"{flag} {path}: not writable (permission denied)")
+
+
+def _check_output_dir(path: str, flag: str) -> None:
+    """Create the export folder now (exit 2, one line, when it cannot be)."""
+    from flesh.errors import SceneError
+
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise SceneError(f"{flag} {path}: is a file; expected a folder")
     try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise SceneError(f"{flag} {path}: cannot create the folder: {e.strerror or e}") from e
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise SceneError(f"{flag} {path}: not writable (permission denied)")
+
+
+def _check_numbers(args) -> None:
+    from flesh.spec import MAX_DURATION, MAX_FPS, MIN_FPS
+
+    if args.frames is not None and not 1 <= args.frames <= MAX_FRAMES:
+        raise _ArgError(f"flesh run: --frames must be an integer in [1, {MAX_FRAMES}], "
+                        f"got {args.frames}")
+    if args.duration is not None and not (math.isfinite(args.duration)
+                                          and 0 < args.duration <= MAX_DURATION):
+        raise _ArgError(f"flesh run: --duration must be a number of seconds in (0, "
+                        f"{MAX_DURATION:g}], got {args.duration:g}")
+    if args.fps is not None and not (math.isfinite(args.fps) and MIN_FPS <= args.fps <= MAX_FPS):
+        raise _ArgError(f"flesh run: --fps must be a number in [{MIN_FPS:g}, {MAX_FPS:g}], got "
+                        f"{args.fps:g}")
+    if Path(args.out).suffix != ".rrd":
+        raise _ArgError(f"flesh run: --out must name a .rrd file, got {args.out!r}")
+
+
+def _run(args, interrupt) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    _check_numbers(args)
+    _check_output_file(args.out, "--out")
+    if args.summary:
+        _check_output_file(args.summary, "--summary")
+    if args.export:
+        _check_output_dir(args.export, "--export")
+    from flesh.record import Recorder  # rerun: a signal meanwhile is remembered
+    from flesh.summary import RunSummary
+
+    out = Path(args.out)
+    recorder = Recorder(out)
+    state = {"summary": RunSummary(Path(args.scene or "character").stem)}
+    recording = str(out) if recorder.enabled else None
+
+    def finish() -> int:
+        recorder.close()
+        summary = state["summary"]
+        summary.recording = recording
+        _print_summary(summary)
+        if args.summary:
+            Path(args.summary).write_text(json.dumps(summary.as_dict(), indent=2,
+                                                     default=float), encoding="utf-8")
+        if summary.stopped == "interrupted":
+            print(f"flesh: interrupted; recording closed with {summary.frames} frames in {out}",
+                  file=sys.stderr)
+            return interrupt.code()
+        if summary.stopped:
+            kept = (f"recording kept up to frame {summary.frames - 1}" if summary.frames
+                    else "no frame recorded")
+            _error(f"{summary.stopped}; {kept} in {out}")
+            return EXIT_DIVERGED
+        return 0
+
+    def exit_now():  # a signal before the first frame: an empty run, everything written
+        state["summary"].stopped = "interrupted"
+        code = finish()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+    if interrupt is not None:
+        if interrupt.signum is not None:
+            exit_now()
+        interrupt.exit_now = exit_now
+    try:
+        _route_mujoco_warnings()
+        from flesh.sim import Simulation
+        from flesh.spec import MAX_DURATION
+
+        scene = _load_with_tracks(args.scene, args.track)
+        state["summary"] = RunSummary(scene.name, scene_file=str(scene.xml_path))
+        rate = 1.0 / float(scene.model.opt.timestep)
+        if args.fps is not None and args.fps > rate:
+            raise _ArgError(f"flesh run: --fps must be at most the physics rate 1/timestep = "
+                            f"{rate:g} of {scene.xml_path}, got {args.fps:g}")
         sim = Simulation(scene, fps=args.fps, recorder=recorder, export_dir=args.export,
                          export_format=args.format, skin=args.skin)
         frames = args.frames
-        if frames is None:  # a frame is a whole number of physics steps
-            frame_dt = sim.steps_per_frame * float(sim.model.opt.timestep)
-            frames = max(1, round((args.duration or scene.duration) / frame_dt))
+        if frames is None:  # frame k renders at (k + 1) / fps
+            frames = max(1, round((args.duration or scene.duration) * sim.fps))
+        if frames / sim.fps > MAX_DURATION:
+            raise _ArgError(f"flesh run: --frames {frames} at {sim.fps:g} fps is more than "
+                            f"{MAX_DURATION:g} s of simulated time")
         bar = None
         if not args.no_progress and sys.stderr.isatty():
             from tqdm import tqdm
 
             bar = tqdm(total=frames, unit="frame", desc=scene.name, file=sys.stderr)
-        summary = sim.run(frames, progress=(lambda _f: bar.update(1)) if bar else None)
+        if interrupt is not None:
+            interrupt.exit_now = None  # from here on: finish the frame, then stop
+            if interrupt.signum is not None:
+                exit_now()
+        state["summary"] = sim.run(frames, progress=(lambda _f: bar.update(1)) if bar else None,
+                                   stop=interrupt.stop_reason if interrupt is not None else None)
         if bar is not None:
             bar.close()
-    finally:
+    except BaseException:
+        if interrupt is not None:
+            interrupt.exit_now = None
         recorder.close()
-    summary.recording = str(out) if recording else None
-    _print_summary(summary)
-    if args.summary:
-        Path(args.summary).write_text(json.dumps(summary.as_dict(), indent=2, default=float))
-    if summary.stopped:
-        print(f"flesh: error: {summary.stopped}; recording kept up to frame "
-              f"{summary.frames - 1} in {out}", file=sys.stderr)
-        return EXIT_DIVERGED
-    return 0
+        raise
+    return finish()
 
 
 def _print_summary(s) -> None:
     rows = [
-        ("scene", s.scene),
+        ("scene", f"{s.scene} ({s.scene_file})" if s.scene_file else s.scene),
         ("frames", f"{s.frames}"),
         ("physics steps", f"{s.steps}"),
         ("simulated time", f"{s.sim_time:.3f} s"),

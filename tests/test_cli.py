@@ -123,10 +123,11 @@ def test_wrong_arguments_exit_2(tmp_path):
 
 
 def test_divergence_stops_with_step_and_time_and_keeps_the_recording(tmp_path):
-    # qacc beyond MuJoCo's limit: it warns and resets
-    scene = ball_scene(tmp_path, toml_edit=lambda t: t.replace("pressure = 1.25e5",
-                                                                 "pressure = 1.0e20"))
-    res = flesh("run", scene, "--frames", "60", "--out", "d.rrd", cwd=tmp_path)
+    # a 50 ms step: the contact (omega ~ 63 rad/s) is beyond the explicit stability limit
+    # omega dt < 2 (absurd pressures such as 1e20 are now refused at load, exit 2)
+    scene = ball_scene(tmp_path, xml_edit=lambda x: x.replace('timestep="0.002"',
+                                                                'timestep="0.05"'))
+    res = flesh("run", scene, "--frames", "60", "--fps", "20", "--out", "d.rrd", cwd=tmp_path)
     assert res.returncode == 3, res.stderr
     assert "Traceback" not in res.stderr
     line = [ln for ln in res.stderr.splitlines() if ln.startswith("flesh: error:")][0]
