@@ -124,6 +124,7 @@ def main(argv=None) -> int:
     try:
         return _main(argv, interrupt)
     finally:
+        logging.captureWarnings(False)
         if interrupt is not None:
             for sig, h in previous.items():
                 signal.signal(sig, h)

@@ -9,6 +9,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -213,40 +214,51 @@ for bad in (np.nan, np.inf, 1e300, -1e300):
     L.eps[:] = 0.0
     L._update_grid()
 print("grid ok")
-with inject("eps", float("nan"), 20):
-    print("rc", main(["run", "b.xml", "--frames", "4", "--out", "bc.rrd", "--no-progress"]))
 print("rc", main(["run", "m.xml", "--track", "huge.csv", "--frames", "4", "--out", "bc2.rrd",
                   "--no-progress"]))
 """
+# bounds-checked kernels are cached apart from the normal ones (same source, other flags):
+# the first session compiles them (about 1.5 min of CPU), later ones reuse them
+BOUNDSCHECK_CACHE = Path(tempfile.gettempdir()) / "flesh-numba-boundscheck-cache"
 
 
 def test_faults_under_numba_boundscheck(tmp_path):
-    """The original heap corruption: a mocap track from 1.7e308 to -1.7e308, and eps = NaN
-    written past ``set_eps``; plus the grid builder fed NaN, inf and +-1e300 directly. Under
-    ``NUMBA_BOUNDSCHECK=1`` an out-of-bounds index raises instead of corrupting memory.
-    (One subprocess: the bounds-checked compile of the kernels costs about 1.5 min of CPU.)"""
+    """The original heap corruption (a mocap track from 1.7e308 to -1.7e308, through the
+    command), and eps = NaN written past ``set_eps`` with the grid builder, the field and the
+    skin fed NaN, inf and +-1e300 directly. Under ``NUMBA_BOUNDSCHECK=1`` an out-of-bounds
+    index raises instead of corrupting memory. (One subprocess, one scenario per kind: the
+    in-process fault tests cover the other quantities.)"""
     _ball(tmp_path)
     _ball(tmp_path, "m", lambda x: x.replace(
         "</worldbody>", '  <body name="target" mocap="true" pos="0.5 0 1"/>\n  </worldbody>'))
     (tmp_path / "huge.csv").write_text(
         "time,channel,value\n0.0,mocap/target/x,1.7e308\n1.0,mocap/target/x,-1.7e308\n")
-    env = dict(os.environ, NUMBA_BOUNDSCHECK="1", NUMBA_CACHE_DIR=str(tmp_path / "nbcache"),
+    env = dict(os.environ, NUMBA_BOUNDSCHECK="1", NUMBA_CACHE_DIR=str(BOUNDSCHECK_CACHE),
                NUMBA_NUM_THREADS="1", MUJOCO_GL="egl",
                PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     res = subprocess.run([sys.executable, "-c", BOUNDSCHECK_DRIVER, str(Path(__file__).parent)],
                          cwd=tmp_path, capture_output=True, text=True, env=env, timeout=1200)
     assert res.returncode == 0, res.stderr[-3000:]
     assert "grid ok" in res.stdout and "IndexError" not in res.stderr
-    assert res.stdout.count("skin refused") == 4  # NaN/inf/1e300 eps: no grid to sample
-    assert res.stdout.count("rc 3") == 2, res.stdout
+    # NaN, inf, -1e300 eps: no grid to sample (1e300 gives a finite box and an empty skin)
+    assert res.stdout.count("skin refused") == 3, res.stdout
+    assert res.stdout.count("rc 3") == 1, res.stdout
     errs = [ln for ln in res.stderr.splitlines() if ln.startswith("flesh: error:")]
-    assert "at step 20 (t = 0.0380 s)" in errs[0] and "eps of skeleton" in errs[0]
-    assert "at step 1 (t = 0.0000 s)" in errs[1] and "mocap_pos[0] of body 'target'" in errs[1]
-    _verify(tmp_path / "bc.rrd")
+    assert "at step 1 (t = 0.0000 s)" in errs[0] and "mocap_pos[0] of body 'target'" in errs[0]
     _verify(tmp_path / "bc2.rrd")
 
 
 SIGNALS = [(s, t) for s in ("SIGINT", "SIGTERM") for t in (0.5, 0.9, 1.5, "mid")]
+
+
+def _handles_sigterm(pid: int) -> bool:
+    """True once the process catches SIGTERM (Linux: the SigCgt mask of /proc/PID/status)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    mask = int(next(ln for ln in status.splitlines() if ln.startswith("SigCgt:")).split()[1], 16)
+    return bool(mask >> (signal.SIGTERM - 1) & 1)
 
 
 @pytest.mark.parametrize("sig,when", SIGNALS)
@@ -260,6 +272,10 @@ def test_signal_at_any_moment_keeps_recording_and_summary(tmp_path, sig, when):
                              "--no-progress"], cwd=tmp_path, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     t0 = time.perf_counter()
+    # before flesh's handler is installed the interpreter is still starting (Python's own
+    # SIGINT behaviour): on a loaded machine that can outlast 0.5 s, so wait for it
+    while proc.poll() is None and not _handles_sigterm(proc.pid):
+        time.sleep(0.01)
     if when == "mid":  # frames are being written
         while proc.poll() is None and (not rrd.exists() or rrd.stat().st_size < 200_000):
             time.sleep(0.05)

@@ -1,0 +1,101 @@
+"""Soak run: memory, energy and volume over a long simulation with recording.
+
+    python scripts/soak.py [SCENE] [--seconds S] [--no-record] [--every S]
+    python scripts/soak.py [SCENE] --replay N    # the recording alone: one frame N times
+
+Prints, every ``--every`` simulated seconds, the resident memory (RSS, MB), the mechanical
+energy and the total volume drift; at the end the RSS growth after the first 10 s. With
+``--replay``, the scene's 30th frame is recorded N times (new frame numbers, no physics): the
+growth is the recording's own. Not a test: a long run's numbers go to the README.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def rss_mb() -> float:
+    """Resident set size of this process, MB (Linux /proc)."""
+    with open("/proc/self/statm") as f:
+        pages = int(f.read().split()[1])
+    return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scene", nargs="?", default="ball")
+    ap.add_argument("--seconds", type=float, default=120.0, help="simulated seconds")
+    ap.add_argument("--every", type=float, default=10.0, help="report interval, simulated s")
+    ap.add_argument("--no-record", action="store_true")
+    ap.add_argument("--out", default=None, help="recording (default: a temporary file)")
+    ap.add_argument("--replay", type=int, default=0, help="record one frame this many times")
+    args = ap.parse_args()
+
+    from flesh.record import Recorder
+    from flesh.scene import load_scene
+    from flesh.sim import Simulation
+
+    out = Path(args.out or tempfile.mkdtemp(prefix="flesh-soak-")) / "soak.rrd"
+    rec = None if args.no_record else Recorder(out)
+    sim = Simulation(load_scene(args.scene), recorder=rec)
+    if args.replay:
+        return _replay(sim, args.replay)
+    frames = round(args.seconds * sim.fps)
+    every = max(1, round(args.every * sim.fps))
+    t0 = time.perf_counter()
+    base = None
+    e_min = e_max = None
+    print(f"{'sim s':>8} {'RSS MB':>8} {'energy J':>10} {'drift %':>8} {'wall s':>8}")
+    for k in range(frames):
+        r = sim.render_frame()
+        e_min = r.energy if e_min is None else min(e_min, r.energy)
+        e_max = r.energy if e_max is None else max(e_max, r.energy)
+        if (k + 1) % every == 0:
+            mb = rss_mb()
+            if base is None and r.time >= 10.0 - 1e-9:
+                base = mb
+            drift = 100 * sim.summary.volume_drift.get("total", 0.0)
+            print(f"{r.time:8.2f} {mb:8.1f} {r.energy:10.4f} {drift:8.3f} "
+                  f"{time.perf_counter() - t0:8.1f}", flush=True)
+    if rec is not None:
+        rec.close()
+    end = rss_mb()
+    print(f"RSS growth after the first 10 s: {end - base:.1f} MB" if base is not None else
+          f"RSS at the end: {end:.1f} MB")
+    print(f"energy in [{e_min:.4f}, {e_max:.4f}] J; largest volume drift "
+          f"{100 * sim.summary.volume_drift.get('total', 0.0):.3f} %")
+    if rec is not None:
+        print(f"recording {out}: {out.stat().st_size / 1e6:.1f} MB")
+
+
+def _replay(sim, n: int) -> None:
+    """Record the 30th frame n times: memory growth per frame of the recording path alone."""
+    import gc
+
+    for _ in range(30):
+        r = sim.render_frame()
+    meshes = sim._skins()
+    base = None
+    for k in range(n):
+        r.frame += 1
+        r.time += 1.0 / sim.fps
+        sim._record(r, meshes)
+        if k == min(500, n // 2):
+            gc.collect()
+            base = (k, rss_mb())
+    gc.collect()
+    grow = rss_mb() - base[1]
+    print(f"recording only: {grow:.1f} MB over {n - base[0]} frames, "
+          f"{grow / (n - base[0]) * 1e3:.2f} kB per frame")
+    sim.recorder.close()
+
+
+if __name__ == "__main__":
+    main()
