@@ -4,15 +4,15 @@
               [--export DIR] [--summary FILE.json] [--track FILE] [--skin KIND]
     flesh scenes
     flesh coat MODEL.xml [-o FILE.toml]
+    flesh batch PLAN.toml [--engine local|ray] [--workers N] [--address ADDR] [--resume]
 
-Exit codes: 0 success; 2 bad input (a file, a name, a parameter: one line on stderr);
-3 the simulation diverged (the recording up to the last good frame is kept).
+Exit codes: 0 success; 1 a run of a batch failed; 2 bad input (a file, a name, a parameter:
+one line on stderr); 3 the simulation diverged (the recording up to the last good frame is kept).
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import logging
 import math
@@ -51,6 +51,15 @@ def _parser() -> argparse.ArgumentParser:
 
     sub.add_parser("scenes", help="list the bundled scenes")
 
+    batch = sub.add_parser("batch", help="many runs: clips x parameter sweeps (flesh.batch)")
+    batch.add_argument("plan", help="the plan (TOML; schema in flesh/batch.py and the README)")
+    batch.add_argument("--engine", default="local", choices=("local", "ray"),
+                       help="local worker processes (default) or Ray")
+    batch.add_argument("--workers", type=int, help="concurrent runs (default: one per core)")
+    batch.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
+    batch.add_argument("--resume", action="store_true", help="skip runs already finished ok")
+    batch.add_argument("--no-progress", action="store_true", help="no progress bar")
+
     coat = sub.add_parser("coat", help="write the auto-coat layer description of an MJCF")
     coat.add_argument("model", help="MJCF file")
     coat.add_argument("-o", "--output", help="TOML file (default: print to stdout)")
@@ -70,6 +79,8 @@ def main(argv=None) -> int:
             return _scenes()
         if args.command == "coat":
             return _coat(args)
+        if args.command == "batch":
+            return _batch(args)
         return _run(args, args.parser)
     except FleshError as exc:
         if args.debug:
@@ -112,28 +123,50 @@ def _coat(args) -> int:
     return 0
 
 
+def _batch(args) -> int:
+    from flesh import batch
+    from flesh.errors import PlanError
+
+    if args.workers is not None and args.workers < 1:
+        raise PlanError(f"--workers must be an integer >= 1, got {args.workers}")
+    plan = batch.load_plan(args.plan)
+    bar = None
+    if not args.no_progress and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(plan.runs), unit="run", desc=plan.path.stem, file=sys.stderr)
+    rows = batch.execute(plan, engine=args.engine, workers=args.workers, address=args.address,
+                         resume=args.resume, progress=(lambda _r: bar.update(1)) if bar else None)
+    if bar is not None:
+        bar.close()
+    _print_batch(rows)
+    print(f"{sum(r['status'] == 'ok' for r in rows)}/{len(rows)} runs ok; table in "
+          f"{plan.out / 'results.csv'} and results.json")
+    return batch.exit_code(rows)
+
+
+def _print_batch(rows) -> None:
+    table = [("run", "status", "frames", "sim s", "wall s", "rtf", "drift %", "pen mm", "force N")]
+    for r in rows:
+        ok = r["frames"] is not None
+        table.append((r["run"], r["status"] + (" (resumed)" if r["resumed"] else ""),
+                      *((f"{r['frames']}", f"{r['sim_time']:.3f}", f"{r['wall_time']:.2f}",
+                         f"{r['real_time_factor']:.2f}", f"{100 * r['volume_drift']['total']:.2f}",
+                         f"{r['max_penetration'] * 1e3:.3f}", f"{r['max_force']:.2f}")
+                        if ok else ("-",) * 7)))
+    w = [max(len(row[i]) for row in table) for i in range(len(table[0]))]
+    for row in table:
+        print("  ".join(c.ljust(n) for c, n in zip(row, w, strict=True)).rstrip())
+    for r in rows:
+        if r["reason"]:
+            print(f"flesh: {r['run']}: {r['status']}: {r['reason']}", file=sys.stderr)
+
+
 def _load_with_tracks(scene_arg, track_files):
-    from flesh.errors import SceneError
-    from flesh.scene import DEFAULT_SCENE, load_scene
-    from flesh.tracks import VisemeTrack, load_track_file
+    from flesh.scene import DEFAULT_SCENE, load_scene, with_track_files
 
     scene = load_scene(scene_arg if scene_arg is not None else DEFAULT_SCENE)
-    if not track_files:
-        return scene
-    tracks = dict(scene.tracks)
-    visemes = scene.visemes
-    for f in track_files:
-        p = Path(f)
-        if not p.is_file():
-            raise SceneError(f"--track {f}: no such file")
-        if p.suffix == ".json" and '"keys"' in p.read_text():
-            visemes = VisemeTrack.load(p)
-            if not scene.viseme_shapes:
-                raise SceneError(f"--track {f}: a viseme track needs [visemes] shapes in the "
-                                 f"scene {scene.name!r}, which has none")
-        else:
-            tracks.update(load_track_file(p))
-    return dataclasses.replace(scene, tracks=tracks, visemes=visemes)
+    return with_track_files(scene, track_files)
 
 
 def _run(args, ap) -> int:

@@ -21,3 +21,7 @@ class SceneError(FleshError, ValueError):
 
 class SimulationError(FleshError, RuntimeError):
     """The simulation diverged or MuJoCo raised a warning that makes results meaningless."""
+
+
+class PlanError(SpecError):
+    """A batch plan (``flesh batch PLAN.toml``) is invalid: a key, a sweep, a glob."""

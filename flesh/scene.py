@@ -72,7 +72,8 @@ from flesh.spec import (
 )
 from flesh.tracks import MotionClip, Track, VisemeTrack, load_track_file
 
-__all__ = ["Scene", "bundled_scenes", "coat_description", "load_scene"]
+__all__ = ["Scene", "bundled_scenes", "coat_description", "load_scene", "scene_files",
+           "with_track_files"]
 
 log = logging.getLogger(__name__)
 
@@ -579,6 +580,49 @@ def load_scene(path, *, spec: Spec | None = None) -> Scene:
         duration=spec.duration, substance=sub,
     )
 
+
+
+def scene_files(path) -> tuple[Path, Path | None]:
+    """The MJCF and the TOML beside it (None: auto-coat) that :func:`load_scene` reads for
+    ``path`` (an MJCF, its TOML or a bundled scene name).
+
+    Raises:
+        SceneError: no such file or bundled scene.
+    """
+    return _resolve_path(path)
+
+
+def with_track_files(scene: Scene, files, source: str = "--track") -> Scene:
+    """``scene`` with extra track files (what ``flesh run --track`` and a batch clip add).
+
+    A JSON file with ``"keys"`` is a viseme track and replaces the scene's; any other file's
+    channels are added to the scene's tracks, replacing channels of the same name.
+
+    Args:
+        files: track file paths (CSV/JSON channels, or a viseme JSON).
+        source: how messages name the files' origin.
+
+    Raises:
+        SceneError: a missing file, a malformed track file, a viseme track for a scene with
+            no ``[visemes]`` shapes.
+    """
+    files = list(files)
+    if not files:
+        return scene
+    tracks = dict(scene.tracks)
+    visemes = scene.visemes
+    for f in files:
+        p = Path(f)
+        if not p.is_file():
+            raise SceneError(f"{source} {f}: no such file")
+        if p.suffix == ".json" and '"keys"' in p.read_text():
+            visemes = VisemeTrack.load(p)
+            if not scene.viseme_shapes:
+                raise SceneError(f"{source} {f}: a viseme track needs [visemes] shapes in the "
+                                 f"scene {scene.name!r}, which has none")
+        else:
+            tracks.update(load_track_file(p))
+    return replace(scene, tracks=tracks, visemes=visemes)
 
 AUTOCOAT_DEPTH = 0.1  # auto-coat: the model's weight on one contact sinks 10 % of a thickness
 AUTOCOAT_ZETA = 0.5  # auto-coat: damping ratio of that contact
