@@ -7,10 +7,11 @@ exported meshes) in its own folder. Overrides are applied to the parsed TOML in 
 file is edited) and validated by :func:`flesh.spec.parse_spec` itself, so a key the loader
 does not accept is a bad plan before anything runs.
 
-Engines (no scheduler of ours): ``"local"`` runs each run in its own worker process of the
-standard library's :class:`~concurrent.futures.ProcessPoolExecutor`, ``workers`` at a time,
-so a crash takes only its own run; ``"ray"`` submits the same function to Ray (a local Ray,
-or a cluster at ``address``). Numba is single-threaded in every worker (one run per core).
+Engines (no scheduler of ours): ``"local"`` runs on the standard library's
+:class:`~concurrent.futures.ProcessPoolExecutor`, ``workers`` processes reused across runs; a
+worker that dies costs only its own run (the runs in flight with it are run again, each in a
+process of its own). ``"ray"`` submits the same function to Ray (a local Ray, or a cluster at
+``address``). Numba is single-threaded in every worker (one run per core).
 
 Plan schema (every key optional but ``scene``; paths relative to the plan's folder)::
 
@@ -54,11 +55,10 @@ import multiprocessing
 import os
 import re
 import shutil
-import threading
 import time
 import tomllib
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
@@ -528,43 +528,63 @@ def _mp_context():
     return multiprocessing.get_context("spawn")
 
 
+def _alone(ctx, fn: Callable, item, crashed: Callable):
+    """``fn(item)`` in a worker process of its own: its result, or ``crashed(item, how)``."""
+    with ProcessPoolExecutor(1, mp_context=ctx, initializer=_worker_env) as ex:
+        fut = ex.submit(fn, item)
+        procs = list(getattr(ex, "_processes", {}).values())  # for the exit code only
+        try:
+            return fut.result()
+        except BrokenProcessPool:
+            codes = [p.exitcode for p in procs if p.exitcode]
+            how = "no exit code" if not codes else (
+                f"exit code {codes[0]}" if codes[0] > 0 else f"signal {-codes[0]}")
+            return crashed(item, how)
+
+
 def map_local(fn: Callable, items: list, workers: int, on_result: Callable,
               crashed: Callable = _crashed) -> None:
-    """Call ``fn(item)`` for every item, each in its own worker process, ``workers`` at once.
+    """Call ``fn(item)`` for every item on a pool of ``workers`` processes.
 
-    One single-worker ProcessPoolExecutor per item (a fresh process per run, as
-    ``flesh run``): a worker that dies breaks only its own pool, so its row says so
-    (``crashed(item, how)``) and the other items go on. ``on_result(row)`` is called in
-    completion order from this thread.
+    The workers are reused (each loads NumPy, MuJoCo and Numba's kernels once). A worker
+    that dies breaks the pool and every task in flight with it: those tasks are run again,
+    each in a process of its own, so the one that kills its process gets
+    ``crashed(item, how)`` as its row and the others their results; then a fresh pool
+    takes the rest. ``on_result(row)`` is called in completion order from this thread.
     """
     ctx = _mp_context()
-    stop = threading.Event()
-
-    def one(item):
-        if stop.is_set():
-            return None
-        with ProcessPoolExecutor(1, mp_context=ctx, initializer=_worker_env) as ex:
-            fut = ex.submit(fn, item)
-            procs = list(getattr(ex, "_processes", {}).values())  # for the exit code only
-            try:
-                return fut.result()
-            except BrokenProcessPool:
-                codes = [p.exitcode for p in procs if p.exitcode]
-                how = "no exit code" if not codes else (
-                    f"exit code {codes[0]}" if codes[0] > 0 else f"signal {-codes[0]}")
-                return crashed(item, how)
-
-    with _env(NUMBA_NUM_THREADS="1"), ThreadPoolExecutor(max(1, workers)) as pool:
-        futures = [pool.submit(one, it) for it in items]
+    todo = list(reversed(items))  # popped from the end: plan order
+    with _env(NUMBA_NUM_THREADS="1"):
+        pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_env)
+        inflight: dict = {}
         try:
-            for fut in as_completed(futures):
-                row = fut.result()
-                if row is not None:
+            while todo or inflight:
+                while todo and len(inflight) < workers:
+                    item = todo.pop()
+                    inflight[pool.submit(fn, item)] = item
+                done, _ = wait(inflight, return_when=FIRST_COMPLETED)
+                lost = []
+                for fut in done:
+                    item = inflight.pop(fut)
+                    try:
+                        row = fut.result()
+                    except BrokenProcessPool:
+                        lost.append(item)
+                        continue
                     on_result(row)
-        except BaseException:  # Ctrl-C: start nothing new; the runs in flight finish
-            stop.set()
+                if lost:  # the pool is gone with every task in flight: collect them
+                    for fut in wait(inflight).done:
+                        item = inflight.pop(fut)
+                        if fut.exception() is None:
+                            on_result(fut.result())
+                        else:
+                            lost.append(item)
+                    pool.shutdown(wait=True)
+                    for item in lost:
+                        on_result(_alone(ctx, fn, item, crashed))
+                    pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_env)
+        finally:  # Ctrl-C included: start nothing new
             pool.shutdown(wait=False, cancel_futures=True)
-            raise
 
 
 def map_ray(fn: Callable, items: list, workers: int, on_result: Callable,
@@ -620,6 +640,9 @@ def execute(plan: Plan, *, engine: str = "local", workers: int | None = None,
 
     Returns:
         The rows in plan order.
+
+    The local engine starts worker processes (forkserver): a script calling this needs the
+    ``if __name__ == "__main__":`` guard that multiprocessing asks for.
     """
     if engine not in ENGINES:
         raise PlanError(f"engine must be one of {ENGINES}, got {engine!r}")

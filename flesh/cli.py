@@ -148,12 +148,13 @@ def _batch(args) -> int:
 def _print_batch(rows) -> None:
     table = [("run", "status", "frames", "sim s", "wall s", "rtf", "drift %", "pen mm", "force N")]
     for r in rows:
-        ok = r["frames"] is not None
-        table.append((r["run"], r["status"] + (" (resumed)" if r["resumed"] else ""),
-                      *((f"{r['frames']}", f"{r['sim_time']:.3f}", f"{r['wall_time']:.2f}",
-                         f"{r['real_time_factor']:.2f}", f"{100 * r['volume_drift']['total']:.2f}",
-                         f"{r['max_penetration'] * 1e3:.3f}", f"{r['max_force']:.2f}")
-                        if ok else ("-",) * 7)))
+        cells = ("-",) * 7
+        if r["frames"] is not None:
+            drift = 100 * r["volume_drift"].get("total", 0.0)
+            cells = (f"{r['frames']}", f"{r['sim_time']:.3f}", f"{r['wall_time']:.2f}",
+                     f"{r['real_time_factor']:.2f}", f"{drift:.2f}",
+                     f"{r['max_penetration'] * 1e3:.3f}", f"{r['max_force']:.2f}")
+        table.append((r["run"], r["status"] + (" (resumed)" if r["resumed"] else ""), *cells))
     w = [max(len(row[i]) for row in table) for i in range(len(table[0]))]
     for row in table:
         print("  ".join(c.ljust(n) for c, n in zip(row, w, strict=True)).rstrip())

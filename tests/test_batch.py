@@ -149,12 +149,19 @@ def die_on_two(x):
 
 def test_a_dead_worker_costs_only_its_own_task():
     got = []
-    batch.map_local(die_on_two, [1, 2, 3], 2, got.append,
+    batch.map_local(die_on_two, [1, 2, 3, 4, 5], 2, got.append,
                     crashed=lambda item, how: {"item": item, "crashed": how})
     by = {r["item"]: r for r in got}
-    assert sorted(by) == [1, 2, 3]
+    assert sorted(by) == [1, 2, 3, 4, 5] and len(got) == 5
     assert by[2] == {"item": 2, "crashed": "exit code 7"}
-    assert "pid" in by[1] and "pid" in by[3] and by[1]["pid"] != by[3]["pid"]
+    assert all("pid" in by[i] for i in (1, 3, 4, 5))
+
+
+def test_local_workers_are_reused():
+    got = []
+    batch.map_local(die_on_two, [1, 3, 4, 5, 6, 7], 2, got.append)
+    assert sorted(r["item"] for r in got) == [1, 3, 4, 5, 6, 7]
+    assert len({r["pid"] for r in got}) <= 2
 
 
 def test_resume_after_a_killed_batch_runs_only_the_missing_runs(tmp_path):
