@@ -500,8 +500,9 @@ def _finished(run: Run) -> dict | None:
 _CRASH = "its worker process died ({}): killed, out of memory or a crash in native code"
 
 
-def _crashed(run: Run, how: str) -> dict:
-    return _row(run, "crashed", _CRASH.format(how))
+def _crashed(run: Run, reason: str) -> dict:
+    """The row of a run the engine lost (its worker died, or Ray could not run it)."""
+    return _row(run, "crashed", reason)
 
 
 @contextlib.contextmanager
@@ -529,7 +530,7 @@ def _mp_context():
 
 
 def _alone(ctx, fn: Callable, item, crashed: Callable):
-    """``fn(item)`` in a worker process of its own: its result, or ``crashed(item, how)``."""
+    """``fn(item)`` in a worker process of its own: its result, or ``crashed(item, reason)``."""
     with ProcessPoolExecutor(1, mp_context=ctx, initializer=_worker_env) as ex:
         fut = ex.submit(fn, item)
         procs = list(getattr(ex, "_processes", {}).values())  # for the exit code only
@@ -539,7 +540,7 @@ def _alone(ctx, fn: Callable, item, crashed: Callable):
             codes = [p.exitcode for p in procs if p.exitcode]
             how = "no exit code" if not codes else (
                 f"exit code {codes[0]}" if codes[0] > 0 else f"signal {-codes[0]}")
-            return crashed(item, how)
+            return crashed(item, _CRASH.format(how))
 
 
 def map_local(fn: Callable, items: list, workers: int, on_result: Callable,
@@ -549,7 +550,7 @@ def map_local(fn: Callable, items: list, workers: int, on_result: Callable,
     The workers are reused (each loads NumPy, MuJoCo and Numba's kernels once). A worker
     that dies breaks the pool and every task in flight with it: those tasks are run again,
     each in a process of its own, so the one that kills its process gets
-    ``crashed(item, how)`` as its row and the others their results; then a fresh pool
+    ``crashed(item, reason)`` as its row and the others their results; then a fresh pool
     takes the rest. ``on_result(row)`` is called in completion order from this thread.
     """
     ctx = _mp_context()
@@ -609,10 +610,18 @@ def map_ray(fn: Callable, items: list, workers: int, on_result: Callable,
                 try:
                     on_result(ray.get(ref))
                 except ray.exceptions.RayError as e:  # the worker died, or Ray failed it
-                    on_result(crashed(item, type(e).__name__))
+                    on_result(crashed(item, _ray_reason(ray, e)))
     finally:
         if started:
             ray.shutdown()
+
+
+def _ray_reason(ray, e: Exception) -> str:
+    if isinstance(e, ray.exceptions.WorkerCrashedError | ray.exceptions.NodeDiedError):
+        return _CRASH.format(type(e).__name__)
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(e))  # Ray colours its messages
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    return f"Ray could not run it: {lines[-1] if lines else type(e).__name__}"
 
 
 # ============================================================================ a batch

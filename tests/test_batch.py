@@ -150,10 +150,10 @@ def die_on_two(x):
 def test_a_dead_worker_costs_only_its_own_task():
     got = []
     batch.map_local(die_on_two, [1, 2, 3, 4, 5], 2, got.append,
-                    crashed=lambda item, how: {"item": item, "crashed": how})
+                    crashed=lambda item, why: {"item": item, "crashed": why})
     by = {r["item"]: r for r in got}
     assert sorted(by) == [1, 2, 3, 4, 5] and len(got) == 5
-    assert by[2] == {"item": 2, "crashed": "exit code 7"}
+    assert set(by[2]) == {"item", "crashed"} and "died (exit code 7)" in by[2]["crashed"]
     assert all("pid" in by[i] for i in (1, 3, 4, 5))
 
 
