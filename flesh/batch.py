@@ -455,12 +455,12 @@ def _simulate(run: Run) -> dict:
     """The body of ``flesh run`` (cli._run) for one run: same Simulation, length, files."""
     from flesh.sim import Simulation
 
-    scene = scene_for(run)
     run.folder.mkdir(parents=True, exist_ok=True)
-    _clear(run)
+    _clear(run)  # first: a run that fails must not leave an earlier attempt's files behind
+    scene = scene_for(run)
     paths = _outputs(run)
     recorder = None
-    if paths["recording"]:  # importing rerun costs ~1.5 s: only for a run that records
+    if paths["recording"]:  # importing rerun takes a while: only for a run that records
         from flesh.record import Recorder
 
         recorder = Recorder(paths["recording"])
@@ -523,7 +523,7 @@ def _env(**values):
 def _mp_context():
     if "forkserver" in multiprocessing.get_all_start_methods():
         ctx = multiprocessing.get_context("forkserver")
-        # workers fork from a server that imported NumPy, MuJoCo and Numba once (~2-4 s each)
+        # workers fork from a server that imported NumPy, MuJoCo and Numba once
         ctx.set_forkserver_preload(["flesh.sim"])
         return ctx
     return multiprocessing.get_context("spawn")
