@@ -81,6 +81,11 @@ MARKER = "run.json"
 WALL_FIELDS = ("wall_time", "real_time_factor", "frames_per_second")
 """Summary fields that measure the machine, not the run (they differ between engines)."""
 
+WORKER_THREADS = dict(NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
+                      MKL_NUM_THREADS="1")
+"""One thread per worker process (as Ray does for its workers), set before NumPy and Numba
+load in it: ``workers`` runs with a thread pool each would oversubscribe the cores."""
+
 _PLAN_KEYS = ("scene", "out", "frames", "duration", "fps", "skin", "outputs", "format", "clips",
               "clip_kind", "clip_fps", "sweep_mode", "set", "sweep")
 
@@ -419,7 +424,7 @@ def _clear(run: Run) -> None:
 def _worker_env() -> None:
     """One Numba thread per worker (one run per core); headless MuJoCo; MuJoCo's own warning
     text to the debug log (the run's row reports the divergence)."""
-    os.environ["NUMBA_NUM_THREADS"] = "1"  # read when numba is first imported here
+    os.environ.update(WORKER_THREADS)  # read when numba / BLAS first load in this process
     os.environ.setdefault("MUJOCO_GL", "egl")
     import mujoco
 
@@ -555,7 +560,7 @@ def map_local(fn: Callable, items: list, workers: int, on_result: Callable,
     """
     ctx = _mp_context()
     todo = list(reversed(items))  # popped from the end: plan order
-    with _env(NUMBA_NUM_THREADS="1"):
+    with _env(**WORKER_THREADS):
         pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_env)
         inflight: dict = {}
         try:
