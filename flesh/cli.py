@@ -18,7 +18,6 @@ says why).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import logging
 import math
