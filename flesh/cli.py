@@ -190,6 +190,8 @@ def _print_summary(s) -> None:
         ("real-time factor", f"{s.real_time_factor:.2f}"),
         ("largest penetration", f"{s.max_penetration * 1e3:.3f} mm"),
         ("largest contact force", f"{s.max_force:.3f} N"),
+        ("largest friction force", f"{s.max_friction:.3f} N"),
+        ("largest slip speed", f"{s.max_slip * 1e3:.2f} mm/s"),
         ("MuJoCo warnings", f"{s.warnings}"),
     ]
     rows += [(f"volume drift {k}", f"{100 * v:.2f} %") for k, v in s.volume_drift.items()]

@@ -23,9 +23,13 @@ layer group and an :class:`~flesh.obstacles.Obstacle`):
    Pressure ``p_k = max(0, P (f_k - c) + D v_k)`` Pa with ``P`` the pressure modulus (Pa per field
    unit, pair value = mean of the two materials; rigid: the deformable's), ``D`` the damping
    (Pa s/m, same rule) and ``v_k = (v2 - v1).n_k`` the approach speed of the two sides'
-   rigid-body velocities at the sample (positive when closing: n points from 2 into 1, so 1
-   approaching 2 has ``v1.n < 0``). Force on 1: ``A_k p_k n_k``; on 2 exactly the negative at the
-   same points (Newton's third law holds to rounding, torques too).
+   rigid-body velocities averaged over the patch (weights ``A_k (f_k - c)``; positive when
+   closing: n points from 2 into 1, so 1 approaching 2 has ``v1.n < 0``). Force on 1:
+   ``A_k p_k n_k``; on 2 exactly the negative at the same points (Newton's third law holds
+   to rounding, torques too). Friction
+   (:mod:`flesh.friction`, when the step is given a timestep and a mobility): a tangential
+   traction ``tau_k``, ``|tau_k| <= mu p_k``, from the samples' relative tangential velocity
+   and the pair's anchor, added to the same sample forces ``A_k (p_k n_k + tau_k)``.
 5. Each side's sample forces are split among its skeletons in proportion to their individual
    contributions ``f_i(x_k)`` (``Layer.skeleton_fields``), so they reach ``skeleton.body``.
 6. A :class:`~flesh.deform.Deformation` is installed on each deformable side whose material
@@ -40,7 +44,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numba as nb
 import numpy as np
@@ -49,6 +53,14 @@ from skimage.measure import marching_cubes
 from flesh.deform import Deformation, DeformParams
 from flesh.errors import SpecError
 from flesh.field import eval_point
+from flesh.friction import (
+    FRICTION_DAMPING,
+    FRICTION_STIFFNESS,
+    combine_mu,
+    patch_friction,
+    side_bodies,
+    stable_gains,
+)
 from flesh.obstacles import Obstacle, sdf_point
 
 log = logging.getLogger(__name__)
@@ -75,11 +87,18 @@ class Material:
         damping: D, Pa s/m (normal damping; p = P (f - c) + D v_approach, clamped >= 0).
         deform: dilation shape (:class:`~flesh.deform.DeformParams`); None: no visual
             deformation is installed (forces only).
+        friction: Coulomb mu of this layer's every contact, overriding the geoms' (None:
+            the solver's per-skeleton values; a pair of layers takes the larger).
+        friction_damping, friction_stiffness: beta and gamma of :mod:`flesh.friction`
+            (dimensionless; a pair takes the mean).
     """
 
     pressure: float = 1e4
     damping: float = 0.0
     deform: DeformParams | None = None
+    friction: float | None = None
+    friction_damping: float = FRICTION_DAMPING
+    friction_stiffness: float = FRICTION_STIFFNESS
 
 
 @dataclass(frozen=True)
@@ -128,8 +147,12 @@ class ContactPatch:
         pressure: (K,) Pa.
         force: (3,) total force on side 1, N (side 2 receives ``-force``).
         max_penetration: m (module docstring).
-        forces1, forces2: per-skeleton forces of each side.
+        forces1, forces2: per-skeleton forces of each side (normal and friction).
         n_points: discretization points evaluated (coarse + fine).
+        friction: (K, 3) tangential tractions on side 1, Pa (zeros without friction).
+        friction_force: (3,) total friction force on side 1, N (included in ``force``).
+        slip: mean tangential speed of side 1 relative to side 2 over the patch, m/s.
+        mu: the pair's Coulomb coefficient.
     """
 
     side1: tuple
@@ -144,6 +167,42 @@ class ContactPatch:
     forces1: ContactForce
     forces2: ContactForce
     n_points: int
+    friction: np.ndarray | None = None
+    friction_force: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    slip: float = 0.0
+    mu: float = 0.0
+
+
+@dataclass(frozen=True)
+class Contact:
+    """One flesh contact in MuJoCo's vocabulary (the fields of ``mjContact`` and
+    ``mj_contactForce``), for touch sensors and contact-based rewards.
+
+    Attributes:
+        pos: (3,) world point, m: the patch's load-weighted centroid.
+        frame: (3, 3) rows normal, tangent 1, tangent 2 (world); the normal points from
+            side 1 (geom1) towards side 2 (geom2), as MuJoCo's.
+        dist: the compression depth (the undeformed surfaces' overlap), m (MuJoCo's dist
+            is its negative).
+        force: (3,) in ``frame``: normal (>= 0, pushing side 2 away) and the two friction
+            components, N; the force side 1 exerts on side 2 (``mj_contactForce``'s).
+        mu: the pair's Coulomb coefficient.
+        geom1, geom2: geom ids (-1: a flesh group whose body has no geom).
+        body1, body2: body ids.
+        side1, side2: flesh's own names (:class:`ContactPatch`).
+    """
+
+    pos: np.ndarray
+    frame: np.ndarray
+    dist: float
+    force: np.ndarray
+    mu: float
+    geom1: int
+    geom2: int
+    body1: int
+    body2: int
+    side1: tuple
+    side2: tuple
 
 
 def _grid(lo, hi, dims):
@@ -625,6 +684,15 @@ class ContactSolver:
         obstacles: rigid obstacles (may be replaced per step).
         params: discretization.
         materials: one :class:`Material` per layer (default ``Material()``).
+        friction: per layer None or an (n_skeletons, 2) array ``[mu, priority]`` (MuJoCo's
+            geom ``friction[0]`` and ``priority`` of the geom each skeleton coats); a group
+            takes its skeletons' highest priority and, among those, the largest mu.
+            None everywhere and no material ``friction``: frictionless.
+        pair_friction: mu of named pairs, ``{frozenset({name1, name2}): mu}`` with group
+            names and obstacle names; overrides every other rule.
+        exclude: named pairs (``frozenset({group, group-or-obstacle name})``) that never
+            make a patch (MuJoCo's ``<exclude>`` and contype/conaffinity, resolved by the
+            scene).
 
     Raises:
         SpecError: layers with different isovalues, a material list of the wrong length,
@@ -633,7 +701,8 @@ class ContactSolver:
 
     def __init__(self, layers: Sequence, obstacles: Sequence[Obstacle] = (),
                  params: ContactParams | None = None,
-                 materials: Sequence[Material] | None = None):
+                 materials: Sequence[Material] | None = None,
+                 friction: Sequence | None = None, pair_friction=None, exclude=()):
         self.layers = list(layers)
         cs = {float(L.c) for L in self.layers}
         if len(cs) > 1:
@@ -655,7 +724,35 @@ class ContactSolver:
                                 f"{m.damping!r}")
             if m.deform is not None:
                 m.deform.check(self.c, f"materials[{i}].deform")
+            if not stable_gains(m.friction_damping, m.friction_stiffness):
+                raise SpecError(f"contact: materials[{i}]: friction_damping "
+                                f"{m.friction_damping!r} and friction_stiffness "
+                                f"{m.friction_stiffness!r} are outside the explicit stability "
+                                "region (damping in [0, 2), stiffness < 4 - 2 damping)")
+            if m.friction is not None and not (math.isfinite(m.friction) and m.friction >= 0):
+                raise SpecError(f"contact: materials[{i}].friction must be >= 0, got "
+                                f"{m.friction!r}")
         self.materials = mats
+        fr = list(friction) if friction is not None else [None] * len(self.layers)
+        if len(fr) != len(self.layers):
+            raise SpecError(f"contact: expected {len(self.layers)} friction entries, got "
+                            f"{len(fr)}")
+        for i, (f, L) in enumerate(zip(fr, self.layers, strict=True)):
+            if f is not None:
+                a = np.asarray(f, dtype=float)
+                if a.shape != (L.n_skeletons, 2) or not np.all(np.isfinite(a)) \
+                        or np.any(a[:, 0] < 0):
+                    raise SpecError(f"contact: friction[{i}] must be a finite "
+                                    f"({L.n_skeletons}, 2) array [mu >= 0, priority], got "
+                                    f"shape {a.shape}")
+                fr[i] = a
+        self.friction = fr
+        self.pair_friction = dict(pair_friction or {})
+        self.exclude = frozenset(exclude)
+        self._anchors: dict = {}  # pair key -> friction anchor (3,), m
+        self._seen: set = set()
+        self._dt = None
+        self._mobility = None
         self.obstacles = list(obstacles)
         self._installed: list[tuple[int, Deformation]] = []
         self._bounds: list = [None] * len(self.layers)
@@ -679,6 +776,7 @@ class ContactSolver:
             if self._graphs[li] is not L.graph:
                 self._graphs[li] = L.graph
                 changed = True
+                self._anchors = {}  # pair keys name groups the new graph renumbers
         if changed or not self._pairs:
             pairs = []
             for li, L in enumerate(self.layers):
@@ -688,6 +786,8 @@ class ContactSolver:
                     for a in range(self.layers[la].graph.n_groups):
                         for b in range(self.layers[lb].graph.n_groups):
                             pairs.append((la, a, lb, b))
+            if self.exclude:
+                pairs = [q for q in pairs if self._named(*q) not in self.exclude]
             self._pairs = pairs
 
     def clear(self) -> None:
@@ -702,7 +802,8 @@ class ContactSolver:
 
     # -- step ----------------------------------------------------------------------------
     def step(self, velocities: Sequence | None = None,
-             obstacles: Sequence[Obstacle] | None = None) -> list[ContactPatch]:
+             obstacles: Sequence[Obstacle] | None = None, *, dt: float | None = None,
+             mobility=None) -> list[ContactPatch]:
         """Detect every contact, compute forces, install deformations.
 
         Args:
@@ -712,6 +813,11 @@ class ContactSolver:
                 contact sample moves with the skeletons of its side, weighted by their field
                 contributions there (as the forces are distributed).
             obstacles: replace the obstacles (new poses) for this and later steps.
+            dt: the timestep the forces are integrated over, s; with ``mobility``, turns
+                friction on (:mod:`flesh.friction`).
+            mobility: callable(body (B,), weight (B,), point (B, 3)) -> (3, 3) inverse
+                inertia, 1/kg, of the velocity ``sum_b weight_b v_b(point_b)`` under a unit
+                world force (:func:`flesh.coupling.contact_mobility`).
 
         Returns:
             The contact patches (empty when nothing touches).
@@ -729,8 +835,13 @@ class ContactSolver:
                                 f"per layer), got {len(velocities)}")
             vels = [_check_velocity(v, L.n_skeletons, i)
                     for i, (v, L) in enumerate(zip(velocities, self.layers, strict=True))]
+        if dt is not None and not (math.isfinite(dt) and dt > 0):
+            raise SpecError(f"contact: dt must be a number > 0 s, got {dt!r}")
+        self._dt = dt if mobility is not None else None
+        self._mobility = mobility
         self.clear()
         self._refresh()
+        self._seen = set()
         patches = []
         for la, a, lb, b in self._pairs:
             A = self._bounds[la][1][a]
@@ -747,6 +858,8 @@ class ContactSolver:
                 for a in range(L.graph.n_groups):
                     A = self._bounds[la][1][a]
                     for oi, (lo, hi) in enumerate(boxes):
+                        if self.exclude and self._named(la, a, -1, oi) in self.exclude:
+                            continue
                         if (A[0] > hi[0] or lo[0] > A[3] or A[1] > hi[1] or lo[1] > A[4]
                                 or A[2] > hi[2] or lo[2] > A[5]):
                             continue
@@ -756,6 +869,8 @@ class ContactSolver:
                         p = self._narrow(la, a, -1, oi, self.obstacles[oi], A, B, vels)
                         if p is not None:
                             patches.append(p)
+        # anchors of pairs no longer in contact are released
+        self._anchors = {k: v for k, v in self._anchors.items() if k in self._seen}
         # rigid records go first: their x = f1 + f2 - c reads the group's value as it stands
         for li, d in self._installed:
             defs = self.layers[li].deformations
@@ -940,9 +1055,18 @@ class ContactSolver:
         else:
             W2 = _normalise(Wall[:, len(g1s):])
             v2 = _vel(vels[lb], g2s, W2, x)
-        vapp = np.einsum("ij,ij->i", v2 - v1, n)
+        # damping on the patch's mean approach (velocities at the depth-weighted centroid):
+        # per-sample rigid velocities would make a rolling ball's leading half push harder
+        # than its trailing half, a rolling resistance of ~0.2 m g at auto-coat damping
+        wd = areas * depth
+        vbar = (wd @ (v2 - v1)) / max(float(wd.sum()), _TINY)
+        vapp = n @ vbar
         pressure = np.maximum(P * depth + D * vapp, 0.0)
         fk = (areas * pressure)[:, None] * n
+        fr = self._friction(la, a, lb, b, obst, x, n, areas, pressure, v1 - v2,
+                            (g1s, W1), None if rigid else (g2s, W2))
+        if fr is not None:
+            fk = fk + areas[:, None] * fr[0]
         total = fk.sum(axis=0)
         max_pen = self._penetration(A1, A2, vb, gb, rigid, x, n, depth, A, B)
         # 5. distribute to skeletons
@@ -958,8 +1082,92 @@ class ContactSolver:
         D2 = wn @ (v2 - v1)  # relative velocity of side 2, averaged over the patch
         self._install(la, a, lb, b, obst, A, B, D2)
         side2 = ("obstacle", b) if rigid else ("layer", lb, b)
+        if fr is None:
+            return ContactPatch(("layer", la, a), side2, x, areas, n, depth, pressure, total,
+                                max_pen, F1, F2, n_points, np.zeros_like(x))
         return ContactPatch(("layer", la, a), side2, x, areas, n, depth, pressure, total,
-                            max_pen, F1, F2, n_points)
+                            max_pen, F1, F2, n_points, fr[0],
+                            (areas[:, None] * fr[0]).sum(axis=0), fr[1], fr[2])
+
+    def _named(self, la, a, lb, b) -> frozenset:
+        """The pair's names: group names, or a group and an obstacle name (lb = -1)."""
+        n1 = self.layers[la].graph.group_names[a]
+        n2 = self.obstacles[b].name if lb < 0 else self.layers[lb].graph.group_names[b]
+        return frozenset((n1, n2))
+
+    # -- friction (flesh.friction) -------------------------------------------------------
+    def pair_mu(self, la, a, lb, b, obst=None) -> float:
+        """The Coulomb mu of a pair: a named pair override, else the materials' (the larger
+        of two layers'), else MuJoCo's rule on the geoms' friction[0] and priority."""
+        L1 = self.layers[la]
+        n1 = L1.graph.group_names[a]
+        n2 = obst.name if obst is not None else self.layers[lb].graph.group_names[b]
+        mu = self.pair_friction.get(frozenset((n1, n2)))
+        if mu is not None:
+            return float(mu)
+        mats = [self.materials[la].friction]
+        if obst is None:
+            mats.append(self.materials[lb].friction)
+        given = [m for m in mats if m is not None]
+        if given:
+            return float(max(given))
+        s1 = self._group_mu(la, a)
+        if s1 is None:
+            return 0.0
+        s2 = (float(obst.friction), int(obst.priority)) if obst is not None \
+            else self._group_mu(lb, b)
+        if s2 is None:
+            return 0.0
+        return combine_mu(s1[0], s1[1], s2[0], s2[1])
+
+    def _group_mu(self, li, g):
+        """(mu, priority) of a group from its skeletons' rows, or None."""
+        f = self.friction[li]
+        if f is None:
+            return None
+        rows = f[np.asarray(self.layers[li].graph.groups[g], dtype=np.int64)]
+        top = rows[:, 1].max()
+        return float(rows[rows[:, 1] == top, 0].max()), int(top)
+
+    def _friction(self, la, a, lb, b, obst, x, n, areas, pressure, vrel, side1, side2):
+        """(tau (K, 3) Pa, slip m/s) of one patch and its anchor updated, or None."""
+        if self._dt is None:
+            return None
+        mu = self.pair_mu(la, a, lb, b, obst)
+        if mu <= 0.0:
+            return None
+        key = (la, a, lb, b)
+        m1 = self.materials[la]
+        m2 = m1 if obst is not None else self.materials[lb]
+        beta = 0.5 * (m1.friction_damping + m2.friction_damping)
+        gamma = 0.5 * (m1.friction_stiffness + m2.friction_stiffness)
+        load = areas * pressure
+        tot = float(load.sum())
+        if not tot > 0.0:
+            return None
+        c = load / tot
+        parts = [side_bodies(self._skeleton_bodies(la)[side1[0]], side1[1], c, x, 1.0)]
+        if side2 is not None:
+            parts.append(side_bodies(self._skeleton_bodies(lb)[side2[0]], side2[1], c, x, -1.0))
+        elif obst.body > 0:
+            parts.append((np.array([obst.body], dtype=np.int64), np.array([-1.0]),
+                          (c @ x)[None, :]))
+        bodies = tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
+        out = patch_friction(mu, beta, gamma, self._dt, x, n, areas, pressure, vrel, bodies,
+                             self._mobility, self._anchors.get(key))
+        if out is None:
+            return None
+        tau, anchor, slip = out
+        self._anchors[key] = anchor
+        self._seen.add(key)
+        return tau, slip, mu
+
+    def _skeleton_bodies(self, li) -> np.ndarray:
+        L = self.layers[li]
+        bodies = self._bodies.get(li)
+        if bodies is None or len(bodies) != L.n_skeletons:
+            bodies = self._bodies[li] = np.array([s.body for s in L.skeletons], dtype=np.int64)
+        return bodies
 
     def _penetration(self, A1, A2, vb, gb, rigid, x, n, depth, A, B) -> float:
         """Largest interpenetration of the undeformed objects, m, measured along the contact

@@ -25,6 +25,7 @@ from flesh.fleshpoints import FleshPoint
 
 __all__ = [
     "AnchorIndex",
+    "contact_mobility",
     "point_forces_to_wrenches",
     "resolve_anchors",
     "write_anchors",
@@ -245,6 +246,35 @@ def body_velocities(model, data, body_ids: np.ndarray) -> np.ndarray:
     return out
 
 
+def contact_mobility(model, data):
+    """The inverse inertia of contact points, from MuJoCo's mass matrix (after ``mj_step1``).
+
+    Returns a callable ``mobility(body (B,), weight (B,), point (B, 3)) -> (3, 3)``: with
+    ``J = sum_b weight_b J_b(point_b)`` (``mj_jac``'s translational Jacobians, 3 x nv), the
+    matrix ``J M^-1 J^T`` (1/kg, world): the velocity change of ``sum_b weight_b v_b(point_b)``
+    per unit impulse along it. Exact for articulated bodies; mocap and world-welded bodies
+    have no dofs and contribute nothing. Used by :mod:`flesh.friction`.
+    """
+    import mujoco
+
+    nv = model.nv
+    jacp = np.zeros((3, nv))
+
+    def mobility(body, weight, point):
+        J = np.zeros((3, nv))
+        for b, w, p in zip(body, weight, point, strict=True):
+            mujoco.mj_jac(model, data, jacp, None, np.asarray(p, dtype=np.float64), int(b))
+            J += w * jacp
+        if nv == 0 or not J.any():
+            return np.zeros((3, 3))
+        X = np.empty_like(J)
+        mujoco.mj_solveM(model, data, X, J)
+        A = J @ X.T
+        return 0.5 * (A + A.T)
+
+    return mobility
+
+
 @dataclass(frozen=True)
 class ObstacleGeoms:
     """Static description of the geoms flesh treats as rigid obstacles.
@@ -253,8 +283,11 @@ class ObstacleGeoms:
         geom_id: (n,) int64 geom ids.
         type: n type names (see :data:`flesh.obstacles.TYPES`).
         body: (n,) int64 body carrying each geom.
-        mesh: n (vertices (V, 3), faces (F, 3)) in the geom frame, or None.
+        mesh: n (vertices (V, 3), faces (F, 3)) in the geom frame, or None; an hfield:
+            (heights (nrow, ncol) m, [size x, size y, base depth] m).
         names: n geom names (``geom<i>`` when unnamed).
+        friction: (n,) MuJoCo ``geom_friction[:, 0]`` (sliding mu).
+        priority: (n,) int64 MuJoCo ``geom_priority``.
     """
 
     geom_id: np.ndarray
@@ -262,6 +295,8 @@ class ObstacleGeoms:
     body: np.ndarray
     mesh: tuple
     names: tuple[str, ...]
+    friction: np.ndarray | None = None
+    priority: np.ndarray | None = None
 
 
 def describe_obstacles(model, geom_ids: np.ndarray) -> ObstacleGeoms:
@@ -276,10 +311,18 @@ def describe_obstacles(model, geom_ids: np.ndarray) -> ObstacleGeoms:
     for g in np.asarray(geom_ids, dtype=np.int64):
         t = GEOM_TYPE_NAMES.get(int(model.geom_type[g]), "unknown")
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g)) or f"geom{g}"
-        if t in ("hfield", "sdf", "unknown"):
+        if t in ("sdf", "unknown"):
             raise SceneError(f"geom {name!r}: type {t!r} cannot be a flesh obstacle; expected "
-                             "plane, sphere, capsule, ellipsoid, box, cylinder or mesh")
+                             "plane, hfield, sphere, capsule, ellipsoid, box, cylinder or "
+                             "mesh")
         mesh = None
+        if t == "hfield":  # (heights (nrow, ncol) m, [size x, size y, base depth])
+            h = int(model.geom_dataid[g])
+            nr, nc = int(model.hfield_nrow[h]), int(model.hfield_ncol[h])
+            a = int(model.hfield_adr[h])
+            sz = model.hfield_size[h]
+            mesh = (model.hfield_data[a:a + nr * nc].reshape(nr, nc) * sz[2],
+                    np.array([sz[0], sz[1], sz[3]]))
         if t == "mesh":
             mid = int(model.geom_dataid[g])
             v0, nv = int(model.mesh_vertadr[mid]), int(model.mesh_vertnum[mid])
@@ -289,9 +332,10 @@ def describe_obstacles(model, geom_ids: np.ndarray) -> ObstacleGeoms:
         types.append(t)
         meshes.append(mesh)
         names.append(name)
-    return ObstacleGeoms(np.asarray(geom_ids, dtype=np.int64), tuple(types),
-                         model.geom_bodyid[np.asarray(geom_ids, dtype=np.int64)].astype(np.int64),
-                         tuple(meshes), tuple(names))
+    ids = np.asarray(geom_ids, dtype=np.int64)
+    return ObstacleGeoms(ids, tuple(types), model.geom_bodyid[ids].astype(np.int64),
+                         tuple(meshes), tuple(names), model.geom_friction[ids, 0].copy(),
+                         model.geom_priority[ids].astype(np.int64))
 
 
 def read_obstacles(model, data, desc: ObstacleGeoms, cache: list | None = None) -> list:
@@ -313,10 +357,15 @@ def read_obstacles(model, data, desc: ObstacleGeoms, cache: list | None = None) 
         lin = v + np.cross(w, pos - o)
         if fresh:
             mesh = desc.mesh[i]
-            out.append(Obstacle(desc.type[i], model.geom_size[g].copy(), pos, mat, lin,
-                                w.copy(), None if mesh is None else mesh[0],
-                                None if mesh is None else mesh[1], desc.names[i],
-                                int(desc.body[i])))
+            hf = desc.type[i] == "hfield"
+            verts = None if mesh is None or hf else mesh[0]
+            faces = None if mesh is None or hf else mesh[1]
+            out.append(Obstacle(desc.type[i], mesh[1] if hf else model.geom_size[g].copy(),
+                                pos, mat, lin, w.copy(), verts, faces, desc.names[i],
+                                int(desc.body[i]),
+                                1.0 if desc.friction is None else float(desc.friction[i]),
+                                0 if desc.priority is None else int(desc.priority[i]),
+                                mesh[0] if hf else None))
         else:
             ob = out[i]
             ob.pos, ob.mat, ob.vel, ob.angvel = pos, mat, lin, w.copy()

@@ -21,6 +21,12 @@ Types and the distance used (MuJoCo's ``size`` convention, half-sizes, m):
   convex hull (``scipy.spatial.ConvexHull``): exact signed distance of the convex polytope
   (inside: max over facet planes; outside: distance to the closest point of the hull's
   triangles). ``faces`` are accepted for reference but only the hull is used.
+* ``hfield``: MuJoCo's height field: ``heights`` (nrow, ncol) local elevations in m (MuJoCo's
+  normalised data times ``size[2]``) on the grid ``x in [-size[0], size[0]]`` (columns),
+  ``y in [-size[1], size[1]]`` (rows), down to ``z = -size[2]`` here (the base depth,
+  MuJoCo's ``size[3]``). Distance: the vertical gap to the bilinear surface divided by
+  ``sqrt(1 + |grad H|^2)`` (first order: exact on planar cells), its unit normal as the
+  gradient; below the base and beyond the sides, the distance to those faces when larger.
 
 The gradient is the unit gradient of the distance (the outward normal on the surface).
 """
@@ -36,7 +42,7 @@ import numpy as np
 from flesh.errors import SpecError
 from flesh.skeletons import closest_point_on_triangle
 
-TYPES = ("plane", "sphere", "capsule", "ellipsoid", "box", "cylinder", "mesh")
+TYPES = ("plane", "sphere", "capsule", "ellipsoid", "box", "cylinder", "mesh", "hfield")
 _TINY = 1e-12  # m: below this a distance has no direction
 TYPE_CODE = {t: i for i, t in enumerate(TYPES)}  # the type argument of the compiled sdf
 _EYE = np.eye(3)
@@ -59,6 +65,9 @@ class Obstacle:
         faces: (F, 3) int mesh faces (informative; the convex hull is used).
         name: for messages.
         body: MuJoCo body id that carries the geom (its reaction force goes there), -1 none.
+        friction: Coulomb mu (MuJoCo's geom ``friction[0]``).
+        priority: MuJoCo's geom ``priority`` (the higher one's friction wins in a pair).
+        heights: (nrow, ncol) hfield elevations in the local frame, m (hfield only).
     """
 
     type: str
@@ -71,6 +80,9 @@ class Obstacle:
     faces: np.ndarray | None = None
     name: str = "obstacle"
     body: int = -1
+    friction: float = 1.0
+    priority: int = 0
+    heights: np.ndarray | None = None
 
     def __post_init__(self):
         if self.type not in TYPES:
@@ -97,6 +109,16 @@ class Obstacle:
         self._hull = None
         if self.type == "mesh":
             self._build_hull()
+        if self.type == "hfield":
+            h = np.asarray(self.heights if self.heights is not None else np.zeros((0, 0)),
+                           dtype=float)
+            if h.ndim != 2 or min(h.shape) < 2 or not np.all(np.isfinite(h)) \
+                    or np.any(self.size[:2] <= 0):
+                raise SpecError(f"obstacle {self.name!r}: an hfield needs finite heights "
+                                f"(nrow >= 2, ncol >= 2) and size[:2] > 0, got heights "
+                                f"{h.shape}, size {self.size.tolist()}")
+            self.heights = np.ascontiguousarray(h)
+            self._hull = (self.heights, np.zeros(0), np.zeros((0, 3, 3)))
 
     def _build_hull(self) -> None:
         from scipy.spatial import ConvexHull
@@ -146,6 +168,12 @@ class Obstacle:
             ext = A @ np.array([self.size[0], self.size[0], self.size[1]])
         elif t in ("box", "ellipsoid"):
             ext = A @ self.size
+        elif t == "hfield":
+            sx, sy, base = self.size
+            c = np.array([[x, y, z] for x in (-sx, sx) for y in (-sy, sy)
+                          for z in (-base, float(self.heights.max()))])
+            w = c @ self.mat.T
+            return w.min(axis=0) + self.pos, w.max(axis=0) + self.pos
         else:  # mesh
             w = self.vertices @ self.mat.T
             return w.min(axis=0) + self.pos, w.max(axis=0) + self.pos
@@ -287,6 +315,31 @@ def _hull(px, py, pz, n, off, tri):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
+def _hfield(qx, qy, qz, size, H):
+    """Signed distance to a height field (module docstring); H (nrow, ncol) elevations."""
+    nr, nc = H.shape[0], H.shape[1]
+    sx, sy, base = size[0], size[1], size[2]
+    u = min(max((qx / sx + 1.0) * 0.5 * (nc - 1), 0.0), nc - 1.0)
+    v = min(max((qy / sy + 1.0) * 0.5 * (nr - 1), 0.0), nr - 1.0)
+    c0 = min(int(u), nc - 2)
+    r0 = min(int(v), nr - 2)
+    fu, fv = u - c0, v - r0
+    h00, h01, h10, h11 = H[r0, c0], H[r0, c0 + 1], H[r0 + 1, c0], H[r0 + 1, c0 + 1]
+    h = (1.0 - fv) * ((1.0 - fu) * h00 + fu * h01) + fv * ((1.0 - fu) * h10 + fu * h11)
+    hx = ((1.0 - fv) * (h01 - h00) + fv * (h11 - h10)) * 0.5 * (nc - 1) / sx
+    hy = ((1.0 - fu) * (h10 - h00) + fu * (h11 - h01)) * 0.5 * (nr - 1) / sy
+    nrm = math.sqrt(1.0 + hx * hx + hy * hy)
+    d, gx, gy, gz = (qz - h) / nrm, -hx / nrm, -hy / nrm, 1.0 / nrm
+    if -(qz + base) > d:
+        d, gx, gy, gz = -(qz + base), 0.0, 0.0, -1.0
+    if abs(qx) - sx > d:
+        d, gx, gy, gz = abs(qx) - sx, (1.0 if qx >= 0 else -1.0), 0.0, 0.0
+    if abs(qy) - sy > d:
+        d, gx, gy, gz = abs(qy) - sy, 0.0, (1.0 if qy >= 0 else -1.0), 0.0
+    return d, gx, gy, gz
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def sdf_point(px, py, pz, t, size, pos, mat, hn, hoff, htri):
     """Signed distance and unit world gradient of one obstacle at the world point p.
 
@@ -314,8 +367,10 @@ def sdf_point(px, py, pz, t, size, pos, mat, hn, hoff, htri):
         d, gx, gy, gz = _box(qx, qy, qz, size)
     elif t == 5:
         d, gx, gy, gz = _cylinder(qx, qy, qz, size[0], size[1])
-    else:
+    elif t == 6:
         d, gx, gy, gz = _hull(qx, qy, qz, hn, hoff, htri)
+    else:
+        d, gx, gy, gz = _hfield(qx, qy, qz, size, hn)
     return (d, mat[0, 0] * gx + mat[0, 1] * gy + mat[0, 2] * gz,  # g @ mat.T
             mat[1, 0] * gx + mat[1, 1] * gy + mat[1, 2] * gz,
             mat[2, 0] * gx + mat[2, 1] * gy + mat[2, 2] * gz)

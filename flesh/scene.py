@@ -80,6 +80,7 @@ ROUND_TOL = 0.1  # an ellipsoid/box whose long half-axis exceeds r by < 10% of r
 
 _G = mujoco.mjtGeom
 _UNCOATABLE = (int(_G.mjGEOM_PLANE), int(_G.mjGEOM_HFIELD))
+_NOT_OBSTACLES = (int(_G.mjGEOM_SDF),)  # left to MuJoCo (one warning)
 _PRIMITIVES = (int(_G.mjGEOM_SPHERE), int(_G.mjGEOM_CAPSULE), int(_G.mjGEOM_CYLINDER),
                int(_G.mjGEOM_ELLIPSOID), int(_G.mjGEOM_BOX))
 _QPOS_SIZE = {int(mujoco.mjtJoint.mjJNT_FREE): 7, int(mujoco.mjtJoint.mjJNT_BALL): 4,
@@ -120,6 +121,15 @@ class Scene:
         duration: s.
         substance: ``[substance]`` parameters (section 6), or None (no soft substance);
             its groups are checked against the layer's groups.
+        skeleton_friction: (n_skeletons, 2) ``[mu, priority]`` of each skeleton: MuJoCo's
+            ``friction[0]`` and ``priority`` of the geom it coats (a site or explicit
+            skeleton: of its body's coated geoms, the highest priority and largest mu;
+            none: MuJoCo's default 1, 0).
+        pair_friction: ``{frozenset({name, name}): mu}`` from ``[contact].friction_pairs``
+            and the MJCF's ``<pair>`` elements (group and obstacle geom names).
+        contact_exclude: ``frozenset({name, name})`` pairs of groups or of a group and an
+            obstacle geom that MuJoCo's rules say do not collide (``<exclude>``,
+            contype/conaffinity): flesh makes no patch between them.
     """
 
     name: str
@@ -146,6 +156,9 @@ class Scene:
     duration: float
     substance: SubstanceSpec | None = None
     meta: dict = field(default_factory=dict, compare=False)
+    skeleton_friction: np.ndarray | None = None
+    pair_friction: dict = field(default_factory=dict, compare=False)
+    contact_exclude: frozenset = frozenset()
 
 
 # ============================================================================ bundled scenes
@@ -300,6 +313,7 @@ class _Raw:
     stiffness: float | None = None
     group: str | None = None
     tree_parent: int | None = None  # blend-tree parent body for flesh points
+    geom: int = -1  # the geom an auto-coated skeleton coats
 
 
 def _collect(model, spec: Spec, label: str, fps: tuple[FleshPoint, ...]) -> list[_Raw]:
@@ -345,7 +359,7 @@ def _collect(model, spec: Spec, label: str, fps: tuple[FleshPoint, ...]) -> list
                                           model.geom_pos[g], model.geom_quat[g])
             nm = _name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
             nm = nm or f"{_name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f'body{b}'}_geom{g}"
-            raws.append(_Raw(nm, kind, b, pts, None, e, f"geom {show(nm)}"))
+            raws.append(_Raw(nm, kind, b, pts, None, e, f"geom {show(nm)}", geom=g))
     # flesh point skeletons
     for fp, sp in zip(fps, spec.flesh_points, strict=True):
         if sp.thickness > 0:
@@ -451,8 +465,14 @@ def _collisions(model, spec: Spec, label: str, carriers: np.ndarray):
     collidable = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
     obs = spec.contact.obstacles
     obstacle = np.zeros(model.ngeom, dtype=bool)
+    unmodelled = ~coated & collidable & np.isin(gtype, _NOT_OBSTACLES)
+    if unmodelled.any():
+        names = [_name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom #{g}"
+                 for g in np.nonzero(unmodelled)[0]]
+        log.warning("%s: geoms %s have a type flesh does not model as an obstacle; their "
+                    "contacts with the flesh stay MuJoCo's", label, ", ".join(names))
     if obs == "uncoated":
-        obstacle = ~coated & collidable
+        obstacle = ~coated & collidable & ~unmodelled
     elif obs != "none":
         for i, nm in enumerate(obs):
             g = _lookup(model, mujoco.mjtObj.mjOBJ_GEOM, "geom", nm, label,
@@ -463,17 +483,22 @@ def _collisions(model, spec: Spec, label: str, carriers: np.ndarray):
                                  f"uncoated geom")
             obstacle[g] = True
     kept = ~coated & ~obstacle & collidable
+    flex = model.nflex > 0  # flex bodies are not modelled: their contacts stay MuJoCo's
     used = int(np.bitwise_or.reduce(np.concatenate(
-        [model.geom_contype, model.geom_conaffinity, [0]]).astype(np.int64)))
+        [model.geom_contype, model.geom_conaffinity, model.flex_contype,
+         model.flex_conaffinity, [0]]).astype(np.int64)))
     free = [b for b in range(32) if not used >> b & 1]
-    bit = (1 << free[0]) if (free and kept.any() and coated.any()) else 0
-    if kept.any() and coated.any() and not bit:
-        log.warning("%s: no spare contype bit: MuJoCo-kept geoms no longer collide with "
-                    "coated geoms", label)
+    need = (kept.any() or flex) and coated.any()
+    bit = (1 << free[0]) if (free and need) else 0
+    if need and not bit:
+        log.warning("%s: no spare contype bit: MuJoCo-kept geoms and flexes no longer "
+                    "collide with coated geoms", label)
     model.geom_contype[coated] = 0
     model.geom_conaffinity[coated] = bit
     if bit:
         model.geom_contype[kept] |= bit
+        if flex:
+            model.flex_contype[:] |= bit
     if model.npair:
         cg = np.nonzero(coated)[0]
         if np.isin(model.pair_geom1, cg).any() or np.isin(model.pair_geom2, cg).any():
@@ -523,6 +548,7 @@ def load_scene(path, *, spec: Spec | None = None) -> Scene:
         model = _compile_text(xml, xml_path)
     raws = _collect(model, spec, label, fps)
     layer, frame_body = _build_layer(model, spec, label, raws)
+    rules = _CollisionRules(model)  # MuJoCo's filters as written, before flesh edits them
     coated, obstacles = _collisions(model, spec, label, frame_body)
     base_adr = _base_qpos_adr(model, fps)
     # tracks
@@ -569,6 +595,11 @@ def load_scene(path, *, spec: Spec | None = None) -> Scene:
                                  f"{show(gname)}{_close(gname, gnames)} (groups: "
                                  f"{', '.join(gnames[:12])}{'...' if len(gnames) > 12 else ''})")
     contact = spec.contact if toml_path is not None else autocoat_contact(model, layer)
+    skel_mu = _skeleton_friction(model, raws, layer, coated)
+    pair_mu = _pair_friction(model, spec, label, layer, obstacles)
+    excluded, mj_pairs = rules.flesh_pairs(layer, coated, obstacles)
+    for k, mu in mj_pairs.items():
+        pair_mu.setdefault(k, mu)
     return Scene(
         name=xml_path.stem, xml_path=xml_path, toml_path=toml_path, spec=spec, model=model,
         layer=layer, frame_body=frame_body, coated_geoms=coated, obstacle_geoms=obstacles,
@@ -576,14 +607,116 @@ def load_scene(path, *, spec: Spec | None = None) -> Scene:
         volume_targets=tuple(targets), tracks=tracks, visemes=visemes, viseme_shapes=shapes,
         control_mocap_id=np.array(mocap, dtype=np.int64), motion=motion,
         base_qpos_adr=base_adr, kinematic=tr.kinematic, render=spec.render,
-        duration=spec.duration, substance=sub,
+        duration=spec.duration, substance=sub, skeleton_friction=skel_mu,
+        pair_friction=pair_mu, contact_exclude=frozenset(excluded),
     )
+
+
+class _CollisionRules:
+    """MuJoCo's collision rules of the MJCF as written (read before flesh edits the filters):
+    ``<contact><exclude>`` body pairs, ``contype``/``conaffinity`` and explicit ``<pair>``.
+    """
+
+    def __init__(self, model):
+        self.contype = model.geom_contype.astype(np.int64).copy()
+        self.conaff = model.geom_conaffinity.astype(np.int64).copy()
+        self.body = model.geom_bodyid.astype(np.int64).copy()
+        sig = model.exclude_signature.astype(np.int64)
+        self.exclude = {frozenset((int(x >> 16), int(x & 0xFFFF))) for x in sig}
+        self.pairs = {frozenset((int(a), int(b))): float(f)
+                      for a, b, f in zip(model.pair_geom1, model.pair_geom2,
+                                         model.pair_friction[:, 0], strict=True)}
+        self.model = model
+
+    def geoms_collide(self, g1: int, g2: int) -> bool:
+        """MuJoCo's test for two geoms: an explicit pair, else the masks and the exclusions."""
+        if frozenset((g1, g2)) in self.pairs:
+            return True
+        if frozenset((int(self.body[g1]), int(self.body[g2]))) in self.exclude:
+            return False
+        return bool(self.contype[g1] & self.conaff[g2] or self.contype[g2] & self.conaff[g1])
+
+    def flesh_pairs(self, layer, coated: np.ndarray, obstacles: np.ndarray):
+        """(excluded name pairs, {name pair: mu} of explicit pairs) for the layer's contact
+        pairs (groups that do not blend) and every group against every obstacle geom.
+
+        A group stands for the coated geoms of its skeletons' bodies; a pair of sides
+        collides when any of their geom pairs would collide in MuJoCo. A group with no
+        geom (site or flesh point skeletons) follows the body rule only: its bodies' excluded
+        pairs."""
+        m = self.model
+        g = layer.graph
+        bodies = [sorted({layer.skeletons[i].body for i in grp}) for grp in g.groups]
+        cg = np.asarray(coated, dtype=np.int64)
+        cg = cg[(self.contype[cg] != 0) | (self.conaff[cg] != 0)]  # visual geoms say nothing
+        geoms = [cg[np.isin(self.body[cg], b)].tolist() for b in bodies]
+        onames = [_name(m, mujoco.mjtObj.mjOBJ_GEOM, o) or f"geom{o}" for o in obstacles]
+        excluded, mus = set(), {}
+
+        def decide(name_a, ga, ba, name_b, gb, bb):
+            key = frozenset((name_a, name_b))
+            for x in ga:
+                for y in gb:
+                    mu = self.pairs.get(frozenset((x, y)))
+                    if mu is not None:
+                        mus[key] = max(mu, mus.get(key, 0.0))
+            if ga and gb:
+                ok = any(self.geoms_collide(x, y) for x in ga for y in gb)
+            else:
+                ok = any(frozenset((x, y)) not in self.exclude for x in ba for y in bb)
+            if not ok:
+                excluded.add(key)
+
+        for a, b in g.contact_pairs():
+            decide(g.group_names[a], geoms[a], bodies[a], g.group_names[b], geoms[b], bodies[b])
+        for a in range(g.n_groups):
+            for o, on in zip(obstacles, onames, strict=True):
+                decide(g.group_names[a], geoms[a], bodies[a], on, [int(o)], [int(self.body[o])])
+        return excluded, mus
+
+
+MUJOCO_DEFAULT_MU = 1.0  # MuJoCo's default geom friction[0]
+
+
+def _skeleton_friction(model, raws: list[_Raw], layer, coated: np.ndarray) -> np.ndarray:
+    """(n_skeletons, 2) [mu, priority] per layer skeleton (Scene.skeleton_friction)."""
+    by_name = {r.name: r for r in raws}
+    cg = np.asarray(coated, dtype=np.int64)
+    out = np.empty((layer.n_skeletons, 2))
+    for i, name in enumerate(layer.names):
+        r = by_name[name]
+        geoms = [r.geom] if r.geom >= 0 else cg[model.geom_bodyid[cg] == r.body].tolist()
+        if not geoms:
+            out[i] = (MUJOCO_DEFAULT_MU, 0)
+            continue
+        pr = model.geom_priority[geoms]
+        top = pr.max()
+        out[i] = (float(model.geom_friction[geoms, 0][pr == top].max()), float(top))
+    return out
+
+
+def _pair_friction(model, spec: Spec, label: str, layer, obstacles: np.ndarray) -> dict:
+    """``[contact].friction_pairs`` checked against the group and obstacle names."""
+    groups = list(layer.graph.group_names)
+    obst = [_name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}" for g in obstacles]
+    valid = groups + obst
+    out = {}
+    for i, (a, b, mu) in enumerate(spec.contact.friction_pairs):
+        for x in (a, b):
+            if x not in valid:
+                raise SceneError(f"{label}: [contact].friction_pairs[{i}]: unknown group or "
+                                 f"obstacle {show(x)}{_close(x, valid)}")
+        out[frozenset((a, b))] = mu
+    return out
 
 
 AUTOCOAT_DEPTH = 0.1  # auto-coat: the model's weight on one contact sinks 10 % of a thickness
 AUTOCOAT_ZETA = 0.5  # auto-coat: damping ratio of that contact
 AUTOCOAT_OMEGA_DT = 0.3  # auto-coat: contact frequency x timestep, well inside the explicit
 # stability limit (the reaction goes through xfrc_applied, which MuJoCo integrates explicitly)
+AUTOCOAT_FRICTION_BETA = 0.5  # auto-coat: friction removes half the slip per step; with the
+# anchor at omega h = AUTOCOAT_OMEGA_DT it stays stable for effective masses up to 3.6x off
+# (flesh.friction.stable_gains, docs/friction.md)
 
 
 def autocoat_contact(model, layer) -> ContactSpec:
@@ -609,7 +742,9 @@ def autocoat_contact(model, layer) -> ContactSpec:
             (AUTOCOAT_OMEGA_DT / dt) ** 2 * m / per_stiffness)
     area = 2.0 * np.pi * e * delta
     D = 2.0 * AUTOCOAT_ZETA * np.sqrt(P * per_stiffness * m) / area
-    return replace(ContactSpec(), pressure=float(P), damping=float(D))
+    return replace(ContactSpec(), pressure=float(P), damping=float(D),
+                   friction_damping=AUTOCOAT_FRICTION_BETA,
+                   friction_stiffness=AUTOCOAT_OMEGA_DT**2)
 
 
 def _toml_str(s: str) -> str:

@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from flesh import coupling
-from flesh.contact import ContactParams, ContactSolver, Material
+from flesh.contact import Contact, ContactParams, ContactSolver, Material
 from flesh.deform import DeformParams
 from flesh.errors import SimulationError, SpecError
 from flesh.polygonize import TrackedSkin, skin_part
@@ -46,6 +46,8 @@ class FrameReport:
         max_force: N, largest total contact force of one patch over the steps.
         kinetic, potential, contact_potential: J.
         n_contacts: contact patches at the last step.
+        max_friction: N, largest total friction force of one patch over the steps.
+        max_slip: m/s, largest mean slip speed of one patch over the steps.
     """
 
     frame: int
@@ -57,6 +59,8 @@ class FrameReport:
     potential: float
     contact_potential: float
     n_contacts: int
+    max_friction: float = 0.0
+    max_slip: float = 0.0
 
     @property
     def energy(self) -> float:
@@ -76,6 +80,8 @@ class RunSummary:
     volume_drift: dict = field(default_factory=dict)
     max_penetration: float = 0.0
     max_force: float = 0.0
+    max_friction: float = 0.0
+    max_slip: float = 0.0
     warnings: int = 0
     stopped: str | None = None
     recording: str | None = None
@@ -154,11 +160,15 @@ class Simulation:
         self.obstacle_desc = coupling.describe_obstacles(self.model, scene.obstacle_geoms)
         self._obstacles: list = []  # built once, poses updated in place every step
         c = self.layer.c
-        self.material = Material(scene.contact.pressure, scene.contact.damping,
-                                 deform_params(scene, c))
-        self.contact = ContactSolver([self.layer], (), ContactParams(scene.contact.resolution,
-                                                                    scene.contact.coarse),
-                                     materials=[self.material])
+        cs = scene.contact
+        self.material = Material(cs.pressure, cs.damping, deform_params(scene, c),
+                                 cs.friction, cs.friction_damping, cs.friction_stiffness)
+        self.contact = ContactSolver([self.layer], (), ContactParams(cs.resolution, cs.coarse),
+                                     materials=[self.material],
+                                     friction=[scene.skeleton_friction],
+                                     pair_friction=scene.pair_friction,
+                                     exclude=scene.contact_exclude)
+        self.mobility = coupling.contact_mobility(self.model, self.data)
         self.skeleton_body = np.array([s.body for s in self.layer.skeletons], dtype=np.int64)
         bodies = {s.body for s in self.layer.skeletons if s.body > 0}
         bodies |= {int(b) for b in self.obstacle_desc.body if b > 0}
@@ -200,6 +210,8 @@ class Simulation:
         self.patches: list = []
         self._frame_pen = 0.0
         self._frame_force = 0.0
+        self._frame_friction = 0.0
+        self._frame_slip = 0.0
         self.summary = RunSummary(scene.name)
         self._topology_logged = set()
         if self.recorder is not None:
@@ -272,7 +284,8 @@ class Simulation:
         self._pose_layer()
         obstacles = coupling.read_obstacles(m, d, self.obstacle_desc, self._obstacles)
         vel = coupling.body_velocities(m, d, self.skeleton_body)  # each skeleton's body
-        patches = self.contact.step([vel], obstacles)
+        patches = self.contact.step([vel], obstacles, dt=float(m.opt.timestep),
+                                    mobility=self.mobility)
         wrench = self._wrenches(patches)
         if self.substance is not None:
             # attraction/repulsion and friction between particles (section 6), then fusion of
@@ -298,7 +311,43 @@ class Simulation:
         for p in patches:
             self._frame_pen = max(self._frame_pen, float(p.max_penetration))
             self._frame_force = max(self._frame_force, float(np.linalg.norm(p.force)))
+            self._frame_friction = max(self._frame_friction,
+                                       float(np.linalg.norm(p.friction_force)))
+            self._frame_slip = max(self._frame_slip, float(p.slip))
         return patches
+
+    def contacts(self) -> list[Contact]:
+        """This step's flesh contacts in MuJoCo's vocabulary (what ``data.contact`` holds for
+        MuJoCo's own), one per patch; see :class:`flesh.contact.Contact`."""
+        return [self._as_contact(p) for p in self.patches]
+
+    def _as_contact(self, p) -> Contact:
+        load = p.areas * p.pressure
+        w = load / load.sum() if load.sum() > 0 else np.full(len(load), 1.0 / len(load))
+        normal = -(w @ p.normals)  # MuJoCo: from side 1 (geom1) towards side 2 (geom2)
+        normal /= max(float(np.linalg.norm(normal)), 1e-300)
+        t1 = np.cross(normal, [1.0, 0, 0] if abs(normal[0]) < 0.9 else [0, 1.0, 0])
+        t1 /= np.linalg.norm(t1)
+        frame = np.stack([normal, t1, np.cross(normal, t1)])
+        on2 = -np.asarray(p.force)  # the force side 1 exerts on side 2, world
+        b1, g1 = self._side_ids(p.forces1)
+        if p.side2[0] == "obstacle":
+            g2 = int(self.obstacle_desc.geom_id[p.side2[1]])
+            b2 = int(self.model.geom_bodyid[g2])
+        else:
+            b2, g2 = self._side_ids(p.forces2)
+        return Contact(w @ p.points, frame, float(p.max_penetration), frame @ on2,
+                       float(p.mu), g1, g2, b1, b2, p.side1, p.side2)
+
+    def _side_ids(self, side) -> tuple[int, int]:
+        """(body, geom) carrying most of a side's force; geom -1 when the body has no geom."""
+        mag = np.linalg.norm(side.force, axis=1)
+        bodies, inv = np.unique(side.body, return_inverse=True)
+        tot = np.zeros(len(bodies))
+        np.add.at(tot, inv, mag)
+        b = int(bodies[int(np.argmax(tot))])
+        geoms = np.nonzero(self.model.geom_bodyid == b)[0]
+        return b, int(geoms[0]) if geoms.size else -1
 
     def _regraph(self, change) -> None:
         """Run a change of the blending graph (fusion, separation; section 6). The contact
@@ -355,6 +404,8 @@ class Simulation:
         """Run ``steps_per_frame`` physics steps, then volumes, skins and the recording."""
         self._frame_pen = 0.0
         self._frame_force = 0.0
+        self._frame_friction = 0.0
+        self._frame_slip = 0.0
         for _ in range(self.steps_per_frame):
             self.step()
         dt_frame = self.steps_per_frame * float(self.model.opt.timestep)
@@ -368,7 +419,7 @@ class Simulation:
         kin, pot = coupling.mechanical_energy(self.model, self.data)
         report = FrameReport(self.frame, float(self.data.time), part_vol, self._frame_pen,
                              self._frame_force, kin, pot, self._contact_potential(),
-                             len(self.patches))
+                             len(self.patches), self._frame_friction, self._frame_slip)
         meshes = self._skins()
         if self.recorder is not None:
             self._record(report, meshes)
@@ -403,6 +454,8 @@ class Simulation:
         s.sim_time = float(self.data.time)
         s.max_penetration = max(s.max_penetration, r.max_penetration)
         s.max_force = max(s.max_force, r.max_force)
+        s.max_friction = max(s.max_friction, r.max_friction)
+        s.max_slip = max(s.max_slip, r.max_slip)
         drift = {"total": abs(r.part_volume.sum() / self.rest_part_volume.sum() - 1.0)}
         if len(r.part_volume) == len(self.rest_part_volume):  # parts persist (no split/fusion)
             for p, v, v0 in zip(self.layer.parts, r.part_volume, self.rest_part_volume,
@@ -469,6 +522,8 @@ class Simulation:
                                                                   strict=True)}
         scalars["volume/total"] = float(r.part_volume.sum())
         scalars["force/max"] = r.max_force
+        scalars["force/friction_max"] = r.max_friction
+        scalars["slip/max"] = r.max_slip
         scalars["penetration/max"] = r.max_penetration
         scalars["energy/kinetic"] = r.kinetic
         scalars["energy/mechanical"] = r.energy

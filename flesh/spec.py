@@ -52,6 +52,11 @@ Schema (every table and key is optional; defaults shown)::
     resolution = 16           # contact sampling: about resolution^3 points per contact box
     coarse = 8                # points per axis of the coarse detection grid
     obstacles = "uncoated"    # "uncoated" | "none" | ["floor", ...] (geom names)
+    friction = 0.8            # Coulomb mu of every contact of the layer (default: MuJoCo's
+                              # rule on the geoms' friction[0] and priority)
+    friction_pairs = [["hand", "floor", 1.2]]  # mu of named pairs (groups, obstacle geoms)
+    friction_damping = 0.5    # beta: slip velocity removed per step (flesh.friction)
+    friction_stiffness = 0.09 # gamma = (omega h)^2 of the static-friction anchor
 
     [volume]                  # section 4
     enabled = false
@@ -203,6 +208,10 @@ class ContactSpec:
     obstacles: str | tuple[str, ...] = "uncoated"
     resolution: int = 16
     coarse: int = 8
+    friction: float | None = None
+    friction_pairs: tuple[tuple[str, str, float], ...] = ()
+    friction_damping: float = 0.5
+    friction_stiffness: float = 0.09
 
     def c1_value(self, c: float) -> float:
         """Absolute c1 (or c0 when anisotropic) for isovalue c."""
@@ -579,7 +588,9 @@ def _groups(f, d) -> tuple:
 
 def _contact(f, d) -> ContactSpec:
     t = _Table(f, "[contact]", d, ("pressure", "damping", "c1", "bulge_height", "bulge_peak",
-                                   "anisotropy", "obstacles", "resolution", "coarse"))
+                                   "anisotropy", "obstacles", "resolution", "coarse",
+                                   "friction", "friction_pairs", "friction_damping",
+                                   "friction_stiffness"))
     obstacles = t.data.get("obstacles", "uncoated")
     if isinstance(obstacles, list):
         obstacles = t.names("obstacles")
@@ -595,7 +606,25 @@ def _contact(f, d) -> ContactSpec:
         obstacles=obstacles,
         resolution=t.integer("resolution", 16, lo=4),
         coarse=t.integer("coarse", 8, lo=2),
+        friction=t.number("friction", None, lo=0.0),
+        friction_pairs=_friction_pairs(t),
+        friction_damping=t.number("friction_damping", 0.5, lo=0.0, hi=2.0, hi_open=True),
+        friction_stiffness=t.number("friction_stiffness", 0.09, lo=0.0, hi=1.0),
     )
+
+
+def _friction_pairs(t: _Table) -> tuple:
+    """``friction_pairs = [[name, name, mu], ...]`` (names checked by the scene)."""
+    if not t.has("friction_pairs"):
+        return ()
+    v = t.data["friction_pairs"]
+    ok = isinstance(v, list) and all(
+        isinstance(p, list) and len(p) == 3 and all(isinstance(x, str) and x for x in p[:2])
+        and p[0] != p[1] and _is_num(p[2]) and p[2] >= 0 for p in v)
+    if not ok:
+        raise t.fail("friction_pairs", "a list of [name, name, mu >= 0] with two different "
+                     "names", v)
+    return tuple((p[0], p[1], float(p[2])) for p in v)
 
 
 def _volume(f, d) -> VolumeSpec:

@@ -13,6 +13,7 @@ FORBIDDEN = {
     "field": {"mujoco", "rerun", "skimage", "trimesh"},
     "blending": {"mujoco", "rerun", "skimage", "trimesh"},
     "contact": {"mujoco", "rerun"},
+    "friction": {"mujoco", "rerun", "skimage", "trimesh"},
     "deform": {"mujoco", "rerun"},
     "obstacles": {"mujoco", "rerun"},
     "volume": {"mujoco", "rerun"},

@@ -1,0 +1,299 @@
+"""Oracles for Coulomb friction (flesh.friction through flesh.contact and flesh.sim):
+analytic sliding, sticking and rolling on slopes, a pushed block, Newton's third law for
+tangential forces and torques, dissipation, MuJoCo's friction combination."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from flesh import coupling
+from flesh.blending import build_graph
+from flesh.contact import ContactSolver, Material
+from flesh.errors import SpecError
+from flesh.field import Layer
+from flesh.friction import combine_mu, stable_gains
+from flesh.kernels import make_kernel
+from flesh.obstacles import Obstacle
+from flesh.scene import load_scene
+from flesh.sim import Simulation
+from flesh.skeletons import make_skeleton
+
+G = 9.81
+DT = 0.002
+STICK_TOL = 0.03  # m in 2 s on 15 degrees (brief; plain MuJoCo creeps 1.5 cm)
+SLIDE_TOL = 0.05  # relative acceleration error, sliding and deceleration (brief)
+ROLL_TOL = 0.10  # relative error of 5/7 g sin: the soft patch lowers the rolling radius
+SPIN_TOL = 0.05  # omega against v / rolling radius (brief)
+THIRD_LAW_TOL = 1e-9
+ENERGY_RISE_TOL = 1e-3  # frame-to-frame rise of mechanical energy, of the initial kinetic
+STOP_SPEED = 0.01  # m/s: "stopped"
+
+
+def _slope_xml(path, deg, mu, kind):
+    """A 1 kg box (long axis downhill) or ball on a plane tilted by deg about y."""
+    th = math.radians(deg)
+    if kind == "box":
+        geom, h = '<geom name="block" type="box" size="0.1 0.04 0.04" mass="1"', 0.04
+    else:
+        geom, h = '<geom name="ball" type="sphere" size="0.05" mass="1"', 0.05
+    p = np.array([math.sin(th), 0.0, math.cos(th)]) * (0.95 * h)
+    fr = f'friction="{mu} 0.005 0.0001"'
+    path.write_text(
+        f'<mujoco><option timestep="{DT}" integrator="implicitfast"/><worldbody>'
+        f'<geom name="slope" type="plane" size="5 5 0.1" euler="0 {deg} 0" {fr}/>'
+        f'<body name="b" pos="{p[0]} 0 {p[2]}" euler="0 {deg} 0"><freejoint/>{geom} {fr}/>'
+        f'</body></worldbody></mujoco>')
+    return path
+
+
+def _run(path, steps, push=None, settle=0):
+    """Step a scene; per step: time, position, velocity, angular velocity, mechanical
+    energy (kinetic + potential + contact elastic) and the friction power on the bodies."""
+    sim = Simulation(load_scene(path), fps=50)
+    d, m = sim.data, sim.model
+    for _ in range(settle):
+        sim.step()
+    if push is not None:
+        d.qvel[:3] += push
+    rows = []
+    for _ in range(steps):
+        patches = sim.step()
+        kin, pot = coupling.mechanical_energy(m, d)
+        power = 0.0
+        for p in patches:
+            vel = coupling.body_velocities(m, d, np.array([1]))[0]
+            v1 = vel[0:3] + np.cross(vel[3:6], p.points - vel[6:9])
+            power += float(np.sum(p.areas[:, None] * p.friction * v1))
+        rows.append((d.time, *d.qpos[:3], *d.qvel[:6], kin + pot, power,
+                     sum(len(p.areas) for p in patches)))
+    return np.array(rows)
+
+
+@pytest.fixture(scope="module")
+def stick(tmp_path_factory):
+    return _run(_slope_xml(tmp_path_factory.mktemp("stick") / "s.xml", 15, 1.0, "box"), 1000)
+
+
+@pytest.fixture(scope="module")
+def slide(tmp_path_factory):
+    return _run(_slope_xml(tmp_path_factory.mktemp("slide") / "s.xml", 40, 0.5, "box"), 400)
+
+
+@pytest.fixture(scope="module")
+def roll(tmp_path_factory):
+    return _run(_slope_xml(tmp_path_factory.mktemp("roll") / "s.xml", 20, 1.0, "ball"), 400)
+
+
+def _along(r, deg):
+    """Position and speed along the downhill direction of a slope tilted by deg."""
+    th = math.radians(deg)
+    d = np.array([math.cos(th), 0.0, -math.sin(th)])
+    return r[:, 1:4] @ d, r[:, 4:7] @ d
+
+
+def test_block_sticks_on_a_15_degree_slope(stick):
+    x, _ = _along(stick, 15)
+    moved = float(np.ptp(x[25:]))  # after the first 50 ms of settling on the slope
+    print(f"moved {moved * 1e3:.3f} mm in {stick[-1, 0] - stick[25, 0]:.2f} s")
+    assert stick[:, -1].min() > 0  # in contact all along
+    assert moved <= STICK_TOL
+
+
+def test_block_slides_at_40_degrees_with_g_sin_minus_mu_cos(slide):
+    th = math.radians(40)
+    t = slide[:, 0]
+    _, v = _along(slide, 40)
+    late = t > 0.3  # past the landing transient
+    a = np.polyfit(t[late], v[late], 1)[0]
+    exact = G * (math.sin(th) - 0.5 * math.cos(th))
+    print(f"a = {a:.4f} m/s^2, g (sin - mu cos) = {exact:.4f}")
+    assert abs(a - exact) <= SLIDE_TOL * exact
+
+
+def test_friction_never_adds_energy_while_sliding(slide):
+    t, E, power = slide[:, 0], slide[:, 10], slide[:, 11]
+    late = t > 0.3
+    kin0 = 0.5 * float(np.sum(slide[late][0, 4:7] ** 2))
+    frames = E[late][::10]  # a frame every 10 steps (50 fps)
+    rise = float(np.max(np.diff(frames)))
+    print(f"largest frame-to-frame rise {rise:.3e} J, kinetic {kin0:.3f} J, "
+          f"friction power max {power[late].max():.3e} W")
+    assert np.all(power[late] <= 0.0)
+    assert rise <= ENERGY_RISE_TOL * kin0
+
+
+def test_ball_rolls_down_20_degrees_at_five_sevenths_g_sin(roll):
+    th = math.radians(20)
+    t = roll[:, 0]
+    _, v = _along(roll, 20)
+    late = t > 0.2
+    a = np.polyfit(t[late], v[late], 1)[0]
+    exact = 5.0 / 7.0 * G * math.sin(th)
+    # rolling radius: the centre's distance from the slope (the soft patch flattens the ball)
+    n = np.array([math.sin(th), 0.0, math.cos(th)])
+    radius = roll[late, 1:4] @ n
+    omega = roll[late, 8]  # about +y, the axis a ball rolling down +x turns about
+    ratio = omega * radius / v[late]
+    print(f"a = {a:.4f} (5/7 g sin = {exact:.4f}, {a / exact - 1:+.1%}); rolling radius "
+          f"{radius.mean() * 1e3:.2f} mm; omega r / v in [{ratio.min():.4f}, {ratio.max():.4f}]")
+    assert abs(a - exact) <= ROLL_TOL * exact
+    assert np.all(np.abs(ratio[v[late] > 0.2] - 1.0) <= SPIN_TOL)
+
+
+@pytest.fixture(scope="module")
+def pushed(tmp_path_factory):
+    path = tmp_path_factory.mktemp("push") / "p.xml"
+    path.write_text(
+        f'<mujoco><option timestep="{DT}" integrator="implicitfast"/><worldbody>'
+        '<geom name="floor" type="plane" size="5 5 0.1" friction="0.5 0.005 0.0001"/>'
+        '<body name="b" pos="0 0 0.038"><freejoint/><geom name="block" type="box" '
+        'size="0.1 0.04 0.04" mass="1" friction="0.5 0.005 0.0001"/></body></worldbody>'
+        '</mujoco>')
+    return _run(path, 400, push=np.array([1.0, 0.0, 0.0]), settle=150)
+
+
+def test_pushed_block_decelerates_at_mu_g_and_stops(pushed):
+    t, x, v = pushed[:, 0], pushed[:, 1], pushed[:, 4]
+    sl = (v > 0.2) & (v < 0.8)
+    a = -np.polyfit(t[sl], v[sl], 1)[0]
+    print(f"deceleration {a:.4f} m/s^2, mu g = {0.5 * G:.4f}; final speed {v[-1]:.2e} m/s, "
+          f"last 0.3 s moved {np.ptp(x[-150:]) * 1e3:.3f} mm")
+    assert abs(a - 0.5 * G) <= SLIDE_TOL * 0.5 * G
+    assert np.all(np.abs(v[-150:]) <= STOP_SPEED)
+    assert np.ptp(x[-150:]) <= 0.002
+
+
+# -- the solver alone --------------------------------------------------------------------
+C = 0.5
+
+
+def _point_mobility(mass):
+    """mobility of independent point masses (body -> kg): sum_b w_b^2 / m_b I."""
+    def mobility(body, weight, point):
+        return np.eye(3) * float(sum(w * w / mass[int(b)] for b, w in zip(body, weight,
+                                                                            strict=True)))
+    return mobility
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_tangential_forces_and_torques_obey_newtons_third_law(seed):
+    rng = np.random.default_rng(seed)
+    k = make_kernel("poly", c=C, e=0.03)
+    a = [make_skeleton(f"a{i}", "point", [0.012 * i, 0, 0], k, body=1 + i % 2) for i in range(4)]
+    b = [make_skeleton(f"b{i}", "point", [0.012 * i + 0.003, 0.05, 0.002 * rng.normal()], k,
+                       body=3 + i % 2) for i in range(4)]
+    names = [s.name for s in a + b]
+    L = Layer(a + b, build_graph(names, groups={"A": names[:4], "B": names[4:]}))
+    S = ContactSolver([L], materials=[Material(1e4, 10.0, None, friction=0.7)])
+    vel = rng.normal(size=(L.n_skeletons, 9)) * 0.1
+    mass = {1: 0.3, 2: 0.5, 3: 0.2, 4: 0.4}
+    (p,) = S.step([vel], dt=DT, mobility=_point_mobility(mass))
+    assert np.linalg.norm(p.friction_force) > 0
+    # tangential: the tractions lie in the contact plane and obey the Coulomb bound
+    assert np.all(np.abs(np.einsum("ij,ij->i", p.friction, p.normals))
+                  <= 1e-9 * np.linalg.norm(p.friction, axis=1) + 1e-300)
+    assert np.all(np.linalg.norm(p.friction, axis=1) <= 0.7 * p.pressure * (1 + 1e-12))
+    F1, F2 = p.forces1, p.forces2
+    scale = np.abs(F1.force).sum()
+    assert np.linalg.norm(F1.force.sum(0) + F2.force.sum(0)) <= THIRD_LAW_TOL * scale
+    for _ in range(3):
+        o = rng.normal(size=3) * 0.1
+        t = np.cross(F1.point - o, F1.force).sum(0) + np.cross(F2.point - o, F2.force).sum(0)
+        assert np.linalg.norm(t) <= THIRD_LAW_TOL * scale * 0.2
+
+
+def test_friction_opposes_slip_and_is_bounded_by_mu_n():
+    """A sphere sliding fast on a plane: the friction is mu N against the slip."""
+    k = make_kernel("poly", c=C, e=0.05)
+    L = Layer([make_skeleton("a", "point", [0, 0, 0.045], k, body=1)])
+    floor = Obstacle("plane", [1, 1, 0.1], name="floor", friction=0.4, body=0)
+    S = ContactSolver([L], [floor], materials=[Material(1e4)], friction=[np.array([[0.2, 0]])])
+    v = np.array([[3.0, 1.0, 0, 0, 0, 0, 0, 0, 0.045]])
+    (p,) = S.step([v], dt=DT, mobility=_point_mobility({1: 1.0}))
+    assert p.mu == 0.4  # MuJoCo: the larger of 0.2 and 0.4 at equal priority
+    N = float(np.sum(p.areas * p.pressure))
+    f = p.friction_force
+    assert abs(np.linalg.norm(f) - 0.4 * N) <= 1e-9 * N
+    assert np.allclose(f / np.linalg.norm(f), -np.array([3.0, 1.0, 0]) / math.sqrt(10), atol=1e-9)
+
+
+def test_mujoco_friction_combination_and_overrides():
+    assert combine_mu(0.3, 0, 0.9, 0) == 0.9
+    assert combine_mu(0.3, 2, 0.9, 1) == 0.3
+    assert combine_mu(0.3, 0, 0.9, 1) == 0.9
+    k = make_kernel("poly", c=C, e=0.05)
+    L = Layer([make_skeleton("a", "point", [0, 0, 0.045], k, body=1)])
+    floor = Obstacle("plane", [1, 1, 0.1], name="floor", friction=0.4, priority=0)
+    high = Obstacle("plane", [1, 1, 0.1], name="ice", friction=0.05, priority=3)
+    S = ContactSolver([L], [floor, high], materials=[Material(1e4)],
+                      friction=[np.array([[0.8, 1]])])
+    assert S.pair_mu(0, 0, -1, 0, floor) == 0.8  # the skeleton's geom has priority 1
+    assert S.pair_mu(0, 0, -1, 1, high) == 0.05
+    S = ContactSolver([L], [floor], materials=[Material(1e4)], friction=[np.array([[0.8, 1]])],
+                      pair_friction={frozenset((L.graph.group_names[0], "floor")): 0.25})
+    assert S.pair_mu(0, 0, -1, 0, floor) == 0.25
+    S = ContactSolver([L], [floor], materials=[Material(1e4, friction=0.6)])
+    assert S.pair_mu(0, 0, -1, 0, floor) == 0.6
+
+
+def test_stability_region_of_the_gains():
+    assert stable_gains(0.5, 0.09) and stable_gains(0.5 * 3.5, 0.09 * 3.5)
+    assert not stable_gains(0.5 * 4, 0.09 * 4)
+    assert not stable_gains(0.5, 3.2)
+    k = make_kernel("poly", c=C, e=0.05)
+    L = Layer([make_skeleton("a", "point", [0, 0, 0], k, body=1)])
+    with pytest.raises(SpecError, match="stability"):
+        ContactSolver([L], materials=[Material(1e4, friction_damping=1.9,
+                                               friction_stiffness=0.5)])
+
+
+def test_contacts_in_mujocos_vocabulary_and_summary(tmp_path):
+    """A 1 kg ball resting on a floor, then pushed: flesh's contact reads like MuJoCo's
+    (normal force m g as mj_contactForce gives it), the summary has the friction and slip."""
+    import mujoco
+
+    xml = (f'<mujoco><option timestep="{DT}" integrator="implicitfast"/><worldbody>'
+           '<geom name="floor" type="plane" size="5 5 0.1" friction="0.5 0.005 0.0001"/>'
+           '<body name="b" pos="0 0 0.038"><freejoint/><geom name="block" type="box" '
+           'size="0.1 0.04 0.04" mass="1" friction="0.5 0.005 0.0001"/></body></worldbody>'
+           '</mujoco>')
+    (tmp_path / "c.xml").write_text(xml)
+    sim = Simulation(load_scene(tmp_path / "c.xml"), fps=50)
+    for _ in range(500):  # 1 s: settled
+        sim.step()
+    # the auto-coated block chatters at rest (contact in 2 steps of 5, 0.04 mm): average
+    normal = []
+    for _ in range(50):
+        sim.step()
+        normal.append(sum(c.force[0] for c in sim.contacts()))
+    (c,) = sim.contacts() or [None]
+    if c is None:
+        sim.step()
+        (c,) = sim.contacts()
+    plain = mujoco.MjModel.from_xml_path(str(tmp_path / "c.xml"))
+    pd = mujoco.MjData(plain)
+    mujoco.mj_step(plain, pd, 500)
+    f6 = np.zeros(6)
+    total = 0.0
+    for i in range(pd.ncon):
+        mujoco.mj_contactForce(plain, pd, i, f6)
+        total += f6[0]
+    mean = float(np.mean(normal))
+    print(f"flesh normal force {mean:.4f} N (mean), MuJoCo {total:.4f} N, frame {c.frame[0]}")
+    assert abs(mean - total) <= 0.02 * total
+    assert np.allclose(c.frame[0], [0, 0, -1], atol=1e-6)  # from the block (1) to the floor
+    assert np.allclose(c.frame @ c.frame.T, np.eye(3), atol=1e-12)
+    assert (c.geom1, c.geom2, c.body1, c.body2) == (1, 0, 1, 0)
+    assert np.linalg.norm(c.force[1:]) <= 1e-3 * c.force[0]
+    sim.data.qvel[0] = 1.0
+    for _ in range(10):
+        sim.render_frame()
+    s = sim.summary
+    print(f"largest friction {s.max_friction:.4f} N, slip {s.max_slip:.4f} m/s")
+    # peaks, not means (the chatter above): within the Coulomb bound of the largest patch
+    # force, and at least the mean kinetic friction mu m g
+    assert (1 - SLIDE_TOL) * 0.5 * G <= s.max_friction <= 0.5 * s.max_force
+    assert 0.9 <= s.max_slip <= 1.05
