@@ -30,8 +30,9 @@
   </asset>
   <worldbody>
     <light pos="1 -1 3" dir="-0.3 0.3 -1"/>
-    <!-- visual floor only (not collidable: the character hangs on its bounce joint) -->
-    <geom name="floor" type="plane" size="2 2 0.05" material="grid" pos="0 0 -0.02"/>
+    <!-- visual floor only (not collidable: the character hangs on its bounce joint), at the
+         lowest point of the feet's skin in the first frame -->
+    <geom name="floor" type="plane" size="2 2 0.05" material="grid" pos="0 0 -0.095"/>
     <body name="torso" pos="0 0 1.05">
       <joint name="bounce" type="slide" axis="0 0 1" range="-0.1 0.1" damping="600"
              armature="0"/>

@@ -46,6 +46,9 @@ def obstacles():
         "cylinder": Obstacle("cylinder", [0.1, 0.05, 0], [0, 0, -0.05]),
         "mesh": Obstacle("mesh", pos=[0, 0, -ICO.vertices[:, 2].max()], vertices=ICO.vertices,
                          faces=ICO.faces),
+        # a planar ramp (every bilinear cell planar: the distance is exact), 0 at x = 0
+        "hfield": Obstacle("hfield", [0.3, 0.3, 0.1], [0, 0, 0],
+                           heights=np.tile(0.01 * (np.arange(5) - 2.0), (5, 1))),
     }
 
 
