@@ -32,8 +32,11 @@ by default every collidable uncoated geom (floor, props): flesh handles their co
 the layer, MuJoCo keeps obstacle-vs-obstacle. ``[contact].obstacles = "none"`` or a list of
 geoms keeps the other uncoated geoms MuJoCo's, colliding with coated geoms as before (a
 spare contype/conaffinity bit does this: coated geoms get ``contype = 0, conaffinity = bit``,
-MuJoCo-kept geoms gain ``bit`` in contype). Explicit ``<pair>`` elements are not edited
-(logged).
+MuJoCo-kept geoms and flexes gain ``bit`` in contype). Explicit ``<pair>`` elements with a
+coated geom make a flesh pair (with their friction); MuJoCo keeps its own copy (logged; its
+margin, gap or dim do not switch a compiled pair off).
+MuJoCo's ``<exclude>`` and contype/conaffinity decide which flesh pairs collide
+(:class:`_CollisionRules`).
 
 Blending default: groups = one per body (a body's skeletons sum); groups of a body and of
 its nearest skeleton-carrying ancestor blend (a flesh point's ancestor is its parent);
@@ -502,7 +505,8 @@ def _collisions(model, spec: Spec, label: str, carriers: np.ndarray):
     if model.npair:
         cg = np.nonzero(coated)[0]
         if np.isin(model.pair_geom1, cg).any() or np.isin(model.pair_geom2, cg).any():
-            log.warning("%s: explicit <pair> contacts involving coated geoms are kept", label)
+            log.warning("%s: explicit <pair> contacts involving coated geoms are kept by "
+                        "MuJoCo as well as made by flesh (with the pair's friction)", label)
     return (np.nonzero(coated)[0].astype(np.int64), np.nonzero(obstacle)[0].astype(np.int64))
 
 
@@ -640,10 +644,10 @@ class _CollisionRules:
         """(excluded name pairs, {name pair: mu} of explicit pairs) for the layer's contact
         pairs (groups that do not blend) and every group against every obstacle geom.
 
-        A group stands for the coated geoms of its skeletons' bodies; a pair of sides
-        collides when any of their geom pairs would collide in MuJoCo. A group with no
-        geom (site or flesh point skeletons) follows the body rule only: its bodies' excluded
-        pairs."""
+        A group stands for the collidable coated geoms of its skeletons' bodies; a pair of
+        sides collides when any of their geom pairs would collide in MuJoCo. A side with no
+        collidable geom (site or flesh point skeletons, an obstacle listed by name that is a
+        visual geom) follows the body rule only: its bodies' excluded pairs."""
         m = self.model
         g = layer.graph
         bodies = [sorted({layer.skeletons[i].body for i in grp}) for grp in g.groups]
@@ -671,7 +675,9 @@ class _CollisionRules:
             decide(g.group_names[a], geoms[a], bodies[a], g.group_names[b], geoms[b], bodies[b])
         for a in range(g.n_groups):
             for o, on in zip(obstacles, onames, strict=True):
-                decide(g.group_names[a], geoms[a], bodies[a], on, [int(o)], [int(self.body[o])])
+                # an obstacle listed by name may be a visual geom (no bits): body rule only
+                go = [int(o)] if self.contype[o] or self.conaff[o] else []
+                decide(g.group_names[a], geoms[a], bodies[a], on, go, [int(self.body[o])])
         return excluded, mus
 
 

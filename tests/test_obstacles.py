@@ -139,7 +139,7 @@ def test_ellipsoid_zero_set_is_exact():
 
 def test_unknown_type_lists_valid_types():
     with pytest.raises(SpecError, match="plane.*mesh"):
-        Obstacle("hfield")
+        Obstacle("sdf")  # MuJoCo sdf plugins stay MuJoCo's
     with pytest.raises(SpecError, match="size"):
         Obstacle("sphere", [0, 0, 0])
 
