@@ -22,6 +22,8 @@ class RunSummary:
     volume_drift: dict = field(default_factory=dict)
     max_penetration: float = 0.0
     max_force: float = 0.0
+    max_friction: float = 0.0
+    max_slip: float = 0.0
     warnings: int = 0
     stopped: str | None = None
     stopped_step: int | None = None
