@@ -28,6 +28,7 @@ import numpy as np
 import trimesh
 from skimage.measure import marching_cubes
 
+from flesh import sheets as sheets_mod
 from flesh.errors import SpecError
 from flesh.field import Layer, _prim_bounds, eval_point, kernel_eval
 from flesh.kernels import evaluate
@@ -876,6 +877,100 @@ def _project_compiled(local, vframe, vmaxstep, normal_local, frame_pos, frame_ma
                     + frame_mat[fr, 2, a] * nz
 
 
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _distance_compiled(points, c, args, adj, boxes, vals, grads, out):
+    """First-order distance ``|f - c| / |grad f|`` of points from a part's isosurface (m);
+    -1 for a point in a deformation box (for the general path), inf where grad f = 0."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8, a9 = args
+    nbox = boxes.shape[0]
+    for m in range(points.shape[0]):
+        x, y, z = points[m, 0], points[m, 1], points[m, 2]
+        if nbox and _in_boxes(x, y, z, boxes):
+            out[m] = -1.0
+            continue
+        fv, gx, gy, gz = _blended_at(x, y, z, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, adj,
+                                     vals, grads)
+        gn = math.sqrt(gx * gx + gy * gy + gz * gz)
+        d = abs(fv - c)
+        out[m] = d / gn if gn > 0.0 else (0.0 if d == 0.0 else math.inf)
+
+
+def surface_distance(layer: Layer, part: int, points: np.ndarray,
+                     drop: np.ndarray | None = None) -> np.ndarray:
+    """``|f - c| / |grad f|`` of a part at world points (M, 3), m (deformations included):
+    compiled outside the deformation boxes, ``layer.field`` inside them. ``drop`` (g,) bool:
+    of a sheet's field instead, the part's without these groups (:mod:`flesh.sheets`)."""
+    p = layer.parts[part]
+    pts = np.ascontiguousarray(points, dtype=float)
+    slot = np.full(layer.n_skeletons, -1, dtype=np.int64)
+    for i, g in enumerate(p.groups):
+        if drop is None or not drop[i]:
+            slot[layer.graph.groups[g]] = i
+    boxes = np.array([np.concatenate([d.lo, d.hi]) for d in layer.deformations
+                      if layer.group_part[d.group] == part], dtype=float).reshape(-1, 6)
+    G = len(p.groups)
+    out = np.empty(len(pts))
+    _distance_compiled(pts, float(layer.c), layer.compiled_args(slot),
+                       np.ascontiguousarray(p.closed_adjacency), boxes, np.zeros(G),
+                       np.zeros((G, 3)), out)
+    slow = np.nonzero(out < 0)[0]
+    if len(slow):
+        f, g = (layer.field(pts[slow], part) if drop is None or not drop.any() else
+                sheets_mod.restricted_field(layer, part, pts[slow], drop))
+        gn = np.linalg.norm(g, axis=1)
+        d = np.abs(f - layer.c)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out[slow] = np.where(gn > 0, d / gn, np.where(d == 0, 0.0, np.inf))
+    return out
+
+
+TRACK_BLEND_FRAMES = 4  # frames a vertex's carry blends at most (a junction of 3 groups + 1)
+
+
+def _blend_weights(layer: Layer, part: int, v: np.ndarray, skeleton: np.ndarray,
+                   sheet: np.ndarray, drops: np.ndarray):
+    """Carry weights of rest vertices over frames: each skeleton that blends with the
+    vertex's own (same group or a neighbour, and kept by its sheet) weighs its field
+    contribution at the vertex; weights of one frame add up.
+
+    Returns:
+        ((V, K) int64 frames, (V, K) weights summing to 1), K = ``TRACK_BLEND_FRAMES``.
+    """
+    p = layer.parts[part]
+    sk = p.skeletons
+    vals, _ = layer.skeleton_fields(v, sk)
+    local = np.full(layer.graph.n_groups, -1, dtype=np.int64)
+    local[p.groups] = np.arange(len(p.groups))
+    sg = local[layer.skel_group[sk]]  # (S,) part-local group of each skeleton
+    vg = local[layer.skel_group[skeleton]]
+    ok = (p.closed_adjacency[vg][:, sg] > 0) & ~drops[sheet][:, sg]
+    w = np.where(ok, np.maximum(vals, 0.0), 0.0)
+    own = np.searchsorted(sk, skeleton)  # sk is sorted
+    rows = np.arange(len(v))
+    w[rows, own] = np.maximum(w[rows, own], 1e-12)  # the bound skeleton always counts
+    frames = np.array([layer.skeletons[i].frame for i in sk], dtype=np.int64)
+    uf, col = np.unique(frames, return_inverse=True)
+    W = np.zeros((len(v), len(uf)))
+    for j in range(len(sk)):
+        W[:, col[j]] += w[:, j]
+    K = min(TRACK_BLEND_FRAMES, len(uf))
+    top = np.argsort(-W, axis=1)[:, :K]
+    wt = np.take_along_axis(W, top, axis=1)
+    return np.ascontiguousarray(uf[top]), wt / wt.sum(axis=1, keepdims=True)
+
+
+def _rest_sheets(layer: Layer, part: int, resolution: int, mesh: trimesh.Trimesh):
+    """The rest mesh rebuilt as separate sheets (:mod:`flesh.sheets`) where the plain mesh
+    joins groups that do not blend, else None."""
+    if not len(mesh.faces) or len(layer.parts[part].groups) < 2:
+        return None
+    conflict = sheets_mod.conflicts(layer, part, mesh.vertices, mesh.faces)
+    if not conflict.any():
+        return None
+    origin, h, nb_ = _grid(layer, part, resolution, BLOCK)
+    return sheets_mod.separate(layer, part, origin, h, nb_ * BLOCK + 1, conflict)
+
+
 class TrackedSkin:
     """A fixed-topology skin that follows the layer (sections 2.2 and 4.1).
 
@@ -922,9 +1017,13 @@ class TrackedSkin:
         self.part = layer.part(part).index
         self.warm_start = bool(warm_start)
         p = layer.parts[self.part]
+        sheets = None
         if vertices is None:  # marching-cubes vertices lie on grid edges, off the surface:
             mesh = skin_part(layer, self.part, resolution)  # bind them projected (1 evaluation
             vertices, faces = mesh.vertices, mesh.faces  # per rigidly carried vertex, not 3)
+            sheets = _rest_sheets(layer, self.part, resolution, mesh)
+            if sheets is not None:  # groups that do not blend touch: a sheet each
+                vertices, faces = sheets.vertices, sheets.faces
         elif faces is None:
             raise SpecError("TrackedSkin: faces (T, 3) must be given with vertices")
         v = np.array(vertices, dtype=float)
@@ -936,8 +1035,11 @@ class TrackedSkin:
                             f"shape {f.shape}")
         self.faces = f
         self.faces.setflags(write=False)
-        ske = layer.territories(v, self.part) if len(v) else np.zeros(0, dtype=np.int64)
-        ske = np.where(ske < 0, p.skeletons[0], ske)
+        if sheets is not None:  # bound within their own sheet's groups
+            ske = sheets.skeleton
+        else:
+            ske = layer.territories(v, self.part) if len(v) else np.zeros(0, dtype=np.int64)
+            ske = np.where(ske < 0, p.skeletons[0], ske)
         self.skeleton = ske
         frames = np.array([s.frame for s in layer.skeletons], dtype=np.int64)
         self.vframe = np.ascontiguousarray(frames[ske])
@@ -947,10 +1049,29 @@ class TrackedSkin:
         self._slot = np.full(layer.n_skeletons, -1, dtype=np.int64)
         for i, g in enumerate(p.groups):  # one slot per group: blending in the kernel
             self._slot[layer.graph.groups[g]] = i
+        # sheets (flesh.sheets): each vertex follows its own sheet's field, the part's field
+        # without the groups its sheet is cut from; one sheet (nothing dropped) otherwise
+        if sheets is not None:
+            self.sheet, self.sheet_drop = sheets.sheet, sheets.drops
+        else:
+            self.sheet = np.zeros(len(v), dtype=np.int64)
+            self.sheet_drop = np.zeros((1, len(p.groups)), dtype=bool)
+        self._sheet_idx = [np.nonzero(self.sheet == k)[0] for k in range(len(self.sheet_drop))]
+        self._sheet_slot = []
+        for drop in self.sheet_drop:
+            sl = self._slot.copy()
+            for i in np.nonzero(drop)[0]:
+                sl[layer.graph.groups[p.groups[i]]] = -1
+            self._sheet_slot.append(sl)
         self.evaluations = 0.0  # field evaluations per vertex in the last update
+        self.blend = None  # (frames, weights, locals, normals) of a blended carry
         self.local = np.zeros((len(v), 3))
         self.normal_local = np.zeros((len(v), 3))
-        if len(v):
+        self.open_edges = 0 if sheets is None else sheets.open_edges
+        self.conflicts = None if sheets is None else sheets.conflicts
+        if sheets is not None:  # already on their own sheet's surface (not the part's)
+            self._bind(layer, v, sheets.normals)
+        elif len(v):
             _, g = layer.field(v, self.part)
             n = -g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
             self._bind(layer, v, n)
@@ -959,7 +1080,73 @@ class TrackedSkin:
                 _, g = layer.field(v, self.part)
                 n = -g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
                 self._bind(layer, v, n)
+        frames_used = np.unique(self.vframe)
+        if not self.warm_start and len(frames_used) > 1 and len(self.local):
+            x0 = self.update(layer) if sheets is None else v
+            n0 = self.normals if sheets is None else sheets.normals
+            self._bind_blend(layer, x0, n0)
         self.update(layer)
+        self._rest_edges = sheets_mod.edges(self.faces)
+        x = self.vertices
+        self._rest_length = np.linalg.norm(x[self._rest_edges[:, 0]]
+                                           - x[self._rest_edges[:, 1]], axis=1)
+
+    def rest_edges(self) -> tuple[np.ndarray, np.ndarray]:
+        """The mesh's edges (E, 2) and their rest lengths (E,), m (for the skin quality)."""
+        return self._rest_edges, self._rest_length
+
+    def _bind_blend(self, layer: Layer, v, n) -> None:
+        """Bind each vertex to up to ``TRACK_BLEND_FRAMES`` frames with weights from the
+        rest field contributions of the skeletons that blend with its own (section 4.1's
+        territories, softened across a junction), so a junction's vertices spread over it as
+        it opens (an armpit as the arm lifts) instead of staying with one side."""
+        fr, w = _blend_weights(layer, self.part, v, self.skeleton, self.sheet, self.sheet_drop)
+        M = layer.frame_mat[fr]  # (V, K, 3, 3)
+        t = layer.frame_pos[fr]
+        self.blend = (fr, w, np.einsum("vkji,vkj->vki", M, v[:, None, :] - t),
+                      np.einsum("vkji,vj->vki", M, n))
+
+    def _project_world(self, layer: Layer, x0, n0, boxes):
+        """Project world points (V, 3) (normals n0 for the fallback bracket) onto their
+        sheets' surfaces: (V, 3) points, (V, 3) normals, (V,) residuals, (V,) evaluations."""
+        V = len(x0)
+        p = layer.parts[self.part]
+        G = len(p.groups)
+        adj = np.ascontiguousarray(p.closed_adjacency)
+        x, n, res = np.empty((V, 3)), np.empty((V, 3)), np.empty(V)
+        nev = np.zeros(V, dtype=np.int64)
+        ident = (np.zeros((1, 3)), np.eye(3)[None])
+        for k, idx in enumerate(self._sheet_idx):
+            xs, ns = np.empty((len(idx), 3)), np.empty((len(idx), 3))
+            rs, es = np.empty(len(idx)), np.zeros(len(idx), dtype=np.int64)
+            _project_compiled(x0[idx], np.zeros(len(idx), dtype=np.int64), self.max_step[idx],
+                              n0[idx], ident[0], ident[1], layer.c, self.tol,
+                              TRACK_NEWTON_ITERS, self.bracket[idx],
+                              layer.compiled_args(self._sheet_slot[k]), adj, boxes,
+                              np.zeros(G), np.zeros((G, 3)), xs, ns, rs, es, False)
+            x[idx], n[idx], res[idx], nev[idx] = xs, ns, rs, es
+        slow = np.nonzero(nev < 0)[0]
+        for k in np.unique(self.sheet[slow]):  # in a deformation box: the general path
+            sk = slow[self.sheet[slow] == k]
+            x[sk], n[sk], res[sk], nev[sk] = self._project_python(
+                layer, sk, count=True, sheet=int(k), start=(x0[sk], n0[sk]))
+        return x, n, res, nev
+
+    def _start(self, layer: Layer, idx=None):
+        """Where the vertices ride before projection: (m, 3) positions, (m, 3) normals."""
+        if idx is None:
+            idx = np.arange(len(self.local))
+        if self.blend is None:
+            M = layer.frame_mat[self.vframe[idx]]
+            return (np.einsum("vij,vj->vi", M, self.local[idx]) + layer.frame_pos[self.vframe[idx]],
+                    np.einsum("vij,vj->vi", M, self.normal_local[idx]))
+        fr, w, loc, nloc = (a[idx] for a in self.blend)
+        M = layer.frame_mat[fr]  # (m, K, 3, 3)
+        x = np.matmul(M, loc[..., None])[..., 0] + layer.frame_pos[fr]
+        n = np.matmul(M, nloc[..., None])[..., 0]
+        x = np.einsum("vk,vki->vi", w, x)
+        n = np.einsum("vk,vki->vi", w, n)
+        return x, n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
     def _bind(self, layer: Layer, v, n) -> None:
         M = layer.frame_mat[self.vframe]
@@ -999,28 +1186,61 @@ class TrackedSkin:
             G = len(p.groups)
             # rebinding in the kernel would lose the rest binding of abandoned vertices
             rebind = self.warm_start and not len(boxes)
-            _project_compiled(self.local, self.vframe, self.max_step, self.normal_local,
-                              layer.frame_pos, layer.frame_mat, layer.c, self.tol,
-                              TRACK_NEWTON_ITERS, self.bracket, layer.compiled_args(self._slot),
-                              np.ascontiguousarray(p.closed_adjacency), boxes, np.zeros(G),
-                              np.zeros((G, 3)), x, n, res, nev, rebind)
+            adj = np.ascontiguousarray(p.closed_adjacency)
+            if self.blend is not None:  # blended carry, then projection
+                x, n = self._start(layer)
+                x, n, res, nev = self._project_world(layer, x, n, boxes)
+                self.evaluations = float(nev.mean())
+                self.vertices, self.normals, self.residuals = x, n, res
+                return x
+            for k, idx in enumerate(self._sheet_idx):
+                args = layer.compiled_args(self._sheet_slot[k])
+                if len(self._sheet_idx) == 1:  # one sheet: the arrays as they are, no copies
+                    _project_compiled(self.local, self.vframe, self.max_step, self.normal_local,
+                                      layer.frame_pos, layer.frame_mat, layer.c, self.tol,
+                                      TRACK_NEWTON_ITERS, self.bracket, args, adj, boxes,
+                                      np.zeros(G), np.zeros((G, 3)), x, n, res, nev, rebind)
+                    continue
+                loc, nloc = self.local[idx], self.normal_local[idx]
+                xs, ns = np.empty((len(idx), 3)), np.empty((len(idx), 3))
+                rs, es = np.empty(len(idx)), np.zeros(len(idx), dtype=np.int64)
+                _project_compiled(loc, self.vframe[idx], self.max_step[idx], nloc,
+                                  layer.frame_pos, layer.frame_mat, layer.c, self.tol,
+                                  TRACK_NEWTON_ITERS, self.bracket[idx], args, adj, boxes,
+                                  np.zeros(G), np.zeros((G, 3)), xs, ns, rs, es, rebind)
+                x[idx], n[idx], res[idx], nev[idx] = xs, ns, rs, es
+                if rebind:
+                    self.local[idx], self.normal_local[idx] = loc, nloc
             slow = np.nonzero(nev < 0)[0]
             if len(slow):  # vertices that met a deformation box: the general path
-                x[slow], n[slow], res[slow], nev[slow] = self._project_python(
-                    layer, slow, count=True)
+                for k in np.unique(self.sheet[slow]):
+                    sk = slow[self.sheet[slow] == k]
+                    x[sk], n[sk], res[sk], nev[sk] = self._project_python(
+                        layer, sk, count=True, sheet=int(k))
             if self.warm_start and not rebind:
                 self._bind(layer, x, n)
             self.evaluations = float(nev.mean())
         self.vertices, self.normals, self.residuals = x, n, res
         return x
 
-    def _project_python(self, layer: Layer, idx=None, count: bool = False):
+    def _field(self, layer: Layer, x: np.ndarray, sheet: int):
+        """f and grad f of a sheet's field at points (M, 3) (the part's for sheet 0 of an
+        unseparated skin), deformations included."""
+        drop = self.sheet_drop[sheet]
+        if not drop.any():
+            return layer.field(x, self.part)
+        return sheets_mod.restricted_field(layer, self.part, x, drop)
+
+    def _project_python(self, layer: Layer, idx=None, count: bool = False, sheet: int = 0,
+                        start=None):
         """The general path (contact deformations) through ``layer.field``.
 
         Args:
             layer: the layer.
-            idx: (m,) vertex indices (default all).
+            idx: (m,) vertex indices (default all), all on sheet ``sheet``.
             count: also return the field evaluations per vertex.
+            sheet: the sheet whose field they follow.
+            start: ((m, 3) points, (m, 3) normals) to start from instead of the carried ones.
 
         Returns:
             (m, 3) positions, (m, 3) normals, (m,) residuals[, (m,) int64 evaluations].
@@ -1028,17 +1248,15 @@ class TrackedSkin:
         c = layer.c
         if idx is None:
             idx = np.arange(len(self.local))
-        vframe = self.vframe[idx]
         max_step = self.max_step[idx]
-        M = layer.frame_mat[vframe]
-        x = np.einsum("vij,vj->vi", M, self.local[idx]) + layer.frame_pos[vframe]
+        x, d_start = self._start(layer, idx) if start is None else (start[0].copy(), start[1])
         nev = np.zeros(len(x), dtype=np.int64)
         todo = np.arange(len(x))
         xp = x.copy()
         step = np.zeros_like(x)
         prev = np.full(len(x), np.inf)
         for _ in range(TRACK_NEWTON_ITERS):
-            f, g = layer.field(x[todo], self.part)
+            f, g = self._field(layer, x[todo], sheet)
             nev[todo] += 1
             gg = np.einsum("ij,ij->i", g, g)
             done = (gg >= _GRAD_TINY) & (np.abs(f - c) < self.tol * np.sqrt(gg))
@@ -1055,15 +1273,15 @@ class TrackedSkin:
             ln = np.linalg.norm(st, axis=1)
             step[ok] = st * np.minimum(1.0, max_step[ok] / np.maximum(ln, 1e-300))[:, None]
             x[todo] = xp[todo] - step[todo]
-        f, g = layer.field(x, self.part)
+        f, g = self._field(layer, x, sheet)
         nev += 1
         gn = np.linalg.norm(g, axis=1)
         fail = ~((gn * gn >= _GRAD_TINY) & (np.abs(f - c) < self.tol * gn))
         if fail.any():
             i = np.nonzero(fail)[0]
-            d = np.einsum("vij,vj->vi", M[i], self.normal_local[idx[i]])
-            x[i] = self._bisect(layer, x[i], d, f[i] - c, self.bracket[idx[i]])
-            f[i], g[i] = layer.field(x[i], self.part)
+            d = d_start[i]
+            x[i] = self._bisect(layer, x[i], d, f[i] - c, self.bracket[idx[i]], sheet)
+            f[i], g[i] = self._field(layer, x[i], sheet)
             nev[i] += 1 + 2 * _TRACK_BRACKET_SAMPLES + _TRACK_BISECTIONS
             gn = np.linalg.norm(g, axis=1)
         n = -g / np.maximum(gn, 1e-300)[:, None]
@@ -1072,7 +1290,7 @@ class TrackedSkin:
                            np.where(f == c, 0.0, np.inf))
         return (x, n, res, nev) if count else (x, n, res)
 
-    def _bisect(self, layer: Layer, x0, d, f0, L):
+    def _bisect(self, layer: Layer, x0, d, f0, L, sheet: int = 0):
         """Vectorised bracket search along d (+ side first) and bisection; (m, 3) points."""
         c = layer.c
         m = len(x0)
@@ -1084,7 +1302,7 @@ class TrackedSkin:
             t_prev = np.zeros(m)
             for j in range(1, _TRACK_BRACKET_SAMPLES + 1):
                 t = sgn * L * j / _TRACK_BRACKET_SAMPLES
-                fj = layer.field(x0 + t[:, None] * d, self.part)[0] - c
+                fj = self._field(layer, x0 + t[:, None] * d, sheet)[0] - c
                 hit = ~found & ((fj >= 0) != (f_prev >= 0))
                 t_in = np.where(hit, np.where(fj >= 0, t, t_prev), t_in)
                 t_out = np.where(hit, np.where(fj >= 0, t_prev, t), t_out)
@@ -1092,7 +1310,7 @@ class TrackedSkin:
                 f_prev, t_prev = fj, t
         for _ in range(_TRACK_BISECTIONS):
             tm = 0.5 * (t_in + t_out)
-            inside = layer.field(x0 + tm[:, None] * d, self.part)[0] >= c
+            inside = self._field(layer, x0 + tm[:, None] * d, sheet)[0] >= c
             t_in = np.where(inside, tm, t_in)
             t_out = np.where(inside, t_out, tm)
         tm = np.where(found, 0.5 * (t_in + t_out), 0.0)

@@ -17,6 +17,8 @@ FORBIDDEN = {
     "obstacles": {"mujoco", "rerun"},
     "volume": {"mujoco", "rerun"},
     "polygonize": {"mujoco", "rerun"},
+    "sheets": {"mujoco", "rerun"},
+    "skin_quality": {"mujoco", "rerun"},
     "tracks": {"mujoco", "rerun"},
     "spec": {"mujoco", "rerun"},
     "scene": {"rerun"},

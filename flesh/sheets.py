@@ -1,0 +1,312 @@
+"""The rest mesh of a tracked skin where groups that do not blend touch: one sheet each.
+
+A part's surface is one isosurface of ``f = max_a sum_{b in N[a]} s_b`` (section 5.1). Where
+two groups that do not blend touch at rest (a hand on a hip, two thighs, and a forearm beside
+the pelvis, whose fields sum in the upper arm's neighbourhood), marching cubes of the part
+joins them, and a tracked skin (fixed topology) keeps those triangles: they stretch into
+webs when the groups part. Here the rest mesh is rebuilt so that each group keeps its own
+closed sheet against the groups it *conflicts* with (the non-blending groups the plain mesh
+joined it to): a grid cell owned by group a is polygonized from the field with a's conflict
+partners removed (:func:`variant_field`), so a's sheet continues through the partner's
+solid instead of merging with it. The two sheets overlap at rest; once the contact
+deformation acts (section 3) they meet on the contact surface, and they separate cleanly.
+
+Cells of one variant share grid values with their neighbours of the same variant, so the
+sheets are watertight within a variant; at a seam between variants (a hand and a forearm
+with different partners) vertices are welded by the grid edge they lie on, which holds as
+long as the variants agree in sign at the seam's grid points (a partner's field that
+changes the surface by less than a cell there). :func:`separate` reports the open edges.
+
+Must not import mujoco or rerun.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from skimage.measure import marching_cubes
+
+from flesh.field import Layer
+
+log = logging.getLogger(__name__)
+
+_NEWTON_ITERS = 8  # rest projection onto a variant: marching-cubes vertices are < 1 cell off
+_MAX_STEP_REL = 0.5  # a Newton step moves at most this many thicknesses
+
+
+@dataclass(frozen=True)
+class Sheets:
+    """A rest mesh of separate sheets, bound for :class:`flesh.polygonize.TrackedSkin`.
+
+    Attributes:
+        vertices: (V, 3) world rest vertices on their variant's isosurface, m.
+        normals: (V, 3) outward unit normals of their variant's field.
+        faces: (T, 3) int64, outward winding.
+        skeleton: (V,) int64 skeleton each vertex is bound to (its territory among the
+            skeletons its variant keeps).
+        sheet: (V,) int64 the sheet (row of ``drops``) each vertex follows.
+        drops: (S, g) bool: the groups each sheet's field is without (:func:`variant_field`).
+        conflicts: (g, g) bool over the part's groups: the pairs given separate sheets.
+        open_edges: edges used by one triangle (0 for a closed mesh).
+    """
+
+    vertices: np.ndarray
+    normals: np.ndarray
+    faces: np.ndarray
+    skeleton: np.ndarray
+    sheet: np.ndarray
+    drops: np.ndarray
+    conflicts: np.ndarray
+    open_edges: int
+
+
+def edges(faces: np.ndarray) -> np.ndarray:
+    """Unique undirected edges of a triangle mesh, (E, 2) int64 with ``a < b``."""
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    e.sort(axis=1)
+    return np.unique(e, axis=0) if len(e) else e
+
+
+def bridge_faces(faces: np.ndarray, vertex_group: np.ndarray,
+                 adjacency: np.ndarray) -> np.ndarray:
+    """Which triangles join vertices bound to groups that do not blend.
+
+    Args:
+        faces: (T, 3) int64.
+        vertex_group: (V,) int64 group of each vertex's skeleton.
+        adjacency: (G, G) bool, the blending graph's (groups blend with themselves here).
+
+    Returns:
+        (T,) bool.
+    """
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    g = vertex_group[f]
+    blend = np.asarray(adjacency, dtype=bool) | np.eye(len(adjacency), dtype=bool)
+    return ~(blend[g[:, 0], g[:, 1]] & blend[g[:, 1], g[:, 2]] & blend[g[:, 2], g[:, 0]])
+
+
+def conflicts(layer: Layer, part: int, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Non-blending group pairs of a part that a mesh joins by a triangle.
+
+    Args:
+        layer: the layer; part: part index.
+        vertices: (V, 3) world vertices, m; faces: (T, 3) int64.
+
+    Returns:
+        (g, g) bool over the part's groups (``part.groups`` order), symmetric.
+    """
+    p = layer.parts[part]
+    g = len(p.groups)
+    out = np.zeros((g, g), dtype=bool)
+    if not len(faces):
+        return out
+    local = np.full(layer.graph.n_groups, -1, dtype=np.int64)
+    local[p.groups] = np.arange(g)
+    sk = layer.territories(vertices, part)
+    sk = np.where(sk < 0, p.skeletons[0], sk)
+    vg = local[layer.skel_group[sk]]
+    blend = p.closed_adjacency > 0
+    bad = bridge_faces(faces, vg, blend)
+    for tri in vg[faces[bad]]:
+        for i in range(3):
+            a, b = tri[i], tri[(i + 1) % 3]
+            if not blend[a, b]:
+                out[a, b] = out[b, a] = True
+    return out
+
+
+def exclusions(conflict: np.ndarray, closed_adjacency: np.ndarray) -> np.ndarray:
+    """Which groups each group's sheet is polygonized without.
+
+    A group drops its own conflict partners and those of its blending neighbours (so the
+    sheets of a hand and its forearm, which both lie against the hip, are cut from one
+    field at the wrist), never a group it blends with.
+
+    Returns:
+        (g, g) bool: row a is the set of groups removed from a's variant field.
+    """
+    blend = closed_adjacency > 0
+    nb = blend & ~np.eye(len(blend), dtype=bool)
+    ex = conflict | ((nb.astype(np.int64) @ conflict.astype(np.int64)) > 0)
+    return ex & ~blend
+
+
+def variant_field(sums: np.ndarray, closed_adjacency: np.ndarray,
+                  drop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Section 5.1's blended max with some groups' own sums removed.
+
+    Args:
+        sums: (M, g) each group's own field sum at M points.
+        closed_adjacency: (g, g) the part's.
+        drop: (g,) bool, groups whose sums are removed.
+
+    Returns:
+        ((M,) values, (M,) predominant neighbourhood index).
+    """
+    s = np.where(drop[None, :], 0.0, sums)
+    blended = s @ closed_adjacency
+    a = np.argmax(blended, axis=1)
+    return blended[np.arange(len(a)), a], a
+
+
+def restricted_field(layer: Layer, part: int, points: np.ndarray, drop: np.ndarray):
+    """f and grad f (deformations included) of a sheet's field, the part's without the
+    groups ``drop`` (g,) bool, at world points (M, 3): (M,), (M, 3)."""
+    p = layer.parts[part]
+    vals, grads, _ = layer.group_sums(points, p.groups)
+    f, a = variant_field(vals, p.closed_adjacency, drop)
+    w = p.closed_adjacency[:, a].T * ~drop[None, :]
+    return f, np.einsum("mg,mgk->mk", w, grads)
+
+
+def _edge_keys(verts: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
+    """One key per grid edge (or grid point) a marching-cubes vertex lies on, (V,) int64.
+
+    Marching-cubes vertices (index space) have integer coordinates but along one axis.
+    """
+    fl = np.floor(verts).astype(np.int64)
+    frac = verts - fl
+    axis = np.where(frac[:, 0] > 0, 0, np.where(frac[:, 1] > 0, 1, np.where(frac[:, 2] > 0,
+                                                                           2, 3)))
+    return ((fl[:, 0] * shape[1] + fl[:, 1]) * shape[2] + fl[:, 2]) * 4 + axis
+
+
+def _cell_owner(sums: np.ndarray, drop: np.ndarray) -> np.ndarray:
+    """Owning group of each grid cell in a variant: the largest corner-summed group sum.
+
+    Args:
+        sums: (n0, n1, n2, g) group sums at the grid points.
+        drop: (g,) bool groups removed in this variant.
+
+    Returns:
+        (n0-1, n1-1, n2-1) int64 local group index.
+    """
+    c = np.zeros(tuple(n - 1 for n in sums.shape[:3]) + sums.shape[3:])
+    for di in (0, 1):
+        for dj in (0, 1):
+            for dk in (0, 1):
+                c += sums[di:di + c.shape[0], dj:dj + c.shape[1], dk:dk + c.shape[2]]
+    c[..., drop] = -np.inf
+    return np.argmax(c, axis=3)
+
+
+def separate(layer: Layer, part: int, origin: np.ndarray, h: float, n: np.ndarray,
+             conflict: np.ndarray) -> Sheets:
+    """Rebuild a part's rest mesh with one sheet per group against its conflict partners.
+
+    Args:
+        layer: the layer at rest.
+        part: part index.
+        origin, h, n: the grid (origin (3,) m, cell edge m, (3,) points per axis).
+        conflict: (g, g) bool pairs to separate (:func:`conflicts`).
+
+    Returns:
+        The bound sheets (:class:`Sheets`).
+    """
+    p = layer.parts[part]
+    A = p.closed_adjacency
+    g = len(p.groups)
+    shape = tuple(int(x) for x in n)
+    ax = [origin[a] + np.arange(shape[a]) * h for a in range(3)]
+    pts = np.stack(np.meshgrid(*ax, indexing="ij"), axis=-1).reshape(-1, 3)
+    sums, _, _ = layer.group_sums(pts, p.groups)
+    sums4 = sums.reshape(*shape, g)
+    ex = exclusions(conflict, A)
+    variants, var_of_group = np.unique(ex, axis=0, return_inverse=True)
+    var_of_group = var_of_group.reshape(-1)
+    fields = [variant_field(sums, A, d)[0].reshape(shape) for d in variants]
+    faces_all, keys_all, verts_all = [], [], []
+    variant_of: list[np.ndarray] = []
+    nraw = 0
+    for v_id, drop in enumerate(variants):
+        owner = _cell_owner(sums4, drop)
+        cells = var_of_group[owner] == v_id  # cells one of this sheet's groups owns
+        if not cells.any():
+            continue
+        vol = (fields[v_id] - layer.c).astype(np.float32)
+        if not (vol.max() > 0 > vol.min()):
+            continue
+        verts, faces, _, _ = marching_cubes(vol, 0.0, gradient_direction="ascent")
+        cell = np.clip(np.floor(verts[faces].mean(axis=1)).astype(np.int64), 0,
+                       np.array(owner.shape) - 1)
+        faces = faces[cells[cell[:, 0], cell[:, 1], cell[:, 2]]]
+        if not len(faces):
+            continue
+        # one vertex per (grid edge, variant): the first weld
+        k = _edge_keys(verts, shape) * (len(variants) + 1) + len(variant_of)
+        faces_all.append(faces.astype(np.int64) + nraw)
+        keys_all.append(k)
+        verts_all.append(verts.astype(np.float64))
+        variant_of.append(drop)
+        nraw += len(verts)
+    faces = np.concatenate(faces_all)
+    keys = np.concatenate(keys_all)
+    verts = np.concatenate(verts_all)
+    used = np.unique(faces)
+    uk, first, inv = np.unique(keys[used], return_index=True, return_inverse=True)
+    remap = np.full(len(keys), -1, dtype=np.int64)
+    remap[used] = inv.reshape(-1)
+    faces = remap[faces]
+    v = origin + verts[used[first]] * h
+    var = uk % (len(variants) + 1)
+    edge = uk // (len(variants) + 1)
+    normals = np.zeros_like(v)
+    skeleton = np.empty(len(v), dtype=np.int64)
+    for v_id, drop in enumerate(variant_of):
+        sel = np.nonzero(var == v_id)[0]
+        if not len(sel):
+            continue
+        v[sel], normals[sel] = _project(layer, part, v[sel], drop)
+        keep_sk = np.concatenate([layer.graph.groups[p.groups[i]] for i in range(g)
+                                  if not drop[i]])
+        vals, _ = layer.skeleton_fields(v[sel], keep_sk)
+        skeleton[sel] = keep_sk[np.argmax(vals, axis=1)]
+    # the second weld: one grid edge's vertices of different variants become one where
+    # their groups blend (a seam between sheets), and stay apart where they do not (two
+    # sheets crossing one grid edge where they overlap)
+    local = np.full(layer.graph.n_groups, -1, dtype=np.int64)
+    local[p.groups] = np.arange(g)
+    vg = local[layer.skel_group[skeleton]]
+    blend = A > 0
+    target = np.arange(len(v))
+    start = np.concatenate([[0], np.nonzero(np.diff(edge))[0] + 1, [len(edge)]])
+    for s0, s1 in zip(start[:-1], start[1:], strict=True):
+        if s1 - s0 > 1:  # uk is sorted, so one edge's vertices are consecutive
+            ids = np.arange(s0, s1)
+            if np.all(blend[np.ix_(vg[ids], vg[ids])]):
+                target[ids] = s0
+    faces = target[faces]
+    faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2])
+                  & (faces[:, 2] != faces[:, 0])]
+    keep_v = np.unique(faces)
+    remap = np.full(len(v), -1, dtype=np.int64)
+    remap[keep_v] = np.arange(len(keep_v))
+    faces = remap[faces]
+    v, normals, skeleton, var = v[keep_v], normals[keep_v], skeleton[keep_v], var[keep_v]
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(e, axis=0, return_counts=True)
+    open_edges = int(np.sum(counts == 1))
+    log.info("tracked skin of part %r: separate sheets for %d group pairs (%d variants), "
+             "%d vertices, %d open edges", p.name, int(conflict.sum() // 2), len(variant_of),
+             len(v), open_edges)
+    return Sheets(v, normals, faces, skeleton, var.astype(np.int64), np.array(variant_of),
+                  conflict, open_edges)
+
+
+def _project(layer: Layer, part: int, x: np.ndarray, drop: np.ndarray):
+    """Damped Newton onto a variant's isosurface: (M, 3) points, (M, 3) normals."""
+    c = layer.c
+    e = float(layer.e[layer.parts[part].skeletons].min())
+    x = x.copy()
+    for _ in range(_NEWTON_ITERS):
+        f, gr = restricted_field(layer, part, x, drop)
+        gg = np.maximum(np.einsum("ij,ij->i", gr, gr), 1e-300)
+        step = ((f - c) / gg)[:, None] * gr
+        ln = np.linalg.norm(step, axis=1)
+        step *= np.minimum(1.0, _MAX_STEP_REL * e / np.maximum(ln, 1e-300))[:, None]
+        x -= step
+    _, gr = restricted_field(layer, part, x, drop)
+    return x, -gr / np.maximum(np.linalg.norm(gr, axis=1, keepdims=True), 1e-300)

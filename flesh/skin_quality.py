@@ -1,0 +1,139 @@
+"""Triangle quality of a skin: is the mesh, not only its vertices, on the isosurface?
+
+A tracked skin (:class:`flesh.polygonize.TrackedSkin`) puts every vertex on ``f = c``, which
+says nothing about the triangles between them: a triangle whose corners ride skeletons that
+do not blend (a hand and a hip, section 5.1) stretches into a web when they part, with every
+vertex still on the surface. This module measures what a viewer shows:
+
+* **edge stretch**: each edge's length over its rest length (fixed topology only);
+* **midpoint and centroid deviation**: the first-order distance ``|f - c| / |grad f|`` of
+  every edge midpoint and triangle centroid from the isosurface, in units of the thickness e
+  of the skeletons the corners are bound to (section 2.1: e is the skeleton's thickness);
+* **bridges**: triangles joining vertices bound to groups that do not blend.
+
+Must not import mujoco or rerun.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from flesh.field import Layer
+from flesh.polygonize import surface_distance
+from flesh.sheets import bridge_faces, edges
+
+# Bounds of a skin that holds up in a viewer (issue 13), checked by the tests and warned
+# about once per run by flesh.sim: an edge at most 2.5x its rest length, edge midpoints within
+# 2 % of the thickness of the isosurface, and no triangle across groups that do not blend.
+MAX_STRETCH = 2.5
+MAX_MIDPOINT_DEVIATION = 0.02
+
+
+@dataclass(frozen=True)
+class SkinQuality:
+    """Quality of one skin at one frame (all 0 for an empty mesh).
+
+    Attributes:
+        max_stretch: largest edge length over its rest length (0 without a rest mesh).
+        max_midpoint: largest ``|f - c| / |grad f| / e`` at edge midpoints (thicknesses).
+        max_centroid: the same at triangle centroids.
+        bridges: triangles whose corners are bound to groups that do not blend.
+    """
+
+    max_stretch: float = 0.0
+    max_midpoint: float = 0.0
+    max_centroid: float = 0.0
+    bridges: int = 0
+
+    def worst(self, other: SkinQuality) -> SkinQuality:
+        """The elementwise worse of two records (several parts, several frames)."""
+        return SkinQuality(max(self.max_stretch, other.max_stretch),
+                           max(self.max_midpoint, other.max_midpoint),
+                           max(self.max_centroid, other.max_centroid),
+                           self.bridges + other.bridges)
+
+    def degraded(self) -> dict[str, str]:
+        """The bounds (module constants) this record exceeds: field name -> readable phrase."""
+        out = {}
+        if self.max_stretch > MAX_STRETCH:
+            out["max_stretch"] = (f"an edge stretched {self.max_stretch:.2f}x its rest length "
+                                  f"(bound {MAX_STRETCH}x)")
+        if self.max_midpoint > MAX_MIDPOINT_DEVIATION:
+            out["max_midpoint"] = (f"an edge midpoint {100 * self.max_midpoint:.1f} % of the "
+                                   f"thickness off the surface (bound "
+                                   f"{100 * MAX_MIDPOINT_DEVIATION:.0f} %)")
+        if self.bridges:
+            out["bridges"] = f"{self.bridges} triangles join groups that do not blend"
+        return out
+
+
+def deviation(layer: Layer, part: int, points: np.ndarray, thickness: np.ndarray,
+              sheet: np.ndarray | None = None,
+              sheet_drops: np.ndarray | None = None) -> np.ndarray:
+    """First-order distance of points from the part's isosurface, in thicknesses.
+
+    Args:
+        layer: the layer at the current pose (deformations included).
+        part: part index.
+        points: (M, 3) world points, m.
+        thickness: (M,) e of each point's skeleton, m.
+        sheet: (M,) int64 the sheet each point belongs to, with ``sheet_drops`` (S, g) bool
+            (:mod:`flesh.sheets`): distances from that sheet's isosurface. None: the part's.
+
+    Returns:
+        (M,) ``|f - c| / |grad f| / thickness`` (inf where grad f vanishes off the surface).
+    """
+    if not len(points):
+        return np.zeros(0)
+    if sheet is None:
+        return surface_distance(layer, part, points) / thickness
+    out = np.empty(len(points))
+    for k in np.unique(sheet):
+        sel = sheet == k
+        out[sel] = surface_distance(layer, part, points[sel], sheet_drops[k])
+    return out / thickness
+
+
+def measure(layer: Layer, part: int, vertices: np.ndarray, faces: np.ndarray,
+            vertex_skeleton: np.ndarray, rest_edges: np.ndarray | None = None,
+            rest_length: np.ndarray | None = None, vertex_sheet: np.ndarray | None = None,
+            sheet_drops: np.ndarray | None = None) -> SkinQuality:
+    """The quality of a part's skin (see the module docstring).
+
+    Args:
+        layer: the layer at the current pose.
+        part: part index.
+        vertices: (V, 3) world vertices, m.
+        faces: (T, 3) int64.
+        vertex_skeleton: (V,) int64 skeleton each vertex is bound to (its territory).
+        rest_edges: (E, 2) the mesh's edges (:func:`flesh.sheets.edges`) when the topology
+            is fixed.
+        rest_length: (E,) their rest lengths, m; with ``rest_edges``.
+        vertex_sheet: (V,) int64 sheet of each vertex, with ``sheet_drops`` (S, g) bool, for
+            a skin made of separate sheets (:mod:`flesh.sheets`); an edge or triangle is
+            measured against the sheet of its first vertex.
+
+    Returns:
+        The record.
+    """
+    if not len(faces):
+        return SkinQuality()
+    v = np.asarray(vertices, dtype=float)
+    f = np.asarray(faces, dtype=np.int64)
+    e_v = layer.e[vertex_skeleton]
+    E = edges(f) if rest_edges is None else rest_edges
+    stretch = 0.0
+    if rest_length is not None:
+        length = np.linalg.norm(v[E[:, 0]] - v[E[:, 1]], axis=1)
+        stretch = float(np.max(length / np.maximum(rest_length, 1e-300)))
+    es = fs = None
+    if vertex_sheet is not None:
+        es, fs = vertex_sheet[E[:, 0]], vertex_sheet[f[:, 0]]
+    mid = deviation(layer, part, 0.5 * (v[E[:, 0]] + v[E[:, 1]]),
+                    np.minimum(e_v[E[:, 0]], e_v[E[:, 1]]), es, sheet_drops)
+    cen = deviation(layer, part, v[f].mean(axis=1), e_v[f].min(axis=1), fs, sheet_drops)
+    groups = layer.skel_group[vertex_skeleton]
+    return SkinQuality(stretch, float(mid.max()), float(cen.max()),
+                       int(bridge_faces(f, groups, layer.graph.adjacency).sum()))

@@ -1,0 +1,130 @@
+"""Tracked skins judged by their triangles, not only their vertices (issue 13).
+
+A hand that rests on its hip at rest, then the arm lifts: the plain marching-cubes rest mesh
+joins hand and hip (groups that do not blend) with triangles, which stretch into a web as
+the arm lifts while every vertex stays on the isosurface. The tracked skin gives each its own
+sheet (flesh.sheets): no triangle joins them, no edge stretches past 2.5x its rest length and
+every edge midpoint stays within 2 % of the thickness of its sheet's isosurface, over the
+whole lift. Oracles: the blending graph (which pairs blend), the rest mesh (lengths), the
+field itself (first-order distance |f - c| / |grad f|).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flesh.blending import build_graph
+from flesh.field import Layer
+from flesh.kernels import make_kernel
+from flesh.polygonize import TrackedSkin, skin_part
+from flesh.sheets import bridge_faces, edges
+from flesh.skeletons import make_skeleton
+from flesh.skin_quality import (
+    MAX_MIDPOINT_DEVIATION,
+    MAX_STRETCH,
+    SkinQuality,
+    deviation,
+    measure,
+)
+
+SHOULDER = np.array([0.0, 0.22, 0.45])
+RESOLUTION = 112
+LIFT = np.linspace(0.0, 1.0, 6)  # rad, abduction of the arm about the shoulder's x axis
+
+
+def _hand_on_hip():
+    """Torso and hip (frame 0), arm and hand (frame 1, the shoulder): hand on hip at rest.
+
+    Blending: torso - hip, torso - arm, arm - hand; the hand does not blend with the hip (nor
+    the torso): they would collide.
+    """
+    def k(e):
+        return make_kernel(e=e)
+
+    sk = [make_skeleton("torso", "segment", [[0, 0, 0.02], [0, 0, 0.5]], k(0.1), frame=0),
+          make_skeleton("hip", "point", [0, 0.12, 0.06], k(0.07), frame=0),
+          make_skeleton("arm", "segment", [[0, 0, 0], [0, 0, -0.26]], k(0.04), frame=1),
+          make_skeleton("hand", "point", [0, -0.035, -0.32], k(0.045), frame=1)]
+    g = build_graph([s.name for s in sk], groups={s.name: [s.name] for s in sk},
+                    blend=[("torso", "hip"), ("torso", "arm"), ("arm", "hand")])
+    layer = Layer(sk, g)
+    _pose(layer, 0.0)
+    return layer
+
+
+def _pose(layer, lift):
+    c, s = np.cos(lift), np.sin(lift)
+    R = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])  # about x: the arm swings out to +y
+    layer.set_frames(np.stack([np.zeros(3), SHOULDER]), np.stack([np.eye(3), R]))
+
+
+@pytest.fixture(scope="module")
+def lifted():
+    layer = _hand_on_hip()
+    plain = skin_part(layer, 0, RESOLUTION)
+    plain_sk = layer.territories(plain.vertices, 0)
+    skin = TrackedSkin(layer, 0, resolution=RESOLUTION)
+    E, rest = skin.rest_edges()
+    out = []
+    for a in LIFT:
+        _pose(layer, a)
+        skin.update(layer)
+        out.append(measure(layer, 0, skin.vertices, skin.faces, skin.skeleton, E, rest,
+                           skin.sheet, skin.sheet_drop))
+    return dict(layer=layer, plain=plain, plain_sk=plain_sk, skin=skin, q=out)
+
+
+def test_plain_rest_mesh_bridges_hand_and_hip(lifted):
+    """The failure the sheets fix: the plain mesh joins the hand to the hip at rest."""
+    L = lifted["layer"]
+    bad = bridge_faces(lifted["plain"].faces, L.skel_group[lifted["plain_sk"]],
+                       L.graph.adjacency)
+    print(f"\nplain rest mesh: {bad.sum()} triangles join groups that do not blend")
+    assert bad.sum() > 0
+
+
+def test_no_web_as_the_arm_lifts(lifted):
+    skin, qs = lifted["skin"], lifted["q"]
+    for a, q in zip(LIFT, qs, strict=True):
+        print(f"lift {a:.2f} rad: stretch {q.max_stretch:.2f}x, midpoint "
+              f"{100 * q.max_midpoint:.2f} %, centroid {100 * q.max_centroid:.2f} % of e, "
+              f"bridges {q.bridges}")
+    assert skin.open_edges == 0
+    assert all(q.bridges == 0 for q in qs)
+    assert max(q.max_stretch for q in qs) <= MAX_STRETCH
+    assert max(q.max_midpoint for q in qs) <= MAX_MIDPOINT_DEVIATION
+
+
+def test_deviation_is_the_first_order_distance():
+    """On a point skeleton's sphere (radius e) the first-order distance of a point at radius
+    r is |F(r) - c| / |F'(r)| (the field is radial, F(e) = c), in thicknesses."""
+    e = 0.1
+    kern = make_kernel(e=e)
+    layer = Layer([make_skeleton("p", "point", [0, 0, 0], kern)])
+    r = np.array([0.9, 0.97, 1.0, 1.05]) * e
+    pts = np.stack([r, np.zeros(4), np.zeros(4)], axis=1)
+    F, dF = kern.value(r), kern.derivative(r)
+    expect = np.abs(F - layer.c) / np.abs(dF) / e
+    got = deviation(layer, 0, pts, np.full(4, e))
+    assert np.allclose(got, expect, rtol=1e-12, atol=1e-15)
+    assert got[2] == 0.0
+
+
+def test_measure_stretch_and_bridges_against_hand_counts():
+    """A rigidly moved sphere mesh has stretch 1; scaling it by 2 gives 2; and a triangle
+    whose corners lie in groups that do not blend is counted once."""
+    e = 0.1
+    layer = Layer([make_skeleton("p", "point", [0, 0, 0], make_kernel(e=e))])
+    m = skin_part(layer, 0, 24)
+    E = edges(m.faces)
+    rest = np.linalg.norm(m.vertices[E[:, 0]] - m.vertices[E[:, 1]], axis=1)
+    sk = np.zeros(len(m.vertices), dtype=np.int64)
+    q = measure(layer, 0, m.vertices, m.faces, sk, E, rest)
+    assert q.max_stretch == pytest.approx(1.0, abs=1e-12) and q.bridges == 0
+    q2 = measure(layer, 0, 2 * m.vertices, m.faces, sk, E, rest)
+    assert q2.max_stretch == pytest.approx(2.0, rel=1e-12)
+    faces = np.array([[0, 1, 2], [0, 1, 3]])
+    adj = np.array([[False, True, False], [True, False, False], [False, False, False]])
+    assert bridge_faces(faces, np.array([0, 1, 1, 2]), adj).tolist() == [False, True]
+    assert SkinQuality(3.0, 0.0, 0.0, 0).degraded().keys() == {"max_stretch"}
