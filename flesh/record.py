@@ -58,6 +58,7 @@ __all__ = [
     "GeomShape",
     "Recorder",
     "read_rrd",
+    "read_rrd_colors",
     "read_rrd_components",
 ]
 
@@ -203,6 +204,7 @@ class Recorder:
         self._topology: dict[str, _Topology] = {}
         self._plot_groups: list[str] = []
         self._series_named: set[str] = set()
+        self._camera: tuple[np.ndarray, np.ndarray] | None = None
         if not enabled:
             return
         env = os.environ.get("RERUN", "").strip().lower()
@@ -218,6 +220,22 @@ class Recorder:
         rec.save(self.path, default_blueprint=self._blueprint())
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self._rec = rec
+
+    def set_camera(self, eye: npt.ArrayLike, target: npt.ArrayLike) -> None:
+        """Frame the 3D view from ``eye`` looking at ``target`` (world, m, z up).
+
+        Sends the blueprint again, so the viewer opens on this camera.
+
+        Raises:
+            SpecError: For shapes other than (3,), non-finite values or eye == target.
+        """
+        e = _array("camera eye", eye, (3,), np.float64)
+        t = _array("camera target", target, (3,), np.float64)
+        if not (np.all(np.isfinite(e)) and np.all(np.isfinite(t))) or np.allclose(e, t):
+            raise SpecError(f"camera: expected finite eye != target, got {e} and {t}")
+        self._camera = (e, t)
+        if self._rec is not None:
+            self._rec.send_blueprint(self._blueprint())
 
     # -- lifecycle --------------------------------------------------------------------------
 
@@ -618,9 +636,17 @@ class Recorder:
             )
         else:
             plots = rrb.TimeSeriesView(origin="plots", name="plots")
+        eye = None
+        if self._camera is not None:
+            eye = rrb.EyeControls3D(
+                kind=rrb.Eye3DKind.Orbital,
+                position=self._camera[0],
+                look_target=self._camera[1],
+                eye_up=[0.0, 0.0, 1.0],
+            )
         return rrb.Blueprint(
             rrb.Horizontal(
-                rrb.Spatial3DView(origin="world", name="world"),
+                rrb.Spatial3DView(origin="world", name="world", eye_controls=eye),
                 plots,
                 column_shares=[3, 2],
             ),
@@ -756,4 +782,37 @@ def read_rrd(path: str | Path) -> dict[str, set[int]]:
     return {
         entity: set().union(*comps.values()) - {STATIC} if comps else set()
         for entity, comps in read_rrd_components(path).items()
+    }
+
+
+def read_rrd_colors(path: str | Path) -> dict[str, np.ndarray]:
+    """Read the colours an ``.rrd`` file gives each entity (geoms, skins).
+
+    Args:
+        path: The ``.rrd`` file.
+
+    Returns:
+        Entity path (no leading ``/``) to a (K, 4) uint8 RGBA array of its ``*:colors`` and
+        ``Mesh3D:albedo_factor`` values (static first, then by frame), in logging order.
+
+    Raises:
+        FileNotFoundError: If the file does not exist.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"rrd file not found: {path}")
+    out: dict[str, list[int]] = {}
+    chunks = sorted(RrdReader(path).stream(), key=lambda c: not c.is_static)
+    for chunk in chunks:
+        batch = chunk.to_record_batch()
+        for name in batch.schema.names:
+            if name.endswith(":colors") or name.endswith(":albedo_factor"):
+                for row in batch.column(name).to_pylist():
+                    if row is not None:
+                        out.setdefault(_strip(chunk.entity_path), []).extend(row)
+    # Rerun packs a colour as one u32, 0xRRGGBBAA
+    return {
+        e: np.array([[(c >> 24) & 255, (c >> 16) & 255, (c >> 8) & 255, c & 255] for c in v],
+                    dtype=np.uint8)
+        for e, v in out.items()
     }

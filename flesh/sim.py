@@ -26,12 +26,14 @@ from flesh.deform import DeformParams
 from flesh.errors import SimulationError, SpecError
 from flesh.polygonize import TrackedSkin, skin_part
 from flesh.scene import Scene
+from flesh.skin_quality import SkinQuality, measure
 from flesh.tracks import keys_to_tracks
 from flesh.volume import LocalVolumes, VolumeController
 
 log = logging.getLogger(__name__)
 
 EXPORT_FORMATS = ("ply", "glb", "obj")
+CAMERA_DISTANCE = 2.2  # default eye distance in bounding radii (the box fills a 60 deg view)
 
 
 @dataclass
@@ -46,6 +48,8 @@ class FrameReport:
         max_force: N, largest total contact force of one patch over the steps.
         kinetic, potential, contact_potential: J.
         n_contacts: contact patches at the last step.
+        skin: triangle quality of the tracked skins (worst over parts; all 0 for marching
+            cubes, whose topology follows the field), :mod:`flesh.skin_quality`.
     """
 
     frame: int
@@ -57,6 +61,7 @@ class FrameReport:
     potential: float
     contact_potential: float
     n_contacts: int
+    skin: SkinQuality = field(default_factory=SkinQuality)
 
     @property
     def energy(self) -> float:
@@ -79,6 +84,7 @@ class RunSummary:
     warnings: int = 0
     stopped: str | None = None
     recording: str | None = None
+    skin_quality: dict = field(default_factory=dict)
 
     @property
     def real_time_factor(self) -> float:
@@ -134,6 +140,12 @@ class Simulation:
         self.skin_kind = skin or scene.render.skin
         if self.skin_kind not in ("tracked", "marching_cubes"):
             raise SpecError(f"skin must be 'tracked' or 'marching_cubes', got {self.skin_kind!r}")
+        if self.skin_kind == "tracked" and getattr(scene, "substance", None) is not None:
+            # a soft substance separates and fuses (section 6): a fixed topology would
+            # stretch across every gap, so its skin follows the field instead
+            log.warning("%s: a soft substance changes topology; a tracked skin cannot follow "
+                        "it, using marching cubes", scene.name)
+            self.skin_kind = "marching_cubes"
         self.resolution = int(resolution or scene.render.resolution)
         if export_format not in EXPORT_FORMATS:
             raise SpecError(f"export format must be one of {EXPORT_FORMATS}, got {export_format!r}")
@@ -202,6 +214,7 @@ class Simulation:
         self._frame_force = 0.0
         self.summary = RunSummary(scene.name)
         self._topology_logged = set()
+        self._skin_warned: set[str] = set()
         if self.recorder is not None:
             self._record_static()
 
@@ -370,6 +383,9 @@ class Simulation:
                              self._frame_force, kin, pot, self._contact_potential(),
                              len(self.patches))
         meshes = self._skins()
+        if self.skin_kind == "tracked" and meshes:
+            report.skin = self._skin_quality()
+            self._check_skin(report.skin)
         if self.recorder is not None:
             self._record(report, meshes)
         if self.export_dir is not None:
@@ -396,6 +412,26 @@ class Simulation:
             return out
         return {p.name: skin_part(self.layer, p.index, self.resolution) for p in self.layer.parts}
 
+    def _skin_quality(self) -> SkinQuality:
+        """The worst triangle quality of the tracked skins as last updated."""
+        quality = SkinQuality()
+        for sk in self.skins.values():
+            E, rest = sk.rest_edges()
+            quality = quality.worst(measure(self.layer, sk.part, sk.vertices, sk.faces,
+                                            sk.skeleton, E, rest, sk.sheet, sk.sheet_drop))
+        return quality
+
+    def _check_skin(self, q: SkinQuality) -> None:
+        """Keep the run's worst skin quality; warn once per bound it exceeds."""
+        s = self.summary.skin_quality
+        for k in ("max_stretch", "max_midpoint", "max_centroid", "bridges"):
+            s[k] = max(s.get(k, 0), getattr(q, k))
+        for kind, msg in q.degraded().items():
+            if kind not in self._skin_warned:
+                self._skin_warned.add(kind)
+                log.warning("%s: tracked skin at frame %d (t = %.3f s): %s", self.scene.name,
+                            self.frame, float(self.data.time), msg)
+
     def _summarise(self, r: FrameReport) -> None:
         s = self.summary
         s.frames = self.frame + 1
@@ -420,7 +456,8 @@ class Simulation:
         coated = set(self.scene.coated_geoms.tolist())
         for g in range(m.ngeom):
             t = coupling.GEOM_TYPE_NAMES.get(int(m.geom_type[g]))
-            if t in (None, "hfield", "sdf") or m.geom_rgba[g, 3] == 0:
+            rgba = geom_color(m, g)
+            if t in (None, "hfield", "sdf") or rgba[3] == 0:
                 continue
             if g in coated:
                 continue  # the skin shows it
@@ -431,12 +468,28 @@ class Simulation:
                 v0, nv = int(m.mesh_vertadr[mid]), int(m.mesh_vertnum[mid])
                 f0, nf = int(m.mesh_faceadr[mid]), int(m.mesh_facenum[mid])
                 verts, faces = m.mesh_vert[v0:v0 + nv], m.mesh_face[f0:f0 + nf]
-            shapes.append(GeomShape(name, t, m.geom_size[g].copy(), m.geom_rgba[g].copy(),
-                                    verts, faces))
+            shapes.append(GeomShape(name, t, m.geom_size[g].copy(), rgba, verts, faces))
             ids.append(g)
         self._rec_geom_ids = np.array(ids, dtype=np.int64)
         self._rec_geom_names = [s.name for s in shapes]
         self.recorder.log_geoms_static(shapes)
+        cam = self.scene.render.camera
+        self.recorder.set_camera(*(cam if cam is not None else self.default_camera()))
+
+    def default_camera(self) -> tuple[np.ndarray, np.ndarray]:
+        """A camera that frames the flesh at rest: (eye, look-at), world m.
+
+        The look-at point is the centre of the parts' support boxes; the eye looks from the
+        front right (+x, -y) and above, at 2.2 bounding radii (the whole box in a 60 degree
+        view).
+        """
+        los, his = zip(*(self.layer.part_bounds(p.index) for p in self.layer.parts),
+                       strict=True)
+        lo, hi = np.min(los, axis=0), np.max(his, axis=0)
+        centre = 0.5 * (lo + hi)
+        radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-3)
+        view = np.array([1.0, -0.8, 0.6])
+        return centre + CAMERA_DISTANCE * radius * view / np.linalg.norm(view), centre
 
     def _record(self, r: FrameReport, meshes: dict) -> None:
         rec = self.recorder
@@ -448,11 +501,11 @@ class Simulation:
             normals = mesh.vertex_normals if len(mesh.faces) else None
             if self.skin_kind == "tracked":
                 if name not in self._topology_logged:
-                    rec.log_skin_topology(name, mesh.faces)
+                    rec.log_skin_topology(name, mesh.faces, self.scene.render.color)
                     self._topology_logged.add(name)
                 rec.log_skin_positions(name, mesh.vertices, self.skins[name].normals)
             else:
-                rec.log_skin(name, mesh.vertices, mesh.faces, normals)
+                rec.log_skin(name, mesh.vertices, mesh.faces, normals, self.scene.render.color)
         L = self.layer
         pts = L.prims[L.prims[:, 0] == 0, 1:4]
         rad = L.prims[L.prims[:, 0] == 0, 10]
@@ -472,6 +525,11 @@ class Simulation:
         scalars["penetration/max"] = r.max_penetration
         scalars["energy/kinetic"] = r.kinetic
         scalars["energy/mechanical"] = r.energy
+        if self.skin_kind == "tracked":
+            scalars["skin/stretch"] = r.skin.max_stretch
+            scalars["skin/midpoint"] = r.skin.max_midpoint
+            scalars["skin/centroid"] = r.skin.max_centroid
+            scalars["skin/bridges"] = float(r.skin.bridges)
         rec.log_scalars(scalars)
 
     def _force_scale(self) -> float:
@@ -501,6 +559,16 @@ class Simulation:
         finally:
             self.summary.wall_time = time.perf_counter() - t0
         return self.summary
+
+
+def geom_color(model: mujoco.MjModel, g: int) -> np.ndarray:
+    """The RGBA MuJoCo draws geom g with: its material's when it has one, else its own.
+
+    MuJoCo's compiler has already resolved default classes into ``geom_rgba``,
+    ``geom_matid`` and ``mat_rgba``.
+    """
+    mat = int(model.geom_matid[g])
+    return (model.mat_rgba[mat] if mat >= 0 else model.geom_rgba[g]).astype(float)
 
 
 def _component(track, index):

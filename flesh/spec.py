@@ -102,6 +102,9 @@ Schema (every table and key is optional; defaults shown)::
     fps = 60.0
     skin = "marching_cubes"   # "marching_cubes" | "tracked"
     resolution = 64           # marching cubes cells along the longest axis (>= 8)
+    color = [0.93, 0.73, 0.62, 1.0]  # skin RGBA in [0, 1] (RGB also accepted)
+    camera = [[1.6, -1.6, 1.4], [0, 0, 0.8]]  # viewer eye and look-at point, m (default:
+                              # from the scene's bounds)
 
     [simulation]
     duration = 4.0            # s
@@ -314,6 +317,8 @@ class RenderSpec:
     fps: float = 60.0
     skin: str = "marching_cubes"
     resolution: int = 64
+    color: tuple[float, ...] | None = None  # skin RGBA in [0, 1]; None: the recorder's default
+    camera: tuple[tuple[float, ...], tuple[float, ...]] | None = None  # eye, look-at; m
 
 
 @dataclass(frozen=True)
@@ -677,10 +682,24 @@ def _substance(f, d) -> SubstanceSpec | None:
 
 
 def _render(f, d) -> RenderSpec:
-    t = _Table(f, "[render]", d, ("fps", "skin", "resolution"))
+    t = _Table(f, "[render]", d, ("fps", "skin", "resolution", "color", "camera"))
+    color = None
+    if "color" in t.data:
+        v = t.data["color"]
+        n = len(v) if isinstance(v, list) else 0
+        color = t.vector("color", 4 if n == 4 else 3)
+        if not all(0.0 <= x <= 1.0 for x in color):
+            raise t.fail("color", "RGB or RGBA numbers in [0, 1]", v)
+    camera = None
+    if "camera" in t.data:
+        v = t.data["camera"]
+        if not isinstance(v, list) or len(v) != 2:
+            raise t.fail("camera", "[[eye x, y, z], [look-at x, y, z]] in m", v)
+        camera = (t.vector("camera", 3, v=v[0]), t.vector("camera", 3, v=v[1]))
     return RenderSpec(fps=t.number("fps", 60.0, lo=0.0, lo_open=True),
                       skin=t.string("skin", "marching_cubes", choices=SKINS),
-                      resolution=t.integer("resolution", 64, lo=MIN_RESOLUTION))
+                      resolution=t.integer("resolution", 64, lo=MIN_RESOLUTION),
+                      color=color, camera=camera)
 
 
 def parse_spec(doc: Mapping, path: str | Path | None = None) -> Spec:

@@ -195,3 +195,33 @@ def test_cli_run(tmp_path):
               "volume_drift", "real_time_factor", "frames_per_second"):
         assert k in s
     assert s["frames"] == 10 and s["warnings"] == 0 and s["scene"] == "character"
+
+
+def test_tracked_skin_joins_no_groups_that_do_not_blend(run):
+    """Issue 13: the default character's tracked skin tore into webs. Measured before the
+    fix (`flesh run`, 11,732 vertices, one marching-cubes rest mesh of the whole body): 212
+    triangles joined groups that do not blend (forearms and hands to the hips and thighs,
+    the two thighs), and as the arms swung they stretched up to 126x their rest length (656
+    mm long at frame 59), edge midpoints up to 55 thicknesses off the surface. Now groups
+    that touch at rest without blending get their own sheets (flesh.sheets): no triangle
+    joins them, whatever the pose (the binding is fixed, the graph does not change here).
+
+    Not yet met for the character (measured over its whole default run, see the README):
+    edge stretch <= 2.5x (the shoulder junctions stretch up to 50x as the arms swing) and
+    edge midpoints within 2 % of the thickness (7.7 % at rest, up to 5 thicknesses in the
+    worst frame).
+    """
+    from flesh.polygonize import skin_part
+    from flesh.sheets import bridge_faces
+
+    sim = run["sim"]
+    L = sim.layer
+    sk = sim.skins["torso"]
+    adj = L.graph.adjacency
+    plain = skin_part(L, 0, sim.resolution)  # the old rest mesh, at the final pose
+    old = bridge_faces(plain.faces, L.skel_group[L.territories(plain.vertices, 0)], adj).sum()
+    new = bridge_faces(sk.faces, L.skel_group[sk.skeleton], adj).sum()
+    print(f"\ntriangles joining groups that do not blend: plain mesh {old}, tracked skin {new} "
+          f"({len(sk.vertices)} vertices, {sk.open_edges} open edges)")
+    assert new == 0
+    assert old > 0
