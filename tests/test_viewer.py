@@ -77,3 +77,18 @@ def test_default_camera_frames_the_flesh():
     d = corners - eye
     cos = d @ view / np.linalg.norm(d, axis=1)
     assert np.all(cos > np.cos(np.radians(30)))
+
+
+def test_skin_takes_the_render_color(tmp_path):
+    import dataclasses
+
+    scene = load_scene("ball")
+    want = (0.1, 0.5, 0.9, 1.0)
+    scene = dataclasses.replace(scene, render=dataclasses.replace(scene.render, color=want))
+    path = tmp_path / "c.rrd"
+    with Recorder(path) as rec:
+        sim = Simulation(scene, recorder=rec, resolution=16)
+        sim.render_frame()
+    colors = read_rrd_colors(path)
+    part = sim.layer.parts[0].name
+    assert np.array_equal(colors[f"world/skin/{part}"][0], _rgba8(want))
