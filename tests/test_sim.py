@@ -77,3 +77,27 @@ def test_recording_holds_every_entity_for_every_frame(dropped_ball):
     for entity in need:
         assert entity in got, f"{entity} missing from the recording"
         assert got[entity] >= frames, f"{entity}: frames missing {sorted(frames - got[entity])[:5]}"
+
+
+def test_skin_quality_is_reported_recorded_and_warned_once(dropped_ball, caplog):
+    """A one-part ball skin: no triangle across groups, its quality in every frame report,
+    under plots/skin/ at every frame, and a bound passed is warned about once per kind."""
+    import logging
+
+    from flesh.skin_quality import MAX_STRETCH, SkinQuality
+
+    sim, reports, _, _, path = dropped_ball
+    assert all(r.skin.bridges == 0 and r.skin.max_stretch >= 1.0 for r in reports)
+    assert all(np.isfinite(r.skin.max_midpoint) for r in reports)
+    ent = read_rrd(path)
+    for k in ("stretch", "midpoint", "centroid", "bridges"):
+        assert ent[f"plots/skin/{k}"] == set(range(REST_FRAMES))
+    assert sim.summary.skin_quality["max_stretch"] == max(r.skin.max_stretch for r in reports)
+    sim._skin_warned.clear()
+    with caplog.at_level(logging.WARNING, logger="flesh.sim"):
+        bad = SkinQuality(MAX_STRETCH + 1.0, 0.0, 0.0, 2)
+        sim._check_skin(bad)
+        sim._check_skin(bad)
+    msgs = [r.getMessage() for r in caplog.records]
+    assert sum("stretched" in m for m in msgs) == 1 and sum("do not blend" in m for m in msgs) == 1
+    assert sim.summary.skin_quality["bridges"] == 2
