@@ -101,3 +101,14 @@ def test_skin_quality_is_reported_recorded_and_warned_once(dropped_ball, caplog)
     msgs = [r.getMessage() for r in caplog.records]
     assert sum("stretched" in m for m in msgs) == 1 and sum("do not blend" in m for m in msgs) == 1
     assert sim.summary.skin_quality["bridges"] == 2
+
+
+def test_tracked_skin_on_a_substance_falls_back_to_marching_cubes(caplog):
+    """A soft substance separates and fuses (section 6): a fixed topology cannot follow it,
+    so a request for a tracked skin is refused with a warning, not stretched over gaps."""
+    import logging
+
+    with caplog.at_level(logging.WARNING, logger="flesh.sim"):
+        sim = Simulation(load_scene("pliers"), skin="tracked", resolution=16)
+    assert sim.skin_kind == "marching_cubes" and not sim.skins
+    assert any("marching cubes" in r.getMessage() for r in caplog.records)
