@@ -28,6 +28,7 @@ import numpy as np
 import trimesh
 from skimage.measure import marching_cubes
 
+from flesh import sheets as sheets_mod
 from flesh.errors import SpecError
 from flesh.field import Layer, _prim_bounds, kernel_eval, part_field_at
 from flesh.kernels import evaluate
@@ -726,6 +727,88 @@ def _project_compiled(skin, frame_pos, frame_mat, tol, n_newton, F, out_x, out_n
                     + frame_mat[fr, 2, a] * nz
 
 
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _distance_into(points, F, out):
+    """First-order distance ``|f - c| / |grad f|`` of points from a part's (deformed)
+    isosurface, m; inf where grad f = 0."""
+    for m in range(points.shape[0]):
+        fv, gx, gy, gz = part_field_at(points[m, 0], points[m, 1], points[m, 2], F)
+        gn = math.sqrt(gx * gx + gy * gy + gz * gz)
+        d = abs(fv - F.c)
+        out[m] = d / gn if gn > 0.0 else (0.0 if d == 0.0 else math.inf)
+
+
+def sheet_bundle(layer: Layer, part: int, drop: np.ndarray | None = None):
+    """The :class:`~flesh.layout.PartField` of a part, or of one of its sheets: the part's
+    field without the groups ``drop`` (g,) bool (:mod:`flesh.sheets`), their sums and their
+    contact deformations left out."""
+    F = layer.part_bundle(part)
+    if drop is None or not np.any(drop):
+        return F
+    slot, gslot = F.slot.copy(), F.gslot.copy()
+    gone = layer.parts[part].groups[np.asarray(drop, dtype=bool)]
+    gslot[gone] = -1
+    slot[np.isin(layer.skel_group, gone)] = -1
+    return F._replace(slot=slot, gslot=gslot)
+
+
+def surface_distance(layer: Layer, part: int, points: np.ndarray,
+                     drop: np.ndarray | None = None) -> np.ndarray:
+    """``|f - c| / |grad f|`` of a part at world points (M, 3), m (deformations included).
+    ``drop`` (g,) bool: of a sheet's field instead, the part's without these groups."""
+    out = np.empty(len(points))
+    _distance_into(np.ascontiguousarray(points, dtype=float), sheet_bundle(layer, part, drop),
+                   out)
+    return out
+
+
+TRACK_BLEND_FRAMES = 4  # frames a vertex's carry blends at most (a junction of 3 groups + 1)
+
+
+def _blend_weights(layer: Layer, part: int, v: np.ndarray, skeleton: np.ndarray,
+                   sheet: np.ndarray, drops: np.ndarray):
+    """Carry weights of rest vertices over frames: each skeleton that blends with the
+    vertex's own (same group or a neighbour, and kept by its sheet) weighs its field
+    contribution at the vertex; weights of one frame add up.
+
+    Returns:
+        ((V, K) int64 frames, (V, K) weights summing to 1), K = ``TRACK_BLEND_FRAMES``.
+    """
+    p = layer.parts[part]
+    sk = p.skeletons
+    vals, _ = layer.skeleton_fields(v, sk)
+    local = np.full(layer.graph.n_groups, -1, dtype=np.int64)
+    local[p.groups] = np.arange(len(p.groups))
+    sg = local[layer.skel_group[sk]]  # (S,) part-local group of each skeleton
+    vg = local[layer.skel_group[skeleton]]
+    ok = (p.closed_adjacency[vg][:, sg] > 0) & ~drops[sheet][:, sg]
+    w = np.where(ok, np.maximum(vals, 0.0), 0.0)
+    own = np.searchsorted(sk, skeleton)  # sk is sorted
+    rows = np.arange(len(v))
+    w[rows, own] = np.maximum(w[rows, own], 1e-12)  # the bound skeleton always counts
+    frames = np.array([layer.skeletons[i].frame for i in sk], dtype=np.int64)
+    uf, col = np.unique(frames, return_inverse=True)
+    W = np.zeros((len(v), len(uf)))
+    for j in range(len(sk)):
+        W[:, col[j]] += w[:, j]
+    K = min(TRACK_BLEND_FRAMES, len(uf))
+    top = np.argsort(-W, axis=1)[:, :K]
+    wt = np.take_along_axis(W, top, axis=1)
+    return np.ascontiguousarray(uf[top]), wt / wt.sum(axis=1, keepdims=True)
+
+
+def _rest_sheets(layer: Layer, part: int, resolution: int, mesh: trimesh.Trimesh):
+    """The rest mesh rebuilt as separate sheets (:mod:`flesh.sheets`) where the plain mesh
+    joins groups that do not blend, else None."""
+    if not len(mesh.faces) or len(layer.parts[part].groups) < 2:
+        return None
+    conflict = sheets_mod.conflicts(layer, part, mesh.vertices, mesh.faces)
+    if not conflict.any():
+        return None
+    origin, h, nb_ = _grid(layer, part, resolution, BLOCK)
+    return sheets_mod.separate(layer, part, origin, h, nb_ * BLOCK + 1, conflict)
+
+
 class TrackedSkin:
     """A fixed-topology skin that follows the layer (sections 2.2 and 4.1).
 
@@ -772,9 +855,13 @@ class TrackedSkin:
         self.part = layer.part(part).index
         self.warm_start = bool(warm_start)
         p = layer.parts[self.part]
+        sheets = None
         if vertices is None:  # marching-cubes vertices lie on grid edges, off the surface:
             mesh = skin_part(layer, self.part, resolution)  # bind them projected (1 evaluation
             vertices, faces = mesh.vertices, mesh.faces  # per rigidly carried vertex, not 3)
+            sheets = _rest_sheets(layer, self.part, resolution, mesh)
+            if sheets is not None:  # groups that do not blend touch: a sheet each
+                vertices, faces = sheets.vertices, sheets.faces
         elif faces is None:
             raise SpecError("TrackedSkin: faces (T, 3) must be given with vertices")
         v = np.array(vertices, dtype=float)
@@ -786,18 +873,34 @@ class TrackedSkin:
                             f"shape {f.shape}")
         self.faces = f
         self.faces.setflags(write=False)
-        ske = layer.territories(v, self.part) if len(v) else np.zeros(0, dtype=np.int64)
-        ske = np.where(ske < 0, p.skeletons[0], ske)
+        if sheets is not None:  # bound within their own sheet's groups
+            ske = sheets.skeleton
+        else:
+            ske = layer.territories(v, self.part) if len(v) else np.zeros(0, dtype=np.int64)
+            ske = np.where(ske < 0, p.skeletons[0], ske)
         self.skeleton = ske
         frames = np.array([s.frame for s in layer.skeletons], dtype=np.int64)
         self.vframe = np.ascontiguousarray(frames[ske])
         self.max_step = np.ascontiguousarray(TRACK_MAX_STEP_REL * layer.e[ske])
         self.bracket = np.ascontiguousarray(TRACK_BRACKET_REL * layer.e[ske])
         self.tol = TRACK_TOL_REL * float(layer.e[p.skeletons].min())
+        # sheets (flesh.sheets): each vertex follows its own sheet's field, the part's field
+        # without the groups its sheet is cut from; one sheet (nothing dropped) otherwise
+        if sheets is not None:
+            self.sheet, self.sheet_drop = sheets.sheet, sheets.drops
+        else:
+            self.sheet = np.zeros(len(v), dtype=np.int64)
+            self.sheet_drop = np.zeros((1, len(p.groups)), dtype=bool)
+        self._sheet_idx = [np.nonzero(self.sheet == k)[0] for k in range(len(self.sheet_drop))]
         self.evaluations = 0.0  # field evaluations per vertex in the last update
+        self.blend = None  # (frames, weights, locals, normals) of a blended carry
         self.local = np.zeros((len(v), 3))
         self.normal_local = np.zeros((len(v), 3))
-        if len(v):
+        self.open_edges = 0 if sheets is None else sheets.open_edges
+        self.conflicts = None if sheets is None else sheets.conflicts
+        if sheets is not None:  # already on their own sheet's surface (not the part's)
+            self._bind(layer, v, sheets.normals)
+        elif len(v):
             _, g = layer.field(v, self.part)
             n = -g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
             self._bind(layer, v, n)
@@ -806,7 +909,66 @@ class TrackedSkin:
                 _, g = layer.field(v, self.part)
                 n = -g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
                 self._bind(layer, v, n)
+        frames_used = np.unique(self.vframe)
+        if not self.warm_start and len(frames_used) > 1 and len(self.local):
+            x0 = self.update(layer) if sheets is None else v
+            n0 = self.normals if sheets is None else sheets.normals
+            self._bind_blend(layer, x0, n0)
         self.update(layer)
+        self._rest_edges = sheets_mod.edges(self.faces)
+        x = self.vertices
+        self._rest_length = np.linalg.norm(x[self._rest_edges[:, 0]]
+                                           - x[self._rest_edges[:, 1]], axis=1)
+
+    def rest_edges(self) -> tuple[np.ndarray, np.ndarray]:
+        """The mesh's edges (E, 2) and their rest lengths (E,), m (for the skin quality)."""
+        return self._rest_edges, self._rest_length
+
+    def _bind_blend(self, layer: Layer, v, n) -> None:
+        """Bind each vertex to up to ``TRACK_BLEND_FRAMES`` frames with weights from the
+        rest field contributions of the skeletons that blend with its own (section 4.1's
+        territories, softened across a junction), so a junction's vertices spread over it as
+        it opens (an armpit as the arm lifts) instead of staying with one side."""
+        fr, w = _blend_weights(layer, self.part, v, self.skeleton, self.sheet, self.sheet_drop)
+        M = layer.frame_mat[fr]  # (V, K, 3, 3)
+        t = layer.frame_pos[fr]
+        self.blend = (fr, w, np.einsum("vkji,vkj->vki", M, v[:, None, :] - t),
+                      np.einsum("vkji,vj->vki", M, n))
+
+    def _project_world(self, layer: Layer, x0, n0):
+        """Project world points (V, 3) (normals n0 for the fallback bracket) onto their
+        sheets' surfaces: (V, 3) points, (V, 3) normals, (V,) residuals, (V,) evaluations."""
+        V = len(x0)
+        x, n, res = np.empty((V, 3)), np.empty((V, 3)), np.empty(V)
+        nev = np.zeros(V, dtype=np.int64)
+        ident_pos, ident_mat = np.zeros((1, 3)), np.eye(3)[None]
+        for k, idx in enumerate(self._sheet_idx):
+            xs, ns = np.empty((len(idx), 3)), np.empty((len(idx), 3))
+            rs, es = np.empty(len(idx)), np.zeros(len(idx), dtype=np.int64)
+            _project_compiled((np.ascontiguousarray(x0[idx]), np.zeros(len(idx), np.int64),
+                               self.max_step[idx], np.ascontiguousarray(n0[idx]),
+                               self.bracket[idx]), ident_pos, ident_mat, self.tol,
+                              TRACK_NEWTON_ITERS, sheet_bundle(layer, self.part,
+                                                               self.sheet_drop[k]),
+                              xs, ns, rs, es, False)
+            x[idx], n[idx], res[idx], nev[idx] = xs, ns, rs, es
+        return x, n, res, nev
+
+    def _start(self, layer: Layer, idx=None):
+        """Where the vertices ride before projection: (m, 3) positions, (m, 3) normals."""
+        if idx is None:
+            idx = np.arange(len(self.local))
+        if self.blend is None:
+            M = layer.frame_mat[self.vframe[idx]]
+            return (np.einsum("vij,vj->vi", M, self.local[idx]) + layer.frame_pos[self.vframe[idx]],
+                    np.einsum("vij,vj->vi", M, self.normal_local[idx]))
+        fr, w, loc, nloc = (a[idx] for a in self.blend)
+        M = layer.frame_mat[fr]  # (m, K, 3, 3)
+        x = np.matmul(M, loc[..., None])[..., 0] + layer.frame_pos[fr]
+        n = np.matmul(M, nloc[..., None])[..., 0]
+        x = np.einsum("vk,vki->vi", w, x)
+        n = np.einsum("vk,vki->vi", w, n)
+        return x, n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
     def _bind(self, layer: Layer, v, n) -> None:
         M = layer.frame_mat[self.vframe]
@@ -839,11 +1001,28 @@ class TrackedSkin:
         res = np.empty(V)
         nev = np.zeros(V, dtype=np.int64)
         if V:
-            mat = np.ascontiguousarray(layer.frame_mat, dtype=float)
-            _project_compiled((self.local, self.vframe, self.max_step, self.normal_local,
-                               self.bracket), np.ascontiguousarray(layer.frame_pos, dtype=float),
-                              mat, self.tol, TRACK_NEWTON_ITERS, layer.part_bundle(self.part),
-                              x, n, res, nev, self.warm_start)
+            fp = np.ascontiguousarray(layer.frame_pos, dtype=float)
+            fm = np.ascontiguousarray(layer.frame_mat, dtype=float)
+            if self.blend is not None:  # blended carry, then projection
+                x, n = self._start(layer)
+                x, n, res, nev = self._project_world(layer, x, n)
+            else:
+                for k, idx in enumerate(self._sheet_idx):
+                    F = sheet_bundle(layer, self.part, self.sheet_drop[k])
+                    if len(self._sheet_idx) == 1:  # one sheet: the arrays as they are
+                        _project_compiled((self.local, self.vframe, self.max_step,
+                                           self.normal_local, self.bracket), fp, fm, self.tol,
+                                          TRACK_NEWTON_ITERS, F, x, n, res, nev, self.warm_start)
+                        continue
+                    loc, nloc = self.local[idx], self.normal_local[idx]
+                    xs, ns = np.empty((len(idx), 3)), np.empty((len(idx), 3))
+                    rs, es = np.empty(len(idx)), np.zeros(len(idx), dtype=np.int64)
+                    _project_compiled((loc, self.vframe[idx], self.max_step[idx], nloc,
+                                       self.bracket[idx]), fp, fm, self.tol, TRACK_NEWTON_ITERS,
+                                      F, xs, ns, rs, es, self.warm_start)
+                    x[idx], n[idx], res[idx], nev[idx] = xs, ns, rs, es
+                    if self.warm_start:
+                        self.local[idx], self.normal_local[idx] = loc, nloc
             self.evaluations = float(nev.mean())
         self.vertices, self.normals, self.residuals = x, n, res
         return x

@@ -29,6 +29,7 @@ class RunSummary:
     stopped_step: int | None = None
     stopped_time: float | None = None
     recording: str | None = None
+    skin_quality: dict = field(default_factory=dict)
 
     @property
     def real_time_factor(self) -> float:
