@@ -322,7 +322,7 @@ def _run(args, interrupt) -> int:
         _check_output_file(args.summary, "--summary")
     if args.export:
         _check_output_dir(args.export, "--export")
-    if _kernels_cold():
+    if sys.stderr.isatty() and _kernels_cold():
         print("flesh: compiling the kernels (first run only; later runs start in seconds)",
               file=sys.stderr)
     from flesh.record import Recorder  # rerun: a signal meanwhile is remembered

@@ -38,6 +38,9 @@ EXPORT_FORMATS = ("ply", "glb", "obj")
 MAX_COORD = 1e10  # m: MuJoCo's mjMAXVAL, beyond which it resets a diverged state
 WATCHDOG_EXTENTS = 10.0  # energy watchdog: the whole mass lifted by, or moving at (per
 # second), this many model extents is far beyond what any bundled input injects
+SKIN_QUALITY_EVERY = 10  # frames between measures of the tracked skin's quality: one costs
+# about what the skin's update does (a field evaluation per edge and per triangle); the
+# reports in between carry the last measure
 CAMERA_DISTANCE = 2.2  # default eye distance in bounding radii (the box fills a 60 deg view)
 
 
@@ -217,6 +220,7 @@ class Simulation:
         self._frame_force = 0.0
         self._frame_friction = 0.0
         self._frame_slip = 0.0
+        self._last_skin: SkinQuality | None = None  # the last skin-quality measure
         self.summary = RunSummary(scene.name, scene_file=str(scene.xml_path))
         self._topology_logged = set()
         self._skin_warned: set[str] = set()
@@ -509,8 +513,10 @@ class Simulation:
                 "smaller timestep or softer contact)", self.frame)
         meshes = self._skins()
         if self.skin_kind == "tracked" and meshes:
-            report.skin = self._skin_quality()
-            self._check_skin(report.skin)
+            if self._last_skin is None or self.frame % SKIN_QUALITY_EVERY == 0:
+                self._last_skin = self._skin_quality()
+                self._check_skin(self._last_skin)
+            report.skin = self._last_skin
         if self.recorder is not None:
             self._record(report, meshes)
         if self.export_dir is not None:

@@ -92,7 +92,8 @@ def _optional_suites():
     out = {}
     for mod, fn in [("bench_skin", "bench_skins"), ("bench_volume", "bench_volumes"),
                     ("bench_contact", "bench_contact"), ("bench_sim", "bench_sim"),
-                    ("bench_scenes", "bench_scenes"), ("bench_targets", "bench_targets")]:
+                    ("bench_scenes", "bench_scenes"), ("bench_targets", "bench_targets"),
+                    ("bench_batch", "bench_batch")]:
         try:
             m = __import__(mod)
         except ModuleNotFoundError:

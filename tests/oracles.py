@@ -158,12 +158,30 @@ def part_field(layer, points, part, deformed=True):
 # -- tracked skin (section 2.2) ------------------------------------------------------------
 def project_tracked(skin, layer):
     """NumPy oracle of :meth:`flesh.polygonize.TrackedSkin.update` (from the rest binding):
-    carry each vertex with its frame, damped Newton onto f = c through :func:`part_field`,
-    bracket and bisection along the carried rest normal where Newton fails.
+    carry each vertex (the skin's own carry, rigid or blended), damped Newton onto its
+    sheet's f = c (:func:`part_field`, or :func:`flesh.sheets.restricted_field` for a sheet
+    cut from groups), bracket and bisection along the carried normal where Newton fails.
 
     Returns:
         ((V, 3) positions m, (V, 3) outward normals, (V,) |f - c| / |grad f| m).
     """
+    from flesh.sheets import restricted_field
+
+    x = np.empty((len(skin.local), 3))
+    n = np.empty_like(x)
+    res = np.empty(len(x))
+    x0, d0 = skin._start(layer)
+    for k, drop in enumerate(skin.sheet_drop):
+        idx = np.nonzero(skin.sheet == k)[0]
+        field = (lambda p: part_field(layer, p, skin.part)) if not drop.any() else \
+            (lambda p, drop=drop: restricted_field(layer, skin.part, p, drop))
+        x[idx], n[idx], res[idx] = _project(field, layer.c, x0[idx], d0[idx], skin.tol,
+                                            skin.max_step[idx], skin.bracket[idx])
+    return x, n, res
+
+
+def _project(field, c, x, d_all, tol, max_step, bracket):
+    """Newton with backtracking, then bracket + bisection along d_all (one sheet's field)."""
     from flesh.polygonize import (
         _GRAD_TINY,
         _TRACK_BISECTIONS,
@@ -171,10 +189,7 @@ def project_tracked(skin, layer):
         TRACK_NEWTON_ITERS,
     )
 
-    c = layer.c
-    field = lambda x: part_field(layer, x, skin.part)
-    M = layer.frame_mat[skin.vframe]
-    x = np.einsum("vij,vj->vi", M, skin.local) + layer.frame_pos[skin.vframe]
+    x = x.copy()
     todo = np.arange(len(x))
     xp = x.copy()
     step = np.zeros_like(x)
@@ -182,7 +197,7 @@ def project_tracked(skin, layer):
     for _ in range(TRACK_NEWTON_ITERS):
         f, g = field(x[todo])
         gg = np.einsum("ij,ij->i", g, g)
-        done = (gg >= _GRAD_TINY) & (np.abs(f - c) < skin.tol * np.sqrt(gg))
+        done = (gg >= _GRAD_TINY) & (np.abs(f - c) < tol * np.sqrt(gg))
         keep = ~(done | (gg < _GRAD_TINY))
         todo, f, g, gg = todo[keep], f[keep], g[keep], gg[keep]
         if not len(todo):
@@ -194,15 +209,15 @@ def project_tracked(skin, layer):
         xp[ok] = x[ok]
         st = ((f[~worse] - c) / gg[~worse])[:, None] * g[~worse]
         ln = np.linalg.norm(st, axis=1)
-        step[ok] = st * np.minimum(1.0, skin.max_step[ok] / np.maximum(ln, 1e-300))[:, None]
+        step[ok] = st * np.minimum(1.0, max_step[ok] / np.maximum(ln, 1e-300))[:, None]
         x[todo] = xp[todo] - step[todo]
     f, g = field(x)
     gn = np.linalg.norm(g, axis=1)
-    fail = ~((gn * gn >= _GRAD_TINY) & (np.abs(f - c) < skin.tol * gn))
+    fail = ~((gn * gn >= _GRAD_TINY) & (np.abs(f - c) < tol * gn))
     if fail.any():
         i = np.nonzero(fail)[0]
-        d = np.einsum("vij,vj->vi", M[i], skin.normal_local[i])
-        x0, f0, L = x[i], f[i] - c, skin.bracket[i]
+        d = d_all[i]
+        x0, f0, L = x[i], f[i] - c, bracket[i]
         m = len(i)
         t_in, t_out, found = np.zeros(m), np.zeros(m), np.zeros(m, dtype=bool)
         for sgn in (1.0, -1.0):

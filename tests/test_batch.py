@@ -46,8 +46,10 @@ def write_plan(folder, clips="clips/*.csv", pressures=PRESSURES, out="runs", ext
 
 
 def comparable(summary: dict) -> dict:
-    """A summary without what measures the machine or names the output path."""
-    return {k: v for k, v in summary.items() if k not in batch.WALL_FIELDS + ("recording",)}
+    """A summary without what measures the machine or names a path (the recording; the
+    scene file, which the serial runs read from a copy beside their edited TOML)."""
+    return {k: v for k, v in summary.items()
+            if k not in batch.WALL_FIELDS + ("recording", "scene_file")}
 
 
 def meshes(folder: Path) -> dict:

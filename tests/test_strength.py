@@ -15,6 +15,7 @@ from flesh.blending import build_graph
 from flesh.field import Layer
 from flesh.kernels import make_kernel
 from flesh.polygonize import TrackedSkin, skin_part
+from flesh.sheets import restricted_field
 from flesh.skeletons import make_skeleton, prim_sdf_batch, primitives, skeleton_distance
 from flesh.volume import VolumeController
 
@@ -80,8 +81,11 @@ def test_non_neighbour_groups_do_not_blend_in_the_tracked_skin():
     ts = TrackedSkin(layer, 0, resolution=40)
     ts.update(layer)
     v = ts.vertices
-    f, g = layer.field(v, 0)
-    off = np.abs(f - layer.c) / np.linalg.norm(g, axis=1)  # distance to the isosurface, m
+    off = np.empty(len(v))  # distance to each vertex's sheet's isosurface (flesh.sheets), m
+    for k, drop in enumerate(ts.sheet_drop):
+        idx = np.nonzero(ts.sheet == k)[0]
+        f, g = restricted_field(layer, 0, v[idx], drop)
+        off[idx] = np.abs(f - layer.c) / np.linalg.norm(g, axis=1)
     crossing = np.linalg.norm(v[:, :2], axis=1) < 0.08  # where a and d overlap
     assert crossing.sum() > 20
     assert off.max() < 1e-6, off.max()
