@@ -53,8 +53,12 @@ from flesh.skeletons import PRIM_WIDTH, Skeleton, prim_sdf, primitives, transfor
 _MAX_CELLS_PER_AXIS = 48  # bounds the culling grid's memory; finer buys little
 _CELL_PER_RADIUS = 0.5  # cell edge / median support radius: fewer candidates per point
 # Supports are grown by this fraction of the median falloff width R - e when the culling
-# grid is built, so it is rebuilt only after a primitive moved that far (not every step).
-GRID_MARGIN_REL = 0.25
+# grid is built, so it is rebuilt only after a primitive moved that far. Every query pays
+# for the margin (more cell entries pass the culling test): at 0.25 the 100-point field
+# benchmark took 21-25 ms, at 0.05 16-17 ms, without 15 ms (one run each, this machine);
+# a character moving ~1 m/s still rebuilds nearly every 2 ms step at 0.05, a still part or
+# scene does not.
+GRID_MARGIN_REL = 0.05
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
