@@ -520,15 +520,12 @@ def skin_part(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     a ball of radius rho each skeleton's field lies in ``[F(d + rho), F(d - rho)]`` (its
     distance d at the centre is 1-Lipschitz, F decreasing), the group sums and section 5.1's
     blended max are monotone in these, so a box whose range lies strictly on one side of c
-    cannot straddle it. Only the corners of cells in undecided boxes are evaluated (in one
-    compiled pass with the volume's fill for a one-group part without deformation,
-    :func:`_band_fill_eval`, bit-identical to ``layer.field``; through ``layer.field``
-    otherwise); marching cubes runs once with a cell mask of them, and skipped points get a
-    value of the right sign. 20-skeleton bench character at 128 (one core): 15.1 ms vs
-    31 ms full grid (classification 2.3, band 4.4, marching cubes 5.1, compiled weld and
-    normals 1.0, trimesh 1.1). The mesh is *identical* to :func:`full_grid_skin`'s
-    (tested). With contact deformations (section 3) the bound holds outside their boxes:
-    boxes meeting one are evaluated.
+    cannot straddle it. Only the corners of cells in undecided boxes are evaluated, compiled
+    on the deformed field (:func:`_band_eval`, the same values as ``layer.field``); marching
+    cubes runs once with a cell mask of them, and skipped points get a value of the right
+    sign. The mesh is *identical* to :func:`full_grid_skin`'s (tested). With contact
+    deformations (section 3) the bound holds outside their boxes: boxes meeting one are
+    evaluated.
 
     Args:
         layer: the implicit layer.
@@ -820,10 +817,9 @@ class TrackedSkin:
     f|^2`` (each at most ``TRACK_MAX_STEP_REL`` e long), falling back to a bracketed bisection
     along the carried normal when Newton fails. Faces and vertex order never change.
 
-    A compiled kernel (:func:`_project_compiled`) serves every part (blended groups
-    included); a vertex one of whose evaluation points falls in a contact deformation's box
-    (section 3: outside it the record changes nothing) is redone by the same algorithm
-    vectorised through ``layer.field``. Marching-cubes vertices (the default mesh) are
+    A compiled kernel (:func:`_project_compiled`) serves every part (blended groups and
+    sheets included) on the deformed field (section 3, :func:`flesh.field.part_field_at`);
+    its NumPy oracle is ``tests/oracles.py``. Marching-cubes vertices (the default mesh) are
     projected onto the rest surface before binding, so a rigidly carried vertex costs one
     field evaluation (``evaluations``: per vertex in the last update).
 
