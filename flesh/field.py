@@ -318,7 +318,7 @@ _LAYER = int(PartnerKind.LAYER)
 _OBSTACLE = int(PartnerKind.OBSTACLE)
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
 def apply_deformations(px, py, pz, c, L, gslot, D, vals, grads):
     """Add the contact deformations (section 3) to the undeformed group sums at one point.
 
@@ -405,7 +405,7 @@ def group_sums_at(px, py, pz, L, slot, gslot, D, c, vals, grads):
     return dom
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
 def part_field_at(px, py, pz, F):
     """A part's deformed field at one point: (f, gx, gy, gz) (section 5.1 over section 3).
 
@@ -417,7 +417,9 @@ def part_field_at(px, py, pz, F):
     like ``np.argmax``) and the gradient that neighbourhood's. Only the groups that
     contribute at the point enter the sums (the others add exact zeros).
 
-    Inlined: a call would pass the bundles' ~35 arrays, flattened, by value at every point.
+    Not inlined: inlined into every skin kernel's call sites, a cold compilation ran for
+    more than 15 minutes (3.6 GB) without finishing here; a call passes the bundles' ~35
+    arrays flattened by value at every point, which costs speed (not measured apart).
     """
     vals, grads, adj, touched = F.vals, F.grads, F.adj, F.touched
     group_sums_at(px, py, pz, F.layer, F.slot, F.gslot, F.deform, F.c, vals, grads)
