@@ -725,6 +725,37 @@ def _project_compiled(skin, frame_pos, frame_mat, tol, n_newton, F, out_x, out_n
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _blend_carry(blend, idx, frame_pos, frame_mat, out_x, out_n):
+    """Blended rigid carry of vertices ``idx``: ``x = sum_k w_k (M_k loc_k + t_k)`` and the
+    normal ``sum_k w_k M_k n_k``, normalised (a zero sum stays zero).
+
+    Args:
+        blend: (fr (V, K) int64 frames, w (V, K) weights, loc (V, K, 3) m, nloc (V, K, 3)),
+            the vertices' positions and normals in each of their frames.
+        idx: (m,) int64 vertices to carry.
+        frame_pos, frame_mat: (F, 3), (F, 3, 3) world frames.
+        out_x, out_n: (m, 3) world positions (m) and unit normals.
+    """
+    fr, w, loc, nloc = blend
+    for i in range(idx.shape[0]):
+        v = idx[i]
+        x = y = z = nx = ny = nz = 0.0
+        for k in range(fr.shape[1]):
+            f, wk = fr[v, k], w[v, k]
+            ax, ay, az = _rotate(frame_mat, f, loc[v, k, 0], loc[v, k, 1], loc[v, k, 2])
+            x += wk * (ax + frame_pos[f, 0])
+            y += wk * (ay + frame_pos[f, 1])
+            z += wk * (az + frame_pos[f, 2])
+            ax, ay, az = _rotate(frame_mat, f, nloc[v, k, 0], nloc[v, k, 1], nloc[v, k, 2])
+            nx += wk * ax
+            ny += wk * ay
+            nz += wk * az
+        ln = max(math.sqrt(nx * nx + ny * ny + nz * nz), 1e-300)
+        out_x[i, 0], out_x[i, 1], out_x[i, 2] = x, y, z
+        out_n[i, 0], out_n[i, 1], out_n[i, 2] = nx / ln, ny / ln, nz / ln
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
 def _distance_into(points, F, out):
     """First-order distance ``|f - c| / |grad f|`` of points from a part's (deformed)
     isosurface, m; inf where grad f = 0."""
@@ -958,13 +989,11 @@ class TrackedSkin:
             M = layer.frame_mat[self.vframe[idx]]
             return (np.einsum("vij,vj->vi", M, self.local[idx]) + layer.frame_pos[self.vframe[idx]],
                     np.einsum("vij,vj->vi", M, self.normal_local[idx]))
-        fr, w, loc, nloc = (a[idx] for a in self.blend)
-        M = layer.frame_mat[fr]  # (m, K, 3, 3)
-        x = np.matmul(M, loc[..., None])[..., 0] + layer.frame_pos[fr]
-        n = np.matmul(M, nloc[..., None])[..., 0]
-        x = np.einsum("vk,vki->vi", w, x)
-        n = np.einsum("vk,vki->vi", w, n)
-        return x, n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+        x, n = np.empty((len(idx), 3)), np.empty((len(idx), 3))
+        _blend_carry(self.blend, np.ascontiguousarray(idx, dtype=np.int64),
+                     np.ascontiguousarray(layer.frame_pos, dtype=float),
+                     np.ascontiguousarray(layer.frame_mat, dtype=float), x, n)
+        return x, n
 
     def _bind(self, layer: Layer, v, n) -> None:
         M = layer.frame_mat[self.vframe]

@@ -18,6 +18,8 @@ seconds; values carry whatever unit the channel has (m for positions, rad for an
 
 from __future__ import annotations
 
+import bisect
+
 import csv
 import json
 import logging
@@ -184,6 +186,7 @@ class Track:
         self.ends = ends
         self.normalize = bool(normalize)
         self._flat = self.values.reshape(t.size, -1)
+        self._key_times = self.times.tolist()
         self._tangents = self._compute_tangents() if interp == "smooth" else None
 
     # ------------------------------------------------------------------ properties
@@ -236,6 +239,8 @@ class Track:
         if k == 1:
             out = np.zeros((t.size, p.shape[1])) if derivative else np.repeat(p, t.size, 0)
             return out
+        if t.size == 1:
+            return self._eval_one(float(t[0]), derivative)[None]
         tw = self._wrap(t)
         i = np.clip(np.searchsorted(times, tw, side="right") - 1, 0, k - 2)
         h = (times[i + 1] - times[i])[:, None]
@@ -258,6 +263,33 @@ class Track:
         h01 = -2.0 * s3 + 3.0 * s2
         h11 = s3 - s2
         return h00 * p0 + (h10 * h) * m0 + h01 * p1 + (h11 * h) * m1
+
+    def _eval_one(self, t: float, derivative: bool) -> np.ndarray:
+        """:meth:`_eval` at one time, (P,): the same arithmetic on Python floats, without
+        the (T,) temporaries (a simulation samples every track at one time per step, where
+        NumPy's per-call overhead was ~0.2 ms per track)."""
+        times, p = self._key_times, self._flat
+        k = len(times)
+        t0, t1 = times[0], times[-1]
+        if self.ends == "loop":
+            tw = t0 + (t - t0) % (t1 - t0)  # Python's float % rounds as np.mod does
+            if tw >= t1:
+                tw = t0
+        else:
+            tw = min(max(t, t0), t1)
+        i = min(max(bisect.bisect_right(times, tw) - 1, 0), k - 2)
+        h = times[i + 1] - times[i]
+        s = (tw - times[i]) / h
+        p0, p1 = p[i], p[i + 1]
+        if self.interp == "linear":
+            return (p1 - p0) / h if derivative else p0 + s * (p1 - p0)
+        m0, m1 = self._tangents[i], self._tangents[i + 1]
+        s2, s3 = s * s, s * s * s
+        if derivative:
+            return ((6.0 * s2 - 6.0 * s) / h * p0 + (3.0 * s2 - 4.0 * s + 1.0) * m0
+                    + (-6.0 * s2 + 6.0 * s) / h * p1 + (3.0 * s2 - 2.0 * s) * m1)
+        return ((2.0 * s3 - 3.0 * s2 + 1.0) * p0 + ((s3 - 2.0 * s2 + s) * h) * m0
+                + (-2.0 * s3 + 3.0 * s2) * p1 + ((s3 - s2) * h) * m1)
 
     # ------------------------------------------------------------------ public
     def sample(self, t: float | np.ndarray) -> np.ndarray:

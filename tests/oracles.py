@@ -170,7 +170,7 @@ def project_tracked(skin, layer):
     x = np.empty((len(skin.local), 3))
     n = np.empty_like(x)
     res = np.empty(len(x))
-    x0, d0 = skin._start(layer)
+    x0, d0 = carry(skin, layer)
     for k, drop in enumerate(skin.sheet_drop):
         idx = np.nonzero(skin.sheet == k)[0]
         field = (lambda p: part_field(layer, p, skin.part)) if not drop.any() else \
@@ -178,6 +178,20 @@ def project_tracked(skin, layer):
         x[idx], n[idx], res[idx] = _project(field, layer.c, x0[idx], d0[idx], skin.tol,
                                             skin.max_step[idx], skin.bracket[idx])
     return x, n, res
+
+
+def carry(skin, layer):
+    """NumPy oracle of the tracked skin's carry before projection: rigid with each vertex's
+    frame, or blended over its frames (``skin.blend``). Returns ((V, 3) m, (V, 3) unit)."""
+    if skin.blend is None:
+        M = layer.frame_mat[skin.vframe]
+        return (np.einsum("vij,vj->vi", M, skin.local) + layer.frame_pos[skin.vframe],
+                np.einsum("vij,vj->vi", M, skin.normal_local))
+    fr, w, loc, nloc = skin.blend
+    M = layer.frame_mat[fr]  # (V, K, 3, 3)
+    x = np.einsum("vk,vki->vi", w, np.matmul(M, loc[..., None])[..., 0] + layer.frame_pos[fr])
+    n = np.einsum("vk,vki->vi", w, np.matmul(M, nloc[..., None])[..., 0])
+    return x, n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
 
 def _project(field, c, x, d_all, tol, max_step, bracket):

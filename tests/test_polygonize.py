@@ -212,6 +212,7 @@ def test_tracked_compiled_matches_general_path(deformed):
     layer, e = _blended_limb()
     layer.set_frames(np.zeros((2, 3)), np.tile(np.eye(3), (2, 1, 1)))
     ts = TrackedSkin(layer, 0, resolution=40)
+    assert ts.blend is not None  # the compiled blended carry is checked against the oracle's
     R = _rot_z(0.4)
     layer.set_frames(np.array([[0, 0, 0], [0.01, 0.02, 0.0]]), np.stack([np.eye(3), R]))
     if deformed:
