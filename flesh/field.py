@@ -319,6 +319,21 @@ _OBSTACLE = int(PartnerKind.OBSTACLE)
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _partner_sums(px, py, pz, L, D, pv, pg):
+    """The undeformed sums of every partner slot at one point (``D.pslot`` over this layer,
+    ``D.fslot`` over the foreign layers) into ``pv`` (S,), ``pg`` (S, 3). A call of its own,
+    not inlined: it runs only inside deformation boxes, and keeping the two grid walks out
+    of :func:`apply_deformations` cuts that kernel's compilation several-fold."""
+    for a in range(pv.shape[0]):
+        pv[a] = 0.0
+        pg[a, 0] = 0.0
+        pg[a, 1] = 0.0
+        pg[a, 2] = 0.0
+    eval_layer(px, py, pz, L, D.pslot, pv, pg)
+    eval_layer(px, py, pz, D.foreign, D.fslot, pv, pg)
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
 def apply_deformations(px, py, pz, c, L, gslot, D, vals, grads):
     """Add the contact deformations (section 3) to the undeformed group sums at one point.
 
@@ -357,13 +372,7 @@ def apply_deformations(px, py, pz, c, L, gslot, D, vals, grads):
             gx, gy, gz = grads[o, 0] + g2x, grads[o, 1] + g2y, grads[o, 2] + g2z
         else:
             if not partners:
-                for a in range(pv.shape[0]):
-                    pv[a] = 0.0
-                    pg[a, 0] = 0.0
-                    pg[a, 1] = 0.0
-                    pg[a, 2] = 0.0
-                eval_layer(px, py, pz, L, D.pslot, pv, pg)
-                eval_layer(px, py, pz, D.foreign, D.fslot, pv, pg)
+                _partner_sums(px, py, pz, L, D, pv, pg)
                 partners = True
             ps = int(row[DEF_PARTNER])
             x, g2x, g2y, g2z = pv[ps], pg[ps, 0], pg[ps, 1], pg[ps, 2]
