@@ -99,6 +99,28 @@ def _cell_index(x, n):
 
 
 @nb.njit(cache=True)
+def _median(x):
+    """``np.median`` of a 1-D float array (NaN-free), by a Shell sort of a copy: NumPy's
+    median compiles a partition-based selection that took ~5 s to compile, for arrays of
+    tens to thousands of entries here."""
+    a = x.copy()
+    n = a.shape[0]
+    gap = n // 2
+    while gap > 0:
+        for i in range(gap, n):
+            v = a[i]
+            j = i
+            while j >= gap and a[j - gap] > v:
+                a[j] = a[j - gap]
+                j -= gap
+            a[j] = v
+        gap //= 2
+    if n % 2:
+        return a[n // 2]
+    return (a[n // 2 - 1] + a[n // 2]) / 2.0
+
+
+@nb.njit(cache=True)
 def build_grid(prims, prim_skel, kern, eps, margin, cell_rel=0.5, max_cells=48):
     """Uniform culling grid over the primitives' supports, each grown by ``margin``.
 
@@ -172,7 +194,7 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel=0.5, max_cells=48):
     for a in range(3):
         glo[a] = lo[:, a].min()
         ghi[a] = hi[:, a].max()
-    h = np.median(reach) * cell_rel
+    h = _median(reach) * cell_rel
     span = max(ghi[0] - glo[0], max(ghi[1] - glo[1], ghi[2] - glo[2]))
     h = max(h, span / max_cells, 1e-9)
     for a in range(3):  # clamped before the cast: a NaN or inf extent gives one cell
@@ -204,7 +226,8 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel=0.5, max_cells=48):
                             fill[c] += 1
     item_sph = np.empty((items.shape[0], CULL_WIDTH))  # per cell entry: contiguous reads
     for t in range(items.shape[0]):
-        item_sph[t] = sph[items[t]]
+        for a in range(CULL_WIDTH):  # element-wise: a row assignment compiles a shape check
+            item_sph[t, a] = sph[items[t], a]
     return geo, dims, counts, items, item_sph
 
 
@@ -414,7 +437,7 @@ def group_sums_at(px, py, pz, L, slot, gslot, D, c, vals, grads):
     return dom
 
 
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def part_field_at(px, py, pz, F):
     """A part's deformed field at one point: (f, gx, gy, gz) (section 5.1 over section 3).
 
@@ -426,9 +449,10 @@ def part_field_at(px, py, pz, F):
     like ``np.argmax``) and the gradient that neighbourhood's. Only the groups that
     contribute at the point enter the sums (the others add exact zeros).
 
-    Not inlined: inlined into every skin kernel's call sites, a cold compilation ran for
-    more than 15 minutes (3.6 GB) without finishing here; a call passes the bundles' ~35
-    arrays flattened by value at every point, which costs speed (not measured apart).
+    Inlined (Numba IR) into the hot loops only (Newton projection, band evaluation, batch
+    queries): a call passes the bundles' ~35 arrays flattened by value, ~85 of ~360 ns per
+    point on the bench character; every inlined copy costs compilation, so rare paths use
+    :func:`part_field_call`.
     """
     vals, grads, adj, touched = F.vals, F.grads, F.adj, F.touched
     group_sums_at(px, py, pz, F.layer, F.slot, F.gslot, F.deform, F.c, vals, grads)
@@ -457,6 +481,13 @@ def part_field_at(px, py, pz, F):
         gy += w * grads[b, 1]
         gz += w * grads[b, 2]
     return best, gx, gy, gz
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def part_field_call(px, py, pz, F):
+    """:func:`part_field_at` behind an ordinary call, for paths that are not hot (fallback
+    searches, normals of a finished mesh), so they do not carry a copy of its code."""
+    return part_field_at(px, py, pz, F)
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")

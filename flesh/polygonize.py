@@ -30,7 +30,7 @@ from skimage.measure import marching_cubes
 
 from flesh import sheets as sheets_mod
 from flesh.errors import SpecError
-from flesh.field import Layer, _prim_bounds, kernel_eval, part_field_at
+from flesh.field import Layer, _prim_bounds, kernel_eval, part_field_at, part_field_call
 from flesh.kernels import evaluate
 from flesh.skeletons import prim_sdf
 
@@ -433,7 +433,7 @@ def _normals_into(points, F, out_n):
     """Normals ``-grad f / |grad f|`` of a part at points (M, 3), the deformed gradient of
     :func:`flesh.field.part_field_at`."""
     for m in range(points.shape[0]):
-        _, gx, gy, gz = part_field_at(points[m, 0], points[m, 1], points[m, 2], F)
+        _, gx, gy, gz = part_field_call(points[m, 0], points[m, 1], points[m, 2], F)
         nrm = max(math.sqrt(gx * gx + gy * gy + gz * gz), 1e-300)
         out_n[m, 0] = -gx / nrm
         out_n[m, 1] = -gy / nrm
@@ -646,7 +646,7 @@ def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F):
         t_prev = 0.0
         for j in range(1, _TRACK_BRACKET_SAMPLES + 1):
             t = sgn * half * j / _TRACK_BRACKET_SAMPLES
-            fj = part_field_at(x + t * dx, y + t * dy, z + t * dz, F)[0] - c
+            fj = part_field_call(x + t * dx, y + t * dy, z + t * dz, F)[0] - c
             nev += 1
             if (fj >= 0.0) != (f_prev >= 0.0):
                 t_in, t_out = (t, t_prev) if fj >= 0.0 else (t_prev, t)
@@ -660,7 +660,7 @@ def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F):
         return 0.0, False, nev
     for _ in range(_TRACK_BISECTIONS):
         tm = 0.5 * (t_in + t_out)
-        fm = part_field_at(x + tm * dx, y + tm * dy, z + tm * dz, F)[0]
+        fm = part_field_call(x + tm * dx, y + tm * dy, z + tm * dz, F)[0]
         nev += 1
         if fm >= c:
             t_in = tm
@@ -702,7 +702,7 @@ def _project_compiled(skin, frame_pos, frame_mat, tol, n_newton, F, out_x, out_n
                                  normal_local[v, 2])
             t, found, n2 = _bracket_bisect(x, y, z, fv, dx, dy, dz, bracket[v], F)
             x, y, z = x + t * dx, y + t * dy, z + t * dz
-            fv, gx, gy, gz = part_field_at(x, y, z, F)
+            fv, gx, gy, gz = part_field_call(x, y, z, F)
             fv -= c
             nev += n2 + 1
         out_nev[v] = nev
@@ -760,7 +760,7 @@ def _distance_into(points, F, out):
     """First-order distance ``|f - c| / |grad f|`` of points from a part's (deformed)
     isosurface, m; inf where grad f = 0."""
     for m in range(points.shape[0]):
-        fv, gx, gy, gz = part_field_at(points[m, 0], points[m, 1], points[m, 2], F)
+        fv, gx, gy, gz = part_field_call(points[m, 0], points[m, 1], points[m, 2], F)
         gn = math.sqrt(gx * gx + gy * gy + gz * gz)
         d = abs(fv - F.c)
         out[m] = d / gn if gn > 0.0 else (0.0 if d == 0.0 else math.inf)
