@@ -264,6 +264,7 @@ def separate(layer: Layer, part: int, origin: np.ndarray, h: float, n: np.ndarra
                                   if not drop[i]])
         vals, _ = layer.skeleton_fields(v[sel], keep_sk)
         skeleton[sel] = keep_sk[np.argmax(vals, axis=1)]
+    _unbridge(layer, part, v, faces, skeleton, var, variant_of)
     # the second weld: one grid edge's vertices of different variants become one where
     # their groups blend (a seam between sheets), and stay apart where they do not (two
     # sheets crossing one grid edge where they overlap)
@@ -294,6 +295,37 @@ def separate(layer: Layer, part: int, origin: np.ndarray, h: float, n: np.ndarra
              len(v), open_edges)
     return Sheets(v, normals, faces, skeleton, var.astype(np.int64), np.array(variant_of),
                   conflict, open_edges)
+
+
+def _unbridge(layer: Layer, part: int, v, faces, skeleton, var, variant_of) -> None:
+    """Rebind, in place, the corners of triangles that join groups that do not blend.
+
+    A sheet of a group that blends with two groups that do not blend with each other (the
+    shoulders, with the chest and an upper arm) may bind a triangle's corners to both. Each
+    corner of such a triangle is rebound to the skeleton, among the groups its sheet keeps
+    that blend with every group of the triangle, whose field is largest there.
+    """
+    p = layer.parts[part]
+    local = np.full(layer.graph.n_groups, -1, dtype=np.int64)
+    local[p.groups] = np.arange(len(p.groups))
+    blend = p.closed_adjacency > 0
+    for _ in range(3):  # a rebinding can make a neighbouring triangle a bridge
+        vg = local[layer.skel_group[skeleton]]
+        bad = np.nonzero(bridge_faces(faces, vg, blend))[0]
+        if not len(bad):
+            return
+        for tri in faces[bad]:
+            common = np.all(blend[vg[tri]], axis=0)
+            for corner in tri:
+                ok = common & ~variant_of[var[corner]]
+                if not ok.any():
+                    continue
+                keep_sk = np.concatenate([layer.graph.groups[p.groups[i]]
+                                          for i in np.nonzero(ok)[0]])
+                vals, _ = layer.skeleton_fields(v[corner][None], keep_sk)
+                skeleton[corner] = keep_sk[np.argmax(vals[0])]
+    log.info("part %r: %d triangles still join groups that do not blend", p.name,
+             int(bridge_faces(faces, local[layer.skel_group[skeleton]], blend).sum()))
 
 
 def _project(layer: Layer, part: int, x: np.ndarray, drop: np.ndarray):

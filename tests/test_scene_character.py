@@ -2,8 +2,9 @@
 junction, jiggling flesh points that settle, a biceps whose local volume follows the elbow.
 
 One headless run of the clip (up to 3.9 s) is shared by the tests (module fixture); the
-skins are not built in it (they are the CLI test's and test_polygonize's business): every
-measure below queries the layer's field directly.
+skin is not drawn every frame (the CLI test's and test_polygonize's business): every
+measure below queries the layer's field directly, but for the tracked skin's quality,
+updated and measured every ``SKIN_EVERY`` frames of the run (issue 13).
 
 The scene runs as shipped: its [contact] sampling is what `flesh run character` uses.
 """
@@ -18,12 +19,14 @@ import pytest
 
 from flesh.scene import load_scene  # noqa: E402
 from flesh.sim import Simulation  # noqa: E402
+from flesh.skin_quality import MAX_MIDPOINT_DEVIATION, MAX_STRETCH, measure
 
 T_END = 3.9           # s: motion stops at 3.5 s (last pose)
 PRESS = (2.35, 2.85)  # s: the right hand held in the belly
 SWING = (0.3, 1.6)    # s: bouncing and swinging
 BELLY_E = 0.085       # m: the belly flesh point's thickness, the "thickness" of the 1 % bound
 PEN_TOL = 0.01 * BELLY_E
+SKIN_EVERY = 24       # frames between tracked-skin measures (one costs a skin update)
 
 
 def _surface_on_rays(L, gi, origin, dirs, tmax, deformed):
@@ -52,10 +55,17 @@ def run():
            for n in ("torso", "belly", "buttock_r", "buttock_l")}
     fp = {p.name: np.array(p.pos_local) for p in sc.flesh_points}
     ib = L.names.index("biceps")
-    out = dict(t=[], lag=[], pen=[], skin_pen=[], bulge=[], biceps=[], biceps_target=[])
+    out = dict(t=[], lag=[], pen=[], skin_pen=[], bulge=[], biceps=[], biceps_target=[],
+               skin=[])
+    sk = sim.skins["torso"]
+    E, rest = sk.rest_edges()
     while sim.data.time < T_END - 1e-9:
         r = sim.render_frame()
         t = r.time
+        if sim.frame % SKIN_EVERY == 0:
+            sk.update(L)
+            out["skin"].append((t, measure(L, sk.part, sk.vertices, sk.faces, sk.skeleton, E,
+                                           rest, sk.sheet, sk.sheet_drop)))
         R = d.xmat[bid["torso"]].reshape(3, 3)
         out["t"].append(t)
         out["lag"].append([float(np.linalg.norm(d.xpos[bid[n]] - (d.xpos[bid["torso"]]
@@ -96,7 +106,7 @@ def run():
         s1 = _surface_on_rays(L, gt, o, dirs, 0.2, deformed=True)
         out["bulge"].append(float(np.max(np.einsum("ij,ij->i", s1 - o, dirs)
                                          - np.einsum("ij,ij->i", s0 - o, dirs))))
-    out = {k: np.array(v) for k, v in out.items()}
+    out = {k: np.array(v) if k != "skin" else v for k, v in out.items()}
     out["sim"] = sim
     return out
 
@@ -202,14 +212,9 @@ def test_tracked_skin_joins_no_groups_that_do_not_blend(run):
     fix (`flesh run`, 11,732 vertices, one marching-cubes rest mesh of the whole body): 212
     triangles joined groups that do not blend (forearms and hands to the hips and thighs,
     the two thighs), and as the arms swung they stretched up to 126x their rest length (656
-    mm long at frame 59), edge midpoints up to 55 thicknesses off the surface. Now groups
-    that touch at rest without blending get their own sheets (flesh.sheets): no triangle
-    joins them, whatever the pose (the binding is fixed, the graph does not change here).
-
-    Not yet met for the character (measured over its whole default run, see the README):
-    edge stretch <= 2.5x (the shoulder junctions stretch up to 50x as the arms swing) and
-    edge midpoints within 2 % of the thickness (7.7 % at rest, up to 5 thicknesses in the
-    worst frame).
+    mm long at frame 59), edge midpoints up to 55 thicknesses off the surface. Groups that
+    touch at rest without blending get their own sheets (flesh.sheets): no triangle joins
+    them, whatever the pose (the binding is fixed, the graph does not change here).
     """
     from flesh.polygonize import skin_part
     from flesh.sheets import bridge_faces
@@ -225,3 +230,35 @@ def test_tracked_skin_joins_no_groups_that_do_not_blend(run):
           f"({len(sk.vertices)} vertices, {sk.open_edges} open edges)")
     assert new == 0
     assert old > 0
+    assert len(run["skin"]) >= 8 and all(q.bridges == 0 for _, q in run["skin"])
+
+
+# The character's worst edge stretch over its default run with the upper arms blending with
+# the torso (arm and chest one surface at rest, its crease spread over the flank as the arm
+# lifts): 44x, edge midpoints 5.5 thicknesses off the surface. With the arms blending with
+# the shoulders only (models/character.toml) it is below this bound (measured ~13x: the
+# seams between the shoulders' sheet and the arms' and chest's, see the next test).
+STRETCH_BEFORE_SHOULDERS = 44.0
+
+
+def _worst(run):
+    qs = [q for _, q in run["skin"]]
+    return max(q.max_stretch for q in qs), max(q.max_midpoint for q in qs)
+
+
+def test_tracked_skin_shoulders_do_not_spread_a_crease(run):
+    stretch, mid = _worst(run)
+    for t, q in run["skin"]:
+        print(f"t {t:.2f} s: stretch {q.max_stretch:.2f}x, midpoint {100 * q.max_midpoint:.1f} "
+              f"%, centroid {100 * q.max_centroid:.1f} % of e")
+    assert stretch < STRETCH_BEFORE_SHOULDERS / 2
+    assert mid < 1.0  # within a thickness (5.5 before)
+
+
+@pytest.mark.xfail(strict=True, reason="issue 13 Must-show not met for the character: the "
+                   "seams between sheets of different fields (shoulders vs arm and chest) "
+                   "stretch ~13x, and marching-cubes edges on the hands and shins sag > 2 % of "
+                   "their thickness at resolution 128")
+def test_tracked_skin_within_the_issue_bounds(run):
+    stretch, mid = _worst(run)
+    assert stretch <= MAX_STRETCH and mid <= MAX_MIDPOINT_DEVIATION
