@@ -28,6 +28,7 @@ import numpy as np
 import trimesh
 from skimage.measure import marching_cubes
 
+from flesh import carry
 from flesh import sheets as sheets_mod
 from flesh.errors import SpecError
 from flesh.field import Layer, _prim_bounds, kernel_eval, part_field_at
@@ -889,7 +890,8 @@ class TrackedSkin:
             self.sheet_drop = np.zeros((1, len(p.groups)), dtype=bool)
         self._sheet_idx = [np.nonzero(self.sheet == k)[0] for k in range(len(self.sheet_drop))]
         self.evaluations = 0.0  # field evaluations per vertex in the last update
-        self.blend = None  # (frames, weights, locals, normals) of a blended carry
+        self.blend = None  # (frames, weights, rest points, rest normals) of a blended carry
+        self._rest_frames = None  # (frame_pos, frame_mat) at the blended binding
         self.local = np.zeros((len(v), 3))
         self.normal_local = np.zeros((len(v), 3))
         self.open_edges = 0 if sheets is None else sheets.open_edges
@@ -924,12 +926,11 @@ class TrackedSkin:
         """Bind each vertex to up to ``TRACK_BLEND_FRAMES`` frames with weights from the
         rest field contributions of the skeletons that blend with its own (section 4.1's
         territories, softened across a junction), so a junction's vertices spread over it as
-        it opens (an armpit as the arm lifts) instead of staying with one side."""
+        it opens (an armpit as the arm lifts) instead of staying with one side. The frames'
+        motions blend as dual quaternions (:mod:`flesh.carry`), not the carried points."""
         fr, w = _blend_weights(layer, self.part, v, self.skeleton, self.sheet, self.sheet_drop)
-        M = layer.frame_mat[fr]  # (V, K, 3, 3)
-        t = layer.frame_pos[fr]
-        self.blend = (fr, w, np.einsum("vkji,vkj->vki", M, v[:, None, :] - t),
-                      np.einsum("vkji,vj->vki", M, n))
+        self.blend = (fr, w, np.array(v, dtype=float), np.array(n, dtype=float))
+        self._rest_frames = (layer.frame_pos.copy(), layer.frame_mat.copy())
 
     def _project_world(self, layer: Layer, x0, n0):
         """Project world points (V, 3) (normals n0 for the fallback bracket) onto their
@@ -958,12 +959,9 @@ class TrackedSkin:
             M = layer.frame_mat[self.vframe[idx]]
             return (np.einsum("vij,vj->vi", M, self.local[idx]) + layer.frame_pos[self.vframe[idx]],
                     np.einsum("vij,vj->vi", M, self.normal_local[idx]))
-        fr, w, loc, nloc = (a[idx] for a in self.blend)
-        M = layer.frame_mat[fr]  # (m, K, 3, 3)
-        x = np.matmul(M, loc[..., None])[..., 0] + layer.frame_pos[fr]
-        n = np.matmul(M, nloc[..., None])[..., 0]
-        x = np.einsum("vk,vki->vi", w, x)
-        n = np.einsum("vk,vki->vi", w, n)
+        fr, w, x0, n0 = (a[idx] for a in self.blend)
+        real, dual = carry.frame_motions(*self._rest_frames, layer.frame_pos, layer.frame_mat)
+        x, n = carry.blend(real, dual, fr, w, x0, n0)
         return x, n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
     def _bind(self, layer: Layer, v, n) -> None:

@@ -174,6 +174,36 @@ def _edge_keys(verts: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
     return ((fl[:, 0] * shape[1] + fl[:, 1]) * shape[2] + fl[:, 2]) * 4 + axis
 
 
+SNAP = 0.12  # a marching-cubes vertex closer than this (of its grid edge) to a grid point
+# moves onto it: marching cubes otherwise leaves slivers whose edges are a tiny fraction of
+# a cell, and an edge's stretch against rest means nothing on them
+
+
+def snap(vol: np.ndarray, t: float = SNAP) -> np.ndarray:
+    """Set to 0 the grid values whose marching-cubes vertices would lie within ``t`` of an
+    edge's length from them, so those vertices meet at the grid point (and weld there).
+
+    Args:
+        vol: (n0, n1, n2) values minus the isovalue.
+
+    Returns:
+        A copy with those values 0.
+    """
+    out = vol.copy()
+    near = np.zeros(vol.shape, dtype=bool)
+    for ax in range(3):
+        a = np.moveaxis(vol, ax, 0)
+        v0, v1 = a[:-1], a[1:]
+        cross = (v0 > 0) != (v1 > 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            frac = v0 / (v0 - v1)  # where on the edge the vertex lies, from v0
+        nm = np.moveaxis(near, ax, 0)
+        nm[:-1] |= cross & (frac < t)
+        nm[1:] |= cross & (frac > 1 - t)
+    out[near] = 0.0
+    return out
+
+
 def _cell_owner(sums: np.ndarray, drop: np.ndarray) -> np.ndarray:
     """Owning group of each grid cell in a variant: the largest corner-summed group sum.
 
@@ -226,7 +256,7 @@ def separate(layer: Layer, part: int, origin: np.ndarray, h: float, n: np.ndarra
         cells = var_of_group[owner] == v_id  # cells one of this sheet's groups owns
         if not cells.any():
             continue
-        vol = (fields[v_id] - layer.c).astype(np.float32)
+        vol = snap((fields[v_id] - layer.c).astype(np.float32))
         if not (vol.max() > 0 > vol.min()):
             continue
         verts, faces, _, _ = marching_cubes(vol, 0.0, gradient_direction="ascent")

@@ -19,6 +19,7 @@ FORBIDDEN = {
     "volume": {"mujoco", "rerun"},
     "polygonize": {"mujoco", "rerun"},
     "sheets": {"mujoco", "rerun"},
+    "carry": {"mujoco", "rerun", "skimage", "trimesh"},
     "skin_quality": {"mujoco", "rerun"},
     "tracks": {"mujoco", "rerun"},
     "spec": {"mujoco", "rerun"},

@@ -236,8 +236,10 @@ def test_tracked_skin_joins_no_groups_that_do_not_blend(run):
 # The character's worst edge stretch over its default run with the upper arms blending with
 # the torso (arm and chest one surface at rest, its crease spread over the flank as the arm
 # lifts): 44x, edge midpoints 5.5 thicknesses off the surface. With the arms blending with
-# the shoulders only (models/character.toml) it is below this bound (measured ~13x: the
-# seams between the shoulders' sheet and the arms' and chest's, see the next test).
+# the shoulders only (models/character.toml), marching-cubes slivers snapped away
+# (flesh.sheets.snap) and junction vertices carried by dual quaternions (flesh.carry) it is
+# well below a quarter of that (measured 3.3x, at the bent elbow's crease and the seam
+# between the shoulders' sheet and the arm's; see the next test).
 STRETCH_BEFORE_SHOULDERS = 44.0
 
 
@@ -251,14 +253,14 @@ def test_tracked_skin_shoulders_do_not_spread_a_crease(run):
     for t, q in run["skin"]:
         print(f"t {t:.2f} s: stretch {q.max_stretch:.2f}x, midpoint {100 * q.max_midpoint:.1f} "
               f"%, centroid {100 * q.max_centroid:.1f} % of e")
-    assert stretch < STRETCH_BEFORE_SHOULDERS / 2
-    assert mid < 1.0  # within a thickness (5.5 before)
+    assert stretch < STRETCH_BEFORE_SHOULDERS / 4
+    assert mid < 0.5  # within half a thickness (5.5 before; measured 0.16)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 13 Must-show not met for the character: the "
-                   "seams between sheets of different fields (shoulders vs arm and chest) "
-                   "stretch ~13x, and marching-cubes edges on the hands and shins sag > 2 % of "
-                   "their thickness at resolution 128")
+@pytest.mark.xfail(strict=True, reason="issue 13 Must-show not met for the character: edges "
+                   "stretch up to 3.3x at the elbow bent 1.85 rad and at the seam of the "
+                   "shoulders' sheet; edge midpoints 16 % of the thickness off the surface "
+                   "there (7 % at rest: sheet seams, marching-cubes chords on the feet)")
 def test_tracked_skin_within_the_issue_bounds(run):
     stretch, mid = _worst(run)
     assert stretch <= MAX_STRETCH and mid <= MAX_MIDPOINT_DEVIATION

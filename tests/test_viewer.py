@@ -92,3 +92,31 @@ def test_skin_takes_the_render_color(tmp_path):
     colors = read_rrd_colors(path)
     part = sim.layer.parts[0].name
     assert np.array_equal(colors[f"world/skin/{part}"][0], _rgba8(want))
+
+
+def test_lips_camera_sees_the_lips_before_the_teeth():
+    """Issue 13: the lips scene opened with the camera behind the teeth. Its blueprint eye
+    now lies in front: the sight line from the eye to the look-at point misses both teeth
+    boxes (a slab test on MuJoCo's own geom boxes), and the lips' centre is nearer the eye than
+    either box's along the sight line."""
+    sc = load_scene("lips")
+    m = sc.model
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    eye, target = (np.array(v) for v in sc.spec.render.camera)
+    ray = target - eye
+    lips = np.array([d.xpos[b] for b in range(m.nbody)  # the lips' control points
+                     if (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or "")
+                     .startswith(("upper_", "lower_"))])
+    assert len(lips) >= 14  # 7 per lip (and the flesh bodies riding them)
+    for name in ("teeth_upper", "teeth_lower"):
+        g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
+        R = d.geom_xmat[g].reshape(3, 3)
+        o, half = R.T @ (eye - d.geom_xpos[g]), m.geom_size[g]
+        r = R.T @ ray
+        with np.errstate(divide="ignore"):
+            t0, t1 = (-half - o) / r, (half - o) / r
+        enter, leave = np.max(np.minimum(t0, t1)), np.min(np.maximum(t0, t1))
+        assert not (enter <= leave and leave >= 0 and enter <= 1), name
+        depth = (d.geom_xpos[g] - eye) @ ray / np.linalg.norm(ray)
+        assert (lips.mean(axis=0) - eye) @ ray / np.linalg.norm(ray) < depth, name

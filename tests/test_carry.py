@@ -1,0 +1,46 @@
+"""Dual-quaternion carry of tracked-skin vertices (flesh.carry, Kavan et al. 2007).
+
+Oracles: rigid motions in closed form (Rodrigues), and the property that sets dual
+quaternions apart from blending the carried points: halfway between a frame at rest and the
+same frame turned by theta about a joint, a point is turned by theta / 2 about that joint,
+at its rest distance from it (a blend of the points would bring it cos(theta / 2) as close).
+"""
+
+import numpy as np
+import pytest
+
+from flesh.carry import blend, frame_motions
+
+
+def _rot(axis, theta):
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(theta) * K + (1 - np.cos(theta)) * K @ K
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_one_frame_is_its_rigid_motion(seed):
+    rng = np.random.default_rng(seed)
+    R0, R1 = _rot(rng.normal(size=3), 0.7), _rot(rng.normal(size=3), 2.9)
+    p0, p1 = rng.normal(size=3), rng.normal(size=3)
+    real, dual = frame_motions(p0[None], R0[None], p1[None], R1[None])
+    x0, n0 = rng.normal(size=(5, 3)), rng.normal(size=(5, 3))
+    x, n = blend(real, dual, np.zeros((5, 1), np.int64), np.ones((5, 1)), x0, n0)
+    R = R1 @ R0.T
+    np.testing.assert_allclose(x, (x0 - p0) @ R.T + p1, atol=1e-12)
+    np.testing.assert_allclose(n, n0 @ R.T, atol=1e-12)
+
+
+@pytest.mark.parametrize("theta", [0.5, 1.85, 3.0])
+def test_halfway_turns_half_about_the_joint(theta):
+    c = np.array([0.1, -0.2, 0.3])           # the joint
+    axis = np.array([0.0, -1.0, 0.0])
+    R = _rot(axis, theta)
+    pos0 = np.array([c, c])                  # frame origins at the joint
+    mat0 = np.array([np.eye(3), np.eye(3)])
+    real, dual = frame_motions(pos0, mat0, np.array([c, c]), np.array([np.eye(3), R]))
+    x0 = c + np.array([[0.0, 0.0, -0.05], [0.04, 0.01, 0.0]])
+    x, _ = blend(real, dual, np.array([[0, 1], [0, 1]]), np.full((2, 2), 0.5), x0, x0 * 0 + 1)
+    np.testing.assert_allclose(x, (x0 - c) @ _rot(axis, theta / 2).T + c, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(x - c, axis=1), np.linalg.norm(x0 - c, axis=1),
+                               rtol=1e-12)
