@@ -264,3 +264,31 @@ def test_tracked_skin_shoulders_do_not_spread_a_crease(run):
 def test_tracked_skin_within_the_issue_bounds(run):
     stretch, mid = _worst(run)
     assert stretch <= MAX_STRETCH and mid <= MAX_MIDPOINT_DEVIATION
+
+
+def test_tracked_skin_open_edges_lie_under_another_sheet(run):
+    """The rest mesh keeps open edges where sheets of different fields meet (the armpits,
+    the crotch: 170 at 128 cells). They show no hole: every vertex of an open edge lies
+    inside another sheet's solid or on its surface (within 2 % of its thickness), here at
+    the last pose of the run (deformations included)."""
+    from flesh.sheets import restricted_field
+
+    sim = run["sim"]
+    L = sim.layer
+    sk = sim.skins["torso"]
+    sk.update(L)
+    f = sk.faces
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    u, count = np.unique(e, axis=0, return_counts=True)
+    bv = np.unique(u[count == 1])
+    assert np.sum(count == 1) == sk.open_edges > 0 and count.max() == 2  # manifold
+    x = sk.vertices[bv]
+    depth = np.full(len(bv), -np.inf)  # (f - c) / |grad f| of the deepest other sheet, m
+    for k, drop in enumerate(sk.sheet_drop):
+        fv, g = restricted_field(L, sk.part, x, drop)
+        d = (fv - L.c) / np.maximum(np.linalg.norm(g, axis=1), 1e-300)
+        depth = np.where(sk.sheet[bv] != k, np.maximum(depth, d), depth)
+    rel = depth / L.e[sk.skeleton[bv]]
+    print(f"\n{sk.open_edges} open edges, {len(bv)} vertices: inside another sheet "
+          f"{np.sum(rel > 0)}, least depth {100 * rel.min():.2f} % of the thickness")
+    assert rel.min() >= -MAX_MIDPOINT_DEVIATION
