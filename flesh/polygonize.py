@@ -28,6 +28,7 @@ import numpy as np
 import trimesh
 from skimage.measure import marching_cubes
 
+from flesh import carry
 from flesh import sheets as sheets_mod
 from flesh.errors import SpecError
 from flesh.field import Layer, _prim_bounds, kernel_eval, part_field_at, part_field_call
@@ -725,37 +726,6 @@ def _project_compiled(skin, frame_pos, frame_mat, tol, n_newton, F, out_x, out_n
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _blend_carry(blend, idx, frame_pos, frame_mat, out_x, out_n):
-    """Blended rigid carry of vertices ``idx``: ``x = sum_k w_k (M_k loc_k + t_k)`` and the
-    normal ``sum_k w_k M_k n_k``, normalised (a zero sum stays zero).
-
-    Args:
-        blend: (fr (V, K) int64 frames, w (V, K) weights, loc (V, K, 3) m, nloc (V, K, 3)),
-            the vertices' positions and normals in each of their frames.
-        idx: (m,) int64 vertices to carry.
-        frame_pos, frame_mat: (F, 3), (F, 3, 3) world frames.
-        out_x, out_n: (m, 3) world positions (m) and unit normals.
-    """
-    fr, w, loc, nloc = blend
-    for i in range(idx.shape[0]):
-        v = idx[i]
-        x = y = z = nx = ny = nz = 0.0
-        for k in range(fr.shape[1]):
-            f, wk = fr[v, k], w[v, k]
-            ax, ay, az = _rotate(frame_mat, f, loc[v, k, 0], loc[v, k, 1], loc[v, k, 2])
-            x += wk * (ax + frame_pos[f, 0])
-            y += wk * (ay + frame_pos[f, 1])
-            z += wk * (az + frame_pos[f, 2])
-            ax, ay, az = _rotate(frame_mat, f, nloc[v, k, 0], nloc[v, k, 1], nloc[v, k, 2])
-            nx += wk * ax
-            ny += wk * ay
-            nz += wk * az
-        ln = max(math.sqrt(nx * nx + ny * ny + nz * nz), 1e-300)
-        out_x[i, 0], out_x[i, 1], out_x[i, 2] = x, y, z
-        out_n[i, 0], out_n[i, 1], out_n[i, 2] = nx / ln, ny / ln, nz / ln
-
-
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
 def _distance_into(points, F, out):
     """First-order distance ``|f - c| / |grad f|`` of points from a part's (deformed)
     isosurface, m; inf where grad f = 0."""
@@ -920,7 +890,8 @@ class TrackedSkin:
             self.sheet_drop = np.zeros((1, len(p.groups)), dtype=bool)
         self._sheet_idx = [np.nonzero(self.sheet == k)[0] for k in range(len(self.sheet_drop))]
         self.evaluations = 0.0  # field evaluations per vertex in the last update
-        self.blend = None  # (frames, weights, locals, normals) of a blended carry
+        self.blend = None  # (frames, weights, rest points, rest normals) of a blended carry
+        self._rest_frames = None  # (frame_pos, frame_mat) at the blended binding
         self.local = np.zeros((len(v), 3))
         self.normal_local = np.zeros((len(v), 3))
         self.open_edges = 0 if sheets is None else sheets.open_edges
@@ -955,12 +926,11 @@ class TrackedSkin:
         """Bind each vertex to up to ``TRACK_BLEND_FRAMES`` frames with weights from the
         rest field contributions of the skeletons that blend with its own (section 4.1's
         territories, softened across a junction), so a junction's vertices spread over it as
-        it opens (an armpit as the arm lifts) instead of staying with one side."""
+        it opens (an armpit as the arm lifts) instead of staying with one side. The frames'
+        motions blend as dual quaternions (:mod:`flesh.carry`), not the carried points."""
         fr, w = _blend_weights(layer, self.part, v, self.skeleton, self.sheet, self.sheet_drop)
-        M = layer.frame_mat[fr]  # (V, K, 3, 3)
-        t = layer.frame_pos[fr]
-        self.blend = (fr, w, np.einsum("vkji,vkj->vki", M, v[:, None, :] - t),
-                      np.einsum("vkji,vj->vki", M, n))
+        self.blend = (fr, w, np.array(v, dtype=float), np.array(n, dtype=float))
+        self._rest_frames = (layer.frame_pos.copy(), layer.frame_mat.copy())
 
     def _project_world(self, layer: Layer, x0, n0):
         """Project world points (V, 3) (normals n0 for the fallback bracket) onto their
@@ -989,10 +959,11 @@ class TrackedSkin:
             M = layer.frame_mat[self.vframe[idx]]
             return (np.einsum("vij,vj->vi", M, self.local[idx]) + layer.frame_pos[self.vframe[idx]],
                     np.einsum("vij,vj->vi", M, self.normal_local[idx]))
+        fr, w, x0, n0 = self.blend
+        real, dual = carry.frame_motions(*self._rest_frames, layer.frame_pos, layer.frame_mat)
         x, n = np.empty((len(idx), 3)), np.empty((len(idx), 3))
-        _blend_carry(self.blend, np.ascontiguousarray(idx, dtype=np.int64),
-                     np.ascontiguousarray(layer.frame_pos, dtype=float),
-                     np.ascontiguousarray(layer.frame_mat, dtype=float), x, n)
+        carry.blend_into(real, dual, fr, w, x0, n0, np.ascontiguousarray(idx, dtype=np.int64),
+                         x, n)
         return x, n
 
     def _bind(self, layer: Layer, v, n) -> None:

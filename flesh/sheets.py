@@ -174,6 +174,36 @@ def _edge_keys(verts: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
     return ((fl[:, 0] * shape[1] + fl[:, 1]) * shape[2] + fl[:, 2]) * 4 + axis
 
 
+SNAP = 0.12  # a marching-cubes vertex closer than this (of its grid edge) to a grid point
+# moves onto it: marching cubes otherwise leaves slivers whose edges are a tiny fraction of
+# a cell, and an edge's stretch against rest means nothing on them
+
+
+def snap(vol: np.ndarray, t: float = SNAP) -> np.ndarray:
+    """Set to 0 the grid values whose marching-cubes vertices would lie within ``t`` of an
+    edge's length from them, so those vertices meet at the grid point (and weld there).
+
+    Args:
+        vol: (n0, n1, n2) values minus the isovalue.
+
+    Returns:
+        A copy with those values 0.
+    """
+    out = vol.copy()
+    near = np.zeros(vol.shape, dtype=bool)
+    for ax in range(3):
+        a = np.moveaxis(vol, ax, 0)
+        v0, v1 = a[:-1], a[1:]
+        cross = (v0 > 0) != (v1 > 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            frac = v0 / (v0 - v1)  # where on the edge the vertex lies, from v0
+        nm = np.moveaxis(near, ax, 0)
+        nm[:-1] |= cross & (frac < t)
+        nm[1:] |= cross & (frac > 1 - t)
+    out[near] = 0.0
+    return out
+
+
 def _cell_owner(sums: np.ndarray, drop: np.ndarray) -> np.ndarray:
     """Owning group of each grid cell in a variant: the largest corner-summed group sum.
 
@@ -226,7 +256,7 @@ def separate(layer: Layer, part: int, origin: np.ndarray, h: float, n: np.ndarra
         cells = var_of_group[owner] == v_id  # cells one of this sheet's groups owns
         if not cells.any():
             continue
-        vol = (fields[v_id] - layer.c).astype(np.float32)
+        vol = snap((fields[v_id] - layer.c).astype(np.float32))
         if not (vol.max() > 0 > vol.min()):
             continue
         verts, faces, _, _ = marching_cubes(vol, 0.0, gradient_direction="ascent")
@@ -264,6 +294,7 @@ def separate(layer: Layer, part: int, origin: np.ndarray, h: float, n: np.ndarra
                                   if not drop[i]])
         vals, _ = layer.skeleton_fields(v[sel], keep_sk)
         skeleton[sel] = keep_sk[np.argmax(vals, axis=1)]
+    _unbridge(layer, part, v, faces, skeleton, var, variant_of)
     # the second weld: one grid edge's vertices of different variants become one where
     # their groups blend (a seam between sheets), and stay apart where they do not (two
     # sheets crossing one grid edge where they overlap)
@@ -294,6 +325,37 @@ def separate(layer: Layer, part: int, origin: np.ndarray, h: float, n: np.ndarra
              len(v), open_edges)
     return Sheets(v, normals, faces, skeleton, var.astype(np.int64), np.array(variant_of),
                   conflict, open_edges)
+
+
+def _unbridge(layer: Layer, part: int, v, faces, skeleton, var, variant_of) -> None:
+    """Rebind, in place, the corners of triangles that join groups that do not blend.
+
+    A sheet of a group that blends with two groups that do not blend with each other (the
+    shoulders, with the chest and an upper arm) may bind a triangle's corners to both. Each
+    corner of such a triangle is rebound to the skeleton, among the groups its sheet keeps
+    that blend with every group of the triangle, whose field is largest there.
+    """
+    p = layer.parts[part]
+    local = np.full(layer.graph.n_groups, -1, dtype=np.int64)
+    local[p.groups] = np.arange(len(p.groups))
+    blend = p.closed_adjacency > 0
+    for _ in range(3):  # a rebinding can make a neighbouring triangle a bridge
+        vg = local[layer.skel_group[skeleton]]
+        bad = np.nonzero(bridge_faces(faces, vg, blend))[0]
+        if not len(bad):
+            return
+        for tri in faces[bad]:
+            common = np.all(blend[vg[tri]], axis=0)
+            for corner in tri:
+                ok = common & ~variant_of[var[corner]]
+                if not ok.any():
+                    continue
+                keep_sk = np.concatenate([layer.graph.groups[p.groups[i]]
+                                          for i in np.nonzero(ok)[0]])
+                vals, _ = layer.skeleton_fields(v[corner][None], keep_sk)
+                skeleton[corner] = keep_sk[np.argmax(vals[0])]
+    log.info("part %r: %d triangles still join groups that do not blend", p.name,
+             int(bridge_faces(faces, local[layer.skel_group[skeleton]], blend).sum()))
 
 
 def _project(layer: Layer, part: int, x: np.ndarray, drop: np.ndarray):

@@ -7,14 +7,17 @@ clarity, vectorised over points, and are compared with it in the tests:
 * :func:`deformed_group_sums`, :func:`part_field`: a layer's deformed field from its
   :class:`~flesh.layout.DeformTable` (undeformed sums from the layer, the deformation logic
   here);
-* :func:`project_tracked`: the tracked skin's Newton projection with bisection fallback;
+* :func:`project_tracked`: the tracked skin's Newton projection with bisection fallback,
+  after its carry (:func:`carry`, :func:`dq_blend`: dual-quaternion blending);
 * :func:`march_volumes`: local volumes by bisection along every ray.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
+from flesh.carry import _qmul
 from flesh.deform import SPEED_EPS
 from flesh.field import eval_points
 from flesh.layout import (
@@ -182,16 +185,43 @@ def project_tracked(skin, layer):
 
 def carry(skin, layer):
     """NumPy oracle of the tracked skin's carry before projection: rigid with each vertex's
-    frame, or blended over its frames (``skin.blend``). Returns ((V, 3) m, (V, 3) unit)."""
+    frame, or its frames' motions blended as dual quaternions (``skin.blend``, from the rest
+    frames ``skin._rest_frames``). Returns ((V, 3) m, (V, 3) unit)."""
+    from flesh.carry import frame_motions
+
     if skin.blend is None:
         M = layer.frame_mat[skin.vframe]
         return (np.einsum("vij,vj->vi", M, skin.local) + layer.frame_pos[skin.vframe],
                 np.einsum("vij,vj->vi", M, skin.normal_local))
-    fr, w, loc, nloc = skin.blend
-    M = layer.frame_mat[fr]  # (V, K, 3, 3)
-    x = np.einsum("vk,vki->vi", w, np.matmul(M, loc[..., None])[..., 0] + layer.frame_pos[fr])
-    n = np.einsum("vk,vki->vi", w, np.matmul(M, nloc[..., None])[..., 0])
+    fr, w, x0, n0 = skin.blend
+    real, dual = frame_motions(*skin._rest_frames, layer.frame_pos, layer.frame_mat)
+    x, n = dq_blend(real, dual, fr, w, x0, n0)
     return x, n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+
+
+def dq_blend(real: np.ndarray, dual: np.ndarray, frames: np.ndarray, weights: np.ndarray,
+          x0: np.ndarray, n0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """NumPy oracle of :func:`flesh.carry.blend_into`: rest points and normals carried by
+    their frames' motions blended as dual quaternions (normals not normalised).
+
+    Args:
+        real, dual: (F, 4) the frames' motions (:func:`frame_motions`).
+        frames: (M, K) int64 frames of each point; weights: (M, K), rows summing to 1.
+        x0: (M, 3) rest world points, m; n0: (M, 3) their rest unit normals.
+
+    Returns:
+        ((M, 3) carried points, m; (M, 3) carried unit normals).
+    """
+    qk, dk = real[frames], dual[frames]  # (M, K, 4)
+    sign = np.where(np.einsum("mkj,mj->mk", qk, qk[:, 0]) < 0, -1.0, 1.0)  # one hemisphere
+    w = weights * sign
+    qr = np.einsum("mk,mkj->mj", w, qk)
+    qd = np.einsum("mk,mkj->mj", w, dk)
+    norm = np.linalg.norm(qr, axis=1, keepdims=True)
+    qr, qd = qr / norm, qd / norm
+    t = 2.0 * _qmul(qd, qr * np.array([1.0, -1.0, -1.0, -1.0]))[:, 1:]
+    R = Rotation.from_quat(qr[:, [1, 2, 3, 0]]).as_matrix()
+    return np.einsum("mij,mj->mi", R, x0) + t, np.einsum("mij,mj->mi", R, n0)
 
 
 def _project(field, c, x, d_all, tol, max_step, bracket):
