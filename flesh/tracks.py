@@ -19,7 +19,6 @@ seconds; values carry whatever unit the channel has (m for positions, rad for an
 from __future__ import annotations
 
 import bisect
-
 import csv
 import json
 import logging
