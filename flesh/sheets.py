@@ -204,23 +204,38 @@ def snap(vol: np.ndarray, t: float = SNAP) -> np.ndarray:
     return out
 
 
-def _cell_owner(sums: np.ndarray, drop: np.ndarray) -> np.ndarray:
-    """Owning group of each grid cell in a variant: the largest corner-summed group sum.
+def _corner_sums(sums: np.ndarray) -> np.ndarray:
+    """Each grid cell's group sums added over its 8 corners.
 
     Args:
         sums: (n0, n1, n2, g) group sums at the grid points.
-        drop: (g,) bool groups removed in this variant.
 
     Returns:
-        (n0-1, n1-1, n2-1) int64 local group index.
+        (n0-1, n1-1, n2-1, g).
     """
     c = np.zeros(tuple(n - 1 for n in sums.shape[:3]) + sums.shape[3:])
     for di in (0, 1):
         for dj in (0, 1):
             for dk in (0, 1):
                 c += sums[di:di + c.shape[0], dj:dj + c.shape[1], dk:dk + c.shape[2]]
-    c[..., drop] = -np.inf
-    return np.argmax(c, axis=3)
+    return c
+
+
+def _cell_owner(corner: np.ndarray, drop: np.ndarray) -> np.ndarray:
+    """Owning group of each grid cell in a variant: the largest corner-summed group sum.
+
+    Args:
+        corner: (n0-1, n1-1, n2-1, g) corner-summed group sums (:func:`_corner_sums`).
+        drop: (g,) bool groups removed in this variant.
+
+    Returns:
+        (n0-1, n1-1, n2-1) int64 local group index.
+    """
+    keep = np.nonzero(~drop)[0]
+    if len(keep) == corner.shape[3]:
+        return np.argmax(corner, axis=3)
+    # argmax over the kept groups (the first on a tie, as over all with -inf elsewhere)
+    return keep[np.argmax(corner[..., keep], axis=3)]
 
 
 def separate(layer: Layer, part: int, origin: np.ndarray, h: float, n: np.ndarray,
@@ -251,8 +266,9 @@ def separate(layer: Layer, part: int, origin: np.ndarray, h: float, n: np.ndarra
     faces_all, keys_all, verts_all = [], [], []
     variant_of: list[np.ndarray] = []
     nraw = 0
+    corner = _corner_sums(sums4)
     for v_id, drop in enumerate(variants):
-        owner = _cell_owner(sums4, drop)
+        owner = _cell_owner(corner, drop)
         cells = var_of_group[owner] == v_id  # cells one of this sheet's groups owns
         if not cells.any():
             continue
