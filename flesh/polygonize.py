@@ -583,14 +583,6 @@ def skin(layer: Layer, resolution: int = DEFAULT_RESOLUTION) -> dict[str, trimes
 # Tracked skin
 # ---------------------------------------------------------------------------------------
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _rotate(mat, fr, x, y, z):
-    """``mat[fr] @ (x, y, z)``."""
-    return (mat[fr, 0, 0] * x + mat[fr, 0, 1] * y + mat[fr, 0, 2] * z,
-            mat[fr, 1, 0] * x + mat[fr, 1, 1] * y + mat[fr, 1, 2] * z,
-            mat[fr, 2, 0] * x + mat[fr, 2, 1] * y + mat[fr, 2, 2] * z)
-
-
-@nb.njit(cache=True, inline="always", error_model="numpy")
 def _newton(x, y, z, maxstep, tol, n_newton, F):
     """Damped Newton steps toward f = c from (x, y, z) (a worsening step is halved).
 
@@ -671,36 +663,30 @@ def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F):
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _project_compiled(skin, frame_pos, frame_mat, tol, n_newton, F, out_x, out_n, out_res,
-                      out_nev, rebind):
-    """Ride rigidly, then project onto f = c (section 2.2), the deformed field included.
+def _project_compiled(idx, start, tol, n_newton, F, out_x, out_n, out_res, out_nev):
+    """Project carried vertices onto f = c (section 2.2), the deformed field included.
 
-    Per vertex: carried by its frame, damped Newton (:func:`_newton`); if it fails, a
-    bracket search along the rigidly carried rest normal and bisection
+    Per vertex: damped Newton (:func:`_newton`) from where its carry put it; if that
+    fails, a bracket search along the carried rest normal and bisection
     (:func:`_bracket_bisect`). No allocation in the loop (``_nrt=False``).
 
     Args:
-        skin: (local (V, 3) positions in their frames, m; vframe (V,) int64; maxstep (V,) m;
-            normal_local (V, 3); bracket (V,) half-length of the fallback search, m).
-            ``local`` and ``normal_local`` are overwritten when ``rebind``.
-        frame_pos, frame_mat: (F, 3), (F, 3, 3) world frames.
+        idx: (m,) int64 the vertices to project (one sheet's).
+        start: (x0 (V, 3) carried positions, m; n0 (V, 3) carried unit normals; maxstep
+            (V,) Newton step bound, m; bracket (V,) half-length of the fallback search, m).
         tol: stop distance |f - c| / |grad f|, m. n_newton: Newton iterations.
-        F: the part's :class:`~flesh.layout.PartField`.
-        out_x, out_n: (V, 3) projected positions (m), outward unit normals.
-        out_res: (V,) final |f - c| / |grad f|, m.
-        out_nev: (V,) int64 field evaluations per vertex.
-        rebind: store the result in ``local`` / ``normal_local`` (warm start).
+        F: the sheet's :class:`~flesh.layout.PartField`.
+        out_x, out_n: (V, 3) projected positions (m), outward unit normals; rows ``idx``.
+        out_res: (V,) final |f - c| / |grad f|, m. out_nev: (V,) int64 field evaluations.
     """
     c = F.c
-    local, vframe, vmaxstep, normal_local, bracket = skin
-    for v in range(local.shape[0]):
-        fr = vframe[v]
-        x, y, z = _rotate(frame_mat, fr, local[v, 0], local[v, 1], local[v, 2])
-        x, y, z = x + frame_pos[fr, 0], y + frame_pos[fr, 1], z + frame_pos[fr, 2]
-        x, y, z, fv, gx, gy, gz, ok, nev = _newton(x, y, z, vmaxstep[v], tol, n_newton, F)
+    x0, n0, vmaxstep, bracket = start
+    for i in range(idx.shape[0]):
+        v = idx[i]
+        x, y, z, fv, gx, gy, gz, ok, nev = _newton(x0[v, 0], x0[v, 1], x0[v, 2], vmaxstep[v],
+                                                   tol, n_newton, F)
         if not ok:
-            dx, dy, dz = _rotate(frame_mat, fr, normal_local[v, 0], normal_local[v, 1],
-                                 normal_local[v, 2])
+            dx, dy, dz = n0[v, 0], n0[v, 1], n0[v, 2]
             t, found, n2 = _bracket_bisect(x, y, z, fv, dx, dy, dz, bracket[v], F)
             x, y, z = x + t * dx, y + t * dy, z + t * dz
             fv, gx, gy, gz = part_field_call(x, y, z, F)
@@ -710,19 +696,11 @@ def _project_compiled(skin, frame_pos, frame_mat, tol, n_newton, F, out_x, out_n
         gn = math.sqrt(gx * gx + gy * gy + gz * gz)
         out_x[v, 0], out_x[v, 1], out_x[v, 2] = x, y, z
         if gn > 0.0:
-            nx, ny, nz = -gx / gn, -gy / gn, -gz / gn
+            out_n[v, 0], out_n[v, 1], out_n[v, 2] = -gx / gn, -gy / gn, -gz / gn
             out_res[v] = abs(fv) / gn
         else:
-            nx = ny = nz = 0.0
+            out_n[v, 0] = out_n[v, 1] = out_n[v, 2] = 0.0
             out_res[v] = math.inf if fv != 0.0 else 0.0
-        out_n[v, 0], out_n[v, 1], out_n[v, 2] = nx, ny, nz
-        if rebind:  # local = M^T (x - t), normal_local = M^T n
-            ex, ey, ez = x - frame_pos[fr, 0], y - frame_pos[fr, 1], z - frame_pos[fr, 2]
-            for a in range(3):
-                local[v, a] = frame_mat[fr, 0, a] * ex + frame_mat[fr, 1, a] * ey \
-                    + frame_mat[fr, 2, a] * ez
-                normal_local[v, a] = frame_mat[fr, 0, a] * nx + frame_mat[fr, 1, a] * ny \
-                    + frame_mat[fr, 2, a] * nz
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
@@ -889,6 +867,7 @@ class TrackedSkin:
             self.sheet = np.zeros(len(v), dtype=np.int64)
             self.sheet_drop = np.zeros((1, len(p.groups)), dtype=bool)
         self._sheet_idx = [np.nonzero(self.sheet == k)[0] for k in range(len(self.sheet_drop))]
+        self._slots = None  # per sheet (skeleton slot, group slot) maps, on first use
         self.evaluations = 0.0  # field evaluations per vertex in the last update
         self.blend = None  # (frames, weights, rest points, rest normals) of a blended carry
         self._rest_frames = None  # (frame_pos, frame_mat) at the blended binding
@@ -933,23 +912,29 @@ class TrackedSkin:
         self._rest_frames = (layer.frame_pos.copy(), layer.frame_mat.copy())
 
     def _project_world(self, layer: Layer, x0, n0):
-        """Project world points (V, 3) (normals n0 for the fallback bracket) onto their
-        sheets' surfaces: (V, 3) points, (V, 3) normals, (V,) residuals, (V,) evaluations."""
+        """Project carried world points (V, 3) (carried normals n0 for the fallback bracket)
+        onto their sheets' surfaces: (V, 3) points, (V, 3) normals, (V,) residuals, (V,)
+        evaluations."""
         V = len(x0)
         x, n, res = np.empty((V, 3)), np.empty((V, 3)), np.empty(V)
         nev = np.zeros(V, dtype=np.int64)
-        ident_pos, ident_mat = np.zeros((1, 3)), np.eye(3)[None]
-        for k, idx in enumerate(self._sheet_idx):
-            xs, ns = np.empty((len(idx), 3)), np.empty((len(idx), 3))
-            rs, es = np.empty(len(idx)), np.zeros(len(idx), dtype=np.int64)
-            _project_compiled((np.ascontiguousarray(x0[idx]), np.zeros(len(idx), np.int64),
-                               self.max_step[idx], np.ascontiguousarray(n0[idx]),
-                               self.bracket[idx]), ident_pos, ident_mat, self.tol,
-                              TRACK_NEWTON_ITERS, sheet_bundle(layer, self.part,
-                                                               self.sheet_drop[k]),
-                              xs, ns, rs, es, False)
-            x[idx], n[idx], res[idx], nev[idx] = xs, ns, rs, es
+        start = (np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(n0, dtype=float),
+                 self.max_step, self.bracket)
+        F = layer.part_bundle(self.part)
+        for idx, (slot, gslot) in zip(self._sheet_idx, self._sheet_slots(layer), strict=True):
+            _project_compiled(idx, start, self.tol, TRACK_NEWTON_ITERS,
+                              F._replace(slot=slot, gslot=gslot), x, n, res, nev)
         return x, n, res, nev
+
+    def _sheet_slots(self, layer: Layer) -> list:
+        """Each sheet's (skeleton slot, group slot) maps (:func:`sheet_bundle`), which
+        depend only on the part and the sheet: computed once."""
+        if self._slots is None:
+            self._slots = []
+            for drop in self.sheet_drop:
+                F = sheet_bundle(layer, self.part, drop)
+                self._slots.append((F.slot, F.gslot))
+        return self._slots
 
     def _start(self, layer: Layer, idx=None):
         """Where the vertices ride before projection: (m, 3) positions, (m, 3) normals."""
@@ -992,33 +977,11 @@ class TrackedSkin:
             (V, 3) world vertices, m (also in ``self.vertices``; normals in ``self.normals``).
         """
         V = len(self.local)
-        x = np.empty((V, 3))
-        n = np.empty((V, 3))
-        res = np.empty(V)
-        nev = np.zeros(V, dtype=np.int64)
+        x, n, res = np.empty((V, 3)), np.empty((V, 3)), np.empty(V)
         if V:
-            fp = np.ascontiguousarray(layer.frame_pos, dtype=float)
-            fm = np.ascontiguousarray(layer.frame_mat, dtype=float)
-            if self.blend is not None:  # blended carry, then projection
-                x, n = self._start(layer)
-                x, n, res, nev = self._project_world(layer, x, n)
-            else:
-                for k, idx in enumerate(self._sheet_idx):
-                    F = sheet_bundle(layer, self.part, self.sheet_drop[k])
-                    if len(self._sheet_idx) == 1:  # one sheet: the arrays as they are
-                        _project_compiled((self.local, self.vframe, self.max_step,
-                                           self.normal_local, self.bracket), fp, fm, self.tol,
-                                          TRACK_NEWTON_ITERS, F, x, n, res, nev, self.warm_start)
-                        continue
-                    loc, nloc = self.local[idx], self.normal_local[idx]
-                    xs, ns = np.empty((len(idx), 3)), np.empty((len(idx), 3))
-                    rs, es = np.empty(len(idx)), np.zeros(len(idx), dtype=np.int64)
-                    _project_compiled((loc, self.vframe[idx], self.max_step[idx], nloc,
-                                       self.bracket[idx]), fp, fm, self.tol, TRACK_NEWTON_ITERS,
-                                      F, xs, ns, rs, es, self.warm_start)
-                    x[idx], n[idx], res[idx], nev[idx] = xs, ns, rs, es
-                    if self.warm_start:
-                        self.local[idx], self.normal_local[idx] = loc, nloc
+            x, n, res, nev = self._project_world(layer, *self._start(layer))
+            if self.warm_start:  # the next frame starts from this one's result
+                self._bind(layer, x, n)
             self.evaluations = float(nev.mean())
         self.vertices, self.normals, self.residuals = x, n, res
         return x
