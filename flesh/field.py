@@ -69,20 +69,20 @@ def kernel_eval(row, r):
     R = row[4]
     if r >= R:
         return 0.0, 0.0
+    inv = row[10]  # 1 / (R - e), or 1 / R
     if int(row[0]) == 0:
         e = row[2]
         if r >= e:
-            D = R - e
-            s = (R - r) / D
+            s = (R - r) * inv
             s2 = s * s
             value = row[5] * s2 * s + row[6] * s2 * s2
-            return value, -(3.0 * row[5] * s2 + 4.0 * row[6] * s2 * s) / D
+            return value, -(3.0 * row[5] * s2 + 4.0 * row[6] * s2 * s) * inv
         return row[7] + row[8] * r * r + row[9] * r * r * r, 2.0 * row[8] * r + 3.0 * row[9] * r * r
-    q = r / R
+    q = r * inv
     q2 = q * q
     a = row[5]
     v = a * (1.0 - 22.0 / 9.0 * q2 + 17.0 / 9.0 * q2 * q2 - 4.0 / 9.0 * q2 * q2 * q2)
-    d = a * (-44.0 / 9.0 * q + 68.0 / 9.0 * q2 * q - 24.0 / 9.0 * q2 * q2 * q) / R
+    d = a * (-44.0 / 9.0 * q + 68.0 / 9.0 * q2 * q - 24.0 / 9.0 * q2 * q2 * q) * inv
     return v, d
 
 

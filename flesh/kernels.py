@@ -34,10 +34,11 @@ FAMILY_POLY = 0
 FAMILY_WYVILL = 1
 FAMILIES = {"poly": FAMILY_POLY, "wyvill": FAMILY_WYVILL}
 
-# Packed row: [family, c, e, k, R, p0, p1, p2, p3, p4]
-#   poly:   p0 = 4c - kD, p1 = kD - 3c, p2 = g0, p3 = g2, p4 = g3
-#   wyvill: p0 = a
-KERNEL_WIDTH = 10
+# Packed row: [family, c, e, k, R, p0, p1, p2, p3, p4, inv]
+#   poly:   p0 = 4c - kD, p1 = kD - 3c, p2 = g0, p3 = g2, p4 = g3, inv = 1 / D (D = R - e)
+#   wyvill: p0 = a, inv = 1 / R
+# (inv: the compiled evaluator multiplies instead of dividing, twice per evaluation)
+KERNEL_WIDTH = 11
 
 
 @dataclass(frozen=True)
@@ -65,8 +66,10 @@ class Kernel:
         if self.family == "poly":
             D = self.R - self.e
             row[5:10] = _poly_coefficients(self.c, self.e, self.k, D)
+            row[10] = 1.0 / D
         else:
             row[5] = self.c / _wyvill_shape(self.e / self.R)
+            row[10] = 1.0 / self.R
         return row
 
     def value(self, r: np.ndarray) -> np.ndarray:

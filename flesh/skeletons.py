@@ -270,7 +270,8 @@ def prim_sdf(prim, px, py, pz):
         dx, dy, dz = px - ax, py - ay, pz - az
         d = math.sqrt(dx * dx + dy * dy + dz * dz)
         if d > 0.0:
-            return d - prim[10], dx / d, dy / d, dz / d, ax, ay, az
+            inv = 1.0 / d
+            return d - prim[10], dx * inv, dy * inv, dz * inv, ax, ay, az
         return -prim[10], 0.0, 0.0, 0.0, ax, ay, az
     if t == 1:
         bx, by, bz = prim[4], prim[5], prim[6]
@@ -287,16 +288,19 @@ def prim_sdf(prim, px, py, pz):
         if tang <= 0.0:  # the sphere at A
             d = math.sqrt(wx * wx + wy * wy + wz * wz)
             if d > 0.0:
-                return d - ra, wx / d, wy / d, wz / d, ax, ay, az
+                inv = 1.0 / d
+                return d - ra, wx * inv, wy * inv, wz * inv, ax, ay, az
             return -ra, 0.0, 0.0, 0.0, ax, ay, az
         if tang >= L * c_:  # the sphere at B
             qx, qy, qz = px - bx, py - by, pz - bz
             d = math.sqrt(qx * qx + qy * qy + qz * qz)
             if d > 0.0:
-                return d - rb, qx / d, qy / d, qz / d, bx, by, bz
+                inv = 1.0 / d
+                return d - rb, qx * inv, qy * inv, qz * inv, bx, by, bz
             return -rb, 0.0, 0.0, 0.0, bx, by, bz
         if y > 0.0:
-            vx, vy, vz = vx / y, vy / y, vz / y
+            inv = 1.0 / y
+            vx, vy, vz = vx * inv, vy * inv, vz * inv
         else:  # on the axis: any radial direction (measure zero)
             vx, vy, vz = _any_perpendicular(ux, uy, uz)
         sd = x * s_ + y * c_ - ra
@@ -309,7 +313,8 @@ def prim_sdf(prim, px, py, pz):
     dx, dy, dz = px - qx, py - qy, pz - qz
     d = math.sqrt(dx * dx + dy * dy + dz * dz)
     if d > 0.0:
-        return d - prim[10], dx / d, dy / d, dz / d, qx, qy, qz
+        inv = 1.0 / d
+        return d - prim[10], dx * inv, dy * inv, dz * inv, qx, qy, qz
     return -prim[10], 0.0, 0.0, 0.0, qx, qy, qz
 
 
