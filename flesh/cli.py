@@ -1,7 +1,8 @@
 """The ``flesh`` command: run scenes, list them, write auto-coat descriptions.
 
+    flesh [--version] [--quiet] [--debug] COMMAND ...
     flesh run [SCENE] [--duration S | --frames N] [--fps F] [--out FILE.rrd]
-              [--export DIR] [--summary FILE.json] [--track FILE] [--skin KIND]
+              [--export DIR] [--summary FILE.json] [--track FILE] [--skin KIND] [--quiet]
     flesh scenes
     flesh coat MODEL.xml [-o FILE.toml]
     flesh batch PLAN.toml [--engine local|ray] [--workers N] [--address ADDR] [--resume]
@@ -81,6 +82,9 @@ def _parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="flesh", description="Layered deformable models with "
                  "implicit surfaces (Cani-Gascuel 1998) on MuJoCo.")
     ap.add_argument("--debug", action="store_true", help="show tracebacks and debug logs")
+    ap.add_argument("--version", action="version", version=f"flesh {_version()}")
+    ap.add_argument("-q", "--quiet", action="store_true",
+                    help="errors only: no progress bar, no summary table, no warnings")
     sub = ap.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate a scene and write a Rerun recording")
@@ -101,6 +105,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="extra track file (CSV/JSON channels, or a viseme JSON); repeatable")
     run.add_argument("--skin", choices=("tracked", "marching_cubes"), help="skin kind")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                     help="errors only (as flesh --quiet)")
 
     sub.add_parser("scenes", help="list the bundled scenes")
 
@@ -117,6 +123,12 @@ def _parser() -> argparse.ArgumentParser:
     coat.add_argument("model", help="MJCF file")
     coat.add_argument("-o", "--output", help="TOML file (default: print to stdout)")
     return ap
+
+
+def _version() -> str:
+    from flesh import __version__
+
+    return __version__
 
 
 def _error(message: str) -> None:
@@ -144,7 +156,9 @@ def _main(argv, interrupt) -> int:
     debug = argv is not None and "--debug" in argv or argv is None and "--debug" in sys.argv
     try:
         args = _parser().parse_args(argv)
-        logging.basicConfig(level=logging.DEBUG if args.debug else logging.WARNING,
+        quiet = args.quiet and not args.debug
+        logging.basicConfig(level=logging.DEBUG if args.debug else
+                            logging.ERROR if quiet else logging.WARNING,
                             format="flesh: %(levelname)s: %(message)s")
         # numpy's RuntimeWarnings (an overflowing track...) are followed by flesh's own
         # one-line error; they show with --debug only
@@ -322,7 +336,7 @@ def _run(args, interrupt) -> int:
         _check_output_file(args.summary, "--summary")
     if args.export:
         _check_output_dir(args.export, "--export")
-    if sys.stderr.isatty() and _kernels_cold():
+    if sys.stderr.isatty() and not args.quiet and _kernels_cold():
         print("flesh: compiling the kernels (first run only; later runs start in seconds)",
               file=sys.stderr)
     from flesh.record import Recorder  # rerun: a signal meanwhile is remembered
@@ -337,7 +351,8 @@ def _run(args, interrupt) -> int:
         recorder.close()
         summary = state["summary"]
         summary.recording = recording
-        _print_summary(summary)
+        if not args.quiet:
+            _print_summary(summary)
         if args.summary:
             Path(args.summary).write_text(json.dumps(summary.as_dict(), indent=2,
                                                      default=float), encoding="utf-8")
@@ -383,7 +398,7 @@ def _run(args, interrupt) -> int:
             raise _ArgError(f"flesh run: --frames {frames} at {sim.fps:g} fps is more than "
                             f"{MAX_DURATION:g} s of simulated time")
         bar = None
-        if not args.no_progress and sys.stderr.isatty():
+        if not args.no_progress and not args.quiet and sys.stderr.isatty():
             from tqdm import tqdm
 
             bar = tqdm(total=frames, unit="frame", desc=scene.name, file=sys.stderr)

@@ -26,6 +26,19 @@ from flesh.fleshpoints import FleshPoint
 
 __all__ = [
     "AnchorIndex",
+    "XfrcMixer",
+    "apply_controls",
+    "apply_mocap",
+    "apply_qpos",
+    "forward",
+    "kinematics",
+    "new_data",
+    "set_collision_filters",
+    "step1",
+    "step2",
+    "write_anchor_damping",
+    "write_anchor_springs",
+    "write_xfrc_sum",
     "contact_mobility",
     "point_forces_to_wrenches",
     "resolve_anchors",
@@ -106,6 +119,43 @@ def write_xfrc(data, owned_body_ids: np.ndarray, wrenches: np.ndarray) -> None:
                         f"(owned: {owned.tolist()}): {wrenches[stray[0]]}")
     xfrc[owned] = 0.0
     xfrc[owned] = wrenches[owned]
+
+
+class XfrcMixer:
+    """The user's part and flesh's part of ``xfrc_applied``, kept apart (attached engines).
+
+    MuJoCo has one ``xfrc_applied``; flesh writes the sum there. An entry the user changed
+    since flesh's last write is the user's new value (assign a perturbation as without
+    flesh, ``xfrc_applied[b, :3] = F``; ``+=`` would add to flesh's last part too); an entry
+    left alone keeps the user's previous part.
+
+    Attributes:
+        user: (nbody, 6) the user's part, world wrenches about the centres of mass.
+        flesh: (nbody, 6) flesh's part of the last step.
+        written: (nbody, 6) what flesh last wrote (user + flesh).
+    """
+
+    def __init__(self, data):
+        self.user = np.array(data.xfrc_applied, dtype=np.float64)
+        self.flesh = np.zeros_like(self.user)
+        self.written = self.user.copy()
+
+
+def write_xfrc_sum(data, mixer: XfrcMixer, flesh: np.ndarray | None) -> None:
+    """``xfrc_applied = user + flesh``, the user's part taken from what is there now (see
+    :class:`XfrcMixer`); None removes flesh's part (detach)."""
+    xfrc = data.xfrc_applied
+    changed = xfrc != mixer.written
+    mixer.user[changed] = xfrc[changed]
+    if flesh is None:
+        xfrc[:] = mixer.user
+        return
+    flesh = np.asarray(flesh, dtype=np.float64)
+    if flesh.shape != xfrc.shape:
+        raise SpecError(f"wrenches must have shape {xfrc.shape}, got {flesh.shape}")
+    mixer.flesh = flesh.copy()
+    xfrc[:] = mixer.user + mixer.flesh
+    mixer.written = np.array(xfrc)
 
 
 @dataclass(frozen=True)
@@ -195,6 +245,12 @@ def write_anchors(model, data, index: AnchorIndex, anchor_vel: np.ndarray | None
         index: From :func:`resolve_anchors`.
         anchor_vel: (N, 3) world anchor velocities, m/s, or None.
     """
+    write_anchor_springs(model, data, index)
+    write_anchor_damping(data, index, anchor_vel)
+
+
+def write_anchor_springs(model, data, index: AnchorIndex) -> None:
+    """The springs half of :func:`write_anchors`: ``model.qpos_spring`` on the anchors."""
     if index.mocap_id.size == 0:
         return
     pos = data.mocap_pos[index.mocap_id]
@@ -203,6 +259,13 @@ def write_anchors(model, data, index: AnchorIndex, anchor_vel: np.ndarray | None
         quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
         pos = pos + _quat_rotate(quat, index.pos_local)
     model.qpos_spring[index.qpos_adr] = pos
+
+
+def write_anchor_damping(data, index: AnchorIndex, anchor_vel: np.ndarray | None) -> None:
+    """The damping half of :func:`write_anchors`: ``data.qfrc_applied`` on the anchors'
+    dofs, ``damping * anchor_vel`` (zero with None)."""
+    if index.mocap_id.size == 0:
+        return
     if anchor_vel is None:
         data.qfrc_applied[index.dof_adr] = 0.0
     else:
@@ -485,11 +548,27 @@ def apply_channels(data, ch: Channels, t: float, mocap_rest: np.ndarray,
     Mocap positions start from ``mocap_rest`` (nmocap, 3); component tracks replace a
     coordinate; a viseme offset (P, 3) is added to the control points ``control_mocap_id``.
     """
+    apply_controls(data, ch, t)
+    apply_qpos(data, ch, t)
+    apply_mocap(data, ch, t, mocap_rest, viseme_offset, control_mocap_id)
+
+
+def apply_controls(data, ch: Channels, t: float) -> None:
+    """The ``ctrl/`` channels at time t into ``data.ctrl``."""
     for tr, a in ch.ctrl:
         data.ctrl[a] = np.reshape(tr.sample(t), -1)
+
+
+def apply_qpos(data, ch: Channels, t: float) -> None:
+    """The ``qpos/`` channels at time t: joint values and their derivative as velocity."""
     for tr, qa, da in ch.qpos:
         data.qpos[qa] = tr.sample(t)
         data.qvel[da] = tr.derivative(t)
+
+
+def apply_mocap(data, ch: Channels, t: float, mocap_rest: np.ndarray, viseme_offset=None,
+                control_mocap_id=None) -> None:
+    """The ``mocap/`` channels (and a viseme offset) at time t into ``data.mocap_pos``."""
     if ch.mocap or viseme_offset is not None:
         pos = mocap_rest.copy()
         for tr, mid, comp in ch.mocap:
@@ -555,6 +634,60 @@ def geom_poses(data, geom_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     for i, g in enumerate(geom_ids):
         mujoco.mju_mat2Quat(quat[i], data.geom_xmat[g])
     return data.geom_xpos[geom_ids].copy(), quat
+
+
+def set_collision_filters(model, coated: np.ndarray, kept: np.ndarray, bit: int) -> None:
+    """Turn MuJoCo's own contacts of the coated geoms off (flesh computes them): coated geoms
+    get ``contype = 0``, ``conaffinity = bit``; the geoms MuJoCo keeps (and every flex) get
+    ``bit`` added to their ``contype``, so they still collide with coated geoms (bit 0: no
+    spare bit, they do not).
+
+    Args:
+        coated, kept: (ngeom,) bool masks.
+        bit: a contype bit no geom or flex uses, or 0.
+    """
+    model.geom_contype[coated] = 0
+    model.geom_conaffinity[coated] = bit
+    if bit:
+        model.geom_contype[kept] |= bit
+        if model.nflex > 0:
+            model.flex_contype[:] |= bit
+
+
+def new_data(model):
+    """A fresh ``mujoco.MjData`` of the model."""
+    import mujoco
+
+    return mujoco.MjData(model)
+
+
+def forward(model, data) -> None:
+    """``mj_forward``: every derived quantity of the current state."""
+    import mujoco
+
+    mujoco.mj_forward(model, data)
+
+
+def step1(model, data) -> None:
+    """``mj_step1``: positions and velocities (the poses flesh reads); the control
+    callback runs at its end."""
+    import mujoco
+
+    mujoco.mj_step1(model, data)
+
+
+def step2(model, data) -> None:
+    """``mj_step2``: actuation, accelerations, integration (``xfrc_applied`` acts here)."""
+    import mujoco
+
+    mujoco.mj_step2(model, data)
+
+
+def kinematics(model, data) -> None:
+    """``mj_kinematics``: body poses of the current qpos."""
+    import mujoco
+
+    mujoco.mj_kinematics(model, data)
 
 
 def body_xipos(data) -> np.ndarray:

@@ -60,7 +60,7 @@ import mujoco
 import numpy as np
 
 from flesh.blending import build_graph
-from flesh.coupling import resolve_channels
+from flesh.coupling import resolve_channels, set_collision_filters
 from flesh.errors import SceneError, SpecError
 from flesh.field import Layer
 from flesh.fleshpoints import FleshPoint, add_flesh_points
@@ -101,7 +101,7 @@ class Scene:
 
     Attributes:
         name: the MJCF's stem.
-        xml_path: the MJCF file.
+        xml_path: the MJCF file, or None (a model given in memory).
         toml_path: the layer description, or None (auto-coated).
         spec: the parsed description (:func:`flesh.spec.default_spec` when auto-coated).
         model: ``mujoco.MjModel`` with the flesh points injected and the collision filters
@@ -141,7 +141,7 @@ class Scene:
     """
 
     name: str
-    xml_path: Path
+    xml_path: Path | None
     toml_path: Path | None
     spec: Spec
     model: mujoco.MjModel
@@ -521,12 +521,7 @@ def _collisions(model, spec: Spec, label: str, carriers: np.ndarray):
     if need and not bit:
         log.warning("%s: no spare contype bit: MuJoCo-kept geoms and flexes no longer "
                     "collide with coated geoms", label)
-    model.geom_contype[coated] = 0
-    model.geom_conaffinity[coated] = bit
-    if bit:
-        model.geom_contype[kept] |= bit
-        if flex:
-            model.flex_contype[:] |= bit
+    set_collision_filters(model, coated, kept, bit)
     if model.npair:
         cg = np.nonzero(coated)[0]
         if np.isin(model.pair_geom1, cg).any() or np.isin(model.pair_geom2, cg).any():
@@ -573,16 +568,24 @@ def _base_qpos_adr(model, fps: tuple[FleshPoint, ...]) -> np.ndarray:
 
 # ============================================================================ entry points
 def load_scene(path, *, spec: Spec | None = None) -> Scene:
-    """Load an MJCF (``.xml``, its ``.toml`` or a bundled scene name) and its layer.
+    """Load an MJCF (``.xml``, its ``.toml`` or a bundled scene name) and its layer, or put
+    a layer on a model the caller already holds.
 
     Args:
-        path: MJCF path, the TOML beside it, or a name from :func:`bundled_scenes`.
+        path: MJCF path, the TOML beside it, a name from :func:`bundled_scenes`, a
+            ``mujoco.MjModel`` (used as is: flesh edits its collision filters in place) or a
+            ``mujoco.MjSpec`` (compiled; the scene's ``model`` is the compiled model).
         spec: use this description instead of the TOML file (None: the TOML beside the
-            MJCF, or the auto-coat default when there is none).
+            MJCF, or the auto-coat default when there is none or the model is given).
 
     Raises:
         SceneError: naming the file and the key (or MuJoCo's message with its line).
     """
+    if isinstance(path, mujoco.MjSpec | mujoco.MjModel):
+        return _load_model(path, spec)
+    if not isinstance(path, str | os.PathLike):
+        raise SceneError(f"load_scene: expected an MJCF path, a bundled scene name, a "
+                         f"mujoco.MjModel or a mujoco.MjSpec, got {type(path).__name__}")
     xml_path, toml_path = _resolve_path(path)
     if spec is None:
         spec = load_spec(toml_path) if toml_path is not None else default_spec()
@@ -601,6 +604,29 @@ def load_scene(path, *, spec: Spec | None = None) -> Scene:
             raise SceneError(f"{label}: [[flesh_point]]: {e}") from e
         fps = tuple(recs)
         model = _compile_text(xml, xml_path)
+    return _build_scene(xml_path.stem, xml_path, toml_path, spec, label, model0, model, fps)
+
+
+def _load_model(model, spec: Spec | None) -> Scene:
+    """:func:`load_scene` of an in-memory ``MjModel`` or ``MjSpec``."""
+    if isinstance(model, mujoco.MjSpec):
+        try:
+            model = model.compile()
+        except ValueError as e:
+            raise SceneError(f"MjSpec: MuJoCo cannot compile it: {str(e).strip()}") from e
+    spec = default_spec() if spec is None else spec
+    name = bytes(model.names).split(b"\0", 1)[0].decode() or "model"  # <mujoco model=...>
+    toml_path = spec.path
+    label = str(toml_path) if toml_path is not None else f"model {name!r}"
+    if spec.flesh_points:
+        raise SceneError(f"{label}: [[flesh_point]] adds bodies and joints to the MJCF; give "
+                         "the MJCF path to load_scene, or add them to your model yourself")
+    return _build_scene(name, None, toml_path, spec, label, model, model, ())
+
+
+def _build_scene(name, xml_path, toml_path, spec, label, model0, model, fps) -> Scene:
+    """The layer, collisions, tracks and contact of a compiled model (``model0``: the MJCF
+    without flesh points, for the motion clip's columns)."""
     raws = _collect(model, spec, label, fps)
     layer, frame_body = _build_layer(model, spec, label, raws)
     rules = _CollisionRules(model)  # MuJoCo's filters as written, before flesh edits them
@@ -663,7 +689,7 @@ def load_scene(path, *, spec: Spec | None = None) -> Scene:
     for k, mu in mj_pairs.items():
         pair_mu.setdefault(k, mu)
     return Scene(
-        name=xml_path.stem, xml_path=xml_path, toml_path=toml_path, spec=spec, model=model,
+        name=name, xml_path=xml_path, toml_path=toml_path, spec=spec, model=model,
         layer=layer, frame_body=frame_body, coated_geoms=coated, obstacle_geoms=obstacles,
         flesh_points=fps, contact=contact, volume=spec.volume,
         volume_targets=tuple(targets), tracks=tracks, visemes=visemes, viseme_shapes=shapes,
