@@ -220,7 +220,8 @@ def _coat(args) -> int:
     text = coat_description(args.model)
     if args.output:
         Path(args.output).write_text(text, encoding="utf-8")
-        print(f"wrote {args.output}", file=sys.stderr)
+        if not args.quiet:
+            print(f"wrote {args.output}", file=sys.stderr)
     else:
         sys.stdout.write(text)
     return 0

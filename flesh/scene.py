@@ -53,7 +53,7 @@ import os
 import tempfile
 from collections import Counter
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import mujoco
@@ -85,6 +85,9 @@ __all__ = ["Scene", "bundled_scenes", "coat_description", "load_scene", "scene_f
 log = logging.getLogger(__name__)
 
 ROUND_TOL = 0.1  # an ellipsoid/box whose long half-axis exceeds r by < 10% of r is a point
+SNAP_REL = 1e-12  # auto-coat: a skeleton coordinate within this fraction of its thickness of
+# 0 is round-off of the geom's rotation (1e-17 m on a 0.07 m capsule) and is 0; `flesh coat`
+# then writes 0, and the description it writes gives the same layer to the last bit
 
 _G = mujoco.mjtGeom
 _UNCOATABLE = (int(_G.mjGEOM_PLANE), int(_G.mjGEOM_HFIELD))
@@ -375,6 +378,7 @@ def _collect(model, spec: Spec, label: str, fps: tuple[FleshPoint, ...]) -> list
                 continue
             kind, pts, e = shape_skeleton(int(model.geom_type[g]), model.geom_size[g],
                                           model.geom_pos[g], model.geom_quat[g])
+            pts = np.where(np.abs(pts) <= SNAP_REL * e, 0.0, pts)
             nm = _name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
             nm = nm or f"{_name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f'body{b}'}_geom{g}"
             raws.append(_Raw(nm, kind, b, pts, None, e, f"geom {show(nm)}", geom=g))
@@ -932,7 +936,7 @@ def _toml_str(s: str) -> str:
 
 
 def _toml_num(x: float) -> str:
-    return repr(float(x))
+    return repr(float(x) + 0.0)  # the shortest text that reads back to the same float; no -0
 
 
 def _toml_pts(a) -> str:
@@ -980,4 +984,32 @@ def coat_description(model_path) -> str:
     pairs = ", ".join(f"[{_toml_str(g.group_names[i])}, {_toml_str(g.group_names[j])}]"
                       for i, j in zip(a, b, strict=True))
     out += ["", "[blend]", "auto = false", f"pairs = [{pairs}]", ""]
+    out += _contact_toml(sc.contact)
     return "\n".join(out)
+
+
+def _contact_toml(cs: ContactSpec) -> list[str]:
+    """``[contact]`` with every key of ``cs`` (auto-coat scales pressure and damping to the
+    model: without them the file would fall back to the fixed defaults)."""
+    out = ["[contact]   # auto-coat: pressure and damping scaled to the model's weight and "
+           "timestep"]
+    for f in fields(ContactSpec):
+        v = getattr(cs, f.name)
+        if v is None or v == ():
+            continue  # friction None: MuJoCo's rule on the geoms; no friction pairs
+        if isinstance(v, bool):
+            text = "true" if v else "false"
+        elif isinstance(v, int):
+            text = str(v)
+        elif isinstance(v, float):
+            text = _toml_num(v)
+        elif isinstance(v, str):
+            text = _toml_str(v)
+        elif f.name == "friction_pairs":
+            text = "[" + ", ".join(f"[{_toml_str(a)}, {_toml_str(b)}, {_toml_num(mu)}]"
+                                   for a, b, mu in v) + "]"
+        else:  # obstacles given by name
+            text = "[" + ", ".join(_toml_str(x) for x in v) + "]"
+        out.append(f"{f.name} = {text}")
+    out.append("")
+    return out
