@@ -62,6 +62,7 @@ from flesh.friction import (
     side_bodies,
     stable_gains,
 )
+from flesh.keys import default
 from flesh.layout import PartnerKind
 from flesh.obstacles import Obstacle, pack_obstacles, sdf_point
 
@@ -95,7 +96,7 @@ class Material:
             (dimensionless; a pair takes the mean).
     """
 
-    pressure: float = 1e4
+    pressure: float = default("contact", "pressure")  # as [contact].pressure
     damping: float = 0.0
     deform: DeformParams | None = None
     friction: float | None = None

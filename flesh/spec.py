@@ -7,112 +7,11 @@ names of bodies, sites, geoms and tracks are checked against the model by
 key, e.g. ``ball.toml: [contact].pressure: expected a number > 0, got "hard"``. Unknown keys
 are errors (a typo must not be silently ignored); the message lists the valid keys.
 
-Schema (every table and key is optional; defaults shown)::
-
-    [layer]                   # the field (sections 2.1, 4.2)
-    isovalue = 0.5            # c
-    kernel = "poly"           # "poly" | "wyvill"
-    influence = 2.0           # R = influence * thickness (> 1)
-    stiffness = 0.0           # k = -F'(e), field units / m; poly only; 0 = default 2c/(R-e)
-    site_prefix = "flesh_"    # sites whose name starts with it become skeletons ("" = none)
-    site_group = -1           # sites in this MJCF group become skeletons (-1 = none)
-    coat_geoms = false        # also coat every collidable primitive geom (auto-coat);
-                              # true when the MJCF has no TOML beside it
-
-    [[skeleton]]              # skeletons that are not sites: curves, triangles, tapered limbs
-    name = "upper_lip"        # required, unique
-    kind = "curve"            # "point" | "segment" | "curve" | "triangle"
-    body = "lip_ctrl"         # the frame: a body ... (exactly one of body, site)
-    # site = "lip_site"       # ... or a site (points are in the site frame)
-    points = [[0, 0, 0], [0.01, 0, 0]]   # (n, 3) m; point 1, segment 2, curve >= 2, triangle 3
-    radius = 0.004            # thickness e, m ... (exactly one of radius, radii)
-    # radii = [0.004, 0.003]  # ... or one per point (segment/curve: tapered; e = max radii)
-    smooth = false            # curve: Catmull-Rom through the points
-    influence = 2.0           # optional per-skeleton override of [layer].influence
-    stiffness = 0.0           # optional per-skeleton override of [layer].stiffness
-
-    [groups]                  # group name -> skeleton names; a group's skeletons sum.
-    torso = ["belly", "chest"]# skeletons not listed join the group named after their body
-
-    [blend]
-    auto = true               # blend groups along the body tree (parent-child, walking up
-                              # through bodies without skeletons)
-    pairs = [["torso", "arm_l"]]   # extra blending group pairs
-
-    [exclude]
-    pairs = [["head", "torso"]]    # group pairs that neither blend nor collide
-
-    [contact]                 # section 3
-    pressure = 1.0e5          # Pa per field unit: reaction pressure = pressure * (f - c)
-    damping = 0.0             # Pa s/m: extra pressure per m/s of normal approach speed
-    c1 = 0.5                  # propagation limit c1 as a fraction of c (c0 when anisotropic)
-    bulge_height = 0.0        # h: maximal height of the dilation b(f2), field units (0 = off)
-    bulge_peak = 0.5          # m as a fraction of the way from c1 to c
-    anisotropy = false        # section 3.3: c1 varies with the relative velocity
-    resolution = 16           # contact sampling: about resolution^3 points per contact box
-    coarse = 8                # points per axis of the coarse detection grid
-    obstacles = "uncoated"    # "uncoated" | "none" | ["floor", ...] (geom names)
-    friction = 0.8            # Coulomb mu of every contact of the layer (default: MuJoCo's
-                              # rule on the geoms' friction[0] and priority)
-    friction_pairs = [["hand", "floor", 1.2]]  # mu of named pairs (groups, obstacle geoms)
-    friction_damping = 0.5    # beta: slip velocity removed per step (flesh.friction)
-    friction_stiffness = 0.09 # gamma = (omega h)^2 of the static-friction anchor
-
-    [volume]                  # section 4
-    enabled = false
-    alpha = 1.0               # m/s per unit relative volume error
-    beta = 0.0                # m per unit relative volume error rate
-    rate = "render"           # "render" | "physics": how often volumes are measured
-    rays = 100                # rays per skeleton for the local volumes (section 4.1)
-    [[volume.target]]         # a track channel scales a skeleton's rest volume (muscles)
-    skeleton = "biceps"
-    track = "biceps_flex"
-
-    [[flesh_point]]           # a mass point on a damped zero-length spring (section 5.1)
-    name = "belly"            # required; the body, joints {name}_x|y|z, site {name}_site
-    parent = "torso"          # required: body, or mocap control point
-    pos = [0, 0, 0]           # rest position in the parent frame, m
-    mass = 0.1                # kg, required
-    frequency = 3.0           # Hz, required
-    damping_ratio = 0.2       # required
-    armature = 0.0            # kg
-    gravcomp = 0.0            # 1 = no sag under gravity
-    thickness = 0.05          # a point skeleton of this thickness rides it (0 = none)
-    group = "torso"           # its skeleton's group (default: the parent body's group)
-
-    [tracks]
-    files = ["keys.csv"]      # track files (.csv / .json), paths relative to the TOML
-    motion = "clip.npy"       # a qpos motion clip (.npy / .csv) of the MJCF without flesh points
-    fps = 30.0                # of the motion clip (required for .npy)
-    kinematic = false         # true: the clip drives qpos (the base is keyframed)
-    interp = "linear"         # "linear" | "smooth"
-    ends = "clamp"            # "clamp" | "loop"
-
-    [visemes]                 # talking lips (section 5.2)
-    file = "utterance.json"   # a viseme track
-    control_points = ["lip_l", "lip_r"]   # mocap body names, P of them
-    [visemes.shapes]          # viseme name -> (P, 3) offsets of the control points, m
-    PP = [[0, 0, 0.002], [0, 0, -0.002]]
-
-    [substance]               # a soft substance (section 6): particles, separation, fusion
-    groups = ["dough"]        # layer groups made of particles (point skeletons, one per
-                              # free-moving body); [] = every group
-    stiffness = 100.0         # k, N/m: pair spring (repulsion below rest, attraction above)
-    rest = 0.0                # r0, m: pair rest distance (0 = median neighbour distance)
-    cutoff = 0.0              # rc, m: no interaction beyond (0 = 1.35 r0; must exceed r0)
-    friction = 0.1            # mu, N s/m: pairwise relative-velocity damping
-    fusion_threshold = 0.0    # N: contact force above which two components merge (0 = at once)
-
-    [render]
-    fps = 60.0
-    skin = "marching_cubes"   # "marching_cubes" | "tracked"
-    resolution = 64           # marching cubes cells along the longest axis (>= 8)
-    color = [0.93, 0.73, 0.62, 1.0]  # skin RGBA in [0, 1] (RGB also accepted)
-    camera = [[1.6, -1.6, 1.4], [0, 0, 0.8]]  # viewer eye and look-at point, m (default:
-                              # from the scene's bounds)
-
-    [simulation]
-    duration = 4.0            # s
+Every key (type, range, default, meaning) is declared once in :mod:`flesh.keys`; the
+parser reads the simple keys through those declarations (:meth:`_Table.get`) and checks the
+structured ones (points, radii, obstacles, friction pairs, colour, camera, viseme shapes) with
+its own code. The README's key table and ``flesh/flesh.schema.json`` come from the same
+declarations.
 """
 
 from __future__ import annotations
@@ -125,8 +24,44 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from flesh.errors import SceneError
+from flesh.keys import (  # re-exported: flesh.spec is where callers look
+    ENDS,
+    INTERPS,
+    KERNEL_FAMILIES,
+    MAX_COARSE,
+    MAX_CONTACT_RESOLUTION,
+    MAX_DURATION,
+    MAX_FPS,
+    MAX_RAYS,
+    MAX_RESOLUTION,
+    MIN_FPS,
+    MIN_RESOLUTION,
+    OBSTACLE_MODES,
+    SECTIONS,
+    SKELETON_KINDS,
+    SKINS,
+    VISEME_NAMES,
+    VOLUME_RATES,
+    default,
+)
 
-__all__ = [
+__all__ = [  # and the constants of flesh.keys, which callers import from here
+    "ENDS",
+    "INTERPS",
+    "KERNEL_FAMILIES",
+    "MAX_COARSE",
+    "MAX_CONTACT_RESOLUTION",
+    "MAX_DURATION",
+    "MAX_FPS",
+    "MAX_RAYS",
+    "MAX_RESOLUTION",
+    "MIN_FPS",
+    "MIN_RESOLUTION",
+    "OBSTACLE_MODES",
+    "SKELETON_KINDS",
+    "SKINS",
+    "VISEME_NAMES",
+    "VOLUME_RATES",
     "ContactSpec",
     "FleshPointSpec",
     "LayerSpec",
@@ -143,25 +78,7 @@ __all__ = [
     "parse_spec",
 ]
 
-KERNEL_FAMILIES = ("poly", "wyvill")
-SKELETON_KINDS = ("point", "segment", "curve", "triangle")
 _N_POINTS = {"point": (1, 1), "segment": (2, 2), "curve": (2, None), "triangle": (3, 3)}
-OBSTACLE_MODES = ("uncoated", "none")
-VOLUME_RATES = ("render", "physics")
-SKINS = ("marching_cubes", "tracked")
-INTERPS = ("linear", "smooth")
-ENDS = ("clamp", "loop")
-VISEME_NAMES = ("sil", "PP", "FF", "TH", "DD", "kk", "CH", "SS", "nn", "RR", "aa", "E", "I", "O",
-                "U")  # same set as flesh.tracks.VISEMES (not imported: spec stays light)
-MIN_RESOLUTION = 8  # coarser marching-cubes grids cannot resolve a sphere
-# upper bounds of the size-like parameters: what a 2-core machine with a few GB holds
-MAX_RESOLUTION = 512  # skin grid (resolution + pad)^3 float64 samples: about 1.1 GB at 512
-MAX_CONTACT_RESOLUTION = 64  # contact sampling: 64^3 = 262k points (about 25 MB) per box
-MAX_COARSE = 32  # coarse detection grid per axis
-MAX_DURATION = 86_400.0  # s: one simulated day (frames and steps stay far from int overflow)
-MIN_FPS = 1.0  # a slower render rate makes one frame seconds of physics with no output
-MAX_FPS = 10_000.0  # also bounded by the physics rate 1/timestep (flesh.sim)
-MAX_RAYS = 10_000  # rays per skeleton: (n, rays) float64 per march, about 80 kB each
 
 
 # ============================================================================ records
@@ -169,13 +86,13 @@ MAX_RAYS = 10_000  # rays per skeleton: (n, rays) float64 per march, about 80 kB
 class LayerSpec:
     """``[layer]``: field parameters shared by every skeleton (sections 2.1, 4.2)."""
 
-    isovalue: float = 0.5
-    kernel: str = "poly"
-    influence: float = 2.0
-    stiffness: float = 0.0
-    site_prefix: str = "flesh_"
-    site_group: int = -1
-    coat_geoms: bool = False
+    isovalue: float = default("layer", "isovalue")
+    kernel: str = default("layer", "kernel")
+    influence: float = default("layer", "influence")
+    stiffness: float = default("layer", "stiffness")
+    site_prefix: str = default("layer", "site_prefix")
+    site_group: int = default("layer", "site_group")
+    coat_geoms: bool = default("layer", "coat_geoms")
 
 
 @dataclass(frozen=True)
@@ -210,19 +127,19 @@ class ContactSpec:
     ``obstacles`` is ``"uncoated"``, ``"none"`` or a tuple of geom names.
     """
 
-    pressure: float = 1.0e5
-    damping: float = 0.0
-    c1: float = 0.5
-    bulge_height: float = 0.0
-    bulge_peak: float = 0.5
-    anisotropy: bool = False
-    obstacles: str | tuple[str, ...] = "uncoated"
-    resolution: int = 16
-    coarse: int = 8
-    friction: float | None = None
-    friction_pairs: tuple[tuple[str, str, float], ...] = ()
-    friction_damping: float = 0.5
-    friction_stiffness: float = 0.09
+    pressure: float = default("contact", "pressure")
+    damping: float = default("contact", "damping")
+    c1: float = default("contact", "c1")
+    bulge_height: float = default("contact", "bulge_height")
+    bulge_peak: float = default("contact", "bulge_peak")
+    anisotropy: bool = default("contact", "anisotropy")
+    obstacles: str | tuple[str, ...] = default("contact", "obstacles")
+    resolution: int = default("contact", "resolution")
+    coarse: int = default("contact", "coarse")
+    friction: float | None = default("contact", "friction")
+    friction_pairs: tuple[tuple[str, str, float], ...] = default("contact", "friction_pairs")
+    friction_damping: float = default("contact", "friction_damping")
+    friction_stiffness: float = default("contact", "friction_stiffness")
 
     def c1_value(self, c: float) -> float:
         """Absolute c1 (or c0 when anisotropic) for isovalue c."""
@@ -247,12 +164,12 @@ class VolumeTarget:
 class VolumeSpec:
     """``[volume]`` (section 4.2): PD control of local volumes."""
 
-    enabled: bool = False
-    alpha: float = 1.0
-    beta: float = 0.0
-    rate: str = "render"
+    enabled: bool = default("volume", "enabled")
+    alpha: float = default("volume", "alpha")
+    beta: float = default("volume", "beta")
+    rate: str = default("volume", "rate")
     targets: tuple[VolumeTarget, ...] = ()
-    rays: int = 100
+    rays: int = default("volume", "rays")
 
 
 @dataclass(frozen=True)
@@ -265,10 +182,10 @@ class FleshPointSpec:
     mass: float
     frequency: float
     damping_ratio: float
-    pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    armature: float = 0.0
-    gravcomp: float = 0.0
-    thickness: float = 0.0
+    pos: tuple[float, float, float] = default("[[flesh_point]]", "pos")
+    armature: float = default("[[flesh_point]]", "armature")
+    gravcomp: float = default("[[flesh_point]]", "gravcomp")
+    thickness: float = default("[[flesh_point]]", "thickness")
     group: str | None = None
     key: str = ""
 
@@ -285,10 +202,10 @@ class TracksSpec:
 
     files: tuple[Path, ...] = ()
     motion: Path | None = None
-    fps: float | None = None
-    kinematic: bool = False
-    interp: str = "linear"
-    ends: str = "clamp"
+    fps: float | None = default("tracks", "fps")
+    kinematic: bool = default("tracks", "kinematic")
+    interp: str = default("tracks", "interp")
+    ends: str = default("tracks", "ends")
 
 
 @dataclass(frozen=True)
@@ -320,20 +237,20 @@ class SubstanceSpec:
     """
 
     groups: tuple[str, ...] = ()
-    stiffness: float = 100.0
-    rest: float = 0.0
-    cutoff: float = 0.0
-    friction: float = 0.1
-    fusion_threshold: float = 0.0
+    stiffness: float = default("substance", "stiffness")
+    rest: float = default("substance", "rest")
+    cutoff: float = default("substance", "cutoff")
+    friction: float = default("substance", "friction")
+    fusion_threshold: float = default("substance", "fusion_threshold")
 
 
 @dataclass(frozen=True)
 class RenderSpec:
     """``[render]``."""
 
-    fps: float = 60.0
-    skin: str = "marching_cubes"
-    resolution: int = 64
+    fps: float = default("render", "fps")
+    skin: str = default("render", "skin")
+    resolution: int = default("render", "resolution")
     color: tuple[float, ...] | None = None  # skin RGBA in [0, 1]; None: the recorder's default
     camera: tuple[tuple[float, ...], tuple[float, ...]] | None = None  # eye, look-at; m
 
@@ -403,8 +320,10 @@ def _is_num(v: object) -> bool:
 class _Table:
     """A TOML table being read: typed getters that raise SceneError naming file and key."""
 
-    def __init__(self, file: str, where: str, data: object, valid: tuple[str, ...]):
+    def __init__(self, file: str, where: str, data: object, valid, section: str | None = None):
         self.file, self.where = file, where
+        self.decl = SECTIONS[section] if section is not None else {}
+        valid = tuple(self.decl) if section is not None else tuple(valid)
         if not isinstance(data, dict):
             raise SceneError(f"{file}: {where}: expected a table, got {show(data)}")
         self.data = data
@@ -414,6 +333,31 @@ class _Table:
             raise SceneError(
                 f"{file}: {where}: unknown key {show(k)}{close_matches(k, valid)} "
                 f"(valid keys: {', '.join(valid)})")
+
+    def get(self, k: str, base: Path | None = None):
+        """Key k read as :mod:`flesh.keys` declares it (type, range, default)."""
+        d = self.decl[k]
+        if d.type == "number":
+            return self.number(k, d.default, lo=d.lo, hi=d.hi, lo_open=d.lo_open,
+                               hi_open=d.hi_open, required=d.required)
+        if d.type == "integer":
+            return self.integer(k, d.default, lo=d.lo, hi=d.hi, why=d.why)
+        if d.type == "boolean":
+            return self.boolean(k, d.default)
+        if d.type == "choice":
+            return self.string(k, d.default, choices=d.choices)
+        if d.type == "string":
+            return self.string(k, d.default, required=d.required,
+                               nonempty=d.required or d.nonempty)
+        if d.type == "names":
+            return self.names(k, default=d.default)
+        if d.type == "pairs":
+            return self.pairs(k)
+        if d.type == "path":
+            return self.path(k, base)
+        if d.type == "paths":
+            return tuple(base / x for x in self.names(k, default=d.default))
+        raise KeyError(f"{self.where}.{k} is read by its own code (type {d.type!r})")
 
     def key(self, k: str) -> str:
         return f"{self.where}.{k}" if self.where else k
@@ -539,31 +483,25 @@ _TOP = ("layer", "skeleton", "groups", "blend", "exclude", "contact", "volume", 
 
 
 def _layer(f, d) -> LayerSpec:
-    t = _Table(f, "[layer]", d, ("isovalue", "kernel", "influence", "stiffness", "site_prefix",
-                                 "site_group", "coat_geoms"))
-    kernel = t.string("kernel", "poly", choices=KERNEL_FAMILIES)
-    stiffness = t.number("stiffness", 0.0, lo=0.0)
+    t = _Table(f, "[layer]", d, (), "layer")
+    kernel = t.get("kernel")
+    stiffness = t.get("stiffness")
     if kernel == "wyvill" and stiffness:
         raise t.fail("stiffness", "0 (the wyvill kernel derives its stiffness)", stiffness)
     return LayerSpec(
-        isovalue=t.number("isovalue", 0.5, lo=0.0, lo_open=True),
-        kernel=kernel,
-        influence=t.number("influence", 2.0, lo=1.0, lo_open=True),
-        stiffness=stiffness,
-        site_prefix=t.string("site_prefix", "flesh_"),
-        site_group=t.integer("site_group", -1, lo=-1),
-        coat_geoms=t.boolean("coat_geoms", False),
+        isovalue=t.get("isovalue"), kernel=kernel, influence=t.get("influence"),
+        stiffness=stiffness, site_prefix=t.get("site_prefix"), site_group=t.get("site_group"),
+        coat_geoms=t.get("coat_geoms"),
     )
 
 
 def _skeleton(f, i, d, layer: LayerSpec) -> SkeletonSpec:
     where = f"[[skeleton]][{i}]"
-    t = _Table(f, where, d, ("name", "kind", "body", "site", "points", "radius", "radii",
-                             "smooth", "influence", "stiffness"))
-    name = t.string("name", required=True, nonempty=True)
-    kind = t.string("kind", "point", choices=SKELETON_KINDS)
-    body = t.string("body", nonempty=True)
-    site = t.string("site", nonempty=True)
+    t = _Table(f, where, d, (), "[[skeleton]]")
+    name = t.get("name")
+    kind = t.get("kind")
+    body = t.get("body")
+    site = t.get("site")
     if (body is None) == (site is None):
         raise SceneError(f"{f}: {where}: expected exactly one of 'body' or 'site' (the frame "
                          f"the skeleton rides on), got {'both' if body else 'neither'}")
@@ -571,7 +509,7 @@ def _skeleton(f, i, d, layer: LayerSpec) -> SkeletonSpec:
     pts = t.points("points", n_min, n_max, required=kind != "point")
     if pts is None:
         pts = ((0.0, 0.0, 0.0),)
-    radius = t.number("radius", lo=0.0, lo_open=True)
+    radius = t.get("radius")
     radii = None
     if t.has("radii"):
         v = t.data["radii"]
@@ -584,13 +522,12 @@ def _skeleton(f, i, d, layer: LayerSpec) -> SkeletonSpec:
                          f"{'both' if radius is not None else 'neither'}")
     if radii is not None and kind in ("point", "triangle") and len(set(radii)) > 1:
         raise t.fail("radii", f"equal radii (a {kind} has one thickness)", list(radii))
-    stiffness = t.number("stiffness", lo=0.0)
+    stiffness = t.get("stiffness")
     if stiffness and layer.kernel == "wyvill":
         raise t.fail("stiffness", "0 (the wyvill kernel derives its stiffness)", stiffness)
     return SkeletonSpec(
         name=name, kind=kind, points=pts, body=body, site=site, radius=radius, radii=radii,
-        smooth=t.boolean("smooth", False),
-        influence=t.number("influence", lo=1.0, lo_open=True), stiffness=stiffness, key=where)
+        smooth=t.get("smooth"), influence=t.get("influence"), stiffness=stiffness, key=where)
 
 
 def _groups(f, d) -> tuple:
@@ -602,30 +539,19 @@ def _groups(f, d) -> tuple:
 
 
 def _contact(f, d) -> ContactSpec:
-    t = _Table(f, "[contact]", d, ("pressure", "damping", "c1", "bulge_height", "bulge_peak",
-                                   "anisotropy", "obstacles", "resolution", "coarse",
-                                   "friction", "friction_pairs", "friction_damping",
-                                   "friction_stiffness"))
-    obstacles = t.data.get("obstacles", "uncoated")
+    t = _Table(f, "[contact]", d, (), "contact")
+    obstacles = t.data.get("obstacles", t.decl["obstacles"].default)
     if isinstance(obstacles, list):
         obstacles = t.names("obstacles")
     elif obstacles not in OBSTACLE_MODES:
         raise t.fail("obstacles", '"uncoated", "none" or a list of geom names', obstacles)
     return ContactSpec(
-        pressure=t.number("pressure", 1.0e5, lo=0.0, lo_open=True),
-        damping=t.number("damping", 0.0, lo=0.0),
-        c1=t.number("c1", 0.5, lo=0.0, hi=1.0, hi_open=True),
-        bulge_height=t.number("bulge_height", 0.0, lo=0.0),
-        bulge_peak=t.number("bulge_peak", 0.5, lo=0.0, hi=1.0, lo_open=True, hi_open=True),
-        anisotropy=t.boolean("anisotropy", False),
-        obstacles=obstacles,
-        resolution=t.integer("resolution", 16, lo=4, hi=MAX_CONTACT_RESOLUTION,
-                             why=" (about resolution^3 sample points per contact)"),
-        coarse=t.integer("coarse", 8, lo=2, hi=MAX_COARSE),
-        friction=t.number("friction", None, lo=0.0),
-        friction_pairs=_friction_pairs(t),
-        friction_damping=t.number("friction_damping", 0.5, lo=0.0, hi=2.0, hi_open=True),
-        friction_stiffness=t.number("friction_stiffness", 0.09, lo=0.0, hi=1.0),
+        pressure=t.get("pressure"), damping=t.get("damping"), c1=t.get("c1"),
+        bulge_height=t.get("bulge_height"), bulge_peak=t.get("bulge_peak"),
+        anisotropy=t.get("anisotropy"), obstacles=obstacles, resolution=t.get("resolution"),
+        coarse=t.get("coarse"), friction=t.get("friction"), friction_pairs=_friction_pairs(t),
+        friction_damping=t.get("friction_damping"),
+        friction_stiffness=t.get("friction_stiffness"),
     )
 
 
@@ -644,57 +570,45 @@ def _friction_pairs(t: _Table) -> tuple:
 
 
 def _volume(f, d) -> VolumeSpec:
-    t = _Table(f, "[volume]", d, ("enabled", "alpha", "beta", "rate", "target", "rays"))
+    t = _Table(f, "[volume]", d, (), "volume")
     targets = []
     for i, e in enumerate(_array_of_tables(f, "volume.target", t.data.get("target", []))):
-        tt = _Table(f, f"[[volume.target]][{i}]", e, ("skeleton", "track"))
-        targets.append(VolumeTarget(tt.string("skeleton", required=True, nonempty=True),
-                                    tt.string("track", required=True, nonempty=True),
-                                    key=tt.where))
+        tt = _Table(f, f"[[volume.target]][{i}]", e, (), "[[volume.target]]")
+        targets.append(VolumeTarget(tt.get("skeleton"), tt.get("track"), key=tt.where))
     return VolumeSpec(
-        enabled=t.boolean("enabled", False), alpha=t.number("alpha", 1.0, lo=0.0),
-        beta=t.number("beta", 0.0, lo=0.0), rate=t.string("rate", "render", choices=VOLUME_RATES),
-        targets=tuple(targets), rays=t.integer("rays", 100, lo=8, hi=MAX_RAYS))
+        enabled=t.get("enabled"), alpha=t.get("alpha"), beta=t.get("beta"), rate=t.get("rate"),
+        targets=tuple(targets), rays=t.get("rays"))
 
 
 def _flesh_point(f, i, d) -> FleshPointSpec:
-    t = _Table(f, f"[[flesh_point]][{i}]", d, (
-        "name", "parent", "pos", "mass", "frequency", "damping_ratio", "armature", "gravcomp",
-        "thickness", "group"))
+    t = _Table(f, f"[[flesh_point]][{i}]", d, (), "[[flesh_point]]")
     return FleshPointSpec(
-        name=t.string("name", required=True, nonempty=True),
-        parent=t.string("parent", required=True, nonempty=True),
-        mass=t.number("mass", lo=0.0, lo_open=True, required=True),
-        frequency=t.number("frequency", lo=0.0, lo_open=True, required=True),
-        damping_ratio=t.number("damping_ratio", lo=0.0, required=True),
-        pos=t.vector("pos", 3, (0.0, 0.0, 0.0)),
-        armature=t.number("armature", 0.0, lo=0.0),
-        gravcomp=t.number("gravcomp", 0.0, lo=0.0, hi=1.0),
-        thickness=t.number("thickness", 0.0, lo=0.0),
-        group=t.string("group", nonempty=True),
+        name=t.get("name"), parent=t.get("parent"), mass=t.get("mass"),
+        frequency=t.get("frequency"), damping_ratio=t.get("damping_ratio"),
+        pos=t.vector("pos", 3, t.decl["pos"].default), armature=t.get("armature"),
+        gravcomp=t.get("gravcomp"), thickness=t.get("thickness"), group=t.get("group"),
         key=t.where,
     )
 
 
 def _tracks(f, d, base: Path) -> TracksSpec:
-    t = _Table(f, "[tracks]", d, ("files", "motion", "fps", "kinematic", "interp", "ends"))
-    files = tuple(base / s for s in t.names("files"))
-    motion = t.path("motion", base)
-    fps = t.number("fps", lo=0.0, lo_open=True, hi=1e6)
+    t = _Table(f, "[tracks]", d, (), "tracks")
+    files = t.get("files", base)
+    motion = t.get("motion", base)
+    fps = t.get("fps")
     if motion is not None and motion.suffix.lower() == ".npy" and fps is None:
         raise SceneError(f"{f}: [tracks].fps: a .npy motion clip needs its frame rate, "
                          f"expected a number > 0, got nothing")
-    kinematic = t.boolean("kinematic", False)
+    kinematic = t.get("kinematic")
     if kinematic and motion is None:
         raise SceneError(f"{f}: [tracks].kinematic: true needs [tracks].motion")
     return TracksSpec(files=files, motion=motion, fps=fps, kinematic=kinematic,
-                      interp=t.string("interp", "linear", choices=INTERPS),
-                      ends=t.string("ends", "clamp", choices=ENDS))
+                      interp=t.get("interp"), ends=t.get("ends"))
 
 
 def _visemes(f, d, base: Path) -> VisemeSpec:
-    t = _Table(f, "[visemes]", d, ("file", "control_points", "shapes"))
-    cps = t.names("control_points")
+    t = _Table(f, "[visemes]", d, (), "visemes")
+    cps = t.get("control_points")
     shapes = []
     if "shapes" in t.data:
         st = _Table(f, "[visemes.shapes]", t.data["shapes"], VISEME_NAMES)
@@ -703,26 +617,24 @@ def _visemes(f, d, base: Path) -> VisemeSpec:
                              f"points they move, expected a list of mocap body names")
         for v in st.data:
             shapes.append((v, st.points(v, len(cps), len(cps))))
-    return VisemeSpec(file=t.path("file", base), control_points=cps, shapes=tuple(shapes))
+    return VisemeSpec(file=t.get("file", base), control_points=cps, shapes=tuple(shapes))
 
 
 def _substance(f, d) -> SubstanceSpec | None:
     if d is None:
         return None
-    t = _Table(f, "[substance]", d, ("groups", "stiffness", "rest", "cutoff", "friction",
-                                     "fusion_threshold"))
-    rest = t.number("rest", 0.0, lo=0.0)
-    cutoff = t.number("cutoff", 0.0, lo=0.0)
+    t = _Table(f, "[substance]", d, (), "substance")
+    rest = t.get("rest")
+    cutoff = t.get("cutoff")
     if rest > 0 and cutoff > 0 and cutoff <= rest:
         raise t.fail("cutoff", f"a number > rest = {rest:g} m (or 0)", cutoff)
     return SubstanceSpec(
-        groups=t.names("groups"), stiffness=t.number("stiffness", 100.0, lo=0.0, lo_open=True),
-        rest=rest, cutoff=cutoff, friction=t.number("friction", 0.1, lo=0.0),
-        fusion_threshold=t.number("fusion_threshold", 0.0, lo=0.0))
+        groups=t.get("groups"), stiffness=t.get("stiffness"), rest=rest, cutoff=cutoff,
+        friction=t.get("friction"), fusion_threshold=t.get("fusion_threshold"))
 
 
 def _render(f, d) -> RenderSpec:
-    t = _Table(f, "[render]", d, ("fps", "skin", "resolution", "color", "camera"))
+    t = _Table(f, "[render]", d, (), "render")
     color = None
     if "color" in t.data:
         v = t.data["color"]
@@ -736,10 +648,7 @@ def _render(f, d) -> RenderSpec:
         if not isinstance(v, list) or len(v) != 2:
             raise t.fail("camera", "[[eye x, y, z], [look-at x, y, z]] in m", v)
         camera = (t.vector("camera", 3, v=v[0]), t.vector("camera", 3, v=v[1]))
-    return RenderSpec(fps=t.number("fps", 60.0, lo=MIN_FPS, hi=MAX_FPS),
-                      skin=t.string("skin", "marching_cubes", choices=SKINS),
-                      resolution=t.integer("resolution", 64, lo=MIN_RESOLUTION, hi=MAX_RESOLUTION,
-                                           why=" (about 1 GB of samples at the maximum)"),
+    return RenderSpec(fps=t.get("fps"), skin=t.get("skin"), resolution=t.get("resolution"),
                       color=color, camera=camera)
 
 
@@ -767,20 +676,20 @@ def parse_spec(doc: Mapping, path: str | Path | None = None) -> Spec:
             raise SceneError(f"{f}: {s.key}.name: skeleton name {show(s.name)} is already used "
                              f"by {seen[s.name]}")
         seen[s.name] = s.key
-    blend = _Table(f, "[blend]", doc.get("blend", {}), ("auto", "pairs"))
-    exclude = _Table(f, "[exclude]", doc.get("exclude", {}), ("pairs",))
-    sim = _Table(f, "[simulation]", doc.get("simulation", {}), ("duration",))
+    blend = _Table(f, "[blend]", doc.get("blend", {}), (), "blend")
+    exclude = _Table(f, "[exclude]", doc.get("exclude", {}), (), "exclude")
+    sim = _Table(f, "[simulation]", doc.get("simulation", {}), (), "simulation")
     fps = tuple(_flesh_point(f, i, e) for i, e in
                 enumerate(_array_of_tables(f, "flesh_point", doc.get("flesh_point", []))))
     return Spec(
         path=p, layer=layer, skeletons=skels, groups=_groups(f, doc.get("groups", {})),
-        blend_auto=blend.boolean("auto", True), blend=blend.pairs("pairs"),
-        exclude=exclude.pairs("pairs"), contact=_contact(f, doc.get("contact", {})),
+        blend_auto=blend.get("auto"), blend=blend.get("pairs"), exclude=exclude.get("pairs"),
+        contact=_contact(f, doc.get("contact", {})),
         volume=_volume(f, doc.get("volume", {})), flesh_points=fps,
         tracks=_tracks(f, doc.get("tracks", {}), base),
         visemes=_visemes(f, doc.get("visemes", {}), base),
         render=_render(f, doc.get("render", {})),
-        duration=sim.number("duration", 4.0, lo=0.0, lo_open=True, hi=MAX_DURATION),
+        duration=sim.get("duration"),
         substance=_substance(f, doc.get("substance")),
     )
 

@@ -24,6 +24,8 @@ FORBIDDEN = {
     "spec": {"mujoco", "rerun"},
     "scene": {"rerun"},
     "coupling": {"rerun"},
+    "keys": {"mujoco", "rerun", "skimage", "trimesh", "numpy", "flesh"},
+    "engine": {"rerun"},
 }
 
 
