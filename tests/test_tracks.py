@@ -272,3 +272,28 @@ def test_keys_to_tracks_sorts_and_shapes():
         keys_to_tracks(np.zeros(2), qpos=np.zeros((2, 1)))
     with pytest.raises(SpecError, match="shape"):
         keys_to_tracks(times, ctrl=np.zeros((2, 1)))
+
+
+HERMITE_TOL = 1e-12  # SciPy's PPoly and flesh's written-out Hermite basis: round-off only
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("ends", ["clamp", "loop"])
+def test_smooth_track_is_scipys_cubic_hermite_spline(seed, ends):
+    """A smooth track is scipy.interpolate.CubicHermiteSpline through its keys with its own
+    tangents (values and derivatives, to round-off). flesh keeps its own evaluation: the
+    last-bit differences (1e-16) change the bundled lips run's volume drift in the fourth
+    digit, and flesh run's outputs are kept byte-identical."""
+    from scipy.interpolate import CubicHermiteSpline
+
+    rng = np.random.default_rng(seed)
+    times = np.cumsum(rng.uniform(0.05, 0.5, 7))
+    vals = rng.normal(size=(7, 3))
+    tr = Track("x", times, vals, interp="smooth", ends=ends)
+    ref = CubicHermiteSpline(times, vals, tr.tangents, axis=0)
+    keys = times if ends == "clamp" else times[:-1]  # a loop's last key is its first
+    t = np.concatenate([np.sort(rng.uniform(times[0], times[-1], 200)), keys])
+    for nu in (0, 1):
+        got = tr.derivative(t) if nu else tr.sample(t)
+        want = ref(t, nu)
+        assert np.abs(got - want).max() <= HERMITE_TOL * max(1.0, np.abs(want).max())
