@@ -406,7 +406,8 @@ def _row(run: Run, status: str, reason: str = "", summary: dict | None = None) -
                 frames=s.get("frames"), steps=s.get("steps"), sim_time=s.get("sim_time"),
                 wall_time=s.get("wall_time"), real_time_factor=s.get("real_time_factor"),
                 volume_drift=s.get("volume_drift"), max_penetration=s.get("max_penetration"),
-                max_force=s.get("max_force"), warnings=s.get("warnings"),
+                max_compression=s.get("max_compression"), max_force=s.get("max_force"),
+                warnings=s.get("warnings"),
                 folder=str(run.folder), **_outputs(run), resumed=False)
 
 

@@ -36,7 +36,8 @@ layer group and an :class:`~flesh.obstacles.Obstacle`):
    side whose material has ``deform`` set, and each layer gets the table of this step
    (:meth:`flesh.field.Layer.set_deformations`), replacing the previous step's.
 
-Max penetration (m): deformable ``max_k (f1 - c)/|grad f1| + (f2 - c)/|grad f2|`` (first-order
+Max penetration (m), the compression depth (the overlap of the undeformed surfaces, which the
+pressure follows; :meth:`ContactSolver.skin_overlap` measures the deformed skins'): deformable ``max_k (f1 - c)/|grad f1| + (f2 - c)/|grad f2|`` (first-order
 thickness of the lens through the sample); rigid ``max_k (f1 - c)/|grad f1|``.
 """
 
@@ -77,6 +78,8 @@ _PEN_SAMPLES = 4  # deepest samples whose penetration is root-found along the no
 _PEN_GRID = 24  # samples per ray and refinement: span / 24^3 ~ 1e-5 of the box diagonal
 _GROW_RIGID = 2.0  # rigid deformation box: obstacle AABB grown by GROW c / kappa (deform.py)
 _PEN_LIN = np.linspace(0.0, 1.0, _PEN_GRID)
+_SKIN_GRID = 64  # samples per ray of the deformed-skin overlap (skin_overlap): 3 % of the
+# compression depth
 
 
 @dataclass(frozen=True)
@@ -1171,6 +1174,37 @@ class ContactSolver:
             pen = pen + pen2
         return float(pen.max())
 
+    def skin_overlap(self, patches: Sequence[ContactPatch]) -> float:
+        """Largest overlap of the deformed skins, m: what a user sees (the undeformed
+        overlap, ``ContactPatch.max_penetration``, is the compression depth).
+
+        Along the normal through each patch's deepest samples, the length where both sides'
+        deformed fields (this step's deformation tables; an obstacle's sdf) are inside, on a
+        grid of ``_SKIN_GRID`` points over twice the compression depth with linear
+        interpolation at the ends of the inside runs."""
+        top = 0.0
+        for p in patches:
+            if not p.max_penetration > 0.0:
+                continue
+            k = np.argsort(p.depth)[-_PEN_SAMPLES:]
+            span = 1.5 * float(p.max_penetration)
+            t = np.linspace(-span, span, _SKIN_GRID)
+            pts = (p.points[k, None, :] + t[None, :, None] * p.normals[k, None, :]).reshape(-1, 3)
+            _, la, a = p.side1
+            g = self._inside(la, a, pts)
+            if p.side2[0] == "obstacle":
+                d, _ = self.obstacles[p.side2[1]].sdf(pts)
+                g = np.minimum(g, -d)
+            else:
+                g = np.minimum(g, self._inside(p.side2[1], p.side2[2], pts))
+            top = max(top, _inside_length(g.reshape(len(k), -1), t))
+        return top
+
+    def _inside(self, li, group, pts) -> np.ndarray:
+        """(M,) deformed field sum of one group minus c (inside >= 0) at world points."""
+        vals, _, _ = self.layers[li].group_sums(pts, [group], deformed=True)
+        return vals[:, 0] - self.c
+
     def _distribute(self, li, sk, w, x, fk) -> ContactForce:
         """Split sample forces among skeletons by their contributions (weights w)."""
         L = self.layers[li]
@@ -1244,6 +1278,17 @@ class ContactSolver:
             L.set_deformations(make_table(self._rows[li], L.n_skeletons, self._pslot[li],
                                           foreign, fslot, obst))
             self._installed_on.add(li)
+
+
+def _inside_length(g: np.ndarray, t: np.ndarray) -> float:
+    """Largest total length over rows of g (R, T) sampled at t (T,) where g >= 0, with the
+    crossings between samples interpolated linearly."""
+    a, b = g[:, :-1], g[:, 1:]
+    dt = np.diff(t)[None, :]
+    both = (a >= 0) & (b >= 0)
+    one = (a >= 0) ^ (b >= 0)
+    frac = np.where(one, np.maximum(a, b) / np.maximum(np.abs(a - b), _TINY), 0.0)
+    return float(np.max(np.sum(np.where(both, dt, 0.0) + frac * dt, axis=1)))
 
 
 def _normalise(w):

@@ -601,3 +601,85 @@ def first_invalid(model, data, fields=("ctrl", "mocap_pos", "mocap_quat", "qpos"
                     f"{a[tuple(idx)]}")
     return None
 
+
+
+@dataclass(frozen=True)
+class TouchSensors:
+    """MuJoCo ``touch`` sensors of a model (:func:`touch_sensors`).
+
+    Attributes:
+        adr: (S,) int64 address in ``sensordata``.
+        site: (S,) int64 the sensor's site. body: (S,) int64 the site's body.
+        cutoff: (S,) the sensor's cutoff, N (0: none).
+    """
+
+    adr: np.ndarray
+    site: np.ndarray
+    body: np.ndarray
+    cutoff: np.ndarray
+
+
+def touch_sensors(model) -> TouchSensors | None:
+    """The model's touch sensors, or None when it has none."""
+    import mujoco
+
+    ids = np.nonzero(model.sensor_type == mujoco.mjtSensor.mjSENS_TOUCH)[0]
+    if ids.size == 0:
+        return None
+    site = model.sensor_objid[ids].astype(np.int64)
+    return TouchSensors(model.sensor_adr[ids].astype(np.int64), site,
+                        model.site_bodyid[site].astype(np.int64),
+                        model.sensor_cutoff[ids].astype(float))
+
+
+def add_touch(model, data, sensors: TouchSensors, patches) -> None:
+    """Add flesh's contact forces to MuJoCo's touch sensors (call after ``mj_step2``, which
+    computed them from MuJoCo's own contacts; poses are still the step's).
+
+    MuJoCo's rule (``engine_sensor.c``, ``mjSENS_TOUCH``), with one flesh contact per patch
+    side and body: the normal force a patch puts on the site's body (its rows' forces on that
+    body along the patch's load-weighted normal, when positive) counts if the ray from their
+    force-weighted point, along the normal towards the other side, hits the site's zone
+    (``mju_rayGeom``); the sum is clipped to the cutoff.
+
+    Args:
+        sensors: :func:`touch_sensors`.
+        patches: :class:`flesh.contact.ContactPatch` list of the step.
+    """
+    import mujoco
+
+    if not patches:
+        return
+    add = np.zeros(len(sensors.adr))
+    want = set(sensors.body.tolist())
+    for p in patches:
+        load = p.areas * p.pressure
+        n = load @ p.normals
+        nn = float(np.linalg.norm(n))
+        if not nn > 0.0:
+            continue
+        n = n / nn  # pushes side 1 away from side 2
+        for side, sign in ((p.forces1, 1.0), (p.forces2, -1.0)):
+            for b in want.intersection(side.body.tolist()):
+                rows = side.body == b
+                fn_rows = sign * (side.force[rows] @ n)  # normal force on body b, N
+                fn = float(fn_rows.sum())
+                if not fn > 0.0:
+                    continue
+                w = np.maximum(fn_rows, 0.0)
+                pnt = (w @ side.point[rows]) / w.sum() if w.sum() > 0 else \
+                    side.point[rows].mean(axis=0)
+                ray = -sign * n  # from the site's body towards the other side
+                for i in np.nonzero(sensors.body == b)[0]:
+                    s = int(sensors.site[i])
+                    hit = mujoco.mju_rayGeom(data.site_xpos[s], data.site_xmat[s],
+                                             model.site_size[s], pnt, ray,
+                                             int(model.site_type[s]))
+                    if hit >= 0:
+                        add[i] += fn
+    if not add.any():
+        return
+    val = data.sensordata[sensors.adr] + add
+    cut = sensors.cutoff > 0
+    val[cut] = np.minimum(val[cut], sensors.cutoff[cut])
+    data.sensordata[sensors.adr] = val

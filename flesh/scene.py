@@ -32,9 +32,10 @@ by default every collidable uncoated geom (floor, props): flesh handles their co
 the layer, MuJoCo keeps obstacle-vs-obstacle. ``[contact].obstacles = "none"`` or a list of
 geoms keeps the other uncoated geoms MuJoCo's, colliding with coated geoms as before (a
 spare contype/conaffinity bit does this: coated geoms get ``contype = 0, conaffinity = bit``,
-MuJoCo-kept geoms and flexes gain ``bit`` in contype). Explicit ``<pair>`` elements with a
-coated geom make a flesh pair (with their friction); MuJoCo keeps its own copy (logged; its
-margin, gap or dim do not switch a compiled pair off).
+MuJoCo-kept geoms and flexes gain ``bit`` in contype). Explicit ``<pair>`` elements between
+a coated geom and another group's coated geom or an obstacle make a flesh pair (with their
+friction) and MuJoCo's copy is switched off (``PAIR_OFF_MARGIN``); a pair flesh does not make
+(with a MuJoCo-kept geom, or inside one blended group) stays MuJoCo's.
 MuJoCo's ``<exclude>`` and contype/conaffinity decide which flesh pairs collide
 (:class:`_CollisionRules`).
 
@@ -527,11 +528,6 @@ def _collisions(model, spec: Spec, label: str, carriers: np.ndarray):
         model.geom_contype[kept] |= bit
         if flex:
             model.flex_contype[:] |= bit
-    if model.npair:
-        cg = np.nonzero(coated)[0]
-        if np.isin(model.pair_geom1, cg).any() or np.isin(model.pair_geom2, cg).any():
-            log.warning("%s: explicit <pair> contacts involving coated geoms are kept by "
-                        "MuJoCo as well as made by flesh (with the pair's friction)", label)
     return (np.nonzero(coated)[0].astype(np.int64), np.nonzero(obstacle)[0].astype(np.int64))
 
 
@@ -659,9 +655,10 @@ def load_scene(path, *, spec: Spec | None = None) -> Scene:
     _check_contact_stability(model, layer, contact, label)
     skel_mu = _skeleton_friction(model, raws, layer, coated)
     pair_mu = _pair_friction(model, spec, label, layer, obstacles)
-    excluded, mj_pairs = rules.flesh_pairs(layer, coated, obstacles)
+    excluded, mj_pairs, owned_pairs = rules.flesh_pairs(layer, coated, obstacles)
     for k, mu in mj_pairs.items():
         pair_mu.setdefault(k, mu)
+    _disown_pairs(model, owned_pairs)
     return Scene(
         name=xml_path.stem, xml_path=xml_path, toml_path=toml_path, spec=spec, model=model,
         layer=layer, frame_body=frame_body, coated_geoms=coated, obstacle_geoms=obstacles,
@@ -736,6 +733,9 @@ class _CollisionRules:
         self.pairs = {frozenset((int(a), int(b))): float(f)
                       for a, b, f in zip(model.pair_geom1, model.pair_geom2,
                                          model.pair_friction[:, 0], strict=True)}
+        self.pair_ids = {frozenset((int(a), int(b))): i
+                         for i, (a, b) in enumerate(zip(model.pair_geom1, model.pair_geom2,
+                                                        strict=True))}
         self.model = model
 
     def geoms_collide(self, g1: int, g2: int) -> bool:
@@ -747,8 +747,9 @@ class _CollisionRules:
         return bool(self.contype[g1] & self.conaff[g2] or self.contype[g2] & self.conaff[g1])
 
     def flesh_pairs(self, layer, coated: np.ndarray, obstacles: np.ndarray):
-        """(excluded name pairs, {name pair: mu} of explicit pairs) for the layer's contact
-        pairs (groups that do not blend) and every group against every obstacle geom.
+        """(excluded name pairs, {name pair: mu} of explicit pairs, indices of the explicit
+        ``<pair>`` elements flesh makes) for the layer's contact pairs (groups that do not
+        blend) and every group against every obstacle geom.
 
         A group stands for the collidable coated geoms of its skeletons' bodies; a pair of
         sides collides when any of their geom pairs would collide in MuJoCo. A side with no
@@ -758,10 +759,12 @@ class _CollisionRules:
         g = layer.graph
         bodies = [sorted({layer.skeletons[i].body for i in grp}) for grp in g.groups]
         cg = np.asarray(coated, dtype=np.int64)
-        cg = cg[(self.contype[cg] != 0) | (self.conaff[cg] != 0)]  # visual geoms say nothing
+        paired = np.isin(cg, np.concatenate([m.pair_geom1, m.pair_geom2]))
+        # visual geoms say nothing, unless a <pair> names them
+        cg = cg[(self.contype[cg] != 0) | (self.conaff[cg] != 0) | paired]
         geoms = [cg[np.isin(self.body[cg], b)].tolist() for b in bodies]
         onames = [_name(m, mujoco.mjtObj.mjOBJ_GEOM, o) or f"geom{o}" for o in obstacles]
-        excluded, mus = set(), {}
+        excluded, mus, owned = set(), {}, set()
 
         def decide(name_a, ga, ba, name_b, gb, bb):
             key = frozenset((name_a, name_b))
@@ -770,6 +773,7 @@ class _CollisionRules:
                     mu = self.pairs.get(frozenset((x, y)))
                     if mu is not None:
                         mus[key] = max(mu, mus.get(key, 0.0))
+                        owned.add(self.pair_ids[frozenset((x, y))])
             if ga and gb:
                 ok = any(self.geoms_collide(x, y) for x in ga for y in gb)
             else:
@@ -782,9 +786,19 @@ class _CollisionRules:
         for a in range(g.n_groups):
             for o, on in zip(obstacles, onames, strict=True):
                 # an obstacle listed by name may be a visual geom (no bits): body rule only
-                go = [int(o)] if self.contype[o] or self.conaff[o] else []
+                go = [int(o)] if self.contype[o] or self.conaff[o] or np.isin(
+                    o, np.concatenate([m.pair_geom1, m.pair_geom2])) else []
                 decide(g.group_names[a], geoms[a], bodies[a], on, go, [int(self.body[o])])
-        return excluded, mus
+        return excluded, mus, np.array(sorted(owned), dtype=np.int64)
+
+
+PAIR_OFF_MARGIN = -1e10  # m: a <pair>'s margin so negative that MuJoCo's bounding test and
+# every narrow phase reject it (the compiled model has no switch; dim 0 breaks mj_makeConstraint)
+
+
+def _disown_pairs(model, owned: np.ndarray) -> None:
+    """Switch off MuJoCo's copy of the explicit pairs flesh makes, so each is handled once."""
+    model.pair_margin[owned] = PAIR_OFF_MARGIN
 
 
 MUJOCO_DEFAULT_MU = 1.0  # MuJoCo's default geom friction[0]

@@ -52,7 +52,8 @@ class FrameReport:
         frame: rendered frame index.
         time: simulated time, s.
         part_volume: (n_parts,) m^3.
-        max_penetration: m, over this frame's physics steps.
+        max_penetration: m, the largest overlap of the deformed skins at this frame (what a
+            user sees; :meth:`flesh.contact.ContactSolver.skin_overlap`).
         max_force: N, largest total contact force of one patch over the steps.
         kinetic, potential, contact_potential: J.
         n_contacts: contact patches at the last step.
@@ -60,6 +61,8 @@ class FrameReport:
         max_slip: m/s, largest mean slip speed of one patch over the steps.
         skin: triangle quality of the tracked skins (worst over parts; all 0 for marching
             cubes, whose topology follows the field), :mod:`flesh.skin_quality`.
+        max_compression: m, the largest overlap of the undeformed surfaces over this frame's
+            physics steps (the compression depth the contact force follows).
     """
 
     frame: int
@@ -74,6 +77,7 @@ class FrameReport:
     max_friction: float = 0.0
     max_slip: float = 0.0
     skin: SkinQuality = field(default_factory=SkinQuality)
+    max_compression: float = 0.0
 
     @property
     def energy(self) -> float:
@@ -216,6 +220,7 @@ class Simulation:
         self._failed = (0, 0.0)  # (step, time) of the failure that stopped the run
         self.frame = 0
         self.patches: list = []
+        self._touch = coupling.touch_sensors(self.model)
         self._frame_pen = 0.0
         self._frame_force = 0.0
         self._frame_friction = 0.0
@@ -366,6 +371,8 @@ class Simulation:
         self._check_eps()
         mujoco.mj_step2(m, d)
         self._check_warnings()
+        if self._touch is not None:  # MuJoCo's touch sensors read flesh's contacts too
+            coupling.add_touch(m, d, self._touch, patches)
         self._check_finite(("qpos", "qvel", "qacc"), "after mj_step2")
         self.step_count += 1
         if self.scene.kinematic and self.scene.motion is not None:
@@ -502,9 +509,11 @@ class Simulation:
             vol = self.volumes.compute(self.layer)
         part_vol = self.volumes.part_volumes(self.layer, vol)
         kin, pot = coupling.mechanical_energy(self.model, self.data)
-        report = FrameReport(self.frame, float(self.data.time), part_vol, self._frame_pen,
-                             self._frame_force, kin, pot, self._contact_potential(),
-                             len(self.patches), self._frame_friction, self._frame_slip)
+        report = FrameReport(self.frame, float(self.data.time), part_vol,
+                             self.contact.skin_overlap(self.patches), self._frame_force, kin,
+                             pot, self._contact_potential(), len(self.patches),
+                             self._frame_friction, self._frame_slip,
+                             max_compression=self._frame_pen)
         if report.energy - self._energy0 > self._energy_limit:
             raise self._failure(
                 f"mechanical energy rose by {report.energy - self._energy0:.3g} J, beyond the "
@@ -569,6 +578,7 @@ class Simulation:
         s.steps = self.step_count
         s.sim_time = float(self.data.time)
         s.max_penetration = max(s.max_penetration, r.max_penetration)
+        s.max_compression = max(s.max_compression, r.max_compression)
         s.max_force = max(s.max_force, r.max_force)
         s.max_friction = max(s.max_friction, r.max_friction)
         s.max_slip = max(s.max_slip, r.max_slip)
@@ -659,6 +669,7 @@ class Simulation:
         scalars["force/friction_max"] = r.max_friction
         scalars["slip/max"] = r.max_slip
         scalars["penetration/max"] = r.max_penetration
+        scalars["compression/max"] = r.max_compression
         scalars["energy/kinetic"] = r.kinetic
         scalars["energy/mechanical"] = r.energy
         if self.skin_kind == "tracked":
@@ -709,7 +720,7 @@ class Simulation:
         s.stopped_step, s.stopped_time = self._failed
         s.steps = s.stopped_step
         s.sim_time = s.stopped_time
-        s.max_penetration = max(s.max_penetration, self._frame_pen)
+        s.max_compression = max(s.max_compression, self._frame_pen)
         s.max_force = max(s.max_force, self._frame_force)
         s.max_friction = max(s.max_friction, self._frame_friction)
         s.max_slip = max(s.max_slip, self._frame_slip)

@@ -20,7 +20,8 @@ class RunSummary:
     sim_time: float = 0.0
     wall_time: float = 0.0
     volume_drift: dict = field(default_factory=dict)
-    max_penetration: float = 0.0
+    max_penetration: float = 0.0  # m: deformed skins' overlap, at rendered frames
+    max_compression: float = 0.0  # m: undeformed surfaces' overlap (compression depth)
     max_force: float = 0.0
     max_friction: float = 0.0
     max_slip: float = 0.0

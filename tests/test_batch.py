@@ -91,14 +91,14 @@ def test_local_batch_of_six_runs_equals_flesh_run_of_each(local, tmp_path):
         assert comparable(mine) == comparable(serial)
         got, want = meshes(Path(r["export"])), meshes(here / "m")
         assert len(want) == FRAMES and got == want
-        assert serial["frames"] == FRAMES and serial["max_penetration"] > 0.01
+        assert serial["frames"] == FRAMES and serial["max_compression"] > 0.01
     # the sweep reached the contact model: reaction force = pressure * (f - c) over the
     # same (kinematically posed) contact region, so it doubles with the pressure
     by = {(r["clip"], r["params"]["contact.pressure"]): r for r in rows}
     for i in range(len(DEPTHS)):
         lo, hi = by[(f"press{i}.csv", PRESSURES[0])], by[(f"press{i}.csv", PRESSURES[1])]
         assert hi["max_force"] == pytest.approx(2 * lo["max_force"], rel=FORCE_RTOL)
-        assert hi["max_penetration"] == lo["max_penetration"]
+        assert hi["max_compression"] == lo["max_compression"]
     # deeper clips press harder
     forces = [by[(f"press{i}.csv", PRESSURES[0])]["max_force"] for i in range(len(DEPTHS))]
     assert forces == sorted(forces) and forces[0] < forces[-1]

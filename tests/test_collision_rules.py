@@ -66,6 +66,74 @@ def test_explicit_pair_friction_and_collision(tmp_path):
     assert p.mu == 0.3
 
 
+PAIR_FORCE_TOL = 0.02  # of m g: the resting ball's contact force, flesh against MuJoCo
+REST_STEPS = 250  # 0.5 s: the ball has settled on the floor
+
+
+def _plain(path):
+    """(model, data, weight of body 1 in N) of plain MuJoCo after REST_STEPS: the oracle."""
+    plain = mujoco.MjModel.from_xml_path(str(path))
+    pd = mujoco.MjData(plain)
+    mujoco.mj_step(plain, pd, REST_STEPS)
+    return plain, pd, float(plain.body_subtreemass[1] * 9.81)
+
+
+def test_a_pair_is_handled_once(tmp_path):
+    """A ball on the floor joined only by a <pair> (their masks miss): plain MuJoCo makes one
+    contact carrying m g; with flesh MuJoCo makes none (its copy is off) and flesh's patch
+    alone carries m g with the pair's friction. Handled twice, MuJoCo's rigid contact would
+    carry part of the weight and data.ncon would be 1."""
+    (tmp_path / "p.xml").write_text(
+        '<mujoco><option timestep="0.002"/><worldbody>'
+        '<geom name="floor" type="plane" size="1 1 0.1" contype="1" conaffinity="1"/>'
+        '<body name="ball" pos="0 0 0.047"><freejoint/><geom name="ball" type="sphere" '
+        'size="0.05" mass="1" contype="2" conaffinity="2"/></body></worldbody>'
+        '<contact><pair geom1="floor" geom2="ball" friction="0.3 0.3"/></contact></mujoco>')
+    plain, pd, weight = _plain(tmp_path / "p.xml")
+    f6 = np.zeros(6)
+    mujoco.mj_contactForce(plain, pd, 0, f6)
+    assert pd.ncon == 1 and abs(f6[0] - weight) <= PAIR_FORCE_TOL * weight  # the oracle
+    sim = Simulation(load_scene(tmp_path / "p.xml"), fps=50)
+    fz, ncon = [], []
+    for i in range(REST_STEPS):
+        patches = sim.step()
+        ncon.append(sim.data.ncon)
+        if i >= 200:
+            assert len(patches) == 1 and patches[0].mu == 0.3
+            fz.append(float(patches[0].force[2]))
+    print(f"MuJoCo alone: {pd.ncon} contact, {f6[0]:.4f} N; with flesh: MuJoCo contacts "
+          f"{max(ncon)}, flesh force {np.mean(fz):.4f} N (m g = {weight:.4f} N)")
+    assert max(ncon) == 0
+    assert abs(np.mean(fz) - weight) <= PAIR_FORCE_TOL * weight
+
+
+def test_touch_sensors_read_flesh_contacts(tmp_path):
+    """MuJoCo touch sensors on a coated ball resting on the floor: the site around its
+    bottom reads m g and the one on its top 0, as in plain MuJoCo (the oracle)."""
+    (tmp_path / "t.xml").write_text(
+        '<mujoco><option timestep="0.002"/><worldbody>'
+        '<geom name="floor" type="plane" size="1 1 0.1"/>'
+        '<body name="ball" pos="0 0 0.047"><freejoint/><geom type="sphere" size="0.05" '
+        'mass="1"/><site name="below" pos="0 0 -0.05" size="0.03"/>'
+        '<site name="above" pos="0 0 0.05" size="0.03"/></body></worldbody>'
+        '<sensor><touch name="below" site="below"/><touch name="above" site="above"/>'
+        '</sensor></mujoco>')
+    _, pd, weight = _plain(tmp_path / "t.xml")
+    assert abs(pd.sensordata[0] - weight) <= PAIR_FORCE_TOL * weight and pd.sensordata[1] == 0
+    sim = Simulation(load_scene(tmp_path / "t.xml"), fps=50)
+    got = []
+    for i in range(REST_STEPS):
+        sim.step()
+        if i >= 200:
+            got.append(sim.data.sensordata.copy())
+    got = np.array(got)
+    print(f"touch below/above: MuJoCo {pd.sensordata.round(4)}, flesh {got.mean(axis=0).round(4)}"
+          f" (MuJoCo contacts with flesh: {sim.data.ncon})")
+    assert sim.data.ncon == 0  # flesh's contacts only
+    assert abs(got[:, 0].mean() - weight) <= PAIR_FORCE_TOL * weight
+    assert np.all(got[:, 1] == 0.0)
+
+
 def _hfield_scene(path, terrain):
     path.write_text(
         '<mujoco><option timestep="0.002"/><asset>'

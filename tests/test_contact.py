@@ -185,3 +185,29 @@ def test_bad_materials_are_refused():
         ContactSolver([L1], materials=[Material(-1.0)])
     with pytest.raises(SpecError, match="h must"):
         ContactSolver([L1], materials=[Material(1e4, 0.0, DeformParams(0.1, 0.4, -0.1))])
+
+
+COMPRESSION_TOL = 1e-4  # m: the root-found lens against the analytic one (grid of rays)
+
+
+@pytest.mark.parametrize("rigid", [False, True])
+def test_skin_penetration_vs_compression_depth(rigid):
+    """Two spheres of thickness E, centres 0.09 m apart (or one sphere 0.04 m above a plane):
+    the compression depth is the undeformed lens, 2 E - 0.09 = 1 cm (E - 0.04 = 1 cm), while
+    the deformed skins meet on the contact surface, so their overlap stays within GAP_TOL."""
+    from flesh.obstacles import Obstacle
+
+    if rigid:
+        L = Layer([make_skeleton("a", "point", [0.0, 0.0, 0.04], KERNEL, body=1)])
+        floor = Obstacle("plane", [0, 0, 0], [0, 0, 0], name="floor")
+        cs = ContactSolver([L], [floor], materials=[Material(1e4, 0.0, DEF)])
+    else:
+        L1 = Layer([make_skeleton("a", "point", [0.0, 0.0, 0.0], KERNEL, body=1)])
+        L2 = Layer([make_skeleton("b", "point", [0.09, 0.0, 0.0], KERNEL, body=2)])
+        cs = ContactSolver([L1, L2], materials=[Material(1e4, 0.0, DEF)] * 2)
+    (p,) = cs.step()
+    skin = cs.skin_overlap([p])
+    print(f"compression depth {p.max_penetration * 1e3:.4f} mm, deformed skins' overlap "
+          f"{skin * 1e3:.4f} mm")
+    assert abs(p.max_penetration - 0.01) <= COMPRESSION_TOL
+    assert 0.0 <= skin <= GAP_TOL
