@@ -300,25 +300,25 @@ def test_contacts_in_mujocos_vocabulary_and_summary(tmp_path):
 
 
 REST_DRIFT_TOL = 0.02  # m of horizontal centre-of-mass drift after settling (brief)
+SETTLE_S, REST_S = 2.5, 3.0  # s: dropped and settled by 2.5 s, then the brief's 3 s window
 
 
 def test_dm_humanoid_comes_to_rest_on_the_floor():
     """The dm_control humanoid, auto-coated, dropped on its floor: it falls, settles and
-    stays (without friction it skates away). Settled at 2.5 s; drift over the next 1.5 s
-    (a 3 s window measured 0.7 mm; the suite keeps this test short)."""
+    stays (without friction it skates away): drift over 3 s after settling."""
     from pathlib import Path
 
     sim = Simulation(load_scene(Path(__file__).parent / "data" / "dm_humanoid.xml"), fps=50)
     dt = float(sim.model.opt.timestep)
-    for _ in range(round(2.5 / dt)):
+    for _ in range(round(SETTLE_S / dt)):
         sim.step()
     com0 = sim.data.subtree_com[1].copy()
     top = 0.0
-    for _ in range(round(1.5 / dt)):
+    for _ in range(round(REST_S / dt)):
         sim.step()
         top = max(top, float(np.linalg.norm(sim.data.subtree_com[1, :2] - com0[:2])))
     kin, _ = coupling.mechanical_energy(sim.model, sim.data)
-    print(f"COM at rest {com0.round(4)}; largest horizontal drift {top * 1e3:.3f} mm; "
-          f"kinetic {kin:.2e} J; {len(sim.patches)} patches")
+    print(f"COM at rest {com0.round(4)}; largest horizontal drift over {REST_S} s "
+          f"{top * 1e3:.3f} mm; kinetic {kin:.2e} J; {len(sim.patches)} patches")
     assert sim.patches  # lying on the floor
     assert top <= REST_DRIFT_TOL

@@ -208,3 +208,42 @@ def test_plain_mocap_keys_drive_the_same_scene():
           f"upper_3 z = {z * 1e3:.3f} mm")
     assert all(touch) and not any(opened)
     assert pen < MAX_PEN
+
+
+FAST_RISE = 0.03  # s: a bilabial closure of a real lip-sync export rises this fast (brief)
+FAST_LENS = 0.10 * THICKNESS  # the brief: the lens of a fast closure within 10 % of it
+T_CLOSED = 0.25 + FAST_RISE  # the fast track reaches PP here and holds it to T_OPEN
+LAG = 0.064  # s: the flesh points lag their control points by 2 zeta / omega (module doc)
+T_OPEN = 0.5
+
+
+def test_fast_closure_keeps_the_lens_thin_without_flicker(tmp_path):
+    """Open (aa), then PP in 30 ms, held 0.22 s: the lens of the lip-lip contact stays within
+    10 % of the lips' thickness, and once the lips have arrived (PP held, plus the flesh
+    points' lag) the patch never drops out. (At the impact the lips rebound: the patch drops
+    out for a few steps within 25 ms of the first touch.)"""
+    import json
+
+    keys = [(0.0, "sil"), (0.15, "aa"), (0.25, "aa"), (T_CLOSED, "PP"), (T_OPEN, "PP"),
+            (T_OPEN + FAST_RISE, "aa")]
+    (tmp_path / "fast.json").write_text(json.dumps(
+        {"fps": 60, "keys": [{"time": t, "viseme": v, "weight": 1} for t, v in keys]}))
+    sc = dataclasses.replace(load_scene("lips"),
+                             visemes=VisemeTrack.load(tmp_path / "fast.json"))
+    sim = Simulation(sc)
+    t, on, lens = [], [], []
+    while sim.data.time < T_OPEN:
+        t.append(float(sim.data.time))
+        lip = _lip_lip(sim.step())
+        on.append(bool(lip))
+        lens.append(max((p.max_penetration for p in lip), default=0.0))
+    t, on, lens = np.array(t), np.array(on), np.array(lens)
+    first = int(np.argmax(on))
+    held = t >= T_CLOSED + LAG
+    print(f"\nfast closure: first lip-lip patch at {t[first]:.3f} s (PP reached at {T_CLOSED} s);"
+          f" patch at {on[first:].sum()}/{len(on) - first} steps after it, at "
+          f"{on[held].sum()}/{held.sum()} once the lips arrived; largest lens "
+          f"{lens.max() * 1e3:.4f} mm (bound {FAST_LENS * 1e3:.3f} mm)")
+    assert on.any() and t[first] < T_CLOSED  # the lips meet during the rise
+    assert held.sum() > 100 and on[held].all()  # no flicker while the closure is held
+    assert lens.max() <= FAST_LENS
