@@ -37,8 +37,9 @@ layer group and an :class:`~flesh.obstacles.Obstacle`):
    (:meth:`flesh.field.Layer.set_deformations`), replacing the previous step's.
 
 Max penetration (m), the compression depth (the overlap of the undeformed surfaces, which the
-pressure follows; :meth:`ContactSolver.skin_overlap` measures the deformed skins'): deformable ``max_k (f1 - c)/|grad f1| + (f2 - c)/|grad f2|`` (first-order
-thickness of the lens through the sample); rigid ``max_k (f1 - c)/|grad f1|``.
+pressure follows; :meth:`ContactSolver.skin_overlap` measures the deformed skins'):
+deformable ``max_k (f1 - c)/|grad f1| + (f2 - c)/|grad f2|`` (first-order thickness of the
+lens through the sample); rigid ``max_k (f1 - c)/|grad f1|``.
 """
 
 from __future__ import annotations
@@ -1181,10 +1182,17 @@ class ContactSolver:
         Along the normal through each patch's deepest samples, the length where both sides'
         deformed fields (this step's deformation tables; an obstacle's sdf) are inside, on a
         grid of ``_SKIN_GRID`` points over twice the compression depth with linear
-        interpolation at the ends of the inside runs."""
+        interpolation at the ends of the inside runs. Patches of groups renumbered since
+        the step (fusion, split) count with their compression depth."""
         top = 0.0
         for p in patches:
             if not p.max_penetration > 0.0:
+                continue
+            sides = [p.side1[1]] + ([p.side2[1]] if p.side2[0] == "layer" else [])
+            if any(self.layers[li].graph is not self._graphs[li] for li in sides):
+                # a fusion or split since the step renumbered the groups and removed their
+                # deformations: the skins overlap by the undeformed lens
+                top = max(top, float(p.max_penetration))
                 continue
             k = np.argsort(p.depth)[-_PEN_SAMPLES:]
             span = 1.5 * float(p.max_penetration)

@@ -1,4 +1,4 @@
-<!-- Figure 9: a chunk of soft substance (two blobs of particles joined by a thin neck, on the floor) whose right blob is grabbed by two toothed jaws on slide joints and pulled away so that the neck tears and the surface separates, then brought back so it fuses at once (fusion threshold 0), and released. The jaws close in plan around the right blob (a tooth behind it, one in front: flesh contact has no friction, so the grip is geometric); their teeth are flesh obstacles. MuJoCo keeps the particle-floor contacts on small collision spheres: the left blob's are rough (it stays put), the neck's and right blob's slippery (it slides) -->
+<!-- Figure 9: a chunk of soft substance (two blobs of particles joined by a thin neck, on the floor) whose right blob is grabbed by two jaws and lifted 15 cm and held there for a second (the neck stretched under it), then pulled away in the air until the neck tears and the surface separates, then brought back down against the left blob so it fuses at once (fusion threshold 0), and released. Each jaw has two capsule teeth along the blob's sides (x) at the height of its widest section: they squeeze it from both sides (y) and hold it up by Coulomb friction alone (mu = 3, rubbered teeth; nothing is under the piece). The teeth are flesh obstacles; the pliers body and jaws have gravity compensation (position actuators in x, z and per jaw in y). MuJoCo keeps the particle-floor contacts on small collision spheres: the left blob's are rough (it stays put), the neck's and right blob's slippery -->
 <mujoco model="pliers">
   <option timestep="0.002" gravity="0 0 -9.81"/>
   <visual><headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3"/></visual>
@@ -225,43 +225,52 @@
       <joint name="r1_2_1_x" axis="1 0 0"/><joint name="r1_2_1_y" axis="0 1 0"/><joint name="r1_2_1_z" axis="0 0 1"/>
       <geom name="r1_2_1_g" friction="0.05"/><site name="flesh_r1_2_1"/>
     </body>
-    <body name="pliers" pos="0 0 0.025">
+    <body name="pliers" pos="0 0 0.017" gravcomp="1">
       <joint name="pliers_x" type="slide" axis="1 0 0" damping="50"/>
+      <joint name="pliers_z" type="slide" axis="0 0 1" damping="50"/>
       <geom name="pliers_hinge" type="sphere" size="0.01" pos="0.1050 0 0.2" mass="0.5"
             contype="0" conaffinity="0" rgba="0.5 0.5 0.5 1"/>
-      <body name="jaw_l" pos="0 -0.190 0">
+      <body name="jaw_l" pos="0 -0.190 0" gravcomp="1">
         <joint name="jaw_l_y" type="slide" axis="0 1 0" damping="50"/>
-        <geom name="jaw_l_bar" type="capsule" fromto="0.0420 0 0 0.1680 0 0" size="0.008"
-              mass="0.3" contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/>
-        <geom name="jaw_l_a" type="capsule" fromto="0.0420 0 0 0.0420 0.090 0" size="0.007"
-              mass="0.05" contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/>
-        <geom name="jaw_l_b" type="capsule" fromto="0.1680 0 0 0.1680 0.090 0" size="0.007"
-              mass="0.05" contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/>
+        <geom name="jaw_l_bar" type="capsule" fromto="0.1050 -0.02 0 0.1050 -0.02 0.2"
+              size="0.008" mass="0.3" contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/>
+        <geom name="jaw_l_a" type="capsule" fromto="0.0450 0 -0.009 0.1650 0 -0.009"
+              size="0.008" mass="0.05" contype="0" conaffinity="0" friction="3"
+              rgba="0.6 0.6 0.7 1"/>
+        <geom name="jaw_l_b" type="capsule" fromto="0.0450 0 0.009 0.1650 0 0.009"
+              size="0.008" mass="0.05" contype="0" conaffinity="0" friction="3"
+              rgba="0.6 0.6 0.7 1"/>
       </body>
-      <body name="jaw_r" pos="0 0.190 0">
+      <body name="jaw_r" pos="0 0.190 0" gravcomp="1">
         <joint name="jaw_r_y" type="slide" axis="0 1 0" damping="50"/>
-        <geom name="jaw_r_bar" type="capsule" fromto="0.0420 0 0 0.1680 0 0" size="0.008"
-              mass="0.3" contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/>
-        <geom name="jaw_r_a" type="capsule" fromto="0.0420 0 0 0.0420 -0.090 0" size="0.007"
-              mass="0.05" contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/>
-        <geom name="jaw_r_b" type="capsule" fromto="0.1680 0 0 0.1680 -0.090 0" size="0.007"
-              mass="0.05" contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/>
+        <geom name="jaw_r_bar" type="capsule" fromto="0.1050 0.02 0 0.1050 0.02 0.2"
+              size="0.008" mass="0.3" contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/>
+        <geom name="jaw_r_a" type="capsule" fromto="0.0450 0 -0.009 0.1650 0 -0.009"
+              size="0.008" mass="0.05" contype="0" conaffinity="0" friction="3"
+              rgba="0.6 0.6 0.7 1"/>
+        <geom name="jaw_r_b" type="capsule" fromto="0.0450 0 0.009 0.1650 0 0.009"
+              size="0.008" mass="0.05" contype="0" conaffinity="0" friction="3"
+              rgba="0.6 0.6 0.7 1"/>
       </body>
     </body>
   </worldbody>
   <actuator>
     <position name="pliers_x" joint="pliers_x" kp="4000" ctrlrange="-1 1"/>
+    <position name="pliers_z" joint="pliers_z" kp="4000" ctrlrange="-1 1"/>
     <position name="jaw_l" joint="jaw_l_y" kp="4000" ctrlrange="-1 1"/>
     <position name="jaw_r" joint="jaw_r_y" kp="4000" ctrlrange="-1 1"/>
   </actuator>
   <keyframe>
-    <key name="open" time="0" ctrl="0 0 0"/>
-    <key name="settle" time="0.2" ctrl="0 0 0"/>
-    <key name="close" time="0.7" ctrl="0 0.065 -0.065"/>
-    <key name="pull" time="1.4" ctrl="0.12 0.065 -0.065"/>
-    <key name="hold" time="1.7" ctrl="0.12 0.065 -0.065"/>
-    <key name="back" time="2.6" ctrl="-0.025 0.065 -0.065"/>
-    <key name="fused" time="2.75" ctrl="-0.025 0.065 -0.065"/>
-    <key name="release" time="3.2" ctrl="-0.025 0 0"/>
+    <key name="open" time="0" ctrl="0 0 0 0"/>
+    <key name="settle" time="0.2" ctrl="0 0 0 0"/>
+    <key name="close" time="0.6" ctrl="0 0 0.13 -0.13"/>
+    <key name="squeezed" time="0.7" ctrl="0 0 0.13 -0.13"/>
+    <key name="lift" time="1.5" ctrl="0 0.15 0.13 -0.13"/>
+    <key name="lifted" time="1.55" ctrl="0 0.15 0.13 -0.13"/>
+    <key name="hold" time="2.5" ctrl="0 0.15 0.13 -0.13"/>
+    <key name="pull" time="3.0" ctrl="0.12 0.15 0.13 -0.13"/>
+    <key name="back" time="3.5" ctrl="-0.025 0 0.13 -0.13"/>
+    <key name="fused" time="3.65" ctrl="-0.025 0 0.13 -0.13"/>
+    <key name="release" time="4.0" ctrl="-0.025 0 0 0"/>
   </keyframe>
 </mujoco>

@@ -132,12 +132,21 @@ SHOTS = {
         after_fusion(0), 2.5,
         [View(25, -70, "all", margin=1.05)]),
     "pliers": Shot(
-        "The jaws' teeth cage the right piece and drag it away: the neck has torn, the two "
-        "chunks are separate parts that will collide, not blend, until they fuse at contact.",
-        1.3, 1.3,
+        "The jaws' teeth squeeze the right piece and hold it up by friction: the neck has "
+        "torn, the two chunks are separate parts that will collide, not blend, until they "
+        "fuse at contact.",
+        2.5, 2.5,
         [View(35, -70, "all", margin=1.05, zoom=1.1, label="dough and jaws (teeth)"),
          View(focus="contact", half=0.06, section=(0, 1, 0),
               label="vertical cut through the teeth")]),
+    "grip": Shot(
+        "Two finger pads hold the capsule 8 cm above the floor by friction alone: in the cut "
+        "each pad is flattened against the capsule on the contact surface and bulges above "
+        "and below it.",
+        2.0, 2.0,
+        [View(20, -55, "all", margin=1.05, zoom=1.2, label="hand, pads and capsule"),
+         View(focus="contact", half=0.035, section=(1, 0, 0),
+              label="vertical cut across the capsule")]),
     "block": Shot(
         "A rigid sphere dropped on a soft block, two frames after the first contact: a "
         "dent and a symmetric bulge around it.",

@@ -28,7 +28,8 @@ MOMENTS = {
     "lips": (3.1, 20.0),         # the lips closed on the cigarette
     "ball": (1.5, 20.0),         # at rest on the floor
     "fusion": (2.0, 20.0),       # pressed by the plates
-    "pliers": (1.3, 20.0),       # the neck torn
+    "pliers": (2.5, 20.0),       # the piece held up by the teeth, the neck torn
+    "grip": (2.0, 20.0),         # the capsule held up between the finger pads
     "block": (0.2, 60.0),        # the sphere in the block
     "block_right": (0.2, 60.0),
     "block_flex": (0.2, 60.0),   # MuJoCo's flexcomp block (the baseline), auto-coated view

@@ -14,7 +14,7 @@ SCENES = sorted(bundled_scenes())
 
 
 def test_there_are_scenes_for_every_application():
-    for name in ("character", "lips", "fusion", "pliers", "block", "block_right", "ball"):
+    for name in ("character", "lips", "fusion", "pliers", "block", "block_right", "ball", "grip"):
         assert name in SCENES
 
 

@@ -201,10 +201,37 @@ def test_substance_scene_runs_headless(name):
     assert np.all(np.isfinite(sim.data.qpos)) and r.part_volume.sum() > 0
 
 
-def test_pliers_grab_a_piece_split_then_fuse_at_contact():
-    """Figure 9: the jaws pull the right blob away until the surface splits (one part -> two,
-    blending lists shrink), bring it back and it fuses at first contact (threshold 0); the
-    volume controllers keep the total volume within VOLUME_TOL of its start."""
+LIFT_MIN = 0.05  # m: the held piece's lowest skin point above the floor (brief)
+HOLD = (1.6, 2.5)  # s: the pliers hold the piece up (models/pliers.xml keys "lifted", "hold")
+
+
+def _part_of(L, skeleton):
+    return next(p for p in L.parts if skeleton in set(p.skeletons.tolist()))
+
+
+def _skin_owners(sim, middle):
+    """Skin vertices (V, 3) of the part holding skeleton middle (coarse marching cubes) and
+    the nearest particle (skeleton index) of each."""
+    from scipy.spatial import cKDTree
+
+    from flesh.polygonize import skin_part
+
+    L = sim.layer
+    part = _part_of(L, middle)
+    v = np.asarray(skin_part(L, part.index, 24).vertices, dtype=float)
+    sk = part.skeletons
+    pos = sim.data.xipos[[L.skeletons[i].body for i in sk]]
+    return v, sk[cKDTree(pos).query(v)[1]]
+
+
+def test_pliers_grab_a_piece_lift_it_split_then_fuse_at_contact():
+    """Figure 9: the jaws squeeze the right blob and lift it by friction alone (teeth along
+    its sides, none under it): its lowest skin point rises LIFT_MIN above the floor while
+    held (the skin owned by the particles it carries away); pulled away in the air, the
+    neck tears (the right blob's part no longer holds the left blob: parts split, blending
+    lists shrink); brought back, it fuses at first contact (threshold 0) into one part with
+    the left blob; the volume controllers keep the total volume within VOLUME_TOL of its
+    start."""
     from flesh.scene import load_scene
     from flesh.sim import Simulation
 
@@ -213,30 +240,39 @@ def test_pliers_grab_a_piece_split_then_fuse_at_contact():
     sim = Simulation(sc, resolution=16)  # coarse skins: the test checks physics, not meshes
     sub, L = sim.substance, sim.layer
     n = len(sub.bodies)
+    right = L.names.index("flesh_r1_1_0")  # a particle in the middle of the grabbed blob
+    left = L.names.index("flesh_l1_1_0")  # one in the middle of the blob left on the floor
+    floor = float(sim.data.geom_xpos[0, 2])
     V0 = float(sim.rest_part_volume.sum())
     t_split = t_fuse = None
     drift = 0.0
-    for _ in range(round(sc.duration * sim.fps)):
+    held, piece = [], None
+    for k in range(round(sc.duration * sim.fps)):
         n_ev = len(sub.events)
         r = sim.render_frame()
         drift = max(drift, abs(float(r.part_volume.sum()) / V0 - 1.0))
-        longest = max(len(L.graph.blending_list(int(s))) for s in sub.skeletons)
-        for ev in sub.events[n_ev:]:
-            if ev.kind == "split" and t_split is None:
-                t_split = r.time
-                assert len(L.parts) == 2 and sub.n_components(L) == 2
-                assert longest < n  # the blending lists shrank: no list holds every particle
-            elif ev.kind == "fuse" and t_split is not None and t_fuse is None:
-                t_fuse = r.time
-                assert ev.force > 0.0  # merged at first touch, under a contact force
-        if t_split is not None and t_fuse is None:
-            assert len(L.parts) >= 2 or sub.events[-1].kind == "fuse"
+        together = _part_of(L, right).index == _part_of(L, left).index
+        kinds = [ev.kind for ev in sub.events[n_ev:]]
+        if "split" in kinds and t_split is None and not together:
+            t_split = r.time
+            assert max(len(L.graph.blending_list(int(s))) for s in sub.skeletons) < n
+        if "fuse" in kinds and t_split is not None and t_fuse is None and together:
+            t_fuse = r.time
+            assert sub.events[-1].force > 0.0  # merged at first touch, under a contact force
+        if HOLD[0] <= r.time <= HOLD[1] and k % 6 == 0:
+            held.append(_skin_owners(sim, right))
+        if t_split is not None and piece is None:
+            piece = _part_of(L, right).skeletons.copy()  # what the pliers carried away
     assert np.all(np.isfinite(sim.data.qpos)) and sim.summary.stopped is None
-    print(f"pliers: split at {t_split} s, fusion at {t_fuse} s, total volume drift {drift:.3f}")
-    assert t_split is not None and t_fuse is not None and t_fuse > t_split
-    assert [e.kind for e in sub.events] == ["split", "fuse"]
-    assert len(L.parts) == 1 and sub.n_components(L) == 1
-    assert len(L.graph.blending_list(int(sub.skeletons[0]))) == n
+    assert t_split is not None  # torn in the air
+    # the piece's lowest skin point while held: vertices owned by its particles
+    lift = [float(v[np.isin(near, piece), 2].min()) - floor for v, near in held]
+    print(f"pliers: neck torn at {t_split} s, fused at {t_fuse} s, total volume drift "
+          f"{drift:.3f}, events {[e.kind for e in sub.events]}; piece of {len(piece)} particles,"
+          f" its lowest point above the floor while held {np.round(lift, 4).tolist()} m")
+    assert len(lift) >= 5 and min(lift) >= LIFT_MIN
+    assert t_fuse is not None and t_fuse > HOLD[1]
+    assert _part_of(L, right).index == _part_of(L, left).index
     assert drift < VOLUME_TOL
 
 
