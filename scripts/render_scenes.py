@@ -136,9 +136,9 @@ SHOTS = {
         "torn, the two chunks are separate parts that will collide, not blend, until they "
         "fuse at contact.",
         2.5, 2.5,
-        [View(35, -70, "all", margin=1.05, zoom=1.1, label="dough and jaws (teeth)"),
-         View(focus="contact", half=0.06, section=(0, 1, 0),
-              label="vertical cut through the teeth")]),
+        [View(20, -60, "skin", margin=1.15, zoom=1.1, label="the piece held up, the left blob"),
+         View(focus="contact", half=0.1, section=(1, 0, 0),
+              label="vertical cut across the held piece and the teeth")]),
     "grip": Shot(
         "Two finger pads hold the capsule 8 cm above the floor by friction alone: in the cut "
         "each pad is flattened against the capsule on the contact surface and bulges above "
