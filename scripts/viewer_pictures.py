@@ -28,7 +28,7 @@ MOMENTS = {
     "lips": (3.1, 20.0),         # the lips closed on the cigarette
     "ball": (1.5, 20.0),         # at rest on the floor
     "fusion": (2.0, 20.0),       # pressed by the plates
-    "pliers": (2.5, 20.0),       # the piece held up by the teeth, the neck torn
+    "pliers": (2.5, 60.0),       # held up by the teeth (at its own 60 fps: at 20 it slips)
     "grip": (2.0, 20.0),         # the capsule held up between the finger pads
     "block": (0.2, 60.0),        # the sphere in the block
     "block_right": (0.2, 60.0),
