@@ -62,7 +62,8 @@ class FrameReport:
         frame: rendered frame index.
         time: simulated time, s.
         part_volume: (n_parts,) m^3.
-        max_penetration: m, over this frame's physics steps.
+        max_penetration: m, the largest overlap of the deformed skins at this frame (what a
+            user sees; :meth:`flesh.contact.ContactSolver.skin_overlap`).
         max_force: N, largest total contact force of one patch over the steps.
         kinetic, potential, contact_potential: J.
         n_contacts: contact patches at the last step.
@@ -70,6 +71,8 @@ class FrameReport:
         max_slip: m/s, largest mean slip speed of one patch over the steps.
         skin: triangle quality of the tracked skins (worst over parts; all 0 for marching
             cubes, whose topology follows the field), :mod:`flesh.skin_quality`.
+        max_compression: m, the largest overlap of the undeformed surfaces over this frame's
+            physics steps (the compression depth the contact force follows).
     """
 
     frame: int
@@ -84,6 +87,7 @@ class FrameReport:
     max_friction: float = 0.0
     max_slip: float = 0.0
     skin: SkinQuality = field(default_factory=SkinQuality)
+    max_compression: float = 0.0
 
     @property
     def energy(self) -> float:
@@ -223,6 +227,7 @@ class Engine:
         self.patches: list = []
         self.reset_frame_stats()
         self._last_skin: SkinQuality | None = None  # the last skin-quality measure
+        self._touch = coupling.touch_sensors(self.model)  # MuJoCo <touch> on coated sites
         self.skin_quality: dict = {}  # the worst skin quality so far (max over reports)
         self._skin_warned: set[str] = set()
         self.last_report: FrameReport | None = None
@@ -349,6 +354,8 @@ class Engine:
         self._check_eps()
         coupling.step2(m, d)
         self._check_warnings()
+        if self._touch is not None:  # MuJoCo's touch sensors read flesh's contacts too
+            coupling.add_touch(m, d, self._touch, patches)
         self._check_finite(("qpos", "qvel", "qacc"), "after mj_step2")
         self.step_count += 1
         if self.scene.kinematic and self.scene.motion is not None:
@@ -522,9 +529,11 @@ class Engine:
             vol = self.volumes.compute(self.layer)
         part_vol = self.volumes.part_volumes(self.layer, vol)
         kin, pot = coupling.mechanical_energy(self.model, self.data)
-        report = FrameReport(self.frame, float(self.data.time), part_vol, self._frame_pen,
-                             self._frame_force, kin, pot, self._contact_potential(),
-                             len(self.patches), self._frame_friction, self._frame_slip)
+        report = FrameReport(self.frame, float(self.data.time), part_vol,
+                             self.contact.skin_overlap(self.patches), self._frame_force, kin,
+                             pot, self._contact_potential(), len(self.patches),
+                             self._frame_friction, self._frame_slip,
+                             max_compression=self._frame_pen)
         if report.energy - self._energy0 > self._energy_limit:
             raise self._failure(
                 f"mechanical energy rose by {report.energy - self._energy0:.3g} J, beyond the "

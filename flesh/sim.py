@@ -109,6 +109,7 @@ class Simulation(Engine):
         s.steps = self.step_count
         s.sim_time = float(self.data.time)
         s.max_penetration = max(s.max_penetration, r.max_penetration)
+        s.max_compression = max(s.max_compression, r.max_compression)
         s.max_force = max(s.max_force, r.max_force)
         s.max_friction = max(s.max_friction, r.max_friction)
         s.max_slip = max(s.max_slip, r.max_slip)
@@ -199,6 +200,7 @@ class Simulation(Engine):
         scalars["force/friction_max"] = r.max_friction
         scalars["slip/max"] = r.max_slip
         scalars["penetration/max"] = r.max_penetration
+        scalars["compression/max"] = r.max_compression
         scalars["energy/kinetic"] = r.kinetic
         scalars["energy/mechanical"] = r.energy
         if self.skin_kind == "tracked":
@@ -250,7 +252,7 @@ class Simulation(Engine):
         s.stopped_step, s.stopped_time = self._failed
         s.steps = s.stopped_step
         s.sim_time = s.stopped_time
-        s.max_penetration = max(s.max_penetration, self._frame_pen)
+        s.max_compression = max(s.max_compression, self._frame_pen)
         s.max_force = max(s.max_force, self._frame_force)
         s.max_friction = max(s.max_friction, self._frame_friction)
         s.max_slip = max(s.max_slip, self._frame_slip)
