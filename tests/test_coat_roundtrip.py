@@ -67,7 +67,7 @@ def test_coat_then_run_is_the_auto_coat_run(tmp_path, capsys, name):
     assert "e-1" not in text and "e-2" not in text, "round-off prints as 0"
     coated, coated_dir = _run(xml, FRAMES[name], "coated")
     assert coated == auto
-    assert auto["max_penetration"] > 0.0 and auto["warnings"] == 0, "a contact was simulated"
+    assert auto["max_compression"] > 0.0 and auto["warnings"] == 0, "a contact was simulated"
     files = sorted(p.name for p in auto_dir.iterdir())
     assert files and files == sorted(p.name for p in coated_dir.iterdir())
     assert all(filecmp.cmp(auto_dir / f, coated_dir / f, shallow=False) for f in files)
