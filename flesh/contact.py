@@ -55,7 +55,7 @@ from skimage.measure import marching_cubes
 
 from flesh.deform import DeformParams, deformation_row, make_table
 from flesh.errors import SpecError
-from flesh.field import eval_point, merge_layers
+from flesh.field import eval_layer, merge_layers
 from flesh.friction import (
     FRICTION_DAMPING,
     FRICTION_STIFFNESS,
@@ -223,9 +223,10 @@ def _norm(v):
 
 
 # -- compiled narrow phase ---------------------------------------------------------------
-# Every kernel takes side 1 as the 10 arrays of ``Layer.compiled_args(slot)`` (A1), side 2
-# the same for its layer (A2; for a pair in one layer the same arrays with another slot map)
-# and an obstacle as ``Obstacle.compiled_args()`` (O; a dummy when side 2 is deformable).
+# Every kernel takes side 1 as its layer's :class:`~flesh.layout.LayerArrays` bundle and a
+# skeleton slot map (L1, slot1), side 2 the same (L2, slot2; for a pair in one layer the same
+# bundle with another slot map) and an obstacle as one tuple ``O = Obstacle.compiled_args()``
+# (a dummy when side 2 is deformable).
 # No NRT: array arguments are passed without reference counting (see flesh.field).
 
 _NB = dict(cache=True, _nrt=False, error_model="numpy")
@@ -241,21 +242,28 @@ def _lin(i, n, lo, hi):
 
 
 @nb.njit(**_NBI)
-def _side(px, py, pz, geo, dims, start, items, sph, prims, pskel, kern, eps, slot, vb, gb):
+def _side(px, py, pz, L, slot, vb, gb):
     """(f, gx, gy, gz): the one-slot field sum of a layer at p (slot map: 0 or -1)."""
     vb[0] = 0.0
     gb[0, 0] = 0.0
     gb[0, 1] = 0.0
     gb[0, 2] = 0.0
-    eval_point(px, py, pz, geo, dims, start, items, sph, prims, pskel, kern, eps, slot, vb, gb)
+    eval_layer(px, py, pz, L, slot, vb, gb)
     return vb[0], gb[0, 0], gb[0, 1], gb[0, 2]
+
+
+@nb.njit(**_NBI)
+def _obstacle_sdf(px, py, pz, O):
+    """Signed distance of an obstacle ``O`` (``Obstacle.compiled_args()``) and its gradient."""
+    t, size, pos, mat, hn, hoff, htri = O
+    return sdf_point(px, py, pz, t, size, pos, mat, hn, hoff, htri)
 
 
 @nb.njit(**_NB)
 def _coarse_kernel(lo, hi, n, c, r, rigid,
-                   geo1, dims1, start1, items1, sph1, prims1, pskel1, kern1, eps1, slot1,
-                   geo2, dims2, start2, items2, sph2, prims2, pskel2, kern2, eps2, slot2,
-                   ot, osize, opos, omat, ohn, ohoff, ohtri, vb, gb, box):
+                   L1, slot1,
+                   L2, slot2,
+                   O, vb, gb, box):
     """Candidates of the coarse grid (n^3 points over [lo, hi]): first-order cell bound of
     both sides; returns their count and writes their bounding box (lo, hi) into box (6,)."""
     cnt = 0
@@ -268,17 +276,14 @@ def _coarse_kernel(lo, hi, n, c, r, rigid,
             py = _lin(j, n, lo[1], hi[1])
             for k in range(n):
                 pz = _lin(k, n, lo[2], hi[2])
-                f1, gx, gy, gz = _side(px, py, pz, geo1, dims1, start1, items1, sph1, prims1,
-                                       pskel1, kern1, eps1, slot1, vb, gb)
+                f1, gx, gy, gz = _side(px, py, pz, L1, slot1, vb, gb)
                 if not f1 + math.sqrt(gx * gx + gy * gy + gz * gz) * r >= c:
                     continue
                 if rigid:
-                    f2, gx, gy, gz = sdf_point(px, py, pz, ot, osize, opos, omat, ohn, ohoff,
-                                               ohtri)
+                    f2, gx, gy, gz = _obstacle_sdf(px, py, pz, O)
                     ok = f2 - r <= 0.0
                 else:
-                    f2, gx, gy, gz = _side(px, py, pz, geo2, dims2, start2, items2, sph2,
-                                           prims2, pskel2, kern2, eps2, slot2, vb, gb)
+                    f2, gx, gy, gz = _side(px, py, pz, L2, slot2, vb, gb)
                     ok = f2 + math.sqrt(gx * gx + gy * gy + gz * gz) * r >= c
                 if ok:
                     cnt += 1
@@ -293,19 +298,18 @@ def _coarse_kernel(lo, hi, n, c, r, rigid,
 
 @nb.njit(**_NB)
 def _fine_side2(i, j, k, idx, lo, hi, dims, c, rh, rigid,
-                geo2, dims2, start2, items2, sph2, prims2, pskel2, kern2, eps2, slot2,
-                ot, osize, opos, omat, ohn, ohoff, ohtri, vb, gb, f1, n1, vol):
+                L2, slot2,
+                O, vb, gb, f1, n1, vol):
     """Side 2 at fine point (i, j, k): writes vol, returns (near, both)."""
     px = _lin(i, dims[0], lo[0], hi[0])
     py = _lin(j, dims[1], lo[1], hi[1])
     pz = _lin(k, dims[2], lo[2], hi[2])
     v1 = f1[idx]
     if rigid:
-        v2, gx, gy, gz = sdf_point(px, py, pz, ot, osize, opos, omat, ohn, ohoff, ohtri)
+        v2, gx, gy, gz = _obstacle_sdf(px, py, pz, O)
         vol[idx] = v2
         return v1 + n1[idx] * rh >= c and v2 - rh <= 0.0, v1 >= c and v2 <= 0.0
-    v2, gx, gy, gz = _side(px, py, pz, geo2, dims2, start2, items2, sph2, prims2, pskel2,
-                           kern2, eps2, slot2, vb, gb)
+    v2, gx, gy, gz = _side(px, py, pz, L2, slot2, vb, gb)
     vol[idx] = v1 - v2
     return (v1 + n1[idx] * rh >= c and v2 + math.sqrt(gx * gx + gy * gy + gz * gz) * rh >= c,
             v1 >= c and v2 >= c)
@@ -313,9 +317,9 @@ def _fine_side2(i, j, k, idx, lo, hi, dims, c, rh, rigid,
 
 @nb.njit(**_NB)
 def _fine_kernel(lo, hi, dims, c, rh, msp, rigid,
-                 geo1, dims1, start1, items1, sph1, prims1, pskel1, kern1, eps1, slot1,
-                 geo2, dims2, start2, items2, sph2, prims2, pskel2, kern2, eps2, slot2,
-                 ot, osize, opos, omat, ohn, ohoff, ohtri, vb, gb,
+                 L1, slot1,
+                 L2, slot2,
+                 O, vb, gb,
                  f1, n1, vol, mask, done, box, counts):
     """The fine grid (dims over [lo, hi], C order as np.meshgrid(indexing="ij")), first part.
 
@@ -338,8 +342,7 @@ def _fine_kernel(lo, hi, dims, c, rh, msp, rigid,
             py = _lin(j, d1, lo[1], hi[1])
             for k in range(d2):
                 pz = _lin(k, d2, lo[2], hi[2])
-                v, gx, gy, gz = _side(px, py, pz, geo1, dims1, start1, items1, sph1, prims1,
-                                      pskel1, kern1, eps1, slot1, vb, gb)
+                v, gx, gy, gz = _side(px, py, pz, L1, slot1, vb, gb)
                 g = math.sqrt(gx * gx + gy * gy + gz * gz)
                 f1[idx] = v
                 n1[idx] = g
@@ -348,9 +351,7 @@ def _fine_kernel(lo, hi, dims, c, rh, msp, rigid,
                 if v + g * rh >= c:
                     done[idx] = True
                     near, both = _fine_side2(i, j, k, idx, lo, hi, dims, c, rh, rigid,
-                                             geo2, dims2, start2, items2, sph2, prims2, pskel2,
-                                             kern2, eps2, slot2, ot, osize, opos, omat, ohn,
-                                             ohoff, ohtri, vb, gb, f1, n1, vol)
+                                             L2, slot2, O, vb, gb, f1, n1, vol)
                     if near:
                         nn += 1
                         box[0] = min(box[0], px)
@@ -368,8 +369,8 @@ def _fine_kernel(lo, hi, dims, c, rh, msp, rigid,
 
 @nb.njit(**_NB)
 def _fine_vol_kernel(lo, hi, dims, c, rh, rigid,
-                     geo2, dims2, start2, items2, sph2, prims2, pskel2, kern2, eps2, slot2,
-                     ot, osize, opos, omat, ohn, ohoff, ohtri, vb, gb, f1, n1, vol, mask, done):
+                     L2, slot2,
+                     O, vb, gb, f1, n1, vol, mask, done):
     """Complete vol for marching cubes: side 2 wherever a cell with a masked origin has the
     point as a corner (marching cubes reads no other value); 0 at the points it never reads."""
     d0, d1, d2 = dims[0], dims[1], dims[2]
@@ -390,8 +391,7 @@ def _fine_vol_kernel(lo, hi, dims, c, rh, rigid,
                                     nd = True
                     if nd:
                         _fine_side2(i, j, k, idx, lo, hi, dims, c, rh, rigid,
-                                    geo2, dims2, start2, items2, sph2, prims2, pskel2, kern2,
-                                    eps2, slot2, ot, osize, opos, omat, ohn, ohoff, ohtri, vb,
+                                    L2, slot2, O, vb,
                                     gb, f1, n1, vol)
                     else:
                         vol[idx] = 0.0
@@ -400,8 +400,8 @@ def _fine_vol_kernel(lo, hi, dims, c, rh, rigid,
 
 @nb.njit(**_NB)
 def _fine_rigid_kernel(lo, hi, dims, c, rh, msp, final,
-                       geo1, dims1, start1, items1, sph1, prims1, pskel1, kern1, eps1, slot1,
-                       ot, osize, opos, omat, ohn, ohoff, ohtri, vb, gb,
+                       L1, slot1,
+                       O, vb, gb,
                        sd, vol, mask, done, box, counts):
     """:func:`_fine_kernel` against an obstacle, where vol = sdf alone: the sdf everywhere;
     side 1 where sdf <= rh (the near and both tests are false elsewhere) and, when ``final``,
@@ -417,8 +417,7 @@ def _fine_rigid_kernel(lo, hi, dims, c, rh, msp, final,
                 py = _lin(j, d1, lo[1], hi[1])
                 for k in range(d2):
                     pz = _lin(k, d2, lo[2], hi[2])
-                    v2, gx, gy, gz = sdf_point(px, py, pz, ot, osize, opos, omat, ohn, ohoff,
-                                               ohtri)
+                    v2, gx, gy, gz = _obstacle_sdf(px, py, pz, O)
                     sd[idx] = v2
                     vol[idx] = v2
                     idx += 1
@@ -438,8 +437,7 @@ def _fine_rigid_kernel(lo, hi, dims, c, rh, msp, final,
                     v2 = sd[idx]
                     if v2 - rh <= 0.0:
                         pz = _lin(k, d2, lo[2], hi[2])
-                        v, gx, gy, gz = _side(px, py, pz, geo1, dims1, start1, items1, sph1,
-                                              prims1, pskel1, kern1, eps1, slot1, vb, gb)
+                        v, gx, gy, gz = _side(px, py, pz, L1, slot1, vb, gb)
                         g = math.sqrt(gx * gx + gy * gy + gz * gz)
                         mask[idx] = v + g * msp >= c
                         done[idx] = True
@@ -479,17 +477,16 @@ def _fine_rigid_kernel(lo, hi, dims, c, rh, msp, final,
                                     neg = True
                     if pos and neg:
                         pz = _lin(k, d2, lo[2], hi[2])
-                        v, gx, gy, gz = _side(px, py, pz, geo1, dims1, start1, items1, sph1,
-                                              prims1, pskel1, kern1, eps1, slot1, vb, gb)
+                        v, gx, gy, gz = _side(px, py, pz, L1, slot1, vb, gb)
                         mask[idx] = v + math.sqrt(gx * gx + gy * gy + gz * gz) * msp >= c
                 idx += 1
 
 
 @nb.njit(**_NB)
 def _samples_kernel(x, rigid, same, s1, ord1, ord2,
-                    geo1, dims1, start1, items1, sph1, prims1, pskel1, kern1, eps1, sk1,
-                    geo2, dims2, start2, items2, sph2, prims2, pskel2, kern2, eps2, sk2,
-                    ot, osize, opos, omat, ohn, ohoff, ohtri, wgb,
+                    L1, sk1,
+                    L2, sk2,
+                    O, wgb,
                     f1, g1, f2, g2, W):
     """One Newton step of each sample x (K, 3) onto the contact surface (in place), then
     both sides' fields and the per-skeleton contributions W (K, S) at the snapped points.
@@ -507,11 +504,9 @@ def _samples_kernel(x, rigid, same, s1, ord1, ord2,
                 wgb[t, 0] = 0.0
                 wgb[t, 1] = 0.0
                 wgb[t, 2] = 0.0
-            eval_point(px, py, pz, geo1, dims1, start1, items1, sph1, prims1, pskel1, kern1,
-                       eps1, sk1, w, wgb)
+            eval_layer(px, py, pz, L1, sk1, w, wgb)
             if not rigid and not same:
-                eval_point(px, py, pz, geo2, dims2, start2, items2, sph2, prims2, pskel2,
-                           kern2, eps2, sk2, w, wgb)
+                eval_layer(px, py, pz, L2, sk2, w, wgb)
             v1 = 0.0
             a0 = 0.0
             a1 = 0.0
@@ -522,7 +517,7 @@ def _samples_kernel(x, rigid, same, s1, ord1, ord2,
                 a1 += wgb[t, 1]
                 a2 += wgb[t, 2]
             if rigid:
-                v2, b0, b1, b2 = sdf_point(px, py, pz, ot, osize, opos, omat, ohn, ohoff, ohtri)
+                v2, b0, b1, b2 = _obstacle_sdf(px, py, pz, O)
             else:
                 v2 = 0.0
                 b0 = 0.0
@@ -552,7 +547,7 @@ def _samples_kernel(x, rigid, same, s1, ord1, ord2,
 
 @nb.njit(**_NB)
 def _exit_kernel(x0, n0, sign, span, c, lin,
-                 geo, dims, start, items, sph, prims, pskel, kern, eps, slot, vb, gb, out):
+                 L, slot, vb, gb, out):
     """Distance along sign*n0 from each x0 (inside the one-slot field) to where the field
     drops below c: a grid of len(lin) distances, refined twice on sub-grids (the first
     sample outside ends a scan)."""
@@ -566,8 +561,7 @@ def _exit_kernel(x0, n0, sign, span, c, lin,
                 t = lo + width * lin[j]
                 st = sign * t
                 f, _gx, _gy, _gz = _side(x0[m, 0] + st * n0[m, 0], x0[m, 1] + st * n0[m, 1],
-                                        x0[m, 2] + st * n0[m, 2], geo, dims, start, items,
-                                        sph, prims, pskel, kern, eps, slot, vb, gb)
+                                        x0[m, 2] + st * n0[m, 2], L, slot, vb, gb)
                 if not f >= c:
                     last = max(j - 1, 0)
                     break
@@ -927,8 +921,8 @@ class ContactSolver:
         L2 = L1 if rigid else self.layers[lb]
         g1s, g2s, one1, one2, sk1, sk2, ord1, ord2, S, vb, gb, wb, wgb = \
             self._plan(la, a, lb, b, rigid)
-        A1 = L1.compiled_args(one1)
-        A2 = L2.compiled_args(one2)
+        A1 = (L1.arrays, one1)
+        A2 = (L2.arrays, one2)
         O = obst.compiled_args() if rigid else _NO_OBSTACLE
         lo = np.maximum(A[:3], B[:3])
         hi = np.minimum(A[3:], B[3:])
@@ -937,7 +931,7 @@ class ContactSolver:
         hc = (hi - lo) / (nc - 1)
         r = float(np.linalg.norm(hc))
         box = np.empty(6)
-        if _coarse_kernel(lo, hi, nc, c, r, rigid, *A1, *A2, *O, vb, gb, box) == 0:
+        if _coarse_kernel(lo, hi, nc, c, r, rigid, *A1, *A2, O, vb, gb, box) == 0:
             return None
         tlo = np.maximum(box[:3] - hc, lo)
         thi = np.minimum(box[3:] + hc, hi)
@@ -946,7 +940,7 @@ class ContactSolver:
         hc2 = (thi - tlo) / (nc - 1)
         r2 = float(np.linalg.norm(hc2))
         if r2 < _SECOND_PASS * r:
-            if _coarse_kernel(tlo, thi, nc, c, r2, rigid, *A1, *A2, *O, vb, gb, box) == 0:
+            if _coarse_kernel(tlo, thi, nc, c, r2, rigid, *A1, *A2, O, vb, gb, box) == 0:
                 return None
             tlo = np.maximum(box[:3] - hc2, tlo)
             thi = np.minimum(box[3:] + hc2, thi)
@@ -973,21 +967,21 @@ class ContactSolver:
             rh = 0.5 * msp
             dd = np.asarray(dims, dtype=np.int64)
             if rigid:
-                _fine_rigid_kernel(tlo, thi, dd, c, rh, msp, False, *A1, *O, vb, gb, f1,
+                _fine_rigid_kernel(tlo, thi, dd, c, rh, msp, False, *A1, O, vb, gb, f1,
                                    vol.reshape(-1), mask.reshape(-1), need, box, counts)
                 if counts[0] == 0:
                     return None
                 if counts[1] >= _MIN_INSIDE or refine == _REFINE:
-                    _fine_rigid_kernel(tlo, thi, dd, c, rh, msp, True, *A1, *O, vb, gb, f1,
+                    _fine_rigid_kernel(tlo, thi, dd, c, rh, msp, True, *A1, O, vb, gb, f1,
                                        vol.reshape(-1), mask.reshape(-1), need, box, counts)
                     break
             else:
-                _fine_kernel(tlo, thi, dd, c, rh, msp, rigid, *A1, *A2, *O, vb, gb, f1, n1,
+                _fine_kernel(tlo, thi, dd, c, rh, msp, rigid, *A1, *A2, O, vb, gb, f1, n1,
                              vol.reshape(-1), mask.reshape(-1), need, box, counts)
                 if counts[0] == 0:
                     return None
                 if counts[1] >= _MIN_INSIDE or refine == _REFINE:
-                    _fine_vol_kernel(tlo, thi, dd, c, rh, rigid, *A2, *O, vb, gb, f1, n1,
+                    _fine_vol_kernel(tlo, thi, dd, c, rh, rigid, *A2, O, vb, gb, f1, n1,
                                      vol.reshape(-1), mask.reshape(-1), need)
                     break
             # too few grid points inside both: zoom the grid onto the near-contact region
@@ -1017,7 +1011,7 @@ class ContactSolver:
         g2 = np.empty((K, 3))
         Wall = np.empty((K, S))
         _samples_kernel(x, rigid, same, len(g1s), ord1, ord2,
-                        *L1.compiled_args(sk1), *L2.compiled_args(sk2), *O, wgb,
+                        L1.arrays, sk1, L2.arrays, sk2, O, wgb,
                         f1, g1, f2, g2, Wall)
         depth = f1 - c if rigid else 0.5 * (f1 + f2) - c
         keep = (depth > 0.0) & (areas > 0.0)

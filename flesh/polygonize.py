@@ -434,7 +434,7 @@ def _normals_into(points, F, out_n):
     """Normals ``-grad f / |grad f|`` of a part at points (M, 3), the deformed gradient of
     :func:`flesh.field.part_field_at`."""
     for m in range(points.shape[0]):
-        _, gx, gy, gz = part_field_call(points[m, 0], points[m, 1], points[m, 2], F)
+        _, gx, gy, gz = part_field_at(points[m, 0], points[m, 1], points[m, 2], F)
         nrm = max(math.sqrt(gx * gx + gy * gy + gz * gz), 1e-300)
         out_n[m, 0] = -gx / nrm
         out_n[m, 1] = -gy / nrm
