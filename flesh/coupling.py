@@ -547,14 +547,19 @@ def warning_counts(data) -> np.ndarray:
     return np.array(data.warning.number, dtype=np.int64)  # one read (a loop costs ~65 us)
 
 
-def geom_poses(data, geom_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """World positions (G, 3) and quaternions (G, 4, wxyz) of geoms, for recording."""
-    import mujoco
+def body_poses(data) -> tuple[np.ndarray, np.ndarray]:
+    """World poses of all bodies, for outputs: ((nbody, 3) ``xpos``, m; (nbody, 4) ``xquat``,
+    wxyz), copies."""
+    return data.xpos.copy(), data.xquat.copy()
 
-    quat = np.zeros((len(geom_ids), 4))
-    for i, g in enumerate(geom_ids):
-        mujoco.mju_mat2Quat(quat[i], data.geom_xmat[g])
-    return data.geom_xpos[geom_ids].copy(), quat
+
+def body_wrenches(data, body_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The wrenches in ``xfrc_applied`` of ``body_ids`` and where they act, for outputs.
+
+    Returns:
+        ((B, 3) world centres of mass ``xipos``, m; (B, 6) ``[force N, torque N m]``, world).
+    """
+    return data.xipos[body_ids].copy(), data.xfrc_applied[body_ids].copy()
 
 
 def body_xipos(data) -> np.ndarray:

@@ -5,16 +5,30 @@ entity layout, the blueprint, the conversion of flesh's conventions to Rerun's (
 ``wxyz`` -> ``xyzw``, MuJoCo geom sizes -> Rerun primitives, RGBA floats -> 8-bit colours), and
 the reading back of a file (:func:`read_rrd`) for tests and the CLI's self-checks.
 
-Entity layout (all positions in the world frame, metres; the world is z-up)::
+Entity layout (metres; the world is z-up). The rigid model follows ``rerun.mjcf.MjcfTree``
+(names in :mod:`flesh.bodytree`): bodies are transform frames, geoms live in their body's
+frame, shapes are static, only the moving bodies' transforms are logged per frame. flesh's
+own entities sit beside it in the frame ``world``::
 
+    <model>                                    CoordinateFrame "world" (static)
+    <model>/visual_geometries/<body>/<geom>    geom shape in frame <body> (static)
+    <model>/collision_geometries/<type>/<body>/<geom>   the same for group-3 geoms
+    <model>/tf/<frame>                         Transform3D parent -> <frame> (static if fixed)
     world                      ViewCoordinates RIGHT_HAND_Z_UP (static)
-    world/geoms/<name>         MuJoCo geom shape (static) + Transform3D pose (per frame)
+    world/geoms/<name>         a geom given without a body frame (:meth:`log_geom_poses`)
     world/skin/<part>          Mesh3D skin (full mesh, or topology once + positions per frame)
     world/skeletons/points     Points3D skeleton points with their radii
     world/skeletons/segments   LineStrips3D skeleton segments
     world/contacts/points      Points3D contact-surface samples
     world/contacts/forces      Arrows3D contact reaction forces (scaled to metres)
+    world/xfrc/force           Arrows3D the force flesh writes to ``xfrc_applied``, at each
+                               body's centre of mass (scaled to metres)
+    world/xfrc/torque          Arrows3D its torque, at the same points (scaled to metres)
     plots/<key>                Scalars, e.g. ``plots/volume/total``
+
+Every spatial entity of flesh carries ``CoordinateFrame("world")``: an entity with no frame
+of its own would sit in an implicit frame unconnected to the body frames, and the viewer
+would not draw it beside them (checked in the 0.46 viewer).
 
 Timelines: ``frame`` (sequence, render frame index) and ``sim_time`` (duration, seconds).
 
@@ -50,6 +64,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from rerun.chunk import RrdReader
 
+from flesh.bodytree import BodyTree
 from flesh.errors import SpecError
 
 __all__ = [
@@ -60,6 +75,7 @@ __all__ = [
     "read_rrd",
     "read_rrd_colors",
     "read_rrd_components",
+    "read_rrd_transforms",
 ]
 
 _log = logging.getLogger(__name__)
@@ -96,6 +112,15 @@ FORCE_ARROW_RADIUS = 0.002
 SKELETON_SEGMENT_RADIUS = 0.003
 """Radius (m) of a drawn skeleton segment."""
 
+FORCE_COLOR = (0.95, 0.35, 0.1, 1.0)
+"""RGBA of the ``xfrc_applied`` force arrows."""
+
+TORQUE_COLOR = (0.2, 0.5, 0.95, 1.0)
+"""RGBA of the ``xfrc_applied`` torque arrows."""
+
+WORLD_FRAME = "world"
+"""The transform frame of the world body (``MjcfTree``'s name), that flesh's entities use."""
+
 
 @dataclass(frozen=True, eq=False)
 class GeomShape:
@@ -111,6 +136,11 @@ class GeomShape:
         rgba: (4,) float in [0, 1].
         vertices: (V, 3) float, metres, in the geom frame; meshes only.
         faces: (F, 3) int, indices into ``vertices``; meshes only.
+        path: entity path parts; None for ``world/geoms/<name>``.
+        frame: transform frame the geom lives in (its body's); None for a frame of its own,
+            ``geoms/<name>``, that :meth:`Recorder.log_geom_poses` moves.
+        pos: (3,) geom position in ``frame``, m, or None for the frame's origin.
+        quat: (4,) wxyz geom orientation in ``frame``, or None for identity.
     """
 
     name: str
@@ -119,6 +149,10 @@ class GeomShape:
     rgba: npt.ArrayLike = field(default_factory=lambda: np.array([0.5, 0.5, 0.5, 1.0]))
     vertices: npt.ArrayLike | None = None
     faces: npt.ArrayLike | None = None
+    path: tuple[str, ...] | None = None
+    frame: str | None = None
+    pos: npt.ArrayLike | None = None
+    quat: npt.ArrayLike | None = None
 
 
 def _rgba8(color: npt.ArrayLike | None, default: Sequence[float]) -> np.ndarray:
@@ -205,6 +239,7 @@ class Recorder:
         self._plot_groups: list[str] = []
         self._series_named: set[str] = set()
         self._camera: tuple[np.ndarray, np.ndarray] | None = None
+        self._framed: set[tuple[str, ...]] = {("world",)}
         if not enabled:
             return
         env = os.environ.get("RERUN", "").strip().lower()
@@ -218,7 +253,8 @@ class Recorder:
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         rec.save(self.path, default_blueprint=self._blueprint())
-        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, rr.CoordinateFrame(WORLD_FRAME),
+                static=True)
         self._rec = rec
 
     def set_camera(self, eye: npt.ArrayLike, target: npt.ArrayLike) -> None:
@@ -271,6 +307,15 @@ class Recorder:
             self.close()
         except Exception:  # noqa: BLE001 - never raise from a finalizer
             pass
+
+    def _world(self, path: str | Sequence[str]) -> list[str]:
+        """``path`` as parts, its ``CoordinateFrame("world")`` logged once (static)."""
+        parts = path.split("/") if isinstance(path, str) else list(path)
+        key = tuple(parts)
+        if key not in self._framed and self._rec is not None:
+            self._framed.add(key)
+            self._rec.log(parts, rr.CoordinateFrame(WORLD_FRAME), static=True)
+        return parts
 
     # -- time -------------------------------------------------------------------------------
 
@@ -326,15 +371,28 @@ class Recorder:
                         f"got [{f.min()}, {f.max()}]"
                     )
                 mesh = (v, f.astype(np.uint32))
-            checked.append((g.name, g.type, size, color, mesh))
+            path = list(g.path) if g.path is not None else ["world", "geoms", g.name]
+            pose = None
+            if g.pos is not None or g.quat is not None:
+                pos = _array(f"geom {g.name!r} pos", np.zeros(3) if g.pos is None else g.pos,
+                             (3,), np.float64)
+                quat = _array(f"geom {g.name!r} quat",
+                              np.array([1.0, 0, 0, 0]) if g.quat is None else g.quat, (4,),
+                              np.float64)
+                pose = rr.InstancePoses3D(translations=[pos],
+                                          quaternions=[rr.Quaternion(xyzw=_wxyz_to_xyzw(quat))])
+            frame = g.frame if g.frame is not None else f"geoms/{g.name}"
+            checked.append((path, frame, pose, g.type, size, color, mesh))
         if self._rec is None:
             return
-        for name, gtype, size, color, mesh in checked:
-            self._log_geom_shape(name, gtype, size, color, mesh)
+        for path, frame, pose, gtype, size, color, mesh in checked:
+            extra = [rr.CoordinateFrame(frame)] + ([pose] if pose is not None else [])
+            self._rec.log(path, *extra, static=True)
+            self._log_geom_shape(path, gtype, size, color, mesh)
 
     def _log_geom_shape(
         self,
-        name: str,
+        path: list[str],
         gtype: str,
         size: np.ndarray,
         color: np.ndarray,
@@ -342,7 +400,6 @@ class Recorder:
     ) -> None:
         """Log one checked geom shape (see :meth:`log_geoms_static`)."""
         assert self._rec is not None
-        path = ["world", "geoms", name]
         solid = rr.components.FillMode.Solid
         if gtype == "sphere":
             arch = rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=[color], fill_mode=solid)
@@ -379,6 +436,9 @@ class Recorder:
     def log_geom_poses(self, names: Sequence[str], pos: npt.ArrayLike, quat: npt.ArrayLike) -> None:
         """Log the world poses of geoms at the current time (Transform3D per geom).
 
+        For geoms given without a body frame (``GeomShape.frame`` None): moves the frame
+        ``geoms/<name>`` in ``world``. Geoms in body frames move with :meth:`log_body_poses`.
+
         Args:
             names: (G,) geom names, as given to :meth:`log_geoms_static`.
             pos: (G, 3) float, world-frame positions of the geom frames, metres.
@@ -395,8 +455,101 @@ class Recorder:
         for i, name in enumerate(names):
             self._rec.log(
                 ["world", "geoms", name],
-                rr.Transform3D(translation=p[i], quaternion=rr.Quaternion(xyzw=q[i])),
+                rr.Transform3D(translation=p[i], quaternion=rr.Quaternion(xyzw=q[i]),
+                               parent_frame=WORLD_FRAME, child_frame=f"geoms/{name}"),
             )
+
+    # -- the body tree ----------------------------------------------------------------------
+
+    def log_body_tree(self, tree: BodyTree, pos_rel: npt.ArrayLike, quat_rel: npt.ArrayLike
+                      ) -> None:
+        """Log the rigid model once: its root frame, its geoms, its fixed links (static).
+
+        Args:
+            tree: the body tree (:func:`flesh.bodytree.body_tree`).
+            pos_rel: (nbody, 3) each body's position in its parent's frame at rest, m.
+            quat_rel: (nbody, 4) wxyz orientations in the parent's frame at rest.
+
+        Raises:
+            SpecError: For wrong shapes or geoms (see :meth:`log_geoms_static`).
+        """
+        n = len(tree.frames)
+        p = _array("body pos_rel", pos_rel, (n, 3), np.float64)
+        q = _array("body quat_rel", quat_rel, (n, 4), np.float64)
+        shapes = [GeomShape(g.name, g.type, g.size, g.rgba, g.vertices, g.faces, path=g.path,
+                            frame=g.frame, pos=g.pos, quat=g.quat) for g in tree.geoms]
+        if self._rec is not None:
+            self._rec.log(tree.model, rr.CoordinateFrame(WORLD_FRAME), static=True)
+        self.log_geoms_static(shapes)
+        if self._rec is None:
+            return
+        for link in tree.links:
+            if link.moving:
+                continue
+            if link.body < 0:
+                t = rr.Transform3D(translation=[0.0, 0.0, 0.0],
+                                   quaternion=rr.Quaternion(xyzw=[0.0, 0.0, 0.0, 1.0]),
+                                   parent_frame=link.parent, child_frame=link.child)
+            else:
+                t = rr.Transform3D(translation=p[link.body],
+                                   quaternion=rr.Quaternion(xyzw=_wxyz_to_xyzw(q[link.body])),
+                                   parent_frame=link.parent, child_frame=link.child)
+            self._rec.log([tree.model, "tf", link.child], t, static=True)
+
+    def log_body_poses(self, tree: BodyTree, pos_rel: npt.ArrayLike, quat_rel: npt.ArrayLike
+                       ) -> None:
+        """Log the moving links of the body tree at the current time.
+
+        Args:
+            tree: the body tree given to :meth:`log_body_tree`.
+            pos_rel: (nbody, 3) each body's position in its parent's frame, m (rows of fixed
+                bodies are ignored).
+            quat_rel: (nbody, 4) wxyz orientations in the parent's frame.
+
+        Raises:
+            SpecError: For wrong shapes.
+        """
+        n = len(tree.frames)
+        p = _array("body pos_rel", pos_rel, (n, 3), np.float32)
+        q = _wxyz_to_xyzw(_array("body quat_rel", quat_rel, (n, 4), np.float32))
+        if self._rec is None:
+            return
+        for link in tree.links:
+            if link.moving:
+                self._rec.log(
+                    [tree.model, "tf", link.child],
+                    rr.Transform3D(translation=p[link.body],
+                                   quaternion=rr.Quaternion(xyzw=q[link.body]),
+                                   parent_frame=link.parent, child_frame=link.child),
+                )
+
+    def log_wrenches(self, points: npt.ArrayLike, wrenches: npt.ArrayLike, force_scale: float,
+                     torque_scale: float) -> None:
+        """Log the wrenches flesh writes to ``xfrc_applied`` as arrows at the bodies' centres of
+        mass (forces at ``world/xfrc/force``, torques at ``world/xfrc/torque``).
+
+        Args:
+            points: (B, 3) world centres of mass ``xipos``, m.
+            wrenches: (B, 6) ``[force N, torque N m]``, world frame.
+            force_scale: arrow length per newton, m/N.
+            torque_scale: arrow length per newton metre, m/(N m).
+
+        Raises:
+            SpecError: For wrong shapes or non-finite scales.
+        """
+        p = _array("wrench points", points, (None, 3), np.float32)
+        w = _array("wrenches", wrenches, (len(p), 6), np.float64)
+        if not (math.isfinite(force_scale) and math.isfinite(torque_scale)):
+            raise SpecError(f"wrench scales: expected finite floats, got {force_scale}, "
+                            f"{torque_scale}")
+        if self._rec is None:
+            return
+        radii = np.full(len(p), FORCE_ARROW_RADIUS, np.float32)
+        for key, vec, color in (("force", w[:, :3] * force_scale, FORCE_COLOR),
+                                ("torque", w[:, 3:] * torque_scale, TORQUE_COLOR)):
+            self._rec.log(self._world(["world", "xfrc", key]),
+                          rr.Arrows3D(origins=p, vectors=vec.astype(np.float32), radii=radii,
+                                      colors=np.tile(_rgba8(color, color), (len(p), 1))))
 
     # -- skins ------------------------------------------------------------------------------
 
@@ -437,7 +590,7 @@ class Recorder:
         if len(v) == 0 or len(f) == 0:
             v, f, n = np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint32), None
         self._rec.log(
-            ["world", "skin", part],
+            self._world(["world", "skin", part]),
             rr.Mesh3D.from_fields(
                 clear_unset=True,
                 vertex_positions=v,
@@ -469,7 +622,7 @@ class Recorder:
         if self._rec is None:
             return
         self._rec.log(
-            ["world", "skin", part],
+            self._world(["world", "skin", part]),
             rr.Mesh3D.from_fields(albedo_factor=_rgba8(color, DEFAULT_SKIN_COLOR)),
             static=True,
         )
@@ -507,7 +660,7 @@ class Recorder:
         )
         if self._rec is None:
             return
-        path = ["world", "skin", part]
+        path = self._world(["world", "skin", part])
         if len(v) == 0:
             # Empty surface: drop the triangles too so no index points past the vertices.
             # (Not needed while the topology is pending: none is on the timeline then.)
@@ -548,9 +701,9 @@ class Recorder:
         s = _array("skeleton segments", segments, (None, 2, 3), np.float32)
         if self._rec is None:
             return
-        self._rec.log("world/skeletons/points", rr.Points3D(p, radii=r))
+        self._rec.log(self._world("world/skeletons/points"), rr.Points3D(p, radii=r))
         self._rec.log(
-            "world/skeletons/segments",
+            self._world("world/skeletons/segments"),
             rr.LineStrips3D(s, radii=np.full(len(s), SKELETON_SEGMENT_RADIUS, np.float32)),
         )
 
@@ -576,11 +729,11 @@ class Recorder:
         if self._rec is None:
             return
         self._rec.log(
-            "world/contacts/points",
+            self._world("world/contacts/points"),
             rr.Points3D(p, radii=np.full(len(p), CONTACT_POINT_RADIUS, np.float32)),
         )
         self._rec.log(
-            "world/contacts/forces",
+            self._world("world/contacts/forces"),
             rr.Arrows3D(
                 origins=p,
                 vectors=(f * scale).astype(np.float32),
@@ -646,7 +799,9 @@ class Recorder:
             )
         return rrb.Blueprint(
             rrb.Horizontal(
-                rrb.Spatial3DView(origin="world", name="world", eye_controls=eye),
+                # origin "/": the model's tree and flesh's "world" entities side by side
+                rrb.Spatial3DView(origin="/", name="world", eye_controls=eye,
+                                  contents=["+ /**", "- /plots/**"]),
                 plots,
                 column_shares=[3, 2],
             ),
@@ -816,3 +971,40 @@ def read_rrd_colors(path: str | Path) -> dict[str, np.ndarray]:
                     dtype=np.uint8)
         for e, v in out.items()
     }
+
+
+def read_rrd_transforms(path: str | Path) -> dict[str, tuple[str, dict[int, np.ndarray]]]:
+    """Read the frame transforms (``Transform3D`` with parent and child frames) of a file.
+
+    Args:
+        path: The ``.rrd`` file.
+
+    Returns:
+        Child frame name to ``(parent frame, {frame: (7,) [tx, ty, tz, qw, qx, qy, qz]})``, a
+        static transform under the key :data:`STATIC`; translations in m, quaternions wxyz.
+
+    Raises:
+        FileNotFoundError: If the file does not exist.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"rrd file not found: {path}")
+    out: dict[str, tuple[str, dict[int, np.ndarray]]] = {}
+    for chunk in RrdReader(path).stream():
+        batch = chunk.to_record_batch()
+        if "Transform3D:child_frame" not in batch.schema.names:
+            continue
+        cols = {k: batch.column(f"Transform3D:{k}").to_pylist()
+                for k in ("child_frame", "parent_frame", "translation", "quaternion")}
+        frames = (batch.column("frame").to_pylist() if "frame" in batch.schema.names
+                  else [STATIC] * batch.num_rows)
+        for i in range(batch.num_rows):
+            child, parent = cols["child_frame"][i], cols["parent_frame"][i]
+            if not child or not parent:
+                continue
+            t = (cols["translation"][i] or [[0.0, 0.0, 0.0]])[0]
+            q = (cols["quaternion"][i] or [[0.0, 0.0, 0.0, 1.0]])[0]
+            key = STATIC if chunk.is_static else int(frames[i])
+            pose = np.array([*t, q[3], q[0], q[1], q[2]], dtype=np.float64)
+            out.setdefault(child[0], (parent[0], {}))[1][key] = pose
+    return out

@@ -21,6 +21,7 @@ import mujoco
 import numpy as np
 
 from flesh import coupling
+from flesh.bodytree import geom_color  # noqa: F401 - re-exported (tests, callers)
 from flesh.contact import Contact, ContactParams, ContactSolver, Material
 from flesh.deform import DeformParams
 from flesh.errors import FleshError, SimulationError, SpecError
@@ -582,30 +583,14 @@ class Simulation:
 
     # -- recording -----------------------------------------------------------------------
     def _record_static(self) -> None:
-        from flesh.record import GeomShape
+        from flesh import bodytree
 
-        m = self.model
-        shapes, ids = [], []
-        coated = set(self.scene.coated_geoms.tolist())
-        for g in range(m.ngeom):
-            t = coupling.GEOM_TYPE_NAMES.get(int(m.geom_type[g]))
-            rgba = geom_color(m, g)
-            if t in (None, "hfield", "sdf") or rgba[3] == 0:
-                continue
-            if g in coated:
-                continue  # the skin shows it
-            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
-            verts = faces = None
-            if t == "mesh":
-                mid = int(m.geom_dataid[g])
-                v0, nv = int(m.mesh_vertadr[mid]), int(m.mesh_vertnum[mid])
-                f0, nf = int(m.mesh_faceadr[mid]), int(m.mesh_facenum[mid])
-                verts, faces = m.mesh_vert[v0:v0 + nv], m.mesh_face[f0:f0 + nf]
-            shapes.append(GeomShape(name, t, m.geom_size[g].copy(), rgba, verts, faces))
-            ids.append(g)
-        self._rec_geom_ids = np.array(ids, dtype=np.int64)
-        self._rec_geom_names = [s.name for s in shapes]
-        self.recorder.log_geoms_static(shapes)
+        self.body_tree = bodytree.body_tree(
+            self.model, bodytree.model_name(self.model, self.scene.name),
+            skip_geoms=self.scene.coated_geoms)  # coated geoms: the skin shows them
+        xpos, xquat = coupling.body_poses(self.data)
+        self.recorder.log_body_tree(self.body_tree, *bodytree.relative_poses(
+            xpos, xquat, self.body_tree.parent, np.arange(self.model.nbody)))
         cam = self.scene.render.camera
         self.recorder.set_camera(*(cam if cam is not None else self.default_camera()))
 
@@ -627,9 +612,15 @@ class Simulation:
     def _record(self, r: FrameReport, meshes: dict) -> None:
         rec = self.recorder
         rec.set_time(r.frame, r.time)
-        if len(self._rec_geom_ids):
-            pos, quat = coupling.geom_poses(self.data, self._rec_geom_ids)
-            rec.log_geom_poses(self._rec_geom_names, pos, quat)
+        from flesh.bodytree import relative_poses
+
+        xpos, xquat = coupling.body_poses(self.data)
+        rec.log_body_poses(self.body_tree, *relative_poses(
+            xpos, xquat, self.body_tree.parent, np.arange(self.model.nbody)))
+        if len(self.owned_bodies):
+            com, wrench = coupling.body_wrenches(self.data, self.owned_bodies)
+            rec.log_wrenches(com, wrench, self._force_scale(), self._force_scale()
+                             / max(float(np.median(self.layer.e)), 1e-9))
         for name, mesh in meshes.items():
             if self.skin_kind == "tracked":
                 if name not in self._topology_logged:
@@ -713,16 +704,6 @@ class Simulation:
         s.max_force = max(s.max_force, self._frame_force)
         s.max_friction = max(s.max_friction, self._frame_friction)
         s.max_slip = max(s.max_slip, self._frame_slip)
-
-
-def geom_color(model: mujoco.MjModel, g: int) -> np.ndarray:
-    """The RGBA MuJoCo draws geom g with: its material's when it has one, else its own.
-
-    MuJoCo's compiler has already resolved default classes into ``geom_rgba``,
-    ``geom_matid`` and ``mat_rgba``.
-    """
-    mat = int(model.geom_matid[g])
-    return (model.mat_rgba[mat] if mat >= 0 else model.geom_rgba[g]).astype(float)
 
 
 def _component(track, index):

@@ -27,6 +27,16 @@ def _record(name, tmp_path, frames=1):
     return sim, read_rrd_colors(path)
 
 
+def _geom_path(sim, geom):
+    """The entity path Rerun's own MJCF loader gives ``geom`` (the recording uses it)."""
+    from rerun.mjcf import MjcfTree
+
+    tree = MjcfTree.from_file_path(sim.scene.xml_path)
+    paths = [p for b in tree.bodies() for p in tree.get_visual_geometry_paths(b)]
+    (path,) = [p for p in paths if p.rsplit("/", 1)[1] == geom]
+    return path.lstrip("/")
+
+
 def test_character_floor_has_its_material_colour_not_the_default_class(tmp_path):
     """The character's default class gives every geom rgba 0.8 0.6 0.5 0.25; the floor's
     material (mat_rgba) is what MuJoCo draws it with, and so must the recording."""
@@ -35,7 +45,7 @@ def test_character_floor_has_its_material_colour_not_the_default_class(tmp_path)
     g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
     assert m.geom_matid[g] >= 0
     assert not np.allclose(m.geom_rgba[g], m.mat_rgba[m.geom_matid[g]])  # the pitfall
-    fill = colors["world/geoms/floor"][0]  # the plane's box (alpha capped: translucent)
+    fill = colors[_geom_path(sim, "floor")][0]  # the plane's box (alpha capped: translucent)
     want = _rgba8(m.mat_rgba[m.geom_matid[g]])
     assert np.array_equal(fill[:3], want[:3])
     # the skin: the TOML gives no colour, the recorder's default
@@ -49,7 +59,7 @@ def test_block_prop_has_its_geom_colour(tmp_path):
     m = sim.model
     g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "ball")
     assert m.geom_matid[g] < 0
-    assert np.array_equal(colors["world/geoms/ball"][0], _rgba8(m.geom_rgba[g]))
+    assert np.array_equal(colors[_geom_path(sim, "ball")][0], _rgba8(m.geom_rgba[g]))
     assert np.array_equal(geom_color(m, g), m.geom_rgba[g])
 
 
