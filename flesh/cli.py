@@ -94,7 +94,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--fps", type=float, help="render rate in frames per second")
     run.add_argument("--out", default="flesh.rrd", help="Rerun recording (default flesh.rrd)")
     run.add_argument("--export", metavar="DIR", help="write each frame's skins to DIR")
-    run.add_argument("--format", default="ply", choices=("ply", "glb", "obj"),
+    run.add_argument("--format", default="ply", choices=("ply", "glb", "obj", "usd"),
                      help="mesh export format (default ply)")
     run.add_argument("--summary", metavar="FILE.json", help="also write the summary as JSON")
     run.add_argument("--track", metavar="FILE", action="append", default=[],

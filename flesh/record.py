@@ -13,7 +13,9 @@ own entities sit beside it in the frame ``world``::
     <model>                                    CoordinateFrame "world" (static)
     <model>/visual_geometries/<body>/<geom>    geom shape in frame <body> (static)
     <model>/collision_geometries/<type>/<body>/<geom>   the same for group-3 geoms
-    <model>/tf/<frame>                         Transform3D parent -> <frame> (static if fixed)
+    <model>/tf_fixed/<frame>                   Transform3D parent -> <frame>, fixed link (static)
+    <model>/tf                                 Transform3D rows parent -> <frame> of the moving
+                                               links, all in one chunk per frame
     world                      ViewCoordinates RIGHT_HAND_Z_UP (static)
     world/geoms/<name>         a geom given without a body frame (:meth:`log_geom_poses`)
     world/skin/<part>          Mesh3D skin (full mesh, or topology once + positions per frame)
@@ -21,9 +23,9 @@ own entities sit beside it in the frame ``world``::
     world/skeletons/segments   LineStrips3D skeleton segments
     world/contacts/points      Points3D contact-surface samples
     world/contacts/forces      Arrows3D contact reaction forces (scaled to metres)
-    world/xfrc/force           Arrows3D the force flesh writes to ``xfrc_applied``, at each
-                               body's centre of mass (scaled to metres)
-    world/xfrc/torque          Arrows3D its torque, at the same points (scaled to metres)
+    world/xfrc                 Arrows3D the wrenches flesh writes to ``xfrc_applied``, at each
+                               body's centre of mass: B force arrows, then B torque arrows
+                               (scaled to metres; colours FORCE_COLOR, TORQUE_COLOR)
     plots/<key>                Scalars, e.g. ``plots/volume/total``
 
 Every spatial entity of flesh carries ``CoordinateFrame("world")``: an entity with no frame
@@ -240,6 +242,8 @@ class Recorder:
         self._series_named: set[str] = set()
         self._camera: tuple[np.ndarray, np.ndarray] | None = None
         self._framed: set[tuple[str, ...]] = {("world",)}
+        self._time: tuple[int, float] | None = None
+        self._wrenches_idle = False  # the last wrenches logged were all zero
         if not enabled:
             return
         env = os.environ.get("RERUN", "").strip().lower()
@@ -328,6 +332,7 @@ class Recorder:
         """
         if self._rec is None:
             return
+        self._time = (int(frame), float(sim_time))
         self._rec.set_time("frame", sequence=int(frame))
         self._rec.set_time("sim_time", duration=float(sim_time))
 
@@ -342,17 +347,19 @@ class Recorder:
             geoms: The geoms to draw.
 
         Raises:
-            SpecError: For an unknown type, a wrong size, rgba or mesh array, or a duplicate
-                or empty name.
+            SpecError: For an unknown type, a wrong size, rgba or mesh array, an empty name,
+                or two geoms at one entity path.
         """
-        seen: set[str] = set()
+        seen: set[tuple] = set()
         checked = []
         for g in geoms:
             if not g.name:
                 raise SpecError(f"GeomShape.name: expected a non-empty name, got {g.name!r}")
-            if g.name in seen:
-                raise SpecError(f"GeomShape.name: expected unique names, got {g.name!r} twice")
-            seen.add(g.name)
+            key = tuple(g.path) if g.path is not None else (g.name,)
+            if key in seen:  # names repeat across bodies (geom_0), entity paths may not
+                raise SpecError(f"GeomShape: expected unique entity paths, got {g.name!r} "
+                                f"at {'/'.join(key)} twice")
+            seen.add(key)
             if g.type not in GEOM_TYPES:
                 raise SpecError(f"geom {g.name!r}: expected type in {GEOM_TYPES}, got {g.type!r}")
             size = _array(f"geom {g.name!r} size", g.size, (3,), np.float64)
@@ -494,7 +501,7 @@ class Recorder:
                 t = rr.Transform3D(translation=p[link.body],
                                    quaternion=rr.Quaternion(xyzw=_wxyz_to_xyzw(q[link.body])),
                                    parent_frame=link.parent, child_frame=link.child)
-            self._rec.log([tree.model, "tf", link.child], t, static=True)
+            self._rec.log([tree.model, "tf_fixed", link.child], t, static=True)
 
     def log_body_poses(self, tree: BodyTree, pos_rel: npt.ArrayLike, quat_rel: npt.ArrayLike
                        ) -> None:
@@ -512,21 +519,28 @@ class Recorder:
         n = len(tree.frames)
         p = _array("body pos_rel", pos_rel, (n, 3), np.float32)
         q = _wxyz_to_xyzw(_array("body quat_rel", quat_rel, (n, 4), np.float32))
-        if self._rec is None:
+        if self._rec is None or self._time is None:
             return
-        for link in tree.links:
-            if link.moving:
-                self._rec.log(
-                    [tree.model, "tf", link.child],
-                    rr.Transform3D(translation=p[link.body],
-                                   quaternion=rr.Quaternion(xyzw=q[link.body]),
-                                   parent_frame=link.parent, child_frame=link.child),
-                )
+        links = [k for k in tree.links if k.moving]
+        if not links:
+            return
+        b = np.array([k.body for k in links])
+        # one chunk for all moving links (a row each, all at this time): a log call per link
+        # cost a chunk of about 2 kB of headers each per frame in the file
+        self._rec.send_columns(
+            f"{rr.escape_entity_path_part(tree.model)}/tf",
+            indexes=[rr.TimeColumn("frame", sequence=np.full(len(b), self._time[0])),
+                     rr.TimeColumn("sim_time", duration=np.full(len(b), self._time[1]))],
+            columns=rr.Transform3D.columns(translation=p[b], quaternion=q[b],
+                                           parent_frame=[k.parent for k in links],
+                                           child_frame=[k.child for k in links]),
+        )
 
     def log_wrenches(self, points: npt.ArrayLike, wrenches: npt.ArrayLike, force_scale: float,
                      torque_scale: float) -> None:
         """Log the wrenches flesh writes to ``xfrc_applied`` as arrows at the bodies' centres of
-        mass (forces at ``world/xfrc/force``, torques at ``world/xfrc/torque``).
+        mass at ``world/xfrc``: the B force arrows, then the B torque arrows. All-zero
+        wrenches after all-zero wrenches are not logged again (the view stays empty).
 
         Args:
             points: (B, 3) world centres of mass ``xipos``, m.
@@ -544,12 +558,18 @@ class Recorder:
                             f"{torque_scale}")
         if self._rec is None:
             return
-        radii = np.full(len(p), FORCE_ARROW_RADIUS, np.float32)
-        for key, vec, color in (("force", w[:, :3] * force_scale, FORCE_COLOR),
-                                ("torque", w[:, 3:] * torque_scale, TORQUE_COLOR)):
-            self._rec.log(self._world(["world", "xfrc", key]),
-                          rr.Arrows3D(origins=p, vectors=vec.astype(np.float32), radii=radii,
-                                      colors=np.tile(_rgba8(color, color), (len(p), 1))))
+        idle = not np.any(w)
+        if idle and self._wrenches_idle:
+            return  # nothing applied, and the viewer already shows nothing: no chunk
+        self._wrenches_idle = idle
+        # force then torque arrows in one batch (one chunk per frame, not two)
+        vec = np.concatenate([w[:, :3] * force_scale, w[:, 3:] * torque_scale])
+        colors = np.concatenate([np.tile(_rgba8(FORCE_COLOR, FORCE_COLOR), (len(p), 1)),
+                                 np.tile(_rgba8(TORQUE_COLOR, TORQUE_COLOR), (len(p), 1))])
+        self._rec.log(self._world(["world", "xfrc"]),
+                      rr.Arrows3D(origins=np.concatenate([p, p]), vectors=vec.astype(np.float32),
+                                  radii=np.full(2 * len(p), FORCE_ARROW_RADIUS, np.float32),
+                                  colors=colors))
 
     # -- skins ------------------------------------------------------------------------------
 

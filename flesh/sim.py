@@ -25,6 +25,7 @@ from flesh.bodytree import geom_color  # noqa: F401 - re-exported (tests, caller
 from flesh.contact import Contact, ContactParams, ContactSolver, Material
 from flesh.deform import DeformParams
 from flesh.errors import FleshError, SimulationError, SpecError
+from flesh.export import EXPORT_FORMATS
 from flesh.polygonize import TrackedSkin, skin_part
 from flesh.scene import Scene
 from flesh.skin_quality import SkinQuality, measure
@@ -35,7 +36,6 @@ from flesh.volume import LocalVolumes, VolumeController
 
 log = logging.getLogger(__name__)
 
-EXPORT_FORMATS = ("ply", "glb", "obj")
 MAX_COORD = 1e10  # m: MuJoCo's mjMAXVAL, beyond which it resets a diverged state
 WATCHDOG_EXTENTS = 10.0  # energy watchdog: the whole mass lifted by, or moving at (per
 # second), this many model extents is far beyond what any bundled input injects
@@ -144,8 +144,18 @@ class Simulation:
             raise SpecError(f"export format must be one of {EXPORT_FORMATS}, got {export_format!r}")
         self.export_dir = Path(export_dir) if export_dir is not None else None
         self.export_format = export_format
+        from flesh import bodytree
+
+        # the rigid side as outputs show it (names of rerun.mjcf.MjcfTree); coated geoms: the
+        # skin shows them
+        self.body_tree = bodytree.body_tree(self.model, bodytree.model_name(
+            self.model, scene.name), skip_geoms=scene.coated_geoms)
+        self.exporter = None
         if self.export_dir is not None:
-            self.export_dir.mkdir(parents=True, exist_ok=True)
+            from flesh.export import open_exporter
+
+            self.exporter = open_exporter(self.export_dir, export_format, self.body_tree,
+                                          self.fps, scene.render.color)
 
         # tracks: MJCF keys, track files, visemes, a motion clip (names resolved once, here)
         tracks = dict(scene.tracks)
@@ -520,13 +530,27 @@ class Simulation:
             report.skin = self._last_skin
         if self.recorder is not None:
             self._record(report, meshes)
-        if self.export_dir is not None:
-            for name, mesh in meshes.items():
-                if len(mesh.faces):
-                    mesh.export(self.export_dir / f"{name}_{self.frame:05d}.{self.export_format}")
+        if self.exporter is not None:
+            self.exporter.frame(self.frame, self.skin_frames(meshes),
+                                *coupling.body_poses(self.data))
         self._summarise(report)
         self.frame += 1
         return report
+
+    def skin_frames(self, meshes: dict) -> dict:
+        """The skins of this frame for the exporters: part -> :class:`flesh.export.SkinFrame`."""
+        from flesh.export import SkinFrame
+
+        fixed = self.skin_kind == "tracked"
+        return {name: SkinFrame(m.vertices, m.faces,
+                                self.skins[name].normals if fixed else
+                                (m.vertex_normals if len(m.faces) else None), fixed)
+                for name, m in meshes.items()}
+
+    def close(self) -> None:
+        """Finish the outputs that are written at the end of a run (the USD stage)."""
+        if self.exporter is not None:
+            self.exporter.close()
 
     def _contact_potential(self) -> float:
         """Elastic energy stored in the contacts, J: sum_k A_k P (f_k - c)^2 / (2 k), the
@@ -585,9 +609,6 @@ class Simulation:
     def _record_static(self) -> None:
         from flesh import bodytree
 
-        self.body_tree = bodytree.body_tree(
-            self.model, bodytree.model_name(self.model, self.scene.name),
-            skip_geoms=self.scene.coated_geoms)  # coated geoms: the skin shows them
         xpos, xquat = coupling.body_poses(self.data)
         self.recorder.log_body_tree(self.body_tree, *bodytree.relative_poses(
             xpos, xquat, self.body_tree.parent, np.arange(self.model.nbody)))
@@ -691,6 +712,7 @@ class Simulation:
             self._summarise_failure(str(exc))
         finally:
             self.summary.wall_time = time.perf_counter() - t0
+            self.close()
         return self.summary
 
     def _summarise_failure(self, message: str) -> None:

@@ -130,18 +130,18 @@ def test_xfrc_applied_is_drawn_at_each_bodys_centre_of_mass(block_run):
     assert any(np.any(st[3][owned] != 0) for st in states)  # the ball presses on the block
     rows = {}
     for chunk in RrdReader(path).stream():
-        if chunk.entity_path.startswith("/world/xfrc/") and not chunk.is_static:
+        if chunk.entity_path == "/world/xfrc" and not chunk.is_static:
             batch = chunk.to_record_batch()
             for fr, o, v in zip(batch.column("frame").to_pylist(),
                                 batch.column("Arrows3D:origins").to_pylist(),
                                 batch.column("Arrows3D:vectors").to_pylist(), strict=True):
                 if o is not None:
-                    rows[(chunk.entity_path.rsplit("/", 1)[1], fr)] = (np.array(o), np.array(v))
+                    rows[fr] = (np.array(o), np.array(v))
     scale = sim._force_scale()
     tscale = scale / float(np.median(sim.layer.e))
     for k, (_, _, xipos, xfrc) in enumerate(states):
-        origins, force = rows[("force", k)]
-        _, torque = rows[("torque", k)]
-        assert np.allclose(origins, xipos[owned], atol=1e-6)
+        origins, vectors = rows[k]  # B force arrows, then B torque arrows
+        force, torque = vectors[:len(owned)], vectors[len(owned):]
+        assert np.allclose(origins, np.concatenate([xipos[owned]] * 2), atol=1e-6)
         assert np.allclose(force, xfrc[owned, :3] * scale, rtol=1e-5, atol=1e-7)
         assert np.allclose(torque, xfrc[owned, 3:] * tscale, rtol=1e-5, atol=1e-7)

@@ -73,7 +73,7 @@ def test_recording_holds_every_entity_for_every_frame(dropped_ball):
     got = read_rrd(path)
     # the floor is a static shape in the world body's frame (MjcfTree's path), logged once
     assert got["ball/visual_geometries/world/floor"] == set()
-    need = ["world/skin/ball", "world/skeletons/points", "world/xfrc/force",
+    need = ["world/skin/ball", "world/skeletons/points",
             "world/contacts/points", "world/contacts/forces", "plots/volume/total",
             "plots/volume/ball", "plots/force/max", "plots/energy/kinetic"]
     for entity in need:
