@@ -1,7 +1,9 @@
 """The ``flesh`` command: run scenes, list them, write auto-coat descriptions.
 
-    flesh run [SCENE] [--duration S | --frames N] [--fps F] [--out FILE.rrd]
-              [--export DIR] [--summary FILE.json] [--track FILE] [--skin KIND]
+    flesh run [SCENE] [--duration S | --frames N] [--fps F] [--out FILE.rrd] [--no-record]
+              [--spawn] [--connect ADDR] [--serve]
+              [--export DIR [--format ply|obj|glb|usd]] [--summary FILE.json]
+              [--track FILE] [--skin KIND]
     flesh scenes
     flesh coat MODEL.xml [-o FILE.toml]
     flesh batch PLAN.toml [--engine local|ray] [--workers N] [--address ADDR] [--resume]
@@ -93,6 +95,14 @@ def _parser() -> argparse.ArgumentParser:
     length.add_argument("--frames", type=int, help="number of rendered frames")
     run.add_argument("--fps", type=float, help="render rate in frames per second")
     run.add_argument("--out", default="flesh.rrd", help="Rerun recording (default flesh.rrd)")
+    run.add_argument("--no-record", action="store_true", help="write no recording file")
+    run.add_argument("--spawn", action="store_true", help="start a Rerun viewer and stream to it")
+    run.add_argument("--connect", metavar="ADDR",
+                     help="stream to a running Rerun viewer or server (HOST:PORT or a "
+                          "rerun+http:// URL)")
+    run.add_argument("--serve", action="store_true",
+                     help="serve the run to a browser viewer (the URL is printed); after the "
+                          "run, keep serving until Ctrl-C")
     run.add_argument("--export", metavar="DIR", help="write each frame's skins to DIR")
     run.add_argument("--format", default="ply", choices=("ply", "glb", "obj", "usd"),
                      help="mesh export format (default ply)")
@@ -317,7 +327,8 @@ def _kernels_cold() -> bool:
 def _run(args, interrupt) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     _check_numbers(args)
-    _check_output_file(args.out, "--out")
+    if not args.no_record:
+        _check_output_file(args.out, "--out")
     if args.summary:
         _check_output_file(args.summary, "--summary")
     if args.export:
@@ -329,18 +340,31 @@ def _run(args, interrupt) -> int:
     from flesh.summary import RunSummary
 
     out = Path(args.out)
-    recorder = Recorder(out)
+    recorder = Recorder(None if args.no_record else out, spawn=args.spawn,
+                        connect=args.connect, serve=args.serve)
+    for url in recorder.urls:
+        print(f"flesh: streaming to {url}", file=sys.stderr)
     state = {"summary": RunSummary(Path(args.scene or "character").stem)}
-    recording = str(out) if recorder.enabled else None
+    recording = str(out) if recorder.enabled and not args.no_record else None
 
     def finish() -> int:
-        recorder.close()
         summary = state["summary"]
-        summary.recording = recording
-        _print_summary(summary)
+        serving = args.serve and recorder.enabled and summary.stopped is None
+        if not serving:
+            recorder.close()
+        _print_summary(summary, recording, args.no_record)
         if args.summary:
             Path(args.summary).write_text(json.dumps(summary.as_dict(), indent=2,
                                                      default=float), encoding="utf-8")
+        if serving and interrupt is not None:
+            recorder.flush()
+            print(f"flesh: run finished; still serving at {recorder.urls[-1]} (Ctrl-C stops)",
+                  file=sys.stderr)
+            while interrupt.signum is None:
+                signal.pause()
+            recorder.close()
+            return 0
+        recorder.close()
         if summary.stopped == "interrupted":
             print(f"flesh: interrupted; recording closed with {summary.frames} frames in {out}",
                   file=sys.stderr)
@@ -403,7 +427,7 @@ def _run(args, interrupt) -> int:
     return finish()
 
 
-def _print_summary(s) -> None:
+def _print_summary(s, recording=None, no_record=False) -> None:
     rows = [
         ("scene", f"{s.scene} ({s.scene_file})" if s.scene_file else s.scene),
         ("frames", f"{s.frames}"),
@@ -418,7 +442,9 @@ def _print_summary(s) -> None:
         ("MuJoCo warnings", f"{s.warnings}"),
     ]
     rows += [(f"volume drift {k}", f"{100 * v:.2f} %") for k, v in s.volume_drift.items()]
-    rows.append(("recording", s.recording or "(disabled: RERUN=off)"))
+    s.recording = recording
+    rows.append(("recording", s.recording or ("(none: --no-record)" if no_record
+                                              else "(disabled: RERUN=off)")))
     w = max(len(k) for k, _ in rows)
     for k, v in rows:
         print(f"{k:<{w}}  {v}")

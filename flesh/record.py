@@ -55,6 +55,8 @@ from __future__ import annotations
 import logging
 import math
 import os
+import shutil
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -88,6 +90,15 @@ GEOM_TYPES = ("plane", "sphere", "capsule", "ellipsoid", "box", "cylinder", "mes
 _RERUN_OFF = ("0", "false", "off", "no")
 """Values of the ``RERUN`` environment variable that disable Rerun (the SDK's own parsing);
 checked before creating a stream, since a disabled stream warns on stderr when dropped."""
+
+SPAWN_PORT = 9876
+"""Port of a viewer ``--spawn`` starts (Rerun's default)."""
+
+SERVE_PORT = 9876
+"""gRPC port ``--serve`` listens on (Rerun's default)."""
+
+WEB_PORT = 9090
+"""Port of the web viewer ``--serve`` starts (Rerun's default)."""
 
 STATIC = -1
 """Frame value :func:`read_rrd_components` reports for a static component."""
@@ -213,16 +224,50 @@ class _Topology:
     pending: bool = True  # triangle indices not yet logged on the timeline
 
 
+def grpc_url(address: str) -> str:
+    """A Rerun gRPC URL from ``HOST:PORT``, ``PORT`` or a full ``rerun+http://...`` URL.
+
+    Raises:
+        SpecError: For an address that is none of these.
+    """
+    a = address.strip()
+    if a.startswith(("rerun://", "rerun+http://", "rerun+https://")):
+        return a
+    host, _, port = a.rpartition(":")
+    if not port.isdigit() or not 0 < int(port) < 65536:
+        raise SpecError(f"--connect: expected HOST:PORT, PORT or rerun+http://HOST:PORT/proxy, "
+                        f"got {address!r}")
+    return f"rerun+http://{host or '127.0.0.1'}:{int(port)}/proxy"
+
+
+def viewer_unavailable() -> str | None:
+    """Why a native Rerun viewer cannot be spawned here (no display, no ``rerun`` binary), or
+    None when it can."""
+    if shutil.which("rerun") is None:
+        return "the rerun viewer binary is not on PATH (it comes with the rerun-sdk wheel)"
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                 or os.environ.get("WAYLAND_DISPLAY")):
+        return "no display to open a viewer on (DISPLAY and WAYLAND_DISPLAY are unset)"
+    return None
+
+
 class Recorder:
-    """Writes a flesh simulation to a Rerun ``.rrd`` file (no viewer).
+    """Writes a flesh simulation to a Rerun ``.rrd`` file and/or streams it to a viewer.
 
     Usable as a context manager; leaving the block (also by an exception) closes the file so
     that everything logged up to the last good frame is kept and readable.
 
     Args:
-        path: Destination ``.rrd`` file; its folder is created if missing.
+        path: Destination ``.rrd`` file (its folder is created if missing), or None for no file.
         application_id: Rerun application id stored in the file.
-        enabled: If False, every method is a no-op and no file is written.
+        enabled: If False, every method is a no-op and nothing is written or streamed.
+        spawn: Start a native Rerun viewer (port :data:`SPAWN_PORT`) and stream to it.
+        connect: Stream to a running viewer or server at this address (:func:`grpc_url`).
+        serve: Serve the stream over gRPC (port :data:`SERVE_PORT`) and a web viewer
+            connected to it (port :data:`WEB_PORT`); :attr:`urls` says where.
+
+    Attributes:
+        urls: Where the stream goes, besides the file (viewer or server URLs).
 
     Example:
         >>> with Recorder("out.rrd") as rec:  # doctest: +SKIP
@@ -233,9 +278,11 @@ class Recorder:
     """
 
     def __init__(
-        self, path: str | Path, application_id: str = "flesh", enabled: bool = True
+        self, path: str | Path | None, application_id: str = "flesh", enabled: bool = True,
+        *, spawn: bool = False, connect: str | None = None, serve: bool = False,
     ) -> None:
-        self.path = Path(path)
+        self.path = Path(path) if path is not None else None
+        self.urls: list[str] = []
         self._rec: rr.RecordingStream | None = None
         self._topology: dict[str, _Topology] = {}
         self._plot_groups: list[str] = []
@@ -246,6 +293,10 @@ class Recorder:
         self._wrenches_idle = False  # the last wrenches logged were all zero
         if not enabled:
             return
+        url = grpc_url(connect) if connect is not None else None
+        if spawn and (why := viewer_unavailable()) is not None:
+            raise SpecError(f"--spawn: cannot start a Rerun viewer: {why}; use --serve (a "
+                            "browser viewer) or --connect ADDR (a viewer running elsewhere)")
         env = os.environ.get("RERUN", "").strip().lower()
         rec = None if env in _RERUN_OFF else rr.RecordingStream(application_id)
         if rec is None or not rec.is_enabled():
@@ -255,8 +306,25 @@ class Recorder:
                 self.path,
             )
             return
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        rec.save(self.path, default_blueprint=self._blueprint())
+        sinks: list = []
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            sinks.append(rr.FileSink(str(self.path)))
+        if spawn:
+            rr.spawn(port=SPAWN_PORT, connect=False, recording=rec)
+            self.urls.append(f"rerun+http://127.0.0.1:{SPAWN_PORT}/proxy")
+            sinks.append(rr.GrpcSink(self.urls[-1]))
+        if url is not None:
+            self.urls.append(url)
+            sinks.append(rr.GrpcSink(url))
+        if serve:
+            sinks.append(rr.GrpcServerSink(port=SERVE_PORT))
+            grpc = f"rerun+http://127.0.0.1:{SERVE_PORT}/proxy"
+            rr.serve_web_viewer(web_port=WEB_PORT, open_browser=False, connect_to=grpc)
+            self.urls.append(f"http://127.0.0.1:{WEB_PORT}/?url={grpc}")
+        if not sinks:
+            return
+        rec.set_sinks(*sinks, default_blueprint=self._blueprint())
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, rr.CoordinateFrame(WORLD_FRAME),
                 static=True)
         self._rec = rec
@@ -283,6 +351,11 @@ class Recorder:
     def enabled(self) -> bool:
         """True while the recorder writes to its file (False if disabled or closed)."""
         return self._rec is not None
+
+    def flush(self) -> None:
+        """Send everything logged so far to the file and the viewers (the stream stays open)."""
+        if self._rec is not None:
+            self._rec.flush()
 
     def close(self) -> None:
         """Flush everything logged and close the file. Safe to call twice or after an error."""
