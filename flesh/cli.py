@@ -3,7 +3,7 @@
     flesh run [SCENE] [--duration S | --frames N] [--fps F] [--out FILE.rrd] [--no-record]
               [--spawn] [--connect ADDR] [--serve]
               [--export DIR [--format ply|obj|glb|usd]] [--summary FILE.json]
-              [--track FILE] [--skin KIND]
+              [--track FILE] [--skin KIND] [--mesh FILE]
     flesh scenes
     flesh coat MODEL.xml [-o FILE.toml]
     flesh batch PLAN.toml [--engine local|ray] [--workers N] [--address ADDR] [--resume]
@@ -110,6 +110,10 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--track", metavar="FILE", action="append", default=[],
                      help="extra track file (CSV/JSON channels, or a viseme JSON); repeatable")
     run.add_argument("--skin", choices=("tracked", "marching_cubes"), help="skin kind")
+    run.add_argument("--mesh", metavar="FILE",
+                     help="an artist mesh (OBJ/GLB/PLY, rest pose) worn over the layer's only "
+                          "part, instead of [render].mesh (e.g. the bundled "
+                          "character_body.obj)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     sub.add_parser("scenes", help="list the bundled scenes")
@@ -262,6 +266,16 @@ def _print_batch(rows) -> None:
             print(f"flesh: {r['run']}: {r['status']}: {r['reason']}", file=sys.stderr)
 
 
+def _mesh_path(arg):
+    """``--mesh``: a file, else the name of a mesh bundled with the scenes."""
+    if arg is None or Path(arg).is_file():
+        return arg
+    from flesh.scene import bundled_scenes
+
+    bundled = Path(next(iter(bundled_scenes().values()))).parent / arg
+    return bundled if bundled.is_file() else arg  # a missing file: load_artist_mesh says so
+
+
 def _load_with_tracks(scene_arg, track_files):
     from flesh.scene import DEFAULT_SCENE, load_scene, with_track_files
 
@@ -399,7 +413,8 @@ def _run(args, interrupt) -> int:
             raise _ArgError(f"flesh run: --fps must be at most the physics rate 1/timestep = "
                             f"{rate:g} of {scene.xml_path}, got {args.fps:g}")
         sim = Simulation(scene, fps=args.fps, recorder=recorder, export_dir=args.export,
-                         export_format=args.format, skin=args.skin)
+                         export_format=args.format, skin=args.skin,
+                         mesh=_mesh_path(args.mesh))
         frames = args.frames
         if frames is None:  # frame k renders at (k + 1) / fps
             frames = max(1, round((args.duration or scene.duration) * sim.fps))

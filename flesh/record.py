@@ -694,7 +694,8 @@ class Recorder:
         )
 
     def log_skin_topology(
-        self, part: str, faces: npt.ArrayLike, color: npt.ArrayLike | None = None
+        self, part: str, faces: npt.ArrayLike, color: npt.ArrayLike | None = None,
+        uv: npt.ArrayLike | None = None, texture: npt.ArrayLike | None = None,
     ) -> None:
         """Set the fixed topology of a tracked skin; positions come from :meth:`log_skin_positions`.
 
@@ -705,6 +706,9 @@ class Recorder:
             part: Skin part name.
             faces: (F, 3) int, counter-clockwise seen from outside.
             color: (4,) RGBA in [0, 1] (or uint8), or None for :data:`DEFAULT_SKIN_COLOR`.
+            uv: (V, 2) float texture coordinates of an artist mesh (OBJ/USD convention: v
+                up from the image's bottom), or None; logged once (static).
+            texture: (H, W, 3|4) uint8 base-colour image for ``uv``, or None.
 
         Raises:
             SpecError: For a wrong shape or negative indices.
@@ -712,11 +716,25 @@ class Recorder:
         f = _faces(part, faces, None)
         nvert = int(f.max()) + 1 if len(f) else 0
         self._topology[part] = _Topology(faces=f, nvert=nvert)
+        st = None if uv is None else _array(f"skin {part!r} uv", uv, (None, 2), np.float32)
+        if st is not None and len(st) < nvert:
+            raise SpecError(f"skin {part!r} uv: expected at least {nvert} rows, got {len(st)}")
+        tex = None if texture is None else np.ascontiguousarray(texture, dtype=np.uint8)
+        if tex is not None and (tex.ndim != 3 or tex.shape[2] not in (3, 4)):
+            raise SpecError(f"skin {part!r} texture: expected (H, W, 3|4), got {tex.shape}")
         if self._rec is None:
             return
+        extra = {}
+        if st is not None:  # Rerun's texture origin is the top left corner
+            extra["vertex_texcoords"] = np.column_stack([st[:, 0], 1.0 - st[:, 1]])
+        if tex is not None:
+            extra["albedo_texture_buffer"] = tex.tobytes()
+            extra["albedo_texture_format"] = rr.components.ImageFormat(
+                width=tex.shape[1], height=tex.shape[0],
+                color_model="RGBA" if tex.shape[2] == 4 else "RGB", channel_datatype="U8")
         self._rec.log(
             self._world(["world", "skin", part]),
-            rr.Mesh3D.from_fields(albedo_factor=_rgba8(color, DEFAULT_SKIN_COLOR)),
+            rr.Mesh3D.from_fields(albedo_factor=_rgba8(color, DEFAULT_SKIN_COLOR), **extra),
             static=True,
         )
 

@@ -107,11 +107,14 @@ class Simulation:
         export_format: ``"ply"``, ``"glb"`` or ``"obj"``.
         skin: ``"tracked"`` or ``"marching_cubes"`` (default the scene's).
         resolution: marching-cubes resolution (default the scene's).
+        mesh: an artist mesh for the layer's only part (default the scene's
+            ``[render].mesh``); implies a tracked skin.
     """
 
     def __init__(self, scene: Scene, *, fps: float | None = None, recorder=None,
                  export_dir: str | Path | None = None, export_format: str = "ply",
-                 skin: str | None = None, resolution: int | None = None):
+                 skin: str | None = None, resolution: int | None = None,
+                 mesh: str | Path | None = None):
         self.scene = scene
         self.model = scene.model
         self.data = mujoco.MjData(self.model)
@@ -125,7 +128,8 @@ class Simulation:
                             f"most the physics rate 1/timestep), got {self.fps:g}")
         # nominal; frame k renders at the step nearest (k + 1) / fps (see render_frame)
         self.steps_per_frame = max(1, round(1.0 / (self.fps * dt)))
-        self.skin_kind = skin or scene.render.skin
+        self.artist_meshes = (("", Path(mesh)),) if mesh is not None else scene.render.mesh
+        self.skin_kind = skin or ("tracked" if self.artist_meshes else scene.render.skin)
         if self.skin_kind not in ("tracked", "marching_cubes"):
             raise SpecError(f"skin must be 'tracked' or 'marching_cubes', got {self.skin_kind!r}")
         if self.skin_kind == "tracked" and getattr(scene, "substance", None) is not None:
@@ -208,8 +212,15 @@ class Simulation:
                                                targets=self.rest_volume.copy())
         self.skins = {}
         if self.skin_kind == "tracked":
+            artist = self._artist_parts()
             for p in self.layer.parts:
-                self.skins[p.name] = TrackedSkin(self.layer, p.index, resolution=self.resolution)
+                if p.name in artist:
+                    from flesh.artist import ArtistSkin
+
+                    self.skins[p.name] = ArtistSkin(self.layer, p.index, artist[p.name])
+                else:
+                    self.skins[p.name] = TrackedSkin(self.layer, p.index,
+                                                     resolution=self.resolution)
         # a soft substance (section 6): particle forces and a time-varying blending graph
         self.substance = None
         if getattr(scene, "substance", None) is not None:
@@ -237,6 +248,29 @@ class Simulation:
         self._skin_warned: set[str] = set()
         if self.recorder is not None:
             self._record_static()
+
+    def _artist_parts(self) -> dict:
+        """Part name -> loaded artist mesh, from ``mesh`` / ``[render].mesh``."""
+        if not self.artist_meshes:
+            return {}
+        from flesh.artist import load_artist_mesh
+
+        if self.skin_kind != "tracked":
+            raise SpecError(f"{self.scene.name}: an artist mesh ([render].mesh) is a fixed "
+                            f"topology, worn as a tracked skin; got skin {self.skin_kind!r}")
+        names = [p.name for p in self.layer.parts]
+        out = {}
+        for part, path in self.artist_meshes:
+            if part == "" and len(names) != 1:
+                raise SpecError(f"{self.scene.name}: [render].mesh = {str(path)!r} names no "
+                                f"part, but the layer has {len(names)} parts {names}; give a "
+                                "table part = file")
+            part = part or names[0]
+            if part not in names:
+                raise SpecError(f"{self.scene.name}: [render].mesh names part {part!r}; "
+                                f"parts: {names}")
+            out[part] = load_artist_mesh(path)
+        return out
 
     # -- inputs --------------------------------------------------------------------------
     def _key_channels(self) -> dict:
@@ -544,8 +578,14 @@ class Simulation:
         fixed = self.skin_kind == "tracked"
         return {name: SkinFrame(m.vertices, m.faces,
                                 self.skins[name].normals if fixed else
-                                (m.vertex_normals if len(m.faces) else None), fixed)
+                                (m.vertex_normals if len(m.faces) else None), fixed,
+                                self._artist(name, "uv"))
                 for name, m in meshes.items()}
+
+    def _artist(self, part: str, what: str):
+        """The artist mesh's ``uv``/``texture``/``rgba`` of a part, or None."""
+        mesh = getattr(self.skins.get(part), "artist", None)
+        return getattr(mesh, what) if mesh is not None else None
 
     def close(self) -> None:
         """Finish the outputs that are written at the end of a run (the USD stage)."""
@@ -645,7 +685,9 @@ class Simulation:
         for name, mesh in meshes.items():
             if self.skin_kind == "tracked":
                 if name not in self._topology_logged:
-                    rec.log_skin_topology(name, mesh.faces, self.scene.render.color)
+                    rec.log_skin_topology(name, mesh.faces, self.scene.render.color,
+                                          uv=self._artist(name, "uv"),
+                                          texture=self._artist(name, "texture"))
                     self._topology_logged.add(name)
                 rec.log_skin_positions(name, mesh.vertices, self.skins[name].normals)
             else:

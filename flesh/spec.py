@@ -110,6 +110,8 @@ Schema (every table and key is optional; defaults shown)::
     color = [0.93, 0.73, 0.62, 1.0]  # skin RGBA in [0, 1] (RGB also accepted)
     camera = [[1.6, -1.6, 1.4], [0, 0, 0.8]]  # viewer eye and look-at point, m (default:
                               # from the scene's bounds)
+    mesh = "body.obj"         # an artist mesh worn over the layer (OBJ/GLB/PLY, rest pose,
+                              # world frame, m) with its UVs; or a table part = "file"
 
     [simulation]
     duration = 4.0            # s
@@ -336,6 +338,8 @@ class RenderSpec:
     resolution: int = 64
     color: tuple[float, ...] | None = None  # skin RGBA in [0, 1]; None: the recorder's default
     camera: tuple[tuple[float, ...], tuple[float, ...]] | None = None  # eye, look-at; m
+    # artist meshes (flesh.artist): (part name or "" for the layer's only part, file) pairs
+    mesh: tuple[tuple[str, Path], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -721,8 +725,17 @@ def _substance(f, d) -> SubstanceSpec | None:
         fusion_threshold=t.number("fusion_threshold", 0.0, lo=0.0))
 
 
-def _render(f, d) -> RenderSpec:
-    t = _Table(f, "[render]", d, ("fps", "skin", "resolution", "color", "camera"))
+def _render(f, d, base: Path) -> RenderSpec:
+    t = _Table(f, "[render]", d, ("fps", "skin", "resolution", "color", "camera", "mesh"))
+    mesh = ()
+    if "mesh" in t.data:
+        v = t.data["mesh"]
+        if isinstance(v, str) and v:
+            mesh = (("", base / v),)
+        elif isinstance(v, dict) and v and all(isinstance(x, str) and x for x in v.values()):
+            mesh = tuple((str(k), base / x) for k, x in v.items())
+        else:
+            raise t.fail("mesh", 'a mesh file ("body.obj") or a table part = file', v)
     color = None
     if "color" in t.data:
         v = t.data["color"]
@@ -740,7 +753,7 @@ def _render(f, d) -> RenderSpec:
                       skin=t.string("skin", "marching_cubes", choices=SKINS),
                       resolution=t.integer("resolution", 64, lo=MIN_RESOLUTION, hi=MAX_RESOLUTION,
                                            why=" (about 1 GB of samples at the maximum)"),
-                      color=color, camera=camera)
+                      color=color, camera=camera, mesh=mesh)
 
 
 def parse_spec(doc: Mapping, path: str | Path | None = None) -> Spec:
@@ -779,7 +792,7 @@ def parse_spec(doc: Mapping, path: str | Path | None = None) -> Spec:
         volume=_volume(f, doc.get("volume", {})), flesh_points=fps,
         tracks=_tracks(f, doc.get("tracks", {}), base),
         visemes=_visemes(f, doc.get("visemes", {}), base),
-        render=_render(f, doc.get("render", {})),
+        render=_render(f, doc.get("render", {}), base),
         duration=sim.number("duration", 4.0, lo=0.0, lo_open=True, hi=MAX_DURATION),
         substance=_substance(f, doc.get("substance")),
     )
