@@ -5,6 +5,7 @@
               [--export DIR [--format ply|obj|glb|usd]] [--summary FILE.json]
               [--track FILE] [--skin KIND] [--mesh FILE]
     flesh scenes
+    flesh export RUN.rrd [--format usd|glb|ply|obj] [-o DIR]
     flesh coat MODEL.xml [-o FILE.toml]
     flesh batch PLAN.toml [--engine local|ray] [--workers N] [--address ADDR] [--resume]
 
@@ -118,6 +119,13 @@ def _parser() -> argparse.ArgumentParser:
 
     sub.add_parser("scenes", help="list the bundled scenes")
 
+    exp = sub.add_parser("export", help="convert a recording to USD (or glb/ply/obj) after a run")
+    exp.add_argument("recording", help="a .rrd written by flesh run")
+    exp.add_argument("--format", default="usd", choices=("usd", "glb", "ply", "obj"),
+                     help="export format (default usd)")
+    exp.add_argument("-o", "--output", metavar="DIR",
+                     help="folder to write to (default: the recording's folder)")
+
     batch = sub.add_parser("batch", help="many runs: clips x parameter sweeps (flesh.batch)")
     batch.add_argument("plan", help="the plan (TOML; schema in flesh/batch.py and the README)")
     batch.add_argument("--engine", default="local", choices=("local", "ray"),
@@ -175,6 +183,8 @@ def _main(argv, interrupt) -> int:
                 return _coat(args)
             if args.command == "batch":
                 return _batch(args)
+            if args.command == "export":
+                return _export(args)
             return _run(args, interrupt)
         except FleshError as exc:
             if args.debug:
@@ -223,6 +233,20 @@ def _coat(args) -> int:
         print(f"wrote {args.output}", file=sys.stderr)
     else:
         sys.stdout.write(text)
+    return 0
+
+
+def _export(args) -> int:
+    from flesh.errors import SceneError
+    from flesh.export import export_recording
+
+    rrd = Path(args.recording)
+    if not rrd.is_file():
+        raise SceneError(f"{rrd}: no such recording")
+    folder = Path(args.output) if args.output else (rrd.parent if str(rrd.parent) else Path("."))
+    _check_output_dir(str(folder), "-o")
+    export_recording(rrd, folder, args.format)
+    print(f"wrote {args.format} export of {rrd} to {folder}", file=sys.stderr)
     return 0
 
 

@@ -27,9 +27,10 @@ import numpy as np
 import trimesh
 
 from flesh.bodytree import BodyTree, Geom, relative_poses
-from flesh.errors import SpecError
+from flesh.errors import SceneError, SpecError
 
-__all__ = ["EXPORT_FORMATS", "SkinFrame", "open_exporter", "Z_UP_TO_Y_UP", "geom_mesh"]
+__all__ = ["EXPORT_FORMATS", "SkinFrame", "export_recording", "geom_mesh", "open_exporter",
+           "Z_UP_TO_Y_UP"]
 
 log = logging.getLogger(__name__)
 
@@ -322,3 +323,70 @@ def open_exporter(folder: str | Path, fmt: str, tree: BodyTree, fps: float,
     if fmt == "glb":
         return _GlbScenes(folder, tree, skin_rgba)
     return _MeshFiles(folder, fmt)
+
+
+def export_recording(rrd: str | Path, folder: str | Path, fmt: str = "usd") -> Path:
+    """Convert a flesh recording to ``fmt`` after the fact (``flesh export RUN.rrd``).
+
+    The skins and body poses come from the recording; the rigid geoms from the MJCF it names
+    (recorded by :meth:`flesh.record.Recorder.log_source`), loaded again.
+
+    Returns:
+        The folder written to.
+
+    Raises:
+        SceneError: The recording holds no source, or its MJCF is gone (one line, why).
+    """
+    from flesh.bodytree import body_tree, model_name, world_poses
+    from flesh.record import STATIC, read_rrd_skins, read_rrd_source, read_rrd_transforms
+    from flesh.scene import load_scene
+
+    rrd = Path(rrd)
+    src = read_rrd_source(rrd)
+    if src is None:
+        raise SceneError(f"{rrd}: the recording does not name the MJCF it was made from (not "
+                         "made by this flesh run); rerun it with --export DIR --format "
+                         f"{fmt}")
+    xml, fps = src
+    if not Path(xml).is_file():
+        raise SceneError(f"{rrd}: its MJCF {xml} is gone; the rigid model cannot be rebuilt")
+    scene = load_scene(xml)
+    tree = body_tree(scene.model, model_name(scene.model, scene.name),
+                     skip_geoms=scene.coated_geoms)
+    tf = read_rrd_transforms(rrd)
+    skins = read_rrd_skins(rrd)
+    n = len(tree.frames)
+    carrier = {k.body: k.child for k in tree.links if k.body >= 0}  # link carrying the pose
+    frames = sorted({k for p in skins.values() for k in p if k != STATIC}
+                    | {k for _, poses in tf.values() for k in poses if k != STATIC})
+    pos, quat = np.zeros((n, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    for b, child in carrier.items():
+        if STATIC in tf.get(child, ("", {}))[1]:
+            pose = tf[child][1][STATIC]
+            pos[b], quat[b] = pose[:3], pose[3:]
+    state: dict[str, dict[str, np.ndarray]] = {}
+    fixed = {p: sum("triangle_indices" in v for k, v in s.items() if k != STATIC) <= 1
+             for p, s in skins.items()}
+    uv = {}
+    for p, s in skins.items():
+        st = s.get(STATIC, {}).get("vertex_texcoords")
+        if st is not None:  # Rerun's texture origin is the top left; USD's the bottom left
+            uv[p] = np.column_stack([st[:, 0], 1.0 - st[:, 1]])
+    out = open_exporter(folder, fmt, tree, fps, scene.render.color)
+    for k in frames:
+        for b, child in carrier.items():
+            pose = tf.get(child, ("", {}))[1].get(k)
+            if pose is not None:
+                pos[b], quat[b] = pose[:3], pose[3:]
+        xpos, xquat = world_poses(tree, pos, quat)
+        now = {}
+        for p, s in skins.items():
+            cur = state.setdefault(p, {})
+            cur.update(s.get(k, {}))
+            if "vertex_positions" in cur and "triangle_indices" in cur:
+                now[p] = SkinFrame(cur["vertex_positions"],
+                                   cur["triangle_indices"].astype(np.int64),
+                                   cur.get("vertex_normals"), fixed[p], uv.get(p))
+        out.frame(k, now, xpos, xquat)
+    out.close()
+    return Path(folder)

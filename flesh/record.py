@@ -27,6 +27,7 @@ own entities sit beside it in the frame ``world``::
                                body's centre of mass: B force arrows, then B torque arrows
                                (scaled to metres; colours FORCE_COLOR, TORQUE_COLOR)
     plots/<key>                Scalars, e.g. ``plots/volume/total``
+    flesh                      AnyValues ``mjcf``, ``fps`` of the run (static)
 
 Every spatial entity of flesh carries ``CoordinateFrame("world")``: an entity with no frame
 of its own would sit in an implicit frame unconnected to the body frames, and the viewer
@@ -79,6 +80,8 @@ __all__ = [
     "read_rrd",
     "read_rrd_colors",
     "read_rrd_components",
+    "read_rrd_skins",
+    "read_rrd_source",
     "read_rrd_transforms",
 ]
 
@@ -538,6 +541,13 @@ class Recorder:
                 rr.Transform3D(translation=p[i], quaternion=rr.Quaternion(xyzw=q[i]),
                                parent_frame=WORLD_FRAME, child_frame=f"geoms/{name}"),
             )
+
+    def log_source(self, mjcf: str | Path, fps: float) -> None:
+        """Log the MJCF file and render rate of the run once (static, at ``flesh``), so that
+        ``flesh export RUN.rrd`` can rebuild the rigid model."""
+        if self._rec is not None:
+            self._rec.log(SOURCE_ENTITY, rr.AnyValues(mjcf=str(Path(mjcf).resolve()),
+                                                      fps=float(fps)), static=True)
 
     # -- the body tree ----------------------------------------------------------------------
 
@@ -1118,4 +1128,65 @@ def read_rrd_transforms(path: str | Path) -> dict[str, tuple[str, dict[int, np.n
             key = STATIC if chunk.is_static else int(frames[i])
             pose = np.array([*t, q[3], q[0], q[1], q[2]], dtype=np.float64)
             out.setdefault(child[0], (parent[0], {}))[1][key] = pose
+    return out
+
+
+SOURCE_ENTITY = "flesh"
+"""Entity of the run's source (static ``AnyValues``: ``mjcf`` path, ``fps``), which
+``flesh export RUN.rrd`` needs to rebuild the rigid model."""
+
+
+def read_rrd_source(path: str | Path) -> tuple[str, float] | None:
+    """The MJCF path and render rate a flesh recording was made from, or None (not recorded).
+
+    Raises:
+        FileNotFoundError: If the file does not exist.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"rrd file not found: {path}")
+    for chunk in RrdReader(path).stream():
+        if _strip(chunk.entity_path) != SOURCE_ENTITY:
+            continue
+        row = chunk.to_record_batch().to_pylist()[0]
+        mjcf = next((v for k, v in row.items() if k.endswith("mjcf") and v), None)
+        fps = next((v for k, v in row.items() if k.endswith("fps") and v), None)
+        if mjcf and fps:
+            return str(mjcf[0]), float(fps[0])
+    return None
+
+
+def read_rrd_skins(path: str | Path) -> dict[str, dict[int, dict[str, np.ndarray]]]:
+    """The skins of a flesh recording, frame by frame.
+
+    Returns:
+        Part name to frame to the fields logged then (``"vertex_positions"`` (V, 3),
+        ``"vertex_normals"`` (V, 3), ``"triangle_indices"`` (F, 3), ``"vertex_texcoords"``
+        (V, 2), as stored: float32/uint32); static fields under :data:`STATIC`.
+
+    Raises:
+        FileNotFoundError: If the file does not exist.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"rrd file not found: {path}")
+    out: dict[str, dict[int, dict[str, np.ndarray]]] = {}
+    fields = ("vertex_positions", "vertex_normals", "triangle_indices", "vertex_texcoords")
+    for chunk in RrdReader(path).stream():
+        entity = _strip(chunk.entity_path)
+        if not entity.startswith("world/skin/"):
+            continue
+        part = entity[len("world/skin/"):]
+        batch = chunk.to_record_batch()
+        frames = ([STATIC] * batch.num_rows if chunk.is_static
+                  else batch.column("frame").to_pylist())
+        for name in fields:
+            col = f"Mesh3D:{name}"
+            if col not in batch.schema.names:
+                continue
+            for fr, v in zip(frames, batch.column(col).to_pylist(), strict=True):
+                if v is not None:
+                    width = 2 if name == "vertex_texcoords" else 3
+                    out.setdefault(part, {}).setdefault(int(fr), {})[name] = np.asarray(
+                        v, dtype=np.float64).reshape(-1, width)
     return out

@@ -650,6 +650,7 @@ class Simulation:
         from flesh import bodytree
 
         xpos, xquat = coupling.body_poses(self.data)
+        self.recorder.log_source(self.scene.xml_path, self.fps)
         self.recorder.log_body_tree(self.body_tree, *bodytree.relative_poses(
             xpos, xquat, self.body_tree.parent, np.arange(self.model.nbody)))
         cam = self.scene.render.camera

@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 import trimesh
 
+from flesh.cli import main
 from flesh.export import Z_UP_TO_Y_UP
+from flesh.record import Recorder
 from flesh.scene import load_scene
 from flesh.sim import Simulation
 
@@ -21,9 +23,9 @@ POINT_TOL = 1e-6  # m: USD points are float32 (7 digits at about 0.3 m)
 POSE_TOL = 1e-6  # m, and rotation-matrix units: transforms are authored in doubles
 
 
-def _run(tmp_path, skin, fmt, scene="block", frames=FRAMES):
+def _run(tmp_path, skin, fmt, scene="block", frames=FRAMES, recorder=None):
     sim = Simulation(load_scene(scene), skin=skin, resolution=24, export_dir=tmp_path,
-                     export_format=fmt)
+                     export_format=fmt, recorder=recorder)
     states = []
     for _ in range(frames):
         sim.render_frame()
@@ -37,12 +39,13 @@ def _run(tmp_path, skin, fmt, scene="block", frames=FRAMES):
 @pytest.fixture(scope="module", params=["tracked", "marching_cubes"])
 def usd_run(request, tmp_path_factory):
     tmp = tmp_path_factory.mktemp(f"usd_{request.param}")
-    sim, states = _run(tmp, request.param, "usd")
-    return sim, states, Usd.Stage.Open(str(tmp / f"{sim.body_tree.model}.usdc"))
+    with Recorder(tmp / "run.rrd") as rec:  # for `flesh export RUN.rrd`
+        sim, states = _run(tmp, request.param, "usd", recorder=rec)
+    return sim, states, Usd.Stage.Open(str(tmp / f"{sim.body_tree.model}.usdc")), tmp
 
 
 def test_usd_stage_units_axis_and_time_range(usd_run):
-    sim, states, stage = usd_run
+    sim, states, stage, _ = usd_run
     assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z
     assert UsdGeom.GetStageMetersPerUnit(stage) == 1.0
     assert stage.GetTimeCodesPerSecond() == sim.fps
@@ -50,7 +53,7 @@ def test_usd_stage_units_axis_and_time_range(usd_run):
 
 
 def test_usd_skins_are_the_engines_at_every_frame(usd_run):
-    sim, states, stage = usd_run
+    sim, states, stage, _ = usd_run
     root = stage.GetDefaultPrim().GetPath()
     for part in states[0][0]:
         mesh = UsdGeom.Mesh(stage.GetPrimAtPath(root.AppendPath(f"skins/{part}")))
@@ -69,7 +72,7 @@ def test_usd_skins_are_the_engines_at_every_frame(usd_run):
 
 
 def test_usd_has_one_prim_per_rigid_geom_posed_as_mujoco(usd_run):
-    sim, states, stage = usd_run
+    sim, states, stage, _ = usd_run
     tree = sim.body_tree
     gprims = {p.GetName(): p for p in stage.Traverse() if p.IsA(UsdGeom.Gprim)
               and "skins" not in str(p.GetPath())}
@@ -89,6 +92,40 @@ def test_usd_has_one_prim_per_rigid_geom_posed_as_mujoco(usd_run):
     assert moving  # the ball: its body's transform is time-sampled, one sample per frame
     body = gprims[moving[0].name].GetParent()
     assert UsdGeom.Xformable(body).GetTimeSamples() == list(range(FRAMES))
+
+
+def test_flesh_export_of_the_recording_gives_the_runs_stage(usd_run, tmp_path):
+    """``flesh export RUN.rrd --format usd``: the same samples, skins and geom poses as the
+    stage written during the run (the recording stores float32)."""
+    sim, states, stage, folder = usd_run
+    assert main(["export", str(folder / "run.rrd"), "--format", "usd", "-o", str(tmp_path)]) == 0
+    got = Usd.Stage.Open(str(tmp_path / f"{sim.body_tree.model}.usdc"))
+    assert (got.GetStartTimeCode(), got.GetEndTimeCode()) == (0, FRAMES - 1)
+    assert got.GetTimeCodesPerSecond() == sim.fps
+    root = stage.GetDefaultPrim().GetPath()
+    for part in states[0][0]:
+        a = UsdGeom.Mesh(stage.GetPrimAtPath(root.AppendPath(f"skins/{part}")))
+        b = UsdGeom.Mesh(got.GetPrimAtPath(root.AppendPath(f"skins/{part}")))
+        for k in range(FRAMES):
+            assert np.abs(np.asarray(a.GetPointsAttr().Get(k))
+                          - np.asarray(b.GetPointsAttr().Get(k))).max() <= POINT_TOL
+            assert np.array_equal(a.GetFaceVertexIndicesAttr().Get(k),
+                                  b.GetFaceVertexIndicesAttr().Get(k))
+    for g in sim.body_tree.geoms:
+        pa = [p for p in stage.Traverse() if p.GetName() == g.name][0]
+        pb = got.GetPrimAtPath(pa.GetPath())
+        for k in range(FRAMES):
+            ma = np.array(UsdGeom.Xformable(pa).ComputeLocalToWorldTransform(k))
+            mb = np.array(UsdGeom.Xformable(pb).ComputeLocalToWorldTransform(k))
+            assert np.allclose(ma, mb, atol=1e-6)
+
+
+def test_flesh_export_of_a_recording_without_its_source_says_why(tmp_path, capsys):
+    with Recorder(tmp_path / "bare.rrd") as rec:
+        rec.log_skin("x", np.eye(3), [[0, 1, 2]])
+    assert main(["export", str(tmp_path / "bare.rrd"), "-o", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "does not name the MJCF" in err[0]
 
 
 @pytest.fixture(scope="module")
