@@ -992,6 +992,18 @@ def _plane(size: np.ndarray, color: np.ndarray) -> list[rr.AsComponents]:
 # -- reading back -----------------------------------------------------------------------------
 
 
+def _chunks(path: str | Path):
+    """The chunks of an ``.rrd`` file (a truncated one up to its last complete message).
+
+    Raises:
+        FileNotFoundError: If the file does not exist.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"rrd file not found: {path}")
+    return RrdReader(path).stream()
+
+
 def _strip(entity_path: str) -> str:
     return entity_path[1:] if entity_path.startswith("/") else entity_path
 
@@ -1012,11 +1024,8 @@ def read_rrd_components(path: str | Path) -> dict[str, dict[str, set[int]]]:
     Raises:
         FileNotFoundError: If the file does not exist.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"rrd file not found: {path}")
     out: dict[str, dict[str, set[int]]] = {}
-    for chunk in RrdReader(path).stream():
+    for chunk in _chunks(path):
         comps = out.setdefault(_strip(chunk.entity_path), {})
         batch = chunk.to_record_batch()
         names = [n for n in batch.schema.names if ":" in n]  # components are "Archetype:field"
@@ -1074,11 +1083,8 @@ def read_rrd_colors(path: str | Path) -> dict[str, np.ndarray]:
     Raises:
         FileNotFoundError: If the file does not exist.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"rrd file not found: {path}")
     out: dict[str, list[int]] = {}
-    chunks = sorted(RrdReader(path).stream(), key=lambda c: not c.is_static)
+    chunks = sorted(_chunks(path), key=lambda c: not c.is_static)
     for chunk in chunks:
         batch = chunk.to_record_batch()
         for name in batch.schema.names:
@@ -1107,11 +1113,8 @@ def read_rrd_transforms(path: str | Path) -> dict[str, tuple[str, dict[int, np.n
     Raises:
         FileNotFoundError: If the file does not exist.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"rrd file not found: {path}")
     out: dict[str, tuple[str, dict[int, np.ndarray]]] = {}
-    for chunk in RrdReader(path).stream():
+    for chunk in _chunks(path):
         batch = chunk.to_record_batch()
         if "Transform3D:child_frame" not in batch.schema.names:
             continue
@@ -1142,10 +1145,7 @@ def read_rrd_source(path: str | Path) -> tuple[str, float] | None:
     Raises:
         FileNotFoundError: If the file does not exist.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"rrd file not found: {path}")
-    for chunk in RrdReader(path).stream():
+    for chunk in _chunks(path):
         if _strip(chunk.entity_path) != SOURCE_ENTITY:
             continue
         row = chunk.to_record_batch().to_pylist()[0]
@@ -1167,12 +1167,9 @@ def read_rrd_skins(path: str | Path) -> dict[str, dict[int, dict[str, np.ndarray
     Raises:
         FileNotFoundError: If the file does not exist.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"rrd file not found: {path}")
     out: dict[str, dict[int, dict[str, np.ndarray]]] = {}
     fields = ("vertex_positions", "vertex_normals", "triangle_indices", "vertex_texcoords")
-    for chunk in RrdReader(path).stream():
+    for chunk in _chunks(path):
         entity = _strip(chunk.entity_path)
         if not entity.startswith("world/skin/"):
             continue
