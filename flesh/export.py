@@ -59,6 +59,7 @@ class SkinFrame:
         normals: (V, 3) outward unit normals, or None.
         fixed: True when the topology never changes over the run (tracked or artist skin).
         uv: (V, 2) texture coordinates of an artist mesh, or None.
+        texture: (H, W, 3|4) uint8 base-colour image of an artist mesh, or None.
     """
 
     vertices: np.ndarray
@@ -66,6 +67,7 @@ class SkinFrame:
     normals: np.ndarray | None = None
     fixed: bool = False
     uv: np.ndarray | None = None
+    texture: np.ndarray | None = None
 
 
 def geom_mesh(g: Geom) -> trimesh.Trimesh:
@@ -99,10 +101,18 @@ def _quat_mat(q: np.ndarray) -> np.ndarray:
                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
-def _material(rgba) -> trimesh.visual.material.PBRMaterial:
+def _material(rgba, texture=None) -> trimesh.visual.material.PBRMaterial:
     c = np.round(np.clip(np.asarray(rgba, float), 0, 1) * 255).astype(np.uint8)
+    if len(c) == 3:
+        c = np.append(c, np.uint8(255))
+    image = None
+    if texture is not None:
+        from PIL import Image
+
+        image = Image.fromarray(np.asarray(texture, np.uint8))
+        c = np.array([255, 255, 255, c[3]], np.uint8)  # the texture carries the colour
     return trimesh.visual.material.PBRMaterial(baseColorFactor=c, metallicFactor=0.0,
-                                               roughnessFactor=0.8,
+                                               roughnessFactor=0.8, baseColorTexture=image,
                                                alphaMode="BLEND" if c[3] < 255 else "OPAQUE")
 
 
@@ -138,7 +148,8 @@ class _GlbScenes:
                 continue
             visual = None
             if s.uv is not None:
-                visual = trimesh.visual.TextureVisuals(uv=s.uv, material=_material(self.skin_rgba))
+                visual = trimesh.visual.TextureVisuals(
+                    uv=s.uv, material=_material(self.skin_rgba, s.texture))
             mesh = trimesh.Trimesh(s.vertices @ Z_UP_TO_Y_UP.T, s.faces, process=False,
                                    visual=visual)
             if visual is None:
@@ -262,8 +273,37 @@ class _UsdStage:
                     st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
                         "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex)
                     st.Set(Vt.Vec2fArray.FromNumpy(s.uv.astype(np.float32)))
+                    if s.texture is not None:
+                        self._bind_texture(mesh, name, s.texture)
             self.skins[name] = mesh
         return mesh
+
+    def _bind_texture(self, mesh, name: str, texture: np.ndarray) -> None:
+        """A UsdPreviewSurface reading ``texture`` (written as a PNG beside the stage) through
+        ``primvars:st``, bound to ``mesh``."""
+        from PIL import Image
+        from pxr import UsdShade
+
+        Gf, Sdf, Tf, Usd, UsdGeom, Vt = self._pxr
+        png = self.path.with_name(f"{self.path.stem}_{Tf.MakeValidIdentifier(name)}.png")
+        Image.fromarray(np.asarray(texture, np.uint8)).save(png)
+        mp = self.root.AppendChild("materials").AppendChild(Tf.MakeValidIdentifier(name))
+        mat = UsdShade.Material.Define(self.stage, mp)
+        surf = UsdShade.Shader.Define(self.stage, mp.AppendChild("surface"))
+        surf.CreateIdAttr("UsdPreviewSurface")
+        surf.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.8)
+        reader = UsdShade.Shader.Define(self.stage, mp.AppendChild("st"))
+        reader.CreateIdAttr("UsdPrimvarReader_float2")
+        reader.CreateInput("varname", Sdf.ValueTypeNames.Token).Set("st")
+        tex = UsdShade.Shader.Define(self.stage, mp.AppendChild("texture"))
+        tex.CreateIdAttr("UsdUVTexture")
+        tex.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(png.name)
+        tex.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(
+            reader.ConnectableAPI(), "result")
+        surf.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(
+            tex.ConnectableAPI(), "rgb")
+        mat.CreateSurfaceOutput().ConnectToSource(surf.ConnectableAPI(), "surface")
+        UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
 
     def frame(self, k: int, skins: dict, xpos, xquat) -> None:
         Gf, Sdf, Tf, Usd, UsdGeom, Vt = self._pxr

@@ -579,7 +579,7 @@ class Simulation:
         return {name: SkinFrame(m.vertices, m.faces,
                                 self.skins[name].normals if fixed else
                                 (m.vertex_normals if len(m.faces) else None), fixed,
-                                self._artist(name, "uv"))
+                                self._artist(name, "uv"), self._artist(name, "texture"))
                 for name, m in meshes.items()}
 
     def _artist(self, part: str, what: str):

@@ -81,6 +81,15 @@ def test_recording_and_usd_carry_the_uvs_unchanged(character):
     prim = stage.GetPrimAtPath(stage.GetDefaultPrim().GetPath().AppendPath("skins/torso"))
     uv = np.asarray(UsdGeom.PrimvarsAPI(prim).GetPrimvar("st").Get())
     assert np.abs(uv - mesh.uv).max() <= UV_TOL
+    # the texture, beside the stage, through a UsdPreviewSurface bound to the skin
+    from pxr import UsdShade
+
+    mat, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
+    tex = UsdShade.Shader(stage.GetPrimAtPath(mat.GetPath().AppendChild("texture")))
+    png = tmp / tex.GetInput("file").Get().path
+    from PIL import Image
+
+    assert np.array_equal(np.asarray(Image.open(png).convert("RGBA")), mesh.texture)
     pts = UsdGeom.Mesh(prim).GetPointsAttr()
     for k, (v, _) in enumerate(dist):
         assert np.abs(np.asarray(pts.Get(k)) - v).max() <= 1e-6
