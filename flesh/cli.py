@@ -1,9 +1,10 @@
 """The ``flesh`` command: run scenes, list them, write auto-coat descriptions.
 
+    flesh [--version] [--quiet] [--debug] COMMAND ...
     flesh run [SCENE] [--duration S | --frames N] [--fps F] [--out FILE.rrd] [--no-record]
               [--spawn] [--connect ADDR] [--serve]
               [--export DIR [--format ply|obj|glb|usd]] [--summary FILE.json]
-              [--track FILE] [--skin KIND] [--mesh FILE]
+              [--track FILE] [--skin KIND] [--mesh FILE] [--quiet]
     flesh scenes
     flesh export RUN.rrd [--format usd|glb|ply|obj] [-o DIR]
     flesh coat MODEL.xml [-o FILE.toml]
@@ -84,6 +85,9 @@ def _parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="flesh", description="Layered deformable models with "
                  "implicit surfaces (Cani-Gascuel 1998) on MuJoCo.")
     ap.add_argument("--debug", action="store_true", help="show tracebacks and debug logs")
+    ap.add_argument("--version", action="version", version=f"flesh {_version()}")
+    ap.add_argument("-q", "--quiet", action="store_true",
+                    help="errors only: no progress bar, no summary table, no warnings")
     sub = ap.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate a scene and write a Rerun recording")
@@ -116,6 +120,8 @@ def _parser() -> argparse.ArgumentParser:
                           "part, instead of [render].mesh (e.g. the bundled "
                           "character_body.obj)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                     help="errors only (as flesh --quiet)")
 
     sub.add_parser("scenes", help="list the bundled scenes")
 
@@ -139,6 +145,12 @@ def _parser() -> argparse.ArgumentParser:
     coat.add_argument("model", help="MJCF file")
     coat.add_argument("-o", "--output", help="TOML file (default: print to stdout)")
     return ap
+
+
+def _version() -> str:
+    from flesh import __version__
+
+    return __version__
 
 
 def _error(message: str) -> None:
@@ -166,7 +178,9 @@ def _main(argv, interrupt) -> int:
     debug = argv is not None and "--debug" in argv or argv is None and "--debug" in sys.argv
     try:
         args = _parser().parse_args(argv)
-        logging.basicConfig(level=logging.DEBUG if args.debug else logging.WARNING,
+        quiet = args.quiet and not args.debug
+        logging.basicConfig(level=logging.DEBUG if args.debug else
+                            logging.ERROR if quiet else logging.WARNING,
                             format="flesh: %(levelname)s: %(message)s")
         # numpy's RuntimeWarnings (an overflowing track...) are followed by flesh's own
         # one-line error; they show with --debug only
@@ -230,7 +244,8 @@ def _coat(args) -> int:
     text = coat_description(args.model)
     if args.output:
         Path(args.output).write_text(text, encoding="utf-8")
-        print(f"wrote {args.output}", file=sys.stderr)
+        if not args.quiet:
+            print(f"wrote {args.output}", file=sys.stderr)
     else:
         sys.stdout.write(text)
     return 0
@@ -246,7 +261,8 @@ def _export(args) -> int:
     folder = Path(args.output) if args.output else (rrd.parent if str(rrd.parent) else Path("."))
     _check_output_dir(str(folder), "-o")
     export_recording(rrd, folder, args.format)
-    print(f"wrote {args.format} export of {rrd} to {folder}", file=sys.stderr)
+    if not args.quiet:
+        print(f"wrote {args.format} export of {rrd} to {folder}", file=sys.stderr)
     return 0
 
 
@@ -371,7 +387,7 @@ def _run(args, interrupt) -> int:
         _check_output_file(args.summary, "--summary")
     if args.export:
         _check_output_dir(args.export, "--export")
-    if sys.stderr.isatty() and _kernels_cold():
+    if sys.stderr.isatty() and not args.quiet and _kernels_cold():
         print("flesh: compiling the kernels (first run only; later runs start in seconds)",
               file=sys.stderr)
     from flesh.record import Recorder  # rerun: a signal meanwhile is remembered
@@ -380,7 +396,7 @@ def _run(args, interrupt) -> int:
     out = Path(args.out)
     recorder = Recorder(None if args.no_record else out, spawn=args.spawn,
                         connect=args.connect, serve=args.serve)
-    for url in recorder.urls:
+    for url in recorder.urls if not args.quiet or args.serve else ():  # --serve: the URL
         print(f"flesh: streaming to {url}", file=sys.stderr)
     state = {"summary": RunSummary(Path(args.scene or "character").stem)}
     recording = str(out) if recorder.enabled and not args.no_record else None
@@ -390,7 +406,9 @@ def _run(args, interrupt) -> int:
         serving = args.serve and recorder.enabled and summary.stopped is None
         if not serving:
             recorder.close()
-        _print_summary(summary, recording, args.no_record)
+        summary.recording = recording
+        if not args.quiet:
+            _print_summary(summary, args.no_record)
         if args.summary:
             Path(args.summary).write_text(json.dumps(summary.as_dict(), indent=2,
                                                      default=float), encoding="utf-8")
@@ -446,7 +464,7 @@ def _run(args, interrupt) -> int:
             raise _ArgError(f"flesh run: --frames {frames} at {sim.fps:g} fps is more than "
                             f"{MAX_DURATION:g} s of simulated time")
         bar = None
-        if not args.no_progress and sys.stderr.isatty():
+        if not args.no_progress and not args.quiet and sys.stderr.isatty():
             from tqdm import tqdm
 
             bar = tqdm(total=frames, unit="frame", desc=scene.name, file=sys.stderr)
@@ -466,7 +484,7 @@ def _run(args, interrupt) -> int:
     return finish()
 
 
-def _print_summary(s, recording=None, no_record=False) -> None:
+def _print_summary(s, no_record=False) -> None:
     rows = [
         ("scene", f"{s.scene} ({s.scene_file})" if s.scene_file else s.scene),
         ("frames", f"{s.frames}"),
@@ -481,7 +499,6 @@ def _print_summary(s, recording=None, no_record=False) -> None:
         ("MuJoCo warnings", f"{s.warnings}"),
     ]
     rows += [(f"volume drift {k}", f"{100 * v:.2f} %") for k, v in s.volume_drift.items()]
-    s.recording = recording
     rows.append(("recording", s.recording or ("(none: --no-record)" if no_record
                                               else "(disabled: RERUN=off)")))
     w = max(len(k) for k, _ in rows)

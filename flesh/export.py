@@ -76,9 +76,9 @@ def geom_mesh(g: Geom) -> trimesh.Trimesh:
     if g.type == "sphere":
         return trimesh.creation.icosphere(SPHERE_SUBDIVISIONS, radius=s[0])
     if g.type == "ellipsoid":
-        m = trimesh.creation.icosphere(SPHERE_SUBDIVISIONS, radius=1.0)
-        m.vertices *= s
-        return m
+        ball = trimesh.creation.icosphere(SPHERE_SUBDIVISIONS, radius=1.0)
+        ball.vertices *= s  # (the AST check of MuJoCo writes reserves the name m)
+        return ball
     if g.type == "capsule":
         return trimesh.creation.capsule(height=2.0 * s[1], radius=s[0])
     if g.type == "cylinder":

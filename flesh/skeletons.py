@@ -214,7 +214,7 @@ def primitives(skel: Skeleton) -> np.ndarray:
     return rows
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def closest_point_on_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
     """Closest point of triangle ABC to P (Ericson, Real-Time Collision Detection 5.1.5)."""
     abx, aby, abz = bx - ax, by - ay, bz - az
@@ -270,7 +270,8 @@ def prim_sdf(prim, px, py, pz):
         dx, dy, dz = px - ax, py - ay, pz - az
         d = math.sqrt(dx * dx + dy * dy + dz * dz)
         if d > 0.0:
-            return d - prim[10], dx / d, dy / d, dz / d, ax, ay, az
+            inv = 1.0 / d
+            return d - prim[10], dx * inv, dy * inv, dz * inv, ax, ay, az
         return -prim[10], 0.0, 0.0, 0.0, ax, ay, az
     if t == 1:
         bx, by, bz = prim[4], prim[5], prim[6]
@@ -287,16 +288,19 @@ def prim_sdf(prim, px, py, pz):
         if tang <= 0.0:  # the sphere at A
             d = math.sqrt(wx * wx + wy * wy + wz * wz)
             if d > 0.0:
-                return d - ra, wx / d, wy / d, wz / d, ax, ay, az
+                inv = 1.0 / d
+                return d - ra, wx * inv, wy * inv, wz * inv, ax, ay, az
             return -ra, 0.0, 0.0, 0.0, ax, ay, az
         if tang >= L * c_:  # the sphere at B
             qx, qy, qz = px - bx, py - by, pz - bz
             d = math.sqrt(qx * qx + qy * qy + qz * qz)
             if d > 0.0:
-                return d - rb, qx / d, qy / d, qz / d, bx, by, bz
+                inv = 1.0 / d
+                return d - rb, qx * inv, qy * inv, qz * inv, bx, by, bz
             return -rb, 0.0, 0.0, 0.0, bx, by, bz
         if y > 0.0:
-            vx, vy, vz = vx / y, vy / y, vz / y
+            inv = 1.0 / y
+            vx, vy, vz = vx * inv, vy * inv, vz * inv
         else:  # on the axis: any radial direction (measure zero)
             vx, vy, vz = _any_perpendicular(ux, uy, uz)
         sd = x * s_ + y * c_ - ra
@@ -309,11 +313,12 @@ def prim_sdf(prim, px, py, pz):
     dx, dy, dz = px - qx, py - qy, pz - qz
     d = math.sqrt(dx * dx + dy * dy + dz * dz)
     if d > 0.0:
-        return d - prim[10], dx / d, dy / d, dz / d, qx, qy, qz
+        inv = 1.0 / d
+        return d - prim[10], dx * inv, dy * inv, dz * inv, qx, qy, qz
     return -prim[10], 0.0, 0.0, 0.0, qx, qy, qz
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _any_perpendicular(ux, uy, uz):
     if abs(ux) < 0.9:
         px, py, pz = 0.0, -uz, uy  # cross(u, x)
