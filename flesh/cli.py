@@ -1,9 +1,12 @@
 """The ``flesh`` command: run scenes, list them, write auto-coat descriptions.
 
     flesh [--version] [--quiet] [--debug] COMMAND ...
-    flesh run [SCENE] [--duration S | --frames N] [--fps F] [--out FILE.rrd]
-              [--export DIR] [--summary FILE.json] [--track FILE] [--skin KIND] [--quiet]
+    flesh run [SCENE] [--duration S | --frames N] [--fps F] [--out FILE.rrd] [--no-record]
+              [--spawn] [--connect ADDR] [--serve]
+              [--export DIR [--format ply|obj|glb|usd]] [--summary FILE.json]
+              [--track FILE] [--skin KIND] [--mesh FILE] [--quiet]
     flesh scenes
+    flesh export RUN.rrd [--format usd|glb|ply|obj] [-o DIR]
     flesh coat MODEL.xml [-o FILE.toml]
     flesh batch PLAN.toml [--engine local|ray] [--workers N] [--address ADDR] [--resume]
 
@@ -97,18 +100,37 @@ def _parser() -> argparse.ArgumentParser:
     length.add_argument("--frames", type=int, help="number of rendered frames")
     run.add_argument("--fps", type=float, help="render rate in frames per second")
     run.add_argument("--out", default="flesh.rrd", help="Rerun recording (default flesh.rrd)")
+    run.add_argument("--no-record", action="store_true", help="write no recording file")
+    run.add_argument("--spawn", action="store_true", help="start a Rerun viewer and stream to it")
+    run.add_argument("--connect", metavar="ADDR",
+                     help="stream to a running Rerun viewer or server (HOST:PORT or a "
+                          "rerun+http:// URL)")
+    run.add_argument("--serve", action="store_true",
+                     help="serve the run to a browser viewer (the URL is printed); after the "
+                          "run, keep serving until Ctrl-C")
     run.add_argument("--export", metavar="DIR", help="write each frame's skins to DIR")
-    run.add_argument("--format", default="ply", choices=("ply", "glb", "obj"),
+    run.add_argument("--format", default="ply", choices=("ply", "glb", "obj", "usd"),
                      help="mesh export format (default ply)")
     run.add_argument("--summary", metavar="FILE.json", help="also write the summary as JSON")
     run.add_argument("--track", metavar="FILE", action="append", default=[],
                      help="extra track file (CSV/JSON channels, or a viseme JSON); repeatable")
     run.add_argument("--skin", choices=("tracked", "marching_cubes"), help="skin kind")
+    run.add_argument("--mesh", metavar="FILE",
+                     help="an artist mesh (OBJ/GLB/PLY, rest pose) worn over the layer's only "
+                          "part, instead of [render].mesh (e.g. the bundled "
+                          "character_body.obj)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
                      help="errors only (as flesh --quiet)")
 
     sub.add_parser("scenes", help="list the bundled scenes")
+
+    exp = sub.add_parser("export", help="convert a recording to USD (or glb/ply/obj) after a run")
+    exp.add_argument("recording", help="a .rrd written by flesh run")
+    exp.add_argument("--format", default="usd", choices=("usd", "glb", "ply", "obj"),
+                     help="export format (default usd)")
+    exp.add_argument("-o", "--output", metavar="DIR",
+                     help="folder to write to (default: the recording's folder)")
 
     batch = sub.add_parser("batch", help="many runs: clips x parameter sweeps (flesh.batch)")
     batch.add_argument("plan", help="the plan (TOML; schema in flesh/batch.py and the README)")
@@ -175,6 +197,8 @@ def _main(argv, interrupt) -> int:
                 return _coat(args)
             if args.command == "batch":
                 return _batch(args)
+            if args.command == "export":
+                return _export(args)
             return _run(args, interrupt)
         except FleshError as exc:
             if args.debug:
@@ -227,6 +251,21 @@ def _coat(args) -> int:
     return 0
 
 
+def _export(args) -> int:
+    from flesh.errors import SceneError
+    from flesh.export import export_recording
+
+    rrd = Path(args.recording)
+    if not rrd.is_file():
+        raise SceneError(f"{rrd}: no such recording")
+    folder = Path(args.output) if args.output else (rrd.parent if str(rrd.parent) else Path("."))
+    _check_output_dir(str(folder), "-o")
+    export_recording(rrd, folder, args.format)
+    if not args.quiet:
+        print(f"wrote {args.format} export of {rrd} to {folder}", file=sys.stderr)
+    return 0
+
+
 def _batch(args) -> int:
     from flesh import batch
     from flesh.errors import PlanError
@@ -265,6 +304,16 @@ def _print_batch(rows) -> None:
     for r in rows:
         if r["reason"]:
             print(f"flesh: {r['run']}: {r['status']}: {r['reason']}", file=sys.stderr)
+
+
+def _mesh_path(arg):
+    """``--mesh``: a file, else the name of a mesh bundled with the scenes."""
+    if arg is None or Path(arg).is_file():
+        return arg
+    from flesh.scene import bundled_scenes
+
+    bundled = Path(next(iter(bundled_scenes().values()))).parent / arg
+    return bundled if bundled.is_file() else arg  # a missing file: load_artist_mesh says so
 
 
 def _load_with_tracks(scene_arg, track_files):
@@ -332,7 +381,8 @@ def _kernels_cold() -> bool:
 def _run(args, interrupt) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     _check_numbers(args)
-    _check_output_file(args.out, "--out")
+    if not args.no_record:
+        _check_output_file(args.out, "--out")
     if args.summary:
         _check_output_file(args.summary, "--summary")
     if args.export:
@@ -344,19 +394,33 @@ def _run(args, interrupt) -> int:
     from flesh.summary import RunSummary
 
     out = Path(args.out)
-    recorder = Recorder(out)
+    recorder = Recorder(None if args.no_record else out, spawn=args.spawn,
+                        connect=args.connect, serve=args.serve)
+    for url in recorder.urls if not args.quiet or args.serve else ():  # --serve: the URL
+        print(f"flesh: streaming to {url}", file=sys.stderr)
     state = {"summary": RunSummary(Path(args.scene or "character").stem)}
-    recording = str(out) if recorder.enabled else None
+    recording = str(out) if recorder.enabled and not args.no_record else None
 
     def finish() -> int:
-        recorder.close()
         summary = state["summary"]
+        serving = args.serve and recorder.enabled and summary.stopped is None
+        if not serving:
+            recorder.close()
         summary.recording = recording
         if not args.quiet:
-            _print_summary(summary)
+            _print_summary(summary, args.no_record)
         if args.summary:
             Path(args.summary).write_text(json.dumps(summary.as_dict(), indent=2,
                                                      default=float), encoding="utf-8")
+        if serving and interrupt is not None:
+            recorder.flush()
+            print(f"flesh: run finished; still serving at {recorder.urls[-1]} (Ctrl-C stops)",
+                  file=sys.stderr)
+            while interrupt.signum is None:
+                signal.pause()
+            recorder.close()
+            return 0
+        recorder.close()
         if summary.stopped == "interrupted":
             print(f"flesh: interrupted; recording closed with {summary.frames} frames in {out}",
                   file=sys.stderr)
@@ -391,7 +455,8 @@ def _run(args, interrupt) -> int:
             raise _ArgError(f"flesh run: --fps must be at most the physics rate 1/timestep = "
                             f"{rate:g} of {scene.xml_path}, got {args.fps:g}")
         sim = Simulation(scene, fps=args.fps, recorder=recorder, export_dir=args.export,
-                         export_format=args.format, skin=args.skin)
+                         export_format=args.format, skin=args.skin,
+                         mesh=_mesh_path(args.mesh))
         frames = args.frames
         if frames is None:  # frame k renders at (k + 1) / fps
             frames = max(1, round((args.duration or scene.duration) * sim.fps))
@@ -419,7 +484,7 @@ def _run(args, interrupt) -> int:
     return finish()
 
 
-def _print_summary(s) -> None:
+def _print_summary(s, no_record=False) -> None:
     rows = [
         ("scene", f"{s.scene} ({s.scene_file})" if s.scene_file else s.scene),
         ("frames", f"{s.frames}"),
@@ -435,7 +500,8 @@ def _print_summary(s) -> None:
         ("MuJoCo warnings", f"{s.warnings}"),
     ]
     rows += [(f"volume drift {k}", f"{100 * v:.2f} %") for k, v in s.volume_drift.items()]
-    rows.append(("recording", s.recording or "(disabled: RERUN=off)"))
+    rows.append(("recording", s.recording or ("(none: --no-record)" if no_record
+                                              else "(disabled: RERUN=off)")))
     w = max(len(k) for k, _ in rows)
     for k, v in rows:
         print(f"{k:<{w}}  {v}")

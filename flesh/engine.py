@@ -206,7 +206,7 @@ class Engine:
         self.skins = {}  # part name -> TrackedSkin (tracked skins only; meshes(): any kind)
         if self.skin_kind == "tracked":
             for p in self.layer.parts:
-                self.skins[p.name] = TrackedSkin(self.layer, p.index, resolution=self.resolution)
+                self.skins[p.name] = self._new_skin(p)
         # a soft substance (section 6): particle forces and a time-varying blending graph
         self.substance = None
         if getattr(scene, "substance", None) is not None:
@@ -235,6 +235,11 @@ class Engine:
         self._mixer: coupling.XfrcMixer | None = None
         self._cb_time: float | None = None  # time of the last step computed in the callback
         self.error: FleshError | None = None  # what stopped an attached engine (see check)
+
+    def _new_skin(self, part) -> TrackedSkin:
+        """The tracked skin of a part (of ``layer.parts``), bound at rest; an application may
+        bind its own mesh instead (:class:`flesh.sim.Simulation`: artist meshes)."""
+        return TrackedSkin(self.layer, part.index, resolution=self.resolution)
 
     def reset_frame_stats(self) -> None:
         """Start a new frame: the per-frame maxima of :class:`FrameReport` restart at 0."""

@@ -257,6 +257,10 @@ SECTIONS: dict[str, dict[str, Key]] = {
         "camera": Key("custom", None, "[[eye], [look-at]] of the viewer, m",
                       schema={"type": "array", "items": _POINT, "minItems": 2,
                               "maxItems": 2}),
+        "mesh": Key("custom", (), "an artist mesh worn over the layer (OBJ/GLB/PLY, rest "
+                    "pose, world frame, m; relative to the TOML), or a table part = file",
+                    schema={"anyOf": [_NAME, {"type": "object", "minProperties": 1,
+                                              "additionalProperties": _NAME}]}),
     },
     "simulation": {
         "duration": _num(4.0, "simulated seconds of flesh run", lo=0.0, lo_open=True,

@@ -5,16 +5,33 @@ entity layout, the blueprint, the conversion of flesh's conventions to Rerun's (
 ``wxyz`` -> ``xyzw``, MuJoCo geom sizes -> Rerun primitives, RGBA floats -> 8-bit colours), and
 the reading back of a file (:func:`read_rrd`) for tests and the CLI's self-checks.
 
-Entity layout (all positions in the world frame, metres; the world is z-up)::
+Entity layout (metres; the world is z-up). The rigid model follows ``rerun.mjcf.MjcfTree``
+(names in :mod:`flesh.bodytree`): bodies are transform frames, geoms live in their body's
+frame, shapes are static, only the moving bodies' transforms are logged per frame. flesh's
+own entities sit beside it in the frame ``world``::
 
+    <model>                                    CoordinateFrame "world" (static)
+    <model>/visual_geometries/<body>/<geom>    geom shape in frame <body> (static)
+    <model>/collision_geometries/<type>/<body>/<geom>   the same for group-3 geoms
+    <model>/tf_fixed/<frame>                   Transform3D parent -> <frame>, fixed link (static)
+    <model>/tf                                 Transform3D rows parent -> <frame> of the moving
+                                               links, all in one chunk per frame
     world                      ViewCoordinates RIGHT_HAND_Z_UP (static)
-    world/geoms/<name>         MuJoCo geom shape (static) + Transform3D pose (per frame)
+    world/geoms/<name>         a geom given without a body frame (:meth:`log_geom_poses`)
     world/skin/<part>          Mesh3D skin (full mesh, or topology once + positions per frame)
     world/skeletons/points     Points3D skeleton points with their radii
     world/skeletons/segments   LineStrips3D skeleton segments
     world/contacts/points      Points3D contact-surface samples
     world/contacts/forces      Arrows3D contact reaction forces (scaled to metres)
+    world/xfrc                 Arrows3D the wrenches flesh writes to ``xfrc_applied``, at each
+                               body's centre of mass: B force arrows, then B torque arrows
+                               (scaled to metres; colours FORCE_COLOR, TORQUE_COLOR)
     plots/<key>                Scalars, e.g. ``plots/volume/total``
+    flesh                      AnyValues ``mjcf``, ``fps`` of the run (static)
+
+Every spatial entity of flesh carries ``CoordinateFrame("world")``: an entity with no frame
+of its own would sit in an implicit frame unconnected to the body frames, and the viewer
+would not draw it beside them (checked in the 0.46 viewer).
 
 Timelines: ``frame`` (sequence, render frame index) and ``sim_time`` (duration, seconds).
 
@@ -39,6 +56,8 @@ from __future__ import annotations
 import logging
 import math
 import os
+import shutil
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,6 +69,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from rerun.chunk import RrdReader
 
+from flesh.bodytree import BodyTree
 from flesh.errors import SpecError
 
 __all__ = [
@@ -60,6 +80,9 @@ __all__ = [
     "read_rrd",
     "read_rrd_colors",
     "read_rrd_components",
+    "read_rrd_skins",
+    "read_rrd_source",
+    "read_rrd_transforms",
 ]
 
 _log = logging.getLogger(__name__)
@@ -70,6 +93,15 @@ GEOM_TYPES = ("plane", "sphere", "capsule", "ellipsoid", "box", "cylinder", "mes
 _RERUN_OFF = ("0", "false", "off", "no")
 """Values of the ``RERUN`` environment variable that disable Rerun (the SDK's own parsing);
 checked before creating a stream, since a disabled stream warns on stderr when dropped."""
+
+SPAWN_PORT = 9876
+"""Port of a viewer ``--spawn`` starts (Rerun's default)."""
+
+SERVE_PORT = 9876
+"""gRPC port ``--serve`` listens on (Rerun's default)."""
+
+WEB_PORT = 9090
+"""Port of the web viewer ``--serve`` starts (Rerun's default)."""
 
 STATIC = -1
 """Frame value :func:`read_rrd_components` reports for a static component."""
@@ -96,6 +128,15 @@ FORCE_ARROW_RADIUS = 0.002
 SKELETON_SEGMENT_RADIUS = 0.003
 """Radius (m) of a drawn skeleton segment."""
 
+FORCE_COLOR = (0.95, 0.35, 0.1, 1.0)
+"""RGBA of the ``xfrc_applied`` force arrows."""
+
+TORQUE_COLOR = (0.2, 0.5, 0.95, 1.0)
+"""RGBA of the ``xfrc_applied`` torque arrows."""
+
+WORLD_FRAME = "world"
+"""The transform frame of the world body (``MjcfTree``'s name), that flesh's entities use."""
+
 
 @dataclass(frozen=True, eq=False)
 class GeomShape:
@@ -111,6 +152,11 @@ class GeomShape:
         rgba: (4,) float in [0, 1].
         vertices: (V, 3) float, metres, in the geom frame; meshes only.
         faces: (F, 3) int, indices into ``vertices``; meshes only.
+        path: entity path parts; None for ``world/geoms/<name>``.
+        frame: transform frame the geom lives in (its body's); None for a frame of its own,
+            ``geoms/<name>``, that :meth:`Recorder.log_geom_poses` moves.
+        pos: (3,) geom position in ``frame``, m, or None for the frame's origin.
+        quat: (4,) wxyz geom orientation in ``frame``, or None for identity.
     """
 
     name: str
@@ -119,6 +165,10 @@ class GeomShape:
     rgba: npt.ArrayLike = field(default_factory=lambda: np.array([0.5, 0.5, 0.5, 1.0]))
     vertices: npt.ArrayLike | None = None
     faces: npt.ArrayLike | None = None
+    path: tuple[str, ...] | None = None
+    frame: str | None = None
+    pos: npt.ArrayLike | None = None
+    quat: npt.ArrayLike | None = None
 
 
 def _rgba8(color: npt.ArrayLike | None, default: Sequence[float]) -> np.ndarray:
@@ -177,16 +227,50 @@ class _Topology:
     pending: bool = True  # triangle indices not yet logged on the timeline
 
 
+def grpc_url(address: str) -> str:
+    """A Rerun gRPC URL from ``HOST:PORT``, ``PORT`` or a full ``rerun+http://...`` URL.
+
+    Raises:
+        SpecError: For an address that is none of these.
+    """
+    a = address.strip()
+    if a.startswith(("rerun://", "rerun+http://", "rerun+https://")):
+        return a
+    host, _, port = a.rpartition(":")
+    if not port.isdigit() or not 0 < int(port) < 65536:
+        raise SpecError(f"--connect: expected HOST:PORT, PORT or rerun+http://HOST:PORT/proxy, "
+                        f"got {address!r}")
+    return f"rerun+http://{host or '127.0.0.1'}:{int(port)}/proxy"
+
+
+def viewer_unavailable() -> str | None:
+    """Why a native Rerun viewer cannot be spawned here (no display, no ``rerun`` binary), or
+    None when it can."""
+    if shutil.which("rerun") is None:
+        return "the rerun viewer binary is not on PATH (it comes with the rerun-sdk wheel)"
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                 or os.environ.get("WAYLAND_DISPLAY")):
+        return "no display to open a viewer on (DISPLAY and WAYLAND_DISPLAY are unset)"
+    return None
+
+
 class Recorder:
-    """Writes a flesh simulation to a Rerun ``.rrd`` file (no viewer).
+    """Writes a flesh simulation to a Rerun ``.rrd`` file and/or streams it to a viewer.
 
     Usable as a context manager; leaving the block (also by an exception) closes the file so
     that everything logged up to the last good frame is kept and readable.
 
     Args:
-        path: Destination ``.rrd`` file; its folder is created if missing.
+        path: Destination ``.rrd`` file (its folder is created if missing), or None for no file.
         application_id: Rerun application id stored in the file.
-        enabled: If False, every method is a no-op and no file is written.
+        enabled: If False, every method is a no-op and nothing is written or streamed.
+        spawn: Start a native Rerun viewer (port :data:`SPAWN_PORT`) and stream to it.
+        connect: Stream to a running viewer or server at this address (:func:`grpc_url`).
+        serve: Serve the stream over gRPC (port :data:`SERVE_PORT`) and a web viewer
+            connected to it (port :data:`WEB_PORT`); :attr:`urls` says where.
+
+    Attributes:
+        urls: Where the stream goes, besides the file (viewer or server URLs).
 
     Example:
         >>> with Recorder("out.rrd") as rec:  # doctest: +SKIP
@@ -197,16 +281,25 @@ class Recorder:
     """
 
     def __init__(
-        self, path: str | Path, application_id: str = "flesh", enabled: bool = True
+        self, path: str | Path | None, application_id: str = "flesh", enabled: bool = True,
+        *, spawn: bool = False, connect: str | None = None, serve: bool = False,
     ) -> None:
-        self.path = Path(path)
+        self.path = Path(path) if path is not None else None
+        self.urls: list[str] = []
         self._rec: rr.RecordingStream | None = None
         self._topology: dict[str, _Topology] = {}
         self._plot_groups: list[str] = []
         self._series_named: set[str] = set()
         self._camera: tuple[np.ndarray, np.ndarray] | None = None
+        self._framed: set[tuple[str, ...]] = {("world",)}
+        self._time: tuple[int, float] | None = None
+        self._wrenches_idle = False  # the last wrenches logged were all zero
         if not enabled:
             return
+        url = grpc_url(connect) if connect is not None else None
+        if spawn and (why := viewer_unavailable()) is not None:
+            raise SpecError(f"--spawn: cannot start a Rerun viewer: {why}; use --serve (a "
+                            "browser viewer) or --connect ADDR (a viewer running elsewhere)")
         env = os.environ.get("RERUN", "").strip().lower()
         rec = None if env in _RERUN_OFF else rr.RecordingStream(application_id)
         if rec is None or not rec.is_enabled():
@@ -216,9 +309,27 @@ class Recorder:
                 self.path,
             )
             return
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        rec.save(self.path, default_blueprint=self._blueprint())
-        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        sinks: list = []
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            sinks.append(rr.FileSink(str(self.path)))
+        if spawn:
+            rr.spawn(port=SPAWN_PORT, connect=False, recording=rec)
+            self.urls.append(f"rerun+http://127.0.0.1:{SPAWN_PORT}/proxy")
+            sinks.append(rr.GrpcSink(self.urls[-1]))
+        if url is not None:
+            self.urls.append(url)
+            sinks.append(rr.GrpcSink(url))
+        if serve:
+            sinks.append(rr.GrpcServerSink(port=SERVE_PORT))
+            grpc = f"rerun+http://127.0.0.1:{SERVE_PORT}/proxy"
+            rr.serve_web_viewer(web_port=WEB_PORT, open_browser=False, connect_to=grpc)
+            self.urls.append(f"http://127.0.0.1:{WEB_PORT}/?url={grpc}")
+        if not sinks:
+            return
+        rec.set_sinks(*sinks, default_blueprint=self._blueprint())
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, rr.CoordinateFrame(WORLD_FRAME),
+                static=True)
         self._rec = rec
 
     def set_camera(self, eye: npt.ArrayLike, target: npt.ArrayLike) -> None:
@@ -243,6 +354,11 @@ class Recorder:
     def enabled(self) -> bool:
         """True while the recorder writes to its file (False if disabled or closed)."""
         return self._rec is not None
+
+    def flush(self) -> None:
+        """Send everything logged so far to the file and the viewers (the stream stays open)."""
+        if self._rec is not None:
+            self._rec.flush()
 
     def close(self) -> None:
         """Flush everything logged and close the file. Safe to call twice or after an error."""
@@ -272,6 +388,15 @@ class Recorder:
         except Exception:  # noqa: BLE001 - never raise from a finalizer
             pass
 
+    def _world(self, path: str | Sequence[str]) -> list[str]:
+        """``path`` as parts, its ``CoordinateFrame("world")`` logged once (static)."""
+        parts = path.split("/") if isinstance(path, str) else list(path)
+        key = tuple(parts)
+        if key not in self._framed and self._rec is not None:
+            self._framed.add(key)
+            self._rec.log(parts, rr.CoordinateFrame(WORLD_FRAME), static=True)
+        return parts
+
     # -- time -------------------------------------------------------------------------------
 
     def set_time(self, frame: int, sim_time: float) -> None:
@@ -283,6 +408,7 @@ class Recorder:
         """
         if self._rec is None:
             return
+        self._time = (int(frame), float(sim_time))
         self._rec.set_time("frame", sequence=int(frame))
         self._rec.set_time("sim_time", duration=float(sim_time))
 
@@ -297,17 +423,19 @@ class Recorder:
             geoms: The geoms to draw.
 
         Raises:
-            SpecError: For an unknown type, a wrong size, rgba or mesh array, or a duplicate
-                or empty name.
+            SpecError: For an unknown type, a wrong size, rgba or mesh array, an empty name,
+                or two geoms at one entity path.
         """
-        seen: set[str] = set()
+        seen: set[tuple] = set()
         checked = []
         for g in geoms:
             if not g.name:
                 raise SpecError(f"GeomShape.name: expected a non-empty name, got {g.name!r}")
-            if g.name in seen:
-                raise SpecError(f"GeomShape.name: expected unique names, got {g.name!r} twice")
-            seen.add(g.name)
+            key = tuple(g.path) if g.path is not None else (g.name,)
+            if key in seen:  # names repeat across bodies (geom_0), entity paths may not
+                raise SpecError(f"GeomShape: expected unique entity paths, got {g.name!r} "
+                                f"at {'/'.join(key)} twice")
+            seen.add(key)
             if g.type not in GEOM_TYPES:
                 raise SpecError(f"geom {g.name!r}: expected type in {GEOM_TYPES}, got {g.type!r}")
             size = _array(f"geom {g.name!r} size", g.size, (3,), np.float64)
@@ -326,15 +454,28 @@ class Recorder:
                         f"got [{f.min()}, {f.max()}]"
                     )
                 mesh = (v, f.astype(np.uint32))
-            checked.append((g.name, g.type, size, color, mesh))
+            path = list(g.path) if g.path is not None else ["world", "geoms", g.name]
+            pose = None
+            if g.pos is not None or g.quat is not None:
+                pos = _array(f"geom {g.name!r} pos", np.zeros(3) if g.pos is None else g.pos,
+                             (3,), np.float64)
+                quat = _array(f"geom {g.name!r} quat",
+                              np.array([1.0, 0, 0, 0]) if g.quat is None else g.quat, (4,),
+                              np.float64)
+                pose = rr.InstancePoses3D(translations=[pos],
+                                          quaternions=[rr.Quaternion(xyzw=_wxyz_to_xyzw(quat))])
+            frame = g.frame if g.frame is not None else f"geoms/{g.name}"
+            checked.append((path, frame, pose, g.type, size, color, mesh))
         if self._rec is None:
             return
-        for name, gtype, size, color, mesh in checked:
-            self._log_geom_shape(name, gtype, size, color, mesh)
+        for path, frame, pose, gtype, size, color, mesh in checked:
+            extra = [rr.CoordinateFrame(frame)] + ([pose] if pose is not None else [])
+            self._rec.log(path, *extra, static=True)
+            self._log_geom_shape(path, gtype, size, color, mesh)
 
     def _log_geom_shape(
         self,
-        name: str,
+        path: list[str],
         gtype: str,
         size: np.ndarray,
         color: np.ndarray,
@@ -342,7 +483,6 @@ class Recorder:
     ) -> None:
         """Log one checked geom shape (see :meth:`log_geoms_static`)."""
         assert self._rec is not None
-        path = ["world", "geoms", name]
         solid = rr.components.FillMode.Solid
         if gtype == "sphere":
             arch = rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=[color], fill_mode=solid)
@@ -379,6 +519,9 @@ class Recorder:
     def log_geom_poses(self, names: Sequence[str], pos: npt.ArrayLike, quat: npt.ArrayLike) -> None:
         """Log the world poses of geoms at the current time (Transform3D per geom).
 
+        For geoms given without a body frame (``GeomShape.frame`` None): moves the frame
+        ``geoms/<name>`` in ``world``. Geoms in body frames move with :meth:`log_body_poses`.
+
         Args:
             names: (G,) geom names, as given to :meth:`log_geoms_static`.
             pos: (G, 3) float, world-frame positions of the geom frames, metres.
@@ -395,8 +538,121 @@ class Recorder:
         for i, name in enumerate(names):
             self._rec.log(
                 ["world", "geoms", name],
-                rr.Transform3D(translation=p[i], quaternion=rr.Quaternion(xyzw=q[i])),
+                rr.Transform3D(translation=p[i], quaternion=rr.Quaternion(xyzw=q[i]),
+                               parent_frame=WORLD_FRAME, child_frame=f"geoms/{name}"),
             )
+
+    def log_source(self, mjcf: str | Path, fps: float) -> None:
+        """Log the MJCF file and render rate of the run once (static, at ``flesh``), so that
+        ``flesh export RUN.rrd`` can rebuild the rigid model."""
+        if self._rec is not None:
+            self._rec.log(SOURCE_ENTITY, rr.AnyValues(mjcf=str(Path(mjcf).resolve()),
+                                                      fps=float(fps)), static=True)
+
+    # -- the body tree ----------------------------------------------------------------------
+
+    def log_body_tree(self, tree: BodyTree, pos_rel: npt.ArrayLike, quat_rel: npt.ArrayLike
+                      ) -> None:
+        """Log the rigid model once: its root frame, its geoms, its fixed links (static).
+
+        Args:
+            tree: the body tree (:func:`flesh.bodytree.body_tree`).
+            pos_rel: (nbody, 3) each body's position in its parent's frame at rest, m.
+            quat_rel: (nbody, 4) wxyz orientations in the parent's frame at rest.
+
+        Raises:
+            SpecError: For wrong shapes or geoms (see :meth:`log_geoms_static`).
+        """
+        n = len(tree.frames)
+        p = _array("body pos_rel", pos_rel, (n, 3), np.float64)
+        q = _array("body quat_rel", quat_rel, (n, 4), np.float64)
+        shapes = [GeomShape(g.name, g.type, g.size, g.rgba, g.vertices, g.faces, path=g.path,
+                            frame=g.frame, pos=g.pos, quat=g.quat) for g in tree.geoms]
+        if self._rec is not None:
+            self._rec.log(tree.model, rr.CoordinateFrame(WORLD_FRAME), static=True)
+        self.log_geoms_static(shapes)
+        if self._rec is None:
+            return
+        for link in tree.links:
+            if link.moving:
+                continue
+            if link.body < 0:
+                t = rr.Transform3D(translation=[0.0, 0.0, 0.0],
+                                   quaternion=rr.Quaternion(xyzw=[0.0, 0.0, 0.0, 1.0]),
+                                   parent_frame=link.parent, child_frame=link.child)
+            else:
+                t = rr.Transform3D(translation=p[link.body],
+                                   quaternion=rr.Quaternion(xyzw=_wxyz_to_xyzw(q[link.body])),
+                                   parent_frame=link.parent, child_frame=link.child)
+            self._rec.log([tree.model, "tf_fixed", link.child], t, static=True)
+
+    def log_body_poses(self, tree: BodyTree, pos_rel: npt.ArrayLike, quat_rel: npt.ArrayLike
+                       ) -> None:
+        """Log the moving links of the body tree at the current time.
+
+        Args:
+            tree: the body tree given to :meth:`log_body_tree`.
+            pos_rel: (nbody, 3) each body's position in its parent's frame, m (rows of fixed
+                bodies are ignored).
+            quat_rel: (nbody, 4) wxyz orientations in the parent's frame.
+
+        Raises:
+            SpecError: For wrong shapes.
+        """
+        n = len(tree.frames)
+        p = _array("body pos_rel", pos_rel, (n, 3), np.float32)
+        q = _wxyz_to_xyzw(_array("body quat_rel", quat_rel, (n, 4), np.float32))
+        if self._rec is None or self._time is None:
+            return
+        links = [k for k in tree.links if k.moving]
+        if not links:
+            return
+        b = np.array([k.body for k in links])
+        # one chunk for all moving links (a row each, all at this time): a log call per link
+        # cost a chunk of about 2 kB of headers each per frame in the file
+        self._rec.send_columns(
+            f"{rr.escape_entity_path_part(tree.model)}/tf",
+            indexes=[rr.TimeColumn("frame", sequence=np.full(len(b), self._time[0])),
+                     rr.TimeColumn("sim_time", duration=np.full(len(b), self._time[1]))],
+            columns=rr.Transform3D.columns(translation=p[b], quaternion=q[b],
+                                           parent_frame=[k.parent for k in links],
+                                           child_frame=[k.child for k in links]),
+        )
+
+    def log_wrenches(self, points: npt.ArrayLike, wrenches: npt.ArrayLike, force_scale: float,
+                     torque_scale: float) -> None:
+        """Log the wrenches flesh writes to ``xfrc_applied`` as arrows at the bodies' centres of
+        mass at ``world/xfrc``: the B force arrows, then the B torque arrows. All-zero
+        wrenches after all-zero wrenches are not logged again (the view stays empty).
+
+        Args:
+            points: (B, 3) world centres of mass ``xipos``, m.
+            wrenches: (B, 6) ``[force N, torque N m]``, world frame.
+            force_scale: arrow length per newton, m/N.
+            torque_scale: arrow length per newton metre, m/(N m).
+
+        Raises:
+            SpecError: For wrong shapes or non-finite scales.
+        """
+        p = _array("wrench points", points, (None, 3), np.float32)
+        w = _array("wrenches", wrenches, (len(p), 6), np.float64)
+        if not (math.isfinite(force_scale) and math.isfinite(torque_scale)):
+            raise SpecError(f"wrench scales: expected finite floats, got {force_scale}, "
+                            f"{torque_scale}")
+        if self._rec is None:
+            return
+        idle = not np.any(w)
+        if idle and self._wrenches_idle:
+            return  # nothing applied, and the viewer already shows nothing: no chunk
+        self._wrenches_idle = idle
+        # force then torque arrows in one batch (one chunk per frame, not two)
+        vec = np.concatenate([w[:, :3] * force_scale, w[:, 3:] * torque_scale])
+        colors = np.concatenate([np.tile(_rgba8(FORCE_COLOR, FORCE_COLOR), (len(p), 1)),
+                                 np.tile(_rgba8(TORQUE_COLOR, TORQUE_COLOR), (len(p), 1))])
+        self._rec.log(self._world(["world", "xfrc"]),
+                      rr.Arrows3D(origins=np.concatenate([p, p]), vectors=vec.astype(np.float32),
+                                  radii=np.full(2 * len(p), FORCE_ARROW_RADIUS, np.float32),
+                                  colors=colors))
 
     # -- skins ------------------------------------------------------------------------------
 
@@ -437,7 +693,7 @@ class Recorder:
         if len(v) == 0 or len(f) == 0:
             v, f, n = np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint32), None
         self._rec.log(
-            ["world", "skin", part],
+            self._world(["world", "skin", part]),
             rr.Mesh3D.from_fields(
                 clear_unset=True,
                 vertex_positions=v,
@@ -448,7 +704,8 @@ class Recorder:
         )
 
     def log_skin_topology(
-        self, part: str, faces: npt.ArrayLike, color: npt.ArrayLike | None = None
+        self, part: str, faces: npt.ArrayLike, color: npt.ArrayLike | None = None,
+        uv: npt.ArrayLike | None = None, texture: npt.ArrayLike | None = None,
     ) -> None:
         """Set the fixed topology of a tracked skin; positions come from :meth:`log_skin_positions`.
 
@@ -459,6 +716,9 @@ class Recorder:
             part: Skin part name.
             faces: (F, 3) int, counter-clockwise seen from outside.
             color: (4,) RGBA in [0, 1] (or uint8), or None for :data:`DEFAULT_SKIN_COLOR`.
+            uv: (V, 2) float texture coordinates of an artist mesh (OBJ/USD convention: v
+                up from the image's bottom), or None; logged once (static).
+            texture: (H, W, 3|4) uint8 base-colour image for ``uv``, or None.
 
         Raises:
             SpecError: For a wrong shape or negative indices.
@@ -466,11 +726,25 @@ class Recorder:
         f = _faces(part, faces, None)
         nvert = int(f.max()) + 1 if len(f) else 0
         self._topology[part] = _Topology(faces=f, nvert=nvert)
+        st = None if uv is None else _array(f"skin {part!r} uv", uv, (None, 2), np.float32)
+        if st is not None and len(st) < nvert:
+            raise SpecError(f"skin {part!r} uv: expected at least {nvert} rows, got {len(st)}")
+        tex = None if texture is None else np.ascontiguousarray(texture, dtype=np.uint8)
+        if tex is not None and (tex.ndim != 3 or tex.shape[2] not in (3, 4)):
+            raise SpecError(f"skin {part!r} texture: expected (H, W, 3|4), got {tex.shape}")
         if self._rec is None:
             return
+        extra = {}
+        if st is not None:  # Rerun's texture origin is the top left corner
+            extra["vertex_texcoords"] = np.column_stack([st[:, 0], 1.0 - st[:, 1]])
+        if tex is not None:
+            extra["albedo_texture_buffer"] = tex.tobytes()
+            extra["albedo_texture_format"] = rr.components.ImageFormat(
+                width=tex.shape[1], height=tex.shape[0],
+                color_model="RGBA" if tex.shape[2] == 4 else "RGB", channel_datatype="U8")
         self._rec.log(
-            ["world", "skin", part],
-            rr.Mesh3D.from_fields(albedo_factor=_rgba8(color, DEFAULT_SKIN_COLOR)),
+            self._world(["world", "skin", part]),
+            rr.Mesh3D.from_fields(albedo_factor=_rgba8(color, DEFAULT_SKIN_COLOR), **extra),
             static=True,
         )
 
@@ -507,7 +781,7 @@ class Recorder:
         )
         if self._rec is None:
             return
-        path = ["world", "skin", part]
+        path = self._world(["world", "skin", part])
         if len(v) == 0:
             # Empty surface: drop the triangles too so no index points past the vertices.
             # (Not needed while the topology is pending: none is on the timeline then.)
@@ -548,9 +822,9 @@ class Recorder:
         s = _array("skeleton segments", segments, (None, 2, 3), np.float32)
         if self._rec is None:
             return
-        self._rec.log("world/skeletons/points", rr.Points3D(p, radii=r))
+        self._rec.log(self._world("world/skeletons/points"), rr.Points3D(p, radii=r))
         self._rec.log(
-            "world/skeletons/segments",
+            self._world("world/skeletons/segments"),
             rr.LineStrips3D(s, radii=np.full(len(s), SKELETON_SEGMENT_RADIUS, np.float32)),
         )
 
@@ -576,11 +850,11 @@ class Recorder:
         if self._rec is None:
             return
         self._rec.log(
-            "world/contacts/points",
+            self._world("world/contacts/points"),
             rr.Points3D(p, radii=np.full(len(p), CONTACT_POINT_RADIUS, np.float32)),
         )
         self._rec.log(
-            "world/contacts/forces",
+            self._world("world/contacts/forces"),
             rr.Arrows3D(
                 origins=p,
                 vectors=(f * scale).astype(np.float32),
@@ -646,7 +920,9 @@ class Recorder:
             )
         return rrb.Blueprint(
             rrb.Horizontal(
-                rrb.Spatial3DView(origin="world", name="world", eye_controls=eye),
+                # origin "/": the model's tree and flesh's "world" entities side by side
+                rrb.Spatial3DView(origin="/", name="world", eye_controls=eye,
+                                  contents=["+ /**", "- /plots/**"]),
                 plots,
                 column_shares=[3, 2],
             ),
@@ -716,6 +992,18 @@ def _plane(size: np.ndarray, color: np.ndarray) -> list[rr.AsComponents]:
 # -- reading back -----------------------------------------------------------------------------
 
 
+def _chunks(path: str | Path):
+    """The chunks of an ``.rrd`` file (a truncated one up to its last complete message).
+
+    Raises:
+        FileNotFoundError: If the file does not exist.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"rrd file not found: {path}")
+    return RrdReader(path).stream()
+
+
 def _strip(entity_path: str) -> str:
     return entity_path[1:] if entity_path.startswith("/") else entity_path
 
@@ -736,11 +1024,8 @@ def read_rrd_components(path: str | Path) -> dict[str, dict[str, set[int]]]:
     Raises:
         FileNotFoundError: If the file does not exist.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"rrd file not found: {path}")
     out: dict[str, dict[str, set[int]]] = {}
-    for chunk in RrdReader(path).stream():
+    for chunk in _chunks(path):
         comps = out.setdefault(_strip(chunk.entity_path), {})
         batch = chunk.to_record_batch()
         names = [n for n in batch.schema.names if ":" in n]  # components are "Archetype:field"
@@ -798,11 +1083,8 @@ def read_rrd_colors(path: str | Path) -> dict[str, np.ndarray]:
     Raises:
         FileNotFoundError: If the file does not exist.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"rrd file not found: {path}")
     out: dict[str, list[int]] = {}
-    chunks = sorted(RrdReader(path).stream(), key=lambda c: not c.is_static)
+    chunks = sorted(_chunks(path), key=lambda c: not c.is_static)
     for chunk in chunks:
         batch = chunk.to_record_batch()
         for name in batch.schema.names:
@@ -816,3 +1098,92 @@ def read_rrd_colors(path: str | Path) -> dict[str, np.ndarray]:
                     dtype=np.uint8)
         for e, v in out.items()
     }
+
+
+def read_rrd_transforms(path: str | Path) -> dict[str, tuple[str, dict[int, np.ndarray]]]:
+    """Read the frame transforms (``Transform3D`` with parent and child frames) of a file.
+
+    Args:
+        path: The ``.rrd`` file.
+
+    Returns:
+        Child frame name to ``(parent frame, {frame: (7,) [tx, ty, tz, qw, qx, qy, qz]})``, a
+        static transform under the key :data:`STATIC`; translations in m, quaternions wxyz.
+
+    Raises:
+        FileNotFoundError: If the file does not exist.
+    """
+    out: dict[str, tuple[str, dict[int, np.ndarray]]] = {}
+    for chunk in _chunks(path):
+        batch = chunk.to_record_batch()
+        if "Transform3D:child_frame" not in batch.schema.names:
+            continue
+        cols = {k: batch.column(f"Transform3D:{k}").to_pylist()
+                for k in ("child_frame", "parent_frame", "translation", "quaternion")}
+        frames = (batch.column("frame").to_pylist() if "frame" in batch.schema.names
+                  else [STATIC] * batch.num_rows)
+        for i in range(batch.num_rows):
+            child, parent = cols["child_frame"][i], cols["parent_frame"][i]
+            if not child or not parent:
+                continue
+            t = (cols["translation"][i] or [[0.0, 0.0, 0.0]])[0]
+            q = (cols["quaternion"][i] or [[0.0, 0.0, 0.0, 1.0]])[0]
+            key = STATIC if chunk.is_static else int(frames[i])
+            pose = np.array([*t, q[3], q[0], q[1], q[2]], dtype=np.float64)
+            out.setdefault(child[0], (parent[0], {}))[1][key] = pose
+    return out
+
+
+SOURCE_ENTITY = "flesh"
+"""Entity of the run's source (static ``AnyValues``: ``mjcf`` path, ``fps``), which
+``flesh export RUN.rrd`` needs to rebuild the rigid model."""
+
+
+def read_rrd_source(path: str | Path) -> tuple[str, float] | None:
+    """The MJCF path and render rate a flesh recording was made from, or None (not recorded).
+
+    Raises:
+        FileNotFoundError: If the file does not exist.
+    """
+    for chunk in _chunks(path):
+        if _strip(chunk.entity_path) != SOURCE_ENTITY:
+            continue
+        row = chunk.to_record_batch().to_pylist()[0]
+        mjcf = next((v for k, v in row.items() if k.endswith("mjcf") and v), None)
+        fps = next((v for k, v in row.items() if k.endswith("fps") and v), None)
+        if mjcf and fps:
+            return str(mjcf[0]), float(fps[0])
+    return None
+
+
+def read_rrd_skins(path: str | Path) -> dict[str, dict[int, dict[str, np.ndarray]]]:
+    """The skins of a flesh recording, frame by frame.
+
+    Returns:
+        Part name to frame to the fields logged then (``"vertex_positions"`` (V, 3),
+        ``"vertex_normals"`` (V, 3), ``"triangle_indices"`` (F, 3), ``"vertex_texcoords"``
+        (V, 2), as stored: float32/uint32); static fields under :data:`STATIC`.
+
+    Raises:
+        FileNotFoundError: If the file does not exist.
+    """
+    out: dict[str, dict[int, dict[str, np.ndarray]]] = {}
+    fields = ("vertex_positions", "vertex_normals", "triangle_indices", "vertex_texcoords")
+    for chunk in _chunks(path):
+        entity = _strip(chunk.entity_path)
+        if not entity.startswith("world/skin/"):
+            continue
+        part = entity[len("world/skin/"):]
+        batch = chunk.to_record_batch()
+        frames = ([STATIC] * batch.num_rows if chunk.is_static
+                  else batch.column("frame").to_pylist())
+        for name in fields:
+            col = f"Mesh3D:{name}"
+            if col not in batch.schema.names:
+                continue
+            for fr, v in zip(frames, batch.column(col).to_pylist(), strict=True):
+                if v is not None:
+                    width = 2 if name == "vertex_texcoords" else 3
+                    out.setdefault(part, {}).setdefault(int(fr), {})[name] = np.asarray(
+                        v, dtype=np.float64).reshape(-1, width)
+    return out

@@ -1,6 +1,7 @@
 """The ``flesh run`` application on top of the engine (:mod:`flesh.engine`, section 2.3's
-step): frames at the render rate, the Rerun recording, skin export, the run summary and
-progress.
+step): frames at the render rate, the Rerun recording (the rigid model in
+``rerun.mjcf.MjcfTree``'s layout, :mod:`flesh.bodytree`), exports (:mod:`flesh.export`),
+artist meshes worn as skins (:mod:`flesh.artist`), the run summary and progress.
 """
 
 from __future__ import annotations
@@ -10,12 +11,13 @@ import math
 import time
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
-from flesh import coupling
+from flesh import bodytree, coupling
+from flesh.bodytree import geom_color
 from flesh.engine import MAX_COORD, Engine, FrameReport, deform_params, render_options
 from flesh.errors import SimulationError, SpecError
+from flesh.export import EXPORT_FORMATS
 from flesh.scene import Scene
 from flesh.spec import MIN_FPS
 from flesh.summary import RunSummary
@@ -25,7 +27,6 @@ __all__ = ["EXPORT_FORMATS", "FrameReport", "Simulation", "deform_params", "geom
 
 log = logging.getLogger(__name__)
 
-EXPORT_FORMATS = ("ply", "glb", "obj")
 CAMERA_DISTANCE = 2.2  # default eye distance in bounding radii (the box fills a 60 deg view)
 
 
@@ -39,14 +40,18 @@ class Simulation(Engine):
         fps: render rate (default the scene's ``[render].fps``).
         recorder: a :class:`flesh.record.Recorder` or None (no recording).
         export_dir: write each rendered frame's skins there (``export_format``).
-        export_format: ``"ply"``, ``"glb"`` or ``"obj"``.
+        export_format: ``"ply"``, ``"glb"``, ``"obj"`` or ``"usd"`` (one stage per run,
+            written by :meth:`close`).
         skin: ``"tracked"`` or ``"marching_cubes"`` (default the scene's).
         resolution: marching-cubes resolution (default the scene's).
+        mesh: an artist mesh for the layer's only part (default the scene's
+            ``[render].mesh``); implies a tracked skin.
     """
 
     def __init__(self, scene: Scene, *, fps: float | None = None, recorder=None,
                  export_dir: str | Path | None = None, export_format: str = "ply",
-                 skin: str | None = None, resolution: int | None = None):
+                 skin: str | None = None, resolution: int | None = None,
+                 mesh: str | Path | None = None):
         self.recorder = recorder
         self.fps = float(fps if fps is not None else scene.render.fps)
         dt = float(scene.model.opt.timestep)
@@ -56,19 +61,69 @@ class Simulation(Engine):
                             f"most the physics rate 1/timestep), got {self.fps:g}")
         # nominal; frame k renders at the step nearest (k + 1) / fps (see render_frame)
         self.steps_per_frame = max(1, round(1.0 / (self.fps * dt)))
-        skin, resolution = render_options(scene, skin, resolution)
+        self.artist_meshes = (("", Path(mesh)),) if mesh is not None else scene.render.mesh
+        skin, resolution = render_options(
+            scene, skin or ("tracked" if self.artist_meshes else None), resolution)
+        # part name -> ArtistMesh, loaded before the engine builds the skins (_new_skin)
+        self._artist_by_part = self._artist_parts(scene, skin)
         if export_format not in EXPORT_FORMATS:
             raise SpecError(f"export format must be one of {EXPORT_FORMATS}, got {export_format!r}")
         self.export_dir = Path(export_dir) if export_dir is not None else None
         self.export_format = export_format
+        # the rigid side as outputs show it (names of rerun.mjcf.MjcfTree); coated geoms: the
+        # skin shows them
+        self.body_tree = bodytree.body_tree(scene.model, bodytree.model_name(
+            scene.model, scene.name), skip_geoms=scene.coated_geoms)
+        self.exporter = None
         if self.export_dir is not None:
-            self.export_dir.mkdir(parents=True, exist_ok=True)
+            from flesh.export import open_exporter
+
+            self.exporter = open_exporter(self.export_dir, export_format, self.body_tree,
+                                          self.fps, scene.render.color)
         super().__init__(scene, skin=skin, resolution=resolution)
         self.summary = RunSummary(scene.name, scene_file=str(scene.xml_path))
         self.summary.skin_quality = self.skin_quality  # the engine keeps the worst so far
         self._topology_logged = set()
         if self.recorder is not None:
             self._record_static()
+
+    def _artist_parts(self, scene: Scene, skin: str) -> dict:
+        """Part name -> loaded artist mesh, from ``mesh`` / ``[render].mesh``.
+
+        Raises:
+            SpecError: a mesh with a skin that is not tracked, or naming no or an unknown part.
+            SceneError: a mesh file that is missing or unreadable.
+        """
+        if not self.artist_meshes:
+            return {}
+        from flesh.artist import load_artist_mesh
+
+        if skin != "tracked":
+            raise SpecError(f"{scene.name}: an artist mesh ([render].mesh) is a fixed "
+                            f"topology, worn as a tracked skin; got skin {skin!r}")
+        names = [p.name for p in scene.layer.parts]
+        out = {}
+        for part, path in self.artist_meshes:
+            if part == "" and len(names) != 1:
+                raise SpecError(f"{scene.name}: [render].mesh = {str(path)!r} names no "
+                                f"part, but the layer has {len(names)} parts {names}; give a "
+                                "table part = file")
+            part = part or names[0]
+            if part not in names:
+                raise SpecError(f"{scene.name}: [render].mesh names part {part!r}; "
+                                f"parts: {names}")
+            out[part] = load_artist_mesh(path)
+        return out
+
+    def _new_skin(self, part):
+        """The tracked skin of a part: the artist's mesh bound to the layer when one is given
+        (:class:`flesh.artist.ArtistSkin`), else the engine's own."""
+        mesh = self._artist_by_part.get(part.name)
+        if mesh is None:
+            return super()._new_skin(part)
+        from flesh.artist import ArtistSkin
+
+        return ArtistSkin(self.layer, part.index, mesh)
 
     # -- a rendered frame ----------------------------------------------------------------
     def render_frame(self) -> FrameReport:
@@ -90,13 +145,32 @@ class Simulation(Engine):
         meshes = self.last_meshes
         if self.recorder is not None:
             self._record(report, meshes)
-        if self.export_dir is not None:
-            for name, mesh in meshes.items():
-                if len(mesh.faces):
-                    mesh.export(self.export_dir / f"{name}_{report.frame:05d}."
-                                f"{self.export_format}")
+        if self.exporter is not None:
+            self.exporter.frame(report.frame, self.skin_frames(meshes),
+                                *coupling.body_poses(self.data))
         self._summarise(report)
         return report
+
+    def skin_frames(self, meshes: dict) -> dict:
+        """The skins of this frame for the exporters: part -> :class:`flesh.export.SkinFrame`."""
+        from flesh.export import SkinFrame
+
+        fixed = self.skin_kind == "tracked"
+        return {name: SkinFrame(m.vertices, m.faces,
+                                self.skins[name].normals if fixed else
+                                (m.vertex_normals if len(m.faces) else None), fixed,
+                                self._artist(name, "uv"), self._artist(name, "texture"))
+                for name, m in meshes.items()}
+
+    def _artist(self, part: str, what: str):
+        """The artist mesh's ``uv``/``texture``/``rgba`` of a part, or None."""
+        mesh = self._artist_by_part.get(part)
+        return getattr(mesh, what) if mesh is not None else None
+
+    def close(self) -> None:
+        """Finish the outputs that are written at the end of a run (the USD stage)."""
+        if self.exporter is not None:
+            self.exporter.close()
 
     def frame_step(self, k: int) -> int:
         """Physics steps before frame k - 1 renders: the step nearest ``k / fps``."""
@@ -123,30 +197,10 @@ class Simulation(Engine):
 
     # -- recording -----------------------------------------------------------------------
     def _record_static(self) -> None:
-        from flesh.record import GeomShape
-
-        m = self.model
-        shapes, ids = [], []
-        coated = set(self.scene.coated_geoms.tolist())
-        for g in range(m.ngeom):
-            t = coupling.GEOM_TYPE_NAMES.get(int(m.geom_type[g]))
-            rgba = geom_color(m, g)
-            if t in (None, "hfield", "sdf") or rgba[3] == 0:
-                continue
-            if g in coated:
-                continue  # the skin shows it
-            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
-            verts = faces = None
-            if t == "mesh":
-                mid = int(m.geom_dataid[g])
-                v0, nv = int(m.mesh_vertadr[mid]), int(m.mesh_vertnum[mid])
-                f0, nf = int(m.mesh_faceadr[mid]), int(m.mesh_facenum[mid])
-                verts, faces = m.mesh_vert[v0:v0 + nv], m.mesh_face[f0:f0 + nf]
-            shapes.append(GeomShape(name, t, m.geom_size[g].copy(), rgba, verts, faces))
-            ids.append(g)
-        self._rec_geom_ids = np.array(ids, dtype=np.int64)
-        self._rec_geom_names = [s.name for s in shapes]
-        self.recorder.log_geoms_static(shapes)
+        xpos, xquat = coupling.body_poses(self.data)
+        self.recorder.log_source(self.scene.xml_path, self.fps)
+        self.recorder.log_body_tree(self.body_tree, *bodytree.relative_poses(
+            xpos, xquat, self.body_tree.parent, np.arange(self.model.nbody)))
         cam = self.scene.render.camera
         self.recorder.set_camera(*(cam if cam is not None else self.default_camera()))
 
@@ -168,13 +222,19 @@ class Simulation(Engine):
     def _record(self, r: FrameReport, meshes: dict) -> None:
         rec = self.recorder
         rec.set_time(r.frame, r.time)
-        if len(self._rec_geom_ids):
-            pos, quat = coupling.geom_poses(self.data, self._rec_geom_ids)
-            rec.log_geom_poses(self._rec_geom_names, pos, quat)
+        xpos, xquat = coupling.body_poses(self.data)
+        rec.log_body_poses(self.body_tree, *bodytree.relative_poses(
+            xpos, xquat, self.body_tree.parent, np.arange(self.model.nbody)))
+        if len(self.owned_bodies):
+            com, wrench = coupling.body_wrenches(self.data, self.owned_bodies)
+            rec.log_wrenches(com, wrench, self._force_scale(), self._force_scale()
+                             / max(float(np.median(self.layer.e)), 1e-9))
         for name, mesh in meshes.items():
             if self.skin_kind == "tracked":
                 if name not in self._topology_logged:
-                    rec.log_skin_topology(name, mesh.faces, self.scene.render.color)
+                    rec.log_skin_topology(name, mesh.faces, self.scene.render.color,
+                                          uv=self._artist(name, "uv"),
+                                          texture=self._artist(name, "texture"))
                     self._topology_logged.add(name)
                 rec.log_skin_positions(name, mesh.vertices, self.skins[name].normals)
             else:
@@ -242,6 +302,7 @@ class Simulation(Engine):
             self._summarise_failure(str(exc))
         finally:
             self.summary.wall_time = time.perf_counter() - t0
+            self.close()
         return self.summary
 
     def _summarise_failure(self, message: str) -> None:
@@ -257,12 +318,3 @@ class Simulation(Engine):
         s.max_friction = max(s.max_friction, self._frame_friction)
         s.max_slip = max(s.max_slip, self._frame_slip)
 
-
-def geom_color(model: mujoco.MjModel, g: int) -> np.ndarray:
-    """The RGBA MuJoCo draws geom g with: its material's when it has one, else its own.
-
-    MuJoCo's compiler has already resolved default classes into ``geom_rgba``,
-    ``geom_matid`` and ``mat_rgba``.
-    """
-    mat = int(model.geom_matid[g])
-    return (model.mat_rgba[mat] if mat >= 0 else model.geom_rgba[g]).astype(float)

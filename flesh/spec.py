@@ -253,6 +253,8 @@ class RenderSpec:
     resolution: int = default("render", "resolution")
     color: tuple[float, ...] | None = None  # skin RGBA in [0, 1]; None: the recorder's default
     camera: tuple[tuple[float, ...], tuple[float, ...]] | None = None  # eye, look-at; m
+    # artist meshes (flesh.artist): (part name or "" for the layer's only part, file) pairs
+    mesh: tuple[tuple[str, Path], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -633,8 +635,17 @@ def _substance(f, d) -> SubstanceSpec | None:
         friction=t.get("friction"), fusion_threshold=t.get("fusion_threshold"))
 
 
-def _render(f, d) -> RenderSpec:
+def _render(f, d, base: Path) -> RenderSpec:
     t = _Table(f, "[render]", d, (), "render")
+    mesh = ()
+    if "mesh" in t.data:
+        v = t.data["mesh"]
+        if isinstance(v, str) and v:
+            mesh = (("", base / v),)
+        elif isinstance(v, dict) and v and all(isinstance(x, str) and x for x in v.values()):
+            mesh = tuple((str(k), base / x) for k, x in v.items())
+        else:
+            raise t.fail("mesh", 'a mesh file ("body.obj") or a table part = file', v)
     color = None
     if "color" in t.data:
         v = t.data["color"]
@@ -649,7 +660,7 @@ def _render(f, d) -> RenderSpec:
             raise t.fail("camera", "[[eye x, y, z], [look-at x, y, z]] in m", v)
         camera = (t.vector("camera", 3, v=v[0]), t.vector("camera", 3, v=v[1]))
     return RenderSpec(fps=t.get("fps"), skin=t.get("skin"), resolution=t.get("resolution"),
-                      color=color, camera=camera)
+                      color=color, camera=camera, mesh=mesh)
 
 
 def parse_spec(doc: Mapping, path: str | Path | None = None) -> Spec:
@@ -688,7 +699,7 @@ def parse_spec(doc: Mapping, path: str | Path | None = None) -> Spec:
         volume=_volume(f, doc.get("volume", {})), flesh_points=fps,
         tracks=_tracks(f, doc.get("tracks", {}), base),
         visemes=_visemes(f, doc.get("visemes", {}), base),
-        render=_render(f, doc.get("render", {})),
+        render=_render(f, doc.get("render", {}), base),
         duration=sim.get("duration"),
         substance=_substance(f, doc.get("substance")),
     )

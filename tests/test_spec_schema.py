@@ -117,3 +117,20 @@ def test_api_contact_defaults_are_the_declared_ones():
     for k in ("damping", "friction", "friction_damping", "friction_stiffness"):
         assert getattr(m, k) == c[k].default, k
     assert (p.resolution, p.coarse) == (c["resolution"].default, c["coarse"].default)
+
+
+@pytest.mark.parametrize(("mesh", "ok"), [
+    ("body.obj", True), ({"torso": "a.obj", "head": "b.glb"}, True), ("", False), ({}, False),
+    ({"torso": ""}, False), (["body.obj"], False), (3, False)], ids=str)
+def test_schema_and_parser_agree_on_render_mesh(mesh, ok):
+    """``[render].mesh``, a structured key read by its own code: a file or a table part =
+    file, the same values accepted by both."""
+    doc = _doc("render", "mesh", mesh)
+    assert VALIDATOR.is_valid(doc) == ok
+    if ok:
+        spec = parse_spec(doc, ROOT / "models" / "x.toml")
+        assert [p for _, p in spec.render.mesh] == [
+            ROOT / "models" / f for f in ([mesh] if isinstance(mesh, str) else mesh.values())]
+    else:
+        with pytest.raises(SceneError, match="mesh"):
+            parse_spec(doc)
