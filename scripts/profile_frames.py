@@ -28,10 +28,10 @@ sys.path.insert(0, str(HERE.parent))
 # built-in (MuJoCo's C functions), matched by substring
 STAGES = {
     "physics (MuJoCo)": [("~", "mj_step1"), ("~", "mj_step2")],
-    "pose + tracks": [("sim.py", "_pose_layer"), ("sim.py", "_apply_inputs")],
+    "pose + tracks": [("engine.py", "_pose_layer"), ("engine.py", "_apply_inputs")],
     "contact": [("contact.py", "step")],
-    "volumes": [("sim.py", "_control_volumes"), ("volume.py", "compute")],
-    "skin": [("sim.py", "_skins")],
+    "volumes": [("engine.py", "_control_volumes"), ("volume.py", "compute")],
+    "skin": [("engine.py", "_skins")],
     "recording": [("sim.py", "_record")],
 }
 
