@@ -611,6 +611,10 @@ class Engine:
             raise SceneError(f"{name}: tracks that pose qpos (qpos/ channels, a kinematic "
                              "clip) cannot run inside mj_step; write data.qpos yourself "
                              "between steps, or drive the engine with engine.step()")
+        if self.scene.render.mesh:
+            raise SceneError(f"{name}: [render].mesh (an artist mesh) is worn by flesh run "
+                             "(flesh.sim.Simulation), not by flesh.attach; remove it from the "
+                             "description, or run the scene with flesh run")
 
     def _control(self, m, d) -> None:
         """The control callback of an attached engine: flesh's step inside ``mj_forward``.

@@ -154,6 +154,20 @@ def test_rk4_is_refused_in_one_line():
     assert mujoco.get_mjcb_control() is None and not flesh.attached()
 
 
+def test_an_artist_mesh_is_refused_in_one_line(tmp_path):
+    """[render].mesh is worn by flesh run's application, not inside mj_step: attach says so
+    instead of silently building flesh's own skin."""
+    toml = tmp_path / "ball.toml"
+    toml.write_text(BALL_TOML.read_text().replace('skin = "marching_cubes"',
+                                                  'skin = "tracked"\nmesh = "body.obj"'))
+    m = _own_model(mujoco.mjtIntegrator.mjINT_EULER)
+    with pytest.raises(flesh.SceneError) as e:
+        flesh.attach(m, mujoco.MjData(m), toml)
+    msg = str(e.value)
+    assert "[render].mesh" in msg and "\n" not in msg
+    assert not flesh.attached()
+
+
 def test_the_callback_is_shared_keyed_and_given_back():
     """Two attached models step independently; a user callback set before keeps running;
     models still compile while attached; after the last detach MuJoCo has the user's
