@@ -450,9 +450,9 @@ def part_field_at(px, py, pz, F):
     contribute at the point enter the sums (the others add exact zeros).
 
     Inlined (Numba IR) into the hot loops only (Newton projection, band evaluation, batch
-    queries): a call passes the bundles' ~35 arrays flattened by value, ~85 of ~360 ns per
-    point on the bench character; every inlined copy costs compilation, so rare paths use
-    :func:`part_field_call`.
+    queries, mesh normals): a call passes the bundles' ~35 arrays flattened by value, ~85 of
+    ~360 ns per point on the bench character; every inlined copy costs compilation, so rare
+    paths use :func:`part_field_call`.
     """
     vals, grads, adj, touched = F.vals, F.grads, F.adj, F.touched
     group_sums_at(px, py, pz, F.layer, F.slot, F.gslot, F.deform, F.c, vals, grads)
@@ -485,8 +485,9 @@ def part_field_at(px, py, pz, F):
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
 def part_field_call(px, py, pz, F):
-    """:func:`part_field_at` behind an ordinary call, for paths that are not hot (fallback
-    searches, normals of a finished mesh), so they do not carry a copy of its code."""
+    """:func:`part_field_at` behind an ordinary call, for paths that are not hot (the
+    projection's bracket and bisection fallback, surface distances), so they do not carry a
+    copy of its code."""
     return part_field_at(px, py, pz, F)
 
 

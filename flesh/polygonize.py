@@ -868,6 +868,7 @@ class TrackedSkin:
             self.sheet_drop = np.zeros((1, len(p.groups)), dtype=bool)
         self._sheet_idx = [np.nonzero(self.sheet == k)[0] for k in range(len(self.sheet_drop))]
         self._slots = None  # per sheet (skeleton slot, group slot) maps, on first use
+        self._slots_graph = None  # the blending graph they were made for
         self.evaluations = 0.0  # field evaluations per vertex in the last update
         self.blend = None  # (frames, weights, rest points, rest normals) of a blended carry
         self._rest_frames = None  # (frame_pos, frame_mat) at the blended binding
@@ -928,27 +929,26 @@ class TrackedSkin:
 
     def _sheet_slots(self, layer: Layer) -> list:
         """Each sheet's (skeleton slot, group slot) maps (:func:`sheet_bundle`), which
-        depend only on the part and the sheet: computed once."""
-        if self._slots is None:
+        depend only on the part, the sheet and the blending graph: computed once per graph."""
+        if self._slots is None or self._slots_graph is not layer.graph:
+            self._slots_graph = layer.graph
             self._slots = []
             for drop in self.sheet_drop:
                 F = sheet_bundle(layer, self.part, drop)
                 self._slots.append((F.slot, F.gslot))
         return self._slots
 
-    def _start(self, layer: Layer, idx=None):
-        """Where the vertices ride before projection: (m, 3) positions, (m, 3) normals."""
-        if idx is None:
-            idx = np.arange(len(self.local))
+    def _start(self, layer: Layer):
+        """Where the vertices ride before projection: (V, 3) positions, (V, 3) unit normals
+        (rigid with their frame, or the frames' dual-quaternion blend, :mod:`flesh.carry`)."""
         if self.blend is None:
-            M = layer.frame_mat[self.vframe[idx]]
-            return (np.einsum("vij,vj->vi", M, self.local[idx]) + layer.frame_pos[self.vframe[idx]],
-                    np.einsum("vij,vj->vi", M, self.normal_local[idx]))
+            M = layer.frame_mat[self.vframe]
+            return (np.einsum("vij,vj->vi", M, self.local) + layer.frame_pos[self.vframe],
+                    np.einsum("vij,vj->vi", M, self.normal_local))
         fr, w, x0, n0 = self.blend
         real, dual = carry.frame_motions(*self._rest_frames, layer.frame_pos, layer.frame_mat)
-        x, n = np.empty((len(idx), 3)), np.empty((len(idx), 3))
-        carry.blend_into(real, dual, fr, w, x0, n0, np.ascontiguousarray(idx, dtype=np.int64),
-                         x, n)
+        x, n = np.empty((len(x0), 3)), np.empty((len(x0), 3))
+        carry.blend_into(real, dual, fr, w, x0, n0, np.arange(len(x0), dtype=np.int64), x, n)
         return x, n
 
     def _bind(self, layer: Layer, v, n) -> None:

@@ -243,32 +243,14 @@ class Track:
         tw = self._wrap(t)
         i = np.clip(np.searchsorted(times, tw, side="right") - 1, 0, k - 2)
         h = (times[i + 1] - times[i])[:, None]
-        s = ((tw - times[i]) / (times[i + 1] - times[i]))[:, None]
-        p0, p1 = p[i], p[i + 1]
-        if self.interp == "linear":
-            if derivative:
-                return (p1 - p0) / h
-            return p0 + s * (p1 - p0)
-        m0, m1 = self._tangents[i], self._tangents[i + 1]
-        s2, s3 = s * s, s * s * s
-        if derivative:
-            d00 = (6.0 * s2 - 6.0 * s) / h
-            d10 = 3.0 * s2 - 4.0 * s + 1.0
-            d01 = (-6.0 * s2 + 6.0 * s) / h
-            d11 = 3.0 * s2 - 2.0 * s
-            return d00 * p0 + d10 * m0 + d01 * p1 + d11 * m1
-        h00 = 2.0 * s3 - 3.0 * s2 + 1.0
-        h10 = s3 - 2.0 * s2 + s
-        h01 = -2.0 * s3 + 3.0 * s2
-        h11 = s3 - s2
-        return h00 * p0 + (h10 * h) * m0 + h01 * p1 + (h11 * h) * m1
+        return self._segment(i, ((tw - times[i]) / (times[i + 1] - times[i]))[:, None], h,
+                             derivative)
 
     def _eval_one(self, t: float, derivative: bool) -> np.ndarray:
-        """:meth:`_eval` at one time, (P,): the same arithmetic on Python floats, without
-        the (T,) temporaries (a simulation samples every track at one time per step, where
-        NumPy's per-call overhead was ~0.2 ms per track)."""
-        times, p = self._key_times, self._flat
-        k = len(times)
+        """:meth:`_eval` at one time, (P,): the key search on Python floats, without the (T,)
+        temporaries (a simulation samples every track at one time per step, where NumPy's
+        per-call overhead was ~0.2 ms per track)."""
+        times = self._key_times
         t0, t1 = times[0], times[-1]
         if self.ends == "loop":
             tw = t0 + (t - t0) % (t1 - t0)  # Python's float % rounds as np.mod does
@@ -276,10 +258,15 @@ class Track:
                 tw = t0
         else:
             tw = min(max(t, t0), t1)
-        i = min(max(bisect.bisect_right(times, tw) - 1, 0), k - 2)
+        i = min(max(bisect.bisect_right(times, tw) - 1, 0), len(times) - 2)
         h = times[i + 1] - times[i]
-        s = (tw - times[i]) / h
-        p0, p1 = p[i], p[i + 1]
+        return self._segment(i, (tw - times[i]) / h, h, derivative)
+
+    def _segment(self, i, s, h, derivative: bool) -> np.ndarray:
+        """The polynomial of the segment from key i to key i + 1 at its parameter s in [0, 1]
+        (h: the keys' spacing, s): linear, or cubic Hermite with the key tangents. ``i, s, h``
+        are an int and floats (one time) or (T,), (T, 1), (T, 1) arrays."""
+        p0, p1 = self._flat[i], self._flat[i + 1]
         if self.interp == "linear":
             return (p1 - p0) / h if derivative else p0 + s * (p1 - p0)
         m0, m1 = self._tangents[i], self._tangents[i + 1]

@@ -297,3 +297,20 @@ def test_smooth_track_is_scipys_cubic_hermite_spline(seed, ends):
         got = tr.derivative(t) if nu else tr.sample(t)
         want = ref(t, nu)
         assert np.abs(got - want).max() <= HERMITE_TOL * max(1.0, np.abs(want).max())
+
+
+@pytest.mark.parametrize("interp", ["linear", "smooth"])
+@pytest.mark.parametrize("ends", ["clamp", "loop"])
+def test_one_time_equals_the_vectorised_sample_bit_for_bit(interp, ends):
+    """A simulation samples one time per step (the float path); it must give exactly what a
+    sample over many times gives, values and derivatives, inside, outside and at keys."""
+    rng = np.random.default_rng(5)
+    t = np.cumsum(rng.uniform(0.05, 0.3, 8))
+    v = rng.normal(size=(8, 3))
+    v[-1] = v[0]
+    tr = Track("x", t, v, interp=interp, ends=ends)
+    ts = np.concatenate([rng.uniform(t[0] - 1.0, t[-1] + 1.0, 200), t])
+    for sample in (tr.sample, tr.derivative):
+        many = sample(ts)
+        one = np.stack([sample(float(x)) for x in ts])
+        assert np.array_equal(many, one)
