@@ -543,6 +543,9 @@ def _alone(ctx, fn: Callable, item, crashed: Callable):
         try:
             return fut.result()
         except BrokenProcessPool:
+            # the executor's own thread reaps the dead worker; reading its exit code while
+            # that thread does races on the forkserver's status pipe (the loser reads 255)
+            ex.shutdown(wait=True)
             codes = [p.exitcode for p in procs if p.exitcode]
             how = "no exit code" if not codes else (
                 f"exit code {codes[0]}" if codes[0] > 0 else f"signal {-codes[0]}")
