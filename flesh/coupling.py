@@ -719,33 +719,39 @@ def first_invalid(model, data, fields=("ctrl", "mocap_pos", "mocap_quat", "qpos"
     Returns:
         e.g. ``"mocap_pos[0] of body 'target' = inf"``.
     """
-    import mujoco
-
-    def body(b):
-        return f"body {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(b))!r}"
-
-    def joint(j):
-        return f"joint {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(j))!r}"
-
-    owners = {
-        "ctrl": lambda i: "actuator "
-        f"{mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i)!r}",
-        "mocap_pos": lambda i: body(np.nonzero(model.body_mocapid == i)[0][0]),
-        "mocap_quat": lambda i: body(np.nonzero(model.body_mocapid == i)[0][0]),
-        "qpos": lambda i: joint(np.nonzero(model.jnt_qposadr <= i)[0][-1]),
-        "qvel": lambda i: joint(model.dof_jntid[i]),
-        "qacc": lambda i: joint(model.dof_jntid[i]),
-        "xfrc_applied": body,
-    }
     for name in fields:
         a = np.asarray(getattr(data, name))
+        if not a.size:
+            continue
+        top = float(np.abs(a).max())  # NaN propagates: one reduction per field when all's well
+        if top < math.inf and top <= bound:
+            continue
         bad = ~np.isfinite(a) | (np.abs(a) > bound)
         if bad.any():
             idx = np.argwhere(bad)[0]
-            return (f"{name}[{int(idx[0])}] of {owners[name](int(idx[0]))} = "
+            return (f"{name}[{int(idx[0])}] of {_owner(model, name, int(idx[0]))} = "
                     f"{a[tuple(idx)]}")
     return None
 
+
+def _owner(model, field: str, i: int) -> str:
+    """What entry ``i`` of an ``MjData`` array belongs to, named (for :func:`first_invalid`)."""
+    import mujoco
+
+    def name(kind, k):
+        return repr(mujoco.mj_id2name(model, kind, int(k)))
+
+    body = mujoco.mjtObj.mjOBJ_BODY
+    joint = mujoco.mjtObj.mjOBJ_JOINT
+    if field == "ctrl":
+        return f"actuator {name(mujoco.mjtObj.mjOBJ_ACTUATOR, i)}"
+    if field in ("mocap_pos", "mocap_quat"):
+        return f"body {name(body, np.nonzero(model.body_mocapid == i)[0][0])}"
+    if field == "qpos":
+        return f"joint {name(joint, np.nonzero(model.jnt_qposadr <= i)[0][-1])}"
+    if field in ("qvel", "qacc"):
+        return f"joint {name(joint, model.dof_jntid[i])}"
+    return f"body {name(body, i)}"
 
 
 @dataclass(frozen=True)
