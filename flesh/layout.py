@@ -157,6 +157,76 @@ class PartField(NamedTuple):
     touched: np.ndarray
 
 
+class RayArrays(NamedTuple):
+    """A layer's volume rays for :func:`flesh.volume.march_all` (section 4.1), in their
+    frames' coordinates (:class:`flesh.volume.RaySet` documents each array).
+
+    Attributes:
+        orig, dirs: (N, 3) origins (m) and unit directions.
+        weight: (N,) the ray contributes ``weight * t**power`` m^3; power: (N,) int64.
+        tbase, tscale: (N,) the bound ``t_max = tbase + tscale (R - e + eps)``, m and 1.
+        own0, own1: (N,) int64 the primitive rows owning the ray (-1: no clipping).
+        pstart: (n + 1,) int64 each skeleton's primitive rows.
+        skel, frame: (N,) int64 skeleton and frame of each ray.
+    """
+
+    orig: np.ndarray
+    dirs: np.ndarray
+    weight: np.ndarray
+    power: np.ndarray
+    tbase: np.ndarray
+    tscale: np.ndarray
+    own0: np.ndarray
+    own1: np.ndarray
+    pstart: np.ndarray
+    skel: np.ndarray
+    frame: np.ndarray
+
+
+class RayParts(NamedTuple):
+    """The parts of a layer as :func:`flesh.volume.march_all` walks them (CSR lists).
+
+    Attributes:
+        rays_ptr, rays: (n_parts + 1,), (N,) int64 the rays of each part.
+        skel_ptr, skels: (n_parts + 1,), (S,) int64 each part's skeletons (a skeleton's slot
+            is its rank in its part's list).
+        skel_group: (S,) int64 the part-local group of each listed skeleton.
+        adj_ptr, adj_flat: each part's (g, g) closed adjacency (section 5.1), row-major.
+        gslot: (n_parts, n_groups) int64 part-local slot of each group (-1 outside).
+        has_def: (n_parts,) bool: the part has contact deformations (section 3).
+    """
+
+    rays_ptr: np.ndarray
+    rays: np.ndarray
+    skel_ptr: np.ndarray
+    skels: np.ndarray
+    skel_group: np.ndarray
+    adj_ptr: np.ndarray
+    adj_flat: np.ndarray
+    gslot: np.ndarray
+    has_def: np.ndarray
+
+
+class MarchWork(NamedTuple):
+    """Preallocated buffers and counters of :func:`flesh.volume.march_all`.
+
+    Attributes:
+        vals, grads: (m,), (m, 3) per-skeleton sums (m >= the largest part's skeletons).
+        gsum, ggrad: (g,), (g, 3) per-group sums (g >= the largest part's groups).
+        skel_slot: (n,) int64 all -1 between calls.
+        stats: (2,) int64 accumulated [field evaluations, cold marches].
+        search: (flesh.volume.SEARCH_WIDTH,) the search state of the ray being marched.
+    """
+
+    vals: np.ndarray
+    grads: np.ndarray
+    gsum: np.ndarray
+    ggrad: np.ndarray
+    skel_slot: np.ndarray
+    stats: np.ndarray
+    search: np.ndarray
+
+
 def empty_obstacles() -> ObstacleTable:
     """An obstacle table with no rows."""
     return ObstacleTable(np.zeros((0, OBS_WIDTH)), np.zeros((0, 3)), np.zeros(0),

@@ -80,7 +80,7 @@ import numpy as np
 
 from flesh.errors import SpecError
 from flesh.field import Layer, apply_deformations, eval_layer
-from flesh.layout import DEF_GROUP
+from flesh.layout import DEF_GROUP, MarchWork, RayArrays, RayParts
 from flesh.skeletons import prim_sdf
 
 N_MARCH = 12  # equal steps up to t_max: resolves blended necks down to ~t_max/12 (~e/6)
@@ -426,16 +426,222 @@ def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L,
     return min(g, best - c)
 
 
+# The search along one ray (section 4.1) is a small state machine with a single evaluation
+# site, so the inside function is compiled into the march once: a row of ``_Q_*`` columns
+# (one per ray, in the caller's work buffer) carries the search between evaluations, and
+# each phase's transition is a function of its own.
+_Q_PHASE = 0  # one of the _PH_* codes below
+_Q_TN = 1  # where the next evaluation is, m along the ray
+_Q_LO, _Q_GLO = 2, 3  # the bracket's inside end (m) and g there
+_Q_HI, _Q_GHI = 4, 5  # its outside end and g there
+_Q_STEP = 6  # the warm search's current step, m
+_Q_SIDE = 7  # Illinois: the end moved last (+1 lo, -1 hi, 0 none)
+_Q_WIDTH = 8  # the bracket width at the last halving, m
+_Q_STALL = 9  # refinements since the bracket last halved
+_Q_IT = 10  # refinements
+_Q_K = 11  # cold march: steps taken
+_Q_T = 12  # the result, m (valid once the phase is _PH_DONE)
+SEARCH_WIDTH = 13
+_PH_ORIGIN, _PH_COLD, _PH_WARM_LO, _PH_WARM_HI, _PH_REFINE, _PH_BACK, _PH_DONE = range(7)
+
+
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
-def march_all(part_rays_ptr, part_rays, part_skel_ptr, part_skels, part_skel_group, adj_ptr,
-              adj_flat, part_gslot, has_def, orig, dirs, weight, power, tbase, tscale, own0,
-              own1, pstart,
-              ray_skel, ray_frame, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io,
-              dt_io, vol_out, vals, grads, gsum, ggrad, stats, L, skel_slot, D):
+def _search_start(q, warm, tp, delta, tlim):
+    """Reset the search row ``q``: from the warm bracket's lower end ``tp - delta`` when the
+    previous length ``tp`` (m) is usable, else from the origin (a cold march)."""
+    for a in range(SEARCH_WIDTH):
+        q[a] = 0.0
+    if warm and tp > 0.0 and tp <= tlim and tp - delta > 0.0:
+        q[_Q_PHASE] = _PH_WARM_LO
+        q[_Q_TN] = tp - delta
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _search_done(q, t):
+    q[_Q_PHASE] = _PH_DONE
+    q[_Q_T] = t
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _bracketed(q, tn, g):
+    """The first outside point ``tn`` after an inside one: refinement starts."""
+    q[_Q_HI], q[_Q_GHI], q[_Q_PHASE] = tn, g, _PH_REFINE
+    q[_Q_WIDTH] = q[_Q_HI] - q[_Q_LO]
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _back_step(q, h):
+    """Step the warm search backward from its outside end, doubling up to h; back at the
+    origin it becomes a cold march."""
+    q[_Q_STEP] = min(2.0 * q[_Q_STEP], h)
+    q[_Q_TN] = q[_Q_HI] - q[_Q_STEP]
+    if q[_Q_TN] <= 0.0:
+        q[_Q_PHASE] = _PH_ORIGIN
+        q[_Q_TN] = 0.0
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _after_search(q, g, tp, delta, h, tlim, kmax):
+    """Advance a bracketing phase (origin, cold march, warm ends, backward search) with
+    ``g`` at ``q[_Q_TN]``. Returns True when a bracket was just found (refinement next)."""
+    ph = q[_Q_PHASE]
+    tn = q[_Q_TN]
+    if ph == _PH_ORIGIN:
+        if g < 0.0:
+            _search_done(q, 0.0)  # the origin is outside its territory
+        else:
+            q[_Q_LO], q[_Q_GLO], q[_Q_K], q[_Q_PHASE] = 0.0, g, 1.0, _PH_COLD
+            q[_Q_TN] = h
+        return False
+    if ph == _PH_COLD:
+        if g < 0.0:
+            _bracketed(q, tn, g)
+            return True
+        q[_Q_LO], q[_Q_GLO] = tn, g
+        q[_Q_K] += 1.0
+        if q[_Q_K] > kmax:
+            _search_done(q, q[_Q_LO])  # still inside at t_lim
+        else:
+            q[_Q_TN] = q[_Q_K] * h
+        return False
+    if ph == _PH_WARM_LO:
+        q[_Q_STEP] = 2.0 * delta
+        if g < 0.0:  # moved inward by more than delta: search backward
+            q[_Q_HI], q[_Q_GHI], q[_Q_PHASE] = tn, g, _PH_BACK
+            _back_step(q, h)
+        else:
+            q[_Q_LO], q[_Q_GLO], q[_Q_PHASE] = tn, g, _PH_WARM_HI
+            q[_Q_TN] = min(tp + delta, tlim)
+        return False
+    if ph == _PH_BACK:
+        if g < 0.0:
+            q[_Q_HI], q[_Q_GHI] = tn, g
+            _back_step(q, h)
+            return False
+        q[_Q_LO], q[_Q_GLO], q[_Q_PHASE] = tn, g, _PH_REFINE
+        q[_Q_WIDTH] = q[_Q_HI] - q[_Q_LO]
+        return True
+    # _PH_WARM_HI: the upper end, then a forward search in doubling steps
+    if g < 0.0:
+        _bracketed(q, tn, g)
+        return True
+    q[_Q_LO], q[_Q_GLO] = tn, g
+    if tn >= tlim:
+        _search_done(q, tlim)
+    else:
+        q[_Q_STEP] = min(2.0 * q[_Q_STEP], h)
+        q[_Q_TN] = min(tn + q[_Q_STEP], tlim)
+    return False
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _illinois(q, g):
+    """Refinement: move the end on ``g``'s side to ``q[_Q_TN]``, halving the stale end's g
+    when the same end moves twice (Illinois); count stalls (no halving of the bracket)."""
+    tn = q[_Q_TN]
+    if g >= 0.0:
+        q[_Q_LO], q[_Q_GLO] = tn, g
+        if q[_Q_SIDE] == 1.0:
+            q[_Q_GHI] *= 0.5
+        q[_Q_SIDE] = 1.0
+    else:
+        q[_Q_HI], q[_Q_GHI] = tn, g
+        if q[_Q_SIDE] == -1.0:
+            q[_Q_GLO] *= 0.5
+        q[_Q_SIDE] = -1.0
+    q[_Q_IT] += 1.0
+    if q[_Q_HI] - q[_Q_LO] <= 0.5 * q[_Q_WIDTH]:
+        q[_Q_WIDTH] = q[_Q_HI] - q[_Q_LO]
+        q[_Q_STALL] = 0.0
+    else:
+        q[_Q_STALL] += 1.0
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _next_estimate(q, tol, n_bisect):
+    """Close the bracket (length: its midpoint) once within ``tol`` or after 2 n_bisect
+    refinements; else the next point: the Illinois estimate nudged by 0.4 tol toward the
+    stale end (so that, once accurate, the next evaluation closes the bracket), or a
+    bisection when g is flat (a tie of coincident skeletons) or the bracket stalls."""
+    lo, hi = q[_Q_LO], q[_Q_HI]
+    if hi - lo <= tol or q[_Q_IT] >= 2 * n_bisect:
+        _search_done(q, 0.5 * (lo + hi))
+        return
+    den = q[_Q_GLO] - q[_Q_GHI]
+    if den > 0.0 and q[_Q_STALL] < _STALL:
+        tn = lo + (hi - lo) * q[_Q_GLO] / den
+        tn += 0.4 * tol * q[_Q_SIDE]
+    else:
+        tn = 0.5 * (lo + hi)
+        q[_Q_STALL] = 0.0
+    q[_Q_TN] = min(max(tn, lo + 0.25 * tol), hi - 0.25 * tol)
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _ray_world(r, R, frame_pos, frame_mat):
+    """Ray ``r``'s world origin and direction: its frame's pose applied to the local ray."""
+    f = R.frame[r]
+    M = frame_mat[f]
+    lx, ly, lz = R.orig[r, 0], R.orig[r, 1], R.orig[r, 2]
+    ox = M[0, 0] * lx + M[0, 1] * ly + M[0, 2] * lz + frame_pos[f, 0]
+    oy = M[1, 0] * lx + M[1, 1] * ly + M[1, 2] * lz + frame_pos[f, 1]
+    oz = M[2, 0] * lx + M[2, 1] * ly + M[2, 2] * lz + frame_pos[f, 2]
+    lx, ly, lz = R.dirs[r, 0], R.dirs[r, 1], R.dirs[r, 2]
+    ux = M[0, 0] * lx + M[0, 1] * ly + M[0, 2] * lz
+    uy = M[1, 0] * lx + M[1, 1] * ly + M[1, 2] * lz
+    uz = M[2, 0] * lx + M[2, 1] * ly + M[2, 2] * lz
+    return ox, oy, oz, ux, uy, uz
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _march_ray(r, p, s0, ng, adj, P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm,
+               t_io, dt_io, W, L, D):
+    """The length of ray ``r`` of part ``p`` (:func:`march_all`), m."""
+    s = R.skel[r]
+    sl = W.skel_slot[s]
+    ox, oy, oz, ux, uy, uz = _ray_world(r, R, frame_pos, frame_mat)
+    o0, o1, p_lo, p_hi = R.own0[r], R.own1[r], R.pstart[s], R.pstart[s + 1]
+    kern = L.kern
+    ks = kern[s, 3]  # stiffness: converts the clipping distance (m) to field units
+    tmax = R.tbase[r] + R.tscale[r] * (kern[s, 4] - kern[s, 2] + L.eps[s])
+    h = tmax / n_march
+    if not h > 0.0:
+        return 0.0
+    kmax = _MARCH_OVERSHOOT * n_march
+    tol = h * 0.5 ** n_bisect
+    tlim = kmax * h
+    tp = t_io[r]
+    delta = min(2.0 * dt_io[r] + 0.5 * tol, 0.5 * h)
+    q = W.search
+    _search_start(q, warm, tp, delta, tlim)
+    while True:
+        tn = q[_Q_TN]
+        px, py, pz = ox + tn * ux, oy + tn * uy, oz + tn * uz
+        g = _inside(px, py, pz, sl, s0, ng, adj, P.skel_group, P.gslot[p], P.has_def[p], c,
+                    L, W.skel_slot, D, W.vals, W.grads, W.gsum, W.ggrad)
+        W.stats[0] += 1
+        if o0 >= 0:
+            g = min(g, ks * _owned(px, py, pz, o0, o1, p_lo, p_hi, L.prims))
+        if q[_Q_PHASE] == _PH_ORIGIN:
+            W.stats[1] += 1
+        if q[_Q_PHASE] == _PH_REFINE:
+            _illinois(q, g)
+        elif not _after_search(q, g, tp, delta, h, tlim, kmax):
+            if q[_Q_PHASE] == _PH_DONE:
+                return q[_Q_T]
+            continue
+        _next_estimate(q, tol, n_bisect)
+        if q[_Q_PHASE] == _PH_DONE:
+            return q[_Q_T]
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_io, vol_out,
+              W, L, D):
     """March the rays of every part in one call; write lengths, accumulate local volumes.
 
-    No NRT (no allocation, no reference counting of the ~40 array arguments): every buffer
-    is preallocated by the caller, and ``skel_slot`` (all -1 on entry and on exit) is set to
+    No NRT (no allocation, no reference counting of the bundles' arrays): every buffer is
+    preallocated by the caller, and ``W.skel_slot`` (all -1 on entry and on exit) is set to
     the part's slots while its rays are marched, so one call covers every part.
 
     Per ray (section 4.1), the inside function ``g = min(f - c, f_s - max_j f_j, k_s own)``
@@ -453,184 +659,45 @@ def march_all(part_rays_ptr, part_rays, part_skel_ptr, part_skels, part_skel_gro
       the ray) is not seen until the bracket fails, where the cold march would see it once it
       is wider than a step. A static ray costs 2 evaluations, a moving one 3-5, a cold one
       ~15.
-    * Refinement: Illinois (regula falsi halving the stale end), with one bisection after
-      ``_STALL`` steps that did not halve the bracket (or when g is flat); each estimate is
-      nudged by 0.4 tol toward the stale end so that, once it is accurate, the next
-      evaluation closes the bracket.
+    * Refinement: Illinois (regula falsi halving the stale end, :func:`_illinois`), with one
+      bisection after ``_STALL`` steps that did not halve the bracket (or when g is flat),
+      :func:`_next_estimate`.
 
     Args:
-        part_rays_ptr, part_rays: CSR lists of the rays of each part.
-        part_skel_ptr, part_skels, part_skel_group: CSR lists of each part's skeletons (their
-            slot is their rank in the list) and the part-local group of each.
-        adj_ptr, adj_flat: each part's (g, g) closed adjacency, flattened row-major.
-        part_gslot: (n_parts, n_groups) int64 part-local slot of each group (-1 outside).
-        has_def: (n_parts,) bool: the part has contact deformations (section 3).
-        orig, dirs, weight, power, tbase, tscale, own0, own1, pstart, ray_skel, ray_frame:
-            the :class:`RaySet` arrays.
+        P: the parts' ray and skeleton lists (:class:`~flesh.layout.RayParts`).
+        R: the rays (:class:`~flesh.layout.RayArrays`, frame-local).
         frame_pos, frame_mat: (F, 3) and (F, 3, 3) world poses of the frames.
         c: isovalue. n_march, n_bisect: step and tolerance counts. warm: use t_io, dt_io.
         t_io: (N,) ray lengths (m), read as the warm start and written.
         dt_io: (N,) last change of each length (m), read and written.
         vol_out: (n_skeletons,) volumes accumulated, m^3.
-        vals, grads, gsum, ggrad: work buffers (>= largest part's skeletons, x3, >= its
-            groups, x3).
-        stats: (2,) int64 accumulated [field evaluations, cold marches].
-        L: the layer's :class:`~flesh.layout.LayerArrays`; skel_slot: (n,) int64 all -1.
+        W: work buffers and counters (:class:`~flesh.layout.MarchWork`).
+        L: the layer's :class:`~flesh.layout.LayerArrays`.
         D: the layer's :class:`~flesh.layout.DeformTable`.
     """
-    prims, kern, eps = L.prims, L.kern, L.eps
-    kmax = _MARCH_OVERSHOOT * n_march
-    for p in range(part_rays_ptr.shape[0] - 1):
-        s0, s1 = part_skel_ptr[p], part_skel_ptr[p + 1]
-        m = s1 - s0
-        for j in range(m):
-            skel_slot[part_skels[s0 + j]] = j
-            vals[j] = 0.0
-            grads[j, 0] = 0.0
-            grads[j, 1] = 0.0
-            grads[j, 2] = 0.0
-        ng = int(round(math.sqrt(adj_ptr[p + 1] - adj_ptr[p])))
-        a0 = adj_ptr[p]
-        for q in range(part_rays_ptr[p], part_rays_ptr[p + 1]):
-            r = part_rays[q]
-            s = ray_skel[r]
-            sl = skel_slot[s]
-            f = ray_frame[r]
-            lx, ly, lz = orig[r, 0], orig[r, 1], orig[r, 2]
-            ox = frame_mat[f, 0, 0] * lx + frame_mat[f, 0, 1] * ly + frame_mat[f, 0, 2] * lz \
-                + frame_pos[f, 0]
-            oy = frame_mat[f, 1, 0] * lx + frame_mat[f, 1, 1] * ly + frame_mat[f, 1, 2] * lz \
-                + frame_pos[f, 1]
-            oz = frame_mat[f, 2, 0] * lx + frame_mat[f, 2, 1] * ly + frame_mat[f, 2, 2] * lz \
-                + frame_pos[f, 2]
-            lx, ly, lz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
-            ux = frame_mat[f, 0, 0] * lx + frame_mat[f, 0, 1] * ly + frame_mat[f, 0, 2] * lz
-            uy = frame_mat[f, 1, 0] * lx + frame_mat[f, 1, 1] * ly + frame_mat[f, 1, 2] * lz
-            uz = frame_mat[f, 2, 0] * lx + frame_mat[f, 2, 1] * ly + frame_mat[f, 2, 2] * lz
-            o0, o1, p_lo, p_hi = own0[r], own1[r], pstart[s], pstart[s + 1]
-            ks = kern[s, 3]  # stiffness: converts the clipping distance (m) to field units
-            tmax = tbase[r] + tscale[r] * (kern[s, 4] - kern[s, 2] + eps[s])
-            h = tmax / n_march
-            t = 0.0
-            if h > 0.0:
-                tol = h * 0.5 ** n_bisect
-                tlim = kmax * h
-                tp = t_io[r]
-                delta = min(2.0 * dt_io[r] + 0.5 * tol, 0.5 * h)
-                # phase 0: origin, 1: cold march, 2: warm lower end, 3: warm upper end or
-                # forward search, 5: backward search, 4: refinement
-                phase = 0
-                tn = 0.0
-                if warm and tp > 0.0 and tp <= tlim and tp - delta > 0.0:
-                    phase = 2
-                    tn = tp - delta
-                k = 0
-                lo = 0.0
-                hi = 0.0
-                g_lo = 0.0
-                g_hi = 0.0
-                step = 0.0
-                side = 0
-                width = 0.0
-                stall = 0
-                it = 0
-                while True:
-                    px, py, pz = ox + tn * ux, oy + tn * uy, oz + tn * uz
-                    g = _inside(px, py, pz, sl, s0, ng, adj_flat[a0:a0 + ng * ng],
-                                part_skel_group, part_gslot[p], has_def[p], c, L, skel_slot, D,
-                                vals, grads, gsum, ggrad)
-                    stats[0] += 1
-                    if o0 >= 0:
-                        g = min(g, ks * _owned(px, py, pz, o0, o1, p_lo, p_hi, prims))
-                    # advance the search
-                    if phase == 0:
-                        stats[1] += 1
-                        if g < 0.0:
-                            break  # the origin is outside its territory: t = 0
-                        lo, g_lo, k, phase = 0.0, g, 1, 1
-                        tn = h
-                        continue
-                    if phase == 1:
-                        if g >= 0.0:
-                            lo, g_lo = tn, g
-                            k += 1
-                            if k > kmax:
-                                t = lo  # still inside at t_lim
-                                break
-                            tn = k * h
-                            continue
-                        hi, g_hi, phase = tn, g, 4
-                        width = hi - lo
-                    elif phase == 2:
-                        step = 2.0 * delta
-                        if g < 0.0:  # moved inward by more than delta: search backward
-                            hi, g_hi, phase = tn, g, 5
-                            step = min(2.0 * step, h)
-                            tn = hi - step
-                            if tn <= 0.0:  # back at the origin: cold march
-                                phase = 0
-                                tn = 0.0
-                            continue
-                        lo, g_lo, phase = tn, g, 3
-                        tn = min(tp + delta, tlim)
-                        continue
-                    elif phase == 5:
-                        if g < 0.0:
-                            hi, g_hi = tn, g
-                            step = min(2.0 * step, h)
-                            tn = hi - step
-                            if tn <= 0.0:
-                                phase = 0
-                                tn = 0.0
-                            continue
-                        lo, g_lo, phase = tn, g, 4
-                        width = hi - lo
-                    elif phase == 3:
-                        if g >= 0.0:
-                            lo, g_lo = tn, g
-                            if tn >= tlim:
-                                t = tlim
-                                break
-                            step = min(2.0 * step, h)
-                            tn = min(tn + step, tlim)
-                            continue
-                        hi, g_hi, phase = tn, g, 4
-                        width = hi - lo
-                    else:  # refinement: Illinois update of the bracket
-                        if g >= 0.0:
-                            lo, g_lo = tn, g
-                            if side == 1:
-                                g_hi *= 0.5
-                            side = 1
-                        else:
-                            hi, g_hi = tn, g
-                            if side == -1:
-                                g_lo *= 0.5
-                            side = -1
-                        it += 1
-                        if hi - lo <= 0.5 * width:
-                            width = hi - lo
-                            stall = 0
-                        else:
-                            stall += 1
-                    if hi - lo <= tol or it >= 2 * n_bisect:
-                        t = 0.5 * (lo + hi)
-                        break
-                    den = g_lo - g_hi
-                    if den > 0.0 and stall < _STALL:  # Illinois
-                        tn = lo + (hi - lo) * g_lo / den
-                        tn += 0.4 * tol * side  # toward the stale end: closes the bracket
-                    else:  # bisect: flat g (a tie of coincident skeletons) or no halving
-                        tn = 0.5 * (lo + hi)
-                        stall = 0
-                    tn = min(max(tn, lo + 0.25 * tol), hi - 0.25 * tol)
+    for p in range(P.rays_ptr.shape[0] - 1):
+        s0, s1 = P.skel_ptr[p], P.skel_ptr[p + 1]
+        for j in range(s1 - s0):
+            W.skel_slot[P.skels[s0 + j]] = j
+            W.vals[j] = 0.0
+            W.grads[j, 0] = 0.0
+            W.grads[j, 1] = 0.0
+            W.grads[j, 2] = 0.0
+        a0 = P.adj_ptr[p]
+        ng = int(round(math.sqrt(P.adj_ptr[p + 1] - a0)))
+        adj = P.adj_flat[a0:a0 + ng * ng]
+        for k in range(P.rays_ptr[p], P.rays_ptr[p + 1]):
+            r = P.rays[k]
+            t = _march_ray(r, p, s0, ng, adj, P, R, frame_pos, frame_mat, c, n_march,
+                           n_bisect, warm, t_io, dt_io, W, L, D)
             # a length without history (0) or a cold march tells nothing about the motion
             dt_io[r] = abs(t - t_io[r]) if t_io[r] > 0.0 else 0.0
             t_io[r] = t
-            pw = power[r]
-            vol_out[s] += weight[r] * (t if pw == 1 else (t * t if pw == 2 else t * t * t))
-        for j in range(m):
-            skel_slot[part_skels[s0 + j]] = -1
+            pw = R.power[r]
+            vol_out[R.skel[r]] += R.weight[r] * (t if pw == 1 else (t * t if pw == 2 else
+                                                                    t * t * t))
+        for j in range(s1 - s0):
+            W.skel_slot[P.skels[s0 + j]] = -1
 
 
 # --------------------------------------------------------------------------------------
@@ -671,7 +738,10 @@ class LocalVolumes:
         self._slot = np.full(layer.n_skeletons, -1, dtype=np.int64)
         self._graph = None
         self._part_data: list = []
-        self._csr: tuple = ()
+        self._parts_csr: tuple = ()
+        R = self.rays
+        self._ray_arrays = RayArrays(R.orig, R.dirs, R.weight, R.power, R.tbase, R.tscale,
+                                     R.own0, R.own1, R.pstart, R.skel, R.frame)
 
     def _parts(self, layer: Layer) -> list:
         if layer.graph is not self._graph:
@@ -686,7 +756,7 @@ class LocalVolumes:
                 data.append((p, sk_group, np.ascontiguousarray(p.closed_adjacency), idx))
             ptr = lambda sizes: np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
             cat = lambda xs, dt: np.ascontiguousarray(np.concatenate(xs).astype(dt))
-            self._csr = (
+            self._parts_csr = (
                 ptr([len(d[3]) for d in data]), cat([d[3] for d in data], np.int64),
                 ptr([len(d[0].skeletons) for d in data]),
                 cat([d[0].skeletons for d in data], np.int64), cat([d[1] for d in data], np.int64),
@@ -694,7 +764,8 @@ class LocalVolumes:
             )
             m = max(len(d[0].skeletons) for d in data)
             ng = max(len(d[0].groups) for d in data)
-            self._work = (np.zeros(m), np.zeros((m, 3)), np.zeros(ng), np.zeros((ng, 3)))
+            self._work = MarchWork(np.zeros(m), np.zeros((m, 3)), np.zeros(ng), np.zeros((ng, 3)),
+                                   self._slot, self.stats, np.zeros(SEARCH_WIDTH))
             self._part_gslot = np.full((len(data), layer.graph.n_groups), -1, dtype=np.int64)
             for i, d in enumerate(data):
                 self._part_gslot[i, d[0].groups] = np.arange(len(d[0].groups))
@@ -721,7 +792,6 @@ class LocalVolumes:
             (n_skeletons,) volumes, m^3.
         """
         self._check(layer)
-        R = self.rays
         self._parts(layer)
         vol = np.zeros(layer.n_skeletons)
         rows = layer.deform.rows
@@ -730,10 +800,9 @@ class LocalVolumes:
         fp = np.ascontiguousarray(layer.frame_pos, dtype=float)
         fm = np.ascontiguousarray(layer.frame_mat, dtype=float)
         self._slot.fill(-1)
-        march_all(*self._csr, self._part_gslot, has_def, R.orig, R.dirs, R.weight, R.power,
-                  R.tbase, R.tscale, R.own0, R.own1, R.pstart, R.skel, R.frame, fp, fm,
-                  float(layer.c), self.n_march, self.n_bisect, self.warm, self.t, self.dt, vol,
-                  *self._work, self.stats, layer.arrays, self._slot, layer.deform)
+        parts = RayParts(*self._parts_csr, self._part_gslot, has_def)
+        march_all(parts, self._ray_arrays, fp, fm, float(layer.c), self.n_march, self.n_bisect,
+                  self.warm, self.t, self.dt, vol, self._work, layer.arrays, layer.deform)
         return vol
 
     def part_volumes(self, layer: Layer, volumes: np.ndarray | None = None) -> np.ndarray:
