@@ -48,6 +48,7 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -661,6 +662,66 @@ def _distribute_kernel(sk, bodies, w, x, fk, o_sk, o_body, o_x, o_f):
 _NO_OBSTACLE = Obstacle("sphere", [1.0, 0.0, 0.0]).compiled_args()
 
 
+class _PairPlan(NamedTuple):
+    """Per-pair slot maps of the narrow phase (:meth:`ContactSolver._plan`).
+
+    g1, g2: int64 skeletons of each side's group (g2 empty against an obstacle);
+    one1, one2: (n,) int64 one-slot maps (0 for the group's skeletons, -1 elsewhere) for the
+    coarse/fine grids and the penetration; sk1, sk2: per-skeleton column maps of the samples'
+    sums and weights; ord1, ord2: the columns in increasing skeleton order; S: columns in
+    all; vb, gb, wb, wgb: scratch of the kernels.
+    """
+
+    g1: np.ndarray
+    g2: np.ndarray
+    one1: np.ndarray
+    one2: np.ndarray
+    sk1: np.ndarray
+    sk2: np.ndarray
+    ord1: np.ndarray
+    ord2: np.ndarray
+    S: int
+    vb: np.ndarray
+    gb: np.ndarray
+    wb: np.ndarray
+    wgb: np.ndarray
+
+
+class _Sides(NamedTuple):
+    """The two sides of a pair as the kernels take them: ``(LayerArrays, one-slot map)``
+    each (the obstacle's layer side repeats side 1), the obstacle's compiled arguments
+    (:data:`_NO_OBSTACLE` between layers) and whether side 2 is that obstacle."""
+
+    a1: tuple
+    a2: tuple
+    obst: tuple
+    rigid: bool
+
+
+class _FineGrid(NamedTuple):
+    """The narrow phase's fine grid: ``vol`` (float32, f1 - f2 or the obstacle's sdf where
+    the masked cells read), ``mask``, ``spacing`` (3,) m, origin ``tlo`` (3,) m, and the
+    points evaluated so far (coarse and fine)."""
+
+    vol: np.ndarray
+    mask: np.ndarray
+    spacing: tuple
+    tlo: np.ndarray
+    n_points: int
+
+
+class _Samples(NamedTuple):
+    """Contact-surface samples inside both objects: points x (K, 3) m, areas (K,) m^2,
+    depth (K,) field units, unit normals n (K, 3) pushing side 1 away, and the per-skeleton
+    weights W (K, S) of both sides (columns of :class:`_PairPlan`)."""
+
+    x: np.ndarray
+    areas: np.ndarray
+    depth: np.ndarray
+    n: np.ndarray
+    W: np.ndarray
+
+
 def _check_velocity(v, n_skel, li):
     if v is None:
         return None
@@ -908,50 +969,81 @@ class ContactSolver:
                 sk2 = np.full(L2.n_skeletons, -1, dtype=np.int64)
                 sk2[g2] = len(g1) + np.arange(len(g2))
         S = len(g1) + len(g2)
-        plan = (g1, g2, one1, one2, sk1, sk2, ord1, ord2, S,
-                np.zeros(1), np.zeros((1, 3)), np.zeros(S), np.zeros((S, 3)))
+        plan = _PairPlan(g1, g2, one1, one2, sk1, sk2, ord1, ord2, S,
+                         np.zeros(1), np.zeros((1, 3)), np.zeros(S), np.zeros((S, 3)))
         self._plans[key] = (L1.graph, L2.graph, plan)
         return plan
 
     def _narrow(self, la, a, lb, b, obst, A, B, vels):
-        c = self.c
+        """One pair's contact patch (section 3.1), or None where the pair does not touch.
+
+        Group ``a`` of layer ``la`` against group ``b`` of layer ``lb``, or against the
+        obstacle ``obst`` (``lb = -1``), with world boxes ``A`` and ``B`` (lo, hi): candidate
+        box, fine grid, contact surface samples, pressure and friction, forces on both sides,
+        and the deformation installed for the next step.
+        """
         rigid = obst is not None
-        same = (not rigid) and la == lb
+        plan = self._plan(la, a, lb, b, rigid)
         L1 = self.layers[la]
         L2 = L1 if rigid else self.layers[lb]
-        g1s, g2s, one1, one2, sk1, sk2, ord1, ord2, S, vb, gb, wb, wgb = \
-            self._plan(la, a, lb, b, rigid)
-        A1 = (L1.arrays, one1)
-        A2 = (L2.arrays, one2)
-        O = obst.compiled_args() if rigid else _NO_OBSTACLE
+        sides = _Sides((L1.arrays, plan.one1), (L2.arrays, plan.one2),
+                       obst.compiled_args() if rigid else _NO_OBSTACLE, rigid)
         lo = np.maximum(A[:3], B[:3])
         hi = np.minimum(A[3:], B[3:])
-        # 1. coarse candidates
-        nc = self.params.coarse
+        box = self._candidates(lo, hi, sides, plan)
+        if box is None:
+            return None
+        grid = self._fine_grid(lo, hi, *box, sides, plan)
+        if grid is None:
+            return None
+        s = self._surface_samples(grid, sides, plan, la == lb and not rigid)
+        if s is None:
+            return None
+        return self._patch(la, a, lb, b, obst, A, B, vels, sides, plan, s, grid.n_points)
+
+    def _candidates(self, lo, hi, sides, plan):
+        """The box (tlo, thi) around the coarse grid points that may be in contact, or None.
+
+        A second coarse pass, on the candidate box with as much smaller cells, settles near
+        misses (a hand hanging beside a thigh) before the fine grid."""
+        c, nc = self.c, self.params.coarse
+        box = np.empty(6)
         hc = (hi - lo) / (nc - 1)
         r = float(np.linalg.norm(hc))
-        box = np.empty(6)
-        if _coarse_kernel(lo, hi, nc, c, r, rigid, *A1, *A2, O, vb, gb, box) == 0:
+        if _coarse_kernel(lo, hi, nc, c, r, sides.rigid, *sides.a1, *sides.a2, sides.obst,
+                          plan.vb, plan.gb, box) == 0:
             return None
         tlo = np.maximum(box[:3] - hc, lo)
         thi = np.minimum(box[3:] + hc, hi)
-        # a second coarse pass on the candidate box, with cells as much smaller: near misses
-        # (a hand hanging beside a thigh) end here instead of on the fine grid
         hc2 = (thi - tlo) / (nc - 1)
         r2 = float(np.linalg.norm(hc2))
         if r2 < _SECOND_PASS * r:
-            if _coarse_kernel(tlo, thi, nc, c, r2, rigid, *A1, *A2, O, vb, gb, box) == 0:
+            if _coarse_kernel(tlo, thi, nc, c, r2, sides.rigid, *sides.a1, *sides.a2,
+                              sides.obst, plan.vb, plan.gb, box) == 0:
                 return None
             tlo = np.maximum(box[:3] - hc2, tlo)
             thi = np.minimum(box[3:] + hc2, thi)
-        # 2. fine grid, about resolution^3 points, near-cubic cells
+        return tlo, thi
+
+    def _fine_dims(self, tlo, thi):
+        """(extent (3,), dims): about resolution^3 points over the box, near-cubic cells."""
         ext = np.maximum(thi - tlo, 1e-12)
         res = self.params.resolution
         h = (float(np.prod(ext)) / (res - 1) ** 3) ** (1.0 / 3.0)
         h = max(h, float(ext.max()) / (4 * res))  # a flat box: keep the count bounded
-        dims = tuple(int(max(3, math.ceil(e / h) + 1)) for e in ext)
-        n_points = nc ** 3
+        return ext, tuple(int(max(3, math.ceil(e / h) + 1)) for e in ext)
+
+    def _fine_grid(self, lo, hi, tlo, thi, sides, plan):
+        """The fine grid of f1 - f2 (rigid: the obstacle's sdf) over the candidate box,
+        zoomed onto the near-contact region while fewer than _MIN_INSIDE points lie inside
+        both objects (at most _REFINE times); None when no point is inside both."""
+        c = self.c
+        ext, dims = self._fine_dims(tlo, thi)
+        n_points = self.params.coarse ** 3
         counts = np.zeros(2, dtype=np.int64)
+        box = np.empty(6)
+        A1, A2, O, rigid = sides.a1, sides.a2, sides.obst, sides.rigid
+        vb, gb = plan.vb, plan.gb
         for refine in range(_REFINE + 1):
             N = dims[0] * dims[1] * dims[2]
             f1 = np.empty(N)
@@ -962,80 +1054,92 @@ class ContactSolver:
             n_points += N
             spacing = tuple(float(e / (n - 1)) for e, n in zip(ext, dims, strict=True))
             # a lens thinner than a cell holds no grid point: test within half a cell
-            # diagonal to first order (false positives die below: depth > 0 on the surface)
+            # diagonal to first order (false positives die later: depth > 0 on the surface)
             msp = float(np.linalg.norm(spacing))
             rh = 0.5 * msp
             dd = np.asarray(dims, dtype=np.int64)
+            flat = (vol.reshape(-1), mask.reshape(-1), need)
+            last = False
             if rigid:
-                _fine_rigid_kernel(tlo, thi, dd, c, rh, msp, False, *A1, O, vb, gb, f1,
-                                   vol.reshape(-1), mask.reshape(-1), need, box, counts)
+                _fine_rigid_kernel(tlo, thi, dd, c, rh, msp, False, *A1, O, vb, gb, f1, *flat,
+                                   box, counts)
                 if counts[0] == 0:
                     return None
                 if counts[1] >= _MIN_INSIDE or refine == _REFINE:
                     _fine_rigid_kernel(tlo, thi, dd, c, rh, msp, True, *A1, O, vb, gb, f1,
-                                       vol.reshape(-1), mask.reshape(-1), need, box, counts)
-                    break
+                                       *flat, box, counts)
+                    last = True
             else:
                 _fine_kernel(tlo, thi, dd, c, rh, msp, rigid, *A1, *A2, O, vb, gb, f1, n1,
-                             vol.reshape(-1), mask.reshape(-1), need, box, counts)
+                             *flat, box, counts)
                 if counts[0] == 0:
                     return None
                 if counts[1] >= _MIN_INSIDE or refine == _REFINE:
-                    _fine_vol_kernel(tlo, thi, dd, c, rh, rigid, *A2, O, vb, gb, f1, n1,
-                                     vol.reshape(-1), mask.reshape(-1), need)
-                    break
+                    _fine_vol_kernel(tlo, thi, dd, c, rh, rigid, *A2, O, vb, gb, f1, n1, *flat)
+                    last = True
+            if last:
+                return _FineGrid(vol, mask, spacing, tlo, n_points)
             # too few grid points inside both: zoom the grid onto the near-contact region
             sp = np.asarray(spacing)
             tlo = np.maximum(box[:3] - sp, lo)
             thi = np.minimum(box[3:] + sp, hi)
-            ext = np.maximum(thi - tlo, 1e-12)
-            h = (float(np.prod(ext)) / (res - 1) ** 3) ** (1.0 / 3.0)
-            h = max(h, float(ext.max()) / (4 * res))
-            dims = tuple(int(max(3, math.ceil(e / h) + 1)) for e in ext)
-        # 3. contact surface (vol holds f1 - f2, rigid sdf, wherever the masked cells read)
+            ext, dims = self._fine_dims(tlo, thi)
+        raise AssertionError("unreachable: the last zoom always returns")
+
+    def _surface_samples(self, grid, sides, plan, same):
+        """Samples of the contact surface f1 = f2 (rigid: sdf = 0) from the fine grid, one
+        per marching-cubes triangle, stepped onto the surface, with both fields and the
+        per-skeleton weights; only those inside both objects (depth > 0). None if none."""
         try:
-            verts, faces, _, _ = marching_cubes(vol, 0.0, spacing=spacing, mask=mask,
-                                                allow_degenerate=True)
+            verts, faces, _, _ = marching_cubes(grid.vol, 0.0, spacing=grid.spacing,
+                                                mask=grid.mask, allow_degenerate=True)
         except (ValueError, RuntimeError):
             return None
         if len(faces) == 0:
             return None
         x = np.empty((len(faces), 3))
         areas = np.empty(len(faces))
-        _tri_kernel(verts, faces, tlo, x, areas)
-        # one Newton step onto the surface, then both fields and the per-skeleton weights
+        _tri_kernel(verts, faces, grid.tlo, x, areas)
         K = len(x)
         f1 = np.empty(K)
         g1 = np.empty((K, 3))
         f2 = np.empty(K)
         g2 = np.empty((K, 3))
-        Wall = np.empty((K, S))
-        _samples_kernel(x, rigid, same, len(g1s), ord1, ord2,
-                        L1.arrays, sk1, L2.arrays, sk2, O, wgb,
+        Wall = np.empty((K, plan.S))
+        L1, L2 = sides.a1[0], sides.a2[0]
+        _samples_kernel(x, sides.rigid, same, len(plan.g1), plan.ord1, plan.ord2,
+                        L1, plan.sk1, L2, plan.sk2, sides.obst, plan.wgb,
                         f1, g1, f2, g2, Wall)
-        depth = f1 - c if rigid else 0.5 * (f1 + f2) - c
+        depth = f1 - self.c if sides.rigid else 0.5 * (f1 + f2) - self.c
         keep = (depth > 0.0) & (areas > 0.0)
         if not keep.any():
             return None
         if not keep.all():
             x, areas, depth = x[keep], areas[keep], depth[keep]
-            f1, g1, f2, g2, Wall = f1[keep], g1[keep], f2[keep], g2[keep], Wall[keep]
-        gs = g2 if rigid else g1 - g2
+            g1, g2, Wall = g1[keep], g2[keep], Wall[keep]
+        gs = g2 if sides.rigid else g1 - g2
         n = gs / np.maximum(_norm(gs), _TINY)[:, None]
-        # 4. pressure with damping
+        return _Samples(x, areas, depth, n, Wall)
+
+    def _patch(self, la, a, lb, b, obst, A, B, vels, sides, plan, s, n_points):
+        """Pressure with damping, friction, forces distributed to both sides and the
+        deformation installed, from the samples ``s`` of one pair's contact surface."""
+        rigid = sides.rigid
+        x, areas, depth, n = s.x, s.areas, s.depth, s.n
         m1 = self.materials[la]
         if rigid:
             P, D = m1.pressure, m1.damping
         else:
             m2 = self.materials[lb]
             P, D = 0.5 * (m1.pressure + m2.pressure), 0.5 * (m1.damping + m2.damping)
-        W1 = _normalise(Wall[:, :len(g1s)])
-        v1 = _vel(vels[la], g1s, W1, x)
+        n1 = len(plan.g1)
+        W1 = _normalise(s.W[:, :n1])
+        v1 = _vel(vels[la], plan.g1, W1, x)
         if rigid:
             v2 = obst.velocity_at(x)
         else:
-            W2 = _normalise(Wall[:, len(g1s):])
-            v2 = _vel(vels[lb], g2s, W2, x)
+            W2 = _normalise(s.W[:, n1:])
+            v2 = _vel(vels[lb], plan.g2, W2, x)
         # damping on the patch's mean approach (velocities at the depth-weighted centroid):
         # per-sample rigid velocities would make a rolling ball's leading half push harder
         # than its trailing half, a rolling resistance of ~0.2 m g at auto-coat damping
@@ -1045,23 +1149,22 @@ class ContactSolver:
         pressure = np.maximum(P * depth + D * vapp, 0.0)
         fk = (areas * pressure)[:, None] * n
         fr = self._friction(la, a, lb, b, obst, x, n, areas, pressure, v1 - v2,
-                            (g1s, W1), None if rigid else (g2s, W2))
+                            (plan.g1, W1), None if rigid else (plan.g2, W2))
         if fr is not None:
             fk = fk + areas[:, None] * fr[0]
         total = fk.sum(axis=0)
-        max_pen = self._penetration(A1, A2, vb, gb, rigid, x, n, depth, A, B)
-        # 5. distribute to skeletons
-        F1 = self._distribute(la, g1s, W1, x, fk)
+        max_pen = self._penetration(sides.a1, sides.a2, plan.vb, plan.gb, rigid, x, n, depth,
+                                    A, B)
+        F1 = self._distribute(la, plan.g1, W1, x, fk)
         if rigid:
             F2 = ContactForce(-1, np.full(len(x), -1, dtype=np.int64),
                               np.full(len(x), obst.body, dtype=np.int64), x, -fk)
         else:
-            F2 = self._distribute(lb, g2s, W2, x, -fk)
-        # 6. deformations
+            F2 = self._distribute(lb, plan.g2, W2, x, -fk)
+        # section 3.3: the relative velocity of side 2, averaged over the patch
         wts = areas * pressure
         wn = wts / wts.sum() if wts.sum() > 0 else np.full(len(x), 1.0 / len(x))
-        D2 = wn @ (v2 - v1)  # relative velocity of side 2, averaged over the patch
-        self._install(la, a, lb, b, A, B, D2)
+        self._install(la, a, lb, b, A, B, wn @ (v2 - v1))
         side2 = ("obstacle", b) if rigid else ("layer", lb, b)
         if fr is None:
             return ContactPatch(("layer", la, a), side2, x, areas, n, depth, pressure, total,
