@@ -61,7 +61,7 @@ from flesh.friction import (
     FRICTION_DAMPING,
     FRICTION_STIFFNESS,
     combine_mu,
-    patch_friction,
+    patch_tractions,
     side_bodies,
     stable_gains,
 )
@@ -659,6 +659,7 @@ def _distribute_kernel(sk, bodies, w, x, fk, o_sk, o_body, o_x, o_f):
     return n
 
 
+_NO_ANCHOR = np.zeros(3)  # a new contact's anchor (unread)
 _NO_OBSTACLE = Obstacle("sphere", [1.0, 0.0, 0.0]).compiled_args()
 
 
@@ -1237,11 +1238,15 @@ class ContactSolver:
             parts.append((np.array([obst.body], dtype=np.int64), np.array([-1.0]),
                           (c @ x)[None, :]))
         bodies = tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
-        out = patch_friction(mu, beta, gamma, self._dt, x, n, areas, pressure, vrel, bodies,
-                             self._mobility, self._anchors.get(key))
-        if out is None:
+        Ainv = np.ascontiguousarray(self._mobility(*bodies), dtype=float)
+        prev = self._anchors.get(key)
+        tau = np.empty_like(x)
+        anchor = np.empty(3)
+        slip = patch_tractions(mu, beta, gamma, self._dt, n, areas, pressure, vrel, Ainv,
+                               _NO_ANCHOR if prev is None else prev, prev is not None,
+                               np.empty((3, 3)), tau, anchor)
+        if slip < 0.0:
             return None
-        tau, anchor, slip = out
         self._anchors[key] = anchor
         self._seen.add(key)
         return tau, slip, mu

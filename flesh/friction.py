@@ -3,7 +3,9 @@ section 6, and the character-scene contact the paper's conclusion asks for).
 
 This module owns the friction law; :mod:`flesh.contact` calls it on each patch after the
 normal pressure (section 3.1's reaction) and distributes the result exactly as the normal
-force. Pure NumPy; MuJoCo enters only through the ``mobility`` callable the coupling builds.
+force. The law is compiled (:func:`patch_tractions`; its NumPy form is the oracle in
+``tests/oracles.py``); MuJoCo enters only through the inverse inertia the coupling's
+``mobility`` callable gives for the patch's bodies (:func:`side_bodies`).
 
 The law (derivation and stability limit: ``docs/friction.md``). Per patch, with samples k
 (area ``A_k``, pressure ``p_k``, normal ``n_k``), total normal force ``N = sum A_k p_k`` and
@@ -35,17 +37,18 @@ rolling or torsional coefficients (``friction[1:]``) are modelled.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
+import numba as nb
 import numpy as np
 
-__all__ = ["FRICTION_DAMPING", "FRICTION_STIFFNESS", "combine_mu", "patch_friction",
-           "stable_gains"]
+__all__ = ["FRICTION_DAMPING", "FRICTION_STIFFNESS", "combine_mu", "patch_tractions",
+           "side_bodies", "stable_gains"]
 
 FRICTION_DAMPING = 0.5  # beta: half the slip velocity removed per step (deadbeat is 1)
 FRICTION_STIFFNESS = 0.09  # gamma = (omega h)^2: the anchor at omega h = 0.3 (docs/friction.md)
 _TINY = 1e-300
-_MOBILITY_FLOOR = 1e-12  # 1/kg: below this relative to the trace, a direction cannot move
+_MOBILITY_FLOOR = 1e-12  # of the full mobility's trace: a tangential direction moving less
+# cannot move (rounding noise of a body constrained along the normal, e.g. a vertical slide)
 
 
 def stable_gains(beta: float, gamma: float, mass_ratio: float = 1.0) -> bool:
@@ -67,14 +70,6 @@ def combine_mu(mu1: float, prio1: int, mu2: float, prio2: int) -> float:
     if prio2 > prio1:
         return float(mu2)
     return float(max(mu1, mu2))
-
-
-def _tangent_basis(n: np.ndarray) -> np.ndarray:
-    """(3, 2) orthonormal basis of the plane normal to the unit vector n."""
-    a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    t1 = np.cross(n, a)
-    t1 /= np.linalg.norm(t1)
-    return np.stack([t1, np.cross(n, t1)], axis=1)
 
 
 def side_bodies(bodies: np.ndarray, w: np.ndarray, c: np.ndarray, x: np.ndarray, sign: float):
@@ -105,61 +100,144 @@ def side_bodies(bodies: np.ndarray, w: np.ndarray, c: np.ndarray, x: np.ndarray,
     return ub.astype(np.int64), sign * Wb, Pb / Wb[:, None]
 
 
-def patch_friction(mu: float, beta: float, gamma: float, h: float, x: np.ndarray,
-                   n: np.ndarray, areas: np.ndarray, pressure: np.ndarray, vrel: np.ndarray,
-                   bodies: tuple, mobility: Callable, anchor: np.ndarray | None):
-    """Friction tractions of one patch (module docstring).
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _tangent_basis(nx, ny, nz):
+    """Two unit vectors (t1, t2) spanning the plane normal to the unit vector n."""
+    ax, ay, az = (1.0, 0.0, 0.0) if abs(nx) < 0.9 else (0.0, 1.0, 0.0)
+    t1x, t1y, t1z = ny * az - nz * ay, nz * ax - nx * az, nx * ay - ny * ax
+    inv = 1.0 / math.sqrt(t1x * t1x + t1y * t1y + t1z * t1z)
+    t1x, t1y, t1z = t1x * inv, t1y * inv, t1z * inv
+    return (t1x, t1y, t1z), (ny * t1z - nz * t1y, nz * t1x - nx * t1z, nx * t1y - ny * t1x)
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _tangent_mass(nbar, Ainv, Mt):
+    """``Mt`` (3, 3) <- the patch's tangential effective mass ``B (B^T A B)^-1 B^T``, kg, in
+    the plane normal to ``nbar`` (B: its basis), regularised by the mobility floor; False
+    when neither side can move tangentially (the trace of ``B^T A B`` within the floor:
+    then a tangential force would only load the joints)."""
+    t1, t2 = _tangent_basis(nbar[0], nbar[1], nbar[2])
+    B = ((t1[0], t2[0]), (t1[1], t2[1]), (t1[2], t2[2]))
+    a11 = a12 = a21 = a22 = 0.0
+    for i in range(3):
+        for j in range(3):
+            a11 += B[i][0] * Ainv[i, j] * B[j][0]
+            a12 += B[i][0] * Ainv[i, j] * B[j][1]
+            a21 += B[i][1] * Ainv[i, j] * B[j][0]
+            a22 += B[i][1] * Ainv[i, j] * B[j][1]
+    floor = _MOBILITY_FLOOR * (Ainv[0, 0] + Ainv[1, 1] + Ainv[2, 2])
+    if not a11 + a22 > floor:
+        return False
+    a11 += floor
+    a22 += floor
+    det = a11 * a22 - a12 * a21
+    m11, m12, m21, m22 = a22 / det, -a12 / det, -a21 / det, a11 / det  # 2 x 2 inverse
+    for i in range(3):
+        for j in range(3):
+            Mt[i, j] = (B[i][0] * (m11 * B[j][0] + m12 * B[j][1])
+                        + B[i][1] * (m21 * B[j][0] + m22 * B[j][1]))
+    return True
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _immovable(mu, n, areas, pressure, vrel, N, tau, anchor_out):
+    """Tractions of a patch whose sides can move only along its mean normal (a body on a
+    slide along it, indenting): the tangential effective mass is infinite, so the law's
+    traction saturates at every sample that slips: kinetic Coulomb friction ``-mu p_k u_k /
+    |u_k|`` against the sample's own slip (radial on a curved patch), no anchor. The limit
+    of the law as the tangential mobility goes to 0. Returns the mean slip speed, m/s."""
+    ux = uy = uz = 0.0
+    for k in range(n.shape[0]):
+        un = vrel[k, 0] * n[k, 0] + vrel[k, 1] * n[k, 1] + vrel[k, 2] * n[k, 2]
+        u0, u1, u2 = vrel[k, 0] - n[k, 0] * un, vrel[k, 1] - n[k, 1] * un, \
+            vrel[k, 2] - n[k, 2] * un
+        c = areas[k] * pressure[k] / N
+        ux, uy, uz = ux + c * u0, uy + c * u1, uz + c * u2
+        mag = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+        w = mu * pressure[k] / mag if mag > _TINY else 0.0
+        tau[k, 0], tau[k, 1], tau[k, 2] = -w * u0, -w * u1, -w * u2
+    anchor_out[0] = anchor_out[1] = anchor_out[2] = 0.0
+    return math.sqrt(ux * ux + uy * uy + uz * uz)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def patch_tractions(mu, beta, gamma, h, n, areas, pressure, vrel, Ainv, anchor, has_anchor,
+                    Mt, tau, anchor_out):
+    """Friction tractions of one patch (the module docstring's law).
 
     Args:
-        mu: Coulomb coefficient (>= 0).
-        beta, gamma: velocity and anchor gains (dimensionless; :func:`stable_gains`).
-        h: timestep, s.
-        x: (K, 3) samples, m. n: (K, 3) unit normals pushing side 1 away from side 2.
-        areas: (K,) m^2. pressure: (K,) Pa.
-        vrel: (K, 3) velocity of side 1 minus side 2 at the samples, m/s.
-        bodies: (body ids (B,), signed weights (B,), points (B, 3)) of both sides
-            (:func:`side_bodies`), for ``mobility``.
-        mobility: callable(body, weight, point) -> (3, 3) inverse inertia of the combination
-            ``sum_b weight_b v_b(point_b)`` under a unit world force, 1/kg.
-        anchor: (3,) the anchor s of the previous step (None: a new contact), m.
+        mu: Coulomb coefficient (> 0). beta, gamma: velocity and anchor gains
+            (dimensionless; :func:`stable_gains`). h: timestep, s.
+        n: (K, 3) unit normals pushing side 1 away from side 2. areas: (K,) m^2.
+        pressure: (K,) Pa. vrel: (K, 3) velocity of side 1 minus side 2 at the samples, m/s.
+        Ainv: (3, 3) the two sides' relative inverse inertia at the patch, 1/kg (the
+            coupling's ``mobility`` of :func:`side_bodies`).
+        anchor: (3,) the anchor s of the previous step, m, read when ``has_anchor``.
+        Mt: (3, 3) scratch.
+        tau: (K, 3) output: tractions on side 1, Pa.
+        anchor_out: (3,) output: the new anchor, m.
 
     Returns:
-        (tau (K, 3) tractions on side 1 in Pa, new anchor (3,) m, mean slip speed m/s), or
-        None when nothing can slide (no normal force, mu = 0, or both sides immobile).
+        The patch's mean slip speed, m/s, or -1.0 when nothing can slide (no normal force,
+        no mean normal, or neither side can move at all): then ``tau`` and ``anchor_out`` are
+        unset. Sides that move only along the mean normal get kinetic friction per sample
+        (:func:`_immovable`).
     """
-    load = areas * pressure
-    N = float(load.sum())
+    K = n.shape[0]
+    N = 0.0
+    for k in range(K):
+        N += areas[k] * pressure[k]
     if not (mu > 0.0 and N > 0.0):
-        return None
-    c = load / N
-    u = vrel - n * np.einsum("ij,ij->i", vrel, n)[:, None]  # tangential slip per sample
-    nbar = c @ n
-    nn = float(np.linalg.norm(nbar))
+        return -1.0
+    nbar = np.zeros(3)
+    for k in range(K):
+        ck = areas[k] * pressure[k] / N
+        for a in range(3):
+            nbar[a] += ck * n[k, a]
+    nn = math.sqrt(nbar[0] * nbar[0] + nbar[1] * nbar[1] + nbar[2] * nbar[2])
     if nn <= _TINY:
-        return None
-    nbar = nbar / nn
-    B = _tangent_basis(nbar)
-    Ainv = np.asarray(mobility(*bodies), dtype=float)
-    Att = B.T @ Ainv @ B
-    tr = float(np.trace(Att))
-    if not tr > 0.0:
-        return None  # neither side can move tangentially: no friction to apply
-    Mtt = np.linalg.inv(Att + _MOBILITY_FLOOR * tr * np.eye(2))
-    Mt = B @ Mtt @ B.T
-    s = np.zeros(3) if anchor is None else anchor - nbar * float(anchor @ nbar)
-    Fs = (gamma / (h * h)) * (Mt @ s)
-    fs = float(np.linalg.norm(Fs))
+        return -1.0
+    for a in range(3):
+        nbar[a] /= nn
+    if not Ainv[0, 0] + Ainv[1, 1] + Ainv[2, 2] > 0.0:
+        return -1.0  # neither side can move at all: a force would change nothing
+    if not _tangent_mass(nbar, Ainv, Mt):
+        return _immovable(mu, n, areas, pressure, vrel, N, tau, anchor_out)
+    s = np.zeros(3)  # the anchor in the tangent plane of the mean normal
+    if has_anchor:
+        sn = anchor[0] * nbar[0] + anchor[1] * nbar[1] + anchor[2] * nbar[2]
+        for a in range(3):
+            s[a] = anchor[a] - nbar[a] * sn
+    Fs = np.zeros(3)
+    for a in range(3):
+        Fs[a] = (gamma / (h * h)) * (Mt[a, 0] * s[0] + Mt[a, 1] * s[1] + Mt[a, 2] * s[2])
+    fs = math.sqrt(Fs[0] * Fs[0] + Fs[1] * Fs[1] + Fs[2] * Fs[2])
     if fs > mu * N:  # slipping: the anchor follows, on the edge of the friction cone
-        s *= mu * N / fs
-        Fs *= mu * N / fs
-    tau = -(pressure / N)[:, None] * ((beta / h) * (u @ Mt.T) + Fs)
-    tau -= n * np.einsum("ij,ij->i", tau, n)[:, None]
-    mag = np.sqrt(np.einsum("ij,ij->i", tau, tau))
-    lim = mu * pressure
-    over = mag > lim
-    if over.any():
-        tau[over] *= (lim[over] / np.maximum(mag[over], _TINY))[:, None]
-    ubar = c @ u
-    s_new = s + h * ubar
-    s_new -= nbar * float(s_new @ nbar)
-    return tau, s_new, float(math.sqrt(float(ubar @ ubar)))
+        for a in range(3):
+            s[a] *= mu * N / fs
+            Fs[a] *= mu * N / fs
+    ubar = np.zeros(3)
+    u = np.zeros(3)
+    for k in range(K):
+        un = vrel[k, 0] * n[k, 0] + vrel[k, 1] * n[k, 1] + vrel[k, 2] * n[k, 2]
+        for a in range(3):
+            u[a] = vrel[k, a] - n[k, a] * un  # tangential slip of the sample
+            ubar[a] += (areas[k] * pressure[k] / N) * u[a]
+        w = pressure[k] / N
+        for a in range(3):
+            tau[k, a] = -w * ((beta / h) * (Mt[a, 0] * u[0] + Mt[a, 1] * u[1]
+                                            + Mt[a, 2] * u[2]) + Fs[a])
+        tn = tau[k, 0] * n[k, 0] + tau[k, 1] * n[k, 1] + tau[k, 2] * n[k, 2]
+        for a in range(3):
+            tau[k, a] -= n[k, a] * tn
+        mag = math.sqrt(tau[k, 0] ** 2 + tau[k, 1] ** 2 + tau[k, 2] ** 2)
+        lim = mu * pressure[k]
+        if mag > lim:  # the Coulomb bound, per sample
+            for a in range(3):
+                tau[k, a] *= lim / max(mag, _TINY)
+    for a in range(3):
+        anchor_out[a] = s[a] + h * ubar[a]
+    sn = anchor_out[0] * nbar[0] + anchor_out[1] * nbar[1] + anchor_out[2] * nbar[2]
+    for a in range(3):
+        anchor_out[a] -= nbar[a] * sn
+    return math.sqrt(ubar[0] * ubar[0] + ubar[1] * ubar[1] + ubar[2] * ubar[2])

@@ -9,10 +9,13 @@ clarity, vectorised over points, and are compared with it in the tests:
   here);
 * :func:`project_tracked`: the tracked skin's Newton projection with bisection fallback,
   after its carry (:func:`carry`, :func:`dq_blend`: dual-quaternion blending);
-* :func:`march_volumes`: local volumes by bisection along every ray.
+* :func:`march_volumes`: local volumes by bisection along every ray;
+* :func:`patch_friction`: the Coulomb tractions of one contact patch (:mod:`flesh.friction`).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -20,6 +23,7 @@ from scipy.spatial.transform import Rotation
 from flesh.carry import _qmul
 from flesh.deform import SPEED_EPS
 from flesh.field import eval_points
+from flesh.friction import _MOBILITY_FLOOR, _TINY
 from flesh.layout import (
     DEF_ANISO,
     DEF_C1,
@@ -361,3 +365,73 @@ def march_volumes(lv, layer):
         t = np.where(ok, np.where(hi >= 0, 0.5 * (lo + np.maximum(hi, 0)), lo), 0.0)
         np.add.at(vol, sk, R.weight[idx] * t ** R.power[idx])
     return vol
+
+
+# -- friction (flesh.friction) ------------------------------------------------------------
+def _friction_basis(n: np.ndarray) -> np.ndarray:
+    """(3, 2) orthonormal basis of the plane normal to the unit vector n."""
+    a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    t1 = np.cross(n, a)
+    t1 /= np.linalg.norm(t1)
+    return np.stack([t1, np.cross(n, t1)], axis=1)
+
+
+def patch_friction(mu: float, beta: float, gamma: float, h: float, x: np.ndarray,
+                   n: np.ndarray, areas: np.ndarray, pressure: np.ndarray, vrel: np.ndarray,
+                   Ainv: np.ndarray, anchor: np.ndarray | None):
+    """Friction tractions of one patch (:mod:`flesh.friction`'s docstring), in NumPy.
+
+    Args:
+        mu: Coulomb coefficient (>= 0).
+        beta, gamma: velocity and anchor gains (dimensionless; :func:`stable_gains`).
+        h: timestep, s.
+        x: (K, 3) samples, m. n: (K, 3) unit normals pushing side 1 away from side 2.
+        areas: (K,) m^2. pressure: (K,) Pa.
+        vrel: (K, 3) velocity of side 1 minus side 2 at the samples, m/s.
+        Ainv: (3, 3) the sides' relative inverse inertia at the patch, 1/kg.
+        anchor: (3,) the anchor s of the previous step (None: a new contact), m.
+
+    Returns:
+        (tau (K, 3) tractions on side 1 in Pa, new anchor (3,) m, mean slip speed m/s), or
+        None when nothing can slide (no normal force, mu = 0, or both sides immobile).
+    """
+    load = areas * pressure
+    N = float(load.sum())
+    if not (mu > 0.0 and N > 0.0):
+        return None
+    c = load / N
+    u = vrel - n * np.einsum("ij,ij->i", vrel, n)[:, None]  # tangential slip per sample
+    nbar = c @ n
+    nn = float(np.linalg.norm(nbar))
+    if nn <= _TINY:
+        return None
+    nbar = nbar / nn
+    B = _friction_basis(nbar)
+    Ainv = np.asarray(Ainv, dtype=float)
+    Att = B.T @ Ainv @ B
+    if not float(np.trace(Ainv)) > 0.0:
+        return None  # neither side can move
+    floor = _MOBILITY_FLOOR * float(np.trace(Ainv))
+    if not float(np.trace(Att)) > floor:  # mobile only along the normal: kinetic, per sample
+        mag = np.linalg.norm(u, axis=1)
+        tau = -(mu * pressure / np.where(mag > _TINY, mag, np.inf))[:, None] * u
+        return tau, np.zeros(3), float(np.linalg.norm(c @ u))
+    Mtt = np.linalg.inv(Att + floor * np.eye(2))
+    Mt = B @ Mtt @ B.T
+    s = np.zeros(3) if anchor is None else anchor - nbar * float(anchor @ nbar)
+    Fs = (gamma / (h * h)) * (Mt @ s)
+    fs = float(np.linalg.norm(Fs))
+    if fs > mu * N:  # slipping: the anchor follows, on the edge of the friction cone
+        s *= mu * N / fs
+        Fs *= mu * N / fs
+    tau = -(pressure / N)[:, None] * ((beta / h) * (u @ Mt.T) + Fs)
+    tau -= n * np.einsum("ij,ij->i", tau, n)[:, None]
+    mag = np.sqrt(np.einsum("ij,ij->i", tau, tau))
+    lim = mu * pressure
+    over = mag > lim
+    if over.any():
+        tau[over] *= (lim[over] / np.maximum(mag[over], _TINY))[:, None]
+    ubar = c @ u
+    s_new = s + h * ubar
+    s_new -= nbar * float(s_new @ nbar)
+    return tau, s_new, float(math.sqrt(float(ubar @ ubar)))

@@ -8,13 +8,14 @@ import math
 
 import numpy as np
 import pytest
+from oracles import patch_friction
 
 from flesh import coupling
 from flesh.blending import build_graph
 from flesh.contact import ContactSolver, Material
 from flesh.errors import SpecError
 from flesh.field import Layer
-from flesh.friction import combine_mu, stable_gains
+from flesh.friction import combine_mu, patch_tractions, stable_gains
 from flesh.kernels import make_kernel
 from flesh.obstacles import Obstacle
 from flesh.scene import load_scene
@@ -322,3 +323,79 @@ def test_dm_humanoid_comes_to_rest_on_the_floor():
           f"{top * 1e3:.3f} mm; kinetic {kin:.2e} J; {len(sim.patches)} patches")
     assert sim.patches  # lying on the floor
     assert top <= REST_DRIFT_TOL
+
+
+def _random_patch(rng, K, regime):
+    """A patch of K samples around a random mean normal: areas, pressures (a few zero),
+    slip velocities and an SPD inverse inertia; the anchor sized so the patch sticks
+    (``"stick"``), slips at the cone's edge (``"slip"``) or is new (``"new"``)."""
+    n0 = rng.normal(size=3)
+    n0 /= np.linalg.norm(n0)
+    n = n0 + 0.3 * rng.normal(size=(K, 3))
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    areas = rng.uniform(1e-5, 1e-4, K)
+    pressure = rng.uniform(0.0, 5e3, K) * (rng.uniform(size=K) > 0.1)
+    vrel = rng.normal(scale=0.05, size=(K, 3))
+    J = rng.normal(size=(3, 3))
+    Ainv = J @ J.T / rng.uniform(0.5, 5.0)
+    anchor = {"new": None, "stick": rng.normal(scale=1e-6, size=3),
+              "slip": rng.normal(scale=1e-2, size=3)}[regime]
+    return n, areas, pressure, vrel, Ainv, anchor
+
+
+@pytest.mark.parametrize("regime", ["new", "stick", "slip"])
+def test_compiled_tractions_equal_the_numpy_law(regime):
+    """The compiled law (flesh.friction.patch_tractions) against the NumPy oracle on random
+    patches: tractions, anchor and slip speed to 1e-12 of their scale; the Coulomb bound
+    per sample holds; the cases without friction agree (-1 / None)."""
+    rng = np.random.default_rng({"new": 1, "stick": 2, "slip": 3}[regime])
+    clipped = 0
+    for _ in range(40):
+        K = int(rng.integers(1, 60))
+        n, areas, pressure, vrel, Ainv, anchor = _random_patch(rng, K, regime)
+        mu, beta, gamma, h = rng.uniform(0.1, 1.5), 0.5, 0.09, DT
+        x = rng.normal(size=(K, 3))  # unused by the law: the samples' positions
+        want = patch_friction(mu, beta, gamma, h, x, n, areas, pressure, vrel, Ainv, anchor)
+        tau = np.full((K, 3), np.nan)
+        s_new = np.full(3, np.nan)
+        slip = patch_tractions(mu, beta, gamma, h, n, areas, pressure, vrel, Ainv,
+                               np.zeros(3) if anchor is None else anchor, anchor is not None,
+                               np.empty((3, 3)), tau, s_new)
+        if want is None:
+            assert slip == -1.0
+            continue
+        t_ref, s_ref, slip_ref = want
+        scale = max(float(np.abs(t_ref).max()), 1e-300)
+        assert np.abs(tau - t_ref).max() <= 1e-12 * scale
+        assert np.abs(s_new - s_ref).max() <= 1e-12 * max(float(np.abs(s_ref).max()), 1e-300)
+        assert slip == pytest.approx(slip_ref, rel=1e-12, abs=1e-300)
+        mag = np.linalg.norm(tau, axis=1)
+        assert np.all(mag <= mu * pressure * (1 + 1e-12) + 1e-300)
+        clipped += int(np.any(mag >= mu * pressure * (1 - 1e-9)) and pressure.max() > 0)
+    if regime == "slip":
+        assert clipped > 0  # the cone was reached: the clipping branch was compared too
+    # no normal force, or neither side mobile: no friction
+    n, areas, pressure, vrel, Ainv, anchor = _random_patch(rng, 5, regime)
+    pressure = pressure + 1.0
+    prev = np.zeros(3) if anchor is None else anchor
+    for P, A in ((np.zeros(5), Ainv), (pressure, np.zeros((3, 3)))):
+        assert patch_friction(1.0, 0.5, 0.09, DT, n, n, areas, P, vrel, A, anchor) is None
+        assert patch_tractions(1.0, 0.5, 0.09, DT, n, areas, P, vrel, A, prev,
+                               anchor is not None, np.empty((3, 3)), np.empty((5, 3)),
+                               np.empty(3)) == -1.0
+    # mobile only along the mean normal (a ball on a slide along it): the tangential mass is
+    # infinite and every slipping sample gets kinetic friction against its own slip; the
+    # rounding noise of the tangent plane's mobility must not pick a direction instead
+    nbar = (areas * pressure) @ n
+    nbar /= np.linalg.norm(nbar)
+    tau = np.empty((5, 3))
+    slip = patch_tractions(0.7, 0.5, 0.09, DT, n, areas, pressure, vrel,
+                           3.0 * np.outer(nbar, nbar), prev, anchor is not None,
+                           np.empty((3, 3)), tau, np.empty(3))
+    u = vrel - n * np.einsum("ij,ij->i", vrel, n)[:, None]
+    want = -(0.7 * pressure / np.linalg.norm(u, axis=1))[:, None] * u
+    assert np.abs(tau - want).max() <= 1e-12 * np.abs(want).max()
+    ref = patch_friction(0.7, 0.5, 0.09, DT, n, n, areas, pressure, vrel,
+                         3.0 * np.outer(nbar, nbar), anchor)
+    assert np.abs(ref[0] - want).max() <= 1e-12 * np.abs(want).max()
+    assert slip == pytest.approx(ref[2], rel=1e-12)
