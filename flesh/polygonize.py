@@ -814,6 +814,9 @@ class TrackedSkin:
             projected position, so the next frame starts from the last surface point (fewer
             Newton steps for small pose changes; the mesh then depends on the pose history).
             Default False: every frame starts from the rest binding (stateless).
+        refine: split the default rest mesh's edges whose midpoints lie more than this many
+            thicknesses off the surface (:func:`flesh.sheets.refine`); 0: keep marching
+            cubes' edges.
 
     Attributes:
         faces: (T, 3) int64, fixed.
@@ -826,7 +829,7 @@ class TrackedSkin:
 
     def __init__(self, layer: Layer, part=0, vertices=None, faces=None,
                  resolution: int = DEFAULT_RESOLUTION, project_rest: bool = True,
-                 warm_start: bool = False):
+                 warm_start: bool = False, refine: float = sheets_mod.REFINE):
         self.part = layer.part(part).index
         self.warm_start = bool(warm_start)
         p = layer.parts[self.part]
@@ -835,6 +838,10 @@ class TrackedSkin:
             mesh = skin_part(layer, self.part, resolution)  # bind them projected (1 evaluation
             vertices, faces = mesh.vertices, mesh.faces  # per rigidly carried vertex, not 3)
             sheets = _rest_sheets(layer, self.part, resolution, mesh)
+            if refine and len(faces):  # chords too long for the curvature: split them
+                if sheets is None:
+                    sheets = sheets_mod.single(layer, self.part, vertices, faces)
+                sheets = sheets_mod.refine(layer, self.part, sheets, refine)
             if sheets is not None:  # groups that do not blend touch: a sheet each
                 vertices, faces = sheets.vertices, sheets.faces
         elif faces is None:

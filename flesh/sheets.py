@@ -388,3 +388,133 @@ def _project(layer: Layer, part: int, x: np.ndarray, drop: np.ndarray):
         x -= step
     _, gr = restricted_field(layer, part, x, drop)
     return x, -gr / np.maximum(np.linalg.norm(gr, axis=1, keepdims=True), 1e-300)
+
+
+REFINE = 0.015  # split an edge whose midpoint lies farther than this many thicknesses from its
+# sheet's surface: half of flesh.skin_quality's 2 % bound, a margin for the motion (a split
+# quarters an edge's chord error, L^2 / 8 r on a radius r)
+REFINE_ROUNDS = 3  # rounds of splitting (each quarters the worst chord error)
+
+
+def single(layer: Layer, part: int, vertices: np.ndarray, faces: np.ndarray) -> Sheets:
+    """A part's plain rest mesh as one sheet: vertices projected onto the part's surface and
+    bound to their territories (section 4.1), for :func:`refine`."""
+    p = layer.parts[part]
+    drop = np.zeros(len(p.groups), dtype=bool)
+    v, normals = _project(layer, part, np.asarray(vertices, dtype=float), drop)
+    sk = layer.territories(v, part) if len(v) else np.zeros(0, dtype=np.int64)
+    sk = np.where(sk < 0, p.skeletons[0], sk)
+    f = np.asarray(faces, dtype=np.int64)
+    return Sheets(v, normals, f, sk, np.zeros(len(v), dtype=np.int64), drop[None],
+                  np.zeros((len(drop), len(drop)), dtype=bool), _open_edges(f))
+
+
+def _open_edges(faces: np.ndarray) -> int:
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(e, axis=0, return_counts=True)
+    return int(np.sum(counts == 1))
+
+
+def midpoint_deviation(layer: Layer, part: int, s: Sheets, E: np.ndarray) -> np.ndarray:
+    """First-order distance ``|f - c| / |grad f|`` of edge midpoints from the sheet of each
+    edge's first vertex (as :func:`flesh.skin_quality.measure` takes it), in thicknesses of
+    the thinner end's skeleton: (E,)."""
+    x = 0.5 * (s.vertices[E[:, 0]] + s.vertices[E[:, 1]])
+    sheet = s.sheet[E[:, 0]]
+    out = np.empty(len(E))
+    for k in np.unique(sheet):
+        sel = sheet == k
+        f, g = restricted_field(layer, part, x[sel], s.drops[k])
+        out[sel] = np.abs(f - layer.c) / np.maximum(np.linalg.norm(g, axis=1), 1e-300)
+    return out / np.minimum(layer.e[s.skeleton[E[:, 0]]], layer.e[s.skeleton[E[:, 1]]])
+
+
+def refine(layer: Layer, part: int, s: Sheets, tol: float = REFINE,
+           rounds: int = REFINE_ROUNDS) -> Sheets:
+    """Split the rest mesh's edges whose midpoints lie off the surface (chords across a thin
+    foot or hand, where marching cubes' cells are too coarse for the curvature).
+
+    Each marked edge gets a vertex at its midpoint projected onto the sheet of its first
+    vertex, bound to whichever of the edge's two skeletons contributes more there (so a
+    split never joins groups that do not blend); edges across a seam between sheets are
+    left (their fields differ there, a split does not help). Each triangle is cut along its
+    split edges (1, 2 or 4 triangles, winding kept), so the mesh stays conforming and closed
+    where it was. Rounds repeat until no midpoint deviates more than ``tol`` thicknesses.
+
+    Args:
+        layer: the layer at rest. part: part index. s: the bound rest mesh.
+        tol: midpoint deviation that marks an edge, thicknesses.
+        rounds: at most this many rounds.
+
+    Returns:
+        The refined :class:`Sheets` (old vertices first, in their order).
+    """
+    v, nrm, f = s.vertices.copy(), s.normals.copy(), s.faces.copy()
+    sk, sh = s.skeleton.copy(), s.sheet.copy()
+    for _ in range(rounds):
+        cur = Sheets(v, nrm, f, sk, sh, s.drops, s.conflicts, 0)
+        E = edges(f)
+        # not across a seam between sheets: there the two fields differ (a dropped group's
+        # contribution), which no split within either sheet removes
+        split = (midpoint_deviation(layer, part, cur, E) > tol) & (sh[E[:, 0]] == sh[E[:, 1]])
+        if not split.any():
+            break
+        E = E[split]
+        V = len(v)
+        x = 0.5 * (v[E[:, 0]] + v[E[:, 1]])
+        new_sh = sh[E[:, 0]]
+        new_n = np.empty_like(x)
+        for k in np.unique(new_sh):
+            sel = new_sh == k
+            x[sel], new_n[sel] = _project(layer, part, x[sel], s.drops[k])
+        pair = np.stack([sk[E[:, 0]], sk[E[:, 1]]], axis=1)
+        cols = np.unique(pair)
+        vals, _ = layer.skeleton_fields(x, cols)
+        fa = vals[np.arange(len(x)), np.searchsorted(cols, pair[:, 0])]
+        fb = vals[np.arange(len(x)), np.searchsorted(cols, pair[:, 1])]
+        v = np.concatenate([v, x])
+        nrm = np.concatenate([nrm, new_n])
+        sk = np.concatenate([sk, np.where(fa >= fb, pair[:, 0], pair[:, 1])])
+        sh = np.concatenate([sh, new_sh])
+        f = _subdivide(f, E[:, 0] * (V + len(E)) + E[:, 1], V, V + len(E))
+    out = Sheets(v, nrm, f, sk, sh, s.drops, s.conflicts, _open_edges(f))
+    log.info("part %r: rest mesh refined from %d to %d vertices (midpoints within %.3g of "
+             "the thickness)", layer.parts[part].name, len(s.vertices), len(v), tol)
+    return out
+
+
+def _subdivide(faces: np.ndarray, keys: np.ndarray, first: int, stride: int) -> np.ndarray:
+    """Cut triangles along their split edges: (T, 3) faces; ``keys`` (K,) sorted
+    ``a * stride + b`` (a < b) of the split edges, whose new vertices are ``first + i``."""
+    f = faces
+    ab = np.stack([f, np.roll(f, -1, axis=1)], axis=2)  # (T, 3, 2): edges 01, 12, 20
+    k = ab.min(axis=2) * stride + ab.max(axis=2)
+    pos = np.clip(np.searchsorted(keys, k), 0, len(keys) - 1)
+    m = np.where(keys[pos] == k, first + pos, -1)  # (T, 3) midpoint of edge i (i, i+1)
+    count = (m >= 0).sum(axis=1)
+    out = [f[count == 0]]
+    # one split: rotate so it is edge 0 (a b), then (a m c), (m b c)
+    sel = np.nonzero(count == 1)[0]
+    if len(sel):
+        r = np.argmax(m[sel] >= 0, axis=1)
+        a, b, c = (_rot(f[sel], r, j) for j in (0, 1, 2))
+        mm = m[sel, r]
+        out += [np.stack([a, mm, c], 1), np.stack([mm, b, c], 1)]
+    # two splits: rotate so the unsplit edge is edge 2 (c a): (m0 b m1), (a m0 m1), (a m1 c)
+    sel = np.nonzero(count == 2)[0]
+    if len(sel):
+        r = (np.argmin(m[sel] >= 0, axis=1) + 1) % 3  # the edge after the unsplit one
+        a, b, c = (_rot(f[sel], r, j) for j in (0, 1, 2))
+        m0, m1 = _rot(m[sel], r, 0), _rot(m[sel], r, 1)
+        out += [np.stack([m0, b, m1], 1), np.stack([a, m0, m1], 1), np.stack([a, m1, c], 1)]
+    sel = np.nonzero(count == 3)[0]
+    if len(sel):
+        a, b, c = f[sel, 0], f[sel, 1], f[sel, 2]
+        m0, m1, m2 = m[sel, 0], m[sel, 1], m[sel, 2]
+        out += [np.stack(t, 1) for t in ((a, m0, m2), (m0, b, m1), (m2, m1, c), (m0, m1, m2))]
+    return np.concatenate(out).astype(np.int64)
+
+
+def _rot(a: np.ndarray, r: np.ndarray, j: int) -> np.ndarray:
+    """Column ``(r + j) % 3`` of each row of a (n, 3) array."""
+    return a[np.arange(len(a)), (r + j) % 3]

@@ -128,3 +128,75 @@ def test_measure_stretch_and_bridges_against_hand_counts():
     adj = np.array([[False, True, False], [True, False, False], [False, False, False]])
     assert bridge_faces(faces, np.array([0, 1, 1, 2]), adj).tolist() == [False, True]
     assert SkinQuality(3.0, 0.0, 0.0, 0).degraded().keys() == {"max_stretch"}
+
+
+def _closed(faces):
+    """Every edge used by exactly two triangles, consistently oriented (each directed edge
+    once)."""
+    d = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    _, n_dir = np.unique(d, axis=0, return_counts=True)
+    _, n_und = np.unique(np.sort(d, axis=1), axis=0, return_counts=True)
+    return bool(np.all(n_dir == 1) and np.all(n_und == 2))
+
+
+def test_subdivide_keeps_an_octahedron_closed():
+    """Splitting one edge, two edges of a face, or every edge keeps a closed, consistently
+    wound mesh: T + 2 triangles for one edge (its two faces halve), 4 T for all, and Euler's
+    V - E + T = 2 each time (oracle: a closed genus-0 surface)."""
+    from flesh.sheets import _subdivide
+
+    v = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+    hull = [[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5],
+            [0, 3, 5]]
+    f = np.array(hull, dtype=np.int64)
+    assert _closed(f)
+    E = edges(f)
+    for chosen in ([0], [0, 1], list(range(len(E)))):
+        sel = E[chosen]
+        stride = len(v) + len(sel)
+        out = _subdivide(f, sel[:, 0] * stride + sel[:, 1], len(v), stride)
+        nv = len(v) + len(sel)
+        assert _closed(out) and out.max() == nv - 1
+        assert nv - len(edges(out)) + len(out) == 2
+        if len(chosen) == 1:
+            assert len(out) == len(f) + 2
+        if len(chosen) == len(E):
+            assert len(out) == 4 * len(f)
+
+
+@pytest.fixture(scope="module")
+def coarse_sphere():
+    """A point skeleton's sphere (radius e) skinned at a resolution too coarse for its
+    curvature, without and with the rest refinement."""
+    e = 0.05
+    layer = Layer([make_skeleton("p", "point", [0, 0, 0], make_kernel(e=e))])
+    plain = TrackedSkin(layer, 0, resolution=12, refine=0.0)
+    fine = TrackedSkin(layer, 0, resolution=12)
+    return layer, e, plain, fine
+
+
+def _worst_midpoint(layer, skin):
+    E, _ = skin.rest_edges()
+    m = 0.5 * (skin.vertices[E[:, 0]] + skin.vertices[E[:, 1]])
+    return float(deviation(layer, 0, m, layer.e[skin.skeleton[E[:, 0]]]).max())
+
+
+def test_refined_rest_mesh_midpoints_on_the_sphere(coarse_sphere):
+    """Marching cubes' chords at 12 cells lie several percent of the radius inside the
+    sphere; the refined rest mesh's midpoints lie within REFINE of it, the mesh stays closed
+    and consistently wound, and its volume comes closer to 4/3 pi e^3 (chords cut less)."""
+    from flesh.sheets import REFINE
+
+    layer, e, plain, fine = coarse_sphere
+    before, after = _worst_midpoint(layer, plain), _worst_midpoint(layer, fine)
+    exact = 4 / 3 * np.pi * e**3
+    vol = [abs(s.mesh().volume / exact - 1) for s in (plain, fine)]
+    print(f"\nsphere at 12 cells: {len(plain.vertices)} -> {len(fine.vertices)} vertices, "
+          f"midpoints {100 * before:.2f} -> {100 * after:.2f} % of e, volume error "
+          f"{100 * vol[0]:.2f} -> {100 * vol[1]:.2f} %")
+    assert before > MAX_MIDPOINT_DEVIATION  # the failure the refinement fixes
+    assert after <= REFINE
+    assert _closed(fine.faces) and fine.open_edges == 0
+    assert vol[1] < vol[0]
+    # every vertex on the surface: |x| = e (the sphere's own oracle)
+    assert np.allclose(np.linalg.norm(fine.vertices, axis=1), e, rtol=1e-6)
