@@ -260,8 +260,18 @@ def test_tracked_skin_shoulders_do_not_spread_a_crease(run):
 @pytest.mark.xfail(strict=True, reason="issue 13 Must-show not met for the character: edges "
                    "stretch up to 3.3x at the elbow bent 1.85 rad and at the seam of the "
                    "shoulders' sheet; edge midpoints 16 % of the thickness off the surface "
-                   "there (7 % at rest: sheet seams, marching-cubes chords on the feet)")
+                   "there (6.9 % at rest, all at seams between sheets whose fields differ)")
 def test_tracked_skin_within_the_issue_bounds(run):
+    """The issue's bounds over the default run: stretch <= 2.5x, midpoints <= 2 % of e.
+
+    Failing measurements (every 24th frame): session 2, 9.8k vertices: stretch 3.3x (the
+    right elbow's inner crease at 1.85 rad, the shoulders' seam), midpoints 16 % (7 % at rest:
+    marching-cubes chords on the feet, shins and hands, and seams between sheets). Session 3,
+    rest mesh refined (flesh.sheets.refine, 12.1k vertices): the chords are gone (992 -> 34
+    rest edges over 2 %, all 34 on seams), the maxima unchanged: stretch 3.31x, midpoints
+    16.4 % (24 % at 0.92 s between the measured frames, on the shoulders' seam), 6.9 % at rest
+    on the seams.
+    """
     stretch, mid = _worst(run)
     assert stretch <= MAX_STRETCH and mid <= MAX_MIDPOINT_DEVIATION
 
