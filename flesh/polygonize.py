@@ -810,6 +810,9 @@ class TrackedSkin:
         faces: (T, 3) int64 triangles, with ``vertices``.
         resolution: marching-cubes resolution when no mesh is given.
         project_rest: project given vertices onto the rest surface before binding.
+        sheets: a rest mesh of separate sheets (:class:`flesh.sheets.Sheets`, vertices on
+            their own sheet's surface, each bound within its sheet's groups) used instead of
+            ``vertices``/``faces`` (an artist mesh bound per sheet, :mod:`flesh.artist`).
         warm_start: after each update, rebind every vertex to its skeleton frame at its
             projected position, so the next frame starts from the last surface point (fewer
             Newton steps for small pose changes; the mesh then depends on the pose history).
@@ -826,12 +829,13 @@ class TrackedSkin:
 
     def __init__(self, layer: Layer, part=0, vertices=None, faces=None,
                  resolution: int = DEFAULT_RESOLUTION, project_rest: bool = True,
-                 warm_start: bool = False):
+                 warm_start: bool = False, sheets: sheets_mod.Sheets | None = None):
         self.part = layer.part(part).index
         self.warm_start = bool(warm_start)
         p = layer.parts[self.part]
-        sheets = None
-        if vertices is None:  # marching-cubes vertices lie on grid edges, off the surface:
+        if sheets is not None:
+            vertices, faces = sheets.vertices, sheets.faces
+        elif vertices is None:  # marching-cubes vertices lie on grid edges, off the surface:
             mesh = skin_part(layer, self.part, resolution)  # bind them projected (1 evaluation
             vertices, faces = mesh.vertices, mesh.faces  # per rigidly carried vertex, not 3)
             sheets = _rest_sheets(layer, self.part, resolution, mesh)

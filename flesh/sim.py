@@ -123,7 +123,7 @@ class Simulation(Engine):
             return super()._new_skin(part)
         from flesh.artist import ArtistSkin
 
-        return ArtistSkin(self.layer, part.index, mesh)
+        return ArtistSkin(self.layer, part.index, mesh, self.resolution)
 
     # -- a rendered frame ----------------------------------------------------------------
     def render_frame(self) -> FrameReport:

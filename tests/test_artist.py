@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 import trimesh
 
+from flesh import sheets, skin_quality
 from flesh.artist import ArtistSkin, load_artist_mesh
-from flesh.polygonize import skin_part
+from flesh.polygonize import skin_part, surface_distance
 from flesh.record import Recorder
 from flesh.scene import bundled_scenes, load_scene
 from flesh.sim import Simulation
@@ -30,6 +31,15 @@ BODY = bundled_scenes()["character"].parent / "character_body.obj"
 def _distances(layer, part, v):
     f, g = layer.field(v, part)
     return np.abs(f - layer.c) / np.linalg.norm(g, axis=1)
+
+
+def _sheet_distances(layer, sk):
+    """|f - c| / |grad f| of each vertex from its own sheet's deformed isosurface, m."""
+    out = np.empty(len(sk.vertices))
+    for k, drop in enumerate(sk.sheet_drop):
+        sel = sk.sheet == k
+        out[sel] = surface_distance(layer, sk.part, sk.vertices[sel], drop)
+    return out
 
 
 def _texcoords(path, entity):
@@ -54,7 +64,7 @@ def character(tmp_path_factory):
         for _ in range(FRAMES):
             sim.render_frame()
             sk = sim.skins["torso"]
-            dist.append((sk.vertices.copy(), _distances(sim.layer, sk.part, sk.vertices)))
+            dist.append((sk.vertices.copy(), _sheet_distances(sim.layer, sk)))
         sim.close()
     return sim, mesh, dist, tmp
 
@@ -65,6 +75,7 @@ def test_bundled_mesh_has_uvs_a_texture_and_wears_the_character(character):
     assert isinstance(sk, ArtistSkin) and sk.encloses
     assert mesh.uv is not None and mesh.texture is not None and len(mesh.uv) == len(mesh.vertices)
     assert np.array_equal(sk.faces, mesh.faces)  # the artist's topology, as loaded
+    assert len(sk.sheet_drop) > 1  # bound per sheet: its hands and thighs are separate
     e = float(sim.layer.e.min())
     for v, d in dist:
         assert len(v) == len(mesh.vertices)
@@ -134,3 +145,68 @@ def test_block_mesh_follows_the_contact_surface_and_bulge(tmp_path):
     assert _distances(sim.layer, 0, sk.vertices).max() <= ON_SURFACE_REL * float(
         sim.layer.e.min())
     assert np.allclose(sk.artist.uv, uv, atol=UV_TOL)
+
+
+SHORT_FPS = 30.0  # a short default run of the bundled mesh: 1 s at 30 frames/s
+SHORT_FRAMES = 30
+
+
+class _Records(logging.Handler):
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.messages: list[str] = []
+
+    def emit(self, record):
+        self.messages.append(record.getMessage())
+
+
+@pytest.fixture(scope="module")
+def short_run():
+    """The character wearing the bundled mesh for 1 s: per frame the skin quality (every
+    frame, not only when the engine measures it) and the largest sheet distance; the
+    engine's warnings."""
+    handler = _Records()
+    engine_log = logging.getLogger("flesh.engine")
+    engine_log.addHandler(handler)
+    try:
+        sim = Simulation(load_scene("character"), mesh=BODY, fps=SHORT_FPS)
+        sk = sim.skins["torso"]
+        E, rest = sk.rest_edges()
+        frames = []
+        for _ in range(SHORT_FRAMES):
+            sim.render_frame()
+            q = skin_quality.measure(sim.layer, sk.part, sk.vertices, sk.faces, sk.skeleton,
+                                     E, rest, sk.sheet, sk.sheet_drop)
+            frames.append((q, float(_sheet_distances(sim.layer, sk).max())))
+    finally:
+        engine_log.removeHandler(handler)
+    return sim, frames, handler.messages
+
+
+def test_bundled_mesh_joins_no_groups_that_do_not_blend(short_run):
+    """Bound per sheet, no triangle of the bundled mesh rides two groups that do not blend
+    (at rest and at every frame); bound by plain territories (the part's whole field, as
+    before the sheets) the same triangles would join the hands to the thighs."""
+    sim, frames, _ = short_run
+    sk, layer = sim.skins["torso"], sim.layer
+    assert all(q.bridges == 0 for q, _ in frames)
+    plain = layer.territories(load_artist_mesh(BODY).vertices, sk.part)
+    joined = sheets.bridge_faces(sk.faces, layer.skel_group[plain], layer.graph.adjacency)
+    assert joined.sum() > 0  # the oracle can fail: the mesh does need its sheets
+    e = float(layer.e.min())
+    assert max(d for _, d in frames) <= ON_SURFACE_REL * e
+
+
+def test_bundled_mesh_warns_no_stretch_or_bridge_over_a_short_run(short_run):
+    _, frames, warnings = short_run
+    assert max(q.max_stretch for q, _ in frames) <= skin_quality.MAX_STRETCH
+    assert not [w for w in warnings if "stretched" in w or "do not blend" in w], warnings
+
+
+@pytest.mark.xfail(strict=True, reason="edge midpoints 11 % of the thickness off at rest, "
+                   "across the seams where two sheets meet (their fields step apart there, "
+                   "as in flesh's own tracked skin: 6.9 %)")
+def test_bundled_mesh_midpoints_within_the_bound(short_run):
+    _, frames, warnings = short_run
+    assert max(q.max_midpoint for q, _ in frames) <= skin_quality.MAX_MIDPOINT_DEVIATION
+    assert not warnings
