@@ -33,17 +33,24 @@ MOMENTS = {
     "block": (0.2, 60.0),        # the sphere in the block
     "block_right": (0.2, 60.0),
     "block_flex": (0.2, 60.0),   # MuJoCo's flexcomp block (the baseline), auto-coated view
+    "character_body": (2.5, 20.0),  # the bundled artist mesh worn, the hand on the belly
 }
+# pictures of a scene wearing an artist mesh: picture -> (scene, mesh beside its MJCF)
+ARTIST = {"character_body": ("character", "character_body.obj")}
 
 
 def record(name: str, t_end: float, fps: float, path: Path) -> float:
     """Run a bundled scene to ``t_end`` with a recording; returns the simulated time."""
     from flesh.record import Recorder
-    from flesh.scene import load_scene
+    from flesh.scene import bundled_scenes, load_scene
     from flesh.sim import Simulation
 
-    with Recorder(path) as rec:
-        sim = Simulation(load_scene(name), fps=fps, recorder=rec)  # static geoms, camera
+    mesh = None
+    if name in ARTIST:
+        name, file = ARTIST[name]
+        mesh = bundled_scenes()[name].parent / file
+    with Recorder(path) as rec:  # static geoms, camera
+        sim = Simulation(load_scene(name), fps=fps, recorder=rec, mesh=mesh)
         sim.recorder = None
         frame_time = sim.steps_per_frame * float(sim.model.opt.timestep)
         while sim.data.time < t_end - frame_time - 1e-9:
