@@ -136,6 +136,21 @@ class ArtistSkin(TrackedSkin):
                         float(self.rest_distance.max()), p.name)
         super().__init__(layer, p.index, vertices=mesh.vertices, faces=mesh.faces,
                          project_rest=True, sheets=bound)
+        self._material = None  # the texture as trimesh wants it, made once
+        if mesh.texture is not None:
+            from PIL import Image
+
+            self._material = trimesh.visual.material.PBRMaterial(
+                baseColorTexture=Image.fromarray(mesh.texture))
+
+    def mesh(self) -> trimesh.Trimesh:
+        """The projected artist mesh now (the file's vertex order and faces), with its UVs and
+        texture as ``visual`` (a :class:`trimesh.visual.TextureVisuals`) when it has UVs."""
+        skin = super().mesh()
+        if self.artist.uv is not None:
+            skin.visual = trimesh.visual.TextureVisuals(uv=self.artist.uv,
+                                                        material=self._material)
+        return skin
 
 
 def bind_sheets(layer, part: int, vertices: np.ndarray, faces: np.ndarray,

@@ -16,7 +16,8 @@ Two ways to drive it, one computation:
 Section 2.3's loop applies the reaction forces at the *next* step; here they are computed
 from the poses of this step, so MuJoCo integrates them in the same step (no one-step lag).
 At a frame (:meth:`Engine.report`): local volumes (+ volume control when it runs at that
-rate) and skins (tracked or marching cubes, :meth:`Engine.skins`).
+rate) and skins (tracked or marching cubes, :meth:`Engine.skins`; an artist mesh worn as a
+tracked skin, :mod:`flesh.artist`).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import ctypes
 import logging
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -140,14 +142,20 @@ class Engine:
         data: the ``mujoco.MjData`` to run on (None: a new one).
         skin: ``"tracked"`` or ``"marching_cubes"`` (default the scene's).
         resolution: marching-cubes resolution (default the scene's).
+        mesh: an artist mesh for the layer's only part (default the scene's
+            ``[render].mesh``, :mod:`flesh.artist`); implies a tracked skin.
 
     Attributes read by users: ``patches`` (this step's contact patches), ``skins()``,
     ``report()`` / ``last_report``, ``volumes``/``rest_volume``, ``layer``, ``step_count``.
     """
 
     def __init__(self, scene: Scene, data=None, *, skin: str | None = None,
-                 resolution: int | None = None):
-        self.skin_kind, self.resolution = render_options(scene, skin, resolution)
+                 resolution: int | None = None, mesh: str | Path | None = None):
+        self.artist_meshes = (("", Path(mesh)),) if mesh is not None else scene.render.mesh
+        self.skin_kind, self.resolution = render_options(
+            scene, skin or ("tracked" if self.artist_meshes else None), resolution)
+        # part name -> ArtistMesh, loaded before the skins are built (_new_skin)
+        self._artist_by_part = self._artist_parts(scene, self.skin_kind)
         self.scene = scene
         self.model = scene.model
         self.data = coupling.new_data(self.model) if data is None else data
@@ -236,10 +244,49 @@ class Engine:
         self._cb_time: float | None = None  # time of the last step computed in the callback
         self.error: FleshError | None = None  # what stopped an attached engine (see check)
 
-    def _new_skin(self, part) -> TrackedSkin:
-        """The tracked skin of a part (of ``layer.parts``), bound at rest; an application may
-        bind its own mesh instead (:class:`flesh.sim.Simulation`: artist meshes)."""
-        return TrackedSkin(self.layer, part.index, resolution=self.resolution)
+    def _artist_parts(self, scene: Scene, skin: str) -> dict:
+        """Part name -> loaded artist mesh, from ``mesh`` / ``[render].mesh``.
+
+        Raises:
+            SpecError: a mesh with a skin that is not tracked, or naming no or an unknown part.
+            SceneError: a mesh file that is missing or unreadable.
+        """
+        if not self.artist_meshes:
+            return {}
+        from flesh.artist import load_artist_mesh
+
+        if skin != "tracked":
+            raise SpecError(f"{scene.name}: an artist mesh ([render].mesh) is a fixed "
+                            f"topology, worn as a tracked skin; got skin {skin!r}")
+        names = [p.name for p in scene.layer.parts]
+        out = {}
+        for part, path in self.artist_meshes:
+            if part == "" and len(names) != 1:
+                raise SpecError(f"{scene.name}: [render].mesh = {str(path)!r} names no "
+                                f"part, but the layer has {len(names)} parts {names}; give a "
+                                "table part = file")
+            part = part or names[0]
+            if part not in names:
+                raise SpecError(f"{scene.name}: [render].mesh names part {part!r}; "
+                                f"parts: {names}")
+            out[part] = load_artist_mesh(path)
+        return out
+
+    def _new_skin(self, part):
+        """The tracked skin of a part: the artist's mesh bound to the layer when one is given
+        (:class:`flesh.artist.ArtistSkin`), else the engine's own."""
+        mesh = self._artist_by_part.get(part.name)
+        if mesh is None:
+            return TrackedSkin(self.layer, part.index, resolution=self.resolution)
+        from flesh.artist import ArtistSkin
+
+        return ArtistSkin(self.layer, part.index, mesh, self.resolution)
+
+    def _artist(self, part: str, what: str):
+        """The artist mesh's ``uv``/``texture``/``rgba`` of a part, or None."""
+        mesh = self._artist_by_part.get(part)
+        return getattr(mesh, what) if mesh is not None else None
+
 
     def reset_frame_stats(self) -> None:
         """Start a new frame: the per-frame maxima of :class:`FrameReport` restart at 0."""
@@ -611,10 +658,6 @@ class Engine:
             raise SceneError(f"{name}: tracks that pose qpos (qpos/ channels, a kinematic "
                              "clip) cannot run inside mj_step; write data.qpos yourself "
                              "between steps, or drive the engine with engine.step()")
-        if self.scene.render.mesh:
-            raise SceneError(f"{name}: [render].mesh (an artist mesh) is worn by flesh run "
-                             "(flesh.sim.Simulation), not by flesh.attach; remove it from the "
-                             "description, or run the scene with flesh run")
 
     def _control(self, m, d) -> None:
         """The control callback of an attached engine: flesh's step inside ``mj_forward``.
@@ -767,7 +810,7 @@ def attached() -> list[Engine]:
 
 
 def attach(model, data, spec=None, *, skin: str | None = None,
-           resolution: int | None = None) -> Engine:
+           resolution: int | None = None, mesh: str | Path | None = None) -> Engine:
     """Put flesh into the user's own loop: after this, ``mujoco.mj_step(model, data,
     nstep=k)`` computes flesh's contacts and reaction forces in every step (section 2.3).
 
@@ -787,7 +830,9 @@ def attach(model, data, spec=None, *, skin: str | None = None,
         data: the user's ``mujoco.MjData`` of that model.
         spec: the layer description: a TOML path, a parsed :class:`flesh.spec.Spec`, or None
             (auto-coat; a scene's own TOML is not looked for, there being no path).
-        skin, resolution: as :class:`Engine`.
+        skin, resolution, mesh: as :class:`Engine` (an artist mesh, given here or by the
+            description's ``[render].mesh``, is what :meth:`Engine.meshes` returns: the
+            artist's vertices projected onto the deformed layer, its UVs and texture).
 
     Returns:
         The engine: ``patches``, ``meshes()``, ``report()``, ``detach()``.
@@ -807,7 +852,7 @@ def attach(model, data, spec=None, *, skin: str | None = None,
         raise SceneError("this model and data already have an engine attached; detach it "
                          "first")
     scene = load_scene(model, spec=spec)
-    eng = Engine(scene, data, skin=skin, resolution=resolution)
+    eng = Engine(scene, data, skin=skin, resolution=resolution, mesh=mesh)
     eng._attach_check()
     eng._mixer = coupling.XfrcMixer(data)
     eng._apply_positions(float(data.time))

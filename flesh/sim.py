@@ -1,7 +1,7 @@
 """The ``flesh run`` application on top of the engine (:mod:`flesh.engine`, section 2.3's
 step): frames at the render rate, the Rerun recording (the rigid model in
 ``rerun.mjcf.MjcfTree``'s layout, :mod:`flesh.bodytree`), exports (:mod:`flesh.export`),
-artist meshes worn as skins (:mod:`flesh.artist`), the run summary and progress.
+artist meshes' UVs and textures in those outputs, the run summary and progress.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 
 from flesh import bodytree, coupling
 from flesh.bodytree import geom_color
-from flesh.engine import MAX_COORD, Engine, FrameReport, deform_params, render_options
+from flesh.engine import MAX_COORD, Engine, FrameReport, deform_params
 from flesh.errors import SimulationError, SpecError
 from flesh.export import EXPORT_FORMATS
 from flesh.scene import Scene
@@ -61,11 +61,6 @@ class Simulation(Engine):
                             f"most the physics rate 1/timestep), got {self.fps:g}")
         # nominal; frame k renders at the step nearest (k + 1) / fps (see render_frame)
         self.steps_per_frame = max(1, round(1.0 / (self.fps * dt)))
-        self.artist_meshes = (("", Path(mesh)),) if mesh is not None else scene.render.mesh
-        skin, resolution = render_options(
-            scene, skin or ("tracked" if self.artist_meshes else None), resolution)
-        # part name -> ArtistMesh, loaded before the engine builds the skins (_new_skin)
-        self._artist_by_part = self._artist_parts(scene, skin)
         if export_format not in EXPORT_FORMATS:
             raise SpecError(f"export format must be one of {EXPORT_FORMATS}, got {export_format!r}")
         self.export_dir = Path(export_dir) if export_dir is not None else None
@@ -80,50 +75,12 @@ class Simulation(Engine):
 
             self.exporter = open_exporter(self.export_dir, export_format, self.body_tree,
                                           self.fps, scene.render.color)
-        super().__init__(scene, skin=skin, resolution=resolution)
+        super().__init__(scene, skin=skin, resolution=resolution, mesh=mesh)
         self.summary = RunSummary(scene.name, scene_file=str(scene.xml_path))
         self.summary.skin_quality = self.skin_quality  # the engine keeps the worst so far
         self._topology_logged = set()
         if self.recorder is not None:
             self._record_static()
-
-    def _artist_parts(self, scene: Scene, skin: str) -> dict:
-        """Part name -> loaded artist mesh, from ``mesh`` / ``[render].mesh``.
-
-        Raises:
-            SpecError: a mesh with a skin that is not tracked, or naming no or an unknown part.
-            SceneError: a mesh file that is missing or unreadable.
-        """
-        if not self.artist_meshes:
-            return {}
-        from flesh.artist import load_artist_mesh
-
-        if skin != "tracked":
-            raise SpecError(f"{scene.name}: an artist mesh ([render].mesh) is a fixed "
-                            f"topology, worn as a tracked skin; got skin {skin!r}")
-        names = [p.name for p in scene.layer.parts]
-        out = {}
-        for part, path in self.artist_meshes:
-            if part == "" and len(names) != 1:
-                raise SpecError(f"{scene.name}: [render].mesh = {str(path)!r} names no "
-                                f"part, but the layer has {len(names)} parts {names}; give a "
-                                "table part = file")
-            part = part or names[0]
-            if part not in names:
-                raise SpecError(f"{scene.name}: [render].mesh names part {part!r}; "
-                                f"parts: {names}")
-            out[part] = load_artist_mesh(path)
-        return out
-
-    def _new_skin(self, part):
-        """The tracked skin of a part: the artist's mesh bound to the layer when one is given
-        (:class:`flesh.artist.ArtistSkin`), else the engine's own."""
-        mesh = self._artist_by_part.get(part.name)
-        if mesh is None:
-            return super()._new_skin(part)
-        from flesh.artist import ArtistSkin
-
-        return ArtistSkin(self.layer, part.index, mesh, self.resolution)
 
     # -- a rendered frame ----------------------------------------------------------------
     def render_frame(self) -> FrameReport:
@@ -161,11 +118,6 @@ class Simulation(Engine):
                                 (m.vertex_normals if len(m.faces) else None), fixed,
                                 self._artist(name, "uv"), self._artist(name, "texture"))
                 for name, m in meshes.items()}
-
-    def _artist(self, part: str, what: str):
-        """The artist mesh's ``uv``/``texture``/``rgba`` of a part, or None."""
-        mesh = self._artist_by_part.get(part)
-        return getattr(mesh, what) if mesh is not None else None
 
     def close(self) -> None:
         """Finish the outputs that are written at the end of a run (the USD stage)."""

@@ -154,18 +154,46 @@ def test_rk4_is_refused_in_one_line():
     assert mujoco.get_mjcb_control() is None and not flesh.attached()
 
 
-def test_an_artist_mesh_is_refused_in_one_line(tmp_path):
-    """[render].mesh is worn by flesh run's application, not inside mj_step: attach says so
-    instead of silently building flesh's own skin."""
+ON_SURFACE_REL = 1e-6  # |f - c| / |grad f| in thicknesses: the projection's target
+UV_TOL = 1e-7  # the OBJ's UVs as trimesh reads them back
+
+
+def test_an_artist_mesh_is_worn_in_the_users_loop(tmp_path):
+    """[render].mesh in an attached description: coat.meshes() is the artist's mesh (its
+    faces, vertex order and UVs) projected onto the deformed layer while the ball rests on
+    the floor; oracle: the engine's field at that pose, the file's UVs."""
+    import trimesh
+
+    from flesh.polygonize import skin_part
+
+    ball = load_scene(BALL_XML)
+    m0 = skin_part(Simulation(ball).layer, 0, 24)
+    trimesh.smoothing.filter_taubin(m0, iterations=5)
+    v0 = np.asarray(m0.vertices)
+    uv = (v0[:, :2] - v0[:, :2].min(0)) / np.ptp(v0[:, :2], axis=0)
+    trimesh.Trimesh(v0, m0.faces, process=False,
+                    visual=trimesh.visual.TextureVisuals(uv=uv)).export(tmp_path / "body.obj")
     toml = tmp_path / "ball.toml"
     toml.write_text(BALL_TOML.read_text().replace('skin = "marching_cubes"',
                                                   'skin = "tracked"\nmesh = "body.obj"'))
-    m = _own_model(mujoco.mjtIntegrator.mjINT_EULER)
-    with pytest.raises(flesh.SceneError) as e:
-        flesh.attach(m, mujoco.MjData(m), toml)
-    msg = str(e.value)
-    assert "[render].mesh" in msg and "\n" not in msg
-    assert not flesh.attached()
+    m = _own_model(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)
+    d = mujoco.MjData(m)
+    coat = flesh.attach(m, d, toml)
+    try:
+        touched = False
+        for _ in range(STEPS // NSTEP):
+            mujoco.mj_step(m, d, nstep=NSTEP)
+            touched |= bool(coat.patches)
+        (mesh,) = coat.meshes().values()
+        f, g = coat.layer.field(mesh.vertices, 0)
+        dist = np.abs(f - coat.layer.c) / np.linalg.norm(g, axis=1)
+    finally:
+        coat.detach()
+    assert touched and coat.patches  # resting on the floor: the skin is deformed
+    assert len(mesh.vertices) == len(v0) and np.array_equal(mesh.faces, m0.faces)
+    assert dist.max() <= ON_SURFACE_REL * float(coat.layer.e.min())
+    assert mesh.vertices[:, 2].min() < v0[:, 2].min() - 0.1  # it fell with the ball
+    assert np.abs(mesh.visual.uv - uv).max() <= UV_TOL
 
 
 def test_the_callback_is_shared_keyed_and_given_back():
