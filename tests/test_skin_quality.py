@@ -200,3 +200,23 @@ def test_refined_rest_mesh_midpoints_on_the_sphere(coarse_sphere):
     assert vol[1] < vol[0]
     # every vertex on the surface: |x| = e (the sphere's own oracle)
     assert np.allclose(np.linalg.norm(fine.vertices, axis=1), e, rtol=1e-6)
+
+
+def test_variant_field_is_the_blended_max_without_the_dropped_groups():
+    """The compiled variant field (section 5.1's max over closed neighbourhoods, some groups'
+    sums removed) against its NumPy definition on sparse random sums, ties included."""
+    from flesh.sheets import variant_field
+
+    rng = np.random.default_rng(7)
+    sums = rng.random((4000, 9)) * (rng.random((4000, 9)) < 0.3)
+    sums[::50] = 0.0  # no group at all: 0 from the first neighbourhood
+    sums[1::50, :2] = 0.25  # two groups tied
+    adj = (rng.random((9, 9)) < 0.3).astype(float)
+    adj = np.maximum(adj, adj.T)
+    np.fill_diagonal(adj, 1.0)
+    for drop in (np.zeros(9, dtype=bool), rng.random(9) < 0.4):
+        blended = np.where(drop[None, :], 0.0, sums) @ adj
+        want_a = np.argmax(blended, axis=1)
+        val, arg = variant_field(sums, adj, drop)
+        assert np.array_equal(arg, want_a)
+        assert np.abs(val - blended[np.arange(len(sums)), want_a]).max() <= 1e-15
