@@ -438,6 +438,26 @@ def group_sums_at(px, py, pz, L, slot, gslot, D, c, vals, grads):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
+def blended_max(vals, adj, touched, nt):
+    """Section 5.1's blend: the largest closed-neighbourhood sum ``sum_b vals[b] adj[b, a]``
+    over a, with only the groups ``touched[:nt]`` (increasing) contributing.
+
+    Returns:
+        (the sum, its neighbourhood a: the first on a tie, like ``np.argmax``).
+    """
+    best = -math.inf
+    ba = 0
+    for a in range(adj.shape[0]):
+        s = 0.0
+        for i in range(nt):
+            s += vals[touched[i]] * adj[touched[i], a]
+        if s > best:
+            best = s
+            ba = a
+    return best, ba
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def part_field_at(px, py, pz, F):
     """A part's deformed field at one point: (f, gx, gy, gz) (section 5.1 over section 3).
 
@@ -464,15 +484,7 @@ def part_field_at(px, py, pz, F):
         if vals[b] != 0.0 or grads[b, 0] != 0.0 or grads[b, 1] != 0.0 or grads[b, 2] != 0.0:
             touched[nt] = b
             nt += 1
-    best = -math.inf
-    ba = 0
-    for a in range(G):
-        s = 0.0
-        for i in range(nt):
-            s += vals[touched[i]] * adj[touched[i], a]
-        if s > best:
-            best = s
-            ba = a
+    best, ba = blended_max(vals, adj, touched, nt)
     gx = gy = gz = 0.0
     for i in range(nt):
         b = touched[i]

@@ -29,7 +29,7 @@ import numba as nb
 import numpy as np
 from skimage.measure import marching_cubes
 
-from flesh.field import Layer
+from flesh.field import Layer, blended_max
 
 log = logging.getLogger(__name__)
 
@@ -161,8 +161,7 @@ def variant_field(sums: np.ndarray, closed_adjacency: np.ndarray,
 
 @nb.njit(cache=True)
 def _variant_into(sums, adj, drop, val, arg):
-    # per point, only the kept groups with a non-zero sum enter (most points see one or
-    # two), added in increasing group order as NumPy's product adds them
+    # per point, only the kept groups with a non-zero sum enter (most points see one or two)
     g = sums.shape[1]
     nz = np.empty(g, dtype=np.int64)
     for m in range(sums.shape[0]):
@@ -171,17 +170,7 @@ def _variant_into(sums, adj, drop, val, arg):
             if sums[m, b] != 0.0 and not drop[b]:
                 nz[k] = b
                 k += 1
-        best = -np.inf
-        ba = 0
-        for a in range(g):
-            acc = 0.0
-            for i in range(k):
-                acc += sums[m, nz[i]] * adj[nz[i], a]
-            if acc > best:
-                best = acc
-                ba = a
-        val[m] = best
-        arg[m] = ba
+        val[m], arg[m] = blended_max(sums[m], adj, nz, k)
 
 
 def restricted_field(layer: Layer, part: int, points: np.ndarray, drop: np.ndarray):
