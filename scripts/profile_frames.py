@@ -30,8 +30,9 @@ STAGES = {
     "physics (MuJoCo)": [("~", "mj_step1"), ("~", "mj_step2")],
     "pose + tracks": [("engine.py", "_pose_layer"), ("engine.py", "_apply_inputs")],
     "contact": [("contact.py", "step")],
-    "volumes": [("engine.py", "_control_volumes"), ("volume.py", "compute")],
+    "volumes": [("volume.py", "compute"), ("volume.py", "step")],  # rays, then the PD step
     "skin": [("engine.py", "_skins")],
+    "skin quality": [("engine.py", "_skin_quality")],
     "recording": [("sim.py", "_record")],
 }
 
@@ -66,8 +67,6 @@ def profile_scene(name: str, frames: int) -> dict:
     seen = 0.0
     for stage, fns in STAGES.items():
         ms = sum(_cumulative(st, f, n) for f, n in fns) / frames * 1e3
-        if stage == "volumes" and sim.controller is not None and sim.volume_rate == "render":
-            ms = _cumulative(st, "sim.py", "_control_volumes") / frames * 1e3
         row[stage] = ms
         seen += ms
     row["other"] = max(frame - seen, 0.0)
