@@ -59,9 +59,13 @@ class _Interrupt:
     and the loop stops (:meth:`stop_reason`).
     """
 
-    def __init__(self):
+    def __init__(self, leave_process: bool = False):
         self.signum = None
         self.exit_now = None  # callable() -> never returns; None: only remember the signal
+        # the command itself (not main(argv) called in-process): once everything is written,
+        # leave without the interpreter's teardown (atexit handlers, module and extension
+        # finalisers), which took 1.5-2 s of the 2 s a signal took to end a run
+        self.leave_process = leave_process
 
     def install(self):
         for sig in EXIT_SIGNAL:
@@ -159,7 +163,7 @@ def _error(message: str) -> None:
 
 
 def main(argv=None) -> int:
-    interrupt = _Interrupt()
+    interrupt = _Interrupt(leave_process=argv is None)
     previous = {sig: signal.getsignal(sig) for sig in EXIT_SIGNAL}
     try:
         interrupt.install()
@@ -387,13 +391,28 @@ def _run(args, interrupt) -> int:
         _check_output_file(args.summary, "--summary")
     if args.export:
         _check_output_dir(args.export, "--export")
-    if sys.stderr.isatty() and not args.quiet and _kernels_cold():
-        print("flesh: compiling the kernels (first run only; later runs start in seconds)",
-              file=sys.stderr)
-    from flesh.record import Recorder  # rerun: a signal meanwhile is remembered
     from flesh.summary import RunSummary
 
     out = Path(args.out)
+    def stopped_loading():  # a signal while loading: an empty run, written at once
+        try:
+            code = _stopped_loading(args, out, interrupt)
+        except Exception:  # noqa: BLE001 - e.g. rerun half imported: exit once it is loaded
+            logging.getLogger(__name__).debug("empty recording not written", exc_info=True)
+            return
+        _leave(code)
+
+    if interrupt is not None:
+        interrupt.exit_now = stopped_loading
+        if interrupt.signum is not None:
+            stopped_loading()
+    if sys.stderr.isatty() and not args.quiet and _kernels_cold():
+        print("flesh: compiling the kernels (first run only; later runs start in seconds)",
+              file=sys.stderr)
+    from flesh.record import Recorder  # rerun: 1-2 s
+
+    if interrupt is not None:
+        interrupt.exit_now = None  # while the recorder opens: remember a signal
     recorder = Recorder(None if args.no_record else out, spawn=args.spawn,
                         connect=args.connect, serve=args.serve)
     for url in recorder.urls if not args.quiet or args.serve else ():  # --serve: the URL
@@ -407,11 +426,7 @@ def _run(args, interrupt) -> int:
         if not serving:
             recorder.close()
         summary.recording = recording
-        if not args.quiet:
-            _print_summary(summary, args.no_record)
-        if args.summary:
-            Path(args.summary).write_text(json.dumps(summary.as_dict(), indent=2,
-                                                     default=float), encoding="utf-8")
+        _write_summary(args, summary)
         if serving and interrupt is not None:
             recorder.flush()
             print(f"flesh: run finished; still serving at {recorder.urls[-1]} (Ctrl-C stops)",
@@ -424,6 +439,8 @@ def _run(args, interrupt) -> int:
         if summary.stopped == "interrupted":
             print(f"flesh: interrupted; recording closed with {summary.frames} frames in {out}",
                   file=sys.stderr)
+            if interrupt.leave_process:
+                _leave(interrupt.code())
             return interrupt.code()
         if summary.stopped:
             kept = (f"recording kept up to frame {summary.frames - 1}" if summary.frames
@@ -434,10 +451,7 @@ def _run(args, interrupt) -> int:
 
     def exit_now():  # a signal before the first frame: an empty run, everything written
         state["summary"].stopped = "interrupted"
-        code = finish()
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
+        _leave(finish())
 
     if interrupt is not None:
         if interrupt.signum is not None:
@@ -482,6 +496,41 @@ def _run(args, interrupt) -> int:
         recorder.close()
         raise
     return finish()
+
+
+def _write_summary(args, summary) -> None:
+    """The summary table on stdout (unless ``--quiet``) and in ``--summary FILE.json``."""
+    if not args.quiet:
+        _print_summary(summary, args.no_record)
+    if args.summary:
+        Path(args.summary).write_text(json.dumps(summary.as_dict(), indent=2, default=float),
+                                      encoding="utf-8")
+
+
+def _stopped_loading(args, out: Path, interrupt) -> int:
+    """A signal came before the recorder opened: write an empty recording (without importing
+    rerun, :mod:`flesh.record_empty`) and the summary of an empty run; the exit code."""
+    from flesh.record_empty import rerun_disabled, write_empty_recording
+    from flesh.summary import RunSummary
+
+    summary = RunSummary(Path(args.scene or "character").stem, stopped="interrupted")
+    if not args.no_record and not rerun_disabled():
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_empty_recording(out)  # first: if it fails, nothing is written yet
+        summary.recording = str(out)
+    _write_summary(args, summary)
+    print(f"flesh: interrupted while loading; recording closed with 0 frames in {out}"
+          if summary.recording else "flesh: interrupted while loading", file=sys.stderr)
+    return interrupt.code()
+
+
+def _leave(code: int) -> None:
+    """End the process now with ``code``: the outputs are written and closed; flush what the
+    terminal and the log handlers still hold, skip the interpreter's teardown."""
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def _print_summary(s, no_record=False) -> None:

@@ -60,6 +60,7 @@ import shutil
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from datetime import timedelta
 from pathlib import Path
 from types import TracebackType
 
@@ -71,6 +72,7 @@ from rerun.chunk import RrdReader
 
 from flesh.bodytree import BodyTree
 from flesh.errors import SpecError
+from flesh.record_empty import rerun_disabled
 
 __all__ = [
     "GEOM_TYPES",
@@ -89,10 +91,6 @@ _log = logging.getLogger(__name__)
 
 GEOM_TYPES = ("plane", "sphere", "capsule", "ellipsoid", "box", "cylinder", "mesh")
 """Geom types :meth:`Recorder.log_geoms_static` draws (MuJoCo's names)."""
-
-_RERUN_OFF = ("0", "false", "off", "no")
-"""Values of the ``RERUN`` environment variable that disable Rerun (the SDK's own parsing);
-checked before creating a stream, since a disabled stream warns on stderr when dropped."""
 
 SPAWN_PORT = 9876
 """Port of a viewer ``--spawn`` starts (Rerun's default)."""
@@ -136,6 +134,28 @@ TORQUE_COLOR = (0.2, 0.5, 0.95, 1.0)
 
 WORLD_FRAME = "world"
 """The transform frame of the world body (``MjcfTree``'s name), that flesh's entities use."""
+
+FILE_FLUSH_TICK_S = 20.0
+"""Rerun's batcher, when the only sink is the file: an entity's rows become one chunk at
+least every this many wall seconds. The file sink keeps an index entry (about 1 kB) of every
+chunk in memory until it writes the footer at close, so chunks must be few: with Rerun's
+default (200 ms) a long run's memory grew by several kB per frame. Live sinks (a viewer)
+keep Rerun's low-latency default."""
+
+FILE_FLUSH_ROWS = 1200
+"""... or every this many rows of an entity (20 s at 60 fps)."""
+
+FILE_FLUSH_BYTES = 8 << 20
+"""... or every this many bytes of an entity (a skin: a few dozen frames). The batcher holds
+at most this much per entity: flat memory, written at close."""
+
+TF_BUFFER_FRAMES = 300
+"""Frames of the moving links' transforms sent as one chunk (``send_columns`` bypasses the
+batcher: one call a frame was one chunk, and one footer entry, a frame); 1 for live sinks."""
+
+_BATCHER_ENV = {"flush_tick": "RERUN_FLUSH_TICK_SECS", "flush_num_bytes": "RERUN_FLUSH_NUM_BYTES",
+                "flush_num_rows": "RERUN_FLUSH_NUM_ROWS"}
+"""Rerun's environment variables of the batcher settings flesh changes; one that is set wins."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -227,6 +247,18 @@ class _Topology:
     pending: bool = True  # triangle indices not yet logged on the timeline
 
 
+def _file_batcher() -> rr.ChunkBatcherConfig:
+    """Rerun's batcher settings for a file alone (:data:`FILE_FLUSH_TICK_S`); a setting given
+    in Rerun's environment variables is kept."""
+    cfg = rr.ChunkBatcherConfig()  # Rerun's defaults, or the environment's values
+    mine = {"flush_tick": timedelta(seconds=FILE_FLUSH_TICK_S),
+            "flush_num_bytes": FILE_FLUSH_BYTES, "flush_num_rows": FILE_FLUSH_ROWS}
+    for name, value in mine.items():
+        if _BATCHER_ENV[name] not in os.environ:
+            setattr(cfg, name, value)
+    return cfg
+
+
 def grpc_url(address: str) -> str:
     """A Rerun gRPC URL from ``HOST:PORT``, ``PORT`` or a full ``rerun+http://...`` URL.
 
@@ -293,6 +325,9 @@ class Recorder:
         self._camera: tuple[np.ndarray, np.ndarray] | None = None
         self._framed: set[tuple[str, ...]] = {("world",)}
         self._time: tuple[int, float] | None = None
+        self._tf_frames = 1
+        self._tf_rows: list[tuple[int, float, np.ndarray, np.ndarray]] = []
+        self._tf_links: tuple[str, list[str], list[str]] | None = None  # entity, parents, children
         self._wrenches_idle = False  # the last wrenches logged were all zero
         if not enabled:
             return
@@ -300,8 +335,12 @@ class Recorder:
         if spawn and (why := viewer_unavailable()) is not None:
             raise SpecError(f"--spawn: cannot start a Rerun viewer: {why}; use --serve (a "
                             "browser viewer) or --connect ADDR (a viewer running elsewhere)")
-        env = os.environ.get("RERUN", "").strip().lower()
-        rec = None if env in _RERUN_OFF else rr.RecordingStream(application_id)
+        live = spawn or url is not None or serve
+        # a file alone: few, big chunks (see FILE_FLUSH_TICK_S); a viewer: Rerun's default
+        self._tf_frames = 1 if live else TF_BUFFER_FRAMES
+        # checked before creating a stream: a disabled stream warns on stderr when dropped
+        rec = None if rerun_disabled() else rr.RecordingStream(
+            application_id, batcher_config=None if live else _file_batcher())
         if rec is None or not rec.is_enabled():
             _log.warning(
                 "Rerun logging is disabled by the environment (RERUN=off): no recording will "
@@ -358,17 +397,21 @@ class Recorder:
     def flush(self) -> None:
         """Send everything logged so far to the file and the viewers (the stream stays open)."""
         if self._rec is not None:
+            self._send_transforms()
             self._rec.flush()
 
     def close(self) -> None:
         """Flush everything logged and close the file. Safe to call twice or after an error."""
-        rec, self._rec = self._rec, None
-        if rec is None:
+        if self._rec is None:
             return
         try:
-            rec.flush()
+            self._send_transforms()
         finally:
-            rec.disconnect()
+            rec, self._rec = self._rec, None
+            try:
+                rec.flush()
+            finally:
+                rec.disconnect()
 
     def __enter__(self) -> Recorder:
         return self
@@ -608,15 +651,31 @@ class Recorder:
         if not links:
             return
         b = np.array([k.body for k in links])
-        # one chunk for all moving links (a row each, all at this time): a log call per link
-        # cost a chunk of about 2 kB of headers each per frame in the file
+        links_now = (f"{rr.escape_entity_path_part(tree.model)}/tf", [k.parent for k in links],
+                     [k.child for k in links])
+        if links_now != self._tf_links:
+            self._send_transforms()  # the rows buffered so far belong to the other links
+        self._tf_links = links_now
+        self._tf_rows.append((*self._time, p[b], q[b]))
+        if len(self._tf_rows) >= self._tf_frames:
+            self._send_transforms()
+
+    def _send_transforms(self) -> None:
+        """Send the buffered frames of moving-link transforms as one chunk (a row per link and
+        frame): a chunk per frame cost a footer entry per frame (see TF_BUFFER_FRAMES)."""
+        rows, self._tf_rows = self._tf_rows, []
+        if not rows or self._rec is None or self._tf_links is None:
+            return
+        entity, parents, children = self._tf_links
+        n = len(parents)
         self._rec.send_columns(
-            f"{rr.escape_entity_path_part(tree.model)}/tf",
-            indexes=[rr.TimeColumn("frame", sequence=np.full(len(b), self._time[0])),
-                     rr.TimeColumn("sim_time", duration=np.full(len(b), self._time[1]))],
-            columns=rr.Transform3D.columns(translation=p[b], quaternion=q[b],
-                                           parent_frame=[k.parent for k in links],
-                                           child_frame=[k.child for k in links]),
+            entity,
+            indexes=[rr.TimeColumn("frame", sequence=np.repeat([r[0] for r in rows], n)),
+                     rr.TimeColumn("sim_time", duration=np.repeat([r[1] for r in rows], n))],
+            columns=rr.Transform3D.columns(translation=np.concatenate([r[2] for r in rows]),
+                                           quaternion=np.concatenate([r[3] for r in rows]),
+                                           parent_frame=parents * len(rows),
+                                           child_frame=children * len(rows)),
         )
 
     def log_wrenches(self, points: npt.ArrayLike, wrenches: npt.ArrayLike, force_scale: float,

@@ -55,6 +55,8 @@ def test_only_record_imports_rerun_and_only_the_boundary_touches_mujoco():
         mods = imports(path)
         if path.stem != "record":
             assert "rerun" not in mods, f"{path.name} imports rerun"
+        if path.stem != "record_empty":  # the SDK's core, for an empty file without rerun
+            assert "rerun_bindings" not in mods, f"{path.name} imports rerun_bindings"
 
 
 def test_no_print_in_the_library():

@@ -236,3 +236,79 @@ def test_bad_inputs_raise_spec_error(tmp_path: Path) -> None:
             rec.log_skin("s", np.zeros((3, 3)), [[0, 1, 3]])
         with pytest.raises(SpecError, match="contact forces"):
             rec.log_contacts(np.zeros((2, 3)), np.zeros((3, 3)))
+
+
+TWO_BODIES = """<mujoco><worldbody>
+  <body name="a"><freejoint/><geom type="sphere" size="0.1"/>
+    <body name="b" pos="0 0 0.3"><joint type="hinge"/><geom type="sphere" size="0.05"/></body>
+  </body></worldbody></mujoco>"""
+
+
+def _chunk_counts(path: Path) -> dict[str, int]:
+    from collections import Counter
+
+    from rerun.chunk import RrdReader
+
+    return Counter(c.entity_path.lstrip("/") for c in RrdReader(path).stream()
+                   if not c.is_static)
+
+
+@pytest.mark.parametrize("env_rows", [None, "1"])
+def test_a_file_alone_gets_few_big_chunks_and_every_frame(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, env_rows: str | None
+) -> None:
+    """The file sink keeps an index entry of every chunk in memory until the footer: a file
+    alone batches an entity's rows into few chunks (the moving links' transforms too, which
+    ``send_columns`` sent as a chunk a frame); Rerun's own environment variable still wins.
+    Every frame's transforms read back as logged."""
+    import mujoco
+
+    from flesh import bodytree
+    from flesh.record import TF_BUFFER_FRAMES, read_rrd_transforms
+
+    if env_rows is not None:
+        monkeypatch.setenv("RERUN_FLUSH_NUM_ROWS", env_rows)
+    model = mujoco.MjModel.from_xml_string(TWO_BODIES)
+    tree = bodytree.body_tree(model, "two")
+    rng = np.random.default_rng(3)
+    n = TF_BUFFER_FRAMES + 50  # a full buffer and a partial one sent at close
+    poses = []
+    path = tmp_path / "few.rrd"
+    with Recorder(path) as rec:
+        for i in range(n):
+            rec.set_time(i, i * DT)
+            p = rng.normal(size=(model.nbody, 3))
+            q = rng.normal(size=(model.nbody, 4))
+            q /= np.linalg.norm(q, axis=1, keepdims=True)
+            poses.append((p, q))
+            rec.log_body_poses(tree, p, q)
+            rec.log_scalars({"energy/kinetic": float(i)})
+    counts = _chunk_counts(path)
+    assert counts["two/tf"] == 2  # one per TF_BUFFER_FRAMES frames (send_columns, no batcher)
+    assert counts["plots/energy/kinetic"] == (1 if env_rows is None else n)
+    moving = [k for k in tree.links if k.moving]
+    tfs = read_rrd_transforms(path)
+    for link in moving:
+        got = tfs[link.child][1]
+        assert sorted(got) == list(range(n))
+        for i in (0, TF_BUFFER_FRAMES - 1, TF_BUFFER_FRAMES, n - 1):
+            p, q = poses[i]
+            np.testing.assert_allclose(got[i][:3], p[link.body], rtol=1e-6, atol=1e-6)
+            np.testing.assert_allclose(np.abs(got[i][3:] @ q[link.body]), 1.0, atol=1e-6)
+
+
+def test_empty_recording_verifies_without_importing_rerun(tmp_path: Path) -> None:
+    """What ``flesh run`` leaves when a signal stops it while loading: written by the SDK's
+    core alone (the rerun package is not imported), complete (footer), with no data."""
+    path = tmp_path / "empty.rrd"
+    code = ("import sys\nfrom flesh.record_empty import write_empty_recording\n"
+            f"write_empty_recording({str(path)!r})\n"
+            "print(sorted(m for m in sys.modules if m == 'rerun' or m.startswith('rerun.')))\n")
+    root = Path(__file__).resolve().parents[1]
+    res = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True,
+                         text=True, timeout=120, check=True)
+    assert res.stdout.strip() == "[]", res.stdout
+    verify = subprocess.run(["rerun", "rrd", "verify", str(path)], capture_output=True,
+                            text=True, timeout=120)
+    assert verify.returncode == 0, verify.stderr
+    assert read_rrd(path) == {"__properties": set()}
