@@ -142,12 +142,14 @@ chunk in memory until it writes the footer at close, so chunks must be few: with
 default (200 ms) a long run's memory grew by several kB per frame. Live sinks (a viewer)
 keep Rerun's low-latency default."""
 
-FILE_FLUSH_ROWS = 1200
-"""... or every this many rows of an entity (20 s at 60 fps)."""
+FILE_FLUSH_ROWS = 300
+"""... or every this many rows of an entity (5 s at 60 fps). The rows waiting in the batcher
+cost memory too (1-2 kB each, measured): 1200 rows a chunk made the first 20 s of a run fill
+about 30 MB; 300 fill 7 MB, and a 10-minute run writes about 3000 chunks (3 MB of index)."""
 
-FILE_FLUSH_BYTES = 8 << 20
-"""... or every this many bytes of an entity (a skin: a few dozen frames). The batcher holds
-at most this much per entity: flat memory, written at close."""
+FILE_FLUSH_BYTES = 2 << 20
+"""... or every this many bytes of an entity (Rerun's default; a character's skin: about 9
+frames a chunk). What the batcher holds is flat; 8 MiB raised the level by about 30 MB."""
 
 TF_BUFFER_FRAMES = 300
 """Frames of the moving links' transforms sent as one chunk (``send_columns`` bypasses the

@@ -51,6 +51,7 @@ def main() -> None:
     every = max(1, round(args.every * sim.fps))
     t0 = time.perf_counter()
     base = None
+    samples = []  # (frame, RSS MB) after the first 10 s
     e_min = e_max = None
     print(f"{'sim s':>8} {'RSS MB':>8} {'energy J':>10} {'drift %':>8} {'wall s':>8}")
     for k in range(frames):
@@ -61,14 +62,24 @@ def main() -> None:
             mb = rss_mb()
             if base is None and r.time >= 10.0 - 1e-9:
                 base = mb
+            if base is not None:
+                samples.append((k, mb))
             drift = 100 * sim.summary.volume_drift.get("total", 0.0)
             print(f"{r.time:8.2f} {mb:8.1f} {r.energy:10.4f} {drift:8.3f} "
                   f"{time.perf_counter() - t0:8.1f}", flush=True)
+    end = rss_mb()  # before close: the recording's memory is the run's
     if rec is not None:
+        t = time.perf_counter()
         rec.close()
-    end = rss_mb()
+        print(f"recording closed in {time.perf_counter() - t:.2f} s")
     print(f"RSS growth after the first 10 s: {end - base:.1f} MB" if base is not None else
           f"RSS at the end: {end:.1f} MB")
+    if len(samples) > 2:
+        import numpy as np
+
+        k, mb = np.array(samples).T
+        print(f"RSS slope after the first 10 s (least squares): "
+              f"{np.polyfit(k, mb, 1)[0] * 1e3:.2f} kB per frame")
     print(f"energy in [{e_min:.4f}, {e_max:.4f}] J; largest volume drift "
           f"{100 * sim.summary.volume_drift.get('total', 0.0):.3f} %")
     if rec is not None:

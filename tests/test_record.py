@@ -264,7 +264,7 @@ def test_a_file_alone_gets_few_big_chunks_and_every_frame(
     import mujoco
 
     from flesh import bodytree
-    from flesh.record import TF_BUFFER_FRAMES, read_rrd_transforms
+    from flesh.record import FILE_FLUSH_ROWS, TF_BUFFER_FRAMES, read_rrd_transforms
 
     if env_rows is not None:
         monkeypatch.setenv("RERUN_FLUSH_NUM_ROWS", env_rows)
@@ -285,7 +285,8 @@ def test_a_file_alone_gets_few_big_chunks_and_every_frame(
             rec.log_scalars({"energy/kinetic": float(i)})
     counts = _chunk_counts(path)
     assert counts["two/tf"] == 2  # one per TF_BUFFER_FRAMES frames (send_columns, no batcher)
-    assert counts["plots/energy/kinetic"] == (1 if env_rows is None else n)
+    rows = FILE_FLUSH_ROWS if env_rows is None else int(env_rows)
+    assert counts["plots/energy/kinetic"] == -(-n // rows)  # ceil: no tick in this fast loop
     moving = [k for k in tree.links if k.moving]
     tfs = read_rrd_transforms(path)
     for link in moving:
