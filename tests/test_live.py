@@ -4,7 +4,9 @@
 
 from __future__ import annotations
 
+import os
 import shutil
+import signal
 import socket
 import subprocess
 import time
@@ -59,8 +61,10 @@ def test_connect_streams_the_skins_to_a_server_beside_the_file(tmp_path, capsys)
     port = _free_port()
     received = tmp_path / "received.rrd"
     log = open(tmp_path / "server.log", "wb")  # noqa: SIM115 - closed in finally
+    # a session of its own: ``rerun`` may be a wrapper (a pyenv shim, the wheel's launcher)
+    # whose child is the real server, so the whole group is stopped, not the wrapper alone
     server = subprocess.Popen(["rerun", "--port", str(port), "--save", str(received)],
-                              stdout=log, stderr=subprocess.STDOUT)
+                              stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         _wait(lambda: _listening(port), f"the rerun server on port {port}")
         out = tmp_path / "run.rrd"
@@ -70,7 +74,7 @@ def test_connect_streams_the_skins_to_a_server_beside_the_file(tmp_path, capsys)
         _wait(lambda: received.exists() and len(_skin_positions(received)) == FRAMES,
               "the skins of every frame at the server")
     finally:
-        server.terminate()
+        os.killpg(server.pid, signal.SIGTERM)
         server.wait(timeout=30)
         log.close()
     got, want = _skin_positions(received), _skin_positions(out)
