@@ -16,12 +16,14 @@ Must not import mujoco or rerun.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
-from flesh.field import Layer
-from flesh.polygonize import surface_distance
+from flesh.field import Layer, part_field_call
+from flesh.polygonize import sheet_bundle, surface_distance
 from flesh.sheets import bridge_faces, edges
 
 # Bounds of a skin that holds up in a viewer (issue 13), checked by the tests and warned
@@ -128,12 +130,58 @@ def measure(layer: Layer, part: int, vertices: np.ndarray, faces: np.ndarray,
     if rest_length is not None:
         length = np.linalg.norm(v[E[:, 0]] - v[E[:, 1]], axis=1)
         stretch = float(np.max(length / np.maximum(rest_length, 1e-300)))
-    es = fs = None
-    if vertex_sheet is not None:
+    if vertex_sheet is None:  # the part's field: one bundle for every edge and triangle
+        sheets = [(sheet_bundle(layer, part), np.arange(len(E)), np.arange(len(f)))]
+    else:  # each edge and triangle against the sheet of its first vertex
         es, fs = vertex_sheet[E[:, 0]], vertex_sheet[f[:, 0]]
-    mid = deviation(layer, part, 0.5 * (v[E[:, 0]] + v[E[:, 1]]),
-                    np.minimum(e_v[E[:, 0]], e_v[E[:, 1]]), es, sheet_drops)
-    cen = deviation(layer, part, v[f].mean(axis=1), e_v[f].min(axis=1), fs, sheet_drops)
+        sheets = [(sheet_bundle(layer, part, sheet_drops[k]), np.flatnonzero(es == k),
+                   np.flatnonzero(fs == k)) for k in np.unique(vertex_sheet)]
+    v, E, f = (np.ascontiguousarray(a) for a in (v, np.asarray(E, dtype=np.int64), f))
+    e_v = np.ascontiguousarray(e_v, dtype=float)
+    mid = cen = 0.0
+    for F, ie, it in sheets:  # NaN (or inf) wins, as in an array's max
+        m, c = _worst_midpoint(v, E, ie, e_v, F), _worst_centroid(v, f, it, e_v, F)
+        mid = m if not m <= mid else mid
+        cen = c if not c <= cen else cen
     groups = layer.skel_group[vertex_skeleton]
-    return SkinQuality(stretch, float(mid.max()), float(cen.max()),
+    return SkinQuality(stretch, float(mid), float(cen),
                        int(bridge_faces(f, groups, layer.graph.adjacency).sum()))
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _relative_distance(px, py, pz, thickness, F):
+    """``|f - c| / |grad f| / thickness`` at one point (inf where grad f vanishes off the
+    surface), as :func:`deviation`."""
+    fv, gx, gy, gz = part_field_call(px, py, pz, F)
+    gn = math.sqrt(gx * gx + gy * gy + gz * gz)
+    d = abs(fv - F.c)
+    return (d / gn if gn > 0.0 else (0.0 if d == 0.0 else math.inf)) / thickness
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _worst_midpoint(v, E, idx, e_v, F):
+    """The largest :func:`_relative_distance` at the midpoints of edges ``E[idx]``, in the
+    thickness of the thinner end's skeleton (0 for none)."""
+    worst = 0.0
+    for t in range(idx.shape[0]):
+        a, b = E[idx[t], 0], E[idx[t], 1]
+        r = _relative_distance(0.5 * (v[a, 0] + v[b, 0]), 0.5 * (v[a, 1] + v[b, 1]),
+                               0.5 * (v[a, 2] + v[b, 2]), min(e_v[a], e_v[b]), F)
+        if not r <= worst:  # NaN or inf too
+            worst = r
+    return worst
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _worst_centroid(v, f, idx, e_v, F):
+    """The same at the centroids of triangles ``f[idx]`` (the thinnest corner's thickness)."""
+    worst = 0.0
+    for t in range(idx.shape[0]):
+        a, b, c = f[idx[t], 0], f[idx[t], 1], f[idx[t], 2]
+        r = _relative_distance((v[a, 0] + v[b, 0] + v[c, 0]) / 3.0,
+                               (v[a, 1] + v[b, 1] + v[c, 1]) / 3.0,
+                               (v[a, 2] + v[b, 2] + v[c, 2]) / 3.0,
+                               min(e_v[a], min(e_v[b], e_v[c])), F)
+        if not r <= worst:
+            worst = r
+    return worst
