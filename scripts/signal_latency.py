@@ -25,6 +25,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+from faults import handles_sigterm  # noqa: E402  (the signal tests' readiness probe)
 
 TRACE = r"""
 import sys, time, signal
@@ -58,16 +60,6 @@ sys.exit(code)
 """
 
 
-def _handles_sigterm(pid: int) -> bool:
-    """True once the process catches SIGTERM (the SigCgt mask of /proc/PID/status)."""
-    try:
-        status = Path(f"/proc/{pid}/status").read_text()
-    except OSError:
-        return False
-    mask = int(next(ln for ln in status.splitlines() if ln.startswith("SigCgt:")).split()[1], 16)
-    return bool(mask >> (signal.SIGTERM - 1) & 1)
-
-
 def one(scene: str, sig: signal.Signals, when, tmp: Path, trace: bool) -> dict:
     """One run: signal ``sig`` at ``when`` (s after start, or "mid"); the measured outcome."""
     rrd, js = tmp / "s.rrd", tmp / "s.json"
@@ -86,7 +78,7 @@ def one(scene: str, sig: signal.Signals, when, tmp: Path, trace: bool) -> dict:
         while proc.poll() is None and (not rrd.exists() or rrd.stat().st_size < 200_000):
             time.sleep(0.02)
     else:
-        while proc.poll() is None and not _handles_sigterm(proc.pid):
+        while proc.poll() is None and not handles_sigterm(proc.pid):
             time.sleep(0.005)
         time.sleep(max(0.0, float(when) - (time.perf_counter() - t0)))
     sent = time.perf_counter() - t0

@@ -7,11 +7,25 @@ under ``NUMBA_BOUNDSCHECK=1``), or call :func:`inject` in-process before ``flesh
 from __future__ import annotations
 
 import contextlib
+import signal
 import sys
+from pathlib import Path
 
 import numpy as np
 
 KINDS = ("qpos", "qvel", "eps", "frames", "wrench")
+
+
+def handles_sigterm(pid: int) -> bool:
+    """True once process ``pid`` catches SIGTERM (Linux: the SigCgt mask of
+    /proc/PID/status): flesh's handler is installed, so a signal now tests flesh, not the
+    interpreter's start-up. For the signal tests and ``scripts/signal_latency.py``."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    mask = int(next(ln for ln in status.splitlines() if ln.startswith("SigCgt:")).split()[1], 16)
+    return bool(mask >> (signal.SIGTERM - 1) & 1)
 
 
 @contextlib.contextmanager

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from faults import KINDS, inject
+from faults import KINDS, handles_sigterm, inject
 
 from flesh.cli import main
 from flesh.record import read_rrd
@@ -251,16 +251,6 @@ def test_faults_under_numba_boundscheck(tmp_path):
 SIGNALS = [(s, t) for s in ("SIGINT", "SIGTERM") for t in (0.5, 0.9, 1.5, "mid")]
 
 
-def _handles_sigterm(pid: int) -> bool:
-    """True once the process catches SIGTERM (Linux: the SigCgt mask of /proc/PID/status)."""
-    try:
-        status = Path(f"/proc/{pid}/status").read_text()
-    except OSError:
-        return False
-    mask = int(next(ln for ln in status.splitlines() if ln.startswith("SigCgt:")).split()[1], 16)
-    return bool(mask >> (signal.SIGTERM - 1) & 1)
-
-
 @pytest.mark.parametrize("sig,when", SIGNALS)
 def test_signal_at_any_moment_keeps_recording_and_summary(tmp_path, sig, when):
     _ball(tmp_path)
@@ -274,7 +264,7 @@ def test_signal_at_any_moment_keeps_recording_and_summary(tmp_path, sig, when):
     t0 = time.perf_counter()
     # before flesh's handler is installed the interpreter is still starting (Python's own
     # SIGINT behaviour): on a loaded machine that can outlast 0.5 s, so wait for it
-    while proc.poll() is None and not _handles_sigterm(proc.pid):
+    while proc.poll() is None and not handles_sigterm(proc.pid):
         time.sleep(0.01)
     if when == "mid":  # frames are being written
         while proc.poll() is None and (not rrd.exists() or rrd.stat().st_size < 200_000):
