@@ -23,7 +23,7 @@ import numba as nb
 import numpy as np
 
 from flesh.field import Layer, part_field_call
-from flesh.polygonize import sheet_bundle, surface_distance
+from flesh.polygonize import sheet_bundle
 from flesh.sheets import bridge_faces, edges
 
 # Bounds of a skin that holds up in a viewer (issue 13), checked by the tests and warned
@@ -87,15 +87,16 @@ def deviation(layer: Layer, part: int, points: np.ndarray, thickness: np.ndarray
     Returns:
         (M,) ``|f - c| / |grad f| / thickness`` (inf where grad f vanishes off the surface).
     """
-    if not len(points):
-        return np.zeros(0)
+    pts = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
+    th = np.ascontiguousarray(np.broadcast_to(thickness, (len(pts),)), dtype=float)
+    out = np.empty(len(pts))
     if sheet is None:
-        return surface_distance(layer, part, points) / thickness
-    out = np.empty(len(points))
+        _deviations_into(pts, th, np.arange(len(pts)), sheet_bundle(layer, part), out)
+        return out
     for k in np.unique(sheet):
-        sel = sheet == k
-        out[sel] = surface_distance(layer, part, points[sel], sheet_drops[k])
-    return out / thickness
+        _deviations_into(pts, th, np.flatnonzero(sheet == k),
+                         sheet_bundle(layer, part, sheet_drops[k]), out)
+    return out
 
 
 def measure(layer: Layer, part: int, vertices: np.ndarray, faces: np.ndarray,
@@ -151,11 +152,19 @@ def measure(layer: Layer, part: int, vertices: np.ndarray, faces: np.ndarray,
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
 def _relative_distance(px, py, pz, thickness, F):
     """``|f - c| / |grad f| / thickness`` at one point (inf where grad f vanishes off the
-    surface), as :func:`deviation`."""
+    surface): the one evaluation :func:`deviation` and :func:`measure` share."""
     fv, gx, gy, gz = part_field_call(px, py, pz, F)
     gn = math.sqrt(gx * gx + gy * gy + gz * gz)
     d = abs(fv - F.c)
     return (d / gn if gn > 0.0 else (0.0 if d == 0.0 else math.inf)) / thickness
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _deviations_into(pts, thickness, idx, F, out):
+    """``out[idx]`` <- :func:`_relative_distance` at ``pts[idx]`` (:func:`deviation`)."""
+    for t in range(idx.shape[0]):
+        m = idx[t]
+        out[m] = _relative_distance(pts[m, 0], pts[m, 1], pts[m, 2], thickness[m], F)
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
