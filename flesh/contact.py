@@ -231,7 +231,7 @@ def _norm(v):
 # No NRT: array arguments are passed without reference counting (see flesh.field).
 
 _NB = dict(cache=True, _nrt=False, error_model="numpy")
-_NBI = dict(cache=True, inline="always", error_model="numpy")
+_NBI = dict(cache=True, forceinline=True, error_model="numpy")
 
 
 @nb.njit(**_NBI)
@@ -336,7 +336,7 @@ def _fine_kernel(lo, hi, dims, c, rh, msp, rigid,
     for a in range(3):
         box[a] = np.inf
         box[3 + a] = -np.inf
-    idx = 0
+    idx = np.int64(0)  # not Literal[int](0): that would compile _fine_side2 twice
     for i in range(d0):
         px = _lin(i, d0, lo[0], hi[0])
         for j in range(d1):
@@ -375,7 +375,7 @@ def _fine_vol_kernel(lo, hi, dims, c, rh, rigid,
     """Complete vol for marching cubes: side 2 wherever a cell with a masked origin has the
     point as a corner (marching cubes reads no other value); 0 at the points it never reads."""
     d0, d1, d2 = dims[0], dims[1], dims[2]
-    idx = 0
+    idx = np.int64(0)
     for i in range(d0):
         for j in range(d1):
             for k in range(d2):

@@ -130,7 +130,7 @@ class DeformParams:
                 f"partner's at the contact border), got {self.h!r}")
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, forceinline=False, error_model="numpy")
 def phi_at(x, c, c1, m, h):
     """The deformation term phi(x) and phi'(x) of sections 3.1-3.2 at one argument.
 
@@ -152,7 +152,7 @@ def phi_at(x, c, c1, m, h):
             (h * (6.0 * t2 - 6.0 * t) - L * (3.0 * t2 - 2.0 * t)) / L)
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, forceinline=False, error_model="numpy")
 def anisotropic_shape_at(c, c1, m, h, anisotropic, d2x, d2y, d2z, gx, gy, gz):
     """(c1, m, h) at one point (section 3.3; module docstring).
 

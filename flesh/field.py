@@ -61,7 +61,7 @@ _CELL_PER_RADIUS = 0.5  # cell edge / median support radius: fewer candidates pe
 GRID_MARGIN_REL = 0.05
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
 def kernel_eval(row, r):
     """F(r), F'(r) of one packed kernel (see :mod:`flesh.kernels`); r < 0 acts as 0."""
     if r < 0.0:
@@ -86,7 +86,7 @@ def kernel_eval(row, r):
     return v, d
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, forceinline=True)
 def _cell_index(x, n):
     """Cell index of a grid coordinate x (cells), clamped to [0, n - 1]; NaN gives 0.
 
@@ -231,7 +231,7 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel=0.5, max_cells=48):
     return geo, dims, counts, items, item_sph
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
 def _culled(px, py, pz, cap):
     """True if P lies outside a cell entry's bounding capsule (a point for points and
     triangles): squared distance to the segment ``A + t (B - A)``, t clamped to [0, 1]."""
@@ -242,7 +242,7 @@ def _culled(px, py, pz, cap):
     return wx * wx + wy * wy + wz * wz >= cap[CULL_R2]
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
 def eval_point(px, py, pz, geo, dims, cell_start, cell_items, sph, prims, prim_skel, kern, eps,
                skel_group, vals, grads):
     """Accumulate each group's own field sum and gradient at one point.
@@ -330,7 +330,7 @@ def eval_points(points, geo, dims, cell_start, cell_items, sph, prims, prim_skel
     return vals, grads, dom
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
 def eval_layer(px, py, pz, L, slot, vals, grads):
     """:func:`eval_point` with the layer as one :class:`~flesh.layout.LayerArrays` bundle."""
     return eval_point(px, py, pz, L.geo, L.dims, L.cell_start, L.cell_items, L.sph, L.prims,
@@ -341,7 +341,7 @@ _LAYER = int(PartnerKind.LAYER)
 _OBSTACLE = int(PartnerKind.OBSTACLE)
 
 
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
 def _partner_sums(px, py, pz, L, D, pv, pg):
     """The undeformed sums of every partner slot at one point (``D.pslot`` over this layer,
     ``D.fslot`` over the foreign layers) into ``pv`` (S,), ``pg`` (S, 3). A call of its own,
@@ -356,7 +356,7 @@ def _partner_sums(px, py, pz, L, D, pv, pg):
     eval_layer(px, py, pz, D.foreign, D.fslot, pv, pg)
 
 
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
 def apply_deformations(px, py, pz, c, L, gslot, D, vals, grads):
     """Add the contact deformations (section 3) to the undeformed group sums at one point.
 
@@ -410,7 +410,7 @@ def apply_deformations(px, py, pz, c, L, gslot, D, vals, grads):
         grads[o, 2] += dp * gz
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
 def group_sums_at(px, py, pz, L, slot, gslot, D, c, vals, grads):
     """Deformed group sums at one point (sections 2.1 and 3): zero, sum, deform.
 
@@ -437,7 +437,7 @@ def group_sums_at(px, py, pz, L, slot, gslot, D, c, vals, grads):
     return dom
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
 def blended_max(vals, adj, touched, nt):
     """Section 5.1's blend: the largest closed-neighbourhood sum ``sum_b vals[b] adj[b, a]``
     over a, with only the groups ``touched[:nt]`` (increasing) contributing.
@@ -457,7 +457,7 @@ def blended_max(vals, adj, touched, nt):
     return best, ba
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
 def part_field_at(px, py, pz, F):
     """A part's deformed field at one point: (f, gx, gy, gz) (section 5.1 over section 3).
 
@@ -469,10 +469,11 @@ def part_field_at(px, py, pz, F):
     like ``np.argmax``) and the gradient that neighbourhood's. Only the groups that
     contribute at the point enter the sums (the others add exact zeros).
 
-    Inlined (Numba IR) into the hot loops only (Newton projection, band evaluation, batch
-    queries, mesh normals): a call passes the bundles' ~35 arrays flattened by value, ~85 of
-    ~360 ns per point on the bench character; every inlined copy costs compilation, so rare
-    paths use :func:`part_field_call`.
+    Inlined by LLVM (``forceinline``) into the hot loops only (Newton projection, band
+    evaluation, batch queries, mesh normals): a call passes the bundles' ~35 arrays flattened
+    by value, ~85 of ~360 ns per point on the bench character. Numba types and lowers it once;
+    each caller pays only LLVM's optimisation of its copy, so rare paths still use
+    :func:`part_field_call`.
     """
     vals, grads, adj, touched = F.vals, F.grads, F.adj, F.touched
     group_sums_at(px, py, pz, F.layer, F.slot, F.gslot, F.deform, F.c, vals, grads)
@@ -495,7 +496,7 @@ def part_field_at(px, py, pz, F):
     return best, gx, gy, gz
 
 
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
 def part_field_call(px, py, pz, F):
     """:func:`part_field_at` behind an ordinary call, for paths that are not hot (the
     projection's bracket and bisection fallback, surface distances), so they do not carry a

@@ -167,7 +167,7 @@ def _support_spheres(layer: Layer, prim_ids: np.ndarray):
     return np.ascontiguousarray(centre), (rad + ext) * (1.0 + 1e-12) + 1e-12
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
 def _block_interval(px, py, pz, rho, cand, ncand, prims, prim_skel, kern, eps, slot, adj,
                     slo, shi):
     """Range [lower, upper] of a part's field over the ball (centre P, radius rho).
@@ -218,7 +218,7 @@ def _block_interval(px, py, pz, rho, cand, ncand, prims, prim_skel, kern, eps, s
     return lower, upper
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
 def _test_box(lo0, lo1, lo2, hi0, hi1, hi2, cq_in, n_in, cq_out, cand, part_prims, sc, sr,
               prims, prim_skel, kern, eps, slot, adj, c, margin, boxes, slo, shi):
     """Classify one box: (-1 outside, +1 inside, 0 undecided, 2 meets a deformation box,
@@ -226,7 +226,7 @@ def _test_box(lo0, lo1, lo2, hi0, hi1, hi2, cq_in, n_in, cq_out, cand, part_prim
     px, py, pz = 0.5 * (lo0 + hi0), 0.5 * (lo1 + hi1), 0.5 * (lo2 + hi2)
     rho = 0.5 * math.sqrt((hi0 - lo0) ** 2 + (hi1 - lo1) ** 2 + (hi2 - lo2) ** 2) \
         * (1.0 + 1e-12)
-    n = 0
+    n = np.int64(0)  # not Literal[int](0): that would compile _block_interval twice
     for t in range(n_in):
         q = cq_in[t]
         dx, dy, dz = px - sc[q, 0], py - sc[q, 1], pz - sc[q, 2]
@@ -582,7 +582,7 @@ def skin(layer: Layer, resolution: int = DEFAULT_RESOLUTION) -> dict[str, trimes
 # ---------------------------------------------------------------------------------------
 # Tracked skin
 # ---------------------------------------------------------------------------------------
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
 def _newton(x, y, z, maxstep, tol, n_newton, F):
     """Damped Newton steps toward f = c from (x, y, z) (a worsening step is halved).
 
@@ -622,7 +622,7 @@ def _newton(x, y, z, maxstep, tol, n_newton, F):
     return x, y, z, fv, gx, gy, gz, False, nev
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
 def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F):
     """Search f = c along +-(dx, dy, dz) up to ``half`` (+ side first), then bisect.
 

@@ -214,7 +214,7 @@ def primitives(skel: Skeleton) -> np.ndarray:
     return rows
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, forceinline=False, error_model="numpy")
 def closest_point_on_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
     """Closest point of triangle ABC to P (Ericson, Real-Time Collision Detection 5.1.5)."""
     abx, aby, abz = bx - ax, by - ay, bz - az
@@ -252,7 +252,7 @@ def closest_point_on_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
     return ax + abx * v + acx * w, ay + aby * v + acy * w, az + abz * v + acz * w
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
 def prim_sdf(prim, px, py, pz):
     """Signed distance from P to a primitive's rounded shape, its gradient and a foot point.
 
@@ -318,7 +318,7 @@ def prim_sdf(prim, px, py, pz):
     return -prim[10], 0.0, 0.0, 0.0, qx, qy, qz
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, forceinline=False)
 def _any_perpendicular(ux, uy, uz):
     if abs(ux) < 0.9:
         px, py, pz = 0.0, -uz, uy  # cross(u, x)

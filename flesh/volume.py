@@ -354,7 +354,7 @@ def _triangle_rays(P: np.ndarray, e: float, n_rays: int) -> dict:
 # --------------------------------------------------------------------------------------
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, forceinline=True)
 def _owned(px, py, pz, own0, own1, p_lo, p_hi, prims):
     """Voronoi clipping: ``min_{q not in own0..own1} sdf_q - min_{own} sdf`` (m), >= 0 where
     no piece of the skeleton outside rows own0..own1 is closer to P; +inf if unclipped."""
@@ -370,7 +370,7 @@ def _owned(px, py, pz, own0, own1, p_lo, p_hi, prims):
     return other - so
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
 def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L, skel_slot, D,
             vals, grads, gsum, ggrad):
     """The inside function ``min(f - c, f_s - max_j f_j)`` of a ray of skeleton slot ``sl``
@@ -445,7 +445,7 @@ SEARCH_WIDTH = 13
 _PH_ORIGIN, _PH_COLD, _PH_WARM_LO, _PH_WARM_HI, _PH_REFINE, _PH_BACK, _PH_DONE = range(7)
 
 
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
 def _search_start(q, warm, tp, delta, tlim):
     """Reset the search row ``q``: from the warm bracket's lower end ``tp - delta`` when the
     previous length ``tp`` (m) is usable, else from the origin (a cold march)."""
@@ -456,20 +456,20 @@ def _search_start(q, warm, tp, delta, tlim):
         q[_Q_TN] = tp - delta
 
 
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
 def _search_done(q, t):
     q[_Q_PHASE] = _PH_DONE
     q[_Q_T] = t
 
 
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
 def _bracketed(q, tn, g):
     """The first outside point ``tn`` after an inside one: refinement starts."""
     q[_Q_HI], q[_Q_GHI], q[_Q_PHASE] = tn, g, _PH_REFINE
     q[_Q_WIDTH] = q[_Q_HI] - q[_Q_LO]
 
 
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
 def _back_step(q, h):
     """Step the warm search backward from its outside end, doubling up to h; back at the
     origin it becomes a cold march."""
@@ -480,7 +480,7 @@ def _back_step(q, h):
         q[_Q_TN] = 0.0
 
 
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
 def _after_search(q, g, tp, delta, h, tlim, kmax):
     """Advance a bracketing phase (origin, cold march, warm ends, backward search) with
     ``g`` at ``q[_Q_TN]``. Returns True when a bracket was just found (refinement next)."""
@@ -534,7 +534,7 @@ def _after_search(q, g, tp, delta, h, tlim, kmax):
     return False
 
 
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
 def _illinois(q, g):
     """Refinement: move the end on ``g``'s side to ``q[_Q_TN]``, halving the stale end's g
     when the same end moves twice (Illinois); count stalls (no halving of the bracket)."""
@@ -557,7 +557,7 @@ def _illinois(q, g):
         q[_Q_STALL] += 1.0
 
 
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
 def _next_estimate(q, tol, n_bisect):
     """Close the bracket (length: its midpoint) once within ``tol`` or after 2 n_bisect
     refinements; else the next point: the Illinois estimate nudged by 0.4 tol toward the
@@ -577,7 +577,7 @@ def _next_estimate(q, tol, n_bisect):
     q[_Q_TN] = min(max(tn, lo + 0.25 * tol), hi - 0.25 * tol)
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
 def _ray_world(r, R, frame_pos, frame_mat):
     """Ray ``r``'s world origin and direction: its frame's pose applied to the local ray."""
     f = R.frame[r]
@@ -593,7 +593,7 @@ def _ray_world(r, R, frame_pos, frame_mat):
     return ox, oy, oz, ux, uy, uz
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
 def _march_ray(r, p, s0, ng, adj, P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm,
                t_io, dt_io, W, L, D):
     """The length of ray ``r`` of part ``p`` (:func:`march_all`), m."""
