@@ -121,7 +121,7 @@ def _median(x):
 
 
 @nb.njit(cache=True)
-def build_grid(prims, prim_skel, kern, eps, margin, cell_rel=0.5, max_cells=48):
+def build_grid(prims, prim_skel, kern, eps, margin, cell_rel, max_cells):
     """Uniform culling grid over the primitives' supports, each grown by ``margin``.
 
     Args:
@@ -480,7 +480,7 @@ def part_field_at(px, py, pz, F):
     G = adj.shape[0]
     if G == 1:
         return vals[0], grads[0, 0], grads[0, 1], grads[0, 2]
-    nt = 0
+    nt = np.int64(0)  # not Literal[int](0): that would compile blended_max twice
     for b in range(G):
         if vals[b] != 0.0 or grads[b, 0] != 0.0 or grads[b, 1] != 0.0 or grads[b, 2] != 0.0:
             touched[nt] = b
@@ -881,7 +881,7 @@ def merge_layers(layers: Sequence[Layer]) -> tuple[LayerArrays, np.ndarray]:
     prim_skel = np.concatenate([L.prim_skel + o for L, o in zip(layers, off, strict=False)])
     kern = np.ascontiguousarray(np.vstack([L.kern for L in layers]))
     eps = np.concatenate([L.eps for L in layers])
-    grid = build_grid(prims, prim_skel, kern, eps, 0.0)
+    grid = build_grid(prims, prim_skel, kern, eps, 0.0, _CELL_PER_RADIUS, _MAX_CELLS_PER_AXIS)
     return LayerArrays(*grid, prims, prim_skel, kern, eps), off
 
 
