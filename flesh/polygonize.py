@@ -28,7 +28,7 @@ import numpy as np
 import trimesh
 from skimage.measure import marching_cubes
 
-from flesh import carry
+from flesh import carry, relax
 from flesh import sheets as sheets_mod
 from flesh.errors import SpecError
 from flesh.field import Layer, _prim_bounds, kernel_eval, part_field_at, part_field_call
@@ -67,6 +67,15 @@ TRACK_BRACKET_REL = 2.0  # the fallback searches +-this many thicknesses along t
 _TRACK_BRACKET_SAMPLES = 16  # samples per side of the bracket search
 _TRACK_BISECTIONS = 60  # halves the bracket to below 1e-18 of its length
 _GRAD_TINY = 1e-24  # |grad f|^2 below this: no direction (deep inside a uniform core)
+# Tangential relaxation after the projection (flesh.relax), where an edge passes RELAX_FROM
+# times its rest length: the vertices within RELAX_RINGS edges of it, RELAX_ROUNDS rounds of
+# RELAX_SWEEPS Gauss-Seidel sweeps, each round projected back. Measured on the default
+# character's run (every 3rd frame): worst stretch 3.32x -> 2.41x; 5 rounds over 8 rings gave
+# 2.20x at about twice the cost.
+RELAX_FROM = 1.5
+RELAX_RINGS = 6
+RELAX_ROUNDS = 3
+RELAX_SWEEPS = 4
 
 
 # ---------------------------------------------------------------------------------------
@@ -820,6 +829,9 @@ class TrackedSkin:
         refine: split the default rest mesh's edges whose midpoints lie more than this many
             thicknesses off the surface (:func:`flesh.sheets.refine`); 0: keep marching
             cubes' edges.
+        relax_from: after each projection, relax the vertices near edges longer than this
+            many times their rest length toward their rest lengths, within the surface
+            (:mod:`flesh.relax`); 0: no relaxation.
 
     Attributes:
         faces: (T, 3) int64, fixed.
@@ -833,8 +845,10 @@ class TrackedSkin:
     def __init__(self, layer: Layer, part=0, vertices=None, faces=None,
                  resolution: int = DEFAULT_RESOLUTION, project_rest: bool = True,
                  warm_start: bool = False, refine: float = sheets_mod.REFINE,
-                 sheets: sheets_mod.Sheets | None = None):
+                 sheets: sheets_mod.Sheets | None = None, relax_from: float = RELAX_FROM):
         self.part = layer.part(part).index
+        self.relax_from = float(relax_from)
+        self._neighbours = None  # (flesh.relax.neighbours) once the rest lengths are known
         self.warm_start = bool(warm_start)
         p = layer.parts[self.part]
         if sheets is not None:
@@ -909,6 +923,8 @@ class TrackedSkin:
         x = self.vertices
         self._rest_length = np.linalg.norm(x[self._rest_edges[:, 0]]
                                            - x[self._rest_edges[:, 1]], axis=1)
+        if self.relax_from > 0 and len(self._rest_edges):
+            self._neighbours = relax.neighbours(self._rest_edges, self._rest_length, len(x))
 
     def rest_edges(self) -> tuple[np.ndarray, np.ndarray]:
         """The mesh's edges (E, 2) and their rest lengths (E,), m (for the skin quality)."""
@@ -924,20 +940,40 @@ class TrackedSkin:
         self.blend = (fr, w, np.array(v, dtype=float), np.array(n, dtype=float))
         self._rest_frames = (layer.frame_pos.copy(), layer.frame_mat.copy())
 
-    def _project_world(self, layer: Layer, x0, n0):
+    def _project_world(self, layer: Layer, x0, n0, per_sheet=None, out=None):
         """Project carried world points (V, 3) (carried normals n0 for the fallback bracket)
         onto their sheets' surfaces: (V, 3) points, (V, 3) normals, (V,) residuals, (V,)
-        evaluations."""
+        evaluations. ``per_sheet``: only these vertices of each sheet (default all), written
+        into ``out`` (the four arrays)."""
         V = len(x0)
-        x, n, res = np.empty((V, 3)), np.empty((V, 3)), np.empty(V)
-        nev = np.zeros(V, dtype=np.int64)
+        if out is None:
+            out = (np.empty((V, 3)), np.empty((V, 3)), np.empty(V), np.zeros(V, dtype=np.int64))
+        x, n, res, nev = out
         start = (np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(n0, dtype=float),
                  self.max_step, self.bracket)
         F = layer.part_bundle(self.part)
-        for idx, (slot, gslot) in zip(self._sheet_idx, self._sheet_slots(layer), strict=True):
-            _project_compiled(idx, start, self.tol, TRACK_NEWTON_ITERS,
-                              F._replace(slot=slot, gslot=gslot), x, n, res, nev)
+        for idx, (slot, gslot) in zip(per_sheet or self._sheet_idx, self._sheet_slots(layer),
+                                      strict=True):
+            if len(idx):
+                _project_compiled(idx, start, self.tol, TRACK_NEWTON_ITERS,
+                                  F._replace(slot=slot, gslot=gslot), x, n, res, nev)
         return x, n, res, nev
+
+    def _relax(self, layer: Layer, x, n, res, nev) -> None:
+        """Relax, in place, the projected vertices near over-stretched edges toward their
+        rest lengths within the surface (:mod:`flesh.relax`), each round projected back."""
+        start, nbr, rest = self._neighbours
+        idx = relax.active(x, start, nbr, rest, self.relax_from, RELAX_RINGS)
+        if not len(idx):
+            return
+        sheet = self.sheet[idx]
+        per_sheet = [idx[sheet == k] for k in range(len(self.sheet_drop))]
+        spent = nev.copy()
+        for _ in range(RELAX_ROUNDS):
+            relax.sweep(x, n, idx, start, nbr, rest, RELAX_SWEEPS, 1.0)
+            self._project_world(layer, x.copy(), n.copy(), per_sheet, (x, n, res, nev))
+            spent[idx] += nev[idx]
+        nev[:] = spent
 
     def _sheet_slots(self, layer: Layer) -> list:
         """Each sheet's (skeleton slot, group slot) maps (:func:`sheet_bundle`), which
@@ -992,6 +1028,8 @@ class TrackedSkin:
         x, n, res = np.empty((V, 3)), np.empty((V, 3)), np.empty(V)
         if V:
             x, n, res, nev = self._project_world(layer, *self._start(layer))
+            if self._neighbours is not None:
+                self._relax(layer, x, n, res, nev)
             if self.warm_start:  # the next frame starts from this one's result
                 self._bind(layer, x, n)
             self.evaluations = float(nev.mean())

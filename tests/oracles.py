@@ -8,7 +8,8 @@ clarity, vectorised over points, and are compared with it in the tests:
   :class:`~flesh.layout.DeformTable` (undeformed sums from the layer, the deformation logic
   here);
 * :func:`project_tracked`: the tracked skin's Newton projection with bisection fallback,
-  after its carry (:func:`carry`, :func:`dq_blend`: dual-quaternion blending);
+  after its carry (:func:`carry`, :func:`dq_blend`: dual-quaternion blending), then its
+  tangential relaxation near stretched edges (:func:`relax_tracked`);
 * :func:`march_volumes`: local volumes by bisection along every ray;
 * :func:`patch_friction`: the Coulomb tractions of one contact patch (:mod:`flesh.friction`).
 """
@@ -178,13 +179,49 @@ def project_tracked(skin, layer):
     n = np.empty_like(x)
     res = np.empty(len(x))
     x0, d0 = carry(skin, layer)
-    for k, drop in enumerate(skin.sheet_drop):
+    fields = [(lambda p: part_field(layer, p, skin.part)) if not drop.any() else
+              (lambda p, drop=drop: restricted_field(layer, skin.part, p, drop))
+              for drop in skin.sheet_drop]
+    for k, field in enumerate(fields):
         idx = np.nonzero(skin.sheet == k)[0]
-        field = (lambda p: part_field(layer, p, skin.part)) if not drop.any() else \
-            (lambda p, drop=drop: restricted_field(layer, skin.part, p, drop))
         x[idx], n[idx], res[idx] = _project(field, layer.c, x0[idx], d0[idx], skin.tol,
                                             skin.max_step[idx], skin.bracket[idx])
+    if skin.relax_from > 0:
+        relax_tracked(skin, layer, fields, x, n, res)
     return x, n, res
+
+
+def relax_tracked(skin, layer, fields, x, n, res):
+    """NumPy oracle of the tracked skin's relaxation (:mod:`flesh.relax`), in place: the
+    vertices within ``RELAX_RINGS`` edges of an edge stretched past ``skin.relax_from``,
+    Gauss-Seidel in increasing vertex order toward the rest lengths (weights 1 / L^2), each
+    move tangential, every round projected back onto the vertex's sheet (``fields``)."""
+    from flesh.polygonize import RELAX_RINGS, RELAX_ROUNDS, RELAX_SWEEPS
+
+    E, rest = skin.rest_edges()
+    nbrs = [[] for _ in range(len(x))]
+    for (a, b), ln in zip(E, rest, strict=True):
+        nbrs[a].append((b, ln))
+        nbrs[b].append((a, ln))
+    length = np.linalg.norm(x[E[:, 0]] - x[E[:, 1]], axis=1)
+    act = set(E[length > skin.relax_from * rest].ravel().tolist())
+    for _ in range(RELAX_RINGS):
+        act |= {j for v in act for j, _ in nbrs[v]}
+    idx = np.array(sorted(act), dtype=np.int64)
+    if not len(idx):
+        return
+    for _ in range(RELAX_ROUNDS):
+        for _ in range(RELAX_SWEEPS):
+            for v in idx:
+                want = [(x[j] + ln * (x[v] - x[j]) / np.linalg.norm(x[v] - x[j]), ln ** -2.0)
+                        for j, ln in nbrs[v]]
+                w = np.array([wt for _, wt in want])
+                m = (np.array([p for p, _ in want]) * w[:, None]).sum(axis=0) / w.sum() - x[v]
+                x[v] += m - (m @ n[v]) * n[v]
+        for k, field in enumerate(fields):
+            sel = idx[skin.sheet[idx] == k]
+            x[sel], n[sel], res[sel] = _project(field, layer.c, x[sel], n[sel], skin.tol,
+                                                skin.max_step[sel], skin.bracket[sel])
 
 
 def carry(skin, layer):

@@ -220,3 +220,51 @@ def test_variant_field_is_the_blended_max_without_the_dropped_groups():
         val, arg = variant_field(sums, adj, drop)
         assert np.array_equal(arg, want_a)
         assert np.abs(val - blended[np.arange(len(sums)), want_a]).max() <= 1e-15
+
+
+def _elbow():
+    """Upper arm (frame 0) and forearm (frame 1) blending at an elbow at the origin."""
+    sk = [make_skeleton("upper", "segment", [[0, 0, 0.27], [0, 0, 0]], make_kernel(e=0.045),
+                        frame=0),
+          make_skeleton("fore", "segment", [[0, 0, 0], [0, 0, -0.24]], make_kernel(e=0.04),
+                        frame=1)]
+    g = build_graph(["upper", "fore"], groups={"upper": ["upper"], "fore": ["fore"]},
+                    blend=[("upper", "fore")])
+    layer = Layer(sk, g)
+    _bend(layer, 0.0)
+    return layer
+
+
+def _bend(layer, a):
+    c, s = np.cos(a), np.sin(a)
+    R = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])  # about y: the forearm swings to +x
+    layer.set_frames(np.zeros((2, 3)), np.stack([np.eye(3), R]))
+
+
+def test_relaxation_spreads_the_elbow_crease():
+    """A plain elbow (one sheet, marching cubes' unsnapped short edges kept) bent 1.85 rad:
+    the blend's fillet in the crease stretches the projected edges; the tangential relaxation
+    (flesh.relax) brings the worst stretch down (measured 4.42x -> 2.81x at 64 cells), no
+    edge is stretched more than without it (short edges are not pulled apart by their long
+    neighbours: weights 1 / L^2), every vertex stays on the surface, and the skin is stateless
+    (straight again, it is the rest mesh)."""
+    layer = _elbow()
+    plain = TrackedSkin(layer, 0, resolution=64, relax_from=0.0)
+    relaxed = TrackedSkin(layer, 0, resolution=64)
+    E, rest = relaxed.rest_edges()
+    x_rest = relaxed.vertices.copy()
+    worst = {}
+    for a in (0.9, 1.4, 1.85):
+        _bend(layer, a)
+        for name, sk in (("plain", plain), ("relaxed", relaxed)):
+            sk.update(layer)
+            st = np.linalg.norm(sk.vertices[E[:, 0]] - sk.vertices[E[:, 1]], axis=1) / rest
+            worst[name] = max(worst.get(name, 0.0), st.max())
+        assert relaxed.residual < 1e-6 * 0.04
+    print(f"\nelbow at 64 cells, bent up to 1.85 rad: worst stretch {worst['plain']:.2f}x -> "
+          f"{worst['relaxed']:.2f}x; shortest rest edge {1000 * rest.min():.2f} mm")
+    assert worst["plain"] > MAX_STRETCH  # the failure the relaxation is for
+    assert worst["relaxed"] < 0.7 * worst["plain"]
+    _bend(layer, 0.0)
+    relaxed.update(layer)
+    assert np.abs(relaxed.vertices - x_rest).max() < 1e-9

@@ -1,0 +1,112 @@
+"""Tangential relaxation of a tracked skin where its edges stretch (after the projection).
+
+A tracked skin's vertices are carried by their frames and projected onto the isosurface one
+by one (:class:`flesh.polygonize.TrackedSkin`); where the surface grows more than the carry
+does (the fillet that the blend of upper arm and forearm puts in a bent elbow's crease,
+section 5.1), neighbouring vertices are projected apart along diverging gradients and their
+edges stretch. Implicit skinning (Vaillant et al., "Implicit skinning", SIGGRAPH 2013)
+follows the projection by a tangential relaxation; here the relaxation pulls each edge
+toward its rest length: near edges stretched past a threshold, a few Gauss-Seidel sweeps
+move each vertex, within its tangent plane, to the weighted mean of the positions its
+neighbours ask for (neighbour j asks for ``x_j + L_ij u_ji``, weight ``1 / L_ij^2`` so that
+equal strains pull equally: a short edge is not overstretched by its long neighbours), and
+the moved vertices are projected back onto their sheets by the caller.
+
+Must not import mujoco, rerun, skimage or trimesh.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+
+def neighbours(edges: np.ndarray, rest_length: np.ndarray, n_vertices: int):
+    """Each vertex's neighbours and rest lengths, compressed rows.
+
+    Args:
+        edges: (E, 2) int64 unique edges. rest_length: (E,) m. n_vertices: V.
+
+    Returns:
+        ((V + 1,) int64 row starts, (2E,) int64 neighbours, (2E,) rest lengths, m).
+    """
+    a = np.concatenate([edges[:, 0], edges[:, 1]])
+    b = np.concatenate([edges[:, 1], edges[:, 0]])
+    length = np.concatenate([rest_length, rest_length])
+    order = np.lexsort((b, a))
+    start = np.zeros(n_vertices + 1, dtype=np.int64)
+    np.cumsum(np.bincount(a, minlength=n_vertices), out=start[1:])
+    return start, np.ascontiguousarray(b[order]), np.ascontiguousarray(length[order])
+
+
+@nb.njit(cache=True, error_model="numpy")
+def active(x, start, nbr, rest, threshold, rings):
+    """Vertices within ``rings`` edges of an edge longer than ``threshold`` times its rest
+    length, (m,) int64 increasing (empty when none is)."""
+    V = start.shape[0] - 1
+    mark = np.zeros(V, dtype=np.int64)  # ring + 1 at which a vertex was reached, 0: not
+    front = np.empty(V, dtype=np.int64)
+    nf = 0
+    for v in range(V):
+        for k in range(start[v], start[v + 1]):
+            j = nbr[k]
+            if j <= v:
+                continue
+            dx, dy, dz = x[v, 0] - x[j, 0], x[v, 1] - x[j, 1], x[v, 2] - x[j, 2]
+            if dx * dx + dy * dy + dz * dz > (threshold * rest[k]) ** 2:
+                for w in (v, j):
+                    if mark[w] == 0:
+                        mark[w] = 1
+                        front[nf] = w
+                        nf += 1
+    lo = 0
+    for r in range(rings):
+        hi = nf
+        for t in range(lo, hi):
+            v = front[t]
+            for k in range(start[v], start[v + 1]):
+                j = nbr[k]
+                if mark[j] == 0:
+                    mark[j] = r + 2
+                    front[nf] = j
+                    nf += 1
+        lo = hi
+    return np.sort(front[:nf])
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def sweep(x, n, idx, start, nbr, rest, sweeps, omega):
+    """Gauss-Seidel sweeps over ``idx`` toward the rest lengths, moving in the tangent plane.
+
+    Args:
+        x: (V, 3) positions, m, moved in place (rows ``idx``). n: (V, 3) unit normals.
+        idx: (m,) int64 vertices to move (the others hold).
+        start, nbr, rest: :func:`neighbours`.
+        sweeps: passes over ``idx``. omega: fraction of the step toward the mean taken.
+    """
+    for _ in range(sweeps):
+        for t in range(idx.shape[0]):
+            v = idx[t]
+            px, py, pz = x[v, 0], x[v, 1], x[v, 2]
+            sx = sy = sz = sw = 0.0
+            for k in range(start[v], start[v + 1]):
+                j = nbr[k]
+                dx, dy, dz = px - x[j, 0], py - x[j, 1], pz - x[j, 2]
+                ln = math.sqrt(dx * dx + dy * dy + dz * dz)
+                if ln <= 0.0:
+                    continue
+                w = 1.0 / (rest[k] * rest[k])
+                s = rest[k] / ln
+                sx += w * (x[j, 0] + s * dx)
+                sy += w * (x[j, 1] + s * dy)
+                sz += w * (x[j, 2] + s * dz)
+                sw += w
+            if sw <= 0.0:
+                continue
+            mx, my, mz = omega * (sx / sw - px), omega * (sy / sw - py), omega * (sz / sw - pz)
+            d = mx * n[v, 0] + my * n[v, 1] + mz * n[v, 2]
+            x[v, 0] = px + mx - d * n[v, 0]
+            x[v, 1] = py + my - d * n[v, 1]
+            x[v, 2] = pz + mz - d * n[v, 2]
