@@ -803,7 +803,10 @@ class TrackedSkin:
     "immediately follows the motion of the base structure", section 2.2), then projects it
     onto the current isosurface ``f = c`` by Newton steps ``x <- x - (f - c) grad f / |grad
     f|^2`` (each at most ``TRACK_MAX_STEP_REL`` e long), falling back to a bracketed bisection
-    along the carried normal when Newton fails. Faces and vertex order never change.
+    along the carried normal when Newton fails. Where edges then stretch past
+    ``relax_from`` times their rest length (the fillet a blend puts in a bent elbow), the
+    vertices near them are relaxed toward their rest lengths within the surface and projected
+    again (:mod:`flesh.relax`, as implicit skinning does). Faces and vertex order never change.
 
     A compiled kernel (:func:`_project_compiled`) serves every part (blended groups and
     sheets included) on the deformed field (section 3, :func:`flesh.field.part_field_at`);

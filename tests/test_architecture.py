@@ -20,6 +20,7 @@ FORBIDDEN = {
     "polygonize": {"mujoco", "rerun"},
     "sheets": {"mujoco", "rerun"},
     "carry": {"mujoco", "rerun", "skimage", "trimesh"},
+    "relax": {"mujoco", "rerun", "skimage", "trimesh"},
     "skin_quality": {"mujoco", "rerun"},
     "tracks": {"mujoco", "rerun"},
     "spec": {"mujoco", "rerun"},

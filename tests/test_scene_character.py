@@ -239,7 +239,8 @@ def test_tracked_skin_joins_no_groups_that_do_not_blend(run):
 # the shoulders only (models/character.toml), marching-cubes slivers snapped away
 # (flesh.sheets.snap) and junction vertices carried by dual quaternions (flesh.carry) it is
 # well below a quarter of that (measured 3.3x, at the bent elbow's crease and the seam
-# between the shoulders' sheet and the arm's; see the next test).
+# between the shoulders' sheet and the arm's; 2.4x with the tangential relaxation, flesh.relax;
+# see the next tests).
 STRETCH_BEFORE_SHOULDERS = 44.0
 
 
@@ -257,23 +258,36 @@ def test_tracked_skin_shoulders_do_not_spread_a_crease(run):
     assert mid < 0.5  # within half a thickness (5.5 before; measured 0.16)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 13 Must-show not met for the character: edges "
-                   "stretch up to 3.3x at the elbow bent 1.85 rad and at the seam of the "
-                   "shoulders' sheet; edge midpoints 16 % of the thickness off the surface "
-                   "there (6.9 % at rest, all at seams between sheets whose fields differ)")
-def test_tracked_skin_within_the_issue_bounds(run):
-    """The issue's bounds over the default run: stretch <= 2.5x, midpoints <= 2 % of e.
+def test_tracked_skin_stretch_within_the_issue_bound(run):
+    """The issue's stretch bound over the default run: no edge longer than 2.5x its rest
+    length. Failing measurements before the tangential relaxation (flesh.relax): session 2,
+    9.8k vertices: 3.3x (the right elbow's inner crease bent 1.85 rad, the shoulders' seam);
+    session 3, rest mesh refined (12.1k vertices): 3.31x (3.32x every 2nd frame). With the
+    relaxation: 2.41x over every 2nd frame of the same run."""
+    stretch, _ = _worst(run)
+    assert stretch <= MAX_STRETCH
 
-    Failing measurements (every 24th frame): session 2, 9.8k vertices: stretch 3.3x (the
-    right elbow's inner crease at 1.85 rad, the shoulders' seam), midpoints 16 % (7 % at rest:
-    marching-cubes chords on the feet, shins and hands, and seams between sheets). Session 3,
-    rest mesh refined (flesh.sheets.refine, 12.1k vertices): the chords are gone (992 -> 34
-    rest edges over 2 %, all 34 on seams), the maxima unchanged: stretch 3.31x, midpoints
-    16.4 % (24 % at 0.92 s between the measured frames, on the shoulders' seam), 6.9 % at rest
-    on the seams.
+
+@pytest.mark.xfail(strict=True, reason="issue 13 Must-show not met for the character: edge "
+                   "midpoints up to 14.7 % of the thickness off the surface in the run (6.9 % "
+                   "at rest), on seams between sheets whose fields differ and at the bent "
+                   "elbow's crease, whose fillet is too curved for its edges")
+def test_tracked_skin_midpoints_within_the_issue_bound(run):
+    """The issue's midpoint bound over the default run: midpoints <= 2 % of e.
+
+    Failing measurements (every 24th frame): session 2, 9.8k vertices: midpoints 16 % (7 % at
+    rest: marching-cubes chords on the feet, shins and hands, and seams between sheets).
+    Session 3, rest mesh refined (flesh.sheets.refine, 12.1k vertices): the chords are gone
+    (992 -> 34 rest edges over 2 %, all 34 on seams), midpoints 16.4 % (24 % at 0.92 s
+    between the measured frames, on the shoulders' seam), 6.9 % at rest on the seams.
+    Session 4, tangential relaxation (flesh.relax): 14.7 % over every 2nd frame (9.8 % off
+    the seams, at the elbow's crease: edges stretched 2.4x across a fillet of ~30 mm radius
+    lie ~L^2 / 8r off it), 6.9 % at rest. Graded seams (the dropped groups' sums faded in
+    over 4 rings of vertices) made the rest worse (7.3 %): the arms' field is steep where the
+    torso's and the shoulders' sheets meet.
     """
-    stretch, mid = _worst(run)
-    assert stretch <= MAX_STRETCH and mid <= MAX_MIDPOINT_DEVIATION
+    _, mid = _worst(run)
+    assert mid <= MAX_MIDPOINT_DEVIATION
 
 
 def test_tracked_skin_open_edges_lie_under_another_sheet(run):
