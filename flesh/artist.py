@@ -125,7 +125,8 @@ class ArtistSkin(TrackedSkin):
             for k, drop in enumerate(bound.drops):
                 sel = bound.sheet == k
                 self.rest_distance[sel] = surface_distance(layer, p.index,
-                                                           mesh.vertices[sel], drop)
+                                                           mesh.vertices[sel], drop,
+                                                           bound.cut(k))
         tol = ENCLOSE_TOL_REL * float(layer.e[p.skeletons].min())
         far = int(np.sum(self.rest_distance > tol))
         self.encloses = far == 0
@@ -200,7 +201,9 @@ def bind_sheets(layer, part: int, vertices: np.ndarray, faces: np.ndarray,
         drops, var_of_group = np.unique(sheets.exclusions(conflict, A), axis=0,
                                         return_inverse=True)
         var_of_group = var_of_group.reshape(-1)
-        dist = np.stack([surface_distance(layer, part, v0, d) for d in drops], axis=1)
+        cuts = np.array([sheets.cut_neighbourhoods(conflict, A, d) for d in drops])
+        dist = np.stack([surface_distance(layer, part, v0, d, c) for d, c in
+                         zip(drops, cuts, strict=True)], axis=1)
         near = dist <= dist.min(axis=1, keepdims=True) + e_tie  # (V, S) candidates
         # the candidate sheet most of the vertex's neighbours also lie on, so that an edge
         # leaves a sheet only where the sheets part (the field's largest group breaks ties)
@@ -217,7 +220,7 @@ def bind_sheets(layer, part: int, vertices: np.ndarray, faces: np.ndarray,
         for k, drop in enumerate(drops):
             sel = np.nonzero(sheet == k)[0]
             if len(sel):
-                x[sel], n[sel] = sheets._project(layer, part, v0[sel], drop)
+                x[sel], n[sel] = sheets._project(layer, part, v0[sel], drop, cuts[k])
         for i in range(len(p.groups)):
             sel = np.nonzero(group == i)[0]
             if len(sel):
@@ -241,4 +244,5 @@ def bind_sheets(layer, part: int, vertices: np.ndarray, faces: np.ndarray,
     log.info("artist mesh on part %r: %d sheets for %d group pairs, %d triangles still join "
              "groups that do not blend", p.name, len(drops), int(conflict.sum() // 2),
              int(bad.sum()))
-    return sheets.Sheets(x, n, f, skeleton, sheet, drops, conflict, int(np.sum(counts == 1)))
+    return sheets.Sheets(x, n, f, skeleton, sheet, drops, conflict, int(np.sum(counts == 1)),
+                         cuts)

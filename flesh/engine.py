@@ -632,7 +632,8 @@ class Engine:
         for sk in self.skins.values():
             E, rest = sk.rest_edges()
             quality = quality.worst(measure(self.layer, sk.part, sk.vertices, sk.faces,
-                                            sk.skeleton, E, rest, sk.sheet, sk.sheet_drop))
+                                            sk.skeleton, E, rest, sk.sheet, sk.sheet_drop,
+                                            sk.sheet_cut))
         return quality
 
     def _check_skin(self, q: SkinQuality) -> None:

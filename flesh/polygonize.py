@@ -723,11 +723,15 @@ def _distance_into(points, F, out):
         out[m] = d / gn if gn > 0.0 else (0.0 if d == 0.0 else math.inf)
 
 
-def sheet_bundle(layer: Layer, part: int, drop: np.ndarray | None = None):
+def sheet_bundle(layer: Layer, part: int, drop: np.ndarray | None = None,
+                 cut: np.ndarray | None = None):
     """The :class:`~flesh.layout.PartField` of a part, or of one of its sheets: the part's
     field without the groups ``drop`` (g,) bool (:mod:`flesh.sheets`), their sums and their
-    contact deformations left out."""
+    contact deformations left out, and without the neighbourhoods ``cut`` (g,) bool
+    (:func:`flesh.sheets.cut_neighbourhoods`)."""
     F = layer.part_bundle(part)
+    if cut is not None and np.any(cut):
+        F = F._replace(adj=sheets_mod.sheet_adjacency(F.adj, cut))
     if drop is None or not np.any(drop):
         return F
     slot, gslot = F.slot.copy(), F.gslot.copy()
@@ -738,12 +742,13 @@ def sheet_bundle(layer: Layer, part: int, drop: np.ndarray | None = None):
 
 
 def surface_distance(layer: Layer, part: int, points: np.ndarray,
-                     drop: np.ndarray | None = None) -> np.ndarray:
+                     drop: np.ndarray | None = None,
+                     cut: np.ndarray | None = None) -> np.ndarray:
     """``|f - c| / |grad f|`` of a part at world points (M, 3), m (deformations included).
-    ``drop`` (g,) bool: of a sheet's field instead, the part's without these groups."""
+    ``drop`` (g,) bool (and ``cut``): of a sheet's field instead (:func:`sheet_bundle`)."""
     out = np.empty(len(points))
-    _distance_into(np.ascontiguousarray(points, dtype=float), sheet_bundle(layer, part, drop),
-                   out)
+    _distance_into(np.ascontiguousarray(points, dtype=float),
+                   sheet_bundle(layer, part, drop, cut), out)
     return out
 
 
@@ -895,6 +900,9 @@ class TrackedSkin:
         else:
             self.sheet = np.zeros(len(v), dtype=np.int64)
             self.sheet_drop = np.zeros((1, len(p.groups)), dtype=bool)
+        # the neighbourhoods each sheet's field is without (flesh.sheets.cut_neighbourhoods)
+        self.sheet_cut = np.zeros_like(self.sheet_drop) if sheets is None or sheets.cuts is None \
+            else sheets.cuts
         self._sheet_idx = [np.nonzero(self.sheet == k)[0] for k in range(len(self.sheet_drop))]
         self._slots = None  # per sheet (skeleton slot, group slot) maps, on first use
         self._slots_graph = None  # the blending graph they were made for
@@ -955,11 +963,11 @@ class TrackedSkin:
         start = (np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(n0, dtype=float),
                  self.max_step, self.bracket)
         F = layer.part_bundle(self.part)
-        for idx, (slot, gslot) in zip(per_sheet or self._sheet_idx, self._sheet_slots(layer),
-                                      strict=True):
+        for idx, (slot, gslot, adj) in zip(per_sheet or self._sheet_idx,
+                                           self._sheet_slots(layer), strict=True):
             if len(idx):
                 _project_compiled(idx, start, self.tol, TRACK_NEWTON_ITERS,
-                                  F._replace(slot=slot, gslot=gslot), x, n, res, nev)
+                                  F._replace(slot=slot, gslot=gslot, adj=adj), x, n, res, nev)
         return x, n, res, nev
 
     def _relax(self, layer: Layer, x, n, res, nev) -> None:
@@ -979,14 +987,14 @@ class TrackedSkin:
         nev[:] = spent
 
     def _sheet_slots(self, layer: Layer) -> list:
-        """Each sheet's (skeleton slot, group slot) maps (:func:`sheet_bundle`), which
+        """Each sheet's (skeleton slot, group slot, adjacency) (:func:`sheet_bundle`), which
         depend only on the part, the sheet and the blending graph: computed once per graph."""
         if self._slots is None or self._slots_graph is not layer.graph:
             self._slots_graph = layer.graph
             self._slots = []
-            for drop in self.sheet_drop:
-                F = sheet_bundle(layer, self.part, drop)
-                self._slots.append((F.slot, F.gslot))
+            for drop, cut in zip(self.sheet_drop, self.sheet_cut, strict=True):
+                F = sheet_bundle(layer, self.part, drop, cut)
+                self._slots.append((F.slot, F.gslot, F.adj))
         return self._slots
 
     def _start(self, layer: Layer):

@@ -51,6 +51,8 @@ class Sheets:
         drops: (S, g) bool: the groups each sheet's field is without (:func:`variant_field`).
         conflicts: (g, g) bool over the part's groups: the pairs given separate sheets.
         open_edges: edges used by one triangle (0 for a closed mesh).
+        cuts: (S, g) bool: the neighbourhoods (section 5.1) each sheet's field is without
+            (:func:`cut_neighbourhoods`); None: none.
     """
 
     vertices: np.ndarray
@@ -61,6 +63,11 @@ class Sheets:
     drops: np.ndarray
     conflicts: np.ndarray
     open_edges: int
+    cuts: np.ndarray | None = None
+
+    def cut(self, k: int) -> np.ndarray | None:
+        """Sheet k's cut neighbourhoods, (g,) bool, or None."""
+        return None if self.cuts is None else self.cuts[k]
 
 
 def edges(faces: np.ndarray) -> np.ndarray:
@@ -139,6 +146,41 @@ def exclusions(conflict: np.ndarray, closed_adjacency: np.ndarray) -> np.ndarray
     return ex & ~blend
 
 
+def cut_neighbourhoods(conflict: np.ndarray, closed_adjacency: np.ndarray,
+                       drop: np.ndarray) -> np.ndarray:
+    """The neighbourhoods a sheet's field is without: those that would sum both groups of a
+    conflict pair the sheet keeps.
+
+    The shoulders blend with the torso and with an upper arm, which touch without blending;
+    the shoulders' sheet keeps all three, and its own neighbourhood (section 5.1) sums them
+    all, while the torso's sheet is cut from the arm and the arm's from the torso: the
+    sheets would step apart where they meet by the missing group's whole field. Without
+    that neighbourhood the shoulders' field is the larger of the two blends (``S + max(T,
+    A)``), which is the torso's sheet's where the torso dominates and the arm's where the arm
+    does.
+
+    Args:
+        conflict: (g, g) bool pairs given separate sheets (:func:`conflicts`).
+        closed_adjacency: (g, g) the part's. drop: (g,) bool the sheet's dropped groups.
+
+    Returns:
+        (g,) bool: neighbourhood a is removed.
+    """
+    member = (closed_adjacency > 0) & ~np.asarray(drop, dtype=bool)[:, None]  # (b, a)
+    m = member.astype(np.int64)
+    # pairs (i, j) of kept members of N[a] in conflict: sum_ij m[i,a] C[i,j] m[j,a] > 0
+    return np.einsum("ia,ij,ja->a", m, conflict.astype(np.int64), m) > 0
+
+
+def sheet_adjacency(closed_adjacency: np.ndarray, cut: np.ndarray | None) -> np.ndarray:
+    """The closed adjacency a sheet's field blends with: the cut neighbourhoods' columns
+    zeroed (:func:`cut_neighbourhoods`), (g, g) float64."""
+    adj = np.array(closed_adjacency, dtype=np.float64)
+    if cut is not None:
+        adj[:, np.asarray(cut, dtype=bool)] = 0.0
+    return np.ascontiguousarray(adj)
+
+
 def variant_field(sums: np.ndarray, closed_adjacency: np.ndarray,
                   drop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Section 5.1's blended max with some groups' own sums removed.
@@ -173,13 +215,16 @@ def _variant_into(sums, adj, drop, val, arg):
         val[m], arg[m] = blended_max(sums[m], adj, nz, k)
 
 
-def restricted_field(layer: Layer, part: int, points: np.ndarray, drop: np.ndarray):
+def restricted_field(layer: Layer, part: int, points: np.ndarray, drop: np.ndarray,
+                     cut: np.ndarray | None = None):
     """f and grad f (deformations included) of a sheet's field, the part's without the
-    groups ``drop`` (g,) bool, at world points (M, 3): (M,), (M, 3)."""
+    groups ``drop`` (g,) bool and the neighbourhoods ``cut`` (g,) bool
+    (:func:`cut_neighbourhoods`), at world points (M, 3): (M,), (M, 3)."""
     p = layer.parts[part]
     vals, grads, _ = layer.group_sums(points, p.groups)
-    f, a = variant_field(vals, p.closed_adjacency, drop)
-    w = p.closed_adjacency[:, a].T * ~drop[None, :]
+    adj = sheet_adjacency(p.closed_adjacency, cut)
+    f, a = variant_field(vals, adj, drop)
+    w = adj[:, a].T * ~drop[None, :]
     return f, np.einsum("mg,mgk->mk", w, grads)
 
 
@@ -283,9 +328,12 @@ def separate(layer: Layer, part: int, origin: np.ndarray, h: float, n: np.ndarra
     ex = exclusions(conflict, A)
     variants, var_of_group = np.unique(ex, axis=0, return_inverse=True)
     var_of_group = var_of_group.reshape(-1)
-    fields = [variant_field(sums, A, d)[0].reshape(shape) for d in variants]
+    cuts = np.array([cut_neighbourhoods(conflict, A, d) for d in variants])
+    fields = [variant_field(sums, sheet_adjacency(A, c), d)[0].reshape(shape)
+              for d, c in zip(variants, cuts, strict=True)]
     faces_all, keys_all, verts_all = [], [], []
     variant_of: list[np.ndarray] = []
+    cut_of: list[np.ndarray] = []
     nraw = 0
     corner = _corner_sums(sums4)
     for v_id, drop in enumerate(variants):
@@ -308,6 +356,7 @@ def separate(layer: Layer, part: int, origin: np.ndarray, h: float, n: np.ndarra
         keys_all.append(k)
         verts_all.append(verts.astype(np.float64))
         variant_of.append(drop)
+        cut_of.append(cuts[v_id])
         nraw += len(verts)
     faces = np.concatenate(faces_all)
     keys = np.concatenate(keys_all)
@@ -326,7 +375,7 @@ def separate(layer: Layer, part: int, origin: np.ndarray, h: float, n: np.ndarra
         sel = np.nonzero(var == v_id)[0]
         if not len(sel):
             continue
-        v[sel], normals[sel] = _project(layer, part, v[sel], drop)
+        v[sel], normals[sel] = _project(layer, part, v[sel], drop, cut_of[v_id])
         keep_sk = np.concatenate([layer.graph.groups[p.groups[i]] for i in range(g)
                                   if not drop[i]])
         vals, _ = layer.skeleton_fields(v[sel], keep_sk)
@@ -361,7 +410,7 @@ def separate(layer: Layer, part: int, origin: np.ndarray, h: float, n: np.ndarra
              "%d vertices, %d open edges", p.name, int(conflict.sum() // 2), len(variant_of),
              len(v), open_edges)
     return Sheets(v, normals, faces, skeleton, var.astype(np.int64), np.array(variant_of),
-                  conflict, open_edges)
+                  conflict, open_edges, np.array(cut_of))
 
 
 def _unbridge(layer: Layer, part: int, v, faces, skeleton, var, variant_of) -> None:
@@ -395,19 +444,21 @@ def _unbridge(layer: Layer, part: int, v, faces, skeleton, var, variant_of) -> N
              int(bridge_faces(faces, local[layer.skel_group[skeleton]], blend).sum()))
 
 
-def _project(layer: Layer, part: int, x: np.ndarray, drop: np.ndarray):
-    """Damped Newton onto a variant's isosurface: (M, 3) points, (M, 3) normals."""
+def _project(layer: Layer, part: int, x: np.ndarray, drop: np.ndarray,
+             cut: np.ndarray | None = None):
+    """Damped Newton onto a variant's isosurface (without the groups ``drop`` and the
+    neighbourhoods ``cut``): (M, 3) points, (M, 3) normals."""
     c = layer.c
     e = float(layer.e[layer.parts[part].skeletons].min())
     x = x.copy()
     for _ in range(_NEWTON_ITERS):
-        f, gr = restricted_field(layer, part, x, drop)
+        f, gr = restricted_field(layer, part, x, drop, cut)
         gg = np.maximum(np.einsum("ij,ij->i", gr, gr), 1e-300)
         step = ((f - c) / gg)[:, None] * gr
         ln = np.linalg.norm(step, axis=1)
         step *= np.minimum(1.0, _MAX_STEP_REL * e / np.maximum(ln, 1e-300))[:, None]
         x -= step
-    _, gr = restricted_field(layer, part, x, drop)
+    _, gr = restricted_field(layer, part, x, drop, cut)
     return x, -gr / np.maximum(np.linalg.norm(gr, axis=1, keepdims=True), 1e-300)
 
 
@@ -445,7 +496,7 @@ def midpoint_deviation(layer: Layer, part: int, s: Sheets, E: np.ndarray) -> np.
     out = np.empty(len(E))
     for k in np.unique(sheet):
         sel = sheet == k
-        f, g = restricted_field(layer, part, x[sel], s.drops[k])
+        f, g = restricted_field(layer, part, x[sel], s.drops[k], s.cut(k))
         out[sel] = np.abs(f - layer.c) / np.maximum(np.linalg.norm(g, axis=1), 1e-300)
     return out / np.minimum(layer.e[s.skeleton[E[:, 0]]], layer.e[s.skeleton[E[:, 1]]])
 
@@ -473,7 +524,7 @@ def refine(layer: Layer, part: int, s: Sheets, tol: float = REFINE,
     v, nrm, f = s.vertices.copy(), s.normals.copy(), s.faces.copy()
     sk, sh = s.skeleton.copy(), s.sheet.copy()
     for _ in range(rounds):
-        cur = Sheets(v, nrm, f, sk, sh, s.drops, s.conflicts, 0)
+        cur = Sheets(v, nrm, f, sk, sh, s.drops, s.conflicts, 0, s.cuts)
         E = edges(f)
         # not across a seam between sheets: there the two fields differ (a dropped group's
         # contribution), which no split within either sheet removes
@@ -487,7 +538,7 @@ def refine(layer: Layer, part: int, s: Sheets, tol: float = REFINE,
         new_n = np.empty_like(x)
         for k in np.unique(new_sh):
             sel = new_sh == k
-            x[sel], new_n[sel] = _project(layer, part, x[sel], s.drops[k])
+            x[sel], new_n[sel] = _project(layer, part, x[sel], s.drops[k], s.cut(k))
         pair = np.stack([sk[E[:, 0]], sk[E[:, 1]]], axis=1)
         cols = np.unique(pair)
         vals, _ = layer.skeleton_fields(x, cols)
@@ -498,7 +549,7 @@ def refine(layer: Layer, part: int, s: Sheets, tol: float = REFINE,
         sk = np.concatenate([sk, np.where(fa >= fb, pair[:, 0], pair[:, 1])])
         sh = np.concatenate([sh, new_sh])
         f = _subdivide(f, E[:, 0] * (V + len(E)) + E[:, 1], V, V + len(E))
-    out = Sheets(v, nrm, f, sk, sh, s.drops, s.conflicts, _open_edges(f))
+    out = Sheets(v, nrm, f, sk, sh, s.drops, s.conflicts, _open_edges(f), s.cuts)
     log.info("part %r: rest mesh refined from %d to %d vertices (midpoints within %.3g of "
              "the thickness)", layer.parts[part].name, len(s.vertices), len(v), tol)
     return out

@@ -73,7 +73,8 @@ class SkinQuality:
 
 def deviation(layer: Layer, part: int, points: np.ndarray, thickness: np.ndarray,
               sheet: np.ndarray | None = None,
-              sheet_drops: np.ndarray | None = None) -> np.ndarray:
+              sheet_drops: np.ndarray | None = None,
+              sheet_cuts: np.ndarray | None = None) -> np.ndarray:
     """First-order distance of points from the part's isosurface, in thicknesses.
 
     Args:
@@ -83,6 +84,8 @@ def deviation(layer: Layer, part: int, points: np.ndarray, thickness: np.ndarray
         thickness: (M,) e of each point's skeleton, m.
         sheet: (M,) int64 the sheet each point belongs to, with ``sheet_drops`` (S, g) bool
             (:mod:`flesh.sheets`): distances from that sheet's isosurface. None: the part's.
+        sheet_cuts: (S, g) bool the neighbourhoods each sheet's field is without (a tracked
+            skin's ``sheet_cut``); None: none.
 
     Returns:
         (M,) ``|f - c| / |grad f| / thickness`` (inf where grad f vanishes off the surface).
@@ -95,14 +98,16 @@ def deviation(layer: Layer, part: int, points: np.ndarray, thickness: np.ndarray
         return out
     for k in np.unique(sheet):
         _deviations_into(pts, th, np.flatnonzero(sheet == k),
-                         sheet_bundle(layer, part, sheet_drops[k]), out)
+                         sheet_bundle(layer, part, sheet_drops[k],
+                                      None if sheet_cuts is None else sheet_cuts[k]), out)
     return out
 
 
 def measure(layer: Layer, part: int, vertices: np.ndarray, faces: np.ndarray,
             vertex_skeleton: np.ndarray, rest_edges: np.ndarray | None = None,
             rest_length: np.ndarray | None = None, vertex_sheet: np.ndarray | None = None,
-            sheet_drops: np.ndarray | None = None) -> SkinQuality:
+            sheet_drops: np.ndarray | None = None,
+            sheet_cuts: np.ndarray | None = None) -> SkinQuality:
     """The quality of a part's skin (see the module docstring).
 
     Args:
@@ -117,6 +122,8 @@ def measure(layer: Layer, part: int, vertices: np.ndarray, faces: np.ndarray,
         vertex_sheet: (V,) int64 sheet of each vertex, with ``sheet_drops`` (S, g) bool, for
             a skin made of separate sheets (:mod:`flesh.sheets`); an edge or triangle is
             measured against the sheet of its first vertex.
+        sheet_cuts: (S, g) bool the neighbourhoods each sheet's field is without (a tracked
+            skin's ``sheet_cut``); None: none.
 
     Returns:
         The record.
@@ -135,7 +142,9 @@ def measure(layer: Layer, part: int, vertices: np.ndarray, faces: np.ndarray,
         sheets = [(sheet_bundle(layer, part), np.arange(len(E)), np.arange(len(f)))]
     else:  # each edge and triangle against the sheet of its first vertex
         es, fs = vertex_sheet[E[:, 0]], vertex_sheet[f[:, 0]]
-        sheets = [(sheet_bundle(layer, part, sheet_drops[k]), np.flatnonzero(es == k),
+        sheets = [(sheet_bundle(layer, part, sheet_drops[k],
+                                None if sheet_cuts is None else sheet_cuts[k]),
+                   np.flatnonzero(es == k),
                    np.flatnonzero(fs == k)) for k in np.unique(vertex_sheet)]
     v, E, f = (np.ascontiguousarray(a) for a in (v, np.asarray(E, dtype=np.int64), f))
     e_v = np.ascontiguousarray(e_v, dtype=float)

@@ -39,13 +39,14 @@ TEXTURE = 512  # texture size, px
 OUT = Path(__file__).resolve().parents[1] / "models" / "character_body.obj"
 
 
-def project(layer, v: np.ndarray, sheet: np.ndarray, drops: np.ndarray) -> np.ndarray:
+def project(layer, v: np.ndarray, sheet: np.ndarray, drops: np.ndarray,
+            cuts: np.ndarray) -> np.ndarray:
     """Each vertex onto its own sheet's rest isosurface."""
     out = v.copy()
     for k, drop in enumerate(drops):
         sel = sheet == k
         if sel.any():
-            out[sel] = sheets._project(layer, 0, v[sel], drop)[0]
+            out[sel] = sheets._project(layer, 0, v[sel], drop, cuts[k])[0]
     return out
 
 
@@ -90,7 +91,7 @@ def main() -> None:
         m = trimesh.Trimesh(v, f, process=False)
         trimesh.smoothing.filter_laplacian(m, lamb=RELAX_LAMBDA, iterations=1,
                                            volume_constraint=False)
-        v = project(layer, np.asarray(m.vertices), sheet, rest.sheet_drop)
+        v = project(layer, np.asarray(m.vertices), sheet, rest.sheet_drop, rest.sheet_cut)
     v, f, uv = cylindrical_uv(v, f)
     material = trimesh.visual.material.SimpleMaterial(image=grid_texture(),
                                                       diffuse=(236, 188, 160, 255),

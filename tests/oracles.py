@@ -179,9 +179,9 @@ def project_tracked(skin, layer):
     n = np.empty_like(x)
     res = np.empty(len(x))
     x0, d0 = carry(skin, layer)
-    fields = [(lambda p: part_field(layer, p, skin.part)) if not drop.any() else
-              (lambda p, drop=drop: restricted_field(layer, skin.part, p, drop))
-              for drop in skin.sheet_drop]
+    fields = [(lambda p: part_field(layer, p, skin.part)) if not (drop.any() or cut.any()) else
+              (lambda p, drop=drop, cut=cut: restricted_field(layer, skin.part, p, drop, cut))
+              for drop, cut in zip(skin.sheet_drop, skin.sheet_cut, strict=True)]
     for k, field in enumerate(fields):
         idx = np.nonzero(skin.sheet == k)[0]
         x[idx], n[idx], res[idx] = _project(field, layer.c, x0[idx], d0[idx], skin.tol,

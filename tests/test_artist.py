@@ -38,7 +38,7 @@ def _sheet_distances(layer, sk):
     out = np.empty(len(sk.vertices))
     for k, drop in enumerate(sk.sheet_drop):
         sel = sk.sheet == k
-        out[sel] = surface_distance(layer, sk.part, sk.vertices[sel], drop)
+        out[sel] = surface_distance(layer, sk.part, sk.vertices[sel], drop, sk.sheet_cut[k])
     return out
 
 
@@ -176,7 +176,7 @@ def short_run():
         for _ in range(SHORT_FRAMES):
             sim.render_frame()
             q = skin_quality.measure(sim.layer, sk.part, sk.vertices, sk.faces, sk.skeleton,
-                                     E, rest, sk.sheet, sk.sheet_drop)
+                                     E, rest, sk.sheet, sk.sheet_drop, sk.sheet_cut)
             frames.append((q, float(_sheet_distances(sim.layer, sk).max())))
     finally:
         engine_log.removeHandler(handler)
@@ -203,9 +203,10 @@ def test_bundled_mesh_warns_no_stretch_or_bridge_over_a_short_run(short_run):
     assert not [w for w in warnings if "stretched" in w or "do not blend" in w], warnings
 
 
-@pytest.mark.xfail(strict=True, reason="edge midpoints 11 % of the thickness off at rest, "
-                   "across the seams where two sheets meet (their fields step apart there, "
-                   "as in flesh's own tracked skin: 6.9 %)")
+@pytest.mark.xfail(strict=True, reason="edge midpoints 6.4 % of the thickness off at rest "
+                   "(11 % before the shoulders' sheet was cut, flesh.sheets.cut_neighbourhoods), "
+                   "across the seams where two sheets meet: the mesh was made on the uncut "
+                   "sheets (flesh's own tracked skin: 1.8 %)")
 def test_bundled_mesh_midpoints_within_the_bound(short_run):
     _, frames, warnings = short_run
     assert max(q.max_midpoint for q, _ in frames) <= skin_quality.MAX_MIDPOINT_DEVIATION

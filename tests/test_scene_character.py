@@ -59,13 +59,15 @@ def run():
                skin=[])
     sk = sim.skins["torso"]
     E, rest = sk.rest_edges()
+    out["rest_skin"] = measure(L, sk.part, sk.vertices, sk.faces, sk.skeleton, E, rest,
+                               sk.sheet, sk.sheet_drop, sk.sheet_cut)  # as built, at rest
     while sim.data.time < T_END - 1e-9:
         r = sim.render_frame()
         t = r.time
         if sim.frame % SKIN_EVERY == 0:
             sk.update(L)
             out["skin"].append((t, measure(L, sk.part, sk.vertices, sk.faces, sk.skeleton, E,
-                                           rest, sk.sheet, sk.sheet_drop)))
+                                           rest, sk.sheet, sk.sheet_drop, sk.sheet_cut)))
         R = d.xmat[bid["torso"]].reshape(3, 3)
         out["t"].append(t)
         out["lag"].append([float(np.linalg.norm(d.xpos[bid[n]] - (d.xpos[bid["torso"]]
@@ -106,7 +108,7 @@ def run():
         s1 = _surface_on_rays(L, gt, o, dirs, 0.2, deformed=True)
         out["bulge"].append(float(np.max(np.einsum("ij,ij->i", s1 - o, dirs)
                                          - np.einsum("ij,ij->i", s0 - o, dirs))))
-    out = {k: np.array(v) if k != "skin" else v for k, v in out.items()}
+    out = {k: np.array(v) if k not in ("skin", "rest_skin") else v for k, v in out.items()}
     out["sim"] = sim
     return out
 
@@ -268,10 +270,22 @@ def test_tracked_skin_stretch_within_the_issue_bound(run):
     assert stretch <= MAX_STRETCH
 
 
+def test_tracked_skin_midpoints_within_the_issue_bound_at_rest(run):
+    """At rest every edge midpoint lies within 2 % of the thickness of its sheet's surface.
+    Before the shoulders' sheet was cut from its own neighbourhood (flesh.sheets.
+    cut_neighbourhoods) 34 edges did not, up to 6.9 %, all on the seams of the shoulders'
+    sheet with the torso's and the arms' (their fields stepped apart by a whole arm's or the
+    torso's field there); measured now 1.8 %, off the seams 1.5 %."""
+    q = run["rest_skin"]
+    print(f"\nat rest: midpoint {100 * q.max_midpoint:.2f} %, centroid "
+          f"{100 * q.max_centroid:.2f} % of e, stretch {q.max_stretch:.3f}x")
+    assert q.max_midpoint <= MAX_MIDPOINT_DEVIATION and q.bridges == 0
+
+
 @pytest.mark.xfail(strict=True, reason="issue 13 Must-show not met for the character: edge "
-                   "midpoints up to 14.7 % of the thickness off the surface in the run (6.9 % "
-                   "at rest), on seams between sheets whose fields differ and at the bent "
-                   "elbow's crease, whose fillet is too curved for its edges")
+                   "midpoints up to 9.8 % of the thickness off the surface in the run (within "
+                   "1.8 % at rest), at the bent elbow's crease, whose fillet is too curved for "
+                   "its edges, and up to 8.8 % on seams between sheets as the arms move")
 def test_tracked_skin_midpoints_within_the_issue_bound(run):
     """The issue's midpoint bound over the default run: midpoints <= 2 % of e.
 
@@ -280,11 +294,12 @@ def test_tracked_skin_midpoints_within_the_issue_bound(run):
     Session 3, rest mesh refined (flesh.sheets.refine, 12.1k vertices): the chords are gone
     (992 -> 34 rest edges over 2 %, all 34 on seams), midpoints 16.4 % (24 % at 0.92 s
     between the measured frames, on the shoulders' seam), 6.9 % at rest on the seams.
-    Session 4, tangential relaxation (flesh.relax): 14.7 % over every 2nd frame (9.8 % off
-    the seams, at the elbow's crease: edges stretched 2.4x across a fillet of ~30 mm radius
-    lie ~L^2 / 8r off it), 6.9 % at rest. Graded seams (the dropped groups' sums faded in
-    over 4 rings of vertices) made the rest worse (7.3 %): the arms' field is steep where the
-    torso's and the shoulders' sheets meet.
+    Session 4 (every 2nd frame): tangential relaxation (flesh.relax): 14.7 %; the shoulders'
+    sheet cut from its own neighbourhood (flesh.sheets.cut_neighbourhoods): 1.8 % at rest,
+    9.8 % in the run at the elbow's crease (edges stretched 2.4x across a fillet of ~30 mm
+    radius lie ~L^2 / 8r off it), 8.8 % on the seams (2.8 s). Graded seams (the dropped
+    groups' sums faded in over 4 rings of vertices) made the rest worse (7.3 %): the arms'
+    field is steep where the torso's and the shoulders' sheets meet.
     """
     _, mid = _worst(run)
     assert mid <= MAX_MIDPOINT_DEVIATION
@@ -309,7 +324,7 @@ def test_tracked_skin_open_edges_lie_under_another_sheet(run):
     x = sk.vertices[bv]
     depth = np.full(len(bv), -np.inf)  # (f - c) / |grad f| of the deepest other sheet, m
     for k, drop in enumerate(sk.sheet_drop):
-        fv, g = restricted_field(L, sk.part, x, drop)
+        fv, g = restricted_field(L, sk.part, x, drop, sk.sheet_cut[k])
         d = (fv - L.c) / np.maximum(np.linalg.norm(g, axis=1), 1e-300)
         depth = np.where(sk.sheet[bv] != k, np.maximum(depth, d), depth)
     rel = depth / L.e[sk.skeleton[bv]]

@@ -71,7 +71,7 @@ def lifted():
         _pose(layer, a)
         skin.update(layer)
         out.append(measure(layer, 0, skin.vertices, skin.faces, skin.skeleton, E, rest,
-                           skin.sheet, skin.sheet_drop))
+                           skin.sheet, skin.sheet_drop, skin.sheet_cut))
     return dict(layer=layer, plain=plain, plain_sk=plain_sk, skin=skin, q=out)
 
 
@@ -268,3 +268,30 @@ def test_relaxation_spreads_the_elbow_crease():
     _bend(layer, 0.0)
     relaxed.update(layer)
     assert np.abs(relaxed.vertices - x_rest).max() < 1e-9
+
+
+def test_cut_sheet_field_is_the_larger_of_the_two_blends():
+    """A chain torso - shoulders - arm whose ends touch without blending (a conflict pair):
+    the shoulders' sheet keeps all three, and without its own neighbourhood (which sums them
+    all) its field is S + max(T, A), section 5.1's blend of each side; a sheet that drops
+    the arm keeps every neighbourhood (nothing it keeps conflicts). Oracle: the sums."""
+    from flesh.sheets import cut_neighbourhoods, sheet_adjacency, variant_field
+
+    T, S, A = 0, 1, 2
+    adj = np.array([[1, 1, 0], [1, 1, 1], [0, 1, 1]], dtype=float)
+    conflict = np.zeros((3, 3), dtype=bool)
+    conflict[T, A] = conflict[A, T] = True
+    keep_all = np.zeros(3, dtype=bool)
+    cut = cut_neighbourhoods(conflict, adj, keep_all)
+    assert cut.tolist() == [False, True, False]
+    no_arm = np.array([False, False, True])
+    assert not cut_neighbourhoods(conflict, adj, no_arm).any()
+    sums = np.random.default_rng(3).random((500, 3))
+    val, _ = variant_field(sums, sheet_adjacency(adj, cut), keep_all)
+    want = sums[:, S] + np.maximum(sums[:, T], sums[:, A])
+    assert np.abs(val - want).max() <= 1e-15
+    # where the arm's sum vanishes the cut sheet's field is the arm-less sheet's: no step
+    sums[:, A] = 0.0
+    val, _ = variant_field(sums, sheet_adjacency(adj, cut), keep_all)
+    without, _ = variant_field(sums, adj, no_arm)
+    assert np.abs(val - without).max() <= 1e-15

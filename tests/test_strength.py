@@ -84,7 +84,7 @@ def test_non_neighbour_groups_do_not_blend_in_the_tracked_skin():
     off = np.empty(len(v))  # distance to each vertex's sheet's isosurface (flesh.sheets), m
     for k, drop in enumerate(ts.sheet_drop):
         idx = np.nonzero(ts.sheet == k)[0]
-        f, g = restricted_field(layer, 0, v[idx], drop)
+        f, g = restricted_field(layer, 0, v[idx], drop, ts.sheet_cut[k])
         off[idx] = np.abs(f - layer.c) / np.linalg.norm(g, axis=1)
     crossing = np.linalg.norm(v[:, :2], axis=1) < 0.08  # where a and d overlap
     assert crossing.sum() > 20
