@@ -59,13 +59,15 @@ def run():
                skin=[])
     sk = sim.skins["torso"]
     E, rest = sk.rest_edges()
+    out["rest_skin"] = measure(L, sk.part, sk.vertices, sk.faces, sk.skeleton, E, rest,
+                               sk.sheet, sk.sheet_drop, sk.sheet_cut)  # as built, at rest
     while sim.data.time < T_END - 1e-9:
         r = sim.render_frame()
         t = r.time
         if sim.frame % SKIN_EVERY == 0:
             sk.update(L)
             out["skin"].append((t, measure(L, sk.part, sk.vertices, sk.faces, sk.skeleton, E,
-                                           rest, sk.sheet, sk.sheet_drop)))
+                                           rest, sk.sheet, sk.sheet_drop, sk.sheet_cut)))
         R = d.xmat[bid["torso"]].reshape(3, 3)
         out["t"].append(t)
         out["lag"].append([float(np.linalg.norm(d.xpos[bid[n]] - (d.xpos[bid["torso"]]
@@ -106,7 +108,7 @@ def run():
         s1 = _surface_on_rays(L, gt, o, dirs, 0.2, deformed=True)
         out["bulge"].append(float(np.max(np.einsum("ij,ij->i", s1 - o, dirs)
                                          - np.einsum("ij,ij->i", s0 - o, dirs))))
-    out = {k: np.array(v) if k != "skin" else v for k, v in out.items()}
+    out = {k: np.array(v) if k not in ("skin", "rest_skin") else v for k, v in out.items()}
     out["sim"] = sim
     return out
 
@@ -239,7 +241,8 @@ def test_tracked_skin_joins_no_groups_that_do_not_blend(run):
 # the shoulders only (models/character.toml), marching-cubes slivers snapped away
 # (flesh.sheets.snap) and junction vertices carried by dual quaternions (flesh.carry) it is
 # well below a quarter of that (measured 3.3x, at the bent elbow's crease and the seam
-# between the shoulders' sheet and the arm's; see the next test).
+# between the shoulders' sheet and the arm's; 2.4x with the tangential relaxation, flesh.relax;
+# see the next tests).
 STRETCH_BEFORE_SHOULDERS = 44.0
 
 
@@ -257,23 +260,49 @@ def test_tracked_skin_shoulders_do_not_spread_a_crease(run):
     assert mid < 0.5  # within half a thickness (5.5 before; measured 0.16)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 13 Must-show not met for the character: edges "
-                   "stretch up to 3.3x at the elbow bent 1.85 rad and at the seam of the "
-                   "shoulders' sheet; edge midpoints 16 % of the thickness off the surface "
-                   "there (6.9 % at rest, all at seams between sheets whose fields differ)")
-def test_tracked_skin_within_the_issue_bounds(run):
-    """The issue's bounds over the default run: stretch <= 2.5x, midpoints <= 2 % of e.
+def test_tracked_skin_stretch_within_the_issue_bound(run):
+    """The issue's stretch bound over the default run: no edge longer than 2.5x its rest
+    length. Failing measurements before the tangential relaxation (flesh.relax): session 2,
+    9.8k vertices: 3.3x (the right elbow's inner crease bent 1.85 rad, the shoulders' seam);
+    session 3, rest mesh refined (12.1k vertices): 3.31x (3.32x every 2nd frame). With the
+    relaxation: 2.41x over every 2nd frame of the same run."""
+    stretch, _ = _worst(run)
+    assert stretch <= MAX_STRETCH
 
-    Failing measurements (every 24th frame): session 2, 9.8k vertices: stretch 3.3x (the
-    right elbow's inner crease at 1.85 rad, the shoulders' seam), midpoints 16 % (7 % at rest:
-    marching-cubes chords on the feet, shins and hands, and seams between sheets). Session 3,
-    rest mesh refined (flesh.sheets.refine, 12.1k vertices): the chords are gone (992 -> 34
-    rest edges over 2 %, all 34 on seams), the maxima unchanged: stretch 3.31x, midpoints
-    16.4 % (24 % at 0.92 s between the measured frames, on the shoulders' seam), 6.9 % at rest
-    on the seams.
+
+def test_tracked_skin_midpoints_within_the_issue_bound_at_rest(run):
+    """At rest every edge midpoint lies within 2 % of the thickness of its sheet's surface.
+    Before the shoulders' sheet was cut from its own neighbourhood (flesh.sheets.
+    cut_neighbourhoods) 34 edges did not, up to 6.9 %, all on the seams of the shoulders'
+    sheet with the torso's and the arms' (their fields stepped apart by a whole arm's or the
+    torso's field there); measured now 1.8 %, off the seams 1.5 %."""
+    q = run["rest_skin"]
+    print(f"\nat rest: midpoint {100 * q.max_midpoint:.2f} %, centroid "
+          f"{100 * q.max_centroid:.2f} % of e, stretch {q.max_stretch:.3f}x")
+    assert q.max_midpoint <= MAX_MIDPOINT_DEVIATION and q.bridges == 0
+
+
+@pytest.mark.xfail(strict=True, reason="issue 13 Must-show not met for the character: edge "
+                   "midpoints up to 9.8 % of the thickness off the surface in the run (within "
+                   "1.8 % at rest), at the bent elbow's crease, whose fillet is too curved for "
+                   "its edges, and up to 8.8 % on seams between sheets as the arms move")
+def test_tracked_skin_midpoints_within_the_issue_bound(run):
+    """The issue's midpoint bound over the default run: midpoints <= 2 % of e.
+
+    Failing measurements (every 24th frame): session 2, 9.8k vertices: midpoints 16 % (7 % at
+    rest: marching-cubes chords on the feet, shins and hands, and seams between sheets).
+    Session 3, rest mesh refined (flesh.sheets.refine, 12.1k vertices): the chords are gone
+    (992 -> 34 rest edges over 2 %, all 34 on seams), midpoints 16.4 % (24 % at 0.92 s
+    between the measured frames, on the shoulders' seam), 6.9 % at rest on the seams.
+    Session 4 (every 2nd frame): tangential relaxation (flesh.relax): 14.7 %; the shoulders'
+    sheet cut from its own neighbourhood (flesh.sheets.cut_neighbourhoods): 1.8 % at rest,
+    9.8 % in the run at the elbow's crease (edges stretched 2.4x across a fillet of ~30 mm
+    radius lie ~L^2 / 8r off it), 8.8 % on the seams (2.8 s). Graded seams (the dropped
+    groups' sums faded in over 4 rings of vertices) made the rest worse (7.3 %): the arms'
+    field is steep where the torso's and the shoulders' sheets meet.
     """
-    stretch, mid = _worst(run)
-    assert stretch <= MAX_STRETCH and mid <= MAX_MIDPOINT_DEVIATION
+    _, mid = _worst(run)
+    assert mid <= MAX_MIDPOINT_DEVIATION
 
 
 def test_tracked_skin_open_edges_lie_under_another_sheet(run):
@@ -295,7 +324,7 @@ def test_tracked_skin_open_edges_lie_under_another_sheet(run):
     x = sk.vertices[bv]
     depth = np.full(len(bv), -np.inf)  # (f - c) / |grad f| of the deepest other sheet, m
     for k, drop in enumerate(sk.sheet_drop):
-        fv, g = restricted_field(L, sk.part, x, drop)
+        fv, g = restricted_field(L, sk.part, x, drop, sk.sheet_cut[k])
         d = (fv - L.c) / np.maximum(np.linalg.norm(g, axis=1), 1e-300)
         depth = np.where(sk.sheet[bv] != k, np.maximum(depth, d), depth)
     rel = depth / L.e[sk.skeleton[bv]]
