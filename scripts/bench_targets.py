@@ -107,15 +107,22 @@ def bench_humanoid(duration=1.0):
 
 
 def bench_cold_start():
+    """Wall seconds of a first run, and the CPU seconds it used (user + system, which a
+    job on the other core does not inflate as much: the wall time counts waiting too)."""
+    import resource
+
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "numba"))
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t = time.perf_counter()
         subprocess.run([sys.executable, "-m", "flesh.cli", "run", "--frames", "1", "--out",
                         str(Path(tmp) / "cold.rrd")], cwd=tmp, env=env, check=True,
                        capture_output=True)
         s = time.perf_counter() - t
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return [dict(name="cold first run, flesh run --frames 1, empty Numba cache (s)",
-                 flesh_ms=s * 1e3, baseline_ms=None, value=s, target="<= 30 s",
+                 flesh_ms=s * 1e3, baseline_ms=None, value=s, cpu_s=cpu, target="<= 30 s",
                  ok=s <= 30.0)]
 
 
