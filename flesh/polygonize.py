@@ -489,8 +489,9 @@ def _mesh_from_volume(layer: Layer, part, vol: np.ndarray, origin, h,
         remap = np.arange(len(verts))
         remap[on_pt] = on_pt[first][inv.reshape(-1)]
         faces = remap[faces]
-    v, faces = _compact_mesh(verts, np.ascontiguousarray(faces), np.asarray(origin, float),
-                             float(h))
+    # int64 faces whether or not they were welded: one compiled specialisation
+    v, faces = _compact_mesh(verts, np.ascontiguousarray(faces, dtype=np.int64),
+                             np.asarray(origin, float), float(h))
     n = _normals(layer, v, part)
     # "ascent" with f - c larger inside gives outward winding (volume > 0; tested)
     return trimesh.Trimesh(v, faces, vertex_normals=n, process=False)

@@ -131,7 +131,8 @@ def measure(layer: Layer, part: int, vertices: np.ndarray, faces: np.ndarray,
     if not len(faces):
         return SkinQuality()
     v = np.asarray(vertices, dtype=float)
-    f = np.asarray(faces, dtype=np.int64)
+    # writable: a read-only array (trimesh's faces) would compile the checks a second time
+    f = np.require(faces, dtype=np.int64, requirements=("C", "W"))
     e_v = layer.e[vertex_skeleton]
     E = edges(f) if rest_edges is None else rest_edges
     stretch = 0.0
