@@ -608,7 +608,10 @@ class Engine:
             FleshError: an attached step failed (:meth:`check`).
         """
         self.check()
-        return self._skins()
+        skins = self._skins()
+        if self.skin_kind == "tracked":  # with an artist mesh's UVs and texture
+            return {name: self.skins[name].mesh() for name in skins}
+        return skins
 
     def _contact_potential(self) -> float:
         """Elastic energy stored in the contacts, J: sum_k A_k P (f_k - c)^2 / (2 k), the
@@ -618,11 +621,14 @@ class Engine:
                          for p in self.patches))
 
     def _skins(self) -> dict:
+        """This frame's skins: part name -> tracked skin arrays
+        (:class:`~flesh.polygonize.SkinArrays`) or a marching-cubes ``trimesh.Trimesh``; both
+        have ``vertices``, ``faces`` and ``vertex_normals``."""
         if self.skin_kind == "tracked":
             out = {}
             for name, sk in self.skins.items():
                 sk.update(self.layer)
-                out[name] = sk.mesh()
+                out[name] = sk.arrays()
             return out
         return {p.name: skin_part(self.layer, p.index, self.resolution) for p in self.layer.parts}
 

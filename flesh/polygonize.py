@@ -22,6 +22,7 @@ Must not import mujoco or rerun.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -800,6 +801,17 @@ def _rest_sheets(layer: Layer, part: int, resolution: int, mesh: trimesh.Trimesh
     return sheets_mod.separate(layer, part, origin, h, nb_ * BLOCK + 1, conflict)
 
 
+class SkinArrays(NamedTuple):
+    """A tracked skin's arrays as one frame's outputs read them (the attributes a
+    ``trimesh.Trimesh`` has), without building one: that costs ~2 ms a frame for the
+    character's 12k vertices (trimesh hashes the arrays it is given) and leaves a reference
+    cycle for the garbage collector. :meth:`TrackedSkin.mesh` gives the ``Trimesh``."""
+
+    vertices: np.ndarray  # (V, 3) world frame, m
+    faces: np.ndarray  # (F, 3) int64, outward winding
+    vertex_normals: np.ndarray  # (V, 3) unit outward normals
+
+
 class TrackedSkin:
     """A fixed-topology skin that follows the layer (sections 2.2 and 4.1).
 
@@ -1026,6 +1038,10 @@ class TrackedSkin:
         """The current skin as a mesh (vertex order and faces fixed)."""
         return trimesh.Trimesh(self.vertices, self.faces, vertex_normals=self.normals,
                                process=False)
+
+    def arrays(self) -> SkinArrays:
+        """The current skin's arrays (views, not copies), as a frame's outputs read them."""
+        return SkinArrays(self.vertices, self.faces, self.normals)
 
     def update(self, layer: Layer) -> np.ndarray:
         """Carry the vertices with their frames and project them onto ``f = c``.

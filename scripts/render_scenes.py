@@ -449,7 +449,7 @@ def render(name: str, shot: Shot, out: Path, resolution: int, sim=None) -> Path:
     if sim is None:
         sim = simulate(name, shot, resolution)
     t_sim = time.perf_counter() - t0
-    skins = sim._skins()
+    skins = sim.meshes()  # trimesh meshes (bounds, sections)
     geoms, planes = geom_meshes(sim)
     contacts = (np.concatenate([p.points for p in sim.patches]) if sim.patches
                 else np.zeros((0, 3)))

@@ -114,3 +114,34 @@ def test_tracked_skin_on_a_substance_falls_back_to_marching_cubes(caplog):
         sim = Simulation(load_scene("pliers"), skin="tracked", resolution=16)
     assert sim.skin_kind == "marching_cubes" and not sim.skins
     assert any("marching cubes" in r.getMessage() for r in caplog.records)
+
+
+def test_a_tracked_frame_builds_no_trimesh_and_meshes_gives_the_same_skin(tmp_path, monkeypatch):
+    """A frame of a tracked skin, recorded, hands its arrays on without building a
+    ``trimesh.Trimesh`` (~2 ms a frame for the character's skin); ``meshes()``, the public
+    view, gives a ``Trimesh`` of the same vertices, faces and normals."""
+    import trimesh
+
+    rec = Recorder(tmp_path / "ball.rrd")
+    sim = Simulation(load_scene("ball"), recorder=rec, skin="tracked")
+    built = []
+    init = trimesh.Trimesh.__init__
+
+    def counting_init(self, *args, **kwargs):
+        built.append(1)
+        init(self, *args, **kwargs)
+
+    monkeypatch.setattr(trimesh.Trimesh, "__init__", counting_init)
+    for _ in range(3):
+        sim.render_frame()
+    assert built == []
+    rec.close()
+    frame = sim.last_meshes
+    meshes = sim.meshes()  # the same pose: the skin is projected again onto the same layer
+    assert len(built) == len(frame) >= 1
+    for name, arrays in frame.items():
+        assert isinstance(meshes[name], trimesh.Trimesh)
+        np.testing.assert_allclose(meshes[name].vertices, arrays.vertices, atol=1e-12)
+        np.testing.assert_array_equal(meshes[name].faces, arrays.faces)
+        np.testing.assert_allclose(meshes[name].vertex_normals, arrays.vertex_normals,
+                                   atol=1e-12)
