@@ -66,13 +66,16 @@ from types import TracebackType
 
 import numpy as np
 import numpy.typing as npt
-import rerun as rr
-import rerun.blueprint as rrb
-from rerun.chunk import RrdReader
 
-from flesh.bodytree import BodyTree
-from flesh.errors import SpecError
-from flesh.record_empty import rerun_disabled
+from flesh.record_empty import rerun_disabled, set_allocator_env
+
+set_allocator_env()  # before Rerun's compiled core loads (a long recording's memory)
+import rerun as rr  # noqa: E402
+import rerun.blueprint as rrb  # noqa: E402
+from rerun.chunk import RrdReader  # noqa: E402
+
+from flesh.bodytree import BodyTree  # noqa: E402
+from flesh.errors import SpecError  # noqa: E402
 
 __all__ = [
     "GEOM_TYPES",

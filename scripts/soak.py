@@ -4,7 +4,8 @@
     python scripts/soak.py [SCENE] --replay N    # the recording alone: one frame N times
 
 Prints, every ``--every`` simulated seconds, the resident memory (RSS, MB), the mechanical
-energy and the total volume drift; at the end the RSS growth after the first 10 s. With
+energy, the total volume drift and glibc malloc's bytes in use; at the end the RSS growth
+after the first 10 s and the memory mappings it went to. With
 ``--replay``, the scene's 30th frame is recorded N times (new frame numbers, no physics): the
 growth is the recording's own. Not a test: a long run's numbers go to the README.
 """
@@ -12,6 +13,7 @@ growth is the recording's own. Not a test: a long run's numbers go to the README
 from __future__ import annotations
 
 import argparse
+import ctypes
 import os
 import tempfile
 import time
@@ -26,6 +28,49 @@ def rss_mb() -> float:
     with open("/proc/self/statm") as f:
         pages = int(f.read().split()[1])
     return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
+
+
+class _Mallinfo2(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_size_t) for n in ("arena", "ordblks", "smblks", "hblks", "hblkhd",
+                                                "usmblks", "fsmblks", "uordblks", "fordblks",
+                                                "keepcost")]
+
+
+def malloc_mb() -> float:
+    """Bytes in use in glibc's malloc (all arenas; NumPy and Python allocate there, Rerun's
+    core and pyarrow do not: they use their own mimalloc), MB."""
+    libc = ctypes.CDLL("libc.so.6")
+    libc.mallinfo2.restype = _Mallinfo2
+    m = libc.mallinfo2()
+    return (m.uordblks + m.hblkhd) / 1e6
+
+
+def mappings_kb() -> dict[str, tuple[int, int]]:
+    """Resident kB of each memory mapping (Linux /proc/self/smaps): "start-address name" (a
+    file, [heap], or blank: anonymous, e.g. a mimalloc arena of 1 GiB) to (size, RSS) kB."""
+    out: dict[str, tuple[int, int]] = {}
+    key = None
+    with open("/proc/self/smaps") as f:
+        for line in f:
+            head = line.split()
+            if "-" in head[0] and not head[0].endswith(":"):
+                lo, hi = (int(x, 16) for x in head[0].split("-"))
+                key = f"{head[0].split('-')[0]} {head[5] if len(head) > 5 else ''}"
+                out[key] = ((hi - lo) // 1024, 0)
+            elif head[0] == "Rss:" and key is not None:
+                out[key] = (out[key][0], int(head[1]))
+    return out
+
+
+def print_growth(before: dict[str, tuple[int, int]], after: dict[str, tuple[int, int]]) -> None:
+    """The mappings whose resident memory grew most between two :func:`mappings_kb`."""
+    grown = sorted(((after[k][1] - before.get(k, (0, 0))[1], k, after[k][0]) for k in after),
+                   reverse=True)
+    print("RSS growth by mapping (kB, address name, mapping size kB):")
+    for d, k, size in grown[:8]:
+        print(f"  {d:8d}  {k:40s} {size:10d}")
+    print(f"  total {sum(g[0] for g in grown):8d} kB; new mappings: "
+          f"{sum(1 for k in after if k not in before)}")
 
 
 def main() -> None:
@@ -53,7 +98,8 @@ def main() -> None:
     base = None
     samples = []  # (frame, RSS MB) after the first 10 s
     e_min = e_max = None
-    print(f"{'sim s':>8} {'RSS MB':>8} {'energy J':>10} {'drift %':>8} {'wall s':>8}")
+    print(f"{'sim s':>8} {'RSS MB':>8} {'energy J':>10} {'drift %':>8} {'wall s':>8} "
+          f"{'malloc MB':>9}")
     for k in range(frames):
         r = sim.render_frame()
         e_min = r.energy if e_min is None else min(e_min, r.energy)
@@ -62,12 +108,15 @@ def main() -> None:
             mb = rss_mb()
             if base is None and r.time >= 10.0 - 1e-9:
                 base = mb
+                maps0 = mappings_kb()
             if base is not None:
                 samples.append((k, mb))
             drift = 100 * sim.summary.volume_drift.get("total", 0.0)
             print(f"{r.time:8.2f} {mb:8.1f} {r.energy:10.4f} {drift:8.3f} "
-                  f"{time.perf_counter() - t0:8.1f}", flush=True)
+                  f"{time.perf_counter() - t0:8.1f} {malloc_mb():9.1f}", flush=True)
     end = rss_mb()  # before close: the recording's memory is the run's
+    if base is not None:
+        print_growth(maps0, mappings_kb())
     if rec is not None:
         t = time.perf_counter()
         rec.close()

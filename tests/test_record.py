@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import logging
+import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -13,6 +15,7 @@ import trimesh
 
 from flesh.errors import SpecError
 from flesh.record import STATIC, GeomShape, Recorder, read_rrd, read_rrd_components
+from flesh.record_empty import ALLOCATOR_ENV
 
 NFRAMES = 5
 DT = 1.0 / 60.0
@@ -313,3 +316,22 @@ def test_empty_recording_verifies_without_importing_rerun(tmp_path: Path) -> Non
                             text=True, timeout=120)
     assert verify.returncode == 0, verify.stderr
     assert read_rrd(path) == {"__properties": set()}
+
+
+@pytest.mark.parametrize("user_value", [None, "25"])
+def test_rerun_allocator_purges_freed_memory(user_value: str | None) -> None:
+    """mimalloc (the allocator of Rerun's core and of pyarrow) reports the purge delay flesh
+    puts in the environment before Rerun loads: 0, so that the chunks Rerun's threads free go
+    back to the OS (with mimalloc's default, 1000 ms, a long recording's RSS grew by about
+    1.8 kB per frame); a value the user set wins."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MIMALLOC_")}
+    env["MIMALLOC_VERBOSE"] = "1"  # mimalloc prints its options when it starts
+    if user_value is not None:
+        env["MIMALLOC_PURGE_DELAY"] = user_value
+    root = Path(__file__).resolve().parents[1]
+    res = subprocess.run([sys.executable, "-c", "import flesh.record"], cwd=root, env=env,
+                         capture_output=True, text=True, timeout=120, check=True)
+    delays = re.findall(r"option 'purge_delay': (-?\d+)", res.stderr)
+    assert len(delays) >= 2, res.stderr[-2000:]  # Rerun's core and pyarrow each print theirs
+    assert set(delays) == {ALLOCATOR_ENV["MIMALLOC_PURGE_DELAY"] if user_value is None
+                           else user_value}
