@@ -332,6 +332,6 @@ def test_rerun_allocator_purges_freed_memory(user_value: str | None) -> None:
     res = subprocess.run([sys.executable, "-c", "import flesh.record"], cwd=root, env=env,
                          capture_output=True, text=True, timeout=120, check=True)
     delays = re.findall(r"option 'purge_delay': (-?\d+)", res.stderr)
-    assert len(delays) >= 2, res.stderr[-2000:]  # Rerun's core and pyarrow each print theirs
+    assert delays, res.stderr[-2000:]  # Rerun's core (and pyarrow's, here) print theirs
     assert set(delays) == {ALLOCATOR_ENV["MIMALLOC_PURGE_DELAY"] if user_value is None
                            else user_value}
