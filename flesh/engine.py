@@ -55,12 +55,13 @@ SKIN_QUALITY_EVERY = 10  # frames between measures of the tracked skin's quality
 # about what the skin's update does (a field evaluation per edge and per triangle); the
 # reports in between carry the last measure
 SKIN_KINDS = ("tracked", "marching_cubes")
-GC_EVERY_FRAMES = 60  # frames between full collections of cyclic garbage: a trimesh.Trimesh
-# holds references to itself (its visuals, its cache) and is freed only by Python's cycle
-# collector, which reaches the old generation a frame's skins are promoted to rarely; each
-# frame's skins (0.6 MB of arrays for the character) piled up there: glibc's bytes in use
-# grew by about 2 kB per frame over a 10-minute character run. A full collection took 0.3 s
-# on the loaded 2-core machine (about one character frame then): under 2 % of a run.
+GC_EVERY_FRAMES = 60  # frames between full collections of cyclic garbage while a frame's
+# skins are trimesh.Trimesh meshes (marching cubes): a Trimesh holds references to itself
+# (its visuals, its cache) and is freed only by Python's cycle collector, which reaches the
+# old generation a frame's skins are promoted to rarely; they piled up there (glibc's bytes
+# in use grew by about 2 kB per frame over a 10-minute character run, when tracked skins
+# were Trimesh meshes too; they are plain arrays now, freed at once). A full collection
+# takes ~70 ms once the character is loaded (0.3 s on the loaded machine).
 
 
 @dataclass
@@ -575,8 +576,8 @@ class Engine:
         self._report_step = self.step_count
         self.last_report, self.last_meshes = report, meshes
         self.frame += 1
-        if self.frame % GC_EVERY_FRAMES == 0:
-            gc.collect()  # the skins of earlier frames (see GC_EVERY_FRAMES)
+        if self.skin_kind != "tracked" and self.frame % GC_EVERY_FRAMES == 0:
+            gc.collect()  # the marching-cubes skins of earlier frames (see GC_EVERY_FRAMES)
         self.reset_frame_stats()
         return report
 
