@@ -23,6 +23,7 @@ import numpy as np
 from flesh.blending import BlendingGraph, build_graph
 from flesh.deform import anisotropic_shape_at, empty_table, phi_at
 from flesh.errors import SpecError
+from flesh.field_batch import make_work, part_fields_into
 from flesh.kernels import KERNEL_WIDTH
 from flesh.layout import (
     CULL_A,
@@ -138,10 +139,12 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel=0.5, max_cells=48):
     Returns:
         (geo, dims, cell_start, cell_items, sph): ``geo = [ox, oy, oz, inv_h]`` (origin in m,
         1/cell edge in 1/m), ``dims`` (3,) int64, CSR arrays listing primitive indices per cell
-        in increasing order, and ``sph`` (len(cell_items), CULL_WIDTH) per cell entry, a
-        bounding capsule of the primitive's support (``CULL_*`` columns: a segment ``A, B - A``
-        with ``1 / |B - A|^2``, 0 for a point, and the squared radius; a triangle's bounding
-        sphere as a point): the cheap test before a distance evaluation.
+        in increasing order (the cells within the support's bounding box whose bounding
+        sphere the capsule below reaches: elsewhere the primitive's field is 0), and ``sph``
+        (len(cell_items), CULL_WIDTH) per cell entry, a bounding capsule of the primitive's
+        support (``CULL_*`` columns: a segment ``A, B - A`` with ``1 / |B - A|^2``, 0 for a
+        point, and the squared radius; a triangle's bounding sphere as a point): the cheap
+        test before a distance evaluation.
     """
     P = prims.shape[0]
     lo = np.empty((P, 3))
@@ -201,6 +204,7 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel=0.5, max_cells=48):
         dims[a] = max(1, _cell_index(np.ceil((ghi[a] - glo[a]) / h), max_cells + 1))
     geo[0], geo[1], geo[2], geo[3] = glo[0], glo[1], glo[2], 1.0 / h
     ncell = dims[0] * dims[1] * dims[2]
+    cell_rad = 0.5 * math.sqrt(3.0) * h * (1.0 + 1e-9)  # a cell's bounding sphere
     counts = np.zeros(ncell + 1, dtype=np.int64)
     for pass_ in range(2):
         if pass_ == 1:
@@ -209,6 +213,7 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel=0.5, max_cells=48):
             items = np.empty(counts[ncell], dtype=np.int64)
             fill = counts[:-1].copy()
         for p in range(P):
+            cap = sph[p]
             i0 = _cell_index((lo[p, 0] - glo[0]) / h, dims[0])
             j0 = _cell_index((lo[p, 1] - glo[1]) / h, dims[1])
             k0 = _cell_index((lo[p, 2] - glo[2]) / h, dims[2])
@@ -218,6 +223,9 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel=0.5, max_cells=48):
             for i in range(i0, i1 + 1):
                 for j in range(j0, j1 + 1):
                     for k in range(k0, k1 + 1):
+                        if _misses_ball(glo[0] + (i + 0.5) * h, glo[1] + (j + 0.5) * h,
+                                        glo[2] + (k + 0.5) * h, cap, cell_rad):
+                            continue  # the capsule misses the cell's bounding sphere
                         c = (i * dims[1] + j) * dims[2] + k
                         if pass_ == 0:
                             counts[c + 1] += 1
@@ -232,14 +240,26 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel=0.5, max_cells=48):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _culled(px, py, pz, cap):
-    """True if P lies outside a cell entry's bounding capsule (a point for points and
-    triangles): squared distance to the segment ``A + t (B - A)``, t clamped to [0, 1]."""
+def _dist2_to_axis(px, py, pz, cap):
+    """Squared distance from P to a cell entry's capsule axis (a point for points and
+    triangles): the segment ``A + t (B - A)``, t clamped to [0, 1]."""
     wx, wy, wz = px - cap[CULL_A], py - cap[CULL_A + 1], pz - cap[CULL_A + 2]
     ux, uy, uz = cap[CULL_AB], cap[CULL_AB + 1], cap[CULL_AB + 2]
     t = min(max((wx * ux + wy * uy + wz * uz) * cap[CULL_INV_AB2], 0.0), 1.0)
     wx, wy, wz = wx - t * ux, wy - t * uy, wz - t * uz
-    return wx * wx + wy * wy + wz * wz >= cap[CULL_R2]
+    return wx * wx + wy * wy + wz * wz
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _culled(px, py, pz, cap):
+    """True if P lies outside a cell entry's bounding capsule (its field is 0 there)."""
+    return _dist2_to_axis(px, py, pz, cap) >= cap[CULL_R2]
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _misses_ball(px, py, pz, cap, rad):
+    """True if the ball of radius ``rad`` around P lies outside a bounding capsule."""
+    return math.sqrt(_dist2_to_axis(px, py, pz, cap)) >= math.sqrt(cap[CULL_R2]) + rad
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -511,8 +531,12 @@ def _group_sums_into(points, L, slot, gslot, D, c, vals, grads, dom):
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _part_field_into(points, F, out_f, out_g):
-    for m in range(points.shape[0]):
+def _part_fields_into(points, F, boxes, W, out_f, out_g):
+    """A part's field at many points: the batched evaluator (:mod:`flesh.field_batch`)
+    outside the deformation boxes (K, 6), :func:`part_field_at` inside them."""
+    lo, hi = part_fields_into(points, F, boxes, W, out_f, out_g)
+    for q in range(lo, hi):
+        m = W.order[q]
         out_f[m], out_g[m, 0], out_g[m, 1], out_g[m, 2] = part_field_at(
             points[m, 0], points[m, 1], points[m, 2], F)
 
@@ -798,7 +822,11 @@ class Layer:
         """One part's field and gradient at checked points (M, 3): ((M,), (M, 3))."""
         f = np.empty(len(pts))
         g = np.empty((len(pts), 3))
-        _part_field_into(pts, self.part_bundle(part, deformed), f, g)
+        F = self.part_bundle(part, deformed)
+        rows = F.deform.rows
+        boxes = rows[F.gslot[rows[:, DEF_GROUP].astype(np.int64)] >= 0, DEF_LO:DEF_HI + 3]
+        W = make_work(int(np.prod(F.layer.dims)), len(self.prims), len(F.adj), len(pts))
+        _part_fields_into(pts, F, np.ascontiguousarray(boxes), W, f, g)
         return f, g
 
     def part_bundle(self, part: int, deformed: bool = True) -> PartField:

@@ -27,6 +27,15 @@ CULL_INV_AB2 = 6  # 1 / |B - A|^2, 1/m^2 (0 for a sphere)
 CULL_R2 = 7  # squared radius of the capsule (support reach + grid margin), m^2
 CULL_WIDTH = 8
 
+# -- block scratch of the batched evaluator (flesh.field_batch): rows of FieldWork.block ---
+BLOCK = 64  # query points evaluated together (one vector loop per skeleton)
+BLK_X = 0  # 3 rows: the block's points, m
+BLK_SD = 3  # signed distance to the skeleton's nearest primitive, m
+BLK_G = 4  # 3 rows: its unit gradient
+BLK_V = 7  # the skeleton's kernel value F
+BLK_D = 8  # and derivative F', 1/m
+BLK_WIDTH = 9
+
 # -- contact deformation rows (section 3) ----------------------------------------------
 DEF_GROUP = 0  # deformed (owner) group of this layer
 DEF_KIND = 1  # PartnerKind
@@ -155,6 +164,37 @@ class PartField(NamedTuple):
     vals: np.ndarray
     grads: np.ndarray
     touched: np.ndarray
+
+
+class FieldWork(NamedTuple):
+    """Scratch of the batched part field (:func:`flesh.field_batch.part_fields_into`).
+
+    Attributes:
+        counts: (ncell + 3,) int64 bucket ends of the counting sort (cells, then the points
+            outside the grid, then those inside a deformation box).
+        order: (M,) int64 point indices sorted by bucket; cell: (M,) int64 bucket of each.
+        run0, run1, run_s: (P + 1,) int64 a cell's skeleton runs: entries [run0, run1) of
+            skeleton run_s.
+        lgroups: (g + 1,) int64 the part-local groups present in a cell, increasing.
+        cands: (g + 1,) int64 the neighbourhoods a cell can make non-zero (``-1 - a``: the
+            first all-zero one).
+        block: (BLK_WIDTH, BLOCK) per-point rows of the block (``BLK_*``).
+        sums: (g, 4, BLOCK) each local group's sum and gradient at the block's points.
+        acc, best: (4, BLOCK) a neighbourhood's sum and gradient, and the best so far.
+    """
+
+    counts: np.ndarray
+    order: np.ndarray
+    cell: np.ndarray
+    run0: np.ndarray
+    run1: np.ndarray
+    run_s: np.ndarray
+    lgroups: np.ndarray
+    cands: np.ndarray
+    block: np.ndarray
+    sums: np.ndarray
+    acc: np.ndarray
+    best: np.ndarray
 
 
 class RayArrays(NamedTuple):

@@ -11,6 +11,7 @@ FORBIDDEN = {
     "kernels": {"mujoco", "rerun", "skimage", "trimesh"},
     "skeletons": {"mujoco", "rerun", "skimage", "trimesh"},
     "field": {"mujoco", "rerun", "skimage", "trimesh"},
+    "field_batch": {"mujoco", "rerun", "skimage", "trimesh"},
     "blending": {"mujoco", "rerun", "skimage", "trimesh"},
     "contact": {"mujoco", "rerun"},
     "friction": {"mujoco", "rerun", "skimage", "trimesh"},

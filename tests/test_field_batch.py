@@ -1,0 +1,138 @@
+"""The batched part field (flesh.field_batch) against the per-point compiled evaluator.
+
+``Layer.part_field`` sorts the points by culling cell and evaluates blocks of them with
+branch-free vector loops; :func:`flesh.field.part_field_call` walks one point's cell with
+its capsule tests and branches. Both must give the same values and gradients, on every
+primitive kind and kernel family, across group boundaries and blending neighbourhoods, on
+the measure-zero points where the distance functions switch formula (a segment's axis, its
+end centres, a point skeleton's centre), outside the grid, and inside deformation boxes
+(which the batched path leaves to the per-point one).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flesh.blending import build_graph
+from flesh.contact import ContactSolver, Material
+from flesh.deform import DeformParams
+from flesh.field import Layer, _part_fields_into, part_field_call
+from flesh.field_batch import make_work
+from flesh.kernels import make_kernel
+from flesh.layout import DEF_GROUP, DEF_HI, DEF_LO
+from flesh.skeletons import make_skeleton
+
+BATCH_TOL = 1e-12  # the same formulas in the same order: equal up to the sign of zero
+C = 0.5
+POLY = make_kernel("poly", c=C, e=0.05, R=0.11)
+WYVILL = make_kernel("wyvill", c=C, e=0.04, R=0.1)
+
+
+def _mixed_layer():
+    """Every primitive kind, both kernel families, five groups in two parts."""
+    sk = [make_skeleton("p0", "point", [0.0, 0.0, 0.0], POLY),
+          make_skeleton("p1", "point", [0.06, 0.01, 0.0], WYVILL),
+          make_skeleton("s0", "segment", [[0.0, 0.08, 0.0], [0.12, 0.1, 0.03]], POLY,
+                        radii=[0.05, 0.035]),
+          make_skeleton("s1", "segment", [[0.1, 0.0, -0.04], [0.1, 0.0, 0.06]], WYVILL),
+          make_skeleton("c0", "curve", [[-0.1, 0.0, 0.0], [-0.1, 0.08, 0.02],
+                                        [-0.05, 0.12, 0.05], [0.0, 0.15, 0.05]], POLY),
+          make_skeleton("t0", "triangle", [[0.2, 0.0, 0.0], [0.3, 0.02, 0.0],
+                                           [0.25, 0.09, 0.02]], POLY),
+          make_skeleton("q0", "point", [0.26, 0.04, 0.07], POLY)]
+    graph = build_graph([s.name for s in sk],
+                        groups={"body": ["p0", "p1"], "arm": ["s0", "s1"], "tail": ["c0"],
+                                "plate": ["t0"], "knob": ["q0"]},
+                        blend=[("body", "arm"), ("arm", "tail"), ("plate", "knob")])
+    return Layer(sk, graph)
+
+
+def _special_points(layer):
+    """Points where prim_sdf switches formula or divides by a zero length."""
+    P = layer.prims
+    out = []
+    for row in P:
+        a = row[1:4]
+        out.append(a)  # a point's centre, a segment's first end centre, a triangle corner
+        if row[0] == 1:  # segment: its other end, its axis, beyond both ends on the axis
+            b = row[4:7]
+            out += [b, 0.5 * (a + b), 0.3 * a + 0.7 * b, a - 0.02 * (b - a), b + 0.03 * (b - a)]
+    return np.array(out)
+
+
+def _scalar(layer, pts, part, deformed=True):
+    F = layer.part_bundle(part, deformed)
+    r = np.array([part_field_call(p[0], p[1], p[2], F) for p in pts])
+    return r[:, 0], r[:, 1:]
+
+
+def _assert_equal(layer, pts, part, deformed=True):
+    f, g = layer.part_field(pts, part, deformed)
+    fo, go = _scalar(layer, pts, part, deformed)
+    assert np.all(np.isfinite(f)) and np.all(np.isfinite(g))
+    assert np.abs(f - fo).max() <= BATCH_TOL * max(np.abs(fo).max(), 1.0)
+    assert np.abs(g - go).max() <= BATCH_TOL * max(np.abs(go).max(), 1.0)
+    return f
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_batched_part_field_equals_the_per_point_evaluator(seed):
+    layer = _mixed_layer()
+    rng = np.random.default_rng(seed)
+    lo, hi = layer.part_bounds(0)
+    for p in layer.parts[1:]:
+        plo, phi_ = layer.part_bounds(p.index)
+        lo, hi = np.minimum(lo, plo), np.maximum(hi, phi_)
+    span = hi - lo
+    pts = np.vstack([rng.uniform(lo - 0.1 * span, hi + 0.1 * span, size=(3000, 3)),
+                     _special_points(layer)])
+    rng.shuffle(pts)
+    for part in range(len(layer.parts)):
+        f = _assert_equal(layer, pts, part)
+        assert (f > C).sum() > 50 and (f == 0.0).sum() > 50  # inside, and beyond the supports
+
+
+def test_batched_part_field_writes_every_output():
+    """Poisoned outputs: every point is written, whatever bucket it falls in."""
+    layer = _mixed_layer()
+    rng = np.random.default_rng(3)
+    pts = np.ascontiguousarray(rng.uniform(-0.4, 0.5, size=(2000, 3)))
+    F = layer.part_bundle(0)
+    W = make_work(int(np.prod(F.layer.dims)), len(layer.prims), len(F.adj), len(pts))
+    f = np.full(len(pts), np.nan)
+    g = np.full((len(pts), 3), np.nan)
+    _part_fields_into(pts, F, np.zeros((0, 6)), W, f, g)
+    fo, go = _scalar(layer, pts, 0)
+    assert np.array_equal(f, fo) and np.array_equal(g, go)
+
+
+@pytest.mark.parametrize("aniso", [False, True], ids=["iso", "aniso"])
+def test_batched_part_field_inside_deformation_boxes(aniso):
+    """Contact deformations: the points in a box take the per-point path, the others the
+    batched one; the whole field equals the per-point evaluator's, deformed and not."""
+    k = make_kernel("poly", c=C, e=0.05)
+    sk = [make_skeleton(f"a{i}", "point", [0.03 * i, 0, 0], k) for i in range(3)]
+    sk += [make_skeleton(f"b{i}", "segment", [[0.03 * i, 0.085, -0.02], [0.03 * i, 0.085, 0.02]],
+                         k) for i in range(3)]
+    layer = Layer(sk, build_graph([s.name for s in sk], groups={"a": ["a0", "a1", "a2"],
+                                                               "b": ["b0", "b1", "b2"]}))
+    params = DeformParams.from_fractions(C, c1=0.25 if aniso else 0.5, m=0.5, h=0.5,
+                                         anisotropic=aniso)
+    S = ContactSolver([layer], materials=[Material(1e4, 0.0, params)])
+    vel = np.zeros((layer.n_skeletons, 3))
+    vel[3:] = [0.0, -0.4, 0.1]
+    assert len(S.step([vel])) == 1
+    rows = layer.deform.rows
+    rng = np.random.default_rng(5)
+    pts = rng.uniform([-0.1, -0.1, -0.1], [0.2, 0.2, 0.1], size=(3000, 3))
+    for p in layer.parts:
+        box = rows[layer.group_part[rows[:, DEF_GROUP].astype(int)] == p.index]
+        inside = np.zeros(len(pts), dtype=bool)
+        for r in box:
+            inside |= np.all((pts >= r[DEF_LO:DEF_LO + 3]) & (pts <= r[DEF_HI:DEF_HI + 3]), 1)
+        assert 100 < inside.sum() < len(pts) - 100  # both paths are exercised
+        deformed = _assert_equal(layer, pts, p.index)
+        undeformed = _assert_equal(layer, pts, p.index, deformed=False)
+        assert np.abs(deformed - undeformed)[inside].max() > 1e-3  # the boxes deform
+        assert np.array_equal(deformed[~inside], undeformed[~inside])
