@@ -204,7 +204,7 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel=0.5, max_cells=48):
         dims[a] = max(1, _cell_index(np.ceil((ghi[a] - glo[a]) / h), max_cells + 1))
     geo[0], geo[1], geo[2], geo[3] = glo[0], glo[1], glo[2], 1.0 / h
     ncell = dims[0] * dims[1] * dims[2]
-    cell_rad = 0.5 * math.sqrt(3.0) * h * (1.0 + 1e-9)  # a cell's bounding sphere
+    cell_rad = 0.5 * math.sqrt(3.0) * h * (1.0 + 1e-9)  # a cell's bounding sphere (+ slack)
     counts = np.zeros(ncell + 1, dtype=np.int64)
     for pass_ in range(2):
         if pass_ == 1:
@@ -214,6 +214,7 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel=0.5, max_cells=48):
             fill = counts[:-1].copy()
         for p in range(P):
             cap = sph[p]
+            lim2 = (math.sqrt(cap[CULL_R2]) + cell_rad) ** 2
             i0 = _cell_index((lo[p, 0] - glo[0]) / h, dims[0])
             j0 = _cell_index((lo[p, 1] - glo[1]) / h, dims[1])
             k0 = _cell_index((lo[p, 2] - glo[2]) / h, dims[2])
@@ -223,8 +224,8 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel=0.5, max_cells=48):
             for i in range(i0, i1 + 1):
                 for j in range(j0, j1 + 1):
                     for k in range(k0, k1 + 1):
-                        if _misses_ball(glo[0] + (i + 0.5) * h, glo[1] + (j + 0.5) * h,
-                                        glo[2] + (k + 0.5) * h, cap, cell_rad):
+                        if _dist2_to_axis(glo[0] + (i + 0.5) * h, glo[1] + (j + 0.5) * h,
+                                          glo[2] + (k + 0.5) * h, cap) >= lim2:
                             continue  # the capsule misses the cell's bounding sphere
                         c = (i * dims[1] + j) * dims[2] + k
                         if pass_ == 0:
@@ -254,12 +255,6 @@ def _dist2_to_axis(px, py, pz, cap):
 def _culled(px, py, pz, cap):
     """True if P lies outside a cell entry's bounding capsule (its field is 0 there)."""
     return _dist2_to_axis(px, py, pz, cap) >= cap[CULL_R2]
-
-
-@nb.njit(cache=True, inline="always", error_model="numpy")
-def _misses_ball(px, py, pz, cap, rad):
-    """True if the ball of radius ``rad`` around P lies outside a bounding capsule."""
-    return math.sqrt(_dist2_to_axis(px, py, pz, cap)) >= math.sqrt(cap[CULL_R2]) + rad
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
