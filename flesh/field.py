@@ -528,11 +528,12 @@ def _group_sums_into(points, L, slot, gslot, D, c, vals, grads, dom):
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
 def _part_fields_into(points, F, boxes, W, out_f, out_g):
     """A part's field at many points: the batched evaluator (:mod:`flesh.field_batch`)
-    outside the deformation boxes (K, 6), :func:`part_field_at` inside them."""
-    lo, hi = part_fields_into(points, F, boxes, W, out_f, out_g)
+    outside the deformation boxes (K, 6), the per-point one inside them (called, not
+    inlined: a second copy of part_field_at tripled this kernel's compilation)."""
+    lo, hi = part_fields_into(points, F.layer, F.slot, F.adj, boxes, W, out_f, out_g)
     for q in range(lo, hi):
         m = W.order[q]
-        out_f[m], out_g[m, 0], out_g[m, 1], out_g[m, 2] = part_field_at(
+        out_f[m], out_g[m, 0], out_g[m, 1], out_g[m, 2] = part_field_call(
             points[m, 0], points[m, 1], points[m, 2], F)
 
 

@@ -26,7 +26,7 @@ import numba as nb
 import numpy as np
 
 from flesh.layout import BLK_D, BLK_G, BLK_SD, BLK_V, BLK_WIDTH, BLK_X, BLOCK, FieldWork
-from flesh.skeletons import _any_perpendicular, prim_sdf
+from flesh.skeletons import _any_perpendicular, closest_point_on_triangle
 
 _NB = dict(cache=True, _nrt=False, error_model="numpy")
 _NBI = dict(cache=True, inline="always", error_model="numpy")
@@ -43,7 +43,7 @@ def make_work(n_cells: int, n_prims: int, n_groups: int, n_points: int) -> Field
                      np.zeros((4, BLOCK)), np.zeros((4, BLOCK)))
 
 
-@nb.njit(**_NBI)
+@nb.njit(**_NB)
 def _in_boxes(px, py, pz, boxes):
     for r in range(boxes.shape[0]):
         if (boxes[r, 0] <= px <= boxes[r, 3] and boxes[r, 1] <= py <= boxes[r, 4]
@@ -52,7 +52,7 @@ def _in_boxes(px, py, pz, boxes):
     return False
 
 
-@nb.njit(**_NBI)
+@nb.njit(**_NB)
 def sort_by_cell(points, geo, dims, boxes, counts, order, cell):
     """Counting sort of the points by the cell :func:`flesh.field.eval_point` reads.
 
@@ -145,13 +145,20 @@ def _point_min(prim, blk, n):
 
 
 @nb.njit(**_NBI)
-def _other_min(prim, blk, n):
-    """Any other primitive (triangles): the per-point distance, as :func:`_segment_min`."""
+def _triangle_min(prim, blk, n):
+    """:func:`flesh.skeletons.prim_sdf` of a triangle (its own lines, not the inlined
+    prim_sdf: less code to compile), per point, as :func:`_segment_min`."""
     for k in range(n):
-        r = prim_sdf(prim, blk[BLK_X, k], blk[BLK_X + 1, k], blk[BLK_X + 2, k])
-        if r[0] < blk[BLK_SD, k]:
-            blk[BLK_SD, k] = r[0]
-            blk[BLK_G, k], blk[BLK_G + 1, k], blk[BLK_G + 2, k] = r[1], r[2], r[3]
+        px, py, pz = blk[BLK_X, k], blk[BLK_X + 1, k], blk[BLK_X + 2, k]
+        qx, qy, qz = closest_point_on_triangle(px, py, pz, prim[1], prim[2], prim[3], prim[4],
+                                               prim[5], prim[6], prim[7], prim[8], prim[9])
+        dx, dy, dz = px - qx, py - qy, pz - qz
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        inv = 1.0 / d if d > 0.0 else 0.0
+        sd = d - prim[10] if d > 0.0 else -prim[10]
+        if sd < blk[BLK_SD, k]:
+            blk[BLK_SD, k] = sd
+            blk[BLK_G, k], blk[BLK_G + 1, k], blk[BLK_G + 2, k] = dx * inv, dy * inv, dz * inv
 
 
 @nb.njit(**_NBI)
@@ -232,7 +239,7 @@ def block_sums(L, slot, W, nr, ng, n):
             elif prim[0] == 0.0:
                 _point_min(prim, blk, n)
             else:
-                _other_min(prim, blk, n)
+                _triangle_min(prim, blk, n)
         if L.kern[s, 0] == 0.0:
             _poly_block(L.kern[s], L.eps[s], blk, n)
         else:
@@ -278,7 +285,7 @@ def block_blend(adj, W, ng, nc, n):
             B[3, k] = S[3, k] if take else B[3, k]
 
 
-@nb.njit(**_NBI)
+@nb.njit(**_NB)
 def _insert_sorted(lst, n, v):
     """Insert v into the increasing list lst[:n] unless present; returns the new length."""
     i = 0
@@ -292,7 +299,7 @@ def _insert_sorted(lst, n, v):
     return n + 1
 
 
-@nb.njit(**_NBI)
+@nb.njit(**_NB)
 def cell_lists(L, slot, adj, t0, t1, W):
     """A cell's skeleton runs (entries [t0, t1) with ``slot >= 0``; a skeleton's entries are
     adjacent), its part-local groups and the candidate neighbourhoods: every a that one of
@@ -323,11 +330,10 @@ def cell_lists(L, slot, adj, t0, t1, W):
     return nr, ng, nc
 
 
-@nb.njit(**_NBI)
-def _cell_fields(points, F, idx, t0, t1, W, out_f, out_g):
+@nb.njit(**_NB)
+def _cell_fields(points, L, slot, adj, idx, t0, t1, W, out_f, out_g):
     """The part field at the points ``idx`` of one cell (entries [t0, t1)), block by block."""
-    L = F.layer
-    nr, ng, nc = cell_lists(L, F.slot, F.adj, t0, t1, W)
+    nr, ng, nc = cell_lists(L, slot, adj, t0, t1, W)
     blk, B = W.block, W.best
     for q0 in range(0, idx.shape[0], BLOCK):
         n = min(BLOCK, idx.shape[0] - q0)
@@ -335,31 +341,32 @@ def _cell_fields(points, F, idx, t0, t1, W, out_f, out_g):
             m = idx[q0 + k]
             blk[BLK_X, k], blk[BLK_X + 1, k], blk[BLK_X + 2, k] = (points[m, 0], points[m, 1],
                                                                    points[m, 2])
-        block_sums(L, F.slot, W, nr, ng, n)
-        block_blend(F.adj, W, ng, nc, n)
+        block_sums(L, slot, W, nr, ng, n)
+        block_blend(adj, W, ng, nc, n)
         for k in range(n):
             m = idx[q0 + k]
             out_f[m] = B[0, k]
             out_g[m, 0], out_g[m, 1], out_g[m, 2] = B[1, k], B[2, k], B[3, k]
 
 
-@nb.njit(**_NBI)
-def part_fields_into(points, F, boxes, W, out_f, out_g):
-    """The undeformed part field (:class:`~flesh.layout.PartField` F) at every point outside
-    the deformation ``boxes`` (K, 6) into ``out_f`` (M,), ``out_g`` (M, 3).
+@nb.njit(**_NB)
+def part_fields_into(points, L, slot, adj, boxes, W, out_f, out_g):
+    """The undeformed field of a part (layer arrays L, skeleton slots ``slot``, closed
+    adjacency ``adj``: the fields of a :class:`~flesh.layout.PartField`) at every point
+    outside the deformation ``boxes`` (K, 6), into ``out_f`` (M,), ``out_g`` (M, 3). Takes
+    the arrays, not the bundle: its nested deformation tables cost compilation here.
 
     Returns:
         (lo, hi): the points inside a box are ``W.order[lo:hi]``, left for the caller.
     """
-    L = F.layer
     sort_by_cell(points, L.geo, L.dims, boxes, W.counts, W.order, W.cell)
     ncell = L.dims[0] * L.dims[1] * L.dims[2]
     lo = 0
     for c in range(ncell + 1):
         hi = W.counts[c]
         if c < ncell and hi > lo:
-            _cell_fields(points, F, W.order[lo:hi], L.cell_start[c], L.cell_start[c + 1], W,
-                         out_f, out_g)
+            _cell_fields(points, L, slot, adj, W.order[lo:hi], L.cell_start[c],
+                         L.cell_start[c + 1], W, out_f, out_g)
         elif c == ncell:
             for m in W.order[lo:hi]:  # outside the grid: no skeleton reaches them
                 out_f[m] = 0.0
