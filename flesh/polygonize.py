@@ -360,12 +360,18 @@ def _band_fill(side, sub, c, vol, mask):
                                 mask[i + 1, j + 1, k + 1] = True
 
 
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _band_eval(side, sub, origin, h, F, vol, mark):
-    """Evaluate ``float32(f - c)`` of the part (deformed, :func:`flesh.field.part_field_at`)
-    at every corner of the active sub-blocks, once each. Returns the number of points."""
-    c = F.c
+@nb.njit(cache=True, error_model="numpy")
+def _band_points(side, sub, mark):
+    """The grid indices (M, 3) int64 of every corner of the active sub-blocks (``side == 0``),
+    once each (``mark``: the grid's shape, bool, zeroed; set where a corner was taken)."""
     na, nb_, nd = side.shape
+    n_active = 0
+    for bi in range(na):
+        for bj in range(nb_):
+            for bk in range(nd):
+                if side[bi, bj, bk] == 0:
+                    n_active += 1
+    out = np.empty((n_active * (sub + 1) ** 3, 3), dtype=np.int64)
     M = 0
     for bi in range(na):
         for bj in range(nb_):
@@ -373,18 +379,15 @@ def _band_eval(side, sub, origin, h, F, vol, mark):
                 if side[bi, bj, bk] != 0:
                     continue
                 for i in range(bi * sub, bi * sub + sub + 1):
-                    px = float(i) * h + origin[0]
                     for j in range(bj * sub, bj * sub + sub + 1):
-                        py = float(j) * h + origin[1]
                         for k in range(bk * sub, bk * sub + sub + 1):
-                            if mark[i, j, k]:
-                                continue
-                            mark[i, j, k] = True
-                            pz = float(k) * h + origin[2]
-                            f = part_field_at(px, py, pz, F)[0]
-                            vol[i, j, k] = np.float32(f - c)
-                            M += 1
-    return M
+                            if not mark[i, j, k]:
+                                mark[i, j, k] = True
+                                out[M, 0] = i
+                                out[M, 1] = j
+                                out[M, 2] = k
+                                M += 1
+    return out[:M]
 
 
 @nb.njit(cache=True)
@@ -439,23 +442,12 @@ def _compact_mesh(verts, faces, origin, h):
     return out_v, out_f
 
 
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _normals_into(points, F, out_n):
-    """Normals ``-grad f / |grad f|`` of a part at points (M, 3), the deformed gradient of
-    :func:`flesh.field.part_field_at`."""
-    for m in range(points.shape[0]):
-        _, gx, gy, gz = part_field_at(points[m, 0], points[m, 1], points[m, 2], F)
-        nrm = max(math.sqrt(gx * gx + gy * gy + gz * gz), 1e-300)
-        out_n[m, 0] = -gx / nrm
-        out_n[m, 1] = -gy / nrm
-        out_n[m, 2] = -gz / nrm
-
-
 def _normals(layer: Layer, v: np.ndarray, part: int) -> np.ndarray:
-    """Normals ``-grad f / |grad f|`` of a part at world points (M, 3) (analytic gradient)."""
-    n = np.empty((len(v), 3))
-    _normals_into(np.ascontiguousarray(v, dtype=float), layer.part_bundle(part), n)
-    return n
+    """Normals ``-grad f / |grad f|`` of a part at world points (M, 3): the deformed analytic
+    gradient, through the batched field (:meth:`Layer.part_field`)."""
+    _, g = layer.part_field(np.ascontiguousarray(v, dtype=float), part)
+    nrm = np.maximum(np.sqrt(g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1] + g[:, 2] * g[:, 2]), 1e-300)
+    return -g / nrm[:, None]
 
 
 def _check_resolution(resolution) -> int:
@@ -533,7 +525,7 @@ def skin_part(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     distance d at the centre is 1-Lipschitz, F decreasing), the group sums and section 5.1's
     blended max are monotone in these, so a box whose range lies strictly on one side of c
     cannot straddle it. Only the corners of cells in undecided boxes are evaluated, compiled
-    on the deformed field (:func:`_band_eval`, the same values as ``layer.field``); marching
+    on the deformed field (:meth:`Layer.part_field`, batched, as ``layer.field``); marching
     cubes runs once with a cell mask of them, and skipped points get a value of the right
     sign. The mesh is *identical* to :func:`full_grid_skin`'s (tested). With contact
     deformations (section 3) the bound holds outside their boxes: boxes meeting one are
@@ -578,8 +570,12 @@ def skin_part(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     vol = np.empty(shape, dtype=np.float32)
     mask = np.zeros(shape, dtype=np.bool_)
     _band_fill(side, int(sub), float(c), vol, mask)
-    npts = _band_eval(side, int(sub), origin, float(h), layer.part_bundle(p.index), vol,
-                      np.zeros(shape, dtype=np.bool_))
+    # the band's corners through the batched field (the same values as layer.field: the
+    # points are origin + i h, as the full grid's lattice)
+    idx = _band_points(side, int(sub), np.zeros(shape, dtype=np.bool_))
+    f, _ = layer.part_field(np.asarray(origin, float) + idx * float(h), p.index)
+    vol[idx[:, 0], idx[:, 1], idx[:, 2]] = (f - c).astype(np.float32)
+    npts = len(idx)
     if stats is not None:
         stats["evaluated_points"] = int(npts)
     return _mesh_from_volume(layer, p.index, vol, origin, h, mask)
