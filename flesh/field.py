@@ -538,6 +538,19 @@ def _part_fields_into(points, F, boxes, W, out_f, out_g):
             points[m, 0], points[m, 1], points[m, 2], F)
 
 
+def bundle_field(F, pts: np.ndarray):
+    """The field and gradient of a :class:`~flesh.layout.PartField` (a part's, or a tracked
+    skin's sheet's) at checked points (M, 3), batched (:mod:`flesh.field_batch`):
+    ((M,), (M, 3))."""
+    f = np.empty(len(pts))
+    g = np.empty((len(pts), 3))
+    rows = F.deform.rows
+    boxes = rows[F.gslot[rows[:, DEF_GROUP].astype(np.int64)] >= 0, DEF_LO:DEF_HI + 3]
+    W = make_work(int(np.prod(F.layer.dims)), len(F.layer.prims), len(F.adj), len(pts))
+    _part_fields_into(pts, F, np.ascontiguousarray(boxes), W, f, g)
+    return f, g
+
+
 def check_points(points, name: str = "points") -> np.ndarray:
     """Validate query points: (M, 3) finite floats. Returns a C-contiguous float64 array."""
     p = np.asarray(points, dtype=float)
@@ -817,14 +830,7 @@ class Layer:
 
     def part_field(self, pts: np.ndarray, part: int, deformed: bool = True):
         """One part's field and gradient at checked points (M, 3): ((M,), (M, 3))."""
-        f = np.empty(len(pts))
-        g = np.empty((len(pts), 3))
-        F = self.part_bundle(part, deformed)
-        rows = F.deform.rows
-        boxes = rows[F.gslot[rows[:, DEF_GROUP].astype(np.int64)] >= 0, DEF_LO:DEF_HI + 3]
-        W = make_work(int(np.prod(F.layer.dims)), len(self.prims), len(F.adj), len(pts))
-        _part_fields_into(pts, F, np.ascontiguousarray(boxes), W, f, g)
-        return f, g
+        return bundle_field(self.part_bundle(part, deformed), pts)
 
     def part_bundle(self, part: int, deformed: bool = True) -> PartField:
         """The :class:`~flesh.layout.PartField` of one part at the current state, for

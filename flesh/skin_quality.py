@@ -16,13 +16,11 @@ Must not import mujoco or rerun.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-import numba as nb
 import numpy as np
 
-from flesh.field import Layer, part_field_call
+from flesh.field import Layer, bundle_field
 from flesh.polygonize import sheet_bundle
 from flesh.sheets import bridge_faces, edges
 
@@ -91,15 +89,16 @@ def deviation(layer: Layer, part: int, points: np.ndarray, thickness: np.ndarray
         (M,) ``|f - c| / |grad f| / thickness`` (inf where grad f vanishes off the surface).
     """
     pts = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
-    th = np.ascontiguousarray(np.broadcast_to(thickness, (len(pts),)), dtype=float)
-    out = np.empty(len(pts))
+    th = np.broadcast_to(np.asarray(thickness, dtype=float), (len(pts),))
     if sheet is None:
-        _deviations_into(pts, th, np.arange(len(pts)), sheet_bundle(layer, part), out)
-        return out
+        return _relative_distances(sheet_bundle(layer, part), pts, th)
+    out = np.empty(len(pts))
     for k in np.unique(sheet):
-        _deviations_into(pts, th, np.flatnonzero(sheet == k),
-                         sheet_bundle(layer, part, sheet_drops[k],
-                                      None if sheet_cuts is None else sheet_cuts[k]), out)
+        at = np.flatnonzero(sheet == k)
+        out[at] = _relative_distances(
+            sheet_bundle(layer, part, sheet_drops[k],
+                         None if sheet_cuts is None else sheet_cuts[k]),
+            np.ascontiguousarray(pts[at]), th[at])
     return out
 
 
@@ -147,11 +146,15 @@ def measure(layer: Layer, part: int, vertices: np.ndarray, faces: np.ndarray,
                                 None if sheet_cuts is None else sheet_cuts[k]),
                    np.flatnonzero(es == k),
                    np.flatnonzero(fs == k)) for k in np.unique(vertex_sheet)]
-    v, E, f = (np.ascontiguousarray(a) for a in (v, np.asarray(E, dtype=np.int64), f))
-    e_v = np.ascontiguousarray(e_v, dtype=float)
+    E = np.asarray(E, dtype=np.int64)
+    e_v = np.asarray(e_v, dtype=float)
     mid = cen = 0.0
     for F, ie, it in sheets:  # NaN (or inf) wins, as in an array's max
-        m, c = _worst_midpoint(v, E, ie, e_v, F), _worst_centroid(v, f, it, e_v, F)
+        a, b = E[ie, 0], E[ie, 1]
+        m = _worst(_relative_distances(F, 0.5 * (v[a] + v[b]), np.minimum(e_v[a], e_v[b])))
+        a, b, d = f[it, 0], f[it, 1], f[it, 2]
+        c = _worst(_relative_distances(F, (v[a] + v[b] + v[d]) / 3.0,
+                                       np.minimum(e_v[a], np.minimum(e_v[b], e_v[d]))))
         mid = m if not m <= mid else mid
         cen = c if not c <= cen else cen
     groups = layer.skel_group[vertex_skeleton]
@@ -159,48 +162,18 @@ def measure(layer: Layer, part: int, vertices: np.ndarray, faces: np.ndarray,
                        int(bridge_faces(f, groups, layer.graph.adjacency).sum()))
 
 
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _relative_distance(px, py, pz, thickness, F):
-    """``|f - c| / |grad f| / thickness`` at one point (inf where grad f vanishes off the
-    surface): the one evaluation :func:`deviation` and :func:`measure` share."""
-    fv, gx, gy, gz = part_field_call(px, py, pz, F)
-    gn = math.sqrt(gx * gx + gy * gy + gz * gz)
-    d = abs(fv - F.c)
-    return (d / gn if gn > 0.0 else (0.0 if d == 0.0 else math.inf)) / thickness
+def _relative_distances(F, pts: np.ndarray, thickness: np.ndarray) -> np.ndarray:
+    """``|f - c| / |grad f| / thickness`` at points (M, 3) of the field bundle ``F`` (inf
+    where grad f vanishes off the surface), through the batched field: the one evaluation
+    :func:`deviation` and :func:`measure` share."""
+    fv, g = bundle_field(F, np.ascontiguousarray(pts, dtype=float))
+    gn = np.sqrt(g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1] + g[:, 2] * g[:, 2])
+    d = np.abs(fv - F.c)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(gn > 0.0, d / gn, np.where(d == 0.0, 0.0, np.inf))
+    return r / thickness
 
 
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _deviations_into(pts, thickness, idx, F, out):
-    """``out[idx]`` <- :func:`_relative_distance` at ``pts[idx]`` (:func:`deviation`)."""
-    for t in range(idx.shape[0]):
-        m = idx[t]
-        out[m] = _relative_distance(pts[m, 0], pts[m, 1], pts[m, 2], thickness[m], F)
-
-
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _worst_midpoint(v, E, idx, e_v, F):
-    """The largest :func:`_relative_distance` at the midpoints of edges ``E[idx]``, in the
-    thickness of the thinner end's skeleton (0 for none)."""
-    worst = 0.0
-    for t in range(idx.shape[0]):
-        a, b = E[idx[t], 0], E[idx[t], 1]
-        r = _relative_distance(0.5 * (v[a, 0] + v[b, 0]), 0.5 * (v[a, 1] + v[b, 1]),
-                               0.5 * (v[a, 2] + v[b, 2]), min(e_v[a], e_v[b]), F)
-        if not r <= worst:  # NaN or inf too
-            worst = r
-    return worst
-
-
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _worst_centroid(v, f, idx, e_v, F):
-    """The same at the centroids of triangles ``f[idx]`` (the thinnest corner's thickness)."""
-    worst = 0.0
-    for t in range(idx.shape[0]):
-        a, b, c = f[idx[t], 0], f[idx[t], 1], f[idx[t], 2]
-        r = _relative_distance((v[a, 0] + v[b, 0] + v[c, 0]) / 3.0,
-                               (v[a, 1] + v[b, 1] + v[c, 1]) / 3.0,
-                               (v[a, 2] + v[b, 2] + v[c, 2]) / 3.0,
-                               min(e_v[a], min(e_v[b], e_v[c])), F)
-        if not r <= worst:
-            worst = r
-    return worst
+def _worst(r: np.ndarray) -> float:
+    """The largest of ``r`` (0 for none), NaN if any is NaN (a NaN state must show)."""
+    return float(np.max(r)) if len(r) else 0.0
