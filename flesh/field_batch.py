@@ -14,7 +14,7 @@ The values are those of :func:`~flesh.field.part_field_at` bit for bit up to the
 zero: the same formulas in the same order; a capsule the point lies outside, which the
 per-point path skips, gives an exact 0 here (its support does not reach the point); groups
 and neighbourhoods absent from a cell add exact zeros there. Points inside a deformation
-box are left to the per-point path (:func:`flesh.field.part_fields`), which applies the
+box are left to the per-point path (:func:`flesh.field.part_field_call`), which applies the
 deformations (section 3).
 """
 

@@ -6,7 +6,6 @@ import sys
 import numpy as np
 import pytest
 
-from flesh.field import Layer
 from flesh.scene import bundled_scenes, load_scene
 from flesh.sim import Simulation
 
@@ -20,15 +19,22 @@ def test_there_are_scenes_for_every_application():
 
 @pytest.mark.parametrize("name", SCENES)
 def test_bundled_scene_runs_a_few_frames(name, monkeypatch):
-    """... and every production path evaluates the (deformed) field in compiled kernels:
-    the Python-level per-point API (Layer.field, Layer.part_field) is never called while
-    frames run (the rest meshes are built with it, before)."""
+    """... and no production path falls back to NumPy for the field while frames run: the
+    package's NumPy evaluations of kernels and skeleton distances (``kernels.evaluate``,
+    which ``Kernel.value`` and ``derivative`` use, and ``skeletons.skeleton_distance``) are
+    never called; every field value comes from the compiled kernels (``Layer.field`` is the
+    batched compiled one, :mod:`flesh.field_batch`)."""
+    import flesh.kernels
+    import flesh.polygonize
+    import flesh.skeletons
+
     sim = Simulation(load_scene(name), resolution=16)
     calls = []
-    for meth in ("field", "part_field"):
-        orig = getattr(Layer, meth)
-        monkeypatch.setattr(Layer, meth, lambda self, *a, _o=orig, _m=meth, **k:
-                            calls.append(_m) or _o(self, *a, **k))
+    for mod, fn in ((flesh.kernels, "evaluate"), (flesh.polygonize, "evaluate"),
+                    (flesh.skeletons, "skeleton_distance")):
+        orig = getattr(mod, fn)
+        monkeypatch.setattr(mod, fn, lambda *a, _o=orig, _m=fn, **k:
+                            calls.append(_m) or _o(*a, **k))
     for _ in range(3):
         report = sim.render_frame()
     assert calls == []
