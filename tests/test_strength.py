@@ -178,3 +178,27 @@ def test_volume_controller_gains_are_section_4_2():
     assert np.allclose(layer.eps, want)
     # a larger volume shrinks (eps < 0), a smaller grows
     assert eps1[0] < 0 < eps1[1]
+
+
+def test_narrow_band_bounds_respect_the_blending_graph():
+    """Two coincident balls in groups a and b that share no blending neighbourhood (a - c - d
+    - b, with c and d far away) are one ball, the max of the two (section 5.1), not their
+    sum. The narrow band's interval bounds must bound that max: a lower bound summing both
+    groups calls boxes on the surface "inside", and the mesh loses them (a planted bug that
+    the rest of the suite let through: 2292 faces instead of 2400 at 64 cells). The
+    narrow-band mesh must be the full grid's, vertex for vertex."""
+    from flesh.polygonize import full_grid_skin
+
+    k = make_kernel(e=0.05)
+    sk = [make_skeleton("a", "point", [0.0, 0.0, 0.0], k),
+          make_skeleton("b", "point", [0.0, 0.0, 0.0], k),
+          make_skeleton("c", "point", [0.5, 0.0, 0.0], k),
+          make_skeleton("d", "point", [0.5, 0.5, 0.0], k)]
+    g = build_graph(list("abcd"), groups={n: [n] for n in "abcd"},
+                    blend=[("a", "c"), ("c", "d"), ("d", "b")])
+    layer = Layer(sk, g)
+    assert len(layer.parts) == 1
+    band, full = skin_part(layer, 0, 64), full_grid_skin(layer, 0, 64)
+    assert len(full.faces) > 1000
+    np.testing.assert_array_equal(band.faces, full.faces)
+    np.testing.assert_array_equal(band.vertices, full.vertices)

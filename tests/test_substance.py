@@ -81,6 +81,23 @@ def test_connect_distance_is_where_two_particles_blend():
         assert (v[0] >= L.c) == inside
 
 
+
+def test_two_particles_are_one_piece_exactly_while_their_midpoint_is_inside():
+    """Two particles of one group: the surface {f >= c} is connected exactly while the
+    field at their midpoint (its minimum on the segment joining them) reaches c, i.e. up to
+    the connect distance d. Just past it (1.03 d: the midpoint's field is below c but well
+    above c / 2) the substance must see two pieces, and split them."""
+    L = _layer(np.array([[0.0, 0, 0], [1.0, 0, 0]]), {"g": [0, 1]})
+    d = connect_distance(L.skeletons[0].kernel)
+    for dist, pieces in ((0.97 * d, 1), (1.03 * d, 2)):
+        _move(L, [[0, 0, 0], [dist, 0, 0]])
+        v, _ = L.field([[dist / 2, 0, 0]])
+        assert (v[0] >= L.c) == (pieces == 1) and v[0] > 0.75 * L.c
+        sub = Substance(L, _params())
+        assert len(sub.components(L, 0)) == pieces
+        assert sub.separate(L) == pieces - 1 and sub.n_components(L) == pieces
+
+
 # -- separation and fusion -----------------------------------------------------------------
 def _stretched_piece():
     pos = _grid((6, 2, 2), (0, 0, 0))
