@@ -19,6 +19,7 @@ from flesh.cli import main
 from flesh.record import read_rrd
 
 FRAMES = 3
+FLOOR = "ball/visual_geometries/world/floor"  # a static entity of the ball scene
 WAIT = 60.0  # s: the server starts and the stream arrives well within this on a loaded machine
 
 
@@ -71,8 +72,11 @@ def test_connect_streams_the_skins_to_a_server_beside_the_file(tmp_path, capsys)
         assert main(["run", "ball", "--frames", str(FRAMES), "--connect", f"127.0.0.1:{port}",
                      "--out", str(out), "--no-progress"]) == 0
         assert f"streaming to rerun+http://127.0.0.1:{port}/proxy" in capsys.readouterr().err
-        _wait(lambda: received.exists() and len(_skin_positions(received)) == FRAMES,
-              "the skins of every frame at the server")
+        # the server writes what it received in its own order: wait for the static floor
+        # too (under load it came after the last skin, and a kill before it lost it)
+        _wait(lambda: received.exists() and len(_skin_positions(received)) == FRAMES
+              and FLOOR in read_rrd(received), "the skins of every frame and the floor at the "
+              "server")
     finally:
         os.killpg(server.pid, signal.SIGTERM)
         server.wait(timeout=30)
@@ -81,7 +85,7 @@ def test_connect_streams_the_skins_to_a_server_beside_the_file(tmp_path, capsys)
     assert sorted(got) == sorted(want) == list(range(FRAMES))
     for k in want:  # the same stream as the file: the same skin at every frame
         assert np.array_equal(got[k], want[k]) and len(got[k]) > 100
-    assert "ball/visual_geometries/world/floor" in read_rrd(received)
+    assert FLOOR in read_rrd(received)
 
 
 def test_spawn_without_a_display_says_so_and_exits_2(tmp_path, monkeypatch, capsys):
