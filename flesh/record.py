@@ -156,7 +156,10 @@ frames a chunk). What the batcher holds is flat; 8 MiB raised the level by about
 
 TF_BUFFER_FRAMES = 300
 """Frames of the moving links' transforms sent as one chunk (``send_columns`` bypasses the
-batcher: one call a frame was one chunk, and one footer entry, a frame); 1 for live sinks."""
+batcher: one call a frame was one chunk, and one footer entry, a frame); 1 for live sinks.
+The plots' scalars are buffered as many frames and sent as one column per series: a
+``log`` call per series and frame cost about 70 us each (0.9 ms a frame for the
+character's 13 series)."""
 
 _BATCHER_ENV = {"flush_tick": "RERUN_FLUSH_TICK_SECS", "flush_num_bytes": "RERUN_FLUSH_NUM_BYTES",
                 "flush_num_rows": "RERUN_FLUSH_NUM_ROWS"}
@@ -332,6 +335,8 @@ class Recorder:
         self._time: tuple[int, float] | None = None
         self._tf_frames = 1
         self._tf_rows: list[tuple[int, float, np.ndarray, np.ndarray]] = []
+        self._scalar_rows: dict[tuple[str, ...], list[tuple[int, float, float]]] = {}
+        self._scalar_frames = 0  # frames with scalars buffered in _scalar_rows
         self._tf_links: tuple[str, list[str], list[str]] | None = None  # entity, parents, children
         self._wrenches_idle = False  # the last wrenches logged were all zero
         if not enabled:
@@ -403,6 +408,7 @@ class Recorder:
         """Send everything logged so far to the file and the viewers (the stream stays open)."""
         if self._rec is not None:
             self._send_transforms()
+            self._send_scalars()
             self._rec.flush()
 
     def close(self) -> None:
@@ -411,6 +417,7 @@ class Recorder:
             return
         try:
             self._send_transforms()
+            self._send_scalars()
         finally:
             rec, self._rec = self._rec, None
             try:
@@ -955,14 +962,35 @@ class Recorder:
             if parts[0] not in self._plot_groups:
                 self._plot_groups.append(parts[0])
                 new_group = True
-            path = ["plots", *parts]
             key = "/".join(parts)
             if key not in self._series_named:
                 self._series_named.add(key)
-                self._rec.log(path, rr.SeriesLines(names=key), static=True)
-            self._rec.log(path, rr.Scalars(x))
+                self._rec.log(["plots", *parts], rr.SeriesLines(names=key), static=True)
+            if self._time is None:  # no frame yet: on Rerun's own log timelines
+                self._rec.log(["plots", *parts], rr.Scalars(x))
+            else:
+                self._scalar_rows.setdefault(tuple(parts), []).append((*self._time, x))
         if new_group:
             self._rec.send_blueprint(self._blueprint())
+        if self._time is not None:
+            self._scalar_frames += 1
+            if self._scalar_frames >= self._tf_frames:
+                self._send_scalars()
+
+    def _send_scalars(self) -> None:
+        """Send the buffered scalars, one column per series (see TF_BUFFER_FRAMES)."""
+        rows, self._scalar_rows = self._scalar_rows, {}
+        self._scalar_frames = 0
+        if self._rec is None:
+            return
+        for parts, series in rows.items():
+            frame, sim_time, value = zip(*series, strict=True)
+            self._rec.send_columns(
+                "/".join(["plots", *map(rr.escape_entity_path_part, parts)]),
+                indexes=[rr.TimeColumn("frame", sequence=np.asarray(frame, np.int64)),
+                         rr.TimeColumn("sim_time", duration=np.asarray(sim_time))],
+                columns=rr.Scalars.columns(scalars=np.asarray(value, np.float64)),
+            )
 
     # -- blueprint --------------------------------------------------------------------------
 

@@ -186,7 +186,8 @@ def test_recording_closed_after_an_exception_keeps_frames(tmp_path: Path) -> Non
 
 
 def test_killed_writer_leaves_readable_prefix(tmp_path: Path) -> None:
-    """A process that dies without close() still leaves the flushed frames readable."""
+    """A process that dies without close() still leaves the flushed frames readable
+    (``Recorder.flush`` sends the scalars and transforms it buffers, TF_BUFFER_FRAMES)."""
     path = tmp_path / "killed.rrd"
     code = (
         "import os\n"
@@ -195,7 +196,7 @@ def test_killed_writer_leaves_readable_prefix(tmp_path: Path) -> None:
         "for i in range(3):\n"
         "    rec.set_time(i, i / 60)\n"
         "    rec.log_scalars({'energy/kinetic': float(i)})\n"
-        "rec._rec.flush()\n"
+        "rec.flush()\n"
         "os._exit(1)\n"
     )
     root = Path(__file__).resolve().parents[1]
@@ -261,8 +262,9 @@ def test_a_file_alone_gets_few_big_chunks_and_every_frame(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, env_rows: str | None
 ) -> None:
     """The file sink keeps an index entry of every chunk in memory until the footer: a file
-    alone batches an entity's rows into few chunks (the moving links' transforms too, which
-    ``send_columns`` sent as a chunk a frame); Rerun's own environment variable still wins.
+    alone batches an entity's rows into few chunks (the moving links' transforms and the
+    plots' scalars too, which ``send_columns`` sent as a chunk a frame, or a ``log`` a series
+    and frame); Rerun's own environment variable still wins for what the batcher chunks.
     Every frame's transforms read back as logged."""
     import mujoco
 
@@ -286,10 +288,29 @@ def test_a_file_alone_gets_few_big_chunks_and_every_frame(
             poses.append((p, q))
             rec.log_body_poses(tree, p, q)
             rec.log_scalars({"energy/kinetic": float(i)})
+            rec.log_skeletons(p[:1], np.ones(1), np.zeros((0, 2, 3)))  # through the batcher
     counts = _chunk_counts(path)
     assert counts["two/tf"] == 2  # one per TF_BUFFER_FRAMES frames (send_columns, no batcher)
+    # the scalars likewise (send_columns per series, buffered as the transforms are)
+    assert counts["plots/energy/kinetic"] == 2
     rows = FILE_FLUSH_ROWS if env_rows is None else int(env_rows)
-    assert counts["plots/energy/kinetic"] == -(-n // rows)  # ceil: no tick in this fast loop
+    assert counts["world/skeletons/points"] == -(-n // rows)  # ceil: no tick in this loop
+    # ... each value at its frame and simulated time, as logged
+    from rerun.chunk import RrdReader
+
+    got = {}
+    for c in RrdReader(path).stream():
+        b = c.to_record_batch()
+        if c.entity_path.lstrip("/") == "plots/energy/kinetic" and "Scalars:scalars" in \
+                b.schema.names:
+            ns = b.column("sim_time").cast("int64").to_pylist()
+            for fr, t, v in zip(b.column("frame").to_pylist(), ns,
+                                b.column("Scalars:scalars").to_pylist(), strict=True):
+                got[fr] = (t, v)
+    assert sorted(got) == list(range(n))
+    for i in (0, TF_BUFFER_FRAMES - 1, TF_BUFFER_FRAMES, n - 1):
+        t, v = got[i]
+        assert v == [float(i)] and abs(t * 1e-9 - i * DT) < 1e-6  # sim_time in ns
     moving = [k for k in tree.links if k.moving]
     tfs = read_rrd_transforms(path)
     for link in moving:
