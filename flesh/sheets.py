@@ -482,8 +482,13 @@ def single(layer: Layer, part: int, vertices: np.ndarray, faces: np.ndarray) -> 
 
 
 def _open_edges(faces: np.ndarray) -> int:
-    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-    _, counts = np.unique(e, axis=0, return_counts=True)
+    """Edges of (T, 3) faces that only one triangle has."""
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if not len(f):
+        return 0
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    n = int(e.max()) + 1
+    _, counts = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)  # as edges(): 50x faster
     return int(np.sum(counts == 1))
 
 
