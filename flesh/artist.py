@@ -239,10 +239,8 @@ def bind_sheets(layer, part: int, vertices: np.ndarray, faces: np.ndarray,
         if not bad.any() or np.array_equal(grown, conflict):
             break
         conflict = grown
-    _, counts = np.unique(np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]),
-                                  axis=1), axis=0, return_counts=True)
     log.info("artist mesh on part %r: %d sheets for %d group pairs, %d triangles still join "
              "groups that do not blend", p.name, len(drops), int(conflict.sum() // 2),
              int(bad.sum()))
-    return sheets.Sheets(x, n, f, skeleton, sheet, drops, conflict, int(np.sum(counts == 1)),
-                         cuts)
+    return sheets.Sheets(x, n, f, skeleton, sheet, drops, conflict,
+                         sheets.count_open_edges(f), cuts)

@@ -403,9 +403,7 @@ def separate(layer: Layer, part: int, origin: np.ndarray, h: float, n: np.ndarra
     remap[keep_v] = np.arange(len(keep_v))
     faces = remap[faces]
     v, normals, skeleton, var = v[keep_v], normals[keep_v], skeleton[keep_v], var[keep_v]
-    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-    _, counts = np.unique(e, axis=0, return_counts=True)
-    open_edges = int(np.sum(counts == 1))
+    open_edges = count_open_edges(faces)
     log.info("tracked skin of part %r: separate sheets for %d group pairs (%d variants), "
              "%d vertices, %d open edges", p.name, int(conflict.sum() // 2), len(variant_of),
              len(v), open_edges)
@@ -478,10 +476,10 @@ def single(layer: Layer, part: int, vertices: np.ndarray, faces: np.ndarray) -> 
     sk = np.where(sk < 0, p.skeletons[0], sk)
     f = np.asarray(faces, dtype=np.int64)
     return Sheets(v, normals, f, sk, np.zeros(len(v), dtype=np.int64), drop[None],
-                  np.zeros((len(drop), len(drop)), dtype=bool), _open_edges(f))
+                  np.zeros((len(drop), len(drop)), dtype=bool), count_open_edges(f))
 
 
-def _open_edges(faces: np.ndarray) -> int:
+def count_open_edges(faces: np.ndarray) -> int:
     """Edges of (T, 3) faces that only one triangle has."""
     f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     if not len(f):
@@ -554,7 +552,7 @@ def refine(layer: Layer, part: int, s: Sheets, tol: float = REFINE,
         sk = np.concatenate([sk, np.where(fa >= fb, pair[:, 0], pair[:, 1])])
         sh = np.concatenate([sh, new_sh])
         f = _subdivide(f, E[:, 0] * (V + len(E)) + E[:, 1], V, V + len(E))
-    out = Sheets(v, nrm, f, sk, sh, s.drops, s.conflicts, _open_edges(f), s.cuts)
+    out = Sheets(v, nrm, f, sk, sh, s.drops, s.conflicts, count_open_edges(f), s.cuts)
     log.info("part %r: rest mesh refined from %d to %d vertices (midpoints within %.3g of "
              "the thickness)", layer.parts[part].name, len(s.vertices), len(v), tol)
     return out
