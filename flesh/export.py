@@ -22,9 +22,9 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
 
 from flesh.bodytree import BodyTree, Geom, relative_poses
 from flesh.errors import SceneError, SpecError
@@ -33,6 +33,9 @@ __all__ = ["EXPORT_FORMATS", "SkinFrame", "export_recording", "geom_mesh", "open
            "Z_UP_TO_Y_UP"]
 
 log = logging.getLogger(__name__)
+
+if TYPE_CHECKING:
+    import trimesh  # imported where a mesh is made: it loads SciPy (1-2 s of every run's start)
 
 EXPORT_FORMATS = ("ply", "glb", "obj", "usd")
 
@@ -72,6 +75,8 @@ class SkinFrame:
 
 def geom_mesh(g: Geom) -> trimesh.Trimesh:
     """A geom's shape as a triangle mesh in the geom's own frame (m)."""
+    import trimesh
+
     s = g.size
     if g.type == "sphere":
         return trimesh.creation.icosphere(SPHERE_SUBDIVISIONS, radius=s[0])
@@ -102,6 +107,8 @@ def _quat_mat(q: np.ndarray) -> np.ndarray:
 
 
 def _material(rgba, texture=None) -> trimesh.visual.material.PBRMaterial:
+    import trimesh
+
     c = np.round(np.clip(np.asarray(rgba, float), 0, 1) * 255).astype(np.uint8)
     if len(c) == 3:
         c = np.append(c, np.uint8(255))
@@ -123,6 +130,8 @@ class _MeshFiles:
         self.folder, self.fmt = folder, fmt
 
     def frame(self, k: int, skins: dict, xpos, xquat) -> None:
+        import trimesh
+
         for name, s in skins.items():
             if len(s.faces):
                 mesh = trimesh.Trimesh(s.vertices, s.faces, vertex_normals=s.normals,
@@ -142,6 +151,8 @@ class _GlbScenes:
         self.shapes = [(g, geom_mesh(g)) for g in tree.geoms]
 
     def frame(self, k: int, skins: dict, xpos, xquat) -> None:
+        import trimesh
+
         scene = trimesh.Scene()
         for name, s in skins.items():
             if not len(s.faces):
