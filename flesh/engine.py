@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import _thread
 import ctypes
-import gc
 import logging
 import math
 from dataclasses import dataclass, field
@@ -37,7 +36,7 @@ from flesh import coupling
 from flesh.contact import Contact, ContactParams, ContactSolver, Material
 from flesh.deform import DeformParams
 from flesh.errors import FleshError, SceneError, SimulationError, SpecError
-from flesh.polygonize import TrackedSkin, skin_part
+from flesh.polygonize import TrackedSkin, as_trimesh, skin_arrays
 from flesh.scene import Scene
 from flesh.skin_quality import SkinQuality, measure
 from flesh.spec import MAX_RESOLUTION, MIN_RESOLUTION
@@ -55,13 +54,6 @@ SKIN_QUALITY_EVERY = 10  # frames between measures of the tracked skin's quality
 # about what the skin's update does (a field evaluation per edge and per triangle); the
 # reports in between carry the last measure
 SKIN_KINDS = ("tracked", "marching_cubes")
-GC_EVERY_FRAMES = 60  # frames between full collections of cyclic garbage while a frame's
-# skins are trimesh.Trimesh meshes (marching cubes): a Trimesh holds references to itself
-# (its visuals, its cache) and is freed only by Python's cycle collector, which reaches the
-# old generation a frame's skins are promoted to rarely; they piled up there (glibc's bytes
-# in use grew by about 2 kB per frame over a 10-minute character run, when tracked skins
-# were Trimesh meshes too; they are plain arrays now, freed at once). A full collection
-# takes ~70 ms once the character is loaded (0.3 s on the loaded machine).
 
 
 @dataclass
@@ -576,8 +568,6 @@ class Engine:
         self._report_step = self.step_count
         self.last_report, self.last_meshes = report, meshes
         self.frame += 1
-        if self.skin_kind != "tracked" and self.frame % GC_EVERY_FRAMES == 0:
-            gc.collect()  # the marching-cubes skins of earlier frames (see GC_EVERY_FRAMES)
         self.reset_frame_stats()
         return report
 
@@ -621,7 +611,7 @@ class Engine:
         skins = self._skins()
         if self.skin_kind == "tracked":  # with an artist mesh's UVs and texture
             return {name: self.skins[name].mesh() for name in skins}
-        return skins
+        return {name: as_trimesh(arrays) for name, arrays in skins.items()}
 
     def _contact_potential(self) -> float:
         """Elastic energy stored in the contacts, J: sum_k A_k P (f_k - c)^2 / (2 k), the
@@ -631,16 +621,17 @@ class Engine:
                          for p in self.patches))
 
     def _skins(self) -> dict:
-        """This frame's skins: part name -> tracked skin arrays
-        (:class:`~flesh.polygonize.SkinArrays`) or a marching-cubes ``trimesh.Trimesh``; both
-        have ``vertices``, ``faces`` and ``vertex_normals``."""
+        """This frame's skins: part name -> :class:`~flesh.polygonize.SkinArrays` (tracked
+        or marching cubes: ``vertices``, ``faces``, ``vertex_normals``, no ``Trimesh``, so
+        nothing a frame leaves needs the cycle collector)."""
         if self.skin_kind == "tracked":
             out = {}
             for name, sk in self.skins.items():
                 sk.update(self.layer)
                 out[name] = sk.arrays()
             return out
-        return {p.name: skin_part(self.layer, p.index, self.resolution) for p in self.layer.parts}
+        return {p.name: skin_arrays(self.layer, p.index, self.resolution)
+                for p in self.layer.parts}
 
     def _skin_quality(self) -> SkinQuality:
         """The worst triangle quality of the tracked skins as last updated."""

@@ -15,6 +15,8 @@ that can be used for rendering"). Two ways:
 
 Meshes are ``trimesh.Trimesh`` in world frame (m), outward winding (volume > 0), vertex
 normals ``-grad f / |grad f|`` from the analytic gradient. An empty surface is an empty mesh.
+A frame's skins are :class:`SkinArrays` instead (:func:`skin_arrays`, ``TrackedSkin.arrays``):
+the same arrays without a ``Trimesh``.
 
 Must not import mujoco or rerun.
 """
@@ -460,19 +462,31 @@ def _check_resolution(resolution) -> int:
 # ---------------------------------------------------------------------------------------
 # Marching cubes
 # ---------------------------------------------------------------------------------------
+def _empty_arrays() -> SkinArrays:
+    return SkinArrays(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), np.zeros((0, 3)))
+
+
+def as_trimesh(arrays: SkinArrays) -> trimesh.Trimesh:
+    """A skin's arrays as a ``trimesh.Trimesh`` (the public meshes; an empty one if empty)."""
+    if len(arrays.faces) == 0:
+        return trimesh.Trimesh()
+    return trimesh.Trimesh(arrays.vertices, arrays.faces, vertex_normals=arrays.vertex_normals,
+                           process=False)
+
+
 def _mesh_from_volume(layer: Layer, part, vol: np.ndarray, origin, h,
-                      mask: np.ndarray | None) -> trimesh.Trimesh:
+                      mask: np.ndarray | None) -> SkinArrays:
     """Marching cubes of ``vol = f - c`` (inside > 0), normals from the analytic gradient."""
     vmax, vmin = vol.max(), vol.min()
     if not (vmax >= 0.0 and vmin <= 0.0) or vmax == vmin:
-        return trimesh.Trimesh()
+        return _empty_arrays()
     try:
         verts, faces, _, _ = marching_cubes(np.asarray(vol, dtype=np.float32), 0.0, mask=mask,
                                             gradient_direction="ascent")
     except (RuntimeError, ValueError):  # no surface at the isovalue
-        return trimesh.Trimesh()
+        return _empty_arrays()
     if len(faces) == 0:
-        return trimesh.Trimesh()
+        return _empty_arrays()
     # weld: a grid point exactly at f = c is emitted once per edge that meets it; only such
     # vertices (integer index coordinates) can repeat, so only they go through np.unique
     if _any_on_grid(verts):
@@ -485,9 +499,11 @@ def _mesh_from_volume(layer: Layer, part, vol: np.ndarray, origin, h,
     # int64 faces whether or not they were welded: one compiled specialisation
     v, faces = _compact_mesh(verts, np.ascontiguousarray(faces, dtype=np.int64),
                              np.asarray(origin, float), float(h))
+    if len(faces) == 0:
+        return _empty_arrays()
     n = _normals(layer, v, part)
     # "ascent" with f - c larger inside gives outward winding (volume > 0; tested)
-    return trimesh.Trimesh(v, faces, vertex_normals=n, process=False)
+    return SkinArrays(v, faces, n)
 
 
 def full_grid_skin(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
@@ -511,12 +527,22 @@ def full_grid_skin(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     n = nb_ * block + 1
     f, _ = layer.field(_lattice(origin, h, n), p.index)
     vol = (f - layer.c).reshape(n)
-    return _mesh_from_volume(layer, p.index, vol, origin, h, None)
+    return as_trimesh(_mesh_from_volume(layer, p.index, vol, origin, h, None))
 
 
 def skin_part(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
               block: int = BLOCK, stats: dict | None = None) -> trimesh.Trimesh:
-    """Narrow-band marching cubes of one part (sections 2.1, 2.2).
+    """Narrow-band marching cubes of one part as a ``trimesh.Trimesh``
+    (:func:`skin_arrays`, whose arguments it takes)."""
+    return as_trimesh(skin_arrays(layer, part, resolution, block, stats))
+
+
+def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
+                block: int = BLOCK, stats: dict | None = None) -> SkinArrays:
+    """Narrow-band marching cubes of one part (sections 2.1, 2.2), as plain arrays.
+
+    A frame's skins take this path (no ``trimesh.Trimesh``: building one hashes its arrays
+    and leaves a reference cycle that only the cycle collector frees).
 
     The grid (``resolution`` cells across the largest extent of the part's support box, a
     whole number of ``block^3`` blocks) is classified by an interval bound on an octree of
@@ -540,9 +566,9 @@ def skin_part(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
         stats: if given, filled with ``active_blocks``, ``blocks``, ``evaluated_points``.
 
     Returns:
-        World-frame mesh (m): welded vertices (one per crossed grid edge), outward winding
-        (volume > 0), watertight for a surface inside the grid, analytic vertex normals; an
-        empty ``Trimesh`` when the part has no surface.
+        :class:`SkinArrays` in world frame (m): welded vertices (one per crossed grid edge),
+        outward winding (volume > 0), watertight for a surface inside the grid, analytic
+        vertex normals; empty arrays when the part has no surface.
     """
     resolution = _check_resolution(resolution)
     p = layer.part(part)
@@ -565,7 +591,7 @@ def skin_part(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     if not active.any():
         if stats is not None:
             stats["evaluated_points"] = 0
-        return trimesh.Trimesh()
+        return _empty_arrays()
     shape = tuple(int(b) * sub + 1 for b in nsub)
     vol = np.empty(shape, dtype=np.float32)
     mask = np.zeros(shape, dtype=np.bool_)
@@ -798,10 +824,12 @@ def _rest_sheets(layer: Layer, part: int, resolution: int, mesh: trimesh.Trimesh
 
 
 class SkinArrays(NamedTuple):
-    """A tracked skin's arrays as one frame's outputs read them (the attributes a
+    """A skin's arrays as one frame's outputs read them (the attributes a
     ``trimesh.Trimesh`` has), without building one: that costs ~2 ms a frame for the
     character's 12k vertices (trimesh hashes the arrays it is given) and leaves a reference
-    cycle for the garbage collector. :meth:`TrackedSkin.mesh` gives the ``Trimesh``."""
+    cycle for the garbage collector. Tracked skins (:meth:`TrackedSkin.arrays`) and
+    marching cubes (:func:`skin_arrays`) both hand frames on so; :meth:`TrackedSkin.mesh`
+    and :func:`as_trimesh` give the ``Trimesh``."""
 
     vertices: np.ndarray  # (V, 3) world frame, m
     faces: np.ndarray  # (F, 3) int64, outward winding

@@ -289,27 +289,26 @@ def test_signal_at_any_moment_keeps_recording_and_summary(tmp_path, sig, when):
 def test_earlier_frames_skins_are_freed_in_a_long_run(skin):
     """A ``trimesh.Trimesh`` refers to itself and is freed only by Python's cycle collector,
     which reaches the old generation a frame's skins end up in rarely (a long run's memory
-    grew by them). With automatic collection off, the engine's own collection every
-    GC_EVERY_FRAMES frames leaves alive only the marching-cubes skins of the last frame and
-    of the frame before it (dropped since), whatever the run's length; a tracked skin's
-    frames are plain arrays, freed as soon as the next frame replaces them."""
+    grew by them). A frame's skins are plain arrays (:class:`flesh.polygonize.SkinArrays`),
+    for marching cubes as for a tracked skin: with automatic collection off (and no
+    collection by the engine), only the last frame's arrays are alive after 121 frames, the
+    earlier ones freed as soon as the next frame replaced them."""
     import gc
     import weakref
 
-    from flesh.engine import GC_EVERY_FRAMES
-
     sim = Simulation(load_scene("ball"), recorder=None, skin=skin, resolution=24)
-    n = 2 * GC_EVERY_FRAMES + 1  # the engine collects after frames GC_EVERY_FRAMES, 2 * that
+    n = 121
     refs = []
     gc.collect()
     gc.disable()
     try:
         for _ in range(n):
             sim.render_frame()
-            refs.append([weakref.ref(m if skin == "marching_cubes" else m.vertices)
-                         for m in sim.last_meshes.values()])
+            refs.append([weakref.ref(a) for m in sim.last_meshes.values()  # (tracked:
+                         for a in (m.vertices, m.vertex_normals)  # faces are fixed)
+                         + ((m.faces,) if skin == "marching_cubes" else ())])
         alive = [k for k, frame in enumerate(refs) if any(r() is not None for r in frame)]
     finally:
         gc.enable()
     assert all(refs)  # every frame had a skin
-    assert alive == ([n - 2, n - 1] if skin == "marching_cubes" else [n - 1])
+    assert alive == [n - 1]

@@ -116,14 +116,10 @@ def test_tracked_skin_on_a_substance_falls_back_to_marching_cubes(caplog):
     assert any("marching cubes" in r.getMessage() for r in caplog.records)
 
 
-def test_a_tracked_frame_builds_no_trimesh_and_meshes_gives_the_same_skin(tmp_path, monkeypatch):
-    """A frame of a tracked skin, recorded, hands its arrays on without building a
-    ``trimesh.Trimesh`` (~2 ms a frame for the character's skin); ``meshes()``, the public
-    view, gives a ``Trimesh`` of the same vertices, faces and normals."""
+def _count_trimeshes(monkeypatch) -> list:
+    """A list that grows by one per ``trimesh.Trimesh`` built from now on."""
     import trimesh
 
-    rec = Recorder(tmp_path / "ball.rrd")
-    sim = Simulation(load_scene("ball"), recorder=rec, skin="tracked")
     built = []
     init = trimesh.Trimesh.__init__
 
@@ -132,16 +128,57 @@ def test_a_tracked_frame_builds_no_trimesh_and_meshes_gives_the_same_skin(tmp_pa
         init(self, *args, **kwargs)
 
     monkeypatch.setattr(trimesh.Trimesh, "__init__", counting_init)
+    return built
+
+
+def _recorded_frames(tmp_path, monkeypatch, **kw):
+    """Three recorded frames of the ball, none of which built a ``Trimesh``: (the
+    simulation, the last frame's skins, ``meshes()`` at that pose, one ``Trimesh`` a part)."""
+    rec = Recorder(tmp_path / "ball.rrd")
+    sim = Simulation(load_scene("ball"), recorder=rec, **kw)
+    built = _count_trimeshes(monkeypatch)
     for _ in range(3):
         sim.render_frame()
     assert built == []
     rec.close()
     frame = sim.last_meshes
-    meshes = sim.meshes()  # the same pose: the skin is projected again onto the same layer
+    meshes = sim.meshes()  # the same pose: the skin is computed again on the same layer
     assert len(built) == len(frame) >= 1
+    return sim, frame, meshes
+
+
+def test_a_tracked_frame_builds_no_trimesh_and_meshes_gives_the_same_skin(tmp_path, monkeypatch):
+    """A frame of a tracked skin, recorded, hands its arrays on without building a
+    ``trimesh.Trimesh`` (~2 ms a frame for the character's skin); ``meshes()``, the public
+    view, gives a ``Trimesh`` of the same vertices, faces and normals."""
+    import trimesh
+
+    sim, frame, meshes = _recorded_frames(tmp_path, monkeypatch, skin="tracked")
     for name, arrays in frame.items():
         assert isinstance(meshes[name], trimesh.Trimesh)
         np.testing.assert_allclose(meshes[name].vertices, arrays.vertices, atol=1e-12)
         np.testing.assert_array_equal(meshes[name].faces, arrays.faces)
         np.testing.assert_allclose(meshes[name].vertex_normals, arrays.vertex_normals,
                                    atol=1e-12)
+
+
+def test_a_marching_cubes_frame_builds_no_trimesh_and_meshes_gives_the_same_skin(tmp_path,
+                                                                                monkeypatch):
+    """Marching-cubes frames, recorded, hand their arrays on too (no ``trimesh.Trimesh`` per
+    part per frame, so the run needs no cycle collection); ``meshes()`` gives a ``Trimesh``
+    equal to the frame's arrays and to :func:`flesh.polygonize.skin_part` at that pose."""
+    import trimesh
+
+    from flesh.polygonize import SkinArrays, skin_part
+
+    sim, frame, meshes = _recorded_frames(tmp_path, monkeypatch, skin="marching_cubes",
+                                          resolution=24)
+    for p in sim.layer.parts:
+        arrays, mesh = frame[p.name], meshes[p.name]
+        assert isinstance(arrays, SkinArrays) and isinstance(mesh, trimesh.Trimesh)
+        ref = skin_part(sim.layer, p.index, 24)
+        assert len(ref.faces) > 0
+        for m in (arrays, mesh):
+            np.testing.assert_array_equal(m.vertices, ref.vertices)
+            np.testing.assert_array_equal(m.faces, ref.faces)
+            np.testing.assert_array_equal(m.vertex_normals, ref.vertex_normals)
