@@ -60,12 +60,15 @@ import logging
 import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from flesh.errors import SpecError
+from flesh.field import kernel_eval
+from flesh.skeletons import prim_sdf
 from flesh.spec import SubstanceSpec
 
 log = logging.getLogger(__name__)
@@ -118,6 +121,36 @@ def pair_forces(pos, vel, pairs, k, r0, rc, mu):
         out[:, a] += np.bincount(i, f[:, a], minlength=len(pos))
         out[:, a] -= np.bincount(j, f[:, a], minlength=len(pos))
     return out
+
+
+# A pair's own two contributions at its midpoint must pass c by this relative margin to
+# decide the link without the full field: it covers the rounding of the full sum, which adds
+# the same two terms (and others >= 0) in another order.
+_OWN_MARGIN_REL = 1e-9
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _own_midpoint_fields(pairs, rows, skels, pos, prims, kern, eps, out):
+    """The field of each pair's own two particles at its midpoint (a lower bound of the
+    group's sum there: every kernel is >= 0), into ``out`` (P,).
+
+    Args:
+        pairs: (P, 2) int64 particle pairs (indices into ``rows``, ``skels``, ``pos``).
+        rows: (N,) int64 each particle's point primitive in ``prims``; skels: (N,) its
+            skeleton. pos: (N, 3) centres, m.
+        prims, kern, eps: the packed layer (world frame).
+    """
+    for k in range(pairs.shape[0]):
+        i, j = pairs[k, 0], pairs[k, 1]
+        mx = 0.5 * (pos[i, 0] + pos[j, 0])
+        my = 0.5 * (pos[i, 1] + pos[j, 1])
+        mz = 0.5 * (pos[i, 2] + pos[j, 2])
+        v = 0.0
+        for a in (i, j):
+            s = skels[a]
+            row = kern[s]
+            v += kernel_eval(row, prim_sdf(prims[rows[a]], mx, my, mz)[0] + row[2] - eps[s])[0]
+        out[k] = v
 
 
 def connect_distance(kernel) -> float:
@@ -249,12 +282,23 @@ class Substance:
         tree = cKDTree(pos)
         n = len(ids)
 
+        rows = np.searchsorted(layer.prim_skel, ids)
+
         def linked(pairs):
             if len(pairs) == 0:
                 return pairs
-            mid = 0.5 * (pos[pairs[:, 0]] + pos[pairs[:, 1]])
-            vals, _, _ = layer.group_sums(mid, [group], deformed=False)
-            return pairs[vals[:, 0] >= self.c]
+            # the pair's own contributions decide most links (other particles only add
+            # field); the group's whole sum is evaluated only where they fall short of c
+            own = np.empty(len(pairs))
+            _own_midpoint_fields(np.ascontiguousarray(pairs, dtype=np.int64), rows, ids, pos,
+                                 layer.prims, layer.kern, layer.eps, own)
+            sure = own >= self.c * (1.0 + _OWN_MARGIN_REL)
+            test = np.nonzero(~sure)[0]
+            if len(test):
+                mid = 0.5 * (pos[pairs[test, 0]] + pos[pairs[test, 1]])
+                vals, _, _ = layer.group_sums(mid, [group], deformed=False)
+                sure[test] = vals[:, 0] >= self.c
+            return pairs[sure]
 
         def label(pairs):
             A = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)) \

@@ -98,6 +98,53 @@ def test_two_particles_are_one_piece_exactly_while_their_midpoint_is_inside():
         assert sub.separate(L) == pieces - 1 and sub.n_components(L) == pieces
 
 
+@pytest.mark.parametrize(("seed", "gap", "pieces"), [(0, 2.0, 1), (0, 3.2, 1), (1, 3.2, 2),
+                                                    (2, 3.3, 2)])
+def test_pieces_from_the_pairs_own_fields_match_the_full_field_at_every_midpoint(
+        seed, gap, pieces, monkeypatch):
+    """A pair's own two contributions at its midpoint bound the group's sum there from below
+    (kernels are >= 0), so a pair they put inside is linked without the full field. Oracle:
+    the bound never exceeds the full sum, and the pieces (jittered lattices torn in two,
+    random eps of both signs) equal those found with the full field at every midpoint; the
+    full field is asked for fewer points than there are pairs."""
+    import flesh.substance as substance_mod
+
+    rng = np.random.default_rng(seed)
+    pos = _grid((5, 3, 3), (0, 0, 0)) + rng.normal(0.0, 0.12 * S, (45, 3))
+    pos[pos[:, 0] > 0.01, 0] += gap * S
+    L = _layer(pos, {"dough": range(len(pos))})
+    L.set_eps(rng.uniform(-0.3, 0.3, len(pos)) * E)
+    sub = Substance(L, _params())
+    pairs = np.triu_indices(len(pos), 1)
+    pairs = np.ascontiguousarray(np.stack(pairs, 1), dtype=np.int64)
+    ids = np.arange(len(pos), dtype=np.int64)
+    own = np.empty(len(pairs))
+    substance_mod._own_midpoint_fields(pairs, np.searchsorted(L.prim_skel, ids), ids, pos,
+                                       L.prims, L.kern, L.eps, own)
+    full, _, _ = L.group_sums(0.5 * (pos[pairs[:, 0]] + pos[pairs[:, 1]]), [0], deformed=False)
+    assert np.all(own <= full[:, 0] + 1e-12) and np.any(own > 0.0)
+    asked = []
+    group_sums = Layer.group_sums
+
+    def counting(self, points, *a, **k):
+        asked.append(len(points))
+        return group_sums(self, points, *a, **k)
+
+    monkeypatch.setattr(Layer, "group_sums", counting)
+    fast = sub.components(L, 0)
+    n_pairs = len(sub_pairs := pairs[np.linalg.norm(pos[pairs[:, 0]] - pos[pairs[:, 1]], axis=1)
+                                     < sub.d_conn])
+    assert sum(asked) < n_pairs and len(sub_pairs)
+
+    def nothing_own(pairs, rows, skels, pos, prims, kern, eps, out):
+        out[:] = 0.0  # every pair through the full field: the algorithm without the bound
+
+    monkeypatch.setattr(substance_mod, "_own_midpoint_fields", nothing_own)
+    slow = sub.components(L, 0)
+    assert len(fast) == pieces
+    assert [c.tolist() for c in fast] == [c.tolist() for c in slow]
+
+
 # -- separation and fusion -----------------------------------------------------------------
 def _stretched_piece():
     pos = _grid((6, 2, 2), (0, 0, 0))
