@@ -251,15 +251,12 @@ class MarchWork(NamedTuple):
     """Preallocated buffers and counters of :func:`flesh.volume.march_all`.
 
     Attributes:
-        vals, grads: (m,), (m, 3) per-skeleton sums (m >= the largest part's skeletons).
         gsum, ggrad: (g,), (g, 3) per-group sums (g >= the largest part's groups).
         skel_slot: (n,) int64 all -1 between calls.
         stats: (2,) int64 accumulated [field evaluations, cold marches].
         search: (flesh.volume.SEARCH_WIDTH,) the search state of the ray being marched.
     """
 
-    vals: np.ndarray
-    grads: np.ndarray
     gsum: np.ndarray
     ggrad: np.ndarray
     skel_slot: np.ndarray

@@ -79,7 +79,7 @@ import numba as nb
 import numpy as np
 
 from flesh.errors import SpecError
-from flesh.field import Layer, apply_deformations, eval_layer
+from flesh.field import Layer, _culled, apply_deformations, kernel_eval
 from flesh.layout import DEF_GROUP, MarchWork, RayArrays, RayParts
 from flesh.skeletons import prim_sdf
 
@@ -372,13 +372,18 @@ def _owned(px, py, pz, own0, own1, p_lo, p_hi, prims):
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
 def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L, skel_slot, D,
-            vals, grads, gsum, ggrad):
+            gsum, ggrad):
     """The inside function ``min(f - c, f_s - max_j f_j)`` of a ray of skeleton slot ``sl``
     (section 4.1): the part's deformed blended field against c, and the territory of the
-    undeformed individual contributions. ``vals``/``grads`` are left zeroed.
+    undeformed individual contributions.
 
-    Only the slots of the cell :func:`flesh.field.eval_point` visits are written, so only they
-    are read and zeroed again: O(cell), not O(part).
+    One pass over P's culling cell (the walk of :func:`flesh.field.eval_point`, values only:
+    no gradient is needed here): each skeleton's contribution (its primitives are contiguous
+    in the cell) goes into its group's sum as the skeleton ends, and into the largest
+    contribution of the others, kept apart for those below and above ``sl`` (the tie rule
+    subtracts ``_TIE`` from the first): ``fs - v - tie`` is monotone in v, so the territory is
+    the same minimum over every listed skeleton as a pass over stored values gives. A
+    listed skeleton culled at P counts with 0.
     """
     geo, dims, cell_start = L.geo, L.dims, L.cell_start
     ci = int(math.floor((px - geo[0]) * geo[3]))
@@ -389,25 +394,48 @@ def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L,
     if 0 <= ci < dims[0] and 0 <= cj < dims[1] and 0 <= ck < dims[2]:
         cc = (ci * dims[1] + cj) * dims[2] + ck
         t0, t1 = cell_start[cc], cell_start[cc + 1]
-    eval_layer(px, py, pz, L, skel_slot, vals, grads)
-    fs = vals[sl]
-    g = np.inf  # territory: f_s - max_{j != s} f_j (0-valued j never decide)
-    for tt in range(t0, t1):
-        j = skel_slot[L.prim_skel[L.cell_items[tt]]]
-        if j >= 0 and j != sl:
-            dd = fs - vals[j] - (_TIE if j < sl else 0.0)
-            if dd < g:
-                g = dd
     for a in range(ng):
         gsum[a] = 0.0
-    for tt in range(t0, t1):  # in slot order, each slot once (then zeroed)
-        j = skel_slot[L.prim_skel[L.cell_items[tt]]]
-        if j >= 0:
-            gsum[part_skel_group[s0 + j]] += vals[j]
-            vals[j] = 0.0
-            grads[j, 0] = 0.0
-            grads[j, 1] = 0.0
-            grads[j, 2] = 0.0
+    fs = 0.0
+    lo_max = -np.inf  # the largest contribution of a listed skeleton below sl, above sl
+    hi_max = -np.inf
+    prims, prim_skel, kern, eps, sph = L.prims, L.prim_skel, L.kern, L.eps, L.sph
+    cur = -1
+    cur_sd = 0.0
+    for t in range(t0, t1 + 1):
+        s = -1
+        j = -1
+        p = 0
+        if t < t1:
+            p = L.cell_items[t]
+            s = prim_skel[p]
+            j = skel_slot[s]
+            if j < 0:
+                continue
+            if j < sl:
+                lo_max = max(lo_max, 0.0)
+            elif j > sl:
+                hi_max = max(hi_max, 0.0)
+            if _culled(px, py, pz, sph[t]):
+                continue
+        if s != cur and cur >= 0:  # the previous skeleton ends: min over its primitives
+            row = kern[cur]
+            v = kernel_eval(row, cur_sd + row[2] - eps[cur])[0]
+            jc = skel_slot[cur]
+            gsum[part_skel_group[s0 + jc]] += v
+            if jc == sl:
+                fs = v
+            elif jc < sl:
+                lo_max = max(lo_max, v)
+            else:
+                hi_max = max(hi_max, v)
+        if s < 0:
+            break
+        r = prim_sdf(prims[p], px, py, pz)[0]
+        if s != cur or r < cur_sd:
+            cur = s
+            cur_sd = r
+    g = min(fs - lo_max - _TIE, fs - hi_max - 0.0)  # 0-valued j never decide
     if deformed:  # section 3: the deformed group sums (their gradients are not needed)
         for a in range(ng):
             ggrad[a, 0] = 0.0
@@ -618,7 +646,7 @@ def _march_ray(r, p, s0, ng, adj, P, R, frame_pos, frame_mat, c, n_march, n_bise
         tn = q[_Q_TN]
         px, py, pz = ox + tn * ux, oy + tn * uy, oz + tn * uz
         g = _inside(px, py, pz, sl, s0, ng, adj, P.skel_group, P.gslot[p], P.has_def[p], c,
-                    L, W.skel_slot, D, W.vals, W.grads, W.gsum, W.ggrad)
+                    L, W.skel_slot, D, W.gsum, W.ggrad)
         W.stats[0] += 1
         if o0 >= 0:
             g = min(g, ks * _owned(px, py, pz, o0, o1, p_lo, p_hi, L.prims))
@@ -679,10 +707,6 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
         s0, s1 = P.skel_ptr[p], P.skel_ptr[p + 1]
         for j in range(s1 - s0):
             W.skel_slot[P.skels[s0 + j]] = j
-            W.vals[j] = 0.0
-            W.grads[j, 0] = 0.0
-            W.grads[j, 1] = 0.0
-            W.grads[j, 2] = 0.0
         a0 = P.adj_ptr[p]
         ng = int(round(math.sqrt(P.adj_ptr[p + 1] - a0)))
         adj = P.adj_flat[a0:a0 + ng * ng]
@@ -762,10 +786,9 @@ class LocalVolumes:
                 cat([d[0].skeletons for d in data], np.int64), cat([d[1] for d in data], np.int64),
                 ptr([d[2].size for d in data]), cat([d[2].ravel() for d in data], np.float64),
             )
-            m = max(len(d[0].skeletons) for d in data)
             ng = max(len(d[0].groups) for d in data)
-            self._work = MarchWork(np.zeros(m), np.zeros((m, 3)), np.zeros(ng), np.zeros((ng, 3)),
-                                   self._slot, self.stats, np.zeros(SEARCH_WIDTH))
+            self._work = MarchWork(np.zeros(ng), np.zeros((ng, 3)), self._slot, self.stats,
+                                   np.zeros(SEARCH_WIDTH))
             self._part_gslot = np.full((len(data), layer.graph.n_groups), -1, dtype=np.int64)
             for i, d in enumerate(data):
                 self._part_gslot[i, d[0].groups] = np.arange(len(d[0].groups))
