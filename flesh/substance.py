@@ -23,7 +23,8 @@ This module owns three things:
   field at the midpoint of the segment joining them is ``>= c`` (the surface encloses the
   midpoint). For two particles alone the field along the segment is smallest at the
   midpoint, so the test is exact for a pair and a close first-order test in a crowd
-  (neighbours only add field). Candidate pairs are those closer than ``d_conn`` =
+  (neighbours only add field: a pair whose own two contributions already reach c there is
+  connected without evaluating the others). Candidate pairs are those closer than ``d_conn`` =
   ``2 F^-1(c / 2)``, the farthest distance at which two isolated particles still blend into
   one surface (beyond it the midpoint value is below c unless other particles lie between
   them, and then those particles form a chain of closer connected pairs). Inside a crowd
