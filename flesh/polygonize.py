@@ -24,11 +24,10 @@ Must not import mujoco or rerun.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numba as nb
 import numpy as np
-import trimesh
 from skimage.measure import marching_cubes
 
 from flesh import carry, relax
@@ -37,6 +36,9 @@ from flesh.errors import SpecError
 from flesh.field import Layer, _prim_bounds, kernel_eval, part_field_at, part_field_call
 from flesh.kernels import evaluate
 from flesh.skeletons import prim_sdf
+
+if TYPE_CHECKING:
+    import trimesh  # imported where a Trimesh is made: it loads SciPy (1-2 s of a run's start)
 
 # Default cells across a part's largest extent. Measured: an isolated point skeleton
 # (R = 2e, support box 4e wide) gives a sphere volume error of -0.23% at 64 (-0.92% at 32,
@@ -468,6 +470,8 @@ def _empty_arrays() -> SkinArrays:
 
 def as_trimesh(arrays: SkinArrays) -> trimesh.Trimesh:
     """A skin's arrays as a ``trimesh.Trimesh`` (the public meshes; an empty one if empty)."""
+    import trimesh
+
     if len(arrays.faces) == 0:
         return trimesh.Trimesh()
     return trimesh.Trimesh(arrays.vertices, arrays.faces, vertex_normals=arrays.vertex_normals,
@@ -811,7 +815,7 @@ def _blend_weights(layer: Layer, part: int, v: np.ndarray, skeleton: np.ndarray,
     return np.ascontiguousarray(uf[top]), wt / wt.sum(axis=1, keepdims=True)
 
 
-def _rest_sheets(layer: Layer, part: int, resolution: int, mesh: trimesh.Trimesh):
+def _rest_sheets(layer: Layer, part: int, resolution: int, mesh: SkinArrays):
     """The rest mesh rebuilt as separate sheets (:mod:`flesh.sheets`) where the plain mesh
     joins groups that do not blend, else None."""
     if not len(mesh.faces) or len(layer.parts[part].groups) < 2:
@@ -899,7 +903,7 @@ class TrackedSkin:
         if sheets is not None:
             vertices, faces = sheets.vertices, sheets.faces
         elif vertices is None:  # marching-cubes vertices lie on grid edges, off the surface:
-            mesh = skin_part(layer, self.part, resolution)  # bind them projected (1 evaluation
+            mesh = skin_arrays(layer, self.part, resolution)  # bind them projected (1 evaluation
             vertices, faces = mesh.vertices, mesh.faces  # per rigidly carried vertex, not 3)
             sheets = _rest_sheets(layer, self.part, resolution, mesh)
             if refine and len(faces):  # chords too long for the curvature: split them
@@ -1060,8 +1064,7 @@ class TrackedSkin:
 
     def mesh(self) -> trimesh.Trimesh:
         """The current skin as a mesh (vertex order and faces fixed)."""
-        return trimesh.Trimesh(self.vertices, self.faces, vertex_normals=self.normals,
-                               process=False)
+        return as_trimesh(self.arrays())
 
     def arrays(self) -> SkinArrays:
         """The current skin's arrays (views, not copies), as a frame's outputs read them."""
