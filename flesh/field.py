@@ -49,7 +49,14 @@ from flesh.layout import (
     PartnerKind,
 )
 from flesh.obstacles import table_sdf
-from flesh.skeletons import PRIM_WIDTH, Skeleton, prim_sdf, primitives, transform_prims
+from flesh.skeletons import (
+    PRIM_WIDTH,
+    Skeleton,
+    _any_perpendicular,
+    prim_sdf,
+    primitives,
+    transform_prims,
+)
 
 _MAX_CELLS_PER_AXIS = 48  # bounds the culling grid's memory; finer buys little
 _CELL_PER_RADIUS = 0.5  # cell edge / median support radius: fewer candidates per point
@@ -484,14 +491,20 @@ def part_field_at(px, py, pz, F):
     like ``np.argmax``) and the gradient that neighbourhood's. Only the groups that
     contribute at the point enter the sums (the others add exact zeros).
 
-    Inlined by LLVM (``forceinline``) into the hot loops only (Newton projection, band
-    evaluation, batch queries, mesh normals): a call passes the bundles' ~35 arrays flattened
-    by value, ~85 of ~360 ns per point on the bench character. Numba types and lowers it once;
-    each caller pays only LLVM's optimisation of its copy, so rare paths still use
+    Inlined by LLVM (``forceinline``) into the hot loops only (band evaluation, batch
+    queries, mesh normals): a call passes the bundles' ~35 arrays flattened by value, ~85 of
+    ~360 ns per point on the bench character. Numba types and lowers it once; each caller
+    pays only LLVM's optimisation of its copy, so rare paths still use
     :func:`part_field_call`.
     """
+    group_sums_at(px, py, pz, F.layer, F.slot, F.gslot, F.deform, F.c, F.vals, F.grads)
+    return _part_blend(F)
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _part_blend(F):
+    """Section 5.1's blend of the group sums in ``F.vals``, ``F.grads``: (f, gx, gy, gz)."""
     vals, grads, adj, touched = F.vals, F.grads, F.adj, F.touched
-    group_sums_at(px, py, pz, F.layer, F.slot, F.gslot, F.deform, F.c, vals, grads)
     G = adj.shape[0]
     if G == 1:
         return vals[0], grads[0, 0], grads[0, 1], grads[0, 2]
@@ -509,6 +522,167 @@ def part_field_at(px, py, pz, F):
         gy += w * grads[b, 1]
         gz += w * grads[b, 2]
     return best, gx, gy, gz
+
+
+# -- the per-point field from a candidate list (a point that moves little: Newton) ----------
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def point_cell(px, py, pz, L):
+    """The culling-grid cell :func:`eval_point` reads for P, or -1 outside the grid."""
+    inv_h = L.geo[3]
+    i = int(math.floor((px - L.geo[0]) * inv_h))
+    j = int(math.floor((py - L.geo[1]) * inv_h))
+    k = int(math.floor((pz - L.geo[2]) * inv_h))
+    if i < 0 or j < 0 or k < 0 or i >= L.dims[0] or j >= L.dims[1] or k >= L.dims[2]:
+        return -1
+    return (i * L.dims[1] + j) * L.dims[2] + k
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def cell_candidates(px, py, pz, L, slot, pad, out):
+    """The primitives of P's cell (with a ``slot``) whose bounding capsule grown by ``pad``
+    (m) holds P, into ``out`` (>= P,) int64, increasing (a skeleton's adjacent).
+
+    Every point Q of the same cell within ``pad`` of P has all the primitives that
+    :func:`eval_point` does not cull at Q in the list (the distance to a capsule's axis
+    changes by at most |Q - P|), so :func:`candidate_sums` there gives eval_point's sums.
+
+    Returns:
+        (number of candidates, P's cell or -1 outside the grid).
+    """
+    c = point_cell(px, py, pz, L)
+    if c < 0:
+        return 0, c
+    n = 0
+    for t in range(L.cell_start[c], L.cell_start[c + 1]):
+        p = L.cell_items[t]
+        if slot[L.prim_skel[p]] < 0:
+            continue
+        cap = L.sph[t]
+        r = math.sqrt(cap[CULL_R2]) + pad
+        if _dist2_to_axis(px, py, pz, cap) < r * r:
+            out[n] = p
+            n += 1
+    return n, c
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _point_sdf_sel(prim, px, py, pz):
+    """:func:`flesh.skeletons.prim_sdf` of a point primitive (sdf, gradient), with selects
+    for branches: the same arithmetic, so the same values."""
+    dx, dy, dz = px - prim[1], py - prim[2], pz - prim[3]
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    pos = d > 0.0
+    inv = 1.0 / (d if pos else 1.0)
+    inv = inv if pos else 0.0
+    return (d - prim[10] if pos else -prim[10]), dx * inv, dy * inv, dz * inv
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _segment_sdf_sel(prim, px, py, pz):
+    """:func:`flesh.skeletons.prim_sdf` of a round-cone segment (sdf, gradient), with
+    selects for the sphere/side branches: the same arithmetic, so the same values."""
+    ux, uy, uz = prim[12], prim[13], prim[14]
+    s_, c_ = prim[16], prim[17]
+    wx, wy, wz = px - prim[1], py - prim[2], pz - prim[3]
+    x = wx * ux + wy * uy + wz * uz
+    vx, vy, vz = wx - x * ux, wy - x * uy, wz - x * uz
+    y = math.sqrt(vx * vx + vy * vy + vz * vz)
+    tang = x * c_ - y * s_
+    at_a = tang <= 0.0
+    sph = at_a | (tang >= prim[15] * c_)  # nearest to the sphere at A or B, else the side
+    qx = wx if at_a else px - prim[4]
+    qy = wy if at_a else py - prim[5]
+    qz = wz if at_a else pz - prim[6]
+    d = math.sqrt(qx * qx + qy * qy + qz * qz)
+    den = d if sph else y
+    pos = den > 0.0
+    inv = 1.0 / (den if pos else 1.0)
+    inv = inv if pos else 0.0
+    if not (pos or sph):  # on the axis: any radial direction (measure zero)
+        vx, vy, vz = _any_perpendicular(ux, uy, uz)
+    else:
+        vx, vy, vz = vx * inv, vy * inv, vz * inv
+    if sph:
+        return d - (prim[10] if at_a else prim[11]), qx * inv, qy * inv, qz * inv
+    return x * s_ + y * c_ - prim[10], s_ * ux + c_ * vx, s_ * uy + c_ * vy, s_ * uz + c_ * vz
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _kernel_sel(row, r):
+    """:func:`kernel_eval` with selects for the pieces: the same values."""
+    r = r if r > 0.0 else 0.0
+    R, inv = row[4], row[10]
+    if int(row[0]) == 0:
+        e = row[2]
+        s = (R - r) * inv
+        s2 = s * s
+        inner = r < e
+        v = row[7] + row[8] * r * r + row[9] * r * r * r if inner else \
+            row[5] * s2 * s + row[6] * s2 * s2
+        d = 2.0 * row[8] * r + 3.0 * row[9] * r * r if inner else \
+            -(3.0 * row[5] * s2 + 4.0 * row[6] * s2 * s) * inv
+    else:
+        v, d = kernel_eval(row, r)
+    out = r >= R
+    return (0.0 if out else v), (0.0 if out else d)
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def candidate_sums(px, py, pz, L, slot, cand, n, vals, grads):
+    """:func:`eval_point`'s group sums at P over the primitives ``cand[:n]`` only (from
+    :func:`cell_candidates`), accumulated into ``vals`` (G,), ``grads`` (G, 3).
+
+    The same sums as eval_point's wherever the list holds every primitive it does not cull
+    (the same skeletons in the same order, each the minimum over its primitives; a listed
+    primitive eval_point culls adds an exact 0: its support does not reach P)."""
+    cur = -1
+    cur_sd = cgx = cgy = cgz = 0.0
+    for t in range(n + 1):
+        s = -1
+        if t < n:
+            p = cand[t]
+            s = L.prim_skel[p]
+        if s != cur and cur >= 0:  # flush the previous skeleton (min over its primitives)
+            row = L.kern[cur]
+            v, d = _kernel_sel(row, cur_sd + row[2] - L.eps[cur])
+            g = slot[cur]
+            vals[g] += v
+            grads[g, 0] += d * cgx
+            grads[g, 1] += d * cgy
+            grads[g, 2] += d * cgz
+        if s < 0:
+            break
+        prim = L.prims[p]
+        if prim[0] == 1.0:
+            r0, r1, r2, r3 = _segment_sdf_sel(prim, px, py, pz)
+        elif prim[0] == 0.0:
+            r0, r1, r2, r3 = _point_sdf_sel(prim, px, py, pz)
+        else:
+            r = prim_sdf(prim, px, py, pz)
+            r0, r1, r2, r3 = r[0], r[1], r[2], r[3]
+        take = s != cur or r0 < cur_sd
+        cur = s
+        cur_sd = r0 if take else cur_sd
+        cgx = r1 if take else cgx
+        cgy = r2 if take else cgy
+        cgz = r3 if take else cgz
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def part_field_cand(px, py, pz, F, cand, n):
+    """:func:`part_field_at` with the undeformed sums from a candidate list
+    (:func:`cell_candidates`, valid at P): the same (f, gx, gy, gz) up to the sign of zero.
+    The deformations (section 3) are applied as in part_field_at."""
+    vals, grads = F.vals, F.grads
+    for a in range(vals.shape[0]):
+        vals[a] = 0.0
+        grads[a, 0] = 0.0
+        grads[a, 1] = 0.0
+        grads[a, 2] = 0.0
+    candidate_sums(px, py, pz, F.layer, F.slot, cand, n, vals, grads)
+    if F.deform.rows.shape[0]:
+        apply_deformations(px, py, pz, F.c, F.layer, F.gslot, F.deform, vals, grads)
+    return _part_blend(F)
 
 
 @nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")

@@ -32,7 +32,15 @@ from skimage.measure import marching_cubes
 from flesh import carry, relax
 from flesh import sheets as sheets_mod
 from flesh.errors import SpecError
-from flesh.field import Layer, _prim_bounds, kernel_eval, part_field_at, part_field_call
+from flesh.field import (
+    Layer,
+    _prim_bounds,
+    cell_candidates,
+    kernel_eval,
+    part_field_call,
+    part_field_cand,
+    point_cell,
+)
 from flesh.kernels import evaluate
 from flesh.skeletons import prim_sdf
 
@@ -67,6 +75,10 @@ TRACK_MAX_STEP_REL = 0.5  # a Newton step moves at most this many thicknesses e 
 TRACK_BRACKET_REL = 2.0  # the fallback searches +-this many thicknesses along the normal
 _TRACK_BRACKET_SAMPLES = 16  # samples per side of the bracket search
 _TRACK_BISECTIONS = 60  # halves the bracket to below 1e-18 of its length
+# A Newton walk reuses the primitives it found where it started while it stays in that
+# culling cell and within this many step bounds of the start (flesh.field.cell_candidates):
+# larger lists cost more per evaluation, smaller ones are remade more often.
+TRACK_CAND_PAD_REL = 0.25
 _GRAD_TINY = 1e-24  # |grad f|^2 below this: no direction (deep inside a uniform core)
 # Tangential relaxation after the projection (flesh.relax), where an edge passes RELAX_FROM
 # times its rest length: the vertices within RELAX_RINGS edges of it, RELAX_ROUNDS rounds of
@@ -590,20 +602,33 @@ def skin(layer: Layer, resolution: int = DEFAULT_RESOLUTION) -> dict[str, trimes
 # Tracked skin
 # ---------------------------------------------------------------------------------------
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
-def _newton(x, y, z, maxstep, tol, n_newton, F):
+def _newton(x, y, z, maxstep, tol, n_newton, F, cand, pad):
     """Damped Newton steps toward f = c from (x, y, z) (a worsening step is halved).
+
+    The field comes from a candidate list (:func:`flesh.field.cell_candidates`, scratch
+    ``cand``) made where the walk starts and remade only when the point leaves that cell or
+    moves more than ``pad`` (m) from where it was made: the values of :func:`part_field_at`
+    without the grid walk and culling tests at every step.
 
     Returns:
         (x, y, z, f - c, gx, gy, gz, converged, evaluations).
     """
     c = F.c
+    L = F.layer
     nev = 0
     fv = gx = gy = gz = 0.0
     xp, yp, zp = x, y, z
     sx = sy = sz = 0.0
     prev = math.inf
+    nc, cell = cell_candidates(x, y, z, L, F.slot, pad, cand)
+    cx, cy, cz = x, y, z
     for it in range(n_newton + 1):
-        fv, gx, gy, gz = part_field_at(x, y, z, F)
+        if it:  # moved: is the list still valid here?
+            ox, oy, oz = x - cx, y - cy, z - cz
+            if ox * ox + oy * oy + oz * oz > pad * pad or point_cell(x, y, z, L) != cell:
+                nc, cell = cell_candidates(x, y, z, L, F.slot, pad, cand)
+                cx, cy, cz = x, y, z
+        fv, gx, gy, gz = part_field_cand(x, y, z, F, cand, nc)
         nev += 1
         fv -= c
         gg = gx * gx + gy * gy + gz * gz
@@ -670,7 +695,7 @@ def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F):
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _project_compiled(idx, start, tol, n_newton, F, out_x, out_n, out_res, out_nev):
+def _project_compiled(idx, start, tol, n_newton, F, cand, out_x, out_n, out_res, out_nev):
     """Project carried vertices onto f = c (section 2.2), the deformed field included.
 
     Per vertex: damped Newton (:func:`_newton`) from where its carry put it; if that
@@ -683,6 +708,7 @@ def _project_compiled(idx, start, tol, n_newton, F, out_x, out_n, out_res, out_n
             (V,) Newton step bound, m; bracket (V,) half-length of the fallback search, m).
         tol: stop distance |f - c| / |grad f|, m. n_newton: Newton iterations.
         F: the sheet's :class:`~flesh.layout.PartField`.
+        cand: (P,) int64 scratch, P the layer's primitives (:func:`_newton`).
         out_x, out_n: (V, 3) projected positions (m), outward unit normals; rows ``idx``.
         out_res: (V,) final |f - c| / |grad f|, m. out_nev: (V,) int64 field evaluations.
     """
@@ -691,7 +717,8 @@ def _project_compiled(idx, start, tol, n_newton, F, out_x, out_n, out_res, out_n
     for i in range(idx.shape[0]):
         v = idx[i]
         x, y, z, fv, gx, gy, gz, ok, nev = _newton(x0[v, 0], x0[v, 1], x0[v, 2], vmaxstep[v],
-                                                   tol, n_newton, F)
+                                                   tol, n_newton, F, cand,
+                                                   TRACK_CAND_PAD_REL * vmaxstep[v])
         if not ok:
             dx, dy, dz = n0[v, 0], n0[v, 1], n0[v, 2]
             t, found, n2 = _bracket_bisect(x, y, z, fv, dx, dy, dz, bracket[v], F)
@@ -972,11 +999,13 @@ class TrackedSkin:
         start = (np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(n0, dtype=float),
                  self.max_step, self.bracket)
         F = layer.part_bundle(self.part)
+        cand = np.empty(len(F.layer.prims), dtype=np.int64)
         for idx, (slot, gslot, adj) in zip(per_sheet or self._sheet_idx,
                                            self._sheet_slots(layer), strict=True):
             if len(idx):
                 _project_compiled(idx, start, self.tol, TRACK_NEWTON_ITERS,
-                                  F._replace(slot=slot, gslot=gslot, adj=adj), x, n, res, nev)
+                                  F._replace(slot=slot, gslot=gslot, adj=adj), cand, x, n, res,
+                                  nev)
         return x, n, res, nev
 
     def _relax(self, layer: Layer, x, n, res, nev) -> None:
