@@ -69,8 +69,10 @@ def blend_into(real, dual, frames, weights, x0, n0, idx, out_x, out_n):
         f0 = frames[v, 0]
         rw = rx = ry = rz = dw = dx = dy = dz = 0.0
         for k in range(frames.shape[1]):
-            f = frames[v, k]
             w = weights[v, k]
+            if w == 0.0:  # adds exact zeros (most points ride one or two frames)
+                continue
+            f = frames[v, k]
             if (real[f, 0] * real[f0, 0] + real[f, 1] * real[f0, 1] + real[f, 2] * real[f0, 2]
                     + real[f, 3] * real[f0, 3]) < 0.0:
                 w = -w

@@ -628,15 +628,17 @@ def _kernel_sel(row, r):
 
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
-def candidate_sums(px, py, pz, L, slot, cand, n, vals, grads):
+def candidate_sums(px, py, pz, L, slot, cand, n, vals, grads, single):
     """:func:`eval_point`'s group sums at P over the primitives ``cand[:n]`` only (from
-    :func:`cell_candidates`), accumulated into ``vals`` (G,), ``grads`` (G, 3).
+    :func:`cell_candidates`), accumulated into ``vals`` (G,), ``grads`` (G, 3); with
+    ``single`` (one group) they are returned instead, (f, gx, gy, gz), the arrays untouched.
 
     The same sums as eval_point's wherever the list holds every primitive it does not cull
     (the same skeletons in the same order, each the minimum over its primitives; a listed
     primitive eval_point culls adds an exact 0: its support does not reach P)."""
     cur = -1
     cur_sd = cgx = cgy = cgz = 0.0
+    sv = sx = sy = sz = 0.0
     for t in range(n + 1):
         s = -1
         if t < n:
@@ -645,11 +647,17 @@ def candidate_sums(px, py, pz, L, slot, cand, n, vals, grads):
         if s != cur and cur >= 0:  # flush the previous skeleton (min over its primitives)
             row = L.kern[cur]
             v, d = _kernel_sel(row, cur_sd + row[2] - L.eps[cur])
-            g = slot[cur]
-            vals[g] += v
-            grads[g, 0] += d * cgx
-            grads[g, 1] += d * cgy
-            grads[g, 2] += d * cgz
+            if single:
+                sv += v
+                sx += d * cgx
+                sy += d * cgy
+                sz += d * cgz
+            else:
+                g = slot[cur]
+                vals[g] += v
+                grads[g, 0] += d * cgx
+                grads[g, 1] += d * cgy
+                grads[g, 2] += d * cgz
         if s < 0:
             break
         prim = L.prims[p]
@@ -666,6 +674,7 @@ def candidate_sums(px, py, pz, L, slot, cand, n, vals, grads):
         cgx = r1 if take else cgx
         cgy = r2 if take else cgy
         cgz = r3 if take else cgz
+    return sv, sx, sy, sz
 
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
@@ -674,12 +683,14 @@ def part_field_cand(px, py, pz, F, cand, n):
     (:func:`cell_candidates`, valid at P): the same (f, gx, gy, gz) up to the sign of zero.
     The deformations (section 3) are applied as in part_field_at."""
     vals, grads = F.vals, F.grads
+    if vals.shape[0] == 1 and not F.deform.rows.shape[0]:  # one group, undeformed
+        return candidate_sums(px, py, pz, F.layer, F.slot, cand, n, vals, grads, True)
     for a in range(vals.shape[0]):
         vals[a] = 0.0
         grads[a, 0] = 0.0
         grads[a, 1] = 0.0
         grads[a, 2] = 0.0
-    candidate_sums(px, py, pz, F.layer, F.slot, cand, n, vals, grads)
+    candidate_sums(px, py, pz, F.layer, F.slot, cand, n, vals, grads, False)
     if F.deform.rows.shape[0]:
         apply_deformations(px, py, pz, F.c, F.layer, F.gslot, F.deform, vals, grads)
     return _part_blend(F)

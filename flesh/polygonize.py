@@ -1017,12 +1017,13 @@ class TrackedSkin:
             return
         sheet = self.sheet[idx]
         per_sheet = [idx[sheet == k] for k in range(len(self.sheet_drop))]
-        spent = nev.copy()
+        spent = nev[idx]
         for _ in range(RELAX_ROUNDS):
             relax.sweep(x, n, idx, start, nbr, rest, RELAX_SWEEPS, 1.0)
-            self._project_world(layer, x.copy(), n.copy(), per_sheet, (x, n, res, nev))
-            spent[idx] += nev[idx]
-        nev[:] = spent
+            # in place: the kernel reads a vertex's start before it writes the vertex
+            self._project_world(layer, x, n, per_sheet, (x, n, res, nev))
+            spent += nev[idx]
+        nev[idx] = spent
 
     def _sheet_slots(self, layer: Layer) -> list:
         """Each sheet's (skeleton slot, group slot, adjacency) (:func:`sheet_bundle`), which

@@ -49,18 +49,17 @@ def active(x, start, nbr, rest, threshold, rings):
     mark = np.zeros(V, dtype=np.int64)  # ring + 1 at which a vertex was reached, 0: not
     front = np.empty(V, dtype=np.int64)
     nf = 0
-    for v in range(V):
-        for k in range(start[v], start[v + 1]):
+    for v in range(V):  # each edge is seen from both ends: marking v alone marks both
+        px, py, pz = x[v, 0], x[v, 1], x[v, 2]
+        hit = False
+        for k in range(start[v], start[v + 1]):  # no branch on j < v: it mispredicted
             j = nbr[k]
-            if j <= v:
-                continue
-            dx, dy, dz = x[v, 0] - x[j, 0], x[v, 1] - x[j, 1], x[v, 2] - x[j, 2]
-            if dx * dx + dy * dy + dz * dz > (threshold * rest[k]) ** 2:
-                for w in (v, j):
-                    if mark[w] == 0:
-                        mark[w] = 1
-                        front[nf] = w
-                        nf += 1
+            dx, dy, dz = px - x[j, 0], py - x[j, 1], pz - x[j, 2]
+            hit |= dx * dx + dy * dy + dz * dz > (threshold * rest[k]) ** 2
+        if hit:
+            mark[v] = 1
+            front[nf] = v
+            nf += 1
     lo = 0
     for r in range(rings):
         hi = nf
