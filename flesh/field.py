@@ -23,7 +23,7 @@ import numpy as np
 from flesh.blending import BlendingGraph, build_graph
 from flesh.deform import anisotropic_shape_at, empty_table, phi_at
 from flesh.errors import SpecError
-from flesh.field_batch import make_work, part_fields_into
+from flesh.field_batch import _insert_sorted, make_work, part_fields_into
 from flesh.kernels import KERNEL_WIDTH
 from flesh.layout import (
     CULL_A,
@@ -513,6 +513,13 @@ def _part_blend(F):
         if vals[b] != 0.0 or grads[b, 0] != 0.0 or grads[b, 1] != 0.0 or grads[b, 2] != 0.0:
             touched[nt] = b
             nt += 1
+    return _blend_touched(vals, grads, adj, touched, nt)
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _blend_touched(vals, grads, adj, touched, nt):
+    """Section 5.1's blend over the groups ``touched[:nt]`` (increasing; any other group's
+    sums are 0): (f, gx, gy, gz), :func:`blended_max` and that neighbourhood's gradient."""
     best, ba = blended_max(vals, adj, touched, nt)
     gx = gy = gz = 0.0
     for i in range(nt):
@@ -538,31 +545,36 @@ def point_cell(px, py, pz, L):
 
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
-def cell_candidates(px, py, pz, L, slot, pad, out):
+def cell_candidates(px, py, pz, L, slot, pad, out, groups):
     """The primitives of P's cell (with a ``slot``) whose bounding capsule grown by ``pad``
-    (m) holds P, into ``out`` (>= P,) int64, increasing (a skeleton's adjacent).
+    (m) holds P, into ``out`` (>= P,) int64, increasing (a skeleton's adjacent), and their
+    slots, increasing and once each, into ``groups`` (>= G,) int64.
 
     Every point Q of the same cell within ``pad`` of P has all the primitives that
     :func:`eval_point` does not cull at Q in the list (the distance to a capsule's axis
     changes by at most |Q - P|), so :func:`candidate_sums` there gives eval_point's sums.
 
     Returns:
-        (number of candidates, P's cell or -1 outside the grid).
+        (number of candidates, number of groups, P's cell or -1 outside the grid).
     """
     c = point_cell(px, py, pz, L)
     if c < 0:
-        return 0, c
+        return 0, 0, c
     n = 0
+    ng = 0
     for t in range(L.cell_start[c], L.cell_start[c + 1]):
         p = L.cell_items[t]
-        if slot[L.prim_skel[p]] < 0:
+        g = slot[L.prim_skel[p]]
+        if g < 0:
             continue
         cap = L.sph[t]
         r = math.sqrt(cap[CULL_R2]) + pad
         if _dist2_to_axis(px, py, pz, cap) < r * r:
             out[n] = p
             n += 1
-    return n, c
+            if ng == 0 or groups[ng - 1] != g:
+                ng = _insert_sorted(groups, ng, g)
+    return n, ng, c
 
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
@@ -678,21 +690,89 @@ def candidate_sums(px, py, pz, L, slot, cand, n, vals, grads, single):
 
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
-def part_field_cand(px, py, pz, F, cand, n):
+def hood_candidates(adj, groups, ng, out):
+    """The closed neighbourhoods a that the groups ``groups[:ng]`` reach (``adj[g, a] !=
+    0``), and the first that none reaches (its sum is an exact 0, as every other such one's,
+    which never wins a tie after it), increasing, into ``out`` (>= g,) int64; returns their
+    number. :func:`blended_max` over them alone picks what it picks over all."""
+    nh = 0
+    zero = False
+    for a in range(adj.shape[0]):
+        hit = False
+        for i in range(ng):
+            hit = hit or adj[groups[i], a] != 0.0
+        if hit or not zero:
+            out[nh] = a
+            nh += 1
+            zero = zero or not hit
+    return nh
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _blend_hoods(vals, grads, adj, touched, nt, hoods, nh):
+    """:func:`_blend_touched` over the neighbourhoods ``hoods[:nh]`` only
+    (:func:`hood_candidates` of ``touched[:nt]``): the same (f, gx, gy, gz)."""
+    best = -math.inf
+    ba = 0
+    for q in range(nh):
+        a = hoods[q]
+        s = 0.0
+        for i in range(nt):
+            s += vals[touched[i]] * adj[touched[i], a]
+        if s > best:
+            best = s
+            ba = a
+    gx = gy = gz = 0.0
+    for i in range(nt):
+        b = touched[i]
+        w = adj[b, ba]
+        gx += w * grads[b, 0]
+        gy += w * grads[b, 1]
+        gz += w * grads[b, 2]
+    return best, gx, gy, gz
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _deformed_at(px, py, pz, gslot, rows):
+    """True if a deformation row of an evaluated group (``gslot``) has P in its box: where
+    :func:`apply_deformations` changes the sums."""
+    for k in range(rows.shape[0]):
+        row = rows[k]
+        if gslot[int(row[DEF_GROUP])] >= 0 and (
+                row[DEF_LO] <= px <= row[DEF_HI] and row[DEF_LO + 1] <= py <= row[DEF_HI + 1]
+                and row[DEF_LO + 2] <= pz <= row[DEF_HI + 2]):
+            return True
+    return False
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def part_field_cand(px, py, pz, F, cand, n, groups, ng, hoods, nh):
     """:func:`part_field_at` with the undeformed sums from a candidate list
-    (:func:`cell_candidates`, valid at P): the same (f, gx, gy, gz) up to the sign of zero.
-    The deformations (section 3) are applied as in part_field_at."""
+    (:func:`cell_candidates`, valid at P; ``groups[:ng]`` its slots, ``hoods[:nh]`` their
+    :func:`hood_candidates`): the same (f, gx, gy, gz) up to the sign of zero. Outside the
+    deformation boxes only the listed groups are zeroed and blended over the listed
+    neighbourhoods (the others' sums are 0 there); inside, the deformations (section 3) are
+    applied and blended as in part_field_at."""
     vals, grads = F.vals, F.grads
-    if vals.shape[0] == 1 and not F.deform.rows.shape[0]:  # one group, undeformed
-        return candidate_sums(px, py, pz, F.layer, F.slot, cand, n, vals, grads, True)
+    rows = F.deform.rows
+    if not (rows.shape[0] and _deformed_at(px, py, pz, F.gslot, rows)):
+        if vals.shape[0] == 1:  # one group, undeformed: the sums stay in registers
+            return candidate_sums(px, py, pz, F.layer, F.slot, cand, n, vals, grads, True)
+        for i in range(ng):
+            g = groups[i]
+            vals[g] = 0.0
+            grads[g, 0] = 0.0
+            grads[g, 1] = 0.0
+            grads[g, 2] = 0.0
+        candidate_sums(px, py, pz, F.layer, F.slot, cand, n, vals, grads, False)
+        return _blend_hoods(vals, grads, F.adj, groups, ng, hoods, nh)
     for a in range(vals.shape[0]):
         vals[a] = 0.0
         grads[a, 0] = 0.0
         grads[a, 1] = 0.0
         grads[a, 2] = 0.0
     candidate_sums(px, py, pz, F.layer, F.slot, cand, n, vals, grads, False)
-    if F.deform.rows.shape[0]:
-        apply_deformations(px, py, pz, F.c, F.layer, F.gslot, F.deform, vals, grads)
+    apply_deformations(px, py, pz, F.c, F.layer, F.gslot, F.deform, vals, grads)
     return _part_blend(F)
 
 

@@ -36,6 +36,7 @@ from flesh.field import (
     Layer,
     _prim_bounds,
     cell_candidates,
+    hood_candidates,
     kernel_eval,
     part_field_call,
     part_field_cand,
@@ -602,13 +603,25 @@ def skin(layer: Layer, resolution: int = DEFAULT_RESOLUTION) -> dict[str, trimes
 # Tracked skin
 # ---------------------------------------------------------------------------------------
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
-def _newton(x, y, z, maxstep, tol, n_newton, F, cand, pad):
+def _walk_lists(x, y, z, F, pad, walk):
+    """A Newton walk's candidate primitives, their groups and the neighbourhoods those reach
+    at (x, y, z) (:func:`flesh.field.cell_candidates`, :func:`flesh.field.hood_candidates`)
+    into ``walk``: (primitives, groups, neighbourhoods, the cell or -1)."""
+    cand, groups, hoods = walk
+    nc, ng, cell = cell_candidates(x, y, z, F.layer, F.slot, pad, cand, groups)
+    nh = hood_candidates(F.adj, groups, ng, hoods) if F.adj.shape[0] > 1 else 0
+    return nc, ng, nh, cell
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad):
     """Damped Newton steps toward f = c from (x, y, z) (a worsening step is halved).
 
-    The field comes from a candidate list (:func:`flesh.field.cell_candidates`, scratch
-    ``cand``) made where the walk starts and remade only when the point leaves that cell or
-    moves more than ``pad`` (m) from where it was made: the values of :func:`part_field_at`
-    without the grid walk and culling tests at every step.
+    The field comes from candidate lists (:func:`_walk_lists` into the scratch ``walk``)
+    made where the walk starts and remade only when the point leaves that cell or moves
+    more than ``pad`` (m) from where it was made: the values of
+    :func:`flesh.field.part_field_at` without the grid walk, the culling tests and the
+    groups and neighbourhoods that cannot contribute, at every step.
 
     Returns:
         (x, y, z, f - c, gx, gy, gz, converged, evaluations).
@@ -620,15 +633,16 @@ def _newton(x, y, z, maxstep, tol, n_newton, F, cand, pad):
     xp, yp, zp = x, y, z
     sx = sy = sz = 0.0
     prev = math.inf
-    nc, cell = cell_candidates(x, y, z, L, F.slot, pad, cand)
+    cand, groups, hoods = walk
+    nc, ng, nh, cell = _walk_lists(x, y, z, F, pad, walk)
     cx, cy, cz = x, y, z
     for it in range(n_newton + 1):
         if it:  # moved: is the list still valid here?
             ox, oy, oz = x - cx, y - cy, z - cz
             if ox * ox + oy * oy + oz * oz > pad * pad or point_cell(x, y, z, L) != cell:
-                nc, cell = cell_candidates(x, y, z, L, F.slot, pad, cand)
+                nc, ng, nh, cell = _walk_lists(x, y, z, F, pad, walk)
                 cx, cy, cz = x, y, z
-        fv, gx, gy, gz = part_field_cand(x, y, z, F, cand, nc)
+        fv, gx, gy, gz = part_field_cand(x, y, z, F, cand, nc, groups, ng, hoods, nh)
         nev += 1
         fv -= c
         gg = gx * gx + gy * gy + gz * gz
@@ -695,7 +709,7 @@ def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F):
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _project_compiled(idx, start, tol, n_newton, F, cand, out_x, out_n, out_res, out_nev):
+def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res, out_nev):
     """Project carried vertices onto f = c (section 2.2), the deformed field included.
 
     Per vertex: damped Newton (:func:`_newton`) from where its carry put it; if that
@@ -708,7 +722,8 @@ def _project_compiled(idx, start, tol, n_newton, F, cand, out_x, out_n, out_res,
             (V,) Newton step bound, m; bracket (V,) half-length of the fallback search, m).
         tol: stop distance |f - c| / |grad f|, m. n_newton: Newton iterations.
         F: the sheet's :class:`~flesh.layout.PartField`.
-        cand: (P,) int64 scratch, P the layer's primitives (:func:`_newton`).
+        walk: ((P,), (g,), (g,)) int64 scratch of the Newton walks (:func:`_walk_lists`), P
+            the layer's primitives, g the part's groups.
         out_x, out_n: (V, 3) projected positions (m), outward unit normals; rows ``idx``.
         out_res: (V,) final |f - c| / |grad f|, m. out_nev: (V,) int64 field evaluations.
     """
@@ -717,7 +732,7 @@ def _project_compiled(idx, start, tol, n_newton, F, cand, out_x, out_n, out_res,
     for i in range(idx.shape[0]):
         v = idx[i]
         x, y, z, fv, gx, gy, gz, ok, nev = _newton(x0[v, 0], x0[v, 1], x0[v, 2], vmaxstep[v],
-                                                   tol, n_newton, F, cand,
+                                                   tol, n_newton, F, walk,
                                                    TRACK_CAND_PAD_REL * vmaxstep[v])
         if not ok:
             dx, dy, dz = n0[v, 0], n0[v, 1], n0[v, 2]
@@ -999,12 +1014,13 @@ class TrackedSkin:
         start = (np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(n0, dtype=float),
                  self.max_step, self.bracket)
         F = layer.part_bundle(self.part)
-        cand = np.empty(len(F.layer.prims), dtype=np.int64)
+        walk = (np.empty(len(F.layer.prims), dtype=np.int64),  # scratch of the Newton walks
+                np.empty(len(F.vals), dtype=np.int64), np.empty(len(F.vals), dtype=np.int64))
         for idx, (slot, gslot, adj) in zip(per_sheet or self._sheet_idx,
                                            self._sheet_slots(layer), strict=True):
             if len(idx):
                 _project_compiled(idx, start, self.tol, TRACK_NEWTON_ITERS,
-                                  F._replace(slot=slot, gslot=gslot, adj=adj), cand, x, n, res,
+                                  F._replace(slot=slot, gslot=gslot, adj=adj), walk, x, n, res,
                                   nev)
         return x, n, res, nev
 
