@@ -48,14 +48,34 @@ def frame_motions(pos0, mat0, pos, mat) -> tuple[np.ndarray, np.ndarray]:
     return q, d
 
 
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _dq_rigid(rw, rx, ry, rz, dw, dx, dy, dz):
+    """The rigid motion (r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz) that a
+    summed dual quaternion encodes, once normalised by its real part's norm."""
+    ln = math.sqrt(rw * rw + rx * rx + ry * ry + rz * rz)
+    rw, rx, ry, rz = rw / ln, rx / ln, ry / ln, rz / ln
+    dw, dx, dy, dz = dw / ln, dx / ln, dy / ln, dz / ln
+    # t = 2 (qd conj(qr)), vector part
+    tx = 2.0 * (-dw * rx + dx * rw - dy * rz + dz * ry)
+    ty = 2.0 * (-dw * ry + dx * rz + dy * rw - dz * rx)
+    tz = 2.0 * (-dw * rz - dx * ry + dy * rx + dz * rw)
+    xx, yy, zz, ww = rx * rx, ry * ry, rz * rz, rw * rw
+    r00, r11, r22 = xx - yy - zz + ww, -xx + yy - zz + ww, -xx - yy + zz + ww
+    r01, r10 = 2.0 * (rx * ry - rz * rw), 2.0 * (rx * ry + rz * rw)
+    r02, r20 = 2.0 * (rx * rz + ry * rw), 2.0 * (rx * rz - ry * rw)
+    r12, r21 = 2.0 * (ry * rz - rx * rw), 2.0 * (ry * rz + rx * rw)
+    return r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz
+
+
+@nb.njit(cache=True, error_model="numpy")
 def blend_into(real, dual, frames, weights, x0, n0, idx, out_x, out_n):
     """Carry rest points and normals by their frames' motions blended as dual quaternions.
 
     Per point: the frames' unit dual quaternions, sign-aligned with the first frame's
     (one hemisphere), summed with the weights and normalised by the real part's norm; the
     point moves by the rigid motion that sum encodes (``x = R x0 + t``, ``n = R n0``,
-    normalised).
+    normalised). A point on one frame alone (weight 1, the others 0: most of a skin) takes
+    that frame's motion, made once per frame by the same arithmetic.
 
     Args:
         real, dual: (F, 4) the frames' motions (:func:`frame_motions`), (w, x, y, z).
@@ -64,38 +84,43 @@ def blend_into(real, dual, frames, weights, x0, n0, idx, out_x, out_n):
         idx: (m,) int64 points to carry.
         out_x, out_n: (m, 3) carried points (m) and unit normals.
     """
+    rigid = np.empty((real.shape[0], 12))  # each frame's own motion
+    for f in range(real.shape[0]):
+        m = _dq_rigid(0.0 + real[f, 0], 0.0 + real[f, 1], 0.0 + real[f, 2], 0.0 + real[f, 3],
+                      0.0 + dual[f, 0], 0.0 + dual[f, 1], 0.0 + dual[f, 2], 0.0 + dual[f, 3])
+        for a in range(12):
+            rigid[f, a] = m[a]
+    K = frames.shape[1]
     for i in range(idx.shape[0]):
         v = idx[i]
         f0 = frames[v, 0]
-        rw = rx = ry = rz = dw = dx = dy = dz = 0.0
-        for k in range(frames.shape[1]):
-            w = weights[v, k]
-            if w == 0.0:  # adds exact zeros (most points ride one or two frames)
-                continue
-            f = frames[v, k]
-            if (real[f, 0] * real[f0, 0] + real[f, 1] * real[f0, 1] + real[f, 2] * real[f0, 2]
-                    + real[f, 3] * real[f0, 3]) < 0.0:
-                w = -w
-            rw += w * real[f, 0]
-            rx += w * real[f, 1]
-            ry += w * real[f, 2]
-            rz += w * real[f, 3]
-            dw += w * dual[f, 0]
-            dx += w * dual[f, 1]
-            dy += w * dual[f, 2]
-            dz += w * dual[f, 3]
-        ln = math.sqrt(rw * rw + rx * rx + ry * ry + rz * rz)
-        rw, rx, ry, rz = rw / ln, rx / ln, ry / ln, rz / ln
-        dw, dx, dy, dz = dw / ln, dx / ln, dy / ln, dz / ln
-        # t = 2 (qd conj(qr)), vector part
-        tx = 2.0 * (-dw * rx + dx * rw - dy * rz + dz * ry)
-        ty = 2.0 * (-dw * ry + dx * rz + dy * rw - dz * rx)
-        tz = 2.0 * (-dw * rz - dx * ry + dy * rx + dz * rw)
-        xx, yy, zz, ww = rx * rx, ry * ry, rz * rz, rw * rw
-        r00, r11, r22 = xx - yy - zz + ww, -xx + yy - zz + ww, -xx - yy + zz + ww
-        r01, r10 = 2.0 * (rx * ry - rz * rw), 2.0 * (rx * ry + rz * rw)
-        r02, r20 = 2.0 * (rx * rz + ry * rw), 2.0 * (rx * rz - ry * rw)
-        r12, r21 = 2.0 * (ry * rz - rx * rw), 2.0 * (ry * rz + rx * rw)
+        alone = weights[v, 0] == 1.0
+        for k in range(1, K):
+            alone = alone and weights[v, k] == 0.0
+        if alone:
+            M = rigid[f0]
+            r00, r01, r02, r10, r11, r12 = M[0], M[1], M[2], M[3], M[4], M[5]
+            r20, r21, r22, tx, ty, tz = M[6], M[7], M[8], M[9], M[10], M[11]
+        else:
+            rw = rx = ry = rz = dw = dx = dy = dz = 0.0
+            for k in range(K):
+                w = weights[v, k]
+                if w == 0.0:  # adds exact zeros (most points ride one or two frames)
+                    continue
+                f = frames[v, k]
+                if (real[f, 0] * real[f0, 0] + real[f, 1] * real[f0, 1]
+                        + real[f, 2] * real[f0, 2] + real[f, 3] * real[f0, 3]) < 0.0:
+                    w = -w
+                rw += w * real[f, 0]
+                rx += w * real[f, 1]
+                ry += w * real[f, 2]
+                rz += w * real[f, 3]
+                dw += w * dual[f, 0]
+                dx += w * dual[f, 1]
+                dy += w * dual[f, 2]
+                dz += w * dual[f, 3]
+            r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz = _dq_rigid(
+                rw, rx, ry, rz, dw, dx, dy, dz)
         px, py, pz = x0[v, 0], x0[v, 1], x0[v, 2]
         out_x[i, 0] = r00 * px + r01 * py + r02 * pz + tx
         out_x[i, 1] = r10 * px + r11 * py + r12 * pz + ty

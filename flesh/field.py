@@ -517,10 +517,8 @@ def _part_blend(F):
 
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
-def _blend_touched(vals, grads, adj, touched, nt):
-    """Section 5.1's blend over the groups ``touched[:nt]`` (increasing; any other group's
-    sums are 0): (f, gx, gy, gz), :func:`blended_max` and that neighbourhood's gradient."""
-    best, ba = blended_max(vals, adj, touched, nt)
+def _hood_gradient(grads, adj, touched, nt, ba):
+    """The gradient of neighbourhood ``ba``'s sum over the groups ``touched[:nt]``."""
     gx = gy = gz = 0.0
     for i in range(nt):
         b = touched[i]
@@ -528,6 +526,15 @@ def _blend_touched(vals, grads, adj, touched, nt):
         gx += w * grads[b, 0]
         gy += w * grads[b, 1]
         gz += w * grads[b, 2]
+    return gx, gy, gz
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _blend_touched(vals, grads, adj, touched, nt):
+    """Section 5.1's blend over the groups ``touched[:nt]`` (increasing; any other group's
+    sums are 0): (f, gx, gy, gz), :func:`blended_max` and that neighbourhood's gradient."""
+    best, ba = blended_max(vals, adj, touched, nt)
+    gx, gy, gz = _hood_gradient(grads, adj, touched, nt, ba)
     return best, gx, gy, gz
 
 
@@ -722,13 +729,7 @@ def _blend_hoods(vals, grads, adj, touched, nt, hoods, nh):
         if s > best:
             best = s
             ba = a
-    gx = gy = gz = 0.0
-    for i in range(nt):
-        b = touched[i]
-        w = adj[b, ba]
-        gx += w * grads[b, 0]
-        gy += w * grads[b, 1]
-        gz += w * grads[b, 2]
+    gx, gy, gz = _hood_gradient(grads, adj, touched, nt, ba)
     return best, gx, gy, gz
 
 
