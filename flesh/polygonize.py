@@ -614,12 +614,36 @@ def _walk_lists(x, y, z, F, pad, walk):
 
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _walk_field(x, y, z, F, pad, walk, lists):
+    """The field at (x, y, z) from a walk's candidate lists (:func:`_walk_lists`), remade
+    first where the point left their cell or moved more than ``pad`` (m) from where they
+    were made: (f, gx, gy, gz, lists), the values of :func:`flesh.field.part_field_at`.
+
+    ``lists``: (candidates, groups, neighbourhoods, cell, made at x, y, z)."""
+    nc, ng, nh, cell, cx, cy, cz = lists
+    ox, oy, oz = x - cx, y - cy, z - cz
+    if ox * ox + oy * oy + oz * oz > pad * pad or point_cell(x, y, z, F.layer) != cell:
+        nc, ng, nh, cell = _walk_lists(x, y, z, F, pad, walk)
+        cx, cy, cz = x, y, z
+    cand, groups, hoods = walk
+    fv, gx, gy, gz = part_field_cand(x, y, z, F, cand, nc, groups, ng, hoods, nh)
+    return fv, gx, gy, gz, (nc, ng, nh, cell, cx, cy, cz)
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _walk_start(x, y, z, F, pad, walk):
+    """A walk's candidate lists made at (x, y, z) (the ``lists`` of :func:`_walk_field`)."""
+    nc, ng, nh, cell = _walk_lists(x, y, z, F, pad, walk)
+    return nc, ng, nh, cell, x, y, z
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
 def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad):
     """Damped Newton steps toward f = c from (x, y, z) (a worsening step is halved).
 
-    The field comes from candidate lists (:func:`_walk_lists` into the scratch ``walk``)
-    made where the walk starts and remade only when the point leaves that cell or moves
-    more than ``pad`` (m) from where it was made: the values of
+    The field comes from candidate lists (:func:`_walk_field`, scratch ``walk``) made
+    where the walk starts and remade only when the point leaves that cell or moves more
+    than ``pad`` (m) from where they were made: the values of
     :func:`flesh.field.part_field_at` without the grid walk, the culling tests and the
     groups and neighbourhoods that cannot contribute, at every step.
 
@@ -627,22 +651,14 @@ def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad):
         (x, y, z, f - c, gx, gy, gz, converged, evaluations).
     """
     c = F.c
-    L = F.layer
     nev = 0
     fv = gx = gy = gz = 0.0
     xp, yp, zp = x, y, z
     sx = sy = sz = 0.0
     prev = math.inf
-    cand, groups, hoods = walk
-    nc, ng, nh, cell = _walk_lists(x, y, z, F, pad, walk)
-    cx, cy, cz = x, y, z
+    lists = _walk_start(x, y, z, F, pad, walk)
     for it in range(n_newton + 1):
-        if it:  # moved: is the list still valid here?
-            ox, oy, oz = x - cx, y - cy, z - cz
-            if ox * ox + oy * oy + oz * oz > pad * pad or point_cell(x, y, z, L) != cell:
-                nc, ng, nh, cell = _walk_lists(x, y, z, F, pad, walk)
-                cx, cy, cz = x, y, z
-        fv, gx, gy, gz = part_field_cand(x, y, z, F, cand, nc, groups, ng, hoods, nh)
+        fv, gx, gy, gz, lists = _walk_field(x, y, z, F, pad, walk, lists)
         nev += 1
         fv -= c
         gg = gx * gx + gy * gy + gz * gz
@@ -669,8 +685,10 @@ def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad):
 
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
-def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F):
-    """Search f = c along +-(dx, dy, dz) up to ``half`` (+ side first), then bisect.
+def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F, walk, pad):
+    """Search f = c along +-(dx, dy, dz) up to ``half`` (+ side first), then bisect; the
+    field from candidate lists as in :func:`_newton`, read at one place in the loop (one
+    inlined copy of the evaluator).
 
     Returns:
         (t, found, evaluations): the point is ``(x, y, z) + t d``.
@@ -678,34 +696,43 @@ def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F):
     c = F.c
     nev = 0
     t_in = t_out = 0.0
-    found = False
-    for side in range(2):
-        sgn = 1.0 if side == 0 else -1.0
-        f_prev = fv
-        t_prev = 0.0
-        for j in range(1, _TRACK_BRACKET_SAMPLES + 1):
-            t = sgn * half * j / _TRACK_BRACKET_SAMPLES
-            fj = part_field_call(x + t * dx, y + t * dy, z + t * dz, F)[0] - c
-            nev += 1
-            if (fj >= 0.0) != (f_prev >= 0.0):
-                t_in, t_out = (t, t_prev) if fj >= 0.0 else (t_prev, t)
-                found = True
-                break
-            f_prev = fj
-            t_prev = t
-        if found:
-            break
-    if not found:
-        return 0.0, False, nev
-    for _ in range(_TRACK_BISECTIONS):
-        tm = 0.5 * (t_in + t_out)
-        fm = part_field_call(x + tm * dx, y + tm * dy, z + tm * dz, F)[0]
-        nev += 1
-        if fm >= c:
-            t_in = tm
+    lists = _walk_start(x, y, z, F, pad, walk)
+    side = 0  # 0, 1: searching the + then the - side; 2: bisecting
+    j = 1
+    halvings = 0
+    f_prev = fv
+    t_prev = 0.0
+    while True:
+        if side < 2:
+            t = (1.0 if side == 0 else -1.0) * half * j / _TRACK_BRACKET_SAMPLES
         else:
-            t_out = tm
-    return 0.5 * (t_in + t_out), True, nev
+            t = 0.5 * (t_in + t_out)
+        f, _, _, _, lists = _walk_field(x + t * dx, y + t * dy, z + t * dz, F, pad, walk, lists)
+        nev += 1
+        if side == 2:
+            if f >= c:
+                t_in = t
+            else:
+                t_out = t
+            halvings += 1
+            if halvings == _TRACK_BISECTIONS:
+                return 0.5 * (t_in + t_out), True, nev
+            continue
+        fj = f - c
+        if (fj >= 0.0) != (f_prev >= 0.0):
+            t_in, t_out = (t, t_prev) if fj >= 0.0 else (t_prev, t)
+            side = 2
+            continue
+        f_prev = fj
+        t_prev = t
+        j += 1
+        if j > _TRACK_BRACKET_SAMPLES:  # this side holds no crossing: the other one
+            side += 1
+            if side == 2:
+                return 0.0, False, nev
+            j = 1
+            f_prev = fv
+            t_prev = 0.0
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
@@ -731,12 +758,12 @@ def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res,
     x0, n0, vmaxstep, bracket = start
     for i in range(idx.shape[0]):
         v = idx[i]
+        pad = TRACK_CAND_PAD_REL * vmaxstep[v]
         x, y, z, fv, gx, gy, gz, ok, nev = _newton(x0[v, 0], x0[v, 1], x0[v, 2], vmaxstep[v],
-                                                   tol, n_newton, F, walk,
-                                                   TRACK_CAND_PAD_REL * vmaxstep[v])
+                                                   tol, n_newton, F, walk, pad)
         if not ok:
             dx, dy, dz = n0[v, 0], n0[v, 1], n0[v, 2]
-            t, found, n2 = _bracket_bisect(x, y, z, fv, dx, dy, dz, bracket[v], F)
+            t, found, n2 = _bracket_bisect(x, y, z, fv, dx, dy, dz, bracket[v], F, walk, pad)
             x, y, z = x + t * dx, y + t * dy, z + t * dz
             fv, gx, gy, gz = part_field_call(x, y, z, F)
             fv -= c
