@@ -1,0 +1,97 @@
+"""The tracked skin's Newton walks read the field from candidate lists (flesh.field
+cell_candidates / part_field_cand, flesh.polygonize._walk_field): the oracle is the plain
+per-point evaluator (part_field_call), which walks the culling grid at every point.
+
+The lists are made at a point P and reused at Q while Q stays in P's cell within ``pad``;
+the claim is equality, not closeness: the same primitives in the same order, every other one
+adding an exact zero. Layers of three groups (two blends, one pair that does not), points,
+round-cone segments and a triangle, with an obstacle deformation over part of the points.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+import pytest
+
+from flesh.blending import build_graph
+from flesh.deform import DeformParams, deformation_row, make_table
+from flesh.field import Layer, part_field_call
+from flesh.kernels import make_kernel
+from flesh.layout import PartnerKind
+from flesh.obstacles import Obstacle, pack_obstacles
+from flesh.polygonize import _walk_field, _walk_start
+from flesh.skeletons import make_skeleton
+
+C = 0.5
+KERNEL = make_kernel("poly", c=C, e=0.05)
+WYVILL = make_kernel("wyvill", c=C, e=0.05)
+PAD = 0.01  # m: about the 0.25 step bounds of the skin's e = 0.05 skeletons
+REUSED_MIN = 0.5  # most Q must be evaluated from lists made at P, or the test tests little
+
+
+def _layer() -> Layer:
+    sk = [make_skeleton("a0", "point", [0.0, 0.0, 0.0], KERNEL),
+          make_skeleton("a1", "segment", [[0.02, 0, 0], [0.09, 0.01, 0]], KERNEL,
+                        radii=[0.03, 0.015]),
+          make_skeleton("b0", "segment", [[0.1, 0.0, 0.0], [0.16, 0.03, 0.01]], WYVILL),
+          make_skeleton("b1", "triangle", [[0.12, 0.05, 0], [0.18, 0.05, 0], [0.15, 0.09, 0.01]],
+                        KERNEL),
+          make_skeleton("c0", "point", [0.2, 0.0, 0.0], KERNEL),
+          make_skeleton("c1", "segment", [[0.2, 0, 0], [0.26, -0.02, 0]], KERNEL)]
+    graph = build_graph([s.name for s in sk],
+                        groups={"a": ["a0", "a1"], "b": ["b0", "b1"], "c": ["c0", "c1"]},
+                        blend=[("a", "b"), ("b", "c")])
+    return Layer(sk, graph)
+
+
+@nb.njit(cache=False)
+def _walk_values(P, Q, F, pad, walk, out):
+    """Per row: the field at Q from lists made at P (remade by _walk_field if Q left them),
+    and 1 where they were not remade, into out (M, 5)."""
+    for m in range(P.shape[0]):
+        lists = _walk_start(P[m, 0], P[m, 1], P[m, 2], F, pad, walk)
+        f, gx, gy, gz, lists = _walk_field(Q[m, 0], Q[m, 1], Q[m, 2], F, pad, walk, lists)
+        out[m, 0], out[m, 1], out[m, 2], out[m, 3] = f, gx, gy, gz
+        out[m, 4] = 1.0 if (lists[4] == P[m, 0] and lists[5] == P[m, 1]
+                            and lists[6] == P[m, 2]) else 0.0
+
+
+@nb.njit(cache=False)
+def _direct_values(Q, F, out):
+    for m in range(Q.shape[0]):
+        out[m, 0], out[m, 1], out[m, 2], out[m, 3] = part_field_call(Q[m, 0], Q[m, 1],
+                                                                     Q[m, 2], F)
+
+
+@pytest.mark.parametrize("deformed", [False, True], ids=["plain", "obstacle"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_walk_field_equals_the_per_point_field(seed, deformed):
+    layer = _layer()
+    rng = np.random.default_rng(seed)
+    lo, hi = layer.part_bounds(0)
+    P = rng.uniform(lo, hi, size=(3000, 3))
+    step = rng.normal(size=P.shape)
+    far = rng.uniform(size=(len(P), 1)) < 0.3  # beyond pad (up to a few cells): remade
+    reach = np.where(far, rng.uniform(PAD, 8 * PAD, size=(len(P), 1)),
+                     rng.uniform(0.0, PAD, size=(len(P), 1)))
+    step *= reach / np.linalg.norm(step, axis=1, keepdims=True)
+    Q = P + step
+    if deformed:
+        centre = np.array([0.1, 0.0, 0.04])
+        row = deformation_row(layer.graph.group_names.index("b"), PartnerKind.OBSTACLE, 0,
+                              DeformParams.from_fractions(C), np.zeros(3), centre - 0.06,
+                              centre + 0.06, float(np.mean(layer.k)))
+        layer.set_deformations(make_table([row], layer.n_skeletons, obstacles=pack_obstacles(
+            [Obstacle("sphere", [0.03, 0, 0], pos=centre)])))
+    F = layer.part_bundle(0)
+    assert F.adj.shape == (3, 3) and F.deform.rows.shape[0] == (1 if deformed else 0)
+    walk = (np.empty(len(F.layer.prims), np.int64), np.empty(3, np.int64),
+            np.empty(3, np.int64))
+    got = np.full((len(P), 5), np.nan)  # poisoned: a value not written fails
+    want = np.full((len(P), 4), np.nan)
+    _walk_values(P, Q, F, PAD, walk, got)
+    _direct_values(Q, F, want)
+    assert np.array_equal(got[:, :4], want)  # -0.0 == 0.0: equal up to the sign of zero
+    assert got[:, 4].mean() > REUSED_MIN
+    assert np.count_nonzero(want[:, 0]) > len(P) // 4  # most points see the field
