@@ -646,6 +646,14 @@ def _kernel_sel(row, r):
     return (0.0 if out else v), (0.0 if out else d)
 
 
+@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
+def _prim_sdf_call(prim, px, py, pz):
+    """:func:`flesh.skeletons.prim_sdf` (sdf, gradient) behind a call: triangles are rare,
+    and an inlined copy of every piece in each caller costs compilation."""
+    r = prim_sdf(prim, px, py, pz)
+    return r[0], r[1], r[2], r[3]
+
+
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
 def candidate_sums(px, py, pz, L, slot, cand, n, vals, grads, single):
     """:func:`eval_point`'s group sums at P over the primitives ``cand[:n]`` only (from
@@ -685,8 +693,7 @@ def candidate_sums(px, py, pz, L, slot, cand, n, vals, grads, single):
         elif prim[0] == 0.0:
             r0, r1, r2, r3 = _point_sdf_sel(prim, px, py, pz)
         else:
-            r = prim_sdf(prim, px, py, pz)
-            r0, r1, r2, r3 = r[0], r[1], r[2], r[3]
+            r0, r1, r2, r3 = _prim_sdf_call(prim, px, py, pz)
         take = s != cur or r0 < cur_sd
         cur = s
         cur_sd = r0 if take else cur_sd
@@ -752,8 +759,8 @@ def part_field_cand(px, py, pz, F, cand, n, groups, ng, hoods, nh):
     (:func:`cell_candidates`, valid at P; ``groups[:ng]`` its slots, ``hoods[:nh]`` their
     :func:`hood_candidates`): the same (f, gx, gy, gz) up to the sign of zero. Outside the
     deformation boxes only the listed groups are zeroed and blended over the listed
-    neighbourhoods (the others' sums are 0 there); inside, the deformations (section 3) are
-    applied and blended as in part_field_at."""
+    neighbourhoods (the others' sums are 0 there); inside one (section 3) it is
+    :func:`part_field_call` (a call, not another inlined copy: those points are few)."""
     vals, grads = F.vals, F.grads
     rows = F.deform.rows
     if not (rows.shape[0] and _deformed_at(px, py, pz, F.gslot, rows)):
@@ -767,14 +774,7 @@ def part_field_cand(px, py, pz, F, cand, n, groups, ng, hoods, nh):
             grads[g, 2] = 0.0
         candidate_sums(px, py, pz, F.layer, F.slot, cand, n, vals, grads, False)
         return _blend_hoods(vals, grads, F.adj, groups, ng, hoods, nh)
-    for a in range(vals.shape[0]):
-        vals[a] = 0.0
-        grads[a, 0] = 0.0
-        grads[a, 1] = 0.0
-        grads[a, 2] = 0.0
-    candidate_sums(px, py, pz, F.layer, F.slot, cand, n, vals, grads, False)
-    apply_deformations(px, py, pz, F.c, F.layer, F.gslot, F.deform, vals, grads)
-    return _part_blend(F)
+    return part_field_call(px, py, pz, F)  # deformed here: the compiled per-point path
 
 
 @nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")

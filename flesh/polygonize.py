@@ -631,10 +631,10 @@ def _walk_field(x, y, z, F, pad, walk, lists):
 
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
-def _walk_start(x, y, z, F, pad, walk):
-    """A walk's candidate lists made at (x, y, z) (the ``lists`` of :func:`_walk_field`)."""
-    nc, ng, nh, cell = _walk_lists(x, y, z, F, pad, walk)
-    return nc, ng, nh, cell, x, y, z
+def _walk_start(x, y, z):
+    """The ``lists`` of :func:`_walk_field` before a walk at (x, y, z): marked as made in no
+    cell (-2), so its first evaluation makes them (one inlined copy of the making)."""
+    return 0, 0, 0, -2, x, y, z
 
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
@@ -656,7 +656,7 @@ def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad):
     xp, yp, zp = x, y, z
     sx = sy = sz = 0.0
     prev = math.inf
-    lists = _walk_start(x, y, z, F, pad, walk)
+    lists = _walk_start(x, y, z)
     for it in range(n_newton + 1):
         fv, gx, gy, gz, lists = _walk_field(x, y, z, F, pad, walk, lists)
         nev += 1
@@ -696,7 +696,7 @@ def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F, walk, pad):
     c = F.c
     nev = 0
     t_in = t_out = 0.0
-    lists = _walk_start(x, y, z, F, pad, walk)
+    lists = _walk_start(x, y, z)
     side = 0  # 0, 1: searching the + then the - side; 2: bisecting
     j = 1
     halvings = 0

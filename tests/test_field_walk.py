@@ -50,7 +50,8 @@ def _walk_values(P, Q, F, pad, walk, out):
     """Per row: the field at Q from lists made at P (remade by _walk_field if Q left them),
     and 1 where they were not remade, into out (M, 5)."""
     for m in range(P.shape[0]):
-        lists = _walk_start(P[m, 0], P[m, 1], P[m, 2], F, pad, walk)
+        lists = _walk_start(P[m, 0], P[m, 1], P[m, 2])  # made at the first evaluation:
+        lists = _walk_field(P[m, 0], P[m, 1], P[m, 2], F, pad, walk, lists)[4]  # at P
         f, gx, gy, gz, lists = _walk_field(Q[m, 0], Q[m, 1], Q[m, 2], F, pad, walk, lists)
         out[m, 0], out[m, 1], out[m, 2], out[m, 3] = f, gx, gy, gz
         out[m, 4] = 1.0 if (lists[4] == P[m, 0] and lists[5] == P[m, 1]
