@@ -759,8 +759,9 @@ def part_field_cand(px, py, pz, F, cand, n, groups, ng, hoods, nh):
     (:func:`cell_candidates`, valid at P; ``groups[:ng]`` its slots, ``hoods[:nh]`` their
     :func:`hood_candidates`): the same (f, gx, gy, gz) up to the sign of zero. Outside the
     deformation boxes only the listed groups are zeroed and blended over the listed
-    neighbourhoods (the others' sums are 0 there); inside one (section 3) it is
-    :func:`part_field_call` (a call, not another inlined copy: those points are few)."""
+    neighbourhoods (the others' sums are 0 there); inside, the deformations (section 3) are
+    applied and blended as in part_field_at (the bench's ball pressed into the character
+    puts a tenth of the skin in its box: part_field_call there cost ~0.7 ms a frame)."""
     vals, grads = F.vals, F.grads
     rows = F.deform.rows
     if not (rows.shape[0] and _deformed_at(px, py, pz, F.gslot, rows)):
@@ -774,7 +775,14 @@ def part_field_cand(px, py, pz, F, cand, n, groups, ng, hoods, nh):
             grads[g, 2] = 0.0
         candidate_sums(px, py, pz, F.layer, F.slot, cand, n, vals, grads, False)
         return _blend_hoods(vals, grads, F.adj, groups, ng, hoods, nh)
-    return part_field_call(px, py, pz, F)  # deformed here: the compiled per-point path
+    for a in range(vals.shape[0]):
+        vals[a] = 0.0
+        grads[a, 0] = 0.0
+        grads[a, 1] = 0.0
+        grads[a, 2] = 0.0
+    candidate_sums(px, py, pz, F.layer, F.slot, cand, n, vals, grads, False)
+    apply_deformations(px, py, pz, F.c, F.layer, F.gslot, F.deform, vals, grads)
+    return _part_blend(F)
 
 
 @nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
