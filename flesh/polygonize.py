@@ -33,7 +33,16 @@ from skimage.measure import marching_cubes
 from flesh import carry, relax
 from flesh import sheets as sheets_mod
 from flesh.errors import SpecError
-from flesh.field import Layer, _prim_bounds, kernel_eval, part_field_at, part_field_call
+from flesh.field import (
+    Layer,
+    _prim_bounds,
+    cell_candidates,
+    hood_candidates,
+    kernel_eval,
+    part_field_call,
+    part_field_cand,
+    point_cell,
+)
 from flesh.kernels import evaluate
 from flesh.skeletons import prim_sdf
 
@@ -71,6 +80,10 @@ TRACK_MAX_STEP_REL = 0.5  # a Newton step moves at most this many thicknesses e 
 TRACK_BRACKET_REL = 2.0  # the fallback searches +-this many thicknesses along the normal
 _TRACK_BRACKET_SAMPLES = 16  # samples per side of the bracket search
 _TRACK_BISECTIONS = 60  # halves the bracket to below 1e-18 of its length
+# A Newton walk reuses the primitives it found where it started while it stays in that
+# culling cell and within this many step bounds of the start (flesh.field.cell_candidates):
+# larger lists cost more per evaluation, smaller ones are remade more often.
+TRACK_CAND_PAD_REL = 0.25
 _GRAD_TINY = 1e-24  # |grad f|^2 below this: no direction (deep inside a uniform core)
 # Tangential relaxation after the projection (flesh.relax), where an edge passes RELAX_FROM
 # times its rest length: the vertices within RELAX_RINGS edges of it, RELAX_ROUNDS rounds of
@@ -620,8 +633,49 @@ def skin(layer: Layer, resolution: int = DEFAULT_RESOLUTION) -> dict[str, trimes
 # Tracked skin
 # ---------------------------------------------------------------------------------------
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
-def _newton(x, y, z, maxstep, tol, n_newton, F):
+def _walk_lists(x, y, z, F, pad, walk):
+    """A Newton walk's candidate primitives, their groups and the neighbourhoods those reach
+    at (x, y, z) (:func:`flesh.field.cell_candidates`, :func:`flesh.field.hood_candidates`)
+    into ``walk``: (primitives, groups, neighbourhoods, the cell or -1)."""
+    cand, groups, hoods = walk
+    nc, ng, cell = cell_candidates(x, y, z, F.layer, F.slot, pad, cand, groups)
+    nh = hood_candidates(F.adj, groups, ng, hoods) if F.adj.shape[0] > 1 else 0
+    return nc, ng, nh, cell
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _walk_field(x, y, z, F, pad, walk, lists):
+    """The field at (x, y, z) from a walk's candidate lists (:func:`_walk_lists`), remade
+    first where the point left their cell or moved more than ``pad`` (m) from where they
+    were made: (f, gx, gy, gz, lists), the values of :func:`flesh.field.part_field_at`.
+
+    ``lists``: (candidates, groups, neighbourhoods, cell, made at x, y, z)."""
+    nc, ng, nh, cell, cx, cy, cz = lists
+    ox, oy, oz = x - cx, y - cy, z - cz
+    if ox * ox + oy * oy + oz * oz > pad * pad or point_cell(x, y, z, F.layer) != cell:
+        nc, ng, nh, cell = _walk_lists(x, y, z, F, pad, walk)
+        cx, cy, cz = x, y, z
+    cand, groups, hoods = walk
+    fv, gx, gy, gz = part_field_cand(x, y, z, F, cand, nc, groups, ng, hoods, nh)
+    return fv, gx, gy, gz, (nc, ng, nh, cell, cx, cy, cz)
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _walk_start(x, y, z):
+    """The ``lists`` of :func:`_walk_field` before a walk at (x, y, z): marked as made in no
+    cell (-2), so its first evaluation makes them (one inlined copy of the making)."""
+    return 0, 0, 0, -2, x, y, z
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad):
     """Damped Newton steps toward f = c from (x, y, z) (a worsening step is halved).
+
+    The field comes from candidate lists (:func:`_walk_field`, scratch ``walk``) made
+    where the walk starts and remade only when the point leaves that cell or moves more
+    than ``pad`` (m) from where they were made: the values of
+    :func:`flesh.field.part_field_at` without the grid walk, the culling tests and the
+    groups and neighbourhoods that cannot contribute, at every step.
 
     Returns:
         (x, y, z, f - c, gx, gy, gz, converged, evaluations).
@@ -632,8 +686,9 @@ def _newton(x, y, z, maxstep, tol, n_newton, F):
     xp, yp, zp = x, y, z
     sx = sy = sz = 0.0
     prev = math.inf
+    lists = _walk_start(x, y, z)
     for it in range(n_newton + 1):
-        fv, gx, gy, gz = part_field_at(x, y, z, F)
+        fv, gx, gy, gz, lists = _walk_field(x, y, z, F, pad, walk, lists)
         nev += 1
         fv -= c
         gg = gx * gx + gy * gy + gz * gz
@@ -660,8 +715,10 @@ def _newton(x, y, z, maxstep, tol, n_newton, F):
 
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
-def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F):
-    """Search f = c along +-(dx, dy, dz) up to ``half`` (+ side first), then bisect.
+def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F, walk, pad):
+    """Search f = c along +-(dx, dy, dz) up to ``half`` (+ side first), then bisect; the
+    field from candidate lists as in :func:`_newton`, read at one place in the loop (one
+    inlined copy of the evaluator).
 
     Returns:
         (t, found, evaluations): the point is ``(x, y, z) + t d``.
@@ -669,38 +726,47 @@ def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F):
     c = F.c
     nev = 0
     t_in = t_out = 0.0
-    found = False
-    for side in range(2):
-        sgn = 1.0 if side == 0 else -1.0
-        f_prev = fv
-        t_prev = 0.0
-        for j in range(1, _TRACK_BRACKET_SAMPLES + 1):
-            t = sgn * half * j / _TRACK_BRACKET_SAMPLES
-            fj = part_field_call(x + t * dx, y + t * dy, z + t * dz, F)[0] - c
-            nev += 1
-            if (fj >= 0.0) != (f_prev >= 0.0):
-                t_in, t_out = (t, t_prev) if fj >= 0.0 else (t_prev, t)
-                found = True
-                break
-            f_prev = fj
-            t_prev = t
-        if found:
-            break
-    if not found:
-        return 0.0, False, nev
-    for _ in range(_TRACK_BISECTIONS):
-        tm = 0.5 * (t_in + t_out)
-        fm = part_field_call(x + tm * dx, y + tm * dy, z + tm * dz, F)[0]
-        nev += 1
-        if fm >= c:
-            t_in = tm
+    lists = _walk_start(x, y, z)
+    side = 0  # 0, 1: searching the + then the - side; 2: bisecting
+    j = 1
+    halvings = 0
+    f_prev = fv
+    t_prev = 0.0
+    while True:
+        if side < 2:
+            t = (1.0 if side == 0 else -1.0) * half * j / _TRACK_BRACKET_SAMPLES
         else:
-            t_out = tm
-    return 0.5 * (t_in + t_out), True, nev
+            t = 0.5 * (t_in + t_out)
+        f, _, _, _, lists = _walk_field(x + t * dx, y + t * dy, z + t * dz, F, pad, walk, lists)
+        nev += 1
+        if side == 2:
+            if f >= c:
+                t_in = t
+            else:
+                t_out = t
+            halvings += 1
+            if halvings == _TRACK_BISECTIONS:
+                return 0.5 * (t_in + t_out), True, nev
+            continue
+        fj = f - c
+        if (fj >= 0.0) != (f_prev >= 0.0):
+            t_in, t_out = (t, t_prev) if fj >= 0.0 else (t_prev, t)
+            side = 2
+            continue
+        f_prev = fj
+        t_prev = t
+        j += 1
+        if j > _TRACK_BRACKET_SAMPLES:  # this side holds no crossing: the other one
+            side += 1
+            if side == 2:
+                return 0.0, False, nev
+            j = 1
+            f_prev = fv
+            t_prev = 0.0
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _project_compiled(idx, start, tol, n_newton, F, out_x, out_n, out_res, out_nev):
+def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res, out_nev):
     """Project carried vertices onto f = c (section 2.2), the deformed field included.
 
     Per vertex: damped Newton (:func:`_newton`) from where its carry put it; if that
@@ -713,6 +779,8 @@ def _project_compiled(idx, start, tol, n_newton, F, out_x, out_n, out_res, out_n
             (V,) Newton step bound, m; bracket (V,) half-length of the fallback search, m).
         tol: stop distance |f - c| / |grad f|, m. n_newton: Newton iterations.
         F: the sheet's :class:`~flesh.layout.PartField`.
+        walk: ((P,), (g,), (g,)) int64 scratch of the Newton walks (:func:`_walk_lists`), P
+            the layer's primitives, g the part's groups.
         out_x, out_n: (V, 3) projected positions (m), outward unit normals; rows ``idx``.
         out_res: (V,) final |f - c| / |grad f|, m. out_nev: (V,) int64 field evaluations.
     """
@@ -720,11 +788,12 @@ def _project_compiled(idx, start, tol, n_newton, F, out_x, out_n, out_res, out_n
     x0, n0, vmaxstep, bracket = start
     for i in range(idx.shape[0]):
         v = idx[i]
+        pad = TRACK_CAND_PAD_REL * vmaxstep[v]
         x, y, z, fv, gx, gy, gz, ok, nev = _newton(x0[v, 0], x0[v, 1], x0[v, 2], vmaxstep[v],
-                                                   tol, n_newton, F)
+                                                   tol, n_newton, F, walk, pad)
         if not ok:
             dx, dy, dz = n0[v, 0], n0[v, 1], n0[v, 2]
-            t, found, n2 = _bracket_bisect(x, y, z, fv, dx, dy, dz, bracket[v], F)
+            t, found, n2 = _bracket_bisect(x, y, z, fv, dx, dy, dz, bracket[v], F, walk, pad)
             x, y, z = x + t * dx, y + t * dy, z + t * dz
             fv, gx, gy, gz = part_field_call(x, y, z, F)
             fv -= c
@@ -1004,11 +1073,14 @@ class TrackedSkin:
         start = (np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(n0, dtype=float),
                  self.max_step, self.bracket)
         F = layer.part_bundle(self.part)
+        walk = (np.empty(len(F.layer.prims), dtype=np.int64),  # scratch of the Newton walks
+                np.empty(len(F.vals), dtype=np.int64), np.empty(len(F.vals), dtype=np.int64))
         for idx, (slot, gslot, adj) in zip(per_sheet or self._sheet_idx,
                                            self._sheet_slots(layer), strict=True):
             if len(idx):
                 _project_compiled(idx, start, self.tol, TRACK_NEWTON_ITERS,
-                                  F._replace(slot=slot, gslot=gslot, adj=adj), x, n, res, nev)
+                                  F._replace(slot=slot, gslot=gslot, adj=adj), walk, x, n, res,
+                                  nev)
         return x, n, res, nev
 
     def _relax(self, layer: Layer, x, n, res, nev) -> None:
@@ -1020,12 +1092,13 @@ class TrackedSkin:
             return
         sheet = self.sheet[idx]
         per_sheet = [idx[sheet == k] for k in range(len(self.sheet_drop))]
-        spent = nev.copy()
+        spent = nev[idx]
         for _ in range(RELAX_ROUNDS):
             relax.sweep(x, n, idx, start, nbr, rest, RELAX_SWEEPS, 1.0)
-            self._project_world(layer, x.copy(), n.copy(), per_sheet, (x, n, res, nev))
-            spent[idx] += nev[idx]
-        nev[:] = spent
+            # in place: the kernel reads a vertex's start before it writes the vertex
+            self._project_world(layer, x, n, per_sheet, (x, n, res, nev))
+            spent += nev[idx]
+        nev[idx] = spent
 
     def _sheet_slots(self, layer: Layer) -> list:
         """Each sheet's (skeleton slot, group slot, adjacency) (:func:`sheet_bundle`), which
