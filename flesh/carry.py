@@ -18,7 +18,6 @@ import math
 
 import numba as nb
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 
 def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -28,6 +27,37 @@ def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
                      aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw],
                     axis=-1)
+
+
+def _mat_to_quat(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions (F, 4) (w, x, y, z) of rotation matrices (F, 3, 3), w >= 0.
+
+    Shepperd's method: from the largest of ``1 + tr``, ``1 + 2 R_ii - tr`` (the squares of
+    4w, 4x, 4y, 4z), so the square root is never of a small number. NumPy, not
+    ``scipy.spatial.transform``: importing that costs a run's start about a second (it loads
+    all of ``scipy.spatial``); tests/test_carry.py checks it against SciPy.
+    """
+    R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
+    tr = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
+    cand = np.stack([tr, R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]], axis=1)
+    k = np.argmax(cand, axis=1)
+    q = np.empty((len(R), 4))
+    w = k == 0
+    s = 2.0 * np.sqrt(np.maximum(1.0 + tr[w], 0.0))  # 4w
+    q[w] = np.stack([0.25 * s, (R[w, 2, 1] - R[w, 1, 2]) / s, (R[w, 0, 2] - R[w, 2, 0]) / s,
+                     (R[w, 1, 0] - R[w, 0, 1]) / s], axis=1)
+    for i in (1, 2, 3):
+        m = k == i
+        a, b, c = i - 1, i % 3, (i + 1) % 3  # the axis and the two after it
+        s = 2.0 * np.sqrt(np.maximum(1.0 + 2.0 * R[m, a, a] - tr[m], 0.0))  # 4 q_a
+        qi = np.empty((int(m.sum()), 4))
+        qi[:, 0] = (R[m, c, b] - R[m, b, c]) / s
+        qi[:, 1 + a] = 0.25 * s
+        qi[:, 1 + b] = (R[m, b, a] + R[m, a, b]) / s
+        qi[:, 1 + c] = (R[m, c, a] + R[m, a, c]) / s
+        q[m] = qi
+    q *= np.where(q[:, :1] < 0.0, -1.0, 1.0)
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
 def frame_motions(pos0, mat0, pos, mat) -> tuple[np.ndarray, np.ndarray]:
@@ -43,7 +73,7 @@ def frame_motions(pos0, mat0, pos, mat) -> tuple[np.ndarray, np.ndarray]:
     """
     R = np.einsum("fij,fkj->fik", mat, mat0)
     t = pos - np.einsum("fij,fj->fi", R, pos0)
-    q = Rotation.from_matrix(R).as_quat()[:, [3, 0, 1, 2]]  # scipy: (x, y, z, w)
+    q = _mat_to_quat(R)
     d = 0.5 * _qmul(np.concatenate([np.zeros((len(t), 1)), t], axis=1), q)
     return q, d
 

@@ -73,3 +73,24 @@ def test_compiled_blend_equals_the_numpy_oracle():
     xr, nr = dq_blend(real, dual, fr, w, x0, n0)
     np.testing.assert_allclose(x, xr, atol=1e-12)
     np.testing.assert_allclose(n, nr / np.linalg.norm(nr, axis=1)[:, None], atol=1e-12)
+
+
+def test_rotation_quaternions_equal_scipys():
+    """carry's matrix -> quaternion (NumPy, to keep SciPy's spatial package out of a run's
+    start) against ``scipy.spatial.transform`` at random rotations and the 180-degree turns
+    about each axis, where the largest diagonal term picks the branch."""
+    from scipy.spatial.transform import Rotation
+
+    from flesh.carry import _mat_to_quat
+
+    rng = np.random.default_rng(7)
+    q = rng.normal(size=(5000, 4))
+    R = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()
+    R = np.concatenate([R, np.eye(3)[None], np.diag([1.0, -1, -1])[None],
+                        np.diag([-1.0, 1, -1])[None], np.diag([-1.0, -1, 1])[None]])
+    got = _mat_to_quat(R)
+    ref = Rotation.from_matrix(R).as_quat()[:, [3, 0, 1, 2]]
+    err = np.minimum(np.abs(got - ref).max(axis=1), np.abs(got + ref).max(axis=1))
+    assert err.max() < 1e-12
+    assert np.all(got[:, 0] >= 0.0)
+    np.testing.assert_allclose(np.linalg.norm(got, axis=1), 1.0, atol=1e-15)
