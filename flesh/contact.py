@@ -842,6 +842,11 @@ class ContactSolver:
         for li in self._installed_on:
             self.layers[li].clear_deformations()
         self._installed_on = set()
+        self._new_rows()
+
+    def _new_rows(self) -> None:
+        """Start this step's deformation rows (the layers keep the last step's tables until
+        :meth:`_install_tables` replaces them: the narrow phase reads undeformed fields)."""
         self._rows = [[] for _ in self.layers]
         self._pslot = [np.full(L.n_skeletons, -1, dtype=np.int64) for L in self.layers]
         self._foreign = [{} for _ in self.layers]
@@ -885,7 +890,7 @@ class ContactSolver:
             raise SpecError(f"contact: dt must be a number > 0 s, got {dt!r}")
         self._dt = dt if mobility is not None else None
         self._mobility = mobility
-        self.clear()
+        self._new_rows()
         self._refresh()
         self._seen = set()
         patches = []
@@ -1356,11 +1361,17 @@ class ContactSolver:
         return int(self._pslot[li].max(initial=-1) + 1) + len(self._foreign[li])
 
     def _install_tables(self) -> None:
-        """Give each layer its :class:`~flesh.layout.DeformTable` of this step."""
-        obst = pack_obstacles(self.obstacles) if self.obstacles else None
+        """Give each layer its :class:`~flesh.layout.DeformTable` of this step (the
+        undeformed one where this step made no rows)."""
+        obst = None
         for li, L in enumerate(self.layers):
             if not self._rows[li]:
+                if li in self._installed_on:
+                    L.clear_deformations()
+                    self._installed_on.discard(li)
                 continue
+            if obst is None and self.obstacles:
+                obst = pack_obstacles(self.obstacles)
             foreign = fslot = None
             if self._foreign[li]:
                 others = [j for j in range(len(self.layers)) if j != li]

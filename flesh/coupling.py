@@ -19,6 +19,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from flesh.errors import SceneError, SpecError
@@ -87,9 +88,26 @@ def point_forces_to_wrenches(
         raise SpecError(f"body_id must lie in [0, {nbody}), got range "
                         f"[{body_id.min()}, {body_id.max()}]")
     wrench = np.zeros((nbody, 6))
-    torque = np.cross(point - xipos[body_id], force)
-    np.add.at(wrench, body_id, np.concatenate([force, torque], axis=1))
+    _add_wrenches(np.ascontiguousarray(xipos), body_id, point, force, wrench)
     return wrench
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _add_wrenches(xipos, body, point, force, out):
+    """out[b] += [F, (p - xipos[b]) x F] for each point force, in order (as ``np.add.at``
+    of ``np.cross``'s products: the same sums bit for bit)."""
+    for k in range(body.shape[0]):
+        b = body[k]
+        rx = point[k, 0] - xipos[b, 0]
+        ry = point[k, 1] - xipos[b, 1]
+        rz = point[k, 2] - xipos[b, 2]
+        fx, fy, fz = force[k, 0], force[k, 1], force[k, 2]
+        out[b, 0] += fx
+        out[b, 1] += fy
+        out[b, 2] += fz
+        out[b, 3] += ry * fz - rz * fy
+        out[b, 4] += rz * fx - rx * fz
+        out[b, 5] += rx * fy - ry * fx
 
 
 def write_xfrc(data, owned_body_ids: np.ndarray, wrenches: np.ndarray) -> None:
