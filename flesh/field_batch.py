@@ -398,6 +398,48 @@ def part_fields_into(points, L, slot, adj, boxes, W, out_f, out_g):
 
 
 @nb.njit(**_NBI)
+def _skeleton_run(L, p0):
+    """(skeleton, end) of the run of primitives from p0 that belong to one skeleton."""
+    s = L.prim_skel[p0]
+    p1 = p0 + 1
+    while p1 < L.prims.shape[0] and L.prim_skel[p1] == s:
+        p1 += 1
+    return s, p1
+
+
+@nb.njit(**_NBI)
+def _support_box(L, s, p0, p1):
+    """(lo x, y, z, hi x, y, z) of skeleton s's support (its primitives [p0, p1) grown by
+    the reach where its field is non-zero, as :func:`flesh.field.build_grid` bounds it)."""
+    blo0 = blo1 = blo2 = np.inf
+    bhi0 = bhi1 = bhi2 = -np.inf
+    for p in range(p0, p1):
+        prim = L.prims[p]
+        ext = max(max(prim[10], prim[11]) + L.kern[s, 4] - L.kern[s, 2] + L.eps[s], 0.0)
+        t = int(prim[0])
+        npts = 1 if t == 0 else (2 if t == 1 else 3)
+        for q in range(npts):
+            blo0 = min(blo0, prim[1 + 3 * q] - ext)
+            blo1 = min(blo1, prim[2 + 3 * q] - ext)
+            blo2 = min(blo2, prim[3 + 3 * q] - ext)
+            bhi0 = max(bhi0, prim[1 + 3 * q] + ext)
+            bhi1 = max(bhi1, prim[2 + 3 * q] + ext)
+            bhi2 = max(bhi2, prim[3 + 3 * q] + ext)
+    return blo0, blo1, blo2, bhi0, bhi1, bhi2
+
+
+@nb.njit(**_NBI)
+def _skeleton_block(L, s, p0, p1, blk, n):
+    """Skeleton s (primitives [p0, p1)) at the block's n points: the min over its
+    primitives (BLK_SD, BLK_G) and its kernel (BLK_V, BLK_D), as eval_point flushes it."""
+    for k in range(n):
+        blk[BLK_SD, k] = np.inf
+    for p in range(p0, p1):
+        _prim_min(L.prims[p], blk, n)
+    _kernel_block(L, s, blk, n)
+
+
+@nb.njit(**_NBI)
 def _axis_range(a, b, lo, hi, n):
     """Indices [i0, i1] of the points of ``np.linspace(lo, hi, n)`` in [a, b], widened by
     one (a point just outside a support adds an exact 0), clipped to [0, n - 1]."""
@@ -413,11 +455,7 @@ def _axis_range(a, b, lo, hi, n):
 def _lattice_flush(L, s, p0, p1, blk, idx, n, f, g):
     """Skeleton s (primitives [p0, p1)) at the block's n points: min over its primitives,
     its kernel, added to f[idx[k]], g[idx[k]] (as eval_point adds a skeleton)."""
-    for k in range(n):
-        blk[BLK_SD, k] = np.inf
-    for p in range(p0, p1):
-        _prim_min(L.prims[p], blk, n)
-    _kernel_block(L, s, blk, n)
+    _skeleton_block(L, s, p0, p1, blk, n)
     V, D = blk[BLK_V], blk[BLK_D]
     GX, GY, GZ = blk[BLK_G], blk[BLK_G + 1], blk[BLK_G + 2]
     for k in range(n):
@@ -466,14 +504,15 @@ def _row_reach(L, s, p0, p1, px, py):
 @nb.njit(**_NB)
 def lattice_sums(lo, hi, d0, d1, d2, L, slot, blk, idx, f, g):
     """The undeformed field sum of the skeletons with ``slot >= 0`` (one output: a group's
-    own sum, section 2.1) and its gradient at every point of the regular lattice
+    own sum, section 2.1) and its gradient at the points of the regular lattice
     ``d0 x d1 x d2`` over [lo, hi] (C order as ``np.meshgrid(indexing="ij")`` of
     ``np.linspace`` axes), into f (N,), g (N, 3).
 
-    Each skeleton is evaluated over the lattice points of its support's bounding box in
-    blocks of ``BLOCK`` (the branch-free loops of :func:`block_sums`), skeletons in
-    increasing order: the sums :func:`flesh.field.eval_point` makes at each point, in its
-    order (equal up to the sign of zero), without a culling grid or a sort.
+    Each skeleton is evaluated over the lattice points its support can reach (the rows of
+    its support's box that :func:`_row_reach` keeps) in blocks of ``BLOCK`` (the
+    branch-free loops of :func:`block_sums`), skeletons in increasing order: the sums
+    :func:`flesh.field.eval_point` makes at each point, in its order (equal up to the sign
+    of zero), without a culling grid or a sort.
 
     Args:
         lo, hi: (3,) lattice corners, m.
@@ -483,35 +522,16 @@ def lattice_sums(lo, hi, d0, d1, d2, L, slot, blk, idx, f, g):
         blk: (BLK_WIDTH, BLOCK) block scratch; idx: (BLOCK,) int64 scratch.
         f, g: outputs (at least N rows).
     """
-    N = d0 * d1 * d2
-    for m in range(N):
+    for m in range(d0 * d1 * d2):
         f[m] = 0.0
         g[m, 0] = 0.0
         g[m, 1] = 0.0
         g[m, 2] = 0.0
-    P = L.prims.shape[0]
     p0 = 0
-    while p0 < P:
-        s = L.prim_skel[p0]
-        p1 = p0 + 1
-        while p1 < P and L.prim_skel[p1] == s:
-            p1 += 1
+    while p0 < L.prims.shape[0]:
+        s, p1 = _skeleton_run(L, p0)
         if slot[s] >= 0:
-            blo0 = blo1 = blo2 = np.inf
-            bhi0 = bhi1 = bhi2 = -np.inf
-            for p in range(p0, p1):  # the support's box, as build_grid bounds it
-                prim = L.prims[p]
-                ext = max(max(prim[10], prim[11]) + L.kern[s, 4] - L.kern[s, 2] + L.eps[s],
-                          0.0)
-                t = int(prim[0])
-                npts = 1 if t == 0 else (2 if t == 1 else 3)
-                for q in range(npts):
-                    blo0 = min(blo0, prim[1 + 3 * q] - ext)
-                    blo1 = min(blo1, prim[2 + 3 * q] - ext)
-                    blo2 = min(blo2, prim[3 + 3 * q] - ext)
-                    bhi0 = max(bhi0, prim[1 + 3 * q] + ext)
-                    bhi1 = max(bhi1, prim[2 + 3 * q] + ext)
-                    bhi2 = max(bhi2, prim[3 + 3 * q] + ext)
+            blo0, blo1, blo2, bhi0, bhi1, bhi2 = _support_box(L, s, p0, p1)
             if (blo0 <= hi[0] and bhi0 >= lo[0] and blo1 <= hi[1] and bhi1 >= lo[1]
                     and blo2 <= hi[2] and bhi2 >= lo[2]):
                 i0, i1 = _axis_range(blo0, bhi0, lo[0], hi[0], d0)
@@ -538,4 +558,3 @@ def lattice_sums(lo, hi, d0, d1, d2, L, slot, blk, idx, f, g):
                 if n:
                     _lattice_flush(L, s, p0, p1, blk, idx, n, f, g)
         p0 = p1
-
