@@ -225,6 +225,12 @@ def _norm(v):
     return np.sqrt(np.einsum("ij,ij->i", v, v))
 
 
+def _vnorm(v: np.ndarray) -> float:
+    """``float(np.linalg.norm(v))`` of a (3,) float64 array, bit for bit (its dot and
+    sqrt), without its argument handling."""
+    return math.sqrt(float(v.dot(v)))
+
+
 # -- compiled narrow phase ---------------------------------------------------------------
 # Every kernel takes side 1 as its layer's :class:`~flesh.layout.LayerArrays` bundle and a
 # skeleton slot map (L1, slot1), side 2 the same (L2, slot2; for a pair in one layer the same
@@ -806,6 +812,7 @@ class ContactSolver:
         self._pairs: list = []
         self._bodies: dict[int, np.ndarray] = {}
         self._plans: dict = {}
+        self._mu: dict = {}  # pair -> (graphs, mu): pair_mu while the graphs stay
         self._cwork: ContactWork | None = None  # the batched grids' scratch (_work)
 
     # -- bookkeeping ---------------------------------------------------------------------
@@ -999,14 +1006,14 @@ class ContactSolver:
         box = np.empty(6)
         C = self._work(nc ** 3)
         hc = (hi - lo) / (nc - 1)
-        r = float(np.linalg.norm(hc))
+        r = _vnorm(hc)
         if _coarse_kernel(lo, hi, nc, c, r, sides.rigid, *sides.a1, *sides.a2, sides.obst,
                           C, box) == 0:
             return None
         tlo = np.maximum(box[:3] - hc, lo)
         thi = np.minimum(box[3:] + hc, hi)
         hc2 = (thi - tlo) / (nc - 1)
-        r2 = float(np.linalg.norm(hc2))
+        r2 = _vnorm(hc2)
         if r2 < _SECOND_PASS * r:
             if _coarse_kernel(tlo, thi, nc, c, r2, sides.rigid, *sides.a1, *sides.a2,
                               sides.obst, C, box) == 0:
@@ -1027,10 +1034,11 @@ class ContactSolver:
 
     def _fine_dims(self, tlo, thi):
         """(extent (3,), dims): about resolution^3 points over the box, near-cubic cells."""
-        ext = np.maximum(thi - tlo, 1e-12)
+        # Python floats: the same IEEE operations as on the (3,) arrays, without their cost
+        ext = [max(b - a, 1e-12) for a, b in zip(tlo.tolist(), thi.tolist(), strict=True)]
         res = self.params.resolution
-        h = (float(np.prod(ext)) / (res - 1) ** 3) ** (1.0 / 3.0)
-        h = max(h, float(ext.max()) / (4 * res))  # a flat box: keep the count bounded
+        h = (ext[0] * ext[1] * ext[2] / (res - 1) ** 3) ** (1.0 / 3.0)
+        h = max(h, max(ext) / (4 * res))  # a flat box: keep the count bounded
         return ext, tuple(int(max(3, math.ceil(e / h) + 1)) for e in ext)
 
     def _fine_grid(self, lo, hi, tlo, thi, sides, plan):
@@ -1051,9 +1059,10 @@ class ContactSolver:
             need = np.empty(N, dtype=np.bool_)
             n_points += N
             spacing = tuple(float(e / (n - 1)) for e, n in zip(ext, dims, strict=True))
+            sp = np.array(spacing)
             # a lens thinner than a cell holds no grid point: test within half a cell
             # diagonal to first order (false positives die later: depth > 0 on the surface)
-            msp = float(np.linalg.norm(spacing))
+            msp = _vnorm(sp)
             rh = 0.5 * msp
             dd = np.asarray(dims, dtype=np.int64)
             flat = (vol.reshape(-1), mask.reshape(-1), need)
@@ -1069,7 +1078,6 @@ class ContactSolver:
             if counts[2]:  # vol completed: enough points inside both, or the last zoom
                 return _FineGrid(vol, mask, spacing, tlo, n_points)
             # too few grid points inside both: zoom the grid onto the near-contact region
-            sp = np.asarray(spacing)
             tlo = np.maximum(box[:3] - sp, lo)
             thi = np.minimum(box[3:] + sp, hi)
             ext, dims = self._fine_dims(tlo, thi)
@@ -1172,6 +1180,20 @@ class ContactSolver:
     def pair_mu(self, la, a, lb, b, obst=None) -> float:
         """The Coulomb mu of a pair: a named pair override, else the materials' (the larger
         of two layers'), else MuJoCo's rule on the geoms' friction[0] and priority."""
+        # cached while both blending graphs stay the same objects (an obstacle's mu and
+        # priority are part of the key: obstacles are replaced every step)
+        g1 = self.layers[la].graph
+        g2 = g1 if obst is not None else self.layers[lb].graph
+        key = (la, a, lb, b) if obst is None else \
+            (la, a, lb, b, obst.name, float(obst.friction), int(obst.priority))
+        hit = self._mu.get(key)
+        if hit is not None and hit[0] is g1 and hit[1] is g2:
+            return hit[2]
+        mu = self._pair_mu(la, a, lb, b, obst)
+        self._mu[key] = (g1, g2, mu)
+        return mu
+
+    def _pair_mu(self, la, a, lb, b, obst) -> float:
         L1 = self.layers[la]
         n1 = L1.graph.group_names[a]
         n2 = obst.name if obst is not None else self.layers[lb].graph.group_names[b]

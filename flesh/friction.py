@@ -91,13 +91,21 @@ def side_bodies(bodies: np.ndarray, w: np.ndarray, c: np.ndarray, x: np.ndarray,
     ok = (W > 0) & (bodies > 0)
     if not ok.any():
         return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 3))
-    pts = (cw[:, ok].T @ x) / W[ok, None]
-    ub, inv = np.unique(bodies[ok], return_inverse=True)
-    Wb = np.zeros(len(ub))
-    np.add.at(Wb, inv, W[ok])
-    Pb = np.zeros((len(ub), 3))
-    np.add.at(Pb, inv, W[ok, None] * pts)
-    return ub.astype(np.int64), sign * Wb, Pb / Wb[:, None]
+    Wk = W[ok]
+    pts = (cw[:, ok].T @ x) / Wk[:, None]
+    # per body, in column order (np.add.at's sums, without its cost on a few columns)
+    acc: dict = {}
+    for b, wj, wp in zip(bodies[ok].tolist(), Wk.tolist(), (Wk[:, None] * pts).tolist(),
+                         strict=True):
+        t = acc.setdefault(b, [0.0, 0.0, 0.0, 0.0])
+        t[0] += wj
+        t[1] += wp[0]
+        t[2] += wp[1]
+        t[3] += wp[2]
+    ub = sorted(acc)
+    Wb = np.array([acc[b][0] for b in ub])
+    Pb = np.array([acc[b][1:] for b in ub])
+    return np.array(ub, dtype=np.int64), sign * Wb, Pb / Wb[:, None]
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
