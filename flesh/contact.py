@@ -57,8 +57,6 @@ from skimage.measure import marching_cubes
 from flesh.deform import DeformParams, deformation_row, make_table
 from flesh.errors import SpecError
 from flesh.field import eval_layer, merge_layers
-from flesh.field_batch import lattice_sums
-from flesh.field_batch import linspace_at as _lin
 from flesh.friction import (
     FRICTION_DAMPING,
     FRICTION_STIFFNESS,
@@ -68,7 +66,7 @@ from flesh.friction import (
     stable_gains,
 )
 from flesh.keys import default
-from flesh.layout import BLK_WIDTH, BLOCK, ContactWork, PartnerKind
+from flesh.layout import PartnerKind
 from flesh.obstacles import Obstacle, pack_obstacles, sdf_point
 
 log = logging.getLogger(__name__)
@@ -243,6 +241,14 @@ _NBI = dict(cache=True, forceinline=True, error_model="numpy")
 
 
 @nb.njit(**_NBI)
+def _lin(i, n, lo, hi):
+    """np.linspace(lo, hi, n)[i], bit for bit (i * step + lo, the last one exactly hi)."""
+    if i == n - 1:
+        return hi
+    return i * ((hi - lo) / (n - 1)) + lo
+
+
+@nb.njit(**_NBI)
 def _side(px, py, pz, L, slot, vb, gb):
     """(f, gx, gy, gz): the one-slot field sum of a layer at p (slot map: 0 or -1)."""
     vb[0] = 0.0
@@ -260,215 +266,227 @@ def _obstacle_sdf(px, py, pz, O):
     return sdf_point(px, py, pz, t, size, pos, mat, hn, hoff, htri)
 
 
-@nb.njit(**_NBI)
-def _grow(box, px, py, pz):
-    box[0] = min(box[0], px)
-    box[1] = min(box[1], py)
-    box[2] = min(box[2], pz)
-    box[3] = max(box[3], px)
-    box[4] = max(box[4], py)
-    box[5] = max(box[5], pz)
-
-
-@nb.njit(**_NBI)
-def _gnorm(g, m):
-    return math.sqrt(g[m, 0] * g[m, 0] + g[m, 1] * g[m, 1] + g[m, 2] * g[m, 2])
-
-
 @nb.njit(**_NB)
 def _coarse_kernel(lo, hi, n, c, r, rigid,
                    L1, slot1,
                    L2, slot2,
-                   O, C, box):
+                   O, vb, gb, box):
     """Candidates of the coarse grid (n^3 points over [lo, hi]): first-order cell bound of
-    both sides (fields over the lattice, :func:`flesh.field_batch.lattice_sums`); returns
-    their count and writes their bounding box (lo, hi) into box (6,)."""
+    both sides; returns their count and writes their bounding box (lo, hi) into box (6,)."""
+    cnt = 0
     for a in range(3):
         box[a] = np.inf
         box[3 + a] = -np.inf
-    lattice_sums(lo, hi, n, n, n, L1, slot1, C.block, C.idx, C.f1, C.g1)
-    any1 = False
-    for m in range(n * n * n):
-        any1 = any1 or C.f1[m] + _gnorm(C.g1, m) * r >= c
-    if not any1:
-        return 0
-    if not rigid:
-        lattice_sums(lo, hi, n, n, n, L2, slot2, C.block, C.idx, C.f2, C.g2)
-    cnt = 0
-    m = 0
     for i in range(n):
         px = _lin(i, n, lo[0], hi[0])
         for j in range(n):
             py = _lin(j, n, lo[1], hi[1])
             for k in range(n):
-                if C.f1[m] + _gnorm(C.g1, m) * r >= c:
-                    pz = _lin(k, n, lo[2], hi[2])
-                    if rigid:
-                        f2, _gx, _gy, _gz = _obstacle_sdf(px, py, pz, O)
-                        ok = f2 - r <= 0.0
-                    else:
-                        ok = C.f2[m] + _gnorm(C.g2, m) * r >= c
-                    if ok:
-                        cnt += 1
-                        _grow(box, px, py, pz)
-                m += 1
+                pz = _lin(k, n, lo[2], hi[2])
+                f1, gx, gy, gz = _side(px, py, pz, L1, slot1, vb, gb)
+                if not f1 + math.sqrt(gx * gx + gy * gy + gz * gz) * r >= c:
+                    continue
+                if rigid:
+                    f2, gx, gy, gz = _obstacle_sdf(px, py, pz, O)
+                    ok = f2 - r <= 0.0
+                else:
+                    f2, gx, gy, gz = _side(px, py, pz, L2, slot2, vb, gb)
+                    ok = f2 + math.sqrt(gx * gx + gy * gy + gz * gz) * r >= c
+                if ok:
+                    cnt += 1
+                    box[0] = min(box[0], px)
+                    box[1] = min(box[1], py)
+                    box[2] = min(box[2], pz)
+                    box[3] = max(box[3], px)
+                    box[4] = max(box[4], py)
+                    box[5] = max(box[5], pz)
     return cnt
 
 
 @nb.njit(**_NB)
-def _tally(lo, hi, dims, c, rh, msp, rigid, C, vol, mask, done, box, counts, min_inside):
-    """The near and both tests at the fine grid's ``done`` points, from side 1's lattice
-    field (C.f1, C.g1) and side 2's (C.f2, C.g2; rigid: C.f2 holds the sdf): counts =
-    (near, both), the near points' bounding box into box; between layers vol = f1 - f2
-    there, against an obstacle the mask. Returns whether vol is to be completed (a point is
-    near and at least ``min_inside`` are inside both)."""
+def _fine_side2(i, j, k, idx, lo, hi, dims, c, rh, rigid,
+                L2, slot2,
+                O, vb, gb, f1, n1, vol):
+    """Side 2 at fine point (i, j, k): writes vol, returns (near, both)."""
+    px = _lin(i, dims[0], lo[0], hi[0])
+    py = _lin(j, dims[1], lo[1], hi[1])
+    pz = _lin(k, dims[2], lo[2], hi[2])
+    v1 = f1[idx]
+    if rigid:
+        v2, gx, gy, gz = _obstacle_sdf(px, py, pz, O)
+        vol[idx] = v2
+        return v1 + n1[idx] * rh >= c and v2 - rh <= 0.0, v1 >= c and v2 <= 0.0
+    v2, gx, gy, gz = _side(px, py, pz, L2, slot2, vb, gb)
+    vol[idx] = v1 - v2
+    return (v1 + n1[idx] * rh >= c and v2 + math.sqrt(gx * gx + gy * gy + gz * gz) * rh >= c,
+            v1 >= c and v2 >= c)
+
+
+@nb.njit(**_NB)
+def _fine_kernel(lo, hi, dims, c, rh, msp, rigid,
+                 L1, slot1,
+                 L2, slot2,
+                 O, vb, gb,
+                 f1, n1, vol, mask, done, box, counts):
+    """The fine grid (dims over [lo, hi], C order as np.meshgrid(indexing="ij")), first part.
+
+    Side 1 everywhere: f1, n1 = |grad f1|, mask = f1 + n1 msp >= c (the marching-cubes mask).
+    Side 2 only where f1 + n1 rh >= c: the near test (within half a cell diagonal of both
+    insides) and the both test (f1 >= c, f2 >= c) are false elsewhere. Writes counts = (near,
+    both), the bounding box of the near points into box (6,), vol (float32: f1 - f2, rigid
+    sdf) and done where side 2 was evaluated; :func:`_fine_vol_kernel` completes vol.
+    """
     d0, d1, d2 = dims[0], dims[1], dims[2]
-    f1, g1, f2, g2 = C.f1, C.g1, C.f2, C.g2
+    nn = 0
+    nb_ = 0
     for a in range(3):
         box[a] = np.inf
         box[3 + a] = -np.inf
-    nn = 0
-    nb_ = 0
-    m = 0
+    idx = np.int64(0)  # not Literal[int](0): that would compile _fine_side2 twice
     for i in range(d0):
         px = _lin(i, d0, lo[0], hi[0])
         for j in range(d1):
             py = _lin(j, d1, lo[1], hi[1])
             for k in range(d2):
-                if done[m]:
-                    v1 = f1[m]
-                    n1 = _gnorm(g1, m)
-                    v2 = f2[m]
-                    if rigid:
-                        mask[m] = v1 + n1 * msp >= c
-                        near = v1 + n1 * rh >= c
-                        both = v1 >= c and v2 <= 0.0
-                    else:
-                        vol[m] = v1 - v2
-                        near = v1 + n1 * rh >= c and v2 + _gnorm(g2, m) * rh >= c
-                        both = v1 >= c and v2 >= c
+                pz = _lin(k, d2, lo[2], hi[2])
+                v, gx, gy, gz = _side(px, py, pz, L1, slot1, vb, gb)
+                g = math.sqrt(gx * gx + gy * gy + gz * gz)
+                f1[idx] = v
+                n1[idx] = g
+                mask[idx] = v + g * msp >= c
+                done[idx] = False
+                if v + g * rh >= c:
+                    done[idx] = True
+                    near, both = _fine_side2(i, j, k, idx, lo, hi, dims, c, rh, rigid,
+                                             L2, slot2, O, vb, gb, f1, n1, vol)
                     if near:
                         nn += 1
-                        _grow(box, px, py, _lin(k, d2, lo[2], hi[2]))
-                    nb_ += both
-                m += 1
+                        box[0] = min(box[0], px)
+                        box[1] = min(box[1], py)
+                        box[2] = min(box[2], pz)
+                        box[3] = max(box[3], px)
+                        box[4] = max(box[4], py)
+                        box[5] = max(box[5], pz)
+                    if both:
+                        nb_ += 1
+                idx += 1
     counts[0] = nn
     counts[1] = nb_
-    counts[2] = nn > 0 and nb_ >= min_inside
-    return counts[2] != 0
-
-
-@nb.njit(**_NBI)
-def _masked_corner(mask, m, i, j, k, d1, d2):
-    """Point (i, j, k) (flat m) is a corner of a cell whose origin is masked."""
-    for di in range(2):
-        if i - di < 0:
-            continue
-        for dj in range(2):
-            if j - dj < 0:
-                continue
-            for dk in range(2):
-                if k - dk >= 0 and mask[m - (di * d1 + dj) * d2 - dk]:
-                    return True
-    return False
-
-
-@nb.njit(**_NBI)
-def _sign_change(vol, m, d1, d2):
-    """The cell with origin m has corners of both signs (or touching 0)."""
-    pos = False
-    neg = False
-    for di in range(2):
-        for dj in range(2):
-            for dk in range(2):
-                w = vol[m + (di * d1 + dj) * d2 + dk]
-                if w > 0.0:
-                    pos = True
-                elif w < 0.0:
-                    neg = True
-                else:
-                    pos = True
-                    neg = True
-    return pos and neg
 
 
 @nb.njit(**_NB)
-def _fine_kernel(lo, hi, dims, c, rh, msp, min_inside,
-                 L1, slot1,
-                 L2, slot2,
-                 C, vol, mask, done, box, counts):
-    """The fine grid (dims over [lo, hi], C order as np.meshgrid(indexing="ij")) between
-    two layer groups, both fields over the lattice (:func:`flesh.field_batch.lattice_sums`).
-
-    mask = f1 + |grad f1| msp >= c (the marching-cubes mask); ``done`` = f1 + |grad f1| rh
-    >= c, where side 2 is read: the near test (within half a cell diagonal of both insides)
-    and the both test (f1 >= c, f2 >= c) are false elsewhere. Writes counts = (near, both,
-    completed), the bounding box of the near points into box (6,) and vol (float32: f1 -
-    f2) where done (:func:`_tally`). When completed, vol is also f1 - f2 wherever a cell
-    with a masked origin has the point as a corner (marching cubes reads no other value),
-    0 at the points it never reads.
-    """
+def _fine_vol_kernel(lo, hi, dims, c, rh, rigid,
+                     L2, slot2,
+                     O, vb, gb, f1, n1, vol, mask, done):
+    """Complete vol for marching cubes: side 2 wherever a cell with a masked origin has the
+    point as a corner (marching cubes reads no other value); 0 at the points it never reads."""
     d0, d1, d2 = dims[0], dims[1], dims[2]
-    lattice_sums(lo, hi, d0, d1, d2, L1, slot1, C.block, C.idx, C.f1, C.g1)
-    nd = 0
-    for m in range(d0 * d1 * d2):
-        v = C.f1[m]
-        g = _gnorm(C.g1, m)
-        mask[m] = v + g * msp >= c
-        done[m] = v + g * rh >= c
-        nd += done[m]
-    if nd:
-        lattice_sums(lo, hi, d0, d1, d2, L2, slot2, C.block, C.idx, C.f2, C.g2)
-    if not _tally(lo, hi, dims, c, rh, msp, False, C, vol, mask, done, box, counts,
-                  min_inside):
-        return
-    m = 0
+    idx = np.int64(0)
     for i in range(d0):
         for j in range(d1):
             for k in range(d2):
-                if not done[m]:
-                    read = _masked_corner(mask, m, i, j, k, d1, d2)
-                    vol[m] = C.f1[m] - C.f2[m] if read else 0.0
-                m += 1
+                if not done[idx]:
+                    nd = False
+                    for di in range(2):
+                        if i - di < 0:
+                            continue
+                        for dj in range(2):
+                            if j - dj < 0:
+                                continue
+                            for dk in range(2):
+                                if k - dk >= 0 and mask[idx - (di * d1 + dj) * d2 - dk]:
+                                    nd = True
+                    if nd:
+                        _fine_side2(i, j, k, idx, lo, hi, dims, c, rh, rigid,
+                                    L2, slot2, O, vb,
+                                    gb, f1, n1, vol)
+                    else:
+                        vol[idx] = 0.0
+                idx += 1
 
 
 @nb.njit(**_NB)
-def _fine_rigid_kernel(lo, hi, dims, c, rh, msp, min_inside,
+def _fine_rigid_kernel(lo, hi, dims, c, rh, msp, final,
                        L1, slot1,
-                       O, C, vol, mask, done, box, counts):
+                       O, vb, gb,
+                       sd, vol, mask, done, box, counts):
     """:func:`_fine_kernel` against an obstacle, where vol = sdf alone: the sdf everywhere;
-    side 1 read where sdf <= rh (the near and both tests are false elsewhere) and, when
-    completed (counts[2] = 1, as in :func:`_fine_kernel`), at the origins of the cells whose
-    sdf changes sign (or touches 0), the only cells where marching cubes reads the mask
-    (elsewhere the mask is left False: no triangle either way)."""
+    side 1 where sdf <= rh (the near and both tests are false elsewhere) and, when ``final``,
+    at the origins of the cells whose sdf changes sign (or touches 0), the only cells where
+    marching cubes reads the mask (elsewhere the mask is left False: no triangle either way).
+    Call with final=False first; a later call with final=True completes the mask."""
     d0, d1, d2 = dims[0], dims[1], dims[2]
-    nd = 0
-    m = 0
+    if not final:
+        idx = 0
+        for i in range(d0):
+            px = _lin(i, d0, lo[0], hi[0])
+            for j in range(d1):
+                py = _lin(j, d1, lo[1], hi[1])
+                for k in range(d2):
+                    pz = _lin(k, d2, lo[2], hi[2])
+                    v2, gx, gy, gz = _obstacle_sdf(px, py, pz, O)
+                    sd[idx] = v2
+                    vol[idx] = v2
+                    idx += 1
+        nn = 0
+        nb_ = 0
+        for a in range(3):
+            box[a] = np.inf
+            box[3 + a] = -np.inf
+        idx = 0
+        for i in range(d0):
+            px = _lin(i, d0, lo[0], hi[0])
+            for j in range(d1):
+                py = _lin(j, d1, lo[1], hi[1])
+                for k in range(d2):
+                    mask[idx] = False
+                    done[idx] = False
+                    v2 = sd[idx]
+                    if v2 - rh <= 0.0:
+                        pz = _lin(k, d2, lo[2], hi[2])
+                        v, gx, gy, gz = _side(px, py, pz, L1, slot1, vb, gb)
+                        g = math.sqrt(gx * gx + gy * gy + gz * gz)
+                        mask[idx] = v + g * msp >= c
+                        done[idx] = True
+                        if v + g * rh >= c:
+                            nn += 1
+                            box[0] = min(box[0], px)
+                            box[1] = min(box[1], py)
+                            box[2] = min(box[2], pz)
+                            box[3] = max(box[3], px)
+                            box[4] = max(box[4], py)
+                            box[5] = max(box[5], pz)
+                        if v >= c and v2 <= 0.0:
+                            nb_ += 1
+                    idx += 1
+        counts[0] = nn
+        counts[1] = nb_
+        return
+    idx = 0
     for i in range(d0):
         px = _lin(i, d0, lo[0], hi[0])
         for j in range(d1):
             py = _lin(j, d1, lo[1], hi[1])
             for k in range(d2):
-                v2, _gx, _gy, _gz = _obstacle_sdf(px, py, _lin(k, d2, lo[2], hi[2]), O)
-                C.f2[m] = v2
-                vol[m] = v2
-                mask[m] = False
-                done[m] = v2 - rh <= 0.0
-                nd += done[m]
-                m += 1
-    if nd:
-        lattice_sums(lo, hi, d0, d1, d2, L1, slot1, C.block, C.idx, C.f1, C.g1)
-    if not _tally(lo, hi, dims, c, rh, msp, True, C, vol, mask, done, box, counts,
-                  min_inside):
-        return
-    m = 0
-    for i in range(d0):
-        for j in range(d1):
-            for k in range(d2):
-                if (not done[m] and i < d0 - 1 and j < d1 - 1 and k < d2 - 1
-                        and _sign_change(vol, m, d1, d2)):
-                    mask[m] = C.f1[m] + _gnorm(C.g1, m) * msp >= c
-                m += 1
+                if not done[idx] and i < d0 - 1 and j < d1 - 1 and k < d2 - 1:
+                    pos = False
+                    neg = False
+                    for di in range(2):
+                        for dj in range(2):
+                            for dk in range(2):
+                                w = vol[idx + (di * d1 + dj) * d2 + dk]
+                                if w > 0.0:
+                                    pos = True
+                                elif w < 0.0:
+                                    neg = True
+                                else:
+                                    pos = True
+                                    neg = True
+                    if pos and neg:
+                        pz = _lin(k, d2, lo[2], hi[2])
+                        v, gx, gy, gz = _side(px, py, pz, L1, slot1, vb, gb)
+                        mask[idx] = v + math.sqrt(gx * gx + gy * gy + gz * gz) * msp >= c
+                idx += 1
 
 
 @nb.njit(**_NB)
@@ -813,7 +831,6 @@ class ContactSolver:
         self._bodies: dict[int, np.ndarray] = {}
         self._plans: dict = {}
         self._mu: dict = {}  # pair -> (graphs, mu): pair_mu while the graphs stay
-        self._cwork: ContactWork | None = None  # the batched grids' scratch (_work)
 
     # -- bookkeeping ---------------------------------------------------------------------
     def _refresh(self) -> None:
@@ -1004,11 +1021,10 @@ class ContactSolver:
         misses (a hand hanging beside a thigh) before the fine grid."""
         c, nc = self.c, self.params.coarse
         box = np.empty(6)
-        C = self._work(nc ** 3)
         hc = (hi - lo) / (nc - 1)
         r = _vnorm(hc)
         if _coarse_kernel(lo, hi, nc, c, r, sides.rigid, *sides.a1, *sides.a2, sides.obst,
-                          C, box) == 0:
+                          plan.vb, plan.gb, box) == 0:
             return None
         tlo = np.maximum(box[:3] - hc, lo)
         thi = np.minimum(box[3:] + hc, hi)
@@ -1016,21 +1032,11 @@ class ContactSolver:
         r2 = _vnorm(hc2)
         if r2 < _SECOND_PASS * r:
             if _coarse_kernel(tlo, thi, nc, c, r2, sides.rigid, *sides.a1, *sides.a2,
-                              sides.obst, C, box) == 0:
+                              sides.obst, plan.vb, plan.gb, box) == 0:
                 return None
             tlo = np.maximum(box[:3] - hc2, tlo)
             thi = np.minimum(box[3:] + hc2, thi)
         return tlo, thi
-
-    def _work(self, n_points: int) -> ContactWork:
-        """The lattice fields' scratch, grown (geometrically) to n_points points."""
-        C = self._cwork
-        if C is None or len(C.f1) < n_points:
-            N = n_points if C is None else max(n_points, 2 * len(C.f1))
-            C = self._cwork = ContactWork(np.zeros((BLK_WIDTH, BLOCK)), np.zeros(BLOCK, np.int64),
-                                          np.zeros(N), np.zeros((N, 3)), np.zeros(N),
-                                          np.zeros((N, 3)))
-        return C
 
     def _fine_dims(self, tlo, thi):
         """(extent (3,), dims): about resolution^3 points over the box, near-cubic cells."""
@@ -1048,12 +1054,14 @@ class ContactSolver:
         c = self.c
         ext, dims = self._fine_dims(tlo, thi)
         n_points = self.params.coarse ** 3
-        counts = np.zeros(3, dtype=np.int64)
+        counts = np.zeros(2, dtype=np.int64)
         box = np.empty(6)
         A1, A2, O, rigid = sides.a1, sides.a2, sides.obst, sides.rigid
+        vb, gb = plan.vb, plan.gb
         for refine in range(_REFINE + 1):
             N = dims[0] * dims[1] * dims[2]
-            C = self._work(N)
+            f1 = np.empty(N)
+            n1 = np.empty(N)
             vol = np.empty(dims, dtype=np.float32)
             mask = np.empty(dims, dtype=np.bool_)
             need = np.empty(N, dtype=np.bool_)
@@ -1066,16 +1074,25 @@ class ContactSolver:
             rh = 0.5 * msp
             dd = np.asarray(dims, dtype=np.int64)
             flat = (vol.reshape(-1), mask.reshape(-1), need)
-            min_inside = _MIN_INSIDE if refine < _REFINE else 0
+            last = False
             if rigid:
-                _fine_rigid_kernel(tlo, thi, dd, c, rh, msp, min_inside, *A1, O, C, *flat, box,
-                                   counts)
+                _fine_rigid_kernel(tlo, thi, dd, c, rh, msp, False, *A1, O, vb, gb, f1, *flat,
+                                   box, counts)
+                if counts[0] == 0:
+                    return None
+                if counts[1] >= _MIN_INSIDE or refine == _REFINE:
+                    _fine_rigid_kernel(tlo, thi, dd, c, rh, msp, True, *A1, O, vb, gb, f1,
+                                       *flat, box, counts)
+                    last = True
             else:
-                _fine_kernel(tlo, thi, dd, c, rh, msp, min_inside, *A1, *A2, C, *flat, box,
-                             counts)
-            if counts[0] == 0:
-                return None
-            if counts[2]:  # vol completed: enough points inside both, or the last zoom
+                _fine_kernel(tlo, thi, dd, c, rh, msp, rigid, *A1, *A2, O, vb, gb, f1, n1,
+                             *flat, box, counts)
+                if counts[0] == 0:
+                    return None
+                if counts[1] >= _MIN_INSIDE or refine == _REFINE:
+                    _fine_vol_kernel(tlo, thi, dd, c, rh, rigid, *A2, O, vb, gb, f1, n1, *flat)
+                    last = True
+            if last:
                 return _FineGrid(vol, mask, spacing, tlo, n_points)
             # too few grid points inside both: zoom the grid onto the near-contact region
             tlo = np.maximum(box[:3] - sp, lo)

@@ -43,14 +43,6 @@ def make_work(n_cells: int, n_prims: int, n_groups: int, n_points: int) -> Field
                      np.zeros((4, BLOCK)), np.zeros((4, BLOCK)))
 
 
-@nb.njit(**_NBI)
-def linspace_at(i, n, lo, hi):
-    """np.linspace(lo, hi, n)[i], bit for bit (i * step + lo, the last one exactly hi)."""
-    if i == n - 1:
-        return hi
-    return i * ((hi - lo) / (n - 1)) + lo
-
-
 @nb.njit(**_NB)
 def _in_boxes(px, py, pz, boxes):
     for r in range(boxes.shape[0]):
@@ -208,27 +200,6 @@ def _wyvill_block(row, eps_s, blk, n):
 
 
 @nb.njit(**_NBI)
-def _prim_min(prim, blk, n):
-    """One primitive's signed distance at the block's points, kept where it is the
-    smallest so far (:func:`_segment_min`, :func:`_point_min`, :func:`_triangle_min`)."""
-    if prim[0] == 1.0:
-        _segment_min(prim, blk, n)
-    elif prim[0] == 0.0:
-        _point_min(prim, blk, n)
-    else:
-        _triangle_min(prim, blk, n)
-
-
-@nb.njit(**_NBI)
-def _kernel_block(L, s, blk, n):
-    """Skeleton s's kernel of the block's distances (BLK_SD) into BLK_V, BLK_D."""
-    if L.kern[s, 0] == 0.0:
-        _poly_block(L.kern[s], L.eps[s], blk, n)
-    else:
-        _wyvill_block(L.kern[s], L.eps[s], blk, n)
-
-
-@nb.njit(**_NBI)
 def _fill4(S, a, n):
     for k in range(n):
         S[0, k] = a
@@ -262,8 +233,17 @@ def block_sums(L, slot, W, nr, ng, n):
         for k in range(n):
             blk[BLK_SD, k] = np.inf
         for t in range(W.run0[r], W.run1[r]):
-            _prim_min(L.prims[L.cell_items[t]], blk, n)
-        _kernel_block(L, s, blk, n)
+            prim = L.prims[L.cell_items[t]]
+            if prim[0] == 1.0:
+                _segment_min(prim, blk, n)
+            elif prim[0] == 0.0:
+                _point_min(prim, blk, n)
+            else:
+                _triangle_min(prim, blk, n)
+        if L.kern[s, 0] == 0.0:
+            _poly_block(L.kern[s], L.eps[s], blk, n)
+        else:
+            _wyvill_block(L.kern[s], L.eps[s], blk, n)
         g = 0
         while W.lgroups[g] != slot[s]:
             g += 1
@@ -395,166 +375,3 @@ def part_fields_into(points, L, slot, adj, boxes, W, out_f, out_g):
                 out_g[m, 2] = 0.0
         lo = hi
     return lo, W.counts[ncell + 1]
-
-
-@nb.njit(**_NBI)
-def _skeleton_run(L, p0):
-    """(skeleton, end) of the run of primitives from p0 that belong to one skeleton."""
-    s = L.prim_skel[p0]
-    p1 = p0 + 1
-    while p1 < L.prims.shape[0] and L.prim_skel[p1] == s:
-        p1 += 1
-    return s, p1
-
-
-@nb.njit(**_NBI)
-def _support_box(L, s, p0, p1):
-    """(lo x, y, z, hi x, y, z) of skeleton s's support (its primitives [p0, p1) grown by
-    the reach where its field is non-zero, as :func:`flesh.field.build_grid` bounds it)."""
-    blo0 = blo1 = blo2 = np.inf
-    bhi0 = bhi1 = bhi2 = -np.inf
-    for p in range(p0, p1):
-        prim = L.prims[p]
-        ext = max(max(prim[10], prim[11]) + L.kern[s, 4] - L.kern[s, 2] + L.eps[s], 0.0)
-        t = int(prim[0])
-        npts = 1 if t == 0 else (2 if t == 1 else 3)
-        for q in range(npts):
-            blo0 = min(blo0, prim[1 + 3 * q] - ext)
-            blo1 = min(blo1, prim[2 + 3 * q] - ext)
-            blo2 = min(blo2, prim[3 + 3 * q] - ext)
-            bhi0 = max(bhi0, prim[1 + 3 * q] + ext)
-            bhi1 = max(bhi1, prim[2 + 3 * q] + ext)
-            bhi2 = max(bhi2, prim[3 + 3 * q] + ext)
-    return blo0, blo1, blo2, bhi0, bhi1, bhi2
-
-
-@nb.njit(**_NBI)
-def _skeleton_block(L, s, p0, p1, blk, n):
-    """Skeleton s (primitives [p0, p1)) at the block's n points: the min over its
-    primitives (BLK_SD, BLK_G) and its kernel (BLK_V, BLK_D), as eval_point flushes it."""
-    for k in range(n):
-        blk[BLK_SD, k] = np.inf
-    for p in range(p0, p1):
-        _prim_min(L.prims[p], blk, n)
-    _kernel_block(L, s, blk, n)
-
-
-@nb.njit(**_NBI)
-def _axis_range(a, b, lo, hi, n):
-    """Indices [i0, i1] of the points of ``np.linspace(lo, hi, n)`` in [a, b], widened by
-    one (a point just outside a support adds an exact 0), clipped to [0, n - 1]."""
-    h = (hi - lo) / (n - 1)
-    if not h > 0.0:
-        return 0, n - 1
-    i0 = int(math.floor((max(a, lo) - lo) / h)) - 1
-    i1 = int(math.ceil((min(b, hi) - lo) / h)) + 1
-    return max(i0, 0), min(i1, n - 1)
-
-
-@nb.njit(**_NBI)
-def _lattice_flush(L, s, p0, p1, blk, idx, n, f, g):
-    """Skeleton s (primitives [p0, p1)) at the block's n points: min over its primitives,
-    its kernel, added to f[idx[k]], g[idx[k]] (as eval_point adds a skeleton)."""
-    _skeleton_block(L, s, p0, p1, blk, n)
-    V, D = blk[BLK_V], blk[BLK_D]
-    GX, GY, GZ = blk[BLK_G], blk[BLK_G + 1], blk[BLK_G + 2]
-    for k in range(n):
-        m = idx[k]
-        f[m] += V[k]
-        g[m, 0] += D[k] * GX[k]
-        g[m, 1] += D[k] * GY[k]
-        g[m, 2] += D[k] * GZ[k]
-
-
-@nb.njit(**_NBI)
-def _row_reach(L, s, p0, p1, px, py):
-    """The z interval (za, zb) of the line through (px, py) parallel to z that skeleton s's
-    support (primitives [p0, p1), each within ``ext`` of its points) can reach; empty (za >
-    zb) when the line misses. Exact for a point's sphere; a segment's capsule is tested in
-    projection (its shadow on the xy plane is the projected segment grown by ext) and
-    bounded by its z extent; a triangle by its box."""
-    za = np.inf
-    zb = -np.inf
-    for p in range(p0, p1):
-        prim = L.prims[p]
-        ext = max(max(prim[10], prim[11]) + L.kern[s, 4] - L.kern[s, 2] + L.eps[s], 0.0)
-        t = prim[0]
-        if t == 0.0:
-            dx, dy = px - prim[1], py - prim[2]
-            h2 = ext * ext - (dx * dx + dy * dy)
-            if h2 >= 0.0:
-                h = math.sqrt(h2)
-                za = min(za, prim[3] - h)
-                zb = max(zb, prim[3] + h)
-        elif t == 1.0:
-            ux, uy = prim[4] - prim[1], prim[5] - prim[2]
-            wx, wy = px - prim[1], py - prim[2]
-            uu = ux * ux + uy * uy
-            q = min(max((wx * ux + wy * uy) / uu, 0.0), 1.0) if uu > 0.0 else 0.0
-            dx, dy = wx - q * ux, wy - q * uy
-            if dx * dx + dy * dy <= ext * ext:
-                za = min(za, min(prim[3], prim[6]) - ext)
-                zb = max(zb, max(prim[3], prim[6]) + ext)
-        else:
-            za = min(za, min(prim[3], min(prim[6], prim[9])) - ext)
-            zb = max(zb, max(prim[3], max(prim[6], prim[9])) + ext)
-    return za, zb
-
-
-@nb.njit(**_NB)
-def lattice_sums(lo, hi, d0, d1, d2, L, slot, blk, idx, f, g):
-    """The undeformed field sum of the skeletons with ``slot >= 0`` (one output: a group's
-    own sum, section 2.1) and its gradient at the points of the regular lattice
-    ``d0 x d1 x d2`` over [lo, hi] (C order as ``np.meshgrid(indexing="ij")`` of
-    ``np.linspace`` axes), into f (N,), g (N, 3).
-
-    Each skeleton is evaluated over the lattice points its support can reach (the rows of
-    its support's box that :func:`_row_reach` keeps) in blocks of ``BLOCK`` (the
-    branch-free loops of :func:`block_sums`), skeletons in increasing order: the sums
-    :func:`flesh.field.eval_point` makes at each point, in its order (equal up to the sign
-    of zero), without a culling grid or a sort.
-
-    Args:
-        lo, hi: (3,) lattice corners, m.
-        d0, d1, d2: points per axis (>= 2).
-        L: :class:`~flesh.layout.LayerArrays`; slot: (n,) int64, >= 0 for the skeletons
-            summed.
-        blk: (BLK_WIDTH, BLOCK) block scratch; idx: (BLOCK,) int64 scratch.
-        f, g: outputs (at least N rows).
-    """
-    for m in range(d0 * d1 * d2):
-        f[m] = 0.0
-        g[m, 0] = 0.0
-        g[m, 1] = 0.0
-        g[m, 2] = 0.0
-    p0 = 0
-    while p0 < L.prims.shape[0]:
-        s, p1 = _skeleton_run(L, p0)
-        if slot[s] >= 0:
-            blo0, blo1, blo2, bhi0, bhi1, bhi2 = _support_box(L, s, p0, p1)
-            if (blo0 <= hi[0] and bhi0 >= lo[0] and blo1 <= hi[1] and bhi1 >= lo[1]
-                    and blo2 <= hi[2] and bhi2 >= lo[2]):
-                i0, i1 = _axis_range(blo0, bhi0, lo[0], hi[0], d0)
-                j0, j1 = _axis_range(blo1, bhi1, lo[1], hi[1], d1)
-                n = 0
-                for i in range(i0, i1 + 1):
-                    px = linspace_at(i, d0, lo[0], hi[0])
-                    for j in range(j0, j1 + 1):
-                        py = linspace_at(j, d1, lo[1], hi[1])
-                        za, zb = _row_reach(L, s, p0, p1, px, py)
-                        if not za <= zb or za > hi[2] or zb < lo[2]:
-                            continue
-                        k0, k1 = _axis_range(za, zb, lo[2], hi[2], d2)
-                        base = (i * d1 + j) * d2
-                        for k in range(k0, k1 + 1):
-                            blk[BLK_X, n] = px
-                            blk[BLK_X + 1, n] = py
-                            blk[BLK_X + 2, n] = linspace_at(k, d2, lo[2], hi[2])
-                            idx[n] = base + k
-                            n += 1
-                            if n == BLOCK:
-                                _lattice_flush(L, s, p0, p1, blk, idx, n, f, g)
-                                n = 0
-                if n:
-                    _lattice_flush(L, s, p0, p1, blk, idx, n, f, g)
-        p0 = p1
