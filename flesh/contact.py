@@ -56,7 +56,7 @@ from skimage.measure import marching_cubes
 
 from flesh.deform import DeformParams, deformation_row, make_table
 from flesh.errors import SpecError
-from flesh.field import eval_layer, merge_layers
+from flesh.field import eval_layer, kernel_eval, merge_layers
 from flesh.friction import (
     FRICTION_DAMPING,
     FRICTION_STIFFNESS,
@@ -66,8 +66,9 @@ from flesh.friction import (
     stable_gains,
 )
 from flesh.keys import default
-from flesh.layout import PartnerKind
+from flesh.layout import ContactWork, PartnerKind
 from flesh.obstacles import Obstacle, pack_obstacles, sdf_point
+from flesh.skeletons import prim_sdf
 
 log = logging.getLogger(__name__)
 
@@ -233,7 +234,9 @@ def _vnorm(v: np.ndarray) -> float:
 # Every kernel takes side 1 as its layer's :class:`~flesh.layout.LayerArrays` bundle and a
 # skeleton slot map (L1, slot1), side 2 the same (L2, slot2; for a pair in one layer the same
 # bundle with another slot map) and an obstacle as one tuple ``O = Obstacle.compiled_args()``
-# (a dummy when side 2 is deformable).
+# (a dummy when side 2 is deformable). The coarse and fine grids read each side's field over
+# the whole lattice first (_lattice_sums, into a ContactWork): it is called from Python, not
+# from the tallies, because a compiled caller compiles its own copy of what it calls.
 # No NRT: array arguments are passed without reference counting (see flesh.field).
 
 _NB = dict(cache=True, _nrt=False, error_model="numpy")
@@ -246,6 +249,127 @@ def _lin(i, n, lo, hi):
     if i == n - 1:
         return hi
     return i * ((hi - lo) / (n - 1)) + lo
+
+
+@nb.njit(**_NBI)
+def _axis_range(a, b, lo, hi, n):
+    """Indices [i0, i1] of the points of ``np.linspace(lo, hi, n)`` in [a, b], widened by
+    one (a point just outside a support adds nothing), clipped to [0, n - 1]."""
+    h = (hi - lo) / (n - 1)
+    if not h > 0.0:
+        return 0, n - 1
+    i0 = int(math.floor((max(a, lo) - lo) / h)) - 1
+    i1 = int(math.ceil((min(b, hi) - lo) / h)) + 1
+    return max(i0, 0), min(i1, n - 1)
+
+
+@nb.njit(**_NBI)
+def _reach(L, s, p):
+    """How far from primitive p's points skeleton s's field reaches (m): where it is 0
+    beyond, as :func:`flesh.field.build_grid` bounds it."""
+    prim = L.prims[p]
+    return max(max(prim[10], prim[11]) + L.kern[s, 4] - L.kern[s, 2] + L.eps[s], 0.0)
+
+
+@nb.njit(**_NBI)
+def _row_reach(L, s, p0, p1, px, py):
+    """The z interval (za, zb) of the line through (px, py) parallel to z that skeleton s's
+    support (primitives [p0, p1)) can reach; empty (za > zb) when the line misses. Exact
+    for a point's sphere; a segment's capsule is tested in projection (its shadow on the xy
+    plane is the projected segment grown by the reach) and bounded by its z extent; a
+    triangle by its box."""
+    za = np.inf
+    zb = -np.inf
+    for p in range(p0, p1):
+        prim = L.prims[p]
+        ext = _reach(L, s, p)
+        t = prim[0]
+        if t == 0.0:
+            dx, dy = px - prim[1], py - prim[2]
+            h2 = ext * ext - (dx * dx + dy * dy)
+            if h2 >= 0.0:
+                h = math.sqrt(h2)
+                za = min(za, prim[3] - h)
+                zb = max(zb, prim[3] + h)
+        elif t == 1.0:
+            ux, uy = prim[4] - prim[1], prim[5] - prim[2]
+            wx, wy = px - prim[1], py - prim[2]
+            uu = ux * ux + uy * uy
+            q = min(max((wx * ux + wy * uy) / uu, 0.0), 1.0) if uu > 0.0 else 0.0
+            dx, dy = wx - q * ux, wy - q * uy
+            if dx * dx + dy * dy <= ext * ext:
+                za = min(za, min(prim[3], prim[6]) - ext)
+                zb = max(zb, max(prim[3], prim[6]) + ext)
+        else:
+            za = min(za, min(prim[3], min(prim[6], prim[9])) - ext)
+            zb = max(zb, max(prim[3], max(prim[6], prim[9])) + ext)
+    return za, zb
+
+
+@nb.njit(**_NB)
+def _lattice_sums(lo, hi, d0, d1, d2, L, slot, f, g):
+    """The undeformed field sum of the skeletons with ``slot >= 0`` (a group's own sum,
+    section 2.1) and its gradient at every point of the lattice ``d0 x d1 x d2`` over [lo,
+    hi] (C order as ``np.meshgrid(indexing="ij")`` of ``np.linspace`` axes), into f (N,),
+    g (N, 3): skeleton by skeleton, over the lattice rows its support reaches.
+
+    The formulas and order of :func:`flesh.field.eval_point` (prim_sdf, the min over a
+    skeleton's primitives, kernel_eval, skeletons in increasing order, zero contributions
+    skipped), bit for bit, without its culling grid: a point outside a support gets nothing
+    from it either way.
+    """
+    for m in range(d0 * d1 * d2):
+        f[m] = 0.0
+        g[m, 0] = 0.0
+        g[m, 1] = 0.0
+        g[m, 2] = 0.0
+    P = L.prims.shape[0]
+    p0 = 0
+    while p0 < P:
+        s = L.prim_skel[p0]
+        p1 = p0 + 1
+        while p1 < P and L.prim_skel[p1] == s:
+            p1 += 1
+        if slot[s] >= 0:
+            lo0 = lo1 = np.inf
+            hi0 = hi1 = -np.inf
+            for p in range(p0, p1):  # the support's x, y extent
+                ext = _reach(L, s, p)
+                npts = 1 if L.prims[p, 0] == 0.0 else (2 if L.prims[p, 0] == 1.0 else 3)
+                for q in range(npts):
+                    lo0 = min(lo0, L.prims[p, 1 + 3 * q] - ext)
+                    lo1 = min(lo1, L.prims[p, 2 + 3 * q] - ext)
+                    hi0 = max(hi0, L.prims[p, 1 + 3 * q] + ext)
+                    hi1 = max(hi1, L.prims[p, 2 + 3 * q] + ext)
+            row = L.kern[s]
+            if lo0 <= hi[0] and hi0 >= lo[0] and lo1 <= hi[1] and hi1 >= lo[1]:
+                i0, i1 = _axis_range(lo0, hi0, lo[0], hi[0], d0)
+                j0, j1 = _axis_range(lo1, hi1, lo[1], hi[1], d1)
+                for i in range(i0, i1 + 1):
+                    px = _lin(i, d0, lo[0], hi[0])
+                    for j in range(j0, j1 + 1):
+                        py = _lin(j, d1, lo[1], hi[1])
+                        za, zb = _row_reach(L, s, p0, p1, px, py)
+                        if not za <= zb or za > hi[2] or zb < lo[2]:
+                            continue
+                        k0, k1 = _axis_range(za, zb, lo[2], hi[2], d2)
+                        base = (i * d1 + j) * d2
+                        for k in range(k0, k1 + 1):
+                            pz = _lin(k, d2, lo[2], hi[2])
+                            r = prim_sdf(L.prims[p0], px, py, pz)
+                            sd, gx, gy, gz = r[0], r[1], r[2], r[3]
+                            for p in range(p0 + 1, p1):
+                                r = prim_sdf(L.prims[p], px, py, pz)
+                                if r[0] < sd:
+                                    sd, gx, gy, gz = r[0], r[1], r[2], r[3]
+                            v, d = kernel_eval(row, sd + row[2] - L.eps[s])
+                            if v != 0.0 or d != 0.0:
+                                m = base + k
+                                f[m] += v
+                                g[m, 0] += d * gx
+                                g[m, 1] += d * gy
+                                g[m, 2] += d * gz
+        p0 = p1
 
 
 @nb.njit(**_NBI)
@@ -266,227 +390,216 @@ def _obstacle_sdf(px, py, pz, O):
     return sdf_point(px, py, pz, t, size, pos, mat, hn, hoff, htri)
 
 
+@nb.njit(**_NBI)
+def _grow(box, px, py, pz):
+    box[0] = min(box[0], px)
+    box[1] = min(box[1], py)
+    box[2] = min(box[2], pz)
+    box[3] = max(box[3], px)
+    box[4] = max(box[4], py)
+    box[5] = max(box[5], pz)
+
+
+@nb.njit(**_NBI)
+def _gnorm(g, m):
+    return math.sqrt(g[m, 0] * g[m, 0] + g[m, 1] * g[m, 1] + g[m, 2] * g[m, 2])
+
+
 @nb.njit(**_NB)
-def _coarse_kernel(lo, hi, n, c, r, rigid,
-                   L1, slot1,
-                   L2, slot2,
-                   O, vb, gb, box):
-    """Candidates of the coarse grid (n^3 points over [lo, hi]): first-order cell bound of
-    both sides; returns their count and writes their bounding box (lo, hi) into box (6,)."""
-    cnt = 0
+def _any_near(N, c, r, C):
+    """Some of the first N lattice points has f1 + |grad f1| r >= c (side 1's bound)."""
+    for m in range(N):
+        if C.f1[m] + _gnorm(C.g1, m) * r >= c:
+            return True
+    return False
+
+
+@nb.njit(**_NB)
+def _coarse_tally(lo, hi, n, c, r, rigid, O, C, box):
+    """Candidates of the coarse grid (n^3 points over [lo, hi]) from both sides' lattice
+    fields (C.f1, C.g1; C.f2, C.g2 between layers): first-order cell bound of both; returns
+    their count and writes their bounding box (lo, hi) into box (6,)."""
     for a in range(3):
         box[a] = np.inf
         box[3 + a] = -np.inf
+    cnt = 0
+    m = 0
     for i in range(n):
         px = _lin(i, n, lo[0], hi[0])
         for j in range(n):
             py = _lin(j, n, lo[1], hi[1])
             for k in range(n):
-                pz = _lin(k, n, lo[2], hi[2])
-                f1, gx, gy, gz = _side(px, py, pz, L1, slot1, vb, gb)
-                if not f1 + math.sqrt(gx * gx + gy * gy + gz * gz) * r >= c:
-                    continue
-                if rigid:
-                    f2, gx, gy, gz = _obstacle_sdf(px, py, pz, O)
-                    ok = f2 - r <= 0.0
-                else:
-                    f2, gx, gy, gz = _side(px, py, pz, L2, slot2, vb, gb)
-                    ok = f2 + math.sqrt(gx * gx + gy * gy + gz * gz) * r >= c
-                if ok:
-                    cnt += 1
-                    box[0] = min(box[0], px)
-                    box[1] = min(box[1], py)
-                    box[2] = min(box[2], pz)
-                    box[3] = max(box[3], px)
-                    box[4] = max(box[4], py)
-                    box[5] = max(box[5], pz)
+                if C.f1[m] + _gnorm(C.g1, m) * r >= c:
+                    pz = _lin(k, n, lo[2], hi[2])
+                    if rigid:
+                        f2, _gx, _gy, _gz = _obstacle_sdf(px, py, pz, O)
+                        ok = f2 - r <= 0.0
+                    else:
+                        ok = C.f2[m] + _gnorm(C.g2, m) * r >= c
+                    if ok:
+                        cnt += 1
+                        _grow(box, px, py, pz)
+                m += 1
     return cnt
 
 
 @nb.njit(**_NB)
-def _fine_side2(i, j, k, idx, lo, hi, dims, c, rh, rigid,
-                L2, slot2,
-                O, vb, gb, f1, n1, vol):
-    """Side 2 at fine point (i, j, k): writes vol, returns (near, both)."""
-    px = _lin(i, dims[0], lo[0], hi[0])
-    py = _lin(j, dims[1], lo[1], hi[1])
-    pz = _lin(k, dims[2], lo[2], hi[2])
-    v1 = f1[idx]
-    if rigid:
-        v2, gx, gy, gz = _obstacle_sdf(px, py, pz, O)
-        vol[idx] = v2
-        return v1 + n1[idx] * rh >= c and v2 - rh <= 0.0, v1 >= c and v2 <= 0.0
-    v2, gx, gy, gz = _side(px, py, pz, L2, slot2, vb, gb)
-    vol[idx] = v1 - v2
-    return (v1 + n1[idx] * rh >= c and v2 + math.sqrt(gx * gx + gy * gy + gz * gz) * rh >= c,
-            v1 >= c and v2 >= c)
-
-
-@nb.njit(**_NB)
-def _fine_kernel(lo, hi, dims, c, rh, msp, rigid,
-                 L1, slot1,
-                 L2, slot2,
-                 O, vb, gb,
-                 f1, n1, vol, mask, done, box, counts):
-    """The fine grid (dims over [lo, hi], C order as np.meshgrid(indexing="ij")), first part.
-
-    Side 1 everywhere: f1, n1 = |grad f1|, mask = f1 + n1 msp >= c (the marching-cubes mask).
-    Side 2 only where f1 + n1 rh >= c: the near test (within half a cell diagonal of both
-    insides) and the both test (f1 >= c, f2 >= c) are false elsewhere. Writes counts = (near,
-    both), the bounding box of the near points into box (6,), vol (float32: f1 - f2, rigid
-    sdf) and done where side 2 was evaluated; :func:`_fine_vol_kernel` completes vol.
-    """
+def _tally(lo, hi, dims, c, rh, msp, rigid, C, vol, mask, done, box, counts, min_inside):
+    """The near and both tests at the fine grid's ``done`` points, from side 1's lattice
+    field (C.f1, C.g1) and side 2's (C.f2, C.g2; rigid: C.f2 holds the sdf): counts =
+    (near, both), the near points' bounding box into box; between layers vol = f1 - f2
+    there, against an obstacle the mask. Returns whether vol is to be completed (a point is
+    near and at least ``min_inside`` are inside both)."""
     d0, d1, d2 = dims[0], dims[1], dims[2]
-    nn = 0
-    nb_ = 0
+    f1, g1, f2, g2 = C.f1, C.g1, C.f2, C.g2
     for a in range(3):
         box[a] = np.inf
         box[3 + a] = -np.inf
-    idx = np.int64(0)  # not Literal[int](0): that would compile _fine_side2 twice
+    nn = 0
+    nb_ = 0
+    m = 0
     for i in range(d0):
         px = _lin(i, d0, lo[0], hi[0])
         for j in range(d1):
             py = _lin(j, d1, lo[1], hi[1])
             for k in range(d2):
-                pz = _lin(k, d2, lo[2], hi[2])
-                v, gx, gy, gz = _side(px, py, pz, L1, slot1, vb, gb)
-                g = math.sqrt(gx * gx + gy * gy + gz * gz)
-                f1[idx] = v
-                n1[idx] = g
-                mask[idx] = v + g * msp >= c
-                done[idx] = False
-                if v + g * rh >= c:
-                    done[idx] = True
-                    near, both = _fine_side2(i, j, k, idx, lo, hi, dims, c, rh, rigid,
-                                             L2, slot2, O, vb, gb, f1, n1, vol)
+                if done[m]:
+                    v1 = f1[m]
+                    n1 = _gnorm(g1, m)
+                    v2 = f2[m]
+                    if rigid:
+                        mask[m] = v1 + n1 * msp >= c
+                        near = v1 + n1 * rh >= c
+                        both = v1 >= c and v2 <= 0.0
+                    else:
+                        vol[m] = v1 - v2
+                        near = v1 + n1 * rh >= c and v2 + _gnorm(g2, m) * rh >= c
+                        both = v1 >= c and v2 >= c
                     if near:
                         nn += 1
-                        box[0] = min(box[0], px)
-                        box[1] = min(box[1], py)
-                        box[2] = min(box[2], pz)
-                        box[3] = max(box[3], px)
-                        box[4] = max(box[4], py)
-                        box[5] = max(box[5], pz)
-                    if both:
-                        nb_ += 1
-                idx += 1
+                        _grow(box, px, py, _lin(k, d2, lo[2], hi[2]))
+                    nb_ += both
+                m += 1
     counts[0] = nn
     counts[1] = nb_
+    counts[2] = nn > 0 and nb_ >= min_inside
+    return counts[2] != 0
+
+
+@nb.njit(**_NBI)
+def _masked_corner(mask, m, i, j, k, d1, d2):
+    """Point (i, j, k) (flat m) is a corner of a cell whose origin is masked."""
+    for di in range(2):
+        if i - di < 0:
+            continue
+        for dj in range(2):
+            if j - dj < 0:
+                continue
+            for dk in range(2):
+                if k - dk >= 0 and mask[m - (di * d1 + dj) * d2 - dk]:
+                    return True
+    return False
+
+
+@nb.njit(**_NBI)
+def _sign_change(vol, m, d1, d2):
+    """The cell with origin m has corners of both signs (or touching 0)."""
+    pos = False
+    neg = False
+    for di in range(2):
+        for dj in range(2):
+            for dk in range(2):
+                w = vol[m + (di * d1 + dj) * d2 + dk]
+                if w > 0.0:
+                    pos = True
+                elif w < 0.0:
+                    neg = True
+                else:
+                    pos = True
+                    neg = True
+    return pos and neg
 
 
 @nb.njit(**_NB)
-def _fine_vol_kernel(lo, hi, dims, c, rh, rigid,
-                     L2, slot2,
-                     O, vb, gb, f1, n1, vol, mask, done):
-    """Complete vol for marching cubes: side 2 wherever a cell with a masked origin has the
-    point as a corner (marching cubes reads no other value); 0 at the points it never reads."""
+def _fine_masks(N, c, rh, msp, C, mask, done):
+    """The fine grid between two layer groups from side 1's lattice field (C.f1, C.g1):
+    mask = f1 + |grad f1| msp >= c (the marching-cubes mask) and ``done`` = f1 + |grad f1|
+    rh >= c, where side 2 is read (the near and both tests are false elsewhere). Returns the
+    number of done points."""
+    nd = 0
+    for m in range(N):
+        v = C.f1[m]
+        g = _gnorm(C.g1, m)
+        mask[m] = v + g * msp >= c
+        done[m] = v + g * rh >= c
+        nd += done[m]
+    return nd
+
+
+@nb.njit(**_NB)
+def _fine_tally(lo, hi, dims, c, rh, msp, min_inside, C, vol, mask, done, box, counts):
+    """The fine grid between two layer groups (dims over [lo, hi], C order as
+    np.meshgrid(indexing="ij")), both lattice fields read (:func:`_fine_masks` first): counts
+    = (near, both, completed), the bounding box of the near points into box (6,) and vol
+    (float32: f1 - f2) where done (:func:`_tally`). When completed, vol is also f1 - f2
+    wherever a cell with a masked origin has the point as a corner (marching cubes reads no
+    other value), 0 at the points it never reads."""
     d0, d1, d2 = dims[0], dims[1], dims[2]
-    idx = np.int64(0)
+    if not _tally(lo, hi, dims, c, rh, msp, False, C, vol, mask, done, box, counts,
+                  min_inside):
+        return
+    m = 0
     for i in range(d0):
         for j in range(d1):
             for k in range(d2):
-                if not done[idx]:
-                    nd = False
-                    for di in range(2):
-                        if i - di < 0:
-                            continue
-                        for dj in range(2):
-                            if j - dj < 0:
-                                continue
-                            for dk in range(2):
-                                if k - dk >= 0 and mask[idx - (di * d1 + dj) * d2 - dk]:
-                                    nd = True
-                    if nd:
-                        _fine_side2(i, j, k, idx, lo, hi, dims, c, rh, rigid,
-                                    L2, slot2, O, vb,
-                                    gb, f1, n1, vol)
-                    else:
-                        vol[idx] = 0.0
-                idx += 1
+                if not done[m]:
+                    read = _masked_corner(mask, m, i, j, k, d1, d2)
+                    vol[m] = C.f1[m] - C.f2[m] if read else 0.0
+                m += 1
 
 
 @nb.njit(**_NB)
-def _fine_rigid_kernel(lo, hi, dims, c, rh, msp, final,
-                       L1, slot1,
-                       O, vb, gb,
-                       sd, vol, mask, done, box, counts):
-    """:func:`_fine_kernel` against an obstacle, where vol = sdf alone: the sdf everywhere;
-    side 1 where sdf <= rh (the near and both tests are false elsewhere) and, when ``final``,
-    at the origins of the cells whose sdf changes sign (or touches 0), the only cells where
-    marching cubes reads the mask (elsewhere the mask is left False: no triangle either way).
-    Call with final=False first; a later call with final=True completes the mask."""
+def _rigid_sdf(lo, hi, dims, rh, O, C, vol, mask, done):
+    """The fine grid against an obstacle, first part: vol = the sdf everywhere (also in
+    C.f2, float64), the mask cleared, ``done`` = sdf <= rh (where side 1 is read: the near
+    and both tests are false elsewhere). Returns the number of done points."""
     d0, d1, d2 = dims[0], dims[1], dims[2]
-    if not final:
-        idx = 0
-        for i in range(d0):
-            px = _lin(i, d0, lo[0], hi[0])
-            for j in range(d1):
-                py = _lin(j, d1, lo[1], hi[1])
-                for k in range(d2):
-                    pz = _lin(k, d2, lo[2], hi[2])
-                    v2, gx, gy, gz = _obstacle_sdf(px, py, pz, O)
-                    sd[idx] = v2
-                    vol[idx] = v2
-                    idx += 1
-        nn = 0
-        nb_ = 0
-        for a in range(3):
-            box[a] = np.inf
-            box[3 + a] = -np.inf
-        idx = 0
-        for i in range(d0):
-            px = _lin(i, d0, lo[0], hi[0])
-            for j in range(d1):
-                py = _lin(j, d1, lo[1], hi[1])
-                for k in range(d2):
-                    mask[idx] = False
-                    done[idx] = False
-                    v2 = sd[idx]
-                    if v2 - rh <= 0.0:
-                        pz = _lin(k, d2, lo[2], hi[2])
-                        v, gx, gy, gz = _side(px, py, pz, L1, slot1, vb, gb)
-                        g = math.sqrt(gx * gx + gy * gy + gz * gz)
-                        mask[idx] = v + g * msp >= c
-                        done[idx] = True
-                        if v + g * rh >= c:
-                            nn += 1
-                            box[0] = min(box[0], px)
-                            box[1] = min(box[1], py)
-                            box[2] = min(box[2], pz)
-                            box[3] = max(box[3], px)
-                            box[4] = max(box[4], py)
-                            box[5] = max(box[5], pz)
-                        if v >= c and v2 <= 0.0:
-                            nb_ += 1
-                    idx += 1
-        counts[0] = nn
-        counts[1] = nb_
-        return
-    idx = 0
+    nd = 0
+    m = 0
     for i in range(d0):
         px = _lin(i, d0, lo[0], hi[0])
         for j in range(d1):
             py = _lin(j, d1, lo[1], hi[1])
             for k in range(d2):
-                if not done[idx] and i < d0 - 1 and j < d1 - 1 and k < d2 - 1:
-                    pos = False
-                    neg = False
-                    for di in range(2):
-                        for dj in range(2):
-                            for dk in range(2):
-                                w = vol[idx + (di * d1 + dj) * d2 + dk]
-                                if w > 0.0:
-                                    pos = True
-                                elif w < 0.0:
-                                    neg = True
-                                else:
-                                    pos = True
-                                    neg = True
-                    if pos and neg:
-                        pz = _lin(k, d2, lo[2], hi[2])
-                        v, gx, gy, gz = _side(px, py, pz, L1, slot1, vb, gb)
-                        mask[idx] = v + math.sqrt(gx * gx + gy * gy + gz * gz) * msp >= c
-                idx += 1
+                v2, _gx, _gy, _gz = _obstacle_sdf(px, py, _lin(k, d2, lo[2], hi[2]), O)
+                C.f2[m] = v2
+                vol[m] = v2
+                mask[m] = False
+                done[m] = v2 - rh <= 0.0
+                nd += done[m]
+                m += 1
+    return nd
+
+
+@nb.njit(**_NB)
+def _rigid_tally(lo, hi, dims, c, rh, msp, min_inside, C, vol, mask, done, box, counts):
+    """:func:`_fine_tally` against an obstacle (side 1's lattice field read, vol = sdf
+    alone), after :func:`_rigid_sdf`: the mask where done and, when completed (counts[2] =
+    1), at the origins of the cells whose sdf changes sign (or touches 0), the only cells
+    where marching cubes reads the mask (elsewhere it stays False: no triangle either
+    way)."""
+    d0, d1, d2 = dims[0], dims[1], dims[2]
+    if not _tally(lo, hi, dims, c, rh, msp, True, C, vol, mask, done, box, counts,
+                  min_inside):
+        return
+    m = 0
+    for i in range(d0):
+        for j in range(d1):
+            for k in range(d2):
+                if (not done[m] and i < d0 - 1 and j < d1 - 1 and k < d2 - 1
+                        and _sign_change(vol, m, d1, d2)):
+                    mask[m] = C.f1[m] + _gnorm(C.g1, m) * msp >= c
+                m += 1
 
 
 @nb.njit(**_NB)
@@ -831,6 +944,7 @@ class ContactSolver:
         self._bodies: dict[int, np.ndarray] = {}
         self._plans: dict = {}
         self._mu: dict = {}  # pair -> (graphs, mu): pair_mu while the graphs stay
+        self._cwork: ContactWork | None = None  # the batched grids' scratch (_work)
 
     # -- bookkeeping ---------------------------------------------------------------------
     def _refresh(self) -> None:
@@ -1019,24 +1133,65 @@ class ContactSolver:
 
         A second coarse pass, on the candidate box with as much smaller cells, settles near
         misses (a hand hanging beside a thigh) before the fine grid."""
-        c, nc = self.c, self.params.coarse
+        nc = self.params.coarse
         box = np.empty(6)
+        C = self._work(nc ** 3)
         hc = (hi - lo) / (nc - 1)
         r = _vnorm(hc)
-        if _coarse_kernel(lo, hi, nc, c, r, sides.rigid, *sides.a1, *sides.a2, sides.obst,
-                          plan.vb, plan.gb, box) == 0:
+        if self._coarse(lo, hi, r, sides, C, box) == 0:
             return None
         tlo = np.maximum(box[:3] - hc, lo)
         thi = np.minimum(box[3:] + hc, hi)
         hc2 = (thi - tlo) / (nc - 1)
         r2 = _vnorm(hc2)
         if r2 < _SECOND_PASS * r:
-            if _coarse_kernel(tlo, thi, nc, c, r2, sides.rigid, *sides.a1, *sides.a2,
-                              sides.obst, plan.vb, plan.gb, box) == 0:
+            if self._coarse(tlo, thi, r2, sides, C, box) == 0:
                 return None
             tlo = np.maximum(box[:3] - hc2, tlo)
             thi = np.minimum(box[3:] + hc2, thi)
         return tlo, thi
+
+    def _coarse(self, lo, hi, r, sides, C, box) -> int:
+        """The coarse grid's candidates over [lo, hi] (cell bound r, m): their count and
+        bounding box (:func:`_coarse_tally`); the lattice fields are called from here, not
+        from the kernels (a compiled caller would compile its own copy of them)."""
+        c, n = self.c, self.params.coarse
+        (L1, slot1), (L2, slot2) = sides.a1, sides.a2
+        _lattice_sums(lo, hi, n, n, n, L1, slot1, C.f1, C.g1)
+        if not _any_near(n ** 3, c, r, C):
+            box[:3], box[3:] = np.inf, -np.inf
+            return 0
+        if not sides.rigid:
+            _lattice_sums(lo, hi, n, n, n, L2, slot2, C.f2, C.g2)
+        return _coarse_tally(lo, hi, n, c, r, sides.rigid, sides.obst, C, box)
+
+    def _fine(self, tlo, thi, dims, rh, msp, min_inside, sides, C, vol, mask, done, box,
+              counts) -> None:
+        """One fine grid (:func:`_fine_masks` / :func:`_fine_tally`, against an obstacle
+        :func:`_rigid_sdf` / :func:`_rigid_tally`), the lattice fields called from here."""
+        c = self.c
+        (L1, slot1), (L2, slot2) = sides.a1, sides.a2
+        d0, d1, d2 = dims
+        dd = np.asarray(dims, dtype=np.int64)
+        if sides.rigid:
+            if _rigid_sdf(tlo, thi, dd, rh, sides.obst, C, vol, mask, done):
+                _lattice_sums(tlo, thi, d0, d1, d2, L1, slot1, C.f1, C.g1)
+            _rigid_tally(tlo, thi, dd, c, rh, msp, min_inside, C, vol, mask, done, box,
+                         counts)
+            return
+        _lattice_sums(tlo, thi, d0, d1, d2, L1, slot1, C.f1, C.g1)
+        if _fine_masks(d0 * d1 * d2, c, rh, msp, C, mask, done):
+            _lattice_sums(tlo, thi, d0, d1, d2, L2, slot2, C.f2, C.g2)
+        _fine_tally(tlo, thi, dd, c, rh, msp, min_inside, C, vol, mask, done, box, counts)
+
+    def _work(self, n_points: int) -> ContactWork:
+        """The lattice fields' scratch, grown (geometrically) to n_points points."""
+        C = self._cwork
+        if C is None or len(C.f1) < n_points:
+            N = n_points if C is None else max(n_points, 2 * len(C.f1))
+            C = self._cwork = ContactWork(np.zeros(N), np.zeros((N, 3)), np.zeros(N),
+                                          np.zeros((N, 3)))
+        return C
 
     def _fine_dims(self, tlo, thi):
         """(extent (3,), dims): about resolution^3 points over the box, near-cubic cells."""
@@ -1051,17 +1206,13 @@ class ContactSolver:
         """The fine grid of f1 - f2 (rigid: the obstacle's sdf) over the candidate box,
         zoomed onto the near-contact region while fewer than _MIN_INSIDE points lie inside
         both objects (at most _REFINE times); None when no point is inside both."""
-        c = self.c
         ext, dims = self._fine_dims(tlo, thi)
         n_points = self.params.coarse ** 3
-        counts = np.zeros(2, dtype=np.int64)
+        counts = np.zeros(3, dtype=np.int64)
         box = np.empty(6)
-        A1, A2, O, rigid = sides.a1, sides.a2, sides.obst, sides.rigid
-        vb, gb = plan.vb, plan.gb
         for refine in range(_REFINE + 1):
             N = dims[0] * dims[1] * dims[2]
-            f1 = np.empty(N)
-            n1 = np.empty(N)
+            C = self._work(N)
             vol = np.empty(dims, dtype=np.float32)
             mask = np.empty(dims, dtype=np.bool_)
             need = np.empty(N, dtype=np.bool_)
@@ -1072,27 +1223,12 @@ class ContactSolver:
             # diagonal to first order (false positives die later: depth > 0 on the surface)
             msp = _vnorm(sp)
             rh = 0.5 * msp
-            dd = np.asarray(dims, dtype=np.int64)
-            flat = (vol.reshape(-1), mask.reshape(-1), need)
-            last = False
-            if rigid:
-                _fine_rigid_kernel(tlo, thi, dd, c, rh, msp, False, *A1, O, vb, gb, f1, *flat,
-                                   box, counts)
-                if counts[0] == 0:
-                    return None
-                if counts[1] >= _MIN_INSIDE or refine == _REFINE:
-                    _fine_rigid_kernel(tlo, thi, dd, c, rh, msp, True, *A1, O, vb, gb, f1,
-                                       *flat, box, counts)
-                    last = True
-            else:
-                _fine_kernel(tlo, thi, dd, c, rh, msp, rigid, *A1, *A2, O, vb, gb, f1, n1,
-                             *flat, box, counts)
-                if counts[0] == 0:
-                    return None
-                if counts[1] >= _MIN_INSIDE or refine == _REFINE:
-                    _fine_vol_kernel(tlo, thi, dd, c, rh, rigid, *A2, O, vb, gb, f1, n1, *flat)
-                    last = True
-            if last:
+            min_inside = _MIN_INSIDE if refine < _REFINE else 0
+            self._fine(tlo, thi, dims, rh, msp, min_inside, sides, C, vol.reshape(-1),
+                       mask.reshape(-1), need, box, counts)
+            if counts[0] == 0:
+                return None
+            if counts[2]:  # vol completed: enough points inside both, or the last zoom
                 return _FineGrid(vol, mask, spacing, tlo, n_points)
             # too few grid points inside both: zoom the grid onto the near-contact region
             tlo = np.maximum(box[:3] - sp, lo)

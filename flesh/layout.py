@@ -271,3 +271,18 @@ def empty_obstacles() -> ObstacleTable:
     """An obstacle table with no rows."""
     return ObstacleTable(np.zeros((0, OBS_WIDTH)), np.zeros((0, 3)), np.zeros(0),
                          np.zeros((0, 3, 3)))
+
+
+class ContactWork(NamedTuple):
+    """Scratch of the contact narrow phase's lattice fields (:mod:`flesh.contact`), grown on
+    demand to the largest grid so far (N points).
+
+    Attributes:
+        f1, g1: (N,), (N, 3) side 1's group sum and gradient at the grid points; f2, g2
+            side 2's (against an obstacle f2 holds its sdf).
+    """
+
+    f1: np.ndarray
+    g1: np.ndarray
+    f2: np.ndarray
+    g2: np.ndarray

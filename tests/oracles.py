@@ -11,7 +11,9 @@ clarity, vectorised over points, and are compared with it in the tests:
   after its carry (:func:`carry`, :func:`dq_blend`: dual-quaternion blending), then its
   tangential relaxation near stretched edges (:func:`relax_tracked`);
 * :func:`march_volumes`: local volumes by bisection along every ray;
-* :func:`patch_friction`: the Coulomb tractions of one contact patch (:mod:`flesh.friction`).
+* :func:`patch_friction`: the Coulomb tractions of one contact patch (:mod:`flesh.friction`);
+* :func:`fine_grid` (on :func:`lattice`): the contact narrow phase's fine grid from the
+  per-point fields (section 3.1).
 """
 
 from __future__ import annotations
@@ -472,3 +474,38 @@ def patch_friction(mu: float, beta: float, gamma: float, h: float, x: np.ndarray
     s_new = s + h * ubar
     s_new -= nbar * float(s_new @ nbar)
     return tau, s_new, float(math.sqrt(float(ubar @ ubar)))
+
+
+# -- section 3.1: the contact narrow phase's grids ----------------------------------------
+def lattice(lo, hi, dims) -> np.ndarray:
+    """The points of a contact grid: ``np.linspace`` axes, C order (M, 3)."""
+    axes = [np.linspace(lo[a], hi[a], dims[a]) for a in range(3)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+
+
+def fine_grid(f1, g1, f2, g2, pts, dims, c, rh, msp, min_inside):
+    """The fine grid of :func:`flesh.contact._fine_kernel` between two layer groups from
+    both fields at the grid points (f (M,), g (M, 3)): (counts (near, both, completed),
+    near box (6,), mask (M,), done (M,), vol (M,) float32 with NaN where the kernel leaves it
+    unwritten (not completed: outside done))."""
+    n1, n2 = np.linalg.norm(g1, axis=1), np.linalg.norm(g2, axis=1)
+    mask = f1 + n1 * msp >= c
+    done = f1 + n1 * rh >= c
+    near = done & (f2 + n2 * rh >= c)
+    both = done & (f1 >= c) & (f2 >= c)
+    box = (np.concatenate([pts[near].min(0), pts[near].max(0)]) if near.any()
+           else np.array([np.inf] * 3 + [-np.inf] * 3))
+    completed = near.any() and both.sum() >= min_inside
+    vol = np.full(len(pts), np.nan, dtype=np.float32)
+    vol[done] = (f1 - f2)[done]
+    if completed:
+        # marching cubes reads a point when a cell with a masked origin has it as a corner
+        m3 = mask.reshape(dims)
+        read = np.zeros(dims, dtype=bool)
+        for di in range(2):
+            for dj in range(2):
+                for dk in range(2):
+                    read[di:, dj:, dk:] |= m3[:dims[0] - di, :dims[1] - dj, :dims[2] - dk]
+        rest = ~done
+        vol[rest] = np.where(read.reshape(-1)[rest], (f1 - f2)[rest], 0.0)
+    return (np.array([near.sum(), both.sum(), int(completed)]), box, mask, done, vol)
