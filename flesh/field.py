@@ -568,7 +568,7 @@ def cell_candidates(px, py, pz, L, slot, pad, out, groups):
     if c < 0:
         return 0, 0, c
     n = 0
-    ng = np.int64(0)  # not Literal[int](0): one specialisation of _insert_sorted
+    ng = 0
     for t in range(L.cell_start[c], L.cell_start[c + 1]):
         p = L.cell_items[t]
         g = slot[L.prim_skel[p]]
@@ -727,7 +727,7 @@ def _blend_hoods(vals, grads, adj, touched, nt, hoods, nh):
     """:func:`_blend_touched` over the neighbourhoods ``hoods[:nh]`` only
     (:func:`hood_candidates` of ``touched[:nt]``): the same (f, gx, gy, gz)."""
     best = -math.inf
-    ba = np.int64(0)  # not Literal[int](0): one specialisation of _hood_gradient
+    ba = 0
     for q in range(nh):
         a = hoods[q]
         s = 0.0

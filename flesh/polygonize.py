@@ -664,8 +664,7 @@ def _walk_field(x, y, z, F, pad, walk, lists):
 def _walk_start(x, y, z):
     """The ``lists`` of :func:`_walk_field` before a walk at (x, y, z): marked as made in no
     cell (-2), so its first evaluation makes them (one inlined copy of the making)."""
-    # int64, not literals: the lists' type is the same as _walk_lists makes (one specialisation)
-    return np.int64(0), np.int64(0), np.int64(0), np.int64(-2), x, y, z
+    return 0, 0, 0, -2, x, y, z
 
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
