@@ -336,7 +336,7 @@ class Recorder:
         self._tf_frames = 1
         self._tf_rows: list[tuple[int, float, np.ndarray, np.ndarray]] = []
         self._scalar_rows: dict[tuple[str, ...], list[tuple[int, float, float]]] = {}
-        self._scalar_frames = 0  # frames with scalars buffered in _scalar_rows
+        self._scalar_frames = 0  # log_scalars calls (one a frame) buffered in _scalar_rows
         self._tf_links: tuple[str, list[str], list[str]] | None = None  # entity, parents, children
         self._wrenches_idle = False  # the last wrenches logged were all zero
         if not enabled:

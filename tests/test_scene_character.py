@@ -303,12 +303,12 @@ def test_tracked_skin_midpoints_within_the_issue_bound(run):
     Session 5, measured over every 2nd frame: 363 of 36,351 edges ever pass 2 % (at most
     196 at once, 2.2-2.9 s); off the seams they are curvature (the right elbow, the belly
     under the press, the shoulders), and splitting them (a prototype: deviating edges split
-    at their midpoints projected onto their sheet, 4 rounds at 2.33 s) brings every one within
-    2 %. The 61 on seams do not converge (6.95 % after 4 rounds): between the shoulders'
-    sheet, which keeps the torso's field in its other neighbourhoods, and the right arm's
-    sheet, cut from it, the arm pressed against the chest raises the torso's surface beside
-    it, and the seam's two ends lie on surfaces up to 19 % of e apart, which no split
-    within either sheet closes. Keeping the forearms in the shoulders' sheet (they are
+    at their midpoints projected onto their sheet, 4 rounds at 2.33 s) leaves only seam
+    edges among the twelve worst. The 61 on seams do not converge (6.95 % after 4 rounds):
+    between the shoulders' sheet, which keeps the torso's field in its other
+    neighbourhoods, and the right arm's sheet, cut from it, the arm pressed against the
+    chest raises the torso's surface beside it, and the seam's two ends lie on surfaces up
+    to 19 % of e apart, which no split within either sheet closes. Keeping the forearms in the shoulders' sheet (they are
     dropped as the torso's conflict partners but never reach the shoulders at rest) changed
     nothing measurable.
     """
