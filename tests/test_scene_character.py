@@ -308,9 +308,9 @@ def test_tracked_skin_midpoints_within_the_issue_bound(run):
     between the shoulders' sheet, which keeps the torso's field in its other
     neighbourhoods, and the right arm's sheet, cut from it, the arm pressed against the
     chest raises the torso's surface beside it, and the seam's two ends lie on surfaces up
-    to 19 % of e apart, which no split within either sheet closes. Keeping the forearms in the shoulders' sheet (they are
-    dropped as the torso's conflict partners but never reach the shoulders at rest) changed
-    nothing measurable.
+    to 19 % of e apart, which no split within either sheet closes. Keeping the forearms in
+    the shoulders' sheet (they are dropped as the torso's conflict partners but never reach
+    the shoulders at rest) changed nothing measurable.
     """
     _, mid = _worst(run)
     assert mid <= MAX_MIDPOINT_DEVIATION
