@@ -30,7 +30,7 @@ import numba as nb
 import numpy as np
 from skimage.measure import marching_cubes
 
-from flesh import carry, relax
+from flesh import carry, relax, rest_cache
 from flesh import sheets as sheets_mod
 from flesh.errors import SpecError
 from flesh.field import (
@@ -896,6 +896,21 @@ def _rest_sheets(layer: Layer, part: int, resolution: int, mesh: SkinArrays):
     return sheets_mod.separate(layer, part, origin, h, nb_ * BLOCK + 1, conflict)
 
 
+def _rest_mesh(layer: Layer, part: int, resolution: int, refine: float):
+    """A part's default rest mesh: marching cubes at ``resolution``, rebuilt as separate
+    sheets where it joins groups that do not blend, chords split to ``refine`` thicknesses:
+    a :class:`flesh.sheets.Sheets`, or ``(vertices, faces)`` when neither applies.
+    Marching-cubes vertices lie on grid edges, off the surface; the sheets' are projected
+    onto it, so a rigidly carried vertex costs one field evaluation, not 3."""
+    mesh = skin_arrays(layer, part, resolution)
+    sheets = _rest_sheets(layer, part, resolution, mesh)
+    if refine and len(mesh.faces):  # chords too long for the curvature: split them
+        if sheets is None:
+            sheets = sheets_mod.single(layer, part, mesh.vertices, mesh.faces)
+        sheets = sheets_mod.refine(layer, part, sheets, refine)
+    return (mesh.vertices, mesh.faces) if sheets is None else sheets
+
+
 class SkinArrays(NamedTuple):
     """A skin's arrays as one frame's outputs read them (the attributes a
     ``trimesh.Trimesh`` has), without building one: that costs ~2 ms a frame for the
@@ -971,16 +986,15 @@ class TrackedSkin:
         p = layer.parts[self.part]
         if sheets is not None:
             vertices, faces = sheets.vertices, sheets.faces
-        elif vertices is None:  # marching-cubes vertices lie on grid edges, off the surface:
-            mesh = skin_arrays(layer, self.part, resolution)  # bind them projected (1 evaluation
-            vertices, faces = mesh.vertices, mesh.faces  # per rigidly carried vertex, not 3)
-            sheets = _rest_sheets(layer, self.part, resolution, mesh)
-            if refine and len(faces):  # chords too long for the curvature: split them
-                if sheets is None:
-                    sheets = sheets_mod.single(layer, self.part, vertices, faces)
-                sheets = sheets_mod.refine(layer, self.part, sheets, refine)
-            if sheets is not None:  # groups that do not blend touch: a sheet each
+        elif vertices is None:  # built once per scene and code, then read from disk
+            built = rest_cache.cached_rest_mesh(
+                layer, self.part, resolution, refine,
+                lambda: _rest_mesh(layer, self.part, resolution, refine))
+            if isinstance(built, sheets_mod.Sheets):  # groups that do not blend touch
+                sheets = built
                 vertices, faces = sheets.vertices, sheets.faces
+            else:
+                vertices, faces = built
         elif faces is None:
             raise SpecError("TrackedSkin: faces (T, 3) must be given with vertices")
         v = np.array(vertices, dtype=float)
