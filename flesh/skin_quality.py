@@ -61,12 +61,19 @@ class SkinQuality:
             out["max_stretch"] = (f"an edge stretched {self.max_stretch:.2f}x its rest length "
                                   f"(bound {MAX_STRETCH}x)")
         if self.max_midpoint > MAX_MIDPOINT_DEVIATION:
-            out["max_midpoint"] = (f"an edge midpoint {100 * self.max_midpoint:.1f} % of the "
+            out["max_midpoint"] = (f"an edge midpoint {_percent(self.max_midpoint)} % of the "
                                    f"thickness off the surface (bound "
                                    f"{100 * MAX_MIDPOINT_DEVIATION:.0f} %)")
         if self.bridges:
             out["bridges"] = f"{self.bridges} triangles join groups that do not blend"
         return out
+
+
+def _percent(x: float) -> str:
+    """``100 x`` with one decimal, or two where one would round it down onto the 2 % bound
+    (a warning must not read "2.0 % (bound 2 %)")."""
+    one = f"{100 * x:.1f}"
+    return f"{100 * x:.2f}" if float(one) <= 100 * MAX_MIDPOINT_DEVIATION < 100 * x else one
 
 
 def deviation(layer: Layer, part: int, points: np.ndarray, thickness: np.ndarray,

@@ -295,3 +295,11 @@ def test_cut_sheet_field_is_the_larger_of_the_two_blends():
     val, _ = variant_field(sums, sheet_adjacency(adj, cut), keep_all)
     without, _ = variant_field(sums, adj, no_arm)
     assert np.abs(val - without).max() <= 1e-15
+
+
+def test_a_warning_never_reads_as_the_bound_it_passes():
+    """Just past the 2 % bound the message shows two decimals ("2.03 %"), never "2.0 %"."""
+    past = SkinQuality(max_midpoint=MAX_MIDPOINT_DEVIATION * 1.015).degraded()["max_midpoint"]
+    assert "2.03 %" in past
+    assert "9.8 %" in SkinQuality(max_midpoint=0.098).degraded()["max_midpoint"]
+    assert SkinQuality(max_midpoint=MAX_MIDPOINT_DEVIATION).degraded() == {}
