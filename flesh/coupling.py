@@ -467,7 +467,8 @@ class Channels:
 
     ctrl: tuple  # (track, actuator ids): scalar tracks with the same keys are joined
     qpos: tuple  # (track, qpos adr, dof adr)
-    mocap: tuple  # (track, mocap id, component or -1 for all three)
+    mocap: tuple  # (track, (K,) int64 flat indices into mocap_pos (nmocap * 3)): tracks
+    # with the same keys are joined, as ctrl's are
 
 
 def resolve_channels(model, tracks, source: str = "tracks") -> Channels:
@@ -528,8 +529,38 @@ def resolve_channels(model, tracks, source: str = "tracks") -> Channels:
             if not comp and shape not in ((3,),):
                 raise SceneError(f"{source}: channel {channel!r}: a whole mocap position "
                                  f"needs 3-vector values, got value shape {shape}")
-            mocap.append((tr, mid, "xyz".index(comp) if comp else -1))
-    return Channels(_merge_scalar_tracks(ctrl), tuple(qpos), tuple(mocap))
+            flat = 3 * mid + ("xyz".index(comp) if comp else np.arange(3))
+            mocap.append((tr, np.atleast_1d(np.asarray(flat, dtype=np.int64))))
+    return Channels(_merge_scalar_tracks(ctrl), tuple(qpos), _merge_mocap_tracks(mocap))
+
+
+def _merge_mocap_tracks(entries):
+    """Join the mocap tracks that share key times, interpolation and ends into one track per
+    set (the lips' 15 control points, keyed by the MJCF's keys, cost ~0.35 ms a step one by
+    one), values flattened: returns (track, (K,) flat indices into mocap_pos) pairs; the
+    values are the same to the last bit. Where two channels write one coordinate the later
+    wins, as written one by one: those are left as they are, in their order."""
+    from flesh.tracks import Track
+
+    flat = [i for _, idx in entries for i in idx]
+    if len(set(flat)) < len(flat) or any(getattr(t, "normalize", False) for t, _ in entries):
+        return tuple(entries)
+    sets: dict = {}
+    for tr, idx in entries:
+        key = (np.asarray(tr.times).tobytes(), tr.interp, tr.ends)
+        sets.setdefault(key, []).append((tr, idx))
+    out = []
+    for group in sets.values():
+        if len(group) == 1:
+            out.extend(group)
+            continue
+        values = np.concatenate([t.values.reshape(len(t.times), -1) for t, _ in group],
+                                axis=1)  # the keys (a loop samples t1 as t0)
+        first = group[0][0]
+        joined = Track("+".join(t.name for t, _ in group), first.times, values,
+                       interp=first.interp, ends=first.ends)
+        out.append((joined, np.concatenate([idx for _, idx in group])))
+    return tuple(out)
 
 
 def _merge_scalar_tracks(entries):
@@ -552,7 +583,8 @@ def _merge_scalar_tracks(entries):
         if alone or len(trs) == 1:
             out.extend((t, np.array([i], dtype=np.int64)) for t, i in zip(trs, ids, strict=True))
             continue
-        values = np.stack([t.sample(t.times) for t in trs], axis=1)
+        # the key values themselves: a loop samples its last key time as its first key
+        values = np.stack([t.values for t in trs], axis=1)
         joined = Track("+".join(t.name for t in trs), trs[0].times, values, interp=trs[0].interp,
                        ends=trs[0].ends)
         out.append((joined, np.array(ids, dtype=np.int64)))
@@ -589,11 +621,9 @@ def apply_mocap(data, ch: Channels, t: float, mocap_rest: np.ndarray, viseme_off
     """The ``mocap/`` channels (and a viseme offset) at time t into ``data.mocap_pos``."""
     if ch.mocap or viseme_offset is not None:
         pos = mocap_rest.copy()
-        for tr, mid, comp in ch.mocap:
-            if comp < 0:
-                pos[mid] = tr.sample(t)
-            else:
-                pos[mid, comp] = tr.sample(t)
+        flat = pos.reshape(-1)  # a view
+        for tr, idx in ch.mocap:
+            flat[idx] = np.reshape(tr.sample(t), -1)
         if viseme_offset is not None:
             pos[control_mocap_id] += viseme_offset
         data.mocap_pos[:] = pos

@@ -314,3 +314,56 @@ def test_one_time_equals_the_vectorised_sample_bit_for_bit(interp, ends):
         many = sample(ts)
         one = np.stack([sample(float(x)) for x in ts])
         assert np.array_equal(many, one)
+
+
+@pytest.mark.parametrize("interp", ["linear", "smooth"])
+@pytest.mark.parametrize("ends", ["clamp", "loop"])
+def test_joined_mocap_tracks_write_what_each_track_writes(interp, ends):
+    """Mocap tracks with the same keys are joined into one track (flesh.coupling): written at
+    any time it must put exactly what each track, sampled on its own, puts there; a channel
+    that overwrites another's coordinate keeps them apart, in their order."""
+    from types import SimpleNamespace
+
+    from flesh.coupling import Channels, _merge_mocap_tracks, apply_mocap
+
+    rng = np.random.default_rng(3)
+    t = np.cumsum(rng.uniform(0.05, 0.3, 6))
+    whole = [Track(f"m{i}", t, rng.normal(size=(6, 3)), interp=interp, ends=ends)
+             for i in range(4)]
+    comp = Track("m5/y", t, rng.normal(size=6), interp=interp, ends=ends)
+    other = Track("m4", t + 0.01, rng.normal(size=(6, 3)), interp=interp, ends=ends)
+    entries = [(tr, 3 * i + np.arange(3)) for i, tr in enumerate(whole)]
+    entries += [(comp, np.array([16])), (other, 3 * 4 + np.arange(3))]
+    joined = _merge_mocap_tracks(entries)
+    assert len(joined) == 2  # the four whole tracks and the component: one; the other alone
+    rest = rng.normal(size=(6, 3))
+    for time in np.concatenate([rng.uniform(t[0] - 0.5, t[-1] + 0.5, 50), t]):
+        want = rest.copy()
+        for tr, idx in entries:
+            want.reshape(-1)[idx] = np.reshape(tr.sample(float(time)), -1)
+        data = SimpleNamespace(mocap_pos=np.zeros((6, 3)))
+        apply_mocap(data, Channels((), (), joined), float(time), rest)
+        assert np.array_equal(data.mocap_pos, want)
+    clash = entries + [(comp, np.array([0]))]  # writes m0's x after m0
+    assert _merge_mocap_tracks(clash) == tuple(clash)
+
+
+@pytest.mark.parametrize("ends", ["clamp", "loop"])
+def test_joined_control_tracks_write_what_each_track_writes(ends):
+    """The same for actuator channels (flesh.coupling._merge_scalar_tracks), with a loop whose
+    last key differs from its first (sampled at its last key time a loop gives its first
+    key: the join takes the keys themselves)."""
+    from types import SimpleNamespace
+
+    from flesh.coupling import Channels, _merge_scalar_tracks, apply_controls
+
+    rng = np.random.default_rng(4)
+    t = np.cumsum(rng.uniform(0.05, 0.3, 6))
+    entries = [(Track(f"a{i}", t, rng.normal(size=6), interp="smooth", ends=ends), i)
+               for i in range(5)]
+    joined = _merge_scalar_tracks(entries)
+    assert len(joined) == 1
+    for time in np.concatenate([rng.uniform(t[0] - 0.5, t[-1] + 0.5, 50), t]):
+        data = SimpleNamespace(ctrl=np.zeros(5))
+        apply_controls(data, Channels(joined, (), ()), float(time))
+        assert np.array_equal(data.ctrl, [tr.sample(float(time)) for tr, _ in entries])
