@@ -432,25 +432,26 @@ def read_obstacles(model, data, desc: ObstacleGeoms, cache: list | None = None) 
     vel = body_velocities(model, data, desc.body)
     fresh = cache is None or len(cache) != len(desc.geom_id)
     out = [] if fresh else cache
+    xpos = data.geom_xpos[desc.geom_id]  # copies (fancy indexing), one per step for all
+    xmat = data.geom_xmat[desc.geom_id].reshape(-1, 3, 3)
+    ang = vel[:, 3:6].copy()
+    lin_all = vel[:, 0:3] + np.cross(ang, xpos - vel[:, 6:9])  # at each geom's centre
     for i, g in enumerate(desc.geom_id):
-        pos = data.geom_xpos[g].copy()
-        mat = data.geom_xmat[g].reshape(3, 3).copy()
-        v, w, o = vel[i, 0:3], vel[i, 3:6], vel[i, 6:9]
-        lin = v + np.cross(w, pos - o)
+        pos, mat, lin, w = xpos[i], xmat[i], lin_all[i], ang[i]
         if fresh:
             mesh = desc.mesh[i]
             hf = desc.type[i] == "hfield"
             verts = None if mesh is None or hf else mesh[0]
             faces = None if mesh is None or hf else mesh[1]
             out.append(Obstacle(desc.type[i], mesh[1] if hf else model.geom_size[g].copy(),
-                                pos, mat, lin, w.copy(), verts, faces, desc.names[i],
+                                pos, mat, lin, w, verts, faces, desc.names[i],
                                 int(desc.body[i]),
                                 1.0 if desc.friction is None else float(desc.friction[i]),
                                 0 if desc.priority is None else int(desc.priority[i]),
                                 mesh[0] if hf else None))
         else:
             ob = out[i]
-            ob.pos, ob.mat, ob.vel, ob.angvel = pos, mat, lin, w.copy()
+            ob.pos, ob.mat, ob.vel, ob.angvel = pos, mat, lin, w
     if fresh and cache is not None:
         cache[:] = out
     return out
