@@ -311,6 +311,13 @@ def test_tracked_skin_midpoints_within_the_issue_bound(run):
     to 19 % of e apart, which no split within either sheet closes. Keeping the forearms in
     the shoulders' sheet (they are dropped as the torso's conflict partners but never reach
     the shoulders at rest) changed nothing measurable.
+    Session 6: only the shoulders' seams drift (at 2.5 s with the right arm -10.5 to +9.7 mm
+    between the sheets at 14 of 55 seam vertices; the five other seams within 0.5 mm): the
+    crease of the shoulders' S + max(T, A) slides onto the arm's sheet (S + A). Each frame's
+    mesh refined afresh brings the edges off the seams within 1.5-3.0 %; vertices moved onto
+    the union of the two sheets, fields cut by the bound group's partners, or a sheet chosen
+    per vertex by the groups the sheets differ by leave the seams at 4.1-26 % (README,
+    "Tracked skins and their triangles").
     """
     _, mid = _worst(run)
     assert mid <= MAX_MIDPOINT_DEVIATION
