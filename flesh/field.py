@@ -154,6 +154,37 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel, max_cells):
         test before a distance evaluation.
     """
     P = prims.shape[0]
+    lo, hi, reach, sph = _support_bounds(prims, prim_skel, kern, eps, margin)
+    geo = np.zeros(4)
+    dims = np.ones(3, dtype=np.int64)
+    if P == 0:
+        return (geo, dims, np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int64),
+                np.zeros((0, CULL_WIDTH)))
+    glo = np.empty(3)
+    ghi = np.empty(3)
+    for a in range(3):
+        glo[a] = lo[:, a].min()
+        ghi[a] = hi[:, a].max()
+    h = _median(reach) * cell_rel
+    span = max(ghi[0] - glo[0], max(ghi[1] - glo[1], ghi[2] - glo[2]))
+    h = max(h, span / max_cells, 1e-9)
+    for a in range(3):  # clamped before the cast: a NaN or inf extent gives one cell
+        dims[a] = max(1, _cell_index(np.ceil((ghi[a] - glo[a]) / h), max_cells + 1))
+    geo[0], geo[1], geo[2], geo[3] = glo[0], glo[1], glo[2], 1.0 / h
+    counts, items = _fill_cells(lo, hi, sph, glo, h, dims)
+    item_sph = np.empty((items.shape[0], CULL_WIDTH))  # per cell entry: contiguous reads
+    for t in range(items.shape[0]):
+        for a in range(CULL_WIDTH):  # element-wise: a row assignment compiles a shape check
+            item_sph[t, a] = sph[items[t], a]
+    return geo, dims, counts, items, item_sph
+
+
+@nb.njit(cache=True, forceinline=True)
+def _support_bounds(prims, prim_skel, kern, eps, margin):
+    """Each primitive's support (:func:`build_grid`): (P, 3) box corners ``lo``, ``hi``
+    (grown by ``margin``), (P,) reach (m, without the margin) and (P, CULL_WIDTH) bounding
+    capsule (the segment itself for a segment, else the bounding sphere of its points)."""
+    P = prims.shape[0]
     lo = np.empty((P, 3))
     hi = np.empty((P, 3))
     reach = np.empty(P)
@@ -194,25 +225,20 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel, max_cells):
                 d2 += (prims[p, 1 + 3 * j + a] - sph[p, a]) ** 2
             rad2 = max(rad2, d2)
         sph[p, CULL_R2] = (math.sqrt(rad2) + ext) ** 2
-    geo = np.zeros(4)
-    dims = np.ones(3, dtype=np.int64)
-    if P == 0:
-        return (geo, dims, np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int64),
-                np.zeros((0, CULL_WIDTH)))
-    glo = np.empty(3)
-    ghi = np.empty(3)
-    for a in range(3):
-        glo[a] = lo[:, a].min()
-        ghi[a] = hi[:, a].max()
-    h = _median(reach) * cell_rel
-    span = max(ghi[0] - glo[0], max(ghi[1] - glo[1], ghi[2] - glo[2]))
-    h = max(h, span / max_cells, 1e-9)
-    for a in range(3):  # clamped before the cast: a NaN or inf extent gives one cell
-        dims[a] = max(1, _cell_index(np.ceil((ghi[a] - glo[a]) / h), max_cells + 1))
-    geo[0], geo[1], geo[2], geo[3] = glo[0], glo[1], glo[2], 1.0 / h
+    return lo, hi, reach, sph
+
+
+@nb.njit(cache=True, forceinline=True)
+def _fill_cells(lo, hi, sph, glo, h, dims):
+    """The CSR lists of :func:`build_grid`: ``(ncell + 1,)`` offsets and the primitive of
+    each entry, increasing within a cell (two passes over the capsule tests, counting then
+    filling: measured faster than one pass that keeps its hits and sorts them)."""
+    P = lo.shape[0]
     ncell = dims[0] * dims[1] * dims[2]
     cell_rad = 0.5 * math.sqrt(3.0) * h * (1.0 + 1e-9)  # a cell's bounding sphere (+ slack)
     counts = np.zeros(ncell + 1, dtype=np.int64)
+    items = np.empty(0, dtype=np.int64)
+    fill = counts[:-1].copy()
     for pass_ in range(2):
         if pass_ == 1:
             for c in range(ncell):
@@ -240,11 +266,7 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel, max_cells):
                         else:
                             items[fill[c]] = p
                             fill[c] += 1
-    item_sph = np.empty((items.shape[0], CULL_WIDTH))  # per cell entry: contiguous reads
-    for t in range(items.shape[0]):
-        for a in range(CULL_WIDTH):  # element-wise: a row assignment compiles a shape check
-            item_sph[t, a] = sph[items[t], a]
-    return geo, dims, counts, items, item_sph
+    return counts, items
 
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
