@@ -4,7 +4,8 @@ Building the default character's rest mesh (marching cubes of the part, a sheet 
 against the groups it must not blend with, chords split: :mod:`flesh.sheets`) takes about
 0.9 s, a third of a warm ``flesh run``'s start, and its result depends only on the layer at
 rest and on flesh's code. It is stored, like Numba's compiled kernels, beside the package
-(``flesh/__pycache__/rest_meshes``) or in ``$FLESH_CACHE_DIR``, one ``.npz`` per mesh, named
+(``flesh/__pycache__/rest_meshes``; ``~/.cache/flesh`` where the package is read-only) or in
+``$FLESH_CACHE_DIR``, one ``.npz`` per mesh, named
 by a SHA-256 over everything the build reads:
 
 * the layer at rest: world primitives, kernels, translations eps, isovalue, the blending
@@ -48,11 +49,16 @@ _PACKAGE = Path(__file__).resolve().parent
 
 def cache_dir() -> Path | None:
     """Where rest meshes are cached: ``$FLESH_CACHE_DIR`` if set (None if set empty), else
-    ``flesh/__pycache__/rest_meshes`` beside the package."""
+    ``flesh/__pycache__/rest_meshes`` beside the package, or, where the package cannot be
+    written (a system-wide install), ``$XDG_CACHE_HOME/flesh/rest_meshes`` (default
+    ``~/.cache``), as Numba falls back for its kernels."""
     env = os.environ.get(CACHE_ENV)
     if env is not None:
-        return Path(env) if env else None
-    return _PACKAGE / "__pycache__" / "rest_meshes"
+        return Path(env).expanduser() if env else None
+    if os.access(_PACKAGE, os.W_OK):
+        return _PACKAGE / "__pycache__" / "rest_meshes"
+    home = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(home) / "flesh" / "rest_meshes"
 
 
 @lru_cache(maxsize=1)

@@ -5,6 +5,7 @@ cache that cannot be written never fails a run. Oracle: the uncached build itsel
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -96,3 +97,15 @@ def test_plain_meshes_round_trip_and_old_entries_go(monkeypatch, tmp_path):
     assert len(list(tmp_path.glob("*.npz"))) == 2
     v, f = rest_cache.cached_rest_mesh(layer, 0, 12, 0.0, lambda: pytest.fail("a miss"))
     assert np.array_equal(v, meshes[2][0]) and np.array_equal(f, meshes[2][1])
+
+
+def test_the_cache_lives_beside_the_package_or_in_the_users_cache(monkeypatch, tmp_path):
+    monkeypatch.delenv(rest_cache.CACHE_ENV, raising=False)
+    assert rest_cache.cache_dir() == rest_cache._PACKAGE / "__pycache__" / "rest_meshes"
+    monkeypatch.setattr(rest_cache.os, "access", lambda *a: False)  # a read-only install
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert rest_cache.cache_dir() == tmp_path / "flesh" / "rest_meshes"
+    monkeypatch.setenv(rest_cache.CACHE_ENV, "~/meshes")
+    assert rest_cache.cache_dir() == Path.home() / "meshes"
+    monkeypatch.setenv(rest_cache.CACHE_ENV, "")
+    assert rest_cache.cache_dir() is None
