@@ -106,7 +106,7 @@ def _save(path: Path, mesh: Sheets | tuple[np.ndarray, np.ndarray]) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
+            np.savez_compressed(f, **arrays)  # the character: 1.36 MB -> 0.46 MB, 4 -> 9 ms
         os.chmod(tmp, 0o644)  # as Numba's cache files: readable by whoever runs the package
         os.replace(tmp, path)
     except BaseException:
