@@ -416,8 +416,10 @@ class Recorder:
         if self._rec is None:
             return
         try:
-            self._send_transforms()
-            self._send_scalars()
+            try:
+                self._send_transforms()
+            finally:  # the scalars too when the transforms failed: they are still buffered
+                self._send_scalars()
         finally:
             rec, self._rec = self._rec, None
             try:

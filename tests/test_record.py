@@ -185,6 +185,28 @@ def test_recording_closed_after_an_exception_keeps_frames(tmp_path: Path) -> Non
     assert read_rrd(path)["plots/energy/kinetic"] == {0, 1, 2}
 
 
+def test_buffered_scalars_are_written_when_sending_the_transforms_fails(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``close`` sends the plots' scalars it buffered (TF_BUFFER_FRAMES frames) even when
+    sending the buffered transforms raises first (an interrupt, Rerun refusing the chunk):
+    the error still reaches the caller, and the file keeps every frame's scalars."""
+    path = tmp_path / "tf_failed.rrd"
+    rec = Recorder(path)
+    for i in range(NFRAMES):
+        rec.set_time(i, i * DT)
+        rec.log_scalars({"energy/kinetic": float(i)})
+
+    def refuse() -> None:
+        raise RuntimeError("transforms refused")
+
+    monkeypatch.setattr(rec, "_send_transforms", refuse)
+    with pytest.raises(RuntimeError, match="refused"):
+        rec.close()
+    assert not rec.enabled
+    assert read_rrd(path)["plots/energy/kinetic"] == set(range(NFRAMES))
+
+
 def test_killed_writer_leaves_readable_prefix(tmp_path: Path) -> None:
     """A process that dies without close() still leaves the flushed frames readable
     (``Recorder.flush`` sends the scalars and transforms it buffers, TF_BUFFER_FRAMES)."""
