@@ -945,6 +945,7 @@ class Layer:
             self.clear_deformations()  # rows name groups by index, which a new graph renumbers
         self.graph = graph
         self.skel_group = graph.skeleton_group
+        self._bounds_cache = {}  # keyed by group index, which a new graph renumbers
         parts = []
         for i, gs in enumerate(graph.parts()):
             g = np.array(gs, dtype=np.int64)

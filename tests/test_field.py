@@ -286,3 +286,25 @@ def test_bad_specs_raise_clear_errors():
     with pytest.raises(SpecError, match=r"isovalue"):
         Layer([make_skeleton("a", "point", [[0, 0, 0]], k),
                make_skeleton("b", "point", [[0, 0, 0]], k2)])
+
+
+def test_support_bounds_follow_a_new_blending_graph():
+    """``group_bounds`` / ``part_bounds`` after ``set_graph`` (a fusion renumbers the groups
+    after the merged one, section 6) are those of a layer built with the new graph, not the
+    boxes cached for the old groups' skeletons."""
+    k = make_kernel("poly", c=0.5, e=0.05)
+    sk = [make_skeleton(f"p{i}", "point", [0.3 * i, 0.0, 0.0], k) for i in range(4)]
+    names = [s.name for s in sk]
+    graph = build_graph(names, groups={n: [n] for n in names})  # four groups, four parts
+    L = Layer(sk, graph)
+    for g in range(graph.n_groups):
+        L.group_bounds(g)
+    for p in range(len(L.parts)):
+        L.part_bounds(p)
+    merged = graph.merge(0, 2)  # groups p0 + p2, p1, p3: indices after 2 move down
+    L.set_graph(merged)
+    fresh = Layer(sk, merged)
+    for g in range(merged.n_groups):
+        np.testing.assert_array_equal(np.stack(L.group_bounds(g)), np.stack(fresh.group_bounds(g)))
+    for p in range(len(fresh.parts)):
+        np.testing.assert_array_equal(np.stack(L.part_bounds(p)), np.stack(fresh.part_bounds(p)))
