@@ -32,8 +32,8 @@ def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _mat_to_quat(R: np.ndarray) -> np.ndarray:
     """Unit quaternions (F, 4) (w, x, y, z) of rotation matrices (F, 3, 3), w >= 0.
 
-    Shepperd's method: from the largest of ``1 + tr``, ``1 + 2 R_ii - tr`` (the squares of
-    4w, 4x, 4y, 4z), so the square root is never of a small number. NumPy, not
+    Shepperd's method: from the largest of ``1 + tr``, ``1 + 2 R_ii - tr`` (4w^2, 4x^2,
+    4y^2, 4z^2, the largest at least 1), so the square root is never of a small number. NumPy, not
     ``scipy.spatial.transform``: importing that costs a run's start about a second (it loads
     all of ``scipy.spatial``); tests/test_carry.py checks it against SciPy.
     """
