@@ -94,3 +94,25 @@ def test_rotation_quaternions_equal_scipys():
     assert err.max() < 1e-12
     assert np.all(got[:, 0] >= 0.0)
     np.testing.assert_allclose(np.linalg.norm(got, axis=1), 1.0, atol=1e-15)
+
+
+def test_rotation_quaternions_near_half_turns_equal_scipys():
+    """Near a half turn (w -> 0) about any axis the branch is a diagonal term's, and
+    1 + tr -> 0: carry's quaternions against SciPy's, and back to the same matrices."""
+    from scipy.spatial.transform import Rotation
+
+    from flesh.carry import _mat_to_quat
+
+    rng = np.random.default_rng(11)
+    axis = rng.normal(size=(3000, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    angle = np.pi - 10.0 ** rng.uniform(-16.0, -1.0, len(axis))
+    angle[:500] = np.pi
+    R = Rotation.from_rotvec(axis * angle[:, None]).as_matrix()
+    got = _mat_to_quat(R)
+    ref = Rotation.from_matrix(R).as_quat()[:, [3, 0, 1, 2]]
+    err = np.minimum(np.abs(got - ref).max(axis=1), np.abs(got + ref).max(axis=1))
+    assert err.max() < 1e-12
+    assert np.all(got[:, 0] >= 0.0)
+    back = Rotation.from_quat(got[:, [1, 2, 3, 0]]).as_matrix()
+    assert np.abs(back - R).max() < 1e-12

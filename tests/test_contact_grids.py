@@ -58,6 +58,18 @@ def _boxes(L, rng, n):
     return out
 
 
+def _check_lattice(L, group, lo, hi, dims):
+    """_lattice_sums of one group over a lattice, poisoned first, equal to the per-point
+    group sums bit for bit; returns those sums (M, 1)."""
+    pts = lattice(lo, hi, dims)
+    f = np.full(len(pts), np.nan)
+    g = np.full((len(pts), 3), np.nan)
+    _lattice_sums(lo, hi, *dims, L.arrays, _one_slot(L, group), f, g)
+    v, gr, _ = L.group_sums(pts, [group], deformed=False)
+    assert np.array_equal(f, v[:, 0]) and np.array_equal(g, gr[:, 0])
+    return v
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 def test_lattice_sums_equal_the_per_point_group_sums(seed):
     L = _layer()
@@ -65,16 +77,30 @@ def test_lattice_sums_equal_the_per_point_group_sums(seed):
     inside = outside = 0
     for group in (0, 1):
         for lo, hi in _boxes(L, rng, 4):
-            dims = rng.integers(2, 19, 3)
-            pts = lattice(lo, hi, dims)
-            f = np.full(len(pts), np.nan)
-            g = np.full((len(pts), 3), np.nan)
-            _lattice_sums(lo, hi, *dims, L.arrays, _one_slot(L, group), f, g)
-            v, gr, _ = L.group_sums(pts, [group], deformed=False)
-            assert np.array_equal(f, v[:, 0]) and np.array_equal(g, gr[:, 0])
+            v = _check_lattice(L, group, lo, hi, rng.integers(2, 19, 3))
             inside += int((v[:, 0] > 0).sum())
             outside += int((v[:, 0] == 0).sum())
     assert inside > 1000 and outside > 1000  # within the supports and beyond
+
+
+def test_lattice_sums_equal_the_per_point_group_sums_after_small_moves_and_eps():
+    """The same equality after frame moves and eps changes, some within the culling grid's
+    margin (the grid is kept: the per-point evaluator culls with the capsules of its last
+    build), some beyond (rebuilt), and on flat boxes (one lattice plane)."""
+    L = _layer()
+    rng = np.random.default_rng(5)
+    kept = 0
+    for trial in range(6):
+        built = L.grid
+        L.set_eps(L.eps + rng.uniform(-0.004, 0.0005 if trial % 2 else 0.004, L.n_skeletons))
+        L.set_frames(L.frame_pos + rng.normal(0.0, 2e-4, L.frame_pos.shape), L.frame_mat)
+        kept += L.grid is built
+        for group in (0, 1):
+            for lo, hi in _boxes(L, rng, 2):
+                if trial % 3 == 0:
+                    hi = np.array([hi[0], hi[1], lo[2]])
+                _check_lattice(L, group, lo, hi, rng.integers(2, 15, 3))
+    assert 0 < kept < 6
 
 
 def test_fine_grid_equals_the_oracle():

@@ -96,3 +96,49 @@ def test_walk_field_equals_the_per_point_field(seed, deformed):
     assert np.array_equal(got[:, :4], want)  # -0.0 == 0.0: equal up to the sign of zero
     assert got[:, 4].mean() > REUSED_MIN
     assert np.count_nonzero(want[:, 0]) > len(P) // 4  # most points see the field
+
+
+def _one_group_layer() -> Layer:
+    sk = [make_skeleton("a0", "point", [0.0, 0.0, 0.0], KERNEL),
+          make_skeleton("a1", "segment", [[0.02, 0, 0], [0.09, 0.01, 0]], KERNEL,
+                        radii=[0.03, 0.015])]
+    return Layer(sk, build_graph([s.name for s in sk], groups={"a": ["a0", "a1"]}))
+
+
+@pytest.mark.parametrize("case", ["one group", "sheet drop", "sheet drop and cut"])
+def test_walk_field_equals_the_per_point_field_on_sheets_with_eps(case):
+    """The same equality for a one-group part (its sums kept in registers), for the sheets
+    of a part (groups dropped, neighbourhoods cut: flesh.polygonize.sheet_bundle) and with
+    eps of both signs (supports grown and shrunk within the culling grid's margin), with
+    half the points P and their moves on the culling grid's cell planes."""
+    from flesh.polygonize import sheet_bundle
+
+    rng = np.random.default_rng(4)
+    layer = _one_group_layer() if case == "one group" else _layer()
+    layer.set_eps(rng.uniform(-0.004, 0.004, layer.n_skeletons))
+    if case == "one group":
+        F = layer.part_bundle(0)
+    elif case == "sheet drop":
+        F = sheet_bundle(layer, 0, np.array([False, False, True]))
+    else:
+        F = sheet_bundle(layer, 0, np.array([True, False, False]), np.array([False, True, False]))
+    lo, hi = layer.part_bounds(0)
+    P = rng.uniform(lo, hi, size=(3000, 3))
+    geo = layer.arrays.geo
+    h = 1.0 / geo[3]
+    P[::2] = geo[:3] + np.round((P[::2] - geo[:3]) / h) * h  # on cell corners
+    step = rng.normal(size=P.shape)
+    step *= rng.uniform(0.0, PAD, size=(len(P), 1)) / np.linalg.norm(step, axis=1,
+                                                                      keepdims=True)
+    step[::4, 1:] = 0.0  # along a cell plane of a corner (or through one)
+    Q = P + step
+    G = len(F.vals)
+    walk = (np.empty(len(F.layer.prims), np.int64), np.empty(G, np.int64),
+            np.empty(G, np.int64))
+    got = np.full((len(P), 5), np.nan)
+    want = np.full((len(P), 4), np.nan)
+    _walk_values(P, Q, F, PAD, walk, got)
+    _direct_values(Q, F, want)
+    assert np.array_equal(got[:, :4], want)
+    assert got[:, 4].mean() > REUSED_MIN
+    assert np.count_nonzero(want[:, 0]) > len(P) // 4
