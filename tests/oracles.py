@@ -509,3 +509,37 @@ def fine_grid(f1, g1, f2, g2, pts, dims, c, rh, msp, min_inside):
         rest = ~done
         vol[rest] = np.where(read.reshape(-1)[rest], (f1 - f2)[rest], 0.0)
     return (np.array([near.sum(), both.sum(), int(completed)]), box, mask, done, vol)
+
+
+def fine_grid_rigid(f1, g1, sd, dims, c, rh, msp, min_inside, pts):
+    """The fine grid of :mod:`flesh.contact` against an obstacle (``_rigid_sdf``,
+    ``_rigid_tally``) from side 1's field (f1 (M,), g1 (M, 3)) and the obstacle's sdf (M,) at
+    the grid points: (counts (near, both, completed), near box (6,), mask (M,), done (M,),
+    vol (M,) float32 = the sdf)."""
+    n1 = np.linalg.norm(g1, axis=1)
+    done = sd - rh <= 0.0
+    inside = f1 + n1 * msp >= c
+    mask = done & inside
+    near = done & (f1 + n1 * rh >= c)
+    both = done & (f1 >= c) & (sd <= 0.0)
+    box = (np.concatenate([pts[near].min(0), pts[near].max(0)]) if near.any()
+           else np.array([np.inf] * 3 + [-np.inf] * 3))
+    completed = near.any() and both.sum() >= min_inside
+    vol = sd.astype(np.float32)
+    if completed:
+        # marching cubes reads the mask only at the origins of cells whose sdf changes sign
+        # (or touches 0): there it is side 1's test too
+        v = vol.reshape(dims)
+        pos = np.zeros(tuple(np.asarray(dims) - 1), dtype=bool)
+        neg = np.zeros_like(pos)
+        for di in range(2):
+            for dj in range(2):
+                for dk in range(2):
+                    w = v[di:dims[0] - 1 + di, dj:dims[1] - 1 + dj, dk:dims[2] - 1 + dk]
+                    pos |= w >= 0.0
+                    neg |= w <= 0.0
+        change = np.zeros(dims, dtype=bool)
+        change[:-1, :-1, :-1] = pos & neg
+        mask |= change.reshape(-1) & inside
+    return (np.array([near.sum(), both.sum(), int(completed)]), box, mask, done, vol)
+

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from oracles import fine_grid, lattice
+from oracles import fine_grid, fine_grid_rigid, lattice
 
 from flesh.blending import build_graph
 from flesh.contact import _NO_OBSTACLE, ContactSolver, _lattice_sums, _Sides
@@ -140,3 +140,41 @@ def test_fine_grid_equals_the_oracle():
         assert np.array_equal(vol[written], o_vol[written])
         completed.add(bool(counts[2]))
     assert completed == {True, False}
+
+
+def test_rigid_fine_grid_equals_the_oracle():
+    """Against an obstacle (a ball pressed into group A): the sdf everywhere, side 1's
+    lattice field only where the sdf is within half a cell diagonal of 0, the tests and the
+    mask (completed: also at the origins of the cells the sdf crosses), as the oracle."""
+    from flesh.obstacles import Obstacle
+
+    L = _layer()
+    ball = Obstacle("sphere", np.array([0.03, 0.0, 0.0]), pos=np.array([0.05, 0.0, -0.02]))
+    S = ContactSolver([L], obstacles=[ball])
+    plan = S._plan(0, 0, -1, 0, True)
+    sides = _Sides((L.arrays, plan.one1), (L.arrays, plan.one1), ball.compiled_args(), True)
+    lo = np.maximum(L.group_bounds(0)[0], ball.pos - 0.04)
+    hi = np.minimum(L.group_bounds(0)[1], ball.pos + 0.04)
+    completed = set()
+    for dims, min_inside in (((9, 11, 7), 8), ((17, 14, 12), 8), ((6, 5, 5), 10 ** 6),
+                             ((21, 19, 23), 0)):
+        pts = lattice(lo, hi, np.array(dims))
+        N = len(pts)
+        msp = float(np.linalg.norm((hi - lo) / (np.array(dims) - 1)))
+        vol = np.full(N, np.nan, dtype=np.float32)
+        mask = np.zeros(N, dtype=bool)
+        done = np.zeros(N, dtype=bool)
+        box = np.empty(6)
+        counts = np.zeros(3, dtype=np.int64)
+        S._fine(lo, hi, dims, 0.5 * msp, msp, min_inside, sides, S._work(N), vol, mask, done,
+                box, counts)
+        v, g, _ = L.group_sums(pts, [0], deformed=False)
+        o_counts, o_box, o_mask, o_done, o_vol = fine_grid_rigid(
+            v[:, 0], g[:, 0], ball.sdf(pts)[0], dims, C, 0.5 * msp, msp, min_inside, pts)
+        assert counts[0] > 0 and counts[1] > 0  # the ball is inside A at some grid points
+        assert np.array_equal(counts, o_counts) and np.array_equal(box, o_box)
+        assert np.array_equal(mask, o_mask) and np.array_equal(done, o_done)
+        assert np.array_equal(vol, o_vol)
+        completed.add(bool(counts[2]))
+    assert completed == {True, False}
+
