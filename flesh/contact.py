@@ -324,7 +324,7 @@ def _lattice_sums(lo, hi, d0, d1, d2, L, slot, f, g):
         g[m, 1] = 0.0
         g[m, 2] = 0.0
     P = L.prims.shape[0]
-    p0 = 0
+    p0 = np.int64(0)  # not Literal[int](0): one specialisation of _row_reach
     while p0 < P:
         s = L.prim_skel[p0]
         p1 = p0 + 1
@@ -423,7 +423,7 @@ def _coarse_tally(lo, hi, n, c, r, rigid, O, C, box):
         box[a] = np.inf
         box[3 + a] = -np.inf
     cnt = 0
-    m = 0
+    m = np.int64(0)  # not Literal[int](0): one specialisation of the callees
     for i in range(n):
         px = _lin(i, n, lo[0], hi[0])
         for j in range(n):
@@ -457,7 +457,7 @@ def _tally(lo, hi, dims, c, rh, msp, rigid, C, vol, mask, done, box, counts, min
         box[3 + a] = -np.inf
     nn = 0
     nb_ = 0
-    m = 0
+    m = np.int64(0)
     for i in range(d0):
         px = _lin(i, d0, lo[0], hi[0])
         for j in range(d1):
@@ -548,7 +548,7 @@ def _fine_tally(lo, hi, dims, c, rh, msp, min_inside, C, vol, mask, done, box, c
     if not _tally(lo, hi, dims, c, rh, msp, False, C, vol, mask, done, box, counts,
                   min_inside):
         return
-    m = 0
+    m = np.int64(0)
     for i in range(d0):
         for j in range(d1):
             for k in range(d2):
@@ -565,7 +565,7 @@ def _rigid_sdf(lo, hi, dims, rh, O, C, vol, mask, done):
     and both tests are false elsewhere). Returns the number of done points."""
     d0, d1, d2 = dims[0], dims[1], dims[2]
     nd = 0
-    m = 0
+    m = np.int64(0)
     for i in range(d0):
         px = _lin(i, d0, lo[0], hi[0])
         for j in range(d1):
@@ -592,7 +592,7 @@ def _rigid_tally(lo, hi, dims, c, rh, msp, min_inside, C, vol, mask, done, box, 
     if not _tally(lo, hi, dims, c, rh, msp, True, C, vol, mask, done, box, counts,
                   min_inside):
         return
-    m = 0
+    m = np.int64(0)
     for i in range(d0):
         for j in range(d1):
             for k in range(d2):

@@ -201,9 +201,13 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel, max_cells):
                 np.zeros((0, CULL_WIDTH)))
     glo = np.empty(3)
     ghi = np.empty(3)
-    for a in range(3):
-        glo[a] = lo[:, a].min()
-        ghi[a] = hi[:, a].max()
+    for a in range(3):  # loops, not lo[:, a].min(): Numba's reductions cost ~1 s to compile
+        glo[a], ghi[a] = lo[0, a], hi[0, a]
+        for p in range(1, P):  # a NaN stays, as in .min() / .max()
+            if lo[p, a] < glo[a] or lo[p, a] != lo[p, a]:
+                glo[a] = lo[p, a]
+            if hi[p, a] > ghi[a] or hi[p, a] != hi[p, a]:
+                ghi[a] = hi[p, a]
     h = _median(reach) * cell_rel
     span = max(ghi[0] - glo[0], max(ghi[1] - glo[1], ghi[2] - glo[2]))
     h = max(h, span / max_cells, 1e-9)
@@ -568,7 +572,7 @@ def cell_candidates(px, py, pz, L, slot, pad, out, groups):
     if c < 0:
         return 0, 0, c
     n = 0
-    ng = 0
+    ng = np.int64(0)  # not Literal[int](0): one specialisation of _insert_sorted
     for t in range(L.cell_start[c], L.cell_start[c + 1]):
         p = L.cell_items[t]
         g = slot[L.prim_skel[p]]
@@ -727,7 +731,7 @@ def _blend_hoods(vals, grads, adj, touched, nt, hoods, nh):
     """:func:`_blend_touched` over the neighbourhoods ``hoods[:nh]`` only
     (:func:`hood_candidates` of ``touched[:nt]``): the same (f, gx, gy, gz)."""
     best = -math.inf
-    ba = 0
+    ba = np.int64(0)  # not Literal[int](0): one specialisation of _hood_gradient
     for q in range(nh):
         a = hoods[q]
         s = 0.0

@@ -306,7 +306,7 @@ def cell_lists(L, slot, adj, t0, t1, W):
     those groups reaches, and the first a none reaches (``-1 - a``, an exact 0 sum: all
     the others equal it and never win a tie). Returns (runs, groups, candidates)."""
     nr = 0
-    ng = 0
+    ng = np.int64(0)  # not Literal[int](0): one specialisation of _insert_sorted
     for t in range(t0, t1):
         s = L.prim_skel[L.cell_items[t]]
         if slot[s] < 0:

@@ -298,7 +298,8 @@ def _classify_blocks(origin, h, sub, nsub, levels, part_prims, sc, sr, prims, pr
     nlev = levels.shape[0]
     q = np.empty((nlev + 2, P), dtype=np.int64)  # candidates of the box being tested per level
     nq = np.zeros(nlev + 2, dtype=np.int64)
-    q[0, :] = np.arange(P)
+    for t in range(P):  # a loop, not q[0, :] = np.arange(P): that array assignment compiles
+        q[0, t] = t     # Numba's shape-mismatch message formatting (about 4 s cold)
     nq[0] = P
     cand = np.empty(P, dtype=np.int64)
     margin = _INTERVAL_MARGIN_REL * c
@@ -664,7 +665,8 @@ def _walk_field(x, y, z, F, pad, walk, lists):
 def _walk_start(x, y, z):
     """The ``lists`` of :func:`_walk_field` before a walk at (x, y, z): marked as made in no
     cell (-2), so its first evaluation makes them (one inlined copy of the making)."""
-    return 0, 0, 0, -2, x, y, z
+    # int64, not literals: the lists' type is the same as _walk_lists makes (one specialisation)
+    return np.int64(0), np.int64(0), np.int64(0), np.int64(-2), x, y, z
 
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")

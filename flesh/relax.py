@@ -72,7 +72,15 @@ def active(x, start, nbr, rest, threshold, rings):
                     front[nf] = j
                     nf += 1
         lo = hi
-    return np.sort(front[:nf])
+    # increasing: the marked vertices in index order (a scan, not np.sort(front[:nf]),
+    # whose compiled quicksort cost about 1.8 s of a cold first run)
+    out = np.empty(nf, dtype=np.int64)
+    n = 0
+    for v in range(V):
+        if mark[v] != 0:
+            out[n] = v
+            n += 1
+    return out
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")

@@ -207,7 +207,7 @@ def _variant_into(sums, adj, drop, val, arg):
     g = sums.shape[1]
     nz = np.empty(g, dtype=np.int64)
     for m in range(sums.shape[0]):
-        k = 0
+        k = np.int64(0)  # not Literal[int](0): one specialisation of blended_max
         for b in range(g):
             if sums[m, b] != 0.0 and not drop[b]:
                 nz[k] = b
