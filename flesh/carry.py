@@ -19,6 +19,8 @@ import math
 import numba as nb
 import numpy as np
 
+from flesh.layout import INLINED
+
 
 def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton products of (..., 4) quaternions (w, x, y, z)."""
@@ -78,7 +80,7 @@ def frame_motions(pos0, mat0, pos, mat) -> tuple[np.ndarray, np.ndarray]:
     return q, d
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _dq_rigid(rw, rx, ry, rz, dw, dx, dy, dz):
     """The rigid motion (r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz) that a
     summed dual quaternion encodes, once normalised by its real part's norm."""

@@ -66,7 +66,7 @@ from flesh.friction import (
     stable_gains,
 )
 from flesh.keys import default
-from flesh.layout import ContactWork, PartnerKind
+from flesh.layout import INLINED, ContactWork, PartnerKind
 from flesh.obstacles import Obstacle, pack_obstacles, sdf_point
 from flesh.skeletons import prim_sdf
 
@@ -240,7 +240,7 @@ def _vnorm(v: np.ndarray) -> float:
 # No NRT: array arguments are passed without reference counting (see flesh.field).
 
 _NB = dict(cache=True, _nrt=False, error_model="numpy")
-_NBI = dict(cache=True, forceinline=True, error_model="numpy")
+_NBI = dict(cache=True, **INLINED, error_model="numpy")
 
 
 @nb.njit(**_NBI)

@@ -43,6 +43,7 @@ from flesh.layout import (
     DEF_M,
     DEF_PARTNER,
     DEF_WIDTH,
+    INLINED,
     DeformTable,
     LayerArrays,
     PartField,
@@ -69,7 +70,7 @@ _CELL_PER_RADIUS = 0.5  # cell edge / median support radius: fewer candidates pe
 GRID_MARGIN_REL = 0.05
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def kernel_eval(row, r):
     """F(r), F'(r) of one packed kernel (see :mod:`flesh.kernels`); r < 0 acts as 0."""
     if r < 0.0:
@@ -94,7 +95,7 @@ def kernel_eval(row, r):
     return v, d
 
 
-@nb.njit(cache=True, forceinline=True)
+@nb.njit(cache=True, **INLINED)
 def _cell_index(x, n):
     """Cell index of a grid coordinate x (cells), clamped to [0, n - 1]; NaN gives 0.
 
@@ -251,7 +252,7 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel, max_cells):
     return geo, dims, counts, items, item_sph
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _dist2_to_axis(px, py, pz, cap):
     """Squared distance from P to a cell entry's capsule axis (a point for points and
     triangles): the segment ``A + t (B - A)``, t clamped to [0, 1]."""
@@ -262,13 +263,13 @@ def _dist2_to_axis(px, py, pz, cap):
     return wx * wx + wy * wy + wz * wz
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _culled(px, py, pz, cap):
     """True if P lies outside a cell entry's bounding capsule (its field is 0 there)."""
     return _dist2_to_axis(px, py, pz, cap) >= cap[CULL_R2]
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def eval_point(px, py, pz, geo, dims, cell_start, cell_items, sph, prims, prim_skel, kern, eps,
                skel_group, vals, grads):
     """Accumulate each group's own field sum and gradient at one point.
@@ -356,7 +357,7 @@ def eval_points(points, geo, dims, cell_start, cell_items, sph, prims, prim_skel
     return vals, grads, dom
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def eval_layer(px, py, pz, L, slot, vals, grads):
     """:func:`eval_point` with the layer as one :class:`~flesh.layout.LayerArrays` bundle."""
     return eval_point(px, py, pz, L.geo, L.dims, L.cell_start, L.cell_items, L.sph, L.prims,
@@ -436,7 +437,7 @@ def apply_deformations(px, py, pz, c, L, gslot, D, vals, grads):
         grads[o, 2] += dp * gz
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def group_sums_at(px, py, pz, L, slot, gslot, D, c, vals, grads):
     """Deformed group sums at one point (sections 2.1 and 3): zero, sum, deform.
 
@@ -463,7 +464,7 @@ def group_sums_at(px, py, pz, L, slot, gslot, D, c, vals, grads):
     return dom
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def blended_max(vals, adj, touched, nt):
     """Section 5.1's blend: the largest closed-neighbourhood sum ``sum_b vals[b] adj[b, a]``
     over a, with only the groups ``touched[:nt]`` (increasing) contributing.
@@ -483,7 +484,7 @@ def blended_max(vals, adj, touched, nt):
     return best, ba
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def part_field_at(px, py, pz, F):
     """A part's deformed field at one point: (f, gx, gy, gz) (section 5.1 over section 3).
 
@@ -505,7 +506,7 @@ def part_field_at(px, py, pz, F):
     return _part_blend(F)
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _part_blend(F):
     """Section 5.1's blend of the group sums in ``F.vals``, ``F.grads``: (f, gx, gy, gz)."""
     vals, grads, adj, touched = F.vals, F.grads, F.adj, F.touched
@@ -520,7 +521,7 @@ def _part_blend(F):
     return _blend_touched(vals, grads, adj, touched, nt)
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _hood_gradient(grads, adj, touched, nt, ba):
     """The gradient of neighbourhood ``ba``'s sum over the groups ``touched[:nt]``."""
     gx = gy = gz = 0.0
@@ -533,7 +534,7 @@ def _hood_gradient(grads, adj, touched, nt, ba):
     return gx, gy, gz
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _blend_touched(vals, grads, adj, touched, nt):
     """Section 5.1's blend over the groups ``touched[:nt]`` (increasing; any other group's
     sums are 0): (f, gx, gy, gz), :func:`blended_max` and that neighbourhood's gradient."""
@@ -543,7 +544,7 @@ def _blend_touched(vals, grads, adj, touched, nt):
 
 
 # -- the per-point field from a candidate list (a point that moves little: Newton) ----------
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def point_cell(px, py, pz, L):
     """The culling-grid cell :func:`eval_point` reads for P, or -1 outside the grid."""
     inv_h = L.geo[3]
@@ -555,7 +556,7 @@ def point_cell(px, py, pz, L):
     return (i * L.dims[1] + j) * L.dims[2] + k
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def cell_candidates(px, py, pz, L, slot, pad, out, groups):
     """The primitives of P's cell (with a ``slot``) whose bounding capsule grown by ``pad``
     (m) holds P, into ``out`` (>= P,) int64, increasing (a skeleton's adjacent), and their
@@ -588,7 +589,7 @@ def cell_candidates(px, py, pz, L, slot, pad, out, groups):
     return n, ng, c
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _point_sdf_sel(prim, px, py, pz):
     """:func:`flesh.skeletons.prim_sdf` of a point primitive (sdf, gradient), with selects
     for branches: the same arithmetic, so the same values."""
@@ -600,7 +601,7 @@ def _point_sdf_sel(prim, px, py, pz):
     return (d - prim[10] if pos else -prim[10]), dx * inv, dy * inv, dz * inv
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _segment_sdf_sel(prim, px, py, pz):
     """:func:`flesh.skeletons.prim_sdf` of a round-cone segment (sdf, gradient), with
     selects for the sphere/side branches: the same arithmetic, so the same values."""
@@ -630,7 +631,7 @@ def _segment_sdf_sel(prim, px, py, pz):
     return x * s_ + y * c_ - prim[10], s_ * ux + c_ * vx, s_ * uy + c_ * vy, s_ * uz + c_ * vz
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _kernel_sel(row, r):
     """:func:`kernel_eval` with selects for the pieces: the same values."""
     r = r if r > 0.0 else 0.0
@@ -658,7 +659,7 @@ def _prim_sdf_call(prim, px, py, pz):
     return r[0], r[1], r[2], r[3]
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def candidate_sums(px, py, pz, L, slot, cand, n, vals, grads, single):
     """:func:`eval_point`'s group sums at P over the primitives ``cand[:n]`` only (from
     :func:`cell_candidates`), accumulated into ``vals`` (G,), ``grads`` (G, 3); with
@@ -707,7 +708,7 @@ def candidate_sums(px, py, pz, L, slot, cand, n, vals, grads, single):
     return sv, sx, sy, sz
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def hood_candidates(adj, groups, ng, out):
     """The closed neighbourhoods a that the groups ``groups[:ng]`` reach (``adj[g, a] !=
     0``), and the first that none reaches (its sum is an exact 0, as every other such one's,
@@ -726,7 +727,7 @@ def hood_candidates(adj, groups, ng, out):
     return nh
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _blend_hoods(vals, grads, adj, touched, nt, hoods, nh):
     """:func:`_blend_touched` over the neighbourhoods ``hoods[:nh]`` only
     (:func:`hood_candidates` of ``touched[:nt]``): the same (f, gx, gy, gz)."""
@@ -744,7 +745,7 @@ def _blend_hoods(vals, grads, adj, touched, nt, hoods, nh):
     return best, gx, gy, gz
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _deformed_at(px, py, pz, gslot, rows):
     """True if a deformation row of an evaluated group (``gslot``) has P in its box: where
     :func:`apply_deformations` changes the sums."""
@@ -757,7 +758,7 @@ def _deformed_at(px, py, pz, gslot, rows):
     return False
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def part_field_cand(px, py, pz, F, cand, n, groups, ng, hoods, nh):
     """:func:`part_field_at` with the undeformed sums from a candidate list
     (:func:`cell_candidates`, valid at P; ``groups[:ng]`` its slots, ``hoods[:nh]`` their

@@ -25,11 +25,11 @@ import math
 import numba as nb
 import numpy as np
 
-from flesh.layout import BLK_D, BLK_G, BLK_SD, BLK_V, BLK_WIDTH, BLK_X, BLOCK, FieldWork
+from flesh.layout import BLK_D, BLK_G, BLK_SD, BLK_V, BLK_WIDTH, BLK_X, BLOCK, INLINED, FieldWork
 from flesh.skeletons import _any_perpendicular, closest_point_on_triangle
 
 _NB = dict(cache=True, _nrt=False, error_model="numpy")
-_NBI = dict(cache=True, forceinline=True, error_model="numpy")
+_NBI = dict(cache=True, **INLINED, error_model="numpy")
 
 
 def make_work(n_cells: int, n_prims: int, n_groups: int, n_points: int) -> FieldWork:

@@ -69,6 +69,12 @@ OBS_HULL1 = 17  # one past the last
 OBS_WIDTH = 18
 
 
+# Numba options of a helper that only compiled code calls, inlined by LLVM into each caller:
+# no CPython or C entry wrappers (unboxing every array of a bundle argument, they were about a
+# fifth of the LLVM IR a first run compiles; nothing calls these helpers from Python).
+INLINED = dict(forceinline=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
+
+
 class LayerArrays(NamedTuple):
     """The arrays of one layer that :func:`flesh.field.eval_point` reads (world frame).
 

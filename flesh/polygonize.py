@@ -44,6 +44,7 @@ from flesh.field import (
     point_cell,
 )
 from flesh.kernels import evaluate
+from flesh.layout import INLINED
 from flesh.skeletons import prim_sdf
 
 if TYPE_CHECKING:
@@ -194,7 +195,7 @@ def _support_spheres(layer: Layer, prim_ids: np.ndarray):
     return np.ascontiguousarray(centre), (rad + ext) * (1.0 + 1e-12) + 1e-12
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _block_interval(px, py, pz, rho, cand, ncand, prims, prim_skel, kern, eps, slot, adj,
                     slo, shi):
     """Range [lower, upper] of a part's field over the ball (centre P, radius rho).
@@ -245,7 +246,7 @@ def _block_interval(px, py, pz, rho, cand, ncand, prims, prim_skel, kern, eps, s
     return lower, upper
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _test_box(lo0, lo1, lo2, hi0, hi1, hi2, cq_in, n_in, cq_out, cand, part_prims, sc, sr,
               prims, prim_skel, kern, eps, slot, adj, c, margin, boxes, slo, shi):
     """Classify one box: (-1 outside, +1 inside, 0 undecided, 2 meets a deformation box,
@@ -633,7 +634,7 @@ def skin(layer: Layer, resolution: int = DEFAULT_RESOLUTION) -> dict[str, trimes
 # ---------------------------------------------------------------------------------------
 # Tracked skin
 # ---------------------------------------------------------------------------------------
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _walk_lists(x, y, z, F, pad, walk):
     """A Newton walk's candidate primitives, their groups and the neighbourhoods those reach
     at (x, y, z) (:func:`flesh.field.cell_candidates`, :func:`flesh.field.hood_candidates`)
@@ -644,7 +645,7 @@ def _walk_lists(x, y, z, F, pad, walk):
     return nc, ng, nh, cell
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _walk_field(x, y, z, F, pad, walk, lists):
     """The field at (x, y, z) from a walk's candidate lists (:func:`_walk_lists`), remade
     first where the point left their cell or moved more than ``pad`` (m) from where they
@@ -661,7 +662,7 @@ def _walk_field(x, y, z, F, pad, walk, lists):
     return fv, gx, gy, gz, (nc, ng, nh, cell, cx, cy, cz)
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _walk_start(x, y, z):
     """The ``lists`` of :func:`_walk_field` before a walk at (x, y, z): marked as made in no
     cell (-2), so its first evaluation makes them (one inlined copy of the making)."""
@@ -669,7 +670,7 @@ def _walk_start(x, y, z):
     return np.int64(0), np.int64(0), np.int64(0), np.int64(-2), x, y, z
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad):
     """Damped Newton steps toward f = c from (x, y, z) (a worsening step is halved).
 
@@ -716,7 +717,7 @@ def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad):
     return x, y, z, fv, gx, gy, gz, False, nev
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F, walk, pad):
     """Search f = c along +-(dx, dy, dz) up to ``half`` (+ side first), then bisect; the
     field from candidate lists as in :func:`_newton`, read at one place in the loop (one

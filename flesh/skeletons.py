@@ -33,6 +33,7 @@ import numpy as np
 
 from flesh.errors import SpecError
 from flesh.kernels import Kernel
+from flesh.layout import INLINED
 
 KIND_POINT = 0
 KIND_SEGMENT = 1
@@ -252,7 +253,7 @@ def closest_point_on_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
     return ax + abx * v + acx * w, ay + aby * v + acy * w, az + abz * v + acz * w
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def prim_sdf(prim, px, py, pz):
     """Signed distance from P to a primitive's rounded shape, its gradient and a foot point.
 

@@ -80,7 +80,7 @@ import numpy as np
 
 from flesh.errors import SpecError
 from flesh.field import Layer, _culled, apply_deformations, kernel_eval
-from flesh.layout import DEF_GROUP, MarchWork, RayArrays, RayParts
+from flesh.layout import DEF_GROUP, INLINED, MarchWork, RayArrays, RayParts
 from flesh.skeletons import prim_sdf
 
 N_MARCH = 12  # equal steps up to t_max: resolves blended necks down to ~t_max/12 (~e/6)
@@ -354,7 +354,7 @@ def _triangle_rays(P: np.ndarray, e: float, n_rays: int) -> dict:
 # --------------------------------------------------------------------------------------
 
 
-@nb.njit(cache=True, forceinline=True)
+@nb.njit(cache=True, **INLINED)
 def _owned(px, py, pz, own0, own1, p_lo, p_hi, prims):
     """Voronoi clipping: ``min_{q not in own0..own1} sdf_q - min_{own} sdf`` (m), >= 0 where
     no piece of the skeleton outside rows own0..own1 is closer to P; +inf if unclipped."""
@@ -370,7 +370,7 @@ def _owned(px, py, pz, own0, own1, p_lo, p_hi, prims):
     return other - so
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L, skel_slot, D,
             gsum, ggrad):
     """The inside function ``min(f - c, f_s - max_j f_j)`` of a ray of skeleton slot ``sl``
@@ -605,7 +605,7 @@ def _next_estimate(q, tol, n_bisect):
     q[_Q_TN] = min(max(tn, lo + 0.25 * tol), hi - 0.25 * tol)
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _ray_world(r, R, frame_pos, frame_mat):
     """Ray ``r``'s world origin and direction: its frame's pose applied to the local ray."""
     f = R.frame[r]
@@ -621,7 +621,7 @@ def _ray_world(r, R, frame_pos, frame_mat):
     return ox, oy, oz, ux, uy, uz
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _march_ray(r, p, s0, ng, adj, P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm,
                t_io, dt_io, W, L, D):
     """The length of ray ``r`` of part ``p`` (:func:`march_all`), m."""
