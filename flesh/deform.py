@@ -68,6 +68,7 @@ from flesh.layout import (
     DEF_M,
     DEF_PARTNER,
     DEF_WIDTH,
+    NOT_INLINED,
     DeformTable,
     LayerArrays,
     ObstacleTable,
@@ -152,7 +153,7 @@ def phi_at(x, c, c1, m, h):
             (h * (6.0 * t2 - 6.0 * t) - L * (3.0 * t2 - 2.0 * t)) / L)
 
 
-@nb.njit(cache=True, forceinline=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def anisotropic_shape_at(c, c1, m, h, anisotropic, d2x, d2y, d2z, gx, gy, gz):
     """(c1, m, h) at one point (section 3.3; module docstring).
 

@@ -44,6 +44,7 @@ from flesh.layout import (
     DEF_PARTNER,
     DEF_WIDTH,
     INLINED,
+    NOT_INLINED,
     DeformTable,
     LayerArrays,
     PartField,
@@ -368,7 +369,7 @@ _LAYER = int(PartnerKind.LAYER)
 _OBSTACLE = int(PartnerKind.OBSTACLE)
 
 
-@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
 def _partner_sums(px, py, pz, L, D, pv, pg):
     """The undeformed sums of every partner slot at one point (``D.pslot`` over this layer,
     ``D.fslot`` over the foreign layers) into ``pv`` (S,), ``pg`` (S, 3). A call of its own,
@@ -383,7 +384,7 @@ def _partner_sums(px, py, pz, L, D, pv, pg):
     eval_layer(px, py, pz, D.foreign, D.fslot, pv, pg)
 
 
-@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
 def apply_deformations(px, py, pz, c, L, gslot, D, vals, grads):
     """Add the contact deformations (section 3) to the undeformed group sums at one point.
 
@@ -651,7 +652,7 @@ def _kernel_sel(row, r):
     return (0.0 if out else v), (0.0 if out else d)
 
 
-@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
 def _prim_sdf_call(prim, px, py, pz):
     """:func:`flesh.skeletons.prim_sdf` (sdf, gradient) behind a call: triangles are rare,
     and an inlined copy of every piece in each caller costs compilation."""

@@ -73,6 +73,9 @@ OBS_WIDTH = 18
 # no CPython or C entry wrappers (unboxing every array of a bundle argument, they were about a
 # fifth of the LLVM IR a first run compiles; nothing calls these helpers from Python).
 INLINED = dict(forceinline=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
+# ... and of one that stays a call (the deformations, obstacle distances, ray-march steps):
+# forceinline=False, because Numba's flags are inherited by what a function compiles first.
+NOT_INLINED = dict(forceinline=False, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 
 
 class LayerArrays(NamedTuple):

@@ -41,6 +41,7 @@ import numpy as np
 
 from flesh.errors import SpecError
 from flesh.layout import (
+    NOT_INLINED,
     OBS_HULL0,
     OBS_HULL1,
     OBS_MAT,
@@ -230,7 +231,7 @@ def _vec(v, n, name, label):
 # Each returns (d, gx, gy, gz) at the local point q; the same formulas as the closed forms
 # in the module docstring, point by point.
 
-@nb.njit(cache=True, forceinline=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _sphere(qx, qy, qz, r):
     n = math.sqrt(qx * qx + qy * qy + qz * qz)
     if n > _TINY:
@@ -238,7 +239,7 @@ def _sphere(qx, qy, qz, r):
     return n - r, 0.0, 0.0, 1.0
 
 
-@nb.njit(cache=True, forceinline=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _ellipsoid(qx, qy, qz, r):
     ax, ay, az = qx / r[0], qy / r[1], qz / r[2]
     bx, by, bz = qx / (r[0] * r[0]), qy / (r[1] * r[1]), qz / (r[2] * r[2])
@@ -263,7 +264,7 @@ def _ellipsoid(qx, qy, qz, r):
     return d, gx, gy, gz
 
 
-@nb.njit(cache=True, forceinline=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _box(qx, qy, qz, b):
     sx = 1.0 if qx >= 0 else -1.0
     sy = 1.0 if qy >= 0 else -1.0
@@ -280,7 +281,7 @@ def _box(qx, qy, qz, b):
     return no, sx * ox / no, sy * oy / no, sz * oz / no
 
 
-@nb.njit(cache=True, forceinline=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _cylinder(qx, qy, qz, r, hh):
     rho = math.sqrt(qx * qx + qy * qy)
     if rho > _TINY:
@@ -299,7 +300,7 @@ def _cylinder(qx, qy, qz, r, hh):
     return no, a * ux, a * uy, o1 / no * sz
 
 
-@nb.njit(cache=True, forceinline=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _hull(px, py, pz, n, off, tri, h0, h1):
     """Exact signed distance to a convex polytope given by facets ``h0 .. h1 - 1``."""
     best = -1e300
@@ -327,7 +328,7 @@ def _hull(px, py, pz, n, off, tri, h0, h1):
     return dist, n[bf, 0], n[bf, 1], n[bf, 2]
 
 
-@nb.njit(cache=True, forceinline=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _hfield(qx, qy, qz, size, grid, h0):
     """Signed distance to a height field (module docstring) at the local point q.
 
@@ -358,7 +359,7 @@ def _hfield(qx, qy, qz, size, grid, h0):
     return d, gx, gy, gz
 
 
-@nb.njit(cache=True, forceinline=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _sdf(px, py, pz, t, size, pos, mat, hn, hoff, htri, h0, h1):
     """Signed distance and unit world gradient of one obstacle at the world point p.
 
@@ -392,7 +393,7 @@ def _sdf(px, py, pz, t, size, pos, mat, hn, hoff, htri, h0, h1):
             mat[6] * gx + mat[7] * gy + mat[8] * gz)
 
 
-@nb.njit(cache=True, forceinline=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def sdf_point(px, py, pz, t, size, pos, mat, hn, hoff, htri):
     """Signed distance and unit world gradient of one obstacle at the world point p.
 
@@ -406,7 +407,7 @@ def sdf_point(px, py, pz, t, size, pos, mat, hn, hoff, htri):
     return _sdf(px, py, pz, t, size, pos, mat, hn, hoff, htri, np.int64(0), hn.shape[0])
 
 
-@nb.njit(cache=True, forceinline=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def table_sdf(px, py, pz, obst, k):
     """:func:`sdf_point` of row k of an :class:`~flesh.layout.ObstacleTable`."""
     row = obst.rows[k]
@@ -445,7 +446,7 @@ def sdf_into(P, t, size, pos, mat, hn, hoff, htri, d, g):
                                                     mat, hn, hoff, htri)
 
 
-@nb.njit(cache=True, forceinline=False)
+@nb.njit(cache=True, **NOT_INLINED)
 def _closest_on_triangle(px, py, pz, t):
     """Closest point of triangle t (3, 3) to P."""
     return closest_point_on_triangle(px, py, pz, t[0, 0], t[0, 1], t[0, 2], t[1, 0], t[1, 1],

@@ -33,7 +33,7 @@ import numpy as np
 
 from flesh.errors import SpecError
 from flesh.kernels import Kernel
-from flesh.layout import INLINED
+from flesh.layout import INLINED, NOT_INLINED
 
 KIND_POINT = 0
 KIND_SEGMENT = 1
@@ -215,7 +215,7 @@ def primitives(skel: Skeleton) -> np.ndarray:
     return rows
 
 
-@nb.njit(cache=True, forceinline=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def closest_point_on_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
     """Closest point of triangle ABC to P (Ericson, Real-Time Collision Detection 5.1.5)."""
     abx, aby, abz = bx - ax, by - ay, bz - az
@@ -319,7 +319,7 @@ def prim_sdf(prim, px, py, pz):
     return -prim[10], 0.0, 0.0, 0.0, qx, qy, qz
 
 
-@nb.njit(cache=True, forceinline=False)
+@nb.njit(cache=True, **NOT_INLINED)
 def _any_perpendicular(ux, uy, uz):
     if abs(ux) < 0.9:
         px, py, pz = 0.0, -uz, uy  # cross(u, x)

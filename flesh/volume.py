@@ -80,7 +80,7 @@ import numpy as np
 
 from flesh.errors import SpecError
 from flesh.field import Layer, _culled, apply_deformations, kernel_eval
-from flesh.layout import DEF_GROUP, INLINED, MarchWork, RayArrays, RayParts
+from flesh.layout import DEF_GROUP, INLINED, NOT_INLINED, MarchWork, RayArrays, RayParts
 from flesh.skeletons import prim_sdf
 
 N_MARCH = 12  # equal steps up to t_max: resolves blended necks down to ~t_max/12 (~e/6)
@@ -473,7 +473,7 @@ SEARCH_WIDTH = 13
 _PH_ORIGIN, _PH_COLD, _PH_WARM_LO, _PH_WARM_HI, _PH_REFINE, _PH_BACK, _PH_DONE = range(7)
 
 
-@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
 def _search_start(q, warm, tp, delta, tlim):
     """Reset the search row ``q``: from the warm bracket's lower end ``tp - delta`` when the
     previous length ``tp`` (m) is usable, else from the origin (a cold march)."""
@@ -484,20 +484,20 @@ def _search_start(q, warm, tp, delta, tlim):
         q[_Q_TN] = tp - delta
 
 
-@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
 def _search_done(q, t):
     q[_Q_PHASE] = _PH_DONE
     q[_Q_T] = t
 
 
-@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
 def _bracketed(q, tn, g):
     """The first outside point ``tn`` after an inside one: refinement starts."""
     q[_Q_HI], q[_Q_GHI], q[_Q_PHASE] = tn, g, _PH_REFINE
     q[_Q_WIDTH] = q[_Q_HI] - q[_Q_LO]
 
 
-@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
 def _back_step(q, h):
     """Step the warm search backward from its outside end, doubling up to h; back at the
     origin it becomes a cold march."""
@@ -508,7 +508,7 @@ def _back_step(q, h):
         q[_Q_TN] = 0.0
 
 
-@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
 def _after_search(q, g, tp, delta, h, tlim, kmax):
     """Advance a bracketing phase (origin, cold march, warm ends, backward search) with
     ``g`` at ``q[_Q_TN]``. Returns True when a bracket was just found (refinement next)."""
@@ -562,7 +562,7 @@ def _after_search(q, g, tp, delta, h, tlim, kmax):
     return False
 
 
-@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
 def _illinois(q, g):
     """Refinement: move the end on ``g``'s side to ``q[_Q_TN]``, halving the stale end's g
     when the same end moves twice (Illinois); count stalls (no halving of the bracket)."""
@@ -585,7 +585,7 @@ def _illinois(q, g):
         q[_Q_STALL] += 1.0
 
 
-@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
 def _next_estimate(q, tol, n_bisect):
     """Close the bracket (length: its midpoint) once within ``tol`` or after 2 n_bisect
     refinements; else the next point: the Illinois estimate nudged by 0.4 tol toward the
