@@ -43,6 +43,8 @@ from flesh.layout import (
     DEF_M,
     DEF_PARTNER,
     DEF_WIDTH,
+    INLINED,
+    NOT_INLINED,
     DeformTable,
     LayerArrays,
     PartField,
@@ -69,7 +71,7 @@ _CELL_PER_RADIUS = 0.5  # cell edge / median support radius: fewer candidates pe
 GRID_MARGIN_REL = 0.05
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def kernel_eval(row, r):
     """F(r), F'(r) of one packed kernel (see :mod:`flesh.kernels`); r < 0 acts as 0."""
     if r < 0.0:
@@ -94,7 +96,7 @@ def kernel_eval(row, r):
     return v, d
 
 
-@nb.njit(cache=True, forceinline=True)
+@nb.njit(cache=True, **INLINED)
 def _cell_index(x, n):
     """Cell index of a grid coordinate x (cells), clamped to [0, n - 1]; NaN gives 0.
 
@@ -162,9 +164,13 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel, max_cells):
                 np.zeros((0, CULL_WIDTH)))
     glo = np.empty(3)
     ghi = np.empty(3)
-    for a in range(3):
-        glo[a] = lo[:, a].min()
-        ghi[a] = hi[:, a].max()
+    for a in range(3):  # loops, not lo[:, a].min(): Numba's reductions cost ~1 s to compile
+        glo[a], ghi[a] = lo[0, a], hi[0, a]
+        for p in range(1, P):  # a NaN stays, as in .min() / .max()
+            if lo[p, a] < glo[a] or lo[p, a] != lo[p, a]:
+                glo[a] = lo[p, a]
+            if hi[p, a] > ghi[a] or hi[p, a] != hi[p, a]:
+                ghi[a] = hi[p, a]
     h = _median(reach) * cell_rel
     span = max(ghi[0] - glo[0], max(ghi[1] - glo[1], ghi[2] - glo[2]))
     h = max(h, span / max_cells, 1e-9)
@@ -179,7 +185,7 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel, max_cells):
     return geo, dims, counts, items, item_sph
 
 
-@nb.njit(cache=True, forceinline=True)
+@nb.njit(cache=True, **INLINED)
 def _support_bounds(prims, prim_skel, kern, eps, margin):
     """Each primitive's support (:func:`build_grid`): (P, 3) box corners ``lo``, ``hi``
     (grown by ``margin``), (P,) reach (m, without the margin) and (P, CULL_WIDTH) bounding
@@ -228,7 +234,7 @@ def _support_bounds(prims, prim_skel, kern, eps, margin):
     return lo, hi, reach, sph
 
 
-@nb.njit(cache=True, forceinline=True)
+@nb.njit(cache=True, **INLINED)
 def _fill_cells(lo, hi, sph, glo, h, dims):
     """The CSR lists of :func:`build_grid`: ``(ncell + 1,)`` offsets and the primitive of
     each entry, increasing within a cell (two passes over the capsule tests, counting then
@@ -269,7 +275,7 @@ def _fill_cells(lo, hi, sph, glo, h, dims):
     return counts, items
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _dist2_to_axis(px, py, pz, cap):
     """Squared distance from P to a cell entry's capsule axis (a point for points and
     triangles): the segment ``A + t (B - A)``, t clamped to [0, 1]."""
@@ -280,13 +286,13 @@ def _dist2_to_axis(px, py, pz, cap):
     return wx * wx + wy * wy + wz * wz
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _culled(px, py, pz, cap):
     """True if P lies outside a cell entry's bounding capsule (its field is 0 there)."""
     return _dist2_to_axis(px, py, pz, cap) >= cap[CULL_R2]
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def eval_point(px, py, pz, geo, dims, cell_start, cell_items, sph, prims, prim_skel, kern, eps,
                skel_group, vals, grads):
     """Accumulate each group's own field sum and gradient at one point.
@@ -374,7 +380,7 @@ def eval_points(points, geo, dims, cell_start, cell_items, sph, prims, prim_skel
     return vals, grads, dom
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def eval_layer(px, py, pz, L, slot, vals, grads):
     """:func:`eval_point` with the layer as one :class:`~flesh.layout.LayerArrays` bundle."""
     return eval_point(px, py, pz, L.geo, L.dims, L.cell_start, L.cell_items, L.sph, L.prims,
@@ -385,7 +391,7 @@ _LAYER = int(PartnerKind.LAYER)
 _OBSTACLE = int(PartnerKind.OBSTACLE)
 
 
-@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
 def _partner_sums(px, py, pz, L, D, pv, pg):
     """The undeformed sums of every partner slot at one point (``D.pslot`` over this layer,
     ``D.fslot`` over the foreign layers) into ``pv`` (S,), ``pg`` (S, 3). A call of its own,
@@ -400,7 +406,7 @@ def _partner_sums(px, py, pz, L, D, pv, pg):
     eval_layer(px, py, pz, D.foreign, D.fslot, pv, pg)
 
 
-@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
 def apply_deformations(px, py, pz, c, L, gslot, D, vals, grads):
     """Add the contact deformations (section 3) to the undeformed group sums at one point.
 
@@ -454,7 +460,7 @@ def apply_deformations(px, py, pz, c, L, gslot, D, vals, grads):
         grads[o, 2] += dp * gz
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def group_sums_at(px, py, pz, L, slot, gslot, D, c, vals, grads):
     """Deformed group sums at one point (sections 2.1 and 3): zero, sum, deform.
 
@@ -481,7 +487,7 @@ def group_sums_at(px, py, pz, L, slot, gslot, D, c, vals, grads):
     return dom
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def blended_max(vals, adj, touched, nt):
     """Section 5.1's blend: the largest closed-neighbourhood sum ``sum_b vals[b] adj[b, a]``
     over a, with only the groups ``touched[:nt]`` (increasing) contributing.
@@ -501,7 +507,7 @@ def blended_max(vals, adj, touched, nt):
     return best, ba
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def part_field_at(px, py, pz, F):
     """A part's deformed field at one point: (f, gx, gy, gz) (section 5.1 over section 3).
 
@@ -523,7 +529,7 @@ def part_field_at(px, py, pz, F):
     return _part_blend(F)
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _part_blend(F):
     """Section 5.1's blend of the group sums in ``F.vals``, ``F.grads``: (f, gx, gy, gz)."""
     vals, grads, adj, touched = F.vals, F.grads, F.adj, F.touched
@@ -538,7 +544,7 @@ def _part_blend(F):
     return _blend_touched(vals, grads, adj, touched, nt)
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _hood_gradient(grads, adj, touched, nt, ba):
     """The gradient of neighbourhood ``ba``'s sum over the groups ``touched[:nt]``."""
     gx = gy = gz = 0.0
@@ -551,7 +557,7 @@ def _hood_gradient(grads, adj, touched, nt, ba):
     return gx, gy, gz
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _blend_touched(vals, grads, adj, touched, nt):
     """Section 5.1's blend over the groups ``touched[:nt]`` (increasing; any other group's
     sums are 0): (f, gx, gy, gz), :func:`blended_max` and that neighbourhood's gradient."""
@@ -561,7 +567,7 @@ def _blend_touched(vals, grads, adj, touched, nt):
 
 
 # -- the per-point field from a candidate list (a point that moves little: Newton) ----------
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def point_cell(px, py, pz, L):
     """The culling-grid cell :func:`eval_point` reads for P, or -1 outside the grid."""
     inv_h = L.geo[3]
@@ -573,7 +579,7 @@ def point_cell(px, py, pz, L):
     return (i * L.dims[1] + j) * L.dims[2] + k
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def cell_candidates(px, py, pz, L, slot, pad, out, groups):
     """The primitives of P's cell (with a ``slot``) whose bounding capsule grown by ``pad``
     (m) holds P, into ``out`` (>= P,) int64, increasing (a skeleton's adjacent), and their
@@ -590,7 +596,7 @@ def cell_candidates(px, py, pz, L, slot, pad, out, groups):
     if c < 0:
         return 0, 0, c
     n = 0
-    ng = 0
+    ng = np.int64(0)  # not Literal[int](0): one specialisation of _insert_sorted
     for t in range(L.cell_start[c], L.cell_start[c + 1]):
         p = L.cell_items[t]
         g = slot[L.prim_skel[p]]
@@ -606,7 +612,7 @@ def cell_candidates(px, py, pz, L, slot, pad, out, groups):
     return n, ng, c
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _point_sdf_sel(prim, px, py, pz):
     """:func:`flesh.skeletons.prim_sdf` of a point primitive (sdf, gradient), with selects
     for branches: the same arithmetic, so the same values."""
@@ -618,7 +624,7 @@ def _point_sdf_sel(prim, px, py, pz):
     return (d - prim[10] if pos else -prim[10]), dx * inv, dy * inv, dz * inv
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _segment_sdf_sel(prim, px, py, pz):
     """:func:`flesh.skeletons.prim_sdf` of a round-cone segment (sdf, gradient), with
     selects for the sphere/side branches: the same arithmetic, so the same values."""
@@ -648,7 +654,7 @@ def _segment_sdf_sel(prim, px, py, pz):
     return x * s_ + y * c_ - prim[10], s_ * ux + c_ * vx, s_ * uy + c_ * vy, s_ * uz + c_ * vz
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _kernel_sel(row, r):
     """:func:`kernel_eval` with selects for the pieces: the same values."""
     r = r if r > 0.0 else 0.0
@@ -668,7 +674,7 @@ def _kernel_sel(row, r):
     return (0.0 if out else v), (0.0 if out else d)
 
 
-@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
 def _prim_sdf_call(prim, px, py, pz):
     """:func:`flesh.skeletons.prim_sdf` (sdf, gradient) behind a call: triangles are rare,
     and an inlined copy of every piece in each caller costs compilation."""
@@ -676,7 +682,7 @@ def _prim_sdf_call(prim, px, py, pz):
     return r[0], r[1], r[2], r[3]
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def candidate_sums(px, py, pz, L, slot, cand, n, vals, grads, single):
     """:func:`eval_point`'s group sums at P over the primitives ``cand[:n]`` only (from
     :func:`cell_candidates`), accumulated into ``vals`` (G,), ``grads`` (G, 3); with
@@ -725,7 +731,7 @@ def candidate_sums(px, py, pz, L, slot, cand, n, vals, grads, single):
     return sv, sx, sy, sz
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def hood_candidates(adj, groups, ng, out):
     """The closed neighbourhoods a that the groups ``groups[:ng]`` reach (``adj[g, a] !=
     0``), and the first that none reaches (its sum is an exact 0, as every other such one's,
@@ -744,12 +750,12 @@ def hood_candidates(adj, groups, ng, out):
     return nh
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _blend_hoods(vals, grads, adj, touched, nt, hoods, nh):
     """:func:`_blend_touched` over the neighbourhoods ``hoods[:nh]`` only
     (:func:`hood_candidates` of ``touched[:nt]``): the same (f, gx, gy, gz)."""
     best = -math.inf
-    ba = 0
+    ba = np.int64(0)  # not Literal[int](0): one specialisation of _hood_gradient
     for q in range(nh):
         a = hoods[q]
         s = 0.0
@@ -762,7 +768,7 @@ def _blend_hoods(vals, grads, adj, touched, nt, hoods, nh):
     return best, gx, gy, gz
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _deformed_at(px, py, pz, gslot, rows):
     """True if a deformation row of an evaluated group (``gslot``) has P in its box: where
     :func:`apply_deformations` changes the sums."""
@@ -775,7 +781,7 @@ def _deformed_at(px, py, pz, gslot, rows):
     return False
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def part_field_cand(px, py, pz, F, cand, n, groups, ng, hoods, nh):
     """:func:`part_field_at` with the undeformed sums from a candidate list
     (:func:`cell_candidates`, valid at P; ``groups[:ng]`` its slots, ``hoods[:nh]`` their

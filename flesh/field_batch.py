@@ -25,11 +25,11 @@ import math
 import numba as nb
 import numpy as np
 
-from flesh.layout import BLK_D, BLK_G, BLK_SD, BLK_V, BLK_WIDTH, BLK_X, BLOCK, FieldWork
+from flesh.layout import BLK_D, BLK_G, BLK_SD, BLK_V, BLK_WIDTH, BLK_X, BLOCK, INLINED, FieldWork
 from flesh.skeletons import _any_perpendicular, closest_point_on_triangle
 
 _NB = dict(cache=True, _nrt=False, error_model="numpy")
-_NBI = dict(cache=True, forceinline=True, error_model="numpy")
+_NBI = dict(cache=True, **INLINED, error_model="numpy")
 
 
 def make_work(n_cells: int, n_prims: int, n_groups: int, n_points: int) -> FieldWork:
@@ -306,7 +306,7 @@ def cell_lists(L, slot, adj, t0, t1, W):
     those groups reaches, and the first a none reaches (``-1 - a``, an exact 0 sum: all
     the others equal it and never win a tie). Returns (runs, groups, candidates)."""
     nr = 0
-    ng = 0
+    ng = np.int64(0)  # not Literal[int](0): one specialisation of _insert_sorted
     for t in range(t0, t1):
         s = L.prim_skel[L.cell_items[t]]
         if slot[s] < 0:
