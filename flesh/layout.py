@@ -255,6 +255,12 @@ class MarchWork(NamedTuple):
         skel_slot: (n,) int64 all -1 between calls.
         stats: (2,) int64 accumulated [field evaluations, cold marches].
         search: (flesh.volume.SEARCH_WIDTH,) the search state of the ray being marched.
+        cand: (P,) int64 the candidate primitives of the ray being marched
+            (:func:`flesh.volume._ray_candidates`), increasing.
+        cstate: (4,) int64 [number of candidates, their culling cell (-1 outside the grid,
+            -2 none yet), a listed skeleton below the ray's slot is in the cell (0/1), one
+            above it (0/1)].
+        cpt: (4,) where the candidates were gathered (m) and their pad (m).
     """
 
     gsum: np.ndarray
@@ -262,6 +268,9 @@ class MarchWork(NamedTuple):
     skel_slot: np.ndarray
     stats: np.ndarray
     search: np.ndarray
+    cand: np.ndarray
+    cstate: np.ndarray
+    cpt: np.ndarray
 
 
 def empty_obstacles() -> ObstacleTable:

@@ -79,8 +79,17 @@ import numba as nb
 import numpy as np
 
 from flesh.errors import SpecError
-from flesh.field import Layer, _culled, apply_deformations, kernel_eval
-from flesh.layout import DEF_GROUP, MarchWork, RayArrays, RayParts
+from flesh.field import (
+    Layer,
+    _dist2_to_axis,
+    _kernel_sel,
+    _point_sdf_sel,
+    _prim_sdf_call,
+    _segment_sdf_sel,
+    apply_deformations,
+    point_cell,
+)
+from flesh.layout import CULL_R2, DEF_GROUP, MarchWork, RayArrays, RayParts
 from flesh.skeletons import prim_sdf
 
 N_MARCH = 12  # equal steps up to t_max: resolves blended necks down to ~t_max/12 (~e/6)
@@ -371,56 +380,86 @@ def _owned(px, py, pz, own0, own1, p_lo, p_hi, prims):
 
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _ray_candidates(px, py, pz, sl, pad, L, skel_slot, W):
+    """Gather the candidates of a ray's evaluations near P into ``W.cand`` / ``W.cstate`` /
+    ``W.cpt`` (:class:`~flesh.layout.MarchWork`): the primitives of P's culling cell with a
+    slot whose bounding capsule grown by ``pad`` (m) holds P, in the cell's (increasing)
+    order, and whether a listed skeleton below / above slot ``sl`` is in the cell at all.
+
+    One walk over the cell (the pass :func:`_inside` would make at every evaluation) serves
+    every evaluation of the ray within ``pad`` of P in the same cell (:func:`_candidates_hold`):
+    the distance to a capsule's axis changes by at most the distance moved, so every
+    primitive not culled there is listed (as :func:`flesh.field.cell_candidates`).
+    """
+    c = point_cell(px, py, pz, L)
+    n = 0
+    lo = 0
+    hi = 0
+    if c >= 0:
+        for t in range(L.cell_start[c], L.cell_start[c + 1]):
+            p = L.cell_items[t]
+            j = skel_slot[L.prim_skel[p]]
+            if j < 0:
+                continue
+            if j < sl:
+                lo = 1
+            elif j > sl:
+                hi = 1
+            cap = L.sph[t]
+            r = math.sqrt(cap[CULL_R2]) + pad
+            if _dist2_to_axis(px, py, pz, cap) < r * r:
+                W.cand[n] = p
+                n += 1
+    W.cstate[0], W.cstate[1], W.cstate[2], W.cstate[3] = n, c, lo, hi
+    W.cpt[0], W.cpt[1], W.cpt[2], W.cpt[3] = px, py, pz, pad
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _candidates_hold(px, py, pz, L, W):
+    """True if the gathered candidates serve P: same cell, within their pad of where they
+    were gathered (outside the grid every point has none)."""
+    c = W.cstate[1]
+    if c == -2 or point_cell(px, py, pz, L) != c:
+        return False
+    dx, dy, dz = px - W.cpt[0], py - W.cpt[1], pz - W.cpt[2]
+    return c < 0 or dx * dx + dy * dy + dz * dz <= W.cpt[3] * W.cpt[3]
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
 def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L, skel_slot, D,
-            gsum, ggrad):
+            gsum, ggrad, cand, n, lo_listed, hi_listed):
     """The inside function ``min(f - c, f_s - max_j f_j)`` of a ray of skeleton slot ``sl``
     (section 4.1): the part's deformed blended field against c, and the territory of the
     undeformed individual contributions.
 
-    One pass over P's culling cell (the walk of :func:`flesh.field.eval_point`, values only:
-    no gradient is needed here): each skeleton's contribution (its primitives are contiguous
-    in the cell) goes into its group's sum as the skeleton ends, and into the largest
-    contribution of the others, kept apart for those below and above ``sl`` (the tie rule
-    subtracts ``_TIE`` from the first): ``fs - v - tie`` is monotone in v, so the territory is
-    the same minimum over every listed skeleton as a pass over stored values gives. A
-    listed skeleton culled at P counts with 0.
+    One pass over the ray's candidates ``cand[:n]`` (:func:`_ray_candidates`, valid at P),
+    values only (no gradient is needed here): each skeleton's contribution (the minimum over
+    its primitives, contiguous in the list) goes into its group's sum as the skeleton ends,
+    and into the largest contribution of the others, kept apart for those below and above
+    ``sl`` (the tie rule subtracts ``_TIE`` from the first): ``fs - v - tie`` is monotone in
+    v, so the territory is the same minimum over every listed skeleton as a pass over stored
+    values gives. A listed skeleton of P's cell whose support misses P counts with 0
+    (``lo_listed``, ``hi_listed``); a candidate whose support misses P adds an exact 0, so
+    the sums are those of a walk over the cell that skips culled primitives.
     """
-    geo, dims, cell_start = L.geo, L.dims, L.cell_start
-    ci = int(math.floor((px - geo[0]) * geo[3]))
-    cj = int(math.floor((py - geo[1]) * geo[3]))
-    ck = int(math.floor((pz - geo[2]) * geo[3]))
-    t0 = 0
-    t1 = 0
-    if 0 <= ci < dims[0] and 0 <= cj < dims[1] and 0 <= ck < dims[2]:
-        cc = (ci * dims[1] + cj) * dims[2] + ck
-        t0, t1 = cell_start[cc], cell_start[cc + 1]
     for a in range(ng):
         gsum[a] = 0.0
     fs = 0.0
-    lo_max = -np.inf  # the largest contribution of a listed skeleton below sl, above sl
-    hi_max = -np.inf
-    prims, prim_skel, kern, eps, sph = L.prims, L.prim_skel, L.kern, L.eps, L.sph
+    # the largest contribution of a listed skeleton below sl, above sl
+    lo_max = 0.0 if lo_listed else -np.inf
+    hi_max = 0.0 if hi_listed else -np.inf
+    prims, prim_skel, kern, eps = L.prims, L.prim_skel, L.kern, L.eps
     cur = -1
     cur_sd = 0.0
-    for t in range(t0, t1 + 1):
+    for t in range(n + 1):
         s = -1
-        j = -1
         p = 0
-        if t < t1:
-            p = L.cell_items[t]
+        if t < n:
+            p = cand[t]
             s = prim_skel[p]
-            j = skel_slot[s]
-            if j < 0:
-                continue
-            if j < sl:
-                lo_max = max(lo_max, 0.0)
-            elif j > sl:
-                hi_max = max(hi_max, 0.0)
-            if _culled(px, py, pz, sph[t]):
-                continue
         if s != cur and cur >= 0:  # the previous skeleton ends: min over its primitives
             row = kern[cur]
-            v = kernel_eval(row, cur_sd + row[2] - eps[cur])[0]
+            v = _kernel_sel(row, cur_sd + row[2] - eps[cur])[0]
             jc = skel_slot[cur]
             gsum[part_skel_group[s0 + jc]] += v
             if jc == sl:
@@ -431,10 +470,16 @@ def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L,
                 hi_max = max(hi_max, v)
         if s < 0:
             break
-        r = prim_sdf(prims[p], px, py, pz)[0]
-        if s != cur or r < cur_sd:
-            cur = s
-            cur_sd = r
+        prim = prims[p]
+        if prim[0] == 0.0:
+            r = _point_sdf_sel(prim, px, py, pz)[0]
+        elif prim[0] == 1.0:
+            r = _segment_sdf_sel(prim, px, py, pz)[0]
+        else:
+            r = _prim_sdf_call(prim, px, py, pz)[0]
+        take = s != cur or r < cur_sd
+        cur = s
+        cur_sd = r if take else cur_sd
     g = min(fs - lo_max - _TIE, fs - hi_max - 0.0)  # 0-valued j never decide
     if deformed:  # section 3: the deformed group sums (their gradients are not needed)
         for a in range(ng):
@@ -642,11 +687,18 @@ def _march_ray(r, p, s0, ng, adj, P, R, frame_pos, frame_mat, c, n_march, n_bise
     delta = min(2.0 * dt_io[r] + 0.5 * tol, 0.5 * h)
     q = W.search
     _search_start(q, warm, tp, delta, tlim)
+    # the candidates serve the evaluations within pad of where they were gathered: a warm
+    # bracket is 2 delta wide, a cold march steps h
+    pad = min(h, 4.0 * delta) if q[_Q_PHASE] == _PH_WARM_LO else h
+    W.cstate[1] = -2  # none gathered for this ray yet
     while True:
         tn = q[_Q_TN]
         px, py, pz = ox + tn * ux, oy + tn * uy, oz + tn * uz
+        if not _candidates_hold(px, py, pz, L, W):
+            _ray_candidates(px, py, pz, sl, pad, L, W.skel_slot, W)
         g = _inside(px, py, pz, sl, s0, ng, adj, P.skel_group, P.gslot[p], P.has_def[p], c,
-                    L, W.skel_slot, D, W.gsum, W.ggrad)
+                    L, W.skel_slot, D, W.gsum, W.ggrad, W.cand, W.cstate[0],
+                    W.cstate[2] != 0, W.cstate[3] != 0)
         W.stats[0] += 1
         if o0 >= 0:
             g = min(g, ks * _owned(px, py, pz, o0, o1, p_lo, p_hi, L.prims))
@@ -788,7 +840,9 @@ class LocalVolumes:
             )
             ng = max(len(d[0].groups) for d in data)
             self._work = MarchWork(np.zeros(ng), np.zeros((ng, 3)), self._slot, self.stats,
-                                   np.zeros(SEARCH_WIDTH))
+                                   np.zeros(SEARCH_WIDTH),
+                                   np.zeros(max(len(layer.prims), 1), dtype=np.int64),
+                                   np.zeros(4, dtype=np.int64), np.zeros(4))
             self._part_gslot = np.full((len(data), layer.graph.n_groups), -1, dtype=np.int64)
             for i, d in enumerate(data):
                 self._part_gslot[i, d[0].groups] = np.arange(len(d[0].groups))

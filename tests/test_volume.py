@@ -283,3 +283,27 @@ def test_a_deformation_changes_only_the_volumes_its_box_reaches():
     assert v[0] == v0[0]
     assert abs(v[1] - v0[1]) > 1e-3 * v0[1]
     assert np.allclose(v, march_volumes(lv, layer), rtol=1e-5)
+
+
+def test_a_crowd_of_points_matches_the_numpy_oracle(rng):
+    """A soft substance's crowd (section 6): two blending 3x3x3 blocks of points closer than
+    their thickness, so a point's rays end on territory borders deep inside, its culling
+    cells list dozens of primitives and rays cross cells. The compiled march (each ray's
+    candidates gathered once, :func:`flesh.volume._ray_candidates`) gives the NumPy oracle's
+    volumes at rest and, warm, after moves."""
+    from flesh.blending import build_graph
+
+    k = make_kernel("poly", e=E, R=0.25)
+    ijk = np.array([(i, j, m) for i in range(3) for j in range(3) for m in range(3)], float)
+    pts = np.concatenate([ijk * 0.08, ijk * 0.08 + [0.26, 0.0, 0.0]])
+    names = [f"p{i}" for i in range(len(pts))]
+    skels = [make_skeleton(n, "point", [0, 0, 0], k, frame=i) for i, n in enumerate(names)]
+    g = build_graph(names, groups={"a": names[:27], "b": names[27:]}, blend=[("a", "b")])
+    layer = Layer(skels, g)
+    lv = LocalVolumes(layer, n_rays=24)
+    for step in range(4):
+        layer.set_frames(pts + rng.normal(scale=0.004, size=pts.shape) * (step > 0),
+                         np.tile(np.eye(3), (len(pts), 1, 1)))
+        v = lv.compute(layer)
+        assert np.allclose(v, march_volumes(lv, layer), rtol=1e-5, atol=0.0), step
+    assert np.diff(layer.arrays.cell_start).max() > 20  # crowded cells
