@@ -15,9 +15,9 @@ This module owns three things:
   once its particles are farther than rc). Forces are equal and opposite (momentum is
   conserved). Only particles of one *part* (groups that blend) interact: chunks that have
   separated do not attract each other, they collide through the layer (section 3); after a
-  fusion they bond again. Neighbours come from a ``scipy.spatial.cKDTree`` rebuilt at every
-  call: for the ~1000 particles of a substance that costs ~0.3 ms (DESIGN's 26 ms was for
-  100k points), cheaper than maintaining a cell list in Python.
+  fusion they bond again. Neighbours come from a compiled cell list rebuilt at every call
+  (:func:`neighbour_pairs`, cells at least the cutoff wide), the forces from one compiled
+  loop over the pairs (:func:`pair_forces`).
 * **separation** (:meth:`Substance.separate`, at the render rate): the components of each
   particle group's surface. Two particles of a group are *connected* when the group's own
   field at the midpoint of the segment joining them is ``>= c`` (the surface encloses the
@@ -74,6 +74,8 @@ from flesh.spec import SubstanceSpec
 
 log = logging.getLogger(__name__)
 
+_PAIR_CELLS = 32  # cells per axis at most of the pair search (its cells are >= the cutoff)
+
 _FUSION_EPS = 0.0  # a threshold of 0 fuses on any contact (force > 0)
 # rc / r0 by default: below sqrt(2), so a cubic lattice at spacing r0 is at rest (diagonal
 # neighbours would otherwise pull it together and the substance would shrink)
@@ -95,33 +97,125 @@ class Event:
     force: float = 0.0
 
 
+@nb.njit(cache=True, error_model="numpy")
 def pair_forces(pos, vel, pairs, k, r0, rc, mu):
     """Pair forces (module docstring) on every particle.
+
+    Each pair's force is added to its first particle and, in a second pass, subtracted from
+    its second, both in pair order (the sums of ``np.bincount`` over the pair list).
 
     Args:
         pos: (N, 3) world positions, m.
         vel: (N, 3) world linear velocities, m/s.
-        pairs: (P, 2) int64 interacting pairs (i < j).
+        pairs: (P, 2) int64 interacting pairs (i < j); pairs at rc or beyond add nothing.
         k: N/m; r0, rc: m; mu: N s/m.
 
     Returns:
         (N, 3) world forces, N.
     """
-    out = np.zeros_like(pos)
-    if len(pairs) == 0:
-        return out
-    i, j = pairs[:, 0], pairs[:, 1]
-    d = pos[i] - pos[j]
-    r = np.sqrt(np.einsum("ij,ij->i", d, d))
-    keep = (r < rc) & (r > 1e-12)
-    i, j, d, r = i[keep], j[keep], d[keep], r[keep]
-    q = r / rc
-    w = (1.0 - q * q) ** 2
-    f = (k * (r0 - r) * w / r)[:, None] * d - (mu * w)[:, None] * (vel[i] - vel[j])
+    n = pos.shape[0]
+    f = np.zeros((pairs.shape[0], 3))
+    keep = np.zeros(pairs.shape[0], dtype=np.bool_)
+    for m in range(pairs.shape[0]):
+        i, j = pairs[m, 0], pairs[m, 1]
+        dx, dy, dz = pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1], pos[i, 2] - pos[j, 2]
+        r = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if not (r < rc and r > 1e-12):
+            continue
+        keep[m] = True
+        q = r / rc
+        w = (1.0 - q * q) ** 2
+        a = k * (r0 - r) * w / r
+        b = mu * w
+        f[m, 0] = a * dx - b * (vel[i, 0] - vel[j, 0])
+        f[m, 1] = a * dy - b * (vel[i, 1] - vel[j, 1])
+        f[m, 2] = a * dz - b * (vel[i, 2] - vel[j, 2])
+    plus = np.zeros((n, 3))
+    minus = np.zeros((n, 3))
+    for m in range(pairs.shape[0]):
+        if keep[m]:
+            for c in range(3):
+                plus[pairs[m, 0], c] += f[m, c]
+    for m in range(pairs.shape[0]):
+        if keep[m]:
+            for c in range(3):
+                minus[pairs[m, 1], c] += f[m, c]
+    return plus - minus
+
+
+@nb.njit(cache=True, error_model="numpy")
+def neighbour_pairs(pos, part, rc):
+    """The pairs (i < j) of particles of one part closer than rc, by a cell list.
+
+    Args:
+        pos: (N, 3) positions, m; part: (N,) int64 each particle's part (pairs across parts
+            do not interact); rc: cutoff, m.
+
+    Returns:
+        (P, 2) int64 pairs, sorted by i then j.
+    """
+    n = pos.shape[0]
+    if n < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    lo = np.empty(3)
+    dims = np.empty(3, dtype=np.int64)
+    h = rc
     for a in range(3):
-        out[:, a] += np.bincount(i, f[:, a], minlength=len(pos))
-        out[:, a] -= np.bincount(j, f[:, a], minlength=len(pos))
-    return out
+        lo[a] = pos[:, a].min()
+        h = max(h, (pos[:, a].max() - lo[a]) / (_PAIR_CELLS - 1))  # cells >= rc: 27 suffice
+    for a in range(3):  # a NaN extent gives the most cells, each position clamped into one
+        ext = (pos[:, a].max() - lo[a]) / h
+        dims[a] = int(ext) + 1 if ext < _PAIR_CELLS else _PAIR_CELLS
+    cell = np.empty(n, dtype=np.int64)
+    for i in range(n):  # clamped: the cast of a NaN is undefined
+        ci = min(max(int((pos[i, 0] - lo[0]) / h), 0), dims[0] - 1)
+        cj = min(max(int((pos[i, 1] - lo[1]) / h), 0), dims[1] - 1)
+        ck = min(max(int((pos[i, 2] - lo[2]) / h), 0), dims[2] - 1)
+        cell[i] = (ci * dims[1] + cj) * dims[2] + ck
+    ncell = dims[0] * dims[1] * dims[2]
+    start = np.zeros(ncell + 1, dtype=np.int64)
+    for i in range(n):
+        start[cell[i] + 1] += 1
+    for c in range(ncell):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    items = np.empty(n, dtype=np.int64)
+    for i in range(n):  # increasing i within each cell
+        items[fill[cell[i]]] = i
+        fill[cell[i]] += 1
+    rc2 = rc * rc
+    out = np.empty((16 * n, 2), dtype=np.int64)
+    m = 0
+    nbr = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        ci = cell[i] // (dims[1] * dims[2])
+        cj = (cell[i] // dims[2]) % dims[1]
+        ck = cell[i] % dims[2]
+        cnt = 0
+        for a in range(max(ci - 1, 0), min(ci + 2, dims[0])):
+            for b in range(max(cj - 1, 0), min(cj + 2, dims[1])):
+                for d in range(max(ck - 1, 0), min(ck + 2, dims[2])):
+                    c = (a * dims[1] + b) * dims[2] + d
+                    for t in range(start[c], start[c + 1]):
+                        j = items[t]
+                        if j <= i or part[j] != part[i]:
+                            continue
+                        dx = pos[i, 0] - pos[j, 0]
+                        dy = pos[i, 1] - pos[j, 1]
+                        dz = pos[i, 2] - pos[j, 2]
+                        if dx * dx + dy * dy + dz * dz < rc2:
+                            nbr[cnt] = j
+                            cnt += 1
+        nbr[:cnt].sort()
+        if m + cnt > out.shape[0]:
+            grown = np.empty((2 * out.shape[0] + cnt, 2), dtype=np.int64)
+            grown[:m] = out[:m]
+            out = grown
+        for q in range(cnt):
+            out[m, 0] = i
+            out[m, 1] = nbr[q]
+            m += 1
+    return out[:m].copy()
 
 
 # A pair's own two contributions at its midpoint must pass c by this relative margin to
@@ -266,12 +360,11 @@ class Substance:
         """
         pos = np.ascontiguousarray(pos, dtype=float)
         vel = np.ascontiguousarray(vel, dtype=float)
-        pairs = cKDTree(pos).query_pairs(self.rc, output_type="ndarray")
         layer = layer if layer is not None else getattr(self, "_layer", None)
-        if layer is not None and len(pairs):
-            part = layer.group_part[layer.skel_group[self.skeletons]]
-            pairs = pairs[part[pairs[:, 0]] == part[pairs[:, 1]]]
-        return pair_forces(pos, vel, pairs.astype(np.int64), self.k, self.r0, self.rc, self.mu)
+        part = np.zeros(len(pos), dtype=np.int64) if layer is None else np.ascontiguousarray(
+            layer.group_part[layer.skel_group[self.skeletons]], dtype=np.int64)
+        pairs = neighbour_pairs(pos, part, self.rc)
+        return pair_forces(pos, vel, pairs, self.k, self.r0, self.rc, self.mu)
 
     # -- time-varying blending graph ---------------------------------------------------------
     def components(self, layer, group: int) -> list[np.ndarray]:

@@ -509,3 +509,28 @@ def fine_grid(f1, g1, f2, g2, pts, dims, c, rh, msp, min_inside):
         rest = ~done
         vol[rest] = np.where(read.reshape(-1)[rest], (f1 - f2)[rest], 0.0)
     return (np.array([near.sum(), both.sum(), int(completed)]), box, mask, done, vol)
+
+
+# -- soft substances (flesh.substance) -------------------------------------------------------
+def substance_forces(pos, vel, part, k, r0, rc, mu):
+    """NumPy oracle of :meth:`flesh.substance.Substance.forces`: the pairs of one part closer
+    than rc from ``scipy.spatial.cKDTree``, the forces summed with ``np.bincount``."""
+    from scipy.spatial import cKDTree
+
+    out = np.zeros_like(pos)
+    pairs = cKDTree(pos).query_pairs(rc, output_type="ndarray")
+    if len(pairs) == 0:
+        return out
+    pairs = pairs[part[pairs[:, 0]] == part[pairs[:, 1]]]
+    i, j = pairs[:, 0], pairs[:, 1]
+    d = pos[i] - pos[j]
+    r = np.sqrt(np.einsum("ij,ij->i", d, d))
+    keep = (r < rc) & (r > 1e-12)
+    i, j, d, r = i[keep], j[keep], d[keep], r[keep]
+    q = r / rc
+    w = (1.0 - q * q) ** 2
+    f = (k * (r0 - r) * w / r)[:, None] * d - (mu * w)[:, None] * (vel[i] - vel[j])
+    for a in range(3):
+        out[:, a] += np.bincount(i, f[:, a], minlength=len(pos))
+        out[:, a] -= np.bincount(j, f[:, a], minlength=len(pos))
+    return out

@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from oracles import substance_forces
+from scipy.spatial import cKDTree
 
 from flesh.blending import build_graph
 from flesh.contact import ContactSolver, Material
@@ -11,7 +13,13 @@ from flesh.kernels import make_kernel
 from flesh.layout import DEF_GROUP
 from flesh.skeletons import make_skeleton
 from flesh.spec import parse_spec
-from flesh.substance import Substance, SubstanceParams, connect_distance, pair_forces
+from flesh.substance import (
+    Substance,
+    SubstanceParams,
+    connect_distance,
+    neighbour_pairs,
+    pair_forces,
+)
 from flesh.volume import LocalVolumes, VolumeController
 
 S = 0.03  # particle spacing, m
@@ -70,6 +78,40 @@ def test_pair_forces_sum_to_zero_and_change_sign(seed):
     for r, sign in ((0.8 * S, -1), (1.2 * S, 1), (1.4 * S, 0)):
         f = pair_forces(two * r, np.zeros((2, 3)), pr, 100.0, S, 1.35 * S, 0.0)
         assert np.sign(f[0, 0]) == sign  # repulsion pushes particle 0 to -x
+
+
+def _crowd(seed):
+    """A jittered 6^3 lattice at the rest spacing in two parts, and a few particles far
+    away (the pair search's cells then grow beyond the cutoff)."""
+    rng = np.random.default_rng(seed)
+    pos = _grid((6, 6, 6), (0, 0, 0)) + rng.normal(scale=0.2 * S, size=(216, 3))
+    pos = np.concatenate([pos, rng.uniform(-3.0, 3.0, (5, 3))])
+    part = (pos[:, 0] > 0.02).astype(np.int64)
+    return pos, rng.normal(size=pos.shape), part
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_neighbour_pairs_are_the_kd_tree_pairs(seed):
+    pos, _, part = _crowd(seed)
+    rc = 1.35 * S
+    got = neighbour_pairs(pos, part, rc)
+    ref = cKDTree(pos).query_pairs(rc, output_type="ndarray")
+    ref = ref[(part[ref[:, 0]] == part[ref[:, 1]])
+              & (np.linalg.norm(pos[ref[:, 0]] - pos[ref[:, 1]], axis=1) < rc)]
+    assert np.all(got[:, 0] < got[:, 1])
+    assert len(got) > 500 and set(map(tuple, got)) == set(map(tuple, np.sort(ref, axis=1)))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_substance_forces_equal_the_numpy_oracle(seed):
+    """The compiled pair search and force loop against cKDTree + NumPy (section 6): the same
+    forces up to the rounding of their sums' order."""
+    pos, vel, part = _crowd(seed)
+    k, r0, rc, mu = 100.0, S, 1.35 * S, 0.2
+    f = pair_forces(pos, vel, neighbour_pairs(pos, part, rc), k, r0, rc, mu)
+    ref = substance_forces(pos, vel, part, k, r0, rc, mu)
+    assert np.abs(f).max() > 0.1
+    assert np.allclose(f, ref, rtol=0.0, atol=1e-12 * np.abs(ref).max())
 
 
 def test_connect_distance_is_where_two_particles_blend():
