@@ -257,10 +257,15 @@ class MarchWork(NamedTuple):
         search: (flesh.volume.SEARCH_WIDTH,) the search state of the ray being marched.
         cand: (P,) int64 the candidate primitives of the ray being marched
             (:func:`flesh.volume._ray_candidates`), increasing.
-        cstate: (4,) int64 [number of candidates, their culling cell (-1 outside the grid,
+        cstate: (7,) int64 [number of candidates, their culling cell (-1 outside the grid,
             -2 none yet), a listed skeleton below the ray's slot is in the cell (0/1), one
-            above it (0/1)].
+            above it (0/1), the candidates are in ``pts`` (0/1), the first of them whose
+            slot is not below the ray's, that one is the ray's own skeleton (0/1)].
         cpt: (4,) where the candidates were gathered (m) and their pad (m).
+        pts: (flesh.volume.PTS_WIDTH, P) point candidates column by column (centre, radius,
+            eps and kernel of their skeleton), each quantity contiguous.
+        pgroup: (P,) int64 each point candidate's part-local group.
+        pval: (P,) each point candidate's field value at the evaluated point.
     """
 
     gsum: np.ndarray
@@ -271,6 +276,9 @@ class MarchWork(NamedTuple):
     cand: np.ndarray
     cstate: np.ndarray
     cpt: np.ndarray
+    pts: np.ndarray
+    pgroup: np.ndarray
+    pval: np.ndarray
 
 
 def empty_obstacles() -> ObstacleTable:

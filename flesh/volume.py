@@ -97,6 +97,11 @@ N_MARCH = 12  # equal steps up to t_max: resolves blended necks down to ~t_max/1
 
 
 
+# The point-candidate table (MarchWork.pts): its rows, each a column of the candidates
+_PT_X, _PT_Y, _PT_Z, _PT_RAD, _PT_EPS, _PT_KERN = range(6)
+_PT_COLS = (2, 4, 5, 6, 7, 8, 9, 10)  # the kernel row's e, R, coefficients 5-9, 1 / (R - e)
+PTS_WIDTH = _PT_KERN + len(_PT_COLS)
+
 _STALL = 3  # Illinois steps without halving the bracket before one bisection (safeguard)
 N_BISECT = 16  # step / 2^16: ray length error ~1e-6 e, far below the quadrature error
 MIN_RAYS = 8  # fewer rays cannot cover a sphere
@@ -380,11 +385,12 @@ def _owned(px, py, pz, own0, own1, p_lo, p_hi, prims):
 
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
-def _ray_candidates(px, py, pz, sl, pad, L, skel_slot, W):
+def _ray_candidates(px, py, pz, sl, pad, s0, part_skel_group, L, skel_slot, W):
     """Gather the candidates of a ray's evaluations near P into ``W.cand`` / ``W.cstate`` /
     ``W.cpt`` (:class:`~flesh.layout.MarchWork`): the primitives of P's culling cell with a
     slot whose bounding capsule grown by ``pad`` (m) holds P, in the cell's (increasing)
-    order, and whether a listed skeleton below / above slot ``sl`` is in the cell at all.
+    order, and whether a listed skeleton below / above slot ``sl`` is in the cell at all;
+    point candidates also into ``W.pts`` (:func:`_point_table`).
 
     One walk over the cell (the pass :func:`_inside` would make at every evaluation) serves
     every evaluation of the ray within ``pad`` of P in the same cell (:func:`_candidates_hold`):
@@ -396,22 +402,95 @@ def _ray_candidates(px, py, pz, sl, pad, L, skel_slot, W):
     lo = 0
     hi = 0
     if c >= 0:
-        for t in range(L.cell_start[c], L.cell_start[c + 1]):
-            p = L.cell_items[t]
-            j = skel_slot[L.prim_skel[p]]
-            if j < 0:
-                continue
-            if j < sl:
-                lo = 1
-            elif j > sl:
-                hi = 1
+        t0, t1 = L.cell_start[c], L.cell_start[c + 1]
+        for t in range(t0, t1):  # the capsule first: it reads the entry's own row only
             cap = L.sph[t]
             r = math.sqrt(cap[CULL_R2]) + pad
             if _dist2_to_axis(px, py, pz, cap) < r * r:
+                p = L.cell_items[t]
+                j = skel_slot[L.prim_skel[p]]
+                if j < 0:
+                    continue
+                lo |= j < sl
+                hi |= j > sl
                 W.cand[n] = p
                 n += 1
+        if lo == 0 or hi == 0:  # rare in a crowd: a side only culled skeletons may hold
+            for t in range(t0, t1):
+                j = skel_slot[L.prim_skel[L.cell_items[t]]]
+                lo |= (j >= 0) & (j < sl)
+                hi |= j > sl
     W.cstate[0], W.cstate[1], W.cstate[2], W.cstate[3] = n, c, lo, hi
     W.cpt[0], W.cpt[1], W.cpt[2], W.cpt[3] = px, py, pz, pad
+    W.cstate[4] = _point_table(n, sl, s0, part_skel_group, L, skel_slot, W)
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _point_table(n, sl, s0, part_skel_group, L, skel_slot, W):
+    """Copy the candidates ``W.cand[:n]`` into ``W.pts`` column by column when every one is
+    a point primitive of a piecewise-polynomial kernel (kind 0) and their slots increase
+    (one primitive per skeleton), so that :func:`_point_sums` reads contiguous vectors and
+    finds the skeletons below and above slot ``sl`` as two runs (``W.cstate[5]`` splits
+    them). Returns 1 if so, else 0 (:func:`_general_sums` then reads the packed rows)."""
+    T = W.pts
+    last = -1
+    split = n
+    W.cstate[6] = 0
+    for t in range(n):
+        p = W.cand[t]
+        s = L.prim_skel[p]
+        j = skel_slot[s]
+        if L.prims[p, 0] != 0.0 or L.kern[s, 0] != 0.0 or j <= last:
+            return 0
+        if j >= sl and split == n:
+            split = t
+            W.cstate[6] = 1 if j == sl else 0
+        last = j
+        W.pgroup[t] = part_skel_group[s0 + j]
+        T[_PT_X, t], T[_PT_Y, t], T[_PT_Z, t] = L.prims[p, 1], L.prims[p, 2], L.prims[p, 3]
+        T[_PT_RAD, t] = L.prims[p, 10]
+        T[_PT_EPS, t] = L.eps[s]
+        for a in range(_PT_KERN, PTS_WIDTH):
+            T[a, t] = L.kern[s, _PT_COLS[a - _PT_KERN]]
+    W.cstate[5] = split
+    return 1
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _point_values(px, py, pz, T, n, out):
+    """Each point candidate's field value at P into ``out[:n]``: ``prim_sdf`` of a point and
+    :func:`flesh.field._kernel_sel` of kind 0 in the same operations (the same values), in
+    one loop without branches over contiguous columns (LLVM vectorises it)."""
+    X, Y, Z, RAD, EPS = T[_PT_X], T[_PT_Y], T[_PT_Z], T[_PT_RAD], T[_PT_EPS]
+    E, RR, K5, K6, K7, K8, K9, INV = (T[_PT_KERN], T[_PT_KERN + 1], T[_PT_KERN + 2],
+                                      T[_PT_KERN + 3], T[_PT_KERN + 4], T[_PT_KERN + 5],
+                                      T[_PT_KERN + 6], T[_PT_KERN + 7])
+    for t in range(n):
+        dx, dy, dz = px - X[t], py - Y[t], pz - Z[t]
+        r = math.sqrt(dx * dx + dy * dy + dz * dz) - RAD[t] + E[t] - EPS[t]
+        r = r if r > 0.0 else 0.0
+        s = (RR[t] - r) * INV[t]
+        s2 = s * s
+        v = K7[t] + K8[t] * r * r + K9[t] * r * r * r if r < E[t] else \
+            K5[t] * s2 * s + K6[t] * s2 * s2
+        out[t] = 0.0 if r >= RR[t] else v
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _run_max(v, t0, t1, m):
+    """max(m, v[t0:t1]) in four interleaved chains (a maximum is exact in any order)."""
+    m0 = m1 = m2 = m3 = m
+    t = t0
+    while t + 4 <= t1:
+        m0 = max(m0, v[t])
+        m1 = max(m1, v[t + 1])
+        m2 = max(m2, v[t + 2])
+        m3 = max(m3, v[t + 3])
+        t += 4
+    while t < t1:
+        m0 = max(m0, v[t])
+        t += 1
+    return max(max(m0, m1), max(m2, m3))
 
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
@@ -426,28 +505,11 @@ def _candidates_hold(px, py, pz, L, W):
 
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
-def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L, skel_slot, D,
-            gsum, ggrad, cand, n, lo_listed, hi_listed):
-    """The inside function ``min(f - c, f_s - max_j f_j)`` of a ray of skeleton slot ``sl``
-    (section 4.1): the part's deformed blended field against c, and the territory of the
-    undeformed individual contributions.
-
-    One pass over the ray's candidates ``cand[:n]`` (:func:`_ray_candidates`, valid at P),
-    values only (no gradient is needed here): each skeleton's contribution (the minimum over
-    its primitives, contiguous in the list) goes into its group's sum as the skeleton ends,
-    and into the largest contribution of the others, kept apart for those below and above
-    ``sl`` (the tie rule subtracts ``_TIE`` from the first): ``fs - v - tie`` is monotone in
-    v, so the territory is the same minimum over every listed skeleton as a pass over stored
-    values gives. A listed skeleton of P's cell whose support misses P counts with 0
-    (``lo_listed``, ``hi_listed``); a candidate whose support misses P adds an exact 0, so
-    the sums are those of a walk over the cell that skips culled primitives.
-    """
-    for a in range(ng):
-        gsum[a] = 0.0
+def _general_sums(px, py, pz, sl, s0, part_skel_group, L, skel_slot, cand, n, gsum, lo_max,
+                  hi_max):
+    """:func:`_inside`'s pass over any candidates (packed rows): the group sums into
+    ``gsum``; returns (f_s, lo_max, hi_max) grown by this pass."""
     fs = 0.0
-    # the largest contribution of a listed skeleton below sl, above sl
-    lo_max = 0.0 if lo_listed else -np.inf
-    hi_max = 0.0 if hi_listed else -np.inf
     prims, prim_skel, kern, eps = L.prims, L.prim_skel, L.kern, L.eps
     cur = -1
     cur_sd = 0.0
@@ -480,6 +542,57 @@ def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L,
         take = s != cur or r < cur_sd
         cur = s
         cur_sd = r if take else cur_sd
+    return fs, lo_max, hi_max
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _point_sums(px, py, pz, sl, ng, n, W, gsum, lo_max, hi_max):
+    """:func:`_general_sums` over a table of point candidates (:func:`_point_table`): the
+    values first (:func:`_point_values`), the group sums in the same order, and the
+    territory's maxima over the runs below and above slot ``sl``."""
+    val = W.pval
+    _point_values(px, py, pz, W.pts, n, val)
+    if ng == 1:  # one group: the sum in a register, in the list's order
+        acc = 0.0
+        for t in range(n):
+            acc += val[t]
+        gsum[0] = acc
+    else:
+        for t in range(n):
+            gsum[W.pgroup[t]] += val[t]
+    k, own = W.cstate[5], W.cstate[6]  # val[:k] are below sl, val[k] is sl's own if listed
+    fs = val[k] if own else 0.0
+    return fs, _run_max(val, 0, k, lo_max), _run_max(val, k + own, n, hi_max)
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L, skel_slot, D,
+            W):
+    """The inside function ``min(f - c, f_s - max_j f_j)`` of a ray of skeleton slot ``sl``
+    (section 4.1): the part's deformed blended field against c, and the territory of the
+    undeformed individual contributions.
+
+    One pass over the ray's candidates (``W.cand``, :func:`_ray_candidates`, valid at P),
+    values only (no gradient is needed here): each skeleton's contribution (the minimum over
+    its primitives, contiguous in the list) goes into its group's sum, and into the largest
+    contribution of the others, kept apart for those below and above ``sl`` (the tie rule
+    subtracts ``_TIE`` from the first): ``fs - v - tie`` is monotone in v, so the territory
+    is the same minimum over every listed skeleton as a pass over stored values gives. A
+    listed skeleton of P's cell whose support misses P counts with 0 (``W.cstate[2:4]``); a
+    candidate whose support misses P adds an exact 0, so the sums are those of a walk over
+    the cell that skips culled primitives. Point candidates are read from their table
+    (:func:`_point_sums`), others from the packed rows (:func:`_general_sums`).
+    """
+    gsum, ggrad = W.gsum, W.ggrad
+    for a in range(ng):
+        gsum[a] = 0.0
+    # the largest contribution of a listed skeleton below sl, above sl
+    lo_max = 0.0 if W.cstate[2] != 0 else -np.inf
+    hi_max = 0.0 if W.cstate[3] != 0 else -np.inf
+    n = W.cstate[0]
+    if W.cstate[4] != 0:
+        fs, lo_max, hi_max = _point_sums(px, py, pz, sl, ng, n, W, gsum, lo_max, hi_max)
+    else:
+        fs, lo_max, hi_max = _general_sums(px, py, pz, sl, s0, part_skel_group, L, skel_slot,
+                                           W.cand, n, gsum, lo_max, hi_max)
     g = min(fs - lo_max - _TIE, fs - hi_max - 0.0)  # 0-valued j never decide
     if deformed:  # section 3: the deformed group sums (their gradients are not needed)
         for a in range(ng):
@@ -695,10 +808,9 @@ def _march_ray(r, p, s0, ng, adj, P, R, frame_pos, frame_mat, c, n_march, n_bise
         tn = q[_Q_TN]
         px, py, pz = ox + tn * ux, oy + tn * uy, oz + tn * uz
         if not _candidates_hold(px, py, pz, L, W):
-            _ray_candidates(px, py, pz, sl, pad, L, W.skel_slot, W)
+            _ray_candidates(px, py, pz, sl, pad, s0, P.skel_group, L, W.skel_slot, W)
         g = _inside(px, py, pz, sl, s0, ng, adj, P.skel_group, P.gslot[p], P.has_def[p], c,
-                    L, W.skel_slot, D, W.gsum, W.ggrad, W.cand, W.cstate[0],
-                    W.cstate[2] != 0, W.cstate[3] != 0)
+                    L, W.skel_slot, D, W)
         W.stats[0] += 1
         if o0 >= 0:
             g = min(g, ks * _owned(px, py, pz, o0, o1, p_lo, p_hi, L.prims))
@@ -839,10 +951,12 @@ class LocalVolumes:
                 ptr([d[2].size for d in data]), cat([d[2].ravel() for d in data], np.float64),
             )
             ng = max(len(d[0].groups) for d in data)
+            npr = max(len(layer.prims), 1)
             self._work = MarchWork(np.zeros(ng), np.zeros((ng, 3)), self._slot, self.stats,
                                    np.zeros(SEARCH_WIDTH),
-                                   np.zeros(max(len(layer.prims), 1), dtype=np.int64),
-                                   np.zeros(4, dtype=np.int64), np.zeros(4))
+                                   np.zeros(npr, dtype=np.int64), np.zeros(7, dtype=np.int64),
+                                   np.zeros(4), np.zeros((PTS_WIDTH, npr)),
+                                   np.zeros(npr, dtype=np.int64), np.zeros(npr))
             self._part_gslot = np.full((len(data), layer.graph.n_groups), -1, dtype=np.int64)
             for i, d in enumerate(data):
                 self._part_gslot[i, d[0].groups] = np.arange(len(d[0].groups))
