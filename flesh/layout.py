@@ -261,7 +261,8 @@ class MarchWork(NamedTuple):
             -2 none yet), a listed skeleton below the ray's slot is in the cell (0/1), one
             above it (0/1), the candidates are in ``pts`` (0/1), the first of them whose
             slot is not below the ray's, that one is the ray's own skeleton (0/1)].
-        cpt: (4,) where the candidates were gathered (m) and their pad (m).
+        cpt: (5,) where the candidates were gathered (m), their pad (m), and the largest
+            capsule radius of the culling grid (m, set per call).
         pts: (flesh.volume.PTS_WIDTH, P) point candidates column by column (centre, radius,
             eps and kernel of their skeleton), each quantity contiguous.
         pgroup: (P,) int64 each point candidate's part-local group.

@@ -395,7 +395,8 @@ def _ray_candidates(px, py, pz, sl, pad, s0, part_skel_group, L, skel_slot, W):
     One walk over the cell (the pass :func:`_inside` would make at every evaluation) serves
     every evaluation of the ray within ``pad`` of P in the same cell (:func:`_candidates_hold`):
     the distance to a capsule's axis changes by at most the distance moved, so every
-    primitive not culled there is listed (as :func:`flesh.field.cell_candidates`).
+    primitive not culled there is listed (as :func:`flesh.field.cell_candidates`; the test
+    grows every capsule by the pad on the grid's largest radius ``W.cpt[4]``, a superset).
     """
     c = point_cell(px, py, pz, L)
     n = 0
@@ -403,10 +404,11 @@ def _ray_candidates(px, py, pz, sl, pad, s0, part_skel_group, L, skel_slot, W):
     hi = 0
     if c >= 0:
         t0, t1 = L.cell_start[c], L.cell_start[c + 1]
+        # (r + pad)^2 <= r^2 + pad (2 r_max + pad): a superset without a root per entry
+        grow = pad * (2.0 * W.cpt[4] + pad) * (1.0 + 1e-9)
         for t in range(t0, t1):  # the capsule first: it reads the entry's own row only
             cap = L.sph[t]
-            r = math.sqrt(cap[CULL_R2]) + pad
-            if _dist2_to_axis(px, py, pz, cap) < r * r:
+            if _dist2_to_axis(px, py, pz, cap) < cap[CULL_R2] + grow:
                 p = L.cell_items[t]
                 j = skel_slot[L.prim_skel[p]]
                 if j < 0:
@@ -955,7 +957,7 @@ class LocalVolumes:
             self._work = MarchWork(np.zeros(ng), np.zeros((ng, 3)), self._slot, self.stats,
                                    np.zeros(SEARCH_WIDTH),
                                    np.zeros(npr, dtype=np.int64), np.zeros(7, dtype=np.int64),
-                                   np.zeros(4), np.zeros((PTS_WIDTH, npr)),
+                                   np.zeros(5), np.zeros((PTS_WIDTH, npr)),
                                    np.zeros(npr, dtype=np.int64), np.zeros(npr))
             self._part_gslot = np.full((len(data), layer.graph.n_groups), -1, dtype=np.int64)
             for i, d in enumerate(data):
@@ -991,6 +993,8 @@ class LocalVolumes:
         fp = np.ascontiguousarray(layer.frame_pos, dtype=float)
         fm = np.ascontiguousarray(layer.frame_mat, dtype=float)
         self._slot.fill(-1)
+        sph = layer.arrays.sph
+        self._work.cpt[4] = math.sqrt(sph[:, CULL_R2].max()) if len(sph) else 0.0
         parts = RayParts(*self._parts_csr, self._part_gslot, has_def)
         march_all(parts, self._ray_arrays, fp, fm, float(layer.c), self.n_march, self.n_bisect,
                   self.warm, self.t, self.dt, vol, self._work, layer.arrays, layer.deform)
