@@ -102,6 +102,10 @@ _PT_X, _PT_Y, _PT_Z, _PT_RAD, _PT_EPS, _PT_KERN = range(6)
 _PT_COLS = (2, 4, 5, 6, 7, 8, 9, 10)  # the kernel row's e, R, coefficients 5-9, 1 / (R - e)
 PTS_WIDTH = _PT_KERN + len(_PT_COLS)
 
+_SHARE_MAX = 1.0  # a ray's candidates reach the next ray's start if it is within this
+# multiple of the ray's length (the list grows by up to ~(1 + t / R)^3; measured best of
+# 0.35-2 on the soft scenes, see the README's Speed section)
+
 _STALL = 3  # Illinois steps without halving the bracket before one bisection (safeguard)
 N_BISECT = 16  # step / 2^16: ray length error ~1e-6 e, far below the quadrature error
 MIN_RAYS = 8  # fewer rays cannot cover a sphere
@@ -137,6 +141,9 @@ class RaySet:
         skel: (N,) int64 skeleton of each ray (rays of one skeleton are contiguous).
         frame: (N,) int64 frame of each ray.
         start: (n_skeletons + 1,) int64 offsets of each skeleton's rays.
+        visit: (N,) int64 the order :func:`march_all` marches the rays in: each skeleton's
+            rays (contiguous) as a greedy chain of near neighbours (their end points at the
+            thickness e), so that one ray's candidates can serve the next.
     """
 
     def __init__(self, layer: Layer, n_rays: int):
@@ -160,10 +167,35 @@ class RaySet:
         self.start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         self.skel = np.repeat(np.arange(layer.n_skeletons, dtype=np.int64), counts)
         self.frame = np.array([s.frame for s in layer.skeletons], dtype=np.int64)[self.skel]
+        # the order rays are marched in: each skeleton's as a chain of near neighbours, so a
+        # ray's candidates often serve the next (march_all); volumes are summed in ray order
+        self.visit = np.empty(self.n, dtype=np.int64)
+        seen: dict = {}
+        for i, sk in enumerate(layer.skeletons):
+            a, b = self.start[i], self.start[i + 1]
+            o, d = self.orig[a:b] - self.orig[a], self.dirs[a:b]
+            key = (o.tobytes(), d.tobytes(), float(sk.kernel.e))
+            if key not in seen:
+                seen[key] = _chain(o + float(sk.kernel.e) * d)
+            self.visit[a:b] = a + seen[key]
 
     @property
     def n(self) -> int:
         return len(self.weight)
+
+
+def _chain(pts: np.ndarray) -> np.ndarray:
+    """(n,) int64 a greedy nearest-neighbour chain through the points (n, 3), from the first."""
+    n = len(pts)
+    d2 = ((pts[:, None, :] - pts[None, :, :]) ** 2).sum(axis=2)
+    out = np.zeros(n, dtype=np.int64)
+    free = np.ones(n, dtype=bool)
+    free[0] = False
+    for k in range(1, n):
+        row = np.where(free, d2[out[k - 1]], np.inf)
+        out[k] = int(np.argmin(row))
+        free[out[k]] = False
+    return out
 
 
 def fibonacci_directions(n: int, hemisphere: bool = False) -> np.ndarray:
@@ -783,8 +815,9 @@ def _ray_world(r, R, frame_pos, frame_mat):
 
 @nb.njit(cache=True, forceinline=True, error_model="numpy")
 def _march_ray(r, p, s0, ng, adj, P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm,
-               t_io, dt_io, W, L, D):
-    """The length of ray ``r`` of part ``p`` (:func:`march_all`), m."""
+               t_io, dt_io, W, L, D, share):
+    """The length of ray ``r`` of part ``p`` (:func:`march_all`), m; candidates gathered
+    here serve at least ``share`` (m) around their point (the next ray's start)."""
     s = R.skel[r]
     sl = W.skel_slot[s]
     ox, oy, oz, ux, uy, uz = _ray_world(r, R, frame_pos, frame_mat)
@@ -805,7 +838,7 @@ def _march_ray(r, p, s0, ng, adj, P, R, frame_pos, frame_mat, c, n_march, n_bise
     # the candidates serve the evaluations within pad of where they were gathered: a warm
     # bracket is 2 delta wide, a cold march steps h
     pad = min(h, 4.0 * delta) if q[_Q_PHASE] == _PH_WARM_LO else h
-    W.cstate[1] = -2  # none gathered for this ray yet
+    pad = max(pad, share)
     while True:
         tn = q[_Q_TN]
         px, py, pz = ox + tn * ux, oy + tn * uy, oz + tn * uz
@@ -836,7 +869,10 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
 
     No NRT (no allocation, no reference counting of the bundles' arrays): every buffer is
     preallocated by the caller, and ``W.skel_slot`` (all -1 on entry and on exit) is set to
-    the part's slots while its rays are marched, so one call covers every part.
+    the part's slots while its rays are marched, so one call covers every part. Rays are
+    marched in the parts' order (``P.rays``: each skeleton's as ``RaySet.visit`` chains
+    them; a ray's candidates are gathered wide enough, :func:`_share_pad`, for the next ray
+    of its skeleton to start from them) and their volumes summed in ray order afterwards.
 
     Per ray (section 4.1), the inside function ``g = min(f - c, f_s - max_j f_j, k_s own)``
     (blended field of the part, territory, Voronoi clipping :func:`_owned`) is searched for its
@@ -876,18 +912,39 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
         a0 = P.adj_ptr[p]
         ng = int(round(math.sqrt(P.adj_ptr[p + 1] - a0)))
         adj = P.adj_flat[a0:a0 + ng * ng]
-        for k in range(P.rays_ptr[p], P.rays_ptr[p + 1]):
+        k1 = P.rays_ptr[p + 1]
+        for k in range(P.rays_ptr[p], k1):
             r = P.rays[k]
+            if k == P.rays_ptr[p] or R.skel[P.rays[k - 1]] != R.skel[r]:
+                W.cstate[1] = -2  # a new skeleton: its slot decides the candidates' flags
+            share = 0.0
+            if k + 1 < k1 and R.skel[P.rays[k + 1]] == R.skel[r]:
+                share = _share_pad(r, P.rays[k + 1], R, frame_pos, frame_mat, t_io, dt_io)
             t = _march_ray(r, p, s0, ng, adj, P, R, frame_pos, frame_mat, c, n_march,
-                           n_bisect, warm, t_io, dt_io, W, L, D)
+                           n_bisect, warm, t_io, dt_io, W, L, D, share)
             # a length without history (0) or a cold march tells nothing about the motion
             dt_io[r] = abs(t - t_io[r]) if t_io[r] > 0.0 else 0.0
             t_io[r] = t
-            pw = R.power[r]
-            vol_out[R.skel[r]] += R.weight[r] * (t if pw == 1 else (t * t if pw == 2 else
-                                                                    t * t * t))
         for j in range(s1 - s0):
             W.skel_slot[P.skels[s0 + j]] = -1
+    for r in range(R.skel.shape[0]):  # in ray order, whatever order they were marched in
+        t = t_io[r]
+        pw = R.power[r]
+        vol_out[R.skel[r]] += R.weight[r] * (t if pw == 1 else (t * t if pw == 2 else t * t * t))
+
+
+@nb.njit(cache=True, forceinline=True, error_model="numpy")
+def _share_pad(r, rn, R, frame_pos, frame_mat, t_io, dt_io):
+    """How far ray ``r``'s candidates should reach so that the next ray ``rn`` (of the same
+    skeleton, marched next) can start from them: the distance between their last lengths'
+    end points and their brackets (m); 0 when they are far apart (a list that wide would
+    cost more at every evaluation than a second gather)."""
+    ox, oy, oz, ux, uy, uz = _ray_world(r, R, frame_pos, frame_mat)
+    nx, ny, nz, vx, vy, vz = _ray_world(rn, R, frame_pos, frame_mat)
+    a, b = t_io[r], t_io[rn]
+    dx, dy, dz = nx + b * vx - ox - a * ux, ny + b * vy - oy - a * uy, nz + b * vz - oz - a * uz
+    d = math.sqrt(dx * dx + dy * dy + dz * dz) + 4.0 * (dt_io[r] + dt_io[rn])
+    return d if d < _SHARE_MAX * a else 0.0
 
 
 # --------------------------------------------------------------------------------------
@@ -941,7 +998,7 @@ class LocalVolumes:
                 for i, g in enumerate(p.groups):
                     gslot[layer.graph.groups[g]] = i
                 sk_group = np.ascontiguousarray(gslot[p.skeletons])
-                idx = np.concatenate([np.arange(self.rays.start[s], self.rays.start[s + 1])
+                idx = np.concatenate([self.rays.visit[self.rays.start[s]:self.rays.start[s + 1]]
                                       for s in p.skeletons]).astype(np.int64)
                 data.append((p, sk_group, np.ascontiguousarray(p.closed_adjacency), idx))
             ptr = lambda sizes: np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
