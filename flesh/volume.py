@@ -416,7 +416,7 @@ def _owned(px, py, pz, own0, own1, p_lo, p_hi, prims):
     return other - so
 
 
-@nb.njit(cache=True, forceinline=True, error_model="numpy")
+@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
 def _ray_candidates(px, py, pz, sl, pad, s0, part_skel_group, L, skel_slot, W):
     """Gather the candidates of a ray's evaluations near P into ``W.cand`` / ``W.cstate`` /
     ``W.cpt`` (:class:`~flesh.layout.MarchWork`): the primitives of P's culling cell with a
@@ -429,6 +429,9 @@ def _ray_candidates(px, py, pz, sl, pad, s0, part_skel_group, L, skel_slot, W):
     the distance to a capsule's axis changes by at most the distance moved, so every
     primitive not culled there is listed (as :func:`flesh.field.cell_candidates`; the test
     grows every capsule by the pad on the grid's largest radius ``W.cpt[4]``, a superset).
+
+    Behind a call, not inlined: once per ray the call costs nothing measurable, and an
+    inlined copy made the march's first compilation seconds longer (README, Speed).
     """
     c = point_cell(px, py, pz, L)
     n = 0
