@@ -79,14 +79,40 @@ import numba as nb
 import numpy as np
 
 from flesh.errors import SpecError
-from flesh.field import Layer, _culled, apply_deformations, kernel_eval
-from flesh.layout import DEF_GROUP, INLINED, NOT_INLINED, MarchWork, RayArrays, RayParts
+from flesh.field import (
+    Layer,
+    _dist2_to_axis,
+    _kernel_sel,
+    _point_sdf_sel,
+    _prim_sdf_call,
+    _segment_sdf_sel,
+    apply_deformations,
+    point_cell,
+)
+from flesh.layout import (
+    CULL_R2,
+    DEF_GROUP,
+    INLINED,
+    NOT_INLINED,
+    MarchWork,
+    RayArrays,
+    RayParts,
+)
 from flesh.skeletons import prim_sdf
 
 N_MARCH = 12  # equal steps up to t_max: resolves blended necks down to ~t_max/12 (~e/6)
 
 
 
+
+# The point-candidate table (MarchWork.pts): its rows, each a column of the candidates
+_PT_X, _PT_Y, _PT_Z, _PT_RAD, _PT_EPS, _PT_KERN = range(6)
+_PT_COLS = (2, 4, 5, 6, 7, 8, 9, 10)  # the kernel row's e, R, coefficients 5-9, 1 / (R - e)
+PTS_WIDTH = _PT_KERN + len(_PT_COLS)
+
+_SHARE_MAX = 1.0  # a ray's candidates reach the next ray's start if it is within this
+# multiple of the ray's length (the list grows by up to ~(1 + t / R)^3; measured best of
+# 0.35-2 on the soft scenes, see the README's Speed section)
 
 _STALL = 3  # Illinois steps without halving the bracket before one bisection (safeguard)
 N_BISECT = 16  # step / 2^16: ray length error ~1e-6 e, far below the quadrature error
@@ -123,6 +149,9 @@ class RaySet:
         skel: (N,) int64 skeleton of each ray (rays of one skeleton are contiguous).
         frame: (N,) int64 frame of each ray.
         start: (n_skeletons + 1,) int64 offsets of each skeleton's rays.
+        visit: (N,) int64 the order :func:`march_all` marches the rays in: each skeleton's
+            rays (contiguous) as a greedy chain of near neighbours (their end points at the
+            thickness e), so that one ray's candidates can serve the next.
     """
 
     def __init__(self, layer: Layer, n_rays: int):
@@ -146,10 +175,35 @@ class RaySet:
         self.start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         self.skel = np.repeat(np.arange(layer.n_skeletons, dtype=np.int64), counts)
         self.frame = np.array([s.frame for s in layer.skeletons], dtype=np.int64)[self.skel]
+        # the order rays are marched in: each skeleton's as a chain of near neighbours, so a
+        # ray's candidates often serve the next (march_all); volumes are summed in ray order
+        self.visit = np.empty(self.n, dtype=np.int64)
+        seen: dict = {}
+        for i, sk in enumerate(layer.skeletons):
+            a, b = self.start[i], self.start[i + 1]
+            o, d = self.orig[a:b] - self.orig[a], self.dirs[a:b]
+            key = (o.tobytes(), d.tobytes(), float(sk.kernel.e))
+            if key not in seen:
+                seen[key] = _chain(o + float(sk.kernel.e) * d)
+            self.visit[a:b] = a + seen[key]
 
     @property
     def n(self) -> int:
         return len(self.weight)
+
+
+def _chain(pts: np.ndarray) -> np.ndarray:
+    """(n,) int64 a greedy nearest-neighbour chain through the points (n, 3), from the first."""
+    n = len(pts)
+    d2 = ((pts[:, None, :] - pts[None, :, :]) ** 2).sum(axis=2)
+    out = np.zeros(n, dtype=np.int64)
+    free = np.ones(n, dtype=bool)
+    free[0] = False
+    for k in range(1, n):
+        row = np.where(free, d2[out[k - 1]], np.inf)
+        out[k] = int(np.argmin(row))
+        free[out[k]] = False
+    return out
 
 
 def fibonacci_directions(n: int, hemisphere: bool = False) -> np.ndarray:
@@ -370,57 +424,149 @@ def _owned(px, py, pz, own0, own1, p_lo, p_hi, prims):
     return other - so
 
 
-@nb.njit(cache=True, **INLINED, error_model="numpy")
-def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L, skel_slot, D,
-            gsum, ggrad):
-    """The inside function ``min(f - c, f_s - max_j f_j)`` of a ray of skeleton slot ``sl``
-    (section 4.1): the part's deformed blended field against c, and the territory of the
-    undeformed individual contributions.
+@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
+def _ray_candidates(px, py, pz, sl, pad, s0, part_skel_group, L, skel_slot, W):
+    """Gather the candidates of a ray's evaluations near P into ``W.cand`` / ``W.cstate`` /
+    ``W.cpt`` (:class:`~flesh.layout.MarchWork`): the primitives of P's culling cell with a
+    slot whose bounding capsule grown by ``pad`` (m) holds P, in the cell's (increasing)
+    order, and whether a listed skeleton below / above slot ``sl`` is in the cell at all;
+    point candidates also into ``W.pts`` (:func:`_point_table`).
 
-    One pass over P's culling cell (the walk of :func:`flesh.field.eval_point`, values only:
-    no gradient is needed here): each skeleton's contribution (its primitives are contiguous
-    in the cell) goes into its group's sum as the skeleton ends, and into the largest
-    contribution of the others, kept apart for those below and above ``sl`` (the tie rule
-    subtracts ``_TIE`` from the first): ``fs - v - tie`` is monotone in v, so the territory is
-    the same minimum over every listed skeleton as a pass over stored values gives. A
-    listed skeleton culled at P counts with 0.
+    One walk over the cell (the pass :func:`_inside` would make at every evaluation) serves
+    every evaluation of the ray within ``pad`` of P in the same cell (:func:`_candidates_hold`):
+    the distance to a capsule's axis changes by at most the distance moved, so every
+    primitive not culled there is listed (as :func:`flesh.field.cell_candidates`; the test
+    grows every capsule by the pad on the grid's largest radius ``W.cpt[4]``, a superset).
+
+    Behind a call, not inlined: once per ray the call costs nothing measurable, and an
+    inlined copy made the march's first compilation seconds longer (README, Speed).
     """
-    geo, dims, cell_start = L.geo, L.dims, L.cell_start
-    ci = int(math.floor((px - geo[0]) * geo[3]))
-    cj = int(math.floor((py - geo[1]) * geo[3]))
-    ck = int(math.floor((pz - geo[2]) * geo[3]))
-    t0 = 0
-    t1 = 0
-    if 0 <= ci < dims[0] and 0 <= cj < dims[1] and 0 <= ck < dims[2]:
-        cc = (ci * dims[1] + cj) * dims[2] + ck
-        t0, t1 = cell_start[cc], cell_start[cc + 1]
-    for a in range(ng):
-        gsum[a] = 0.0
+    c = point_cell(px, py, pz, L)
+    n = 0
+    lo = 0
+    hi = 0
+    if c >= 0:
+        t0, t1 = L.cell_start[c], L.cell_start[c + 1]
+        # (r + pad)^2 <= r^2 + pad (2 r_max + pad): a superset without a root per entry
+        grow = pad * (2.0 * W.cpt[4] + pad) * (1.0 + 1e-9)
+        for t in range(t0, t1):  # the capsule first: it reads the entry's own row only
+            cap = L.sph[t]
+            if _dist2_to_axis(px, py, pz, cap) < cap[CULL_R2] + grow:
+                p = L.cell_items[t]
+                j = skel_slot[L.prim_skel[p]]
+                if j < 0:
+                    continue
+                lo |= j < sl
+                hi |= j > sl
+                W.cand[n] = p
+                n += 1
+        if lo == 0 or hi == 0:  # rare in a crowd: a side only culled skeletons may hold
+            for t in range(t0, t1):
+                j = skel_slot[L.prim_skel[L.cell_items[t]]]
+                lo |= (j >= 0) & (j < sl)
+                hi |= j > sl
+    W.cstate[0], W.cstate[1], W.cstate[2], W.cstate[3] = n, c, lo, hi
+    W.cpt[0], W.cpt[1], W.cpt[2], W.cpt[3] = px, py, pz, pad
+    W.cstate[4] = _point_table(n, sl, s0, part_skel_group, L, skel_slot, W)
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _point_table(n, sl, s0, part_skel_group, L, skel_slot, W):
+    """Copy the candidates ``W.cand[:n]`` into ``W.pts`` column by column when every one is
+    a point primitive of a piecewise-polynomial kernel (kind 0) and their slots increase
+    (one primitive per skeleton), so that :func:`_point_sums` reads contiguous vectors and
+    finds the skeletons below and above slot ``sl`` as two runs (``W.cstate[5]`` splits
+    them). Returns 1 if so, else 0 (:func:`_general_sums` then reads the packed rows)."""
+    T = W.pts
+    last = -1
+    split = n
+    W.cstate[6] = 0
+    for t in range(n):
+        p = W.cand[t]
+        s = L.prim_skel[p]
+        j = skel_slot[s]
+        if L.prims[p, 0] != 0.0 or L.kern[s, 0] != 0.0 or j <= last:
+            return 0
+        if j >= sl and split == n:
+            split = t
+            W.cstate[6] = 1 if j == sl else 0
+        last = j
+        W.pgroup[t] = part_skel_group[s0 + j]
+        T[_PT_X, t], T[_PT_Y, t], T[_PT_Z, t] = L.prims[p, 1], L.prims[p, 2], L.prims[p, 3]
+        T[_PT_RAD, t] = L.prims[p, 10]
+        T[_PT_EPS, t] = L.eps[s]
+        for a in range(_PT_KERN, PTS_WIDTH):
+            T[a, t] = L.kern[s, _PT_COLS[a - _PT_KERN]]
+    W.cstate[5] = split
+    return 1
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _point_values(px, py, pz, T, n, out):
+    """Each point candidate's field value at P into ``out[:n]``: ``prim_sdf`` of a point and
+    :func:`flesh.field._kernel_sel` of kind 0 in the same operations (the same values), in
+    one loop without branches over contiguous columns (LLVM vectorises it)."""
+    X, Y, Z, RAD, EPS = T[_PT_X], T[_PT_Y], T[_PT_Z], T[_PT_RAD], T[_PT_EPS]
+    E, RR, K5, K6, K7, K8, K9, INV = (T[_PT_KERN], T[_PT_KERN + 1], T[_PT_KERN + 2],
+                                      T[_PT_KERN + 3], T[_PT_KERN + 4], T[_PT_KERN + 5],
+                                      T[_PT_KERN + 6], T[_PT_KERN + 7])
+    for t in range(n):
+        dx, dy, dz = px - X[t], py - Y[t], pz - Z[t]
+        r = math.sqrt(dx * dx + dy * dy + dz * dz) - RAD[t] + E[t] - EPS[t]
+        r = r if r > 0.0 else 0.0
+        s = (RR[t] - r) * INV[t]
+        s2 = s * s
+        v = K7[t] + K8[t] * r * r + K9[t] * r * r * r if r < E[t] else \
+            K5[t] * s2 * s + K6[t] * s2 * s2
+        out[t] = 0.0 if r >= RR[t] else v
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _run_max(v, t0, t1, m):
+    """max(m, v[t0:t1]) in four interleaved chains (a maximum is exact in any order)."""
+    m0 = m1 = m2 = m3 = m
+    t = t0
+    while t + 4 <= t1:
+        m0 = max(m0, v[t])
+        m1 = max(m1, v[t + 1])
+        m2 = max(m2, v[t + 2])
+        m3 = max(m3, v[t + 3])
+        t += 4
+    while t < t1:
+        m0 = max(m0, v[t])
+        t += 1
+    return max(max(m0, m1), max(m2, m3))
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _candidates_hold(px, py, pz, L, W):
+    """True if the gathered candidates serve P: same cell, within their pad of where they
+    were gathered (outside the grid every point has none)."""
+    c = W.cstate[1]
+    if c == -2 or point_cell(px, py, pz, L) != c:
+        return False
+    dx, dy, dz = px - W.cpt[0], py - W.cpt[1], pz - W.cpt[2]
+    return c < 0 or dx * dx + dy * dy + dz * dz <= W.cpt[3] * W.cpt[3]
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _general_sums(px, py, pz, sl, s0, part_skel_group, L, skel_slot, cand, n, gsum, lo_max,
+                  hi_max):
+    """:func:`_inside`'s pass over any candidates (packed rows): the group sums into
+    ``gsum``; returns (f_s, lo_max, hi_max) grown by this pass."""
     fs = 0.0
-    lo_max = -np.inf  # the largest contribution of a listed skeleton below sl, above sl
-    hi_max = -np.inf
-    prims, prim_skel, kern, eps, sph = L.prims, L.prim_skel, L.kern, L.eps, L.sph
+    prims, prim_skel, kern, eps = L.prims, L.prim_skel, L.kern, L.eps
     cur = -1
     cur_sd = 0.0
-    for t in range(t0, t1 + 1):
+    for t in range(n + 1):
         s = -1
-        j = -1
         p = 0
-        if t < t1:
-            p = L.cell_items[t]
+        if t < n:
+            p = cand[t]
             s = prim_skel[p]
-            j = skel_slot[s]
-            if j < 0:
-                continue
-            if j < sl:
-                lo_max = max(lo_max, 0.0)
-            elif j > sl:
-                hi_max = max(hi_max, 0.0)
-            if _culled(px, py, pz, sph[t]):
-                continue
         if s != cur and cur >= 0:  # the previous skeleton ends: min over its primitives
             row = kern[cur]
-            v = kernel_eval(row, cur_sd + row[2] - eps[cur])[0]
+            v = _kernel_sel(row, cur_sd + row[2] - eps[cur])[0]
             jc = skel_slot[cur]
             gsum[part_skel_group[s0 + jc]] += v
             if jc == sl:
@@ -431,10 +577,67 @@ def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L,
                 hi_max = max(hi_max, v)
         if s < 0:
             break
-        r = prim_sdf(prims[p], px, py, pz)[0]
-        if s != cur or r < cur_sd:
-            cur = s
-            cur_sd = r
+        prim = prims[p]
+        if prim[0] == 0.0:
+            r = _point_sdf_sel(prim, px, py, pz)[0]
+        elif prim[0] == 1.0:
+            r = _segment_sdf_sel(prim, px, py, pz)[0]
+        else:
+            r = _prim_sdf_call(prim, px, py, pz)[0]
+        take = s != cur or r < cur_sd
+        cur = s
+        cur_sd = r if take else cur_sd
+    return fs, lo_max, hi_max
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _point_sums(px, py, pz, sl, ng, n, W, gsum, lo_max, hi_max):
+    """:func:`_general_sums` over a table of point candidates (:func:`_point_table`): the
+    values first (:func:`_point_values`), the group sums in the same order, and the
+    territory's maxima over the runs below and above slot ``sl``."""
+    val = W.pval
+    _point_values(px, py, pz, W.pts, n, val)
+    if ng == 1:  # one group: the sum in a register, in the list's order
+        acc = 0.0
+        for t in range(n):
+            acc += val[t]
+        gsum[0] = acc
+    else:
+        for t in range(n):
+            gsum[W.pgroup[t]] += val[t]
+    k, own = W.cstate[5], W.cstate[6]  # val[:k] are below sl, val[k] is sl's own if listed
+    fs = val[k] if own else 0.0
+    return fs, _run_max(val, 0, k, lo_max), _run_max(val, k + own, n, hi_max)
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L, skel_slot, D,
+            W):
+    """The inside function ``min(f - c, f_s - max_j f_j)`` of a ray of skeleton slot ``sl``
+    (section 4.1): the part's deformed blended field against c, and the territory of the
+    undeformed individual contributions.
+
+    One pass over the ray's candidates (``W.cand``, :func:`_ray_candidates`, valid at P),
+    values only (no gradient is needed here): each skeleton's contribution (the minimum over
+    its primitives, contiguous in the list) goes into its group's sum, and into the largest
+    contribution of the others, kept apart for those below and above ``sl`` (the tie rule
+    subtracts ``_TIE`` from the first): ``fs - v - tie`` is monotone in v, so the territory
+    is the same minimum over every listed skeleton as a pass over stored values gives. A
+    listed skeleton of P's cell whose support misses P counts with 0 (``W.cstate[2:4]``); a
+    candidate whose support misses P adds an exact 0, so the sums are those of a walk over
+    the cell that skips culled primitives. Point candidates are read from their table
+    (:func:`_point_sums`), others from the packed rows (:func:`_general_sums`).
+    """
+    gsum, ggrad = W.gsum, W.ggrad
+    for a in range(ng):
+        gsum[a] = 0.0
+    # the largest contribution of a listed skeleton below sl, above sl
+    lo_max = 0.0 if W.cstate[2] != 0 else -np.inf
+    hi_max = 0.0 if W.cstate[3] != 0 else -np.inf
+    n = W.cstate[0]
+    if W.cstate[4] != 0:
+        fs, lo_max, hi_max = _point_sums(px, py, pz, sl, ng, n, W, gsum, lo_max, hi_max)
+    else:
+        fs, lo_max, hi_max = _general_sums(px, py, pz, sl, s0, part_skel_group, L, skel_slot,
+                                           W.cand, n, gsum, lo_max, hi_max)
     g = min(fs - lo_max - _TIE, fs - hi_max - 0.0)  # 0-valued j never decide
     if deformed:  # section 3: the deformed group sums (their gradients are not needed)
         for a in range(ng):
@@ -623,8 +826,9 @@ def _ray_world(r, R, frame_pos, frame_mat):
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
 def _march_ray(r, p, s0, ng, adj, P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm,
-               t_io, dt_io, W, L, D):
-    """The length of ray ``r`` of part ``p`` (:func:`march_all`), m."""
+               t_io, dt_io, W, L, D, share):
+    """The length of ray ``r`` of part ``p`` (:func:`march_all`), m; candidates gathered
+    here serve at least ``share`` (m) around their point (the next ray's start)."""
     s = R.skel[r]
     sl = W.skel_slot[s]
     ox, oy, oz, ux, uy, uz = _ray_world(r, R, frame_pos, frame_mat)
@@ -642,11 +846,17 @@ def _march_ray(r, p, s0, ng, adj, P, R, frame_pos, frame_mat, c, n_march, n_bise
     delta = min(2.0 * dt_io[r] + 0.5 * tol, 0.5 * h)
     q = W.search
     _search_start(q, warm, tp, delta, tlim)
+    # the candidates serve the evaluations within pad of where they were gathered: a warm
+    # bracket is 2 delta wide, a cold march steps h
+    pad = min(h, 4.0 * delta) if q[_Q_PHASE] == _PH_WARM_LO else h
+    pad = max(pad, share)
     while True:
         tn = q[_Q_TN]
         px, py, pz = ox + tn * ux, oy + tn * uy, oz + tn * uz
+        if not _candidates_hold(px, py, pz, L, W):
+            _ray_candidates(px, py, pz, sl, pad, s0, P.skel_group, L, W.skel_slot, W)
         g = _inside(px, py, pz, sl, s0, ng, adj, P.skel_group, P.gslot[p], P.has_def[p], c,
-                    L, W.skel_slot, D, W.gsum, W.ggrad)
+                    L, W.skel_slot, D, W)
         W.stats[0] += 1
         if o0 >= 0:
             g = min(g, ks * _owned(px, py, pz, o0, o1, p_lo, p_hi, L.prims))
@@ -670,7 +880,10 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
 
     No NRT (no allocation, no reference counting of the bundles' arrays): every buffer is
     preallocated by the caller, and ``W.skel_slot`` (all -1 on entry and on exit) is set to
-    the part's slots while its rays are marched, so one call covers every part.
+    the part's slots while its rays are marched, so one call covers every part. Rays are
+    marched in the parts' order (``P.rays``: each skeleton's as ``RaySet.visit`` chains
+    them; a ray's candidates are gathered wide enough, :func:`_share_pad`, for the next ray
+    of its skeleton to start from them) and their volumes summed in ray order afterwards.
 
     Per ray (section 4.1), the inside function ``g = min(f - c, f_s - max_j f_j, k_s own)``
     (blended field of the part, territory, Voronoi clipping :func:`_owned`) is searched for its
@@ -710,18 +923,39 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
         a0 = P.adj_ptr[p]
         ng = int(round(math.sqrt(P.adj_ptr[p + 1] - a0)))
         adj = P.adj_flat[a0:a0 + ng * ng]
-        for k in range(P.rays_ptr[p], P.rays_ptr[p + 1]):
+        k1 = P.rays_ptr[p + 1]
+        for k in range(P.rays_ptr[p], k1):
             r = P.rays[k]
+            if k == P.rays_ptr[p] or R.skel[P.rays[k - 1]] != R.skel[r]:
+                W.cstate[1] = -2  # a new skeleton: its slot decides the candidates' flags
+            share = 0.0
+            if k + 1 < k1 and R.skel[P.rays[k + 1]] == R.skel[r]:
+                share = _share_pad(r, P.rays[k + 1], R, frame_pos, frame_mat, t_io, dt_io)
             t = _march_ray(r, p, s0, ng, adj, P, R, frame_pos, frame_mat, c, n_march,
-                           n_bisect, warm, t_io, dt_io, W, L, D)
+                           n_bisect, warm, t_io, dt_io, W, L, D, share)
             # a length without history (0) or a cold march tells nothing about the motion
             dt_io[r] = abs(t - t_io[r]) if t_io[r] > 0.0 else 0.0
             t_io[r] = t
-            pw = R.power[r]
-            vol_out[R.skel[r]] += R.weight[r] * (t if pw == 1 else (t * t if pw == 2 else
-                                                                    t * t * t))
         for j in range(s1 - s0):
             W.skel_slot[P.skels[s0 + j]] = -1
+    for r in range(R.skel.shape[0]):  # in ray order, whatever order they were marched in
+        t = t_io[r]
+        pw = R.power[r]
+        vol_out[R.skel[r]] += R.weight[r] * (t if pw == 1 else (t * t if pw == 2 else t * t * t))
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _share_pad(r, rn, R, frame_pos, frame_mat, t_io, dt_io):
+    """How far ray ``r``'s candidates should reach so that the next ray ``rn`` (of the same
+    skeleton, marched next) can start from them: the distance between their last lengths'
+    end points and their brackets (m); 0 when they are far apart (a list that wide would
+    cost more at every evaluation than a second gather)."""
+    ox, oy, oz, ux, uy, uz = _ray_world(r, R, frame_pos, frame_mat)
+    nx, ny, nz, vx, vy, vz = _ray_world(rn, R, frame_pos, frame_mat)
+    a, b = t_io[r], t_io[rn]
+    dx, dy, dz = nx + b * vx - ox - a * ux, ny + b * vy - oy - a * uy, nz + b * vz - oz - a * uz
+    d = math.sqrt(dx * dx + dy * dy + dz * dz) + 4.0 * (dt_io[r] + dt_io[rn])
+    return d if d < _SHARE_MAX * a else 0.0
 
 
 # --------------------------------------------------------------------------------------
@@ -775,7 +1009,7 @@ class LocalVolumes:
                 for i, g in enumerate(p.groups):
                     gslot[layer.graph.groups[g]] = i
                 sk_group = np.ascontiguousarray(gslot[p.skeletons])
-                idx = np.concatenate([np.arange(self.rays.start[s], self.rays.start[s + 1])
+                idx = np.concatenate([self.rays.visit[self.rays.start[s]:self.rays.start[s + 1]]
                                       for s in p.skeletons]).astype(np.int64)
                 data.append((p, sk_group, np.ascontiguousarray(p.closed_adjacency), idx))
             ptr = lambda sizes: np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
@@ -787,8 +1021,12 @@ class LocalVolumes:
                 ptr([d[2].size for d in data]), cat([d[2].ravel() for d in data], np.float64),
             )
             ng = max(len(d[0].groups) for d in data)
+            npr = max(len(layer.prims), 1)
             self._work = MarchWork(np.zeros(ng), np.zeros((ng, 3)), self._slot, self.stats,
-                                   np.zeros(SEARCH_WIDTH))
+                                   np.zeros(SEARCH_WIDTH),
+                                   np.zeros(npr, dtype=np.int64), np.zeros(7, dtype=np.int64),
+                                   np.zeros(5), np.zeros((PTS_WIDTH, npr)),
+                                   np.zeros(npr, dtype=np.int64), np.zeros(npr))
             self._part_gslot = np.full((len(data), layer.graph.n_groups), -1, dtype=np.int64)
             for i, d in enumerate(data):
                 self._part_gslot[i, d[0].groups] = np.arange(len(d[0].groups))
@@ -823,6 +1061,8 @@ class LocalVolumes:
         fp = np.ascontiguousarray(layer.frame_pos, dtype=float)
         fm = np.ascontiguousarray(layer.frame_mat, dtype=float)
         self._slot.fill(-1)
+        sph = layer.arrays.sph
+        self._work.cpt[4] = math.sqrt(sph[:, CULL_R2].max()) if len(sph) else 0.0
         parts = RayParts(*self._parts_csr, self._part_gslot, has_def)
         march_all(parts, self._ray_arrays, fp, fm, float(layer.c), self.n_march, self.n_bisect,
                   self.warm, self.t, self.dt, vol, self._work, layer.arrays, layer.deform)
