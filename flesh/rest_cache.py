@@ -9,12 +9,14 @@ rest and on flesh's code. It is stored, like Numba's compiled kernels, beside th
 by a SHA-256 over everything the build reads:
 
 * the layer at rest: world primitives, kernels, translations eps, isovalue, the blending
-  graph (groups, adjacency), the part, any installed contact deformations;
+  graph (groups, adjacency), the part;
 * the build's settings (resolution, refinement tolerance);
 * the code: the source of every module of the package, and the NumPy and scikit-image
   versions (marching cubes).
 
-A changed scene or a changed line of flesh misses the cache and rebuilds. A file that does
+A changed scene or a changed line of flesh misses the cache and rebuilds. A layer with
+contact deformations installed (section 3: their partners are other layers and obstacles,
+not in the key) is built without the cache. A file that does
 not load (truncated, another format) is rebuilt and replaced; a cache directory that cannot
 be written leaves the run uncached, never failed.
 
@@ -43,7 +45,7 @@ CACHE_ENV = "FLESH_CACHE_DIR"
 """Environment variable naming the cache directory (an empty value disables the cache)."""
 
 _FORMAT = 1  # bump when what is stored changes
-KEEP = 64  # entries kept: the oldest beyond these go when one is added (code edits add keys)
+KEEP = 64  # entries kept: the earliest written beyond these go when one is added (edits add keys)
 _PACKAGE = Path(__file__).resolve().parent
 
 
@@ -80,7 +82,7 @@ def rest_key(layer: Layer, part: int, resolution: int, refine: float) -> str:
     p = layer.parts[part]
     g = layer.graph
     for a in (layer.prims, layer.prim_skel, layer.kern, layer.eps, layer.skel_group,
-              g.adjacency, p.groups, p.skeletons, layer.deform.rows, layer.deform.pslot):
+              g.adjacency, p.groups, p.skeletons):
         a = np.ascontiguousarray(a)
         h.update(f"{a.dtype.str}{a.shape}".encode())
         h.update(a.tobytes())
@@ -138,7 +140,7 @@ def cached_rest_mesh(layer: Layer, part: int, resolution: int, refine: float,
         What ``build`` returns (loaded arrays are equal to it bit for bit).
     """
     root = cache_dir()
-    if root is None:
+    if root is None or layer.deform.rows.shape[0]:  # deformed: partners outside the key
         return build()
     path = root / f"{rest_key(layer, part, resolution, refine)}.npz"
     if path.is_file():

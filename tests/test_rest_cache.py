@@ -109,3 +109,19 @@ def test_the_cache_lives_beside_the_package_or_in_the_users_cache(monkeypatch, t
     assert rest_cache.cache_dir() == Path.home() / "meshes"
     monkeypatch.setenv(rest_cache.CACHE_ENV, "")
     assert rest_cache.cache_dir() is None
+
+
+def test_a_deformed_layer_is_built_without_the_cache(monkeypatch, tmp_path):
+    """Contact deformations name obstacles and other layers the key does not hold: with one
+    installed the mesh is built afresh (the deformed build, not a cached undeformed one) and
+    nothing is stored."""
+    from test_polygonize import _rigid_partner_deformation
+
+    monkeypatch.setenv(rest_cache.CACHE_ENV, str(tmp_path))
+    layer = _hand_on_hip()
+    layer.set_deformations(_rigid_partner_deformation(layer, 0, [0.0, 0.0, 0.3], 0.08))
+    built = []
+    mesh = (np.zeros((3, 3)), np.zeros((1, 3), dtype=np.int64))
+    assert rest_cache.cached_rest_mesh(layer, 0, RES, 0.015,
+                                       lambda: built.append(1) or mesh) is mesh
+    assert built and not list(tmp_path.glob("*.npz"))
