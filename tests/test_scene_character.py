@@ -318,6 +318,11 @@ def test_tracked_skin_midpoints_within_the_issue_bound(run):
     the union of the two sheets, fields cut by the bound group's partners, or a sheet chosen
     per vertex by the groups the sheets differ by leave the seams at 4.1-26 % (README,
     "Tracked skins and their triangles").
+    Session 7 (every 10th frame): the run's worst, 9.84 % at 2.33 s, is inside the right
+    arm's sheet (forearm edges at the bent elbow, 2.41x); the shoulders' seam with the arm
+    8.47 % at 1.17 s. 160 or 192 cells with a stronger relaxation: 6.57 % and 7.08 %, then on
+    the shoulders' seams. A crease-free shoulders' sheet (weights harmonic between its
+    seams): 5.07 % already at rest at the armpits.
     """
     _, mid = _worst(run)
     assert mid <= MAX_MIDPOINT_DEVIATION
