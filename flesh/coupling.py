@@ -429,6 +429,10 @@ def read_obstacles(model, data, desc: ObstacleGeoms, cache: list | None = None) 
     """
     from flesh.obstacles import Obstacle
 
+    if not len(desc.geom_id):  # a scene without obstacles: nothing to read every step
+        if cache is not None:
+            cache.clear()
+        return [] if cache is None else cache
     vel = body_velocities(model, data, desc.body)
     fresh = cache is None or len(cache) != len(desc.geom_id)
     out = [] if fresh else cache
