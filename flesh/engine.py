@@ -171,6 +171,9 @@ class Engine:
         self.channels = coupling.resolve_channels(self.model, tracks, scene.name)
         self.free_tracks = tracks
         self.anchors = coupling.resolve_anchors(self.model, scene.flesh_points)
+        # the viseme shapes checked and stacked once, blended at every step (_apply_positions)
+        self._viseme_basis = None if scene.visemes is None or not scene.viseme_shapes else \
+            scene.visemes.shape_basis(scene.viseme_shapes)
 
         # contact: the layer's groups against each other and against obstacle geoms
         self.obstacle_desc = coupling.describe_obstacles(self.model, scene.obstacle_geoms)
@@ -704,9 +707,8 @@ class Engine:
     def _apply_positions(self, t: float) -> None:
         """Mocap targets (tracks, visemes) at time t and the anchors' springs on them."""
         scene = self.scene
-        offset = None
-        if scene.visemes is not None and scene.viseme_shapes:
-            offset = scene.visemes.offsets(t, scene.viseme_shapes)
+        offset = None if self._viseme_basis is None else \
+            scene.visemes.blend(t, self._viseme_basis)
         coupling.apply_mocap(self.data, self.channels, t, self.mocap_rest, offset,
                              scene.control_mocap_id)
         if self.anchors.mocap_id.size:

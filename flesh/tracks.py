@@ -606,6 +606,16 @@ class VisemeTrack:
             SpecError: Unknown viseme name (lists the valid set), shapes of unequal or
                 wrong shape, no shapes.
         """
+        return self.blend(t, self.shape_basis(shapes))
+
+    @staticmethod
+    def shape_basis(shapes: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """The viseme shapes checked and stacked once for :meth:`blend` (a loop blending
+        them every physics step): ((V,) int64 viseme indices, (V, P, 3) offsets, m).
+
+        Raises:
+            SpecError: as :meth:`offsets`.
+        """
         if not shapes:
             raise SpecError("offsets needs at least one viseme shape, got none")
         idx, arrs = [], []
@@ -616,8 +626,16 @@ class VisemeTrack:
                 want = arrs[0].shape if arrs else "(P, 3)"
                 raise SpecError(f"viseme shape {name!r} must have shape {want}, got {a.shape}")
             arrs.append(a)
+        return np.array(idx, dtype=np.int64), np.stack(arrs)
+
+    def blend(self, t: float | np.ndarray, basis: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        """:meth:`offsets` over shapes already checked and stacked (:meth:`shape_basis`):
+        (P, 3) for a scalar t, (T, P, 3) for an array."""
+        idx, arr = basis
         w = self.weights(t)[..., idx]  # (..., V)
-        return np.tensordot(w, np.stack(arrs), axes=([-1], [0]))
+        # np.tensordot's own reshapes and 2-D dot (the same sum, without its axis checks)
+        out = np.dot(w.reshape(-1, len(idx)), arr.reshape(len(idx), -1))
+        return out.reshape(w.shape[:-1] + arr.shape[1:])
 
 
 # ====================================================================== motion clips
