@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 
 from flesh.coupling import GEOM_TYPE_NAMES
+from flesh.vec import rotate
 
 __all__ = ["BodyTree", "Geom", "Link", "body_tree", "model_name", "relative_poses"]
 
@@ -192,13 +193,6 @@ def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
                      w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], axis=1)
 
 
-def _quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Rotate (N, 3) vectors by (N, 4) wxyz unit quaternions."""
-    w, u = q[:, :1], q[:, 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
 def relative_poses(xpos: np.ndarray, xquat: np.ndarray, parent: np.ndarray, bodies: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Poses of ``bodies`` in their parents' frames from world poses.
@@ -213,7 +207,7 @@ def relative_poses(xpos: np.ndarray, xquat: np.ndarray, parent: np.ndarray, bodi
     """
     p = parent[bodies]
     qp_inv = xquat[p] * np.array([1.0, -1.0, -1.0, -1.0])
-    pos = _quat_rotate(qp_inv, xpos[bodies] - xpos[p])
+    pos = rotate(qp_inv, xpos[bodies] - xpos[p])
     quat = _quat_mul(qp_inv, xquat[bodies])
     return pos, quat / np.linalg.norm(quat, axis=1, keepdims=True)
 
@@ -230,5 +224,5 @@ def world_poses(tree: BodyTree, pos_rel: np.ndarray, quat_rel: np.ndarray) -> tu
     for b in range(1, n):
         p = tree.parent[b]
         xquat[b] = _quat_mul(xquat[p:p + 1], quat_rel[b:b + 1])[0]
-        xpos[b] = xpos[p] + _quat_rotate(xquat[p:p + 1], pos_rel[b:b + 1])[0]
+        xpos[b] = xpos[p] + rotate(xquat[p:p + 1], pos_rel[b:b + 1])[0]
     return xpos, xquat

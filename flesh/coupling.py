@@ -24,6 +24,7 @@ import numpy as np
 
 from flesh.errors import SceneError, SpecError
 from flesh.fleshpoints import FleshPoint
+from flesh.vec import cross, rotate
 
 __all__ = [
     "AnchorIndex",
@@ -237,13 +238,6 @@ def resolve_anchors(model, points: Sequence[FleshPoint]) -> AnchorIndex:
     )
 
 
-def _quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Rotates (N, 3) vectors v by (N, 4) unit quaternions q (wxyz)."""
-    w, u = q[:, :1], q[:, 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
 def write_anchors(model, data, index: AnchorIndex, anchor_vel: np.ndarray | None = None) -> None:
     """Moves the spring rest positions of mocap-anchored flesh points onto their anchors.
 
@@ -275,7 +269,7 @@ def write_anchor_springs(model, data, index: AnchorIndex) -> None:
     if np.any(index.pos_local != 0.0):
         quat = data.mocap_quat[index.mocap_id]
         quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
-        pos = pos + _quat_rotate(quat, index.pos_local)
+        pos = pos + rotate(quat, index.pos_local)
     model.qpos_spring[index.qpos_adr] = pos
 
 
@@ -439,7 +433,7 @@ def read_obstacles(model, data, desc: ObstacleGeoms, cache: list | None = None) 
     xpos = data.geom_xpos[desc.geom_id]  # copies (fancy indexing), one per step for all
     xmat = data.geom_xmat[desc.geom_id].reshape(-1, 3, 3)
     ang = vel[:, 3:6].copy()
-    lin_all = vel[:, 0:3] + np.cross(ang, xpos - vel[:, 6:9])  # at each geom's centre
+    lin_all = vel[:, 0:3] + cross(ang, xpos - vel[:, 6:9])  # at each geom's centre
     for i, g in enumerate(desc.geom_id):
         pos, mat, lin, w = xpos[i], xmat[i], lin_all[i], ang[i]
         if fresh:

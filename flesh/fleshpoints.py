@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flesh.errors import SceneError, SpecError
+from flesh.vec import rotate
 
 __all__ = [
     "AXES",
@@ -214,11 +215,6 @@ def flesh_point_element(
     return body, rec
 
 
-def _quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    q = q / np.linalg.norm(q)
-    w, u = q[0], q[1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
 
 
 def _parse_vec(text: str | None, n: int, default: list[float], what: str) -> np.ndarray:
@@ -296,7 +292,7 @@ def add_flesh_points(
                 raise SceneError(f"flesh point {name!r}: mocap parent {parent!r} is oriented "
                                  f"by {orient[0]!r}; use quat, or pos = 0")
             q = _parse_vec(el.get("quat"), 4, [1, 0, 0, 0], f"body {parent!r} quat")
-            kw["mocap_anchor"] = bpos + _quat_rotate(q, pos)
+            kw["mocap_anchor"] = bpos + rotate(q / np.linalg.norm(q), pos)
         kw["parent"] = parent
         kw["pos"] = pos
         try:

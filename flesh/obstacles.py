@@ -53,6 +53,7 @@ from flesh.layout import (
     empty_obstacles,
 )
 from flesh.skeletons import closest_point_on_triangle
+from flesh.vec import cross
 
 TYPES = ("plane", "sphere", "capsule", "ellipsoid", "box", "cylinder", "mesh", "hfield")
 _TINY = 1e-12  # m: below this a distance has no direction
@@ -157,7 +158,7 @@ class Obstacle:
     # -- geometry ------------------------------------------------------------------------
     def velocity_at(self, points: np.ndarray) -> np.ndarray:
         """(M, 3) rigid-body velocity of the obstacle at world points (M, 3), m/s."""
-        return self.vel + np.cross(self.angvel, points - self.pos)
+        return self.vel + cross(self.angvel, points - self.pos)
 
     def aabb(self) -> tuple[np.ndarray, np.ndarray]:
         """Conservative world AABB (lo, hi) of the solid, m (planes: infinite but along an

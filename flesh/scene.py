@@ -79,6 +79,7 @@ from flesh.spec import (
     show,
 )
 from flesh.tracks import MotionClip, Track, VisemeTrack, load_track_file, track_file_kind
+from flesh.vec import rotate
 
 __all__ = ["Scene", "bundled_scenes", "coat_description", "load_scene", "scene_files",
            "with_track_files"]
@@ -282,11 +283,7 @@ def _lookup(model, obj, what: str, name: str, label: str, key: str) -> int:
 
 def _rotate(q, v) -> np.ndarray:
     q = np.asarray(q, dtype=float)
-    q = q / np.linalg.norm(q)
-    w, u = q[0], q[1:]
-    v = np.asarray(v, dtype=float)
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    return rotate(q / np.linalg.norm(q), np.asarray(v, dtype=float))
 
 
 def shape_skeleton(gtype: int, size, pos, quat):
