@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-KINDS = ("qpos", "qvel", "eps", "frames", "wrench")
+KINDS = ("qpos", "qvel", "eps", "frames", "wrench", "obstacle")
 
 
 def handles_sigterm(pid: int) -> bool:
@@ -32,13 +32,16 @@ def handles_sigterm(pid: int) -> bool:
 def inject(kind: str, value: float, step: int):
     """While active, every Simulation writes ``value`` into ``kind`` at physics step ``step``
     (1-based): MuJoCo's qpos/qvel before the step, the layer's eps (bypassing ``set_eps``),
-    the frames read from MuJoCo, or the wrenches written to ``xfrc_applied``."""
+    the frames read from MuJoCo, the wrenches written to ``xfrc_applied``, or the first
+    obstacle read from MuJoCo (its angular velocity for NaN and inf, its position for a
+    finite value: velocities have no bound)."""
     from flesh import coupling, sim
 
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     orig_step, orig_frames, orig_wrench = (sim.Simulation._step, coupling.read_frames,
                                            sim.Simulation._wrenches)
+    orig_obstacles = coupling.read_obstacles
     state = {"now": False}
 
     def _step(self):
@@ -62,13 +65,23 @@ def inject(kind: str, value: float, step: int):
             w[self.owned_bodies] = value
         return w
 
+    def read_obstacles(*args):
+        out = orig_obstacles(*args)
+        if state["now"] and kind == "obstacle" and out:
+            ob = out[0]  # the engine's cache: the next step reads fresh poses into it
+            if np.isfinite(value):
+                ob.pos = np.full(3, value)
+            else:
+                ob.angvel = np.full(3, value)
+        return out
+
     sim.Simulation._step, coupling.read_frames = _step, read_frames
-    sim.Simulation._wrenches = _wrenches
+    sim.Simulation._wrenches, coupling.read_obstacles = _wrenches, read_obstacles
     try:
         yield
     finally:
         sim.Simulation._step, coupling.read_frames = orig_step, orig_frames
-        sim.Simulation._wrenches = orig_wrench
+        sim.Simulation._wrenches, coupling.read_obstacles = orig_wrench, orig_obstacles
 
 
 if __name__ == "__main__":

@@ -32,6 +32,8 @@ WORDS = {  # what the error line must name, per injected quantity (NaN/inf; 1e30
     "eps": ("eps of skeleton 'flesh_ball'", "eps of skeleton 'flesh_ball'"),
     "frames": ("frame of body 'ball'", "frame of body 'ball'"),
     "wrench": ("xfrc_applied[1] of body 'ball'", "mjWARN_BADQACC"),
+    "obstacle": ("obstacle 'floor' at [0.0, 0.0, 0.0] m has an invalid pose or velocity",
+                 "obstacle 'floor' at [1e+300, 1e+300, 1e+300] m has an invalid pose"),
 }
 
 
