@@ -495,7 +495,12 @@ def _run(args, interrupt) -> int:
             interrupt.exit_now = None
         recorder.close()
         raise
-    return finish()
+    code = finish()
+    if interrupt is not None and interrupt.leave_process:
+        # the command itself, everything written and closed: the interpreter's teardown
+        # (Rerun's, Numba's and MuJoCo's finalisers) took 0.3-0.5 s of a 2 s run
+        _leave(code)
+    return code
 
 
 def _write_summary(args, summary) -> None:
@@ -528,8 +533,11 @@ def _leave(code: int) -> None:
     """End the process now with ``code``: the outputs are written and closed; flush what the
     terminal and the log handlers still hold, skip the interpreter's teardown."""
     logging.shutdown()
-    sys.stdout.flush()
-    sys.stderr.flush()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe or stream: nothing more to say there
+            pass
     os._exit(code)
 
 

@@ -40,6 +40,31 @@ def test_run_with_no_argument_writes_flesh_rrd(tmp_path):
     assert "real-time factor" in res.stdout
 
 
+def test_the_command_skips_the_teardown_after_writing_everything(tmp_path):
+    # `flesh run` as the command (main() reading sys.argv) leaves with os._exit once the
+    # recording, the summary and the table are written: an atexit handler never runs, yet the
+    # file holds every frame of the plots and body transforms (buffered until
+    # Recorder.close) and stdout the summary table
+    code = ("import atexit, sys; atexit.register(lambda: print('TEARDOWN', flush=True)); "
+            "from flesh.cli import main; sys.exit(main())")
+    env = dict(os.environ, NUMBA_NUM_THREADS="1", MUJOCO_GL="egl")
+    res = subprocess.run([sys.executable, "-c", code, "run", "ball", "--frames", "4", "--out",
+                          "b.rrd", "--summary", "b.json"], cwd=tmp_path, capture_output=True,
+                         text=True, env=env, timeout=600)
+    assert res.returncode == 0, res.stderr
+    assert "TEARDOWN" not in res.stdout
+    assert "real-time factor" in res.stdout and "b.rrd" in res.stdout
+    assert json.loads((tmp_path / "b.json").read_text())["frames"] == 4
+    got = read_rrd(tmp_path / "b.rrd")
+    for key in ("plots/energy/kinetic", "plots/volume/total", "ball/tf", "world/skin/ball"):
+        assert got[key] == set(range(4)), key
+    # in-process (main(argv)) the caller's interpreter goes on
+    probe = subprocess.run([sys.executable, "-c", code.replace("main()", "main(sys.argv[1:])"),
+                            "run", "ball", "--frames", "1", "--out", "c.rrd"], cwd=tmp_path,
+                           capture_output=True, text=True, env=env, timeout=600)
+    assert probe.returncode == 0 and "TEARDOWN" in probe.stdout, probe.stderr
+
+
 def test_run_auto_coats_an_unmodified_humanoid(tmp_path):
     shutil.copytree(DATA, tmp_path / "data")
     res = flesh("run", "data/dm_humanoid.xml", "--frames", "5", "--out", "h.rrd",
