@@ -10,6 +10,9 @@ Rows ``{"name", "flesh_ms", "baseline_ms", "value", "target", "ok"}``:
   of the same points through the undeformed single-skeleton loop (``skeleton_fields``);
 * the fusion scene (volume control at the physics rate): frames/s (target >= 30);
 * the auto-coated dm_control humanoid of tests/data: real-time factor (target >= 1);
+* the warm start, ``flesh run character --frames 1`` in a subprocess (Numba's and the rest
+  mesh's caches filled by a first run off the clock): median wall seconds of 5 runs, and
+  their median CPU seconds (target about 1.7 s, issue 8 item 4);
 * the cold first run, ``flesh run --frames 1`` in a subprocess with an empty Numba cache
   (``NUMBA_CACHE_DIR``): wall seconds, compilation included (target <= 30 s).
 """
@@ -106,6 +109,29 @@ def bench_humanoid(duration=1.0):
                  value=rtf, target=">= 1 (real-time factor)", ok=rtf >= 1.0)]
 
 
+def bench_warm_start(scene="character", runs=5):
+    """Wall and CPU seconds of a whole warm ``flesh run SCENE --frames 1`` (interpreter start
+    and exit included), medians of ``runs`` runs after one that fills the caches."""
+    import resource
+
+    walls, cpus = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        argv = [sys.executable, "-m", "flesh", "run", scene, "--frames", "1", "--out",
+                str(Path(tmp) / "warm.rrd")]
+        for k in range(runs + 1):
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t = time.perf_counter()
+            subprocess.run(argv, cwd=tmp, check=True, capture_output=True)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            if k:
+                walls.append(time.perf_counter() - t)
+                cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    s = float(np.median(walls))
+    return [dict(name=f"start: warm flesh run {scene} --frames 1 (s)", flesh_ms=s * 1e3,
+                 baseline_ms=None, value=s, cpu_s=float(np.median(cpus)),
+                 target="about 1.7 s", ok=s <= 1.7)]
+
+
 def bench_cold_start():
     """Wall seconds of a first run, and the CPU seconds it used (user + system, which a
     job on the other core does not inflate as much: the wall time counts waiting too)."""
@@ -129,7 +155,7 @@ def bench_cold_start():
 def bench_targets() -> list[dict]:
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     return [*bench_field_character(), *bench_run_default(), *bench_fusion(),
-            *bench_humanoid(), *bench_cold_start()]
+            *bench_humanoid(), *bench_warm_start(), *bench_cold_start()]
 
 
 if __name__ == "__main__":
