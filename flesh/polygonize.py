@@ -196,21 +196,26 @@ def _support_spheres(layer: Layer, prim_ids: np.ndarray):
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def _block_interval(px, py, pz, rho, cand, ncand, prims, prim_skel, kern, eps, slot, adj,
-                    slo, shi):
-    """Range [lower, upper] of a part's field over the ball (centre P, radius rho).
+def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, kern, eps,
+                    slot, adj, slo, shi):
+    """Range [lower, upper] of a part's field over a box (centre P, half-extents hx, hy, hz),
+    inside the ball of radius rho about P.
 
-    Each skeleton's distance is 1-Lipschitz and F decreasing, so over the ball its field lies
-    in ``[F(d + rho), F(d - rho)]`` (arguments translated by e - eps); the group sums add
-    these, and the blended max of section 5.1 is monotone in every sum. ``cand[:ncand]``
-    lists (in increasing order) every primitive of the part whose support meets the ball.
+    Each primitive's distance over the box lies in ``[sd - rho, sd + rho]`` (sd at P: it is
+    1-Lipschitz); a point primitive's exactly in ``[|A - box| - r, |A - far corner| - r]``,
+    narrower (up to sqrt(3) along an axis). A skeleton's distance is the minimum over its
+    primitives, so it lies in ``[min lo, min hi]``; F is decreasing, so its field lies in
+    ``[F(dhi), F(dlo)]`` (arguments translated by e - eps); the group sums add these, and the
+    blended max of section 5.1 is monotone in every sum. ``cand[:ncand]`` lists (in
+    increasing order) every primitive of the part whose support meets the ball.
     """
     G = slo.shape[0]
     for b in range(G):
         slo[b] = 0.0
         shi[b] = 0.0
     cur = -1
-    cur_sd = 0.0
+    cur_lo = 0.0
+    cur_hi = 0.0
     for t in range(ncand + 1):
         s = -1
         p = 0
@@ -219,18 +224,34 @@ def _block_interval(px, py, pz, rho, cand, ncand, prims, prim_skel, kern, eps, s
             s = prim_skel[p]
         if s != cur and cur >= 0:
             row = kern[cur]
-            a = cur_sd + row[2] - eps[cur]
-            vlo, _ = kernel_eval(row, a + rho)
-            vhi, _ = kernel_eval(row, a - rho)
+            a = row[2] - eps[cur]
+            vlo, _ = kernel_eval(row, cur_hi + a)
+            vhi, _ = kernel_eval(row, cur_lo + a)
             g = slot[cur]
             slo[g] += vlo
             shi[g] += vhi
         if s < 0:
             break
-        r = prim_sdf(prims[p], px, py, pz)
-        if s != cur or r[0] < cur_sd:
+        prim = prims[p]
+        if prim[0] == 0.0:  # a point: nearest and farthest points of the box
+            ex = abs(prim[1] - px)
+            ey = abs(prim[2] - py)
+            ez = abs(prim[3] - pz)
+            nx, ny, nz = max(ex - hx, 0.0), max(ey - hy, 0.0), max(ez - hz, 0.0)
+            dlo = math.sqrt(nx * nx + ny * ny + nz * nz) * (1.0 - 1e-12) - prim[10]
+            dhi = math.sqrt((ex + hx) ** 2 + (ey + hy) ** 2 + (ez + hz) ** 2) * (1.0 + 1e-12) \
+                - prim[10]
+        else:
+            r = prim_sdf(prim, px, py, pz)
+            dlo = r[0] - rho
+            dhi = r[0] + rho
+        if s != cur:
             cur = s
-            cur_sd = r[0]
+            cur_lo = dlo
+            cur_hi = dhi
+        else:
+            cur_lo = min(cur_lo, dlo)
+            cur_hi = min(cur_hi, dhi)
     if G == 1:
         return slo[0], shi[0]
     lower = -math.inf
@@ -266,8 +287,13 @@ def _test_box(lo0, lo1, lo2, hi0, hi1, hi2, cq_in, n_in, cq_out, cand, part_prim
         if lo0 <= boxes[b, 3] and hi0 >= boxes[b, 0] and lo1 <= boxes[b, 4] \
                 and hi1 >= boxes[b, 1] and lo2 <= boxes[b, 5] and hi2 >= boxes[b, 2]:
             return 2, n
-    lower, upper = _block_interval(px, py, pz, rho, cand, n, prims, prim_skel, kern, eps,
-                                   slot, adj, slo, shi)
+    # half-extents grown like rho: the grid's points (origin + i h) may round past the box's
+    # corners (origin + i (sub h)) by an ulp
+    hx = 0.5 * (hi0 - lo0) + 1e-12 * (abs(px) + hi0 - lo0)
+    hy = 0.5 * (hi1 - lo1) + 1e-12 * (abs(py) + hi1 - lo1)
+    hz = 0.5 * (hi2 - lo2) + 1e-12 * (abs(pz) + hi2 - lo2)
+    lower, upper = _block_interval(px, py, pz, rho, hx, hy, hz, cand, n, prims, prim_skel,
+                                   kern, eps, slot, adj, slo, shi)
     if upper < c - margin:
         return -1, n
     if lower > c + margin:
@@ -343,54 +369,49 @@ def _classify_blocks(origin, h, sub, nsub, levels, part_prims, sc, sr, prims, pr
                                 top += 1
 
 
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _band_fill(side, sub, c, vol, mask):
-    """Fill a classified grid's volume with ``float32(side * c)`` per sub-block (the sign is
-    all a skipped cell needs) and ``-c`` on the padding planes; set the marching-cubes mask
-    of active cells at their max corner (skimage 0.26's convention).
+@nb.njit(cache=True, error_model="numpy")
+def _band_grid(side, sub, c, origin, h, vol, mask):
+    """The volume, mask and query points of a classified grid, in two passes.
+
+    ``vol`` gets ``float32(side * c)`` at every point of a sub-block (the sign is all a
+    skipped cell needs) and ``-c`` on the padding planes; ``mask`` marks the active cells at
+    their max corner (skimage 0.26's convention); every corner of an active sub-block
+    (``side == 0``) is listed once, in sub-block order, and left NaN in ``vol`` until
+    :func:`_band_scatter` writes its value.
 
     Args:
         side: (a, b, d) int8 classification of sub-blocks of ``sub^3`` cells (0 active, -1
             outside, +1 inside).
-        sub: cells per sub-block edge; c: isovalue.
+        sub: cells per sub-block edge; c: isovalue; origin: (3,) m; h: cell edge, m.
         vol: (a sub + 1, b sub + 1, d sub + 1) float32 out; mask: same shape bool, zeroed.
+
+    Returns:
+        (M, 3) int64 grid indices and (M, 3) float64 world points ``origin + i h`` (m).
     """
     na, nb_, nd = side.shape
     n0, n1, n2 = vol.shape
     out = np.float32(-c)
-    for j in range(n1):
-        for k in range(n2):
-            vol[n0 - 1, j, k] = out
-    for i in range(n0):
-        for k in range(n2):
-            vol[i, n1 - 1, k] = out
-        for j in range(n1):
-            vol[i, j, n2 - 1] = out
-    for bi in range(na):
-        for bj in range(nb_):
-            for bk in range(nd):
-                s = side[bi, bj, bk]
-                fill = np.float32(c * s)
-                for i in range(bi * sub, bi * sub + sub):
-                    for j in range(bj * sub, bj * sub + sub):
-                        for k in range(bk * sub, bk * sub + sub):
-                            vol[i, j, k] = fill
-                            if s == 0:
-                                mask[i + 1, j + 1, k + 1] = True
-
-
-@nb.njit(cache=True, error_model="numpy")
-def _band_points(side, sub, mark):
-    """The grid indices (M, 3) int64 of every corner of the active sub-blocks (``side == 0``),
-    once each (``mark``: the grid's shape, bool, zeroed; set where a corner was taken)."""
-    na, nb_, nd = side.shape
     n_active = 0
+    for i in range(n0):
+        bi = i // sub
+        for j in range(n1):
+            bj = j // sub
+            if i == n0 - 1 or j == n1 - 1:
+                for k in range(n2):
+                    vol[i, j, k] = out
+                continue
+            for k in range(n2 - 1):
+                s = side[bi, bj, k // sub]
+                vol[i, j, k] = np.float32(c * s)
+                if s == 0:
+                    mask[i + 1, j + 1, k + 1] = True
+            vol[i, j, n2 - 1] = out
     for bi in range(na):
         for bj in range(nb_):
             for bk in range(nd):
                 if side[bi, bj, bk] == 0:
                     n_active += 1
-    out = np.empty((n_active * (sub + 1) ** 3, 3), dtype=np.int64)
+    idx = np.empty((n_active * (sub + 1) ** 3, 3), dtype=np.int64)
     M = 0
     for bi in range(na):
         for bj in range(nb_):
@@ -400,13 +421,24 @@ def _band_points(side, sub, mark):
                 for i in range(bi * sub, bi * sub + sub + 1):
                     for j in range(bj * sub, bj * sub + sub + 1):
                         for k in range(bk * sub, bk * sub + sub + 1):
-                            if not mark[i, j, k]:
-                                mark[i, j, k] = True
-                                out[M, 0] = i
-                                out[M, 1] = j
-                                out[M, 2] = k
+                            if not math.isnan(vol[i, j, k]):
+                                vol[i, j, k] = np.nan  # taken (a sign fill is never NaN)
+                                idx[M, 0] = i
+                                idx[M, 1] = j
+                                idx[M, 2] = k
                                 M += 1
-    return out[:M]
+    pts = np.empty((M, 3))
+    for m in range(M):
+        for a in range(3):
+            pts[m, a] = origin[a] + idx[m, a] * h
+    return idx[:M], pts
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _band_scatter(idx, f, c, vol):
+    """``vol[idx] = float32(f - c)``: the evaluated corners' values (as NumPy's cast)."""
+    for m in range(idx.shape[0]):
+        vol[idx[m, 0], idx[m, 1], idx[m, 2]] = np.float32(f[m] - c)
 
 
 @nb.njit(cache=True)
@@ -549,6 +581,24 @@ def full_grid_skin(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     return as_trimesh(_mesh_from_volume(layer, p.index, vol, origin, h, None))
 
 
+def _classify(layer: Layer, p, origin, h, nb_, block: int):
+    """The sub-blocks of a part's grid (:func:`_grid`) that can straddle c
+    (:func:`_classify_blocks`): (side (a, b, d) int8: 0 active, -1 outside, +1 inside, sub
+    cells per sub-block edge)."""
+    part_prims = np.nonzero(np.isin(layer.prim_skel, p.skeletons))[0]
+    sc, sr = _support_spheres(layer, part_prims)
+    slot, _ = layer.slots(p.groups)
+    boxes = layer.deformation_boxes(p.index)
+    sub = SUB_BLOCK if block % SUB_BLOCK == 0 else block
+    nsub = (nb_ * (block // sub)).astype(np.int64)
+    side = np.empty(tuple(int(b) for b in nsub), dtype=np.int8)
+    levels = np.array([max(1, e // sub) for e in CLASSIFY_LEVELS if e > sub], dtype=np.int64)
+    _classify_blocks(origin, float(h), int(sub), nsub, levels, part_prims,
+                     sc, sr, layer.prims, layer.prim_skel, layer.kern, layer.eps, slot,
+                     np.ascontiguousarray(p.closed_adjacency), float(layer.c), boxes, side)
+    return side, int(sub)
+
+
 def skin_part(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
               block: int = BLOCK, stats: dict | None = None) -> trimesh.Trimesh:
     """Narrow-band marching cubes of one part as a ``trimesh.Trimesh``
@@ -593,17 +643,8 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     p = layer.part(part)
     origin, h, nb_ = _grid(layer, p.index, resolution, block)
     c = layer.c
-    part_prims = np.nonzero(np.isin(layer.prim_skel, p.skeletons))[0]
-    sc, sr = _support_spheres(layer, part_prims)
-    slot, _ = layer.slots(p.groups)
-    boxes = layer.deformation_boxes(p.index)
-    sub = SUB_BLOCK if block % SUB_BLOCK == 0 else block
-    nsub = (nb_ * (block // sub)).astype(np.int64)
-    side = np.empty(tuple(int(b) for b in nsub), dtype=np.int8)
-    levels = np.array([max(1, e // sub) for e in CLASSIFY_LEVELS if e > sub], dtype=np.int64)
-    _classify_blocks(origin, float(h), int(sub), nsub, levels, part_prims,
-                     sc, sr, layer.prims, layer.prim_skel, layer.kern, layer.eps, slot,
-                     np.ascontiguousarray(p.closed_adjacency), float(c), boxes, side)
+    side, sub = _classify(layer, p, origin, h, nb_, block)
+    nsub = np.array(side.shape, dtype=np.int64)
     active = side == 0
     if stats is not None:
         stats.update(blocks=int(active.size), active_blocks=int(active.sum()))
@@ -614,12 +655,12 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     shape = tuple(int(b) * sub + 1 for b in nsub)
     vol = np.empty(shape, dtype=np.float32)
     mask = np.zeros(shape, dtype=np.bool_)
-    _band_fill(side, int(sub), float(c), vol, mask)
     # the band's corners through the batched field (the same values as layer.field: the
     # points are origin + i h, as the full grid's lattice)
-    idx = _band_points(side, int(sub), np.zeros(shape, dtype=np.bool_))
-    f, _ = layer.part_field(np.asarray(origin, float) + idx * float(h), p.index)
-    vol[idx[:, 0], idx[:, 1], idx[:, 2]] = (f - c).astype(np.float32)
+    idx, pts = _band_grid(side, int(sub), float(c), np.asarray(origin, float), float(h), vol,
+                          mask)
+    f, _ = layer.part_field(pts, p.index)
+    _band_scatter(idx, f, float(c), vol)
     npts = len(idx)
     if stats is not None:
         stats["evaluated_points"] = int(npts)

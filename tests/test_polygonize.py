@@ -238,3 +238,37 @@ def test_compiled_normals_match_field():
     ref = -g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
     assert np.abs(_normals(layer, pts, 0) - ref).max() <= 1e-15
     assert np.abs(m.vertex_normals - _normals(layer, m.vertices, 0)).max() == 0.0
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_band_classification_of_a_point_is_its_boxes_distance_range(seed):
+    # one point skeleton: the field is c exactly at |x - A| = rc (found by bisection of the
+    # field itself), and a sub-block can straddle c iff [min, max] of |x - A| over its box
+    # holds rc. The classification must mark those active and decide every other box: a
+    # looser bound (the ball around the box) leaves more active, an unsound one fewer.
+    from flesh.polygonize import BLOCK, _classify, _grid
+
+    rng = np.random.default_rng(seed)
+    e = 0.05 + 0.1 * rng.random()
+    centre = rng.normal(size=3)
+    layer = _point_layer(centre, e)
+    lo_r, hi_r = 0.0, 3 * e
+    for _ in range(80):
+        mid = 0.5 * (lo_r + hi_r)
+        f, _ = layer.field(centre + [mid, 0.0, 0.0])
+        lo_r, hi_r = (mid, hi_r) if f[0] > layer.c else (lo_r, mid)
+    rc = 0.5 * (lo_r + hi_r)
+    p = layer.part(0)
+    res = 40
+    origin, h, nb_ = _grid(layer, 0, res, BLOCK)
+    side, sub = _classify(layer, p, origin, h, nb_, BLOCK)
+    idx = np.stack(np.meshgrid(*[np.arange(n) for n in side.shape], indexing="ij"), -1)
+    box_lo = origin + idx * sub * h
+    box_hi = box_lo + sub * h
+    near = np.linalg.norm(np.maximum(np.maximum(box_lo - centre, centre - box_hi), 0.0), axis=-1)
+    far = np.linalg.norm(np.maximum(np.abs(box_lo - centre), np.abs(box_hi - centre)), axis=-1)
+    straddle = (near <= rc) & (far >= rc)
+    clear = np.minimum(np.abs(near - rc), np.abs(far - rc)) > 1e-9  # off the boundary
+    assert (side == 0)[clear].tolist() == straddle[clear].tolist()
+    assert np.all((side == 1)[clear] == (far < rc)[clear])
+    assert 0 < straddle.sum() < side.size
