@@ -24,6 +24,7 @@ Must not import mujoco or rerun.
 from __future__ import annotations
 
 import math
+import threading
 from typing import TYPE_CHECKING, NamedTuple
 
 import numba as nb
@@ -369,8 +370,8 @@ def _classify_blocks(origin, h, sub, nsub, levels, part_prims, sc, sr, prims, pr
                                 top += 1
 
 
-@nb.njit(cache=True, error_model="numpy")
-def _band_grid(side, sub, c, origin, h, vol, mask):
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _band_grid(side, sub, c, origin, h, vol, mask, idx, pts):
     """The volume, mask and query points of a classified grid, in two passes.
 
     ``vol`` gets ``float32(side * c)`` at every point of a sub-block (the sign is all a
@@ -384,34 +385,33 @@ def _band_grid(side, sub, c, origin, h, vol, mask):
             outside, +1 inside).
         sub: cells per sub-block edge; c: isovalue; origin: (3,) m; h: cell edge, m.
         vol: (a sub + 1, b sub + 1, d sub + 1) float32 out; mask: same shape bool, zeroed.
+        idx: (K, 3) int64 out, K >= (active sub-blocks) (sub + 1)^3: the grid indices;
+        pts: (K, 3) float64 out: their world points ``origin + i h`` (m).
 
     Returns:
-        (M, 3) int64 grid indices and (M, 3) float64 world points ``origin + i h`` (m).
+        M, the number of rows of ``idx`` and ``pts`` written.
     """
     na, nb_, nd = side.shape
     n0, n1, n2 = vol.shape
     out = np.float32(-c)
-    n_active = 0
-    for i in range(n0):
-        bi = i // sub
+    inside = np.float32(c)
+    for i in range(n0):  # outside everywhere first (most sub-blocks; the padding planes)
         for j in range(n1):
-            bj = j // sub
-            if i == n0 - 1 or j == n1 - 1:
-                for k in range(n2):
-                    vol[i, j, k] = out
-                continue
-            for k in range(n2 - 1):
-                s = side[bi, bj, k // sub]
-                vol[i, j, k] = np.float32(c * s)
-                if s == 0:
-                    mask[i + 1, j + 1, k + 1] = True
-            vol[i, j, n2 - 1] = out
+            for k in range(n2):
+                vol[i, j, k] = out
     for bi in range(na):
         for bj in range(nb_):
             for bk in range(nd):
-                if side[bi, bj, bk] == 0:
-                    n_active += 1
-    idx = np.empty((n_active * (sub + 1) ** 3, 3), dtype=np.int64)
+                s = side[bi, bj, bk]
+                if s < 0:
+                    continue
+                fill = inside if s > 0 else np.float32(0.0)  # float32(c * s)
+                for i in range(bi * sub, bi * sub + sub):
+                    for j in range(bj * sub, bj * sub + sub):
+                        for k in range(bk * sub, bk * sub + sub):
+                            vol[i, j, k] = fill
+                            if s == 0:
+                                mask[i + 1, j + 1, k + 1] = True
     M = 0
     for bi in range(na):
         for bj in range(nb_):
@@ -427,11 +427,10 @@ def _band_grid(side, sub, c, origin, h, vol, mask):
                                 idx[M, 1] = j
                                 idx[M, 2] = k
                                 M += 1
-    pts = np.empty((M, 3))
     for m in range(M):
         for a in range(3):
             pts[m, a] = origin[a] + idx[m, a] * h
-    return idx[:M], pts
+    return M
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
@@ -581,6 +580,19 @@ def full_grid_skin(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     return as_trimesh(_mesh_from_volume(layer, p.index, vol, origin, h, None))
 
 
+_SCRATCH = threading.local()  # per thread: the narrow band's buffers, reused across calls
+
+
+def _scratch(name: str, n: int, dtype) -> np.ndarray:
+    """A reused 1-D buffer of ``n`` items (contents undefined): a fresh band volume, mask and
+    point list each call cost ~1500 page faults, 2-5 ms of system time at 128^3."""
+    buf = getattr(_SCRATCH, name, None)
+    if buf is None or buf.size < n:
+        buf = np.empty(n + n // 4, dtype=dtype)
+        setattr(_SCRATCH, name, buf)
+    return buf[:n]
+
+
 def _classify(layer: Layer, p, origin, h, nb_, block: int):
     """The sub-blocks of a part's grid (:func:`_grid`) that can straddle c
     (:func:`_classify_blocks`): (side (a, b, d) int8: 0 active, -1 outside, +1 inside, sub
@@ -653,15 +665,19 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
             stats["evaluated_points"] = 0
         return _empty_arrays()
     shape = tuple(int(b) * sub + 1 for b in nsub)
-    vol = np.empty(shape, dtype=np.float32)
-    mask = np.zeros(shape, dtype=np.bool_)
+    n = int(np.prod(shape))
+    vol = _scratch("vol", n, np.float32).reshape(shape)
+    mask = _scratch("mask", n, np.bool_).reshape(shape)
+    mask.fill(False)
+    rows = int(active.sum()) * (sub + 1) ** 3
+    idx = _scratch("idx", 3 * rows, np.int64).reshape(rows, 3)
+    pts = _scratch("pts", 3 * rows, np.float64).reshape(rows, 3)
     # the band's corners through the batched field (the same values as layer.field: the
     # points are origin + i h, as the full grid's lattice)
-    idx, pts = _band_grid(side, int(sub), float(c), np.asarray(origin, float), float(h), vol,
-                          mask)
-    f, _ = layer.part_field(pts, p.index)
-    _band_scatter(idx, f, float(c), vol)
-    npts = len(idx)
+    npts = _band_grid(side, int(sub), float(c), np.asarray(origin, float), float(h), vol, mask,
+                      idx, pts)
+    f, _ = layer.part_field(pts[:npts], p.index)
+    _band_scatter(idx[:npts], f, float(c), vol)
     if stats is not None:
         stats["evaluated_points"] = int(npts)
     return _mesh_from_volume(layer, p.index, vol, origin, h, mask)

@@ -272,3 +272,17 @@ def test_band_classification_of_a_point_is_its_boxes_distance_range(seed):
     assert (side == 0)[clear].tolist() == straddle[clear].tolist()
     assert np.all((side == 1)[clear] == (far < rc)[clear])
     assert 0 < straddle.sum() < side.size
+
+
+def test_band_buffers_reused_across_skins_give_the_same_meshes():
+    # the narrow band's volume, mask and point buffers are reused from call to call (and
+    # between parts of different grids): a skin between two others changes neither
+    a, b = _blobby(0), _point_layer([0.3, -0.2, 0.1], 0.07)
+    first = skin_part(a, 0, 48)
+    other = skin_part(b, 0, 40)
+    again = skin_part(a, 0, 48)
+    assert np.array_equal(first.vertices, again.vertices)
+    assert np.array_equal(first.faces, again.faces)
+    full_b = full_grid_skin(b, 0, 40)
+    assert np.array_equal(other.vertices, full_b.vertices)
+    assert np.array_equal(other.faces, full_b.faces)
