@@ -434,10 +434,37 @@ def _band_grid(side, sub, c, origin, h, vol, mask, idx, pts):
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _band_scatter(idx, f, c, vol):
-    """``vol[idx] = float32(f - c)``: the evaluated corners' values (as NumPy's cast)."""
+def _band_scatter(idx, f, c, vol, side, sub, mask):
+    """``vol[idx] = float32(f - c)`` (as NumPy's cast), then the mask keeps only the active
+    cells whose corners are not all on one side (``> 0`` or not: marching cubes' index 0 or
+    255, which emit nothing), so marching cubes visits only cells that it triangulates.
+
+    Returns:
+        The number of cells left in the mask.
+    """
     for m in range(idx.shape[0]):
         vol[idx[m, 0], idx[m, 1], idx[m, 2]] = np.float32(f[m] - c)
+    na, nb_, nd = side.shape
+    kept = 0
+    for bi in range(na):
+        for bj in range(nb_):
+            for bk in range(nd):
+                if side[bi, bj, bk] != 0:
+                    continue
+                for i in range(bi * sub, bi * sub + sub):
+                    for j in range(bj * sub, bj * sub + sub):
+                        for k in range(bk * sub, bk * sub + sub):
+                            n_in = 0
+                            for a in range(2):
+                                for b in range(2):
+                                    for d in range(2):
+                                        if vol[i + a, j + b, k + d] > 0.0:
+                                            n_in += 1
+                            if n_in == 0 or n_in == 8:
+                                mask[i + 1, j + 1, k + 1] = False
+                            else:
+                                kept += 1
+    return kept
 
 
 @nb.njit(cache=True)
@@ -633,8 +660,8 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     blended max are monotone in these, so a box whose range lies strictly on one side of c
     cannot straddle it. Only the corners of cells in undecided boxes are evaluated, compiled
     on the deformed field (:meth:`Layer.part_field`, batched, as ``layer.field``); marching
-    cubes runs once with a cell mask of them, and skipped points get a value of the right
-    sign. The mesh is *identical* to :func:`full_grid_skin`'s (tested). With contact
+    cubes runs once with a mask of the cells among them whose corners change sign (the
+    others emit nothing), and skipped points get a value of the right sign. The mesh is *identical* to :func:`full_grid_skin`'s (tested). With contact
     deformations (section 3) the bound holds outside their boxes: boxes meeting one are
     evaluated.
 
@@ -644,7 +671,9 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
         resolution: cells across the part's largest support extent (default
             ``DEFAULT_RESOLUTION`` = 64: a point sphere's volume within 1%).
         block: cells per block edge.
-        stats: if given, filled with ``active_blocks``, ``blocks``, ``evaluated_points``.
+        stats: if given, filled with ``active_blocks``, ``blocks``, ``evaluated_points``,
+            ``crossed_cells`` (cells whose corners' values change sign: marching cubes'
+            mask).
 
     Returns:
         :class:`SkinArrays` in world frame (m): welded vertices (one per crossed grid edge),
@@ -677,9 +706,11 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     npts = _band_grid(side, int(sub), float(c), np.asarray(origin, float), float(h), vol, mask,
                       idx, pts)
     f, _ = layer.part_field(pts[:npts], p.index)
-    _band_scatter(idx[:npts], f, float(c), vol)
+    crossed = _band_scatter(idx[:npts], f, float(c), vol, side, int(sub), mask)
     if stats is not None:
-        stats["evaluated_points"] = int(npts)
+        stats.update(evaluated_points=int(npts), crossed_cells=int(crossed))
+    if crossed == 0:  # no cell changes sign: no surface
+        return _empty_arrays()
     return _mesh_from_volume(layer, p.index, vol, origin, h, mask)
 
 

@@ -286,3 +286,21 @@ def test_band_buffers_reused_across_skins_give_the_same_meshes():
     full_b = full_grid_skin(b, 0, 40)
     assert np.array_equal(other.vertices, full_b.vertices)
     assert np.array_equal(other.faces, full_b.faces)
+
+
+def test_marching_cubes_visits_exactly_the_cells_that_change_sign():
+    # oracle: the full grid's values; a cell is crossed when its 8 corners are not all > c
+    # and not all <= c (marching cubes' index 0 and 255 emit nothing)
+    from flesh.polygonize import BLOCK, _grid, _lattice
+
+    layer, _ = _blended_limb()
+    stats = {}
+    skin_part(layer, 0, 48, stats=stats)
+    origin, h, nb_ = _grid(layer, 0, 48, BLOCK)
+    n = nb_ * BLOCK + 1
+    f, _ = layer.field(_lattice(origin, h, n), 0)
+    inside = (f - layer.c).astype(np.float32).reshape(n) > 0
+    count = sum(inside[a:n[0] - 1 + a, b:n[1] - 1 + b, d:n[2] - 1 + d].astype(int)
+                for a in (0, 1) for b in (0, 1) for d in (0, 1))
+    crossed = int(((count > 0) & (count < 8)).sum())
+    assert crossed > 0 and stats["crossed_cells"] == crossed
