@@ -661,9 +661,9 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     cannot straddle it. Only the corners of cells in undecided boxes are evaluated, compiled
     on the deformed field (:meth:`Layer.part_field`, batched, as ``layer.field``); marching
     cubes runs once with a mask of the cells among them whose corners change sign (the
-    others emit nothing), and skipped points get a value of the right sign. The mesh is *identical* to :func:`full_grid_skin`'s (tested). With contact
-    deformations (section 3) the bound holds outside their boxes: boxes meeting one are
-    evaluated.
+    others emit nothing), and skipped points get a value of the right sign. The mesh is
+    *identical* to :func:`full_grid_skin`'s (tested). With contact deformations (section 3)
+    the bound holds outside their boxes: boxes meeting one are evaluated.
 
     Args:
         layer: the implicit layer.
