@@ -553,10 +553,14 @@ def as_trimesh(arrays: SkinArrays) -> trimesh.Trimesh:
 
 def _mesh_from_volume(layer: Layer, part, vol: np.ndarray, origin, h,
                       mask: np.ndarray | None) -> SkinArrays:
-    """Marching cubes of ``vol = f - c`` (inside > 0), normals from the analytic gradient."""
-    vmax, vmin = vol.max(), vol.min()
-    if not (vmax >= 0.0 and vmin <= 0.0) or vmax == vmin:
-        return _empty_arrays()
+    """Marching cubes of ``vol = f - c`` (inside > 0), normals from the analytic gradient.
+
+    ``mask``: the cells to visit, each with corners on both sides (the narrow band's); None:
+    every cell, and the volume is first checked for both signs."""
+    if mask is None:
+        vmax, vmin = vol.max(), vol.min()
+        if not (vmax >= 0.0 and vmin <= 0.0) or vmax == vmin:
+            return _empty_arrays()
     try:
         verts, faces, _, _ = marching_cubes(np.asarray(vol, dtype=np.float32), 0.0, mask=mask,
                                             gradient_direction="ascent")
