@@ -204,7 +204,10 @@ def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, 
 
     Each primitive's distance over the box lies in ``[sd - rho, sd + rho]`` (sd at P: it is
     1-Lipschitz); a point primitive's exactly in ``[|A - box| - r, |A - far corner| - r]``,
-    narrower (up to sqrt(3) along an axis). A skeleton's distance is the minimum over its
+    narrower (up to sqrt(3) along an axis); every primitive's shape is convex (a sphere, a
+    rounded cone, a rounded triangle), so its exact signed distance is convex and above its
+    tangent plane at P: ``sd >= sd(P) - sum |grad_i| h_i``, narrower than ``sd - rho``
+    unless the gradient points along a diagonal. A skeleton's distance is the minimum over its
     primitives, so it lies in ``[min lo, min hi]``; F is decreasing, so its field lies in
     ``[F(dhi), F(dlo)]`` (arguments translated by e - eps); the group sums add these, and the
     blended max of section 5.1 is monotone in every sum. ``cand[:ncand]`` lists (in
@@ -242,9 +245,10 @@ def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, 
             dlo = math.sqrt(nx * nx + ny * ny + nz * nz) * (1.0 - 1e-12) - prim[10]
             dhi = math.sqrt((ex + hx) ** 2 + (ey + hy) ** 2 + (ez + hz) ** 2) * (1.0 + 1e-12) \
                 - prim[10]
-        else:
+        else:  # convex: sd >= sd(P) + grad . (x - P); and 1-Lipschitz
             r = prim_sdf(prim, px, py, pz)
-            dlo = r[0] - rho
+            lin = (abs(r[1]) * hx + abs(r[2]) * hy + abs(r[3]) * hz) * (1.0 + 1e-12)
+            dlo = r[0] - min(lin + 1e-12 * abs(r[0]), rho)
             dhi = r[0] + rho
         if s != cur:
             cur = s

@@ -304,3 +304,38 @@ def test_marching_cubes_visits_exactly_the_cells_that_change_sign():
                 for a in (0, 1) for b in (0, 1) for d in (0, 1))
     crossed = int(((count > 0) & (count < 8)).sum())
     assert crossed > 0 and stats["crossed_cells"] == crossed
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_band_classification_of_a_capsule_is_sound_and_tighter_than_its_balls(seed):
+    # one straight capsule: sd(x) = |x - axis| - r, surface at sd = 0. Oracle: the full
+    # grid's values (every corner of a box decided outside is < c, inside > c); and the
+    # band must leave fewer boxes undecided than the ball around each box would (those
+    # whose centre distance is within rho of the surface), with every box that holds a
+    # crossed cell among them
+    from flesh.polygonize import BLOCK, _classify, _grid, _lattice
+
+    rng = np.random.default_rng(seed)
+    e = 0.06
+    a = rng.normal(size=3)
+    b = a + 0.5 * rng.normal(size=3)
+    layer = Layer([make_skeleton("s", "segment", [a, b], make_kernel(e=e))])
+    res = 40
+    origin, h, nb_ = _grid(layer, 0, res, BLOCK)
+    side, sub = _classify(layer, layer.part(0), origin, h, nb_, BLOCK)
+    n = nb_ * BLOCK + 1
+    f, _ = layer.field(_lattice(origin, h, n), 0)
+    vals = (f - layer.c).reshape(n)
+    box = np.lib.stride_tricks.sliding_window_view(vals, (sub + 1,) * 3)[::sub, ::sub, ::sub]
+    box = box.reshape(*side.shape, -1)
+    assert np.all(box[side == -1] < 0) and np.all(box[side == 1] > 0)
+    crossed = (box.max(axis=-1) > 0) & (box.min(axis=-1) <= 0)
+    assert np.all(side[crossed] == 0)
+    idx = np.stack(np.meshgrid(*[np.arange(k) for k in side.shape], indexing="ij"), -1)
+    centre = origin + (idx + 0.5) * sub * h
+    u = (b - a) / np.linalg.norm(b - a)
+    t = np.clip(((centre - a) @ u), 0.0, np.linalg.norm(b - a))
+    sd = np.linalg.norm(centre - (a + t[..., None] * u), axis=-1) - e
+    rho = 0.5 * math.sqrt(3) * sub * h
+    ball = np.abs(sd) <= rho
+    assert crossed.sum() <= (side == 0).sum() < ball.sum()
