@@ -24,6 +24,7 @@ Must not import mujoco or rerun.
 from __future__ import annotations
 
 import math
+import threading
 from typing import TYPE_CHECKING, NamedTuple
 
 import numba as nb
@@ -196,21 +197,29 @@ def _support_spheres(layer: Layer, prim_ids: np.ndarray):
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def _block_interval(px, py, pz, rho, cand, ncand, prims, prim_skel, kern, eps, slot, adj,
-                    slo, shi):
-    """Range [lower, upper] of a part's field over the ball (centre P, radius rho).
+def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, kern, eps,
+                    slot, adj, slo, shi):
+    """Range [lower, upper] of a part's field over a box (centre P, half-extents hx, hy, hz),
+    inside the ball of radius rho about P.
 
-    Each skeleton's distance is 1-Lipschitz and F decreasing, so over the ball its field lies
-    in ``[F(d + rho), F(d - rho)]`` (arguments translated by e - eps); the group sums add
-    these, and the blended max of section 5.1 is monotone in every sum. ``cand[:ncand]``
-    lists (in increasing order) every primitive of the part whose support meets the ball.
+    Each primitive's distance over the box lies in ``[sd - rho, sd + rho]`` (sd at P: it is
+    1-Lipschitz); a point primitive's exactly in ``[|A - box| - r, |A - far corner| - r]``,
+    narrower (up to sqrt(3) along an axis); every primitive's shape is convex (a sphere, a
+    rounded cone, a rounded triangle), so its exact signed distance is convex and above its
+    tangent plane at P: ``sd >= sd(P) - sum |grad_i| h_i``, narrower than ``sd - rho``
+    unless the gradient points along a diagonal. A skeleton's distance is the minimum over its
+    primitives, so it lies in ``[min lo, min hi]``; F is decreasing, so its field lies in
+    ``[F(dhi), F(dlo)]`` (arguments translated by e - eps); the group sums add these, and the
+    blended max of section 5.1 is monotone in every sum. ``cand[:ncand]`` lists (in
+    increasing order) every primitive of the part whose support meets the ball.
     """
     G = slo.shape[0]
     for b in range(G):
         slo[b] = 0.0
         shi[b] = 0.0
     cur = -1
-    cur_sd = 0.0
+    cur_lo = 0.0
+    cur_hi = 0.0
     for t in range(ncand + 1):
         s = -1
         p = 0
@@ -219,18 +228,35 @@ def _block_interval(px, py, pz, rho, cand, ncand, prims, prim_skel, kern, eps, s
             s = prim_skel[p]
         if s != cur and cur >= 0:
             row = kern[cur]
-            a = cur_sd + row[2] - eps[cur]
-            vlo, _ = kernel_eval(row, a + rho)
-            vhi, _ = kernel_eval(row, a - rho)
+            a = row[2] - eps[cur]
+            vlo, _ = kernel_eval(row, cur_hi + a)
+            vhi, _ = kernel_eval(row, cur_lo + a)
             g = slot[cur]
             slo[g] += vlo
             shi[g] += vhi
         if s < 0:
             break
-        r = prim_sdf(prims[p], px, py, pz)
-        if s != cur or r[0] < cur_sd:
+        prim = prims[p]
+        if prim[0] == 0.0:  # a point: nearest and farthest points of the box
+            ex = abs(prim[1] - px)
+            ey = abs(prim[2] - py)
+            ez = abs(prim[3] - pz)
+            nx, ny, nz = max(ex - hx, 0.0), max(ey - hy, 0.0), max(ez - hz, 0.0)
+            dlo = math.sqrt(nx * nx + ny * ny + nz * nz) * (1.0 - 1e-12) - prim[10]
+            dhi = math.sqrt((ex + hx) ** 2 + (ey + hy) ** 2 + (ez + hz) ** 2) * (1.0 + 1e-12) \
+                - prim[10]
+        else:  # convex: sd >= sd(P) + grad . (x - P); and 1-Lipschitz
+            r = prim_sdf(prim, px, py, pz)
+            lin = (abs(r[1]) * hx + abs(r[2]) * hy + abs(r[3]) * hz) * (1.0 + 1e-12)
+            dlo = r[0] - min(lin + 1e-12 * abs(r[0]), rho)
+            dhi = r[0] + rho
+        if s != cur:
             cur = s
-            cur_sd = r[0]
+            cur_lo = dlo
+            cur_hi = dhi
+        else:
+            cur_lo = min(cur_lo, dlo)
+            cur_hi = min(cur_hi, dhi)
     if G == 1:
         return slo[0], shi[0]
     lower = -math.inf
@@ -266,8 +292,13 @@ def _test_box(lo0, lo1, lo2, hi0, hi1, hi2, cq_in, n_in, cq_out, cand, part_prim
         if lo0 <= boxes[b, 3] and hi0 >= boxes[b, 0] and lo1 <= boxes[b, 4] \
                 and hi1 >= boxes[b, 1] and lo2 <= boxes[b, 5] and hi2 >= boxes[b, 2]:
             return 2, n
-    lower, upper = _block_interval(px, py, pz, rho, cand, n, prims, prim_skel, kern, eps,
-                                   slot, adj, slo, shi)
+    # half-extents grown like rho: the grid's points (origin + i h) may round past the box's
+    # corners (origin + i (sub h)) by an ulp
+    hx = 0.5 * (hi0 - lo0) + 1e-12 * (abs(px) + hi0 - lo0)
+    hy = 0.5 * (hi1 - lo1) + 1e-12 * (abs(py) + hi1 - lo1)
+    hz = 0.5 * (hi2 - lo2) + 1e-12 * (abs(pz) + hi2 - lo2)
+    lower, upper = _block_interval(px, py, pz, rho, hx, hy, hz, cand, n, prims, prim_skel,
+                                   kern, eps, slot, adj, slo, shi)
     if upper < c - margin:
         return -1, n
     if lower > c + margin:
@@ -344,53 +375,47 @@ def _classify_blocks(origin, h, sub, nsub, levels, part_prims, sc, sr, prims, pr
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _band_fill(side, sub, c, vol, mask):
-    """Fill a classified grid's volume with ``float32(side * c)`` per sub-block (the sign is
-    all a skipped cell needs) and ``-c`` on the padding planes; set the marching-cubes mask
-    of active cells at their max corner (skimage 0.26's convention).
+def _band_grid(side, sub, c, origin, h, vol, mask, idx, pts):
+    """The volume, mask and query points of a classified grid, in two passes.
+
+    ``vol`` gets ``float32(side * c)`` at every point of a sub-block (the sign is all a
+    skipped cell needs) and ``-c`` on the padding planes; ``mask`` marks the active cells at
+    their max corner (skimage 0.26's convention); every corner of an active sub-block
+    (``side == 0``) is listed once, in sub-block order, and left NaN in ``vol`` until
+    :func:`_band_scatter` writes its value.
 
     Args:
         side: (a, b, d) int8 classification of sub-blocks of ``sub^3`` cells (0 active, -1
             outside, +1 inside).
-        sub: cells per sub-block edge; c: isovalue.
+        sub: cells per sub-block edge; c: isovalue; origin: (3,) m; h: cell edge, m.
         vol: (a sub + 1, b sub + 1, d sub + 1) float32 out; mask: same shape bool, zeroed.
+        idx: (K, 3) int64 out, K >= (active sub-blocks) (sub + 1)^3: the grid indices;
+        pts: (K, 3) float64 out: their world points ``origin + i h`` (m).
+
+    Returns:
+        M, the number of rows of ``idx`` and ``pts`` written.
     """
     na, nb_, nd = side.shape
     n0, n1, n2 = vol.shape
     out = np.float32(-c)
-    for j in range(n1):
-        for k in range(n2):
-            vol[n0 - 1, j, k] = out
-    for i in range(n0):
-        for k in range(n2):
-            vol[i, n1 - 1, k] = out
+    inside = np.float32(c)
+    for i in range(n0):  # outside everywhere first (most sub-blocks; the padding planes)
         for j in range(n1):
-            vol[i, j, n2 - 1] = out
+            for k in range(n2):
+                vol[i, j, k] = out
     for bi in range(na):
         for bj in range(nb_):
             for bk in range(nd):
                 s = side[bi, bj, bk]
-                fill = np.float32(c * s)
+                if s < 0:
+                    continue
+                fill = inside if s > 0 else np.float32(0.0)  # float32(c * s)
                 for i in range(bi * sub, bi * sub + sub):
                     for j in range(bj * sub, bj * sub + sub):
                         for k in range(bk * sub, bk * sub + sub):
                             vol[i, j, k] = fill
                             if s == 0:
                                 mask[i + 1, j + 1, k + 1] = True
-
-
-@nb.njit(cache=True, error_model="numpy")
-def _band_points(side, sub, mark):
-    """The grid indices (M, 3) int64 of every corner of the active sub-blocks (``side == 0``),
-    once each (``mark``: the grid's shape, bool, zeroed; set where a corner was taken)."""
-    na, nb_, nd = side.shape
-    n_active = 0
-    for bi in range(na):
-        for bj in range(nb_):
-            for bk in range(nd):
-                if side[bi, bj, bk] == 0:
-                    n_active += 1
-    out = np.empty((n_active * (sub + 1) ** 3, 3), dtype=np.int64)
     M = 0
     for bi in range(na):
         for bj in range(nb_):
@@ -400,13 +425,50 @@ def _band_points(side, sub, mark):
                 for i in range(bi * sub, bi * sub + sub + 1):
                     for j in range(bj * sub, bj * sub + sub + 1):
                         for k in range(bk * sub, bk * sub + sub + 1):
-                            if not mark[i, j, k]:
-                                mark[i, j, k] = True
-                                out[M, 0] = i
-                                out[M, 1] = j
-                                out[M, 2] = k
+                            if not math.isnan(vol[i, j, k]):
+                                vol[i, j, k] = np.nan  # taken (a sign fill is never NaN)
+                                idx[M, 0] = i
+                                idx[M, 1] = j
+                                idx[M, 2] = k
                                 M += 1
-    return out[:M]
+    for m in range(M):
+        for a in range(3):
+            pts[m, a] = origin[a] + idx[m, a] * h
+    return M
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _band_scatter(idx, f, c, vol, side, sub, mask):
+    """``vol[idx] = float32(f - c)`` (as NumPy's cast), then the mask keeps only the active
+    cells whose corners are not all on one side (``> 0`` or not: marching cubes' index 0 or
+    255, which emit nothing), so marching cubes visits only cells that it triangulates.
+
+    Returns:
+        The number of cells left in the mask.
+    """
+    for m in range(idx.shape[0]):
+        vol[idx[m, 0], idx[m, 1], idx[m, 2]] = np.float32(f[m] - c)
+    na, nb_, nd = side.shape
+    kept = 0
+    for bi in range(na):
+        for bj in range(nb_):
+            for bk in range(nd):
+                if side[bi, bj, bk] != 0:
+                    continue
+                for i in range(bi * sub, bi * sub + sub):
+                    for j in range(bj * sub, bj * sub + sub):
+                        for k in range(bk * sub, bk * sub + sub):
+                            n_in = 0
+                            for a in range(2):
+                                for b in range(2):
+                                    for d in range(2):
+                                        if vol[i + a, j + b, k + d] > 0.0:
+                                            n_in += 1
+                            if n_in == 0 or n_in == 8:
+                                mask[i + 1, j + 1, k + 1] = False
+                            else:
+                                kept += 1
+    return kept
 
 
 @nb.njit(cache=True)
@@ -495,10 +557,14 @@ def as_trimesh(arrays: SkinArrays) -> trimesh.Trimesh:
 
 def _mesh_from_volume(layer: Layer, part, vol: np.ndarray, origin, h,
                       mask: np.ndarray | None) -> SkinArrays:
-    """Marching cubes of ``vol = f - c`` (inside > 0), normals from the analytic gradient."""
-    vmax, vmin = vol.max(), vol.min()
-    if not (vmax >= 0.0 and vmin <= 0.0) or vmax == vmin:
-        return _empty_arrays()
+    """Marching cubes of ``vol = f - c`` (inside > 0), normals from the analytic gradient.
+
+    ``mask``: the cells to visit, each with corners on both sides (the narrow band's); None:
+    every cell, and the volume is first checked for both signs."""
+    if mask is None:
+        vmax, vmin = vol.max(), vol.min()
+        if not (vmax >= 0.0 and vmin <= 0.0) or vmax == vmin:
+            return _empty_arrays()
     try:
         verts, faces, _, _ = marching_cubes(np.asarray(vol, dtype=np.float32), 0.0, mask=mask,
                                             gradient_direction="ascent")
@@ -549,6 +615,37 @@ def full_grid_skin(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     return as_trimesh(_mesh_from_volume(layer, p.index, vol, origin, h, None))
 
 
+_SCRATCH = threading.local()  # per thread: the narrow band's buffers, reused across calls
+
+
+def _scratch(name: str, n: int, dtype) -> np.ndarray:
+    """A reused 1-D buffer of ``n`` items (contents undefined): a fresh band volume, mask and
+    point list each call cost ~1500 page faults, 2-5 ms of system time at 128^3."""
+    buf = getattr(_SCRATCH, name, None)
+    if buf is None or buf.size < n:
+        buf = np.empty(n + n // 4, dtype=dtype)
+        setattr(_SCRATCH, name, buf)
+    return buf[:n]
+
+
+def _classify(layer: Layer, p, origin, h, nb_, block: int):
+    """The sub-blocks of a part's grid (:func:`_grid`) that can straddle c
+    (:func:`_classify_blocks`): (side (a, b, d) int8: 0 active, -1 outside, +1 inside, sub
+    cells per sub-block edge)."""
+    part_prims = np.nonzero(np.isin(layer.prim_skel, p.skeletons))[0]
+    sc, sr = _support_spheres(layer, part_prims)
+    slot, _ = layer.slots(p.groups)
+    boxes = layer.deformation_boxes(p.index)
+    sub = SUB_BLOCK if block % SUB_BLOCK == 0 else block
+    nsub = (nb_ * (block // sub)).astype(np.int64)
+    side = np.empty(tuple(int(b) for b in nsub), dtype=np.int8)
+    levels = np.array([max(1, e // sub) for e in CLASSIFY_LEVELS if e > sub], dtype=np.int64)
+    _classify_blocks(origin, float(h), int(sub), nsub, levels, part_prims,
+                     sc, sr, layer.prims, layer.prim_skel, layer.kern, layer.eps, slot,
+                     np.ascontiguousarray(p.closed_adjacency), float(layer.c), boxes, side)
+    return side, int(sub)
+
+
 def skin_part(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
               block: int = BLOCK, stats: dict | None = None) -> trimesh.Trimesh:
     """Narrow-band marching cubes of one part as a ``trimesh.Trimesh``
@@ -571,10 +668,10 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     blended max are monotone in these, so a box whose range lies strictly on one side of c
     cannot straddle it. Only the corners of cells in undecided boxes are evaluated, compiled
     on the deformed field (:meth:`Layer.part_field`, batched, as ``layer.field``); marching
-    cubes runs once with a cell mask of them, and skipped points get a value of the right
-    sign. The mesh is *identical* to :func:`full_grid_skin`'s (tested). With contact
-    deformations (section 3) the bound holds outside their boxes: boxes meeting one are
-    evaluated.
+    cubes runs once with a mask of the cells among them whose corners change sign (the
+    others emit nothing), and skipped points get a value of the right sign. The mesh is
+    *identical* to :func:`full_grid_skin`'s (tested). With contact deformations (section 3)
+    the bound holds outside their boxes: boxes meeting one are evaluated.
 
     Args:
         layer: the implicit layer.
@@ -582,7 +679,9 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
         resolution: cells across the part's largest support extent (default
             ``DEFAULT_RESOLUTION`` = 64: a point sphere's volume within 1%).
         block: cells per block edge.
-        stats: if given, filled with ``active_blocks``, ``blocks``, ``evaluated_points``.
+        stats: if given, filled with ``active_blocks``, ``blocks``, ``evaluated_points``,
+            ``crossed_cells`` (cells whose corners' values change sign: marching cubes'
+            mask).
 
     Returns:
         :class:`SkinArrays` in world frame (m): welded vertices (one per crossed grid edge),
@@ -593,17 +692,8 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     p = layer.part(part)
     origin, h, nb_ = _grid(layer, p.index, resolution, block)
     c = layer.c
-    part_prims = np.nonzero(np.isin(layer.prim_skel, p.skeletons))[0]
-    sc, sr = _support_spheres(layer, part_prims)
-    slot, _ = layer.slots(p.groups)
-    boxes = layer.deformation_boxes(p.index)
-    sub = SUB_BLOCK if block % SUB_BLOCK == 0 else block
-    nsub = (nb_ * (block // sub)).astype(np.int64)
-    side = np.empty(tuple(int(b) for b in nsub), dtype=np.int8)
-    levels = np.array([max(1, e // sub) for e in CLASSIFY_LEVELS if e > sub], dtype=np.int64)
-    _classify_blocks(origin, float(h), int(sub), nsub, levels, part_prims,
-                     sc, sr, layer.prims, layer.prim_skel, layer.kern, layer.eps, slot,
-                     np.ascontiguousarray(p.closed_adjacency), float(c), boxes, side)
+    side, sub = _classify(layer, p, origin, h, nb_, block)
+    nsub = np.array(side.shape, dtype=np.int64)
     active = side == 0
     if stats is not None:
         stats.update(blocks=int(active.size), active_blocks=int(active.sum()))
@@ -612,17 +702,23 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
             stats["evaluated_points"] = 0
         return _empty_arrays()
     shape = tuple(int(b) * sub + 1 for b in nsub)
-    vol = np.empty(shape, dtype=np.float32)
-    mask = np.zeros(shape, dtype=np.bool_)
-    _band_fill(side, int(sub), float(c), vol, mask)
+    n = int(np.prod(shape))
+    vol = _scratch("vol", n, np.float32).reshape(shape)
+    mask = _scratch("mask", n, np.bool_).reshape(shape)
+    mask.fill(False)
+    rows = int(active.sum()) * (sub + 1) ** 3
+    idx = _scratch("idx", 3 * rows, np.int64).reshape(rows, 3)
+    pts = _scratch("pts", 3 * rows, np.float64).reshape(rows, 3)
     # the band's corners through the batched field (the same values as layer.field: the
     # points are origin + i h, as the full grid's lattice)
-    idx = _band_points(side, int(sub), np.zeros(shape, dtype=np.bool_))
-    f, _ = layer.part_field(np.asarray(origin, float) + idx * float(h), p.index)
-    vol[idx[:, 0], idx[:, 1], idx[:, 2]] = (f - c).astype(np.float32)
-    npts = len(idx)
+    npts = _band_grid(side, int(sub), float(c), np.asarray(origin, float), float(h), vol, mask,
+                      idx, pts)
+    f, _ = layer.part_field(pts[:npts], p.index)
+    crossed = _band_scatter(idx[:npts], f, float(c), vol, side, int(sub), mask)
     if stats is not None:
-        stats["evaluated_points"] = int(npts)
+        stats.update(evaluated_points=int(npts), crossed_cells=int(crossed))
+    if crossed == 0:  # no cell changes sign: no surface
+        return _empty_arrays()
     return _mesh_from_volume(layer, p.index, vol, origin, h, mask)
 
 

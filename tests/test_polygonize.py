@@ -238,3 +238,104 @@ def test_compiled_normals_match_field():
     ref = -g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
     assert np.abs(_normals(layer, pts, 0) - ref).max() <= 1e-15
     assert np.abs(m.vertex_normals - _normals(layer, m.vertices, 0)).max() == 0.0
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_band_classification_of_a_point_is_its_boxes_distance_range(seed):
+    # one point skeleton: the field is c exactly at |x - A| = rc (found by bisection of the
+    # field itself), and a sub-block can straddle c iff [min, max] of |x - A| over its box
+    # holds rc. The classification must mark those active and decide every other box: a
+    # looser bound (the ball around the box) leaves more active, an unsound one fewer.
+    from flesh.polygonize import BLOCK, _classify, _grid
+
+    rng = np.random.default_rng(seed)
+    e = 0.05 + 0.1 * rng.random()
+    centre = rng.normal(size=3)
+    layer = _point_layer(centre, e)
+    lo_r, hi_r = 0.0, 3 * e
+    for _ in range(80):
+        mid = 0.5 * (lo_r + hi_r)
+        f, _ = layer.field(centre + [mid, 0.0, 0.0])
+        lo_r, hi_r = (mid, hi_r) if f[0] > layer.c else (lo_r, mid)
+    rc = 0.5 * (lo_r + hi_r)
+    p = layer.part(0)
+    res = 40
+    origin, h, nb_ = _grid(layer, 0, res, BLOCK)
+    side, sub = _classify(layer, p, origin, h, nb_, BLOCK)
+    idx = np.stack(np.meshgrid(*[np.arange(n) for n in side.shape], indexing="ij"), -1)
+    box_lo = origin + idx * sub * h
+    box_hi = box_lo + sub * h
+    near = np.linalg.norm(np.maximum(np.maximum(box_lo - centre, centre - box_hi), 0.0), axis=-1)
+    far = np.linalg.norm(np.maximum(np.abs(box_lo - centre), np.abs(box_hi - centre)), axis=-1)
+    straddle = (near <= rc) & (far >= rc)
+    clear = np.minimum(np.abs(near - rc), np.abs(far - rc)) > 1e-9  # off the boundary
+    assert (side == 0)[clear].tolist() == straddle[clear].tolist()
+    assert np.all((side == 1)[clear] == (far < rc)[clear])
+    assert 0 < straddle.sum() < side.size
+
+
+def test_band_buffers_reused_across_skins_give_the_same_meshes():
+    # the narrow band's volume, mask and point buffers are reused from call to call (and
+    # between parts of different grids): a skin between two others changes neither
+    a, b = _blobby(0), _point_layer([0.3, -0.2, 0.1], 0.07)
+    first = skin_part(a, 0, 48)
+    other = skin_part(b, 0, 40)
+    again = skin_part(a, 0, 48)
+    assert np.array_equal(first.vertices, again.vertices)
+    assert np.array_equal(first.faces, again.faces)
+    full_b = full_grid_skin(b, 0, 40)
+    assert np.array_equal(other.vertices, full_b.vertices)
+    assert np.array_equal(other.faces, full_b.faces)
+
+
+def test_marching_cubes_visits_exactly_the_cells_that_change_sign():
+    # oracle: the full grid's values; a cell is crossed when its 8 corners are not all > c
+    # and not all <= c (marching cubes' index 0 and 255 emit nothing)
+    from flesh.polygonize import BLOCK, _grid, _lattice
+
+    layer, _ = _blended_limb()
+    stats = {}
+    skin_part(layer, 0, 48, stats=stats)
+    origin, h, nb_ = _grid(layer, 0, 48, BLOCK)
+    n = nb_ * BLOCK + 1
+    f, _ = layer.field(_lattice(origin, h, n), 0)
+    inside = (f - layer.c).astype(np.float32).reshape(n) > 0
+    count = sum(inside[a:n[0] - 1 + a, b:n[1] - 1 + b, d:n[2] - 1 + d].astype(int)
+                for a in (0, 1) for b in (0, 1) for d in (0, 1))
+    crossed = int(((count > 0) & (count < 8)).sum())
+    assert crossed > 0 and stats["crossed_cells"] == crossed
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_band_classification_of_a_capsule_is_sound_and_tighter_than_its_balls(seed):
+    # one straight capsule: sd(x) = |x - axis| - r, surface at sd = 0. Oracle: the full
+    # grid's values (every corner of a box decided outside is < c, inside > c); and the
+    # band must leave fewer boxes undecided than the ball around each box would (those
+    # whose centre distance is within rho of the surface), with every box that holds a
+    # crossed cell among them
+    from flesh.polygonize import BLOCK, _classify, _grid, _lattice
+
+    rng = np.random.default_rng(seed)
+    e = 0.06
+    a = rng.normal(size=3)
+    b = a + 0.5 * rng.normal(size=3)
+    layer = Layer([make_skeleton("s", "segment", [a, b], make_kernel(e=e))])
+    res = 40
+    origin, h, nb_ = _grid(layer, 0, res, BLOCK)
+    side, sub = _classify(layer, layer.part(0), origin, h, nb_, BLOCK)
+    n = nb_ * BLOCK + 1
+    f, _ = layer.field(_lattice(origin, h, n), 0)
+    vals = (f - layer.c).reshape(n)
+    box = np.lib.stride_tricks.sliding_window_view(vals, (sub + 1,) * 3)[::sub, ::sub, ::sub]
+    box = box.reshape(*side.shape, -1)
+    assert np.all(box[side == -1] < 0) and np.all(box[side == 1] > 0)
+    crossed = (box.max(axis=-1) > 0) & (box.min(axis=-1) <= 0)
+    assert np.all(side[crossed] == 0)
+    idx = np.stack(np.meshgrid(*[np.arange(k) for k in side.shape], indexing="ij"), -1)
+    centre = origin + (idx + 0.5) * sub * h
+    u = (b - a) / np.linalg.norm(b - a)
+    t = np.clip(((centre - a) @ u), 0.0, np.linalg.norm(b - a))
+    sd = np.linalg.norm(centre - (a + t[..., None] * u), axis=-1) - e
+    rho = 0.5 * math.sqrt(3) * sub * h
+    ball = np.abs(sd) <= rho
+    assert crossed.sum() <= (side == 0).sum() < ball.sum()
