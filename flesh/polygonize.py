@@ -337,8 +337,14 @@ def _classify_blocks(origin, h, sub, nsub, levels, part_prims, sc, sr, prims, pr
     margin = _INTERVAL_MARGIN_REL * c
     eh = sub * h
     # depth-first over an octree of boxes: (i, j, k, level); level l has edge levels[l]
-    # sub-blocks, level nlev is a single sub-block
-    stack = np.empty((8 * (nlev + 2) + 1, 4), dtype=np.int64)
+    # sub-blocks, level nlev is a single sub-block. The stack holds at most every level's
+    # children at once: (edge / next edge)^3 each (8 when the edges halve)
+    rows = 1
+    for lev in range(nlev):
+        ce = levels[lev + 1] if lev + 1 < nlev else 1
+        r = (levels[lev] + ce - 1) // ce
+        rows += r * r * r
+    stack = np.empty((rows, 4), dtype=np.int64)
     L0 = levels[0]
     for ci in range(0, nsub[0], L0):
         for cj in range(0, nsub[1], L0):

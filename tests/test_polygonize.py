@@ -82,6 +82,22 @@ def test_narrow_band_equals_full_grid(seed):
     assert nb.is_watertight and nb.volume > 0
 
 
+@pytest.mark.parametrize("levels", [(16, 4), (32, 4), (8,)])
+def test_narrow_band_with_other_octree_levels_equals_full_grid(levels, monkeypatch):
+    # the classification's depth-first stack holds every level's children: with edges that
+    # shrink 4x or 8x a level (64 or 512 children) it must not overrun (it was sized for 8)
+    import flesh.polygonize as poly
+
+    layer = _blobby(0)
+    full = full_grid_skin(layer, 0, 64)
+    monkeypatch.setattr(poly, "CLASSIFY_LEVELS", levels)
+    stats = {}
+    nb = skin_part(layer, 0, 64, stats=stats)
+    assert stats["active_blocks"] < stats["blocks"]
+    assert np.array_equal(nb.vertices, full.vertices)
+    assert np.array_equal(nb.faces, full.faces)
+
+
 def test_lipschitz_bound_holds():
     layer = _blobby(1)
     G = kernel_slope_bounds(layer).sum()
