@@ -7,11 +7,14 @@ For each contact pair (two layer groups that do not blend, in one layer or in tw
 layer group and an :class:`~flesh.obstacles.Obstacle`):
 
 1. Broad phase: the AABBs of the supports (``Layer.group_bounds``, ``Obstacle.aabb``), as
-   plain floats cached per layer update; disjoint boxes cost a few float comparisons.
+   plain floats cached per layer update; disjoint boxes cost a few float comparisons. Then
+   two exact prunes, each dropping only pairs whose narrow phase finds nothing: two groups
+   whose supports (primitive cores grown by their reach) are disjoint, and a group whose
+   field is bounded below c on an obstacle's surface (exact-distance types).
 2. Narrow phase (section 3.1's inside/outside test on discretization points): a coarse grid
    (``ContactParams.coarse`` points per axis) over the overlap box finds the candidate region
    (points whose first-order cell bound may reach ``f1 >= c`` and ``f2 >= c``; rigid:
-   ``sdf <= 0``); a fine grid of about ``ContactParams.resolution^3`` points over the
+   ``sdf <= 0``; each side's field read only where the tests read it); a fine grid of about ``ContactParams.resolution^3`` points over the
    candidate box decides: no fine point with ``f1 >= c`` and ``f2 >= c`` means no contact.
 3. Contact surface: ``{f1 = f2}`` within ``f1 >= c`` (rigid: ``{sdf = 0}``), extracted with
    ``skimage.measure.marching_cubes`` of ``f1 - f2`` (rigid: ``sdf``) masked to
@@ -235,7 +238,7 @@ def _vnorm(v: np.ndarray) -> float:
 # skeleton slot map (L1, slot1), side 2 the same (L2, slot2; for a pair in one layer the same
 # bundle with another slot map) and an obstacle as one tuple ``O = Obstacle.compiled_args()``
 # (a dummy when side 2 is deformable). The coarse and fine grids read each side's field over
-# the whole lattice first (_lattice_sums, into a ContactWork): it is called from Python, not
+# the lattice first (_lattice_box, into a ContactWork): it is called from Python, not
 # from the tallies, because a compiled caller compiles its own copy of what it calls.
 # No NRT: array arguments are passed without reference counting (see flesh.field).
 
@@ -306,23 +309,35 @@ def _row_reach(L, s, p0, p1, px, py):
     return za, zb
 
 
+def _full_box(d0, d1, d2) -> np.ndarray:
+    """The index box (i0, i1, j0, j1, k0, k1) of a whole d0 x d1 x d2 lattice."""
+    return np.array([0, d0 - 1, 0, d1 - 1, 0, d2 - 1], dtype=np.int64)
+
+
 @nb.njit(**_NB)
-def _lattice_sums(lo, hi, d0, d1, d2, L, slot, f, g):
+def _lattice_box(lo, hi, d0, d1, d2, ib, L, slot, f, g):
     """The undeformed field sum of the skeletons with ``slot >= 0`` (a group's own sum,
-    section 2.1) and its gradient at every point of the lattice ``d0 x d1 x d2`` over [lo,
-    hi] (C order as ``np.meshgrid(indexing="ij")`` of ``np.linspace`` axes), into f (N,),
-    g (N, 3): skeleton by skeleton, over the lattice rows its support reaches.
+    section 2.1) and its gradient at the points of the lattice ``d0 x d1 x d2`` over [lo,
+    hi] (C order as ``np.meshgrid(indexing="ij")`` of ``np.linspace`` axes) whose indices
+    lie in the box ``ib`` = (i0, i1, j0, j1, k0, k1) (inclusive), into f (N,), g (N, 3)
+    (the other points are left as they are): skeleton by skeleton, over the lattice rows
+    its support reaches.
 
     The formulas and order of :func:`flesh.field.eval_point` (prim_sdf, the min over a
     skeleton's primitives, kernel_eval, skeletons in increasing order, zero contributions
     skipped), bit for bit, without its culling grid: a point outside a support gets nothing
-    from it either way.
+    from it either way. A point's value does not depend on the box.
     """
-    for m in range(d0 * d1 * d2):
-        f[m] = 0.0
-        g[m, 0] = 0.0
-        g[m, 1] = 0.0
-        g[m, 2] = 0.0
+    if ib[0] > ib[1] or ib[2] > ib[3] or ib[4] > ib[5]:
+        return
+    for i in range(ib[0], ib[1] + 1):
+        for j in range(ib[2], ib[3] + 1):
+            base = (i * d1 + j) * d2
+            for k in range(ib[4], ib[5] + 1):
+                f[base + k] = 0.0
+                g[base + k, 0] = 0.0
+                g[base + k, 1] = 0.0
+                g[base + k, 2] = 0.0
     P = L.prims.shape[0]
     p0 = np.int64(0)  # not Literal[int](0): one specialisation of _row_reach
     while p0 < P:
@@ -345,6 +360,8 @@ def _lattice_sums(lo, hi, d0, d1, d2, L, slot, f, g):
             if lo0 <= hi[0] and hi0 >= lo[0] and lo1 <= hi[1] and hi1 >= lo[1]:
                 i0, i1 = _axis_range(lo0, hi0, lo[0], hi[0], d0)
                 j0, j1 = _axis_range(lo1, hi1, lo[1], hi[1], d1)
+                i0, i1 = max(i0, ib[0]), min(i1, ib[1])
+                j0, j1 = max(j0, ib[2]), min(j1, ib[3])
                 for i in range(i0, i1 + 1):
                     px = _lin(i, d0, lo[0], hi[0])
                     for j in range(j0, j1 + 1):
@@ -353,6 +370,7 @@ def _lattice_sums(lo, hi, d0, d1, d2, L, slot, f, g):
                         if not za <= zb or za > hi[2] or zb < lo[2]:
                             continue
                         k0, k1 = _axis_range(za, zb, lo[2], hi[2], d2)
+                        k0, k1 = max(k0, ib[4]), min(k1, ib[5])
                         base = (i * d1 + j) * d2
                         for k in range(k0, k1 + 1):
                             pz = _lin(k, d2, lo[2], hi[2])
@@ -405,13 +423,37 @@ def _gnorm(g, m):
     return math.sqrt(g[m, 0] * g[m, 0] + g[m, 1] * g[m, 1] + g[m, 2] * g[m, 2])
 
 
+@nb.njit(**_NBI)
+def _empty_ib(ib):
+    """An empty lattice index box (i0, i1, j0, j1, k0, k1) (``_grow`` boxes are lo, hi)."""
+    ib[0] = ib[2] = ib[4] = np.iinfo(np.int64).max
+    ib[1] = ib[3] = ib[5] = -1
+
+
+@nb.njit(**_NBI)
+def _grow_ib(ib, i, j, k):
+    ib[0] = min(ib[0], i)
+    ib[1] = max(ib[1], i)
+    ib[2] = min(ib[2], j)
+    ib[3] = max(ib[3], j)
+    ib[4] = min(ib[4], k)
+    ib[5] = max(ib[5], k)
+
+
 @nb.njit(**_NB)
-def _any_near(N, c, r, C):
-    """Some of the first N lattice points has f1 + |grad f1| r >= c (side 1's bound)."""
-    for m in range(N):
-        if C.f1[m] + _gnorm(C.g1, m) * r >= c:
-            return True
-    return False
+def _any_near(n, c, r, C, ib):
+    """The points of the coarse lattice (n^3) where f1 + |grad f1| r >= c (side 1's
+    bound): their index box into ib (the only points whose side 2 the tally reads);
+    whether there is one."""
+    _empty_ib(ib)
+    m = np.int64(0)
+    for i in range(n):
+        for j in range(n):
+            for k in range(n):
+                if C.f1[m] + _gnorm(C.g1, m) * r >= c:
+                    _grow_ib(ib, i, j, k)
+                m += 1
+    return ib[1] >= 0
 
 
 @nb.njit(**_NB)
@@ -521,33 +563,44 @@ def _sign_change(vol, m, d1, d2):
 
 
 @nb.njit(**_NB)
-def _fine_masks(N, c, rh, msp, C, mask, done):
+def _fine_masks(dims, c, rh, msp, C, mask, done, ib_done, ib_read):
     """The fine grid between two layer groups from side 1's lattice field (C.f1, C.g1):
     mask = f1 + |grad f1| msp >= c (the marching-cubes mask) and ``done`` = f1 + |grad f1|
-    rh >= c, where side 2 is read (the near and both tests are false elsewhere). Returns the
-    number of done points."""
+    rh >= c, where side 2 is read (the near and both tests are false elsewhere); the index
+    box of the done points into ib_done, of the points marching cubes may read (the corners
+    of the cells with a masked origin) into ib_read. Returns the number of done points."""
+    d0, d1, d2 = dims[0], dims[1], dims[2]
+    _empty_ib(ib_done)
+    _empty_ib(ib_read)
     nd = 0
-    for m in range(N):
-        v = C.f1[m]
-        g = _gnorm(C.g1, m)
-        mask[m] = v + g * msp >= c
-        done[m] = v + g * rh >= c
-        nd += done[m]
+    m = np.int64(0)
+    for i in range(d0):
+        for j in range(d1):
+            for k in range(d2):
+                v = C.f1[m]
+                g = _gnorm(C.g1, m)
+                mask[m] = v + g * msp >= c
+                done[m] = v + g * rh >= c
+                if mask[m]:
+                    _grow_ib(ib_read, i, j, k)
+                if done[m]:
+                    _grow_ib(ib_done, i, j, k)
+                    nd += 1
+                m += 1
+    if ib_read[1] >= 0:  # a masked origin's cell reaches one index further
+        ib_read[1] = min(ib_read[1] + 1, d0 - 1)
+        ib_read[3] = min(ib_read[3] + 1, d1 - 1)
+        ib_read[5] = min(ib_read[5] + 1, d2 - 1)
     return nd
 
 
 @nb.njit(**_NB)
-def _fine_tally(lo, hi, dims, c, rh, msp, min_inside, C, vol, mask, done, box, counts):
-    """The fine grid between two layer groups (dims over [lo, hi], C order as
-    np.meshgrid(indexing="ij")), both lattice fields read (:func:`_fine_masks` first): counts
-    = (near, both, completed), the bounding box of the near points into box (6,) and vol
-    (float32: f1 - f2) where done (:func:`_tally`). When completed, vol is also f1 - f2
-    wherever a cell with a masked origin has the point as a corner (marching cubes reads no
-    other value), 0 at the points it never reads."""
+def _fine_complete(dims, C, vol, mask, done):
+    """The fine grid between two layer groups once :func:`_tally` says it is completed:
+    vol (float32) = f1 - f2 also wherever a cell with a masked origin has the point as a
+    corner (marching cubes reads no other value), 0 at the points it never reads; side 2's
+    field (C.f2) is read only at those points."""
     d0, d1, d2 = dims[0], dims[1], dims[2]
-    if not _tally(lo, hi, dims, c, rh, msp, False, C, vol, mask, done, box, counts,
-                  min_inside):
-        return
     m = np.int64(0)
     for i in range(d0):
         for j in range(d1):
@@ -559,11 +612,15 @@ def _fine_tally(lo, hi, dims, c, rh, msp, min_inside, C, vol, mask, done, box, c
 
 
 @nb.njit(**_NB)
-def _rigid_sdf(lo, hi, dims, rh, O, C, vol, mask, done):
+def _rigid_sdf(lo, hi, dims, rh, O, C, vol, mask, done, ib):
     """The fine grid against an obstacle, first part: vol = the sdf everywhere (also in
     C.f2, float64), the mask cleared, ``done`` = sdf <= rh (where side 1 is read: the near
-    and both tests are false elsewhere). Returns the number of done points."""
+    and both tests are false elsewhere) and, into ib, the index box of the points whose side
+    1 :func:`_rigid_tally` may read: the done points and the origins of the cells around
+    them (a cell the sdf crosses has a corner with sdf <= 0). Returns the number of done
+    points."""
     d0, d1, d2 = dims[0], dims[1], dims[2]
+    _empty_ib(ib)
     nd = 0
     m = np.int64(0)
     for i in range(d0):
@@ -576,8 +633,14 @@ def _rigid_sdf(lo, hi, dims, rh, O, C, vol, mask, done):
                 vol[m] = v2
                 mask[m] = False
                 done[m] = v2 - rh <= 0.0
-                nd += done[m]
+                if done[m]:
+                    _grow_ib(ib, i, j, k)
+                    nd += 1
                 m += 1
+    if nd:
+        ib[0] = max(ib[0] - 1, 0)
+        ib[2] = max(ib[2] - 1, 0)
+        ib[4] = max(ib[4] - 1, 0)
     return nd
 
 
@@ -778,6 +841,142 @@ def _distribute_kernel(sk, bodies, w, x, fk, o_sk, o_body, o_x, o_f):
     return n
 
 
+# -- exact broad-phase prunes ----------------------------------------------------------
+# Both bound each skeleton's support by its primitives' cores (point, segment; a triangle
+# by its bounding sphere) grown by the reach of :func:`_reach` (beyond it the field and its
+# gradient are exactly 0), so they err only on the side of keeping a pair; _PRUNE_TOL
+# covers the rounding of the bounds (~1e-15 here).
+_PRUNE_TOL = 1e-9  # m, and field units for the obstacle bound
+
+
+@nb.njit(**_NBI)
+def _core(prim):
+    """A primitive's core as a segment (ax, ay, az, bx, by, bz) (a point: a = b) and an
+    extra radius (a triangle: its bounding sphere about the vertex mean)."""
+    t = prim[0]
+    if t == 0.0:
+        return prim[1], prim[2], prim[3], prim[1], prim[2], prim[3], 0.0
+    if t == 1.0:
+        return prim[1], prim[2], prim[3], prim[4], prim[5], prim[6], 0.0
+    cx = (prim[1] + prim[4] + prim[7]) / 3.0
+    cy = (prim[2] + prim[5] + prim[8]) / 3.0
+    cz = (prim[3] + prim[6] + prim[9]) / 3.0
+    rad = 0.0
+    for q in range(3):
+        dx, dy, dz = prim[1 + 3 * q] - cx, prim[2 + 3 * q] - cy, prim[3 + 3 * q] - cz
+        rad = max(rad, math.sqrt(dx * dx + dy * dy + dz * dz))
+    return cx, cy, cz, cx, cy, cz, rad
+
+
+@nb.njit(**_NBI)
+def _clamp01(x):
+    return min(max(x, 0.0), 1.0)
+
+
+@nb.njit(**_NBI)
+def _segment_distance(ax, ay, az, bx, by, bz, cx, cy, cz, dx, dy, dz):
+    """Distance between the segments [a, b] and [c, d], m (Ericson, Real-Time Collision
+    Detection, 5.1.9: the closest parameters, clamped; points as zero-length segments)."""
+    ux, uy, uz = bx - ax, by - ay, bz - az
+    vx, vy, vz = dx - cx, dy - cy, dz - cz
+    wx, wy, wz = ax - cx, ay - cy, az - cz
+    a = ux * ux + uy * uy + uz * uz
+    e = vx * vx + vy * vy + vz * vz
+    f = vx * wx + vy * wy + vz * wz
+    s = 0.0
+    t = 0.0
+    if a <= 0.0:
+        if e > 0.0:
+            t = _clamp01(f / e)
+    else:
+        cc = ux * wx + uy * wy + uz * wz
+        if e <= 0.0:
+            s = _clamp01(-cc / a)
+        else:
+            b = ux * vx + uy * vy + uz * vz
+            den = a * e - b * b
+            s = _clamp01((b * f - cc * e) / den) if den > 0.0 else 0.0
+            t = (b * s + f) / e
+            if t < 0.0:
+                t = 0.0
+                s = _clamp01(-cc / a)
+            elif t > 1.0:
+                t = 1.0
+                s = _clamp01((b - cc) / a)
+    px = wx + s * ux - t * vx
+    py = wy + s * uy - t * vy
+    pz = wz + s * uz - t * vz
+    return math.sqrt(px * px + py * py + pz * pz)
+
+
+@nb.njit(**_NB)
+def _supports_apart(L1, slot1, L2, slot2):
+    """The supports of the skeletons with slot1 >= 0 (layer L1) and slot2 >= 0 (L2) are
+    disjoint: then every point of the coarse grid has f1 = |grad f1| = 0 or f2 = |grad f2|
+    = 0 and the narrow phase finds no candidate (c > 0)."""
+    for p in range(L1.prims.shape[0]):
+        s = L1.prim_skel[p]
+        if slot1[s] < 0:
+            continue
+        a0, a1, a2, b0, b1, b2, ra = _core(L1.prims[p])
+        ra += _reach(L1, s, p)
+        for q in range(L2.prims.shape[0]):
+            u = L2.prim_skel[q]
+            if slot2[u] < 0:
+                continue
+            c0, c1, c2, d0, d1, d2, rb = _core(L2.prims[q])
+            gap = _segment_distance(a0, a1, a2, b0, b1, b2, c0, c1, c2, d0, d1, d2)
+            if gap - ra - rb - _reach(L2, u, q) <= _PRUNE_TOL:
+                return False
+    return True
+
+
+@nb.njit(**_NB)
+def _skin_clear_of(L, slot, c, O):
+    """No point within _PRUNE_TOL of the obstacle's surface can have the one-slot field sum
+    f >= c: an upper bound of f there (each skeleton's kernel at a lower bound of its signed
+    distance) stays below c - _PRUNE_TOL. The narrow phase's samples are stepped onto the
+    surface by one Newton step, exact up to rounding for the types whose sdf is a
+    1-Lipschitz distance with a unit gradient, and a patch needs a sample with f > c: none
+    can be found. False for the other types (the ellipsoid's approximation, the height
+    field)."""
+    t = O[0]
+    if t != 0 and t != 1 and t != 2 and t != 4 and t != 5 and not (t == 6 and O[4].shape[0]):
+        return False
+    bound = 0.0
+    P = L.prims.shape[0]
+    p0 = np.int64(0)
+    while p0 < P:
+        s = L.prim_skel[p0]
+        p1 = p0 + 1
+        while p1 < P and L.prim_skel[p1] == s:
+            p1 += 1
+        if slot[s] >= 0:
+            lb = np.inf
+            for p in range(p0, p1):
+                prim = L.prims[p]
+                if t == 0:  # a plane's distance is linear: its least over the core's vertices
+                    nv = 1 if prim[0] == 0.0 else (2 if prim[0] == 1.0 else 3)
+                    d = np.inf
+                    for q in range(nv):
+                        v, _gx, _gy, _gz = _obstacle_sdf(prim[1 + 3 * q], prim[2 + 3 * q],
+                                                         prim[3 + 3 * q], O)
+                        d = min(d, v)
+                else:  # 1-Lipschitz: the centre's distance less the core's radius about it
+                    a0, a1, a2, b0, b1, b2, rad = _core(prim)
+                    hx, hy, hz = 0.5 * (b0 - a0), 0.5 * (b1 - a1), 0.5 * (b2 - a2)
+                    v, _gx, _gy, _gz = _obstacle_sdf(a0 + hx, a1 + hy, a2 + hz, O)
+                    d = v - rad - math.sqrt(hx * hx + hy * hy + hz * hz)
+                # a point within tol of the surface is at least this far from the core
+                d = max(d - _PRUNE_TOL, 0.0)
+                lb = min(lb, d - max(prim[10], prim[11]))
+            row = L.kern[s]
+            v, _d = kernel_eval(row, lb + row[2] - L.eps[s])
+            bound += v
+        p0 = p1
+    return bound < c - _PRUNE_TOL
+
+
 _NO_ANCHOR = np.zeros(3)  # a new contact's anchor (unread)
 _NO_OBSTACLE = Obstacle("sphere", [1.0, 0.0, 0.0]).compiled_args()
 
@@ -945,6 +1144,10 @@ class ContactSolver:
         self._plans: dict = {}
         self._mu: dict = {}  # pair -> (graphs, mu): pair_mu while the graphs stay
         self._cwork: ContactWork | None = None  # the batched grids' scratch (_work)
+        self.pruned = 0  # pairs of the last step the exact broad-phase prunes dropped
+        self._ib = np.empty(6, dtype=np.int64)  # lattice index boxes (_coarse, _fine)
+        self._ib2 = np.empty(6, dtype=np.int64)
+        self._fulls: dict = {}
 
     # -- bookkeeping ---------------------------------------------------------------------
     def _refresh(self) -> None:
@@ -1032,11 +1235,17 @@ class ContactSolver:
         self._refresh()
         self._seen = set()
         patches = []
+        self.pruned = 0
         for la, a, lb, b in self._pairs:
             A = self._bounds[la][1][a]
             B = self._bounds[lb][1][b]
             if (A[0] > B[3] or B[0] > A[3] or A[1] > B[4] or B[1] > A[4] or A[2] > B[5]
                     or B[2] > A[5]):
+                continue
+            plan = self._plan(la, a, lb, b, False)
+            if _supports_apart(self.layers[la].arrays, plan.one1, self.layers[lb].arrays,
+                               plan.one2):
+                self.pruned += 1
                 continue
             p = self._narrow(la, a, lb, b, None, A, B, vels)
             if p is not None:
@@ -1052,10 +1261,15 @@ class ContactSolver:
                         if (A[0] > hi[0] or lo[0] > A[3] or A[1] > hi[1] or lo[1] > A[4]
                                 or A[2] > hi[2] or lo[2] > A[5]):
                             continue
+                        obst = self.obstacles[oi]
+                        if _skin_clear_of(L.arrays, self._plan(la, a, -1, oi, True).one1,
+                                          self.c, obst.compiled_args()):
+                            self.pruned += 1
+                            continue
                         # pad: the sdf must change sign inside the sampled box
                         pad = _RIGID_PAD * max(A[3] - A[0], A[4] - A[1], A[5] - A[2])
                         B = (*(lo - pad), *(hi + pad))
-                        p = self._narrow(la, a, -1, oi, self.obstacles[oi], A, B, vels)
+                        p = self._narrow(la, a, -1, oi, obst, A, B, vels)
                         if p is not None:
                             patches.append(p)
         # anchors of pairs no longer in contact are released
@@ -1154,35 +1368,52 @@ class ContactSolver:
     def _coarse(self, lo, hi, r, sides, C, box) -> int:
         """The coarse grid's candidates over [lo, hi] (cell bound r, m): their count and
         bounding box (:func:`_coarse_tally`); the lattice fields are called from here, not
-        from the kernels (a compiled caller would compile its own copy of them)."""
+        from the kernels (a compiled caller would compile its own copy of them). Side 2's
+        field is computed only over the index box of the points that pass side 1's bound
+        (the tally reads it nowhere else)."""
         c, n = self.c, self.params.coarse
         (L1, slot1), (L2, slot2) = sides.a1, sides.a2
-        _lattice_sums(lo, hi, n, n, n, L1, slot1, C.f1, C.g1)
-        if not _any_near(n ** 3, c, r, C):
+        ib = self._ib
+        _lattice_box(lo, hi, n, n, n, self._full(n, n, n), L1, slot1, C.f1, C.g1)
+        if not _any_near(n, c, r, C, ib):
             box[:3], box[3:] = np.inf, -np.inf
             return 0
         if not sides.rigid:
-            _lattice_sums(lo, hi, n, n, n, L2, slot2, C.f2, C.g2)
+            _lattice_box(lo, hi, n, n, n, ib, L2, slot2, C.f2, C.g2)
         return _coarse_tally(lo, hi, n, c, r, sides.rigid, sides.obst, C, box)
+
+    def _full(self, d0, d1, d2) -> np.ndarray:
+        """The whole lattice's index box (cached by dims)."""
+        key = (d0, d1, d2)
+        ib = self._fulls.get(key)
+        if ib is None:
+            ib = self._fulls[key] = _full_box(d0, d1, d2)
+        return ib
 
     def _fine(self, tlo, thi, dims, rh, msp, min_inside, sides, C, vol, mask, done, box,
               counts) -> None:
-        """One fine grid (:func:`_fine_masks` / :func:`_fine_tally`, against an obstacle
-        :func:`_rigid_sdf` / :func:`_rigid_tally`), the lattice fields called from here."""
+        """One fine grid (:func:`_fine_masks` / :func:`_tally` / :func:`_fine_complete`,
+        against an obstacle :func:`_rigid_sdf` / :func:`_rigid_tally`), the lattice fields
+        called from here, each only over the index box of the points the tests read."""
         c = self.c
         (L1, slot1), (L2, slot2) = sides.a1, sides.a2
         d0, d1, d2 = dims
         dd = np.asarray(dims, dtype=np.int64)
+        ib, ib2 = self._ib, self._ib2
         if sides.rigid:
-            if _rigid_sdf(tlo, thi, dd, rh, sides.obst, C, vol, mask, done):
-                _lattice_sums(tlo, thi, d0, d1, d2, L1, slot1, C.f1, C.g1)
+            if _rigid_sdf(tlo, thi, dd, rh, sides.obst, C, vol, mask, done, ib):
+                _lattice_box(tlo, thi, d0, d1, d2, ib, L1, slot1, C.f1, C.g1)
             _rigid_tally(tlo, thi, dd, c, rh, msp, min_inside, C, vol, mask, done, box,
                          counts)
             return
-        _lattice_sums(tlo, thi, d0, d1, d2, L1, slot1, C.f1, C.g1)
-        if _fine_masks(d0 * d1 * d2, c, rh, msp, C, mask, done):
-            _lattice_sums(tlo, thi, d0, d1, d2, L2, slot2, C.f2, C.g2)
-        _fine_tally(tlo, thi, dd, c, rh, msp, min_inside, C, vol, mask, done, box, counts)
+        _lattice_box(tlo, thi, d0, d1, d2, self._full(d0, d1, d2), L1, slot1, C.f1, C.g1)
+        if _fine_masks(dd, c, rh, msp, C, mask, done, ib, ib2):
+            _lattice_box(tlo, thi, d0, d1, d2, ib, L2, slot2, C.f2, C.g2)
+        if _tally(tlo, thi, dd, c, rh, msp, False, C, vol, mask, done, box, counts,
+                  min_inside):
+            # completed: marching cubes also reads f1 - f2 at the corners of masked cells
+            _lattice_box(tlo, thi, d0, d1, d2, ib2, L2, slot2, C.f2, C.g2)
+            _fine_complete(dd, C, vol, mask, done)
 
     def _work(self, n_points: int) -> ContactWork:
         """The lattice fields' scratch, grown (geometrically) to n_points points."""

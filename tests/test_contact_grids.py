@@ -1,7 +1,7 @@
 """The contact narrow phase's grids (section 3.1) against the per-point evaluator.
 
 The coarse and fine grids of :mod:`flesh.contact` evaluate each side's group sum over a
-regular lattice (``_lattice_sums``: each skeleton over the lattice rows its support can
+regular lattice (``_lattice_box``: each skeleton over the lattice rows its support can
 reach), not point by point through the culling grid: the values must be
 :meth:`flesh.field.Layer.group_sums`' (the per-point compiled evaluator) bit for bit, for
 every primitive kind and kernel family, on lattices crossing supports and the culling
@@ -16,7 +16,7 @@ import pytest
 from oracles import fine_grid, fine_grid_rigid, lattice
 
 from flesh.blending import build_graph
-from flesh.contact import _NO_OBSTACLE, ContactSolver, _lattice_sums, _Sides
+from flesh.contact import _NO_OBSTACLE, ContactSolver, _full_box, _lattice_box, _Sides
 from flesh.field import Layer
 from flesh.kernels import make_kernel
 from flesh.skeletons import make_skeleton
@@ -59,12 +59,12 @@ def _boxes(L, rng, n):
 
 
 def _check_lattice(L, group, lo, hi, dims):
-    """_lattice_sums of one group over a lattice, poisoned first, equal to the per-point
+    """_lattice_box of one group over a lattice, poisoned first, equal to the per-point
     group sums bit for bit; returns those sums (M, 1)."""
     pts = lattice(lo, hi, dims)
     f = np.full(len(pts), np.nan)
     g = np.full((len(pts), 3), np.nan)
-    _lattice_sums(lo, hi, *dims, L.arrays, _one_slot(L, group), f, g)
+    _lattice_box(lo, hi, *dims, _full_box(*dims), L.arrays, _one_slot(L, group), f, g)
     v, gr, _ = L.group_sums(pts, [group], deformed=False)
     assert np.array_equal(f, v[:, 0]) and np.array_equal(g, gr[:, 0])
     return v
@@ -101,6 +101,29 @@ def test_lattice_sums_equal_the_per_point_group_sums_after_small_moves_and_eps()
                     hi = np.array([hi[0], hi[1], lo[2]])
                 _check_lattice(L, group, lo, hi, rng.integers(2, 15, 3))
     assert 0 < kept < 6
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_lattice_box_writes_the_whole_lattice_values_inside_its_box_only(seed):
+    """The narrow phase reads side 2 only over the index box of the points its tests read:
+    over a sub-box, _lattice_box must write the whole lattice's values bit for bit there
+    (a point's value does not depend on the box) and nothing elsewhere (poison kept)."""
+    L = _layer()
+    rng = np.random.default_rng(seed)
+    for group in (0, 1):
+        for lo, hi in _boxes(L, rng, 3):
+            dims = rng.integers(3, 17, 3)
+            ref = _check_lattice(L, group, lo, hi, dims)[:, 0]
+            a = np.sort(rng.integers(0, dims[:, None], (3, 2)), axis=1)
+            ib = np.array([a[0, 0], a[0, 1], a[1, 0], a[1, 1], a[2, 0], a[2, 1]],
+                          dtype=np.int64)
+            f = np.full(len(ref), 7.0)  # finite poison: an addition outside would show
+            g = np.full((len(ref), 3), 7.0)
+            _lattice_box(lo, hi, *dims, ib, L.arrays, _one_slot(L, group), f, g)
+            idx = np.indices(dims).reshape(3, -1)
+            inside = np.all((idx >= a[:, :1]) & (idx <= a[:, 1:]), axis=0)
+            assert np.array_equal(f[inside], ref[inside])
+            assert (f[~inside] == 7.0).all() and (g[~inside] == 7.0).all()
 
 
 def test_fine_grid_equals_the_oracle():
