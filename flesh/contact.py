@@ -14,8 +14,9 @@ layer group and an :class:`~flesh.obstacles.Obstacle`):
 2. Narrow phase (section 3.1's inside/outside test on discretization points): a coarse grid
    (``ContactParams.coarse`` points per axis) over the overlap box finds the candidate region
    (points whose first-order cell bound may reach ``f1 >= c`` and ``f2 >= c``; rigid:
-   ``sdf <= 0``; each side's field read only where the tests read it); a fine grid of about ``ContactParams.resolution^3`` points over the
-   candidate box decides: no fine point with ``f1 >= c`` and ``f2 >= c`` means no contact.
+   ``sdf <= 0``; each side's field read only where the tests read it); a fine grid of
+   about ``ContactParams.resolution^3`` points over the candidate box decides: no fine
+   point with ``f1 >= c`` and ``f2 >= c`` means no contact.
 3. Contact surface: ``{f1 = f2}`` within ``f1 >= c`` (rigid: ``{sdf = 0}``), extracted with
    ``skimage.measure.marching_cubes`` of ``f1 - f2`` (rigid: ``sdf``) masked to
    ``f1 >= c - margin``; triangle centroids are snapped onto the surface with one Newton step.
@@ -309,35 +310,87 @@ def _row_reach(L, s, p0, p1, px, py):
     return za, zb
 
 
+_NO_BOX = np.array([0, -1, 0, -1, 0, -1], dtype=np.int64)  # an empty index box
+
+
 def _full_box(d0, d1, d2) -> np.ndarray:
     """The index box (i0, i1, j0, j1, k0, k1) of a whole d0 x d1 x d2 lattice."""
     return np.array([0, d0 - 1, 0, d1 - 1, 0, d2 - 1], dtype=np.int64)
 
 
+@nb.njit(**_NBI)
+def _k_spans(i, j, k0, k1, skip):
+    """The k spans of row (i, j) within [k0, k1] outside the index box ``skip``:
+    (a0, b0, a1, b1), empty spans as a > b."""
+    if skip[0] <= i <= skip[1] and skip[2] <= j <= skip[3] and skip[4] <= skip[5]:
+        return k0, min(k1, skip[4] - 1), max(k0, skip[5] + 1), k1
+    return k0, k1, k1 + 1, k1
+
+
+@nb.njit(**_NBI)
+def _row_sums(L, s, p0, p1, px, py, ka, kb, d2, lo2, hi2, base, f, g):
+    """Skeleton s's contribution (primitives [p0, p1)) at the points ka..kb of the lattice
+    row through (px, py), added to f, g from flat index ``base``."""
+    row = L.kern[s]
+    for k in range(ka, kb + 1):
+        pz = _lin(k, d2, lo2, hi2)
+        r = prim_sdf(L.prims[p0], px, py, pz)
+        sd, gx, gy, gz = r[0], r[1], r[2], r[3]
+        for p in range(p0 + 1, p1):
+            r = prim_sdf(L.prims[p], px, py, pz)
+            if r[0] < sd:
+                sd, gx, gy, gz = r[0], r[1], r[2], r[3]
+        v, d = kernel_eval(row, sd + row[2] - L.eps[s])
+        if v != 0.0 or d != 0.0:
+            m = base + k
+            f[m] += v
+            g[m, 0] += d * gx
+            g[m, 1] += d * gy
+            g[m, 2] += d * gz
+
+
+@nb.njit(**_NBI)
+def _xy_reach(L, s, p0, p1):
+    """The x, y extent (lo0, hi0, lo1, hi1) of skeleton s's support."""
+    lo0 = lo1 = np.inf
+    hi0 = hi1 = -np.inf
+    for p in range(p0, p1):
+        ext = _reach(L, s, p)
+        npts = 1 if L.prims[p, 0] == 0.0 else (2 if L.prims[p, 0] == 1.0 else 3)
+        for q in range(npts):
+            lo0 = min(lo0, L.prims[p, 1 + 3 * q] - ext)
+            lo1 = min(lo1, L.prims[p, 2 + 3 * q] - ext)
+            hi0 = max(hi0, L.prims[p, 1 + 3 * q] + ext)
+            hi1 = max(hi1, L.prims[p, 2 + 3 * q] + ext)
+    return lo0, hi0, lo1, hi1
+
+
 @nb.njit(**_NB)
-def _lattice_box(lo, hi, d0, d1, d2, ib, L, slot, f, g):
+def _lattice_box(lo, hi, d0, d1, d2, ib, skip, L, slot, f, g):
     """The undeformed field sum of the skeletons with ``slot >= 0`` (a group's own sum,
     section 2.1) and its gradient at the points of the lattice ``d0 x d1 x d2`` over [lo,
     hi] (C order as ``np.meshgrid(indexing="ij")`` of ``np.linspace`` axes) whose indices
-    lie in the box ``ib`` = (i0, i1, j0, j1, k0, k1) (inclusive), into f (N,), g (N, 3)
-    (the other points are left as they are): skeleton by skeleton, over the lattice rows
-    its support reaches.
+    lie in the box ``ib`` = (i0, i1, j0, j1, k0, k1) (inclusive) and not in the box
+    ``skip`` (points already written), into f (N,), g (N, 3) (the other points are left as
+    they are): skeleton by skeleton, over the lattice rows its support reaches.
 
     The formulas and order of :func:`flesh.field.eval_point` (prim_sdf, the min over a
     skeleton's primitives, kernel_eval, skeletons in increasing order, zero contributions
     skipped), bit for bit, without its culling grid: a point outside a support gets nothing
-    from it either way. A point's value does not depend on the box.
+    from it either way. A point's value does not depend on the boxes.
     """
     if ib[0] > ib[1] or ib[2] > ib[3] or ib[4] > ib[5]:
         return
     for i in range(ib[0], ib[1] + 1):
         for j in range(ib[2], ib[3] + 1):
             base = (i * d1 + j) * d2
-            for k in range(ib[4], ib[5] + 1):
+            a0, b0, a1, b1 = _k_spans(i, j, ib[4], ib[5], skip)
+            for k in range(a0, b0 + 1):
                 f[base + k] = 0.0
-                g[base + k, 0] = 0.0
-                g[base + k, 1] = 0.0
-                g[base + k, 2] = 0.0
+                g[base + k, 0] = g[base + k, 1] = g[base + k, 2] = 0.0
+            for k in range(a1, b1 + 1):
+                f[base + k] = 0.0
+                g[base + k, 0] = g[base + k, 1] = g[base + k, 2] = 0.0
     P = L.prims.shape[0]
     p0 = np.int64(0)  # not Literal[int](0): one specialisation of _row_reach
     while p0 < P:
@@ -345,48 +398,22 @@ def _lattice_box(lo, hi, d0, d1, d2, ib, L, slot, f, g):
         p1 = p0 + 1
         while p1 < P and L.prim_skel[p1] == s:
             p1 += 1
-        if slot[s] >= 0:
-            lo0 = lo1 = np.inf
-            hi0 = hi1 = -np.inf
-            for p in range(p0, p1):  # the support's x, y extent
-                ext = _reach(L, s, p)
-                npts = 1 if L.prims[p, 0] == 0.0 else (2 if L.prims[p, 0] == 1.0 else 3)
-                for q in range(npts):
-                    lo0 = min(lo0, L.prims[p, 1 + 3 * q] - ext)
-                    lo1 = min(lo1, L.prims[p, 2 + 3 * q] - ext)
-                    hi0 = max(hi0, L.prims[p, 1 + 3 * q] + ext)
-                    hi1 = max(hi1, L.prims[p, 2 + 3 * q] + ext)
-            row = L.kern[s]
-            if lo0 <= hi[0] and hi0 >= lo[0] and lo1 <= hi[1] and hi1 >= lo[1]:
-                i0, i1 = _axis_range(lo0, hi0, lo[0], hi[0], d0)
-                j0, j1 = _axis_range(lo1, hi1, lo[1], hi[1], d1)
-                i0, i1 = max(i0, ib[0]), min(i1, ib[1])
-                j0, j1 = max(j0, ib[2]), min(j1, ib[3])
-                for i in range(i0, i1 + 1):
-                    px = _lin(i, d0, lo[0], hi[0])
-                    for j in range(j0, j1 + 1):
-                        py = _lin(j, d1, lo[1], hi[1])
-                        za, zb = _row_reach(L, s, p0, p1, px, py)
-                        if not za <= zb or za > hi[2] or zb < lo[2]:
-                            continue
-                        k0, k1 = _axis_range(za, zb, lo[2], hi[2], d2)
-                        k0, k1 = max(k0, ib[4]), min(k1, ib[5])
-                        base = (i * d1 + j) * d2
-                        for k in range(k0, k1 + 1):
-                            pz = _lin(k, d2, lo[2], hi[2])
-                            r = prim_sdf(L.prims[p0], px, py, pz)
-                            sd, gx, gy, gz = r[0], r[1], r[2], r[3]
-                            for p in range(p0 + 1, p1):
-                                r = prim_sdf(L.prims[p], px, py, pz)
-                                if r[0] < sd:
-                                    sd, gx, gy, gz = r[0], r[1], r[2], r[3]
-                            v, d = kernel_eval(row, sd + row[2] - L.eps[s])
-                            if v != 0.0 or d != 0.0:
-                                m = base + k
-                                f[m] += v
-                                g[m, 0] += d * gx
-                                g[m, 1] += d * gy
-                                g[m, 2] += d * gz
+        lo0, hi0, lo1, hi1 = _xy_reach(L, s, p0, p1) if slot[s] >= 0 else (1.0, 0.0, 1.0, 0.0)
+        if lo0 <= hi[0] and hi0 >= lo[0] and lo1 <= hi[1] and hi1 >= lo[1] and lo0 <= hi0:
+            i0, i1 = _axis_range(lo0, hi0, lo[0], hi[0], d0)
+            j0, j1 = _axis_range(lo1, hi1, lo[1], hi[1], d1)
+            for i in range(max(i0, ib[0]), min(i1, ib[1]) + 1):
+                px = _lin(i, d0, lo[0], hi[0])
+                for j in range(max(j0, ib[2]), min(j1, ib[3]) + 1):
+                    py = _lin(j, d1, lo[1], hi[1])
+                    za, zb = _row_reach(L, s, p0, p1, px, py)
+                    if not za <= zb or za > hi[2] or zb < lo[2]:
+                        continue
+                    k0, k1 = _axis_range(za, zb, lo[2], hi[2], d2)
+                    a0, b0, a1, b1 = _k_spans(i, j, max(k0, ib[4]), min(k1, ib[5]), skip)
+                    base = (i * d1 + j) * d2
+                    _row_sums(L, s, p0, p1, px, py, a0, b0, d2, lo[2], hi[2], base, f, g)
+                    _row_sums(L, s, p0, p1, px, py, a1, b1, d2, lo[2], hi[2], base, f, g)
         p0 = p1
 
 
@@ -665,19 +692,79 @@ def _rigid_tally(lo, hi, dims, c, rh, msp, min_inside, C, vol, mask, done, box, 
                 m += 1
 
 
+@nb.njit(**_NBI)
+def _column_boxes(L, sk, spans, boxes):
+    """For each skeleton s of layer L with a column (sk[s] >= 0): its primitives' span
+    [p0, p1) into spans[sk[s]] and its support's AABB (lo, hi; the cores grown by their
+    reach, beyond which its field and gradient are exactly 0) into boxes[sk[s]]."""
+    P = L.prims.shape[0]
+    p0 = np.int64(0)
+    while p0 < P:
+        s = L.prim_skel[p0]
+        p1 = p0 + 1
+        while p1 < P and L.prim_skel[p1] == s:
+            p1 += 1
+        t = sk[s]
+        if t >= 0:
+            spans[t, 0] = p0
+            spans[t, 1] = p1
+            for a in range(3):
+                boxes[t, a] = np.inf
+                boxes[t, 3 + a] = -np.inf
+            for p in range(p0, p1):
+                ext = _reach(L, s, p)
+                npts = 1 if L.prims[p, 0] == 0.0 else (2 if L.prims[p, 0] == 1.0 else 3)
+                for q in range(npts):
+                    for a in range(3):
+                        boxes[t, a] = min(boxes[t, a], L.prims[p, 1 + 3 * q + a] - ext)
+                        boxes[t, 3 + a] = max(boxes[t, 3 + a], L.prims[p, 1 + 3 * q + a] + ext)
+        p0 = p1
+
+
+@nb.njit(**_NBI)
+def _columns_at(px, py, pz, L, t0, t1, spans, boxes, w, wg):
+    """Add each column's skeleton (columns t0 .. t1 - 1 of layer L) contribution at p to
+    w, wg: the formulas of :func:`flesh.field.eval_point` (the min over the skeleton's
+    primitives, kernel_eval, zero contributions skipped) without its culling grid, each
+    skeleton skipped outside its support's box (where it adds nothing either way)."""
+    for t in range(t0, t1):
+        b = boxes[t]
+        if (px < b[0] or px > b[3] or py < b[1] or py > b[4] or pz < b[2] or pz > b[5]):
+            continue
+        p0, p1 = spans[t, 0], spans[t, 1]
+        s = L.prim_skel[p0]
+        r = prim_sdf(L.prims[p0], px, py, pz)
+        sd, gx, gy, gz = r[0], r[1], r[2], r[3]
+        for p in range(p0 + 1, p1):
+            r = prim_sdf(L.prims[p], px, py, pz)
+            if r[0] < sd:
+                sd, gx, gy, gz = r[0], r[1], r[2], r[3]
+        row = L.kern[s]
+        v, d = kernel_eval(row, sd + row[2] - L.eps[s])
+        if v != 0.0 or d != 0.0:
+            w[t] += v
+            wg[t, 0] += d * gx
+            wg[t, 1] += d * gy
+            wg[t, 2] += d * gz
+
+
 @nb.njit(**_NB)
 def _samples_kernel(x, rigid, same, s1, ord1, ord2,
                     L1, sk1,
                     L2, sk2,
-                    O, wgb,
+                    O, wgb, spans, boxes,
                     f1, g1, f2, g2, W):
     """One Newton step of each sample x (K, 3) onto the contact surface (in place), then
     both sides' fields and the per-skeleton contributions W (K, S) at the snapped points.
 
-    sk1/sk2 map skeletons onto the columns of W (side 2's from s1 on); each side's sum adds
-    its columns in increasing skeleton order, as eval_point adds them, so the sums equal
-    ``Layer.group_sums`` bit for bit."""
+    sk1/sk2 map skeletons onto the columns of W (side 2's from s1 on); each column is its
+    skeleton's contribution as eval_point computes it (:func:`_columns_at`), and each side's
+    sum adds its columns in increasing skeleton order, as eval_point adds them, so the sums
+    equal ``Layer.group_sums`` bit for bit. spans (S, 2), boxes (S, 6): scratch."""
     S = W.shape[1]
+    _column_boxes(L1, sk1, spans, boxes)
+    if not rigid and not same:
+        _column_boxes(L2, sk2, spans, boxes)
     for m in range(x.shape[0]):
         px, py, pz = x[m, 0], x[m, 1], x[m, 2]
         w = W[m]
@@ -687,9 +774,9 @@ def _samples_kernel(x, rigid, same, s1, ord1, ord2,
                 wgb[t, 0] = 0.0
                 wgb[t, 1] = 0.0
                 wgb[t, 2] = 0.0
-            eval_layer(px, py, pz, L1, sk1, w, wgb)
-            if not rigid and not same:
-                eval_layer(px, py, pz, L2, sk2, w, wgb)
+            _columns_at(px, py, pz, L1, 0, s1, spans, boxes, w, wgb)
+            if not rigid:
+                _columns_at(px, py, pz, L2, s1, S, spans, boxes, w, wgb)
             v1 = 0.0
             a0 = 0.0
             a1 = 0.0
@@ -988,7 +1075,7 @@ class _PairPlan(NamedTuple):
     one1, one2: (n,) int64 one-slot maps (0 for the group's skeletons, -1 elsewhere) for the
     coarse/fine grids and the penetration; sk1, sk2: per-skeleton column maps of the samples'
     sums and weights; ord1, ord2: the columns in increasing skeleton order; S: columns in
-    all; vb, gb, wb, wgb: scratch of the kernels.
+    all; vb, gb, wb, wgb, spans, boxes: scratch of the kernels.
     """
 
     g1: np.ndarray
@@ -1004,6 +1091,8 @@ class _PairPlan(NamedTuple):
     gb: np.ndarray
     wb: np.ndarray
     wgb: np.ndarray
+    spans: np.ndarray
+    boxes: np.ndarray
 
 
 class _Sides(NamedTuple):
@@ -1093,7 +1182,38 @@ class ContactSolver:
         if self.params.resolution < 4 or self.params.coarse < 2:
             raise SpecError(f"contact: resolution must be >= 4 and coarse >= 2, got "
                             f"{self.params.resolution}, {self.params.coarse}")
-        mats = list(materials) if materials is not None else [Material()] * len(self.layers)
+        self._mu: dict = {}  # pair -> (graphs, mu): pair_mu while the graphs stay
+        self.materials = materials if materials is not None else [Material()] * len(self.layers)
+        self.friction = friction
+        self.pair_friction = pair_friction
+        self.exclude = frozenset(exclude)
+        self._anchors: dict = {}  # pair key -> friction anchor (3,), m
+        self._seen: set = set()
+        self._dt = None
+        self._mobility = None
+        self.obstacles = list(obstacles)
+        self._installed_on: set[int] = set()
+        self.clear()
+        self._bounds: list = [None] * len(self.layers)
+        self._graphs: list = [None] * len(self.layers)
+        self._pairs: list = []
+        self._bodies: dict[int, np.ndarray] = {}
+        self._plans: dict = {}
+        self._cwork: ContactWork | None = None  # the batched grids' scratch (_work)
+        self.pruned = 0  # pairs of the last step the exact broad-phase prunes dropped
+        self._ib = np.empty(6, dtype=np.int64)  # lattice index boxes (_coarse, _fine)
+        self._ib2 = np.empty(6, dtype=np.int64)
+        self._fulls: dict = {}
+
+    # -- materials and friction (validated, and pair_mu's cache cleared, when assigned) ---
+    @property
+    def materials(self) -> list:
+        """One :class:`Material` per layer."""
+        return self._materials
+
+    @materials.setter
+    def materials(self, materials: Sequence[Material]) -> None:
+        mats = list(materials)
         if len(mats) != len(self.layers):
             raise SpecError(f"contact: expected {len(self.layers)} materials, got {len(mats)}")
         for i, m in enumerate(mats):
@@ -1113,7 +1233,16 @@ class ContactSolver:
             if m.friction is not None and not (math.isfinite(m.friction) and m.friction >= 0):
                 raise SpecError(f"contact: materials[{i}].friction must be >= 0, got "
                                 f"{m.friction!r}")
-        self.materials = mats
+        self._materials = mats
+        self._mu = {}
+
+    @property
+    def friction(self) -> list:
+        """Per layer None or an (n_skeletons, 2) array ``[mu, priority]``."""
+        return self._skeleton_mu
+
+    @friction.setter
+    def friction(self, friction: Sequence | None) -> None:
         fr = list(friction) if friction is not None else [None] * len(self.layers)
         if len(fr) != len(self.layers):
             raise SpecError(f"contact: expected {len(self.layers)} friction entries, got "
@@ -1127,27 +1256,18 @@ class ContactSolver:
                                     f"({L.n_skeletons}, 2) array [mu >= 0, priority], got "
                                     f"shape {a.shape}")
                 fr[i] = a
-        self.friction = fr
-        self.pair_friction = dict(pair_friction or {})
-        self.exclude = frozenset(exclude)
-        self._anchors: dict = {}  # pair key -> friction anchor (3,), m
-        self._seen: set = set()
-        self._dt = None
-        self._mobility = None
-        self.obstacles = list(obstacles)
-        self._installed_on: set[int] = set()
-        self.clear()
-        self._bounds: list = [None] * len(self.layers)
-        self._graphs: list = [None] * len(self.layers)
-        self._pairs: list = []
-        self._bodies: dict[int, np.ndarray] = {}
-        self._plans: dict = {}
-        self._mu: dict = {}  # pair -> (graphs, mu): pair_mu while the graphs stay
-        self._cwork: ContactWork | None = None  # the batched grids' scratch (_work)
-        self.pruned = 0  # pairs of the last step the exact broad-phase prunes dropped
-        self._ib = np.empty(6, dtype=np.int64)  # lattice index boxes (_coarse, _fine)
-        self._ib2 = np.empty(6, dtype=np.int64)
-        self._fulls: dict = {}
+        self._skeleton_mu = fr
+        self._mu = {}
+
+    @property
+    def pair_friction(self) -> dict:
+        """mu of named pairs, ``{frozenset({name1, name2}): mu}``."""
+        return self._pair_friction
+
+    @pair_friction.setter
+    def pair_friction(self, pairs) -> None:
+        self._pair_friction = dict(pairs or {})
+        self._mu = {}
 
     # -- bookkeeping ---------------------------------------------------------------------
     def _refresh(self) -> None:
@@ -1311,7 +1431,8 @@ class ContactSolver:
                 sk2[g2] = len(g1) + np.arange(len(g2))
         S = len(g1) + len(g2)
         plan = _PairPlan(g1, g2, one1, one2, sk1, sk2, ord1, ord2, S,
-                         np.zeros(1), np.zeros((1, 3)), np.zeros(S), np.zeros((S, 3)))
+                         np.zeros(1), np.zeros((1, 3)), np.zeros(S), np.zeros((S, 3)),
+                         np.zeros((S, 2), dtype=np.int64), np.zeros((S, 6)))
         self._plans[key] = (L1.graph, L2.graph, plan)
         return plan
 
@@ -1374,12 +1495,12 @@ class ContactSolver:
         c, n = self.c, self.params.coarse
         (L1, slot1), (L2, slot2) = sides.a1, sides.a2
         ib = self._ib
-        _lattice_box(lo, hi, n, n, n, self._full(n, n, n), L1, slot1, C.f1, C.g1)
+        _lattice_box(lo, hi, n, n, n, self._full(n, n, n), _NO_BOX, L1, slot1, C.f1, C.g1)
         if not _any_near(n, c, r, C, ib):
             box[:3], box[3:] = np.inf, -np.inf
             return 0
         if not sides.rigid:
-            _lattice_box(lo, hi, n, n, n, ib, L2, slot2, C.f2, C.g2)
+            _lattice_box(lo, hi, n, n, n, ib, _NO_BOX, L2, slot2, C.f2, C.g2)
         return _coarse_tally(lo, hi, n, c, r, sides.rigid, sides.obst, C, box)
 
     def _full(self, d0, d1, d2) -> np.ndarray:
@@ -1402,17 +1523,19 @@ class ContactSolver:
         ib, ib2 = self._ib, self._ib2
         if sides.rigid:
             if _rigid_sdf(tlo, thi, dd, rh, sides.obst, C, vol, mask, done, ib):
-                _lattice_box(tlo, thi, d0, d1, d2, ib, L1, slot1, C.f1, C.g1)
+                _lattice_box(tlo, thi, d0, d1, d2, ib, _NO_BOX, L1, slot1, C.f1, C.g1)
             _rigid_tally(tlo, thi, dd, c, rh, msp, min_inside, C, vol, mask, done, box,
                          counts)
             return
-        _lattice_box(tlo, thi, d0, d1, d2, self._full(d0, d1, d2), L1, slot1, C.f1, C.g1)
+        _lattice_box(tlo, thi, d0, d1, d2, self._full(d0, d1, d2), _NO_BOX, L1, slot1, C.f1,
+                     C.g1)
         if _fine_masks(dd, c, rh, msp, C, mask, done, ib, ib2):
-            _lattice_box(tlo, thi, d0, d1, d2, ib, L2, slot2, C.f2, C.g2)
+            _lattice_box(tlo, thi, d0, d1, d2, ib, _NO_BOX, L2, slot2, C.f2, C.g2)
         if _tally(tlo, thi, dd, c, rh, msp, False, C, vol, mask, done, box, counts,
                   min_inside):
             # completed: marching cubes also reads f1 - f2 at the corners of masked cells
-            _lattice_box(tlo, thi, d0, d1, d2, ib2, L2, slot2, C.f2, C.g2)
+            # (the done box is written already)
+            _lattice_box(tlo, thi, d0, d1, d2, ib2, ib, L2, slot2, C.f2, C.g2)
             _fine_complete(dd, C, vol, mask, done)
 
     def _work(self, n_points: int) -> ContactWork:
@@ -1489,8 +1612,8 @@ class ContactSolver:
         Wall = np.empty((K, plan.S))
         L1, L2 = sides.a1[0], sides.a2[0]
         _samples_kernel(x, sides.rigid, same, len(plan.g1), plan.ord1, plan.ord2,
-                        L1, plan.sk1, L2, plan.sk2, sides.obst, plan.wgb,
-                        f1, g1, f2, g2, Wall)
+                        L1, plan.sk1, L2, plan.sk2, sides.obst, plan.wgb, plan.spans,
+                        plan.boxes, f1, g1, f2, g2, Wall)
         depth = f1 - self.c if sides.rigid else 0.5 * (f1 + f2) - self.c
         keep = (depth > 0.0) & (areas > 0.0)
         if not keep.any():

@@ -16,7 +16,14 @@ import pytest
 from oracles import fine_grid, fine_grid_rigid, lattice
 
 from flesh.blending import build_graph
-from flesh.contact import _NO_OBSTACLE, ContactSolver, _full_box, _lattice_box, _Sides
+from flesh.contact import (
+    _NO_BOX,
+    _NO_OBSTACLE,
+    ContactSolver,
+    _full_box,
+    _lattice_box,
+    _Sides,
+)
 from flesh.field import Layer
 from flesh.kernels import make_kernel
 from flesh.skeletons import make_skeleton
@@ -64,7 +71,8 @@ def _check_lattice(L, group, lo, hi, dims):
     pts = lattice(lo, hi, dims)
     f = np.full(len(pts), np.nan)
     g = np.full((len(pts), 3), np.nan)
-    _lattice_box(lo, hi, *dims, _full_box(*dims), L.arrays, _one_slot(L, group), f, g)
+    _lattice_box(lo, hi, *dims, _full_box(*dims), _NO_BOX, L.arrays, _one_slot(L, group), f,
+                 g)
     v, gr, _ = L.group_sums(pts, [group], deformed=False)
     assert np.array_equal(f, v[:, 0]) and np.array_equal(g, gr[:, 0])
     return v
@@ -103,27 +111,38 @@ def test_lattice_sums_equal_the_per_point_group_sums_after_small_moves_and_eps()
     assert 0 < kept < 6
 
 
+def _index_box(rng, dims):
+    a = np.sort(rng.integers(0, dims[:, None], (3, 2)), axis=1)
+    return a, np.array(a.reshape(-1), dtype=np.int64)
+
+
 @pytest.mark.parametrize("seed", [0, 3])
 def test_lattice_box_writes_the_whole_lattice_values_inside_its_box_only(seed):
-    """The narrow phase reads side 2 only over the index box of the points its tests read:
-    over a sub-box, _lattice_box must write the whole lattice's values bit for bit there
-    (a point's value does not depend on the box) and nothing elsewhere (poison kept)."""
+    """The narrow phase reads each side only over the index box of the points its tests
+    read, and skips points written before: over a box less a skipped box, _lattice_box must
+    write the whole lattice's values bit for bit (a point's value does not depend on the
+    boxes) and nothing elsewhere (poison kept)."""
     L = _layer()
     rng = np.random.default_rng(seed)
+    skipped = 0
     for group in (0, 1):
         for lo, hi in _boxes(L, rng, 3):
             dims = rng.integers(3, 17, 3)
             ref = _check_lattice(L, group, lo, hi, dims)[:, 0]
-            a = np.sort(rng.integers(0, dims[:, None], (3, 2)), axis=1)
-            ib = np.array([a[0, 0], a[0, 1], a[1, 0], a[1, 1], a[2, 0], a[2, 1]],
-                          dtype=np.int64)
+            a, ib = _index_box(rng, dims)
+            b, skip = _index_box(rng, dims) if rng.uniform() < 0.7 else (None, _NO_BOX)
             f = np.full(len(ref), 7.0)  # finite poison: an addition outside would show
             g = np.full((len(ref), 3), 7.0)
-            _lattice_box(lo, hi, *dims, ib, L.arrays, _one_slot(L, group), f, g)
+            _lattice_box(lo, hi, *dims, ib, skip, L.arrays, _one_slot(L, group), f, g)
             idx = np.indices(dims).reshape(3, -1)
-            inside = np.all((idx >= a[:, :1]) & (idx <= a[:, 1:]), axis=0)
-            assert np.array_equal(f[inside], ref[inside])
-            assert (f[~inside] == 7.0).all() and (g[~inside] == 7.0).all()
+            write = np.all((idx >= a[:, :1]) & (idx <= a[:, 1:]), axis=0)
+            if b is not None:
+                held = np.all((idx >= b[:, :1]) & (idx <= b[:, 1:]), axis=0)
+                skipped += int((write & held).sum())
+                write &= ~held
+            assert np.array_equal(f[write], ref[write])
+            assert (f[~write] == 7.0).all() and (g[~write] == 7.0).all()
+    assert skipped > 0
 
 
 def test_fine_grid_equals_the_oracle():
@@ -201,3 +220,61 @@ def test_rigid_fine_grid_equals_the_oracle():
         completed.add(bool(counts[2]))
     assert completed == {True, False}
 
+
+
+def _run_samples(S, la, a, lb, b, obst, x):
+    """The samples kernel on points x through the solver's plan: (snapped x, f1, g1, f2,
+    g2, W), outputs poisoned first."""
+    from flesh.contact import _samples_kernel
+
+    rigid = obst is not None
+    plan = S._plan(la, a, lb, b, rigid)
+    L1 = S.layers[la].arrays
+    L2 = L1 if rigid else S.layers[lb].arrays
+    K = len(x)
+    out = [x.copy(), np.full(K, np.nan), np.full((K, 3), np.nan), np.full(K, np.nan),
+           np.full((K, 3), np.nan), np.full((K, plan.S), np.nan)]
+    _samples_kernel(out[0], rigid, la == lb and not rigid, len(plan.g1), plan.ord1, plan.ord2,
+                    L1, plan.sk1, L2, plan.sk2,
+                    obst.compiled_args() if rigid else _NO_OBSTACLE, plan.wgb, plan.spans,
+                    plan.boxes, *out[1:])
+    return plan, out
+
+
+@pytest.mark.parametrize("case", ["one layer", "two layers", "obstacle"])
+def test_samples_equal_the_per_point_evaluator(case):
+    """The contact samples' per-skeleton columns (each skeleton over its support's box, no
+    culling grid) and both sides' sums at the stepped points equal the per-point
+    evaluator's (``Layer.skeleton_fields``, ``Layer.group_sums``) bit for bit, at points
+    inside and outside the supports."""
+    from flesh.obstacles import Obstacle
+
+    L = _layer()
+    rng = np.random.default_rng(2)
+    lo, hi = L.part_bounds(0)
+    x = rng.uniform(lo - 0.2 * (hi - lo), hi + 0.2 * (hi - lo), (3000, 3))
+    if case == "obstacle":
+        ball = Obstacle("sphere", np.array([0.03, 0.0, 0.0]), pos=np.array([0.05, 0.0, -0.02]))
+        S, args, obst = ContactSolver([L], obstacles=[ball]), (0, 0, -1, 0), ball
+    elif case == "two layers":
+        L2 = _layer()
+        L2.set_frames(L2.frame_pos + np.array([0.01, 0.02, 0.015]), L2.frame_mat)
+        S, args, obst = ContactSolver([L, L2]), (0, 0, 1, 1), None
+    else:
+        S, args, obst = ContactSolver([L]), (0, 0, 0, 1), None
+    plan, (xs, f1, g1, f2, g2, W) = _run_samples(S, *args, obst, x)
+    la, a, lb, b = args
+    v1, w1 = S.layers[la].skeleton_fields(xs, plan.g1)
+    assert np.array_equal(W[:, :len(plan.g1)], v1)
+    s1, gr1, _ = S.layers[la].group_sums(xs, [a], deformed=False)
+    assert np.array_equal(f1, s1[:, 0]) and np.array_equal(g1, gr1[:, 0])
+    if obst is None:
+        v2, _ = S.layers[lb].skeleton_fields(xs, plan.g2)
+        assert np.array_equal(W[:, len(plan.g1):], v2)
+        s2, gr2, _ = S.layers[lb].group_sums(xs, [b], deformed=False)
+        assert np.array_equal(f2, s2[:, 0]) and np.array_equal(g2, gr2[:, 0])
+    else:
+        d, gd = obst.sdf(xs)
+        assert np.array_equal(f2, d) and np.array_equal(g2, gd)
+    live = W > 0
+    assert live.any(axis=1).mean() > 0.2 and (~live).all(axis=1).mean() > 0.01

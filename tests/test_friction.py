@@ -399,3 +399,27 @@ def test_compiled_tractions_equal_the_numpy_law(regime):
                          3.0 * np.outer(nbar, nbar), anchor)
     assert np.abs(ref[0] - want).max() <= 1e-12 * np.abs(want).max()
     assert slip == pytest.approx(ref[2], rel=1e-12)
+
+
+def test_pair_mu_follows_reassigned_materials_friction_and_pairs():
+    """pair_mu is cached per pair: reassigning the solver's materials, per-skeleton friction
+    or named pairs after construction must be seen (and checked as the constructor checks
+    them)."""
+    k = make_kernel("poly", c=C, e=0.05)
+    L = Layer([make_skeleton("a", "point", [0, 0, 0.045], k, body=1)])
+    floor = Obstacle("plane", [1, 1, 0.1], name="floor", friction=0.4, priority=0)
+    S = ContactSolver([L], [floor], materials=[Material(1e4)], friction=[np.array([[0.8, 1]])])
+    assert S.pair_mu(0, 0, -1, 0, floor) == 0.8
+    S.friction = [np.array([[0.3, 1]])]
+    assert S.pair_mu(0, 0, -1, 0, floor) == 0.3
+    S.materials = [Material(1e4, friction=0.6)]
+    assert S.pair_mu(0, 0, -1, 0, floor) == 0.6
+    S.pair_friction = {frozenset((L.graph.group_names[0], "floor")): 0.25}
+    assert S.pair_mu(0, 0, -1, 0, floor) == 0.25
+    with pytest.raises(SpecError, match="friction\\[0\\]"):
+        S.friction = [np.array([[-0.3, 1]])]
+    with pytest.raises(SpecError, match="materials\\[0\\].pressure"):
+        S.materials = [Material(-1.0)]
+    with pytest.raises(SpecError, match="expected 1 materials"):
+        S.materials = []
+    assert S.pair_mu(0, 0, -1, 0, floor) == 0.25  # a refused assignment changes nothing
