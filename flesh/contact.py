@@ -319,34 +319,11 @@ def _full_box(d0, d1, d2) -> np.ndarray:
 
 
 @nb.njit(**_NBI)
-def _k_spans(i, j, k0, k1, skip):
-    """The k spans of row (i, j) within [k0, k1] outside the index box ``skip``:
-    (a0, b0, a1, b1), empty spans as a > b."""
-    if skip[0] <= i <= skip[1] and skip[2] <= j <= skip[3] and skip[4] <= skip[5]:
-        return k0, min(k1, skip[4] - 1), max(k0, skip[5] + 1), k1
-    return k0, k1, k1 + 1, k1
-
-
-@nb.njit(**_NBI)
-def _row_sums(L, s, p0, p1, px, py, ka, kb, d2, lo2, hi2, base, f, g):
-    """Skeleton s's contribution (primitives [p0, p1)) at the points ka..kb of the lattice
-    row through (px, py), added to f, g from flat index ``base``."""
-    row = L.kern[s]
-    for k in range(ka, kb + 1):
-        pz = _lin(k, d2, lo2, hi2)
-        r = prim_sdf(L.prims[p0], px, py, pz)
-        sd, gx, gy, gz = r[0], r[1], r[2], r[3]
-        for p in range(p0 + 1, p1):
-            r = prim_sdf(L.prims[p], px, py, pz)
-            if r[0] < sd:
-                sd, gx, gy, gz = r[0], r[1], r[2], r[3]
-        v, d = kernel_eval(row, sd + row[2] - L.eps[s])
-        if v != 0.0 or d != 0.0:
-            m = base + k
-            f[m] += v
-            g[m, 0] += d * gx
-            g[m, 1] += d * gy
-            g[m, 2] += d * gz
+def _k_skip(i, j, skip):
+    """The k range (s0, s1) of row (i, j) inside the index box ``skip`` (empty: s0 > s1)."""
+    if skip[0] <= i <= skip[1] and skip[2] <= j <= skip[3]:
+        return skip[4], skip[5]
+    return np.int64(1), np.int64(0)
 
 
 @nb.njit(**_NBI)
@@ -384,13 +361,11 @@ def _lattice_box(lo, hi, d0, d1, d2, ib, skip, L, slot, f, g):
     for i in range(ib[0], ib[1] + 1):
         for j in range(ib[2], ib[3] + 1):
             base = (i * d1 + j) * d2
-            a0, b0, a1, b1 = _k_spans(i, j, ib[4], ib[5], skip)
-            for k in range(a0, b0 + 1):
-                f[base + k] = 0.0
-                g[base + k, 0] = g[base + k, 1] = g[base + k, 2] = 0.0
-            for k in range(a1, b1 + 1):
-                f[base + k] = 0.0
-                g[base + k, 0] = g[base + k, 1] = g[base + k, 2] = 0.0
+            s0, s1 = _k_skip(i, j, skip)
+            for k in range(ib[4], ib[5] + 1):
+                if not s0 <= k <= s1:
+                    f[base + k] = 0.0
+                    g[base + k, 0] = g[base + k, 1] = g[base + k, 2] = 0.0
     P = L.prims.shape[0]
     p0 = np.int64(0)  # not Literal[int](0): one specialisation of _row_reach
     while p0 < P:
@@ -400,6 +375,7 @@ def _lattice_box(lo, hi, d0, d1, d2, ib, skip, L, slot, f, g):
             p1 += 1
         lo0, hi0, lo1, hi1 = _xy_reach(L, s, p0, p1) if slot[s] >= 0 else (1.0, 0.0, 1.0, 0.0)
         if lo0 <= hi[0] and hi0 >= lo[0] and lo1 <= hi[1] and hi1 >= lo[1] and lo0 <= hi0:
+            row = L.kern[s]
             i0, i1 = _axis_range(lo0, hi0, lo[0], hi[0], d0)
             j0, j1 = _axis_range(lo1, hi1, lo[1], hi[1], d1)
             for i in range(max(i0, ib[0]), min(i1, ib[1]) + 1):
@@ -410,10 +386,25 @@ def _lattice_box(lo, hi, d0, d1, d2, ib, skip, L, slot, f, g):
                     if not za <= zb or za > hi[2] or zb < lo[2]:
                         continue
                     k0, k1 = _axis_range(za, zb, lo[2], hi[2], d2)
-                    a0, b0, a1, b1 = _k_spans(i, j, max(k0, ib[4]), min(k1, ib[5]), skip)
+                    s0, s1 = _k_skip(i, j, skip)
                     base = (i * d1 + j) * d2
-                    _row_sums(L, s, p0, p1, px, py, a0, b0, d2, lo[2], hi[2], base, f, g)
-                    _row_sums(L, s, p0, p1, px, py, a1, b1, d2, lo[2], hi[2], base, f, g)
+                    for k in range(max(k0, ib[4]), min(k1, ib[5]) + 1):
+                        if s0 <= k <= s1:
+                            continue
+                        pz = _lin(k, d2, lo[2], hi[2])
+                        r = prim_sdf(L.prims[p0], px, py, pz)
+                        sd, gx, gy, gz = r[0], r[1], r[2], r[3]
+                        for p in range(p0 + 1, p1):
+                            r = prim_sdf(L.prims[p], px, py, pz)
+                            if r[0] < sd:
+                                sd, gx, gy, gz = r[0], r[1], r[2], r[3]
+                        v, d = kernel_eval(row, sd + row[2] - L.eps[s])
+                        if v != 0.0 or d != 0.0:
+                            m = base + k
+                            f[m] += v
+                            g[m, 0] += d * gx
+                            g[m, 1] += d * gy
+                            g[m, 2] += d * gz
         p0 = p1
 
 
@@ -1019,19 +1010,45 @@ def _supports_apart(L1, slot1, L2, slot2):
 
 
 @nb.njit(**_NB)
-def _skin_clear_of(L, slot, c, O):
-    """No point within _PRUNE_TOL of the obstacle's surface can have the one-slot field sum
-    f >= c: an upper bound of f there (each skeleton's kernel at a lower bound of its signed
-    distance) stays below c - _PRUNE_TOL. The narrow phase's samples are stepped onto the
-    surface by one Newton step, exact up to rounding for the types whose sdf is a
-    1-Lipschitz distance with a unit gradient, and a patch needs a sample with f > c: none
-    can be found. False for the other types (the ellipsoid's approximation, the height
-    field)."""
-    t = O[0]
-    if t != 0 and t != 1 and t != 2 and t != 4 and t != 5 and not (t == 6 and O[4].shape[0]):
-        return False
+def _core_points(L, slot, plane, pts, rad):
+    """Where the obstacle prune (:meth:`ContactSolver._skin_clear`) reads the obstacle's
+    distance, per primitive of the skeletons with slot >= 0 (in primitive order, three
+    rows each): against a plane (its distance is linear) the core's vertices (rad 0; a
+    point's or a segment's last rows repeat one), else the core's centre and its radius
+    about it (a 1-Lipschitz distance is at most that much lower on the core). Returns the
+    rows written."""
+    n = 0
+    for p in range(L.prims.shape[0]):
+        if slot[L.prim_skel[p]] < 0:
+            continue
+        prim = L.prims[p]
+        if plane:
+            nv = 1 if prim[0] == 0.0 else (2 if prim[0] == 1.0 else 3)
+            for q in range(3):
+                qq = min(q, nv - 1)
+                pts[n + q, 0] = prim[1 + 3 * qq]
+                pts[n + q, 1] = prim[2 + 3 * qq]
+                pts[n + q, 2] = prim[3 + 3 * qq]
+                rad[n + q] = 0.0
+        else:
+            a0, a1, a2, b0, b1, b2, r = _core(prim)
+            hx, hy, hz = 0.5 * (b0 - a0), 0.5 * (b1 - a1), 0.5 * (b2 - a2)
+            for q in range(3):
+                pts[n + q, 0], pts[n + q, 1], pts[n + q, 2] = a0 + hx, a1 + hy, a2 + hz
+                rad[n + q] = r + math.sqrt(hx * hx + hy * hy + hz * hz)
+        n += 3
+    return n
+
+
+@nb.njit(**_NB)
+def _clear_bound(L, slot, c, d, rad):
+    """The obstacle prune's test from the distances d at :func:`_core_points`' rows (rad
+    subtracted): no point within _PRUNE_TOL of the obstacle's surface is closer to a core
+    than ``max(d - rad - tol, 0)``, so no skeleton's kernel there exceeds its value at that
+    distance less the primitive's radius; True when their sum stays below c - _PRUNE_TOL."""
     bound = 0.0
     P = L.prims.shape[0]
+    n = 0
     p0 = np.int64(0)
     while p0 < P:
         s = L.prim_skel[p0]
@@ -1041,22 +1058,10 @@ def _skin_clear_of(L, slot, c, O):
         if slot[s] >= 0:
             lb = np.inf
             for p in range(p0, p1):
+                dmin = min(d[n] - rad[n], min(d[n + 1] - rad[n + 1], d[n + 2] - rad[n + 2]))
+                n += 3
                 prim = L.prims[p]
-                if t == 0:  # a plane's distance is linear: its least over the core's vertices
-                    nv = 1 if prim[0] == 0.0 else (2 if prim[0] == 1.0 else 3)
-                    d = np.inf
-                    for q in range(nv):
-                        v, _gx, _gy, _gz = _obstacle_sdf(prim[1 + 3 * q], prim[2 + 3 * q],
-                                                         prim[3 + 3 * q], O)
-                        d = min(d, v)
-                else:  # 1-Lipschitz: the centre's distance less the core's radius about it
-                    a0, a1, a2, b0, b1, b2, rad = _core(prim)
-                    hx, hy, hz = 0.5 * (b0 - a0), 0.5 * (b1 - a1), 0.5 * (b2 - a2)
-                    v, _gx, _gy, _gz = _obstacle_sdf(a0 + hx, a1 + hy, a2 + hz, O)
-                    d = v - rad - math.sqrt(hx * hx + hy * hy + hz * hz)
-                # a point within tol of the surface is at least this far from the core
-                d = max(d - _PRUNE_TOL, 0.0)
-                lb = min(lb, d - max(prim[10], prim[11]))
+                lb = min(lb, max(dmin - _PRUNE_TOL, 0.0) - max(prim[10], prim[11]))
             row = L.kern[s]
             v, _d = kernel_eval(row, lb + row[2] - L.eps[s])
             bound += v
@@ -1204,6 +1209,7 @@ class ContactSolver:
         self._ib = np.empty(6, dtype=np.int64)  # lattice index boxes (_coarse, _fine)
         self._ib2 = np.empty(6, dtype=np.int64)
         self._fulls: dict = {}
+        self._core_pts = self._core_rad = None  # the obstacle prune's scratch (_skin_clear)
 
     # -- materials and friction (validated, and pair_mu's cache cleared, when assigned) ---
     @property
@@ -1382,8 +1388,7 @@ class ContactSolver:
                                 or A[2] > hi[2] or lo[2] > A[5]):
                             continue
                         obst = self.obstacles[oi]
-                        if _skin_clear_of(L.arrays, self._plan(la, a, -1, oi, True).one1,
-                                          self.c, obst.compiled_args()):
+                        if self._skin_clear(la, a, oi, obst):
                             self.pruned += 1
                             continue
                         # pad: the sdf must change sign inside the sampled box
@@ -1396,6 +1401,24 @@ class ContactSolver:
         self._anchors = {k: v for k, v in self._anchors.items() if k in self._seen}
         self._install_tables()
         return patches
+
+    def _skin_clear(self, la, a, oi, obst) -> bool:
+        """The obstacle prune: no point within _PRUNE_TOL of the obstacle's surface can have
+        group a's field f >= c (an upper bound of f there stays below c - _PRUNE_TOL). The
+        narrow phase's samples are stepped onto the surface by one Newton step, exact up to
+        rounding for the types whose sdf is a 1-Lipschitz distance with a unit gradient, and
+        a patch needs a sample with f > c: then none can be found. Never for the other types
+        (the ellipsoid's approximation, the height field)."""
+        if obst.type in ("ellipsoid", "hfield"):
+            return False
+        L = self.layers[la]
+        slot = self._plan(la, a, -1, oi, True).one1
+        n = 3 * L.prims.shape[0]
+        if self._core_pts is None or len(self._core_pts) < n:
+            self._core_pts, self._core_rad = np.empty((n, 3)), np.empty(n)
+        m = _core_points(L.arrays, slot, obst.type == "plane", self._core_pts, self._core_rad)
+        d, _ = obst.sdf(self._core_pts[:m])
+        return bool(_clear_bound(L.arrays, slot, self.c, d, self._core_rad))
 
     # -- narrow phase --------------------------------------------------------------------
     def _plan(self, la, a, lb, b, rigid):

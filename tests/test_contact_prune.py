@@ -8,7 +8,7 @@ the prunes must fire on a good share of the pairs whose boxes overlap.
 
 - layer against layer (``_supports_apart``): the supports, each skeleton's primitive cores
   grown by its reach, are disjoint;
-- layer against obstacle (``_skin_clear_of``): an upper bound of the group's field on the
+- layer against obstacle (``ContactSolver._skin_clear``): an upper bound of the group's field on the
   obstacle's surface stays below c (exact-distance types only: never for the ellipsoid or
   the height field).
 """
@@ -62,7 +62,7 @@ def _solver(layers, obstacles=()):
 def _unpruned(monkeypatch, solver, obstacles=None):
     with monkeypatch.context() as m:
         m.setattr(contact, "_supports_apart", lambda *a: False)
-        m.setattr(contact, "_skin_clear_of", lambda *a: False)
+        m.setattr(ContactSolver, "_skin_clear", lambda *a: False)
         patches = solver.step(None, obstacles)
         assert solver.pruned == 0
     return patches
@@ -188,6 +188,6 @@ def test_obstacle_pairs_pruned_are_pairs_the_narrow_phase_misses(monkeypatch, ki
 def _layer_pruned(S, monkeypatch):
     """The layer pairs the last step pruned (the same step with the obstacle prune off)."""
     with monkeypatch.context() as m:
-        m.setattr(contact, "_skin_clear_of", lambda *a: False)
+        m.setattr(ContactSolver, "_skin_clear", lambda *a: False)
         S.step(None, S.obstacles)
         return S.pruned
