@@ -922,9 +922,12 @@ def _distribute_kernel(sk, bodies, w, x, fk, o_sk, o_body, o_x, o_f):
 # -- exact broad-phase prunes ----------------------------------------------------------
 # Both bound each skeleton's support by its primitives' cores (point, segment; a triangle
 # by its bounding sphere) grown by the reach of :func:`_reach` (beyond it the field and its
-# gradient are exactly 0), so they err only on the side of keeping a pair; _PRUNE_TOL
-# covers the rounding of the bounds (~1e-15 here).
-_PRUNE_TOL = 1e-9  # m, and field units for the obstacle bound
+# gradient are exactly 0), so they err only on the side of keeping a pair; _PRUNE_GAP and
+# _PRUNE_TOL cover the rounding of the bounds and the obstacles' rotations.
+_PRUNE_GAP = 1e-6  # m, and _PRUNE_REL of the distances: an obstacle's rotation is
+_PRUNE_REL = 1e-5  # orthonormal to ~1e-5 (flesh.obstacles), which bounds how far its
+# distance is from 1-Lipschitz and a Newton step from its surface
+_PRUNE_TOL = 1e-9  # field units: the obstacle bound's rounding is ~1e-15
 
 
 @nb.njit(**_NBI)
@@ -1004,7 +1007,7 @@ def _supports_apart(L1, slot1, L2, slot2):
                 continue
             c0, c1, c2, d0, d1, d2, rb = _core(L2.prims[q])
             gap = _segment_distance(a0, a1, a2, b0, b1, b2, c0, c1, c2, d0, d1, d2)
-            if gap - ra - rb - _reach(L2, u, q) <= _PRUNE_TOL:
+            if gap - ra - rb - _reach(L2, u, q) <= _PRUNE_GAP:
                 return False
     return True
 
@@ -1043,8 +1046,8 @@ def _core_points(L, slot, plane, pts, rad):
 @nb.njit(**_NB)
 def _clear_bound(L, slot, c, d, rad):
     """The obstacle prune's test from the distances d at :func:`_core_points`' rows (rad
-    subtracted): no point within _PRUNE_TOL of the obstacle's surface is closer to a core
-    than ``max(d - rad - tol, 0)``, so no skeleton's kernel there exceeds its value at that
+    subtracted): no point within _PRUNE_GAP of the obstacle's surface is closer to a core
+    than ``max(d - rad - gap, 0)``, so no skeleton's kernel there exceeds its value at that
     distance less the primitive's radius; True when their sum stays below c - _PRUNE_TOL."""
     bound = 0.0
     P = L.prims.shape[0]
@@ -1058,10 +1061,12 @@ def _clear_bound(L, slot, c, d, rad):
         if slot[s] >= 0:
             lb = np.inf
             for p in range(p0, p1):
-                dmin = min(d[n] - rad[n], min(d[n + 1] - rad[n + 1], d[n + 2] - rad[n + 2]))
+                dmin = np.inf
+                for q in range(n, n + 3):
+                    dmin = min(dmin, d[q] - rad[q] - _PRUNE_REL * (abs(d[q]) + rad[q]))
                 n += 3
                 prim = L.prims[p]
-                lb = min(lb, max(dmin - _PRUNE_TOL, 0.0) - max(prim[10], prim[11]))
+                lb = min(lb, max(dmin - _PRUNE_GAP, 0.0) - max(prim[10], prim[11]))
             row = L.kern[s]
             v, _d = kernel_eval(row, lb + row[2] - L.eps[s])
             bound += v
@@ -1403,7 +1408,7 @@ class ContactSolver:
         return patches
 
     def _skin_clear(self, la, a, oi, obst) -> bool:
-        """The obstacle prune: no point within _PRUNE_TOL of the obstacle's surface can have
+        """The obstacle prune: no point within _PRUNE_GAP of the obstacle's surface can have
         group a's field f >= c (an upper bound of f there stays below c - _PRUNE_TOL). The
         narrow phase's samples are stepped onto the surface by one Newton step, exact up to
         rounding for the types whose sdf is a 1-Lipschitz distance with a unit gradient, and
