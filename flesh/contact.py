@@ -7,12 +7,16 @@ For each contact pair (two layer groups that do not blend, in one layer or in tw
 layer group and an :class:`~flesh.obstacles.Obstacle`):
 
 1. Broad phase: the AABBs of the supports (``Layer.group_bounds``, ``Obstacle.aabb``), as
-   plain floats cached per layer update; disjoint boxes cost a few float comparisons.
+   plain floats cached per layer update; disjoint boxes cost a few float comparisons. Then
+   two exact prunes, each dropping only pairs whose narrow phase finds nothing: two groups
+   whose supports (primitive cores grown by their reach) are disjoint, and a group whose
+   field is bounded below c on an obstacle's surface (exact-distance types).
 2. Narrow phase (section 3.1's inside/outside test on discretization points): a coarse grid
    (``ContactParams.coarse`` points per axis) over the overlap box finds the candidate region
    (points whose first-order cell bound may reach ``f1 >= c`` and ``f2 >= c``; rigid:
-   ``sdf <= 0``); a fine grid of about ``ContactParams.resolution^3`` points over the
-   candidate box decides: no fine point with ``f1 >= c`` and ``f2 >= c`` means no contact.
+   ``sdf <= 0``; each side's field read only where the tests read it); a fine grid of
+   about ``ContactParams.resolution^3`` points over the candidate box decides: no fine
+   point with ``f1 >= c`` and ``f2 >= c`` means no contact.
 3. Contact surface: ``{f1 = f2}`` within ``f1 >= c`` (rigid: ``{sdf = 0}``), extracted with
    ``skimage.measure.marching_cubes`` of ``f1 - f2`` (rigid: ``sdf``) masked to
    ``f1 >= c - margin``; triangle centroids are snapped onto the surface with one Newton step.
@@ -235,7 +239,7 @@ def _vnorm(v: np.ndarray) -> float:
 # skeleton slot map (L1, slot1), side 2 the same (L2, slot2; for a pair in one layer the same
 # bundle with another slot map) and an obstacle as one tuple ``O = Obstacle.compiled_args()``
 # (a dummy when side 2 is deformable). The coarse and fine grids read each side's field over
-# the whole lattice first (_lattice_sums, into a ContactWork): it is called from Python, not
+# the lattice first (_lattice_box, into a ContactWork): it is called from Python, not
 # from the tallies, because a compiled caller compiles its own copy of what it calls.
 # No NRT: array arguments are passed without reference counting (see flesh.field).
 
@@ -306,23 +310,62 @@ def _row_reach(L, s, p0, p1, px, py):
     return za, zb
 
 
+_NO_BOX = np.array([0, -1, 0, -1, 0, -1], dtype=np.int64)  # an empty index box
+
+
+def _full_box(d0, d1, d2) -> np.ndarray:
+    """The index box (i0, i1, j0, j1, k0, k1) of a whole d0 x d1 x d2 lattice."""
+    return np.array([0, d0 - 1, 0, d1 - 1, 0, d2 - 1], dtype=np.int64)
+
+
+@nb.njit(**_NBI)
+def _k_skip(i, j, skip):
+    """The k range (s0, s1) of row (i, j) inside the index box ``skip`` (empty: s0 > s1)."""
+    if skip[0] <= i <= skip[1] and skip[2] <= j <= skip[3]:
+        return skip[4], skip[5]
+    return np.int64(1), np.int64(0)
+
+
+@nb.njit(**_NBI)
+def _xy_reach(L, s, p0, p1):
+    """The x, y extent (lo0, hi0, lo1, hi1) of skeleton s's support."""
+    lo0 = lo1 = np.inf
+    hi0 = hi1 = -np.inf
+    for p in range(p0, p1):
+        ext = _reach(L, s, p)
+        npts = 1 if L.prims[p, 0] == 0.0 else (2 if L.prims[p, 0] == 1.0 else 3)
+        for q in range(npts):
+            lo0 = min(lo0, L.prims[p, 1 + 3 * q] - ext)
+            lo1 = min(lo1, L.prims[p, 2 + 3 * q] - ext)
+            hi0 = max(hi0, L.prims[p, 1 + 3 * q] + ext)
+            hi1 = max(hi1, L.prims[p, 2 + 3 * q] + ext)
+    return lo0, hi0, lo1, hi1
+
+
 @nb.njit(**_NB)
-def _lattice_sums(lo, hi, d0, d1, d2, L, slot, f, g):
+def _lattice_box(lo, hi, d0, d1, d2, ib, skip, L, slot, f, g):
     """The undeformed field sum of the skeletons with ``slot >= 0`` (a group's own sum,
-    section 2.1) and its gradient at every point of the lattice ``d0 x d1 x d2`` over [lo,
-    hi] (C order as ``np.meshgrid(indexing="ij")`` of ``np.linspace`` axes), into f (N,),
-    g (N, 3): skeleton by skeleton, over the lattice rows its support reaches.
+    section 2.1) and its gradient at the points of the lattice ``d0 x d1 x d2`` over [lo,
+    hi] (C order as ``np.meshgrid(indexing="ij")`` of ``np.linspace`` axes) whose indices
+    lie in the box ``ib`` = (i0, i1, j0, j1, k0, k1) (inclusive) and not in the box
+    ``skip`` (points already written), into f (N,), g (N, 3) (the other points are left as
+    they are): skeleton by skeleton, over the lattice rows its support reaches.
 
     The formulas and order of :func:`flesh.field.eval_point` (prim_sdf, the min over a
     skeleton's primitives, kernel_eval, skeletons in increasing order, zero contributions
     skipped), bit for bit, without its culling grid: a point outside a support gets nothing
-    from it either way.
+    from it either way. A point's value does not depend on the boxes.
     """
-    for m in range(d0 * d1 * d2):
-        f[m] = 0.0
-        g[m, 0] = 0.0
-        g[m, 1] = 0.0
-        g[m, 2] = 0.0
+    if ib[0] > ib[1] or ib[2] > ib[3] or ib[4] > ib[5]:
+        return
+    for i in range(ib[0], ib[1] + 1):
+        for j in range(ib[2], ib[3] + 1):
+            base = (i * d1 + j) * d2
+            s0, s1 = _k_skip(i, j, skip)
+            for k in range(ib[4], ib[5] + 1):
+                if not s0 <= k <= s1:
+                    f[base + k] = 0.0
+                    g[base + k, 0] = g[base + k, 1] = g[base + k, 2] = 0.0
     P = L.prims.shape[0]
     p0 = np.int64(0)  # not Literal[int](0): one specialisation of _row_reach
     while p0 < P:
@@ -330,45 +373,38 @@ def _lattice_sums(lo, hi, d0, d1, d2, L, slot, f, g):
         p1 = p0 + 1
         while p1 < P and L.prim_skel[p1] == s:
             p1 += 1
-        if slot[s] >= 0:
-            lo0 = lo1 = np.inf
-            hi0 = hi1 = -np.inf
-            for p in range(p0, p1):  # the support's x, y extent
-                ext = _reach(L, s, p)
-                npts = 1 if L.prims[p, 0] == 0.0 else (2 if L.prims[p, 0] == 1.0 else 3)
-                for q in range(npts):
-                    lo0 = min(lo0, L.prims[p, 1 + 3 * q] - ext)
-                    lo1 = min(lo1, L.prims[p, 2 + 3 * q] - ext)
-                    hi0 = max(hi0, L.prims[p, 1 + 3 * q] + ext)
-                    hi1 = max(hi1, L.prims[p, 2 + 3 * q] + ext)
+        lo0, hi0, lo1, hi1 = _xy_reach(L, s, p0, p1) if slot[s] >= 0 else (1.0, 0.0, 1.0, 0.0)
+        if lo0 <= hi[0] and hi0 >= lo[0] and lo1 <= hi[1] and hi1 >= lo[1] and lo0 <= hi0:
             row = L.kern[s]
-            if lo0 <= hi[0] and hi0 >= lo[0] and lo1 <= hi[1] and hi1 >= lo[1]:
-                i0, i1 = _axis_range(lo0, hi0, lo[0], hi[0], d0)
-                j0, j1 = _axis_range(lo1, hi1, lo[1], hi[1], d1)
-                for i in range(i0, i1 + 1):
-                    px = _lin(i, d0, lo[0], hi[0])
-                    for j in range(j0, j1 + 1):
-                        py = _lin(j, d1, lo[1], hi[1])
-                        za, zb = _row_reach(L, s, p0, p1, px, py)
-                        if not za <= zb or za > hi[2] or zb < lo[2]:
+            i0, i1 = _axis_range(lo0, hi0, lo[0], hi[0], d0)
+            j0, j1 = _axis_range(lo1, hi1, lo[1], hi[1], d1)
+            for i in range(max(i0, ib[0]), min(i1, ib[1]) + 1):
+                px = _lin(i, d0, lo[0], hi[0])
+                for j in range(max(j0, ib[2]), min(j1, ib[3]) + 1):
+                    py = _lin(j, d1, lo[1], hi[1])
+                    za, zb = _row_reach(L, s, p0, p1, px, py)
+                    if not za <= zb or za > hi[2] or zb < lo[2]:
+                        continue
+                    k0, k1 = _axis_range(za, zb, lo[2], hi[2], d2)
+                    s0, s1 = _k_skip(i, j, skip)
+                    base = (i * d1 + j) * d2
+                    for k in range(max(k0, ib[4]), min(k1, ib[5]) + 1):
+                        if s0 <= k <= s1:
                             continue
-                        k0, k1 = _axis_range(za, zb, lo[2], hi[2], d2)
-                        base = (i * d1 + j) * d2
-                        for k in range(k0, k1 + 1):
-                            pz = _lin(k, d2, lo[2], hi[2])
-                            r = prim_sdf(L.prims[p0], px, py, pz)
-                            sd, gx, gy, gz = r[0], r[1], r[2], r[3]
-                            for p in range(p0 + 1, p1):
-                                r = prim_sdf(L.prims[p], px, py, pz)
-                                if r[0] < sd:
-                                    sd, gx, gy, gz = r[0], r[1], r[2], r[3]
-                            v, d = kernel_eval(row, sd + row[2] - L.eps[s])
-                            if v != 0.0 or d != 0.0:
-                                m = base + k
-                                f[m] += v
-                                g[m, 0] += d * gx
-                                g[m, 1] += d * gy
-                                g[m, 2] += d * gz
+                        pz = _lin(k, d2, lo[2], hi[2])
+                        r = prim_sdf(L.prims[p0], px, py, pz)
+                        sd, gx, gy, gz = r[0], r[1], r[2], r[3]
+                        for p in range(p0 + 1, p1):
+                            r = prim_sdf(L.prims[p], px, py, pz)
+                            if r[0] < sd:
+                                sd, gx, gy, gz = r[0], r[1], r[2], r[3]
+                        v, d = kernel_eval(row, sd + row[2] - L.eps[s])
+                        if v != 0.0 or d != 0.0:
+                            m = base + k
+                            f[m] += v
+                            g[m, 0] += d * gx
+                            g[m, 1] += d * gy
+                            g[m, 2] += d * gz
         p0 = p1
 
 
@@ -405,13 +441,37 @@ def _gnorm(g, m):
     return math.sqrt(g[m, 0] * g[m, 0] + g[m, 1] * g[m, 1] + g[m, 2] * g[m, 2])
 
 
+@nb.njit(**_NBI)
+def _empty_ib(ib):
+    """An empty lattice index box (i0, i1, j0, j1, k0, k1) (``_grow`` boxes are lo, hi)."""
+    ib[0] = ib[2] = ib[4] = np.iinfo(np.int64).max
+    ib[1] = ib[3] = ib[5] = -1
+
+
+@nb.njit(**_NBI)
+def _grow_ib(ib, i, j, k):
+    ib[0] = min(ib[0], i)
+    ib[1] = max(ib[1], i)
+    ib[2] = min(ib[2], j)
+    ib[3] = max(ib[3], j)
+    ib[4] = min(ib[4], k)
+    ib[5] = max(ib[5], k)
+
+
 @nb.njit(**_NB)
-def _any_near(N, c, r, C):
-    """Some of the first N lattice points has f1 + |grad f1| r >= c (side 1's bound)."""
-    for m in range(N):
-        if C.f1[m] + _gnorm(C.g1, m) * r >= c:
-            return True
-    return False
+def _any_near(n, c, r, C, ib):
+    """The points of the coarse lattice (n^3) where f1 + |grad f1| r >= c (side 1's
+    bound): their index box into ib (the only points whose side 2 the tally reads);
+    whether there is one."""
+    _empty_ib(ib)
+    m = np.int64(0)
+    for i in range(n):
+        for j in range(n):
+            for k in range(n):
+                if C.f1[m] + _gnorm(C.g1, m) * r >= c:
+                    _grow_ib(ib, i, j, k)
+                m += 1
+    return ib[1] >= 0
 
 
 @nb.njit(**_NB)
@@ -521,33 +581,44 @@ def _sign_change(vol, m, d1, d2):
 
 
 @nb.njit(**_NB)
-def _fine_masks(N, c, rh, msp, C, mask, done):
+def _fine_masks(dims, c, rh, msp, C, mask, done, ib_done, ib_read):
     """The fine grid between two layer groups from side 1's lattice field (C.f1, C.g1):
     mask = f1 + |grad f1| msp >= c (the marching-cubes mask) and ``done`` = f1 + |grad f1|
-    rh >= c, where side 2 is read (the near and both tests are false elsewhere). Returns the
-    number of done points."""
+    rh >= c, where side 2 is read (the near and both tests are false elsewhere); the index
+    box of the done points into ib_done, of the points marching cubes may read (the corners
+    of the cells with a masked origin) into ib_read. Returns the number of done points."""
+    d0, d1, d2 = dims[0], dims[1], dims[2]
+    _empty_ib(ib_done)
+    _empty_ib(ib_read)
     nd = 0
-    for m in range(N):
-        v = C.f1[m]
-        g = _gnorm(C.g1, m)
-        mask[m] = v + g * msp >= c
-        done[m] = v + g * rh >= c
-        nd += done[m]
+    m = np.int64(0)
+    for i in range(d0):
+        for j in range(d1):
+            for k in range(d2):
+                v = C.f1[m]
+                g = _gnorm(C.g1, m)
+                mask[m] = v + g * msp >= c
+                done[m] = v + g * rh >= c
+                if mask[m]:
+                    _grow_ib(ib_read, i, j, k)
+                if done[m]:
+                    _grow_ib(ib_done, i, j, k)
+                    nd += 1
+                m += 1
+    if ib_read[1] >= 0:  # a masked origin's cell reaches one index further
+        ib_read[1] = min(ib_read[1] + 1, d0 - 1)
+        ib_read[3] = min(ib_read[3] + 1, d1 - 1)
+        ib_read[5] = min(ib_read[5] + 1, d2 - 1)
     return nd
 
 
 @nb.njit(**_NB)
-def _fine_tally(lo, hi, dims, c, rh, msp, min_inside, C, vol, mask, done, box, counts):
-    """The fine grid between two layer groups (dims over [lo, hi], C order as
-    np.meshgrid(indexing="ij")), both lattice fields read (:func:`_fine_masks` first): counts
-    = (near, both, completed), the bounding box of the near points into box (6,) and vol
-    (float32: f1 - f2) where done (:func:`_tally`). When completed, vol is also f1 - f2
-    wherever a cell with a masked origin has the point as a corner (marching cubes reads no
-    other value), 0 at the points it never reads."""
+def _fine_complete(dims, C, vol, mask, done):
+    """The fine grid between two layer groups once :func:`_tally` says it is completed:
+    vol (float32) = f1 - f2 also wherever a cell with a masked origin has the point as a
+    corner (marching cubes reads no other value), 0 at the points it never reads; side 2's
+    field (C.f2) is read only at those points."""
     d0, d1, d2 = dims[0], dims[1], dims[2]
-    if not _tally(lo, hi, dims, c, rh, msp, False, C, vol, mask, done, box, counts,
-                  min_inside):
-        return
     m = np.int64(0)
     for i in range(d0):
         for j in range(d1):
@@ -559,11 +630,15 @@ def _fine_tally(lo, hi, dims, c, rh, msp, min_inside, C, vol, mask, done, box, c
 
 
 @nb.njit(**_NB)
-def _rigid_sdf(lo, hi, dims, rh, O, C, vol, mask, done):
+def _rigid_sdf(lo, hi, dims, rh, O, C, vol, mask, done, ib):
     """The fine grid against an obstacle, first part: vol = the sdf everywhere (also in
     C.f2, float64), the mask cleared, ``done`` = sdf <= rh (where side 1 is read: the near
-    and both tests are false elsewhere). Returns the number of done points."""
+    and both tests are false elsewhere) and, into ib, the index box of the points whose side
+    1 :func:`_rigid_tally` may read: the done points and the origins of the cells around
+    them (a cell the sdf crosses has a corner with sdf <= 0). Returns the number of done
+    points."""
     d0, d1, d2 = dims[0], dims[1], dims[2]
+    _empty_ib(ib)
     nd = 0
     m = np.int64(0)
     for i in range(d0):
@@ -576,8 +651,14 @@ def _rigid_sdf(lo, hi, dims, rh, O, C, vol, mask, done):
                 vol[m] = v2
                 mask[m] = False
                 done[m] = v2 - rh <= 0.0
-                nd += done[m]
+                if done[m]:
+                    _grow_ib(ib, i, j, k)
+                    nd += 1
                 m += 1
+    if nd:
+        ib[0] = max(ib[0] - 1, 0)
+        ib[2] = max(ib[2] - 1, 0)
+        ib[4] = max(ib[4] - 1, 0)
     return nd
 
 
@@ -602,19 +683,79 @@ def _rigid_tally(lo, hi, dims, c, rh, msp, min_inside, C, vol, mask, done, box, 
                 m += 1
 
 
+@nb.njit(**_NBI)
+def _column_boxes(L, sk, spans, boxes):
+    """For each skeleton s of layer L with a column (sk[s] >= 0): its primitives' span
+    [p0, p1) into spans[sk[s]] and its support's AABB (lo, hi; the cores grown by their
+    reach, beyond which its field and gradient are exactly 0) into boxes[sk[s]]."""
+    P = L.prims.shape[0]
+    p0 = np.int64(0)
+    while p0 < P:
+        s = L.prim_skel[p0]
+        p1 = p0 + 1
+        while p1 < P and L.prim_skel[p1] == s:
+            p1 += 1
+        t = sk[s]
+        if t >= 0:
+            spans[t, 0] = p0
+            spans[t, 1] = p1
+            for a in range(3):
+                boxes[t, a] = np.inf
+                boxes[t, 3 + a] = -np.inf
+            for p in range(p0, p1):
+                ext = _reach(L, s, p)
+                npts = 1 if L.prims[p, 0] == 0.0 else (2 if L.prims[p, 0] == 1.0 else 3)
+                for q in range(npts):
+                    for a in range(3):
+                        boxes[t, a] = min(boxes[t, a], L.prims[p, 1 + 3 * q + a] - ext)
+                        boxes[t, 3 + a] = max(boxes[t, 3 + a], L.prims[p, 1 + 3 * q + a] + ext)
+        p0 = p1
+
+
+@nb.njit(**_NBI)
+def _columns_at(px, py, pz, L, t0, t1, spans, boxes, w, wg):
+    """Add each column's skeleton (columns t0 .. t1 - 1 of layer L) contribution at p to
+    w, wg: the formulas of :func:`flesh.field.eval_point` (the min over the skeleton's
+    primitives, kernel_eval, zero contributions skipped) without its culling grid, each
+    skeleton skipped outside its support's box (where it adds nothing either way)."""
+    for t in range(t0, t1):
+        b = boxes[t]
+        if (px < b[0] or px > b[3] or py < b[1] or py > b[4] or pz < b[2] or pz > b[5]):
+            continue
+        p0, p1 = spans[t, 0], spans[t, 1]
+        s = L.prim_skel[p0]
+        r = prim_sdf(L.prims[p0], px, py, pz)
+        sd, gx, gy, gz = r[0], r[1], r[2], r[3]
+        for p in range(p0 + 1, p1):
+            r = prim_sdf(L.prims[p], px, py, pz)
+            if r[0] < sd:
+                sd, gx, gy, gz = r[0], r[1], r[2], r[3]
+        row = L.kern[s]
+        v, d = kernel_eval(row, sd + row[2] - L.eps[s])
+        if v != 0.0 or d != 0.0:
+            w[t] += v
+            wg[t, 0] += d * gx
+            wg[t, 1] += d * gy
+            wg[t, 2] += d * gz
+
+
 @nb.njit(**_NB)
 def _samples_kernel(x, rigid, same, s1, ord1, ord2,
                     L1, sk1,
                     L2, sk2,
-                    O, wgb,
+                    O, wgb, spans, boxes,
                     f1, g1, f2, g2, W):
     """One Newton step of each sample x (K, 3) onto the contact surface (in place), then
     both sides' fields and the per-skeleton contributions W (K, S) at the snapped points.
 
-    sk1/sk2 map skeletons onto the columns of W (side 2's from s1 on); each side's sum adds
-    its columns in increasing skeleton order, as eval_point adds them, so the sums equal
-    ``Layer.group_sums`` bit for bit."""
+    sk1/sk2 map skeletons onto the columns of W (side 2's from s1 on); each column is its
+    skeleton's contribution as eval_point computes it (:func:`_columns_at`), and each side's
+    sum adds its columns in increasing skeleton order, as eval_point adds them, so the sums
+    equal ``Layer.group_sums`` bit for bit. spans (S, 2), boxes (S, 6): scratch."""
     S = W.shape[1]
+    _column_boxes(L1, sk1, spans, boxes)
+    if not rigid and not same:
+        _column_boxes(L2, sk2, spans, boxes)
     for m in range(x.shape[0]):
         px, py, pz = x[m, 0], x[m, 1], x[m, 2]
         w = W[m]
@@ -624,9 +765,9 @@ def _samples_kernel(x, rigid, same, s1, ord1, ord2,
                 wgb[t, 0] = 0.0
                 wgb[t, 1] = 0.0
                 wgb[t, 2] = 0.0
-            eval_layer(px, py, pz, L1, sk1, w, wgb)
-            if not rigid and not same:
-                eval_layer(px, py, pz, L2, sk2, w, wgb)
+            _columns_at(px, py, pz, L1, 0, s1, spans, boxes, w, wgb)
+            if not rigid:
+                _columns_at(px, py, pz, L2, s1, S, spans, boxes, w, wgb)
             v1 = 0.0
             a0 = 0.0
             a1 = 0.0
@@ -778,6 +919,161 @@ def _distribute_kernel(sk, bodies, w, x, fk, o_sk, o_body, o_x, o_f):
     return n
 
 
+# -- exact broad-phase prunes ----------------------------------------------------------
+# Both bound each skeleton's support by its primitives' cores (point, segment; a triangle
+# by its bounding sphere) grown by the reach of :func:`_reach` (beyond it the field and its
+# gradient are exactly 0), so they err only on the side of keeping a pair; _PRUNE_GAP and
+# _PRUNE_TOL cover the rounding of the bounds and the obstacles' rotations.
+_PRUNE_GAP = 1e-6  # m, and _PRUNE_REL of the distances: an obstacle's rotation is
+_PRUNE_REL = 1e-5  # orthonormal to ~1e-5 (flesh.obstacles), which bounds how far its
+# distance is from 1-Lipschitz and a Newton step from its surface
+_PRUNE_TOL = 1e-9  # field units: the obstacle bound's rounding is ~1e-15
+
+
+@nb.njit(**_NBI)
+def _core(prim):
+    """A primitive's core as a segment (ax, ay, az, bx, by, bz) (a point: a = b) and an
+    extra radius (a triangle: its bounding sphere about the vertex mean)."""
+    t = prim[0]
+    if t == 0.0:
+        return prim[1], prim[2], prim[3], prim[1], prim[2], prim[3], 0.0
+    if t == 1.0:
+        return prim[1], prim[2], prim[3], prim[4], prim[5], prim[6], 0.0
+    cx = (prim[1] + prim[4] + prim[7]) / 3.0
+    cy = (prim[2] + prim[5] + prim[8]) / 3.0
+    cz = (prim[3] + prim[6] + prim[9]) / 3.0
+    rad = 0.0
+    for q in range(3):
+        dx, dy, dz = prim[1 + 3 * q] - cx, prim[2 + 3 * q] - cy, prim[3 + 3 * q] - cz
+        rad = max(rad, math.sqrt(dx * dx + dy * dy + dz * dz))
+    return cx, cy, cz, cx, cy, cz, rad
+
+
+@nb.njit(**_NBI)
+def _clamp01(x):
+    return min(max(x, 0.0), 1.0)
+
+
+@nb.njit(**_NBI)
+def _segment_distance(ax, ay, az, bx, by, bz, cx, cy, cz, dx, dy, dz):
+    """Distance between the segments [a, b] and [c, d], m (Ericson, Real-Time Collision
+    Detection, 5.1.9: the closest parameters, clamped; points as zero-length segments)."""
+    ux, uy, uz = bx - ax, by - ay, bz - az
+    vx, vy, vz = dx - cx, dy - cy, dz - cz
+    wx, wy, wz = ax - cx, ay - cy, az - cz
+    a = ux * ux + uy * uy + uz * uz
+    e = vx * vx + vy * vy + vz * vz
+    f = vx * wx + vy * wy + vz * wz
+    s = 0.0
+    t = 0.0
+    if a <= 0.0:
+        if e > 0.0:
+            t = _clamp01(f / e)
+    else:
+        cc = ux * wx + uy * wy + uz * wz
+        if e <= 0.0:
+            s = _clamp01(-cc / a)
+        else:
+            b = ux * vx + uy * vy + uz * vz
+            den = a * e - b * b
+            s = _clamp01((b * f - cc * e) / den) if den > 0.0 else 0.0
+            t = (b * s + f) / e
+            if t < 0.0:
+                t = 0.0
+                s = _clamp01(-cc / a)
+            elif t > 1.0:
+                t = 1.0
+                s = _clamp01((b - cc) / a)
+    px = wx + s * ux - t * vx
+    py = wy + s * uy - t * vy
+    pz = wz + s * uz - t * vz
+    return math.sqrt(px * px + py * py + pz * pz)
+
+
+@nb.njit(**_NB)
+def _supports_apart(L1, slot1, L2, slot2):
+    """The supports of the skeletons with slot1 >= 0 (layer L1) and slot2 >= 0 (L2) are
+    disjoint: then every point of the coarse grid has f1 = |grad f1| = 0 or f2 = |grad f2|
+    = 0 and the narrow phase finds no candidate (c > 0)."""
+    for p in range(L1.prims.shape[0]):
+        s = L1.prim_skel[p]
+        if slot1[s] < 0:
+            continue
+        a0, a1, a2, b0, b1, b2, ra = _core(L1.prims[p])
+        ra += _reach(L1, s, p)
+        for q in range(L2.prims.shape[0]):
+            u = L2.prim_skel[q]
+            if slot2[u] < 0:
+                continue
+            c0, c1, c2, d0, d1, d2, rb = _core(L2.prims[q])
+            gap = _segment_distance(a0, a1, a2, b0, b1, b2, c0, c1, c2, d0, d1, d2)
+            if gap - ra - rb - _reach(L2, u, q) <= _PRUNE_GAP:
+                return False
+    return True
+
+
+@nb.njit(**_NB)
+def _core_points(L, slot, plane, pts, rad):
+    """Where the obstacle prune (:meth:`ContactSolver._skin_clear`) reads the obstacle's
+    distance, per primitive of the skeletons with slot >= 0 (in primitive order, three
+    rows each): against a plane (its distance is linear) the core's vertices (rad 0; a
+    point's or a segment's last rows repeat one), else the core's centre and its radius
+    about it (a 1-Lipschitz distance is at most that much lower on the core). Returns the
+    rows written."""
+    n = 0
+    for p in range(L.prims.shape[0]):
+        if slot[L.prim_skel[p]] < 0:
+            continue
+        prim = L.prims[p]
+        if plane:
+            nv = 1 if prim[0] == 0.0 else (2 if prim[0] == 1.0 else 3)
+            for q in range(3):
+                qq = min(q, nv - 1)
+                pts[n + q, 0] = prim[1 + 3 * qq]
+                pts[n + q, 1] = prim[2 + 3 * qq]
+                pts[n + q, 2] = prim[3 + 3 * qq]
+                rad[n + q] = 0.0
+        else:
+            a0, a1, a2, b0, b1, b2, r = _core(prim)
+            hx, hy, hz = 0.5 * (b0 - a0), 0.5 * (b1 - a1), 0.5 * (b2 - a2)
+            for q in range(3):
+                pts[n + q, 0], pts[n + q, 1], pts[n + q, 2] = a0 + hx, a1 + hy, a2 + hz
+                rad[n + q] = r + math.sqrt(hx * hx + hy * hy + hz * hz)
+        n += 3
+    return n
+
+
+@nb.njit(**_NB)
+def _clear_bound(L, slot, c, d, rad):
+    """The obstacle prune's test from the distances d at :func:`_core_points`' rows (rad
+    subtracted): no point within _PRUNE_GAP of the obstacle's surface is closer to a core
+    than ``max(d - rad - gap, 0)``, so no skeleton's kernel there exceeds its value at that
+    distance less the primitive's radius; True when their sum stays below c - _PRUNE_TOL."""
+    bound = 0.0
+    P = L.prims.shape[0]
+    n = 0
+    p0 = np.int64(0)
+    while p0 < P:
+        s = L.prim_skel[p0]
+        p1 = p0 + 1
+        while p1 < P and L.prim_skel[p1] == s:
+            p1 += 1
+        if slot[s] >= 0:
+            lb = np.inf
+            for p in range(p0, p1):
+                dmin = np.inf
+                for q in range(n, n + 3):
+                    dmin = min(dmin, d[q] - rad[q] - _PRUNE_REL * (abs(d[q]) + rad[q]))
+                n += 3
+                prim = L.prims[p]
+                lb = min(lb, max(dmin - _PRUNE_GAP, 0.0) - max(prim[10], prim[11]))
+            row = L.kern[s]
+            v, _d = kernel_eval(row, lb + row[2] - L.eps[s])
+            bound += v
+        p0 = p1
+    return bound < c - _PRUNE_TOL
+
+
 _NO_ANCHOR = np.zeros(3)  # a new contact's anchor (unread)
 _NO_OBSTACLE = Obstacle("sphere", [1.0, 0.0, 0.0]).compiled_args()
 
@@ -789,7 +1085,7 @@ class _PairPlan(NamedTuple):
     one1, one2: (n,) int64 one-slot maps (0 for the group's skeletons, -1 elsewhere) for the
     coarse/fine grids and the penetration; sk1, sk2: per-skeleton column maps of the samples'
     sums and weights; ord1, ord2: the columns in increasing skeleton order; S: columns in
-    all; vb, gb, wb, wgb: scratch of the kernels.
+    all; vb, gb, wb, wgb, spans, boxes: scratch of the kernels.
     """
 
     g1: np.ndarray
@@ -805,6 +1101,8 @@ class _PairPlan(NamedTuple):
     gb: np.ndarray
     wb: np.ndarray
     wgb: np.ndarray
+    spans: np.ndarray
+    boxes: np.ndarray
 
 
 class _Sides(NamedTuple):
@@ -894,7 +1192,39 @@ class ContactSolver:
         if self.params.resolution < 4 or self.params.coarse < 2:
             raise SpecError(f"contact: resolution must be >= 4 and coarse >= 2, got "
                             f"{self.params.resolution}, {self.params.coarse}")
-        mats = list(materials) if materials is not None else [Material()] * len(self.layers)
+        self._mu: dict = {}  # pair -> (graphs, mu): pair_mu while the graphs stay
+        self.materials = materials if materials is not None else [Material()] * len(self.layers)
+        self.friction = friction
+        self.pair_friction = pair_friction
+        self.exclude = frozenset(exclude)
+        self._anchors: dict = {}  # pair key -> friction anchor (3,), m
+        self._seen: set = set()
+        self._dt = None
+        self._mobility = None
+        self.obstacles = list(obstacles)
+        self._installed_on: set[int] = set()
+        self.clear()
+        self._bounds: list = [None] * len(self.layers)
+        self._graphs: list = [None] * len(self.layers)
+        self._pairs: list = []
+        self._bodies: dict[int, np.ndarray] = {}
+        self._plans: dict = {}
+        self._cwork: ContactWork | None = None  # the batched grids' scratch (_work)
+        self.pruned = 0  # pairs of the last step the exact broad-phase prunes dropped
+        self._ib = np.empty(6, dtype=np.int64)  # lattice index boxes (_coarse, _fine)
+        self._ib2 = np.empty(6, dtype=np.int64)
+        self._fulls: dict = {}
+        self._core_pts = self._core_rad = None  # the obstacle prune's scratch (_skin_clear)
+
+    # -- materials and friction (validated, and pair_mu's cache cleared, when assigned) ---
+    @property
+    def materials(self) -> list:
+        """One :class:`Material` per layer."""
+        return self._materials
+
+    @materials.setter
+    def materials(self, materials: Sequence[Material]) -> None:
+        mats = list(materials)
         if len(mats) != len(self.layers):
             raise SpecError(f"contact: expected {len(self.layers)} materials, got {len(mats)}")
         for i, m in enumerate(mats):
@@ -914,7 +1244,16 @@ class ContactSolver:
             if m.friction is not None and not (math.isfinite(m.friction) and m.friction >= 0):
                 raise SpecError(f"contact: materials[{i}].friction must be >= 0, got "
                                 f"{m.friction!r}")
-        self.materials = mats
+        self._materials = mats
+        self._mu = {}
+
+    @property
+    def friction(self) -> list:
+        """Per layer None or an (n_skeletons, 2) array ``[mu, priority]``."""
+        return self._skeleton_mu
+
+    @friction.setter
+    def friction(self, friction: Sequence | None) -> None:
         fr = list(friction) if friction is not None else [None] * len(self.layers)
         if len(fr) != len(self.layers):
             raise SpecError(f"contact: expected {len(self.layers)} friction entries, got "
@@ -928,23 +1267,18 @@ class ContactSolver:
                                     f"({L.n_skeletons}, 2) array [mu >= 0, priority], got "
                                     f"shape {a.shape}")
                 fr[i] = a
-        self.friction = fr
-        self.pair_friction = dict(pair_friction or {})
-        self.exclude = frozenset(exclude)
-        self._anchors: dict = {}  # pair key -> friction anchor (3,), m
-        self._seen: set = set()
-        self._dt = None
-        self._mobility = None
-        self.obstacles = list(obstacles)
-        self._installed_on: set[int] = set()
-        self.clear()
-        self._bounds: list = [None] * len(self.layers)
-        self._graphs: list = [None] * len(self.layers)
-        self._pairs: list = []
-        self._bodies: dict[int, np.ndarray] = {}
-        self._plans: dict = {}
-        self._mu: dict = {}  # pair -> (graphs, mu): pair_mu while the graphs stay
-        self._cwork: ContactWork | None = None  # the batched grids' scratch (_work)
+        self._skeleton_mu = fr
+        self._mu = {}
+
+    @property
+    def pair_friction(self) -> dict:
+        """mu of named pairs, ``{frozenset({name1, name2}): mu}``."""
+        return self._pair_friction
+
+    @pair_friction.setter
+    def pair_friction(self, pairs) -> None:
+        self._pair_friction = dict(pairs or {})
+        self._mu = {}
 
     # -- bookkeeping ---------------------------------------------------------------------
     def _refresh(self) -> None:
@@ -1032,11 +1366,17 @@ class ContactSolver:
         self._refresh()
         self._seen = set()
         patches = []
+        self.pruned = 0
         for la, a, lb, b in self._pairs:
             A = self._bounds[la][1][a]
             B = self._bounds[lb][1][b]
             if (A[0] > B[3] or B[0] > A[3] or A[1] > B[4] or B[1] > A[4] or A[2] > B[5]
                     or B[2] > A[5]):
+                continue
+            plan = self._plan(la, a, lb, b, False)
+            if _supports_apart(self.layers[la].arrays, plan.one1, self.layers[lb].arrays,
+                               plan.one2):
+                self.pruned += 1
                 continue
             p = self._narrow(la, a, lb, b, None, A, B, vels)
             if p is not None:
@@ -1052,16 +1392,38 @@ class ContactSolver:
                         if (A[0] > hi[0] or lo[0] > A[3] or A[1] > hi[1] or lo[1] > A[4]
                                 or A[2] > hi[2] or lo[2] > A[5]):
                             continue
+                        obst = self.obstacles[oi]
+                        if self._skin_clear(la, a, oi, obst):
+                            self.pruned += 1
+                            continue
                         # pad: the sdf must change sign inside the sampled box
                         pad = _RIGID_PAD * max(A[3] - A[0], A[4] - A[1], A[5] - A[2])
                         B = (*(lo - pad), *(hi + pad))
-                        p = self._narrow(la, a, -1, oi, self.obstacles[oi], A, B, vels)
+                        p = self._narrow(la, a, -1, oi, obst, A, B, vels)
                         if p is not None:
                             patches.append(p)
         # anchors of pairs no longer in contact are released
         self._anchors = {k: v for k, v in self._anchors.items() if k in self._seen}
         self._install_tables()
         return patches
+
+    def _skin_clear(self, la, a, oi, obst) -> bool:
+        """The obstacle prune: no point within _PRUNE_GAP of the obstacle's surface can have
+        group a's field f >= c (an upper bound of f there stays below c - _PRUNE_TOL). The
+        narrow phase's samples are stepped onto the surface by one Newton step, exact up to
+        rounding for the types whose sdf is a 1-Lipschitz distance with a unit gradient, and
+        a patch needs a sample with f > c: then none can be found. Never for the other types
+        (the ellipsoid's approximation, the height field)."""
+        if obst.type in ("ellipsoid", "hfield"):
+            return False
+        L = self.layers[la]
+        slot = self._plan(la, a, -1, oi, True).one1
+        n = 3 * L.prims.shape[0]
+        if self._core_pts is None or len(self._core_pts) < n:
+            self._core_pts, self._core_rad = np.empty((n, 3)), np.empty(n)
+        m = _core_points(L.arrays, slot, obst.type == "plane", self._core_pts, self._core_rad)
+        d, _ = obst.sdf(self._core_pts[:m])
+        return bool(_clear_bound(L.arrays, slot, self.c, d, self._core_rad))
 
     # -- narrow phase --------------------------------------------------------------------
     def _plan(self, la, a, lb, b, rigid):
@@ -1097,7 +1459,8 @@ class ContactSolver:
                 sk2[g2] = len(g1) + np.arange(len(g2))
         S = len(g1) + len(g2)
         plan = _PairPlan(g1, g2, one1, one2, sk1, sk2, ord1, ord2, S,
-                         np.zeros(1), np.zeros((1, 3)), np.zeros(S), np.zeros((S, 3)))
+                         np.zeros(1), np.zeros((1, 3)), np.zeros(S), np.zeros((S, 3)),
+                         np.zeros((S, 2), dtype=np.int64), np.zeros((S, 6)))
         self._plans[key] = (L1.graph, L2.graph, plan)
         return plan
 
@@ -1154,35 +1517,54 @@ class ContactSolver:
     def _coarse(self, lo, hi, r, sides, C, box) -> int:
         """The coarse grid's candidates over [lo, hi] (cell bound r, m): their count and
         bounding box (:func:`_coarse_tally`); the lattice fields are called from here, not
-        from the kernels (a compiled caller would compile its own copy of them)."""
+        from the kernels (a compiled caller would compile its own copy of them). Side 2's
+        field is computed only over the index box of the points that pass side 1's bound
+        (the tally reads it nowhere else)."""
         c, n = self.c, self.params.coarse
         (L1, slot1), (L2, slot2) = sides.a1, sides.a2
-        _lattice_sums(lo, hi, n, n, n, L1, slot1, C.f1, C.g1)
-        if not _any_near(n ** 3, c, r, C):
+        ib = self._ib
+        _lattice_box(lo, hi, n, n, n, self._full(n, n, n), _NO_BOX, L1, slot1, C.f1, C.g1)
+        if not _any_near(n, c, r, C, ib):
             box[:3], box[3:] = np.inf, -np.inf
             return 0
         if not sides.rigid:
-            _lattice_sums(lo, hi, n, n, n, L2, slot2, C.f2, C.g2)
+            _lattice_box(lo, hi, n, n, n, ib, _NO_BOX, L2, slot2, C.f2, C.g2)
         return _coarse_tally(lo, hi, n, c, r, sides.rigid, sides.obst, C, box)
+
+    def _full(self, d0, d1, d2) -> np.ndarray:
+        """The whole lattice's index box (cached by dims)."""
+        key = (d0, d1, d2)
+        ib = self._fulls.get(key)
+        if ib is None:
+            ib = self._fulls[key] = _full_box(d0, d1, d2)
+        return ib
 
     def _fine(self, tlo, thi, dims, rh, msp, min_inside, sides, C, vol, mask, done, box,
               counts) -> None:
-        """One fine grid (:func:`_fine_masks` / :func:`_fine_tally`, against an obstacle
-        :func:`_rigid_sdf` / :func:`_rigid_tally`), the lattice fields called from here."""
+        """One fine grid (:func:`_fine_masks` / :func:`_tally` / :func:`_fine_complete`,
+        against an obstacle :func:`_rigid_sdf` / :func:`_rigid_tally`), the lattice fields
+        called from here, each only over the index box of the points the tests read."""
         c = self.c
         (L1, slot1), (L2, slot2) = sides.a1, sides.a2
         d0, d1, d2 = dims
         dd = np.asarray(dims, dtype=np.int64)
+        ib, ib2 = self._ib, self._ib2
         if sides.rigid:
-            if _rigid_sdf(tlo, thi, dd, rh, sides.obst, C, vol, mask, done):
-                _lattice_sums(tlo, thi, d0, d1, d2, L1, slot1, C.f1, C.g1)
+            if _rigid_sdf(tlo, thi, dd, rh, sides.obst, C, vol, mask, done, ib):
+                _lattice_box(tlo, thi, d0, d1, d2, ib, _NO_BOX, L1, slot1, C.f1, C.g1)
             _rigid_tally(tlo, thi, dd, c, rh, msp, min_inside, C, vol, mask, done, box,
                          counts)
             return
-        _lattice_sums(tlo, thi, d0, d1, d2, L1, slot1, C.f1, C.g1)
-        if _fine_masks(d0 * d1 * d2, c, rh, msp, C, mask, done):
-            _lattice_sums(tlo, thi, d0, d1, d2, L2, slot2, C.f2, C.g2)
-        _fine_tally(tlo, thi, dd, c, rh, msp, min_inside, C, vol, mask, done, box, counts)
+        _lattice_box(tlo, thi, d0, d1, d2, self._full(d0, d1, d2), _NO_BOX, L1, slot1, C.f1,
+                     C.g1)
+        if _fine_masks(dd, c, rh, msp, C, mask, done, ib, ib2):
+            _lattice_box(tlo, thi, d0, d1, d2, ib, _NO_BOX, L2, slot2, C.f2, C.g2)
+        if _tally(tlo, thi, dd, c, rh, msp, False, C, vol, mask, done, box, counts,
+                  min_inside):
+            # completed: marching cubes also reads f1 - f2 at the corners of masked cells
+            # (the done box is written already)
+            _lattice_box(tlo, thi, d0, d1, d2, ib2, ib, L2, slot2, C.f2, C.g2)
+            _fine_complete(dd, C, vol, mask, done)
 
     def _work(self, n_points: int) -> ContactWork:
         """The lattice fields' scratch, grown (geometrically) to n_points points."""
@@ -1258,8 +1640,8 @@ class ContactSolver:
         Wall = np.empty((K, plan.S))
         L1, L2 = sides.a1[0], sides.a2[0]
         _samples_kernel(x, sides.rigid, same, len(plan.g1), plan.ord1, plan.ord2,
-                        L1, plan.sk1, L2, plan.sk2, sides.obst, plan.wgb,
-                        f1, g1, f2, g2, Wall)
+                        L1, plan.sk1, L2, plan.sk2, sides.obst, plan.wgb, plan.spans,
+                        plan.boxes, f1, g1, f2, g2, Wall)
         depth = f1 - self.c if sides.rigid else 0.5 * (f1 + f2) - self.c
         keep = (depth > 0.0) & (areas > 0.0)
         if not keep.any():
