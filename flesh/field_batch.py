@@ -25,11 +25,18 @@ import math
 import numba as nb
 import numpy as np
 
-from flesh.layout import BLK_D, BLK_G, BLK_SD, BLK_V, BLK_WIDTH, BLK_X, BLOCK, INLINED, FieldWork
+from flesh.layout import BLK_G, BLK_SD, BLK_WIDTH, BLK_X, BLOCK, INLINED, FieldWork
 from flesh.skeletons import _any_perpendicular, closest_point_on_triangle
 
 _NB = dict(cache=True, _nrt=False, error_model="numpy")
 _NBI = dict(cache=True, **INLINED, error_model="numpy")
+
+
+# Offsets of the block's rows in the flat scratch ``FieldWork.block``: one base array with
+# constant offsets lets LLVM prove the rows disjoint and vectorize without alias checks.
+_X, _Y, _Z = BLK_X * BLOCK, (BLK_X + 1) * BLOCK, (BLK_X + 2) * BLOCK
+_SD = BLK_SD * BLOCK
+_GX, _GY, _GZ = BLK_G * BLOCK, (BLK_G + 1) * BLOCK, (BLK_G + 2) * BLOCK
 
 
 def make_work(n_cells: int, n_prims: int, n_groups: int, n_points: int) -> FieldWork:
@@ -39,8 +46,9 @@ def make_work(n_cells: int, n_prims: int, n_groups: int, n_points: int) -> Field
                      np.zeros(n_points, i64), np.zeros(n_prims + 1, i64),
                      np.zeros(n_prims + 1, i64), np.zeros(n_prims + 1, i64),
                      np.zeros(n_groups + 1, i64), np.zeros(n_groups + 1, i64),
-                     np.zeros((BLK_WIDTH, BLOCK)), np.zeros((n_groups, 4, BLOCK)),
-                     np.zeros((4, BLOCK)), np.zeros((4, BLOCK)))
+                     np.zeros(n_groups + 1, i64), np.zeros(BLK_WIDTH * BLOCK),
+                     np.zeros(n_groups * 4 * BLOCK), np.zeros(4 * BLOCK), np.zeros(4 * BLOCK),
+                     np.zeros(4 * BLOCK))
 
 
 @nb.njit(**_NB)
@@ -84,30 +92,36 @@ def sort_by_cell(points, geo, dims, boxes, counts, order, cell):
         counts[c] += 1
 
 
+# The distance loops below keep ``sd < SD`` (the first of equals wins, as in eval_point)
+# only when ``first`` is False: the first primitive of a skeleton is written outright, as
+# eval_point takes it. Inlined with a constant ``first``, that copy stores unconditionally:
+# a select between a new value and the one stored at the same place becomes a masked or
+# branchy scalar store, measured 3-4x slower than the arithmetic on this machine. Loads
+# come before the selects that use them: Numba lowers ``a if c else b`` as a branch, and a
+# load inside one is scalarized by LLVM's vectorizer.
 @nb.njit(**_NBI)
-def _segment_min(prim, blk, n):
+def _segment_min(prim, blk, n, first):
     """:func:`flesh.skeletons.prim_sdf` of a round-cone segment at the block's points, kept
-    where it is below ``blk[BLK_SD]`` (the first of equals wins, as in eval_point)."""
+    where it is below the block's SD row (or written outright with ``first``)."""
     ax, ay, az = prim[1], prim[2], prim[3]
-    bx, by, bz = prim[4], prim[5], prim[6]  # read before the loop: prim may alias blk
+    bx, by, bz = prim[4], prim[5], prim[6]
     ra, rb = prim[10], prim[11]
     ux, uy, uz = prim[12], prim[13], prim[14]
     s_, c_ = prim[16], prim[17]
     Lc = prim[15] * c_
     nx, ny, nz = _any_perpendicular(ux, uy, uz)  # the radial direction on the axis
-    X, Y, Z, SD = blk[BLK_X], blk[BLK_X + 1], blk[BLK_X + 2], blk[BLK_SD]
-    GX, GY, GZ = blk[BLK_G], blk[BLK_G + 1], blk[BLK_G + 2]
     for k in range(n):
-        wx, wy, wz = X[k] - ax, Y[k] - ay, Z[k] - az
+        X, Y, Z = blk[_X + k], blk[_Y + k], blk[_Z + k]
+        wx, wy, wz = X - ax, Y - ay, Z - az
         x = wx * ux + wy * uy + wz * uz
         vx, vy, vz = wx - x * ux, wy - x * uy, wz - x * uz
         y = math.sqrt(vx * vx + vy * vy + vz * vz)
         tang = x * c_ - y * s_
         at_a = tang <= 0.0
         sph = at_a | (tang >= Lc)  # nearest to the sphere at A or B, else the cone's side
-        qx = wx if at_a else X[k] - bx
-        qy = wy if at_a else Y[k] - by
-        qz = wz if at_a else Z[k] - bz
+        qx = wx if at_a else X - bx
+        qy = wy if at_a else Y - by
+        qz = wz if at_a else Z - bz
         d = math.sqrt(qx * qx + qy * qy + qz * qz)
         den = d if sph else y
         pos = den > 0.0
@@ -117,59 +131,82 @@ def _segment_min(prim, blk, n):
         vy = vy * inv if pos else ny
         vz = vz * inv if pos else nz
         sd = d - (ra if at_a else rb) if sph else x * s_ + y * c_ - ra
-        take = sd < SD[k]
-        SD[k] = sd if take else SD[k]
-        GX[k] = (qx * inv if sph else s_ * ux + c_ * vx) if take else GX[k]
-        GY[k] = (qy * inv if sph else s_ * uy + c_ * vy) if take else GY[k]
-        GZ[k] = (qz * inv if sph else s_ * uz + c_ * vz) if take else GZ[k]
+        o0, o1, o2, o3 = blk[_SD + k], blk[_GX + k], blk[_GY + k], blk[_GZ + k]
+        take = first or sd < o0
+        blk[_SD + k] = sd if take else o0
+        blk[_GX + k] = (qx * inv if sph else s_ * ux + c_ * vx) if take else o1
+        blk[_GY + k] = (qy * inv if sph else s_ * uy + c_ * vy) if take else o2
+        blk[_GZ + k] = (qz * inv if sph else s_ * uz + c_ * vz) if take else o3
 
 
 @nb.njit(**_NBI)
-def _point_min(prim, blk, n):
+def _point_min(prim, blk, n, first):
     """:func:`flesh.skeletons.prim_sdf` of a point primitive, as :func:`_segment_min`."""
     ax, ay, az, r0 = prim[1], prim[2], prim[3], prim[10]
-    X, Y, Z, SD = blk[BLK_X], blk[BLK_X + 1], blk[BLK_X + 2], blk[BLK_SD]
-    GX, GY, GZ = blk[BLK_G], blk[BLK_G + 1], blk[BLK_G + 2]
     for k in range(n):
-        dx, dy, dz = X[k] - ax, Y[k] - ay, Z[k] - az
+        dx, dy, dz = blk[_X + k] - ax, blk[_Y + k] - ay, blk[_Z + k] - az
         d = math.sqrt(dx * dx + dy * dy + dz * dz)
         pos = d > 0.0
         inv = 1.0 / (d if pos else 1.0)
         inv = inv if pos else 0.0
         sd = d - r0 if pos else -r0
-        take = sd < SD[k]
-        SD[k] = sd if take else SD[k]
-        GX[k] = dx * inv if take else GX[k]
-        GY[k] = dy * inv if take else GY[k]
-        GZ[k] = dz * inv if take else GZ[k]
+        o0, o1, o2, o3 = blk[_SD + k], blk[_GX + k], blk[_GY + k], blk[_GZ + k]
+        take = first or sd < o0
+        blk[_SD + k] = sd if take else o0
+        blk[_GX + k] = dx * inv if take else o1
+        blk[_GY + k] = dy * inv if take else o2
+        blk[_GZ + k] = dz * inv if take else o3
 
 
 @nb.njit(**_NBI)
-def _triangle_min(prim, blk, n):
+def _triangle_min(prim, blk, n, first):
     """:func:`flesh.skeletons.prim_sdf` of a triangle (its own lines, not the inlined
     prim_sdf: less code to compile), per point, as :func:`_segment_min`."""
     for k in range(n):
-        px, py, pz = blk[BLK_X, k], blk[BLK_X + 1, k], blk[BLK_X + 2, k]
+        px, py, pz = blk[_X + k], blk[_Y + k], blk[_Z + k]
         qx, qy, qz = closest_point_on_triangle(px, py, pz, prim[1], prim[2], prim[3], prim[4],
                                                prim[5], prim[6], prim[7], prim[8], prim[9])
         dx, dy, dz = px - qx, py - qy, pz - qz
         d = math.sqrt(dx * dx + dy * dy + dz * dz)
         inv = 1.0 / d if d > 0.0 else 0.0
         sd = d - prim[10] if d > 0.0 else -prim[10]
-        if sd < blk[BLK_SD, k]:
-            blk[BLK_SD, k] = sd
-            blk[BLK_G, k], blk[BLK_G + 1, k], blk[BLK_G + 2, k] = dx * inv, dy * inv, dz * inv
+        if first or sd < blk[_SD + k]:
+            blk[_SD + k] = sd
+            blk[_GX + k], blk[_GY + k], blk[_GZ + k] = dx * inv, dy * inv, dz * inv
 
 
 @nb.njit(**_NBI)
-def _poly_block(row, eps_s, blk, n):
-    """:func:`flesh.field.kernel_eval` (poly family) of ``blk[BLK_SD] + e - eps`` into
-    BLK_V, BLK_D."""
+def _prim_min(prim, blk, n, first):
+    """The block's distances to one primitive of any kind (:func:`_segment_min`)."""
+    if prim[0] == 1.0:
+        _segment_min(prim, blk, n, first)
+    elif prim[0] == 0.0:
+        _point_min(prim, blk, n, first)
+    else:
+        _triangle_min(prim, blk, n, first)
+
+
+@nb.njit(**_NBI)
+def _add_at(S, blk, k, out, v, d):
+    """Add a kernel value v and derivative d (0 where ``out``: beyond the support) with its
+    gradient ``d grad sdf`` to point k of one group's sums S."""
+    v = 0.0 if out else v
+    d = 0.0 if out else d
+    S[k] += v
+    S[BLOCK + k] += d * blk[_GX + k]
+    S[2 * BLOCK + k] += d * blk[_GY + k]
+    S[3 * BLOCK + k] += d * blk[_GZ + k]
+
+
+@nb.njit(**_NBI)
+def _poly_add(row, eps_s, blk, S, n):
+    """:func:`flesh.field.kernel_eval` (poly family) of ``SD + e - eps`` at the block's
+    points, added with its gradient ``F' grad sdf`` to one group's sums S (4 BLOCK,): a view
+    (an offset of a runtime value in the loop's index would keep LLVM from vectorizing it)."""
     R, e, inv = row[4], row[2], row[10]
     a5, a6, a7, a8, a9 = row[5], row[6], row[7], row[8], row[9]
-    SD, V, D = blk[BLK_SD], blk[BLK_V], blk[BLK_D]
     for k in range(n):
-        r = SD[k] + e - eps_s
+        r = blk[_SD + k] + e - eps_s
         r = r if r > 0.0 else 0.0
         s = (R - r) * inv
         s2 = s * s
@@ -177,112 +214,118 @@ def _poly_block(row, eps_s, blk, n):
         v = a7 + a8 * r * r + a9 * r * r * r if inner else a5 * s2 * s + a6 * s2 * s2
         d = (2.0 * a8 * r + 3.0 * a9 * r * r if inner
              else -(3.0 * a5 * s2 + 4.0 * a6 * s2 * s) * inv)
-        out = r >= R
-        V[k] = 0.0 if out else v
-        D[k] = 0.0 if out else d
+        _add_at(S, blk, k, r >= R, v, d)
 
 
 @nb.njit(**_NBI)
-def _wyvill_block(row, eps_s, blk, n):
-    """:func:`flesh.field.kernel_eval` (Wyvill family), as :func:`_poly_block`."""
+def _wyvill_add(row, eps_s, blk, S, n):
+    """:func:`flesh.field.kernel_eval` (Wyvill family), as :func:`_poly_add`."""
     R, e, inv, a = row[4], row[2], row[10], row[5]
-    SD, V, D = blk[BLK_SD], blk[BLK_V], blk[BLK_D]
     for k in range(n):
-        r = SD[k] + e - eps_s
+        r = blk[_SD + k] + e - eps_s
         r = r if r > 0.0 else 0.0
         q = r * inv
         q2 = q * q
         v = a * (1.0 - 22.0 / 9.0 * q2 + 17.0 / 9.0 * q2 * q2 - 4.0 / 9.0 * q2 * q2 * q2)
         d = a * (-44.0 / 9.0 * q + 68.0 / 9.0 * q2 * q - 24.0 / 9.0 * q2 * q2 * q) * inv
-        out = r >= R
-        V[k] = 0.0 if out else v
-        D[k] = 0.0 if out else d
+        _add_at(S, blk, k, r >= R, v, d)
 
 
 @nb.njit(**_NBI)
 def _fill4(S, a, n):
     for k in range(n):
-        S[0, k] = a
-        S[1, k] = 0.0
-        S[2, k] = 0.0
-        S[3, k] = 0.0
-
-
-@nb.njit(**_NBI)
-def _accumulate(S, blk, n):
-    """Add the skeleton's value and gradient ``F' grad sdf`` to a group's sums S (4, n)."""
-    V, D = blk[BLK_V], blk[BLK_D]
-    GX, GY, GZ = blk[BLK_G], blk[BLK_G + 1], blk[BLK_G + 2]
-    for k in range(n):
-        S[0, k] += V[k]
-        S[1, k] += D[k] * GX[k]
-        S[2, k] += D[k] * GY[k]
-        S[3, k] += D[k] * GZ[k]
+        S[k] = a
+        S[BLOCK + k] = 0.0
+        S[2 * BLOCK + k] = 0.0
+        S[3 * BLOCK + k] = 0.0
 
 
 @nb.njit(**_NB)
 def block_sums(L, slot, W, nr, ng, n):
-    """The group sums (W.sums[:ng]) at the block's points of one cell, whose skeleton runs
-    are ``W.run0/run1/run_s[:nr]``. A call of its own: LLVM vectorizes its loops only
-    outside the big caller."""
-    blk = W.block
+    """The group sums (W.sums, ``4 BLOCK`` entries per cell-local group) at the block's
+    points of one cell, whose skeleton runs are ``W.run0/run1/run_s[:nr]``. A call of its
+    own: LLVM vectorizes its loops only outside the big caller."""
+    blk, S = W.block, W.sums
     for g in range(ng):
-        _fill4(W.sums[g], 0.0, n)
+        for k in range(4 * BLOCK):
+            S[g * 4 * BLOCK + k] = 0.0
     for r in range(nr):
         s = W.run_s[r]
-        for k in range(n):
-            blk[BLK_SD, k] = np.inf
-        for t in range(W.run0[r], W.run1[r]):
-            prim = L.prims[L.cell_items[t]]
-            if prim[0] == 1.0:
-                _segment_min(prim, blk, n)
-            elif prim[0] == 0.0:
-                _point_min(prim, blk, n)
-            else:
-                _triangle_min(prim, blk, n)
-        if L.kern[s, 0] == 0.0:
-            _poly_block(L.kern[s], L.eps[s], blk, n)
-        else:
-            _wyvill_block(L.kern[s], L.eps[s], blk, n)
+        t0, t1 = W.run0[r], W.run1[r]
+        _prim_min(L.prims[L.cell_items[t0]], blk, n, True)
+        for t in range(t0 + 1, t1):
+            _prim_min(L.prims[L.cell_items[t]], blk, n, False)
         g = 0
         while W.lgroups[g] != slot[s]:
             g += 1
-        _accumulate(W.sums[g], blk, n)
+        Sg = S[g * 4 * BLOCK:(g + 1) * 4 * BLOCK]
+        if L.kern[s, 0] == 0.0:
+            _poly_add(L.kern[s], L.eps[s], blk, Sg, n)
+        else:
+            _wyvill_add(L.kern[s], L.eps[s], blk, Sg, n)
+
+
+@nb.njit(**_NBI)
+def _hood_sum(adj, a, W, ng, n):
+    """Neighbourhood a's sums at the block's points into W.acc (a < 0: a zero one), in
+    increasing group order as :func:`flesh.field.blended_max` sums them."""
+    A = W.acc
+    _fill4(A, 0.0, n)
+    if a < 0:
+        return
+    for g in range(ng):
+        w = adj[W.lgroups[g], a]
+        if w != 0.0:  # the per-point path adds an exact 0 here
+            _add_scaled(A, W.sums[g * 4 * BLOCK:(g + 1) * 4 * BLOCK], w, n)
+
+
+@nb.njit(**_NBI)
+def _add_scaled(A, T, w, n):
+    """A += T w over the four rows (T a view: see :func:`_poly_add`)."""
+    for k in range(n):
+        A[k] += T[k] * w
+        A[BLOCK + k] += w * T[BLOCK + k]
+        A[2 * BLOCK + k] += w * T[2 * BLOCK + k]
+        A[3 * BLOCK + k] += w * T[3 * BLOCK + k]
+
+
+@nb.njit(**_NBI)
+def _keep_max(A, src, dst, n):
+    """dst = A where A's value beats src's, else src (the first on a tie stays): a store to
+    another buffer than the one read, so it is a plain vector store (see _segment_min)."""
+    for k in range(n):
+        a0, a1, a2, a3 = A[k], A[BLOCK + k], A[2 * BLOCK + k], A[3 * BLOCK + k]
+        b0, b1, b2, b3 = src[k], src[BLOCK + k], src[2 * BLOCK + k], src[3 * BLOCK + k]
+        take = a0 > b0
+        dst[k] = a0 if take else b0
+        dst[BLOCK + k] = a1 if take else b1
+        dst[2 * BLOCK + k] = a2 if take else b2
+        dst[3 * BLOCK + k] = a3 if take else b3
 
 
 @nb.njit(**_NB)
 def block_blend(adj, W, ng, nc, n):
-    """Section 5.1's blended max at the block's points (into W.best): the largest
-    neighbourhood sum over the cell's candidates (:func:`cell_lists`), first on a tie, and
-    its gradient; summed in increasing group order, as :func:`flesh.field.blended_max`."""
-    S, B = W.acc, W.best
+    """Section 5.1's blended max at the block's points: the largest neighbourhood sum over
+    the cell's candidates (:func:`cell_lists`), first on a tie, and its gradient; summed in
+    increasing group order, as :func:`flesh.field.blended_max`. Returns which buffer holds
+    it (0: W.best, 1: W.best2, 2: W.acc; ``4 BLOCK`` entries: value, gradient)."""
     if adj.shape[0] == 1:  # one group: its sum, as part_field_at returns it
-        _fill4(B, 0.0, n)
+        _fill4(W.best, 0.0, n)
         if ng:
-            for q in range(4):
-                for k in range(n):
-                    B[q, k] = W.sums[0, q, k]
-        return
-    _fill4(B, -np.inf, n)
+            for k in range(4 * BLOCK):
+                W.best[k] = W.sums[k]
+        return 0
+    if nc == 1:
+        _hood_sum(adj, W.cands[0], W, ng, n)
+        return 2
+    _fill4(W.best, -np.inf, n)
     for ci in range(nc):
-        a = W.cands[ci]
-        _fill4(S, 0.0, n)
-        if a >= 0:
-            for g in range(ng):
-                w = adj[W.lgroups[g], a]
-                if w != 0.0:  # the per-point path adds an exact 0 here
-                    T = W.sums[g]
-                    for k in range(n):
-                        S[0, k] += T[0, k] * w
-                        S[1, k] += w * T[1, k]
-                        S[2, k] += w * T[2, k]
-                        S[3, k] += w * T[3, k]
-        for k in range(n):
-            take = S[0, k] > B[0, k]
-            B[0, k] = S[0, k] if take else B[0, k]
-            B[1, k] = S[1, k] if take else B[1, k]
-            B[2, k] = S[2, k] if take else B[2, k]
-            B[3, k] = S[3, k] if take else B[3, k]
+        _hood_sum(adj, W.cands[ci], W, ng, n)
+        if ci % 2 == 0:
+            _keep_max(W.acc, W.best, W.best2, n)
+        else:
+            _keep_max(W.acc, W.best2, W.best, n)
+    return nc % 2
 
 
 @nb.njit(**_NB)
@@ -302,9 +345,8 @@ def _insert_sorted(lst, n, v):
 @nb.njit(**_NB)
 def cell_lists(L, slot, adj, t0, t1, W):
     """A cell's skeleton runs (entries [t0, t1) with ``slot >= 0``; a skeleton's entries are
-    adjacent), its part-local groups and the candidate neighbourhoods: every a that one of
-    those groups reaches, and the first a none reaches (``-1 - a``, an exact 0 sum: all
-    the others equal it and never win a tie). Returns (runs, groups, candidates)."""
+    adjacent), its part-local groups and the candidate neighbourhoods
+    (:func:`_hood_list`). Returns (runs, groups, candidates)."""
     nr = 0
     ng = np.int64(0)  # not Literal[int](0): one specialisation of _insert_sorted
     for t in range(t0, t1):
@@ -317,36 +359,89 @@ def cell_lists(L, slot, adj, t0, t1, W):
         W.run_s[nr], W.run0[nr], W.run1[nr] = s, t, t + 1
         nr += 1
         ng = _insert_sorted(W.lgroups, ng, slot[s])
-    nc = 0
-    zero = False
+    return nr, ng, _hood_list(adj, W, ng)
+
+
+@nb.njit(**_NBI)
+def _hood_list(adj, W, ng):
+    """The neighbourhoods that can win section 5.1's blended max in a cell whose groups are
+    ``W.lgroups[:ng]`` (the others' sums are exact zeros there), into ``W.cands``; returns
+    their number.
+
+    Each neighbourhood a is reduced to the cell's groups it holds (a bit mask in
+    ``W.hmask``). Group sums are >= 0, so a neighbourhood whose set lies inside another's
+    never sums more; where they tie, the groups in the difference are all 0 there (a kernel
+    is 0 exactly where its derivative is), so the larger one has the same value and, up to
+    the sign of zero, the same gradient. Kept: the neighbourhoods whose set no other one's
+    strictly contains, the first of equal sets; if no neighbourhood holds a cell group, the
+    first one (``-1 - a``, an exact 0 sum). With more than 62 groups in the cell (masks
+    overflow) every neighbourhood that holds one is kept, and the first that holds none.
+    """
+    nh = 0
+    zero = -1
     for a in range(adj.shape[0]):
-        hit = False
+        m = np.int64(0)
         for g in range(ng):
-            hit = hit or adj[W.lgroups[g], a] != 0.0
-        if hit or not zero:
-            W.cands[nc] = a if hit else -1 - a
+            if adj[W.lgroups[g], a] != 0.0:
+                m |= np.int64(1) << min(g, 62)
+        if m != 0:
+            W.cands[nh] = a
+            W.hmask[nh] = m
+            nh += 1
+        elif zero < 0:
+            zero = a
+    if nh == 0:
+        W.cands[0] = -1 - zero
+        return 1
+    if ng > 62:  # no pruning: the zero neighbourhood keeps its place among the others
+        return _with_zero(W, nh, zero)
+    nc = 0
+    for i in range(nh):
+        mi = W.hmask[i]
+        keep = True
+        for j in range(nh):
+            mj = W.hmask[j]
+            if j != i and (mi & ~mj) == 0 and (mi != mj or j < i):
+                keep = False
+                break
+        if keep:  # nc <= i: the rows not yet visited stay in place
+            W.cands[nc] = W.cands[i]
             nc += 1
-            zero = zero or not hit
-    return nr, ng, nc
+    return nc
+
+
+@nb.njit(**_NBI)
+def _with_zero(W, nh, zero):
+    """Insert the zero neighbourhood ``-1 - zero`` (if any) into ``W.cands[:nh]`` at its
+    index order; returns the new count."""
+    if zero < 0:
+        return nh
+    i = nh
+    while i > 0 and W.cands[i - 1] > zero:
+        W.cands[i] = W.cands[i - 1]
+        i -= 1
+    W.cands[i] = -1 - zero
+    return nh + 1
 
 
 @nb.njit(**_NB)
 def _cell_fields(points, L, slot, adj, idx, t0, t1, W, out_f, out_g):
     """The part field at the points ``idx`` of one cell (entries [t0, t1)), block by block."""
     nr, ng, nc = cell_lists(L, slot, adj, t0, t1, W)
-    blk, B = W.block, W.best
+    blk = W.block
     for q0 in range(0, idx.shape[0], BLOCK):
         n = min(BLOCK, idx.shape[0] - q0)
         for k in range(n):
             m = idx[q0 + k]
-            blk[BLK_X, k], blk[BLK_X + 1, k], blk[BLK_X + 2, k] = (points[m, 0], points[m, 1],
-                                                                   points[m, 2])
+            blk[_X + k], blk[_Y + k], blk[_Z + k] = points[m, 0], points[m, 1], points[m, 2]
         block_sums(L, slot, W, nr, ng, n)
-        block_blend(adj, W, ng, nc, n)
+        which = block_blend(adj, W, ng, nc, n)
+        B = W.best if which == 0 else (W.best2 if which == 1 else W.acc)
         for k in range(n):
             m = idx[q0 + k]
-            out_f[m] = B[0, k]
-            out_g[m, 0], out_g[m, 1], out_g[m, 2] = B[1, k], B[2, k], B[3, k]
+            out_f[m] = B[k]
+            out_g[m, 0], out_g[m, 1], out_g[m, 2] = B[BLOCK + k], B[2 * BLOCK + k], \
+                B[3 * BLOCK + k]
 
 
 @nb.njit(**_NB)

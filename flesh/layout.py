@@ -27,14 +27,13 @@ CULL_INV_AB2 = 6  # 1 / |B - A|^2, 1/m^2 (0 for a sphere)
 CULL_R2 = 7  # squared radius of the capsule (support reach + grid margin), m^2
 CULL_WIDTH = 8
 
-# -- block scratch of the batched evaluator (flesh.field_batch): rows of FieldWork.block ---
+# -- block scratch of the batched evaluator (flesh.field_batch): rows of FieldWork.block,
+# each BLOCK entries of one flat array (row r at [r * BLOCK, (r + 1) * BLOCK)) -------------
 BLOCK = 64  # query points evaluated together (one vector loop per skeleton)
 BLK_X = 0  # 3 rows: the block's points, m
 BLK_SD = 3  # signed distance to the skeleton's nearest primitive, m
 BLK_G = 4  # 3 rows: its unit gradient
-BLK_V = 7  # the skeleton's kernel value F
-BLK_D = 8  # and derivative F', 1/m
-BLK_WIDTH = 9
+BLK_WIDTH = 7
 
 # -- contact deformation rows (section 3) ----------------------------------------------
 DEF_GROUP = 0  # deformed (owner) group of this layer
@@ -185,11 +184,14 @@ class FieldWork(NamedTuple):
         run0, run1, run_s: (P + 1,) int64 a cell's skeleton runs: entries [run0, run1) of
             skeleton run_s.
         lgroups: (g + 1,) int64 the part-local groups present in a cell, increasing.
-        cands: (g + 1,) int64 the neighbourhoods a cell can make non-zero (``-1 - a``: the
-            first all-zero one).
-        block: (BLK_WIDTH, BLOCK) per-point rows of the block (``BLK_*``).
-        sums: (g, 4, BLOCK) each local group's sum and gradient at the block's points.
-        acc, best: (4, BLOCK) a neighbourhood's sum and gradient, and the best so far.
+        cands: (g + 1,) int64 the neighbourhoods that can win the blend in a cell (``-1 - a``:
+            an all-zero one); hmask: (g + 1,) int64 the cell's groups each one holds (bits).
+        block: (BLK_WIDTH * BLOCK,) per-point rows of the block (``BLK_*``), flat: one
+            base array with constant row offsets, so LLVM vectorizes without alias checks.
+        sums: (g * 4 * BLOCK,) each local group's sum and gradient at the block's points
+            (group g's four rows from ``4 g BLOCK``).
+        acc: (4 * BLOCK,) a neighbourhood's sum and gradient; best, best2: (4 * BLOCK,)
+            the best so far, in turns (one read, the other written).
     """
 
     counts: np.ndarray
@@ -200,10 +202,12 @@ class FieldWork(NamedTuple):
     run_s: np.ndarray
     lgroups: np.ndarray
     cands: np.ndarray
+    hmask: np.ndarray
     block: np.ndarray
     sums: np.ndarray
     acc: np.ndarray
     best: np.ndarray
+    best2: np.ndarray
 
 
 class RayArrays(NamedTuple):

@@ -136,3 +136,73 @@ def test_batched_part_field_inside_deformation_boxes(aniso):
         undeformed = _assert_equal(layer, pts, p.index, deformed=False)
         assert np.abs(deformed - undeformed)[inside].max() > 1e-3  # the boxes deform
         assert np.array_equal(deformed[~inside], undeformed[~inside])
+
+
+def _chain_layer(n, spacing, graph_kind="chain"):
+    """n point skeletons in n groups along x, blending along a chain (neighbourhoods
+    {i-1, i, i+1}: overlapping, none inside another) or as a star around group 0."""
+    sk = [make_skeleton(f"p{i}", "point", [spacing * i, 0.01 * (i % 3), 0.0], POLY)
+          for i in range(n)]
+    names = [s.name for s in sk]
+    if graph_kind == "chain":
+        blend = [(names[i], names[i + 1]) for i in range(n - 1)]
+    else:
+        blend = [(names[0], names[i]) for i in range(1, n)]
+    return Layer(sk, build_graph(names, groups={nm: [nm] for nm in names}, blend=blend))
+
+
+def _expected_hoods(adj, groups):
+    """Brute force of the neighbourhoods the batched blend keeps in a cell holding
+    ``groups``: those whose set of the cell's groups no other's strictly contains, the first
+    of equal sets; the first neighbourhood (as -1 - a) if none holds a cell group."""
+    sets = [frozenset(g for g in groups if adj[g, a] != 0.0) for a in range(len(adj))]
+    hit = [a for a in range(len(adj)) if sets[a]]
+    if not hit:
+        return [-1]
+    return [a for a in hit if not any(
+        b != a and sets[a] <= sets[b] and (sets[a] != sets[b] or b < a) for b in hit)]
+
+
+@pytest.mark.parametrize("kind", ["mixed", "chain", "star"])
+def test_cell_neighbourhoods_are_the_undominated_ones(kind):
+    """cell_lists' candidate neighbourhoods, cell by cell, against the brute-force set (a
+    blend that kept every neighbourhood would give the same field: this checks the pruning
+    itself, and that it keeps the overlapping chain neighbourhoods)."""
+    from flesh.field_batch import cell_lists
+
+    layer = _mixed_layer() if kind == "mixed" else _chain_layer(8, 0.05, kind)
+    F = layer.part_bundle(0)
+    L = F.layer
+    W = make_work(int(np.prod(L.dims)), len(layer.prims), len(F.adj), 1)
+    pruned = 0
+    for c in range(int(np.prod(L.dims))):
+        nr, ng, nc = cell_lists(L, F.slot, F.adj, L.cell_start[c], L.cell_start[c + 1], W)
+        want = _expected_hoods(F.adj, W.lgroups[:ng].tolist())
+        assert W.cands[:nc].tolist() == want, c
+        pruned += len(F.adj) - nc
+    assert pruned > 0
+
+
+@pytest.mark.parametrize("kind", ["chain", "star"])
+def test_batched_part_field_with_overlapping_neighbourhoods(kind):
+    layer = _chain_layer(8, 0.05, kind)
+    rng = np.random.default_rng(7)
+    lo, hi = layer.part_bounds(0)
+    pts = np.vstack([rng.uniform(lo - 0.02, hi + 0.02, size=(3000, 3)),
+                     _special_points(layer)])
+    f = _assert_equal(layer, pts, 0)
+    assert (f > C).sum() > 50 and (f == 0.0).sum() > 50
+
+
+def test_batched_part_field_with_more_groups_in_a_cell_than_mask_bits():
+    """70 overlapping point skeletons, each its own group: a cell holds more than 62
+    groups, the blend keeps every neighbourhood there (no masks)."""
+    layer = _chain_layer(70, 0.0015)
+    F = layer.part_bundle(0)
+    assert max(len(set(layer.skel_group[layer.prim_skel[
+        F.layer.cell_items[F.layer.cell_start[c]:F.layer.cell_start[c + 1]]]]))
+        for c in range(int(np.prod(F.layer.dims)))) > 62
+    rng = np.random.default_rng(8)
+    lo, hi = layer.part_bounds(0)
+    pts = rng.uniform(lo - 0.02, hi + 0.02, size=(1500, 3))
+    _assert_equal(layer, pts, 0)
