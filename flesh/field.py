@@ -23,7 +23,7 @@ import numpy as np
 from flesh.blending import BlendingGraph, build_graph
 from flesh.deform import anisotropic_shape_at, empty_table, phi_at
 from flesh.errors import SpecError
-from flesh.field_batch import _insert_sorted, make_work, part_fields_into
+from flesh.field_batch import _insert_sorted, make_work, part_fields_into, undominated_hoods
 from flesh.kernels import KERNEL_WIDTH
 from flesh.layout import (
     CULL_A,
@@ -732,22 +732,13 @@ def candidate_sums(px, py, pz, L, slot, cand, n, vals, grads, single):
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def hood_candidates(adj, groups, ng, out):
-    """The closed neighbourhoods a that the groups ``groups[:ng]`` reach (``adj[g, a] !=
-    0``), and the first that none reaches (its sum is an exact 0, as every other such one's,
-    which never wins a tie after it), increasing, into ``out`` (>= g,) int64; returns their
-    number. :func:`blended_max` over them alone picks what it picks over all."""
-    nh = 0
-    zero = False
-    for a in range(adj.shape[0]):
-        hit = False
-        for i in range(ng):
-            hit = hit or adj[groups[i], a] != 0.0
-        if hit or not zero:
-            out[nh] = a
-            nh += 1
-            zero = zero or not hit
-    return nh
+def hood_candidates(adj, groups, ng, out, mask):
+    """The closed neighbourhoods that can win the blend where only the groups
+    ``groups[:ng]`` contribute (:func:`flesh.field_batch.undominated_hoods`: the others
+    never sum more than one kept, and tie only with its value and gradient), increasing,
+    into ``out`` (>= g,) int64 (scratch ``mask`` (>= g,) int64); returns their number.
+    :func:`blended_max` over them alone gives what it gives over all (undeformed sums)."""
+    return undominated_hoods(adj, groups, ng, out, mask, False)
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")

@@ -364,17 +364,25 @@ def cell_lists(L, slot, adj, t0, t1, W):
 
 @nb.njit(**_NBI)
 def _hood_list(adj, W, ng):
-    """The neighbourhoods that can win section 5.1's blended max in a cell whose groups are
-    ``W.lgroups[:ng]`` (the others' sums are exact zeros there), into ``W.cands``; returns
-    their number.
+    """The neighbourhoods that can win the blend in a cell whose groups are
+    ``W.lgroups[:ng]`` (:func:`undominated_hoods`, an all-zero one as ``-1 - a``), into
+    ``W.cands``; returns their number."""
+    return undominated_hoods(adj, W.lgroups, ng, W.cands, W.hmask, True)
 
-    Each neighbourhood a is reduced to the cell's groups it holds (a bit mask in
-    ``W.hmask``). Group sums are >= 0, so a neighbourhood whose set lies inside another's
-    never sums more; where they tie, the groups in the difference are all 0 there (a kernel
-    is 0 exactly where its derivative is), so the larger one has the same value and, up to
-    the sign of zero, the same gradient. Kept: the neighbourhoods whose set no other one's
-    strictly contains, the first of equal sets; if no neighbourhood holds a cell group, the
-    first one (``-1 - a``, an exact 0 sum). With more than 62 groups in the cell (masks
+
+@nb.njit(**_NBI)
+def undominated_hoods(adj, groups, ng, out, mask, encode_zero):
+    """The closed neighbourhoods a (section 5.1) that can win the blended max where only the
+    groups ``groups[:ng]`` (increasing) are non-zero, increasing, into ``out`` (>= g,) int64
+    (scratch ``mask`` (>= g,) int64); returns their number.
+
+    Each neighbourhood is reduced to the listed groups it holds (a bit mask). Undeformed
+    group sums are >= 0, so a neighbourhood whose set lies inside another's never sums more;
+    where they tie, the groups in the difference are all 0 there (a kernel is 0 exactly
+    where its derivative is), so the larger one has the same value and, up to the sign of
+    zero, the same gradient. Kept: the neighbourhoods whose set no other one's strictly
+    contains, the first of equal sets; if none holds a listed group, the first one (an exact
+    0 sum; as ``-1 - a`` with ``encode_zero``). With more than 62 groups listed (masks
     overflow) every neighbourhood that holds one is kept, and the first that holds none.
     """
     nh = 0
@@ -382,46 +390,40 @@ def _hood_list(adj, W, ng):
     for a in range(adj.shape[0]):
         m = np.int64(0)
         for g in range(ng):
-            if adj[W.lgroups[g], a] != 0.0:
+            if adj[groups[g], a] != 0.0:
                 m |= np.int64(1) << min(g, 62)
         if m != 0:
-            W.cands[nh] = a
-            W.hmask[nh] = m
+            out[nh] = a
+            mask[nh] = m
             nh += 1
         elif zero < 0:
             zero = a
+    code = -1 - zero if encode_zero else zero
     if nh == 0:
-        W.cands[0] = -1 - zero
+        out[0] = code
         return 1
     if ng > 62:  # no pruning: the zero neighbourhood keeps its place among the others
-        return _with_zero(W, nh, zero)
+        if zero < 0:
+            return nh
+        i = nh
+        while i > 0 and out[i - 1] > zero:
+            out[i] = out[i - 1]
+            i -= 1
+        out[i] = code
+        return nh + 1
     nc = 0
     for i in range(nh):
-        mi = W.hmask[i]
+        mi = mask[i]
         keep = True
         for j in range(nh):
-            mj = W.hmask[j]
+            mj = mask[j]
             if j != i and (mi & ~mj) == 0 and (mi != mj or j < i):
                 keep = False
                 break
         if keep:  # nc <= i: the rows not yet visited stay in place
-            W.cands[nc] = W.cands[i]
+            out[nc] = out[i]
             nc += 1
     return nc
-
-
-@nb.njit(**_NBI)
-def _with_zero(W, nh, zero):
-    """Insert the zero neighbourhood ``-1 - zero`` (if any) into ``W.cands[:nh]`` at its
-    index order; returns the new count."""
-    if zero < 0:
-        return nh
-    i = nh
-    while i > 0 and W.cands[i - 1] > zero:
-        W.cands[i] = W.cands[i - 1]
-        i -= 1
-    W.cands[i] = -1 - zero
-    return nh + 1
 
 
 @nb.njit(**_NB)

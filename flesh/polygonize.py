@@ -36,6 +36,7 @@ from flesh.errors import SpecError
 from flesh.field import (
     Layer,
     _prim_bounds,
+    _prim_sdf_call,
     cell_candidates,
     hood_candidates,
     kernel_eval,
@@ -44,7 +45,7 @@ from flesh.field import (
     point_cell,
 )
 from flesh.kernels import evaluate
-from flesh.layout import INLINED
+from flesh.layout import INLINED, NOT_INLINED
 from flesh.skeletons import prim_sdf
 
 if TYPE_CHECKING:
@@ -639,9 +640,9 @@ def _walk_lists(x, y, z, F, pad, walk):
     """A Newton walk's candidate primitives, their groups and the neighbourhoods those reach
     at (x, y, z) (:func:`flesh.field.cell_candidates`, :func:`flesh.field.hood_candidates`)
     into ``walk``: (primitives, groups, neighbourhoods, the cell or -1)."""
-    cand, groups, hoods = walk
+    cand, groups, hoods, mask = walk
     nc, ng, cell = cell_candidates(x, y, z, F.layer, F.slot, pad, cand, groups)
-    nh = hood_candidates(F.adj, groups, ng, hoods) if F.adj.shape[0] > 1 else 0
+    nh = hood_candidates(F.adj, groups, ng, hoods, mask) if F.adj.shape[0] > 1 else 0
     return nc, ng, nh, cell
 
 
@@ -657,7 +658,7 @@ def _walk_field(x, y, z, F, pad, walk, lists):
     if ox * ox + oy * oy + oz * oz > pad * pad or point_cell(x, y, z, F.layer) != cell:
         nc, ng, nh, cell = _walk_lists(x, y, z, F, pad, walk)
         cx, cy, cz = x, y, z
-    cand, groups, hoods = walk
+    cand, groups, hoods, _ = walk
     fv, gx, gy, gz = part_field_cand(x, y, z, F, cand, nc, groups, ng, hoods, nh)
     return fv, gx, gy, gz, (nc, ng, nh, cell, cx, cy, cz)
 
@@ -768,39 +769,73 @@ def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F, walk, pad):
             t_prev = 0.0
 
 
+@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
+def _toward_skeleton(x, y, z, L, s):
+    """The direction from (x, y, z) to the nearest primitive of skeleton s (minus the unit
+    gradient of its distance, the first nearest on a tie) and how far along it the
+    skeleton's kernel peaks (``r = sd + e - eps = 0``, m, >= 0): (dx, dy, dz, length).
+
+    The second bracket of a vertex whose Newton walk and normal bracket both failed (one
+    carried or relaxed out of every support, where f = 0 and grad f = 0): toward its own
+    skeleton the part's field rises to at least that skeleton's peak F(0) > c, so the
+    search crosses f = c. (0, 0, 0, 0) if s has no primitive in L."""
+    best = math.inf
+    dx = dy = dz = 0.0
+    for p in range(L.prims.shape[0]):
+        if L.prim_skel[p] != s:
+            continue
+        sd, gx, gy, gz = _prim_sdf_call(L.prims[p], x, y, z)
+        if sd < best:
+            best, dx, dy, dz = sd, -gx, -gy, -gz
+    if best == math.inf:
+        return 0.0, 0.0, 0.0, 0.0
+    return dx, dy, dz, max(best + L.kern[s, 2] - L.eps[s], 0.0)
+
+
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
 def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res, out_nev):
     """Project carried vertices onto f = c (section 2.2), the deformed field included.
 
     Per vertex: damped Newton (:func:`_newton`) from where its carry put it; if that
     fails, a bracket search along the carried rest normal and bisection
-    (:func:`_bracket_bisect`). No allocation in the loop (``_nrt=False``).
+    (:func:`_bracket_bisect`); if that finds no crossing, one toward the vertex's own
+    skeleton (:func:`_toward_skeleton`). No allocation in the loop (``_nrt=False``).
 
     Args:
         idx: (m,) int64 the vertices to project (one sheet's).
         start: (x0 (V, 3) carried positions, m; n0 (V, 3) carried unit normals; maxstep
-            (V,) Newton step bound, m; bracket (V,) half-length of the fallback search, m).
+            (V,) Newton step bound, m; bracket (V,) half-length of the fallback search, m;
+            skel (V,) int64 each vertex's bound skeleton).
         tol: stop distance |f - c| / |grad f|, m. n_newton: Newton iterations.
         F: the sheet's :class:`~flesh.layout.PartField`.
-        walk: ((P,), (g,), (g,)) int64 scratch of the Newton walks (:func:`_walk_lists`), P
-            the layer's primitives, g the part's groups.
+        walk: ((P,), (g,), (g,), (g,)) int64 scratch of the Newton walks
+            (:func:`_walk_lists`), P the layer's primitives, g the part's groups.
         out_x, out_n: (V, 3) projected positions (m), outward unit normals; rows ``idx``.
-        out_res: (V,) final |f - c| / |grad f|, m. out_nev: (V,) int64 field evaluations.
+        out_res: (V,) final |f - c| / |grad f|, m (inf where grad f = 0 and f != c).
+        out_nev: (V,) int64 field evaluations.
     """
     c = F.c
-    x0, n0, vmaxstep, bracket = start
+    x0, n0, vmaxstep, bracket, skel = start
     for i in range(idx.shape[0]):
         v = idx[i]
         pad = TRACK_CAND_PAD_REL * vmaxstep[v]
         x, y, z, fv, gx, gy, gz, ok, nev = _newton(x0[v, 0], x0[v, 1], x0[v, 2], vmaxstep[v],
                                                    tol, n_newton, F, walk, pad)
         if not ok:
-            dx, dy, dz = n0[v, 0], n0[v, 1], n0[v, 2]
-            t, found, n2 = _bracket_bisect(x, y, z, fv, dx, dy, dz, bracket[v], F, walk, pad)
+            dx, dy, dz, half = n0[v, 0], n0[v, 1], n0[v, 2], bracket[v]
+            t = 0.0
+            for attempt in range(2):  # one inlined copy of the bracket for both searches
+                t, found, n2 = _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F, walk, pad)
+                nev += n2
+                if found or attempt == 1:
+                    break
+                dx, dy, dz, half = _toward_skeleton(x, y, z, F.layer, skel[v])
+                if not half > 0.0:
+                    break
             x, y, z = x + t * dx, y + t * dy, z + t * dz
             fv, gx, gy, gz = part_field_call(x, y, z, F)
             fv -= c
-            nev += n2 + 1
+            nev += 1
         out_nev[v] = nev
         gn = math.sqrt(gx * gx + gy * gy + gz * gz)
         out_x[v, 0], out_x[v, 1], out_x[v, 2] = x, y, z
@@ -1014,7 +1049,7 @@ class TrackedSkin:
         else:
             ske = layer.territories(v, self.part) if len(v) else np.zeros(0, dtype=np.int64)
             ske = np.where(ske < 0, p.skeletons[0], ske)
-        self.skeleton = ske
+        self.skeleton = np.ascontiguousarray(ske, dtype=np.int64)
         frames = np.array([s.frame for s in layer.skeletons], dtype=np.int64)
         self.vframe = np.ascontiguousarray(frames[ske])
         self.max_step = np.ascontiguousarray(TRACK_MAX_STEP_REL * layer.e[ske])
@@ -1088,10 +1123,12 @@ class TrackedSkin:
             out = (np.empty((V, 3)), np.empty((V, 3)), np.empty(V), np.zeros(V, dtype=np.int64))
         x, n, res, nev = out
         start = (np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(n0, dtype=float),
-                 self.max_step, self.bracket)
+                 self.max_step, self.bracket, self.skeleton)
         F = layer.part_bundle(self.part)
+        g = len(F.vals)
         walk = (np.empty(len(F.layer.prims), dtype=np.int64),  # scratch of the Newton walks
-                np.empty(len(F.vals), dtype=np.int64), np.empty(len(F.vals), dtype=np.int64))
+                np.empty(g, dtype=np.int64), np.empty(g, dtype=np.int64),
+                np.empty(g, dtype=np.int64))
         for idx, (slot, gslot, adj) in zip(per_sheet or self._sheet_idx,
                                            self._sheet_slots(layer), strict=True):
             if len(idx):

@@ -48,6 +48,7 @@ from flesh.layout import (
     PartnerKind,
 )
 from flesh.obstacles import sdf_into
+from flesh.skeletons import skeleton_distance
 
 _GRAD_EPS = 1e-12
 
@@ -187,7 +188,8 @@ def project_tracked(skin, layer):
     for k, field in enumerate(fields):
         idx = np.nonzero(skin.sheet == k)[0]
         x[idx], n[idx], res[idx] = _project(field, layer.c, x0[idx], d0[idx], skin.tol,
-                                            skin.max_step[idx], skin.bracket[idx])
+                                            skin.max_step[idx], skin.bracket[idx], layer,
+                                            skin.skeleton[idx])
     if skin.relax_from > 0:
         relax_tracked(skin, layer, fields, x, n, res)
     return x, n, res
@@ -223,7 +225,8 @@ def relax_tracked(skin, layer, fields, x, n, res):
         for k, field in enumerate(fields):
             sel = idx[skin.sheet[idx] == k]
             x[sel], n[sel], res[sel] = _project(field, layer.c, x[sel], n[sel], skin.tol,
-                                                skin.max_step[sel], skin.bracket[sel])
+                                                skin.max_step[sel], skin.bracket[sel], layer,
+                                                skin.skeleton[sel])
 
 
 def carry(skin, layer):
@@ -267,12 +270,12 @@ def dq_blend(real: np.ndarray, dual: np.ndarray, frames: np.ndarray, weights: np
     return np.einsum("mij,mj->mi", R, x0) + t, np.einsum("mij,mj->mi", R, n0)
 
 
-def _project(field, c, x, d_all, tol, max_step, bracket):
-    """Newton with backtracking, then bracket + bisection along d_all (one sheet's field)."""
+def _project(field, c, x, d_all, tol, max_step, bracket, layer, skel):
+    """Newton with backtracking, then bracket + bisection along d_all (one sheet's field),
+    then, where that finds no crossing, along the direction to the vertex's own skeleton
+    ``skel`` up to where its kernel peaks."""
     from flesh.polygonize import (
         _GRAD_TINY,
-        _TRACK_BISECTIONS,
-        _TRACK_BRACKET_SAMPLES,
         TRACK_NEWTON_ITERS,
     )
 
@@ -303,26 +306,19 @@ def _project(field, c, x, d_all, tol, max_step, bracket):
     fail = ~((gn * gn >= _GRAD_TINY) & (np.abs(f - c) < tol * gn))
     if fail.any():
         i = np.nonzero(fail)[0]
-        d = d_all[i]
-        x0, f0, L = x[i], f[i] - c, bracket[i]
-        m = len(i)
-        t_in, t_out, found = np.zeros(m), np.zeros(m), np.zeros(m, dtype=bool)
-        for sgn in (1.0, -1.0):
-            f_prev, t_prev = f0.copy(), np.zeros(m)
-            for j in range(1, _TRACK_BRACKET_SAMPLES + 1):
-                t = sgn * L * j / _TRACK_BRACKET_SAMPLES
-                fj = field(x0 + t[:, None] * d)[0] - c
-                hit = ~found & ((fj >= 0) != (f_prev >= 0))
-                t_in = np.where(hit, np.where(fj >= 0, t, t_prev), t_in)
-                t_out = np.where(hit, np.where(fj >= 0, t_prev, t), t_out)
-                found |= hit
-                f_prev, t_prev = fj, t
-        for _ in range(_TRACK_BISECTIONS):
-            tm = 0.5 * (t_in + t_out)
-            inside = field(x0 + tm[:, None] * d)[0] >= c
-            t_in = np.where(inside, tm, t_in)
-            t_out = np.where(inside, t_out, tm)
-        x[i] = x0 + np.where(found, 0.5 * (t_in + t_out), 0.0)[:, None] * d
+        x0, f0 = x[i], f[i] - c
+        t, found = _bracket(field, c, x0, f0, d_all[i], bracket[i])
+        d = d_all[i].copy()
+        lost = np.nonzero(~found)[0]
+        for s in np.unique(skel[i][lost]):
+            q = lost[skel[i][lost] == s]
+            dist, grad, _ = skeleton_distance(layer.prims[layer.prim_skel == s],
+                                              layer.e[s], x0[q])
+            half = np.maximum(dist - layer.eps[s], 0.0)
+            q = q[half > 0]
+            t[q], found[q] = _bracket(field, c, x0[q], f0[q], -grad[half > 0], half[half > 0])
+            d[q] = -grad[half > 0]
+        x[i] = x0 + t[:, None] * d
         f[i], g[i] = field(x[i])
         gn = np.linalg.norm(g, axis=1)
     n = -g / np.maximum(gn, 1e-300)[:, None]
@@ -330,6 +326,31 @@ def _project(field, c, x, d_all, tol, max_step, bracket):
         res = np.where(gn > 0, np.abs(f - c) / np.maximum(gn, 1e-300),
                        np.where(f == c, 0.0, np.inf))
     return x, n, res
+
+
+def _bracket(field, c, x0, f0, d, L):
+    """Bracket f = c along +-d up to L (+ side first) from x0 (f - c = f0 there), then
+    bisect: ((m,) t, 0 where none was found; (m,) found)."""
+    from flesh.polygonize import _TRACK_BISECTIONS, _TRACK_BRACKET_SAMPLES
+
+    m = len(x0)
+    t_in, t_out, found = np.zeros(m), np.zeros(m), np.zeros(m, dtype=bool)
+    for sgn in (1.0, -1.0):
+        f_prev, t_prev = f0.copy(), np.zeros(m)
+        for j in range(1, _TRACK_BRACKET_SAMPLES + 1):
+            t = sgn * L * j / _TRACK_BRACKET_SAMPLES
+            fj = field(x0 + t[:, None] * d)[0] - c
+            hit = ~found & ((fj >= 0) != (f_prev >= 0))
+            t_in = np.where(hit, np.where(fj >= 0, t, t_prev), t_in)
+            t_out = np.where(hit, np.where(fj >= 0, t_prev, t), t_out)
+            found |= hit
+            f_prev, t_prev = fj, t
+    for _ in range(_TRACK_BISECTIONS):
+        tm = 0.5 * (t_in + t_out)
+        inside = field(x0 + tm[:, None] * d)[0] >= c
+        t_in = np.where(inside, tm, t_in)
+        t_out = np.where(inside, t_out, tm)
+    return np.where(found, 0.5 * (t_in + t_out), 0.0), found
 
 
 # -- local volumes (section 4.1) -----------------------------------------------------------

@@ -206,3 +206,27 @@ def test_batched_part_field_with_more_groups_in_a_cell_than_mask_bits():
     lo, hi = layer.part_bounds(0)
     pts = rng.uniform(lo - 0.02, hi + 0.02, size=(1500, 3))
     _assert_equal(layer, pts, 0)
+
+
+@pytest.mark.parametrize("kind", ["mixed", "chain", "star"])
+def test_walk_neighbourhoods_are_the_undominated_ones(kind):
+    """The per-point walk's candidate neighbourhoods (flesh.field.hood_candidates) for
+    random sets of contributing groups, against the same brute force."""
+    import numba as nb
+
+    from flesh.field import hood_candidates
+
+    @nb.njit(cache=False)
+    def hoods(adj, groups, out, mask):
+        return hood_candidates(adj, groups, groups.shape[0], out, mask)
+
+    layer = _mixed_layer() if kind == "mixed" else _chain_layer(8, 0.05, kind)
+    adj = layer.part_bundle(0).adj
+    G = len(adj)
+    rng = np.random.default_rng(12)
+    out, mask = np.empty(G, np.int64), np.empty(G, np.int64)
+    for _ in range(200):
+        groups = np.sort(rng.choice(G, size=rng.integers(0, G + 1), replace=False))
+        n = hoods(adj, groups.astype(np.int64), out, mask)
+        want = _expected_hoods(adj, groups.tolist())
+        assert out[:n].tolist() == (want if want != [-1] else [0])

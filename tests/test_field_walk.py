@@ -88,7 +88,7 @@ def test_walk_field_equals_the_per_point_field(seed, deformed):
     F = layer.part_bundle(0)
     assert F.adj.shape == (3, 3) and F.deform.rows.shape[0] == (1 if deformed else 0)
     walk = (np.empty(len(F.layer.prims), np.int64), np.empty(3, np.int64),
-            np.empty(3, np.int64))
+            np.empty(3, np.int64), np.empty(3, np.int64))
     got = np.full((len(P), 5), np.nan)  # poisoned: a value not written fails
     want = np.full((len(P), 4), np.nan)
     _walk_values(P, Q, F, PAD, walk, got)
@@ -134,7 +134,7 @@ def test_walk_field_equals_the_per_point_field_on_sheets_with_eps(case):
     Q = P + step
     G = len(F.vals)
     walk = (np.empty(len(F.layer.prims), np.int64), np.empty(G, np.int64),
-            np.empty(G, np.int64))
+            np.empty(G, np.int64), np.empty(G, np.int64))
     got = np.full((len(P), 5), np.nan)
     want = np.full((len(P), 4), np.nan)
     _walk_values(P, Q, F, PAD, walk, got)

@@ -238,3 +238,34 @@ def test_compiled_normals_match_field():
     ref = -g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
     assert np.abs(_normals(layer, pts, 0) - ref).max() <= 1e-15
     assert np.abs(m.vertex_normals - _normals(layer, m.vertices, 0)).max() == 0.0
+
+
+def test_tracked_projection_recovers_vertices_carried_out_of_every_support():
+    """A vertex carried (or relaxed) beyond every support sits where f = 0 and grad f = 0:
+    Newton has no direction and, with a tangent normal, the bracket along it crosses no
+    surface. The projection then searches toward the vertex's own skeleton and lands on the
+    analytic sphere (radius e about the point skeleton), along the line to its centre; the
+    NumPy oracle does the same."""
+    from oracles import _project
+
+    centre = np.array([0.1, 0.2, 0.3])
+    e = 0.1
+    layer = _point_layer(centre, e)
+    ts = TrackedSkin(layer, 0, resolution=24, relax_from=0.0)
+    rng = np.random.default_rng(11)
+    u = rng.normal(size=(20, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    t = np.cross(u, rng.normal(size=(20, 3)))
+    t /= np.linalg.norm(t, axis=1, keepdims=True)  # tangent: the line stays 3 e away
+    x0, n0 = ts.vertices.copy(), ts.normals.copy()
+    x0[:20], n0[:20] = centre + 3.0 * e * u, t
+    f, g = layer.field(x0[:20], 0)
+    assert np.all(f == 0.0) and np.all(g == 0.0)  # outside every support
+    x, n, res, nev = ts._project_world(layer, x0, n0)
+    assert res.max() < TRACK_TOL * e
+    assert np.abs(np.linalg.norm(x[:20] - centre, axis=1) - e).max() < 1e-9
+    assert np.abs((x[:20] - centre) / e - u).max() < 1e-8
+    assert np.abs(n[:20] - u).max() < 1e-8
+    xo, no, reso = _project(lambda p: layer.field(p, 0), layer.c, x0, n0, ts.tol, ts.max_step,
+                            ts.bracket, layer, ts.skeleton)
+    assert np.abs(xo - x).max() < 1e-9 * e and reso.max() < TRACK_TOL * e
