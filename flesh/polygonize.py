@@ -35,8 +35,10 @@ from flesh import sheets as sheets_mod
 from flesh.errors import SpecError
 from flesh.field import (
     Layer,
+    _dist2_to_axis,
     _prim_bounds,
     _prim_sdf_call,
+    _support_bounds,
     cell_candidates,
     hood_candidates,
     kernel_eval,
@@ -45,7 +47,7 @@ from flesh.field import (
     point_cell,
 )
 from flesh.kernels import evaluate
-from flesh.layout import INLINED, NOT_INLINED
+from flesh.layout import CULL_R2, INLINED, NOT_INLINED
 from flesh.skeletons import prim_sdf
 
 if TYPE_CHECKING:
@@ -682,10 +684,12 @@ def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad):
     groups and neighbourhoods that cannot contribute, at every step.
 
     Returns:
-        (x, y, z, f - c, gx, gy, gz, converged, evaluations).
+        (x, y, z, f - c, gx, gy, gz, converged, evaluations, path): ``path`` (m) the
+        forward steps' total length, so every point evaluated lies within it of the start.
     """
     c = F.c
     nev = 0
+    path = 0.0
     fv = gx = gy = gz = 0.0
     xp, yp, zp = x, y, z
     sx = sy = sz = 0.0
@@ -699,7 +703,7 @@ def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad):
         if gg < _GRAD_TINY:
             break
         if abs(fv) < tol * math.sqrt(gg):
-            return x, y, z, fv, gx, gy, gz, True, nev
+            return x, y, z, fv, gx, gy, gz, True, nev, path
         if it == n_newton:
             break
         if abs(fv) >= prev:  # the last step made it worse (a crease): backtrack
@@ -714,8 +718,10 @@ def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad):
         if ln > maxstep:
             k = maxstep / ln
             sx, sy, sz = sx * k, sy * k, sz * k
+            ln = maxstep
+        path += ln
         x, y, z = x - sx, y - sy, z - sz
-    return x, y, z, fv, gx, gy, gz, False, nev
+    return x, y, z, fv, gx, gy, gz, False, nev, path
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
@@ -793,7 +799,8 @@ def _toward_skeleton(x, y, z, L, s):
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res, out_nev):
+def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res, out_nev,
+                      out_path):
     """Project carried vertices onto f = c (section 2.2), the deformed field included.
 
     Per vertex: damped Newton (:func:`_newton`) from where its carry put it; if that
@@ -812,16 +819,18 @@ def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res,
             (:func:`_walk_lists`), P the layer's primitives, g the part's groups.
         out_x, out_n: (V, 3) projected positions (m), outward unit normals; rows ``idx``.
         out_res: (V,) final |f - c| / |grad f|, m (inf where grad f = 0 and f != c).
-        out_nev: (V,) int64 field evaluations.
+        out_nev: (V,) int64 field evaluations. out_path: (V,) the Newton walk's length
+            (:func:`_newton`; inf where it failed), m.
     """
     c = F.c
     x0, n0, vmaxstep, bracket, skel = start
     for i in range(idx.shape[0]):
         v = idx[i]
         pad = TRACK_CAND_PAD_REL * vmaxstep[v]
-        x, y, z, fv, gx, gy, gz, ok, nev = _newton(x0[v, 0], x0[v, 1], x0[v, 2], vmaxstep[v],
-                                                   tol, n_newton, F, walk, pad)
+        x, y, z, fv, gx, gy, gz, ok, nev, out_path[v] = _newton(
+            x0[v, 0], x0[v, 1], x0[v, 2], vmaxstep[v], tol, n_newton, F, walk, pad)
         if not ok:
+            out_path[v] = math.inf
             dx, dy, dz, half = n0[v, 0], n0[v, 1], n0[v, 2], bracket[v]
             t = 0.0
             for attempt in range(2):  # one inlined copy of the bracket for both searches
@@ -845,6 +854,101 @@ def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res,
         else:
             out_n[v, 0] = out_n[v, 1] = out_n[v, 2] = 0.0
             out_res[v] = math.inf if fv != 0.0 else 0.0
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _rigid_carry(s_prev, rad, x_prev, n_prev, vf, prim_frame, prims_prev, prims_now, prim_skel,
+                 kern, eps_prev, eps_now, rot, trans, boxes, out_x, out_n, out_skip):
+    """The vertices whose projection is their last one carried by their frame's motion.
+
+    A vertex riding one frame alone, whose last projection evaluated the field only within
+    ``rad`` of where it started, lands where that projection did, moved with the frame, if
+    the field there moved rigidly with the frame: no primitive of another frame reaches
+    that ball (then, or now about the moved start; its support capsule as the culling grid
+    bounds it), the frame's own skeletons kept their eps, and no deformation box meets it.
+    The carried start is then the old one moved, each field value the old one at the old
+    point, and Newton repeats its walk (up to rounding).
+
+    Args:
+        s_prev: (V, 3) where the last projection started, m.
+        rad: (V,) radius about s_prev holding every point that projection evaluated, m (inf:
+            none known).
+        x_prev, n_prev: (V, 3) the last projected positions (m) and unit normals.
+        vf: (V,) int64 the one frame each vertex rides (-1: several).
+        prim_frame: (P,) int64 frame of each primitive; prims_prev, prims_now: (P,
+            PRIM_WIDTH) world primitives then and now; prim_skel, kern: the layer's.
+        eps_prev, eps_now: (n,) eps then and now, m.
+        rot, trans: (F, 3, 3), (F, 3) each frame's motion since then, ``x -> rot x + trans``.
+        boxes: (K, 6) deformation boxes ``[lo, hi]`` then and now, m.
+        out_x, out_n: (V, 3) the carried positions and normals, rows where ``out_skip``.
+        out_skip: (V,) bool written for every vertex.
+
+    Returns:
+        The number of vertices carried.
+    """
+    P = prims_now.shape[0]
+    _, _, _, cap0 = _support_bounds(prims_prev, prim_skel, kern, eps_prev, 0.0)
+    _, _, _, cap1 = _support_bounds(prims_now, prim_skel, kern, eps_now, 0.0)
+    fok = np.ones(rot.shape[0], dtype=np.bool_)  # frames whose own skeletons kept their eps
+    for p in range(P):
+        if eps_prev[prim_skel[p]] != eps_now[prim_skel[p]]:
+            fok[prim_frame[p]] = False
+    count = 0
+    for v in range(x_prev.shape[0]):
+        out_skip[v] = False
+        f, r = vf[v], rad[v]
+        if f < 0 or not r < math.inf or not fok[f]:
+            continue
+        M, t = rot[f], trans[f]
+        px, py, pz = s_prev[v, 0], s_prev[v, 1], s_prev[v, 2]
+        qx, qy, qz = _moved(M, t, px, py, pz)
+        ok = True
+        for p in range(P):
+            if prim_frame[p] == f:
+                continue
+            lim0 = math.sqrt(cap0[p, CULL_R2]) + r
+            lim1 = math.sqrt(cap1[p, CULL_R2]) + r
+            if (_dist2_to_axis(px, py, pz, cap0[p]) < lim0 * lim0
+                    or _dist2_to_axis(qx, qy, qz, cap1[p]) < lim1 * lim1):
+                ok = False
+                break
+        for k in range(boxes.shape[0]):
+            if ok and (_box_dist2(px, py, pz, boxes[k]) <= r * r
+                       or _box_dist2(qx, qy, qz, boxes[k]) <= r * r):
+                ok = False
+        if not ok:
+            continue
+        out_skip[v] = True
+        count += 1
+        out_x[v, 0], out_x[v, 1], out_x[v, 2] = _moved(M, t, x_prev[v, 0], x_prev[v, 1],
+                                                       x_prev[v, 2])
+        nx, ny, nz = _rotated(M, n_prev[v, 0], n_prev[v, 1], n_prev[v, 2])
+        out_n[v, 0], out_n[v, 1], out_n[v, 2] = nx, ny, nz
+    return count
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _rotated(M, px, py, pz):
+    """``M p`` for a (3, 3) M."""
+    return (M[0, 0] * px + M[0, 1] * py + M[0, 2] * pz,
+            M[1, 0] * px + M[1, 1] * py + M[1, 2] * pz,
+            M[2, 0] * px + M[2, 1] * py + M[2, 2] * pz)
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _moved(M, t, px, py, pz):
+    """``M p + t`` for a (3, 3) M and (3,) t."""
+    x, y, z = _rotated(M, px, py, pz)
+    return x + t[0], y + t[1], z + t[2]
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _box_dist2(px, py, pz, box):
+    """Squared distance from P to the box ``[lo, hi]`` (0 inside), m^2."""
+    dx = max(box[0] - px, 0.0, px - box[3])
+    dy = max(box[1] - py, 0.0, py - box[4])
+    dz = max(box[2] - pz, 0.0, pz - box[5])
+    return dx * dx + dy * dy + dz * dz
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
@@ -1011,6 +1115,10 @@ class TrackedSkin:
         residual: max over vertices of ``|f - c| / |grad f|`` after the last update, m.
         residuals: (V,) the per-vertex values.
         skeleton: (V,) int64 bound skeleton of each vertex.
+        carry_rigid: carry a vertex with its frame instead of projecting it where the field
+            about its last projection moved rigidly with that frame (:func:`_rigid_carry`:
+            the same result up to rounding); False projects every vertex every update.
+        carried: (V,) bool the vertices the last update carried so.
     """
 
     def __init__(self, layer: Layer, part=0, vertices=None, faces=None,
@@ -1070,6 +1178,10 @@ class TrackedSkin:
         self._slots_graph = None  # the blending graph they were made for
         self.evaluations = 0.0  # field evaluations per vertex in the last update
         self.blend = None  # (frames, weights, rest points, rest normals) of a blended carry
+        self._vf = None  # (V,) int64 the one frame each vertex rides (-1: a blend of several)
+        self.carry_rigid = True  # carry, not project, what moved rigidly (_carry_rigid)
+        self.carried = np.zeros(len(v), dtype=bool)
+        self._last = None  # the last main projection and the layer it was made on
         self._rest_frames = None  # (frame_pos, frame_mat) at the blended binding
         self.local = np.zeros((len(v), 3))
         self.normal_local = np.zeros((len(v), 3))
@@ -1111,17 +1223,21 @@ class TrackedSkin:
         motions blend as dual quaternions (:mod:`flesh.carry`), not the carried points."""
         fr, w = _blend_weights(layer, self.part, v, self.skeleton, self.sheet, self.sheet_drop)
         self.blend = (fr, w, np.array(v, dtype=float), np.array(n, dtype=float))
+        alone = np.all((w[:, 1:] == 0.0) | (fr[:, 1:] == fr[:, :1]), axis=1)
+        self._vf = np.ascontiguousarray(np.where(alone, fr[:, 0], -1), dtype=np.int64)
+        self._last = None  # made from another binding
         self._rest_frames = (layer.frame_pos.copy(), layer.frame_mat.copy())
 
     def _project_world(self, layer: Layer, x0, n0, per_sheet=None, out=None):
         """Project carried world points (V, 3) (carried normals n0 for the fallback bracket)
         onto their sheets' surfaces: (V, 3) points, (V, 3) normals, (V,) residuals, (V,)
-        evaluations. ``per_sheet``: only these vertices of each sheet (default all), written
-        into ``out`` (the four arrays)."""
+        evaluations, (V,) Newton walk lengths (m, :func:`_newton`). ``per_sheet``: only these
+        vertices of each sheet (default all), written into ``out`` (the five arrays)."""
         V = len(x0)
         if out is None:
-            out = (np.empty((V, 3)), np.empty((V, 3)), np.empty(V), np.zeros(V, dtype=np.int64))
-        x, n, res, nev = out
+            out = (np.empty((V, 3)), np.empty((V, 3)), np.empty(V), np.zeros(V, dtype=np.int64),
+                   np.empty(V))
+        x, n, res, nev, path = out
         start = (np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(n0, dtype=float),
                  self.max_step, self.bracket, self.skeleton)
         F = layer.part_bundle(self.part)
@@ -1134,8 +1250,8 @@ class TrackedSkin:
             if len(idx):
                 _project_compiled(idx, start, self.tol, TRACK_NEWTON_ITERS,
                                   F._replace(slot=slot, gslot=gslot, adj=adj), walk, x, n, res,
-                                  nev)
-        return x, n, res, nev
+                                  nev, path)
+        return x, n, res, nev, path
 
     def _relax(self, layer: Layer, x, n, res, nev) -> None:
         """Relax, in place, the projected vertices near over-stretched edges toward their
@@ -1150,7 +1266,7 @@ class TrackedSkin:
         for _ in range(RELAX_ROUNDS):
             relax.sweep(x, n, idx, start, nbr, rest, RELAX_SWEEPS, 1.0)
             # in place: the kernel reads a vertex's start before it writes the vertex
-            self._project_world(layer, x, n, per_sheet, (x, n, res, nev))
+            self._project_world(layer, x, n, per_sheet, (x, n, res, nev, np.empty(len(x))))
             spent += nev[idx]
         nev[idx] = spent
 
@@ -1179,6 +1295,7 @@ class TrackedSkin:
         return x, n
 
     def _bind(self, layer: Layer, v, n) -> None:
+        self._last = None  # made from another binding
         M = layer.frame_mat[self.vframe]
         t = layer.frame_pos[self.vframe]
         self.local = np.ascontiguousarray(np.einsum("vji,vj->vi", M, v - t))
@@ -1197,6 +1314,41 @@ class TrackedSkin:
         """The current skin's arrays (views, not copies), as a frame's outputs read them."""
         return SkinArrays(self.vertices, self.faces, self.normals)
 
+    def _carry_rigid(self, layer: Layer, out) -> list | None:
+        """Write, into ``out`` (:meth:`_project_world`'s five arrays), the vertices whose
+        projection is their last one carried by their frame (:func:`_rigid_carry`: the
+        field about it moved with the frame), and return the others of each sheet (None:
+        all, when there is no last projection on this layer, graph and deformations)."""
+        last = self._last
+        self.carried = np.zeros(len(self.local), dtype=bool)
+        if (last is None or self.warm_start or last["layer"] is not layer
+                or last["graph"] is not layer.graph or not self.carry_rigid):
+            return None
+        if self._vf is None:
+            self._vf = self.vframe
+        x, n, res, nev, path = out
+        rot = np.einsum("fij,fkj->fik", layer.frame_mat, last["frame_mat"])
+        trans = layer.frame_pos - np.einsum("fij,fj->fi", rot, last["frame_pos"])
+        boxes = np.ascontiguousarray(np.vstack([last["boxes"], layer.deformation_boxes()]))
+        skip = np.empty(len(x), dtype=np.bool_)
+        rad = last["path"] + self.tol  # every point the last walk evaluated (+ rounding)
+        if not _rigid_carry(last["start"], rad, last["x"], last["n"], self._vf,
+                            layer.prim_frame, last["prims"], layer.prims, layer.prim_skel,
+                            layer.kern, last["eps"], layer.eps, rot, trans, boxes, x, n, skip):
+            return None
+        res[skip], nev[skip], path[skip] = last["res"][skip], 0, last["path"][skip]
+        self.carried = skip
+        return [idx[~skip[idx]] for idx in self._sheet_idx]
+
+    def _remember(self, layer: Layer, x0, out) -> None:
+        """Keep the main projection (from ``x0``, before relaxation) and the layer state it
+        saw."""
+        x, n, res, _, path = out
+        self._last = dict(layer=layer, graph=layer.graph, start=x0, x=x.copy(), n=n.copy(),
+                          res=res.copy(), path=path.copy(), prims=layer.prims.copy(),
+                          eps=layer.eps.copy(), frame_pos=layer.frame_pos.copy(),
+                          frame_mat=layer.frame_mat.copy(), boxes=layer.deformation_boxes())
+
     def update(self, layer: Layer) -> np.ndarray:
         """Carry the vertices with their frames and project them onto ``f = c``.
 
@@ -1209,7 +1361,11 @@ class TrackedSkin:
         V = len(self.local)
         x, n, res = np.empty((V, 3)), np.empty((V, 3)), np.empty(V)
         if V:
-            x, n, res, nev = self._project_world(layer, *self._start(layer))
+            out = (x, n, res, np.zeros(V, dtype=np.int64), np.empty(V))
+            x0, n0 = self._start(layer)
+            per_sheet = self._carry_rigid(layer, out)
+            x, n, res, nev, path = self._project_world(layer, x0, n0, per_sheet, out)
+            self._remember(layer, x0, out)
             if self._neighbours is not None:
                 self._relax(layer, x, n, res, nev)
             if self.warm_start:  # the next frame starts from this one's result

@@ -261,7 +261,7 @@ def test_tracked_projection_recovers_vertices_carried_out_of_every_support():
     x0[:20], n0[:20] = centre + 3.0 * e * u, t
     f, g = layer.field(x0[:20], 0)
     assert np.all(f == 0.0) and np.all(g == 0.0)  # outside every support
-    x, n, res, nev = ts._project_world(layer, x0, n0)
+    x, n, res, nev, _ = ts._project_world(layer, x0, n0)
     assert res.max() < TRACK_TOL * e
     assert np.abs(np.linalg.norm(x[:20] - centre, axis=1) - e).max() < 1e-9
     assert np.abs((x[:20] - centre) / e - u).max() < 1e-8
@@ -269,3 +269,54 @@ def test_tracked_projection_recovers_vertices_carried_out_of_every_support():
     xo, no, reso = _project(lambda p: layer.field(p, 0), layer.c, x0, n0, ts.tol, ts.max_step,
                             ts.bracket, layer, ts.skeleton)
     assert np.abs(xo - x).max() < 1e-9 * e and reso.max() < TRACK_TOL * e
+
+
+def test_tracked_skin_carries_rigid_regions_as_the_full_projection():
+    """Where the field about a vertex's last projection moved rigidly with the vertex's
+    frame, the update carries the last result instead of projecting again: every vertex
+    stays where a full projection (carry_rigid False, and the NumPy oracle) puts it, and
+    none is carried where the field changed about it: near the other limb's primitives
+    (the elbow), on a skeleton whose eps changed, inside a deformation box."""
+    layer, e, L = _limb()
+    _limb_pose(layer, L, 0.0, 0.3)
+    ts = TrackedSkin(layer, 0, resolution=48)
+    full = TrackedSkin(layer, 0, resolution=48)
+    full.carry_rigid = False
+    upper = layer.prim_frame[layer.prim_skel == 0][0]
+    on_upper = ts._vf == upper
+
+    def check(min_carried):
+        ts.update(layer)
+        full.update(layer)
+        assert np.abs(ts.vertices - full.vertices).max() < 1e-9 * e
+        assert np.abs(ts.normals - full.normals).max() < 1e-7
+        x, _, _ = project_tracked(ts, layer)
+        assert np.abs(ts.vertices - x).max() < 1e-9 * e
+        f, g = layer.field(ts.vertices, 0)
+        assert (np.abs(f - layer.c) / np.linalg.norm(g, axis=1)).max() < TRACK_TOL * e
+        assert ts.residual < TRACK_TOL * e
+        assert ts.carried.sum() >= min_carried * len(ts.vertices)
+        return ts.carried.copy()
+
+    check(0.0)
+    still = check(0.5)  # the same pose: the far parts of both limbs are carried
+    assert not still[~(ts._vf >= 0)].any()  # blended carries are always projected
+    _limb_pose(layer, L, 0.0, 0.7)  # the forearm bends, the upper arm holds
+    bent = check(0.2)
+    elbow = np.linalg.norm(ts.vertices - layer.frame_pos[1 - upper], axis=1) < 1.5 * e
+    assert elbow.any() and not bent[elbow].any()
+    assert bent[on_upper].mean() > 0.5
+    _limb_pose(layer, L, 0.4, 0.7)  # both frames move, the bend held
+    assert check(0.2)[on_upper].mean() > 0.5
+    eps = np.zeros(layer.n_skeletons)
+    eps[0] = 0.002
+    layer.set_eps(eps)  # the upper skeleton's field changes: none of its vertices carried
+    assert not check(0.0)[on_upper].any()
+    check(0.2)
+    layer.set_deformations(_rigid_partner_deformation(layer, 0, layer.frame_pos[upper]
+                                                      + 0.5 * L * layer.frame_mat[upper][:, 0],
+                                                      0.03))
+    box = layer.deformation_boxes()[0]
+    inside = np.all((ts.vertices >= box[:3]) & (ts.vertices <= box[3:]), axis=1)
+    hit = check(0.0)
+    assert inside.any() and not hit[inside].any()
