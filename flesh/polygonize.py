@@ -857,28 +857,29 @@ def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res,
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _rigid_carry(s_prev, rad, x_prev, n_prev, vf, prim_frame, prims_prev, prims_now, prim_skel,
-                 kern, eps_prev, eps_now, rot, trans, boxes, out_x, out_n, out_skip):
+def _rigid_carry(s_prev, rad, x_prev, n_prev, vfr, vw, body, prim_frame, prims_prev, prims_now,
+                 prim_skel, kern, eps_prev, eps_now, rot, trans, boxes, out_x, out_n, out_skip):
     """The vertices whose projection is their last one carried by their frame's motion.
 
-    A vertex riding one frame alone, whose last projection evaluated the field only within
-    ``rad`` of where it started, lands where that projection did, moved with the frame, if
-    the field there moved rigidly with the frame: no primitive of another frame reaches
-    that ball (then, or now about the moved start; its support capsule as the culling grid
-    bounds it), the frame's own skeletons kept their eps, and no deformation box meets it.
-    The carried start is then the old one moved, each field value the old one at the old
-    point, and Newton repeats its walk (up to rounding).
+    A vertex carried by one rigid motion (its frames, all moved alike: a body), whose last
+    projection evaluated the field only within ``rad`` of where it started, lands where that
+    projection did, moved with the body, if the field there moved rigidly with it: no
+    primitive of another body reaches that ball (then, or now about the moved start; its
+    support capsule as the culling grid bounds it), the body's own skeletons kept their eps,
+    and no deformation box meets it. The carried start is then the old one moved, each field
+    value the old one at the old point, and Newton repeats its walk (up to rounding).
 
     Args:
         s_prev: (V, 3) where the last projection started, m.
         rad: (V,) radius about s_prev holding every point that projection evaluated, m (inf:
             none known).
         x_prev, n_prev: (V, 3) the last projected positions (m) and unit normals.
-        vf: (V,) int64 the one frame each vertex rides (-1: several).
+        vfr, vw: (V, K) int64 the frames each vertex's carry blends and (V, K) their weights.
+        body: (F,) int64 the body of each frame (frames that moved alike share one).
         prim_frame: (P,) int64 frame of each primitive; prims_prev, prims_now: (P,
             PRIM_WIDTH) world primitives then and now; prim_skel, kern: the layer's.
         eps_prev, eps_now: (n,) eps then and now, m.
-        rot, trans: (F, 3, 3), (F, 3) each frame's motion since then, ``x -> rot x + trans``.
+        rot, trans: (B, 3, 3), (B, 3) each body's motion since then, ``x -> rot x + trans``.
         boxes: (K, 6) deformation boxes ``[lo, hi]`` then and now, m.
         out_x, out_n: (V, 3) the carried positions and normals, rows where ``out_skip``.
         out_skip: (V,) bool written for every vertex.
@@ -889,14 +890,18 @@ def _rigid_carry(s_prev, rad, x_prev, n_prev, vf, prim_frame, prims_prev, prims_
     P = prims_now.shape[0]
     _, _, _, cap0 = _support_bounds(prims_prev, prim_skel, kern, eps_prev, 0.0)
     _, _, _, cap1 = _support_bounds(prims_now, prim_skel, kern, eps_now, 0.0)
-    fok = np.ones(rot.shape[0], dtype=np.bool_)  # frames whose own skeletons kept their eps
+    fok = np.ones(rot.shape[0], dtype=np.bool_)  # bodies whose own skeletons kept their eps
     for p in range(P):
         if eps_prev[prim_skel[p]] != eps_now[prim_skel[p]]:
-            fok[prim_frame[p]] = False
+            fok[body[prim_frame[p]]] = False
     count = 0
     for v in range(x_prev.shape[0]):
         out_skip[v] = False
-        f, r = vf[v], rad[v]
+        f, r = -1, rad[v]
+        for k in range(vfr.shape[1]):  # the one body all of its carry's frames are on
+            if vw[v, k] > 0.0:
+                b = body[vfr[v, k]]
+                f = b if f == -1 or f == b else -2
         if f < 0 or not r < math.inf or not fok[f]:
             continue
         M, t = rot[f], trans[f]
@@ -904,7 +909,7 @@ def _rigid_carry(s_prev, rad, x_prev, n_prev, vf, prim_frame, prims_prev, prims_
         qx, qy, qz = _moved(M, t, px, py, pz)
         ok = True
         for p in range(P):
-            if prim_frame[p] == f:
+            if body[prim_frame[p]] == f:
                 continue
             lim0 = math.sqrt(cap0[p, CULL_R2]) + r
             lim1 = math.sqrt(cap1[p, CULL_R2]) + r
@@ -1115,9 +1120,10 @@ class TrackedSkin:
         residual: max over vertices of ``|f - c| / |grad f|`` after the last update, m.
         residuals: (V,) the per-vertex values.
         skeleton: (V,) int64 bound skeleton of each vertex.
-        carry_rigid: carry a vertex with its frame instead of projecting it where the field
-            about its last projection moved rigidly with that frame (:func:`_rigid_carry`:
-            the same result up to rounding); False projects every vertex every update.
+        carry_rigid: carry a vertex with its frames instead of projecting it where they and
+            the field about its last projection moved as one rigid body
+            (:func:`_rigid_carry`: the same result up to rounding); False projects every
+            vertex every update.
         carried: (V,) bool the vertices the last update carried so.
     """
 
@@ -1178,7 +1184,6 @@ class TrackedSkin:
         self._slots_graph = None  # the blending graph they were made for
         self.evaluations = 0.0  # field evaluations per vertex in the last update
         self.blend = None  # (frames, weights, rest points, rest normals) of a blended carry
-        self._vf = None  # (V,) int64 the one frame each vertex rides (-1: a blend of several)
         self.carry_rigid = True  # carry, not project, what moved rigidly (_carry_rigid)
         self.carried = np.zeros(len(v), dtype=bool)
         self._last = None  # the last main projection and the layer it was made on
@@ -1223,8 +1228,6 @@ class TrackedSkin:
         motions blend as dual quaternions (:mod:`flesh.carry`), not the carried points."""
         fr, w = _blend_weights(layer, self.part, v, self.skeleton, self.sheet, self.sheet_drop)
         self.blend = (fr, w, np.array(v, dtype=float), np.array(n, dtype=float))
-        alone = np.all((w[:, 1:] == 0.0) | (fr[:, 1:] == fr[:, :1]), axis=1)
-        self._vf = np.ascontiguousarray(np.where(alone, fr[:, 0], -1), dtype=np.int64)
         self._last = None  # made from another binding
         self._rest_frames = (layer.frame_pos.copy(), layer.frame_mat.copy())
 
@@ -1324,17 +1327,28 @@ class TrackedSkin:
         if (last is None or self.warm_start or last["layer"] is not layer
                 or last["graph"] is not layer.graph or not self.carry_rigid):
             return None
-        if self._vf is None:
-            self._vf = self.vframe
         x, n, res, nev, path = out
         rot = np.einsum("fij,fkj->fik", layer.frame_mat, last["frame_mat"])
         trans = layer.frame_pos - np.einsum("fij,fj->fi", rot, last["frame_pos"])
+        still = np.all(layer.frame_mat == last["frame_mat"], axis=(1, 2)) & np.all(
+            layer.frame_pos == last["frame_pos"], axis=1)
+        rot[still], trans[still] = np.eye(3), 0.0  # exactly: still frames are one body
+        # frames that moved alike (bit for bit) are one rigid body here: a still scene, or a
+        # character moved as a whole, is one
+        _, first, body = np.unique(np.hstack([rot.reshape(-1, 9), trans]), axis=0,
+                                   return_index=True, return_inverse=True)
+        if self.blend is None:
+            vfr, vw = np.ascontiguousarray(self.vframe[:, None]), np.ones((len(x), 1))
+        else:
+            vfr, vw = self.blend[:2]
         boxes = np.ascontiguousarray(np.vstack([last["boxes"], layer.deformation_boxes()]))
         skip = np.empty(len(x), dtype=np.bool_)
         rad = last["path"] + self.tol  # every point the last walk evaluated (+ rounding)
-        if not _rigid_carry(last["start"], rad, last["x"], last["n"], self._vf,
+        if not _rigid_carry(last["start"], rad, last["x"], last["n"], vfr, vw,
+                            np.ascontiguousarray(body.reshape(-1), dtype=np.int64),
                             layer.prim_frame, last["prims"], layer.prims, layer.prim_skel,
-                            layer.kern, last["eps"], layer.eps, rot, trans, boxes, x, n, skip):
+                            layer.kern, last["eps"], layer.eps, np.ascontiguousarray(rot[first]),
+                            np.ascontiguousarray(trans[first]), boxes, x, n, skip):
             return None
         res[skip], nev[skip], path[skip] = last["res"][skip], 0, last["path"][skip]
         self.carried = skip

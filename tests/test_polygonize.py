@@ -272,18 +272,21 @@ def test_tracked_projection_recovers_vertices_carried_out_of_every_support():
 
 
 def test_tracked_skin_carries_rigid_regions_as_the_full_projection():
-    """Where the field about a vertex's last projection moved rigidly with the vertex's
-    frame, the update carries the last result instead of projecting again: every vertex
-    stays where a full projection (carry_rigid False, and the NumPy oracle) puts it, and
-    none is carried where the field changed about it: near the other limb's primitives
-    (the elbow), on a skeleton whose eps changed, inside a deformation box."""
+    """Where a vertex's frames and the field about its last projection moved as one rigid
+    body, the update carries the last result instead of projecting again: every vertex
+    stays where a full projection (carry_rigid False, and the NumPy oracle) puts it; a still
+    pose carries them all, and none is carried where the field changed about it: near the
+    other limb's primitives (the elbow) when only the forearm moves, on a skeleton whose eps
+    changed, inside a deformation box."""
     layer, e, L = _limb()
     _limb_pose(layer, L, 0.0, 0.3)
     ts = TrackedSkin(layer, 0, resolution=48)
     full = TrackedSkin(layer, 0, resolution=48)
     full.carry_rigid = False
     upper = layer.prim_frame[layer.prim_skel == 0][0]
-    on_upper = ts._vf == upper
+    fr, w = ts.blend[:2]
+    on_upper = np.all((fr == upper) | (w == 0.0), axis=1)  # carried by the upper frame alone
+    assert 0 < on_upper.sum() < len(on_upper)
 
     def check(min_carried):
         ts.update(layer)
@@ -299,8 +302,7 @@ def test_tracked_skin_carries_rigid_regions_as_the_full_projection():
         return ts.carried.copy()
 
     check(0.0)
-    still = check(0.5)  # the same pose: the far parts of both limbs are carried
-    assert not still[~(ts._vf >= 0)].any()  # blended carries are always projected
+    check(0.99)  # the same pose: one rigid body, every vertex carried
     _limb_pose(layer, L, 0.0, 0.7)  # the forearm bends, the upper arm holds
     bent = check(0.2)
     elbow = np.linalg.norm(ts.vertices - layer.frame_pos[1 - upper], axis=1) < 1.5 * e
@@ -320,3 +322,57 @@ def test_tracked_skin_carries_rigid_regions_as_the_full_projection():
     inside = np.all((ts.vertices >= box[:3]) & (ts.vertices <= box[3:]), axis=1)
     hit = check(0.0)
     assert inside.any() and not hit[inside].any()
+
+
+def test_tracked_skin_projects_where_another_body_comes_near():
+    """A blob of one frame approaches a still one (they blend): the still blob's vertices
+    ride one frame and their frame holds, but near the approaching blob the field changed,
+    so they are projected (the bulge), the far ones carried; all as the full projection."""
+    e = 0.05
+    k = make_kernel(e=e)
+    sk = [make_skeleton("a", "point", [0.0, 0.0, 0.0], k, frame=0),
+          make_skeleton("b", "point", [0.0, 0.0, 0.0], k, frame=1)]
+    layer = Layer(sk)
+    far = np.array([[0.0, 0.0, 0.0], [0.6, 0.0, 0.0]])
+    layer.set_frames(far, np.tile(np.eye(3), (2, 1, 1)))
+    ts = TrackedSkin(layer, 0, resolution=48)
+    full = TrackedSkin(layer, 0, resolution=48)
+    full.carry_rigid = False
+    fr, w = ts.blend[:2]
+    on_a = np.all((fr == 0) | (w == 0.0), axis=1)
+    assert on_a.sum() > 100
+    for d in (0.6, 0.2, 0.15, 0.13):
+        layer.set_frames(np.array([[0.0, 0.0, 0.0], [d, 0.0, 0.0]]), np.tile(np.eye(3), (2, 1, 1)))
+        ts.update(layer)
+        full.update(layer)
+        assert np.abs(ts.vertices - full.vertices).max() < 1e-9 * e
+        assert ts.residual < TRACK_TOL * e
+    near = on_a & (layer.skeleton_fields(ts.vertices, [1])[0][:, 0] > 0.0)  # b reaches them
+    assert near.any() and not ts.carried[near].any()
+    assert ts.carried[on_a & (ts.vertices[:, 0] < -0.5 * e)].all()
+    moved = np.linalg.norm(ts.vertices[near], axis=1) - e
+    assert moved.max() > 1e-3 * e  # the bulge is there: carrying them would be wrong
+
+
+def test_tracked_skin_projects_blended_carries_whose_frames_moved_apart():
+    """A vertex whose carry blends two frames that moved differently is projected, even
+    where the field about it moved with one of them alone."""
+    layer, e, L = _limb()
+    _limb_pose(layer, L, 0.0, 0.3)
+    ts = TrackedSkin(layer, 0, resolution=48)
+    full = TrackedSkin(layer, 0, resolution=48)
+    full.carry_rigid = False
+    fr, w, x0, n0 = ts.blend
+    far = np.linalg.norm(x0 - layer.frame_pos[0], axis=1) < 0.3 * L  # the upper limb's root
+    for t in (ts, full):  # half carried by the forearm: the start moves when it bends
+        f2, w2 = t.blend[0].copy(), t.blend[1].copy()
+        f2[far], w2[far] = [0, 1], [0.5, 0.5]
+        t.blend = (f2[:, :2].copy(), w2[:, :2].copy() / w2[:, :2].sum(1, keepdims=True), x0,
+                   n0)
+    ts.update(layer)
+    full.update(layer)
+    _limb_pose(layer, L, 0.0, 0.8)
+    ts.update(layer)
+    full.update(layer)
+    assert far.any() and not ts.carried[far].any()
+    assert np.abs(ts.vertices - full.vertices).max() < 1e-9 * e
