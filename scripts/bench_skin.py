@@ -155,7 +155,7 @@ def bench_skins(resolution: int = 128, track_vertices: int = 20000,
     for warm in (False, True):
         layer.set_frames(*pose(0.0))
         ts = TrackedSkin(layer, 0, resolution=res, warm_start=warm)
-        t_up, t_frames, res_max, evals = [], [], 0.0, []
+        t_up, t_frames, res_max, evals, carried = [], [], 0.0, [], []
         for i in range(2 * frames):
             t0 = time.perf_counter()
             layer.set_frames(*poses[i])
@@ -166,6 +166,7 @@ def bench_skins(resolution: int = 128, track_vertices: int = 20000,
             t_up.append(t2 - t1)
             res_max = max(res_max, ts.residual)
             evals.append(ts.evaluations)
+            carried.append(float(np.mean(ts.carried)))
         t_track = 1e3 * float(np.median(t_up[1:]))
         rows.append({
             "name": f"skin: tracked skin update ({'warm start' if warm else 'from rest'}), "
@@ -177,6 +178,7 @@ def bench_skins(resolution: int = 128, track_vertices: int = 20000,
             "set_frames_ms": 1e3 * float(np.median(t_frames[1:])),
             "max_residual_m": res_max,
             "evaluations_per_vertex": float(np.mean(evals)),
+            "carried_fraction": float(np.mean(carried)),  # moved rigidly: not projected
             "mc_resolution": res,
         })
     rows.append(_tracked_in_contact(layer, res, pose(0.0), nb_mesh, frames))
@@ -200,12 +202,16 @@ def _tracked_in_contact(layer, res, rest, mesh, frames):
                           np.zeros(3), centre - pad, centre + pad, float(np.mean(layer.k)))
     layer.set_deformations(make_table([row], layer.n_skeletons, obstacles=pack_obstacles(
         [Obstacle("sphere", [r, 0, 0], pos=centre)])))
+    ts.carry_rigid = False  # every vertex projected: what a moving character pays
+    t_projected = _median_ms(lambda: ts.update(layer), frames)
+    ts.carry_rigid = True  # the still character's regions outside the ball are carried
     t = _median_ms(lambda: ts.update(layer), 2 * frames)
     layer.clear_deformations()
     return {"name": f"skin: tracked skin update in contact, {len(ts.vertices)} vertices, "
                     "20 skeletons, a ball pressed in",
             "flesh_ms": t, "baseline_ms": None, "target": "<= 2 ms per frame", "ok": t <= 2.0,
-            "max_residual_m": ts.residual}
+            "max_residual_m": ts.residual, "evaluations_per_vertex": ts.evaluations,
+            "carried_fraction": float(np.mean(ts.carried)), "projected_ms": t_projected}
 
 
 if __name__ == "__main__":
