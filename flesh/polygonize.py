@@ -1089,7 +1089,9 @@ class TrackedSkin:
     sheets included) on the deformed field (section 3, :func:`flesh.field.part_field_at`);
     its NumPy oracle is ``tests/oracles.py``. Marching-cubes vertices (the default mesh) are
     projected onto the rest surface before binding, so a rigidly carried vertex costs one
-    field evaluation (``evaluations``: per vertex in the last update).
+    field evaluation (``evaluations``: per vertex in the last update), and none where its
+    frames and the field about its last projection moved as one rigid body since the last
+    update (:func:`_rigid_carry`, ``carry_rigid``): its last result is carried instead.
 
     Args:
         layer: the implicit layer, posed at rest.
