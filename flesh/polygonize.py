@@ -798,6 +798,48 @@ def _toward_skeleton(x, y, z, L, s):
     return dx, dy, dz, max(best + L.kern[s, 2] - L.eps[s], 0.0)
 
 
+@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
+def _skeleton_search(x, y, z, fv, s, F):
+    """The bracket search and bisection of :func:`_bracket_bisect` along the direction to
+    skeleton s (:func:`_toward_skeleton`), with the field of :func:`part_field_call`: for a
+    vertex whose Newton walk and normal bracket both failed (:func:`_rescue_lost`).
+
+    Returns:
+        (x, y, z, evaluations): the point found (the start where it crossed nothing).
+    """
+    dx, dy, dz, half = _toward_skeleton(x, y, z, F.layer, s)
+    if not half > 0.0:
+        return x, y, z, 0
+    c = F.c
+    nev = 0
+    t_in = t_out = 0.0
+    found = False
+    for sgn in (1.0, -1.0):
+        f_prev, t_prev = fv, 0.0
+        for j in range(1, _TRACK_BRACKET_SAMPLES + 1):
+            t = sgn * half * j / _TRACK_BRACKET_SAMPLES
+            fj = part_field_call(x + t * dx, y + t * dy, z + t * dz, F)[0] - c
+            nev += 1
+            if (fj >= 0.0) != (f_prev >= 0.0):
+                t_in, t_out = (t, t_prev) if fj >= 0.0 else (t_prev, t)
+                found = True
+                break
+            f_prev, t_prev = fj, t
+        if found:
+            break
+    if not found:
+        return x, y, z, nev
+    for _ in range(_TRACK_BISECTIONS):
+        t = 0.5 * (t_in + t_out)
+        nev += 1
+        if part_field_call(x + t * dx, y + t * dy, z + t * dz, F)[0] >= c:
+            t_in = t
+        else:
+            t_out = t
+    t = 0.5 * (t_in + t_out)
+    return x + t * dx, y + t * dy, z + t * dz, nev
+
+
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
 def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res, out_nev,
                       out_path):
@@ -805,8 +847,9 @@ def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res,
 
     Per vertex: damped Newton (:func:`_newton`) from where its carry put it; if that
     fails, a bracket search along the carried rest normal and bisection
-    (:func:`_bracket_bisect`); if that finds no crossing, one toward the vertex's own
-    skeleton (:func:`_toward_skeleton`). No allocation in the loop (``_nrt=False``).
+    (:func:`_bracket_bisect`); where that finds no crossing too, the caller searches
+    toward the vertex's own skeleton (:func:`_rescue_lost`). No allocation in the loop
+    (``_nrt=False``).
 
     Args:
         idx: (m,) int64 the vertices to project (one sheet's).
@@ -820,7 +863,8 @@ def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res,
         out_x, out_n: (V, 3) projected positions (m), outward unit normals; rows ``idx``.
         out_res: (V,) final |f - c| / |grad f|, m (inf where grad f = 0 and f != c).
         out_nev: (V,) int64 field evaluations. out_path: (V,) the Newton walk's length
-            (:func:`_newton`; inf where it failed), m.
+            (:func:`_newton`), m; inf where it failed and the bracket found the surface, -1
+            where that failed too.
     """
     c = F.c
     x0, n0, vmaxstep, bracket, skel = start
@@ -830,30 +874,47 @@ def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res,
         x, y, z, fv, gx, gy, gz, ok, nev, out_path[v] = _newton(
             x0[v, 0], x0[v, 1], x0[v, 2], vmaxstep[v], tol, n_newton, F, walk, pad)
         if not ok:
-            out_path[v] = math.inf
-            dx, dy, dz, half = n0[v, 0], n0[v, 1], n0[v, 2], bracket[v]
-            t = 0.0
-            for attempt in range(2):  # one inlined copy of the bracket for both searches
-                t, found, n2 = _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F, walk, pad)
-                nev += n2
-                if found or attempt == 1:
-                    break
-                dx, dy, dz, half = _toward_skeleton(x, y, z, F.layer, skel[v])
-                if not half > 0.0:
-                    break
+            dx, dy, dz = n0[v, 0], n0[v, 1], n0[v, 2]
+            t, found, n2 = _bracket_bisect(x, y, z, fv, dx, dy, dz, bracket[v], F, walk, pad)
+            out_path[v] = math.inf if found else -1.0
             x, y, z = x + t * dx, y + t * dy, z + t * dz
             fv, gx, gy, gz = part_field_call(x, y, z, F)
             fv -= c
-            nev += 1
+            nev += n2 + 1
         out_nev[v] = nev
-        gn = math.sqrt(gx * gx + gy * gy + gz * gz)
-        out_x[v, 0], out_x[v, 1], out_x[v, 2] = x, y, z
-        if gn > 0.0:
-            out_n[v, 0], out_n[v, 1], out_n[v, 2] = -gx / gn, -gy / gn, -gz / gn
-            out_res[v] = abs(fv) / gn
-        else:
-            out_n[v, 0] = out_n[v, 1] = out_n[v, 2] = 0.0
-            out_res[v] = math.inf if fv != 0.0 else 0.0
+        _write_vertex(v, x, y, z, fv, gx, gy, gz, out_x, out_n, out_res)
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _write_vertex(v, x, y, z, fv, gx, gy, gz, out_x, out_n, out_res):
+    """A projected vertex's position, outward unit normal and residual ``|f - c| / |grad f|``
+    (f - c = fv; inf where grad f = 0 and f != c) into row v."""
+    gn = math.sqrt(gx * gx + gy * gy + gz * gz)
+    out_x[v, 0], out_x[v, 1], out_x[v, 2] = x, y, z
+    if gn > 0.0:
+        out_n[v, 0], out_n[v, 1], out_n[v, 2] = -gx / gn, -gy / gn, -gz / gn
+        out_res[v] = abs(fv) / gn
+    else:
+        out_n[v, 0] = out_n[v, 1] = out_n[v, 2] = 0.0
+        out_res[v] = math.inf if fv != 0.0 else 0.0
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _rescue_lost(idx, skel, F, out_x, out_n, out_res, out_nev):
+    """The vertices ``idx`` whose Newton walk and normal bracket both failed
+    (:func:`_project_compiled`, ``out_path`` -1), searched toward their own skeleton
+    (:func:`_skeleton_search`) from where they stopped; rows of the outputs updated. A
+    kernel of its own: a second search inside the projection's loop made its Newton path
+    about 3x slower (measured)."""
+    c = F.c
+    for i in range(idx.shape[0]):
+        v = idx[i]
+        x, y, z = out_x[v, 0], out_x[v, 1], out_x[v, 2]
+        fv = part_field_call(x, y, z, F)[0] - c
+        x, y, z, n2 = _skeleton_search(x, y, z, fv, skel[v], F)
+        fv, gx, gy, gz = part_field_call(x, y, z, F)
+        out_nev[v] += n2 + 2
+        _write_vertex(v, x, y, z, fv - c, gx, gy, gz, out_x, out_n, out_res)
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -1253,9 +1314,13 @@ class TrackedSkin:
         for idx, (slot, gslot, adj) in zip(per_sheet or self._sheet_idx,
                                            self._sheet_slots(layer), strict=True):
             if len(idx):
-                _project_compiled(idx, start, self.tol, TRACK_NEWTON_ITERS,
-                                  F._replace(slot=slot, gslot=gslot, adj=adj), walk, x, n, res,
-                                  nev, path)
+                Fs = F._replace(slot=slot, gslot=gslot, adj=adj)
+                _project_compiled(idx, start, self.tol, TRACK_NEWTON_ITERS, Fs, walk, x, n,
+                                  res, nev, path)
+                lost = idx[path[idx] == -1.0]  # out of every support: toward the skeleton
+                if len(lost):
+                    _rescue_lost(lost, self.skeleton, Fs, x, n, res, nev)
+                    path[lost] = np.inf
         return x, n, res, nev, path
 
     def _relax(self, layer: Layer, x, n, res, nev) -> None:
