@@ -36,7 +36,10 @@ from flesh import sheets as sheets_mod
 from flesh.errors import SpecError
 from flesh.field import (
     Layer,
+    _dist2_to_axis,
     _prim_bounds,
+    _prim_sdf_call,
+    _support_bounds,
     cell_candidates,
     hood_candidates,
     kernel_eval,
@@ -45,7 +48,7 @@ from flesh.field import (
     point_cell,
 )
 from flesh.kernels import evaluate
-from flesh.layout import INLINED
+from flesh.layout import CULL_R2, INLINED, NOT_INLINED
 from flesh.skeletons import prim_sdf
 
 if TYPE_CHECKING:
@@ -741,9 +744,9 @@ def _walk_lists(x, y, z, F, pad, walk):
     """A Newton walk's candidate primitives, their groups and the neighbourhoods those reach
     at (x, y, z) (:func:`flesh.field.cell_candidates`, :func:`flesh.field.hood_candidates`)
     into ``walk``: (primitives, groups, neighbourhoods, the cell or -1)."""
-    cand, groups, hoods = walk
+    cand, groups, hoods, mask = walk
     nc, ng, cell = cell_candidates(x, y, z, F.layer, F.slot, pad, cand, groups)
-    nh = hood_candidates(F.adj, groups, ng, hoods) if F.adj.shape[0] > 1 else 0
+    nh = hood_candidates(F.adj, groups, ng, hoods, mask) if F.adj.shape[0] > 1 else 0
     return nc, ng, nh, cell
 
 
@@ -759,7 +762,7 @@ def _walk_field(x, y, z, F, pad, walk, lists):
     if ox * ox + oy * oy + oz * oz > pad * pad or point_cell(x, y, z, F.layer) != cell:
         nc, ng, nh, cell = _walk_lists(x, y, z, F, pad, walk)
         cx, cy, cz = x, y, z
-    cand, groups, hoods = walk
+    cand, groups, hoods, _ = walk
     fv, gx, gy, gz = part_field_cand(x, y, z, F, cand, nc, groups, ng, hoods, nh)
     return fv, gx, gy, gz, (nc, ng, nh, cell, cx, cy, cz)
 
@@ -783,10 +786,12 @@ def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad):
     groups and neighbourhoods that cannot contribute, at every step.
 
     Returns:
-        (x, y, z, f - c, gx, gy, gz, converged, evaluations).
+        (x, y, z, f - c, gx, gy, gz, converged, evaluations, path): ``path`` (m) the
+        forward steps' total length, so every point evaluated lies within it of the start.
     """
     c = F.c
     nev = 0
+    path = 0.0
     fv = gx = gy = gz = 0.0
     xp, yp, zp = x, y, z
     sx = sy = sz = 0.0
@@ -800,7 +805,7 @@ def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad):
         if gg < _GRAD_TINY:
             break
         if abs(fv) < tol * math.sqrt(gg):
-            return x, y, z, fv, gx, gy, gz, True, nev
+            return x, y, z, fv, gx, gy, gz, True, nev, path
         if it == n_newton:
             break
         if abs(fv) >= prev:  # the last step made it worse (a crease): backtrack
@@ -815,8 +820,10 @@ def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad):
         if ln > maxstep:
             k = maxstep / ln
             sx, sy, sz = sx * k, sy * k, sz * k
+            ln = maxstep
+        path += ln
         x, y, z = x - sx, y - sy, z - sz
-    return x, y, z, fv, gx, gy, gz, False, nev
+    return x, y, z, fv, gx, gy, gz, False, nev, path
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
@@ -870,48 +877,246 @@ def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F, walk, pad):
             t_prev = 0.0
 
 
+@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
+def _toward_skeleton(x, y, z, L, s):
+    """The direction from (x, y, z) to the nearest primitive of skeleton s (minus the unit
+    gradient of its distance, the first nearest on a tie) and how far along it the
+    skeleton's kernel peaks (``r = sd + e - eps = 0``, m, >= 0): (dx, dy, dz, length).
+
+    The second bracket of a vertex whose Newton walk and normal bracket both failed (one
+    carried or relaxed out of every support, where f = 0 and grad f = 0): toward its own
+    skeleton the part's field rises to at least that skeleton's peak F(0) > c, so the
+    search crosses f = c. (0, 0, 0, 0) if s has no primitive in L."""
+    best = math.inf
+    dx = dy = dz = 0.0
+    for p in range(L.prims.shape[0]):
+        if L.prim_skel[p] != s:
+            continue
+        sd, gx, gy, gz = _prim_sdf_call(L.prims[p], x, y, z)
+        if sd < best:
+            best, dx, dy, dz = sd, -gx, -gy, -gz
+    if best == math.inf:
+        return 0.0, 0.0, 0.0, 0.0
+    return dx, dy, dz, max(best + L.kern[s, 2] - L.eps[s], 0.0)
+
+
+@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
+def _skeleton_search(x, y, z, fv, s, F):
+    """The bracket search and bisection of :func:`_bracket_bisect` along the direction to
+    skeleton s (:func:`_toward_skeleton`), with the field of :func:`part_field_call`: for a
+    vertex whose Newton walk and normal bracket both failed (:func:`_rescue_lost`).
+
+    Returns:
+        (x, y, z, evaluations): the point found (the start where it crossed nothing).
+    """
+    dx, dy, dz, half = _toward_skeleton(x, y, z, F.layer, s)
+    if not half > 0.0:
+        return x, y, z, 0
+    c = F.c
+    nev = 0
+    t_in = t_out = 0.0
+    found = False
+    for sgn in (1.0, -1.0):
+        f_prev, t_prev = fv, 0.0
+        for j in range(1, _TRACK_BRACKET_SAMPLES + 1):
+            t = sgn * half * j / _TRACK_BRACKET_SAMPLES
+            fj = part_field_call(x + t * dx, y + t * dy, z + t * dz, F)[0] - c
+            nev += 1
+            if (fj >= 0.0) != (f_prev >= 0.0):
+                t_in, t_out = (t, t_prev) if fj >= 0.0 else (t_prev, t)
+                found = True
+                break
+            f_prev, t_prev = fj, t
+        if found:
+            break
+    if not found:
+        return x, y, z, nev
+    for _ in range(_TRACK_BISECTIONS):
+        t = 0.5 * (t_in + t_out)
+        nev += 1
+        if part_field_call(x + t * dx, y + t * dy, z + t * dz, F)[0] >= c:
+            t_in = t
+        else:
+            t_out = t
+    t = 0.5 * (t_in + t_out)
+    return x + t * dx, y + t * dy, z + t * dz, nev
+
+
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res, out_nev):
+def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res, out_nev,
+                      out_path):
     """Project carried vertices onto f = c (section 2.2), the deformed field included.
 
     Per vertex: damped Newton (:func:`_newton`) from where its carry put it; if that
     fails, a bracket search along the carried rest normal and bisection
-    (:func:`_bracket_bisect`). No allocation in the loop (``_nrt=False``).
+    (:func:`_bracket_bisect`); where that finds no crossing too, the caller searches
+    toward the vertex's own skeleton (:func:`_rescue_lost`). No allocation in the loop
+    (``_nrt=False``).
 
     Args:
         idx: (m,) int64 the vertices to project (one sheet's).
         start: (x0 (V, 3) carried positions, m; n0 (V, 3) carried unit normals; maxstep
-            (V,) Newton step bound, m; bracket (V,) half-length of the fallback search, m).
+            (V,) Newton step bound, m; bracket (V,) half-length of the fallback search, m;
+            skel (V,) int64 each vertex's bound skeleton).
         tol: stop distance |f - c| / |grad f|, m. n_newton: Newton iterations.
         F: the sheet's :class:`~flesh.layout.PartField`.
-        walk: ((P,), (g,), (g,)) int64 scratch of the Newton walks (:func:`_walk_lists`), P
-            the layer's primitives, g the part's groups.
+        walk: ((P,), (g,), (g,), (g,)) int64 scratch of the Newton walks
+            (:func:`_walk_lists`), P the layer's primitives, g the part's groups.
         out_x, out_n: (V, 3) projected positions (m), outward unit normals; rows ``idx``.
-        out_res: (V,) final |f - c| / |grad f|, m. out_nev: (V,) int64 field evaluations.
+        out_res: (V,) final |f - c| / |grad f|, m (inf where grad f = 0 and f != c).
+        out_nev: (V,) int64 field evaluations. out_path: (V,) the Newton walk's length
+            (:func:`_newton`), m; inf where it failed and the bracket found the surface, -1
+            where that failed too.
     """
     c = F.c
-    x0, n0, vmaxstep, bracket = start
+    x0, n0, vmaxstep, bracket, skel = start
     for i in range(idx.shape[0]):
         v = idx[i]
         pad = TRACK_CAND_PAD_REL * vmaxstep[v]
-        x, y, z, fv, gx, gy, gz, ok, nev = _newton(x0[v, 0], x0[v, 1], x0[v, 2], vmaxstep[v],
-                                                   tol, n_newton, F, walk, pad)
+        x, y, z, fv, gx, gy, gz, ok, nev, out_path[v] = _newton(
+            x0[v, 0], x0[v, 1], x0[v, 2], vmaxstep[v], tol, n_newton, F, walk, pad)
         if not ok:
             dx, dy, dz = n0[v, 0], n0[v, 1], n0[v, 2]
             t, found, n2 = _bracket_bisect(x, y, z, fv, dx, dy, dz, bracket[v], F, walk, pad)
+            out_path[v] = math.inf if found else -1.0
             x, y, z = x + t * dx, y + t * dy, z + t * dz
             fv, gx, gy, gz = part_field_call(x, y, z, F)
             fv -= c
             nev += n2 + 1
         out_nev[v] = nev
-        gn = math.sqrt(gx * gx + gy * gy + gz * gz)
-        out_x[v, 0], out_x[v, 1], out_x[v, 2] = x, y, z
-        if gn > 0.0:
-            out_n[v, 0], out_n[v, 1], out_n[v, 2] = -gx / gn, -gy / gn, -gz / gn
-            out_res[v] = abs(fv) / gn
-        else:
-            out_n[v, 0] = out_n[v, 1] = out_n[v, 2] = 0.0
-            out_res[v] = math.inf if fv != 0.0 else 0.0
+        _write_vertex(v, x, y, z, fv, gx, gy, gz, out_x, out_n, out_res)
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _write_vertex(v, x, y, z, fv, gx, gy, gz, out_x, out_n, out_res):
+    """A projected vertex's position, outward unit normal and residual ``|f - c| / |grad f|``
+    (f - c = fv; inf where grad f = 0 and f != c) into row v."""
+    gn = math.sqrt(gx * gx + gy * gy + gz * gz)
+    out_x[v, 0], out_x[v, 1], out_x[v, 2] = x, y, z
+    if gn > 0.0:
+        out_n[v, 0], out_n[v, 1], out_n[v, 2] = -gx / gn, -gy / gn, -gz / gn
+        out_res[v] = abs(fv) / gn
+    else:
+        out_n[v, 0] = out_n[v, 1] = out_n[v, 2] = 0.0
+        out_res[v] = math.inf if fv != 0.0 else 0.0
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _rescue_lost(idx, skel, F, out_x, out_n, out_res, out_nev):
+    """The vertices ``idx`` whose Newton walk and normal bracket both failed
+    (:func:`_project_compiled`, ``out_path`` -1), searched toward their own skeleton
+    (:func:`_skeleton_search`) from where they stopped; rows of the outputs updated. A
+    kernel of its own: a second search inside the projection's loop made its Newton path
+    about 3x slower (measured)."""
+    c = F.c
+    for i in range(idx.shape[0]):
+        v = idx[i]
+        x, y, z = out_x[v, 0], out_x[v, 1], out_x[v, 2]
+        fv = part_field_call(x, y, z, F)[0] - c
+        x, y, z, n2 = _skeleton_search(x, y, z, fv, skel[v], F)
+        fv, gx, gy, gz = part_field_call(x, y, z, F)
+        out_nev[v] += n2 + 2
+        _write_vertex(v, x, y, z, fv - c, gx, gy, gz, out_x, out_n, out_res)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _rigid_carry(s_prev, rad, x_prev, n_prev, vfr, vw, body, prim_frame, prims_prev, prims_now,
+                 prim_skel, kern, eps_prev, eps_now, rot, trans, boxes, out_x, out_n, out_skip):
+    """The vertices whose projection is their last one carried by their frame's motion.
+
+    A vertex carried by one rigid motion (its frames, all moved alike: a body), whose last
+    projection evaluated the field only within ``rad`` of where it started, lands where that
+    projection did, moved with the body, if the field there moved rigidly with it: no
+    primitive of another body reaches that ball (then, or now about the moved start; its
+    support capsule as the culling grid bounds it), the body's own skeletons kept their eps,
+    and no deformation box meets it. The carried start is then the old one moved, each field
+    value the old one at the old point, and Newton repeats its walk (up to rounding).
+
+    Args:
+        s_prev: (V, 3) where the last projection started, m.
+        rad: (V,) radius about s_prev holding every point that projection evaluated, m (inf:
+            none known).
+        x_prev, n_prev: (V, 3) the last projected positions (m) and unit normals.
+        vfr, vw: (V, K) int64 the frames each vertex's carry blends and (V, K) their weights.
+        body: (F,) int64 the body of each frame (frames that moved alike share one).
+        prim_frame: (P,) int64 frame of each primitive; prims_prev, prims_now: (P,
+            PRIM_WIDTH) world primitives then and now; prim_skel, kern: the layer's.
+        eps_prev, eps_now: (n,) eps then and now, m.
+        rot, trans: (B, 3, 3), (B, 3) each body's motion since then, ``x -> rot x + trans``.
+        boxes: (K, 6) deformation boxes ``[lo, hi]`` then and now, m.
+        out_x, out_n: (V, 3) the carried positions and normals, rows where ``out_skip``.
+        out_skip: (V,) bool written for every vertex.
+
+    Returns:
+        The number of vertices carried.
+    """
+    P = prims_now.shape[0]
+    _, _, _, cap0 = _support_bounds(prims_prev, prim_skel, kern, eps_prev, 0.0)
+    _, _, _, cap1 = _support_bounds(prims_now, prim_skel, kern, eps_now, 0.0)
+    fok = np.ones(rot.shape[0], dtype=np.bool_)  # bodies whose own skeletons kept their eps
+    for p in range(P):
+        if eps_prev[prim_skel[p]] != eps_now[prim_skel[p]]:
+            fok[body[prim_frame[p]]] = False
+    count = 0
+    for v in range(x_prev.shape[0]):
+        out_skip[v] = False
+        f, r = -1, rad[v]
+        for k in range(vfr.shape[1]):  # the one body all of its carry's frames are on
+            if vw[v, k] > 0.0:
+                b = body[vfr[v, k]]
+                f = b if f == -1 or f == b else -2
+        if f < 0 or not r < math.inf or not fok[f]:
+            continue
+        M, t = rot[f], trans[f]
+        px, py, pz = s_prev[v, 0], s_prev[v, 1], s_prev[v, 2]
+        qx, qy, qz = _moved(M, t, px, py, pz)
+        ok = True
+        for p in range(P):
+            if body[prim_frame[p]] == f:
+                continue
+            lim0 = math.sqrt(cap0[p, CULL_R2]) + r
+            lim1 = math.sqrt(cap1[p, CULL_R2]) + r
+            if (_dist2_to_axis(px, py, pz, cap0[p]) < lim0 * lim0
+                    or _dist2_to_axis(qx, qy, qz, cap1[p]) < lim1 * lim1):
+                ok = False
+                break
+        for k in range(boxes.shape[0]):
+            if ok and (_box_dist2(px, py, pz, boxes[k]) <= r * r
+                       or _box_dist2(qx, qy, qz, boxes[k]) <= r * r):
+                ok = False
+        if not ok:
+            continue
+        out_skip[v] = True
+        count += 1
+        out_x[v, 0], out_x[v, 1], out_x[v, 2] = _moved(M, t, x_prev[v, 0], x_prev[v, 1],
+                                                       x_prev[v, 2])
+        nx, ny, nz = _rotated(M, n_prev[v, 0], n_prev[v, 1], n_prev[v, 2])
+        out_n[v, 0], out_n[v, 1], out_n[v, 2] = nx, ny, nz
+    return count
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _rotated(M, px, py, pz):
+    """``M p`` for a (3, 3) M."""
+    return (M[0, 0] * px + M[0, 1] * py + M[0, 2] * pz,
+            M[1, 0] * px + M[1, 1] * py + M[1, 2] * pz,
+            M[2, 0] * px + M[2, 1] * py + M[2, 2] * pz)
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _moved(M, t, px, py, pz):
+    """``M p + t`` for a (3, 3) M and (3,) t."""
+    x, y, z = _rotated(M, px, py, pz)
+    return x + t[0], y + t[1], z + t[2]
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _box_dist2(px, py, pz, box):
+    """Squared distance from P to the box ``[lo, hi]`` (0 inside), m^2."""
+    dx = max(box[0] - px, 0.0, px - box[3])
+    dy = max(box[1] - py, 0.0, py - box[4])
+    dz = max(box[2] - pz, 0.0, pz - box[5])
+    return dx * dx + dy * dy + dz * dz
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
@@ -1047,7 +1252,9 @@ class TrackedSkin:
     sheets included) on the deformed field (section 3, :func:`flesh.field.part_field_at`);
     its NumPy oracle is ``tests/oracles.py``. Marching-cubes vertices (the default mesh) are
     projected onto the rest surface before binding, so a rigidly carried vertex costs one
-    field evaluation (``evaluations``: per vertex in the last update).
+    field evaluation (``evaluations``: per vertex in the last update), and none where its
+    frames and the field about its last projection moved as one rigid body since the last
+    update (:func:`_rigid_carry`, ``carry_rigid``): its last result is carried instead.
 
     Args:
         layer: the implicit layer, posed at rest.
@@ -1078,6 +1285,11 @@ class TrackedSkin:
         residual: max over vertices of ``|f - c| / |grad f|`` after the last update, m.
         residuals: (V,) the per-vertex values.
         skeleton: (V,) int64 bound skeleton of each vertex.
+        carry_rigid: carry a vertex with its frames instead of projecting it where they and
+            the field about its last projection moved as one rigid body
+            (:func:`_rigid_carry`: the same result up to rounding); False projects every
+            vertex every update.
+        carried: (V,) bool the vertices the last update carried so.
     """
 
     def __init__(self, layer: Layer, part=0, vertices=None, faces=None,
@@ -1116,7 +1328,7 @@ class TrackedSkin:
         else:
             ske = layer.territories(v, self.part) if len(v) else np.zeros(0, dtype=np.int64)
             ske = np.where(ske < 0, p.skeletons[0], ske)
-        self.skeleton = ske
+        self.skeleton = np.ascontiguousarray(ske, dtype=np.int64)
         frames = np.array([s.frame for s in layer.skeletons], dtype=np.int64)
         self.vframe = np.ascontiguousarray(frames[ske])
         self.max_step = np.ascontiguousarray(TRACK_MAX_STEP_REL * layer.e[ske])
@@ -1137,6 +1349,9 @@ class TrackedSkin:
         self._slots_graph = None  # the blending graph they were made for
         self.evaluations = 0.0  # field evaluations per vertex in the last update
         self.blend = None  # (frames, weights, rest points, rest normals) of a blended carry
+        self.carry_rigid = True  # carry, not project, what moved rigidly (_carry_rigid)
+        self.carried = np.zeros(len(v), dtype=bool)
+        self._last = None  # the last main projection and the layer it was made on
         self._rest_frames = None  # (frame_pos, frame_mat) at the blended binding
         self.local = np.zeros((len(v), 3))
         self.normal_local = np.zeros((len(v), 3))
@@ -1178,29 +1393,37 @@ class TrackedSkin:
         motions blend as dual quaternions (:mod:`flesh.carry`), not the carried points."""
         fr, w = _blend_weights(layer, self.part, v, self.skeleton, self.sheet, self.sheet_drop)
         self.blend = (fr, w, np.array(v, dtype=float), np.array(n, dtype=float))
+        self._last = None  # made from another binding
         self._rest_frames = (layer.frame_pos.copy(), layer.frame_mat.copy())
 
     def _project_world(self, layer: Layer, x0, n0, per_sheet=None, out=None):
         """Project carried world points (V, 3) (carried normals n0 for the fallback bracket)
         onto their sheets' surfaces: (V, 3) points, (V, 3) normals, (V,) residuals, (V,)
-        evaluations. ``per_sheet``: only these vertices of each sheet (default all), written
-        into ``out`` (the four arrays)."""
+        evaluations, (V,) Newton walk lengths (m, :func:`_newton`). ``per_sheet``: only these
+        vertices of each sheet (default all), written into ``out`` (the five arrays)."""
         V = len(x0)
         if out is None:
-            out = (np.empty((V, 3)), np.empty((V, 3)), np.empty(V), np.zeros(V, dtype=np.int64))
-        x, n, res, nev = out
+            out = (np.empty((V, 3)), np.empty((V, 3)), np.empty(V), np.zeros(V, dtype=np.int64),
+                   np.empty(V))
+        x, n, res, nev, path = out
         start = (np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(n0, dtype=float),
-                 self.max_step, self.bracket)
+                 self.max_step, self.bracket, self.skeleton)
         F = layer.part_bundle(self.part)
+        g = len(F.vals)
         walk = (np.empty(len(F.layer.prims), dtype=np.int64),  # scratch of the Newton walks
-                np.empty(len(F.vals), dtype=np.int64), np.empty(len(F.vals), dtype=np.int64))
+                np.empty(g, dtype=np.int64), np.empty(g, dtype=np.int64),
+                np.empty(g, dtype=np.int64))
         for idx, (slot, gslot, adj) in zip(per_sheet or self._sheet_idx,
                                            self._sheet_slots(layer), strict=True):
             if len(idx):
-                _project_compiled(idx, start, self.tol, TRACK_NEWTON_ITERS,
-                                  F._replace(slot=slot, gslot=gslot, adj=adj), walk, x, n, res,
-                                  nev)
-        return x, n, res, nev
+                Fs = F._replace(slot=slot, gslot=gslot, adj=adj)
+                _project_compiled(idx, start, self.tol, TRACK_NEWTON_ITERS, Fs, walk, x, n,
+                                  res, nev, path)
+                lost = idx[path[idx] == -1.0]  # out of every support: toward the skeleton
+                if len(lost):
+                    _rescue_lost(lost, self.skeleton, Fs, x, n, res, nev)
+                    path[lost] = np.inf
+        return x, n, res, nev, path
 
     def _relax(self, layer: Layer, x, n, res, nev) -> None:
         """Relax, in place, the projected vertices near over-stretched edges toward their
@@ -1215,7 +1438,7 @@ class TrackedSkin:
         for _ in range(RELAX_ROUNDS):
             relax.sweep(x, n, idx, start, nbr, rest, RELAX_SWEEPS, 1.0)
             # in place: the kernel reads a vertex's start before it writes the vertex
-            self._project_world(layer, x, n, per_sheet, (x, n, res, nev))
+            self._project_world(layer, x, n, per_sheet, (x, n, res, nev, np.empty(len(x))))
             spent += nev[idx]
         nev[idx] = spent
 
@@ -1244,6 +1467,7 @@ class TrackedSkin:
         return x, n
 
     def _bind(self, layer: Layer, v, n) -> None:
+        self._last = None  # made from another binding
         M = layer.frame_mat[self.vframe]
         t = layer.frame_pos[self.vframe]
         self.local = np.ascontiguousarray(np.einsum("vji,vj->vi", M, v - t))
@@ -1262,6 +1486,52 @@ class TrackedSkin:
         """The current skin's arrays (views, not copies), as a frame's outputs read them."""
         return SkinArrays(self.vertices, self.faces, self.normals)
 
+    def _carry_rigid(self, layer: Layer, out) -> list | None:
+        """Write, into ``out`` (:meth:`_project_world`'s five arrays), the vertices whose
+        projection is their last one carried by their frame (:func:`_rigid_carry`: the
+        field about it moved with the frame), and return the others of each sheet (None:
+        all, when there is no last projection on this layer, graph and deformations)."""
+        last = self._last
+        self.carried = np.zeros(len(self.local), dtype=bool)
+        if (last is None or self.warm_start or last["layer"] is not layer
+                or last["graph"] is not layer.graph or not self.carry_rigid):
+            return None
+        x, n, res, nev, path = out
+        rot = np.einsum("fij,fkj->fik", layer.frame_mat, last["frame_mat"])
+        trans = layer.frame_pos - np.einsum("fij,fj->fi", rot, last["frame_pos"])
+        still = np.all(layer.frame_mat == last["frame_mat"], axis=(1, 2)) & np.all(
+            layer.frame_pos == last["frame_pos"], axis=1)
+        rot[still], trans[still] = np.eye(3), 0.0  # exactly: still frames are one body
+        # frames that moved alike (bit for bit) are one rigid body here: a still scene, or a
+        # character moved as a whole, is one
+        _, first, body = np.unique(np.hstack([rot.reshape(-1, 9), trans]), axis=0,
+                                   return_index=True, return_inverse=True)
+        if self.blend is None:
+            vfr, vw = np.ascontiguousarray(self.vframe[:, None]), np.ones((len(x), 1))
+        else:
+            vfr, vw = self.blend[:2]
+        boxes = np.ascontiguousarray(np.vstack([last["boxes"], layer.deformation_boxes()]))
+        skip = np.empty(len(x), dtype=np.bool_)
+        rad = last["path"] + self.tol  # every point the last walk evaluated (+ rounding)
+        if not _rigid_carry(last["start"], rad, last["x"], last["n"], vfr, vw,
+                            np.ascontiguousarray(body.reshape(-1), dtype=np.int64),
+                            layer.prim_frame, last["prims"], layer.prims, layer.prim_skel,
+                            layer.kern, last["eps"], layer.eps, np.ascontiguousarray(rot[first]),
+                            np.ascontiguousarray(trans[first]), boxes, x, n, skip):
+            return None
+        res[skip], nev[skip], path[skip] = last["res"][skip], 0, last["path"][skip]
+        self.carried = skip
+        return [idx[~skip[idx]] for idx in self._sheet_idx]
+
+    def _remember(self, layer: Layer, x0, out) -> None:
+        """Keep the main projection (from ``x0``, before relaxation) and the layer state it
+        saw."""
+        x, n, res, _, path = out
+        self._last = dict(layer=layer, graph=layer.graph, start=x0, x=x.copy(), n=n.copy(),
+                          res=res.copy(), path=path.copy(), prims=layer.prims.copy(),
+                          eps=layer.eps.copy(), frame_pos=layer.frame_pos.copy(),
+                          frame_mat=layer.frame_mat.copy(), boxes=layer.deformation_boxes())
+
     def update(self, layer: Layer) -> np.ndarray:
         """Carry the vertices with their frames and project them onto ``f = c``.
 
@@ -1274,7 +1544,11 @@ class TrackedSkin:
         V = len(self.local)
         x, n, res = np.empty((V, 3)), np.empty((V, 3)), np.empty(V)
         if V:
-            x, n, res, nev = self._project_world(layer, *self._start(layer))
+            out = (x, n, res, np.zeros(V, dtype=np.int64), np.empty(V))
+            x0, n0 = self._start(layer)
+            per_sheet = self._carry_rigid(layer, out)
+            x, n, res, nev, path = self._project_world(layer, x0, n0, per_sheet, out)
+            self._remember(layer, x0, out)
             if self._neighbours is not None:
                 self._relax(layer, x, n, res, nev)
             if self.warm_start:  # the next frame starts from this one's result
