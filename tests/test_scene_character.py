@@ -322,7 +322,8 @@ def test_tracked_skin_midpoints_within_the_issue_bound(run):
     arm's sheet (forearm edges at the bent elbow, 2.41x); the shoulders' seam with the arm
     8.47 % at 1.17 s. 160 or 192 cells with a stronger relaxation: 6.57 % and 7.08 %, then on
     the shoulders' seams. A crease-free shoulders' sheet (weights harmonic between its
-    seams): 5.07 % already at rest at the armpits.
+    seams): the shoulders-arms seams 3.01 % over the run, but 5.07 % already at rest at the
+    armpits.
     """
     _, mid = _worst(run)
     assert mid <= MAX_MIDPOINT_DEVIATION
