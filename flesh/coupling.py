@@ -130,14 +130,31 @@ def write_xfrc(data, owned_body_ids: np.ndarray, wrenches: np.ndarray) -> None:
     if wrenches.shape != xfrc.shape:
         raise SpecError(f"wrenches must have shape {xfrc.shape}, got {wrenches.shape}")
     owned = np.asarray(owned_body_ids, dtype=np.int64)
-    mask = np.zeros(xfrc.shape[0], dtype=bool)
-    mask[owned] = True
-    stray = np.flatnonzero(~mask & np.any(wrenches != 0.0, axis=1))
-    if stray.size:
-        raise SpecError(f"wrench on body {stray[0]}, which flesh does not own "
-                        f"(owned: {owned.tolist()}): {wrenches[stray[0]]}")
-    xfrc[owned] = 0.0
-    xfrc[owned] = wrenches[owned]
+    if owned.size and (owned.min() < 0 or owned.max() >= xfrc.shape[0]):
+        raise SpecError(f"owned body ids must lie in [0, {xfrc.shape[0]}), got "
+                        f"{owned.tolist()}")
+    stray = _write_owned(np.ascontiguousarray(wrenches), owned, xfrc)
+    if stray >= 0:
+        raise SpecError(f"wrench on body {stray}, which flesh does not own "
+                        f"(owned: {owned.tolist()}): {wrenches[stray]}")
+
+
+@nb.njit(cache=True)
+def _write_owned(wrenches, owned, xfrc):
+    """Copy the owned rows of ``wrenches`` into ``xfrc``, unless another row is non-zero:
+    then write nothing and return that row (else -1)."""
+    mine = np.zeros(xfrc.shape[0], dtype=np.bool_)
+    for b in owned:
+        mine[b] = True
+    for b in range(xfrc.shape[0]):
+        if not mine[b]:
+            for k in range(6):
+                if wrenches[b, k] != 0.0:
+                    return b
+    for b in owned:
+        for k in range(6):
+            xfrc[b, k] = wrenches[b, k]
+    return -1
 
 
 class XfrcMixer:
@@ -314,12 +331,19 @@ def body_velocities(model, data, body_ids: np.ndarray) -> np.ndarray:
     """
     b = np.asarray(body_ids, dtype=np.int64)
     out = np.zeros((len(b), 9))
-    ok = b >= 0
-    cv = data.cvel[b[ok]]
-    out[ok, 0:3] = cv[:, 3:6]
-    out[ok, 3:6] = cv[:, 0:3]
-    out[ok, 6:9] = data.subtree_com[model.body_rootid[b[ok]]]
+    _velocities_into(data.cvel, data.subtree_com, model.body_rootid, b, out)
     return out
+
+
+@nb.njit(cache=True)
+def _velocities_into(cvel, subtree_com, rootid, b, out):
+    """:func:`body_velocities`' rows into ``out`` (zeros where ``b < 0``)."""
+    for k in range(len(b)):
+        if b[k] >= 0:
+            for i in range(3):
+                out[k, i] = cvel[b[k], 3 + i]
+                out[k, 3 + i] = cvel[b[k], i]
+                out[k, 6 + i] = subtree_com[rootid[b[k]], i]
 
 
 def contact_mobility(model, data):
@@ -768,10 +792,7 @@ def first_invalid(model, data, fields=("ctrl", "mocap_pos", "mocap_quat", "qpos"
     """
     for name in fields:
         a = np.asarray(getattr(data, name))
-        if not a.size:
-            continue
-        top = float(np.abs(a).max())  # NaN propagates: one reduction per field when all's well
-        if top < math.inf and top <= bound:
+        if _within(a.reshape(-1), bound):  # one compiled pass per field when all's well
             continue
         bad = ~np.isfinite(a) | (np.abs(a) > bound)
         if bad.any():
@@ -779,6 +800,15 @@ def first_invalid(model, data, fields=("ctrl", "mocap_pos", "mocap_quat", "qpos"
             return (f"{name}[{int(idx[0])}] of {_owner(model, name, int(idx[0]))} = "
                     f"{a[tuple(idx)]}")
     return None
+
+
+@nb.njit(cache=True)
+def _within(a, bound):
+    """Every entry finite and within ``+-bound`` (a NaN fails both comparisons)."""
+    for x in a:
+        if not (abs(x) <= bound and abs(x) < math.inf):
+            return False
+    return True
 
 
 def _owner(model, field: str, i: int) -> str:

@@ -177,10 +177,11 @@ class Simulation(Engine):
         xpos, xquat = coupling.body_poses(self.data)
         rec.log_body_poses(self.body_tree, *bodytree.relative_poses(
             xpos, xquat, self.body_tree.parent, np.arange(self.model.nbody)))
+        e = float(np.median(self.layer.e))  # once a frame: np.median costs ~20 us a call
+        scale = self._force_scale(e)
         if len(self.owned_bodies):
             com, wrench = coupling.body_wrenches(self.data, self.owned_bodies)
-            rec.log_wrenches(com, wrench, self._force_scale(), self._force_scale()
-                             / max(float(np.median(self.layer.e)), 1e-9))
+            rec.log_wrenches(com, wrench, scale, scale / max(e, 1e-9))
         for name, mesh in meshes.items():
             if self.skin_kind == "tracked":
                 if name not in self._topology_logged:
@@ -204,7 +205,7 @@ class Simulation(Engine):
                                  for p in self.patches])
         else:
             cp = cf = np.zeros((0, 3))
-        rec.log_contacts(cp, cf, scale=self._force_scale())
+        rec.log_contacts(cp, cf, scale=scale)
         scalars = {f"volume/{p.name}": float(v) for p, v in zip(L.parts, r.part_volume,
                                                                   strict=True)}
         scalars["volume/total"] = float(r.part_volume.sum())
@@ -222,10 +223,10 @@ class Simulation(Engine):
             scalars["skin/bridges"] = float(r.skin.bridges)
         rec.log_scalars(scalars)
 
-    def _force_scale(self) -> float:
-        """Arrow length per newton: a body weight shows as about one thickness."""
+    def _force_scale(self, e: float) -> float:
+        """Arrow length per newton: a body weight shows as about one thickness ``e`` (m)."""
         weight = float(np.sum(self.model.body_mass) * abs(self.model.opt.gravity[2])) or 1.0
-        return float(np.median(self.layer.e)) / max(weight / 10.0, 1e-9)
+        return e / max(weight / 10.0, 1e-9)
 
     # -- a run ---------------------------------------------------------------------------
     def run(self, frames: int, progress=None, stop=None) -> RunSummary:

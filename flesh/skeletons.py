@@ -381,10 +381,32 @@ def transform_prims(prims_local: np.ndarray, prim_frame: np.ndarray, frame_pos: 
     Returns:
         (P, PRIM_WIDTH) world rows (radii, lengths, angles and types unchanged).
     """
-    out = prims_local.copy()
-    R = frame_mat[prim_frame]
-    t = frame_pos[prim_frame]
-    for j in (1, 4, 7):
-        out[:, j:j + 3] = np.einsum("pij,pj->pi", R, prims_local[:, j:j + 3]) + t
-    out[:, 12:15] = np.einsum("pij,pj->pi", R, prims_local[:, 12:15])  # a direction
+    out = np.empty_like(prims_local)
+    _transform_into(prims_local, prim_frame, frame_pos, frame_mat, out)
     return out
+
+
+_POINT_COLUMNS = (1, 4, 7)  # A, B, C of a primitive row: points, turned and moved
+_AXIS_COLUMN = 12  # u: a direction, turned only
+
+
+@nb.njit(cache=True)
+def _transform_into(prims_local, prim_frame, frame_pos, frame_mat, out):
+    """:func:`transform_prims` into ``out``: one pass instead of four einsums."""
+    for p in range(prims_local.shape[0]):
+        f = prim_frame[p]
+        out[p, :] = prims_local[p, :]
+        for j in _POINT_COLUMNS:
+            _turn(frame_mat, f, prims_local, p, j, out)
+            for i in range(3):
+                out[p, j + i] += frame_pos[f, i]
+        _turn(frame_mat, f, prims_local, p, _AXIS_COLUMN, out)
+
+
+@nb.njit(**INLINED)
+def _turn(frame_mat, f, rows, p, j, out):
+    """``out[p, j:j+3] = frame_mat[f] @ rows[p, j:j+3]``, summed as NumPy's einsum sums
+    three terms (first and third, then the second), so the rows are the same bit for bit."""
+    x, y, z = rows[p, j], rows[p, j + 1], rows[p, j + 2]
+    for i in range(3):
+        out[p, j + i] = (frame_mat[f, i, 0] * x + frame_mat[f, i, 2] * z) + frame_mat[f, i, 1] * y

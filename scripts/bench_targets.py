@@ -111,17 +111,23 @@ def bench_humanoid(duration=1.0):
 
 def bench_warm_start(scene="character", runs=5):
     """Wall and CPU seconds of a whole warm ``flesh run SCENE --frames 1`` (interpreter start
-    and exit included), medians of ``runs`` runs after one that fills the caches."""
+    and exit included), medians of ``runs`` runs after one that fills the caches.
+
+    The runs write Python's bytecode as a user's Python does: this machine's environment sets
+    ``PYTHONDONTWRITEBYTECODE=1``, under which flesh's sources in an editable tree are
+    compiled again at every start (0.17 s of a character start, measured by timing
+    ``source_to_code``)."""
     import resource
 
     walls, cpus = [], []
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     with tempfile.TemporaryDirectory() as tmp:
         argv = [sys.executable, "-m", "flesh", "run", scene, "--frames", "1", "--out",
                 str(Path(tmp) / "warm.rrd")]
         for k in range(runs + 1):
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
             t = time.perf_counter()
-            subprocess.run(argv, cwd=tmp, check=True, capture_output=True)
+            subprocess.run(argv, cwd=tmp, env=env, check=True, capture_output=True)
             after = resource.getrusage(resource.RUSAGE_CHILDREN)
             if k:
                 walls.append(time.perf_counter() - t)

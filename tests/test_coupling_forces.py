@@ -96,8 +96,12 @@ def test_write_xfrc_clears_owned_rows_and_keeps_others(model):
     np.testing.assert_array_equal(data.xfrc_applied[2], w[2])
     np.testing.assert_array_equal(data.xfrc_applied[3:], 7.0)
     w[4, 1] = 1.0
+    before = data.xfrc_applied.copy()
     with pytest.raises(SpecError, match="does not own"):
         write_xfrc(data, [1, 2], w)
+    np.testing.assert_array_equal(data.xfrc_applied, before)  # nothing written
+    with pytest.raises(SpecError, match="owned body ids"):
+        write_xfrc(data, [1, model.nbody], np.zeros((model.nbody, 6)))
 
 
 def test_wrench_sum_and_errors():
@@ -125,6 +129,7 @@ def test_body_velocities_match_mj_objectVelocity(model, seed):
     mujoco.mj_forward(model, data)
     bodies = np.arange(model.nbody)
     rows = body_velocities(model, data, bodies)
+    np.testing.assert_array_equal(body_velocities(model, data, np.array([-1, 1]))[0], 0.0)
     vel6 = np.zeros(6)
     for b in bodies:
         v, w, o = rows[b, 0:3], rows[b, 3:6], rows[b, 6:9]
