@@ -324,6 +324,9 @@ def test_tracked_skin_midpoints_within_the_issue_bound(run):
     the shoulders' seams. A crease-free shoulders' sheet (weights harmonic between its
     seams): the shoulders-arms seams 3.01 % over the run, but 5.07 % already at rest at the
     armpits.
+    Session 8: splits kept for the run, every split vertex placed each frame: 8.84 % (all
+    on the shoulders' seams; the update 9.9 -> 24.5 ms); the arm's side of those seams
+    graded (the torso's row scaled by w): seams 5.47 %, but the graded band 14.9 % at rest.
     """
     _, mid = _worst(run)
     assert mid <= MAX_MIDPOINT_DEVIATION
