@@ -137,8 +137,9 @@ def test_xfrc_applied_is_drawn_at_each_bodys_centre_of_mass(block_run):
                                 batch.column("Arrows3D:vectors").to_pylist(), strict=True):
                 if o is not None:
                     rows[fr] = (np.array(o), np.array(v))
-    scale = sim._force_scale()
-    tscale = scale / float(np.median(sim.layer.e))
+    e = float(np.median(sim.layer.e))
+    scale = sim._force_scale(e)
+    tscale = scale / e
     for k, (_, _, xipos, xfrc) in enumerate(states):
         origins, vectors = rows[k]  # B force arrows, then B torque arrows
         force, torque = vectors[:len(owned)], vectors[len(owned):]
