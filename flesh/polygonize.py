@@ -140,14 +140,24 @@ def skeleton_support_bounds(layer: Layer) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def _grid(layer: Layer, part, resolution: int, block: int):
+def _part_prims(layer: Layer, p) -> np.ndarray:
+    """(P,) increasing rows of ``layer.prims`` of a part's skeletons."""
+    return np.nonzero(np.isin(layer.prim_skel, p.skeletons))[0]
+
+
+def _grid(layer: Layer, part, resolution: int, block: int, prims: np.ndarray | None = None):
     """Regular grid over a part's support, padded by one cell, a whole number of blocks.
+
+    The support box is :meth:`Layer.part_bounds`' (the same floats: a minimum and a maximum
+    over the part's primitives, :func:`_part_prims`, or ``prims`` when given), in one pass
+    instead of one per group (a cache the layer clears at every pose).
 
     Returns:
         (origin (3,) m, h cell edge m, nblocks (3,) int): grid points are ``origin + i h`` for
         ``0 <= i <= nblocks * block``.
     """
-    lo, hi = layer.part_bounds(part)
+    rows = _part_prims(layer, layer.part(part)) if prims is None else prims
+    lo, hi = _prim_bounds(layer.prims[rows], layer.prim_skel[rows], layer.kern, layer.eps)
     ext = hi - lo
     h = float(ext.max()) / resolution
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and math.isfinite(h) and h > 0):
@@ -637,11 +647,12 @@ def _scratch(name: str, n: int, dtype) -> np.ndarray:
     return buf[:n]
 
 
-def _classify(layer: Layer, p, origin, h, nb_, block: int):
+def _classify(layer: Layer, p, origin, h, nb_, block: int, part_prims=None):
     """The sub-blocks of a part's grid (:func:`_grid`) that can straddle c
     (:func:`_classify_blocks`): (side (a, b, d) int8: 0 active, -1 outside, +1 inside, sub
-    cells per sub-block edge)."""
-    part_prims = np.nonzero(np.isin(layer.prim_skel, p.skeletons))[0]
+    cells per sub-block edge). ``part_prims``: :func:`_part_prims` if already made."""
+    if part_prims is None:
+        part_prims = _part_prims(layer, p)
     sc, sr = _support_spheres(layer, part_prims)
     slot, _ = layer.slots(p.groups)
     boxes = layer.deformation_boxes(p.index)
@@ -699,9 +710,10 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     """
     resolution = _check_resolution(resolution)
     p = layer.part(part)
-    origin, h, nb_ = _grid(layer, p.index, resolution, block)
+    rows = _part_prims(layer, p)
+    origin, h, nb_ = _grid(layer, p.index, resolution, block, rows)
     c = layer.c
-    side, sub = _classify(layer, p, origin, h, nb_, block)
+    side, sub = _classify(layer, p, origin, h, nb_, block, rows)
     nsub = np.array(side.shape, dtype=np.int64)
     active = side == 0
     if stats is not None:

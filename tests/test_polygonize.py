@@ -197,6 +197,32 @@ def test_narrow_band_equals_full_grid_blended():
     assert np.array_equal(nb.faces, full.faces) and np.array_equal(nb.vertices, full.vertices)
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_skin_grid_box_is_the_part_bounds_of_its_groups(seed):
+    """The marching-cubes grid's support box, taken over a part's primitives in one pass,
+    is :meth:`Layer.part_bounds`' (a box per group, then their union) bit for bit, on a
+    part of three groups after a move and a change of eps, and on each part of a layer
+    of two parts."""
+    from flesh.polygonize import BLOCK, _grid
+
+    rng = np.random.default_rng(seed)
+    layer, e = _blended_limb()
+    layer.set_frames(rng.normal(scale=0.05, size=(2, 3)), np.tile(np.eye(3), (2, 1, 1)))
+    layer.set_eps(rng.uniform(-0.3 * e, 0.3 * e, size=layer.n_skeletons))
+    two = Layer([make_skeleton(n, "point", rng.normal(scale=0.3, size=3), make_kernel(e=0.05))
+                 for n in ("a", "b", "c")],
+                build_graph(["a", "b", "c"], groups={"x": ["a", "c"], "y": ["b"]}))
+    for L in (layer, two):
+        for p in L.parts:
+            lo, hi = L.part_bounds(p.index)
+            ext = hi - lo
+            h = float(ext.max()) / 48
+            nblocks = np.ceil(np.minimum((ext + 2.0 * h) / (h * BLOCK), 48 + 2)).astype(np.int64)
+            origin, h_grid, nb_ = _grid(L, p.index, 48, BLOCK)
+            assert h_grid == h and np.array_equal(nb_, nblocks)
+            assert np.array_equal(origin, 0.5 * (lo + hi) - 0.5 * nblocks * BLOCK * h)
+
+
 def _rigid_partner_deformation(layer, group, centre, radius):
     """A rigid ball pressed into the group: f2 = c - kappa sdf (section 3.1)."""
     from flesh.deform import DeformParams, deformation_row, make_table
