@@ -280,6 +280,8 @@ class MarchWork(NamedTuple):
             eps and kernel of their skeleton), each quantity contiguous.
         pgroup: (P,) int64 each point candidate's part-local group.
         pval: (P,) each point candidate's field value at the evaluated point.
+        gnz: (g,) int64 the groups whose sum is non-zero at the evaluated point
+            (:func:`flesh.volume._hood_max`).
     """
 
     gsum: np.ndarray
@@ -293,6 +295,7 @@ class MarchWork(NamedTuple):
     pts: np.ndarray
     pgroup: np.ndarray
     pval: np.ndarray
+    gnz: np.ndarray
 
 
 def empty_obstacles() -> ObstacleTable:

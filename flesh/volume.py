@@ -645,16 +645,31 @@ def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L,
             ggrad[a, 1] = 0.0
             ggrad[a, 2] = 0.0
         apply_deformations(px, py, pz, c, L, gslot, D, gsum, ggrad)
-    best = gsum[0]
-    if ng > 1:
-        best = -np.inf
-        for a in range(ng):  # max over groups of closed-neighbourhood sums
-            acc = 0.0
-            for b in range(ng):
-                acc += adj[b * ng + a] * gsum[b]
-            if acc > best:
-                best = acc
+    best = gsum[0] if ng == 1 else _hood_max(gsum, adj, ng, W.gnz)
     return min(g, best - c)
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _hood_max(gsum, adj, ng, nz):
+    """Section 5.1's blend: the largest closed-neighbourhood sum ``max_a sum_b adj[b, a]
+    gsum[b]`` (``adj`` flat (ng * ng,)), each sum over the non-zero ``gsum[b]`` only, in
+    increasing b (listed into ``nz``): the terms left out are exact zeros, so the sums and
+    their maximum are the dense loop's bit for bit, at ng |nz| products instead of ng^2 (a
+    ray's point sees one or two of the humanoid's 16 groups)."""
+    m = 0
+    for b in range(ng):
+        if gsum[b] != 0.0:
+            nz[m] = b
+            m += 1
+    best = -np.inf
+    for a in range(ng):
+        acc = 0.0
+        for t in range(m):
+            b = nz[t]
+            acc += adj[b * ng + a] * gsum[b]
+        if acc > best:
+            best = acc
+    return best
 
 
 # The search along one ray (section 4.1) is a small state machine with a single evaluation
@@ -1026,7 +1041,8 @@ class LocalVolumes:
                                    np.zeros(SEARCH_WIDTH),
                                    np.zeros(npr, dtype=np.int64), np.zeros(7, dtype=np.int64),
                                    np.zeros(5), np.zeros((PTS_WIDTH, npr)),
-                                   np.zeros(npr, dtype=np.int64), np.zeros(npr))
+                                   np.zeros(npr, dtype=np.int64), np.zeros(npr),
+                                   np.zeros(ng, dtype=np.int64))
             self._part_gslot = np.full((len(data), layer.graph.n_groups), -1, dtype=np.int64)
             for i, d in enumerate(data):
                 self._part_gslot[i, d[0].groups] = np.arange(len(d[0].groups))

@@ -307,3 +307,30 @@ def test_a_crowd_of_points_matches_the_numpy_oracle(rng):
         v = lv.compute(layer)
         assert np.allclose(v, march_volumes(lv, layer), rtol=1e-5, atol=0.0), step
     assert np.diff(layer.arrays.cell_start).max() > 20  # crowded cells
+
+
+def test_a_chain_of_many_groups_matches_the_numpy_oracle(rng):
+    """Seven groups of one segment each, blended only with their neighbours in the chain
+    (a limb-like graph: a ray's point sees one to three of the seven group sums, the others
+    exactly 0; :func:`flesh.volume._hood_max` sums the non-zero ones), bent at random and
+    moved: the compiled march gives the NumPy oracle's volumes, warm and cold."""
+    from flesh.blending import build_graph
+
+    k = make_kernel("poly", e=E, R=0.25)
+    names = [f"s{i}" for i in range(7)]
+    skels = [make_skeleton(n, "segment", [[0, 0, 0], [0.15, 0, 0]], k, frame=i)
+             for i, n in enumerate(names)]
+    g = build_graph(names, groups={n: [n] for n in names},
+                    blend=[(names[i], names[i + 1]) for i in range(6)])
+    layer = Layer(skels, g)
+    assert len(layer.parts) == 1 and len(layer.parts[0].groups) == 7
+    warm, cold = LocalVolumes(layer, n_rays=30), LocalVolumes(layer, n_rays=30, warm=False)
+    pos = np.array([[0.16 * i, 0.0, 0.0] for i in range(7)])
+    for step in range(3):
+        ang = rng.uniform(-0.4, 0.4, size=7) * (step > 0)
+        mats = np.array([[[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0],
+                          [0, 0, 1]] for a in ang])
+        layer.set_frames(pos + rng.normal(scale=0.01, size=pos.shape) * (step > 0), mats)
+        ref = march_volumes(cold, layer)
+        assert np.allclose(cold.compute(layer), ref, rtol=1e-5, atol=0.0), step
+        assert np.allclose(warm.compute(layer), ref, rtol=1e-5, atol=0.0), step
