@@ -211,7 +211,7 @@ def _support_spheres(layer: Layer, prim_ids: np.ndarray):
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
 def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, kern, eps,
-                    slot, adj, slo, shi):
+                    slot, adj, slo, shi, gnz):
     """Range [lower, upper] of a part's field over a box (centre P, half-extents hx, hy, hz),
     inside the ball of radius rho about P.
 
@@ -224,7 +224,8 @@ def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, 
     primitives, so it lies in ``[min lo, min hi]``; F is decreasing, so its field lies in
     ``[F(dhi), F(dlo)]`` (arguments translated by e - eps); the group sums add these, and the
     blended max of section 5.1 is monotone in every sum. ``cand[:ncand]`` lists (in
-    increasing order) every primitive of the part whose support meets the ball.
+    increasing order) every primitive of the part whose support meets the ball; ``gnz``
+    (G,) int64 scratch for :func:`_hood_bounds`.
     """
     G = slo.shape[0]
     for b in range(G):
@@ -272,12 +273,29 @@ def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, 
             cur_hi = min(cur_hi, dhi)
     if G == 1:
         return slo[0], shi[0]
+    return _hood_bounds(slo, shi, adj, gnz)
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _hood_bounds(slo, shi, adj, nz):
+    """Section 5.1's blended max of the group sums' bounds: (max_a sum_b slo[b] adj[b, a],
+    max_a sum_b shi[b] adj[b, a]), each sum over the groups with a non-zero bound only, in
+    increasing b (listed into ``nz``): the terms left out are exact zeros, so the bounds
+    are the dense G^2 loop's bit for bit (a box of the humanoid meets one to three of its
+    16 groups)."""
+    G = slo.shape[0]
+    m = 0
+    for b in range(G):
+        if shi[b] != 0.0 or slo[b] != 0.0:
+            nz[m] = b
+            m += 1
     lower = -math.inf
     upper = -math.inf
     for a in range(G):
         u = 0.0
         w = 0.0
-        for b in range(G):
+        for t in range(m):
+            b = nz[t]
             u += shi[b] * adj[b, a]
             w += slo[b] * adj[b, a]
         upper = max(upper, u)
@@ -287,7 +305,7 @@ def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
 def _test_box(lo0, lo1, lo2, hi0, hi1, hi2, cq_in, n_in, cq_out, cand, part_prims, sc, sr,
-              prims, prim_skel, kern, eps, slot, adj, c, margin, boxes, slo, shi):
+              prims, prim_skel, kern, eps, slot, adj, c, margin, boxes, slo, shi, gnz):
     """Classify one box: (-1 outside, +1 inside, 0 undecided, 2 meets a deformation box,
     number of candidates kept in ``cq_out``: part-prim positions whose support meets it)."""
     px, py, pz = 0.5 * (lo0 + hi0), 0.5 * (lo1 + hi1), 0.5 * (lo2 + hi2)
@@ -311,7 +329,7 @@ def _test_box(lo0, lo1, lo2, hi0, hi1, hi2, cq_in, n_in, cq_out, cand, part_prim
     hy = 0.5 * (hi1 - lo1) + 1e-12 * (abs(py) + hi1 - lo1)
     hz = 0.5 * (hi2 - lo2) + 1e-12 * (abs(pz) + hi2 - lo2)
     lower, upper = _block_interval(px, py, pz, rho, hx, hy, hz, cand, n, prims, prim_skel,
-                                   kern, eps, slot, adj, slo, shi)
+                                   kern, eps, slot, adj, slo, shi, gnz)
     if upper < c - margin:
         return -1, n
     if lower > c + margin:
@@ -340,6 +358,7 @@ def _classify_blocks(origin, h, sub, nsub, levels, part_prims, sc, sr, prims, pr
     G = adj.shape[0]
     slo = np.zeros(G)
     shi = np.zeros(G)
+    gnz = np.zeros(G, dtype=np.int64)
     nlev = levels.shape[0]
     q = np.empty((nlev + 2, P), dtype=np.int64)  # candidates of the box being tested per level
     nq = np.zeros(nlev + 2, dtype=np.int64)
@@ -376,7 +395,7 @@ def _classify_blocks(origin, h, sub, nsub, levels, part_prims, sc, sr, prims, pr
                                      origin[1] + j1 * eh, origin[2] + k1 * eh, q[lev],
                                      nq[lev], q[lev + 1], cand, part_prims, sc, sr, prims,
                                      prim_skel, kern, eps, slot, adj, c, margin, boxes, slo,
-                                     shi)
+                                     shi, gnz)
                     if d == 1 or d == -1:
                         side[i:i1, j:j1, k:k1] = d
                         continue
