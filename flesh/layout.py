@@ -282,6 +282,8 @@ class MarchWork(NamedTuple):
         pval: (P,) each point candidate's field value at the evaluated point.
         gnz: (g,) int64 the groups whose sum is non-zero at the evaluated point
             (:func:`flesh.volume._hood_max`).
+        caps: (P, CULL_WIDTH) each primitive's culling capsule (``CULL_*`` columns, the row
+            every culling-grid entry of it copies).
     """
 
     gsum: np.ndarray
@@ -296,6 +298,7 @@ class MarchWork(NamedTuple):
     pgroup: np.ndarray
     pval: np.ndarray
     gnz: np.ndarray
+    caps: np.ndarray
 
 
 def empty_obstacles() -> ObstacleTable:

@@ -91,6 +91,7 @@ from flesh.field import (
 )
 from flesh.layout import (
     CULL_R2,
+    CULL_WIDTH,
     DEF_GROUP,
     INLINED,
     NOT_INLINED,
@@ -433,7 +434,10 @@ def _ray_candidates(px, py, pz, sl, pad, s0, part_skel_group, L, skel_slot, W):
     point candidates also into ``W.pts`` (:func:`_point_table`).
 
     One walk over the cell (the pass :func:`_inside` would make at every evaluation) serves
-    every evaluation of the ray within ``pad`` of P in the same cell (:func:`_candidates_hold`):
+    every evaluation of the ray within ``pad`` of P in the same cell (:func:`_candidates_hold`).
+    It reads each entry's capsule from ``W.caps``, one row per primitive (the grid's
+    per-entry copies of them, ``L.sph``, are 64 bytes an entry: a crowd's grid holds each
+    point in ~30-100 cells, megabytes read from beyond the L2 cache at every gather):
     the distance to a capsule's axis changes by at most the distance moved, so every
     primitive not culled there is listed (as :func:`flesh.field.cell_candidates`; the test
     grows every capsule by the pad on the grid's largest radius ``W.cpt[4]``, a superset).
@@ -449,10 +453,10 @@ def _ray_candidates(px, py, pz, sl, pad, s0, part_skel_group, L, skel_slot, W):
         t0, t1 = L.cell_start[c], L.cell_start[c + 1]
         # (r + pad)^2 <= r^2 + pad (2 r_max + pad): a superset without a root per entry
         grow = pad * (2.0 * W.cpt[4] + pad) * (1.0 + 1e-9)
-        for t in range(t0, t1):  # the capsule first: it reads the entry's own row only
-            cap = L.sph[t]
+        for t in range(t0, t1):  # the capsule first: one row of the primitive's own
+            p = L.cell_items[t]
+            cap = W.caps[p]
             if _dist2_to_axis(px, py, pz, cap) < cap[CULL_R2] + grow:
-                p = L.cell_items[t]
                 j = skel_slot[L.prim_skel[p]]
                 if j < 0:
                     continue
@@ -1042,12 +1046,26 @@ class LocalVolumes:
                                    np.zeros(npr, dtype=np.int64), np.zeros(7, dtype=np.int64),
                                    np.zeros(5), np.zeros((PTS_WIDTH, npr)),
                                    np.zeros(npr, dtype=np.int64), np.zeros(npr),
-                                   np.zeros(ng, dtype=np.int64))
+                                   np.zeros(ng, dtype=np.int64), np.zeros((npr, CULL_WIDTH)))
+            self._caps_of = None
             self._part_gslot = np.full((len(data), layer.graph.n_groups), -1, dtype=np.int64)
             for i, d in enumerate(data):
                 self._part_gslot[i, d[0].groups] = np.arange(len(d[0].groups))
             self._graph, self._part_data = layer.graph, data
         return self._part_data
+
+    def _prim_caps(self, layer: Layer) -> None:
+        """Each primitive's culling capsule (the rows its culling-grid entries copy) into
+        ``MarchWork.caps``, and the grid's largest capsule radius into ``cpt[4]``; remade
+        when the layer rebuilds its grid."""
+        sph = layer.arrays.sph
+        if sph is not self._caps_of:
+            caps = np.zeros((max(len(layer.prims), 1), CULL_WIDTH))
+            caps[layer.arrays.cell_items] = sph  # every copy of a primitive's row is alike
+            self._work = self._work._replace(caps=caps)
+            self._caps_r = math.sqrt(sph[:, CULL_R2].max()) if len(sph) else 0.0
+            self._caps_of = sph
+        self._work.cpt[4] = self._caps_r
 
     def _check(self, layer: Layer) -> None:
         if layer.n_skeletons != self.n_skeletons:
@@ -1077,8 +1095,7 @@ class LocalVolumes:
         fp = np.ascontiguousarray(layer.frame_pos, dtype=float)
         fm = np.ascontiguousarray(layer.frame_mat, dtype=float)
         self._slot.fill(-1)
-        sph = layer.arrays.sph
-        self._work.cpt[4] = math.sqrt(sph[:, CULL_R2].max()) if len(sph) else 0.0
+        self._prim_caps(layer)
         parts = RayParts(*self._parts_csr, self._part_gslot, has_def)
         march_all(parts, self._ray_arrays, fp, fm, float(layer.c), self.n_march, self.n_bisect,
                   self.warm, self.t, self.dt, vol, self._work, layer.arrays, layer.deform)

@@ -334,3 +334,25 @@ def test_a_chain_of_many_groups_matches_the_numpy_oracle(rng):
         ref = march_volumes(cold, layer)
         assert np.allclose(cold.compute(layer), ref, rtol=1e-5, atol=0.0), step
         assert np.allclose(warm.compute(layer), ref, rtol=1e-5, atol=0.0), step
+
+
+def test_a_crowd_carried_across_grid_rebuilds_matches_the_numpy_oracle(rng):
+    """The march reads each primitive's culling capsule from its own table
+    (``MarchWork.caps``, remade when the layer rebuilds its culling grid): a crowd of points
+    whose members move by more than the grid's margin, so that the grid is rebuilt between
+    calls, gives the NumPy oracle's volumes after every move."""
+    k = make_kernel("poly", e=E, R=0.25)
+    ijk = np.array([(i, j, m) for i in range(3) for j in range(3) for m in range(2)], float)
+    pts = ijk * 0.09
+    skels = [make_skeleton(f"p{i}", "point", [0, 0, 0], k, frame=i) for i in range(len(pts))]
+    layer = Layer(skels)
+    lv = LocalVolumes(layer, n_rays=16)
+    grids = []  # the grids' capsule arrays, one per rebuild
+    for step in range(4):
+        pts = pts + rng.normal(scale=0.03, size=pts.shape) * (step > 0)
+        layer.set_frames(pts, np.tile(np.eye(3), (len(pts), 1, 1)))
+        if not any(g is layer.arrays.sph for g in grids):
+            grids.append(layer.arrays.sph)
+        v = lv.compute(layer)
+        assert np.allclose(v, march_volumes(lv, layer), rtol=1e-5, atol=0.0), step
+    assert len(grids) >= 3  # rebuilt: the capsules were remade
