@@ -37,12 +37,12 @@ from flesh.errors import SpecError
 from flesh.field import (
     Layer,
     _dist2_to_axis,
+    _kernel_sel,
     _prim_bounds,
     _prim_sdf_call,
     _support_bounds,
     cell_candidates,
     hood_candidates,
-    kernel_eval,
     part_field_call,
     part_field_cand,
     point_cell,
@@ -243,8 +243,8 @@ def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, 
         if s != cur and cur >= 0:
             row = kern[cur]
             a = row[2] - eps[cur]
-            vlo, _ = kernel_eval(row, cur_hi + a)
-            vhi, _ = kernel_eval(row, cur_lo + a)
+            vlo = _kernel_sel(row, cur_hi + a)[0]  # kernel_eval's values, without branches
+            vhi = _kernel_sel(row, cur_lo + a)[0]
             g = slot[cur]
             slo[g] += vlo
             shi[g] += vhi
