@@ -434,13 +434,13 @@ def _ray_candidates(px, py, pz, sl, pad, s0, part_skel_group, L, skel_slot, W):
     point candidates also into ``W.pts`` (:func:`_point_table`).
 
     One walk over the cell (the pass :func:`_inside` would make at every evaluation) serves
-    every evaluation of the ray within ``pad`` of P in the same cell (:func:`_candidates_hold`).
-    It reads each entry's capsule from ``W.caps``, one row per primitive (the grid's
-    per-entry copies of them, ``L.sph``, are 64 bytes an entry: a crowd's grid holds each
-    point in ~30-100 cells, megabytes read from beyond the L2 cache at every gather):
+    every evaluation of the ray within ``pad`` of P in the same cell (:func:`_candidates_hold`):
     the distance to a capsule's axis changes by at most the distance moved, so every
     primitive not culled there is listed (as :func:`flesh.field.cell_candidates`; the test
     grows every capsule by the pad on the grid's largest radius ``W.cpt[4]``, a superset).
+    Each entry's capsule is read from ``W.caps``, one row per primitive: the grid's per-entry
+    copies (``L.sph``, 64 bytes an entry; a crowd's grid lists each point in dozens of cells)
+    are megabytes that every gather would read from beyond the L2 cache.
 
     Behind a call, not inlined: once per ray the call costs nothing measurable, and an
     inlined copy made the march's first compilation seconds longer (README, Speed).
