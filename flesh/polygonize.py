@@ -37,12 +37,12 @@ from flesh.errors import SpecError
 from flesh.field import (
     Layer,
     _dist2_to_axis,
+    _kernel_sel,
     _prim_bounds,
     _prim_sdf_call,
     _support_bounds,
     cell_candidates,
     hood_candidates,
-    kernel_eval,
     part_field_call,
     part_field_cand,
     point_cell,
@@ -140,14 +140,24 @@ def skeleton_support_bounds(layer: Layer) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def _grid(layer: Layer, part, resolution: int, block: int):
+def _part_prims(layer: Layer, p) -> np.ndarray:
+    """(P,) increasing rows of ``layer.prims`` of a part's skeletons."""
+    return np.nonzero(np.isin(layer.prim_skel, p.skeletons))[0]
+
+
+def _grid(layer: Layer, part, resolution: int, block: int, prims: np.ndarray | None = None):
     """Regular grid over a part's support, padded by one cell, a whole number of blocks.
+
+    The support box is :meth:`Layer.part_bounds`' (the same floats: a minimum and a maximum
+    over the part's primitives, :func:`_part_prims`, or ``prims`` when given), in one pass
+    instead of one per group (a cache the layer clears at every pose).
 
     Returns:
         (origin (3,) m, h cell edge m, nblocks (3,) int): grid points are ``origin + i h`` for
         ``0 <= i <= nblocks * block``.
     """
-    lo, hi = layer.part_bounds(part)
+    rows = _part_prims(layer, layer.part(part)) if prims is None else prims
+    lo, hi = _prim_bounds(layer.prims[rows], layer.prim_skel[rows], layer.kern, layer.eps)
     ext = hi - lo
     h = float(ext.max()) / resolution
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and math.isfinite(h) and h > 0):
@@ -201,7 +211,7 @@ def _support_spheres(layer: Layer, prim_ids: np.ndarray):
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
 def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, kern, eps,
-                    slot, adj, slo, shi):
+                    slot, adj, slo, shi, gnz):
     """Range [lower, upper] of a part's field over a box (centre P, half-extents hx, hy, hz),
     inside the ball of radius rho about P.
 
@@ -214,7 +224,8 @@ def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, 
     primitives, so it lies in ``[min lo, min hi]``; F is decreasing, so its field lies in
     ``[F(dhi), F(dlo)]`` (arguments translated by e - eps); the group sums add these, and the
     blended max of section 5.1 is monotone in every sum. ``cand[:ncand]`` lists (in
-    increasing order) every primitive of the part whose support meets the ball.
+    increasing order) every primitive of the part whose support meets the ball; ``gnz``
+    (G,) int64 scratch for :func:`_hood_bounds`.
     """
     G = slo.shape[0]
     for b in range(G):
@@ -232,8 +243,8 @@ def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, 
         if s != cur and cur >= 0:
             row = kern[cur]
             a = row[2] - eps[cur]
-            vlo, _ = kernel_eval(row, cur_hi + a)
-            vhi, _ = kernel_eval(row, cur_lo + a)
+            vlo = _kernel_sel(row, cur_hi + a)[0]  # kernel_eval's values, without branches
+            vhi = _kernel_sel(row, cur_lo + a)[0]
             g = slot[cur]
             slo[g] += vlo
             shi[g] += vhi
@@ -262,12 +273,29 @@ def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, 
             cur_hi = min(cur_hi, dhi)
     if G == 1:
         return slo[0], shi[0]
+    return _hood_bounds(slo, shi, adj, gnz)
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _hood_bounds(slo, shi, adj, nz):
+    """Section 5.1's blended max of the group sums' bounds: (max_a sum_b slo[b] adj[b, a],
+    max_a sum_b shi[b] adj[b, a]), each sum over the groups with a non-zero bound only, in
+    increasing b (listed into ``nz``): the terms left out are exact zeros, so the bounds
+    are the dense G^2 loop's bit for bit (a box of the humanoid meets one to three of its
+    16 groups)."""
+    G = slo.shape[0]
+    m = 0
+    for b in range(G):
+        if shi[b] != 0.0 or slo[b] != 0.0:
+            nz[m] = b
+            m += 1
     lower = -math.inf
     upper = -math.inf
     for a in range(G):
         u = 0.0
         w = 0.0
-        for b in range(G):
+        for t in range(m):
+            b = nz[t]
             u += shi[b] * adj[b, a]
             w += slo[b] * adj[b, a]
         upper = max(upper, u)
@@ -277,7 +305,7 @@ def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
 def _test_box(lo0, lo1, lo2, hi0, hi1, hi2, cq_in, n_in, cq_out, cand, part_prims, sc, sr,
-              prims, prim_skel, kern, eps, slot, adj, c, margin, boxes, slo, shi):
+              prims, prim_skel, kern, eps, slot, adj, c, margin, boxes, slo, shi, gnz):
     """Classify one box: (-1 outside, +1 inside, 0 undecided, 2 meets a deformation box,
     number of candidates kept in ``cq_out``: part-prim positions whose support meets it)."""
     px, py, pz = 0.5 * (lo0 + hi0), 0.5 * (lo1 + hi1), 0.5 * (lo2 + hi2)
@@ -301,7 +329,7 @@ def _test_box(lo0, lo1, lo2, hi0, hi1, hi2, cq_in, n_in, cq_out, cand, part_prim
     hy = 0.5 * (hi1 - lo1) + 1e-12 * (abs(py) + hi1 - lo1)
     hz = 0.5 * (hi2 - lo2) + 1e-12 * (abs(pz) + hi2 - lo2)
     lower, upper = _block_interval(px, py, pz, rho, hx, hy, hz, cand, n, prims, prim_skel,
-                                   kern, eps, slot, adj, slo, shi)
+                                   kern, eps, slot, adj, slo, shi, gnz)
     if upper < c - margin:
         return -1, n
     if lower > c + margin:
@@ -330,6 +358,7 @@ def _classify_blocks(origin, h, sub, nsub, levels, part_prims, sc, sr, prims, pr
     G = adj.shape[0]
     slo = np.zeros(G)
     shi = np.zeros(G)
+    gnz = np.zeros(G, dtype=np.int64)
     nlev = levels.shape[0]
     q = np.empty((nlev + 2, P), dtype=np.int64)  # candidates of the box being tested per level
     nq = np.zeros(nlev + 2, dtype=np.int64)
@@ -366,7 +395,7 @@ def _classify_blocks(origin, h, sub, nsub, levels, part_prims, sc, sr, prims, pr
                                      origin[1] + j1 * eh, origin[2] + k1 * eh, q[lev],
                                      nq[lev], q[lev + 1], cand, part_prims, sc, sr, prims,
                                      prim_skel, kern, eps, slot, adj, c, margin, boxes, slo,
-                                     shi)
+                                     shi, gnz)
                     if d == 1 or d == -1:
                         side[i:i1, j:j1, k:k1] = d
                         continue
@@ -637,11 +666,12 @@ def _scratch(name: str, n: int, dtype) -> np.ndarray:
     return buf[:n]
 
 
-def _classify(layer: Layer, p, origin, h, nb_, block: int):
+def _classify(layer: Layer, p, origin, h, nb_, block: int, part_prims=None):
     """The sub-blocks of a part's grid (:func:`_grid`) that can straddle c
     (:func:`_classify_blocks`): (side (a, b, d) int8: 0 active, -1 outside, +1 inside, sub
-    cells per sub-block edge)."""
-    part_prims = np.nonzero(np.isin(layer.prim_skel, p.skeletons))[0]
+    cells per sub-block edge). ``part_prims``: :func:`_part_prims` if already made."""
+    if part_prims is None:
+        part_prims = _part_prims(layer, p)
     sc, sr = _support_spheres(layer, part_prims)
     slot, _ = layer.slots(p.groups)
     boxes = layer.deformation_boxes(p.index)
@@ -699,9 +729,10 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     """
     resolution = _check_resolution(resolution)
     p = layer.part(part)
-    origin, h, nb_ = _grid(layer, p.index, resolution, block)
+    rows = _part_prims(layer, p)
+    origin, h, nb_ = _grid(layer, p.index, resolution, block, rows)
     c = layer.c
-    side, sub = _classify(layer, p, origin, h, nb_, block)
+    side, sub = _classify(layer, p, origin, h, nb_, block, rows)
     nsub = np.array(side.shape, dtype=np.int64)
     active = side == 0
     if stats is not None:

@@ -91,6 +91,7 @@ from flesh.field import (
 )
 from flesh.layout import (
     CULL_R2,
+    CULL_WIDTH,
     DEF_GROUP,
     INLINED,
     NOT_INLINED,
@@ -437,6 +438,9 @@ def _ray_candidates(px, py, pz, sl, pad, s0, part_skel_group, L, skel_slot, W):
     the distance to a capsule's axis changes by at most the distance moved, so every
     primitive not culled there is listed (as :func:`flesh.field.cell_candidates`; the test
     grows every capsule by the pad on the grid's largest radius ``W.cpt[4]``, a superset).
+    Each entry's capsule is read from ``W.caps``, one row per primitive: the grid's per-entry
+    copies (``L.sph``, 64 bytes an entry; a crowd's grid lists each point in dozens of cells)
+    are megabytes that every gather would read from beyond the L2 cache.
 
     Behind a call, not inlined: once per ray the call costs nothing measurable, and an
     inlined copy made the march's first compilation seconds longer (README, Speed).
@@ -449,10 +453,10 @@ def _ray_candidates(px, py, pz, sl, pad, s0, part_skel_group, L, skel_slot, W):
         t0, t1 = L.cell_start[c], L.cell_start[c + 1]
         # (r + pad)^2 <= r^2 + pad (2 r_max + pad): a superset without a root per entry
         grow = pad * (2.0 * W.cpt[4] + pad) * (1.0 + 1e-9)
-        for t in range(t0, t1):  # the capsule first: it reads the entry's own row only
-            cap = L.sph[t]
+        for t in range(t0, t1):  # the capsule first: one row of the primitive's own
+            p = L.cell_items[t]
+            cap = W.caps[p]
             if _dist2_to_axis(px, py, pz, cap) < cap[CULL_R2] + grow:
-                p = L.cell_items[t]
                 j = skel_slot[L.prim_skel[p]]
                 if j < 0:
                     continue
@@ -645,16 +649,31 @@ def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L,
             ggrad[a, 1] = 0.0
             ggrad[a, 2] = 0.0
         apply_deformations(px, py, pz, c, L, gslot, D, gsum, ggrad)
-    best = gsum[0]
-    if ng > 1:
-        best = -np.inf
-        for a in range(ng):  # max over groups of closed-neighbourhood sums
-            acc = 0.0
-            for b in range(ng):
-                acc += adj[b * ng + a] * gsum[b]
-            if acc > best:
-                best = acc
+    best = gsum[0] if ng == 1 else _hood_max(gsum, adj, ng, W.gnz)
     return min(g, best - c)
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _hood_max(gsum, adj, ng, nz):
+    """Section 5.1's blend: the largest closed-neighbourhood sum ``max_a sum_b adj[b, a]
+    gsum[b]`` (``adj`` flat (ng * ng,)), each sum over the non-zero ``gsum[b]`` only, in
+    increasing b (listed into ``nz``): the terms left out are exact zeros, so the sums and
+    their maximum are the dense loop's bit for bit, at ng |nz| products instead of ng^2 (a
+    ray's point sees one or two of the humanoid's 16 groups)."""
+    m = 0
+    for b in range(ng):
+        if gsum[b] != 0.0:
+            nz[m] = b
+            m += 1
+    best = -np.inf
+    for a in range(ng):
+        acc = 0.0
+        for t in range(m):
+            b = nz[t]
+            acc += adj[b * ng + a] * gsum[b]
+        if acc > best:
+            best = acc
+    return best
 
 
 # The search along one ray (section 4.1) is a small state machine with a single evaluation
@@ -1026,12 +1045,27 @@ class LocalVolumes:
                                    np.zeros(SEARCH_WIDTH),
                                    np.zeros(npr, dtype=np.int64), np.zeros(7, dtype=np.int64),
                                    np.zeros(5), np.zeros((PTS_WIDTH, npr)),
-                                   np.zeros(npr, dtype=np.int64), np.zeros(npr))
+                                   np.zeros(npr, dtype=np.int64), np.zeros(npr),
+                                   np.zeros(ng, dtype=np.int64), np.zeros((npr, CULL_WIDTH)))
+            self._caps_of = None
             self._part_gslot = np.full((len(data), layer.graph.n_groups), -1, dtype=np.int64)
             for i, d in enumerate(data):
                 self._part_gslot[i, d[0].groups] = np.arange(len(d[0].groups))
             self._graph, self._part_data = layer.graph, data
         return self._part_data
+
+    def _prim_caps(self, layer: Layer) -> None:
+        """Each primitive's culling capsule (the rows its culling-grid entries copy) into
+        ``MarchWork.caps``, and the grid's largest capsule radius into ``cpt[4]``; remade
+        when the layer rebuilds its grid."""
+        sph = layer.arrays.sph
+        if sph is not self._caps_of:
+            caps = np.zeros((max(len(layer.prims), 1), CULL_WIDTH))
+            caps[layer.arrays.cell_items] = sph  # every copy of a primitive's row is alike
+            self._work = self._work._replace(caps=caps)
+            self._caps_r = math.sqrt(sph[:, CULL_R2].max()) if len(sph) else 0.0
+            self._caps_of = sph
+        self._work.cpt[4] = self._caps_r
 
     def _check(self, layer: Layer) -> None:
         if layer.n_skeletons != self.n_skeletons:
@@ -1061,8 +1095,7 @@ class LocalVolumes:
         fp = np.ascontiguousarray(layer.frame_pos, dtype=float)
         fm = np.ascontiguousarray(layer.frame_mat, dtype=float)
         self._slot.fill(-1)
-        sph = layer.arrays.sph
-        self._work.cpt[4] = math.sqrt(sph[:, CULL_R2].max()) if len(sph) else 0.0
+        self._prim_caps(layer)
         parts = RayParts(*self._parts_csr, self._part_gslot, has_def)
         march_all(parts, self._ray_arrays, fp, fm, float(layer.c), self.n_march, self.n_bisect,
                   self.warm, self.t, self.dt, vol, self._work, layer.arrays, layer.deform)
