@@ -61,6 +61,7 @@ from skimage.measure import marching_cubes
 from flesh.deform import DeformParams, deformation_row, make_table
 from flesh.errors import SpecError
 from flesh.field import eval_layer, kernel_eval, merge_layers
+from flesh.field_batch import _poly_add, _prim_min, _wyvill_add
 from flesh.friction import (
     FRICTION_DAMPING,
     FRICTION_STIFFNESS,
@@ -70,9 +71,17 @@ from flesh.friction import (
     stable_gains,
 )
 from flesh.keys import default
-from flesh.layout import INLINED, ContactWork, PartnerKind
+from flesh.layout import (
+    BLK_WIDTH,
+    BLK_X,
+    BLOCK,
+    INLINED,
+    ContactWork,
+    PairColumns,
+    PartnerKind,
+    SampleFields,
+)
 from flesh.obstacles import Obstacle, pack_obstacles, sdf_point
-from flesh.skeletons import prim_sdf
 
 log = logging.getLogger(__name__)
 
@@ -245,6 +254,8 @@ def _vnorm(v: np.ndarray) -> float:
 
 _NB = dict(cache=True, _nrt=False, error_model="numpy")
 _NBI = dict(cache=True, **INLINED, error_model="numpy")
+# the rows of a lattice row's points in ContactWork.block (field_batch's loops read them)
+_BX, _BY, _BZ = BLK_X * BLOCK, (BLK_X + 1) * BLOCK, (BLK_X + 2) * BLOCK
 
 
 @nb.njit(**_NBI)
@@ -276,12 +287,12 @@ def _reach(L, s, p):
 
 
 @nb.njit(**_NBI)
-def _row_reach(L, s, p0, p1, px, py):
-    """The z interval (za, zb) of the line through (px, py) parallel to z that skeleton s's
-    support (primitives [p0, p1)) can reach; empty (za > zb) when the line misses. Exact
-    for a point's sphere; a segment's capsule is tested in projection (its shadow on the xy
-    plane is the projected segment grown by the reach) and bounded by its z extent; a
-    triangle by its box."""
+def _row_reach(L, s, p0, p1, pa, pb, a, b, w):
+    """The interval (za, zb) along axis w of the line parallel to w through the point whose
+    a and b coordinates are pa, pb that skeleton s's support (primitives [p0, p1)) can
+    reach; empty (za > zb) when the line misses. Exact for a point's sphere; a segment's
+    capsule is tested in projection (its shadow on the a, b plane is the projected segment
+    grown by the reach) and bounded by its extent along w; a triangle by its box."""
     za = np.inf
     zb = -np.inf
     for p in range(p0, p1):
@@ -289,24 +300,24 @@ def _row_reach(L, s, p0, p1, px, py):
         ext = _reach(L, s, p)
         t = prim[0]
         if t == 0.0:
-            dx, dy = px - prim[1], py - prim[2]
+            dx, dy = pa - prim[1 + a], pb - prim[1 + b]
             h2 = ext * ext - (dx * dx + dy * dy)
             if h2 >= 0.0:
                 h = math.sqrt(h2)
-                za = min(za, prim[3] - h)
-                zb = max(zb, prim[3] + h)
+                za = min(za, prim[1 + w] - h)
+                zb = max(zb, prim[1 + w] + h)
         elif t == 1.0:
-            ux, uy = prim[4] - prim[1], prim[5] - prim[2]
-            wx, wy = px - prim[1], py - prim[2]
+            ux, uy = prim[4 + a] - prim[1 + a], prim[4 + b] - prim[1 + b]
+            wx, wy = pa - prim[1 + a], pb - prim[1 + b]
             uu = ux * ux + uy * uy
             q = min(max((wx * ux + wy * uy) / uu, 0.0), 1.0) if uu > 0.0 else 0.0
             dx, dy = wx - q * ux, wy - q * uy
             if dx * dx + dy * dy <= ext * ext:
-                za = min(za, min(prim[3], prim[6]) - ext)
-                zb = max(zb, max(prim[3], prim[6]) + ext)
+                za = min(za, min(prim[1 + w], prim[4 + w]) - ext)
+                zb = max(zb, max(prim[1 + w], prim[4 + w]) + ext)
         else:
-            za = min(za, min(prim[3], min(prim[6], prim[9])) - ext)
-            zb = max(zb, max(prim[3], max(prim[6], prim[9])) + ext)
+            za = min(za, min(prim[1 + w], min(prim[4 + w], prim[7 + w])) - ext)
+            zb = max(zb, max(prim[1 + w], max(prim[4 + w], prim[7 + w])) + ext)
     return za, zb
 
 
@@ -319,93 +330,150 @@ def _full_box(d0, d1, d2) -> np.ndarray:
 
 
 @nb.njit(**_NBI)
-def _k_skip(i, j, skip):
-    """The k range (s0, s1) of row (i, j) inside the index box ``skip`` (empty: s0 > s1)."""
-    if skip[0] <= i <= skip[1] and skip[2] <= j <= skip[3]:
-        return skip[4], skip[5]
-    return np.int64(1), np.int64(0)
-
-
-@nb.njit(**_NBI)
-def _xy_reach(L, s, p0, p1):
-    """The x, y extent (lo0, hi0, lo1, hi1) of skeleton s's support."""
+def _ab_reach(L, s, p0, p1, a, b):
+    """The extent (lo0, hi0, lo1, hi1) of skeleton s's support along the axes a and b."""
     lo0 = lo1 = np.inf
     hi0 = hi1 = -np.inf
     for p in range(p0, p1):
         ext = _reach(L, s, p)
         npts = 1 if L.prims[p, 0] == 0.0 else (2 if L.prims[p, 0] == 1.0 else 3)
         for q in range(npts):
-            lo0 = min(lo0, L.prims[p, 1 + 3 * q] - ext)
-            lo1 = min(lo1, L.prims[p, 2 + 3 * q] - ext)
-            hi0 = max(hi0, L.prims[p, 1 + 3 * q] + ext)
-            hi1 = max(hi1, L.prims[p, 2 + 3 * q] + ext)
+            lo0 = min(lo0, L.prims[p, 1 + 3 * q + a] - ext)
+            lo1 = min(lo1, L.prims[p, 1 + 3 * q + b] - ext)
+            hi0 = max(hi0, L.prims[p, 1 + 3 * q + a] + ext)
+            hi1 = max(hi1, L.prims[p, 1 + 3 * q + b] + ext)
     return lo0, hi0, lo1, hi1
 
 
-@nb.njit(**_NB)
-def _lattice_box(lo, hi, d0, d1, d2, ib, skip, L, slot, f, g):
-    """The undeformed field sum of the skeletons with ``slot >= 0`` (a group's own sum,
-    section 2.1) and its gradient at the points of the lattice ``d0 x d1 x d2`` over [lo,
-    hi] (C order as ``np.meshgrid(indexing="ij")`` of ``np.linspace`` axes) whose indices
-    lie in the box ``ib`` = (i0, i1, j0, j1, k0, k1) (inclusive) and not in the box
-    ``skip`` (points already written), into f (N,), g (N, 3) (the other points are left as
-    they are): skeleton by skeleton, over the lattice rows its support reaches.
+@nb.njit(**_NBI)
+def _skeleton_add(L, s, p0, p1, blk, S, n):
+    """Skeleton s's contribution (primitives [p0, p1) of layer L) and its gradient at the
+    block's n points (blk's rows) added to S's four rows: the min over its primitives, then
+    its kernel (:mod:`flesh.field_batch`'s branch-free loops; an exact 0 beyond its
+    support)."""
+    _prim_min(L.prims[p0], blk, n, True)
+    for p in range(p0 + 1, p1):
+        _prim_min(L.prims[p], blk, n, False)
+    if L.kern[s, 0] == 0.0:
+        _poly_add(L.kern[s], L.eps[s], blk, S, n)
+    else:
+        _wyvill_add(L.kern[s], L.eps[s], blk, S, n)
 
-    The formulas and order of :func:`flesh.field.eval_point` (prim_sdf, the min over a
-    skeleton's primitives, kernel_eval, skeletons in increasing order, zero contributions
-    skipped), bit for bit, without its culling grid: a point outside a support gets nothing
-    from it either way. A point's value does not depend on the boxes.
-    """
-    if ib[0] > ib[1] or ib[2] > ib[3] or ib[4] > ib[5]:
-        return
-    for i in range(ib[0], ib[1] + 1):
-        for j in range(ib[2], ib[3] + 1):
-            base = (i * d1 + j) * d2
-            s0, s1 = _k_skip(i, j, skip)
-            for k in range(ib[4], ib[5] + 1):
-                if not s0 <= k <= s1:
-                    f[base + k] = 0.0
-                    g[base + k, 0] = g[base + k, 1] = g[base + k, 2] = 0.0
+
+@nb.njit(**_NBI)
+def _lattice_runs(lo, hi, dims, a, b, L, slot, runs):
+    """The skeleton runs of the lattice: each skeleton with ``slot >= 0`` whose support
+    reaches the lattice's extent along the axes a and b, as a row (p0, p1, s, i0, i1, j0,
+    j1) of runs (its primitives [p0, p1) and the index ranges along a and b of the lattice
+    lines it can reach), in primitive order; returns their number."""
     P = L.prims.shape[0]
-    p0 = np.int64(0)  # not Literal[int](0): one specialisation of _row_reach
+    nr = 0
+    p0 = np.int64(0)  # not Literal[int](0): one specialisation of _ab_reach
     while p0 < P:
         s = L.prim_skel[p0]
         p1 = p0 + 1
         while p1 < P and L.prim_skel[p1] == s:
             p1 += 1
-        lo0, hi0, lo1, hi1 = _xy_reach(L, s, p0, p1) if slot[s] >= 0 else (1.0, 0.0, 1.0, 0.0)
-        if lo0 <= hi[0] and hi0 >= lo[0] and lo1 <= hi[1] and hi1 >= lo[1] and lo0 <= hi0:
-            row = L.kern[s]
-            i0, i1 = _axis_range(lo0, hi0, lo[0], hi[0], d0)
-            j0, j1 = _axis_range(lo1, hi1, lo[1], hi[1], d1)
-            for i in range(max(i0, ib[0]), min(i1, ib[1]) + 1):
-                px = _lin(i, d0, lo[0], hi[0])
-                for j in range(max(j0, ib[2]), min(j1, ib[3]) + 1):
-                    py = _lin(j, d1, lo[1], hi[1])
-                    za, zb = _row_reach(L, s, p0, p1, px, py)
-                    if not za <= zb or za > hi[2] or zb < lo[2]:
-                        continue
-                    k0, k1 = _axis_range(za, zb, lo[2], hi[2], d2)
-                    s0, s1 = _k_skip(i, j, skip)
-                    base = (i * d1 + j) * d2
-                    for k in range(max(k0, ib[4]), min(k1, ib[5]) + 1):
-                        if s0 <= k <= s1:
-                            continue
-                        pz = _lin(k, d2, lo[2], hi[2])
-                        r = prim_sdf(L.prims[p0], px, py, pz)
-                        sd, gx, gy, gz = r[0], r[1], r[2], r[3]
-                        for p in range(p0 + 1, p1):
-                            r = prim_sdf(L.prims[p], px, py, pz)
-                            if r[0] < sd:
-                                sd, gx, gy, gz = r[0], r[1], r[2], r[3]
-                        v, d = kernel_eval(row, sd + row[2] - L.eps[s])
-                        if v != 0.0 or d != 0.0:
-                            m = base + k
-                            f[m] += v
-                            g[m, 0] += d * gx
-                            g[m, 1] += d * gy
-                            g[m, 2] += d * gz
+        if slot[s] >= 0:
+            lo0, hi0, lo1, hi1 = _ab_reach(L, s, p0, p1, a, b)
+            if lo0 <= hi[a] and hi0 >= lo[a] and lo1 <= hi[b] and hi1 >= lo[b] and lo0 <= hi0:
+                i0, i1 = _axis_range(lo0, hi0, lo[a], hi[a], dims[a])
+                j0, j1 = _axis_range(lo1, hi1, lo[b], hi[b], dims[b])
+                r = runs[nr]
+                r[0], r[1], r[2], r[3], r[4], r[5], r[6] = p0, p1, s, i0, i1, j0, j1
+                nr += 1
         p0 = p1
+    return nr
+
+
+@nb.njit(**_NBI)
+def _lattice_chunk(lo, hi, dims, axes, i, j, c0, n, nr, L, C):
+    """The group sum and its gradient at the n lattice points c0 .. c0 + n - 1 (n <= BLOCK)
+    of the line along axis w = axes[2] at index i along axes[0], j along axes[1], into
+    C.acc's four rows: the runs reaching the line, each over the points its support can
+    reach, in branch-free loops over the block (:mod:`flesh.field_batch`'s distance and
+    kernel loops: a point beyond a support adds an exact 0)."""
+    a, b, w = axes
+    blk, acc = C.block, C.acc
+    pa = _lin(i, dims[a], lo[a], hi[a])
+    pb = _lin(j, dims[b], lo[b], hi[b])
+    for k in range(n):
+        blk[_BX + a * BLOCK + k] = pa
+        blk[_BX + b * BLOCK + k] = pb
+        blk[_BX + w * BLOCK + k] = _lin(c0 + k, dims[w], lo[w], hi[w])
+        acc[k] = acc[BLOCK + k] = acc[2 * BLOCK + k] = acc[3 * BLOCK + k] = 0.0
+    for r in range(nr):
+        run = C.runs[r]
+        if not (run[3] <= i <= run[4] and run[5] <= j <= run[6]):
+            continue
+        p0, p1, s = run[0], run[1], run[2]
+        za, zb = _row_reach(L, s, p0, p1, pa, pb, a, b, w)
+        if not za <= zb or za > hi[w] or zb < lo[w]:
+            continue
+        k0, k1 = _axis_range(za, zb, lo[w], hi[w], dims[w])
+        k0 = max(k0, c0)
+        k1 = min(k1, c0 + n - 1)
+        if k0 > k1:
+            continue
+        # views: the loops' rows at constant offsets (field_batch)
+        _skeleton_add(L, s, p0, p1, blk[k0 - c0:], acc[k0 - c0:], k1 - k0 + 1)
+
+
+@nb.njit(**_NBI)
+def _lattice_line(lo, hi, dims, axes, i, j, k0, k1, L, nr, C, f, g):
+    """Points k0 .. k1 of one lattice line (:func:`_lattice_chunk`), written into f, g."""
+    a, b, w = axes
+    st = (dims[1] * dims[2], dims[2], 1)
+    acc = C.acc
+    for c0 in range(k0, k1 + 1, BLOCK):
+        n = min(BLOCK, k1 + 1 - c0)
+        _lattice_chunk(lo, hi, dims, axes, i, j, c0, n, nr, L, C)
+        base = i * st[a] + j * st[b] + c0 * st[w]
+        for k in range(n):
+            m = base + k * st[w]
+            f[m] = acc[k]
+            g[m, 0] = acc[BLOCK + k]
+            g[m, 1] = acc[2 * BLOCK + k]
+            g[m, 2] = acc[3 * BLOCK + k]
+
+
+@nb.njit(**_NB)
+def _lattice_box(lo, hi, dims, ib, skip, L, slot, f, g, C):
+    """The undeformed field sum of the skeletons with ``slot >= 0`` (a group's own sum,
+    section 2.1) and its gradient at the points of the lattice ``dims`` (3,) int64 over
+    [lo, hi] (C order as ``np.meshgrid(indexing="ij")`` of ``np.linspace`` axes) whose
+    indices lie in the box ``ib`` = (i0, i1, j0, j1, k0, k1) (inclusive) and not in the box
+    ``skip`` (points already written), into f (N,), g (N, 3) (the other points are left as
+    they are; C: a :class:`~flesh.layout.ContactWork`, the scratch): line by line along
+    the box's longest axis, each skeleton over the points of a line its support reaches.
+
+    The formulas and order of :func:`flesh.field.eval_point` (prim_sdf, the min over a
+    skeleton's primitives, kernel_eval, skeletons in increasing order; a point beyond a
+    support adds an exact 0 where eval_point skips it), bit for bit, without its culling
+    grid: a point outside a support gets nothing from it either way. A point's value does
+    not depend on the boxes or the lines' axis.
+    """
+    if ib[0] > ib[1] or ib[2] > ib[3] or ib[4] > ib[5]:
+        return
+    n0, n1, n2 = ib[1] - ib[0], ib[3] - ib[2], ib[5] - ib[4]
+    if n2 >= n0 and n2 >= n1:  # lines along z (contiguous) unless another axis is longer
+        axes = (0, 1, 2)
+    elif n1 >= n0:
+        axes = (0, 2, 1)
+    else:
+        axes = (1, 2, 0)
+    a, b, w = axes
+    nr = _lattice_runs(lo, hi, dims, a, b, L, slot, C.runs)
+    for i in range(ib[2 * a], ib[2 * a + 1] + 1):
+        for j in range(ib[2 * b], ib[2 * b + 1] + 1):
+            k0, k1 = ib[2 * w], ib[2 * w + 1]
+            if (skip[2 * a] <= i <= skip[2 * a + 1] and skip[2 * b] <= j <= skip[2 * b + 1]
+                    and skip[2 * w] <= skip[2 * w + 1]):
+                # the line less the skipped points: up to two pieces
+                _lattice_line(lo, hi, dims, axes, i, j, k0, min(k1, skip[2 * w] - 1), L, nr,
+                              C, f, g)
+                k0 = max(k0, skip[2 * w + 1] + 1)
+            _lattice_line(lo, hi, dims, axes, i, j, k0, k1, L, nr, C, f, g)
 
 
 @nb.njit(**_NBI)
@@ -713,97 +781,120 @@ def _column_boxes(L, sk, spans, boxes):
 
 
 @nb.njit(**_NBI)
-def _columns_at(px, py, pz, L, t0, t1, spans, boxes, w, wg):
-    """Add each column's skeleton (columns t0 .. t1 - 1 of layer L) contribution at p to
-    w, wg: the formulas of :func:`flesh.field.eval_point` (the min over the skeleton's
-    primitives, kernel_eval, zero contributions skipped) without its culling grid, each
-    skeleton skipped outside its support's box (where it adds nothing either way)."""
-    for t in range(t0, t1):
-        b = boxes[t]
-        if (px < b[0] or px > b[3] or py < b[1] or py > b[4] or pz < b[2] or pz > b[5]):
-            continue
-        p0, p1 = spans[t, 0], spans[t, 1]
-        s = L.prim_skel[p0]
-        r = prim_sdf(L.prims[p0], px, py, pz)
-        sd, gx, gy, gz = r[0], r[1], r[2], r[3]
-        for p in range(p0 + 1, p1):
-            r = prim_sdf(L.prims[p], px, py, pz)
-            if r[0] < sd:
-                sd, gx, gy, gz = r[0], r[1], r[2], r[3]
-        row = L.kern[s]
-        v, d = kernel_eval(row, sd + row[2] - L.eps[s])
-        if v != 0.0 or d != 0.0:
-            w[t] += v
-            wg[t, 0] += d * gx
-            wg[t, 1] += d * gy
-            wg[t, 2] += d * gz
+def _block_bounds(blk, n):
+    """The bounding box (lo, hi) of the block's n points."""
+    x0 = x1 = blk[_BX]
+    y0 = y1 = blk[_BY]
+    z0 = z1 = blk[_BZ]
+    for k in range(1, n):
+        x0, x1 = min(x0, blk[_BX + k]), max(x1, blk[_BX + k])
+        y0, y1 = min(y0, blk[_BY + k]), max(y1, blk[_BY + k])
+        z0, z1 = min(z0, blk[_BZ + k]), max(z1, blk[_BZ + k])
+    return x0, y0, z0, x1, y1, z1
+
+
+@nb.njit(**_NBI)
+def _column_block(L, t, cols, bb, blk, col, n):
+    """Column t's skeleton contribution (layer L) and its gradient at the block's n points
+    into col's four rows (0 + each value: as eval_point adds it to a zero); False, col
+    untouched, when the block's box bb misses the support's box (every value is 0)."""
+    b = cols.boxes[t]
+    if bb[0] > b[3] or bb[3] < b[0] or bb[1] > b[4] or bb[4] < b[1] or bb[2] > b[5] \
+            or bb[5] < b[2]:
+        return False
+    p0, p1 = cols.spans[t, 0], cols.spans[t, 1]
+    s = L.prim_skel[p0]
+    for k in range(n):
+        col[k] = col[BLOCK + k] = col[2 * BLOCK + k] = col[3 * BLOCK + k] = 0.0
+    _skeleton_add(L, s, p0, p1, blk, col, n)
+    return True
+
+
+@nb.njit(**_NBI)
+def _side_block(L, t0, order, cols, bb, C, S, W, m0, n, write):
+    """One side's sum and gradient at the block's points into S's four rows: its columns
+    t0 + order[q] added in that (increasing skeleton) order, as eval_point adds the
+    skeletons; with ``write`` each column's values also into W[m0:m0 + n]."""
+    col = C.acc
+    for k in range(n):
+        S[k] = S[BLOCK + k] = S[2 * BLOCK + k] = S[3 * BLOCK + k] = 0.0
+    for q in range(order.shape[0]):
+        t = t0 + order[q]
+        if _column_block(L, t, cols, bb, C.block, col, n):
+            for k in range(n):
+                S[k] += col[k]
+                S[BLOCK + k] += col[BLOCK + k]
+                S[2 * BLOCK + k] += col[2 * BLOCK + k]
+                S[3 * BLOCK + k] += col[3 * BLOCK + k]
+            if write:
+                for k in range(n):
+                    W[m0 + k, t] = col[k]
+        elif write:
+            for k in range(n):
+                W[m0 + k, t] = 0.0
+
+
+@nb.njit(**_NBI)
+def _block_fields(rigid, L1, L2, O, cols, C, W, m0, n, write):
+    """Both sides' sums at the block's points: side 1 into C.sums[:4 BLOCK], side 2 (the
+    obstacle's sdf and its gradient) into C.sums[4 BLOCK:]."""
+    blk = C.block
+    bb = _block_bounds(blk, n)
+    S1 = C.sums[:4 * BLOCK]
+    S2 = C.sums[4 * BLOCK:]
+    _side_block(L1, 0, cols.ord1, cols, bb, C, S1, W, m0, n, write)
+    if rigid:
+        for k in range(n):
+            S2[k], S2[BLOCK + k], S2[2 * BLOCK + k], S2[3 * BLOCK + k] = _obstacle_sdf(
+                blk[_BX + k], blk[_BY + k], blk[_BZ + k], O)
+    else:
+        _side_block(L2, cols.n1, cols.ord2, cols, bb, C, S2, W, m0, n, write)
 
 
 @nb.njit(**_NB)
-def _samples_kernel(x, rigid, same, s1, ord1, ord2,
-                    L1, sk1,
-                    L2, sk2,
-                    O, wgb, spans, boxes,
-                    f1, g1, f2, g2, W):
+def _samples_kernel(x, rigid, same, cols, L1, L2, O, C, out):
     """One Newton step of each sample x (K, 3) onto the contact surface (in place), then
-    both sides' fields and the per-skeleton contributions W (K, S) at the snapped points.
+    both sides' fields and the per-skeleton contributions at the snapped points into
+    ``out`` (a :class:`~flesh.layout.SampleFields`), a block of BLOCK samples at a time.
 
-    sk1/sk2 map skeletons onto the columns of W (side 2's from s1 on); each column is its
-    skeleton's contribution as eval_point computes it (:func:`_columns_at`), and each side's
-    sum adds its columns in increasing skeleton order, as eval_point adds them, so the sums
-    equal ``Layer.group_sums`` bit for bit. spans (S, 2), boxes (S, 6): scratch."""
-    S = W.shape[1]
-    _column_boxes(L1, sk1, spans, boxes)
+    ``cols`` (:class:`~flesh.layout.PairColumns`) maps skeletons onto the columns of
+    ``out.W`` (side 2's from ``cols.n1`` on); each column is its skeleton's contribution as
+    eval_point computes it (the min over its primitives, kernel_eval; an exact 0 beyond its
+    support, where eval_point skips it), and each side's sum adds its columns in increasing
+    skeleton order, as eval_point adds them, so the sums equal ``Layer.group_sums`` bit for
+    bit. C: a :class:`~flesh.layout.ContactWork` (its block scratch)."""
+    _column_boxes(L1, cols.sk1, cols.spans, cols.boxes)
     if not rigid and not same:
-        _column_boxes(L2, sk2, spans, boxes)
-    for m in range(x.shape[0]):
-        px, py, pz = x[m, 0], x[m, 1], x[m, 2]
-        w = W[m]
-        for it in range(2):
-            for t in range(S):
-                w[t] = 0.0
-                wgb[t, 0] = 0.0
-                wgb[t, 1] = 0.0
-                wgb[t, 2] = 0.0
-            _columns_at(px, py, pz, L1, 0, s1, spans, boxes, w, wgb)
-            if not rigid:
-                _columns_at(px, py, pz, L2, s1, S, spans, boxes, w, wgb)
-            v1 = 0.0
-            a0 = 0.0
-            a1 = 0.0
-            a2 = 0.0
-            for t in ord1:
-                v1 += w[t]
-                a0 += wgb[t, 0]
-                a1 += wgb[t, 1]
-                a2 += wgb[t, 2]
+        _column_boxes(L2, cols.sk2, cols.spans, cols.boxes)
+    blk, S = C.block, C.sums
+    for m0 in range(0, x.shape[0], BLOCK):
+        n = min(BLOCK, x.shape[0] - m0)
+        for k in range(n):
+            blk[_BX + k], blk[_BY + k], blk[_BZ + k] = x[m0 + k, 0], x[m0 + k, 1], x[m0 + k, 2]
+        _block_fields(rigid, L1, L2, O, cols, C, out.W, m0, n, False)
+        for k in range(n):
             if rigid:
-                v2, b0, b1, b2 = _obstacle_sdf(px, py, pz, O)
+                s = S[4 * BLOCK + k]
+                q0, q1, q2 = S[5 * BLOCK + k], S[6 * BLOCK + k], S[7 * BLOCK + k]
             else:
-                v2 = 0.0
-                b0 = 0.0
-                b1 = 0.0
-                b2 = 0.0
-                for t in ord2:
-                    v2 += w[s1 + t]
-                    b0 += wgb[s1 + t, 0]
-                    b1 += wgb[s1 + t, 1]
-                    b2 += wgb[s1 + t, 2]
-            if it == 1:
-                break
-            if rigid:
-                s, q0, q1, q2 = v2, b0, b1, b2
-            else:
-                s, q0, q1, q2 = v1 - v2, a0 - b0, a1 - b1, a2 - b2
+                s = S[k] - S[4 * BLOCK + k]
+                q0 = S[BLOCK + k] - S[5 * BLOCK + k]
+                q1 = S[2 * BLOCK + k] - S[6 * BLOCK + k]
+                q2 = S[3 * BLOCK + k] - S[7 * BLOCK + k]
             u = s / max(q0 * q0 + q1 * q1 + q2 * q2, _TINY)
-            px = px - u * q0
-            py = py - u * q1
-            pz = pz - u * q2
-        x[m, 0], x[m, 1], x[m, 2] = px, py, pz
-        f1[m] = v1
-        g1[m, 0], g1[m, 1], g1[m, 2] = a0, a1, a2
-        f2[m] = v2
-        g2[m, 0], g2[m, 1], g2[m, 2] = b0, b1, b2
+            blk[_BX + k] = blk[_BX + k] - u * q0
+            blk[_BY + k] = blk[_BY + k] - u * q1
+            blk[_BZ + k] = blk[_BZ + k] - u * q2
+        _block_fields(rigid, L1, L2, O, cols, C, out.W, m0, n, True)
+        for k in range(n):
+            m = m0 + k
+            x[m, 0], x[m, 1], x[m, 2] = blk[_BX + k], blk[_BY + k], blk[_BZ + k]
+            out.f1[m] = S[k]
+            out.g1[m, 0], out.g1[m, 1], out.g1[m, 2] = S[BLOCK + k], S[2 * BLOCK + k], \
+                S[3 * BLOCK + k]
+            out.f2[m] = S[4 * BLOCK + k]
+            out.g2[m, 0], out.g2[m, 1], out.g2[m, 2] = S[5 * BLOCK + k], S[6 * BLOCK + k], \
+                S[7 * BLOCK + k]
 
 
 @nb.njit(**_NB)
@@ -1083,26 +1174,19 @@ class _PairPlan(NamedTuple):
 
     g1, g2: int64 skeletons of each side's group (g2 empty against an obstacle);
     one1, one2: (n,) int64 one-slot maps (0 for the group's skeletons, -1 elsewhere) for the
-    coarse/fine grids and the penetration; sk1, sk2: per-skeleton column maps of the samples'
-    sums and weights; ord1, ord2: the columns in increasing skeleton order; S: columns in
-    all; vb, gb, wb, wgb, spans, boxes: scratch of the kernels.
+    coarse/fine grids and the penetration; cols: the samples' per-skeleton columns
+    (:class:`~flesh.layout.PairColumns`); S: columns in all; vb, gb: scratch of the
+    penetration's kernel.
     """
 
     g1: np.ndarray
     g2: np.ndarray
     one1: np.ndarray
     one2: np.ndarray
-    sk1: np.ndarray
-    sk2: np.ndarray
-    ord1: np.ndarray
-    ord2: np.ndarray
+    cols: PairColumns
     S: int
     vb: np.ndarray
     gb: np.ndarray
-    wb: np.ndarray
-    wgb: np.ndarray
-    spans: np.ndarray
-    boxes: np.ndarray
 
 
 class _Sides(NamedTuple):
@@ -1214,6 +1298,7 @@ class ContactSolver:
         self._ib = np.empty(6, dtype=np.int64)  # lattice index boxes (_coarse, _fine)
         self._ib2 = np.empty(6, dtype=np.int64)
         self._fulls: dict = {}
+        self._dimsd: dict = {}
         self._core_pts = self._core_rad = None  # the obstacle prune's scratch (_skin_clear)
 
     # -- materials and friction (validated, and pair_mu's cache cleared, when assigned) ---
@@ -1458,9 +1543,9 @@ class ContactSolver:
                 sk2 = np.full(L2.n_skeletons, -1, dtype=np.int64)
                 sk2[g2] = len(g1) + np.arange(len(g2))
         S = len(g1) + len(g2)
-        plan = _PairPlan(g1, g2, one1, one2, sk1, sk2, ord1, ord2, S,
-                         np.zeros(1), np.zeros((1, 3)), np.zeros(S), np.zeros((S, 3)),
-                         np.zeros((S, 2), dtype=np.int64), np.zeros((S, 6)))
+        cols = PairColumns(len(g1), sk1, sk2, ord1, ord2, np.zeros((S, 2), dtype=np.int64),
+                           np.zeros((S, 6)))
+        plan = _PairPlan(g1, g2, one1, one2, cols, S, np.zeros(1), np.zeros((1, 3)))
         self._plans[key] = (L1.graph, L2.graph, plan)
         return plan
 
@@ -1523,13 +1608,22 @@ class ContactSolver:
         c, n = self.c, self.params.coarse
         (L1, slot1), (L2, slot2) = sides.a1, sides.a2
         ib = self._ib
-        _lattice_box(lo, hi, n, n, n, self._full(n, n, n), _NO_BOX, L1, slot1, C.f1, C.g1)
+        dims = self._dims(n, n, n)
+        _lattice_box(lo, hi, dims, self._full(n, n, n), _NO_BOX, L1, slot1, C.f1, C.g1, C)
         if not _any_near(n, c, r, C, ib):
             box[:3], box[3:] = np.inf, -np.inf
             return 0
         if not sides.rigid:
-            _lattice_box(lo, hi, n, n, n, ib, _NO_BOX, L2, slot2, C.f2, C.g2)
+            _lattice_box(lo, hi, dims, ib, _NO_BOX, L2, slot2, C.f2, C.g2, C)
         return _coarse_tally(lo, hi, n, c, r, sides.rigid, sides.obst, C, box)
+
+    def _dims(self, d0, d1, d2) -> np.ndarray:
+        """A lattice's dims as a (3,) int64 array (cached)."""
+        key = (d0, d1, d2)
+        dd = self._dimsd.get(key)
+        if dd is None:
+            dd = self._dimsd[key] = np.array(key, dtype=np.int64)
+        return dd
 
     def _full(self, d0, d1, d2) -> np.ndarray:
         """The whole lattice's index box (cached by dims)."""
@@ -1547,32 +1641,36 @@ class ContactSolver:
         c = self.c
         (L1, slot1), (L2, slot2) = sides.a1, sides.a2
         d0, d1, d2 = dims
-        dd = np.asarray(dims, dtype=np.int64)
+        dd = self._dims(d0, d1, d2)
         ib, ib2 = self._ib, self._ib2
         if sides.rigid:
             if _rigid_sdf(tlo, thi, dd, rh, sides.obst, C, vol, mask, done, ib):
-                _lattice_box(tlo, thi, d0, d1, d2, ib, _NO_BOX, L1, slot1, C.f1, C.g1)
+                _lattice_box(tlo, thi, dd, ib, _NO_BOX, L1, slot1, C.f1, C.g1, C)
             _rigid_tally(tlo, thi, dd, c, rh, msp, min_inside, C, vol, mask, done, box,
                          counts)
             return
-        _lattice_box(tlo, thi, d0, d1, d2, self._full(d0, d1, d2), _NO_BOX, L1, slot1, C.f1,
-                     C.g1)
+        _lattice_box(tlo, thi, dd, self._full(d0, d1, d2), _NO_BOX, L1, slot1, C.f1,
+                     C.g1, C)
         if _fine_masks(dd, c, rh, msp, C, mask, done, ib, ib2):
-            _lattice_box(tlo, thi, d0, d1, d2, ib, _NO_BOX, L2, slot2, C.f2, C.g2)
+            _lattice_box(tlo, thi, dd, ib, _NO_BOX, L2, slot2, C.f2, C.g2, C)
         if _tally(tlo, thi, dd, c, rh, msp, False, C, vol, mask, done, box, counts,
                   min_inside):
             # completed: marching cubes also reads f1 - f2 at the corners of masked cells
             # (the done box is written already)
-            _lattice_box(tlo, thi, d0, d1, d2, ib2, ib, L2, slot2, C.f2, C.g2)
+            _lattice_box(tlo, thi, dd, ib2, ib, L2, slot2, C.f2, C.g2, C)
             _fine_complete(dd, C, vol, mask, done)
 
     def _work(self, n_points: int) -> ContactWork:
-        """The lattice fields' scratch, grown (geometrically) to n_points points."""
+        """The lattice fields' scratch, grown (geometrically) to n_points points and the
+        layers' primitives."""
         C = self._cwork
-        if C is None or len(C.f1) < n_points:
+        P = max(L.prims.shape[0] for L in self.layers)
+        if C is None or len(C.f1) < n_points or len(C.runs) < P:
             N = n_points if C is None else max(n_points, 2 * len(C.f1))
             C = self._cwork = ContactWork(np.zeros(N), np.zeros((N, 3)), np.zeros(N),
-                                          np.zeros((N, 3)))
+                                          np.zeros((N, 3)), np.zeros(BLK_WIDTH * BLOCK),
+                                          np.zeros(4 * BLOCK), np.zeros(8 * BLOCK),
+                                          np.zeros((P, 7), np.int64))
         return C
 
     def _fine_dims(self, tlo, thi):
@@ -1638,10 +1736,8 @@ class ContactSolver:
         f2 = np.empty(K)
         g2 = np.empty((K, 3))
         Wall = np.empty((K, plan.S))
-        L1, L2 = sides.a1[0], sides.a2[0]
-        _samples_kernel(x, sides.rigid, same, len(plan.g1), plan.ord1, plan.ord2,
-                        L1, plan.sk1, L2, plan.sk2, sides.obst, plan.wgb, plan.spans,
-                        plan.boxes, f1, g1, f2, g2, Wall)
+        _samples_kernel(x, sides.rigid, same, plan.cols, sides.a1[0], sides.a2[0], sides.obst,
+                        self._work(0), SampleFields(f1, g1, f2, g2, Wall))
         depth = f1 - self.c if sides.rigid else 0.5 * (f1 + f2) - self.c
         keep = (depth > 0.0) & (areas > 0.0)
         if not keep.any():
@@ -1867,13 +1963,14 @@ class ContactSolver:
         bodies = self._bodies.get(li)
         if bodies is None or len(bodies) != L.n_skeletons:
             bodies = self._bodies[li] = np.array([s.body for s in L.skeletons], dtype=np.int64)
-        m = w.size
+        w = np.ascontiguousarray(w)
+        m = int(np.count_nonzero(w > 0))  # the rows written: fresh pages cost page faults
         o_sk = np.empty(m, dtype=np.int64)
         o_body = np.empty(m, dtype=np.int64)
         o_x = np.empty((m, 3))
         o_f = np.empty((m, 3))
-        n = _distribute_kernel(sk, bodies, np.ascontiguousarray(w), x, fk, o_sk, o_body, o_x, o_f)
-        return ContactForce(li, o_sk[:n], o_body[:n], o_x[:n], o_f[:n])
+        _distribute_kernel(sk, bodies, w, x, fk, o_sk, o_body, o_x, o_f)
+        return ContactForce(li, o_sk, o_body, o_x, o_f)
 
     def _install(self, la, a, lb, b, A, B, D2) -> None:
         """Queue the deformation rows of one patch (installed by :meth:`_install_tables`):

@@ -303,14 +303,64 @@ def empty_obstacles() -> ObstacleTable:
 
 class ContactWork(NamedTuple):
     """Scratch of the contact narrow phase's lattice fields (:mod:`flesh.contact`), grown on
-    demand to the largest grid so far (N points).
+    demand to the largest grid so far (N points) and the largest layer (P primitives).
 
     Attributes:
         f1, g1: (N,), (N, 3) side 1's group sum and gradient at the grid points; f2, g2
             side 2's (against an obstacle f2 holds its sdf).
+        block: (BLK_WIDTH * BLOCK,) one lattice row's points and distances (the ``BLK_*``
+            rows of :class:`FieldWork`'s block, read by :mod:`flesh.field_batch`'s loops).
+        acc: (4 * BLOCK,) the row's group sum and its gradient (four rows of BLOCK); for
+            the samples, one skeleton's contribution at a block of samples.
+        sums: (8 * BLOCK,) the samples' two sides' sums and gradients (four rows each).
+        runs: (P, 7) int64 the skeletons reaching the lattice: their primitives [p0, p1),
+            the skeleton, and the index ranges i0, i1, j0, j1 of the rows they reach.
     """
 
     f1: np.ndarray
     g1: np.ndarray
     f2: np.ndarray
     g2: np.ndarray
+    block: np.ndarray
+    acc: np.ndarray
+    sums: np.ndarray
+    runs: np.ndarray
+
+
+class PairColumns(NamedTuple):
+    """The per-skeleton columns of a contact pair's samples (:mod:`flesh.contact`'s
+    ``_samples_kernel``): both sides' skeletons, side 2's after side 1's.
+
+    Attributes:
+        n1: side 1's number of columns (side 2's start there).
+        sk1, sk2: (n,) int64 the column of each skeleton of side 1's layer / side 2's (-1:
+            none; one map for two groups of one layer).
+        ord1, ord2: int64 side 1's columns and side 2's (counted from n1) in increasing
+            skeleton order: the order the sums add them.
+        spans: (S, 2) int64 scratch: each column's primitives [p0, p1).
+        boxes: (S, 6) scratch: each column's support box (lo, hi), m.
+    """
+
+    n1: int
+    sk1: np.ndarray
+    sk2: np.ndarray
+    ord1: np.ndarray
+    ord2: np.ndarray
+    spans: np.ndarray
+    boxes: np.ndarray
+
+
+class SampleFields(NamedTuple):
+    """What :mod:`flesh.contact`'s ``_samples_kernel`` writes at K contact samples.
+
+    Attributes:
+        f1, g1: (K,), (K, 3) side 1's group sum and its gradient.
+        f2, g2: side 2's (an obstacle's sdf and its gradient).
+        W: (K, S) each column's skeleton contribution (:class:`PairColumns`).
+    """
+
+    f1: np.ndarray
+    g1: np.ndarray
+    f2: np.ndarray
+    g2: np.ndarray
+    W: np.ndarray

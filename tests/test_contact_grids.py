@@ -26,6 +26,7 @@ from flesh.contact import (
 )
 from flesh.field import Layer
 from flesh.kernels import make_kernel
+from flesh.layout import SampleFields
 from flesh.skeletons import make_skeleton
 
 C = 0.5
@@ -55,6 +56,15 @@ def _one_slot(L, group):
     return slot
 
 
+def _scratch(L):
+    """The lattice's scratch (a ContactWork), poisoned."""
+    C = ContactSolver([L])._work(1)
+    for a in C[:-1]:
+        a[...] = np.nan
+    C.runs[...] = -7
+    return C
+
+
 def _boxes(L, rng, n):
     lo, hi = L.part_bounds(0)
     span = hi - lo
@@ -71,8 +81,8 @@ def _check_lattice(L, group, lo, hi, dims):
     pts = lattice(lo, hi, dims)
     f = np.full(len(pts), np.nan)
     g = np.full((len(pts), 3), np.nan)
-    _lattice_box(lo, hi, *dims, _full_box(*dims), _NO_BOX, L.arrays, _one_slot(L, group), f,
-                 g)
+    _lattice_box(lo, hi, np.asarray(dims, dtype=np.int64), _full_box(*dims), _NO_BOX, L.arrays,
+                 _one_slot(L, group), f, g, _scratch(L))
     v, gr, _ = L.group_sums(pts, [group], deformed=False)
     assert np.array_equal(f, v[:, 0]) and np.array_equal(g, gr[:, 0])
     return v
@@ -133,7 +143,8 @@ def test_lattice_box_writes_the_whole_lattice_values_inside_its_box_only(seed):
             b, skip = _index_box(rng, dims) if rng.uniform() < 0.7 else (None, _NO_BOX)
             f = np.full(len(ref), 7.0)  # finite poison: an addition outside would show
             g = np.full((len(ref), 3), 7.0)
-            _lattice_box(lo, hi, *dims, ib, skip, L.arrays, _one_slot(L, group), f, g)
+            _lattice_box(lo, hi, dims, ib, skip, L.arrays, _one_slot(L, group), f, g,
+                         _scratch(L))
             idx = np.indices(dims).reshape(3, -1)
             write = np.all((idx >= a[:, :1]) & (idx <= a[:, 1:]), axis=0)
             if b is not None:
@@ -143,6 +154,32 @@ def test_lattice_box_writes_the_whole_lattice_values_inside_its_box_only(seed):
             assert np.array_equal(f[write], ref[write])
             assert (f[~write] == 7.0).all() and (g[~write] == 7.0).all()
     assert skipped > 0
+
+
+@pytest.mark.parametrize("dims", [(3, 4, 150), (150, 5, 3), (4, 140, 6)])
+def test_lattice_lines_longer_than_a_block(dims):
+    """A lattice is read line by line along its box's longest axis, BLOCK points at a time:
+    lines of more than BLOCK points along each axis, whole and less a skipped box that cuts
+    every line in two, equal the per-point group sums bit for bit."""
+    from flesh.layout import BLOCK
+
+    assert max(dims) > 2 * BLOCK
+    L = _layer()
+    lo, hi = L.part_bounds(0)
+    dims = np.array(dims, dtype=np.int64)
+    for group in (0, 1):
+        ref = _check_lattice(L, group, lo, hi, dims)[:, 0]
+        w = int(np.argmax(dims))
+        skip = _full_box(*dims)
+        skip[2 * w], skip[2 * w + 1] = dims[w] // 3, dims[w] // 2
+        f = np.full(len(ref), 7.0)
+        g = np.full((len(ref), 3), 7.0)
+        _lattice_box(lo, hi, dims, _full_box(*dims), skip, L.arrays, _one_slot(L, group), f, g,
+                     _scratch(L))
+        k = np.indices(dims).reshape(3, -1)[w]
+        held = (k >= skip[2 * w]) & (k <= skip[2 * w + 1])
+        assert np.array_equal(f[~held], ref[~held]) and (ref[~held] > 0).sum() > 100
+        assert (f[held] == 7.0).all() and (g[held] == 7.0).all()
 
 
 def test_fine_grid_equals_the_oracle():
@@ -234,10 +271,9 @@ def _run_samples(S, la, a, lb, b, obst, x):
     K = len(x)
     out = [x.copy(), np.full(K, np.nan), np.full((K, 3), np.nan), np.full(K, np.nan),
            np.full((K, 3), np.nan), np.full((K, plan.S), np.nan)]
-    _samples_kernel(out[0], rigid, la == lb and not rigid, len(plan.g1), plan.ord1, plan.ord2,
-                    L1, plan.sk1, L2, plan.sk2,
-                    obst.compiled_args() if rigid else _NO_OBSTACLE, plan.wgb, plan.spans,
-                    plan.boxes, *out[1:])
+    _samples_kernel(out[0], rigid, la == lb and not rigid, plan.cols, L1, L2,
+                    obst.compiled_args() if rigid else _NO_OBSTACLE, _scratch(S.layers[la]),
+                    SampleFields(*out[1:]))
     return plan, out
 
 
