@@ -898,6 +898,28 @@ def _samples_kernel(x, rigid, same, cols, L1, L2, O, C, out):
 
 
 @nb.njit(**_NB)
+def _keep_inside(rigid, c, F, x, areas, depth):
+    """The samples inside both objects (depth > 0, area > 0), moved to the front in order
+    (x, areas, F.W's rows) with their depth (f1 - c; between layers (f1 + f2)/2 - c) and,
+    into F.g1's rows, the direction of their normal (g1 - g2; rigid: g2). Returns how
+    many."""
+    n = 0
+    for m in range(x.shape[0]):
+        d = F.f1[m] - c if rigid else 0.5 * (F.f1[m] + F.f2[m]) - c
+        if not (d > 0.0 and areas[m] > 0.0):
+            continue
+        depth[n] = d
+        areas[n] = areas[m]
+        for a in range(3):
+            x[n, a] = x[m, a]
+            F.g1[n, a] = F.g2[m, a] if rigid else F.g1[m, a] - F.g2[m, a]
+        for t in range(F.W.shape[1]):
+            F.W[n, t] = F.W[m, t]
+        n += 1
+    return n
+
+
+@nb.njit(**_NB)
 def _exit_kernel(x0, n0, sign, span, c, lin,
                  L, slot, vb, gb, out):
     """Distance along sign*n0 from each x0 (inside the one-slot field) to where the field
@@ -923,20 +945,27 @@ def _exit_kernel(x0, n0, sign, span, c, lin,
 
 
 @nb.njit(**_NB)
-def _vel_kernel(v, sk, w, x, out):
-    """out (K, 3) = sum_j w[:, j] (v_j + omega_j x (x - o_j)), rows v[sk[j]] = [v, omega, o]."""
+def _side_kernel(W, t0, tot, v, has_v, sk, x, Wn, out):
+    """One side of a patch: its skeletons' weights Wn (K, s) at the samples, W's columns
+    [t0, t0 + s) normalised by their sums tot (K,) (uniform where no skeleton contributes;
+    a single skeleton: all ones), and the samples' velocity out (K, 3) = sum_j Wn[:, j]
+    (v_j + omega_j x (x - o_j)), rows v[sk[j]] = [v, omega, o], skeletons in column order
+    (zeros without ``has_v``)."""
+    ns = sk.shape[0]
     for k in range(x.shape[0]):
-        out[k, 0] = 0.0
-        out[k, 1] = 0.0
-        out[k, 2] = 0.0
-    for j in range(sk.shape[0]):
-        r = v[sk[j]]
-        for k in range(x.shape[0]):
-            dx, dy, dz = x[k, 0] - r[6], x[k, 1] - r[7], x[k, 2] - r[8]
-            ww = w[k, j]
-            out[k, 0] += ww * (r[0] + (r[4] * dz - r[5] * dy))
-            out[k, 1] += ww * (r[1] + (r[5] * dx - r[3] * dz))
-            out[k, 2] += ww * (r[2] + (r[3] * dy - r[4] * dx))
+        t = tot[k] if ns > 1 else 1.0
+        den = max(t, _TINY)
+        o0 = o1 = o2 = 0.0
+        for j in range(ns):
+            ww = 1.0 if ns == 1 else (W[k, t0 + j] / den if t > 0 else 1.0 / ns)
+            Wn[k, j] = ww
+            if has_v:
+                r = v[sk[j]]
+                dx, dy, dz = x[k, 0] - r[6], x[k, 1] - r[7], x[k, 2] - r[8]
+                o0 += ww * (r[0] + (r[4] * dz - r[5] * dy))
+                o1 += ww * (r[1] + (r[5] * dx - r[3] * dz))
+                o2 += ww * (r[2] + (r[3] * dy - r[4] * dx))
+        out[k, 0], out[k, 1], out[k, 2] = o0, o1, o2
 
 
 @nb.njit(**_NB)
@@ -1736,18 +1765,16 @@ class ContactSolver:
         f2 = np.empty(K)
         g2 = np.empty((K, 3))
         Wall = np.empty((K, plan.S))
+        F = SampleFields(f1, g1, f2, g2, Wall)
         _samples_kernel(x, sides.rigid, same, plan.cols, sides.a1[0], sides.a2[0], sides.obst,
-                        self._work(0), SampleFields(f1, g1, f2, g2, Wall))
-        depth = f1 - self.c if sides.rigid else 0.5 * (f1 + f2) - self.c
-        keep = (depth > 0.0) & (areas > 0.0)
-        if not keep.any():
+                        self._work(0), F)
+        depth = np.empty(K)
+        k = _keep_inside(sides.rigid, self.c, F, x, areas, depth)
+        if k == 0:
             return None
-        if not keep.all():
-            x, areas, depth = x[keep], areas[keep], depth[keep]
-            g1, g2, Wall = g1[keep], g2[keep], Wall[keep]
-        gs = g2 if sides.rigid else g1 - g2
+        gs = g1[:k]  # the normal's direction (numpy's norm: its rounding)
         n = gs / np.maximum(_norm(gs), _TINY)[:, None]
-        return _Samples(x, areas, depth, n, Wall)
+        return _Samples(x[:k], areas[:k], depth[:k], n, Wall[:k])
 
     def _patch(self, la, a, lb, b, obst, A, B, vels, sides, plan, s, n_points):
         """Pressure with damping, friction, forces distributed to both sides and the
@@ -1761,13 +1788,11 @@ class ContactSolver:
             m2 = self.materials[lb]
             P, D = 0.5 * (m1.pressure + m2.pressure), 0.5 * (m1.damping + m2.damping)
         n1 = len(plan.g1)
-        W1 = _normalise(s.W[:, :n1])
-        v1 = _vel(vels[la], plan.g1, W1, x)
+        W1, v1 = _side_motion(s.W, 0, n1, vels[la], plan.g1, x)
         if rigid:
             v2 = obst.velocity_at(x)
         else:
-            W2 = _normalise(s.W[:, n1:])
-            v2 = _vel(vels[lb], plan.g2, W2, x)
+            W2, v2 = _side_motion(s.W, n1, s.W.shape[1], vels[lb], plan.g2, x)
         # damping on the patch's mean approach (velocities at the depth-weighted centroid):
         # per-sample rigid velocities would make a rolling ball's leading half push harder
         # than its trailing half, a rolling resistance of ~0.2 m g at auto-coat damping
@@ -2050,20 +2075,16 @@ def _inside_length(g: np.ndarray, t: np.ndarray) -> float:
     return float(np.max(np.sum(np.where(both, dt, 0.0) + frac * dt, axis=1)))
 
 
-def _normalise(w):
-    """Per-sample weights (K, s) from the skeletons' contributions: normalised to sum 1,
-    uniform where no skeleton contributes (a single skeleton: all ones)."""
-    if w.shape[1] == 1:
-        return np.ones((len(w), 1))
-    tot = w.sum(axis=1, keepdims=True)
-    return np.where(tot > 0, w / np.maximum(tot, _TINY), 1.0 / w.shape[1])
+_NO_VEL = np.zeros((1, 9))
 
 
-def _vel(v, sk, w, x):
-    """(K, 3) velocity of contact samples x moving with skeletons sk, weights w (K, s), from a
-    per-skeleton (n, 9) table of rigid-body velocity fields (or zeros)."""
-    if v is None:
-        return np.zeros_like(x)
+def _side_motion(W, t0, t1, v, sk, x):
+    """(weights (K, s), velocities (K, 3)) of one side's samples (:func:`_side_kernel`):
+    its columns [t0, t1) of W normalised, v None (at rest) or the (n, 9) table of its
+    layer's rigid-body velocity fields."""
+    w = W[:, t0:t1]
+    tot = w.sum(axis=1) if t1 - t0 > 1 else _NO_VEL[0]  # numpy's sums (its rounding)
+    Wn = np.empty(w.shape)
     out = np.empty_like(x)
-    _vel_kernel(v, sk, np.ascontiguousarray(w), x, out)
-    return out
+    _side_kernel(W, t0, tot, _NO_VEL if v is None else v, v is not None, sk, x, Wn, out)
+    return Wn, out
