@@ -75,6 +75,7 @@ from flesh.layout import (
     BLK_WIDTH,
     BLK_X,
     BLOCK,
+    DEF_KIND,
     INLINED,
     ContactWork,
     PairColumns,
@@ -2049,8 +2050,9 @@ class ContactSolver:
                     L.clear_deformations()
                     self._installed_on.discard(li)
                 continue
-            if obst is None and self.obstacles:
-                obst = pack_obstacles(self.obstacles)
+            if obst is None and self.obstacles and any(
+                    r[DEF_KIND] == PartnerKind.OBSTACLE for r in self._rows[li]):
+                obst = pack_obstacles(self.obstacles)  # only obstacle rows read it
             foreign = fslot = None
             if self._foreign[li]:
                 others = [j for j in range(len(self.layers)) if j != li]
