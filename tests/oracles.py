@@ -13,7 +13,9 @@ clarity, vectorised over points, and are compared with it in the tests:
 * :func:`march_volumes`: local volumes by bisection along every ray;
 * :func:`patch_friction`: the Coulomb tractions of one contact patch (:mod:`flesh.friction`);
 * :func:`fine_grid` (on :func:`lattice`): the contact narrow phase's fine grid from the
-  per-point fields (section 3.1).
+  per-point fields (section 3.1);
+* :func:`side_motion`: one side of a contact patch, its skeletons' normalised weights and
+  the samples' rigid-body velocities; :func:`inside_samples`: the samples kept (depth > 0).
 """
 
 from __future__ import annotations
@@ -588,3 +590,35 @@ def substance_forces(pos, vel, part, k, r0, rc, mu):
         out[:, a] += np.bincount(i, f[:, a], minlength=len(pos))
         out[:, a] -= np.bincount(j, f[:, a], minlength=len(pos))
     return out
+
+
+def side_motion(W, t0, t1, v, sk, x):
+    """(weights (K, s), velocities (K, 3)) of one side of a patch: W's columns [t0, t1)
+    normalised to sum 1 per sample (uniform where all are 0; one column: ones), and the
+    weighted sum of the skeletons' velocity fields ``v_j + omega_j x (x - o_j)`` (rows
+    v[sk[j]] = [v, omega, o]; None: zeros)."""
+    w = W[:, t0:t1]
+    if w.shape[1] == 1:
+        wn = np.ones((len(w), 1))
+    else:
+        tot = w.sum(axis=1, keepdims=True)
+        wn = np.where(tot > 0, w / np.maximum(tot, 1e-300), 1.0 / w.shape[1])
+    out = np.zeros_like(x)
+    if v is not None:
+        for j, s in enumerate(sk):
+            r = v[s]
+            d = x - r[6:9]
+            rot = np.stack([r[4] * d[:, 2] - r[5] * d[:, 1], r[5] * d[:, 0] - r[3] * d[:, 2],
+                            r[3] * d[:, 1] - r[4] * d[:, 0]], axis=1)
+            out += wn[:, j:j + 1] * (r[0:3] + rot)
+    return wn, out
+
+
+def inside_samples(rigid, c, f1, g1, f2, g2, W, x, areas):
+    """The contact samples inside both objects, in order: (x, areas, depth, normal
+    direction, W) where depth = f1 - c (between layers (f1 + f2)/2 - c) > 0 and area > 0;
+    the direction g1 - g2 (rigid: g2)."""
+    depth = f1 - c if rigid else 0.5 * (f1 + f2) - c
+    keep = (depth > 0.0) & (areas > 0.0)
+    gs = g2 if rigid else g1 - g2
+    return x[keep], areas[keep], depth[keep], gs[keep], W[keep]

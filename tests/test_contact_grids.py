@@ -314,3 +314,50 @@ def test_samples_equal_the_per_point_evaluator(case):
         assert np.array_equal(f2, d) and np.array_equal(g2, gd)
     live = W > 0
     assert live.any(axis=1).mean() > 0.2 and (~live).all(axis=1).mean() > 0.01
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_side_motion_equals_the_oracle(seed):
+    """A patch side's normalised weights and sample velocities (one compiled pass over
+    W's columns) equal the NumPy formulas bit for bit: several skeletons, samples where
+    none contributes (uniform weights), one skeleton (ones), at rest (zeros)."""
+    from oracles import side_motion
+
+    from flesh.contact import _side_motion
+
+    rng = np.random.default_rng(seed)
+    K, S, n = 300, 9, 12
+    W = rng.uniform(0.0, 1.0, (K, S)) * (rng.uniform(size=(K, S)) < 0.6)
+    W[:7, 2:6] = 0.0  # no contribution from side 1's skeletons at these samples
+    x = rng.normal(0.0, 0.1, (K, 3))
+    v = rng.normal(0.0, 1.0, (n, 9))
+    for t0, t1 in ((0, 1), (2, 6), (6, 9)):
+        sk = rng.choice(n, t1 - t0, replace=False).astype(np.int64)
+        for vel in (v, None):
+            wn, out = _side_motion(W, t0, t1, vel, sk, x)
+            o_wn, o_out = side_motion(W, t0, t1, vel, sk, x)
+            assert np.array_equal(wn, o_wn) and np.array_equal(out, o_out)
+    assert (W[:7, 2:6].sum(axis=1) == 0).all()
+
+
+@pytest.mark.parametrize("rigid", [False, True])
+def test_kept_samples_equal_the_oracle(rigid):
+    """The samples inside both objects, compacted in place, with their depth and normal
+    direction, equal the NumPy masks bit for bit (outputs poisoned first)."""
+    from oracles import inside_samples
+
+    from flesh.contact import _keep_inside
+
+    rng = np.random.default_rng(4)
+    K, S = 500, 7
+    f1, f2 = rng.uniform(0.2, 0.8, K), rng.uniform(-0.3, 0.8, K)
+    g1, g2 = rng.normal(size=(K, 3)), rng.normal(size=(K, 3))
+    W, x = rng.uniform(size=(K, S)), rng.normal(size=(K, 3))
+    areas = rng.uniform(0.0, 1.0, K) * (rng.uniform(size=K) < 0.9)
+    ref = inside_samples(rigid, C, f1, g1, f2, g2, W, x, areas)
+    F = SampleFields(f1.copy(), g1.copy(), f2.copy(), g2.copy(), W.copy())
+    xs, ar, depth = x.copy(), areas.copy(), np.full(K, np.nan)
+    k = _keep_inside(rigid, C, F, xs, ar, depth)
+    assert 0 < k < K and k == len(ref[0])
+    for a, b in zip((xs[:k], ar[:k], depth[:k], F.g1[:k], F.W[:k]), ref, strict=True):
+        assert np.array_equal(a, b)
