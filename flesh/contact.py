@@ -77,6 +77,7 @@ from flesh.layout import (
     BLOCK,
     DEF_KIND,
     INLINED,
+    NOT_INLINED,
     ContactWork,
     PairColumns,
     PartnerKind,
@@ -255,6 +256,7 @@ def _vnorm(v: np.ndarray) -> float:
 
 _NB = dict(cache=True, _nrt=False, error_model="numpy")
 _NBI = dict(cache=True, **INLINED, error_model="numpy")
+_NBC = dict(cache=True, **NOT_INLINED, error_model="numpy")  # a call: compiled once
 # the rows of a lattice row's points in ContactWork.block (field_batch's loops read them)
 _BX, _BY, _BZ = BLK_X * BLOCK, (BLK_X + 1) * BLOCK, (BLK_X + 2) * BLOCK
 
@@ -346,7 +348,7 @@ def _ab_reach(L, s, p0, p1, a, b):
     return lo0, hi0, lo1, hi1
 
 
-@nb.njit(**_NBI)
+@nb.njit(**_NBC)
 def _skeleton_add(L, s, p0, p1, blk, S, n):
     """Skeleton s's contribution (primitives [p0, p1) of layer L) and its gradient at the
     block's n points (blk's rows) added to S's four rows: the min over its primitives, then
@@ -468,13 +470,14 @@ def _lattice_box(lo, hi, dims, ib, skip, L, slot, f, g, C):
     for i in range(ib[2 * a], ib[2 * a + 1] + 1):
         for j in range(ib[2 * b], ib[2 * b + 1] + 1):
             k0, k1 = ib[2 * w], ib[2 * w + 1]
-            if (skip[2 * a] <= i <= skip[2 * a + 1] and skip[2 * b] <= j <= skip[2 * b + 1]
-                    and skip[2 * w] <= skip[2 * w + 1]):
-                # the line less the skipped points: up to two pieces
-                _lattice_line(lo, hi, dims, axes, i, j, k0, min(k1, skip[2 * w] - 1), L, nr,
-                              C, f, g)
-                k0 = max(k0, skip[2 * w + 1] + 1)
-            _lattice_line(lo, hi, dims, axes, i, j, k0, k1, L, nr, C, f, g)
+            # the line less the skipped points: up to two pieces (one call site: the
+            # inlined loops are compiled once)
+            cut = (skip[2 * a] <= i <= skip[2 * a + 1] and skip[2 * b] <= j <= skip[2 * b + 1]
+                   and skip[2 * w] <= skip[2 * w + 1])
+            for piece in range(2 if cut else 1):
+                q0 = k0 if piece == 0 else max(k0, skip[2 * w + 1] + 1)
+                q1 = min(k1, skip[2 * w] - 1) if cut and piece == 0 else k1
+                _lattice_line(lo, hi, dims, axes, i, j, q0, q1, L, nr, C, f, g)
 
 
 @nb.njit(**_NBI)
@@ -838,18 +841,20 @@ def _side_block(L, t0, order, cols, bb, C, S, W, m0, n, write):
 @nb.njit(**_NBI)
 def _block_fields(rigid, L1, L2, O, cols, C, W, m0, n, write):
     """Both sides' sums at the block's points: side 1 into C.sums[:4 BLOCK], side 2 (the
-    obstacle's sdf and its gradient) into C.sums[4 BLOCK:]."""
+    obstacle's sdf and its gradient) into C.sums[4 BLOCK:]. One call site of the sides'
+    loops (they are inlined: compiled once)."""
     blk = C.block
     bb = _block_bounds(blk, n)
-    S1 = C.sums[:4 * BLOCK]
-    S2 = C.sums[4 * BLOCK:]
-    _side_block(L1, 0, cols.ord1, cols, bb, C, S1, W, m0, n, write)
+    for side in range(1 if rigid else 2):
+        L = L1 if side == 0 else L2
+        _side_block(L, 0 if side == 0 else cols.n1, cols.ord1 if side == 0 else cols.ord2,
+                    cols, bb, C, C.sums[4 * BLOCK * side:4 * BLOCK * (side + 1)], W, m0, n,
+                    write)
     if rigid:
+        S2 = C.sums[4 * BLOCK:]
         for k in range(n):
             S2[k], S2[BLOCK + k], S2[2 * BLOCK + k], S2[3 * BLOCK + k] = _obstacle_sdf(
                 blk[_BX + k], blk[_BY + k], blk[_BZ + k], O)
-    else:
-        _side_block(L2, cols.n1, cols.ord2, cols, bb, C, S2, W, m0, n, write)
 
 
 @nb.njit(**_NB)
@@ -872,21 +877,11 @@ def _samples_kernel(x, rigid, same, cols, L1, L2, O, C, out):
         n = min(BLOCK, x.shape[0] - m0)
         for k in range(n):
             blk[_BX + k], blk[_BY + k], blk[_BZ + k] = x[m0 + k, 0], x[m0 + k, 1], x[m0 + k, 2]
-        _block_fields(rigid, L1, L2, O, cols, C, out.W, m0, n, False)
-        for k in range(n):
-            if rigid:
-                s = S[4 * BLOCK + k]
-                q0, q1, q2 = S[5 * BLOCK + k], S[6 * BLOCK + k], S[7 * BLOCK + k]
-            else:
-                s = S[k] - S[4 * BLOCK + k]
-                q0 = S[BLOCK + k] - S[5 * BLOCK + k]
-                q1 = S[2 * BLOCK + k] - S[6 * BLOCK + k]
-                q2 = S[3 * BLOCK + k] - S[7 * BLOCK + k]
-            u = s / max(q0 * q0 + q1 * q1 + q2 * q2, _TINY)
-            blk[_BX + k] = blk[_BX + k] - u * q0
-            blk[_BY + k] = blk[_BY + k] - u * q1
-            blk[_BZ + k] = blk[_BZ + k] - u * q2
-        _block_fields(rigid, L1, L2, O, cols, C, out.W, m0, n, True)
+        for it in range(2):  # the fields, a Newton step, the fields at the stepped points
+            _block_fields(rigid, L1, L2, O, cols, C, out.W, m0, n, it == 1)
+            if it == 1:
+                break
+            _newton_block(rigid, blk, S, n)
         for k in range(n):
             m = m0 + k
             x[m, 0], x[m, 1], x[m, 2] = blk[_BX + k], blk[_BY + k], blk[_BZ + k]
@@ -896,6 +891,25 @@ def _samples_kernel(x, rigid, same, cols, L1, L2, O, C, out):
             out.f2[m] = S[4 * BLOCK + k]
             out.g2[m, 0], out.g2[m, 1], out.g2[m, 2] = S[5 * BLOCK + k], S[6 * BLOCK + k], \
                 S[7 * BLOCK + k]
+
+
+@nb.njit(**_NBI)
+def _newton_block(rigid, blk, S, n):
+    """One Newton step of the block's points onto f1 - f2 = 0 (rigid: sdf = 0) from both
+    sides' sums S."""
+    for k in range(n):
+        if rigid:
+            s = S[4 * BLOCK + k]
+            q0, q1, q2 = S[5 * BLOCK + k], S[6 * BLOCK + k], S[7 * BLOCK + k]
+        else:
+            s = S[k] - S[4 * BLOCK + k]
+            q0 = S[BLOCK + k] - S[5 * BLOCK + k]
+            q1 = S[2 * BLOCK + k] - S[6 * BLOCK + k]
+            q2 = S[3 * BLOCK + k] - S[7 * BLOCK + k]
+        u = s / max(q0 * q0 + q1 * q1 + q2 * q2, _TINY)
+        blk[_BX + k] = blk[_BX + k] - u * q0
+        blk[_BY + k] = blk[_BY + k] - u * q1
+        blk[_BZ + k] = blk[_BZ + k] - u * q2
 
 
 @nb.njit(**_NB)
