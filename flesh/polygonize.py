@@ -48,7 +48,7 @@ from flesh.field import (
     point_cell,
 )
 from flesh.kernels import evaluate
-from flesh.layout import CULL_R2, INLINED, NOT_INLINED
+from flesh.layout import CULL_A, CULL_AB, CULL_R2, INLINED, NOT_INLINED
 from flesh.skeletons import prim_sdf
 
 if TYPE_CHECKING:
@@ -1050,41 +1050,27 @@ def _rigid_carry(s_prev, rad, x_prev, n_prev, vfr, vw, body, prim_frame, prims_p
     Returns:
         The number of vertices carried.
     """
-    P = prims_now.shape[0]
     _, _, _, cap0 = _support_bounds(prims_prev, prim_skel, kern, eps_prev, 0.0)
     _, _, _, cap1 = _support_bounds(prims_now, prim_skel, kern, eps_now, 0.0)
-    fok = np.ones(rot.shape[0], dtype=np.bool_)  # bodies whose own skeletons kept their eps
-    for p in range(P):
-        if eps_prev[prim_skel[p]] != eps_now[prim_skel[p]]:
-            fok[body[prim_frame[p]]] = False
+    vbody = _carry_bodies(vfr, vw, body, prim_frame, prim_skel, eps_prev, eps_now, rad,
+                          rot.shape[0])
+    vbox = _body_boxes(s_prev, rad, vbody, rot, trans)
+    plist, pstart = _foreign_prims(vbox, cap0, cap1, body, prim_frame)
+    rad0, rad1 = np.empty(cap0.shape[0]), np.empty(cap0.shape[0])  # capsule radii, m
+    for p in range(cap0.shape[0]):
+        rad0[p], rad1[p] = math.sqrt(cap0[p, CULL_R2]), math.sqrt(cap1[p, CULL_R2])
     count = 0
     for v in range(x_prev.shape[0]):
         out_skip[v] = False
-        f, r = -1, rad[v]
-        for k in range(vfr.shape[1]):  # the one body all of its carry's frames are on
-            if vw[v, k] > 0.0:
-                b = body[vfr[v, k]]
-                f = b if f == -1 or f == b else -2
-        if f < 0 or not r < math.inf or not fok[f]:
+        f = vbody[v]
+        if f < 0:
             continue
-        M, t = rot[f], trans[f]
+        M, t, r = rot[f], trans[f], rad[v]
         px, py, pz = s_prev[v, 0], s_prev[v, 1], s_prev[v, 2]
         qx, qy, qz = _moved(M, t, px, py, pz)
-        ok = True
-        for p in range(P):
-            if body[prim_frame[p]] == f:
-                continue
-            lim0 = math.sqrt(cap0[p, CULL_R2]) + r
-            lim1 = math.sqrt(cap1[p, CULL_R2]) + r
-            if (_dist2_to_axis(px, py, pz, cap0[p]) < lim0 * lim0
-                    or _dist2_to_axis(qx, qy, qz, cap1[p]) < lim1 * lim1):
-                ok = False
-                break
-        for k in range(boxes.shape[0]):
-            if ok and (_box_dist2(px, py, pz, boxes[k]) <= r * r
-                       or _box_dist2(qx, qy, qz, boxes[k]) <= r * r):
-                ok = False
-        if not ok:
+        if not (_clear_of(px, py, pz, qx, qy, qz, r, cap0, cap1, rad0, rad1, plist,
+                          pstart[f], pstart[f + 1])
+                and _clear_of_boxes(px, py, pz, qx, qy, qz, r, boxes)):
             continue
         out_skip[v] = True
         count += 1
@@ -1093,6 +1079,102 @@ def _rigid_carry(s_prev, rad, x_prev, n_prev, vfr, vw, body, prim_frame, prims_p
         nx, ny, nz = _rotated(M, n_prev[v, 0], n_prev[v, 1], n_prev[v, 2])
         out_n[v, 0], out_n[v, 1], out_n[v, 2] = nx, ny, nz
     return count
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _carry_bodies(vfr, vw, body, prim_frame, prim_skel, eps_prev, eps_now, rad, nbody):
+    """The body each vertex's carry rides on alone (:func:`_rigid_carry`), (V,) int64; -1
+    where its frames are on several bodies, its walk is unknown (``rad`` inf) or its body's
+    own skeletons changed eps."""
+    fok = np.ones(nbody, dtype=np.bool_)  # bodies whose own skeletons kept their eps
+    for p in range(prim_frame.shape[0]):
+        if eps_prev[prim_skel[p]] != eps_now[prim_skel[p]]:
+            fok[body[prim_frame[p]]] = False
+    vbody = np.empty(vfr.shape[0], dtype=np.int64)
+    for v in range(vfr.shape[0]):
+        f = -1
+        for k in range(vfr.shape[1]):  # the one body all of its carry's frames are on
+            if vw[v, k] > 0.0:
+                b = body[vfr[v, k]]
+                f = b if f == -1 or f == b else -2
+        vbody[v] = f if f >= 0 and rad[v] < math.inf and fok[f] else -1
+    return vbody
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _body_boxes(s_prev, rad, vbody, rot, trans):
+    """Per body, the box ``[lo, hi]`` (B, 6) holding the balls of radius ``rad`` about its
+    vertices' last starts and about those moved with it (empty: lo > hi)."""
+    box = np.empty((rot.shape[0], 6))
+    for b in range(rot.shape[0]):
+        for a in range(3):
+            box[b, a], box[b, 3 + a] = math.inf, -math.inf
+    for v in range(s_prev.shape[0]):
+        f = vbody[v]
+        if f < 0:
+            continue
+        r = rad[v]
+        q = _moved(rot[f], trans[f], s_prev[v, 0], s_prev[v, 1], s_prev[v, 2])
+        for a in range(3):
+            box[f, a] = min(box[f, a], s_prev[v, a] - r, q[a] - r)
+            box[f, 3 + a] = max(box[f, 3 + a], s_prev[v, a] + r, q[a] + r)
+    return box
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _foreign_prims(vbox, cap0, cap1, body, prim_frame):
+    """Per body b, the primitives of other bodies whose support capsule (then or now) meets
+    b's box (:func:`_body_boxes`): ``plist[pstart[b]:pstart[b + 1]]``, increasing. The
+    others reach no vertex ball of b: :func:`_clear_of` need not test them."""
+    B, P = vbox.shape[0], prim_frame.shape[0]
+    plist = np.empty(B * P, dtype=np.int64)
+    pstart = np.zeros(B + 1, dtype=np.int64)
+    n = 0
+    for b in range(B):
+        for p in range(P):
+            if body[prim_frame[p]] != b and (_capsule_meets_box(cap0[p], vbox[b])
+                                             or _capsule_meets_box(cap1[p], vbox[b])):
+                plist[n] = p
+                n += 1
+        pstart[b + 1] = n
+    return plist, pstart
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _capsule_meets_box(cap, box):
+    """False only if the capsule ``cap`` (CULL_* columns) lies wholly outside ``box``
+    ``[lo, hi]``: its axis' bounding box grown by its radius (and a rounding slack) misses
+    the box."""
+    r = math.sqrt(cap[CULL_R2]) * (1.0 + 1e-9) + 1e-12
+    for a in range(3):
+        lo = min(cap[CULL_A + a], cap[CULL_A + a] + cap[CULL_AB + a]) - r
+        hi = max(cap[CULL_A + a], cap[CULL_A + a] + cap[CULL_AB + a]) + r
+        if hi < box[a] or lo > box[3 + a]:
+            return False
+    return True
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _clear_of(px, py, pz, qx, qy, qz, r, cap0, cap1, rad0, rad1, plist, t0, t1):
+    """True if no support capsule ``plist[t0:t1]`` reaches the ball of radius r about P
+    (then, ``cap0``, radii ``rad0``) or about Q (now, ``cap1``, ``rad1``)."""
+    for t in range(t0, t1):
+        p = plist[t]
+        lim0 = rad0[p] + r
+        lim1 = rad1[p] + r
+        if (_dist2_to_axis(px, py, pz, cap0[p]) < lim0 * lim0
+                or _dist2_to_axis(qx, qy, qz, cap1[p]) < lim1 * lim1):
+            return False
+    return True
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _clear_of_boxes(px, py, pz, qx, qy, qz, r, boxes):
+    """True if no box of ``boxes`` (K, 6) comes within r of P or of Q."""
+    for k in range(boxes.shape[0]):
+        if _box_dist2(px, py, pz, boxes[k]) <= r * r or _box_dist2(qx, qy, qz, boxes[k]) <= r * r:
+            return False
+    return True
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")

@@ -7,6 +7,8 @@ clarity, vectorised over points, and are compared with it in the tests:
 * :func:`deformed_group_sums`, :func:`part_field`: a layer's deformed field from its
   :class:`~flesh.layout.DeformTable` (undeformed sums from the layer, the deformation logic
   here);
+* :func:`rigid_carry_skip`: which tracked-skin vertices the rigid carry may skip (every
+  primitive of every other body tested, no pruning);
 * :func:`project_tracked`: the tracked skin's Newton projection with bisection fallback,
   after its carry (:func:`carry`, :func:`dq_blend`: dual-quaternion blending), then its
   tangential relaxation near stretched edges (:func:`relax_tracked`);
@@ -28,6 +30,11 @@ from flesh.deform import SPEED_EPS
 from flesh.field import eval_points
 from flesh.friction import _MOBILITY_FLOOR, _TINY
 from flesh.layout import (
+    CULL_A,
+    CULL_AB,
+    CULL_INV_AB2,
+    CULL_R2,
+    CULL_WIDTH,
     DEF_ANISO,
     DEF_C1,
     DEF_D2,
@@ -167,6 +174,61 @@ def part_field(layer, points, part, deformed=True):
 
 
 # -- tracked skin (section 2.2) ------------------------------------------------------------
+def _dist2_to_axes(pts, caps):
+    """(M, P) squared distances from points (M, 3) to capsule axes (P, CULL_WIDTH)."""
+    a, ab, inv = caps[:, CULL_A:CULL_A + 3], caps[:, CULL_AB:CULL_AB + 3], caps[:, CULL_INV_AB2]
+    w = pts[:, None, :] - a[None]
+    t = np.clip(np.einsum("mpk,pk->mp", w, ab) * inv[None], 0.0, 1.0)
+    w = w - t[..., None] * ab[None]
+    return np.einsum("mpk,mpk->mp", w, w)
+
+
+def support_capsules(prims, prim_skel, kern, eps):
+    """Each point or segment primitive's support capsule (P, CULL_WIDTH), as the culling grid
+    bounds it without margin: the segment (or the point) grown by its largest radius plus
+    the kernel's reach ``R - e + eps`` (at least 0)."""
+    if np.any(prims[:, 0] > 1):
+        raise ValueError("support_capsules: points and segments only")
+    caps = np.zeros((len(prims), CULL_WIDTH))
+    seg = prims[:, 0] == 1
+    caps[:, CULL_A:CULL_A + 3] = prims[:, 1:4]
+    caps[seg, CULL_AB:CULL_AB + 3] = prims[seg, 4:7] - prims[seg, 1:4]
+    ab2 = np.einsum("pk,pk->p", caps[:, CULL_AB:CULL_AB + 3], caps[:, CULL_AB:CULL_AB + 3])
+    caps[seg, CULL_INV_AB2] = 1.0 / ab2[seg]
+    r = np.where(seg, np.maximum(prims[:, 10], prims[:, 11]), prims[:, 10])
+    ext = np.maximum(r + kern[prim_skel, 4] - kern[prim_skel, 2] + eps[prim_skel], 0.0)
+    caps[:, CULL_R2] = ext ** 2
+    return caps
+
+
+def rigid_carry_skip(s_prev, rad, vfr, vw, body, prim_frame, prim_skel, eps_prev, eps_now,
+                     cap0, cap1, rot, trans, boxes):
+    """The rule of :func:`flesh.polygonize._rigid_carry`, by brute force: a vertex is carried
+    when all its carry's frames (weight > 0) are on one body, its last walk is known, its
+    body's skeletons kept their eps, no support capsule of another body's primitive (cap0
+    then, cap1 now: (P, CULL_WIDTH)) comes within ``rad`` of its last start s_prev (then) or
+    of that start moved with its body (now), and no deformation box does. (V,) bool."""
+    vb = np.where(vw > 0.0, body[vfr], -1)
+    first = vb.max(axis=1)
+    one = np.all((vb == first[:, None]) | (vb == -1), axis=1) & (first >= 0)
+    changed = eps_prev[prim_skel] != eps_now[prim_skel]
+    bad_body = np.zeros(rot.shape[0], dtype=bool)
+    bad_body[body[prim_frame[changed]]] = True
+    ok = one & np.isfinite(rad) & ~bad_body[np.maximum(first, 0)]
+    f = np.maximum(first, 0)
+    q = np.einsum("vij,vj->vi", rot[f], s_prev) + trans[f]
+    r = rad[:, None]
+    foreign = body[prim_frame][None, :] != f[:, None]
+    hit0 = _dist2_to_axes(s_prev, cap0) < (np.sqrt(cap0[:, CULL_R2])[None] + r) ** 2
+    hit1 = _dist2_to_axes(q, cap1) < (np.sqrt(cap1[:, CULL_R2])[None] + r) ** 2
+    ok &= ~np.any(foreign & (hit0 | hit1), axis=1)
+    for box in boxes:
+        for p in (s_prev, q):
+            d = np.maximum(np.maximum(box[:3] - p, 0.0), p - box[3:])
+            ok &= np.einsum("vk,vk->v", d, d) > rad ** 2
+    return ok
+
+
 def project_tracked(skin, layer):
     """NumPy oracle of :meth:`flesh.polygonize.TrackedSkin.update` (from the rest binding):
     carry each vertex (the skin's own carry, rigid or blended), damped Newton onto its

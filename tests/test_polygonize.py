@@ -493,3 +493,58 @@ def test_tracked_skin_projects_blended_carries_whose_frames_moved_apart():
     full.update(layer)
     assert far.any() and not ts.carried[far].any()
     assert np.abs(ts.vertices - full.vertices).max() < 1e-9 * e
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_rigid_carry_selects_as_the_brute_force_rule(seed):
+    """The rigid carry's choice of vertices (its pruned lists of other bodies' primitives)
+    is the rule tested against every primitive (the NumPy oracle), on random layers,
+    bodies, motions, walks, eps changes and deformation boxes; the carried rows are the
+    last results moved with their body."""
+    from oracles import rigid_carry_skip, support_capsules
+
+    from flesh.polygonize import _rigid_carry
+
+    rng = np.random.default_rng(seed)
+    k = make_kernel(e=0.05)
+    body = np.array([0, 0, 1, 2], dtype=np.int64)  # frames 0 and 1 moved alike
+    centre = np.array([[-0.4, 0.0, 0.0], [0.0, 0.0, 0.0], [0.4, 0.0, 0.0]])  # of each body
+    sk = [make_skeleton(f"s{i}", "segment" if i % 2 else "point",
+                        centre[body[i % 4]] + rng.uniform(-0.2, 0.2, size=(2, 3) if i % 2 else 3),
+                        k, radii=[0.02, 0.03] if i % 2 else None, frame=i % 4)
+          for i in range(12)]
+    layer = Layer(sk, n_frames=4)
+    prims_prev = layer.prims.copy()
+    layer.set_frames(rng.normal(scale=0.05, size=(4, 3)), np.tile(np.eye(3), (4, 1, 1)))
+    B = 3
+    rot = np.stack([np.linalg.qr(rng.normal(size=(3, 3)))[0] for _ in range(B)])
+    trans = rng.normal(scale=0.05, size=(B, 3))
+    V = 3000
+    vfr = rng.integers(0, 4, size=(V, 2))
+    s_prev = centre[body[vfr[:, 0]]] + rng.uniform(-0.25, 0.25, size=(V, 3))
+    rad = rng.uniform(0.0, 0.04, size=V)
+    rad[rng.random(V) < 0.05] = np.inf
+    vw = np.where(rng.random((V, 2)) < 0.7, 0.5, 0.0)
+    vw[:, 0] = np.where(rng.random(V) < 0.9, 1.0, 0.0)
+    eps_prev, eps_now = np.zeros(12), np.zeros(12)
+    eps_now[5] = 0.001  # skeleton 5 rides frame 1: body 0's vertices are never carried
+    boxes = np.array([[-0.1, 0.1, 0.1, 0.05, 0.2, 0.3]])
+    x_prev, n_prev = rng.normal(size=(V, 3)), rng.normal(size=(V, 3))
+    out_x, out_n = np.full((V, 3), np.nan), np.full((V, 3), np.nan)
+    skip = np.zeros(V, dtype=bool)
+    for eps1 in (eps_prev, eps_now):
+        count = _rigid_carry(s_prev, rad, x_prev, n_prev, vfr, vw, body, layer.prim_frame,
+                             prims_prev, layer.prims, layer.prim_skel, layer.kern, eps_prev,
+                             eps1, rot, trans, boxes, out_x, out_n, skip)
+        cap0 = support_capsules(prims_prev, layer.prim_skel, layer.kern, eps_prev)
+        cap1 = support_capsules(layer.prims, layer.prim_skel, layer.kern, eps1)
+        ref = rigid_carry_skip(s_prev, rad, vfr, vw, body, layer.prim_frame, layer.prim_skel,
+                               eps_prev, eps1, cap0, cap1, rot, trans, boxes)
+        assert 50 < ref.sum() < V - 50  # both kinds present
+        np.testing.assert_array_equal(skip, ref)
+        assert count == ref.sum()
+        f = np.where(vw > 0.0, body[vfr], -1).max(axis=1)[skip]  # the one body of each
+        moved = np.einsum("vij,vj->vi", rot[f], x_prev[skip]) + trans[f]
+        np.testing.assert_allclose(out_x[skip], moved, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(out_n[skip], np.einsum("vij,vj->vi", rot[f], n_prev[skip]),
+                                   rtol=0, atol=1e-15)
