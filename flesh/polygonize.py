@@ -756,15 +756,17 @@ def _walk_field(x, y, z, F, pad, walk, lists):
     first where the point left their cell or moved more than ``pad`` (m) from where they
     were made: (f, gx, gy, gz, lists), the values of :func:`flesh.field.part_field_at`.
 
-    ``lists``: (candidates, groups, neighbourhoods, cell, made at x, y, z)."""
-    nc, ng, nh, cell, cx, cy, cz = lists
+    ``lists``: (candidates, groups, neighbourhoods, cell, made at x, y, z with a pad of
+    cpad): valid within cpad of where they were made, whoever made them (a walk hands them
+    on to the next vertex's, :func:`_project_compiled`)."""
+    nc, ng, nh, cell, cx, cy, cz, cpad = lists
     ox, oy, oz = x - cx, y - cy, z - cz
-    if ox * ox + oy * oy + oz * oz > pad * pad or point_cell(x, y, z, F.layer) != cell:
+    if ox * ox + oy * oy + oz * oz > cpad * cpad or point_cell(x, y, z, F.layer) != cell:
         nc, ng, nh, cell = _walk_lists(x, y, z, F, pad, walk)
-        cx, cy, cz = x, y, z
+        cx, cy, cz, cpad = x, y, z, pad
     cand, groups, hoods, _ = walk
     fv, gx, gy, gz = part_field_cand(x, y, z, F, cand, nc, groups, ng, hoods, nh)
-    return fv, gx, gy, gz, (nc, ng, nh, cell, cx, cy, cz)
+    return fv, gx, gy, gz, (nc, ng, nh, cell, cx, cy, cz, cpad)
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
@@ -772,21 +774,21 @@ def _walk_start(x, y, z):
     """The ``lists`` of :func:`_walk_field` before a walk at (x, y, z): marked as made in no
     cell (-2), so its first evaluation makes them (one inlined copy of the making)."""
     # int64, not literals: the lists' type is the same as _walk_lists makes (one specialisation)
-    return np.int64(0), np.int64(0), np.int64(0), np.int64(-2), x, y, z
+    return np.int64(0), np.int64(0), np.int64(0), np.int64(-2), x, y, z, 0.0
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad):
+def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad, lists):
     """Damped Newton steps toward f = c from (x, y, z) (a worsening step is halved).
 
-    The field comes from candidate lists (:func:`_walk_field`, scratch ``walk``) made
-    where the walk starts and remade only when the point leaves that cell or moves more
-    than ``pad`` (m) from where they were made: the values of
-    :func:`flesh.field.part_field_at` without the grid walk, the culling tests and the
+    The field comes from candidate lists (:func:`_walk_field`, scratch ``walk``; ``lists``
+    as the last walk left them) remade only when the point leaves their cell or moves
+    farther than their pad from where they were made (then with ``pad``, m): the values
+    of :func:`flesh.field.part_field_at` without the grid walk, the culling tests and the
     groups and neighbourhoods that cannot contribute, at every step.
 
     Returns:
-        (x, y, z, f - c, gx, gy, gz, converged, evaluations, path): ``path`` (m) the
+        (x, y, z, f - c, gx, gy, gz, converged, evaluations, path, lists): ``path`` (m) the
         forward steps' total length, so every point evaluated lies within it of the start.
     """
     c = F.c
@@ -796,7 +798,6 @@ def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad):
     xp, yp, zp = x, y, z
     sx = sy = sz = 0.0
     prev = math.inf
-    lists = _walk_start(x, y, z)
     for it in range(n_newton + 1):
         fv, gx, gy, gz, lists = _walk_field(x, y, z, F, pad, walk, lists)
         nev += 1
@@ -805,7 +806,7 @@ def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad):
         if gg < _GRAD_TINY:
             break
         if abs(fv) < tol * math.sqrt(gg):
-            return x, y, z, fv, gx, gy, gz, True, nev, path
+            return x, y, z, fv, gx, gy, gz, True, nev, path, lists
         if it == n_newton:
             break
         if abs(fv) >= prev:  # the last step made it worse (a crease): backtrack
@@ -823,7 +824,7 @@ def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad):
             ln = maxstep
         path += ln
         x, y, z = x - sx, y - sy, z - sz
-    return x, y, z, fv, gx, gy, gz, False, nev, path
+    return x, y, z, fv, gx, gy, gz, False, nev, path, lists
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
@@ -950,7 +951,9 @@ def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res,
     Per vertex: damped Newton (:func:`_newton`) from where its carry put it; if that
     fails, a bracket search along the carried rest normal and bisection
     (:func:`_bracket_bisect`); where that finds no crossing too, the caller searches
-    toward the vertex's own skeleton (:func:`_rescue_lost`). No allocation in the loop
+    toward the vertex's own skeleton (:func:`_rescue_lost`). A walk's candidate lists
+    serve the next vertex's while its start lies within their pad and cell (its field
+    values are the same from any list valid there). No allocation in the loop
     (``_nrt=False``).
 
     Args:
@@ -970,12 +973,14 @@ def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res,
     """
     c = F.c
     x0, n0, vmaxstep, bracket, skel = start
+    lists = _walk_start(0.0, 0.0, 0.0)  # handed from walk to walk while they hold
     for i in range(idx.shape[0]):
         v = idx[i]
         pad = TRACK_CAND_PAD_REL * vmaxstep[v]
-        x, y, z, fv, gx, gy, gz, ok, nev, out_path[v] = _newton(
-            x0[v, 0], x0[v, 1], x0[v, 2], vmaxstep[v], tol, n_newton, F, walk, pad)
+        x, y, z, fv, gx, gy, gz, ok, nev, out_path[v], lists = _newton(
+            x0[v, 0], x0[v, 1], x0[v, 2], vmaxstep[v], tol, n_newton, F, walk, pad, lists)
         if not ok:
+            lists = _walk_start(0.0, 0.0, 0.0)  # the bracket's lists overwrite the scratch
             dx, dy, dz = n0[v, 0], n0[v, 1], n0[v, 2]
             t, found, n2 = _bracket_bisect(x, y, z, fv, dx, dy, dz, bracket[v], F, walk, pad)
             out_path[v] = math.inf if found else -1.0

@@ -548,3 +548,49 @@ def test_rigid_carry_selects_as_the_brute_force_rule(seed):
         np.testing.assert_allclose(out_x[skip], moved, rtol=0, atol=1e-15)
         np.testing.assert_allclose(out_n[skip], np.einsum("vij,vj->vi", rot[f], n_prev[skip]),
                                    rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("deformed", [False, True])
+def test_tracked_projection_hands_candidate_lists_on_as_fresh_ones(deformed):
+    """A Newton walk's candidate lists serve the next vertex's while they hold there (pads of
+    two thicknesses, blended groups, a deformation box): the projection of every vertex in
+    one call, in their order and in a spatial order that hands lists on more often, is bit
+    for bit that of each vertex alone (fresh lists)."""
+    from flesh.polygonize import TRACK_NEWTON_ITERS, _project_compiled
+
+    names = [f"s{i}" for i in range(8)]  # a chain of small blobs: lists hold few of them
+    sk = [make_skeleton(nm, "segment" if i % 2 else "point",
+                        [[0.06 * i, 0, 0], [0.06 * i + 0.04, 0.0, 0.01]] if i % 2
+                        else [0.06 * i, 0.0, 0.0], make_kernel(e=0.03 if i % 3 else 0.02),
+                        frame=int(i >= 4)) for i, nm in enumerate(names)]
+    g = build_graph(names, groups={nm: [nm] for nm in names},
+                    blend=[(names[i], names[i + 1]) for i in range(7)])
+    layer = Layer(sk, g)
+    layer.set_frames(np.zeros((2, 3)), np.tile(np.eye(3), (2, 1, 1)))
+    ts = TrackedSkin(layer, 0, resolution=40, relax_from=0.0)
+    layer.set_frames(np.array([[0, 0, 0], [0.01, 0.02, 0.0]]), np.stack([np.eye(3), _rot_z(0.4)]))
+    if deformed:
+        layer.set_deformations(_rigid_partner_deformation(layer, 0, [0.12, 0.0, 0.03], 0.02))
+    x0, n0 = ts._start(layer)
+    V = len(x0)
+    start = (x0, n0, ts.max_step, ts.bracket, ts.skeleton)
+    F = layer.part_bundle(0)
+    G = len(F.vals)
+    walk = (np.empty(len(layer.prims), dtype=np.int64), np.empty(G, dtype=np.int64),
+            np.empty(G, dtype=np.int64), np.empty(G, dtype=np.int64))
+
+    def project(order, alone):
+        out = (np.full((V, 3), np.nan), np.full((V, 3), np.nan), np.full(V, np.nan),
+               np.zeros(V, dtype=np.int64), np.full(V, np.nan))
+        for idx in ([np.array([v]) for v in order] if alone else [order]):
+            _project_compiled(idx, start, ts.tol, TRACK_NEWTON_ITERS, F, walk, *out)
+        return out
+
+    ref = project(np.arange(V), alone=True)
+    spatial = np.lexsort(np.floor(x0 / (0.25 * ts.max_step.min())).T[::-1])
+    for order in (np.arange(V), spatial):
+        got = project(order, alone=False)
+        for a, b in zip(got, ref, strict=True):
+            assert np.array_equal(a.view(np.int64), b.view(np.int64))
+    walked = np.isfinite(ref[4]) & (ref[4] >= 0.0)  # Newton converged (not lost: -1)
+    assert walked.mean() > 0.9 and ref[2][walked].max() < TRACK_TOL * 0.02
