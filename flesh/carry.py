@@ -22,46 +22,6 @@ import numpy as np
 from flesh.layout import INLINED
 
 
-def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton products of (..., 4) quaternions (w, x, y, z)."""
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw],
-                    axis=-1)
-
-
-def _mat_to_quat(R: np.ndarray) -> np.ndarray:
-    """Unit quaternions (F, 4) (w, x, y, z) of rotation matrices (F, 3, 3), w >= 0.
-
-    Shepperd's method: from the largest of ``1 + tr``, ``1 + 2 R_ii - tr`` (4w^2, 4x^2,
-    4y^2, 4z^2, the largest at least 1), so the square root is never of a small number. NumPy, not
-    ``scipy.spatial.transform``: importing that costs a run's start about a second (it loads
-    all of ``scipy.spatial``); tests/test_carry.py checks it against SciPy.
-    """
-    R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
-    tr = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
-    cand = np.stack([tr, R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]], axis=1)
-    k = np.argmax(cand, axis=1)
-    q = np.empty((len(R), 4))
-    w = k == 0
-    s = 2.0 * np.sqrt(np.maximum(1.0 + tr[w], 0.0))  # 4w
-    q[w] = np.stack([0.25 * s, (R[w, 2, 1] - R[w, 1, 2]) / s, (R[w, 0, 2] - R[w, 2, 0]) / s,
-                     (R[w, 1, 0] - R[w, 0, 1]) / s], axis=1)
-    for i in (1, 2, 3):
-        m = k == i
-        a, b, c = i - 1, i % 3, (i + 1) % 3  # the axis and the two after it
-        s = 2.0 * np.sqrt(np.maximum(1.0 + 2.0 * R[m, a, a] - tr[m], 0.0))  # 4 q_a
-        qi = np.empty((int(m.sum()), 4))
-        qi[:, 0] = (R[m, c, b] - R[m, b, c]) / s
-        qi[:, 1 + a] = 0.25 * s
-        qi[:, 1 + b] = (R[m, b, a] + R[m, a, b]) / s
-        qi[:, 1 + c] = (R[m, c, a] + R[m, a, c]) / s
-        q[m] = qi
-    q *= np.where(q[:, :1] < 0.0, -1.0, 1.0)
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
-
-
 def frame_motions(pos0, mat0, pos, mat) -> tuple[np.ndarray, np.ndarray]:
     """The rigid motion of each frame from its rest pose, as a unit dual quaternion.
 
@@ -71,13 +31,90 @@ def frame_motions(pos0, mat0, pos, mat) -> tuple[np.ndarray, np.ndarray]:
 
     Returns:
         ((F, 4) real parts, (F, 4) dual parts), (w, x, y, z), of ``x -> R x + t`` with
-        ``R = mat mat0^T`` and ``t = pos - R pos0``.
+        ``R = mat mat0^T`` and ``t = pos - R pos0``; the real part from R by
+        :func:`_mat_to_quat`.
     """
-    R = np.einsum("fij,fkj->fik", mat, mat0)
-    t = pos - np.einsum("fij,fj->fi", R, pos0)
-    q = _mat_to_quat(R)
-    d = 0.5 * _qmul(np.concatenate([np.zeros((len(t), 1)), t], axis=1), q)
-    return q, d
+    real, dual = np.empty((len(pos), 4)), np.empty((len(pos), 4))
+    _frame_motions_into(np.ascontiguousarray(pos0, dtype=float),
+                        np.ascontiguousarray(mat0, dtype=float).reshape(-1, 3, 3),
+                        np.ascontiguousarray(pos, dtype=float),
+                        np.ascontiguousarray(mat, dtype=float).reshape(-1, 3, 3), real, dual)
+    return real, dual
+
+
+def _mat_to_quat(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions (F, 4) (w, x, y, z) of rotation matrices (F, 3, 3), w >= 0
+    (:func:`_quat_of`; tests/test_carry.py checks them against SciPy)."""
+    R = np.ascontiguousarray(R, dtype=float).reshape(-1, 3, 3)
+    q = np.empty((len(R), 4))
+    _quats_into(R, q)
+    return q
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _quats_into(R, q):
+    for f in range(R.shape[0]):
+        q[f, 0], q[f, 1], q[f, 2], q[f, 3] = _quat_of(R[f, 0, 0], R[f, 0, 1], R[f, 0, 2],
+                                                      R[f, 1, 0], R[f, 1, 1], R[f, 1, 2],
+                                                      R[f, 2, 0], R[f, 2, 1], R[f, 2, 2])
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _frame_motions_into(pos0, mat0, pos, mat, real, dual):
+    """:func:`frame_motions` into ``real``, ``dual`` (F, 4) in one compiled pass (in NumPy,
+    tests/oracles.py, it cost ~0.3 ms a frame in small array calls)."""
+    for f in range(pos.shape[0]):
+        r00, r01, r02 = _row_times(mat[f, 0], mat0[f])
+        r10, r11, r12 = _row_times(mat[f, 1], mat0[f])
+        r20, r21, r22 = _row_times(mat[f, 2], mat0[f])
+        px, py, pz = pos0[f, 0], pos0[f, 1], pos0[f, 2]
+        tx = pos[f, 0] - (r00 * px + r01 * py + r02 * pz)
+        ty = pos[f, 1] - (r10 * px + r11 * py + r12 * pz)
+        tz = pos[f, 2] - (r20 * px + r21 * py + r22 * pz)
+        qw, qx, qy, qz = _quat_of(r00, r01, r02, r10, r11, r12, r20, r21, r22)
+        real[f, 0], real[f, 1], real[f, 2], real[f, 3] = qw, qx, qy, qz
+        # 0.5 (0, t) q: the Hamilton product with a zero real part
+        dual[f, 0] = 0.5 * (0.0 * qw - tx * qx - ty * qy - tz * qz)
+        dual[f, 1] = 0.5 * (0.0 * qx + tx * qw + ty * qz - tz * qy)
+        dual[f, 2] = 0.5 * (0.0 * qy - tx * qz + ty * qw + tz * qx)
+        dual[f, 3] = 0.5 * (0.0 * qz + tx * qy - ty * qx + tz * qw)
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _row_times(m, M0):
+    """Row ``m`` (3,) of a rotation times ``M0^T`` (3, 3): a row of ``mat mat0^T``."""
+    return (m[0] * M0[0, 0] + m[1] * M0[0, 1] + m[2] * M0[0, 2],
+            m[0] * M0[1, 0] + m[1] * M0[1, 1] + m[2] * M0[1, 2],
+            m[0] * M0[2, 0] + m[1] * M0[2, 1] + m[2] * M0[2, 2])
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _quat_of(r00, r01, r02, r10, r11, r12, r20, r21, r22):
+    """The unit quaternion (w, x, y, z), w >= 0, of the rotation matrix ``[[r00, r01, r02],
+    ...]``.
+
+    Shepperd's method: from the largest of ``1 + tr``, ``1 + 2 R_ii - tr`` (4w^2, 4x^2,
+    4y^2, 4z^2, the largest at least 1; the first on a tie), so the square root is never of
+    a small number. Not ``scipy.spatial.transform``: importing that costs a run's start
+    about a second (it loads all of ``scipy.spatial``).
+    """
+    tr = r00 + r11 + r22
+    if tr >= r00 and tr >= r11 and tr >= r22:
+        s = 2.0 * math.sqrt(max(1.0 + tr, 0.0))  # 4w
+        q0, q1, q2, q3 = 0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s
+    elif r00 >= r11 and r00 >= r22:
+        s = 2.0 * math.sqrt(max(1.0 + 2.0 * r00 - tr, 0.0))  # 4x
+        q0, q1, q2, q3 = (r21 - r12) / s, 0.25 * s, (r10 + r01) / s, (r20 + r02) / s
+    elif r11 >= r22:
+        s = 2.0 * math.sqrt(max(1.0 + 2.0 * r11 - tr, 0.0))  # 4y
+        q0, q1, q2, q3 = (r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r21 + r12) / s
+    else:
+        s = 2.0 * math.sqrt(max(1.0 + 2.0 * r22 - tr, 0.0))  # 4z
+        q0, q1, q2, q3 = (r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s
+    sg = -1.0 if q0 < 0.0 else 1.0
+    q0, q1, q2, q3 = q0 * sg, q1 * sg, q2 * sg, q3 * sg
+    ln = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    return q0 / ln, q1 / ln, q2 / ln, q3 / ln
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")

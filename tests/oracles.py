@@ -10,7 +10,8 @@ clarity, vectorised over points, and are compared with it in the tests:
 * :func:`rigid_carry_skip`: which tracked-skin vertices the rigid carry may skip (every
   primitive of every other body tested, no pruning);
 * :func:`project_tracked`: the tracked skin's Newton projection with bisection fallback,
-  after its carry (:func:`carry`, :func:`dq_blend`: dual-quaternion blending), then its
+  after its carry (:func:`carry`, :func:`dq_blend`: dual-quaternion blending of the frames'
+  motions, :func:`frame_motions`, :func:`mat_to_quat`), then its
   tangential relaxation near stretched edges (:func:`relax_tracked`);
 * :func:`march_volumes`: local volumes by bisection along every ray;
 * :func:`patch_friction`: the Coulomb tractions of one contact patch (:mod:`flesh.friction`);
@@ -25,7 +26,6 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from flesh.carry import _qmul
 from flesh.deform import SPEED_EPS
 from flesh.field import eval_points
 from flesh.friction import _MOBILITY_FLOOR, _TINY
@@ -291,12 +291,68 @@ def relax_tracked(skin, layer, fields, x, n, res):
                                                 skin.skeleton[sel])
 
 
+def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton products of (..., 4) quaternions (w, x, y, z)."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw],
+                    axis=-1)
+
+
+def mat_to_quat(R: np.ndarray) -> np.ndarray:
+    """NumPy oracle of :func:`flesh.carry._mat_to_quat`: unit quaternions (F, 4) (w, x, y,
+    z) of rotation matrices (F, 3, 3), w >= 0.
+
+    Shepperd's method: from the largest of ``1 + tr``, ``1 + 2 R_ii - tr`` (4w^2, 4x^2,
+    4y^2, 4z^2, the largest at least 1), so the square root is never of a small number.
+    """
+    R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
+    tr = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
+    cand = np.stack([tr, R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]], axis=1)
+    k = np.argmax(cand, axis=1)
+    q = np.empty((len(R), 4))
+    w = k == 0
+    s = 2.0 * np.sqrt(np.maximum(1.0 + tr[w], 0.0))  # 4w
+    q[w] = np.stack([0.25 * s, (R[w, 2, 1] - R[w, 1, 2]) / s, (R[w, 0, 2] - R[w, 2, 0]) / s,
+                     (R[w, 1, 0] - R[w, 0, 1]) / s], axis=1)
+    for i in (1, 2, 3):
+        m = k == i
+        a, b, c = i - 1, i % 3, (i + 1) % 3  # the axis and the two after it
+        s = 2.0 * np.sqrt(np.maximum(1.0 + 2.0 * R[m, a, a] - tr[m], 0.0))  # 4 q_a
+        qi = np.empty((int(m.sum()), 4))
+        qi[:, 0] = (R[m, c, b] - R[m, b, c]) / s
+        qi[:, 1 + a] = 0.25 * s
+        qi[:, 1 + b] = (R[m, b, a] + R[m, a, b]) / s
+        qi[:, 1 + c] = (R[m, c, a] + R[m, a, c]) / s
+        q[m] = qi
+    q *= np.where(q[:, :1] < 0.0, -1.0, 1.0)
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def frame_motions(pos0, mat0, pos, mat) -> tuple[np.ndarray, np.ndarray]:
+    """NumPy oracle of :func:`flesh.carry.frame_motions`: the rigid motion of each frame from
+    its rest pose, as a unit dual quaternion.
+
+    Args:
+        pos0, mat0: (F, 3) rest positions, m, and (F, 3, 3) rest rotations of the frames.
+        pos, mat: the same now.
+
+    Returns:
+        ((F, 4) real parts, (F, 4) dual parts), (w, x, y, z), of ``x -> R x + t`` with
+        ``R = mat mat0^T`` and ``t = pos - R pos0``.
+    """
+    R = np.einsum("fij,fkj->fik", mat, mat0)
+    t = pos - np.einsum("fij,fj->fi", R, pos0)
+    q = mat_to_quat(R)
+    d = 0.5 * _qmul(np.concatenate([np.zeros((len(t), 1)), t], axis=1), q)
+    return q, d
+
+
 def carry(skin, layer):
     """NumPy oracle of the tracked skin's carry before projection: rigid with each vertex's
     frame, or its frames' motions blended as dual quaternions (``skin.blend``, from the rest
     frames ``skin._rest_frames``). Returns ((V, 3) m, (V, 3) unit)."""
-    from flesh.carry import frame_motions
-
     if skin.blend is None:
         M = layer.frame_mat[skin.vframe]
         return (np.einsum("vij,vj->vi", M, skin.local) + layer.frame_pos[skin.vframe],

@@ -7,6 +7,7 @@ at its rest distance from it (a blend of the points would bring it cos(theta / 2
 """
 
 import numpy as np
+import oracles
 import pytest
 from oracles import dq_blend
 
@@ -73,6 +74,25 @@ def test_compiled_blend_equals_the_numpy_oracle():
     xr, nr = dq_blend(real, dual, fr, w, x0, n0)
     np.testing.assert_allclose(x, xr, atol=1e-12)
     np.testing.assert_allclose(n, nr / np.linalg.norm(nr, axis=1)[:, None], atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_compiled_frame_motions_equal_the_numpy_oracle(seed):
+    """The frames' dual quaternions (compiled) against their NumPy form (tests/oracles.py),
+    at random rest and current poses, still frames and half turns included: the same to a
+    few units in the last place (the oracle's einsum sums its products in another order)."""
+    rng = np.random.default_rng(seed)
+    F = 400
+    R0 = np.array([_rot(rng.normal(size=3), rng.uniform(0, np.pi)) for _ in range(F)])
+    R1 = np.array([_rot(rng.normal(size=3), rng.uniform(0, np.pi)) for _ in range(F)])
+    R1[:20] = R0[:20]  # still
+    R1[20:40] = R0[20:40] @ np.diag([1.0, -1.0, -1.0])  # half turns: a diagonal branch
+    p0, p1 = rng.normal(size=(F, 3)), rng.normal(size=(F, 3))
+    real, dual = frame_motions(p0, R0, p1, R1)
+    real_o, dual_o = oracles.frame_motions(p0, R0, p1, R1)
+    np.testing.assert_allclose(real, real_o, rtol=0, atol=4e-16)
+    np.testing.assert_allclose(dual, dual_o, rtol=0, atol=4e-15)
+    np.testing.assert_allclose(real[:20], np.tile([1.0, 0, 0, 0], (20, 1)), rtol=0, atol=1e-15)
 
 
 def test_rotation_quaternions_equal_scipys():
