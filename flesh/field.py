@@ -786,11 +786,6 @@ def part_field_cand(px, py, pz, F, cand, n, groups, ng, hoods, nh):
     if not (rows.shape[0] and _deformed_at(px, py, pz, F.gslot, rows)):
         if vals.shape[0] == 1:  # one group, undeformed: the sums stay in registers
             return candidate_sums(px, py, pz, F.layer, F.slot, cand, n, vals, grads, True)
-        if ng == 1:  # one listed group: one neighbourhood, _blend_hoods' sums in registers
-            sv, sx, sy, sz = candidate_sums(px, py, pz, F.layer, F.slot, cand, n, vals, grads,
-                                            True)
-            w = F.adj[groups[0], hoods[0]]
-            return 0.0 + sv * w, 0.0 + w * sx, 0.0 + w * sy, 0.0 + w * sz
         for i in range(ng):
             g = groups[i]
             vals[g] = 0.0
