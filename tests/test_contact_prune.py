@@ -76,8 +76,8 @@ def _same(p, q):
         assert np.array_equal(a.forces1.force, b.forces1.force)
 
 
-@nb.njit
-def _distance(a, b, c, d):  # the inlined helper has no Python entry
+@nb.njit(_nrt=False, error_model="numpy")  # the package's flags: an inlined helper is
+def _distance(a, b, c, d):  # cached as its first caller compiles it (tests/test_field_walk.py)
     return _segment_distance(a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2], d[0],
                              d[1], d[2])
 

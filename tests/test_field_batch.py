@@ -216,8 +216,8 @@ def test_walk_neighbourhoods_are_the_undominated_ones(kind):
 
     from flesh.field import hood_candidates
 
-    @nb.njit(cache=False)
-    def hoods(adj, groups, out, mask):
+    @nb.njit(cache=False, _nrt=False, error_model="numpy")  # the package's flags (see
+    def hoods(adj, groups, out, mask):  # tests/test_field_walk.py's _CALLER)
         return hood_candidates(adj, groups, groups.shape[0], out, mask)
 
     layer = _mixed_layer() if kind == "mixed" else _chain_layer(8, 0.05, kind)

@@ -28,6 +28,11 @@ KERNEL = make_kernel("poly", c=C, e=0.05)
 WYVILL = make_kernel("wyvill", c=C, e=0.05)
 PAD = 0.01  # m: about the 0.25 step bounds of the skin's e = 0.05 skeletons
 REUSED_MIN = 0.5  # most Q must be evaluated from lists made at P, or the test tests little
+# The test kernels take the package's hot callers' flags: Numba compiles (and caches) an
+# inlined helper with the flags of the kernel that compiles it first, and with NRT on that
+# copy counts references on every array it is passed (the tracked skin's projection, linked
+# with it, ran 4x slower in every later process).
+_CALLER = dict(_nrt=False, error_model="numpy")
 
 
 def _layer() -> Layer:
@@ -45,7 +50,7 @@ def _layer() -> Layer:
     return Layer(sk, graph)
 
 
-@nb.njit(cache=False)
+@nb.njit(cache=False, **_CALLER)
 def _walk_values(P, Q, F, pad, walk, out):
     """Per row: the field at Q from lists made at P (remade by _walk_field if Q left them),
     and 1 where they were not remade, into out (M, 5)."""
@@ -58,7 +63,7 @@ def _walk_values(P, Q, F, pad, walk, out):
                             and lists[6] == P[m, 2]) else 0.0
 
 
-@nb.njit(cache=False)
+@nb.njit(cache=False, **_CALLER)
 def _direct_values(Q, F, out):
     for m in range(Q.shape[0]):
         out[m, 0], out[m, 1], out[m, 2], out[m, 3] = part_field_call(Q[m, 0], Q[m, 1],
