@@ -7,8 +7,11 @@ clarity, vectorised over points, and are compared with it in the tests:
 * :func:`deformed_group_sums`, :func:`part_field`: a layer's deformed field from its
   :class:`~flesh.layout.DeformTable` (undeformed sums from the layer, the deformation logic
   here);
+* :func:`rigid_carry_skip`: which tracked-skin vertices the rigid carry may skip (every
+  primitive of every other body tested, no pruning);
 * :func:`project_tracked`: the tracked skin's Newton projection with bisection fallback,
-  after its carry (:func:`carry`, :func:`dq_blend`: dual-quaternion blending), then its
+  after its carry (:func:`carry`, :func:`dq_blend`: dual-quaternion blending of the frames'
+  motions, :func:`frame_motions`, :func:`mat_to_quat`), then its
   tangential relaxation near stretched edges (:func:`relax_tracked`);
 * :func:`march_volumes`: local volumes by bisection along every ray;
 * :func:`patch_friction`: the Coulomb tractions of one contact patch (:mod:`flesh.friction`);
@@ -25,11 +28,15 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from flesh.carry import _qmul
 from flesh.deform import SPEED_EPS
 from flesh.field import eval_points
 from flesh.friction import _MOBILITY_FLOOR, _TINY
 from flesh.layout import (
+    CULL_A,
+    CULL_AB,
+    CULL_INV_AB2,
+    CULL_R2,
+    CULL_WIDTH,
     DEF_ANISO,
     DEF_C1,
     DEF_D2,
@@ -169,6 +176,61 @@ def part_field(layer, points, part, deformed=True):
 
 
 # -- tracked skin (section 2.2) ------------------------------------------------------------
+def _dist2_to_axes(pts, caps):
+    """(M, P) squared distances from points (M, 3) to capsule axes (P, CULL_WIDTH)."""
+    a, ab, inv = caps[:, CULL_A:CULL_A + 3], caps[:, CULL_AB:CULL_AB + 3], caps[:, CULL_INV_AB2]
+    w = pts[:, None, :] - a[None]
+    t = np.clip(np.einsum("mpk,pk->mp", w, ab) * inv[None], 0.0, 1.0)
+    w = w - t[..., None] * ab[None]
+    return np.einsum("mpk,mpk->mp", w, w)
+
+
+def support_capsules(prims, prim_skel, kern, eps):
+    """Each point or segment primitive's support capsule (P, CULL_WIDTH), as the culling grid
+    bounds it without margin: the segment (or the point) grown by its largest radius plus
+    the kernel's reach ``R - e + eps`` (at least 0)."""
+    if np.any(prims[:, 0] > 1):
+        raise ValueError("support_capsules: points and segments only")
+    caps = np.zeros((len(prims), CULL_WIDTH))
+    seg = prims[:, 0] == 1
+    caps[:, CULL_A:CULL_A + 3] = prims[:, 1:4]
+    caps[seg, CULL_AB:CULL_AB + 3] = prims[seg, 4:7] - prims[seg, 1:4]
+    ab2 = np.einsum("pk,pk->p", caps[:, CULL_AB:CULL_AB + 3], caps[:, CULL_AB:CULL_AB + 3])
+    caps[seg, CULL_INV_AB2] = 1.0 / ab2[seg]
+    r = np.where(seg, np.maximum(prims[:, 10], prims[:, 11]), prims[:, 10])
+    ext = np.maximum(r + kern[prim_skel, 4] - kern[prim_skel, 2] + eps[prim_skel], 0.0)
+    caps[:, CULL_R2] = ext ** 2
+    return caps
+
+
+def rigid_carry_skip(s_prev, rad, vfr, vw, body, prim_frame, prim_skel, eps_prev, eps_now,
+                     cap0, cap1, rot, trans, boxes):
+    """The rule of :func:`flesh.polygonize._rigid_carry`, by brute force: a vertex is carried
+    when all its carry's frames (weight > 0) are on one body, its last walk is known, its
+    body's skeletons kept their eps, no support capsule of another body's primitive (cap0
+    then, cap1 now: (P, CULL_WIDTH)) comes within ``rad`` of its last start s_prev (then) or
+    of that start moved with its body (now), and no deformation box does. (V,) bool."""
+    vb = np.where(vw > 0.0, body[vfr], -1)
+    first = vb.max(axis=1)
+    one = np.all((vb == first[:, None]) | (vb == -1), axis=1) & (first >= 0)
+    changed = eps_prev[prim_skel] != eps_now[prim_skel]
+    bad_body = np.zeros(rot.shape[0], dtype=bool)
+    bad_body[body[prim_frame[changed]]] = True
+    ok = one & np.isfinite(rad) & ~bad_body[np.maximum(first, 0)]
+    f = np.maximum(first, 0)
+    q = np.einsum("vij,vj->vi", rot[f], s_prev) + trans[f]
+    r = rad[:, None]
+    foreign = body[prim_frame][None, :] != f[:, None]
+    hit0 = _dist2_to_axes(s_prev, cap0) < (np.sqrt(cap0[:, CULL_R2])[None] + r) ** 2
+    hit1 = _dist2_to_axes(q, cap1) < (np.sqrt(cap1[:, CULL_R2])[None] + r) ** 2
+    ok &= ~np.any(foreign & (hit0 | hit1), axis=1)
+    for box in boxes:
+        for p in (s_prev, q):
+            d = np.maximum(np.maximum(box[:3] - p, 0.0), p - box[3:])
+            ok &= np.einsum("vk,vk->v", d, d) > rad ** 2
+    return ok
+
+
 def project_tracked(skin, layer):
     """NumPy oracle of :meth:`flesh.polygonize.TrackedSkin.update` (from the rest binding):
     carry each vertex (the skin's own carry, rigid or blended), damped Newton onto its
@@ -231,12 +293,68 @@ def relax_tracked(skin, layer, fields, x, n, res):
                                                 skin.skeleton[sel])
 
 
+def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton products of (..., 4) quaternions (w, x, y, z)."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw],
+                    axis=-1)
+
+
+def mat_to_quat(R: np.ndarray) -> np.ndarray:
+    """NumPy oracle of :func:`flesh.carry._mat_to_quat`: unit quaternions (F, 4) (w, x, y,
+    z) of rotation matrices (F, 3, 3), w >= 0.
+
+    Shepperd's method: from the largest of ``1 + tr``, ``1 + 2 R_ii - tr`` (4w^2, 4x^2,
+    4y^2, 4z^2, the largest at least 1), so the square root is never of a small number.
+    """
+    R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
+    tr = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
+    cand = np.stack([tr, R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]], axis=1)
+    k = np.argmax(cand, axis=1)
+    q = np.empty((len(R), 4))
+    w = k == 0
+    s = 2.0 * np.sqrt(np.maximum(1.0 + tr[w], 0.0))  # 4w
+    q[w] = np.stack([0.25 * s, (R[w, 2, 1] - R[w, 1, 2]) / s, (R[w, 0, 2] - R[w, 2, 0]) / s,
+                     (R[w, 1, 0] - R[w, 0, 1]) / s], axis=1)
+    for i in (1, 2, 3):
+        m = k == i
+        a, b, c = i - 1, i % 3, (i + 1) % 3  # the axis and the two after it
+        s = 2.0 * np.sqrt(np.maximum(1.0 + 2.0 * R[m, a, a] - tr[m], 0.0))  # 4 q_a
+        qi = np.empty((int(m.sum()), 4))
+        qi[:, 0] = (R[m, c, b] - R[m, b, c]) / s
+        qi[:, 1 + a] = 0.25 * s
+        qi[:, 1 + b] = (R[m, b, a] + R[m, a, b]) / s
+        qi[:, 1 + c] = (R[m, c, a] + R[m, a, c]) / s
+        q[m] = qi
+    q *= np.where(q[:, :1] < 0.0, -1.0, 1.0)
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def frame_motions(pos0, mat0, pos, mat) -> tuple[np.ndarray, np.ndarray]:
+    """NumPy oracle of :func:`flesh.carry.frame_motions`: the rigid motion of each frame from
+    its rest pose, as a unit dual quaternion.
+
+    Args:
+        pos0, mat0: (F, 3) rest positions, m, and (F, 3, 3) rest rotations of the frames.
+        pos, mat: the same now.
+
+    Returns:
+        ((F, 4) real parts, (F, 4) dual parts), (w, x, y, z), of ``x -> R x + t`` with
+        ``R = mat mat0^T`` and ``t = pos - R pos0``.
+    """
+    R = np.einsum("fij,fkj->fik", mat, mat0)
+    t = pos - np.einsum("fij,fj->fi", R, pos0)
+    q = mat_to_quat(R)
+    d = 0.5 * _qmul(np.concatenate([np.zeros((len(t), 1)), t], axis=1), q)
+    return q, d
+
+
 def carry(skin, layer):
     """NumPy oracle of the tracked skin's carry before projection: rigid with each vertex's
     frame, or its frames' motions blended as dual quaternions (``skin.blend``, from the rest
     frames ``skin._rest_frames``). Returns ((V, 3) m, (V, 3) unit)."""
-    from flesh.carry import frame_motions
-
     if skin.blend is None:
         M = layer.frame_mat[skin.vframe]
         return (np.einsum("vij,vj->vi", M, skin.local) + layer.frame_pos[skin.vframe],

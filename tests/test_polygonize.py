@@ -519,3 +519,104 @@ def test_tracked_skin_projects_blended_carries_whose_frames_moved_apart():
     full.update(layer)
     assert far.any() and not ts.carried[far].any()
     assert np.abs(ts.vertices - full.vertices).max() < 1e-9 * e
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_rigid_carry_selects_as_the_brute_force_rule(seed):
+    """The rigid carry's choice of vertices (its pruned lists of other bodies' primitives)
+    is the rule tested against every primitive (the NumPy oracle), on random layers,
+    bodies, motions, walks, eps changes and deformation boxes; the carried rows are the
+    last results moved with their body."""
+    from oracles import rigid_carry_skip, support_capsules
+
+    from flesh.polygonize import _rigid_carry
+
+    rng = np.random.default_rng(seed)
+    k = make_kernel(e=0.05)
+    body = np.array([0, 0, 1, 2], dtype=np.int64)  # frames 0 and 1 moved alike
+    centre = np.array([[-0.4, 0.0, 0.0], [0.0, 0.0, 0.0], [0.4, 0.0, 0.0]])  # of each body
+    sk = [make_skeleton(f"s{i}", "segment" if i % 2 else "point",
+                        centre[body[i % 4]] + rng.uniform(-0.2, 0.2, size=(2, 3) if i % 2 else 3),
+                        k, radii=[0.02, 0.03] if i % 2 else None, frame=i % 4)
+          for i in range(12)]
+    layer = Layer(sk, n_frames=4)
+    prims_prev = layer.prims.copy()
+    layer.set_frames(rng.normal(scale=0.05, size=(4, 3)), np.tile(np.eye(3), (4, 1, 1)))
+    B = 3
+    rot = np.stack([np.linalg.qr(rng.normal(size=(3, 3)))[0] for _ in range(B)])
+    trans = rng.normal(scale=0.05, size=(B, 3))
+    V = 3000
+    vfr = rng.integers(0, 4, size=(V, 2))
+    s_prev = centre[body[vfr[:, 0]]] + rng.uniform(-0.25, 0.25, size=(V, 3))
+    rad = rng.uniform(0.0, 0.04, size=V)
+    rad[rng.random(V) < 0.05] = np.inf
+    vw = np.where(rng.random((V, 2)) < 0.7, 0.5, 0.0)
+    vw[:, 0] = np.where(rng.random(V) < 0.9, 1.0, 0.0)
+    eps_prev, eps_now = np.zeros(12), np.zeros(12)
+    eps_now[5] = 0.001  # skeleton 5 rides frame 1: body 0's vertices are never carried
+    boxes = np.array([[-0.1, 0.1, 0.1, 0.05, 0.2, 0.3]])
+    x_prev, n_prev = rng.normal(size=(V, 3)), rng.normal(size=(V, 3))
+    out_x, out_n = np.full((V, 3), np.nan), np.full((V, 3), np.nan)
+    skip = np.zeros(V, dtype=bool)
+    for eps1 in (eps_prev, eps_now):
+        count = _rigid_carry(s_prev, rad, x_prev, n_prev, vfr, vw, body, layer.prim_frame,
+                             prims_prev, layer.prims, layer.prim_skel, layer.kern, eps_prev,
+                             eps1, rot, trans, boxes, out_x, out_n, skip)
+        cap0 = support_capsules(prims_prev, layer.prim_skel, layer.kern, eps_prev)
+        cap1 = support_capsules(layer.prims, layer.prim_skel, layer.kern, eps1)
+        ref = rigid_carry_skip(s_prev, rad, vfr, vw, body, layer.prim_frame, layer.prim_skel,
+                               eps_prev, eps1, cap0, cap1, rot, trans, boxes)
+        assert 50 < ref.sum() < V - 50  # both kinds present
+        np.testing.assert_array_equal(skip, ref)
+        assert count == ref.sum()
+        f = np.where(vw > 0.0, body[vfr], -1).max(axis=1)[skip]  # the one body of each
+        moved = np.einsum("vij,vj->vi", rot[f], x_prev[skip]) + trans[f]
+        np.testing.assert_allclose(out_x[skip], moved, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(out_n[skip], np.einsum("vij,vj->vi", rot[f], n_prev[skip]),
+                                   rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("deformed", [False, True])
+def test_tracked_projection_hands_candidate_lists_on_as_fresh_ones(deformed):
+    """A Newton walk's candidate lists serve the next vertex's while they hold there (pads of
+    two thicknesses, blended groups, a deformation box): the projection of every vertex in
+    one call, in their order and in a spatial order that hands lists on more often, is bit
+    for bit that of each vertex alone (fresh lists)."""
+    from flesh.polygonize import TRACK_NEWTON_ITERS, _project_compiled
+
+    names = [f"s{i}" for i in range(8)]  # a chain of small blobs: lists hold few of them
+    sk = [make_skeleton(nm, "segment" if i % 2 else "point",
+                        [[0.06 * i, 0, 0], [0.06 * i + 0.04, 0.0, 0.01]] if i % 2
+                        else [0.06 * i, 0.0, 0.0], make_kernel(e=0.03 if i % 3 else 0.02),
+                        frame=int(i >= 4)) for i, nm in enumerate(names)]
+    g = build_graph(names, groups={nm: [nm] for nm in names},
+                    blend=[(names[i], names[i + 1]) for i in range(7)])
+    layer = Layer(sk, g)
+    layer.set_frames(np.zeros((2, 3)), np.tile(np.eye(3), (2, 1, 1)))
+    ts = TrackedSkin(layer, 0, resolution=40, relax_from=0.0)
+    layer.set_frames(np.array([[0, 0, 0], [0.01, 0.02, 0.0]]), np.stack([np.eye(3), _rot_z(0.4)]))
+    if deformed:
+        layer.set_deformations(_rigid_partner_deformation(layer, 0, [0.12, 0.0, 0.03], 0.02))
+    x0, n0 = ts._start(layer)
+    V = len(x0)
+    start = (x0, n0, ts.max_step, ts.bracket, ts.skeleton)
+    F = layer.part_bundle(0)
+    G = len(F.vals)
+    walk = (np.empty(len(layer.prims), dtype=np.int64), np.empty(G, dtype=np.int64),
+            np.empty(G, dtype=np.int64), np.empty(G, dtype=np.int64))
+
+    def project(order, alone):
+        out = (np.full((V, 3), np.nan), np.full((V, 3), np.nan), np.full(V, np.nan),
+               np.zeros(V, dtype=np.int64), np.full(V, np.nan))
+        for idx in ([np.array([v]) for v in order] if alone else [order]):
+            _project_compiled(idx, start, ts.tol, TRACK_NEWTON_ITERS, F, walk, *out)
+        return out
+
+    ref = project(np.arange(V), alone=True)
+    spatial = np.lexsort(np.floor(x0 / (0.25 * ts.max_step.min())).T[::-1])
+    for order in (np.arange(V), spatial):
+        got = project(order, alone=False)
+        for a, b in zip(got, ref, strict=True):
+            assert np.array_equal(a.view(np.int64), b.view(np.int64))
+    walked = np.isfinite(ref[4]) & (ref[4] >= 0.0)  # Newton converged (not lost: -1)
+    assert walked.mean() > 0.9 and ref[2][walked].max() < TRACK_TOL * 0.02
