@@ -330,6 +330,9 @@ def body_velocities(model, data, body_ids: np.ndarray) -> np.ndarray:
     give zeros. Vectorised: one call for all bodies.
     """
     b = np.asarray(body_ids, dtype=np.int64)
+    if b.size and b.max() >= model.nbody:  # the compiled reads are not bounds-checked
+        raise SpecError(f"body ids must lie below nbody = {model.nbody} (-1: none), got "
+                        f"{int(b.max())}")
     out = np.zeros((len(b), 9))
     _velocities_into(data.cvel, data.subtree_com, model.body_rootid, b, out)
     return out

@@ -130,6 +130,8 @@ def test_body_velocities_match_mj_objectVelocity(model, seed):
     bodies = np.arange(model.nbody)
     rows = body_velocities(model, data, bodies)
     np.testing.assert_array_equal(body_velocities(model, data, np.array([-1, 1]))[0], 0.0)
+    with pytest.raises(SpecError, match="nbody"):
+        body_velocities(model, data, np.array([model.nbody]))
     vel6 = np.zeros(6)
     for b in bodies:
         v, w, o = rows[b, 0:3], rows[b, 3:6], rows[b, 6:9]
