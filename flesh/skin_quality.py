@@ -16,8 +16,10 @@ Must not import mujoco or rerun.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from flesh.field import Layer, bundle_field
@@ -142,31 +144,82 @@ def measure(layer: Layer, part: int, vertices: np.ndarray, faces: np.ndarray,
     e_v = layer.e[vertex_skeleton]
     E = edges(f) if rest_edges is None else rest_edges
     stretch = 0.0
-    if rest_length is not None:
-        length = np.linalg.norm(v[E[:, 0]] - v[E[:, 1]], axis=1)
-        stretch = float(np.max(length / np.maximum(rest_length, 1e-300)))
-    if vertex_sheet is None:  # the part's field: one bundle for every edge and triangle
-        sheets = [(sheet_bundle(layer, part), np.arange(len(E)), np.arange(len(f)))]
-    else:  # each edge and triangle against the sheet of its first vertex
-        es, fs = vertex_sheet[E[:, 0]], vertex_sheet[f[:, 0]]
-        sheets = [(sheet_bundle(layer, part, sheet_drops[k],
-                                None if sheet_cuts is None else sheet_cuts[k]),
-                   np.flatnonzero(es == k),
-                   np.flatnonzero(fs == k)) for k in np.unique(vertex_sheet)]
-    E = np.asarray(E, dtype=np.int64)
-    e_v = np.asarray(e_v, dtype=float)
+    if rest_length is not None and len(E):
+        stretch = _max_stretch(np.ascontiguousarray(v, dtype=float),
+                               np.ascontiguousarray(E, dtype=np.int64),
+                               np.ascontiguousarray(rest_length, dtype=float))
+    E = np.ascontiguousarray(E, dtype=np.int64)
+    e_v = np.ascontiguousarray(e_v, dtype=float)
+    # each edge and triangle against the sheet of its first vertex (one sheet: the part's)
+    sheet = np.zeros(len(v), np.int64) if vertex_sheet is None else \
+        np.ascontiguousarray(vertex_sheet, dtype=np.int64)
+    n_sheets = int(sheet.max(initial=0)) + 1
+    mids, mid_th, mid_at = _points_by_sheet(np.ascontiguousarray(v, dtype=float), E, sheet,
+                                             e_v, n_sheets)
+    cens, cen_th, cen_at = _points_by_sheet(np.ascontiguousarray(v, dtype=float), f, sheet,
+                                            e_v, n_sheets)
     mid = cen = 0.0
-    for F, ie, it in sheets:  # NaN (or inf) wins, as in an array's max
-        a, b = E[ie, 0], E[ie, 1]
-        m = _worst(_relative_distances(F, 0.5 * (v[a] + v[b]), np.minimum(e_v[a], e_v[b])))
-        a, b, d = f[it, 0], f[it, 1], f[it, 2]
-        c = _worst(_relative_distances(F, (v[a] + v[b] + v[d]) / 3.0,
-                                       np.minimum(e_v[a], np.minimum(e_v[b], e_v[d]))))
+    for k in range(n_sheets):  # NaN (or inf) wins, as in an array's max
+        if mid_at[k] == mid_at[k + 1] and cen_at[k] == cen_at[k + 1]:
+            continue
+        F = sheet_bundle(layer, part) if vertex_sheet is None else sheet_bundle(
+            layer, part, sheet_drops[k], None if sheet_cuts is None else sheet_cuts[k])
+        m = _worst(_relative_distances(F, mids[mid_at[k]:mid_at[k + 1]],
+                                       mid_th[mid_at[k]:mid_at[k + 1]]))
+        c = _worst(_relative_distances(F, cens[cen_at[k]:cen_at[k + 1]],
+                                       cen_th[cen_at[k]:cen_at[k + 1]]))
         mid = m if not m <= mid else mid
         cen = c if not c <= cen else cen
     groups = layer.skel_group[vertex_skeleton]
     return SkinQuality(stretch, float(mid), float(cen),
                        int(bridge_faces(f, groups, layer.graph.adjacency).sum()))
+
+
+@nb.njit(cache=True)
+def _max_stretch(v, E, rest):
+    """The largest edge length over its rest length (NaN wins, as in an array's max)."""
+    out = 0.0
+    for r in range(E.shape[0]):
+        a, b = E[r, 0], E[r, 1]
+        dx, dy, dz = v[a, 0] - v[b, 0], v[a, 1] - v[b, 1], v[a, 2] - v[b, 2]
+        q = math.sqrt(dx * dx + dy * dy + dz * dz) / max(rest[r], 1e-300)
+        if not q <= out:
+            out = q
+            if math.isnan(q):
+                return q
+    return out
+
+
+@nb.njit(cache=True)
+def _points_by_sheet(v, rows, sheet, e_v, n_sheets):
+    """The means of the vertices of each row of ``rows`` (edges (E, 2): midpoints; triangles
+    (T, 3): centroids, summed in index order and divided, as NumPy's ``(a + b + c) / 3``) and
+    the least thickness of their vertices, grouped by the sheet of the row's first vertex,
+    rows in their order within a sheet (a counting sort): ((R, 3) points, (R,) thicknesses,
+    (n_sheets + 1,) start of each sheet's rows)."""
+    R, k = rows.shape
+    at = np.zeros(n_sheets + 1, np.int64)
+    for r in range(R):
+        at[sheet[rows[r, 0]] + 1] += 1
+    for s in range(n_sheets):
+        at[s + 1] += at[s]
+    fill = at[:n_sheets].copy()
+    pts = np.empty((R, 3))
+    th = np.empty(R)
+    for r in range(R):
+        j = fill[sheet[rows[r, 0]]]
+        fill[sheet[rows[r, 0]]] += 1
+        t = e_v[rows[r, 0]]
+        for i in range(1, k):
+            t = min(t, e_v[rows[r, i]])
+        th[j] = t
+        for d in range(3):
+            x = v[rows[r, 0], d] + v[rows[r, 1], d]
+            if k == 2:
+                pts[j, d] = 0.5 * x
+            else:
+                pts[j, d] = (x + v[rows[r, 2], d]) / 3.0
+    return pts, th, at
 
 
 def _relative_distances(F, pts: np.ndarray, thickness: np.ndarray) -> np.ndarray:

@@ -740,3 +740,32 @@ def inside_samples(rigid, c, f1, g1, f2, g2, W, x, areas):
     keep = (depth > 0.0) & (areas > 0.0)
     gs = g2 if rigid else g1 - g2
     return x[keep], areas[keep], depth[keep], gs[keep], W[keep]
+
+
+def skin_quality(layer, part, vertices, faces, vertex_skeleton, rest_edges, rest_length,
+                 vertex_sheet, sheet_drops, sheet_cuts):
+    """:func:`flesh.skin_quality.measure` in NumPy: each edge's midpoint and each triangle's
+    centroid gathered sheet by sheet (the sheet of its first vertex), measured against that
+    sheet's field; returns (max stretch, max midpoint, max centroid) in thicknesses."""
+    from flesh.polygonize import sheet_bundle
+    from flesh.skin_quality import _relative_distances, _worst
+
+    v = np.asarray(vertices, dtype=float)
+    f = np.asarray(faces, dtype=np.int64)
+    E = np.asarray(rest_edges, dtype=np.int64)
+    e_v = layer.e[vertex_skeleton]
+    length = np.linalg.norm(v[E[:, 0]] - v[E[:, 1]], axis=1)
+    stretch = float(np.max(length / np.maximum(rest_length, 1e-300)))
+    es, fs = vertex_sheet[E[:, 0]], vertex_sheet[f[:, 0]]
+    mid = cen = 0.0
+    for k in np.unique(vertex_sheet):
+        F = sheet_bundle(layer, part, sheet_drops[k], sheet_cuts[k])
+        ie, it = np.flatnonzero(es == k), np.flatnonzero(fs == k)
+        a, b = E[ie, 0], E[ie, 1]
+        m = _worst(_relative_distances(F, 0.5 * (v[a] + v[b]), np.minimum(e_v[a], e_v[b])))
+        a, b, d = f[it, 0], f[it, 1], f[it, 2]
+        c = _worst(_relative_distances(F, (v[a] + v[b] + v[d]) / 3.0,
+                                       np.minimum(e_v[a], np.minimum(e_v[b], e_v[d]))))
+        mid = m if not m <= mid else mid
+        cen = c if not c <= cen else cen
+    return stretch, mid, cen

@@ -75,6 +75,31 @@ def lifted():
     return dict(layer=layer, plain=plain, plain_sk=plain_sk, skin=skin, q=out)
 
 
+def test_measure_equals_the_numpy_oracle(lifted):
+    """The compiled gather of midpoints and centroids by sheet gives the NumPy oracle's
+    record bit for bit, at rest and lifted (the skin is in its last pose), and a NaN vertex
+    shows (not finite) as the oracle shows it."""
+    from oracles import skin_quality
+
+    L, skin = lifted["layer"], lifted["skin"]
+    E, rest = skin.rest_edges()
+    args = (L, 0, skin.vertices, skin.faces, skin.skeleton, E, rest, skin.sheet,
+            skin.sheet_drop, skin.sheet_cut)
+    for lift in (0.0, LIFT[-1]):
+        _pose(L, lift)
+        skin.update(L)
+        args = (L, 0, skin.vertices, *args[3:])
+        q = measure(*args)
+        assert (q.max_stretch, q.max_midpoint, q.max_centroid) == skin_quality(*args)
+        assert len(np.unique(skin.sheet)) > 1  # the oracle's per-sheet split is exercised
+    bad = skin.vertices.copy()
+    bad[skin.faces[0, 1]] = np.nan
+    q = measure(L, 0, bad, *args[3:])
+    got = (q.max_stretch, q.max_midpoint, q.max_centroid)
+    np.testing.assert_array_equal(got, skin_quality(L, 0, bad, *args[3:]))
+    assert not np.isfinite(got).any()
+
+
 def test_plain_rest_mesh_bridges_hand_and_hip(lifted):
     """The failure the sheets fix: the plain mesh joins the hand to the hip at rest."""
     L = lifted["layer"]
