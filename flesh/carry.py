@@ -200,3 +200,32 @@ def blend_into(real, dual, frames, weights, x0, n0, idx, out_x, out_n):
         nz = r20 * px + r21 * py + r22 * pz
         nn = max(math.sqrt(nx * nx + ny * ny + nz * nz), 1e-300)
         out_n[i, 0], out_n[i, 1], out_n[i, 2] = nx / nn, ny / nn, nz / nn
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def rigid_into(frame_pos, frame_mat, vframe, local, normal_local, out_x, out_n):
+    """Vertices riding one frame each: ``x = R local + t``, ``n = R normal_local`` with
+    ``(R, t)`` the frame ``vframe[v]``'s rotation (F, 3, 3) and position (F, 3); (V, 3) into
+    ``out_x``, ``out_n``. The products are summed as NumPy's ``einsum("vij,vj->vi")`` sums
+    them (first and third, then the second), so the result is einsum's bit for bit."""
+    for v in range(len(vframe)):
+        f = vframe[v]
+        for i in range(3):
+            m0, m1, m2 = frame_mat[f, i, 0], frame_mat[f, i, 1], frame_mat[f, i, 2]
+            out_x[v, i] = ((m0 * local[v, 0] + m2 * local[v, 2]) + m1 * local[v, 1]
+                           + frame_pos[f, i])
+            out_n[v, i] = (m0 * normal_local[v, 0] + m2 * normal_local[v, 2]
+                           + m1 * normal_local[v, 1])
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def local_into(frame_pos, frame_mat, vframe, x, n, out_local, out_normal):
+    """The inverse of :func:`rigid_into`: ``local = R^T (x - t)``, ``normal = R^T n``, summed
+    as NumPy's ``einsum("vji,vj->vi")`` sums them (in index order), bit for bit."""
+    for v in range(len(vframe)):
+        f = vframe[v]
+        d0, d1, d2 = x[v, 0] - frame_pos[f, 0], x[v, 1] - frame_pos[f, 1], x[v, 2] - frame_pos[f, 2]
+        for i in range(3):
+            m0, m1, m2 = frame_mat[f, 0, i], frame_mat[f, 1, i], frame_mat[f, 2, i]
+            out_local[v, i] = (m0 * d0 + m1 * d1) + m2 * d2
+            out_normal[v, i] = (m0 * n[v, 0] + m1 * n[v, 1]) + m2 * n[v, 2]

@@ -1575,9 +1575,11 @@ class TrackedSkin:
         """Where the vertices ride before projection: (V, 3) positions, (V, 3) unit normals
         (rigid with their frame, or the frames' dual-quaternion blend, :mod:`flesh.carry`)."""
         if self.blend is None:
-            M = layer.frame_mat[self.vframe]
-            return (np.einsum("vij,vj->vi", M, self.local) + layer.frame_pos[self.vframe],
-                    np.einsum("vij,vj->vi", M, self.normal_local))
+            x, n = np.empty_like(self.local), np.empty_like(self.local)
+            carry.rigid_into(np.ascontiguousarray(layer.frame_pos),
+                             np.ascontiguousarray(layer.frame_mat), self.vframe, self.local,
+                             self.normal_local, x, n)
+            return x, n
         fr, w, x0, n0 = self.blend
         real, dual = carry.frame_motions(*self._rest_frames, layer.frame_pos, layer.frame_mat)
         x, n = np.empty((len(x0), 3)), np.empty((len(x0), 3))
@@ -1586,10 +1588,11 @@ class TrackedSkin:
 
     def _bind(self, layer: Layer, v, n) -> None:
         self._last = None  # made from another binding
-        M = layer.frame_mat[self.vframe]
-        t = layer.frame_pos[self.vframe]
-        self.local = np.ascontiguousarray(np.einsum("vji,vj->vi", M, v - t))
-        self.normal_local = np.ascontiguousarray(np.einsum("vji,vj->vi", M, n))
+        self.local, self.normal_local = np.empty((len(v), 3)), np.empty((len(v), 3))
+        carry.local_into(np.ascontiguousarray(layer.frame_pos),
+                         np.ascontiguousarray(layer.frame_mat), self.vframe,
+                         np.ascontiguousarray(v, dtype=float),
+                         np.ascontiguousarray(n, dtype=float), self.local, self.normal_local)
 
     @property
     def residual(self) -> float:

@@ -136,3 +136,29 @@ def test_rotation_quaternions_near_half_turns_equal_scipys():
     assert np.all(got[:, 0] >= 0.0)
     back = Rotation.from_quat(got[:, [1, 2, 3, 0]]).as_matrix()
     assert np.abs(back - R).max() < 1e-12
+
+
+def test_rigid_carry_and_binding_equal_numpy_einsum():
+    """A vertex riding one frame (the tracked skin without a blend): the compiled carry and
+    binding give NumPy's einsum formulas bit for bit, and binding then carrying returns the
+    points (to rounding)."""
+    from scipy.spatial.transform import Rotation
+
+    from flesh.carry import local_into, rigid_into
+
+    rng = np.random.default_rng(3)
+    F, V = 5, 400
+    mat = Rotation.random(F, random_state=4).as_matrix()
+    pos = rng.normal(size=(F, 3))
+    vframe = rng.integers(0, F, V)
+    x, n = rng.normal(size=(V, 3)), rng.normal(size=(V, 3))
+    loc, nloc = np.empty((V, 3)), np.empty((V, 3))
+    local_into(pos, mat, vframe, x, n, loc, nloc)
+    M, t = mat[vframe], pos[vframe]
+    assert np.array_equal(loc, np.einsum("vji,vj->vi", M, x - t))
+    assert np.array_equal(nloc, np.einsum("vji,vj->vi", M, n))
+    back, nback = np.empty((V, 3)), np.empty((V, 3))
+    rigid_into(pos, mat, vframe, loc, nloc, back, nback)
+    assert np.array_equal(back, np.einsum("vij,vj->vi", M, loc) + t)
+    assert np.array_equal(nback, np.einsum("vij,vj->vi", M, nloc))
+    assert np.abs(back - x).max() < 1e-14 and np.abs(nback - n).max() < 1e-14
