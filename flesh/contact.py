@@ -61,7 +61,7 @@ from skimage.measure import marching_cubes
 from flesh.deform import DeformParams, deformation_row, make_table
 from flesh.errors import SpecError
 from flesh.field import eval_layer, kernel_eval, merge_layers
-from flesh.field_batch import _poly_add, _prim_min, _wyvill_add
+from flesh.field_batch import poly_add, prim_min, wyvill_add
 from flesh.friction import (
     FRICTION_DAMPING,
     FRICTION_STIFFNESS,
@@ -354,13 +354,13 @@ def _skeleton_add(L, s, p0, p1, blk, S, n):
     block's n points (blk's rows) added to S's four rows: the min over its primitives, then
     its kernel (:mod:`flesh.field_batch`'s branch-free loops; an exact 0 beyond its
     support)."""
-    _prim_min(L.prims[p0], blk, n, True)
+    prim_min(L.prims[p0], blk, n, True)
     for p in range(p0 + 1, p1):
-        _prim_min(L.prims[p], blk, n, False)
+        prim_min(L.prims[p], blk, n, False)
     if L.kern[s, 0] == 0.0:
-        _poly_add(L.kern[s], L.eps[s], blk, S, n)
+        poly_add(L.kern[s], L.eps[s], blk, S, n)
     else:
-        _wyvill_add(L.kern[s], L.eps[s], blk, S, n)
+        wyvill_add(L.kern[s], L.eps[s], blk, S, n)
 
 
 @nb.njit(**_NBI)

@@ -176,7 +176,7 @@ def _triangle_min(prim, blk, n, first):
 
 
 @nb.njit(**_NBI)
-def _prim_min(prim, blk, n, first):
+def prim_min(prim, blk, n, first):
     """The block's distances to one primitive of any kind (:func:`_segment_min`)."""
     if prim[0] == 1.0:
         _segment_min(prim, blk, n, first)
@@ -199,7 +199,7 @@ def _add_at(S, blk, k, out, v, d):
 
 
 @nb.njit(**_NBI)
-def _poly_add(row, eps_s, blk, S, n):
+def poly_add(row, eps_s, blk, S, n):
     """:func:`flesh.field.kernel_eval` (poly family) of ``SD + e - eps`` at the block's
     points, added with its gradient ``F' grad sdf`` to one group's sums S (4 BLOCK,): a view
     (an offset of a runtime value in the loop's index would keep LLVM from vectorizing it)."""
@@ -218,8 +218,8 @@ def _poly_add(row, eps_s, blk, S, n):
 
 
 @nb.njit(**_NBI)
-def _wyvill_add(row, eps_s, blk, S, n):
-    """:func:`flesh.field.kernel_eval` (Wyvill family), as :func:`_poly_add`."""
+def wyvill_add(row, eps_s, blk, S, n):
+    """:func:`flesh.field.kernel_eval` (Wyvill family), as :func:`poly_add`."""
     R, e, inv, a = row[4], row[2], row[10], row[5]
     for k in range(n):
         r = blk[_SD + k] + e - eps_s
@@ -252,17 +252,17 @@ def block_sums(L, slot, W, nr, ng, n):
     for r in range(nr):
         s = W.run_s[r]
         t0, t1 = W.run0[r], W.run1[r]
-        _prim_min(L.prims[L.cell_items[t0]], blk, n, True)
+        prim_min(L.prims[L.cell_items[t0]], blk, n, True)
         for t in range(t0 + 1, t1):
-            _prim_min(L.prims[L.cell_items[t]], blk, n, False)
+            prim_min(L.prims[L.cell_items[t]], blk, n, False)
         g = 0
         while W.lgroups[g] != slot[s]:
             g += 1
         Sg = S[g * 4 * BLOCK:(g + 1) * 4 * BLOCK]
         if L.kern[s, 0] == 0.0:
-            _poly_add(L.kern[s], L.eps[s], blk, Sg, n)
+            poly_add(L.kern[s], L.eps[s], blk, Sg, n)
         else:
-            _wyvill_add(L.kern[s], L.eps[s], blk, Sg, n)
+            wyvill_add(L.kern[s], L.eps[s], blk, Sg, n)
 
 
 @nb.njit(**_NBI)
@@ -281,7 +281,7 @@ def _hood_sum(adj, a, W, ng, n):
 
 @nb.njit(**_NBI)
 def _add_scaled(A, T, w, n):
-    """A += T w over the four rows (T a view: see :func:`_poly_add`)."""
+    """A += T w over the four rows (T a view: see :func:`poly_add`)."""
     for k in range(n):
         A[k] += T[k] * w
         A[BLOCK + k] += w * T[BLOCK + k]

@@ -138,26 +138,20 @@ def measure(layer: Layer, part: int, vertices: np.ndarray, faces: np.ndarray,
     """
     if not len(faces):
         return SkinQuality()
-    v = np.asarray(vertices, dtype=float)
+    v = np.ascontiguousarray(vertices, dtype=float)
     # writable: a read-only array (trimesh's faces) would compile the checks a second time
     f = np.require(faces, dtype=np.int64, requirements=("C", "W"))
-    e_v = layer.e[vertex_skeleton]
-    E = edges(f) if rest_edges is None else rest_edges
+    e_v = np.ascontiguousarray(layer.e[vertex_skeleton], dtype=float)
+    E = np.ascontiguousarray(edges(f) if rest_edges is None else rest_edges, dtype=np.int64)
     stretch = 0.0
     if rest_length is not None and len(E):
-        stretch = _max_stretch(np.ascontiguousarray(v, dtype=float),
-                               np.ascontiguousarray(E, dtype=np.int64),
-                               np.ascontiguousarray(rest_length, dtype=float))
-    E = np.ascontiguousarray(E, dtype=np.int64)
-    e_v = np.ascontiguousarray(e_v, dtype=float)
+        stretch = _max_stretch(v, E, np.ascontiguousarray(rest_length, dtype=float))
     # each edge and triangle against the sheet of its first vertex (one sheet: the part's)
     sheet = np.zeros(len(v), np.int64) if vertex_sheet is None else \
         np.ascontiguousarray(vertex_sheet, dtype=np.int64)
     n_sheets = int(sheet.max(initial=0)) + 1
-    mids, mid_th, mid_at = _points_by_sheet(np.ascontiguousarray(v, dtype=float), E, sheet,
-                                             e_v, n_sheets)
-    cens, cen_th, cen_at = _points_by_sheet(np.ascontiguousarray(v, dtype=float), f, sheet,
-                                            e_v, n_sheets)
+    mids, mid_th, mid_at = _points_by_sheet(v, E, sheet, e_v, n_sheets)
+    cens, cen_th, cen_at = _points_by_sheet(v, f, sheet, e_v, n_sheets)
     mid = cen = 0.0
     for k in range(n_sheets):  # NaN (or inf) wins, as in an array's max
         if mid_at[k] == mid_at[k + 1] and cen_at[k] == cen_at[k + 1]:
