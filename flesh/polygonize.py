@@ -1055,9 +1055,25 @@ def _rescue_lost(idx, skel, F, out_x, out_n, out_res, out_nev):
         _write_vertex(v, x, y, z, fv - c, gx, gy, gz, out_x, out_n, out_res)
 
 
+def _alike(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows equal bit for bit, grouped: ((B,) int64 first row of each group, (R,) int64 group
+    of each row). A dictionary over the rows' bytes: a frame's motion is a dozen numbers and
+    a scene has tens of frames, where ``np.unique(axis=0)`` sorts (about 0.13 ms a call)."""
+    seen: dict[bytes, int] = {}
+    group = np.empty(len(rows), dtype=np.int64)
+    first = []
+    for r, row in enumerate(np.ascontiguousarray(rows)):
+        g = seen.setdefault(row.tobytes(), len(seen))
+        if g == len(first):
+            first.append(r)
+        group[r] = g
+    return np.array(first, dtype=np.int64), group
+
+
 @nb.njit(cache=True, error_model="numpy")
 def _rigid_carry(s_prev, rad, x_prev, n_prev, vfr, vw, body, prim_frame, prims_prev, prims_now,
-                 prim_skel, kern, eps_prev, eps_now, rot, trans, boxes, out_x, out_n, out_skip):
+                 prim_skel, kern, eps_prev, eps_now, rot, trans, boxes, out_x, out_n, out_skip,
+                 out_s):
     """The vertices whose projection is their last one carried by their frame's motion.
 
     A vertex carried by one rigid motion (its frames, all moved alike: a body), whose last
@@ -1082,6 +1098,9 @@ def _rigid_carry(s_prev, rad, x_prev, n_prev, vfr, vw, body, prim_frame, prims_p
         boxes: (K, 6) deformation boxes ``[lo, hi]`` then and now, m.
         out_x, out_n: (V, 3) the carried positions and normals, rows where ``out_skip``.
         out_skip: (V,) bool written for every vertex.
+        out_s: (V, 3) the carried starts (``s_prev`` moved, m), rows where ``out_skip``: the
+            start the frames' blend gives, up to rounding (every frame of the vertex moved
+            alike), so a carried vertex's blend need not be computed.
 
     Returns:
         The number of vertices carried.
@@ -1110,6 +1129,7 @@ def _rigid_carry(s_prev, rad, x_prev, n_prev, vfr, vw, body, prim_frame, prims_p
             continue
         out_skip[v] = True
         count += 1
+        out_s[v, 0], out_s[v, 1], out_s[v, 2] = qx, qy, qz
         out_x[v, 0], out_x[v, 1], out_x[v, 2] = _moved(M, t, x_prev[v, 0], x_prev[v, 1],
                                                        x_prev[v, 2])
         nx, ny, nz = _rotated(M, n_prev[v, 0], n_prev[v, 1], n_prev[v, 2])
@@ -1571,19 +1591,27 @@ class TrackedSkin:
                 self._slots.append((F.slot, F.gslot, F.adj))
         return self._slots
 
-    def _start(self, layer: Layer):
+    def _start(self, layer: Layer, which: np.ndarray | None = None, out=None):
         """Where the vertices ride before projection: (V, 3) positions, (V, 3) unit normals
-        (rigid with their frame, or the frames' dual-quaternion blend, :mod:`flesh.carry`)."""
+        (rigid with their frame, or the frames' dual-quaternion blend, :mod:`flesh.carry`).
+        ``which``: (m,) int64 only these vertices of a blend (default all), their rows
+        written into ``out`` (the two arrays; a rigid binding writes every row: one cheap
+        pass)."""
+        V = len(self.local)
+        x, n = (np.empty((V, 3)), np.empty((V, 3))) if out is None else out
         if self.blend is None:
-            x, n = np.empty_like(self.local), np.empty_like(self.local)
             carry.rigid_into(np.ascontiguousarray(layer.frame_pos),
                              np.ascontiguousarray(layer.frame_mat), self.vframe, self.local,
                              self.normal_local, x, n)
             return x, n
         fr, w, x0, n0 = self.blend
         real, dual = carry.frame_motions(*self._rest_frames, layer.frame_pos, layer.frame_mat)
-        x, n = np.empty((len(x0), 3)), np.empty((len(x0), 3))
-        carry.blend_into(real, dual, fr, w, x0, n0, np.arange(len(x0), dtype=np.int64), x, n)
+        if which is None:
+            carry.blend_into(real, dual, fr, w, x0, n0, np.arange(V, dtype=np.int64), x, n)
+            return x, n
+        xs, ns = np.empty((len(which), 3)), np.empty((len(which), 3))
+        carry.blend_into(real, dual, fr, w, x0, n0, which, xs, ns)
+        x[which], n[which] = xs, ns
         return x, n
 
     def _bind(self, layer: Layer, v, n) -> None:
@@ -1607,11 +1635,12 @@ class TrackedSkin:
         """The current skin's arrays (views, not copies), as a frame's outputs read them."""
         return SkinArrays(self.vertices, self.faces, self.normals)
 
-    def _carry_rigid(self, layer: Layer, out) -> list | None:
+    def _carry_rigid(self, layer: Layer, out, start: np.ndarray) -> list | None:
         """Write, into ``out`` (:meth:`_project_world`'s five arrays), the vertices whose
         projection is their last one carried by their frame (:func:`_rigid_carry`: the
-        field about it moved with the frame), and return the others of each sheet (None:
-        all, when there is no last projection on this layer, graph and deformations)."""
+        field about it moved with the frame), and their starts into ``start`` (V, 3); return
+        the others of each sheet (None: all, when there is no last projection on this
+        layer, graph and deformations)."""
         last = self._last
         self.carried = np.zeros(len(self.local), dtype=bool)
         if (last is None or self.warm_start or last["layer"] is not layer
@@ -1625,8 +1654,7 @@ class TrackedSkin:
         rot[still], trans[still] = np.eye(3), 0.0  # exactly: still frames are one body
         # frames that moved alike (bit for bit) are one rigid body here: a still scene, or a
         # character moved as a whole, is one
-        _, first, body = np.unique(np.hstack([rot.reshape(-1, 9), trans]), axis=0,
-                                   return_index=True, return_inverse=True)
+        first, body = _alike(np.hstack([rot.reshape(-1, 9), trans]))
         if self.blend is None:
             vfr, vw = np.ascontiguousarray(self.vframe[:, None]), np.ones((len(x), 1))
         else:
@@ -1638,7 +1666,7 @@ class TrackedSkin:
                             np.ascontiguousarray(body.reshape(-1), dtype=np.int64),
                             layer.prim_frame, last["prims"], layer.prims, layer.prim_skel,
                             layer.kern, last["eps"], layer.eps, np.ascontiguousarray(rot[first]),
-                            np.ascontiguousarray(trans[first]), boxes, x, n, skip):
+                            np.ascontiguousarray(trans[first]), boxes, x, n, skip, start):
             return None
         res[skip], nev[skip], path[skip] = last["res"][skip], 0, last["path"][skip]
         self.carried = skip
@@ -1666,8 +1694,14 @@ class TrackedSkin:
         x, n, res = np.empty((V, 3)), np.empty((V, 3)), np.empty(V)
         if V:
             out = (x, n, res, np.zeros(V, dtype=np.int64), np.empty(V))
-            x0, n0 = self._start(layer)
-            per_sheet = self._carry_rigid(layer, out)
+            # the carried vertices first: only the others need their frames' blend (a
+            # carried one's start is its last one moved; its normal start is never read)
+            x0, n0 = np.empty((V, 3)), np.zeros((V, 3))
+            per_sheet = self._carry_rigid(layer, out, x0)
+            if per_sheet is None:
+                self._start(layer, None, (x0, n0))
+            else:
+                self._start(layer, np.flatnonzero(~self.carried), (x0, n0))
             x, n, res, nev, path = self._project_world(layer, x0, n0, per_sheet, out)
             self._remember(layer, x0, out)
             if self._neighbours is not None:

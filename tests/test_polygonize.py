@@ -558,10 +558,11 @@ def test_rigid_carry_selects_as_the_brute_force_rule(seed):
     x_prev, n_prev = rng.normal(size=(V, 3)), rng.normal(size=(V, 3))
     out_x, out_n = np.full((V, 3), np.nan), np.full((V, 3), np.nan)
     skip = np.zeros(V, dtype=bool)
+    out_s = np.full((V, 3), np.nan)
     for eps1 in (eps_prev, eps_now):
         count = _rigid_carry(s_prev, rad, x_prev, n_prev, vfr, vw, body, layer.prim_frame,
                              prims_prev, layer.prims, layer.prim_skel, layer.kern, eps_prev,
-                             eps1, rot, trans, boxes, out_x, out_n, skip)
+                             eps1, rot, trans, boxes, out_x, out_n, skip, out_s)
         cap0 = support_capsules(prims_prev, layer.prim_skel, layer.kern, eps_prev)
         cap1 = support_capsules(layer.prims, layer.prim_skel, layer.kern, eps1)
         ref = rigid_carry_skip(s_prev, rad, vfr, vw, body, layer.prim_frame, layer.prim_skel,
@@ -574,6 +575,8 @@ def test_rigid_carry_selects_as_the_brute_force_rule(seed):
         np.testing.assert_allclose(out_x[skip], moved, rtol=0, atol=1e-15)
         np.testing.assert_allclose(out_n[skip], np.einsum("vij,vj->vi", rot[f], n_prev[skip]),
                                    rtol=0, atol=1e-15)
+        np.testing.assert_allclose(out_s[skip], np.einsum("vij,vj->vi", rot[f], s_prev[skip])
+                                   + trans[f], rtol=0, atol=1e-15)
 
 
 @pytest.mark.parametrize("deformed", [False, True])
@@ -620,3 +623,22 @@ def test_tracked_projection_hands_candidate_lists_on_as_fresh_ones(deformed):
             assert np.array_equal(a.view(np.int64), b.view(np.int64))
     walked = np.isfinite(ref[4]) & (ref[4] >= 0.0)  # Newton converged (not lost: -1)
     assert walked.mean() > 0.9 and ref[2][walked].max() < TRACK_TOL * 0.02
+
+
+def test_alike_groups_rows_as_numpy_unique_does():
+    """The rigid carry's grouping of frames that moved alike (:func:`flesh.polygonize._alike`)
+    is ``np.unique(axis=0)``'s partition: two rows share a group exactly when they are equal,
+    and each group's first row is its first occurrence."""
+    from flesh.polygonize import _alike
+
+    rng = np.random.default_rng(3)
+    for n in (1, 7, 40):
+        rows = rng.integers(0, 3, size=(n, 12)).astype(float)
+        first, group = _alike(rows)
+        _, inverse = np.unique(rows, axis=0, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        same = group[:, None] == group[None, :]
+        np.testing.assert_array_equal(same, inverse[:, None] == inverse[None, :])
+        np.testing.assert_array_equal(rows[first][group], rows)
+        np.testing.assert_array_equal(first, [np.flatnonzero(group == g)[0]
+                                              for g in range(len(first))])
