@@ -1055,6 +1055,21 @@ def _rescue_lost(idx, skel, F, out_x, out_n, out_res, out_nev):
         _write_vertex(v, x, y, z, fv - c, gx, gy, gz, out_x, out_n, out_res)
 
 
+def carry_sets(frames: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The sets of frames the vertices' carries ride (the frames of non-zero weight):
+    ((V,) int64 set of each vertex, (C, K) int64 the sets' frames, -1 padded), so that
+    :func:`_rigid_carry` finds each set's body once, not each vertex's (a skin rides a few
+    tens of sets).
+
+    Args:
+        frames: (V, K) int64 the frames of each vertex's blend; weights: (V, K) theirs."""
+    key = np.where(np.asarray(weights) > 0.0, np.asarray(frames, dtype=np.int64), -1)
+    if not len(key):
+        return np.zeros(0, dtype=np.int64), np.full((1, key.shape[1]), -1, dtype=np.int64)
+    sets, vset = np.unique(key, axis=0, return_inverse=True)
+    return np.ascontiguousarray(vset.reshape(-1), dtype=np.int64), np.ascontiguousarray(sets)
+
+
 def _alike(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rows equal bit for bit, grouped: ((B,) int64 first row of each group, (R,) int64 group
     of each row). A dictionary over the rows' bytes: a frame's motion is a dozen numbers and
@@ -1071,7 +1086,7 @@ def _alike(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _rigid_carry(s_prev, rad, x_prev, n_prev, vfr, vw, body, prim_frame, prims_prev, prims_now,
+def _rigid_carry(s_prev, rad, x_prev, n_prev, vset, sets, body, prim_frame, prims_prev, prims_now,
                  prim_skel, kern, eps_prev, eps_now, rot, trans, boxes, out_x, out_n, out_skip,
                  out_s):
     """The vertices whose projection is their last one carried by their frame's motion.
@@ -1089,7 +1104,8 @@ def _rigid_carry(s_prev, rad, x_prev, n_prev, vfr, vw, body, prim_frame, prims_p
         rad: (V,) radius about s_prev holding every point that projection evaluated, m (inf:
             none known).
         x_prev, n_prev: (V, 3) the last projected positions (m) and unit normals.
-        vfr, vw: (V, K) int64 the frames each vertex's carry blends and (V, K) their weights.
+        vset: (V,) int64 row of ``sets`` holding the frames each vertex's carry blends;
+            sets: (C, K) int64 those frames, -1 padded (:func:`carry_sets`).
         body: (F,) int64 the body of each frame (frames that moved alike share one).
         prim_frame: (P,) int64 frame of each primitive; prims_prev, prims_now: (P,
             PRIM_WIDTH) world primitives then and now; prim_skel, kern: the layer's.
@@ -1107,7 +1123,7 @@ def _rigid_carry(s_prev, rad, x_prev, n_prev, vfr, vw, body, prim_frame, prims_p
     """
     _, _, _, cap0 = _support_bounds(prims_prev, prim_skel, kern, eps_prev, 0.0)
     _, _, _, cap1 = _support_bounds(prims_now, prim_skel, kern, eps_now, 0.0)
-    vbody = _carry_bodies(vfr, vw, body, prim_frame, prim_skel, eps_prev, eps_now, rad,
+    vbody = _carry_bodies(vset, sets, body, prim_frame, prim_skel, eps_prev, eps_now, rad,
                           rot.shape[0])
     vbox = _body_boxes(s_prev, rad, vbody, rot, trans)
     plist, pstart = _foreign_prims(vbox, cap0, cap1, body, prim_frame)
@@ -1138,7 +1154,7 @@ def _rigid_carry(s_prev, rad, x_prev, n_prev, vfr, vw, body, prim_frame, prims_p
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def _carry_bodies(vfr, vw, body, prim_frame, prim_skel, eps_prev, eps_now, rad, nbody):
+def _carry_bodies(vset, sets, body, prim_frame, prim_skel, eps_prev, eps_now, rad, nbody):
     """The body each vertex's carry rides on alone (:func:`_rigid_carry`), (V,) int64; -1
     where its frames are on several bodies, its walk is unknown (``rad`` inf) or its body's
     own skeletons changed eps."""
@@ -1146,14 +1162,17 @@ def _carry_bodies(vfr, vw, body, prim_frame, prim_skel, eps_prev, eps_now, rad, 
     for p in range(prim_frame.shape[0]):
         if eps_prev[prim_skel[p]] != eps_now[prim_skel[p]]:
             fok[body[prim_frame[p]]] = False
-    vbody = np.empty(vfr.shape[0], dtype=np.int64)
-    for v in range(vfr.shape[0]):
+    set_body = np.empty(sets.shape[0], dtype=np.int64)
+    for c in range(sets.shape[0]):  # once per set of frames, not per vertex (a few tens)
         f = -1
-        for k in range(vfr.shape[1]):  # the one body all of its carry's frames are on
-            if vw[v, k] > 0.0:
-                b = body[vfr[v, k]]
+        for k in range(sets.shape[1]):  # the one body all of its frames are on
+            if sets[c, k] >= 0:
+                b = body[sets[c, k]]
                 f = b if f == -1 or f == b else -2
-        vbody[v] = f if f >= 0 and rad[v] < math.inf and fok[f] else -1
+        set_body[c] = f if f >= 0 and fok[f] else -1
+    vbody = np.empty(vset.shape[0], dtype=np.int64)
+    for v in range(vset.shape[0]):
+        vbody[v] = set_body[vset[v]] if rad[v] < math.inf else -1
     return vbody
 
 
@@ -1487,6 +1506,7 @@ class TrackedSkin:
         self._slots_graph = None  # the blending graph they were made for
         self.evaluations = 0.0  # field evaluations per vertex in the last update
         self.blend = None  # (frames, weights, rest points, rest normals) of a blended carry
+        self._carry_sets = None  # carry_sets of the binding, on first use
         self.carry_rigid = True  # carry, not project, what moved rigidly (_carry_rigid)
         self.carried = np.zeros(len(v), dtype=bool)
         self._last = None  # the last main projection and the layer it was made on
@@ -1531,6 +1551,7 @@ class TrackedSkin:
         motions blend as dual quaternions (:mod:`flesh.carry`), not the carried points."""
         fr, w = _blend_weights(layer, self.part, v, self.skeleton, self.sheet, self.sheet_drop)
         self.blend = (fr, w, np.array(v, dtype=float), np.array(n, dtype=float))
+        self._carry_sets = None
         self._last = None  # made from another binding
         self._rest_frames = (layer.frame_pos.copy(), layer.frame_mat.copy())
 
@@ -1655,14 +1676,14 @@ class TrackedSkin:
         # frames that moved alike (bit for bit) are one rigid body here: a still scene, or a
         # character moved as a whole, is one
         first, body = _alike(np.hstack([rot.reshape(-1, 9), trans]))
-        if self.blend is None:
-            vfr, vw = np.ascontiguousarray(self.vframe[:, None]), np.ones((len(x), 1))
-        else:
-            vfr, vw = self.blend[:2]
+        if self._carry_sets is None:
+            self._carry_sets = carry_sets(self.vframe[:, None], np.ones((len(x), 1))) \
+                if self.blend is None else carry_sets(*self.blend[:2])
+        vset, sets = self._carry_sets
         boxes = np.ascontiguousarray(np.vstack([last["boxes"], layer.deformation_boxes()]))
         skip = np.empty(len(x), dtype=np.bool_)
         rad = last["path"] + self.tol  # every point the last walk evaluated (+ rounding)
-        if not _rigid_carry(last["start"], rad, last["x"], last["n"], vfr, vw,
+        if not _rigid_carry(last["start"], rad, last["x"], last["n"], vset, sets,
                             np.ascontiguousarray(body.reshape(-1), dtype=np.int64),
                             layer.prim_frame, last["prims"], layer.prims, layer.prim_skel,
                             layer.kern, last["eps"], layer.eps, np.ascontiguousarray(rot[first]),

@@ -529,7 +529,7 @@ def test_rigid_carry_selects_as_the_brute_force_rule(seed):
     last results moved with their body."""
     from oracles import rigid_carry_skip, support_capsules
 
-    from flesh.polygonize import _rigid_carry
+    from flesh.polygonize import _rigid_carry, carry_sets
 
     rng = np.random.default_rng(seed)
     k = make_kernel(e=0.05)
@@ -560,7 +560,8 @@ def test_rigid_carry_selects_as_the_brute_force_rule(seed):
     skip = np.zeros(V, dtype=bool)
     out_s = np.full((V, 3), np.nan)
     for eps1 in (eps_prev, eps_now):
-        count = _rigid_carry(s_prev, rad, x_prev, n_prev, vfr, vw, body, layer.prim_frame,
+        count = _rigid_carry(s_prev, rad, x_prev, n_prev, *carry_sets(vfr, vw), body,
+                             layer.prim_frame,
                              prims_prev, layer.prims, layer.prim_skel, layer.kern, eps_prev,
                              eps1, rot, trans, boxes, out_x, out_n, skip, out_s)
         cap0 = support_capsules(prims_prev, layer.prim_skel, layer.kern, eps_prev)
