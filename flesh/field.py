@@ -62,13 +62,17 @@ from flesh.skeletons import (
 
 _MAX_CELLS_PER_AXIS = 48  # bounds the culling grid's memory; finer buys little
 _CELL_PER_RADIUS = 0.5  # cell edge / median support radius: fewer candidates per point
-# Supports are grown by this fraction of the median falloff width R - e when the culling
-# grid is built, so it is rebuilt only after a primitive moved that far. Every query pays
-# for the margin (more cell entries pass the culling test): at 0.25 the 100-point field
-# benchmark took 21-25 ms, at 0.05 16-17 ms, without 15 ms (one run each, this machine);
-# a character moving ~1 m/s still rebuilds nearly every 2 ms step at 0.05, a still part or
-# scene does not.
+# Supports are grown by a margin when the culling grid is built, so it is rebuilt only after
+# a primitive moved (or its eps grew) that far. Every query pays for the margin (more cell
+# entries pass the culling test): at 0.25 of the median falloff width R - e for every
+# primitive the 100-point field benchmark took 21-25 ms, at 0.05 16-17 ms, without 15 ms
+# (one run each, this machine). So each primitive gets its own: GRID_MARGIN_REL of the
+# median R - e while it is still, and what it moved per update since the last build times
+# GRID_LOOKAHEAD while it moves, at most GRID_MARGIN_MAX_REL: at 0.05 for all, the default
+# character rebuilt 6.7 times a frame (8 steps), its hands and feet moving 4-8 mm a step.
 GRID_MARGIN_REL = 0.05
+GRID_LOOKAHEAD = 8  # updates a moving primitive's margin covers at its last speed
+GRID_MARGIN_MAX_REL = 0.5
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
@@ -139,8 +143,9 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel, max_cells):
         prim_skel: (P,) int64 skeleton of each primitive.
         kern: (n, KERNEL_WIDTH) packed kernels.
         eps: (n,) translations, m.
-        margin: m added to every support reach: the grid stays valid while no primitive
-            point moves, and no eps grows, by more than ``margin`` in all (:class:`Layer`).
+        margin: (P,) m added to each primitive's support reach: the grid stays valid while
+            no primitive's points move, and its skeleton's eps grows, by more than its
+            margin in all (:class:`Layer`).
         cell_rel: cell edge / median support reach (smaller: fewer candidates per point,
             more cell entries).
         max_cells: cells per axis at most (bounds the grid's memory).
@@ -188,7 +193,7 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel, max_cells):
 @nb.njit(cache=True, **INLINED)
 def _support_bounds(prims, prim_skel, kern, eps, margin):
     """Each primitive's support (:func:`build_grid`): (P, 3) box corners ``lo``, ``hi``
-    (grown by ``margin``), (P,) reach (m, without the margin) and (P, CULL_WIDTH) bounding
+    (grown by ``margin`` (P,) m), (P,) reach (m, without the margin) and (P, CULL_WIDTH) bounding
     capsule (the segment itself for a segment, else the bounding sphere of its points)."""
     P = prims.shape[0]
     lo = np.empty((P, 3))
@@ -202,7 +207,7 @@ def _support_bounds(prims, prim_skel, kern, eps, margin):
         if ext < 0.0:
             ext = 0.0
         reach[p] = ext
-        ext += margin
+        ext += margin[p]
         t = int(prims[p, 0])
         npts = 1 if t == 0 else (2 if t == 1 else 3)
         for a in range(3):
@@ -924,7 +929,8 @@ class Layer:
         self.frame_pos = np.zeros((self.n_frames, 3))
         self.frame_mat = np.tile(np.eye(3), (self.n_frames, 1, 1))
         self.pose_version = 0  # counts pose and eps changes: caches key on it
-        self._grid_pts = None
+        self._grid_pts = None  # primitive points and eps the culling grid was built at
+        self._grid_updates = 0  # pose updates since
         self._update_world()
 
     # -- state ---------------------------------------------------------------------------
@@ -1046,16 +1052,23 @@ class Layer:
         was built (the grid lists each support grown by the margin, so it still covers
         them); a revision counter tells caches that the pose changed."""
         pts = self.prims[:, 1:10]
-        drift = 0.0
-        if self._grid_pts is not None:
-            drift = float(np.sqrt(((pts - self._grid_pts) ** 2).reshape(-1, 3, 3).sum(2)).max()
-                          + max(float((self.eps - self._grid_eps).max()), 0.0))
-        if self._grid_pts is None or not drift <= self._grid_margin:
-            self._grid_margin = GRID_MARGIN_REL * float(np.median(self.R - self.e))
+        drift = None
+        if self._grid_pts is not None:  # each primitive's, since the build: moved + grown
+            drift = (np.sqrt(((pts - self._grid_pts) ** 2).reshape(-1, 3, 3).sum(2)).max(axis=1)
+                     + np.maximum(self.eps - self._grid_eps, 0.0)[self.prim_skel])
+            self._grid_updates += 1
+        if drift is None or not np.all(drift <= self._grid_margin):
+            width = float(np.median(self.R - self.e))
+            base = np.full(len(pts), GRID_MARGIN_REL * width)
+            if drift is not None:  # a moving primitive's margin from its speed (see above)
+                base = np.clip(GRID_LOOKAHEAD * drift / self._grid_updates, base,
+                               GRID_MARGIN_MAX_REL * width)
+            self._grid_margin = np.ascontiguousarray(base)
             self.grid = build_grid(self.prims, self.prim_skel, self.kern, self.eps,
                                    self._grid_margin, _CELL_PER_RADIUS, _MAX_CELLS_PER_AXIS)
             self._grid_pts = pts.copy()
             self._grid_eps = self.eps.copy()
+            self._grid_updates = 0
         self.arrays = LayerArrays(*self.grid, self.prims, self.prim_skel, self.kern, self.eps)
         self.pose_version += 1
         self._bounds_cache = {}
@@ -1205,7 +1218,8 @@ def merge_layers(layers: Sequence[Layer]) -> tuple[LayerArrays, np.ndarray]:
     prim_skel = np.concatenate([L.prim_skel + o for L, o in zip(layers, off, strict=False)])
     kern = np.ascontiguousarray(np.vstack([L.kern for L in layers]))
     eps = np.concatenate([L.eps for L in layers])
-    grid = build_grid(prims, prim_skel, kern, eps, 0.0, _CELL_PER_RADIUS, _MAX_CELLS_PER_AXIS)
+    grid = build_grid(prims, prim_skel, kern, eps, np.zeros(len(prims)), _CELL_PER_RADIUS,
+                      _MAX_CELLS_PER_AXIS)
     return LayerArrays(*grid, prims, prim_skel, kern, eps), off
 
 

@@ -1121,8 +1121,9 @@ def _rigid_carry(s_prev, rad, x_prev, n_prev, vset, sets, body, prim_frame, prim
     Returns:
         The number of vertices carried.
     """
-    _, _, _, cap0 = _support_bounds(prims_prev, prim_skel, kern, eps_prev, 0.0)
-    _, _, _, cap1 = _support_bounds(prims_now, prim_skel, kern, eps_now, 0.0)
+    none = np.zeros(prims_prev.shape[0])  # no margin: the supports as they are
+    _, _, _, cap0 = _support_bounds(prims_prev, prim_skel, kern, eps_prev, none)
+    _, _, _, cap1 = _support_bounds(prims_now, prim_skel, kern, eps_now, none)
     vbody = _carry_bodies(vset, sets, body, prim_frame, prim_skel, eps_prev, eps_now, rad,
                           rot.shape[0])
     vbox = _body_boxes(s_prev, rad, vbody, rot, trans)

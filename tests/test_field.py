@@ -308,3 +308,44 @@ def test_support_bounds_follow_a_new_blending_graph():
         np.testing.assert_array_equal(np.stack(L.group_bounds(g)), np.stack(fresh.group_bounds(g)))
     for p in range(len(fresh.parts)):
         np.testing.assert_array_equal(np.stack(L.part_bounds(p)), np.stack(fresh.part_bounds(p)))
+
+
+def test_culling_grid_kept_while_each_primitive_stays_within_its_margin():
+    """The culling grid is rebuilt only when a primitive has moved (or its eps grown) past
+    its own margin, and a moving primitive's margin follows its speed: a layer whose frames
+    move at very different speeds gives, at every update, the field and gradient of a layer
+    built afresh at that pose (whose grid is new) bit for bit, while rebuilding far less
+    often than it updates; the still frame's primitives keep the base margin."""
+    from flesh.field import GRID_MARGIN_REL
+
+    rng = np.random.default_rng(11)
+    k = make_kernel("poly", c=0.5, e=0.05, R=0.12)
+    centres = rng.uniform(-0.5, 0.5, (40, 3))
+    sk = [make_skeleton(f"p{i}", "point" if i % 3 else "segment",
+                        [c] if i % 3 else [c, c + [0.05, 0.0, 0.02]], k, frame=i % 4)
+          for i, c in enumerate(centres)]
+    layer = Layer(sk, n_frames=4)
+    speed = np.array([0.0, 0.0005, 0.003, 0.02])  # m per update: still, slow, fast, faster
+    builds, P = 0, rng.uniform(-0.7, 0.7, (3000, 3))
+    for step in range(1, 41):
+        pos = speed[:, None] * step * np.array([1.0, 0.5, -0.3])
+        before = layer.grid
+        layer.set_frames(pos, np.tile(np.eye(3), (4, 1, 1)))
+        builds += layer.grid is not before
+        eps = 0.0002 * step * (np.arange(40) % 2)  # some supports grow
+        before = layer.grid
+        layer.set_eps(eps)
+        builds += layer.grid is not before
+        fresh = Layer(sk, n_frames=4)
+        fresh.set_frames(pos, np.tile(np.eye(3), (4, 1, 1)))
+        fresh.set_eps(eps)
+        f, g = layer.field(P)
+        f0, g0 = fresh.field(P)
+        np.testing.assert_array_equal(f, f0)
+        np.testing.assert_array_equal(g, g0)
+    width = float(np.median(layer.R - layer.e))
+    margin = layer._grid_margin
+    still = np.asarray([s.frame == 0 for s in sk])[layer.prim_skel]
+    assert np.all(margin[still] == GRID_MARGIN_REL * width)
+    assert margin[~still].max() > 2 * GRID_MARGIN_REL * width
+    assert builds < 40, builds  # 80 updates; the fastest frame alone outruns a fixed margin

@@ -203,7 +203,7 @@ for bad in (np.nan, np.inf, 1e300, -1e300):
     prims[:, 1:4] = bad
     eps = np.full(L.n_skeletons, bad)
     for p, e in ((prims, L.eps), (L.prims, eps), (prims, eps)):
-        grid = build_grid(p, L.prim_skel, L.kern, e, 0.0, 0.5, 48)
+        grid = build_grid(p, L.prim_skel, L.kern, e, np.zeros(len(p)), 0.5, 48)
         assert grid[1].min() >= 1 and grid[1].max() <= 49, grid[1]
         slot = np.zeros(L.n_skeletons, dtype=np.int64)
         eval_points(pts, *grid, p, L.prim_skel, L.kern, e, slot, 1)
