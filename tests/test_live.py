@@ -58,6 +58,8 @@ def _skin_positions(path) -> dict[int, np.ndarray]:
 
 
 @pytest.mark.skipif(shutil.which("rerun") is None, reason="no rerun binary (rerun-sdk wheel)")
+# the server's file is read while the server still writes it, so it has no footer yet
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")
 def test_connect_streams_the_skins_to_a_server_beside_the_file(tmp_path, capsys):
     port = _free_port()
     received = tmp_path / "received.rrd"
