@@ -1668,6 +1668,10 @@ class TrackedSkin:
         if (last is None or self.warm_start or last["layer"] is not layer
                 or last["graph"] is not layer.graph or not self.carry_rigid):
             return None
+        if not np.any(layer.eps == last["eps"]):
+            # every skeleton's eps changed (a volume controller at work): no body kept its
+            # field, so none is carried (the kernel's rule, decided without its passes)
+            return None
         x, n, res, nev, path = out
         rot = np.einsum("fij,fkj->fik", layer.frame_mat, last["frame_mat"])
         trans = layer.frame_pos - np.einsum("fij,fj->fi", rot, last["frame_pos"])

@@ -420,7 +420,7 @@ def test_tracked_skin_carries_rigid_regions_as_the_full_projection():
     stays where a full projection (carry_rigid False, and the NumPy oracle) puts it; a still
     pose carries them all, and none is carried where the field changed about it: near the
     other limb's primitives (the elbow) when only the forearm moves, on a skeleton whose eps
-    changed, inside a deformation box."""
+    changed (every vertex when every eps changed), inside a deformation box."""
     layer, e, L = _limb()
     _limb_pose(layer, L, 0.0, 0.3)
     ts = TrackedSkin(layer, 0, resolution=48)
@@ -458,6 +458,9 @@ def test_tracked_skin_carries_rigid_regions_as_the_full_projection():
     layer.set_eps(eps)  # the upper skeleton's field changes: none of its vertices carried
     assert not check(0.0)[on_upper].any()
     check(0.2)
+    layer.set_eps(eps + 0.001)  # every skeleton's eps changes (a volume controller): none
+    assert not check(0.0).any()
+    check(0.2)  # held: carried again
     layer.set_deformations(_rigid_partner_deformation(layer, 0, layer.frame_pos[upper]
                                                       + 0.5 * L * layer.frame_mat[upper][:, 0],
                                                       0.03))
