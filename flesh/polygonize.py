@@ -48,7 +48,7 @@ from flesh.field import (
     point_cell,
 )
 from flesh.kernels import evaluate
-from flesh.layout import CULL_A, CULL_AB, CULL_R2, INLINED, NOT_INLINED
+from flesh.layout import CULL_A, CULL_AB, CULL_R2, INLINED, NOT_INLINED, PartField
 from flesh.skeletons import prim_sdf
 
 if TYPE_CHECKING:
@@ -1055,6 +1055,43 @@ def _rescue_lost(idx, skel, F, out_x, out_n, out_res, out_nev):
         _write_vertex(v, x, y, z, fv - c, gx, gy, gz, out_x, out_n, out_res)
 
 
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _project_sheets(idx, at, sheets, start, tol, n_newton, F, walk, lost, out_x, out_n,
+                    out_res, out_nev, out_path):
+    """Every sheet's vertices projected in one call (:func:`_project_compiled` each, then
+    :func:`_rescue_lost` for those its walk and bracket lost, their ``out_path`` set to inf):
+    a call per sheet from Python cost ~14 us of dispatch and bookkeeping (9 sheets, up to
+    four projections a frame on the character).
+
+    Args:
+        idx: (m,) int64 the vertices, sheet k's at ``idx[at[k]:at[k + 1]]``; at: (S + 1,).
+        sheets: ((S, n) int64 skeleton slots, (S, n_groups) int64 group slots, (S, g, g)
+            adjacencies): each sheet's ``slot``, ``gslot`` and ``adj`` of its
+            :class:`~flesh.layout.PartField` (:func:`sheet_bundle`).
+        start, tol, n_newton, walk, out_*: as :func:`_project_compiled`.
+        F: the part's :class:`~flesh.layout.PartField` (its slots replaced per sheet).
+        lost: (V,) int64 scratch.
+    """
+    slots, gslots, adjs = sheets
+    for k in range(at.shape[0] - 1):
+        if at[k + 1] == at[k]:
+            continue
+        Fs = PartField(F.layer, slots[k], gslots[k], F.deform, F.c, adjs[k], F.vals,
+                       F.grads, F.touched)
+        part = idx[at[k]:at[k + 1]]
+        _project_compiled(part, start, tol, n_newton, Fs, walk, out_x, out_n, out_res,
+                          out_nev, out_path)
+        m = 0
+        for i in range(part.shape[0]):  # out of every support: toward the skeleton
+            if out_path[part[i]] == -1.0:
+                lost[m] = part[i]
+                m += 1
+        if m:
+            _rescue_lost(lost[:m], start[4], Fs, out_x, out_n, out_res, out_nev)
+            for i in range(m):
+                out_path[lost[i]] = math.inf
+
+
 def carry_sets(frames: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The sets of frames the vertices' carries ride (the frames of non-zero weight):
     ((V,) int64 set of each vertex, (C, K) int64 the sets' frames, -1 padded), so that
@@ -1505,6 +1542,7 @@ class TrackedSkin:
         self._sheet_idx = [np.nonzero(self.sheet == k)[0] for k in range(len(self.sheet_drop))]
         self._slots = None  # per sheet (skeleton slot, group slot) maps, on first use
         self._slots_graph = None  # the blending graph they were made for
+        self._stack = None  # (the slots, them stacked) for _project_sheets
         self.evaluations = 0.0  # field evaluations per vertex in the last update
         self.blend = None  # (frames, weights, rest points, rest normals) of a blended carry
         self._carry_sets = None  # carry_sets of the binding, on first use
@@ -1573,16 +1611,13 @@ class TrackedSkin:
         walk = (np.empty(len(F.layer.prims), dtype=np.int64),  # scratch of the Newton walks
                 np.empty(g, dtype=np.int64), np.empty(g, dtype=np.int64),
                 np.empty(g, dtype=np.int64))
-        for idx, (slot, gslot, adj) in zip(per_sheet or self._sheet_idx,
-                                           self._sheet_slots(layer), strict=True):
-            if len(idx):
-                Fs = F._replace(slot=slot, gslot=gslot, adj=adj)
-                _project_compiled(idx, start, self.tol, TRACK_NEWTON_ITERS, Fs, walk, x, n,
-                                  res, nev, path)
-                lost = idx[path[idx] == -1.0]  # out of every support: toward the skeleton
-                if len(lost):
-                    _rescue_lost(lost, self.skeleton, Fs, x, n, res, nev)
-                    path[lost] = np.inf
+        sheets = per_sheet or self._sheet_idx
+        at = np.zeros(len(sheets) + 1, dtype=np.int64)
+        np.cumsum([len(i) for i in sheets], out=at[1:])
+        idx = np.concatenate(sheets).astype(np.int64, copy=False) if len(sheets) > 1 else \
+            np.asarray(sheets[0], dtype=np.int64)
+        _project_sheets(idx, at, self._sheet_stack(layer), start, self.tol, TRACK_NEWTON_ITERS,
+                        F, walk, np.empty(V, dtype=np.int64), x, n, res, nev, path)
         return x, n, res, nev, path
 
     def _relax(self, layer: Layer, x, n, res, nev) -> None:
@@ -1612,6 +1647,15 @@ class TrackedSkin:
                 F = sheet_bundle(layer, self.part, drop, cut)
                 self._slots.append((F.slot, F.gslot, F.adj))
         return self._slots
+
+    def _sheet_stack(self, layer: Layer) -> tuple:
+        """:meth:`_sheet_slots` stacked for :func:`_project_sheets`: ((S, n) skeleton
+        slots, (S, n_groups) group slots, (S, g, g) adjacencies), once per graph."""
+        slots = self._sheet_slots(layer)
+        if self._stack is None or self._stack[0] is not slots:
+            self._stack = (slots, tuple(np.ascontiguousarray(np.stack(a))
+                                        for a in zip(*slots, strict=True)))
+        return self._stack[1]
 
     def _start(self, layer: Layer, which: np.ndarray | None = None, out=None):
         """Where the vertices ride before projection: (V, 3) positions, (V, 3) unit normals
