@@ -327,6 +327,16 @@ def test_tracked_skin_midpoints_within_the_issue_bound(run):
     Session 8: splits kept for the run, every split vertex placed each frame: 8.84 % (all
     on the shoulders' seams; the update 9.9 -> 24.5 ms); the arm's side of those seams
     graded (the torso's row scaled by w): seams 5.47 %, but the graded band 14.9 % at rest.
+    Session 9 (every 10th frame unless said): a seam edge measured against either of its
+    vertices' sheets, not its first vertex's: the seams 8.84 -> 7.95 %, 13 seam edges past
+    2 % at 2.33 s, 10 of them a real gap (the arm's sheet beside the shoulders' seam is the
+    shoulders' capsule without the torso, sunk 9.7 mm under the shoulders' sheet as the arm
+    moves away: torso 0.281, shoulders 0.395, arm 0.105 there). The rest mesh refined where
+    the scene's own track poses (servo targets every 0.1 s, a contact solve at each) put
+    midpoints past 1.5 %, with 12 relaxation sweeps (every 2nd frame): the right arm 1.90 %,
+    but the belly under the press 4.68 % and the seams 8.27 % (12,929 vertices, a 7.2 s
+    build); 8 sweeps instead of 4 alone: 8.42 %, stretch 2.41 -> 2.15x, the update 10.1 ->
+    11.3 ms median.
     """
     _, mid = _worst(run)
     assert mid <= MAX_MIDPOINT_DEVIATION
