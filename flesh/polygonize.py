@@ -1124,7 +1124,7 @@ def _alike(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @nb.njit(cache=True, error_model="numpy")
 def _rigid_carry(s_prev, rad, x_prev, n_prev, vset, sets, body, prim_frame, prims_prev, prims_now,
-                 prim_skel, kern, eps_prev, eps_now, rot, trans, boxes, out_x, out_n, out_skip,
+                 prim_skel, kern, eps_prev, eps_now, rot, trans, boxes, out_x, out_n, out_body,
                  out_s):
     """The vertices whose projection is their last one carried by their frame's motion.
 
@@ -1149,9 +1149,10 @@ def _rigid_carry(s_prev, rad, x_prev, n_prev, vset, sets, body, prim_frame, prim
         eps_prev, eps_now: (n,) eps then and now, m.
         rot, trans: (B, 3, 3), (B, 3) each body's motion since then, ``x -> rot x + trans``.
         boxes: (K, 6) deformation boxes ``[lo, hi]`` then and now, m.
-        out_x, out_n: (V, 3) the carried positions and normals, rows where ``out_skip``.
-        out_skip: (V,) bool written for every vertex.
-        out_s: (V, 3) the carried starts (``s_prev`` moved, m), rows where ``out_skip``: the
+        out_x, out_n: (V, 3) the carried positions and normals, rows where ``out_body`` >= 0.
+        out_body: (V,) int64 the body (row of ``rot``) each vertex was carried with, -1 where
+            it was not; written for every vertex.
+        out_s: (V, 3) the carried starts (``s_prev`` moved, m), rows where ``out_body`` >= 0: the
             start the frames' blend gives, up to rounding (every frame of the vertex moved
             alike), so a carried vertex's blend need not be computed.
 
@@ -1170,7 +1171,7 @@ def _rigid_carry(s_prev, rad, x_prev, n_prev, vset, sets, body, prim_frame, prim
         rad0[p], rad1[p] = math.sqrt(cap0[p, CULL_R2]), math.sqrt(cap1[p, CULL_R2])
     count = 0
     for v in range(x_prev.shape[0]):
-        out_skip[v] = False
+        out_body[v] = -1
         f = vbody[v]
         if f < 0:
             continue
@@ -1181,7 +1182,7 @@ def _rigid_carry(s_prev, rad, x_prev, n_prev, vset, sets, body, prim_frame, prim
                           pstart[f], pstart[f + 1])
                 and _clear_of_boxes(px, py, pz, qx, qy, qz, r, boxes)):
             continue
-        out_skip[v] = True
+        out_body[v] = f
         count += 1
         out_s[v, 0], out_s[v, 1], out_s[v, 2] = qx, qy, qz
         out_x[v, 0], out_x[v, 1], out_x[v, 2] = _moved(M, t, x_prev[v, 0], x_prev[v, 1],
@@ -1548,6 +1549,8 @@ class TrackedSkin:
         self._carry_sets = None  # carry_sets of the binding, on first use
         self.carry_rigid = True  # carry, not project, what moved rigidly (_carry_rigid)
         self.carried = np.zeros(len(v), dtype=bool)
+        self._carried_body = np.full(len(v), -1, dtype=np.int64)  # its body, -1: projected
+        self._stretched = None  # relax.active's flags of the last update
         self._last = None  # the last main projection and the layer it was made on
         self._rest_frames = None  # (frame_pos, frame_mat) at the blended binding
         self.local = np.zeros((len(v), 3))
@@ -1624,7 +1627,10 @@ class TrackedSkin:
         """Relax, in place, the projected vertices near over-stretched edges toward their
         rest lengths within the surface (:mod:`flesh.relax`), each round projected back."""
         start, nbr, rest = self._neighbours
-        idx = relax.active(x, start, nbr, rest, self.relax_from, RELAX_RINGS)
+        if self._stretched is None or len(self._stretched) != len(x):
+            self._stretched = np.zeros(len(x), dtype=np.bool_)
+        idx = relax.active(x, start, nbr, rest, self.relax_from, RELAX_RINGS,
+                           self._carried_body, self._stretched)
         if not len(idx):
             return
         sheet = self.sheet[idx]
@@ -1709,6 +1715,7 @@ class TrackedSkin:
         layer, graph and deformations)."""
         last = self._last
         self.carried = np.zeros(len(self.local), dtype=bool)
+        self._carried_body = np.full(len(self.local), -1, dtype=np.int64)
         if (last is None or self.warm_start or last["layer"] is not layer
                 or last["graph"] is not layer.graph or not self.carry_rigid):
             return None
@@ -1730,16 +1737,17 @@ class TrackedSkin:
                 if self.blend is None else carry_sets(*self.blend[:2])
         vset, sets = self._carry_sets
         boxes = np.ascontiguousarray(np.vstack([last["boxes"], layer.deformation_boxes()]))
-        skip = np.empty(len(x), dtype=np.bool_)
+        cbody = np.empty(len(x), dtype=np.int64)
         rad = last["path"] + self.tol  # every point the last walk evaluated (+ rounding)
         if not _rigid_carry(last["start"], rad, last["x"], last["n"], vset, sets,
                             np.ascontiguousarray(body.reshape(-1), dtype=np.int64),
                             layer.prim_frame, last["prims"], layer.prims, layer.prim_skel,
                             layer.kern, last["eps"], layer.eps, np.ascontiguousarray(rot[first]),
-                            np.ascontiguousarray(trans[first]), boxes, x, n, skip, start):
+                            np.ascontiguousarray(trans[first]), boxes, x, n, cbody, start):
             return None
+        skip = cbody >= 0
         res[skip], nev[skip], path[skip] = last["res"][skip], 0, last["path"][skip]
-        self.carried = skip
+        self.carried, self._carried_body = skip, cbody
         return [idx[~skip[idx]] for idx in self._sheet_idx]
 
     def _remember(self, layer: Layer, x0, out) -> None:

@@ -42,20 +42,36 @@ def neighbours(edges: np.ndarray, rest_length: np.ndarray, n_vertices: int):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def active(x, start, nbr, rest, threshold, rings):
+def active(x, start, nbr, rest, threshold, rings, carried, stretched):
     """Vertices within ``rings`` edges of an edge longer than ``threshold`` times its rest
-    length, (m,) int64 increasing (empty when none is)."""
+    length, (m,) int64 increasing (empty when none is).
+
+    ``carried``: (V,) int64 the rigid body each vertex was carried with since the last call
+    (-1: projected anew); ``stretched``: (V,) bool, whether each vertex had an edge past the
+    threshold at the last call, rewritten for every vertex. A vertex carried with the same
+    body as all its neighbours keeps its edges' lengths (up to rounding), so its flag is
+    read, not measured (a still body in contact: most of the mesh).
+    """
     V = start.shape[0] - 1
     mark = np.zeros(V, dtype=np.int64)  # ring + 1 at which a vertex was reached, 0: not
     front = np.empty(V, dtype=np.int64)
     nf = 0
     for v in range(V):  # each edge is seen from both ends: marking v alone marks both
-        px, py, pz = x[v, 0], x[v, 1], x[v, 2]
-        hit = False
-        for k in range(start[v], start[v + 1]):  # no branch on j < v: it mispredicted
-            j = nbr[k]
-            dx, dy, dz = px - x[j, 0], py - x[j, 1], pz - x[j, 2]
-            hit |= dx * dx + dy * dy + dz * dz > (threshold * rest[k]) ** 2
+        b = carried[v]
+        kept = b >= 0
+        if kept:
+            for k in range(start[v], start[v + 1]):
+                kept &= carried[nbr[k]] == b
+        if kept:
+            hit = stretched[v]
+        else:
+            px, py, pz = x[v, 0], x[v, 1], x[v, 2]
+            hit = False
+            for k in range(start[v], start[v + 1]):  # no branch on j < v: it mispredicted
+                j = nbr[k]
+                dx, dy, dz = px - x[j, 0], py - x[j, 1], pz - x[j, 2]
+                hit |= dx * dx + dy * dy + dz * dz > (threshold * rest[k]) ** 2
+            stretched[v] = hit
         if hit:
             mark[v] = 1
             front[nf] = v

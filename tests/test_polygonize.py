@@ -560,13 +560,14 @@ def test_rigid_carry_selects_as_the_brute_force_rule(seed):
     boxes = np.array([[-0.1, 0.1, 0.1, 0.05, 0.2, 0.3]])
     x_prev, n_prev = rng.normal(size=(V, 3)), rng.normal(size=(V, 3))
     out_x, out_n = np.full((V, 3), np.nan), np.full((V, 3), np.nan)
-    skip = np.zeros(V, dtype=bool)
+    out_body = np.zeros(V, dtype=np.int64)
     out_s = np.full((V, 3), np.nan)
     for eps1 in (eps_prev, eps_now):
         count = _rigid_carry(s_prev, rad, x_prev, n_prev, *carry_sets(vfr, vw), body,
                              layer.prim_frame,
                              prims_prev, layer.prims, layer.prim_skel, layer.kern, eps_prev,
-                             eps1, rot, trans, boxes, out_x, out_n, skip, out_s)
+                             eps1, rot, trans, boxes, out_x, out_n, out_body, out_s)
+        skip = out_body >= 0
         cap0 = support_capsules(prims_prev, layer.prim_skel, layer.kern, eps_prev)
         cap1 = support_capsules(layer.prims, layer.prim_skel, layer.kern, eps1)
         ref = rigid_carry_skip(s_prev, rad, vfr, vw, body, layer.prim_frame, layer.prim_skel,
@@ -575,6 +576,7 @@ def test_rigid_carry_selects_as_the_brute_force_rule(seed):
         np.testing.assert_array_equal(skip, ref)
         assert count == ref.sum()
         f = np.where(vw > 0.0, body[vfr], -1).max(axis=1)[skip]  # the one body of each
+        np.testing.assert_array_equal(out_body[skip], f)
         moved = np.einsum("vij,vj->vi", rot[f], x_prev[skip]) + trans[f]
         np.testing.assert_allclose(out_x[skip], moved, rtol=0, atol=1e-15)
         np.testing.assert_allclose(out_n[skip], np.einsum("vij,vj->vi", rot[f], n_prev[skip]),
@@ -646,3 +648,47 @@ def test_alike_groups_rows_as_numpy_unique_does():
         np.testing.assert_array_equal(rows[first][group], rows)
         np.testing.assert_array_equal(first, [np.flatnonzero(group == g)[0]
                                               for g in range(len(first))])
+
+
+def test_relax_active_set_reads_the_flags_of_rigidly_carried_vertices():
+    """``relax.active`` measures a vertex's edges unless it and all its neighbours were
+    carried with one rigid body (then their lengths are the last update's, and its flag from
+    then is read): on an icosphere whose vertices are carried by random bodies, the active
+    set equals a brute-force one (edges past the threshold, grown by rings) computed on
+    positions where every kept vertex's stretch is the flagged one, and the flags of the
+    measured vertices are rewritten."""
+    import trimesh
+
+    from flesh import relax
+    from flesh.sheets import edges
+
+    rng = np.random.default_rng(4)
+    mesh = trimesh.creation.icosphere(subdivisions=3)
+    V = len(mesh.vertices)
+    E = edges(mesh.faces)
+    rest = np.linalg.norm(mesh.vertices[E[:, 0]] - mesh.vertices[E[:, 1]], axis=1)
+    start, nbr, rl = relax.neighbours(E, rest, V)
+    x = mesh.vertices * (1.0 + 0.4 * rng.random((V, 1)))  # some edges stretched past 1.3x
+    body = np.where(rng.random(V) < 0.7, rng.integers(0, 3, V), -1)
+    body[:V // 2] = 0  # a large region on one body
+    flags = rng.random(V) < 0.05  # last update's, for the kept vertices
+    kept = np.array([body[v] >= 0 and np.all(body[nbr[start[v]:start[v + 1]]] == body[v])
+                     for v in range(V)])
+    assert 20 < kept.sum() < V - 20
+    length = np.linalg.norm(x[E[:, 0]] - x[E[:, 1]], axis=1)
+    long_edge = length > 1.3 * rest
+    measured = np.zeros(V, dtype=bool)
+    np.logical_or.at(measured, E[:, 0], long_edge)
+    np.logical_or.at(measured, E[:, 1], long_edge)
+    hit = np.where(kept, flags, measured)
+    for rings in (0, 2):
+        mark = hit.copy()
+        for _ in range(rings):
+            grow = mark.copy()
+            np.logical_or.at(grow, E[:, 0], mark[E[:, 1]])
+            np.logical_or.at(grow, E[:, 1], mark[E[:, 0]])
+            mark = grow
+        stretched = flags.copy()
+        out = relax.active(x, start, nbr, rl, 1.3, rings, body.astype(np.int64), stretched)
+        np.testing.assert_array_equal(out, np.flatnonzero(mark))
+        np.testing.assert_array_equal(stretched, hit)
