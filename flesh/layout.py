@@ -247,6 +247,8 @@ class RayParts(NamedTuple):
         adj_ptr, adj_flat: each part's (g, g) closed adjacency (section 5.1), row-major.
         gslot: (n_parts, n_groups) int64 part-local slot of each group (-1 outside).
         has_def: (n_parts,) bool: the part has contact deformations (section 3).
+        keep: (n,) bool: the skeleton's rays keep their last lengths (nothing that their
+            march reads changed since, :meth:`flesh.volume.LocalVolumes.compute`).
     """
 
     rays_ptr: np.ndarray
@@ -258,6 +260,7 @@ class RayParts(NamedTuple):
     adj_flat: np.ndarray
     gslot: np.ndarray
     has_def: np.ndarray
+    keep: np.ndarray
 
 
 class MarchWork(NamedTuple):

@@ -86,6 +86,7 @@ from flesh.field import (
     _point_sdf_sel,
     _prim_sdf_call,
     _segment_sdf_sel,
+    _support_bounds,
     apply_deformations,
     point_cell,
 )
@@ -93,9 +94,13 @@ from flesh.layout import (
     CULL_R2,
     CULL_WIDTH,
     DEF_GROUP,
+    DEF_HI,
+    DEF_KIND,
+    DEF_LO,
     INLINED,
     NOT_INLINED,
     MarchWork,
+    PartnerKind,
     RayArrays,
     RayParts,
 )
@@ -903,6 +908,8 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
     marched in the parts' order (``P.rays``: each skeleton's as ``RaySet.visit`` chains
     them; a ray's candidates are gathered wide enough, :func:`_share_pad`, for the next ray
     of its skeleton to start from them) and their volumes summed in ray order afterwards.
+    The rays of a skeleton with ``P.keep`` set are not marched: their last lengths stand
+    (:meth:`LocalVolumes.compute` sets it where nothing a march would read changed).
 
     Per ray (section 4.1), the inside function ``g = min(f - c, f_s - max_j f_j, k_s own)``
     (blended field of the part, territory, Voronoi clipping :func:`_owned`) is searched for its
@@ -945,6 +952,9 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
         k1 = P.rays_ptr[p + 1]
         for k in range(P.rays_ptr[p], k1):
             r = P.rays[k]
+            if P.keep[R.skel[r]]:  # its field did not change: the last length stands
+                dt_io[r] = 0.0
+                continue
             if k == P.rays_ptr[p] or R.skel[P.rays[k - 1]] != R.skel[r]:
                 W.cstate[1] = -2  # a new skeleton: its slot decides the candidates' flags
             share = 0.0
@@ -977,6 +987,106 @@ def _share_pad(r, rn, R, frame_pos, frame_mat, t_io, dt_io):
     return d if d < _SHARE_MAX * a else 0.0
 
 
+# Above this many changed primitives every skeleton is marched again: the test below costs
+# (skeletons x changed primitives) box checks, and a scene where that many moved is moving.
+_KEEP_MAX_CHANGED = 64
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _kept_skeletons(prims0, eps0, kern0, prims, eps, kern, prim_skel, moved, boxes, R, t_io,
+                    n_march, keep):
+    """Which skeletons' rays can keep their last lengths: nothing a march of them reads
+    changed since those lengths were found.
+
+    A ray of skeleton s evaluates the part's field at ``o + t u`` for ``t <= t_last + h``
+    (a cold march stops at the first outside step after the length, a warm one brackets
+    it), with o on s's primitives; the field there reads only the primitives whose support
+    reaches it and the deformation rows whose box holds it. So s keeps its rays if its own
+    frame, primitives, kernel and eps are bit for bit the same (``moved[s]`` false, rows
+    equal), and no changed primitive's support box (before or after) and no box of
+    ``boxes`` (K, 6) ``[lo, hi]`` (changed deformation rows, before and after) meets the box
+    of s's primitives' points grown by ``max_r (t_last_r + h_r)``.
+
+    Args:
+        prims0, eps0, kern0: the layer's primitives, eps and kernels at the last march.
+        prims, eps, kern, prim_skel: the same now (packed layer rows).
+        moved: (n,) bool the skeleton's frame moved; boxes: (K, 6) changed deformations.
+        R: :class:`~flesh.layout.RayArrays`; t_io: (N,) last lengths, m; n_march: steps.
+        keep: (n,) bool out.
+
+    Returns:
+        The number of kept skeletons.
+    """
+    n = keep.shape[0]
+    P = prims.shape[0]
+    same_kernel = np.empty(n, dtype=np.bool_)
+    for s in range(n):
+        same = eps0[s] == eps[s]
+        for a in range(kern.shape[1]):
+            same = same and kern0[s, a] == kern[s, a]
+        same_kernel[s] = same
+        keep[s] = same and not moved[s]
+    changed = np.zeros(P, dtype=np.bool_)
+    nchg = 0
+    for p in range(P):
+        s = prim_skel[p]
+        same = same_kernel[s]  # a kernel or eps change moves the primitive's support
+        for a in range(prims.shape[1]):
+            same = same and prims0[p, a] == prims[p, a]
+        if not same:
+            changed[p] = True
+            nchg += 1
+            keep[s] = False
+    if nchg > _KEEP_MAX_CHANGED:
+        keep[:] = False
+    if not keep.any():
+        return 0
+    lo0, hi0, _, _ = _support_bounds(prims0, prim_skel, kern0, eps0, 0.0)
+    lo1, hi1, _, _ = _support_bounds(prims, prim_skel, kern, eps, 0.0)
+    reach = np.zeros(n)
+    for r in range(R.skel.shape[0]):
+        s = R.skel[r]
+        tmax = R.tbase[r] + R.tscale[r] * (kern[s, 4] - kern[s, 2] + eps[s])
+        reach[s] = max(reach[s], t_io[r] + tmax / n_march)
+    kept = 0
+    blo = np.empty(3)
+    bhi = np.empty(3)
+    for s in range(n):
+        if not keep[s]:
+            continue
+        for a in range(3):
+            blo[a] = np.inf
+            bhi[a] = -np.inf
+        for p in range(R.pstart[s], R.pstart[s + 1]):
+            npts = 1 if prims[p, 0] == 0.0 else (2 if prims[p, 0] == 1.0 else 3)
+            for j in range(npts):
+                for a in range(3):
+                    blo[a] = min(blo[a], prims[p, 1 + 3 * j + a])
+                    bhi[a] = max(bhi[a], prims[p, 1 + 3 * j + a])
+        grow = reach[s] * (1.0 + 1e-9) + 1e-12
+        for a in range(3):
+            blo[a] -= grow
+            bhi[a] += grow
+        ok = True
+        for p in range(P):
+            if changed[p] and (_boxes_meet(blo, bhi, lo0[p], hi0[p])
+                               or _boxes_meet(blo, bhi, lo1[p], hi1[p])):
+                ok = False
+                break
+        for b in range(boxes.shape[0]):
+            if ok and _boxes_meet(blo, bhi, boxes[b, 0:3], boxes[b, 3:6]):
+                ok = False
+        keep[s] = ok
+        kept += ok
+    return kept
+
+
+@nb.njit(cache=True, **INLINED)
+def _boxes_meet(alo, ahi, blo, bhi):
+    return (alo[0] <= bhi[0] and blo[0] <= ahi[0] and alo[1] <= bhi[1] and blo[1] <= ahi[1]
+            and alo[2] <= bhi[2] and blo[2] <= ahi[2])
+
+
 # --------------------------------------------------------------------------------------
 # Public API
 # --------------------------------------------------------------------------------------
@@ -992,13 +1102,16 @@ class LocalVolumes:
         n_bisect: the exit bracket is refined to step / 2^n_bisect.
         warm: start each ray from its previous length (:func:`march_all`); False marches
             every ray from its origin every call.
+        keep: a skeleton whose rays read nothing that changed since the last call keeps
+            their lengths (:func:`_kept_skeletons`; a block at rest); False marches every
+            ray every call.
 
     Raises:
         SpecError: n_rays, n_march or n_bisect not a positive integer in range.
     """
 
     def __init__(self, layer: Layer, n_rays: int = 100, n_march: int = N_MARCH,
-                 n_bisect: int = N_BISECT, warm: bool = True):
+                 n_bisect: int = N_BISECT, warm: bool = True, keep: bool = True):
         for label, val, lo in (("n_rays", n_rays, MIN_RAYS), ("n_march", n_march, 1),
                                ("n_bisect", n_bisect, 0)):
             if not isinstance(val, (int, np.integer)) or isinstance(val, bool) or val < lo:
@@ -1008,10 +1121,14 @@ class LocalVolumes:
         self.n_march = int(n_march)
         self.n_bisect = int(n_bisect)
         self.warm = bool(warm)
+        self.keep = bool(keep)
         self.rays = RaySet(layer, self.n_rays)
         self.t = np.zeros(self.rays.n)  # last ray lengths, m (the warm start)
         self.dt = np.zeros(self.rays.n)  # their last change, m (the warm bracket's half-width)
         self.stats = np.zeros(2, dtype=np.int64)  # [field evaluations, cold marches], cumulative
+        self.kept = 0  # skeletons whose rays kept their lengths at the last call
+        self._skel_frame = np.array([s.frame for s in layer.skeletons], dtype=np.int64)
+        self._last: tuple | None = None  # what the last march read (_keep_mask)
         self._slot = np.full(layer.n_skeletons, -1, dtype=np.int64)
         self._graph = None
         self._part_data: list = []
@@ -1096,10 +1213,51 @@ class LocalVolumes:
         fm = np.ascontiguousarray(layer.frame_mat, dtype=float)
         self._slot.fill(-1)
         self._prim_caps(layer)
-        parts = RayParts(*self._parts_csr, self._part_gslot, has_def)
+        keep = self._keep_mask(layer, fp, fm)
+        parts = RayParts(*self._parts_csr, self._part_gslot, has_def, keep)
         march_all(parts, self._ray_arrays, fp, fm, float(layer.c), self.n_march, self.n_bisect,
                   self.warm, self.t, self.dt, vol, self._work, layer.arrays, layer.deform)
+        self._last = None  # what this march read, for the next call's keep mask
+        if self.keep:
+            D = layer.deform
+            self._last = (self._graph, fp.copy(), fm.copy(), layer.prims.copy(),
+                          layer.eps.copy(), layer.kern.copy(), D.rows.copy(),
+                          tuple(np.array(a, copy=True) for a in D.obstacles))
         return vol
+
+    def _keep_mask(self, layer: Layer, fp: np.ndarray, fm: np.ndarray) -> np.ndarray:
+        """(n_skeletons,) bool: the skeletons whose rays keep their last lengths
+        (:func:`_kept_skeletons`) against what the last march read (``self._last``).
+
+        Deformation rows count as changed (their boxes before and after go to the test)
+        unless the table and the obstacles it names are bit for bit the same and every row
+        is an obstacle's: a layer or foreign partner's sum can change with no row changing.
+        """
+        keep = np.zeros(layer.n_skeletons, dtype=np.bool_)
+        self.kept = 0
+        last = self._last
+        if not self.keep or last is None or last[0] is not layer.graph \
+                or last[3].shape != layer.prims.shape or last[1].shape != fp.shape:
+            return keep
+        _, fp0, fm0, prims0, eps0, kern0, rows0, obs0 = last
+        moved_frame = np.any(fp0 != fp, axis=1) | np.any(fm0 != fm, axis=(1, 2))
+        moved = moved_frame[self._skel_frame] | (eps0 != layer.eps) \
+            | np.any(kern0 != layer.kern, axis=1)
+        if 2 * np.count_nonzero(moved) > len(moved):
+            # a moving scene: the few skeletons left would rarely be kept (their neighbours
+            # moved), and the test costs ~0.1 ms (the character's volumes: ~2 ms)
+            return keep
+        D = layer.deform
+        same_rows = rows0.shape == D.rows.shape and np.array_equal(rows0, D.rows) \
+            and len(obs0) == len(D.obstacles) \
+            and all(np.array_equal(a, b) for a, b in zip(obs0, D.obstacles, strict=True)) \
+            and np.all(D.rows[:, DEF_KIND] == PartnerKind.OBSTACLE)
+        boxes = np.zeros((0, 6)) if same_rows else np.ascontiguousarray(np.concatenate(
+            [rows0[:, DEF_LO:DEF_HI + 3], D.rows[:, DEF_LO:DEF_HI + 3]]))
+        self.kept = int(_kept_skeletons(prims0, eps0, kern0, layer.prims, layer.eps,
+                                        layer.kern, layer.prim_skel, moved, boxes,
+                                        self._ray_arrays, self.t, self.n_march, keep))
+        return keep
 
     def part_volumes(self, layer: Layer, volumes: np.ndarray | None = None) -> np.ndarray:
         """Total volume of each part (sum of its skeletons' local volumes).

@@ -123,7 +123,7 @@ def bench_volumes(repeat: int = 30) -> list[dict]:
     for kind, layout in (("point", "chain"), ("segment", "chain"), ("point", "sheet")):
         layer = _layer(kind, layout)
         base = layer.frame_pos.copy()
-        cold = LocalVolumes(layer, n_rays=100, warm=False)
+        cold = LocalVolumes(layer, n_rays=100, warm=False, keep=False)  # marched every call
         v = cold.compute(layer)  # compile / load the cache
         vb = _numpy_volumes(layer, cold, kind)
         if not np.allclose(v, vb, rtol=1e-3, atol=1e-9):

@@ -356,3 +356,63 @@ def test_a_crowd_carried_across_grid_rebuilds_matches_the_numpy_oracle(rng):
         v = lv.compute(layer)
         assert np.allclose(v, march_volumes(lv, layer), rtol=1e-5, atol=0.0), step
     assert len(grids) >= 3  # rebuilt: the capsules were remade
+
+
+def _kept_chain():
+    """Six blending skeletons in a row (points and segments, three groups), 0.12 m apart."""
+    from flesh.blending import build_graph
+
+    k = make_kernel("poly", c=0.5, e=E, R=0.25)
+    names = [f"s{i}" for i in range(6)]
+    skels = [make_skeleton(n, "segment" if i % 2 else "point",
+                           [[0.0, 0, 0], [0.0, 0, 0.1]] if i % 2 else [0.0, 0, 0], k, frame=i)
+             for i, n in enumerate(names)]
+    g = build_graph(names, groups={"a": names[:2], "b": names[2:4], "c": names[4:]},
+                    blend=[("a", "b"), ("b", "c")])
+    layer = Layer(skels, g)
+    layer.set_frames(np.array([[0.12 * i, 0.0, 0.0] for i in range(6)]),
+                     np.tile(np.eye(3), (6, 1, 1)))
+    return layer
+
+
+@pytest.mark.parametrize("warm", [False, True])
+def test_kept_rays_equal_a_march_of_every_ray(warm):
+    """A skeleton whose rays read nothing that changed keeps their lengths
+    (``LocalVolumes(keep=True)``, :func:`flesh.volume._kept_skeletons`): against a
+    ``keep=False`` march of every ray, the same volumes bit for bit (cold: the same
+    evaluations give the same lengths) or within the bisection tolerance (warm), through
+    a sequence that moves one end, rests, presses a ball in and moves it, changes one eps
+    and spins a point about its own centre (its primitive unchanged, its rays turned)."""
+    layer = _kept_chain()
+    kept, every = LocalVolumes(layer, n_rays=40, warm=warm), \
+        LocalVolumes(layer, n_rays=40, warm=warm, keep=False)
+    pos, mat = layer.frame_pos.copy(), layer.frame_mat.copy()
+    spin = np.array([[0.8, -0.6, 0.0], [0.6, 0.8, 0.0], [0.0, 0.0, 1.0]])
+
+    def moved_end():
+        pos[5] += [0.01, 0.004, 0.0]
+        layer.set_frames(pos, mat)
+
+    def spun():
+        mat[0] = spin
+        layer.set_frames(pos, mat)
+
+    steps = [("first", lambda: None, 0), ("rest", lambda: None, 6), ("end moved", moved_end, 1),
+             ("ball", lambda: layer.set_deformations(
+                 _ball_deformation(layer, 0, [-0.05, 0.0, 0.0], 0.03)), 1),
+             ("ball moved", lambda: layer.set_deformations(
+                 _ball_deformation(layer, 0, [-0.05, 0.0, 0.01], 0.03)), 1),
+             ("eps", lambda: layer.set_eps(layer.eps + np.array([0, 0, 0, 0, 0, 0.002])), 1),
+             ("spin", spun, 1)]
+    n_kept = []
+    for name, change, least in steps:
+        change()
+        v, ref = kept.compute(layer), every.compute(layer)
+        n_kept.append(kept.kept)
+        assert kept.kept >= least, name
+        if warm:
+            assert np.allclose(v, ref, rtol=1e-5, atol=0.0), name
+        else:
+            assert np.array_equal(v, ref) and np.array_equal(kept.t, every.t), name
+    assert n_kept[1] == 6 and max(n_kept[2:]) < 6  # at rest all kept; after a change, not all
+    assert kept.stats[0] < every.stats[0]
