@@ -36,7 +36,7 @@ from flesh import coupling
 from flesh.contact import Contact, ContactParams, ContactSolver, Material
 from flesh.deform import DeformParams
 from flesh.errors import FleshError, SceneError, SimulationError, SpecError
-from flesh.polygonize import TrackedSkin, as_trimesh, skin_arrays
+from flesh.polygonize import MarchedSkins, TrackedSkin, as_trimesh
 from flesh.scene import Scene
 from flesh.skin_quality import SkinQuality, measure
 from flesh.spec import MAX_RESOLUTION, MIN_RESOLUTION
@@ -154,6 +154,7 @@ class Engine:
         self.artist_meshes = (("", Path(mesh)),) if mesh is not None else scene.render.mesh
         self.skin_kind, self.resolution = render_options(
             scene, skin or ("tracked" if self.artist_meshes else None), resolution)
+        self._marched = MarchedSkins(self.resolution)  # marching-cubes skins, kept at rest
         # part name -> ArtistMesh, loaded before the skins are built (_new_skin)
         self._artist_by_part = self._artist_parts(scene, self.skin_kind)
         self.scene = scene
@@ -634,8 +635,9 @@ class Engine:
                 sk.update(self.layer)
                 out[name] = sk.arrays()
             return out
-        return {p.name: skin_arrays(self.layer, p.index, self.resolution)
-                for p in self.layer.parts}
+        if self._marched.resolution != self.resolution:
+            self._marched = MarchedSkins(self.resolution)
+        return {p.name: self._marched.arrays(self.layer, p.index) for p in self.layer.parts}
 
     def _skin_quality(self) -> SkinQuality:
         """The worst triangle quality of the tracked skins as last updated."""

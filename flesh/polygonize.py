@@ -48,7 +48,16 @@ from flesh.field import (
     point_cell,
 )
 from flesh.kernels import evaluate
-from flesh.layout import CULL_A, CULL_AB, CULL_R2, INLINED, NOT_INLINED
+from flesh.layout import (
+    CULL_A,
+    CULL_AB,
+    CULL_R2,
+    DEF_GROUP,
+    DEF_KIND,
+    INLINED,
+    NOT_INLINED,
+    PartnerKind,
+)
 from flesh.skeletons import prim_sdf
 
 if TYPE_CHECKING:
@@ -765,6 +774,68 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
 def skin(layer: Layer, resolution: int = DEFAULT_RESOLUTION) -> dict[str, trimesh.Trimesh]:
     """Narrow-band skins of every part (:func:`skin_part`), keyed by part name."""
     return {p.name: skin_part(layer, p.index, resolution) for p in layer.parts}
+
+
+class MarchedSkins:
+    """A layer's narrow-band skins frame after frame (:func:`skin_arrays`), a part's mesh
+    marched again only when something its field reads changed (a block at rest, a body
+    waiting for a contact): the part's primitives, eps and kernels, the isovalue, the
+    blending graph, and its groups' deformation rows with the obstacles they name, each
+    bit for bit. A part deformed by a layer or foreign partner (whose sum can change with
+    no row changing) is marched every frame.
+
+    Args:
+        resolution: cells across a part's largest support extent (:func:`skin_arrays`).
+
+    Attributes:
+        marched: how many part meshes were marched (not kept) since construction.
+    """
+
+    def __init__(self, resolution: int = DEFAULT_RESOLUTION):
+        self.resolution = _check_resolution(resolution)
+        self.marched = 0
+        self._rows: tuple = (None, {})  # (graph, part -> its primitive rows)
+        self._last: dict[int, tuple] = {}  # part -> (what its field read, its arrays)
+
+    def arrays(self, layer: Layer, part=0) -> SkinArrays:
+        """The part's skin now: :func:`skin_arrays`' arrays (fresh copies when kept)."""
+        p = layer.part(part)
+        key = self._key(layer, p)
+        last = self._last.get(p.index)
+        if key is not None and last is not None and _same_key(key, last[0]):
+            return SkinArrays(*(a.copy() for a in last[1]))
+        out = skin_arrays(layer, p.index, self.resolution)
+        self.marched += 1
+        if key is None:
+            self._last.pop(p.index, None)
+        else:
+            self._last[p.index] = (key, SkinArrays(*(a.copy() for a in out)))
+        return out
+
+    def _key(self, layer: Layer, p) -> tuple | None:
+        """What the part's narrow band reads (copies), or None if it cannot be kept."""
+        if self._rows[0] is not layer.graph:
+            self._rows = (layer.graph, {})
+        rows = self._rows[1].get(p.index)
+        if rows is None:
+            rows = self._rows[1][p.index] = _part_prims(layer, p)
+        D = layer.deform
+        mine = np.isin(D.rows[:, DEF_GROUP].astype(np.int64), p.groups)
+        drows = D.rows[mine]
+        if np.any(drows[:, DEF_KIND] != PartnerKind.OBSTACLE):
+            return None
+        obs = tuple(np.array(a, copy=True) for a in D.obstacles) if len(drows) else ()
+        return (layer.graph, float(layer.c), layer.prims[rows], layer.eps[p.skeletons],
+                layer.kern[p.skeletons], drows, *obs)
+
+
+def _same_key(a: tuple, b: tuple) -> bool:
+    """Two :meth:`MarchedSkins._key` tuples are the same: the graph the same object, the
+    rest equal bit for bit (arrays of one shape)."""
+    if len(a) != len(b) or a[0] is not b[0] or a[1] != b[1]:
+        return False
+    return all(x.shape == y.shape and np.array_equal(x, y) for x, y in zip(a[2:], b[2:],
+                                                                           strict=True))
 
 
 # ---------------------------------------------------------------------------------------

@@ -620,3 +620,43 @@ def test_tracked_projection_hands_candidate_lists_on_as_fresh_ones(deformed):
             assert np.array_equal(a.view(np.int64), b.view(np.int64))
     walked = np.isfinite(ref[4]) & (ref[4] >= 0.0)  # Newton converged (not lost: -1)
     assert walked.mean() > 0.9 and ref[2][walked].max() < TRACK_TOL * 0.02
+
+
+def test_marched_skins_keep_a_part_at_rest_and_equal_a_fresh_march():
+    """:class:`flesh.polygonize.MarchedSkins` marches a part again only when its field
+    may have changed: two separate blobs (two parts) through a rest, one blob moved, a
+    ball pressed into the other and moved, an eps change; at every step each part's
+    arrays equal a fresh :func:`skin_arrays` bit for bit, and only the changed parts
+    were marched."""
+    from flesh.polygonize import MarchedSkins, skin_arrays
+
+    k = make_kernel(e=0.08)
+    skels = [make_skeleton("a", "point", [0.0, 0, 0], k, frame=0),
+             make_skeleton("b", "segment", [[0.0, 0, 0], [0.1, 0, 0]], k, frame=1)]
+    layer = Layer(skels, build_graph(["a", "b"], groups={"a": ["a"], "b": ["b"]}, blend=[]))
+    assert len(layer.parts) == 2
+    pos, mat = np.array([[0.0, 0, 0], [0.5, 0, 0]]), np.tile(np.eye(3), (2, 1, 1))
+    layer.set_frames(pos, mat)
+    mc = MarchedSkins(32)
+
+    def moved_b():
+        pos[1] += [0.0, 0.01, 0.0]
+        layer.set_frames(pos, mat)
+
+    steps = [("first", lambda: None, 2), ("rest", lambda: None, 0), ("b moved", moved_b, 1),
+             ("ball on a", lambda: layer.set_deformations(
+                 _rigid_partner_deformation(layer, 0, [0.0, 0.0, 0.09], 0.03)), 1),
+             ("rest in contact", lambda: None, 0),
+             ("ball moved", lambda: layer.set_deformations(
+                 _rigid_partner_deformation(layer, 0, [0.0, 0.0, 0.085], 0.03)), 1),
+             ("eps of b", lambda: layer.set_eps(layer.eps + [0.0, 0.004]), 1)]
+    for name, change, marched in steps:
+        change()
+        before = mc.marched
+        got = [mc.arrays(layer, p.index) for p in layer.parts]
+        assert mc.marched - before == marched, name
+        for p, g in zip(layer.parts, got, strict=True):
+            ref = skin_arrays(layer, p.index, 32)
+            assert len(ref.faces) > 0
+            for x, y in zip(g, ref, strict=True):
+                assert np.array_equal(x, y), (name, p.name)
