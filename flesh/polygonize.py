@@ -151,7 +151,9 @@ def skeleton_support_bounds(layer: Layer) -> tuple[np.ndarray, np.ndarray]:
 
 def _part_prims(layer: Layer, p) -> np.ndarray:
     """(P,) increasing rows of ``layer.prims`` of a part's skeletons."""
-    return np.nonzero(np.isin(layer.prim_skel, p.skeletons))[0]
+    mine = np.zeros(layer.n_skeletons, dtype=np.bool_)
+    mine[p.skeletons] = True
+    return np.nonzero(mine[layer.prim_skel])[0]
 
 
 def _grid(layer: Layer, part, resolution: int, block: int, prims: np.ndarray | None = None):
