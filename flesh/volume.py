@@ -62,7 +62,10 @@ the first inside-to-outside bracket is refined to the tolerance of ``N_BISECT`` 
 than a step that a ray crosses and re-enters is stepped over (the ray's first *sampled* exit
 is kept). Later calls start each ray from its previous length (warm start,
 :func:`march_all`): ~3 evaluations per moving ray instead of ~12; ``warm=False`` restores the
-cold march every call.
+cold march every call. A skeleton whose rays would read nothing that changed since (its
+frame, primitives, kernel and eps, and every primitive and deformation box within reach of
+its last lengths, bit for bit) keeps them instead (:func:`_kept_skeletons`; a cold march
+would find the same lengths bit for bit); ``keep=False`` marches every ray every call.
 
 Contact deformations (section 3): the blended field a ray searches is the deformed one (the
 layer's :class:`~flesh.layout.DeformTable`, evaluated in the same compiled pass,
