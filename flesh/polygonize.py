@@ -796,7 +796,7 @@ class MarchedSkins:
     def __init__(self, resolution: int = DEFAULT_RESOLUTION):
         self.resolution = _check_resolution(resolution)
         self.marched = 0
-        self._rows: tuple = (None, {})  # (graph, part -> its primitive rows)
+        self._rows: tuple = (None, None, {})  # (graph, prim_skel, part -> its rows)
         self._last: dict[int, tuple] = {}  # part -> (what its field read, its arrays)
 
     def arrays(self, layer: Layer, part=0) -> SkinArrays:
@@ -816,11 +816,11 @@ class MarchedSkins:
 
     def _key(self, layer: Layer, p) -> tuple | None:
         """What the part's narrow band reads (copies), or None if it cannot be kept."""
-        if self._rows[0] is not layer.graph:
-            self._rows = (layer.graph, {})
-        rows = self._rows[1].get(p.index)
+        if self._rows[0] is not layer.graph or self._rows[1] is not layer.prim_skel:
+            self._rows = (layer.graph, layer.prim_skel, {})
+        rows = self._rows[2].get(p.index)
         if rows is None:
-            rows = self._rows[1][p.index] = _part_prims(layer, p)
+            rows = self._rows[2][p.index] = _part_prims(layer, p)
         D = layer.deform
         mine = np.isin(D.rows[:, DEF_GROUP].astype(np.int64), p.groups)
         drows = D.rows[mine]
