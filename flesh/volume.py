@@ -1044,8 +1044,9 @@ def _kept_skeletons(prims0, eps0, kern0, prims, eps, kern, prim_skel, moved, box
         keep[:] = False
     if not keep.any():
         return 0
-    lo0, hi0, _, _ = _support_bounds(prims0, prim_skel, kern0, eps0, 0.0)
-    lo1, hi1, _, _ = _support_bounds(prims, prim_skel, kern, eps, 0.0)
+    none = np.zeros(prims.shape[0])  # no margin: the supports as they are
+    lo0, hi0, _, _ = _support_bounds(prims0, prim_skel, kern0, eps0, none)
+    lo1, hi1, _, _ = _support_bounds(prims, prim_skel, kern, eps, none)
     reach = np.zeros(n)
     for r in range(R.skel.shape[0]):
         s = R.skel[r]
