@@ -18,7 +18,8 @@ layer group and an :class:`~flesh.obstacles.Obstacle`):
    about ``ContactParams.resolution^3`` points over the candidate box decides: no fine
    point with ``f1 >= c`` and ``f2 >= c`` means no contact.
 3. Contact surface: ``{f1 = f2}`` within ``f1 >= c`` (rigid: ``{sdf = 0}``), extracted with
-   ``skimage.measure.marching_cubes`` of ``f1 - f2`` (rigid: ``sdf``) masked to
+   scikit-image's Lewiner marching cubes (its compiled routine, as
+   ``skimage.measure.marching_cubes`` calls it) of ``f1 - f2`` (rigid: ``sdf``) masked to
    ``f1 >= c - margin``; triangle centroids are snapped onto the surface with one Newton step.
 4. Reaction (section 3.1, ``R1 = (f2 - c) N1 = -R2``): sample k carries area ``A_k`` (m^2), depth
    ``f_k - c`` (field units; deformable: ``(f1 + f2)/2 - c``, equal to ``f1 - c = f2 - c`` on the
@@ -56,7 +57,8 @@ from typing import NamedTuple
 
 import numba as nb
 import numpy as np
-from skimage.measure import marching_cubes
+from skimage.measure._marching_cubes_lewiner import _get_mc_luts
+from skimage.measure._marching_cubes_lewiner_cy import marching_cubes as _mc_lewiner
 
 from flesh.deform import DeformParams, deformation_row, make_table
 from flesh.errors import SpecError
@@ -83,7 +85,7 @@ from flesh.layout import (
     PartnerKind,
     SampleFields,
 )
-from flesh.obstacles import Obstacle, pack_obstacles, sdf_point
+from flesh.obstacles import Obstacle, pack_obstacles, plane_sdf, sdf_point
 
 log = logging.getLogger(__name__)
 
@@ -250,8 +252,9 @@ def _vnorm(v: np.ndarray) -> float:
 # skeleton slot map (L1, slot1), side 2 the same (L2, slot2; for a pair in one layer the same
 # bundle with another slot map) and an obstacle as one tuple ``O = Obstacle.compiled_args()``
 # (a dummy when side 2 is deformable). The coarse and fine grids read each side's field over
-# the lattice first (_lattice_box, into a ContactWork): it is called from Python, not
-# from the tallies, because a compiled caller compiles its own copy of what it calls.
+# the lattice first (_lattice_box, into a ContactWork): it is called only by the two grid
+# passes (_coarse_pass, _fine_pass: one dispatch per grid, each pass compiling its own copy
+# of what it calls), not by the tallies.
 # No NRT: array arguments are passed without reference counting (see flesh.field).
 
 _NB = dict(cache=True, _nrt=False, error_model="numpy")
@@ -495,6 +498,8 @@ def _side(px, py, pz, L, slot, vb, gb):
 def _obstacle_sdf(px, py, pz, O):
     """Signed distance of an obstacle ``O`` (``Obstacle.compiled_args()``) and its gradient."""
     t, size, pos, mat, hn, hoff, htri = O
+    if t == 0:  # a plane (most scenes' floor) inlined: the lattices read it at every point
+        return plane_sdf(px, py, pz, pos, mat)
     return sdf_point(px, py, pz, t, size, pos, mat, hn, hoff, htri)
 
 
@@ -755,6 +760,48 @@ def _rigid_tally(lo, hi, dims, c, rh, msp, min_inside, C, vol, mask, done, box, 
                 m += 1
 
 
+@nb.njit(**_NB)
+def _coarse_pass(lo, hi, dims, full, none, c, r, rigid, O, L1, slot1, L2, slot2, C, ib,
+                 box):
+    """The coarse grid's candidates over [lo, hi] (``dims`` = (n, n, n), ``full`` its whole
+    index box, ``none`` an empty one; cell bound r, m), in one call: side 1's lattice field,
+    the points that pass its bound (their index box into ib), side 2's lattice field over
+    that box only (the tally reads it nowhere else) and :func:`_coarse_tally`. Returns the
+    candidates' count (0: box set to the empty box)."""
+    _lattice_box(lo, hi, dims, full, none, L1, slot1, C.f1, C.g1, C)
+    n = dims[0]
+    if not _any_near(n, c, r, C, ib):
+        for a in range(3):
+            box[a] = np.inf
+            box[3 + a] = -np.inf
+        return 0
+    if not rigid:
+        _lattice_box(lo, hi, dims, ib, none, L2, slot2, C.f2, C.g2, C)
+    return _coarse_tally(lo, hi, n, c, r, rigid, O, C, box)
+
+
+@nb.njit(**_NB)
+def _fine_pass(tlo, thi, dims, full, none, c, rh, msp, min_inside, rigid, O, L1, slot1, L2,
+               slot2, C, vol, mask, done, box, counts, ib, ib2):
+    """One fine grid in one call (``dims`` (3,), ``full`` its whole index box, ``none`` an
+    empty one): :func:`_fine_masks` / :func:`_tally` / :func:`_fine_complete` between layers,
+    :func:`_rigid_sdf` / :func:`_rigid_tally` against an obstacle, each side's lattice field
+    only over the index box of the points the tests read (ib, ib2: scratch)."""
+    if rigid:
+        if _rigid_sdf(tlo, thi, dims, rh, O, C, vol, mask, done, ib):
+            _lattice_box(tlo, thi, dims, ib, none, L1, slot1, C.f1, C.g1, C)
+        _rigid_tally(tlo, thi, dims, c, rh, msp, min_inside, C, vol, mask, done, box, counts)
+        return
+    _lattice_box(tlo, thi, dims, full, none, L1, slot1, C.f1, C.g1, C)
+    if _fine_masks(dims, c, rh, msp, C, mask, done, ib, ib2):
+        _lattice_box(tlo, thi, dims, ib, none, L2, slot2, C.f2, C.g2, C)
+    if _tally(tlo, thi, dims, c, rh, msp, False, C, vol, mask, done, box, counts, min_inside):
+        # completed: marching cubes also reads f1 - f2 at the corners of masked cells (the
+        # done box is written already)
+        _lattice_box(tlo, thi, dims, ib2, ib, L2, slot2, C.f2, C.g2, C)
+        _fine_complete(dims, C, vol, mask, done)
+
+
 @nb.njit(**_NBI)
 def _column_boxes(L, sk, spans, boxes):
     """For each skeleton s of layer L with a column (sk[s] >= 0): its primitives' span
@@ -960,6 +1007,17 @@ def _exit_kernel(x0, n0, sign, span, c, lin,
 
 
 @nb.njit(**_NB)
+def _lens_kernel(x0, n0, rigid, span, c, lin, L1, slot1, L2, slot2, vb, gb, pen, pen2):
+    """The penetration along -n0 from x0 out of side 1 (:func:`_exit_kernel`) into pen and,
+    between layers, along +n0 out of side 2 into pen2, added to pen (the lens's thickness)."""
+    _exit_kernel(x0, n0, -1.0, span, c, lin, L1, slot1, vb, gb, pen)
+    if not rigid:
+        _exit_kernel(x0, n0, 1.0, span, c, lin, L2, slot2, vb, gb, pen2)
+        for m in range(pen.shape[0]):
+            pen[m] = pen[m] + pen2[m]
+
+
+@nb.njit(**_NB)
 def _side_kernel(W, t0, tot, v, has_v, sk, x, Wn, out):
     """One side of a patch: its skeletons' weights Wn (K, s) at the samples, W's columns
     [t0, t0 + s) normalised by their sums tot (K,) (uniform where no skeleton contributes;
@@ -1010,21 +1068,25 @@ def _bounds_kernel(prims, prim_skel, kern, eps, skel_group, out):
             out[g, 3 + a] = max(out[g, 3 + a], mx + ext)
 
 
-@nb.njit(**_NB)
-def _tri_kernel(verts, faces, tlo, x, areas):
-    """Centroids x (T, 3) and areas (T,) of the marching-cubes triangles (verts in the grid
-    frame, float32; tlo the grid origin)."""
-    for t in range(faces.shape[0]):
-        a, b, d = faces[t, 0], faces[t, 1], faces[t, 2]
-        ax = np.float64(verts[a, 0]) + tlo[0]
-        ay = np.float64(verts[a, 1]) + tlo[1]
-        az = np.float64(verts[a, 2]) + tlo[2]
-        bx = np.float64(verts[b, 0]) + tlo[0]
-        by = np.float64(verts[b, 1]) + tlo[1]
-        bz = np.float64(verts[b, 2]) + tlo[2]
-        cx = np.float64(verts[d, 0]) + tlo[0]
-        cy = np.float64(verts[d, 1]) + tlo[1]
-        cz = np.float64(verts[d, 2]) + tlo[2]
+@nb.njit(**_NBI)
+def _tri_kernel(verts, faces, sp, tlo, x, areas):
+    """Centroids x (T, 3) and areas (T,) of the marching-cubes triangles as
+    ``skimage.measure.marching_cubes(..., spacing=sp)`` returns them, from its compiled
+    routine's own output: verts (V, 3) float32 in (axis 2, axis 1, axis 0) order and index
+    units, faces (3 T,) int32 in ascent order. As the wrapper does: vertices flipped to
+    (axis 0, 1, 2) and times sp in float64, faces reversed (gradient_direction="descent");
+    then tlo (3,) added, the grid origin."""
+    for t in range(x.shape[0]):
+        a, b, d = faces[3 * t + 2], faces[3 * t + 1], faces[3 * t]
+        ax = np.float64(verts[a, 2]) * sp[0] + tlo[0]
+        ay = np.float64(verts[a, 1]) * sp[1] + tlo[1]
+        az = np.float64(verts[a, 0]) * sp[2] + tlo[2]
+        bx = np.float64(verts[b, 2]) * sp[0] + tlo[0]
+        by = np.float64(verts[b, 1]) * sp[1] + tlo[1]
+        bz = np.float64(verts[b, 0]) * sp[2] + tlo[2]
+        cx = np.float64(verts[d, 2]) * sp[0] + tlo[0]
+        cy = np.float64(verts[d, 1]) * sp[1] + tlo[1]
+        cz = np.float64(verts[d, 0]) * sp[2] + tlo[2]
         x[t, 0] = (ax + bx + cx) / 3.0
         x[t, 1] = (ay + by + cy) / 3.0
         x[t, 2] = (az + bz + cz) / 3.0
@@ -1034,6 +1096,18 @@ def _tri_kernel(verts, faces, tlo, x, areas):
         ny = uz * vx - ux * vz
         nz = ux * vy - uy * vx
         areas[t] = 0.5 * math.sqrt(nx * nx + ny * ny + nz * nz)
+
+
+@nb.njit(**_NB)
+def _surface_kernel(verts, faces, sp, tlo, rigid, same, c, cols, L1, L2, O, C, F, x, areas,
+                    depth):
+    """The contact-surface samples of one fine grid in one call: the triangles' centroids
+    and areas (:func:`_tri_kernel`), a Newton step and both sides' fields and per-skeleton
+    weights (:func:`_samples_kernel`, into F), and the samples inside both objects moved to
+    the front (:func:`_keep_inside`, their depth). Returns how many."""
+    _tri_kernel(verts, faces, sp, tlo, x, areas)
+    _samples_kernel(x, rigid, same, cols, L1, L2, O, C, F)
+    return _keep_inside(rigid, c, F, x, areas, depth)
 
 
 @nb.njit(**_NB)
@@ -1210,6 +1284,7 @@ def _clear_bound(L, slot, c, d, rad):
 
 
 _NO_ANCHOR = np.zeros(3)  # a new contact's anchor (unread)
+_MC_LUTS = _get_mc_luts()  # scikit-image's Lewiner tables (its wrapper fetches them per call)
 _NO_OBSTACLE = Obstacle("sphere", [1.0, 0.0, 0.0]).compiled_args()
 
 
@@ -1645,21 +1720,11 @@ class ContactSolver:
 
     def _coarse(self, lo, hi, r, sides, C, box) -> int:
         """The coarse grid's candidates over [lo, hi] (cell bound r, m): their count and
-        bounding box (:func:`_coarse_tally`); the lattice fields are called from here, not
-        from the kernels (a compiled caller would compile its own copy of them). Side 2's
-        field is computed only over the index box of the points that pass side 1's bound
-        (the tally reads it nowhere else)."""
-        c, n = self.c, self.params.coarse
+        bounding box (:func:`_coarse_pass`, one compiled call)."""
+        n = self.params.coarse
         (L1, slot1), (L2, slot2) = sides.a1, sides.a2
-        ib = self._ib
-        dims = self._dims(n, n, n)
-        _lattice_box(lo, hi, dims, self._full(n, n, n), _NO_BOX, L1, slot1, C.f1, C.g1, C)
-        if not _any_near(n, c, r, C, ib):
-            box[:3], box[3:] = np.inf, -np.inf
-            return 0
-        if not sides.rigid:
-            _lattice_box(lo, hi, dims, ib, _NO_BOX, L2, slot2, C.f2, C.g2, C)
-        return _coarse_tally(lo, hi, n, c, r, sides.rigid, sides.obst, C, box)
+        return _coarse_pass(lo, hi, self._dims(n, n, n), self._full(n, n, n), _NO_BOX, self.c,
+                            r, sides.rigid, sides.obst, L1, slot1, L2, slot2, C, self._ib, box)
 
     def _dims(self, d0, d1, d2) -> np.ndarray:
         """A lattice's dims as a (3,) int64 array (cached)."""
@@ -1679,30 +1744,11 @@ class ContactSolver:
 
     def _fine(self, tlo, thi, dims, rh, msp, min_inside, sides, C, vol, mask, done, box,
               counts) -> None:
-        """One fine grid (:func:`_fine_masks` / :func:`_tally` / :func:`_fine_complete`,
-        against an obstacle :func:`_rigid_sdf` / :func:`_rigid_tally`), the lattice fields
-        called from here, each only over the index box of the points the tests read."""
-        c = self.c
+        """One fine grid (:func:`_fine_pass`, one compiled call)."""
         (L1, slot1), (L2, slot2) = sides.a1, sides.a2
-        d0, d1, d2 = dims
-        dd = self._dims(d0, d1, d2)
-        ib, ib2 = self._ib, self._ib2
-        if sides.rigid:
-            if _rigid_sdf(tlo, thi, dd, rh, sides.obst, C, vol, mask, done, ib):
-                _lattice_box(tlo, thi, dd, ib, _NO_BOX, L1, slot1, C.f1, C.g1, C)
-            _rigid_tally(tlo, thi, dd, c, rh, msp, min_inside, C, vol, mask, done, box,
-                         counts)
-            return
-        _lattice_box(tlo, thi, dd, self._full(d0, d1, d2), _NO_BOX, L1, slot1, C.f1,
-                     C.g1, C)
-        if _fine_masks(dd, c, rh, msp, C, mask, done, ib, ib2):
-            _lattice_box(tlo, thi, dd, ib, _NO_BOX, L2, slot2, C.f2, C.g2, C)
-        if _tally(tlo, thi, dd, c, rh, msp, False, C, vol, mask, done, box, counts,
-                  min_inside):
-            # completed: marching cubes also reads f1 - f2 at the corners of masked cells
-            # (the done box is written already)
-            _lattice_box(tlo, thi, dd, ib2, ib, L2, slot2, C.f2, C.g2, C)
-            _fine_complete(dd, C, vol, mask, done)
+        _fine_pass(tlo, thi, self._dims(*dims), self._full(*dims), _NO_BOX, self.c, rh, msp,
+                   min_inside, sides.rigid, sides.obst, L1, slot1, L2, slot2, C, vol, mask,
+                   done, box, counts, self._ib, self._ib2)
 
     def _work(self, n_points: int) -> ContactWork:
         """The lattice fields' scratch, grown (geometrically) to n_points points and the
@@ -1764,27 +1810,27 @@ class ContactSolver:
         """Samples of the contact surface f1 = f2 (rigid: sdf = 0) from the fine grid, one
         per marching-cubes triangle, stepped onto the surface, with both fields and the
         per-skeleton weights; only those inside both objects (depth > 0). None if none."""
-        try:
-            verts, faces, _, _ = marching_cubes(grid.vol, 0.0, spacing=grid.spacing,
-                                                mask=grid.mask, allow_degenerate=True)
-        except (ValueError, RuntimeError):
+        # skimage.measure.marching_cubes less its wrapper (Lewiner, masked; the wrapper's
+        # flips and spacing are applied by _tri_kernel): the wrapper's own checks first
+        vol = grid.vol
+        if 0.0 < vol.min() or 0.0 > vol.max():
             return None
-        if len(faces) == 0:
+        verts, faces, _, _ = _mc_lewiner(vol, 0.0, _MC_LUTS, 1, False, grid.mask)
+        K = len(faces) // 3
+        if len(verts) == 0 or K == 0:
             return None
-        x = np.empty((len(faces), 3))
-        areas = np.empty(len(faces))
-        _tri_kernel(verts, faces, grid.tlo, x, areas)
-        K = len(x)
+        x = np.empty((K, 3))
+        areas = np.empty(K)
         f1 = np.empty(K)
         g1 = np.empty((K, 3))
         f2 = np.empty(K)
         g2 = np.empty((K, 3))
         Wall = np.empty((K, plan.S))
         F = SampleFields(f1, g1, f2, g2, Wall)
-        _samples_kernel(x, sides.rigid, same, plan.cols, sides.a1[0], sides.a2[0], sides.obst,
-                        self._work(0), F)
         depth = np.empty(K)
-        k = _keep_inside(sides.rigid, self.c, F, x, areas, depth)
+        k = _surface_kernel(verts, faces, grid.spacing, grid.tlo, sides.rigid, same, self.c,
+                            plan.cols, sides.a1[0], sides.a2[0], sides.obst, self._work(0), F,
+                            x, areas, depth)
         if k == 0:
             return None
         gs = g1[:k]  # the normal's direction (numpy's norm: its rounding)
@@ -1950,13 +1996,12 @@ class ContactSolver:
         twice on sub-grids (span / _PEN_GRID^3 resolution)."""
         top = np.argsort(depth)[-_PEN_SAMPLES:]
         x0, n0 = x[top], n[top]
-        span = float(np.linalg.norm(np.minimum(A[3:], B[3:]) - np.maximum(A[:3], B[:3])))
+        # np.linalg.norm of a vector is this sqrt of its dot, bit for bit
+        span = _vnorm(np.minimum(A[3:], B[3:]) - np.maximum(A[:3], B[:3]))
         pen = np.empty(len(x0))
-        _exit_kernel(x0, n0, -1.0, span, self.c, _PEN_LIN, *A1, vb, gb, pen)
-        if not rigid:
-            pen2 = np.empty(len(x0))
-            _exit_kernel(x0, n0, 1.0, span, self.c, _PEN_LIN, *A2, vb, gb, pen2)
-            pen = pen + pen2
+        pen2 = np.empty(len(x0))
+        _lens_kernel(x0, n0, rigid, span, self.c, _PEN_LIN, A1[0], A1[1], A2[0], A2[1], vb, gb,
+                     pen, pen2)
         return float(pen.max())
 
     def skin_overlap(self, patches: Sequence[ContactPatch]) -> float:
@@ -2076,7 +2121,7 @@ class ContactSolver:
                     k = others.index(lj)
                     fslot[off[k] + np.asarray(self.layers[lj].graph.groups[h])] = slot
             L.set_deformations(make_table(self._rows[li], L.n_skeletons, self._pslot[li],
-                                          foreign, fslot, obst))
+                                          foreign, fslot, obst), check=False)
             self._installed_on.add(li)
 
 

@@ -225,7 +225,7 @@ def make_table(rows, n_skeletons: int, pslot=None, foreign: LayerArrays | None =
     P = max(n_partner, 1)
     return DeformTable(np.ascontiguousarray(R), n_partner, np.ascontiguousarray(pslot), foreign,
                        np.ascontiguousarray(np.asarray(fslot, np.int64)),
-                       obstacles if obstacles is not None else empty_obstacles(),
+                       obstacles if obstacles is not None else _NO_OBSTACLES,
                        np.zeros(P), np.zeros((P, 3)))
 
 
@@ -234,6 +234,7 @@ def empty_table(n_skeletons: int) -> DeformTable:
     return make_table((), n_skeletons)
 
 
+_NO_OBSTACLES = empty_obstacles()  # shared: no kernel writes an obstacle table
 _EMPTY_LAYER = LayerArrays(np.zeros(4), np.ones(3, np.int64), np.zeros(2, np.int64),
                            np.zeros(0, np.int64), np.zeros((0, CULL_WIDTH)),
                            np.zeros((0, PRIM_WIDTH)), np.zeros(0, np.int64),

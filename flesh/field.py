@@ -988,17 +988,25 @@ class Layer:
         self.eps = eps.copy()
         self._update_grid()
 
-    def set_deformations(self, table: DeformTable) -> None:
+    def set_deformations(self, table: DeformTable, *, check: bool = True) -> None:
         """Install the contact deformations of section 3 (replacing the previous ones).
 
         Args:
             table: a :class:`~flesh.layout.DeformTable` (:func:`flesh.deform.make_table`):
                 finite rows naming groups of this layer, boxes with ``lo <= hi``.
+            check: validate the table (False: its caller built it from this layer's own
+                groups and slots, as :class:`~flesh.contact.ContactSolver` does each step).
 
         Raises:
             SpecError: a row of the wrong width, a non-finite entry, an unknown group, a
                 partner slot out of range or a slot map of the wrong length.
         """
+        if check:
+            self._check_deformations(table)
+        self.deform = table
+        self.deform_version += 1
+
+    def _check_deformations(self, table: DeformTable) -> None:
         rows = np.asarray(table.rows)
         if rows.ndim != 2 or rows.shape[1] != DEF_WIDTH:
             raise SpecError(f"layer.set_deformations: rows must have shape (K, {DEF_WIDTH}), "
@@ -1020,12 +1028,10 @@ class Layer:
         if len(partner) and (partner.min() < 0 or partner.max() >= table.n_partner):
             raise SpecError(f"layer.set_deformations: partner slots must lie in [0, "
                             f"{table.n_partner}), got {sorted(set(partner.astype(int)))}")
-        self.deform = table
-        self.deform_version += 1
 
     def clear_deformations(self) -> None:
         """Remove every contact deformation."""
-        self.set_deformations(self._undeformed)
+        self.set_deformations(self._undeformed, check=False)
 
     def deformation_boxes(self, part: int | None = None) -> np.ndarray:
         """(K, 6) world boxes ``[lo, hi]`` (m) of the deformations of a part's groups (all

@@ -41,6 +41,7 @@ import numpy as np
 
 from flesh.errors import SpecError
 from flesh.layout import (
+    INLINED,
     NOT_INLINED,
     OBS_HULL0,
     OBS_HULL1,
@@ -360,6 +361,17 @@ def _hfield(qx, qy, qz, size, grid, h0):
     return d, gx, gy, gz
 
 
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def plane_sdf(px, py, pz, pos, mat):
+    """:func:`sdf_point` of a plane (type 0: local z = 0, outward +z), inlined into the loops
+    that read it at every point of a lattice (there a call of :func:`sdf_point`, its
+    arguments passed field by field, costs ten times the arithmetic)."""
+    d = (px - pos[0]) * mat[2] + (py - pos[1]) * mat[5] + (pz - pos[2]) * mat[8]
+    return (d, mat[0] * 0.0 + mat[1] * 0.0 + mat[2] * 1.0,  # _sdf's g @ mat.T of (0, 0, 1)
+            mat[3] * 0.0 + mat[4] * 0.0 + mat[5] * 1.0,
+            mat[6] * 0.0 + mat[7] * 0.0 + mat[8] * 1.0)
+
+
 @nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _sdf(px, py, pz, t, size, pos, mat, hn, hoff, htri, h0, h1):
     """Signed distance and unit world gradient of one obstacle at the world point p.
@@ -368,13 +380,13 @@ def _sdf(px, py, pz, t, size, pos, mat, hn, hoff, htri, h0, h1):
     ``hn, hoff, htri`` (local frame) hold a mesh's hull facets or an hfield's grid
     (:func:`_hfield`).
     """
+    if t == 0:
+        return plane_sdf(px, py, pz, pos, mat)
     dx, dy, dz = px - pos[0], py - pos[1], pz - pos[2]
     qx = dx * mat[0] + dy * mat[3] + dz * mat[6]  # (p - pos) @ mat
     qy = dx * mat[1] + dy * mat[4] + dz * mat[7]
     qz = dx * mat[2] + dy * mat[5] + dz * mat[8]
-    if t == 0:  # plane
-        d, gx, gy, gz = qz, 0.0, 0.0, 1.0
-    elif t == 1:
+    if t == 1:
         d, gx, gy, gz = _sphere(qx, qy, qz, size[0])
     elif t == 2:  # capsule: sphere around the closest point of the segment
         z = min(max(qz, -size[1]), size[1])
