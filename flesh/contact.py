@@ -1283,6 +1283,17 @@ def _clear_bound(L, slot, c, d, rad):
     return bound < c - _PRUNE_TOL
 
 
+@nb.njit(**_NB)
+def _skin_clear_kernel(L, slot, plane, c, O, pts, rad, d):
+    """The obstacle prune of :meth:`ContactSolver._skin_clear` in one call: the cores'
+    points (:func:`_core_points`, into pts and rad), the obstacle's distance there (into d)
+    and the bound (:func:`_clear_bound`)."""
+    m = _core_points(L, slot, plane, pts, rad)
+    for q in range(m):
+        d[q], _gx, _gy, _gz = _obstacle_sdf(pts[q, 0], pts[q, 1], pts[q, 2], O)
+    return _clear_bound(L, slot, c, d, rad)
+
+
 _NO_ANCHOR = np.zeros(3)  # a new contact's anchor (unread)
 _MC_LUTS = _get_mc_luts()  # scikit-image's Lewiner tables (its wrapper fetches them per call)
 _NO_OBSTACLE = Obstacle("sphere", [1.0, 0.0, 0.0]).compiled_args()
@@ -1418,7 +1429,7 @@ class ContactSolver:
         self._ib2 = np.empty(6, dtype=np.int64)
         self._fulls: dict = {}
         self._dimsd: dict = {}
-        self._core_pts = self._core_rad = None  # the obstacle prune's scratch (_skin_clear)
+        self._core_pts = self._core_rad = self._core_d = None  # the obstacle prune's scratch
 
     # -- materials and friction (validated, and pair_mu's cache cleared, when assigned) ---
     @property
@@ -1624,10 +1635,11 @@ class ContactSolver:
         slot = self._plan(la, a, -1, oi, True).one1
         n = 3 * L.prims.shape[0]
         if self._core_pts is None or len(self._core_pts) < n:
-            self._core_pts, self._core_rad = np.empty((n, 3)), np.empty(n)
-        m = _core_points(L.arrays, slot, obst.type == "plane", self._core_pts, self._core_rad)
-        d, _ = obst.sdf(self._core_pts[:m])
-        return bool(_clear_bound(L.arrays, slot, self.c, d, self._core_rad))
+            self._core_pts, self._core_rad, self._core_d = np.empty((n, 3)), np.empty(n), \
+                np.empty(n)
+        return bool(_skin_clear_kernel(L.arrays, slot, obst.type == "plane", self.c,
+                                       obst.compiled_args(), self._core_pts, self._core_rad,
+                                       self._core_d))
 
     # -- narrow phase --------------------------------------------------------------------
     def _plan(self, la, a, lb, b, rigid):
