@@ -1042,6 +1042,22 @@ def _side_kernel(W, t0, tot, v, has_v, sk, x, Wn, out):
 
 
 @nb.njit(**_NB)
+def _overlapping(boxes, rows, keep):
+    """The broad phase of the layer pairs: the indices q (in order) of the pairs whose
+    support boxes ``boxes[rows[q, 0]]`` and ``boxes[rows[q, 1]]`` (lo, hi) overlap, into
+    keep; returns how many."""
+    n = 0
+    for q in range(rows.shape[0]):
+        A = boxes[rows[q, 0]]
+        B = boxes[rows[q, 1]]
+        if not (A[0] > B[3] or B[0] > A[3] or A[1] > B[4] or B[1] > A[4] or A[2] > B[5]
+                or B[2] > A[5]):
+            keep[n] = q
+            n += 1
+    return n
+
+
+@nb.njit(**_NB)
 def _bounds_kernel(prims, prim_skel, kern, eps, skel_group, out):
     """Support AABB (lo, hi) of each group's primitives into out (G, 6), as
     ``Layer.group_bounds`` computes them (inf / -inf for an empty group)."""
@@ -1068,7 +1084,7 @@ def _bounds_kernel(prims, prim_skel, kern, eps, skel_group, out):
             out[g, 3 + a] = max(out[g, 3 + a], mx + ext)
 
 
-@nb.njit(**_NBI)
+@nb.njit(**_NB)
 def _tri_kernel(verts, faces, sp, tlo, x, areas):
     """Centroids x (T, 3) and areas (T,) of the marching-cubes triangles as
     ``skimage.measure.marching_cubes(..., spacing=sp)`` returns them, from its compiled
@@ -1498,6 +1514,7 @@ class ContactSolver:
     # -- bookkeeping ---------------------------------------------------------------------
     def _refresh(self) -> None:
         changed = False
+        boxes_changed = False
         for li, L in enumerate(self.layers):
             key = (L.pose_version, L.graph)
             if self._bounds[li] is None or self._bounds[li][0][0] != key[0] \
@@ -1506,7 +1523,8 @@ class ContactSolver:
                 out = np.empty((L.graph.n_groups, 6))
                 _bounds_kernel(L.prims, L.prim_skel, L.kern, L.eps,
                                np.ascontiguousarray(L.graph.skeleton_group, dtype=np.int64), out)
-                self._bounds[li] = (key, [tuple(row) for row in out.tolist()])
+                self._bounds[li] = (key, [tuple(row) for row in out.tolist()], out)
+                boxes_changed = True
             if self._graphs[li] is not L.graph:
                 self._graphs[li] = L.graph
                 changed = True
@@ -1523,6 +1541,15 @@ class ContactSolver:
             if self.exclude:
                 pairs = [q for q in pairs if self._named(*q) not in self.exclude]
             self._pairs = pairs
+            # each pair's rows in the layers' bounds stacked (_overlapping)
+            off = np.cumsum([0] + [L.graph.n_groups for L in self.layers])
+            self._pair_rows = np.array([(off[la] + a, off[lb] + b) for la, a, lb, b in pairs],
+                                       dtype=np.int64).reshape(-1, 2)
+            self._keep = np.empty(len(pairs), dtype=np.int64)
+            boxes_changed = True
+        if boxes_changed:
+            self._boxes = self._bounds[0][2] if len(self.layers) == 1 else \
+                np.concatenate([b[2] for b in self._bounds] + [np.zeros((0, 6))])
 
     def clear(self) -> None:
         """Remove the deformations this solver installed."""
@@ -1582,12 +1609,11 @@ class ContactSolver:
         self._seen = set()
         patches = []
         self.pruned = 0
-        for la, a, lb, b in self._pairs:
+        n_over = _overlapping(self._boxes, self._pair_rows, self._keep)
+        for q in self._keep[:n_over].tolist():
+            la, a, lb, b = self._pairs[q]
             A = self._bounds[la][1][a]
             B = self._bounds[lb][1][b]
-            if (A[0] > B[3] or B[0] > A[3] or A[1] > B[4] or B[1] > A[4] or A[2] > B[5]
-                    or B[2] > A[5]):
-                continue
             plan = self._plan(la, a, lb, b, False)
             if _supports_apart(self.layers[la].arrays, plan.one1, self.layers[lb].arrays,
                                plan.one2):

@@ -18,7 +18,9 @@ clarity, vectorised over points, and are compared with it in the tests:
 * :func:`fine_grid` (on :func:`lattice`): the contact narrow phase's fine grid from the
   per-point fields (section 3.1);
 * :func:`side_motion`: one side of a contact patch, its skeletons' normalised weights and
-  the samples' rigid-body velocities; :func:`inside_samples`: the samples kept (depth > 0).
+  the samples' rigid-body velocities; :func:`inside_samples`: the samples kept (depth > 0);
+* :func:`surface_triangles`: the contact surface's triangle centroids and areas from
+  ``skimage.measure.marching_cubes`` itself (the narrow phase calls its compiled routine).
 """
 
 from __future__ import annotations
@@ -769,3 +771,23 @@ def skin_quality(layer, part, vertices, faces, vertex_skeleton, rest_edges, rest
         mid = m if not m <= mid else mid
         cen = c if not c <= cen else cen
     return stretch, mid, cen
+
+
+def surface_triangles(vol, mask, spacing, tlo):
+    """Centroids (T, 3) and areas (T,) of the triangles of ``skimage.measure.marching_cubes``
+    (level 0, masked, degenerate triangles kept) of vol, shifted by the grid origin tlo, or
+    None where it finds no surface (it raises)."""
+    from skimage.measure import marching_cubes
+
+    try:
+        verts, faces, _, _ = marching_cubes(vol, 0.0, spacing=spacing, mask=mask,
+                                            allow_degenerate=True)
+    except (ValueError, RuntimeError):
+        return None
+    a, b, d = (verts[faces[:, i]].astype(np.float64) + tlo for i in range(3))
+    x = (a + b + d) / 3.0
+    u, v = b - a, d - a
+    nx = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
+    ny = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
+    nz = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+    return x, 0.5 * np.sqrt(nx * nx + ny * ny + nz * nz)
