@@ -79,7 +79,6 @@ from flesh.layout import (
     BLOCK,
     DEF_KIND,
     INLINED,
-    NOT_INLINED,
     ContactWork,
     PairColumns,
     PartnerKind,
@@ -259,7 +258,6 @@ def _vnorm(v: np.ndarray) -> float:
 
 _NB = dict(cache=True, _nrt=False, error_model="numpy")
 _NBI = dict(cache=True, **INLINED, error_model="numpy")
-_NBC = dict(cache=True, **NOT_INLINED, error_model="numpy")  # a call: compiled once
 # the rows of a lattice row's points in ContactWork.block (field_batch's loops read them)
 _BX, _BY, _BZ = BLK_X * BLOCK, (BLK_X + 1) * BLOCK, (BLK_X + 2) * BLOCK
 
@@ -351,7 +349,7 @@ def _ab_reach(L, s, p0, p1, a, b):
     return lo0, hi0, lo1, hi1
 
 
-@nb.njit(**_NBC)
+@nb.njit(**_NBI)
 def _skeleton_add(L, s, p0, p1, blk, S, n):
     """Skeleton s's contribution (primitives [p0, p1) of layer L) and its gradient at the
     block's n points (blk's rows) added to S's four rows: the min over its primitives, then
