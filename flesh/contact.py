@@ -18,7 +18,8 @@ layer group and an :class:`~flesh.obstacles.Obstacle`):
    about ``ContactParams.resolution^3`` points over the candidate box decides: no fine
    point with ``f1 >= c`` and ``f2 >= c`` means no contact.
 3. Contact surface: ``{f1 = f2}`` within ``f1 >= c`` (rigid: ``{sdf = 0}``), extracted with
-   ``skimage.measure.marching_cubes`` of ``f1 - f2`` (rigid: ``sdf``) masked to
+   scikit-image's Lewiner marching cubes (its compiled routine, as
+   ``skimage.measure.marching_cubes`` calls it) of ``f1 - f2`` (rigid: ``sdf``) masked to
    ``f1 >= c - margin``; triangle centroids are snapped onto the surface with one Newton step.
 4. Reaction (section 3.1, ``R1 = (f2 - c) N1 = -R2``): sample k carries area ``A_k`` (m^2), depth
    ``f_k - c`` (field units; deformable: ``(f1 + f2)/2 - c``, equal to ``f1 - c = f2 - c`` on the
@@ -56,7 +57,8 @@ from typing import NamedTuple
 
 import numba as nb
 import numpy as np
-from skimage.measure import marching_cubes
+from skimage.measure._marching_cubes_lewiner import _get_mc_luts
+from skimage.measure._marching_cubes_lewiner_cy import marching_cubes as _mc_lewiner
 
 from flesh.deform import DeformParams, deformation_row, make_table
 from flesh.errors import SpecError
@@ -77,13 +79,12 @@ from flesh.layout import (
     BLOCK,
     DEF_KIND,
     INLINED,
-    NOT_INLINED,
     ContactWork,
     PairColumns,
     PartnerKind,
     SampleFields,
 )
-from flesh.obstacles import Obstacle, pack_obstacles, sdf_point
+from flesh.obstacles import Obstacle, pack_obstacles, plane_sdf, sdf_point
 
 log = logging.getLogger(__name__)
 
@@ -250,13 +251,13 @@ def _vnorm(v: np.ndarray) -> float:
 # skeleton slot map (L1, slot1), side 2 the same (L2, slot2; for a pair in one layer the same
 # bundle with another slot map) and an obstacle as one tuple ``O = Obstacle.compiled_args()``
 # (a dummy when side 2 is deformable). The coarse and fine grids read each side's field over
-# the lattice first (_lattice_box, into a ContactWork): it is called from Python, not
-# from the tallies, because a compiled caller compiles its own copy of what it calls.
+# the lattice first (_lattice_box, into a ContactWork): it is called only by the two grid
+# passes (_coarse_pass, _fine_pass: one dispatch per grid, each pass compiling its own copy
+# of what it calls), not by the tallies.
 # No NRT: array arguments are passed without reference counting (see flesh.field).
 
 _NB = dict(cache=True, _nrt=False, error_model="numpy")
 _NBI = dict(cache=True, **INLINED, error_model="numpy")
-_NBC = dict(cache=True, **NOT_INLINED, error_model="numpy")  # a call: compiled once
 # the rows of a lattice row's points in ContactWork.block (field_batch's loops read them)
 _BX, _BY, _BZ = BLK_X * BLOCK, (BLK_X + 1) * BLOCK, (BLK_X + 2) * BLOCK
 
@@ -348,7 +349,7 @@ def _ab_reach(L, s, p0, p1, a, b):
     return lo0, hi0, lo1, hi1
 
 
-@nb.njit(**_NBC)
+@nb.njit(**_NBI)
 def _skeleton_add(L, s, p0, p1, blk, S, n):
     """Skeleton s's contribution (primitives [p0, p1) of layer L) and its gradient at the
     block's n points (blk's rows) added to S's four rows: the min over its primitives, then
@@ -495,6 +496,8 @@ def _side(px, py, pz, L, slot, vb, gb):
 def _obstacle_sdf(px, py, pz, O):
     """Signed distance of an obstacle ``O`` (``Obstacle.compiled_args()``) and its gradient."""
     t, size, pos, mat, hn, hoff, htri = O
+    if t == 0:  # a plane (most scenes' floor) inlined: the lattices read it at every point
+        return plane_sdf(px, py, pz, pos, mat)
     return sdf_point(px, py, pz, t, size, pos, mat, hn, hoff, htri)
 
 
@@ -755,6 +758,48 @@ def _rigid_tally(lo, hi, dims, c, rh, msp, min_inside, C, vol, mask, done, box, 
                 m += 1
 
 
+@nb.njit(**_NB)
+def _coarse_pass(lo, hi, dims, full, none, c, r, rigid, O, L1, slot1, L2, slot2, C, ib,
+                 box):
+    """The coarse grid's candidates over [lo, hi] (``dims`` = (n, n, n), ``full`` its whole
+    index box, ``none`` an empty one; cell bound r, m), in one call: side 1's lattice field,
+    the points that pass its bound (their index box into ib), side 2's lattice field over
+    that box only (the tally reads it nowhere else) and :func:`_coarse_tally`. Returns the
+    candidates' count (0: box set to the empty box)."""
+    _lattice_box(lo, hi, dims, full, none, L1, slot1, C.f1, C.g1, C)
+    n = dims[0]
+    if not _any_near(n, c, r, C, ib):
+        for a in range(3):
+            box[a] = np.inf
+            box[3 + a] = -np.inf
+        return 0
+    if not rigid:
+        _lattice_box(lo, hi, dims, ib, none, L2, slot2, C.f2, C.g2, C)
+    return _coarse_tally(lo, hi, n, c, r, rigid, O, C, box)
+
+
+@nb.njit(**_NB)
+def _fine_pass(tlo, thi, dims, full, none, c, rh, msp, min_inside, rigid, O, L1, slot1, L2,
+               slot2, C, vol, mask, done, box, counts, ib, ib2):
+    """One fine grid in one call (``dims`` (3,), ``full`` its whole index box, ``none`` an
+    empty one): :func:`_fine_masks` / :func:`_tally` / :func:`_fine_complete` between layers,
+    :func:`_rigid_sdf` / :func:`_rigid_tally` against an obstacle, each side's lattice field
+    only over the index box of the points the tests read (ib, ib2: scratch)."""
+    if rigid:
+        if _rigid_sdf(tlo, thi, dims, rh, O, C, vol, mask, done, ib):
+            _lattice_box(tlo, thi, dims, ib, none, L1, slot1, C.f1, C.g1, C)
+        _rigid_tally(tlo, thi, dims, c, rh, msp, min_inside, C, vol, mask, done, box, counts)
+        return
+    _lattice_box(tlo, thi, dims, full, none, L1, slot1, C.f1, C.g1, C)
+    if _fine_masks(dims, c, rh, msp, C, mask, done, ib, ib2):
+        _lattice_box(tlo, thi, dims, ib, none, L2, slot2, C.f2, C.g2, C)
+    if _tally(tlo, thi, dims, c, rh, msp, False, C, vol, mask, done, box, counts, min_inside):
+        # completed: marching cubes also reads f1 - f2 at the corners of masked cells (the
+        # done box is written already)
+        _lattice_box(tlo, thi, dims, ib2, ib, L2, slot2, C.f2, C.g2, C)
+        _fine_complete(dims, C, vol, mask, done)
+
+
 @nb.njit(**_NBI)
 def _column_boxes(L, sk, spans, boxes):
     """For each skeleton s of layer L with a column (sk[s] >= 0): its primitives' span
@@ -960,6 +1005,17 @@ def _exit_kernel(x0, n0, sign, span, c, lin,
 
 
 @nb.njit(**_NB)
+def _lens_kernel(x0, n0, rigid, span, c, lin, L1, slot1, L2, slot2, vb, gb, pen, pen2):
+    """The penetration along -n0 from x0 out of side 1 (:func:`_exit_kernel`) into pen and,
+    between layers, along +n0 out of side 2 into pen2, added to pen (the lens's thickness)."""
+    _exit_kernel(x0, n0, -1.0, span, c, lin, L1, slot1, vb, gb, pen)
+    if not rigid:
+        _exit_kernel(x0, n0, 1.0, span, c, lin, L2, slot2, vb, gb, pen2)
+        for m in range(pen.shape[0]):
+            pen[m] = pen[m] + pen2[m]
+
+
+@nb.njit(**_NB)
 def _side_kernel(W, t0, tot, v, has_v, sk, x, Wn, out):
     """One side of a patch: its skeletons' weights Wn (K, s) at the samples, W's columns
     [t0, t0 + s) normalised by their sums tot (K,) (uniform where no skeleton contributes;
@@ -981,6 +1037,22 @@ def _side_kernel(W, t0, tot, v, has_v, sk, x, Wn, out):
                 o1 += ww * (r[1] + (r[5] * dx - r[3] * dz))
                 o2 += ww * (r[2] + (r[3] * dy - r[4] * dx))
         out[k, 0], out[k, 1], out[k, 2] = o0, o1, o2
+
+
+@nb.njit(**_NB)
+def _overlapping(boxes, rows, keep):
+    """The broad phase of the layer pairs: the indices q (in order) of the pairs whose
+    support boxes ``boxes[rows[q, 0]]`` and ``boxes[rows[q, 1]]`` (lo, hi) overlap, into
+    keep; returns how many."""
+    n = 0
+    for q in range(rows.shape[0]):
+        A = boxes[rows[q, 0]]
+        B = boxes[rows[q, 1]]
+        if not (A[0] > B[3] or B[0] > A[3] or A[1] > B[4] or B[1] > A[4] or A[2] > B[5]
+                or B[2] > A[5]):
+            keep[n] = q
+            n += 1
+    return n
 
 
 @nb.njit(**_NB)
@@ -1011,20 +1083,24 @@ def _bounds_kernel(prims, prim_skel, kern, eps, skel_group, out):
 
 
 @nb.njit(**_NB)
-def _tri_kernel(verts, faces, tlo, x, areas):
-    """Centroids x (T, 3) and areas (T,) of the marching-cubes triangles (verts in the grid
-    frame, float32; tlo the grid origin)."""
-    for t in range(faces.shape[0]):
-        a, b, d = faces[t, 0], faces[t, 1], faces[t, 2]
-        ax = np.float64(verts[a, 0]) + tlo[0]
-        ay = np.float64(verts[a, 1]) + tlo[1]
-        az = np.float64(verts[a, 2]) + tlo[2]
-        bx = np.float64(verts[b, 0]) + tlo[0]
-        by = np.float64(verts[b, 1]) + tlo[1]
-        bz = np.float64(verts[b, 2]) + tlo[2]
-        cx = np.float64(verts[d, 0]) + tlo[0]
-        cy = np.float64(verts[d, 1]) + tlo[1]
-        cz = np.float64(verts[d, 2]) + tlo[2]
+def _tri_kernel(verts, faces, sp, tlo, x, areas):
+    """Centroids x (T, 3) and areas (T,) of the marching-cubes triangles as
+    ``skimage.measure.marching_cubes(..., spacing=sp)`` returns them, from its compiled
+    routine's own output: verts (V, 3) float32 in (axis 2, axis 1, axis 0) order and index
+    units, faces (3 T,) int32 in ascent order. As the wrapper does: vertices flipped to
+    (axis 0, 1, 2) and times sp in float64, faces reversed (gradient_direction="descent");
+    then tlo (3,) added, the grid origin."""
+    for t in range(x.shape[0]):
+        a, b, d = faces[3 * t + 2], faces[3 * t + 1], faces[3 * t]
+        ax = np.float64(verts[a, 2]) * sp[0] + tlo[0]
+        ay = np.float64(verts[a, 1]) * sp[1] + tlo[1]
+        az = np.float64(verts[a, 0]) * sp[2] + tlo[2]
+        bx = np.float64(verts[b, 2]) * sp[0] + tlo[0]
+        by = np.float64(verts[b, 1]) * sp[1] + tlo[1]
+        bz = np.float64(verts[b, 0]) * sp[2] + tlo[2]
+        cx = np.float64(verts[d, 2]) * sp[0] + tlo[0]
+        cy = np.float64(verts[d, 1]) * sp[1] + tlo[1]
+        cz = np.float64(verts[d, 0]) * sp[2] + tlo[2]
         x[t, 0] = (ax + bx + cx) / 3.0
         x[t, 1] = (ay + by + cy) / 3.0
         x[t, 2] = (az + bz + cz) / 3.0
@@ -1034,6 +1110,18 @@ def _tri_kernel(verts, faces, tlo, x, areas):
         ny = uz * vx - ux * vz
         nz = ux * vy - uy * vx
         areas[t] = 0.5 * math.sqrt(nx * nx + ny * ny + nz * nz)
+
+
+@nb.njit(**_NB)
+def _surface_kernel(verts, faces, sp, tlo, rigid, same, c, cols, L1, L2, O, C, F, x, areas,
+                    depth):
+    """The contact-surface samples of one fine grid in one call: the triangles' centroids
+    and areas (:func:`_tri_kernel`), a Newton step and both sides' fields and per-skeleton
+    weights (:func:`_samples_kernel`, into F), and the samples inside both objects moved to
+    the front (:func:`_keep_inside`, their depth). Returns how many."""
+    _tri_kernel(verts, faces, sp, tlo, x, areas)
+    _samples_kernel(x, rigid, same, cols, L1, L2, O, C, F)
+    return _keep_inside(rigid, c, F, x, areas, depth)
 
 
 @nb.njit(**_NB)
@@ -1209,7 +1297,19 @@ def _clear_bound(L, slot, c, d, rad):
     return bound < c - _PRUNE_TOL
 
 
+@nb.njit(**_NB)
+def _skin_clear_kernel(L, slot, plane, c, O, pts, rad, d):
+    """The obstacle prune of :meth:`ContactSolver._skin_clear` in one call: the cores'
+    points (:func:`_core_points`, into pts and rad), the obstacle's distance there (into d)
+    and the bound (:func:`_clear_bound`)."""
+    m = _core_points(L, slot, plane, pts, rad)
+    for q in range(m):
+        d[q], _gx, _gy, _gz = _obstacle_sdf(pts[q, 0], pts[q, 1], pts[q, 2], O)
+    return _clear_bound(L, slot, c, d, rad)
+
+
 _NO_ANCHOR = np.zeros(3)  # a new contact's anchor (unread)
+_MC_LUTS = _get_mc_luts()  # scikit-image's Lewiner tables (its wrapper fetches them per call)
 _NO_OBSTACLE = Obstacle("sphere", [1.0, 0.0, 0.0]).compiled_args()
 
 
@@ -1343,7 +1443,7 @@ class ContactSolver:
         self._ib2 = np.empty(6, dtype=np.int64)
         self._fulls: dict = {}
         self._dimsd: dict = {}
-        self._core_pts = self._core_rad = None  # the obstacle prune's scratch (_skin_clear)
+        self._core_pts = self._core_rad = self._core_d = None  # the obstacle prune's scratch
 
     # -- materials and friction (validated, and pair_mu's cache cleared, when assigned) ---
     @property
@@ -1412,6 +1512,7 @@ class ContactSolver:
     # -- bookkeeping ---------------------------------------------------------------------
     def _refresh(self) -> None:
         changed = False
+        boxes_changed = False
         for li, L in enumerate(self.layers):
             key = (L.pose_version, L.graph)
             if self._bounds[li] is None or self._bounds[li][0][0] != key[0] \
@@ -1420,7 +1521,8 @@ class ContactSolver:
                 out = np.empty((L.graph.n_groups, 6))
                 _bounds_kernel(L.prims, L.prim_skel, L.kern, L.eps,
                                np.ascontiguousarray(L.graph.skeleton_group, dtype=np.int64), out)
-                self._bounds[li] = (key, [tuple(row) for row in out.tolist()])
+                self._bounds[li] = (key, [tuple(row) for row in out.tolist()], out)
+                boxes_changed = True
             if self._graphs[li] is not L.graph:
                 self._graphs[li] = L.graph
                 changed = True
@@ -1437,6 +1539,15 @@ class ContactSolver:
             if self.exclude:
                 pairs = [q for q in pairs if self._named(*q) not in self.exclude]
             self._pairs = pairs
+            # each pair's rows in the layers' bounds stacked (_overlapping)
+            off = np.cumsum([0] + [L.graph.n_groups for L in self.layers])
+            self._pair_rows = np.array([(off[la] + a, off[lb] + b) for la, a, lb, b in pairs],
+                                       dtype=np.int64).reshape(-1, 2)
+            self._keep = np.empty(len(pairs), dtype=np.int64)
+            boxes_changed = True
+        if boxes_changed:
+            self._boxes = self._bounds[0][2] if len(self.layers) == 1 else \
+                np.concatenate([b[2] for b in self._bounds] + [np.zeros((0, 6))])
 
     def clear(self) -> None:
         """Remove the deformations this solver installed."""
@@ -1496,12 +1607,11 @@ class ContactSolver:
         self._seen = set()
         patches = []
         self.pruned = 0
-        for la, a, lb, b in self._pairs:
+        n_over = _overlapping(self._boxes, self._pair_rows, self._keep)
+        for q in self._keep[:n_over].tolist():
+            la, a, lb, b = self._pairs[q]
             A = self._bounds[la][1][a]
             B = self._bounds[lb][1][b]
-            if (A[0] > B[3] or B[0] > A[3] or A[1] > B[4] or B[1] > A[4] or A[2] > B[5]
-                    or B[2] > A[5]):
-                continue
             plan = self._plan(la, a, lb, b, False)
             if _supports_apart(self.layers[la].arrays, plan.one1, self.layers[lb].arrays,
                                plan.one2):
@@ -1549,10 +1659,11 @@ class ContactSolver:
         slot = self._plan(la, a, -1, oi, True).one1
         n = 3 * L.prims.shape[0]
         if self._core_pts is None or len(self._core_pts) < n:
-            self._core_pts, self._core_rad = np.empty((n, 3)), np.empty(n)
-        m = _core_points(L.arrays, slot, obst.type == "plane", self._core_pts, self._core_rad)
-        d, _ = obst.sdf(self._core_pts[:m])
-        return bool(_clear_bound(L.arrays, slot, self.c, d, self._core_rad))
+            self._core_pts, self._core_rad, self._core_d = np.empty((n, 3)), np.empty(n), \
+                np.empty(n)
+        return bool(_skin_clear_kernel(L.arrays, slot, obst.type == "plane", self.c,
+                                       obst.compiled_args(), self._core_pts, self._core_rad,
+                                       self._core_d))
 
     # -- narrow phase --------------------------------------------------------------------
     def _plan(self, la, a, lb, b, rigid):
@@ -1645,21 +1756,11 @@ class ContactSolver:
 
     def _coarse(self, lo, hi, r, sides, C, box) -> int:
         """The coarse grid's candidates over [lo, hi] (cell bound r, m): their count and
-        bounding box (:func:`_coarse_tally`); the lattice fields are called from here, not
-        from the kernels (a compiled caller would compile its own copy of them). Side 2's
-        field is computed only over the index box of the points that pass side 1's bound
-        (the tally reads it nowhere else)."""
-        c, n = self.c, self.params.coarse
+        bounding box (:func:`_coarse_pass`, one compiled call)."""
+        n = self.params.coarse
         (L1, slot1), (L2, slot2) = sides.a1, sides.a2
-        ib = self._ib
-        dims = self._dims(n, n, n)
-        _lattice_box(lo, hi, dims, self._full(n, n, n), _NO_BOX, L1, slot1, C.f1, C.g1, C)
-        if not _any_near(n, c, r, C, ib):
-            box[:3], box[3:] = np.inf, -np.inf
-            return 0
-        if not sides.rigid:
-            _lattice_box(lo, hi, dims, ib, _NO_BOX, L2, slot2, C.f2, C.g2, C)
-        return _coarse_tally(lo, hi, n, c, r, sides.rigid, sides.obst, C, box)
+        return _coarse_pass(lo, hi, self._dims(n, n, n), self._full(n, n, n), _NO_BOX, self.c,
+                            r, sides.rigid, sides.obst, L1, slot1, L2, slot2, C, self._ib, box)
 
     def _dims(self, d0, d1, d2) -> np.ndarray:
         """A lattice's dims as a (3,) int64 array (cached)."""
@@ -1679,30 +1780,11 @@ class ContactSolver:
 
     def _fine(self, tlo, thi, dims, rh, msp, min_inside, sides, C, vol, mask, done, box,
               counts) -> None:
-        """One fine grid (:func:`_fine_masks` / :func:`_tally` / :func:`_fine_complete`,
-        against an obstacle :func:`_rigid_sdf` / :func:`_rigid_tally`), the lattice fields
-        called from here, each only over the index box of the points the tests read."""
-        c = self.c
+        """One fine grid (:func:`_fine_pass`, one compiled call)."""
         (L1, slot1), (L2, slot2) = sides.a1, sides.a2
-        d0, d1, d2 = dims
-        dd = self._dims(d0, d1, d2)
-        ib, ib2 = self._ib, self._ib2
-        if sides.rigid:
-            if _rigid_sdf(tlo, thi, dd, rh, sides.obst, C, vol, mask, done, ib):
-                _lattice_box(tlo, thi, dd, ib, _NO_BOX, L1, slot1, C.f1, C.g1, C)
-            _rigid_tally(tlo, thi, dd, c, rh, msp, min_inside, C, vol, mask, done, box,
-                         counts)
-            return
-        _lattice_box(tlo, thi, dd, self._full(d0, d1, d2), _NO_BOX, L1, slot1, C.f1,
-                     C.g1, C)
-        if _fine_masks(dd, c, rh, msp, C, mask, done, ib, ib2):
-            _lattice_box(tlo, thi, dd, ib, _NO_BOX, L2, slot2, C.f2, C.g2, C)
-        if _tally(tlo, thi, dd, c, rh, msp, False, C, vol, mask, done, box, counts,
-                  min_inside):
-            # completed: marching cubes also reads f1 - f2 at the corners of masked cells
-            # (the done box is written already)
-            _lattice_box(tlo, thi, dd, ib2, ib, L2, slot2, C.f2, C.g2, C)
-            _fine_complete(dd, C, vol, mask, done)
+        _fine_pass(tlo, thi, self._dims(*dims), self._full(*dims), _NO_BOX, self.c, rh, msp,
+                   min_inside, sides.rigid, sides.obst, L1, slot1, L2, slot2, C, vol, mask,
+                   done, box, counts, self._ib, self._ib2)
 
     def _work(self, n_points: int) -> ContactWork:
         """The lattice fields' scratch, grown (geometrically) to n_points points and the
@@ -1764,27 +1846,27 @@ class ContactSolver:
         """Samples of the contact surface f1 = f2 (rigid: sdf = 0) from the fine grid, one
         per marching-cubes triangle, stepped onto the surface, with both fields and the
         per-skeleton weights; only those inside both objects (depth > 0). None if none."""
-        try:
-            verts, faces, _, _ = marching_cubes(grid.vol, 0.0, spacing=grid.spacing,
-                                                mask=grid.mask, allow_degenerate=True)
-        except (ValueError, RuntimeError):
+        # skimage.measure.marching_cubes less its wrapper (Lewiner, masked; the wrapper's
+        # flips and spacing are applied by _tri_kernel): the wrapper's own checks first
+        vol = grid.vol
+        if 0.0 < vol.min() or 0.0 > vol.max():
             return None
-        if len(faces) == 0:
+        verts, faces, _, _ = _mc_lewiner(vol, 0.0, _MC_LUTS, 1, False, grid.mask)
+        K = len(faces) // 3
+        if len(verts) == 0 or K == 0:
             return None
-        x = np.empty((len(faces), 3))
-        areas = np.empty(len(faces))
-        _tri_kernel(verts, faces, grid.tlo, x, areas)
-        K = len(x)
+        x = np.empty((K, 3))
+        areas = np.empty(K)
         f1 = np.empty(K)
         g1 = np.empty((K, 3))
         f2 = np.empty(K)
         g2 = np.empty((K, 3))
         Wall = np.empty((K, plan.S))
         F = SampleFields(f1, g1, f2, g2, Wall)
-        _samples_kernel(x, sides.rigid, same, plan.cols, sides.a1[0], sides.a2[0], sides.obst,
-                        self._work(0), F)
         depth = np.empty(K)
-        k = _keep_inside(sides.rigid, self.c, F, x, areas, depth)
+        k = _surface_kernel(verts, faces, grid.spacing, grid.tlo, sides.rigid, same, self.c,
+                            plan.cols, sides.a1[0], sides.a2[0], sides.obst, self._work(0), F,
+                            x, areas, depth)
         if k == 0:
             return None
         gs = g1[:k]  # the normal's direction (numpy's norm: its rounding)
@@ -1950,13 +2032,12 @@ class ContactSolver:
         twice on sub-grids (span / _PEN_GRID^3 resolution)."""
         top = np.argsort(depth)[-_PEN_SAMPLES:]
         x0, n0 = x[top], n[top]
-        span = float(np.linalg.norm(np.minimum(A[3:], B[3:]) - np.maximum(A[:3], B[:3])))
+        # np.linalg.norm of a vector is this sqrt of its dot, bit for bit
+        span = _vnorm(np.minimum(A[3:], B[3:]) - np.maximum(A[:3], B[:3]))
         pen = np.empty(len(x0))
-        _exit_kernel(x0, n0, -1.0, span, self.c, _PEN_LIN, *A1, vb, gb, pen)
-        if not rigid:
-            pen2 = np.empty(len(x0))
-            _exit_kernel(x0, n0, 1.0, span, self.c, _PEN_LIN, *A2, vb, gb, pen2)
-            pen = pen + pen2
+        pen2 = np.empty(len(x0))
+        _lens_kernel(x0, n0, rigid, span, self.c, _PEN_LIN, A1[0], A1[1], A2[0], A2[1], vb, gb,
+                     pen, pen2)
         return float(pen.max())
 
     def skin_overlap(self, patches: Sequence[ContactPatch]) -> float:
@@ -2076,7 +2157,7 @@ class ContactSolver:
                     k = others.index(lj)
                     fslot[off[k] + np.asarray(self.layers[lj].graph.groups[h])] = slot
             L.set_deformations(make_table(self._rows[li], L.n_skeletons, self._pslot[li],
-                                          foreign, fslot, obst))
+                                          foreign, fslot, obst), check=False)
             self._installed_on.add(li)
 
 
