@@ -1197,13 +1197,13 @@ def _alike(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _rigid_carry(s_prev, rad, x_prev, n_prev, vset, sets, body, prim_frame, prims_prev, prims_now,
-                 prim_skel, kern, eps_prev, eps_now, rot, trans, boxes, out_x, out_n, out_body,
-                 out_s):
+def _rigid_carry(prev, tol, vset, sets, body, prim_frame, prims_prev, prims_now, prim_skel, kern,
+                 eps_prev, eps_now, rot, trans, boxes, out):
     """The vertices whose projection is their last one carried by their frame's motion.
 
     A vertex carried by one rigid motion (its frames, all moved alike: a body), whose last
-    projection evaluated the field only within ``rad`` of where it started, lands where that
+    projection evaluated the field only within ``rad`` (its walk's length plus ``tol``) of
+    where it started, lands where that
     projection did, moved with the body, if the field there moved rigidly with it: no
     primitive of another body reaches that ball (then, or now about the moved start; its
     support capsule as the culling grid bounds it), the body's own skeletons kept their eps,
@@ -1211,10 +1211,10 @@ def _rigid_carry(s_prev, rad, x_prev, n_prev, vset, sets, body, prim_frame, prim
     value the old one at the old point, and Newton repeats its walk (up to rounding).
 
     Args:
-        s_prev: (V, 3) where the last projection started, m.
-        rad: (V,) radius about s_prev holding every point that projection evaluated, m (inf:
-            none known).
-        x_prev, n_prev: (V, 3) the last projected positions (m) and unit normals.
+        prev: the last projection, (s_prev (V, 3) where it started, m; path (V,) its Newton
+            walk's length, m (inf: unknown); x_prev, n_prev (V, 3) its positions (m) and unit
+            normals; res (V,) its residuals, m).
+        tol: the projection's tolerance, m: rounding's allowance about a walk.
         vset: (V,) int64 row of ``sets`` holding the frames each vertex's carry blends;
             sets: (C, K) int64 those frames, -1 padded (:func:`carry_sets`).
         body: (F,) int64 the body of each frame (frames that moved alike share one).
@@ -1223,16 +1223,20 @@ def _rigid_carry(s_prev, rad, x_prev, n_prev, vset, sets, body, prim_frame, prim
         eps_prev, eps_now: (n,) eps then and now, m.
         rot, trans: (B, 3, 3), (B, 3) each body's motion since then, ``x -> rot x + trans``.
         boxes: (K, 6) deformation boxes ``[lo, hi]`` then and now, m.
-        out_x, out_n: (V, 3) the carried positions and normals, rows where ``out_body`` >= 0.
-        out_body: (V,) int64 the body (row of ``rot``) each vertex was carried with, -1 where
-            it was not; written for every vertex.
-        out_s: (V, 3) the carried starts (``s_prev`` moved, m), rows where ``out_body`` >= 0: the
-            start the frames' blend gives, up to rounding (every frame of the vertex moved
-            alike), so a carried vertex's blend need not be computed.
+        out: (x (V, 3), n (V, 3), res (V,), nev (V,) int64, path (V,), body (V,) int64,
+            start (V, 3)): rows of the carried vertices (``body`` >= 0) written with their
+            carried position, normal, last residual, no evaluation, last walk and start
+            (``s_prev`` moved, m: the start the frames' blend gives, up to rounding, every
+            frame of the vertex having moved alike, so a carried vertex's blend need not be
+            computed); ``body`` (the row of ``rot`` each vertex was carried with, -1 where
+            it was not) written for every vertex.
 
     Returns:
         The number of vertices carried.
     """
+    s_prev, path_prev, x_prev, n_prev, res_prev = prev
+    out_x, out_n, out_res, out_nev, out_path, out_body, out_s = out
+    rad = path_prev + tol  # every point the last walk evaluated (+ rounding)
     none = np.zeros(prims_prev.shape[0])  # no margin: the supports as they are
     _, _, _, cap0 = _support_bounds(prims_prev, prim_skel, kern, eps_prev, none)
     _, _, _, cap1 = _support_bounds(prims_now, prim_skel, kern, eps_now, none)
@@ -1257,6 +1261,7 @@ def _rigid_carry(s_prev, rad, x_prev, n_prev, vset, sets, body, prim_frame, prim
                 and _clear_of_boxes(px, py, pz, qx, qy, qz, r, boxes)):
             continue
         out_body[v] = f
+        out_res[v], out_nev[v], out_path[v] = res_prev[v], 0, path_prev[v]
         count += 1
         out_s[v, 0], out_s[v, 1], out_s[v, 2] = qx, qy, qz
         out_x[v, 0], out_x[v, 1], out_x[v, 2] = _moved(M, t, x_prev[v, 0], x_prev[v, 1],
@@ -1812,15 +1817,15 @@ class TrackedSkin:
         vset, sets = self._carry_sets
         boxes = np.ascontiguousarray(np.vstack([last["boxes"], layer.deformation_boxes()]))
         cbody = np.empty(len(x), dtype=np.int64)
-        rad = last["path"] + self.tol  # every point the last walk evaluated (+ rounding)
-        if not _rigid_carry(last["start"], rad, last["x"], last["n"], vset, sets,
+        prev = (last["start"], last["path"], last["x"], last["n"], last["res"])
+        if not _rigid_carry(prev, self.tol, vset, sets,
                             np.ascontiguousarray(body.reshape(-1), dtype=np.int64),
                             layer.prim_frame, last["prims"], layer.prims, layer.prim_skel,
                             layer.kern, last["eps"], layer.eps, np.ascontiguousarray(rot[first]),
-                            np.ascontiguousarray(trans[first]), boxes, x, n, cbody, start):
+                            np.ascontiguousarray(trans[first]), boxes,
+                            (x, n, res, nev, path, cbody, start)):
             return None
         skip = cbody >= 0
-        res[skip], nev[skip], path[skip] = last["res"][skip], 0, last["path"][skip]
         self.carried, self._carried_body = skip, cbody
         return [idx[~skip[idx]] for idx in self._sheet_idx]
 

@@ -22,6 +22,8 @@ import math
 import numba as nb
 import numpy as np
 
+from flesh.layout import INLINED
+
 
 def neighbours(edges: np.ndarray, rest_length: np.ndarray, n_vertices: int):
     """Each vertex's neighbours and rest lengths, compressed rows.
@@ -53,16 +55,12 @@ def active(x, start, nbr, rest, threshold, rings, carried, stretched):
     read, not measured (a still body in contact: most of the mesh).
     """
     V = start.shape[0] - 1
+    measure = _to_measure(start, nbr, carried)
     mark = np.zeros(V, dtype=np.int64)  # ring + 1 at which a vertex was reached, 0: not
     front = np.empty(V, dtype=np.int64)
     nf = 0
     for v in range(V):  # each edge is seen from both ends: marking v alone marks both
-        b = carried[v]
-        kept = b >= 0
-        if kept:
-            for k in range(start[v], start[v + 1]):
-                kept &= carried[nbr[k]] == b
-        if kept:
+        if not measure[v]:
             hit = stretched[v]
         else:
             px, py, pz = x[v, 0], x[v, 1], x[v, 2]
@@ -97,6 +95,42 @@ def active(x, start, nbr, rest, threshold, rings, carried, stretched):
             out[n] = v
             n += 1
     return out
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _to_measure(start, nbr, carried):
+    """Which vertices' edges :func:`active` measures, (V,) bool: all but those carried with
+    the same body as all their neighbours. With one body among the carried vertices (a
+    still scene, or a part moved as a whole) these are the projected vertices and their
+    neighbours, found from the projected ones alone; with none carried, every vertex."""
+    V = start.shape[0] - 1
+    b0, one = -1, True
+    for v in range(V):
+        b = carried[v]
+        if b >= 0 and b != b0:
+            if b0 >= 0:
+                one = False
+                break
+            b0 = b
+    measure = np.ones(V, dtype=np.bool_)
+    if b0 < 0:
+        return measure
+    if one:
+        for v in range(V):
+            measure[v] = carried[v] < 0
+        for v in range(V):
+            if carried[v] < 0:
+                for k in range(start[v], start[v + 1]):
+                    measure[nbr[k]] = True
+        return measure
+    for v in range(V):
+        b = carried[v]
+        kept = b >= 0
+        if kept:
+            for k in range(start[v], start[v + 1]):
+                kept &= carried[nbr[k]] == b
+        measure[v] = not kept
+    return measure
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")

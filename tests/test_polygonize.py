@@ -562,11 +562,15 @@ def test_rigid_carry_selects_as_the_brute_force_rule(seed):
     out_x, out_n = np.full((V, 3), np.nan), np.full((V, 3), np.nan)
     out_body = np.zeros(V, dtype=np.int64)
     out_s = np.full((V, 3), np.nan)
+    res_prev = rng.random(V)
+    out_res, out_nev, out_path = np.full(V, np.nan), np.full(V, -1), np.full(V, np.nan)
     for eps1 in (eps_prev, eps_now):
-        count = _rigid_carry(s_prev, rad, x_prev, n_prev, *carry_sets(vfr, vw), body,
-                             layer.prim_frame,
+        # the walk's length is rad itself here (no tolerance added)
+        count = _rigid_carry((s_prev, rad, x_prev, n_prev, res_prev), 0.0,
+                             *carry_sets(vfr, vw), body, layer.prim_frame,
                              prims_prev, layer.prims, layer.prim_skel, layer.kern, eps_prev,
-                             eps1, rot, trans, boxes, out_x, out_n, out_body, out_s)
+                             eps1, rot, trans, boxes,
+                             (out_x, out_n, out_res, out_nev, out_path, out_body, out_s))
         skip = out_body >= 0
         cap0 = support_capsules(prims_prev, layer.prim_skel, layer.kern, eps_prev)
         cap1 = support_capsules(layer.prims, layer.prim_skel, layer.kern, eps1)
@@ -583,6 +587,9 @@ def test_rigid_carry_selects_as_the_brute_force_rule(seed):
                                    rtol=0, atol=1e-15)
         np.testing.assert_allclose(out_s[skip], np.einsum("vij,vj->vi", rot[f], s_prev[skip])
                                    + trans[f], rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(out_res[skip], res_prev[skip])
+        np.testing.assert_array_equal(out_path[skip], rad[skip])
+        assert np.all(out_nev[skip] == 0)
 
 
 @pytest.mark.parametrize("deformed", [False, True])
@@ -650,13 +657,16 @@ def test_alike_groups_rows_as_numpy_unique_does():
                                               for g in range(len(first))])
 
 
-def test_relax_active_set_reads_the_flags_of_rigidly_carried_vertices():
+@pytest.mark.parametrize("bodies", [0, 1, 3])
+def test_relax_active_set_reads_the_flags_of_rigidly_carried_vertices(bodies):
     """``relax.active`` measures a vertex's edges unless it and all its neighbours were
     carried with one rigid body (then their lengths are the last update's, and its flag from
     then is read): on an icosphere whose vertices are carried by random bodies, the active
     set equals a brute-force one (edges past the threshold, grown by rings) computed on
     positions where every kept vertex's stretch is the flagged one, and the flags of the
-    measured vertices are rewritten."""
+    measured vertices are rewritten; with none carried, with one body among the carried
+    vertices (found from the projected ones) and with several (each vertex's neighbours
+    checked)."""
     import trimesh
 
     from flesh import relax
@@ -669,12 +679,14 @@ def test_relax_active_set_reads_the_flags_of_rigidly_carried_vertices():
     rest = np.linalg.norm(mesh.vertices[E[:, 0]] - mesh.vertices[E[:, 1]], axis=1)
     start, nbr, rl = relax.neighbours(E, rest, V)
     x = mesh.vertices * (1.0 + 0.4 * rng.random((V, 1)))  # some edges stretched past 1.3x
-    body = np.where(rng.random(V) < 0.7, rng.integers(0, 3, V), -1)
+    body = np.where(rng.random(V) < 0.7, rng.integers(0, max(bodies, 1), V), -1)
     body[:V // 2] = 0  # a large region on one body
+    if not bodies:
+        body[:] = -1  # none carried: every vertex measured
     flags = rng.random(V) < 0.05  # last update's, for the kept vertices
     kept = np.array([body[v] >= 0 and np.all(body[nbr[start[v]:start[v + 1]]] == body[v])
                      for v in range(V)])
-    assert 20 < kept.sum() < V - 20
+    assert 20 < kept.sum() < V - 20 if bodies else not kept.any()
     length = np.linalg.norm(x[E[:, 0]] - x[E[:, 1]], axis=1)
     long_edge = length > 1.3 * rest
     measured = np.zeros(V, dtype=bool)
