@@ -67,12 +67,15 @@ _CELL_PER_RADIUS = 0.5  # cell edge / median support radius: fewer candidates pe
 # entries pass the culling test): at 0.25 of the median falloff width R - e for every
 # primitive the 100-point field benchmark took 21-25 ms, at 0.05 16-17 ms, without 15 ms
 # (one run each, this machine). So each primitive gets its own: GRID_MARGIN_REL of the
-# median R - e while it is still, and what it moved per update since the last build times
-# GRID_LOOKAHEAD while it moves, at most GRID_MARGIN_MAX_REL: at 0.05 for all, the default
-# character rebuilt 6.7 times a frame (8 steps), its hands and feet moving 4-8 mm a step.
+# median R - e while it is still, and while it moves what it moved per update since the
+# last build times a horizon common to all (Layer._moving_margins): at 0.05 for all, the
+# default character rebuilt 5.4 times a frame (8 steps), its hands and feet moving 4-8 mm
+# a step. Margins past a fraction of a primitive's own support reach cost more in queries
+# than the rebuilds they save: fusion's particles, 0.1-0.3 of their reach for 8 updates,
+# made its frame 7-31 % slower.
 GRID_MARGIN_REL = 0.05
-GRID_LOOKAHEAD = 8  # updates a moving primitive's margin covers at its last speed
-GRID_MARGIN_MAX_REL = 0.5
+GRID_LOOKAHEAD = 8  # updates the margins cover at most
+GRID_MARGIN_MAX_REL = 0.3  # of a primitive's support reach
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
@@ -1066,9 +1069,8 @@ class Layer:
         if drift is None or not np.all(drift <= self._grid_margin):
             width = float(np.median(self.R - self.e))
             base = np.full(len(pts), GRID_MARGIN_REL * width)
-            if drift is not None:  # a moving primitive's margin from its speed (see above)
-                base = np.clip(GRID_LOOKAHEAD * drift / self._grid_updates, base,
-                               GRID_MARGIN_MAX_REL * width)
+            if drift is not None:  # margins for a common horizon of updates (see above)
+                base = self._moving_margins(drift / self._grid_updates, base)
             self._grid_margin = np.ascontiguousarray(base)
             self.grid = build_grid(self.prims, self.prim_skel, self.kern, self.eps,
                                    self._grid_margin, _CELL_PER_RADIUS, _MAX_CELLS_PER_AXIS)
@@ -1078,6 +1080,23 @@ class Layer:
         self.arrays = LayerArrays(*self.grid, self.prims, self.prim_skel, self.kern, self.eps)
         self.pose_version += 1
         self._bounds_cache = {}
+
+    def _moving_margins(self, speed: np.ndarray, base: np.ndarray) -> np.ndarray:
+        """Each primitive's culling-grid margin (P,) m from its speed (P,) m per update: the
+        margins that keep the grid valid for the same number of updates at these speeds,
+        that number as large as GRID_LOOKAHEAD allows with no margin past
+        GRID_MARGIN_MAX_REL of its primitive's support reach. Where that horizon is under
+        two updates (a particle system, every support small against its motion), larger
+        margins would only cost the queries: ``base`` is kept."""
+        reach = np.maximum(np.maximum(self.prims[:, 10], self.prims[:, 11])
+                           + (self.R - self.e + self.eps)[self.prim_skel], 0.0)
+        cap = np.maximum(GRID_MARGIN_MAX_REL * reach, base)
+        moving = speed > 0.0
+        horizon = float(np.min(cap[moving] / speed[moving])) if moving.any() else 0.0
+        horizon = min(horizon, GRID_LOOKAHEAD)
+        if not horizon >= 2.0:
+            return base
+        return np.maximum(horizon * speed, base)
 
     # -- queries -------------------------------------------------------------------------
     def compiled_args(self, skel_slot: np.ndarray) -> tuple:

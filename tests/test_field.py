@@ -310,12 +310,15 @@ def test_support_bounds_follow_a_new_blending_graph():
         np.testing.assert_array_equal(np.stack(L.part_bounds(p)), np.stack(fresh.part_bounds(p)))
 
 
-def test_culling_grid_kept_while_each_primitive_stays_within_its_margin():
+@pytest.mark.parametrize("fast", [False, True])
+def test_culling_grid_kept_while_each_primitive_stays_within_its_margin(fast):
     """The culling grid is rebuilt only when a primitive has moved (or its eps grown) past
-    its own margin, and a moving primitive's margin follows its speed: a layer whose frames
+    its own margin, and moving primitives' margins follow their speeds: a layer whose frames
     move at very different speeds gives, at every update, the field and gradient of a layer
     built afresh at that pose (whose grid is new) bit for bit, while rebuilding far less
-    often than it updates; the still frame's primitives keep the base margin."""
+    often than it updates; the still frame's primitives keep the base margin. Where a frame
+    moves too fast for its supports (``fast``: 60 mm a step against a 120 mm reach, as
+    particles do), every margin stays the base one."""
     from flesh.field import GRID_MARGIN_REL
 
     rng = np.random.default_rng(11)
@@ -325,7 +328,8 @@ def test_culling_grid_kept_while_each_primitive_stays_within_its_margin():
                         [c] if i % 3 else [c, c + [0.05, 0.0, 0.02]], k, frame=i % 4)
           for i, c in enumerate(centres)]
     layer = Layer(sk, n_frames=4)
-    speed = np.array([0.0, 0.0005, 0.003, 0.02])  # m per update: still, slow, fast, faster
+    # m per update: still, slow, faster, fastest
+    speed = np.array([0.0, 0.0005, 0.002, 0.06 if fast else 0.004])
     builds, P = 0, rng.uniform(-0.7, 0.7, (3000, 3))
     for step in range(1, 41):
         pos = speed[:, None] * step * np.array([1.0, 0.5, -0.3])
@@ -347,5 +351,8 @@ def test_culling_grid_kept_while_each_primitive_stays_within_its_margin():
     margin = layer._grid_margin
     still = np.asarray([s.frame == 0 for s in sk])[layer.prim_skel]
     assert np.all(margin[still] == GRID_MARGIN_REL * width)
-    assert margin[~still].max() > 2 * GRID_MARGIN_REL * width
-    assert builds < 40, builds  # 80 updates; the fastest frame alone outruns a fixed margin
+    if fast:
+        assert np.all(margin == GRID_MARGIN_REL * width)
+    else:
+        assert margin[~still].max() > 2 * GRID_MARGIN_REL * width
+        assert builds < 40, builds  # 80 updates; a fixed margin: every second one or more
