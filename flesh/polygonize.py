@@ -1619,7 +1619,7 @@ class TrackedSkin:
         # the neighbourhoods each sheet's field is without (flesh.sheets.cut_neighbourhoods)
         self.sheet_cut = np.zeros_like(self.sheet_drop) if sheets is None or sheets.cuts is None \
             else sheets.cuts
-        self._sheet_idx = [np.nonzero(self.sheet == k)[0] for k in range(len(self.sheet_drop))]
+        self._all = self._by_sheet(np.arange(len(v), dtype=np.int64))  # every vertex
         self._slots = None  # per sheet (skeleton slot, group slot) maps, on first use
         self._slots_graph = None  # the blending graph they were made for
         self._stack = None  # (the slots, them stacked) for _project_sheets
@@ -1676,11 +1676,19 @@ class TrackedSkin:
         self._last = None  # made from another binding
         self._rest_frames = (layer.frame_pos.copy(), layer.frame_mat.copy())
 
-    def _project_world(self, layer: Layer, x0, n0, per_sheet=None, out=None):
+    def _by_sheet(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Vertices ``idx`` (increasing) grouped by sheet for :func:`_project_sheets`: ((m,)
+        int64 sheet k's at ``[at[k]:at[k + 1]]``, increasing within a sheet; (S + 1,) at)."""
+        sheet = self.sheet[idx]
+        at = np.zeros(len(self.sheet_drop) + 1, dtype=np.int64)
+        np.cumsum(np.bincount(sheet, minlength=len(self.sheet_drop)), out=at[1:])
+        return np.ascontiguousarray(idx[np.argsort(sheet, kind="stable")]), at
+
+    def _project_world(self, layer: Layer, x0, n0, which=None, out=None):
         """Project carried world points (V, 3) (carried normals n0 for the fallback bracket)
         onto their sheets' surfaces: (V, 3) points, (V, 3) normals, (V,) residuals, (V,)
-        evaluations, (V,) Newton walk lengths (m, :func:`_newton`). ``per_sheet``: only these
-        vertices of each sheet (default all), written into ``out`` (the five arrays)."""
+        evaluations, (V,) Newton walk lengths (m, :func:`_newton`). ``which``: only these
+        vertices (:meth:`_by_sheet`; default all), written into ``out`` (the five arrays)."""
         V = len(x0)
         if out is None:
             out = (np.empty((V, 3)), np.empty((V, 3)), np.empty(V), np.zeros(V, dtype=np.int64),
@@ -1693,11 +1701,7 @@ class TrackedSkin:
         walk = (np.empty(len(F.layer.prims), dtype=np.int64),  # scratch of the Newton walks
                 np.empty(g, dtype=np.int64), np.empty(g, dtype=np.int64),
                 np.empty(g, dtype=np.int64))
-        sheets = per_sheet or self._sheet_idx
-        at = np.zeros(len(sheets) + 1, dtype=np.int64)
-        np.cumsum([len(i) for i in sheets], out=at[1:])
-        idx = np.concatenate(sheets).astype(np.int64, copy=False) if len(sheets) > 1 else \
-            np.asarray(sheets[0], dtype=np.int64)
+        idx, at = self._all if which is None else which
         _project_sheets(idx, at, self._sheet_stack(layer), start, self.tol, TRACK_NEWTON_ITERS,
                         F, walk, np.empty(V, dtype=np.int64), x, n, res, nev, path)
         return x, n, res, nev, path
@@ -1712,13 +1716,12 @@ class TrackedSkin:
                            self._carried_body, self._stretched)
         if not len(idx):
             return
-        sheet = self.sheet[idx]
-        per_sheet = [idx[sheet == k] for k in range(len(self.sheet_drop))]
+        which = self._by_sheet(idx)
         spent = nev[idx]
         for _ in range(RELAX_ROUNDS):
             relax.sweep(x, n, idx, start, nbr, rest, RELAX_SWEEPS, 1.0)
             # in place: the kernel reads a vertex's start before it writes the vertex
-            self._project_world(layer, x, n, per_sheet, (x, n, res, nev, np.empty(len(x))))
+            self._project_world(layer, x, n, which, (x, n, res, nev, np.empty(len(x))))
             spent += nev[idx]
         nev[idx] = spent
 
@@ -1786,11 +1789,11 @@ class TrackedSkin:
         """The current skin's arrays (views, not copies), as a frame's outputs read them."""
         return SkinArrays(self.vertices, self.faces, self.normals)
 
-    def _carry_rigid(self, layer: Layer, out, start: np.ndarray) -> list | None:
+    def _carry_rigid(self, layer: Layer, out, start: np.ndarray) -> tuple | None:
         """Write, into ``out`` (:meth:`_project_world`'s five arrays), the vertices whose
         projection is their last one carried by their frame (:func:`_rigid_carry`: the
         field about it moved with the frame), and their starts into ``start`` (V, 3); return
-        the others of each sheet (None: all, when there is no last projection on this
+        the others (:meth:`_by_sheet`; None: all, when there is no last projection on this
         layer, graph and deformations)."""
         last = self._last
         self.carried = np.zeros(len(self.local), dtype=bool)
@@ -1827,7 +1830,7 @@ class TrackedSkin:
             return None
         skip = cbody >= 0
         self.carried, self._carried_body = skip, cbody
-        return [idx[~skip[idx]] for idx in self._sheet_idx]
+        return self._by_sheet(np.flatnonzero(~skip))
 
     def _remember(self, layer: Layer, x0, out) -> None:
         """Keep the main projection (from ``x0``, before relaxation) and the layer state it
@@ -1854,12 +1857,12 @@ class TrackedSkin:
             # the carried vertices first: only the others need their frames' blend (a
             # carried one's start is its last one moved; its normal start is never read)
             x0, n0 = np.empty((V, 3)), np.zeros((V, 3))
-            per_sheet = self._carry_rigid(layer, out, x0)
-            if per_sheet is None:
+            which = self._carry_rigid(layer, out, x0)
+            if which is None:
                 self._start(layer, None, (x0, n0))
             else:
-                self._start(layer, np.flatnonzero(~self.carried), (x0, n0))
-            x, n, res, nev, path = self._project_world(layer, x0, n0, per_sheet, out)
+                self._start(layer, which[0], (x0, n0))
+            x, n, res, nev, path = self._project_world(layer, x0, n0, which, out)
             self._remember(layer, x0, out)
             if self._neighbours is not None:
                 self._relax(layer, x, n, res, nev)
