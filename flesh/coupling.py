@@ -43,6 +43,7 @@ __all__ = [
     "write_xfrc_sum",
     "contact_mobility",
     "point_forces_to_wrenches",
+    "add_side_wrenches",
     "resolve_anchors",
     "write_anchors",
     "write_xfrc",
@@ -109,6 +110,53 @@ def _add_wrenches(xipos, body, point, force, out):
         out[b, 3] += ry * fz - rz * fy
         out[b, 4] += rz * fx - rx * fz
         out[b, 5] += rx * fy - ry * fx
+
+
+def add_side_wrenches(xipos: np.ndarray, body: np.ndarray, point: np.ndarray,
+                      force: np.ndarray, wrench: np.ndarray, scratch: np.ndarray) -> None:
+    """``wrench += point_forces_to_wrenches(...)`` of one contact side's point forces on
+    bodies other than the world (``body > 0``), without its checks (flesh's own patches:
+    body ids from the model, (K, 3) float64 rows), the same sums bit for bit.
+
+    Args:
+        xipos: (nbody, 3) world centres of mass, m (C-contiguous).
+        body: (K,) int64 body of each force; point, force: (K, 3) world m and N.
+        wrench: (nbody, 6) accumulated wrenches, updated in place.
+        scratch: (nbody, 6) work array.
+    """
+    _add_side(xipos, body, point, force, wrench, scratch)
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _add_side(xipos, body, point, force, wrench, scratch):
+    # one side's wrenches summed apart, then added: the order of the checked path
+    any_ = False
+    for k in range(body.shape[0]):
+        if body[k] > 0:
+            any_ = True
+            break
+    if not any_:
+        return
+    for b in range(scratch.shape[0]):
+        for a in range(6):
+            scratch[b, a] = 0.0
+    for k in range(body.shape[0]):
+        b = body[k]
+        if b <= 0:
+            continue
+        rx = point[k, 0] - xipos[b, 0]
+        ry = point[k, 1] - xipos[b, 1]
+        rz = point[k, 2] - xipos[b, 2]
+        fx, fy, fz = force[k, 0], force[k, 1], force[k, 2]
+        scratch[b, 0] += fx
+        scratch[b, 1] += fy
+        scratch[b, 2] += fz
+        scratch[b, 3] += ry * fz - rz * fy
+        scratch[b, 4] += rz * fx - rx * fz
+        scratch[b, 5] += rx * fy - ry * fx
+    for b in range(scratch.shape[0]):
+        for a in range(6):
+            wrench[b, a] += scratch[b, a]
 
 
 def write_xfrc(data, owned_body_ids: np.ndarray, wrenches: np.ndarray) -> None:

@@ -510,13 +510,14 @@ class Engine:
     def _wrenches(self, patches) -> np.ndarray:
         d = self.data
         wrench = np.zeros((self.model.nbody, 6))
+        if not patches:
+            return wrench
         xipos = coupling.body_xipos(d)
+        scratch = np.empty_like(wrench)
         for p in patches:
             for side in (p.forces1, p.forces2):
-                keep = side.body > 0
-                if np.any(keep):
-                    wrench += coupling.point_forces_to_wrenches(
-                        xipos, side.body[keep], side.point[keep], side.force[keep])
+                coupling.add_side_wrenches(xipos, side.body, side.point, side.force, wrench,
+                                           scratch)
         return wrench
 
     def _check_warnings(self) -> None:

@@ -300,6 +300,41 @@ def _culled(px, py, pz, cap):
     return _dist2_to_axis(px, py, pz, cap) >= cap[CULL_R2]
 
 
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _all_finite(a):
+    """Every entry of a flat array finite (one pass; a NaN fails the comparison)."""
+    for x in a:
+        if not abs(x) < math.inf:
+            return False
+    return True
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _grid_drift(prims, grid_prims, eps, grid_eps, prim_skel, margin, drift):
+    """Each primitive's drift since the culling grid was built into ``drift`` (P,) m: the
+    largest move of its three points (columns 1-9 of ``prims`` (P, PRIM_WIDTH) against
+    ``grid_prims`` (P, 9)) plus how far its skeleton's eps grew; True if every drift is
+    within its ``margin`` (P,) m. The sums are NumPy's ``sqrt(((a - b) ** 2).sum())`` per
+    point, in its order, so a rebuild is decided as before bit for bit."""
+    ok = True
+    for p in range(prims.shape[0]):
+        m = 0.0
+        for j in range(3):
+            d2 = 0.0
+            for a in range(3):
+                x = prims[p, 1 + 3 * j + a] - grid_prims[p, 3 * j + a]
+                d2 += x * x
+            d = math.sqrt(d2)
+            if d > m or d != d:  # NaN propagates, as in .max()
+                m = d
+        s = prim_skel[p]
+        m += max(eps[s] - grid_eps[s], 0.0) if eps[s] == eps[s] else eps[s]
+        drift[p] = m
+        if not m <= margin[p]:
+            ok = False
+    return ok
+
+
 @nb.njit(cache=True, **INLINED, error_model="numpy")
 def eval_point(px, py, pz, geo, dims, cell_start, cell_items, sph, prims, prim_skel, kern, eps,
                skel_group, vals, grads):
@@ -977,7 +1012,7 @@ class Layer:
                 f"layer.set_frames: expected frame_pos ({self.n_frames}, 3) and frame_mat "
                 f"({self.n_frames}, 3, 3), got {pos.shape} and {mat.shape}")
         for what, a in (("frame_pos", pos), ("frame_mat", mat)):
-            if not np.all(np.isfinite(a)):  # compiled code bins and indexes by these
+            if not _all_finite(a.reshape(-1)):  # compiled code bins and indexes by these
                 bad = np.argwhere(~np.isfinite(a))[0]
                 raise SpecError(f"layer.set_frames: expected finite {what}, got "
                                 f"{a[tuple(bad)]} at frame {bad[0]}")
@@ -1062,11 +1097,13 @@ class Layer:
         them); a revision counter tells caches that the pose changed."""
         pts = self.prims[:, 1:10]
         drift = None
+        within = False
         if self._grid_pts is not None:  # each primitive's, since the build: moved + grown
-            drift = (np.sqrt(((pts - self._grid_pts) ** 2).reshape(-1, 3, 3).sum(2)).max(axis=1)
-                     + np.maximum(self.eps - self._grid_eps, 0.0)[self.prim_skel])
+            drift = np.empty(len(pts))
+            within = _grid_drift(self.prims, self._grid_pts, self.eps, self._grid_eps,
+                                 self.prim_skel, self._grid_margin, drift)
             self._grid_updates += 1
-        if drift is None or not np.all(drift <= self._grid_margin):
+        if not within:
             width = float(np.median(self.R - self.e))
             base = np.full(len(pts), GRID_MARGIN_REL * width)
             if drift is not None:  # margins for a common horizon of updates (see above)
