@@ -24,6 +24,7 @@ import numpy as np
 
 from flesh.errors import SceneError, SpecError
 from flesh.fleshpoints import FleshPoint
+from flesh.layout import INLINED
 from flesh.vec import cross, rotate
 
 __all__ = [
@@ -99,17 +100,22 @@ def _add_wrenches(xipos, body, point, force, out):
     """out[b] += [F, (p - xipos[b]) x F] for each point force, in order (as ``np.add.at``
     of ``np.cross``'s products: the same sums bit for bit)."""
     for k in range(body.shape[0]):
-        b = body[k]
-        rx = point[k, 0] - xipos[b, 0]
-        ry = point[k, 1] - xipos[b, 1]
-        rz = point[k, 2] - xipos[b, 2]
-        fx, fy, fz = force[k, 0], force[k, 1], force[k, 2]
-        out[b, 0] += fx
-        out[b, 1] += fy
-        out[b, 2] += fz
-        out[b, 3] += ry * fz - rz * fy
-        out[b, 4] += rz * fx - rx * fz
-        out[b, 5] += rx * fy - ry * fx
+        _add_point_force(xipos, body[k], point, force, k, out)
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _add_point_force(xipos, b, point, force, k, out):
+    """out[b] += [F_k, (p_k - xipos[b]) x F_k]."""
+    rx = point[k, 0] - xipos[b, 0]
+    ry = point[k, 1] - xipos[b, 1]
+    rz = point[k, 2] - xipos[b, 2]
+    fx, fy, fz = force[k, 0], force[k, 1], force[k, 2]
+    out[b, 0] += fx
+    out[b, 1] += fy
+    out[b, 2] += fz
+    out[b, 3] += ry * fz - rz * fy
+    out[b, 4] += rz * fx - rx * fz
+    out[b, 5] += rx * fy - ry * fx
 
 
 def add_side_wrenches(xipos: np.ndarray, body: np.ndarray, point: np.ndarray,
@@ -141,19 +147,8 @@ def _add_side(xipos, body, point, force, wrench, scratch):
         for a in range(6):
             scratch[b, a] = 0.0
     for k in range(body.shape[0]):
-        b = body[k]
-        if b <= 0:
-            continue
-        rx = point[k, 0] - xipos[b, 0]
-        ry = point[k, 1] - xipos[b, 1]
-        rz = point[k, 2] - xipos[b, 2]
-        fx, fy, fz = force[k, 0], force[k, 1], force[k, 2]
-        scratch[b, 0] += fx
-        scratch[b, 1] += fy
-        scratch[b, 2] += fz
-        scratch[b, 3] += ry * fz - rz * fy
-        scratch[b, 4] += rz * fx - rx * fz
-        scratch[b, 5] += rx * fy - ry * fx
+        if body[k] > 0:
+            _add_point_force(xipos, body[k], point, force, k, scratch)
     for b in range(scratch.shape[0]):
         for a in range(6):
             wrench[b, a] += scratch[b, a]

@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from flesh.coupling import point_forces_to_wrenches, write_xfrc
+from flesh.coupling import add_side_wrenches, point_forces_to_wrenches, write_xfrc
 from flesh.errors import SpecError
 
 QACC_RTOL = 1e-9  # both paths are the same linear algebra; differences are round-off
@@ -117,6 +117,26 @@ def test_wrench_sum_and_errors():
         point_forces_to_wrenches(xipos, np.array([3]), p[:1], f[:1])
     with pytest.raises(SpecError, match="shape"):
         point_forces_to_wrenches(xipos, np.array([1]), p[:2], f[:1])
+
+
+def test_side_wrenches_are_the_checked_sum_of_the_non_world_forces():
+    """The engine's per-side accumulation equals ``wrench += point_forces_to_wrenches`` of the
+    forces on bodies > 0 (the world takes none), bit for bit, side after side."""
+    rng = np.random.default_rng(6)
+    xipos = rng.normal(size=(5, 3))
+    wrench = rng.normal(size=(5, 6))
+    expected = wrench.copy()
+    scratch = np.empty_like(wrench)
+    for _ in range(3):
+        body = rng.integers(0, 5, size=9)
+        p, f = rng.normal(size=(9, 3)), rng.normal(size=(9, 3))
+        keep = body > 0
+        expected += point_forces_to_wrenches(xipos, body[keep], p[keep], f[keep])
+        add_side_wrenches(xipos, body, p, f, wrench, scratch)
+        np.testing.assert_array_equal(wrench, expected)
+    before = wrench.copy()  # a side on the world only adds nothing
+    add_side_wrenches(xipos, np.zeros(2, dtype=np.int64), p[:2], f[:2], wrench, scratch)
+    np.testing.assert_array_equal(wrench, before)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

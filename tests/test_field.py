@@ -356,3 +356,24 @@ def test_culling_grid_kept_while_each_primitive_stays_within_its_margin(fast):
     else:
         assert margin[~still].max() > 2 * GRID_MARGIN_REL * width
         assert builds < 40, builds  # 80 updates; a fixed margin: every second one or more
+
+
+def test_grid_drift_is_numpys_move_plus_growth():
+    """The culling grid's compiled drift test (what decides a rebuild) equals the NumPy
+    expression it replaced, bit for bit: each primitive's largest point move since the
+    build plus its skeleton's eps growth, and True exactly when all lie within margins."""
+    from flesh.field import _grid_drift
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        prims = rng.normal(size=(40, 16)) * rng.uniform(0.01, 2.0)
+        grid_pts = np.ascontiguousarray(prims[:, 1:10] + rng.normal(size=(40, 9)) * 1e-3)
+        eps, skel = rng.normal(size=6) * 0.01, rng.integers(0, 6, size=40)
+        grid_eps = eps + rng.normal(size=6) * 1e-3
+        ref = (np.sqrt(((prims[:, 1:10] - grid_pts) ** 2).reshape(-1, 3, 3).sum(2)).max(axis=1)
+               + np.maximum(eps - grid_eps, 0.0)[skel])
+        margin = np.full(40, np.quantile(ref, rng.choice([0.5, 1.0])))
+        drift = np.empty(40)
+        within = _grid_drift(prims, grid_pts, eps, grid_eps, skel, margin, drift)
+        np.testing.assert_array_equal(drift, ref)
+        assert within == bool(np.all(ref <= margin))
