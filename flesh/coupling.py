@@ -848,6 +848,19 @@ def first_invalid(model, data, fields=("ctrl", "mocap_pos", "mocap_quat", "qpos"
     return None
 
 
+def each_within(a: np.ndarray, bound: np.ndarray) -> bool:
+    """True if ``|a[i]| <= bound[i]`` for every i of two (n,) float64 arrays (a NaN fails)."""
+    return _each_within(a, bound)
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _each_within(a, bound):
+    for i in range(a.shape[0]):
+        if not abs(a[i]) <= bound[i]:
+            return False
+    return True
+
+
 @nb.njit(cache=True)
 def _within(a, bound):
     """Every entry finite and within ``+-bound`` (a NaN fails both comparisons)."""

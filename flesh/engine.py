@@ -392,6 +392,8 @@ class Engine:
 
     def _check_eps(self, frame: int | None = None) -> None:
         """eps enters every compiled kernel; a translation beyond the support is garbage."""
+        if coupling.each_within(self.layer.eps, self.layer.R):  # one compiled pass
+            return
         bad = ~(np.abs(self.layer.eps) <= self.layer.R)  # NaN too
         if np.any(bad):
             i = int(np.argmax(bad))
