@@ -211,6 +211,9 @@ def _resolve_path(path) -> tuple[Path, Path | None]:
     as the one ``--export ball`` leaves) is a bundled scene name.
     """
     p = Path(path)
+    if p.is_file() and p.suffix == "" and len(p.parts) == 1 and p.name in bundled_scenes():
+        log.warning("%s: loading the file of that name here (%s), not the bundled scene "
+                    "of that name (run from another folder for it)", path, p.resolve())
     if not p.is_file() and p.suffix == "" and len(p.parts) == 1:
         scenes = bundled_scenes()
         if p.name in scenes:

@@ -377,3 +377,22 @@ def test_valid_inputs_the_old_checks_refused(tmp_path, monkeypatch, capsys):
     (tmp_path / "b.toml").write_text(toml)
     assert main(["run", "b.xml", "--frames", "1", "--out", "w.rrd", "--no-progress"]) == 0, \
         capsys.readouterr().err
+
+
+def test_a_file_named_like_a_bundled_scene_wins_and_says_so(tmp_path, monkeypatch, caplog):
+    """A bare name that is a file here loads that file (an existing file wins), and the log
+    says that the bundled scene of that name was not loaded: the MJCF error that follows
+    (a recording left under that name, say) would otherwise read as a broken bundled scene."""
+    from flesh.errors import SceneError
+    from flesh.scene import load_scene
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "character").write_bytes(b"\x00\x98 not an MJCF")
+    with caplog.at_level("WARNING", logger="flesh.scene"), pytest.raises(
+            SceneError, match="UTF-8"):
+        load_scene("character")
+    assert "not the bundled scene" in caplog.text and str(tmp_path / "character") in caplog.text
+    caplog.clear()
+    (tmp_path / "mine").write_text(BALL_XML)  # not a bundled name: no warning
+    load_scene("mine")
+    assert "bundled" not in caplog.text
