@@ -373,3 +373,61 @@ class SampleFields(NamedTuple):
     f2: np.ndarray
     g2: np.ndarray
     W: np.ndarray
+
+
+class MCTables(NamedTuple):
+    """scikit-image's Lewiner marching-cubes tables for :func:`flesh.marching.lewiner`
+    (int64 copies; :func:`flesh.marching.tables`).
+
+    Attributes:
+        edges: (13, 6) the two corners of each cube edge as offsets (dx1, dx2, dy1, dy2,
+            dz1, dz2); row 12 (the centre) unused.
+        cases: (256, 2) case and configuration of each corner sign pattern.
+        plain: (15, 2) the tiling and triangle count of each case without a test.
+        test3, test4, test6, test7, test10, test12, test13, sub13: the ambiguity tests
+            (scikit-image's TEST* and SUBCONFIG13).
+        tiling: every TILING* table raveled, one after the other; tile_off: (38,) where
+            each starts, tile_l1, tile_l2: its strides per configuration and per sub-tiling.
+        face_corners: (7, 4) the corners A, B, C, D of each face test (row 0 unused).
+        inner: (12, 8) the corners of each interior test's reference edge and its three
+            parallel edges.
+        at_offset: (8,) the corner at offset (dx, dy, dz), indexed 4 dz + 2 dy + dx.
+    """
+
+    edges: np.ndarray
+    cases: np.ndarray
+    plain: np.ndarray
+    test3: np.ndarray
+    test4: np.ndarray
+    test6: np.ndarray
+    test7: np.ndarray
+    test10: np.ndarray
+    test12: np.ndarray
+    test13: np.ndarray
+    sub13: np.ndarray
+    tiling: np.ndarray
+    tile_off: np.ndarray
+    tile_l1: np.ndarray
+    tile_l2: np.ndarray
+    face_corners: np.ndarray
+    inner: np.ndarray
+    at_offset: np.ndarray
+
+
+class MCWork(NamedTuple):
+    """Buffers of :func:`flesh.marching.lewiner`.
+
+    Attributes:
+        layers: (2, 4 nx ny) int64 the vertex of each cube's four slots (edges 0, 3, 8 and
+            its centre) in the current layer of cubes and the next.
+        verts: (V, 3) float32 the vertices out, grid index units, axis order.
+        faces: (3 F,) int64 the triangles out, three vertex indices each.
+        v: (8,) the current cube's corner values.
+        n: (2,) int64 vertices made, triangle corners written.
+    """
+
+    layers: np.ndarray
+    verts: np.ndarray
+    faces: np.ndarray
+    v: np.ndarray
+    n: np.ndarray

@@ -31,7 +31,7 @@ import numba as nb
 import numpy as np
 from skimage.measure import marching_cubes
 
-from flesh import carry, relax, rest_cache
+from flesh import carry, marching, relax, rest_cache
 from flesh import sheets as sheets_mod
 from flesh.errors import SpecError
 from flesh.field import (
@@ -56,6 +56,7 @@ from flesh.layout import (
     DEF_KIND,
     INLINED,
     NOT_INLINED,
+    MCWork,
     PartField,
     PartnerKind,
 )
@@ -606,20 +607,26 @@ def as_trimesh(arrays: SkinArrays) -> trimesh.Trimesh:
 
 
 def _mesh_from_volume(layer: Layer, part, vol: np.ndarray, origin, h,
-                      mask: np.ndarray | None) -> SkinArrays:
+                      mask: np.ndarray | None, crossed: int = 0) -> SkinArrays:
     """Marching cubes of ``vol = f - c`` (inside > 0), normals from the analytic gradient.
 
-    ``mask``: the cells to visit, each with corners on both sides (the narrow band's); None:
-    every cell, and the volume is first checked for both signs."""
+    ``mask``: the ``crossed`` cells to visit, each with corners on both sides (the narrow
+    band's), marched by :func:`flesh.marching.lewiner` (scikit-image's vertices and faces,
+    without its per-vertex gradients and values); None: every cell, by
+    ``skimage.measure.marching_cubes`` (the reference), the volume first checked for both
+    signs."""
     if mask is None:
         vmax, vmin = vol.max(), vol.min()
         if not (vmax >= 0.0 and vmin <= 0.0) or vmax == vmin:
             return _empty_arrays()
-    try:
-        verts, faces, _, _ = marching_cubes(np.asarray(vol, dtype=np.float32), 0.0, mask=mask,
-                                            gradient_direction="ascent")
-    except (RuntimeError, ValueError):  # no surface at the isovalue
-        return _empty_arrays()
+        try:
+            verts, faces, _, _ = marching_cubes(np.asarray(vol, dtype=np.float32), 0.0,
+                                                gradient_direction="ascent")
+        except (RuntimeError, ValueError):  # no surface at the isovalue
+            return _empty_arrays()
+        verts = np.ascontiguousarray(verts)  # one specialisation of the kernels below
+    else:
+        verts, faces = _march_band(vol, mask, crossed)
     if len(faces) == 0:
         return _empty_arrays()
     # weld: a grid point exactly at f = c is emitted once per edge that meets it; only such
@@ -639,6 +646,18 @@ def _mesh_from_volume(layer: Layer, part, vol: np.ndarray, origin, h,
     n = _normals(layer, v, part)
     # "ascent" with f - c larger inside gives outward winding (volume > 0; tested)
     return SkinArrays(v, faces, n)
+
+
+def _march_band(vol: np.ndarray, mask: np.ndarray, crossed: int):
+    """:func:`flesh.marching.lewiner` into buffers kept per thread: ((V, 3) float32 vertices
+    in grid index units, (F, 3) int64 faces), views of the buffers."""
+    n0, n1, n2 = vol.shape
+    W = MCWork(_scratch("mc_layers", 8 * n1 * n2, np.int64).reshape(2, 4 * n1 * n2),
+               _scratch("mc_verts", 39 * crossed, np.float32).reshape(13 * crossed, 3),
+               _scratch("mc_faces", 36 * crossed, np.int64), _scratch("mc_v", 8, np.float64),
+               _scratch("mc_n", 2, np.int64))
+    nv, nf = marching.lewiner(vol, mask, marching.tables(), W)
+    return W.verts[:nv], W.faces[:3 * nf].reshape(nf, 3)
 
 
 def full_grid_skin(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
@@ -771,7 +790,7 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
         stats.update(evaluated_points=int(npts), crossed_cells=int(crossed))
     if crossed == 0:  # no cell changes sign: no surface
         return _empty_arrays()
-    return _mesh_from_volume(layer, p.index, vol, origin, h, mask)
+    return _mesh_from_volume(layer, p.index, vol, origin, h, mask, crossed)
 
 
 def skin(layer: Layer, resolution: int = DEFAULT_RESOLUTION) -> dict[str, trimesh.Trimesh]:

@@ -19,6 +19,7 @@ FORBIDDEN = {
     "obstacles": {"mujoco", "rerun"},
     "volume": {"mujoco", "rerun"},
     "polygonize": {"mujoco", "rerun"},
+    "marching": {"mujoco", "rerun"},
     "sheets": {"mujoco", "rerun"},
     "carry": {"mujoco", "rerun", "skimage", "trimesh"},
     "relax": {"mujoco", "rerun", "skimage", "trimesh"},
