@@ -1,11 +1,11 @@
 """Masked marching cubes, compiled: scikit-image's Lewiner variant, vertex for vertex.
 
 The narrow band (:func:`flesh.polygonize.skin_arrays`) hands marching cubes a volume of
-~500k points of which ~13k cells change sign. ``skimage.measure.marching_cubes`` visits
-those cells only, but per cell it also interpolates a gradient and a value for every
-vertex, which the skin does not read (its normals are the field's analytic gradient).
-:func:`lewiner` computes the same vertices and faces, in the same order and to the same
-bits, and nothing else: the same case table, ambiguity tests and tilings (Lewiner et al.
+~500k points of which ~13k cells change sign. ``skimage.measure.marching_cubes`` with a
+mask scans every cell's mask entry, and per visited cell it also interpolates a gradient
+and a value for every vertex, which the skin does not read (its normals are the field's
+analytic gradient). :func:`lewiner` visits a list of cells and computes the same vertices
+and faces, in the same order and to the same bits, and nothing else: the same case table, ambiguity tests and tilings (Lewiner et al.
 2003, "Efficient implementation of Marching Cubes' cases with topological guarantees"),
 read from scikit-image's own lookup tables (:func:`tables`), the same vertex
 interpolation in float64 rounded to float32, and the same vertex numbering (one vertex
@@ -86,47 +86,50 @@ def tables() -> MCTables:
 
 def work(nx: int, ny: int, cells: int) -> MCWork:
     """Buffers of :func:`lewiner` for a volume of ``(nz, ny, nx)`` points and at most
-    ``cells`` masked cells (each makes at most 13 vertices and 12 triangles)."""
+    ``cells`` listed cells (each makes at most 13 vertices and 12 triangles)."""
     return MCWork(np.empty((2, 4 * nx * ny), dtype=np.int64),
                   np.empty((13 * cells, 3), dtype=np.float32),
                   np.empty(36 * cells, dtype=np.int64), np.empty(8), np.zeros(2, dtype=np.int64))
 
 
 @nb.njit(cache=True, error_model="numpy")
-def lewiner(vol, mask, T, W):
-    """Marching cubes of ``vol`` at 0 over the cells whose max corner ``mask`` marks
-    (``skimage.measure.marching_cubes(vol, 0.0, mask=mask, gradient_direction="ascent")``'s
-    vertices and faces, bit for bit).
+def lewiner(vol, cells, T, W):
+    """Marching cubes of ``vol`` at 0 over the listed cells: the vertices and faces of
+    ``skimage.measure.marching_cubes(vol, 0.0, mask=mask, gradient_direction="ascent")``,
+    bit for bit, where ``mask`` marks each listed cell at its max corner.
 
     Args:
-        vol: (n0, n1, n2) float32; mask: the same shape, bool; T: :func:`tables`;
-        W: :func:`work` for ``(n0, n1, n2)`` and at least the masked cells.
+        vol: (n0, n1, n2) float32, read at the listed cells' corners only.
+        cells: (K, 3) int64 the cells' min corners, in C order (increasing ``(i n1 + j)
+            n2 + k``), each once.
+        T: :func:`tables`; W: :func:`work` for ``(n0, n1, n2)`` and at least K cells.
 
     Returns:
         (V, F): ``W.verts[:V]`` the vertices (grid index units, axis order), ``W.faces[:3 F]``
         the triangles' vertex indices, three a triangle (outward for ``vol`` larger inside).
     """
-    n0, n1, n2 = vol.shape
+    n2 = vol.shape[2]
     for a in range(2):
         for i in range(W.layers.shape[1]):
             W.layers[a, i] = -1
     W.n[0] = 0
     W.n[1] = 0
     v = W.v
-    start_prev = np.int64(0)  # vertices made before the previous layer of cells
-    for z in range(n0 - 1):
-        start = W.n[0]
-        for y in range(n1 - 1):
-            for x in range(n2 - 1):
-                if not mask[z + 1, y + 1, x + 1]:
-                    continue
-                index = _corners(vol, z, y, x, v)
-                case = T.cases[index, 0]
-                if case > 0:
-                    config = T.cases[index, 1]
-                    tile, sub, nt = _tiling(case, config, v, T)
-                    _emit(tile, config, sub, nt, z, y, x, n2, start_prev, start, T, W)
-        start_prev = start
+    z_cur = np.int64(-2)
+    start = np.int64(0)  # vertices made before the current layer of cells
+    start_prev = np.int64(0)  # ... before the previous one
+    for q in range(cells.shape[0]):
+        z, y, x = cells[q, 0], cells[q, 1], cells[q, 2]
+        if z != z_cur:  # a new layer: the previous one is z - 1's, or none was listed
+            start_prev = start if z == z_cur + 1 else W.n[0]
+            start = W.n[0]
+            z_cur = z
+        index = _corners(vol, z, y, x, v)
+        case = T.cases[index, 0]
+        if case > 0:
+            config = T.cases[index, 1]
+            tile, sub, nt = _tiling(case, config, v, T)
+            _emit(tile, config, sub, nt, z, y, x, n2, start_prev, start, T, W)
     return W.n[0], W.n[1] // 3
 
 

@@ -426,20 +426,17 @@ def _classify_blocks(origin, h, sub, nsub, levels, part_prims, sc, sr, prims, pr
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _band_grid(side, sub, c, origin, h, vol, mask, idx, pts):
-    """The volume, mask and query points of a classified grid, in two passes.
-
-    ``vol`` gets ``float32(side * c)`` at every point of a sub-block (the sign is all a
-    skipped cell needs) and ``-c`` on the padding planes; ``mask`` marks the active cells at
-    their max corner (skimage 0.26's convention); every corner of an active sub-block
-    (``side == 0``) is listed once, in sub-block order, and left NaN in ``vol`` until
-    :func:`_band_scatter` writes its value.
+def _band_grid(side, sub, origin, h, vol, idx, pts):
+    """The query points of a classified grid: every corner of an active sub-block
+    (``side == 0``) listed once, in sub-block order, and left NaN in ``vol`` until
+    :func:`_band_scatter` writes its value. Nothing else of ``vol`` is written or read
+    (marching cubes reads the corners of crossed cells only, all of them band corners).
 
     Args:
         side: (a, b, d) int8 classification of sub-blocks of ``sub^3`` cells (0 active, -1
             outside, +1 inside).
-        sub: cells per sub-block edge; c: isovalue; origin: (3,) m; h: cell edge, m.
-        vol: (a sub + 1, b sub + 1, d sub + 1) float32 out; mask: same shape bool, zeroed.
+        sub: cells per sub-block edge; origin: (3,) m; h: cell edge, m.
+        vol: (a sub + 1, b sub + 1, d sub + 1) float32, contents undefined.
         idx: (K, 3) int64 out, K >= (active sub-blocks) (sub + 1)^3: the grid indices;
         pts: (K, 3) float64 out: their world points ``origin + i h`` (m).
 
@@ -447,26 +444,14 @@ def _band_grid(side, sub, c, origin, h, vol, mask, idx, pts):
         M, the number of rows of ``idx`` and ``pts`` written.
     """
     na, nb_, nd = side.shape
-    n0, n1, n2 = vol.shape
-    out = np.float32(-c)
-    inside = np.float32(c)
-    for i in range(n0):  # outside everywhere first (most sub-blocks; the padding planes)
-        for j in range(n1):
-            for k in range(n2):
-                vol[i, j, k] = out
-    for bi in range(na):
+    for bi in range(na):  # the band's corners not NaN first (the buffer is reused)
         for bj in range(nb_):
             for bk in range(nd):
-                s = side[bi, bj, bk]
-                if s < 0:
-                    continue
-                fill = inside if s > 0 else np.float32(0.0)  # float32(c * s)
-                for i in range(bi * sub, bi * sub + sub):
-                    for j in range(bj * sub, bj * sub + sub):
-                        for k in range(bk * sub, bk * sub + sub):
-                            vol[i, j, k] = fill
-                            if s == 0:
-                                mask[i + 1, j + 1, k + 1] = True
+                if side[bi, bj, bk] == 0:
+                    for i in range(bi * sub, bi * sub + sub + 1):
+                        for j in range(bj * sub, bj * sub + sub + 1):
+                            for k in range(bk * sub, bk * sub + sub + 1):
+                                vol[i, j, k] = 0.0
     M = 0
     for bi in range(na):
         for bj in range(nb_):
@@ -477,7 +462,7 @@ def _band_grid(side, sub, c, origin, h, vol, mask, idx, pts):
                     for j in range(bj * sub, bj * sub + sub + 1):
                         for k in range(bk * sub, bk * sub + sub + 1):
                             if not math.isnan(vol[i, j, k]):
-                                vol[i, j, k] = np.nan  # taken (a sign fill is never NaN)
+                                vol[i, j, k] = np.nan  # taken
                                 idx[M, 0] = i
                                 idx[M, 1] = j
                                 idx[M, 2] = k
@@ -488,37 +473,58 @@ def _band_grid(side, sub, c, origin, h, vol, mask, idx, pts):
     return M
 
 
-@nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _band_scatter(idx, f, c, vol, side, sub, mask):
-    """``vol[idx] = float32(f - c)`` (as NumPy's cast), then the mask keeps only the active
-    cells whose corners are not all on one side (``> 0`` or not: marching cubes' index 0 or
-    255, which emit nothing), so marching cubes visits only cells that it triangulates.
+@nb.njit(cache=True, error_model="numpy")
+def _band_scatter(idx, f, c, vol, side, sub, cells):
+    """``vol[idx] = float32(f - c)`` (as NumPy's cast), then the cells of active sub-blocks
+    whose corners are not all on one side (``> 0`` or not: marching cubes' index 0 or 255,
+    which emit nothing), listed in C order (the order marching cubes visits them).
+
+    Args:
+        cells: (K, 3) int64 out, K >= (active sub-blocks) sub^3: the crossed cells' (min
+            corner) grid indices.
 
     Returns:
-        The number of cells left in the mask.
+        The number of crossed cells listed.
     """
     for m in range(idx.shape[0]):
         vol[idx[m, 0], idx[m, 1], idx[m, 2]] = np.float32(f[m] - c)
     na, nb_, nd = side.shape
+    ks = np.empty((nb_, nd), dtype=np.int64)  # each row of sub-blocks' active ones
+    nk = np.empty(nb_, dtype=np.int64)
     kept = 0
     for bi in range(na):
         for bj in range(nb_):
+            n = 0
             for bk in range(nd):
-                if side[bi, bj, bk] != 0:
-                    continue
-                for i in range(bi * sub, bi * sub + sub):
+                if side[bi, bj, bk] == 0:
+                    ks[bj, n] = bk
+                    n += 1
+            nk[bj] = n
+        for i in range(bi * sub, bi * sub + sub):
+            for bj in range(nb_):
+                if nk[bj]:
                     for j in range(bj * sub, bj * sub + sub):
-                        for k in range(bk * sub, bk * sub + sub):
-                            n_in = 0
-                            for a in range(2):
-                                for b in range(2):
-                                    for d in range(2):
-                                        if vol[i + a, j + b, k + d] > 0.0:
-                                            n_in += 1
-                            if n_in == 0 or n_in == 8:
-                                mask[i + 1, j + 1, k + 1] = False
-                            else:
-                                kept += 1
+                        kept = _crossed_in_row(vol, i, j, ks, bj, nk[bj], sub, cells, kept)
+    return kept
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _crossed_in_row(vol, i, j, ks, r, nk, sub, cells, kept):
+    """Lists the crossed cells (i, j, k) of the sub-blocks ``ks[r, :nk]`` (increasing) of
+    one row of cells into ``cells`` from row ``kept``; returns the new count."""
+    for t in range(nk):
+        for k in range(ks[r, t] * sub, ks[r, t] * sub + sub):
+            n_in = 0
+            for a in range(2):
+                for b in range(2):
+                    for d in range(2):
+                        if vol[i + a, j + b, k + d] > 0.0:
+                            n_in += 1
+            if n_in != 0 and n_in != 8:
+                cells[kept, 0] = i
+                cells[kept, 1] = j
+                cells[kept, 2] = k
+                kept += 1
     return kept
 
 
@@ -607,15 +613,15 @@ def as_trimesh(arrays: SkinArrays) -> trimesh.Trimesh:
 
 
 def _mesh_from_volume(layer: Layer, part, vol: np.ndarray, origin, h,
-                      mask: np.ndarray | None, crossed: int = 0) -> SkinArrays:
+                      cells: np.ndarray | None) -> SkinArrays:
     """Marching cubes of ``vol = f - c`` (inside > 0), normals from the analytic gradient.
 
-    ``mask``: the ``crossed`` cells to visit, each with corners on both sides (the narrow
-    band's), marched by :func:`flesh.marching.lewiner` (scikit-image's vertices and faces,
-    without its per-vertex gradients and values); None: every cell, by
+    ``cells``: (K, 3) the cells to visit in C order, each with corners on both sides (the
+    narrow band's), marched by :func:`flesh.marching.lewiner` (scikit-image's vertices and
+    faces, without its per-vertex gradients and values); None: every cell, by
     ``skimage.measure.marching_cubes`` (the reference), the volume first checked for both
     signs."""
-    if mask is None:
+    if cells is None:
         vmax, vmin = vol.max(), vol.min()
         if not (vmax >= 0.0 and vmin <= 0.0) or vmax == vmin:
             return _empty_arrays()
@@ -626,7 +632,7 @@ def _mesh_from_volume(layer: Layer, part, vol: np.ndarray, origin, h,
             return _empty_arrays()
         verts = np.ascontiguousarray(verts)  # one specialisation of the kernels below
     else:
-        verts, faces = _march_band(vol, mask, crossed)
+        verts, faces = _march_band(vol, cells)
     if len(faces) == 0:
         return _empty_arrays()
     # weld: a grid point exactly at f = c is emitted once per edge that meets it; only such
@@ -648,15 +654,16 @@ def _mesh_from_volume(layer: Layer, part, vol: np.ndarray, origin, h,
     return SkinArrays(v, faces, n)
 
 
-def _march_band(vol: np.ndarray, mask: np.ndarray, crossed: int):
+def _march_band(vol: np.ndarray, cells: np.ndarray):
     """:func:`flesh.marching.lewiner` into buffers kept per thread: ((V, 3) float32 vertices
     in grid index units, (F, 3) int64 faces), views of the buffers."""
     n0, n1, n2 = vol.shape
+    crossed = len(cells)
     W = MCWork(_scratch("mc_layers", 8 * n1 * n2, np.int64).reshape(2, 4 * n1 * n2),
                _scratch("mc_verts", 39 * crossed, np.float32).reshape(13 * crossed, 3),
                _scratch("mc_faces", 36 * crossed, np.int64), _scratch("mc_v", 8, np.float64),
                _scratch("mc_n", 2, np.int64))
-    nv, nf = marching.lewiner(vol, mask, marching.tables(), W)
+    nv, nf = marching.lewiner(vol, cells, marching.tables(), W)
     return W.verts[:nv], W.faces[:3 * nf].reshape(nf, 3)
 
 
@@ -688,7 +695,7 @@ _SCRATCH = threading.local()  # per thread: the narrow band's buffers, reused ac
 
 
 def _scratch(name: str, n: int, dtype) -> np.ndarray:
-    """A reused 1-D buffer of ``n`` items (contents undefined): a fresh band volume, mask and
+    """A reused 1-D buffer of ``n`` items (contents undefined): a fresh band volume, cell and
     point list each call cost ~1500 page faults, 2-5 ms of system time at 128^3."""
     buf = getattr(_SCRATCH, name, None)
     if buf is None or buf.size < n:
@@ -738,8 +745,9 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     blended max are monotone in these, so a box whose range lies strictly on one side of c
     cannot straddle it. Only the corners of cells in undecided boxes are evaluated, compiled
     on the deformed field (:meth:`Layer.part_field`, batched, as ``layer.field``); marching
-    cubes runs once with a mask of the cells among them whose corners change sign (the
-    others emit nothing), and skipped points get a value of the right sign. The mesh is
+    cubes (:func:`flesh.marching.lewiner`) runs once over the list of the cells among them
+    whose corners change sign (the others emit nothing), in C order, and reads nothing
+    else. The mesh is
     *identical* to :func:`full_grid_skin`'s (tested). With contact deformations (section 3)
     the bound holds outside their boxes: boxes meeting one are evaluated.
 
@@ -750,8 +758,8 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
             ``DEFAULT_RESOLUTION`` = 64: a point sphere's volume within 1%).
         block: cells per block edge.
         stats: if given, filled with ``active_blocks``, ``blocks``, ``evaluated_points``,
-            ``crossed_cells`` (cells whose corners' values change sign: marching cubes'
-            mask).
+            ``crossed_cells`` (cells whose corners' values change sign: the cells marching
+            cubes visits).
 
     Returns:
         :class:`SkinArrays` in world frame (m): welded vertices (one per crossed grid edge),
@@ -775,22 +783,21 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     shape = tuple(int(b) * sub + 1 for b in nsub)
     n = int(np.prod(shape))
     vol = _scratch("vol", n, np.float32).reshape(shape)
-    mask = _scratch("mask", n, np.bool_).reshape(shape)
-    mask.fill(False)
     rows = int(active.sum()) * (sub + 1) ** 3
     idx = _scratch("idx", 3 * rows, np.int64).reshape(rows, 3)
     pts = _scratch("pts", 3 * rows, np.float64).reshape(rows, 3)
     # the band's corners through the batched field (the same values as layer.field: the
     # points are origin + i h, as the full grid's lattice)
-    npts = _band_grid(side, int(sub), float(c), np.asarray(origin, float), float(h), vol, mask,
-                      idx, pts)
+    npts = _band_grid(side, int(sub), np.asarray(origin, float), float(h), vol, idx, pts)
     f, _ = layer.part_field(pts[:npts], p.index)
-    crossed = _band_scatter(idx[:npts], f, float(c), vol, side, int(sub), mask)
+    ncell = int(active.sum()) * sub ** 3
+    cells = _scratch("cells", 3 * ncell, np.int64).reshape(ncell, 3)
+    crossed = _band_scatter(idx[:npts], f, float(c), vol, side, int(sub), cells)
     if stats is not None:
         stats.update(evaluated_points=int(npts), crossed_cells=int(crossed))
     if crossed == 0:  # no cell changes sign: no surface
         return _empty_arrays()
-    return _mesh_from_volume(layer, p.index, vol, origin, h, mask, crossed)
+    return _mesh_from_volume(layer, p.index, vol, origin, h, cells[:crossed])
 
 
 def skin(layer: Layer, resolution: int = DEFAULT_RESOLUTION) -> dict[str, trimesh.Trimesh]:

@@ -18,11 +18,13 @@ def _skimage(vol, mask):
 
 
 def _compiled(vol, mask):
+    # the cells skimage visits: mask at their max corner, in C order (np.argwhere's)
     m = np.ones(vol.shape, dtype=bool) if mask is None else mask
-    W = marching.work(vol.shape[2], vol.shape[1], int(m.sum()))
+    cells = np.argwhere(m[1:, 1:, 1:]).astype(np.int64)
+    W = marching.work(vol.shape[2], vol.shape[1], len(cells))
     W.verts.fill(np.nan)  # poisoned: a vertex the kernel forgot to write fails
     W.faces.fill(-7)
-    nv, nf = marching.lewiner(vol, m, marching.tables(), W)
+    nv, nf = marching.lewiner(vol, cells, marching.tables(), W)
     return W.verts[:nv], W.faces[:3 * nf].reshape(nf, 3)
 
 
@@ -52,12 +54,13 @@ def test_lewiner_is_scikit_images_bit_for_bit(kind, masked):
         assert np.array_equal(f1, f0), (kind, shape)
 
 
-def test_lewiner_on_a_sphere_visits_only_the_masked_cells():
+def test_lewiner_on_a_sphere_visits_only_the_listed_cells():
     n = 24
     g = np.mgrid[0:n, 0:n, 0:n].astype(np.float64)
     vol = (0.35 * n - np.sqrt(((g - 0.5 * (n - 1)) ** 2).sum(axis=0))).astype(np.float32)
     full_v, full_f = _skimage(vol, None)
-    # the cells whose corners change sign, marked at their max corner (the narrow band's mask)
+    # the cells whose corners change sign, marked at their max corner, the others NaN:
+    # the narrow band's list reads nothing else
     inside = vol > 0
     mixed = np.zeros((n - 1,) * 3, dtype=bool)
     for a in (0, 1):
@@ -67,6 +70,11 @@ def test_lewiner_on_a_sphere_visits_only_the_masked_cells():
                 mixed |= s != inside[:-1, :-1, :-1]
     mask = np.zeros(vol.shape, dtype=bool)
     mask[1:, 1:, 1:] = mixed
-    v, f = _compiled(vol, mask)
+    corners = np.zeros(vol.shape, dtype=bool)
+    for a in (0, 1):
+        for b in (0, 1):
+            for c in (0, 1):
+                corners[a:n - 1 + a, b:n - 1 + b, c:n - 1 + c] |= mixed
+    v, f = _compiled(np.where(corners, vol, np.float32(np.nan)), mask)
     assert len(f) > 0
     assert np.array_equal(v, full_v) and np.array_equal(f, full_f)
