@@ -174,6 +174,53 @@ class PartField(NamedTuple):
     touched: np.ndarray
 
 
+class BandBounds(NamedTuple):
+    """One part's field as the narrow band's interval bound reads it
+    (:func:`flesh.polygonize._classify_blocks`).
+
+    Attributes:
+        layer: the layer's :class:`LayerArrays` (its primitives, kernels and eps).
+        part_prims: (P,) int64 increasing primitive rows of the part.
+        sc, sr: (P, 3), (P,) their supports' bounding spheres (centre, radius), m.
+        slot: (n,) int64 slot of each skeleton (its group's rank in the part), -1 outside.
+        adj: (g, g) the part's closed adjacency (section 5.1), float64.
+        c: isovalue; margin: a box is decided only this far (field units) from c.
+        boxes: (K, 6) the part's deformation boxes ``[lo, hi]`` (m): a box meeting one is
+            not decided (the bound does not see deformations).
+    """
+
+    layer: LayerArrays
+    part_prims: np.ndarray
+    sc: np.ndarray
+    sr: np.ndarray
+    slot: np.ndarray
+    adj: np.ndarray
+    c: float
+    margin: float
+    boxes: np.ndarray
+
+
+class BandWork(NamedTuple):
+    """Scratch of the narrow band's classification (:func:`flesh.polygonize._classify_blocks`).
+
+    Attributes:
+        slo, shi: (g,) the bounds of each group's sum over the box being tested.
+        gnz: (g,) int64 the groups whose bounds are not both zero.
+        q: (levels + 2, P) int64 per octree level, the part-prim positions whose support
+            meets the box being tested there; nq: (levels + 2,) int64 how many.
+        cand: (P,) int64 the primitive rows of the box being tested.
+        stack: (S, 4) int64 the depth-first stack of boxes to test (i, j, k, level).
+    """
+
+    slo: np.ndarray
+    shi: np.ndarray
+    gnz: np.ndarray
+    q: np.ndarray
+    nq: np.ndarray
+    cand: np.ndarray
+    stack: np.ndarray
+
+
 class FieldWork(NamedTuple):
     """Scratch of the batched part field (:func:`flesh.field_batch.part_fields_into`).
 

@@ -92,7 +92,7 @@ def work(nx: int, ny: int, cells: int) -> MCWork:
                   np.empty(36 * cells, dtype=np.int64), np.empty(8), np.zeros(2, dtype=np.int64))
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
 def lewiner(vol, cells, T, W):
     """Marching cubes of ``vol`` at 0 over the listed cells: the vertices and faces of
     ``skimage.measure.marching_cubes(vol, 0.0, mask=mask, gradient_direction="ascent")``,
@@ -103,6 +103,8 @@ def lewiner(vol, cells, T, W):
         cells: (K, 3) int64 the cells' min corners, in C order (increasing ``(i n1 + j)
             n2 + k``), each once.
         T: :func:`tables`; W: :func:`work` for ``(n0, n1, n2)`` and at least K cells.
+            Compiled without reference counting: a bundle's array read in a loop would
+            count a reference at every read.
 
     Returns:
         (V, F): ``W.verts[:V]`` the vertices (grid index units, axis order), ``W.faces[:3 F]``

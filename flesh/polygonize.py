@@ -56,6 +56,8 @@ from flesh.layout import (
     DEF_KIND,
     INLINED,
     NOT_INLINED,
+    BandBounds,
+    BandWork,
     MCWork,
     PartField,
     PartnerKind,
@@ -223,8 +225,7 @@ def _support_spheres(layer: Layer, prim_ids: np.ndarray):
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, kern, eps,
-                    slot, adj, slo, shi, gnz):
+def _block_interval(px, py, pz, rho, hx, hy, hz, ncand, B, S):
     """Range [lower, upper] of a part's field over a box (centre P, half-extents hx, hy, hz),
     inside the ball of radius rho about P.
 
@@ -236,10 +237,12 @@ def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, 
     unless the gradient points along a diagonal. A skeleton's distance is the minimum over its
     primitives, so it lies in ``[min lo, min hi]``; F is decreasing, so its field lies in
     ``[F(dhi), F(dlo)]`` (arguments translated by e - eps); the group sums add these, and the
-    blended max of section 5.1 is monotone in every sum. ``cand[:ncand]`` lists (in
-    increasing order) every primitive of the part whose support meets the ball; ``gnz``
-    (G,) int64 scratch for :func:`_hood_bounds`.
+    blended max of section 5.1 is monotone in every sum. ``S.cand[:ncand]`` lists (in
+    increasing order) every primitive of the part whose support meets the ball
+    (:class:`~flesh.layout.BandBounds` ``B``, :class:`~flesh.layout.BandWork` ``S``).
     """
+    prims, prim_skel, kern, eps = B.layer.prims, B.layer.prim_skel, B.layer.kern, B.layer.eps
+    slo, shi = S.slo, S.shi
     G = slo.shape[0]
     for b in range(G):
         slo[b] = 0.0
@@ -251,14 +254,14 @@ def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, 
         s = -1
         p = 0
         if t < ncand:
-            p = cand[t]
+            p = S.cand[t]
             s = prim_skel[p]
         if s != cur and cur >= 0:
             row = kern[cur]
             a = row[2] - eps[cur]
             vlo = _kernel_sel(row, cur_hi + a)[0]  # kernel_eval's values, without branches
             vhi = _kernel_sel(row, cur_lo + a)[0]
-            g = slot[cur]
+            g = B.slot[cur]
             slo[g] += vlo
             shi[g] += vhi
         if s < 0:
@@ -286,7 +289,7 @@ def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, 
             cur_hi = min(cur_hi, dhi)
     if G == 1:
         return slo[0], shi[0]
-    return _hood_bounds(slo, shi, adj, gnz)
+    return _hood_bounds(slo, shi, B.adj, S.gnz)
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
@@ -317,21 +320,24 @@ def _hood_bounds(slo, shi, adj, nz):
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def _test_box(lo0, lo1, lo2, hi0, hi1, hi2, cq_in, n_in, cq_out, cand, part_prims, sc, sr,
-              prims, prim_skel, kern, eps, slot, adj, c, margin, boxes, slo, shi, gnz):
-    """Classify one box: (-1 outside, +1 inside, 0 undecided, 2 meets a deformation box,
-    number of candidates kept in ``cq_out``: part-prim positions whose support meets it)."""
+def _test_box(lo0, lo1, lo2, hi0, hi1, hi2, lev, B, S):
+    """Classify one box of octree level ``lev``: (-1 outside, +1 inside, 0 undecided, 2
+    meets a deformation box; the number of candidates kept in ``S.q[lev + 1]``: the
+    part-prim positions of ``S.q[lev, :S.nq[lev]]`` whose support meets it)."""
     px, py, pz = 0.5 * (lo0 + hi0), 0.5 * (lo1 + hi1), 0.5 * (lo2 + hi2)
     rho = 0.5 * math.sqrt((hi0 - lo0) ** 2 + (hi1 - lo1) ** 2 + (hi2 - lo2) ** 2) \
         * (1.0 + 1e-12)
+    sc, sr, part_prims, cand = B.sc, B.sr, B.part_prims, S.cand
+    q_in, q_out = S.q[lev], S.q[lev + 1]
     n = np.int64(0)  # not Literal[int](0): that would compile _block_interval twice
-    for t in range(n_in):
-        q = cq_in[t]
-        dx, dy, dz = px - sc[q, 0], py - sc[q, 1], pz - sc[q, 2]
-        if dx * dx + dy * dy + dz * dz < (sr[q] + rho) ** 2:
-            cq_out[n] = q
-            cand[n] = part_prims[q]
+    for t in range(S.nq[lev]):
+        u = q_in[t]
+        dx, dy, dz = px - sc[u, 0], py - sc[u, 1], pz - sc[u, 2]
+        if dx * dx + dy * dy + dz * dz < (sr[u] + rho) ** 2:
+            q_out[n] = u
+            cand[n] = part_prims[u]
             n += 1
+    boxes = B.boxes
     for b in range(boxes.shape[0]):
         if lo0 <= boxes[b, 3] and hi0 >= boxes[b, 0] and lo1 <= boxes[b, 4] \
                 and hi1 >= boxes[b, 1] and lo2 <= boxes[b, 5] and hi2 >= boxes[b, 2]:
@@ -341,60 +347,40 @@ def _test_box(lo0, lo1, lo2, hi0, hi1, hi2, cq_in, n_in, cq_out, cand, part_prim
     hx = 0.5 * (hi0 - lo0) + 1e-12 * (abs(px) + hi0 - lo0)
     hy = 0.5 * (hi1 - lo1) + 1e-12 * (abs(py) + hi1 - lo1)
     hz = 0.5 * (hi2 - lo2) + 1e-12 * (abs(pz) + hi2 - lo2)
-    lower, upper = _block_interval(px, py, pz, rho, hx, hy, hz, cand, n, prims, prim_skel,
-                                   kern, eps, slot, adj, slo, shi, gnz)
-    if upper < c - margin:
+    lower, upper = _block_interval(px, py, pz, rho, hx, hy, hz, n, B, S)
+    if upper < B.c - B.margin:
         return -1, n
-    if lower > c + margin:
+    if lower > B.c + B.margin:
         return 1, n
     return 0, n
 
 
-@nb.njit(cache=True, error_model="numpy")
-def _classify_blocks(origin, h, sub, nsub, levels, part_prims, sc, sr, prims, prim_skel,
-                     kern, eps, slot, adj, c, boxes, side):
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _classify_blocks(origin, h, sub, nsub, levels, B, S, side):
     """Which sub-blocks can straddle c: interval bounds on coarse, middle, fine boxes.
 
     Args:
         origin: (3,) grid origin, m; h: cell edge, m; sub: cells per sub-block edge;
         nsub: (3,) int64 sub-blocks per axis; levels: (coarse, middle) box edges in
             sub-blocks (the middle divides the coarse).
-        part_prims: (P,) increasing primitive indices of the part; sc, sr: their support
-            spheres (:func:`_support_spheres`).
-        prims, prim_skel, kern, eps: packed layer; slot: (n,) group slot of each skeleton.
-        adj: (g, g) closed adjacency; c: isovalue.
-        boxes: (K, 6) deformation boxes [lo, hi] of the part's groups: a box meeting one is
-            not decided by the bound (which does not see deformations).
+        B: the part's :class:`~flesh.layout.BandBounds`; S: :class:`~flesh.layout.BandWork`
+            for it and ``levels`` (:func:`_band_work`). Compiled without reference counting:
+            a bundle's array read in a loop would count a reference at every read.
         side: (nsub) int8 output: 0 active, -1 every point outside (f < c), +1 inside.
     """
-    P = part_prims.shape[0]
-    G = adj.shape[0]
-    slo = np.zeros(G)
-    shi = np.zeros(G)
-    gnz = np.zeros(G, dtype=np.int64)
+    P = B.part_prims.shape[0]
     nlev = levels.shape[0]
-    q = np.empty((nlev + 2, P), dtype=np.int64)  # candidates of the box being tested per level
-    nq = np.zeros(nlev + 2, dtype=np.int64)
     for t in range(P):  # a loop, not q[0, :] = np.arange(P): that array assignment compiles
-        q[0, t] = t     # Numba's shape-mismatch message formatting (about 4 s cold)
-    nq[0] = P
-    cand = np.empty(P, dtype=np.int64)
-    margin = _INTERVAL_MARGIN_REL * c
+        S.q[0, t] = t   # Numba's shape-mismatch message formatting (about 4 s cold)
+    S.nq[0] = P
     eh = sub * h
     # depth-first over an octree of boxes: (i, j, k, level); level l has edge levels[l]
-    # sub-blocks, level nlev is a single sub-block. The stack holds at most every level's
-    # children at once: (edge / next edge)^3 each (8 when the edges halve)
-    rows = 1
-    for lev in range(nlev):
-        ce = levels[lev + 1] if lev + 1 < nlev else 1
-        r = (levels[lev] + ce - 1) // ce
-        rows += r * r * r
-    stack = np.empty((rows, 4), dtype=np.int64)
+    # sub-blocks, level nlev is a single sub-block
+    stack = S.stack
     L0 = levels[0]
     for ci in range(0, nsub[0], L0):
         for cj in range(0, nsub[1], L0):
             for ck in range(0, nsub[2], L0):
-                top = 0
                 stack[0, 0], stack[0, 1], stack[0, 2], stack[0, 3] = ci, cj, ck, 0
                 top = 1
                 while top > 0:
@@ -405,17 +391,14 @@ def _classify_blocks(origin, h, sub, nsub, levels, part_prims, sc, sr, prims, pr
                         min(k + edge, nsub[2])
                     d, n = _test_box(origin[0] + i * eh, origin[1] + j * eh,
                                      origin[2] + k * eh, origin[0] + i1 * eh,
-                                     origin[1] + j1 * eh, origin[2] + k1 * eh, q[lev],
-                                     nq[lev], q[lev + 1], cand, part_prims, sc, sr, prims,
-                                     prim_skel, kern, eps, slot, adj, c, margin, boxes, slo,
-                                     shi, gnz)
+                                     origin[1] + j1 * eh, origin[2] + k1 * eh, lev, B, S)
                     if d == 1 or d == -1:
                         side[i:i1, j:j1, k:k1] = d
                         continue
                     if lev == nlev:
                         side[i, j, k] = 0
                         continue
-                    nq[lev + 1] = n
+                    S.nq[lev + 1] = n
                     ce = levels[lev + 1] if lev + 1 < nlev else 1
                     for a in range(i, i1, ce):
                         for b in range(j, j1, ce):
@@ -473,8 +456,8 @@ def _band_grid(side, sub, origin, h, vol, idx, pts):
     return M
 
 
-@nb.njit(cache=True, error_model="numpy")
-def _band_scatter(idx, f, c, vol, side, sub, cells):
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _band_scatter(idx, f, c, vol, side, sub, cells, ks, nk):
     """``vol[idx] = float32(f - c)`` (as NumPy's cast), then the cells of active sub-blocks
     whose corners are not all on one side (``> 0`` or not: marching cubes' index 0 or 255,
     which emit nothing), listed in C order (the order marching cubes visits them).
@@ -482,6 +465,7 @@ def _band_scatter(idx, f, c, vol, side, sub, cells):
     Args:
         cells: (K, 3) int64 out, K >= (active sub-blocks) sub^3: the crossed cells' (min
             corner) grid indices.
+        ks, nk: (b, d), (b,) int64 scratch: a row of sub-blocks' active ones.
 
     Returns:
         The number of crossed cells listed.
@@ -489,8 +473,6 @@ def _band_scatter(idx, f, c, vol, side, sub, cells):
     for m in range(idx.shape[0]):
         vol[idx[m, 0], idx[m, 1], idx[m, 2]] = np.float32(f[m] - c)
     na, nb_, nd = side.shape
-    ks = np.empty((nb_, nd), dtype=np.int64)  # each row of sub-blocks' active ones
-    nk = np.empty(nb_, dtype=np.int64)
     kept = 0
     for bi in range(na):
         for bj in range(nb_):
@@ -704,6 +686,20 @@ def _scratch(name: str, n: int, dtype) -> np.ndarray:
     return buf[:n]
 
 
+def _band_work(G: int, P: int, levels: np.ndarray) -> BandWork:
+    """:class:`~flesh.layout.BandWork` for G groups, P primitives and the octree's levels
+    (edges in sub-blocks). The depth-first stack holds at most every level's children at
+    once: (edge / next edge)^3 each (8 when the edges halve)."""
+    rows = 1
+    for lev in range(len(levels)):
+        ce = int(levels[lev + 1]) if lev + 1 < len(levels) else 1
+        rows += ((int(levels[lev]) + ce - 1) // ce) ** 3
+    nq = len(levels) + 2
+    return BandWork(np.zeros(G), np.zeros(G), np.zeros(G, dtype=np.int64),
+                    np.empty((nq, P), dtype=np.int64), np.zeros(nq, dtype=np.int64),
+                    np.empty(P, dtype=np.int64), np.empty((rows, 4), dtype=np.int64))
+
+
 def _classify(layer: Layer, p, origin, h, nb_, block: int, part_prims=None):
     """The sub-blocks of a part's grid (:func:`_grid`) that can straddle c
     (:func:`_classify_blocks`): (side (a, b, d) int8: 0 active, -1 outside, +1 inside, sub
@@ -712,14 +708,16 @@ def _classify(layer: Layer, p, origin, h, nb_, block: int, part_prims=None):
         part_prims = _part_prims(layer, p)
     sc, sr = _support_spheres(layer, part_prims)
     slot, _ = layer.slots(p.groups)
-    boxes = layer.deformation_boxes(p.index)
+    c = float(layer.c)
+    B = BandBounds(layer.arrays, part_prims, sc, sr, slot,
+                   np.ascontiguousarray(p.closed_adjacency), c, _INTERVAL_MARGIN_REL * c,
+                   layer.deformation_boxes(p.index))
     sub = SUB_BLOCK if block % SUB_BLOCK == 0 else block
     nsub = (nb_ * (block // sub)).astype(np.int64)
     side = np.empty(tuple(int(b) for b in nsub), dtype=np.int8)
     levels = np.array([max(1, e // sub) for e in CLASSIFY_LEVELS if e > sub], dtype=np.int64)
-    _classify_blocks(origin, float(h), int(sub), nsub, levels, part_prims,
-                     sc, sr, layer.prims, layer.prim_skel, layer.kern, layer.eps, slot,
-                     np.ascontiguousarray(p.closed_adjacency), float(layer.c), boxes, side)
+    _classify_blocks(origin, float(h), int(sub), nsub, levels, B,
+                     _band_work(len(p.groups), len(part_prims), levels), side)
     return side, int(sub)
 
 
@@ -792,7 +790,9 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     f, _ = layer.part_field(pts[:npts], p.index)
     ncell = int(active.sum()) * sub ** 3
     cells = _scratch("cells", 3 * ncell, np.int64).reshape(ncell, 3)
-    crossed = _band_scatter(idx[:npts], f, float(c), vol, side, int(sub), cells)
+    crossed = _band_scatter(idx[:npts], f, float(c), vol, side, int(sub), cells,
+                            _scratch("ks", nsub[1] * nsub[2], np.int64).reshape(nsub[1:]),
+                            _scratch("nk", nsub[1], np.int64))
     if stats is not None:
         stats.update(evaluated_points=int(npts), crossed_cells=int(crossed))
     if crossed == 0:  # no cell changes sign: no surface
