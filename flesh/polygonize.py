@@ -38,6 +38,7 @@ from flesh.field import (
     Layer,
     _dist2_to_axis,
     _kernel_sel,
+    _part_fields_into,
     _prim_bounds,
     _prim_sdf_call,
     _support_bounds,
@@ -47,13 +48,16 @@ from flesh.field import (
     part_field_cand,
     point_cell,
 )
+from flesh.field_batch import make_work
 from flesh.kernels import evaluate
 from flesh.layout import (
     CULL_A,
     CULL_AB,
     CULL_R2,
     DEF_GROUP,
+    DEF_HI,
     DEF_KIND,
+    DEF_LO,
     INLINED,
     NOT_INLINED,
     BandBounds,
@@ -562,12 +566,31 @@ def _compact_mesh(verts, faces, origin, h):
     return out_v, out_f
 
 
+def _band_field(layer: Layer, part: int, pts: np.ndarray, name: str):
+    """:meth:`Layer.part_field` (the deformed part field and gradient at checked points
+    (M, 3), batched) into buffers kept per thread under ``name``: views ((M,), (M, 3)),
+    overwritten by the next call. Fresh arrays of this size are fresh pages: about 280
+    page faults at the 128^3 band's 40k points, ~0.6 ms of system time."""
+    F = layer.part_bundle(part)
+    M = len(pts)
+    f = _scratch(name + "_f", M, np.float64)
+    g = _scratch(name + "_g", 3 * M, np.float64).reshape(M, 3)
+    rows = F.deform.rows
+    boxes = rows[F.gslot[rows[:, DEF_GROUP].astype(np.int64)] >= 0, DEF_LO:DEF_HI + 3]
+    W = make_work(int(np.prod(F.layer.dims)), len(F.layer.prims), len(F.adj), 0)._replace(
+        order=_scratch(name + "_order", M, np.int64), cell=_scratch(name + "_cell", M, np.int64))
+    _part_fields_into(pts, F, np.ascontiguousarray(boxes), W, f, g)
+    return f, g
+
+
 def _normals(layer: Layer, v: np.ndarray, part: int) -> np.ndarray:
     """Normals ``-grad f / |grad f|`` of a part at world points (M, 3): the deformed analytic
-    gradient, through the batched field (:meth:`Layer.part_field`)."""
-    _, g = layer.part_field(np.ascontiguousarray(v, dtype=float), part)
+    gradient, through the batched field (:func:`_band_field`)."""
+    _, g = _band_field(layer, part, np.ascontiguousarray(v, dtype=float), "normals")
     nrm = np.maximum(np.sqrt(g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1] + g[:, 2] * g[:, 2]), 1e-300)
-    return -g / nrm[:, None]
+    out = g / nrm[:, None]  # then negated in place: -(g / n) is (-g) / n bit for bit, and
+    np.negative(out, out=out)  # one fresh array is fewer fresh pages than two
+    return out
 
 
 def _check_resolution(resolution) -> int:
@@ -787,7 +810,7 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     # the band's corners through the batched field (the same values as layer.field: the
     # points are origin + i h, as the full grid's lattice)
     npts = _band_grid(side, int(sub), np.asarray(origin, float), float(h), vol, idx, pts)
-    f, _ = layer.part_field(pts[:npts], p.index)
+    f, _ = _band_field(layer, p.index, pts[:npts], "band")
     ncell = int(active.sum()) * sub ** 3
     cells = _scratch("cells", 3 * ncell, np.int64).reshape(ncell, 3)
     crossed = _band_scatter(idx[:npts], f, float(c), vol, side, int(sub), cells,

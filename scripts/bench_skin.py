@@ -141,8 +141,8 @@ def bench_skins(resolution: int = 128, track_vertices: int = 20000,
         "target": "speedup >= 3 (vs full-grid skimage MC, field sampling included)",
         "ok": t_full / t_nb >= 3.0,
         "vertices": len(nb_mesh.vertices),
-        "same_mesh": bool(len(nb_mesh.vertices) == len(full.vertices)
-                          and abs(nb_mesh.volume - full.volume) < 1e-9),
+        "same_mesh": bool(np.array_equal(nb_mesh.vertices, full.vertices)
+                          and np.array_equal(nb_mesh.faces, full.faces)),  # bit for bit
         "active_blocks": f"{stats['active_blocks']}/{stats['blocks']}",
         "watertight": bool(nb_mesh.is_watertight),
     })
