@@ -22,9 +22,10 @@ import numpy as np
 from skimage.measure import _marching_cubes_lewiner as _skl
 from skimage.measure import _marching_cubes_lewiner_luts as _luts
 
-from flesh.layout import INLINED, MCTables, MCWork
+from flesh.layout import INLINED, NOT_INLINED, MCTables, MCWork
 
 _NBI = dict(cache=True, **INLINED, error_model="numpy")
+_NBC = dict(cache=True, _nrt=False, **NOT_INLINED, error_model="numpy")  # called, not inlined
 _EPS = float(np.spacing(1.0))  # the tables' tests' tolerance (scikit-image's FLT_EPSILON)
 
 # the tilings, in the order of MCTables.tile_off (cases 10 and 12: their five in one order)
@@ -156,36 +157,45 @@ def _corners(vol, z, y, x, v):
 @nb.njit(**_NBI)
 def _tiling(case, config, v, T):
     """(tiling, sub-tiling, triangles) of a cube of the given case and configuration."""
+    if T.plain[case, 1] > 0:
+        return T.plain[case, 0], 0, T.plain[case, 1]
+    return _ambiguous(case, config, v, T)
+
+
+@nb.njit(**_NBC)
+def _ambiguous(case, config, v, T):
+    """:func:`_tiling` of the cases with face or interior tests (3, 4, 6, 7, 10, 12, 13):
+    called, not inlined (they are rare on a smooth surface, and each inlined copy of the
+    tests cost seconds of a first run's compilation). Integer arguments of the calls below
+    are ``np.int64``, not literals: a literal compiles a specialisation of its own."""
     if case == 3:
         if _face(v, T.test3[config], T):
             return _T3_2, 0, 4
         return _T3_1, 0, 2
     if case == 4:
-        if _internal(v, T, 4, config, 0, T.test4[config]):
+        if _internal(v, T, case, config, np.int64(0), T.test4[config]):
             return _T4_1, 0, 2
         return _T4_2, 0, 6
     if case == 6:
         if _face(v, T.test6[config, 0], T):
             return _T6_2, 0, 5
-        if _internal(v, T, 6, config, 0, T.test6[config, 1]):
+        if _internal(v, T, case, config, np.int64(0), T.test6[config, 1]):
             return _T6_1_1, 0, 3
         return _T6_1_2, 0, 9
     if case == 7:
         return _case7(config, v, T)
     if case == 10 or case == 12:
         return _case10_12(case, config, v, T)
-    if case == 13:
-        return _case13(config, v, T)
-    return T.plain[case, 0], 0, T.plain[case, 1]
+    return _case13(config, v, T)
 
 
 @nb.njit(**_NBI)
 def _case7(config, v, T):
-    s = _face_bits(v, T.test7, config, 3, T)
+    s = _face_bits(v, T.test7, config, np.int64(3), T)
     if s == 0:
         return _T7_1, 0, 3
     if s == 7:
-        if _internal(v, T, 7, config, 7, T.test7[config, 3]):
+        if _internal(v, T, np.int64(7), config, np.int64(7), T.test7[config, 3]):
             return _T7_4_2, 0, 9
         return _T7_4_1, 0, 5
     if s == 1 or s == 2 or s == 4:
@@ -209,14 +219,14 @@ def _case10_12(case, config, v, T):
         return base + 3, 0, 8
     if b:
         return base + 4, 0, 8
-    if _internal(v, T, case, config, 0, test[config, 2]):
+    if _internal(v, T, case, config, np.int64(0), test[config, 2]):
         return base, 0, 4
     return base + 2, 0, 8
 
 
 @nb.njit(**_NBI)
 def _case13(config, v, T):
-    s = T.sub13[_face_bits(v, T.test13, config, 6, T)]
+    s = T.sub13[_face_bits(v, T.test13, config, np.int64(6), T)]
     if s == 0:
         return _T13_1, 0, 4
     if 1 <= s <= 6:
@@ -226,7 +236,7 @@ def _case13(config, v, T):
     if 19 <= s <= 22:
         return _T13_4, s - 19, 12
     if 23 <= s <= 26:
-        if _internal(v, T, 13, config, s - 23, T.test13[config, 6]):
+        if _internal(v, T, np.int64(13), config, s - 23, T.test13[config, 6]):
             return _T13_5_1, s - 23, 6
         return _T13_5_2, s - 23, 10
     if 27 <= s <= 38:
@@ -260,7 +270,7 @@ def _face(v, face, T):
     return face * A * ac_bd >= 0
 
 
-@nb.njit(**_NBI)
+@nb.njit(**_NBC)
 def _internal(v, T, case, config, sub, s):
     """Lewiner's interior test of an ambiguous cube (``s``: its sign and the tested face)."""
     At, Bt, Ct, Dt = 0.0, 0.0, 0.0, 0.0
