@@ -104,12 +104,13 @@ def lewiner(vol, cells, T, W):
         cells: (K, 3) int64 the cells' min corners, in C order (increasing ``(i n1 + j)
             n2 + k``), each once.
         T: :func:`tables`; W: :func:`work` for ``(n0, n1, n2)`` and at least K cells.
-            Compiled without reference counting: a bundle's array read in a loop would
-            count a reference at every read.
 
     Returns:
         (V, F): ``W.verts[:V]`` the vertices (grid index units, axis order), ``W.faces[:3 F]``
         the triangles' vertex indices, three a triangle (outward for ``vol`` larger inside).
+
+    Compiled without reference counting: a bundle's array read in a loop would count a
+    reference at every read.
     """
     n2 = vol.shape[2]
     for a in range(2):
