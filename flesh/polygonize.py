@@ -31,13 +31,14 @@ import numba as nb
 import numpy as np
 from skimage.measure import marching_cubes
 
-from flesh import carry, relax, rest_cache
+from flesh import carry, marching, relax, rest_cache
 from flesh import sheets as sheets_mod
 from flesh.errors import SpecError
 from flesh.field import (
     Layer,
     _dist2_to_axis,
     _kernel_sel,
+    _part_fields_into,
     _prim_bounds,
     _prim_sdf_call,
     _support_bounds,
@@ -47,15 +48,21 @@ from flesh.field import (
     part_field_cand,
     point_cell,
 )
+from flesh.field_batch import make_work
 from flesh.kernels import evaluate
 from flesh.layout import (
     CULL_A,
     CULL_AB,
     CULL_R2,
     DEF_GROUP,
+    DEF_HI,
     DEF_KIND,
+    DEF_LO,
     INLINED,
     NOT_INLINED,
+    BandBounds,
+    BandWork,
+    MCWork,
     PartField,
     PartnerKind,
 )
@@ -222,8 +229,7 @@ def _support_spheres(layer: Layer, prim_ids: np.ndarray):
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, kern, eps,
-                    slot, adj, slo, shi, gnz):
+def _block_interval(px, py, pz, rho, hx, hy, hz, ncand, B, S):
     """Range [lower, upper] of a part's field over a box (centre P, half-extents hx, hy, hz),
     inside the ball of radius rho about P.
 
@@ -235,10 +241,12 @@ def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, 
     unless the gradient points along a diagonal. A skeleton's distance is the minimum over its
     primitives, so it lies in ``[min lo, min hi]``; F is decreasing, so its field lies in
     ``[F(dhi), F(dlo)]`` (arguments translated by e - eps); the group sums add these, and the
-    blended max of section 5.1 is monotone in every sum. ``cand[:ncand]`` lists (in
-    increasing order) every primitive of the part whose support meets the ball; ``gnz``
-    (G,) int64 scratch for :func:`_hood_bounds`.
+    blended max of section 5.1 is monotone in every sum. ``S.cand[:ncand]`` lists (in
+    increasing order) every primitive of the part whose support meets the ball
+    (:class:`~flesh.layout.BandBounds` ``B``, :class:`~flesh.layout.BandWork` ``S``).
     """
+    prims, prim_skel, kern, eps = B.layer.prims, B.layer.prim_skel, B.layer.kern, B.layer.eps
+    slo, shi = S.slo, S.shi
     G = slo.shape[0]
     for b in range(G):
         slo[b] = 0.0
@@ -250,14 +258,14 @@ def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, 
         s = -1
         p = 0
         if t < ncand:
-            p = cand[t]
+            p = S.cand[t]
             s = prim_skel[p]
         if s != cur and cur >= 0:
             row = kern[cur]
             a = row[2] - eps[cur]
             vlo = _kernel_sel(row, cur_hi + a)[0]  # kernel_eval's values, without branches
             vhi = _kernel_sel(row, cur_lo + a)[0]
-            g = slot[cur]
+            g = B.slot[cur]
             slo[g] += vlo
             shi[g] += vhi
         if s < 0:
@@ -285,7 +293,7 @@ def _block_interval(px, py, pz, rho, hx, hy, hz, cand, ncand, prims, prim_skel, 
             cur_hi = min(cur_hi, dhi)
     if G == 1:
         return slo[0], shi[0]
-    return _hood_bounds(slo, shi, adj, gnz)
+    return _hood_bounds(slo, shi, B.adj, S.gnz)
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
@@ -316,21 +324,24 @@ def _hood_bounds(slo, shi, adj, nz):
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def _test_box(lo0, lo1, lo2, hi0, hi1, hi2, cq_in, n_in, cq_out, cand, part_prims, sc, sr,
-              prims, prim_skel, kern, eps, slot, adj, c, margin, boxes, slo, shi, gnz):
-    """Classify one box: (-1 outside, +1 inside, 0 undecided, 2 meets a deformation box,
-    number of candidates kept in ``cq_out``: part-prim positions whose support meets it)."""
+def _test_box(lo0, lo1, lo2, hi0, hi1, hi2, lev, B, S):
+    """Classify one box of octree level ``lev``: (-1 outside, +1 inside, 0 undecided, 2
+    meets a deformation box; the number of candidates kept in ``S.q[lev + 1]``: the
+    part-prim positions of ``S.q[lev, :S.nq[lev]]`` whose support meets it)."""
     px, py, pz = 0.5 * (lo0 + hi0), 0.5 * (lo1 + hi1), 0.5 * (lo2 + hi2)
     rho = 0.5 * math.sqrt((hi0 - lo0) ** 2 + (hi1 - lo1) ** 2 + (hi2 - lo2) ** 2) \
         * (1.0 + 1e-12)
+    sc, sr, part_prims, cand = B.sc, B.sr, B.part_prims, S.cand
+    q_in, q_out = S.q[lev], S.q[lev + 1]
     n = np.int64(0)  # not Literal[int](0): that would compile _block_interval twice
-    for t in range(n_in):
-        q = cq_in[t]
-        dx, dy, dz = px - sc[q, 0], py - sc[q, 1], pz - sc[q, 2]
-        if dx * dx + dy * dy + dz * dz < (sr[q] + rho) ** 2:
-            cq_out[n] = q
-            cand[n] = part_prims[q]
+    for t in range(S.nq[lev]):
+        u = q_in[t]
+        dx, dy, dz = px - sc[u, 0], py - sc[u, 1], pz - sc[u, 2]
+        if dx * dx + dy * dy + dz * dz < (sr[u] + rho) ** 2:
+            q_out[n] = u
+            cand[n] = part_prims[u]
             n += 1
+    boxes = B.boxes
     for b in range(boxes.shape[0]):
         if lo0 <= boxes[b, 3] and hi0 >= boxes[b, 0] and lo1 <= boxes[b, 4] \
                 and hi1 >= boxes[b, 1] and lo2 <= boxes[b, 5] and hi2 >= boxes[b, 2]:
@@ -340,60 +351,40 @@ def _test_box(lo0, lo1, lo2, hi0, hi1, hi2, cq_in, n_in, cq_out, cand, part_prim
     hx = 0.5 * (hi0 - lo0) + 1e-12 * (abs(px) + hi0 - lo0)
     hy = 0.5 * (hi1 - lo1) + 1e-12 * (abs(py) + hi1 - lo1)
     hz = 0.5 * (hi2 - lo2) + 1e-12 * (abs(pz) + hi2 - lo2)
-    lower, upper = _block_interval(px, py, pz, rho, hx, hy, hz, cand, n, prims, prim_skel,
-                                   kern, eps, slot, adj, slo, shi, gnz)
-    if upper < c - margin:
+    lower, upper = _block_interval(px, py, pz, rho, hx, hy, hz, n, B, S)
+    if upper < B.c - B.margin:
         return -1, n
-    if lower > c + margin:
+    if lower > B.c + B.margin:
         return 1, n
     return 0, n
 
 
-@nb.njit(cache=True, error_model="numpy")
-def _classify_blocks(origin, h, sub, nsub, levels, part_prims, sc, sr, prims, prim_skel,
-                     kern, eps, slot, adj, c, boxes, side):
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _classify_blocks(origin, h, sub, nsub, levels, B, S, side):
     """Which sub-blocks can straddle c: interval bounds on coarse, middle, fine boxes.
 
     Args:
         origin: (3,) grid origin, m; h: cell edge, m; sub: cells per sub-block edge;
         nsub: (3,) int64 sub-blocks per axis; levels: (coarse, middle) box edges in
             sub-blocks (the middle divides the coarse).
-        part_prims: (P,) increasing primitive indices of the part; sc, sr: their support
-            spheres (:func:`_support_spheres`).
-        prims, prim_skel, kern, eps: packed layer; slot: (n,) group slot of each skeleton.
-        adj: (g, g) closed adjacency; c: isovalue.
-        boxes: (K, 6) deformation boxes [lo, hi] of the part's groups: a box meeting one is
-            not decided by the bound (which does not see deformations).
+        B: the part's :class:`~flesh.layout.BandBounds`; S: :class:`~flesh.layout.BandWork`
+            for it and ``levels`` (:func:`_band_work`). Compiled without reference counting:
+            a bundle's array read in a loop would count a reference at every read.
         side: (nsub) int8 output: 0 active, -1 every point outside (f < c), +1 inside.
     """
-    P = part_prims.shape[0]
-    G = adj.shape[0]
-    slo = np.zeros(G)
-    shi = np.zeros(G)
-    gnz = np.zeros(G, dtype=np.int64)
+    P = B.part_prims.shape[0]
     nlev = levels.shape[0]
-    q = np.empty((nlev + 2, P), dtype=np.int64)  # candidates of the box being tested per level
-    nq = np.zeros(nlev + 2, dtype=np.int64)
     for t in range(P):  # a loop, not q[0, :] = np.arange(P): that array assignment compiles
-        q[0, t] = t     # Numba's shape-mismatch message formatting (about 4 s cold)
-    nq[0] = P
-    cand = np.empty(P, dtype=np.int64)
-    margin = _INTERVAL_MARGIN_REL * c
+        S.q[0, t] = t   # Numba's shape-mismatch message formatting (about 4 s cold)
+    S.nq[0] = P
     eh = sub * h
     # depth-first over an octree of boxes: (i, j, k, level); level l has edge levels[l]
-    # sub-blocks, level nlev is a single sub-block. The stack holds at most every level's
-    # children at once: (edge / next edge)^3 each (8 when the edges halve)
-    rows = 1
-    for lev in range(nlev):
-        ce = levels[lev + 1] if lev + 1 < nlev else 1
-        r = (levels[lev] + ce - 1) // ce
-        rows += r * r * r
-    stack = np.empty((rows, 4), dtype=np.int64)
+    # sub-blocks, level nlev is a single sub-block
+    stack = S.stack
     L0 = levels[0]
     for ci in range(0, nsub[0], L0):
         for cj in range(0, nsub[1], L0):
             for ck in range(0, nsub[2], L0):
-                top = 0
                 stack[0, 0], stack[0, 1], stack[0, 2], stack[0, 3] = ci, cj, ck, 0
                 top = 1
                 while top > 0:
@@ -404,17 +395,14 @@ def _classify_blocks(origin, h, sub, nsub, levels, part_prims, sc, sr, prims, pr
                         min(k + edge, nsub[2])
                     d, n = _test_box(origin[0] + i * eh, origin[1] + j * eh,
                                      origin[2] + k * eh, origin[0] + i1 * eh,
-                                     origin[1] + j1 * eh, origin[2] + k1 * eh, q[lev],
-                                     nq[lev], q[lev + 1], cand, part_prims, sc, sr, prims,
-                                     prim_skel, kern, eps, slot, adj, c, margin, boxes, slo,
-                                     shi, gnz)
+                                     origin[1] + j1 * eh, origin[2] + k1 * eh, lev, B, S)
                     if d == 1 or d == -1:
                         side[i:i1, j:j1, k:k1] = d
                         continue
                     if lev == nlev:
                         side[i, j, k] = 0
                         continue
-                    nq[lev + 1] = n
+                    S.nq[lev + 1] = n
                     ce = levels[lev + 1] if lev + 1 < nlev else 1
                     for a in range(i, i1, ce):
                         for b in range(j, j1, ce):
@@ -425,20 +413,17 @@ def _classify_blocks(origin, h, sub, nsub, levels, part_prims, sc, sr, prims, pr
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _band_grid(side, sub, c, origin, h, vol, mask, idx, pts):
-    """The volume, mask and query points of a classified grid, in two passes.
-
-    ``vol`` gets ``float32(side * c)`` at every point of a sub-block (the sign is all a
-    skipped cell needs) and ``-c`` on the padding planes; ``mask`` marks the active cells at
-    their max corner (skimage 0.26's convention); every corner of an active sub-block
-    (``side == 0``) is listed once, in sub-block order, and left NaN in ``vol`` until
-    :func:`_band_scatter` writes its value.
+def _band_grid(side, sub, origin, h, vol, idx, pts):
+    """The query points of a classified grid: every corner of an active sub-block
+    (``side == 0``) listed once, in sub-block order, and left NaN in ``vol`` until
+    :func:`_band_scatter` writes its value. Nothing else of ``vol`` is written or read
+    (marching cubes reads the corners of crossed cells only, all of them band corners).
 
     Args:
         side: (a, b, d) int8 classification of sub-blocks of ``sub^3`` cells (0 active, -1
             outside, +1 inside).
-        sub: cells per sub-block edge; c: isovalue; origin: (3,) m; h: cell edge, m.
-        vol: (a sub + 1, b sub + 1, d sub + 1) float32 out; mask: same shape bool, zeroed.
+        sub: cells per sub-block edge; origin: (3,) m; h: cell edge, m.
+        vol: (a sub + 1, b sub + 1, d sub + 1) float32, contents undefined.
         idx: (K, 3) int64 out, K >= (active sub-blocks) (sub + 1)^3: the grid indices;
         pts: (K, 3) float64 out: their world points ``origin + i h`` (m).
 
@@ -446,26 +431,14 @@ def _band_grid(side, sub, c, origin, h, vol, mask, idx, pts):
         M, the number of rows of ``idx`` and ``pts`` written.
     """
     na, nb_, nd = side.shape
-    n0, n1, n2 = vol.shape
-    out = np.float32(-c)
-    inside = np.float32(c)
-    for i in range(n0):  # outside everywhere first (most sub-blocks; the padding planes)
-        for j in range(n1):
-            for k in range(n2):
-                vol[i, j, k] = out
-    for bi in range(na):
+    for bi in range(na):  # the band's corners not NaN first (the buffer is reused)
         for bj in range(nb_):
             for bk in range(nd):
-                s = side[bi, bj, bk]
-                if s < 0:
-                    continue
-                fill = inside if s > 0 else np.float32(0.0)  # float32(c * s)
-                for i in range(bi * sub, bi * sub + sub):
-                    for j in range(bj * sub, bj * sub + sub):
-                        for k in range(bk * sub, bk * sub + sub):
-                            vol[i, j, k] = fill
-                            if s == 0:
-                                mask[i + 1, j + 1, k + 1] = True
+                if side[bi, bj, bk] == 0:
+                    for i in range(bi * sub, bi * sub + sub + 1):
+                        for j in range(bj * sub, bj * sub + sub + 1):
+                            for k in range(bk * sub, bk * sub + sub + 1):
+                                vol[i, j, k] = 0.0
     M = 0
     for bi in range(na):
         for bj in range(nb_):
@@ -476,7 +449,7 @@ def _band_grid(side, sub, c, origin, h, vol, mask, idx, pts):
                     for j in range(bj * sub, bj * sub + sub + 1):
                         for k in range(bk * sub, bk * sub + sub + 1):
                             if not math.isnan(vol[i, j, k]):
-                                vol[i, j, k] = np.nan  # taken (a sign fill is never NaN)
+                                vol[i, j, k] = np.nan  # taken
                                 idx[M, 0] = i
                                 idx[M, 1] = j
                                 idx[M, 2] = k
@@ -488,13 +461,18 @@ def _band_grid(side, sub, c, origin, h, vol, mask, idx, pts):
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _band_scatter(idx, f, c, vol, side, sub, mask):
-    """``vol[idx] = float32(f - c)`` (as NumPy's cast), then the mask keeps only the active
-    cells whose corners are not all on one side (``> 0`` or not: marching cubes' index 0 or
-    255, which emit nothing), so marching cubes visits only cells that it triangulates.
+def _band_scatter(idx, f, c, vol, side, sub, cells, ks, nk):
+    """``vol[idx] = float32(f - c)`` (as NumPy's cast), then the cells of active sub-blocks
+    whose corners are not all on one side (``> 0`` or not: marching cubes' index 0 or 255,
+    which emit nothing), listed in C order (the order marching cubes visits them).
+
+    Args:
+        cells: (K, 3) int64 out, K >= (active sub-blocks) sub^3: the crossed cells' (min
+            corner) grid indices.
+        ks, nk: (b, d), (b,) int64 scratch: a row of sub-blocks' active ones.
 
     Returns:
-        The number of cells left in the mask.
+        The number of crossed cells listed.
     """
     for m in range(idx.shape[0]):
         vol[idx[m, 0], idx[m, 1], idx[m, 2]] = np.float32(f[m] - c)
@@ -502,22 +480,37 @@ def _band_scatter(idx, f, c, vol, side, sub, mask):
     kept = 0
     for bi in range(na):
         for bj in range(nb_):
+            n = 0
             for bk in range(nd):
-                if side[bi, bj, bk] != 0:
-                    continue
-                for i in range(bi * sub, bi * sub + sub):
+                if side[bi, bj, bk] == 0:
+                    ks[bj, n] = bk
+                    n += 1
+            nk[bj] = n
+        for i in range(bi * sub, bi * sub + sub):
+            for bj in range(nb_):
+                if nk[bj]:
                     for j in range(bj * sub, bj * sub + sub):
-                        for k in range(bk * sub, bk * sub + sub):
-                            n_in = 0
-                            for a in range(2):
-                                for b in range(2):
-                                    for d in range(2):
-                                        if vol[i + a, j + b, k + d] > 0.0:
-                                            n_in += 1
-                            if n_in == 0 or n_in == 8:
-                                mask[i + 1, j + 1, k + 1] = False
-                            else:
-                                kept += 1
+                        kept = _crossed_in_row(vol, i, j, ks, bj, nk[bj], sub, cells, kept)
+    return kept
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _crossed_in_row(vol, i, j, ks, r, nk, sub, cells, kept):
+    """Lists the crossed cells (i, j, k) of the sub-blocks ``ks[r, :nk]`` (increasing) of
+    one row of cells into ``cells`` from row ``kept``; returns the new count."""
+    for t in range(nk):
+        for k in range(ks[r, t] * sub, ks[r, t] * sub + sub):
+            n_in = 0
+            for a in range(2):
+                for b in range(2):
+                    for d in range(2):
+                        if vol[i + a, j + b, k + d] > 0.0:
+                            n_in += 1
+            if n_in != 0 and n_in != 8:
+                cells[kept, 0] = i
+                cells[kept, 1] = j
+                cells[kept, 2] = k
+                kept += 1
     return kept
 
 
@@ -573,12 +566,31 @@ def _compact_mesh(verts, faces, origin, h):
     return out_v, out_f
 
 
+def _band_field(layer: Layer, part: int, pts: np.ndarray, name: str):
+    """:meth:`Layer.part_field` (the deformed part field and gradient at checked points
+    (M, 3), batched) into buffers kept per thread under ``name``: views ((M,), (M, 3)),
+    overwritten by the next call. Fresh arrays of this size are fresh pages: about 280
+    page faults at the 128^3 band's 40k points, ~0.6 ms of system time."""
+    F = layer.part_bundle(part)
+    M = len(pts)
+    f = _scratch(name + "_f", M, np.float64)
+    g = _scratch(name + "_g", 3 * M, np.float64).reshape(M, 3)
+    rows = F.deform.rows
+    boxes = rows[F.gslot[rows[:, DEF_GROUP].astype(np.int64)] >= 0, DEF_LO:DEF_HI + 3]
+    W = make_work(int(np.prod(F.layer.dims)), len(F.layer.prims), len(F.adj), 0)._replace(
+        order=_scratch(name + "_order", M, np.int64), cell=_scratch(name + "_cell", M, np.int64))
+    _part_fields_into(pts, F, np.ascontiguousarray(boxes), W, f, g)
+    return f, g
+
+
 def _normals(layer: Layer, v: np.ndarray, part: int) -> np.ndarray:
     """Normals ``-grad f / |grad f|`` of a part at world points (M, 3): the deformed analytic
-    gradient, through the batched field (:meth:`Layer.part_field`)."""
-    _, g = layer.part_field(np.ascontiguousarray(v, dtype=float), part)
+    gradient, through the batched field (:func:`_band_field`)."""
+    _, g = _band_field(layer, part, np.ascontiguousarray(v, dtype=float), "normals")
     nrm = np.maximum(np.sqrt(g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1] + g[:, 2] * g[:, 2]), 1e-300)
-    return -g / nrm[:, None]
+    out = g / nrm[:, None]  # then negated in place: -(g / n) is (-g) / n bit for bit, and
+    np.negative(out, out=out)  # one fresh array is fewer fresh pages than two
+    return out
 
 
 def _check_resolution(resolution) -> int:
@@ -606,20 +618,26 @@ def as_trimesh(arrays: SkinArrays) -> trimesh.Trimesh:
 
 
 def _mesh_from_volume(layer: Layer, part, vol: np.ndarray, origin, h,
-                      mask: np.ndarray | None) -> SkinArrays:
+                      cells: np.ndarray | None) -> SkinArrays:
     """Marching cubes of ``vol = f - c`` (inside > 0), normals from the analytic gradient.
 
-    ``mask``: the cells to visit, each with corners on both sides (the narrow band's); None:
-    every cell, and the volume is first checked for both signs."""
-    if mask is None:
+    ``cells``: (K, 3) the cells to visit in C order, each with corners on both sides (the
+    narrow band's), marched by :func:`flesh.marching.lewiner` (scikit-image's vertices and
+    faces, without its per-vertex gradients and values); None: every cell, by
+    ``skimage.measure.marching_cubes`` (the reference), the volume first checked for both
+    signs."""
+    if cells is None:
         vmax, vmin = vol.max(), vol.min()
         if not (vmax >= 0.0 and vmin <= 0.0) or vmax == vmin:
             return _empty_arrays()
-    try:
-        verts, faces, _, _ = marching_cubes(np.asarray(vol, dtype=np.float32), 0.0, mask=mask,
-                                            gradient_direction="ascent")
-    except (RuntimeError, ValueError):  # no surface at the isovalue
-        return _empty_arrays()
+        try:
+            verts, faces, _, _ = marching_cubes(np.asarray(vol, dtype=np.float32), 0.0,
+                                                gradient_direction="ascent")
+        except (RuntimeError, ValueError):  # no surface at the isovalue
+            return _empty_arrays()
+        verts = np.ascontiguousarray(verts)  # one specialisation of the kernels below
+    else:
+        verts, faces = _march_band(vol, cells)
     if len(faces) == 0:
         return _empty_arrays()
     # weld: a grid point exactly at f = c is emitted once per edge that meets it; only such
@@ -639,6 +657,19 @@ def _mesh_from_volume(layer: Layer, part, vol: np.ndarray, origin, h,
     n = _normals(layer, v, part)
     # "ascent" with f - c larger inside gives outward winding (volume > 0; tested)
     return SkinArrays(v, faces, n)
+
+
+def _march_band(vol: np.ndarray, cells: np.ndarray):
+    """:func:`flesh.marching.lewiner` into buffers kept per thread: ((V, 3) float32 vertices
+    in grid index units, (F, 3) int64 faces), views of the buffers."""
+    n0, n1, n2 = vol.shape
+    crossed = len(cells)
+    W = MCWork(_scratch("mc_layers", 8 * n1 * n2, np.int64).reshape(2, 4 * n1 * n2),
+               _scratch("mc_verts", 39 * crossed, np.float32).reshape(13 * crossed, 3),
+               _scratch("mc_faces", 36 * crossed, np.int64), _scratch("mc_v", 8, np.float64),
+               _scratch("mc_n", 2, np.int64))
+    nv, nf = marching.lewiner(vol, cells, marching.tables(), W)
+    return W.verts[:nv], W.faces[:3 * nf].reshape(nf, 3)
 
 
 def full_grid_skin(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
@@ -669,13 +700,27 @@ _SCRATCH = threading.local()  # per thread: the narrow band's buffers, reused ac
 
 
 def _scratch(name: str, n: int, dtype) -> np.ndarray:
-    """A reused 1-D buffer of ``n`` items (contents undefined): a fresh band volume, mask and
+    """A reused 1-D buffer of ``n`` items (contents undefined): a fresh band volume, cell and
     point list each call cost ~1500 page faults, 2-5 ms of system time at 128^3."""
     buf = getattr(_SCRATCH, name, None)
     if buf is None or buf.size < n:
         buf = np.empty(n + n // 4, dtype=dtype)
         setattr(_SCRATCH, name, buf)
     return buf[:n]
+
+
+def _band_work(G: int, P: int, levels: np.ndarray) -> BandWork:
+    """:class:`~flesh.layout.BandWork` for G groups, P primitives and the octree's levels
+    (edges in sub-blocks). The depth-first stack holds at most every level's children at
+    once: (edge / next edge)^3 each (8 when the edges halve)."""
+    rows = 1
+    for lev in range(len(levels)):
+        ce = int(levels[lev + 1]) if lev + 1 < len(levels) else 1
+        rows += ((int(levels[lev]) + ce - 1) // ce) ** 3
+    nq = len(levels) + 2
+    return BandWork(np.zeros(G), np.zeros(G), np.zeros(G, dtype=np.int64),
+                    np.empty((nq, P), dtype=np.int64), np.zeros(nq, dtype=np.int64),
+                    np.empty(P, dtype=np.int64), np.empty((rows, 4), dtype=np.int64))
 
 
 def _classify(layer: Layer, p, origin, h, nb_, block: int, part_prims=None):
@@ -686,14 +731,16 @@ def _classify(layer: Layer, p, origin, h, nb_, block: int, part_prims=None):
         part_prims = _part_prims(layer, p)
     sc, sr = _support_spheres(layer, part_prims)
     slot, _ = layer.slots(p.groups)
-    boxes = layer.deformation_boxes(p.index)
+    c = float(layer.c)
+    B = BandBounds(layer.arrays, part_prims, sc, sr, slot,
+                   np.ascontiguousarray(p.closed_adjacency), c, _INTERVAL_MARGIN_REL * c,
+                   layer.deformation_boxes(p.index))
     sub = SUB_BLOCK if block % SUB_BLOCK == 0 else block
     nsub = (nb_ * (block // sub)).astype(np.int64)
     side = np.empty(tuple(int(b) for b in nsub), dtype=np.int8)
     levels = np.array([max(1, e // sub) for e in CLASSIFY_LEVELS if e > sub], dtype=np.int64)
-    _classify_blocks(origin, float(h), int(sub), nsub, levels, part_prims,
-                     sc, sr, layer.prims, layer.prim_skel, layer.kern, layer.eps, slot,
-                     np.ascontiguousarray(p.closed_adjacency), float(layer.c), boxes, side)
+    _classify_blocks(origin, float(h), int(sub), nsub, levels, B,
+                     _band_work(len(p.groups), len(part_prims), levels), side)
     return side, int(sub)
 
 
@@ -719,8 +766,9 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     blended max are monotone in these, so a box whose range lies strictly on one side of c
     cannot straddle it. Only the corners of cells in undecided boxes are evaluated, compiled
     on the deformed field (:meth:`Layer.part_field`, batched, as ``layer.field``); marching
-    cubes runs once with a mask of the cells among them whose corners change sign (the
-    others emit nothing), and skipped points get a value of the right sign. The mesh is
+    cubes (:func:`flesh.marching.lewiner`) runs once over the list of the cells among them
+    whose corners change sign (the others emit nothing), in C order, and reads nothing
+    else. The mesh is
     *identical* to :func:`full_grid_skin`'s (tested). With contact deformations (section 3)
     the bound holds outside their boxes: boxes meeting one are evaluated.
 
@@ -731,8 +779,8 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
             ``DEFAULT_RESOLUTION`` = 64: a point sphere's volume within 1%).
         block: cells per block edge.
         stats: if given, filled with ``active_blocks``, ``blocks``, ``evaluated_points``,
-            ``crossed_cells`` (cells whose corners' values change sign: marching cubes'
-            mask).
+            ``crossed_cells`` (cells whose corners' values change sign: the cells marching
+            cubes visits).
 
     Returns:
         :class:`SkinArrays` in world frame (m): welded vertices (one per crossed grid edge),
@@ -756,22 +804,23 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     shape = tuple(int(b) * sub + 1 for b in nsub)
     n = int(np.prod(shape))
     vol = _scratch("vol", n, np.float32).reshape(shape)
-    mask = _scratch("mask", n, np.bool_).reshape(shape)
-    mask.fill(False)
     rows = int(active.sum()) * (sub + 1) ** 3
     idx = _scratch("idx", 3 * rows, np.int64).reshape(rows, 3)
     pts = _scratch("pts", 3 * rows, np.float64).reshape(rows, 3)
     # the band's corners through the batched field (the same values as layer.field: the
     # points are origin + i h, as the full grid's lattice)
-    npts = _band_grid(side, int(sub), float(c), np.asarray(origin, float), float(h), vol, mask,
-                      idx, pts)
-    f, _ = layer.part_field(pts[:npts], p.index)
-    crossed = _band_scatter(idx[:npts], f, float(c), vol, side, int(sub), mask)
+    npts = _band_grid(side, int(sub), np.asarray(origin, float), float(h), vol, idx, pts)
+    f, _ = _band_field(layer, p.index, pts[:npts], "band")
+    ncell = int(active.sum()) * sub ** 3
+    cells = _scratch("cells", 3 * ncell, np.int64).reshape(ncell, 3)
+    crossed = _band_scatter(idx[:npts], f, float(c), vol, side, int(sub), cells,
+                            _scratch("ks", nsub[1] * nsub[2], np.int64).reshape(nsub[1:]),
+                            _scratch("nk", nsub[1], np.int64))
     if stats is not None:
         stats.update(evaluated_points=int(npts), crossed_cells=int(crossed))
     if crossed == 0:  # no cell changes sign: no surface
         return _empty_arrays()
-    return _mesh_from_volume(layer, p.index, vol, origin, h, mask)
+    return _mesh_from_volume(layer, p.index, vol, origin, h, cells[:crossed])
 
 
 def skin(layer: Layer, resolution: int = DEFAULT_RESOLUTION) -> dict[str, trimesh.Trimesh]:
