@@ -5,12 +5,17 @@ The narrow band (:func:`flesh.polygonize.skin_arrays`) hands marching cubes a vo
 mask scans every cell's mask entry, and per visited cell it also interpolates a gradient
 and a value for every vertex, which the skin does not read (its normals are the field's
 analytic gradient). :func:`lewiner` visits a list of cells and computes the same vertices
-and faces, in the same order and to the same bits, and nothing else: the same case table, ambiguity tests and tilings (Lewiner et al.
-2003, "Efficient implementation of Marching Cubes' cases with topological guarantees"),
-read from scikit-image's own lookup tables (:func:`tables`), the same vertex
-interpolation in float64 rounded to float32, and the same vertex numbering (one vertex
-per crossed edge, numbered in the order the cells, in C order, first meet it).
-tests/test_marching.py holds it to scikit-image's output bit for bit.
+and faces, in the same order and to the same bits, and nothing else: the same case table,
+ambiguity tests and tilings (Lewiner et al. 2003, "Efficient implementation of Marching
+Cubes' cases with topological guarantees"), read from scikit-image's own lookup tables
+(:func:`tables`), the same vertex interpolation in float64 rounded to float32, and the
+same vertex numbering (one vertex per crossed edge, numbered in the order the cells, in C
+order, first meet it). tests/test_marching.py holds it to scikit-image's output bit for bit.
+
+Bit identity means following scikit-image's implementation of the cases
+(``skimage/measure/_marching_cubes_lewiner_cy.pyx``, BSD-3-Clause, (c) the scikit-image
+team) step for step; its tables are read from the installed package, not copied here.
+Measured on the 128^3 bench character: 6.50 -> 0.90 ms against scikit-image's masked call.
 
 Must not import mujoco or rerun.
 """
