@@ -151,7 +151,7 @@ def blend_into(real, dual, frames, weights, x0, n0, idx, out_x, out_n):
         frames: (V, K) int64 frames of each point; weights: (V, K), rows summing to 1.
         x0: (V, 3) rest world points, m; n0: (V, 3) their rest unit normals.
         idx: (m,) int64 points to carry.
-        out_x, out_n: (m, 3) carried points (m) and unit normals.
+        out_x, out_n: (V, 3) carried points (m) and unit normals, rows ``idx`` written.
     """
     rigid = np.empty((real.shape[0], 12))  # each frame's own motion
     for f in range(real.shape[0]):
@@ -191,15 +191,15 @@ def blend_into(real, dual, frames, weights, x0, n0, idx, out_x, out_n):
             r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz = _dq_rigid(
                 rw, rx, ry, rz, dw, dx, dy, dz)
         px, py, pz = x0[v, 0], x0[v, 1], x0[v, 2]
-        out_x[i, 0] = r00 * px + r01 * py + r02 * pz + tx
-        out_x[i, 1] = r10 * px + r11 * py + r12 * pz + ty
-        out_x[i, 2] = r20 * px + r21 * py + r22 * pz + tz
+        out_x[v, 0] = r00 * px + r01 * py + r02 * pz + tx
+        out_x[v, 1] = r10 * px + r11 * py + r12 * pz + ty
+        out_x[v, 2] = r20 * px + r21 * py + r22 * pz + tz
         px, py, pz = n0[v, 0], n0[v, 1], n0[v, 2]
         nx = r00 * px + r01 * py + r02 * pz
         ny = r10 * px + r11 * py + r12 * pz
         nz = r20 * px + r21 * py + r22 * pz
         nn = max(math.sqrt(nx * nx + ny * ny + nz * nz), 1e-300)
-        out_n[i, 0], out_n[i, 1], out_n[i, 2] = nx / nn, ny / nn, nz / nn
+        out_n[v, 0], out_n[v, 1], out_n[v, 2] = nx / nn, ny / nn, nz / nn
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")

@@ -50,7 +50,7 @@ from flesh.layout import (
     PartField,
     PartnerKind,
 )
-from flesh.obstacles import table_sdf
+from flesh.obstacles import table_sdf_inline
 from flesh.skeletons import (
     PRIM_WIDTH,
     Skeleton,
@@ -468,39 +468,52 @@ def apply_deformations(px, py, pz, c, L, gslot, D, vals, grads):
         vals, grads: (G,), (G, 3) group sums and gradients, updated in place.
     """
     rows = D.rows
-    pv = D.pval
-    pg = D.pgrad
     partners = False
     for k in range(rows.shape[0]):
         row = rows[k]
         o = gslot[int(row[DEF_GROUP])]
-        if o < 0:
+        if o < 0 or not _in_row_box(px, py, pz, row):
             continue
-        if not (row[DEF_LO] <= px <= row[DEF_HI] and row[DEF_LO + 1] <= py <= row[DEF_HI + 1]
-                and row[DEF_LO + 2] <= pz <= row[DEF_HI + 2]):
-            continue
-        kind = int(row[DEF_KIND])
-        if kind == _OBSTACLE:
-            d, dx, dy, dz = table_sdf(px, py, pz, D.obstacles, int(row[DEF_PARTNER]))
-            kap = row[DEF_KAPPA]
-            f2, g2x, g2y, g2z = c - kap * d, -kap * dx, -kap * dy, -kap * dz
-            x = vals[o] + f2 - c
-            gx, gy, gz = grads[o, 0] + g2x, grads[o, 1] + g2y, grads[o, 2] + g2z
-        else:
-            if not partners:
-                _partner_sums(px, py, pz, L, D, pv, pg)
-                partners = True
-            ps = int(row[DEF_PARTNER])
-            x, g2x, g2y, g2z = pv[ps], pg[ps, 0], pg[ps, 1], pg[ps, 2]
-            gx, gy, gz = g2x, g2y, g2z
-        c1, m, h = anisotropic_shape_at(c, row[DEF_C1], row[DEF_M], row[DEF_H],
-                                        row[DEF_ANISO] != 0.0, row[DEF_D2], row[DEF_D2 + 1],
-                                        row[DEF_D2 + 2], -g2x, -g2y, -g2z)
-        p, dp = phi_at(x, c, c1, m, h)
+        p, dp, gx, gy, gz, partners = _row_phi(px, py, pz, c, L, D, row, vals[o], grads[o, 0],
+                                               grads[o, 1], grads[o, 2], partners)
         vals[o] += p
         grads[o, 0] += dp * gx
         grads[o, 1] += dp * gy
         grads[o, 2] += dp * gz
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _in_row_box(px, py, pz, row):
+    """Whether a deformation row's box holds P."""
+    return (row[DEF_LO] <= px <= row[DEF_HI] and row[DEF_LO + 1] <= py <= row[DEF_HI + 1]
+            and row[DEF_LO + 2] <= pz <= row[DEF_HI + 2])
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _row_phi(px, py, pz, c, L, D, row, fv, fx, fy, fz, partners):
+    """One deformation row's term at P on its owner's sums (fv; gradient fx, fy, fz) as
+    :func:`apply_deformations` adds it: (phi, phi', the gradient phi' multiplies, whether
+    the partner sums are now evaluated). An obstacle's distance inlined for a sphere
+    (:func:`flesh.obstacles.table_sdf_inline`, the same values); ``partners``: whether
+    ``D.pval``, ``D.pgrad`` already hold P's partner sums."""
+    if int(row[DEF_KIND]) == _OBSTACLE:
+        d, dx, dy, dz = table_sdf_inline(px, py, pz, D.obstacles, int(row[DEF_PARTNER]))
+        kap = row[DEF_KAPPA]
+        f2, g2x, g2y, g2z = c - kap * d, -kap * dx, -kap * dy, -kap * dz
+        x = fv + f2 - c
+        gx, gy, gz = fx + g2x, fy + g2y, fz + g2z
+    else:
+        if not partners:
+            _partner_sums(px, py, pz, L, D, D.pval, D.pgrad)
+            partners = True
+        ps = int(row[DEF_PARTNER])
+        x, g2x, g2y, g2z = D.pval[ps], D.pgrad[ps, 0], D.pgrad[ps, 1], D.pgrad[ps, 2]
+        gx, gy, gz = g2x, g2y, g2z
+    c1, m, h = anisotropic_shape_at(c, row[DEF_C1], row[DEF_M], row[DEF_H],
+                                    row[DEF_ANISO] != 0.0, row[DEF_D2], row[DEF_D2 + 1],
+                                    row[DEF_D2 + 2], -g2x, -g2y, -g2z)
+    p, dp = phi_at(x, c, c1, m, h)
+    return p, dp, gx, gy, gz, partners
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
@@ -808,9 +821,7 @@ def _deformed_at(px, py, pz, gslot, rows):
     :func:`apply_deformations` changes the sums."""
     for k in range(rows.shape[0]):
         row = rows[k]
-        if gslot[int(row[DEF_GROUP])] >= 0 and (
-                row[DEF_LO] <= px <= row[DEF_HI] and row[DEF_LO + 1] <= py <= row[DEF_HI + 1]
-                and row[DEF_LO + 2] <= pz <= row[DEF_HI + 2]):
+        if gslot[int(row[DEF_GROUP])] >= 0 and _in_row_box(px, py, pz, row):
             return True
     return False
 
@@ -837,6 +848,9 @@ def part_field_cand(px, py, pz, F, cand, n, groups, ng, hoods, nh):
             grads[g, 2] = 0.0
         candidate_sums(px, py, pz, F.layer, F.slot, cand, n, vals, grads, False)
         return _blend_hoods(vals, grads, F.adj, groups, ng, hoods, nh)
+    if vals.shape[0] == 1:  # one group, deformed: its sums and deformations in registers
+        fv, gx, gy, gz = candidate_sums(px, py, pz, F.layer, F.slot, cand, n, vals, grads, True)
+        return _deform_one(px, py, pz, F, fv, gx, gy, gz)
     for a in range(vals.shape[0]):
         vals[a] = 0.0
         grads[a, 0] = 0.0
@@ -845,6 +859,25 @@ def part_field_cand(px, py, pz, F, cand, n, groups, ng, hoods, nh):
     candidate_sums(px, py, pz, F.layer, F.slot, cand, n, vals, grads, False)
     apply_deformations(px, py, pz, F.c, F.layer, F.gslot, F.deform, vals, grads)
     return _part_blend(F)
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _deform_one(px, py, pz, F, fv, gx, gy, gz):
+    """:func:`apply_deformations` of a part with one group (slot 0), its sums (fv, gx, gy,
+    gz) held in registers: the same terms in the same order, so the same values."""
+    rows = F.deform.rows
+    partners = False
+    for k in range(rows.shape[0]):
+        row = rows[k]
+        if F.gslot[int(row[DEF_GROUP])] < 0 or not _in_row_box(px, py, pz, row):
+            continue
+        p, dp, hx, hy, hz, partners = _row_phi(px, py, pz, F.c, F.layer, F.deform, row, fv,
+                                               gx, gy, gz, partners)
+        fv += p
+        gx += dp * hx
+        gy += dp * hy
+        gz += dp * hz
+    return fv, gx, gy, gz
 
 
 @nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")

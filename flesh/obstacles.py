@@ -429,6 +429,29 @@ def table_sdf(px, py, pz, obst, k):
                 obst.hull_off, obst.hull_tri, int(row[OBS_HULL0]), int(row[OBS_HULL1]))
 
 
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def table_sdf_inline(px, py, pz, obst, k):
+    """:func:`table_sdf` with a sphere's arithmetic inlined (the operations of :func:`_sdf`
+    and :func:`_sphere` in their order: the same values bit for bit), other types behind
+    the call. For a point evaluator's hot loop: the call, its arrays passed field by field,
+    cost ~120 ns a point against a few ns of arithmetic (a ball pressed into a tracked skin,
+    measured)."""
+    row = obst.rows[k]
+    if int(row[OBS_TYPE]) != 1:
+        return table_sdf(px, py, pz, obst, k)
+    dx, dy, dz = px - row[OBS_POS], py - row[OBS_POS + 1], pz - row[OBS_POS + 2]
+    m0, m1, m2 = row[OBS_MAT], row[OBS_MAT + 1], row[OBS_MAT + 2]
+    m3, m4, m5 = row[OBS_MAT + 3], row[OBS_MAT + 4], row[OBS_MAT + 5]
+    m6, m7, m8 = row[OBS_MAT + 6], row[OBS_MAT + 7], row[OBS_MAT + 8]
+    qx = dx * m0 + dy * m3 + dz * m6  # (p - pos) @ mat
+    qy = dx * m1 + dy * m4 + dz * m7
+    qz = dx * m2 + dy * m5 + dz * m8
+    n = math.sqrt(qx * qx + qy * qy + qz * qz)
+    d = n - row[OBS_SIZE]
+    gx, gy, gz = (qx / n, qy / n, qz / n) if n > _TINY else (0.0, 0.0, 1.0)
+    return d, m0 * gx + m1 * gy + m2 * gz, m3 * gx + m4 * gy + m5 * gz, m6 * gx + m7 * gy + m8 * gz
+
+
 def pack_obstacles(obstacles) -> ObstacleTable:
     """Pack obstacles into one :class:`~flesh.layout.ObstacleTable` (rows in order)."""
     if not len(obstacles):

@@ -1291,8 +1291,12 @@ def _rigid_carry(prev, tol, vset, sets, body, prim_frame, prims_prev, prims_now,
     _, _, _, cap1 = _support_bounds(prims_now, prim_skel, kern, eps_now, none)
     vbody = _carry_bodies(vset, sets, body, prim_frame, prim_skel, eps_prev, eps_now, rad,
                           rot.shape[0])
-    vbox = _body_boxes(s_prev, rad, vbody, rot, trans)
-    plist, pstart = _foreign_prims(vbox, cap0, cap1, body, prim_frame)
+    still = _identities(rot, trans)
+    if rot.shape[0] > 1:
+        vbox = _body_boxes(s_prev, rad, vbody, rot, trans, still)
+        plist, pstart = _foreign_prims(vbox, cap0, cap1, body, prim_frame)
+    else:  # one body: every primitive is on it, none is another body's
+        plist, pstart = np.empty(0, dtype=np.int64), np.zeros(2, dtype=np.int64)
     rad0, rad1 = np.empty(cap0.shape[0]), np.empty(cap0.shape[0])  # capsule radii, m
     for p in range(cap0.shape[0]):
         rad0[p], rad1[p] = math.sqrt(cap0[p, CULL_R2]), math.sqrt(cap1[p, CULL_R2])
@@ -1302,22 +1306,47 @@ def _rigid_carry(prev, tol, vset, sets, body, prim_frame, prims_prev, prims_now,
         f = vbody[v]
         if f < 0:
             continue
-        M, t, r = rot[f], trans[f], rad[v]
         px, py, pz = s_prev[v, 0], s_prev[v, 1], s_prev[v, 2]
-        qx, qy, qz = _moved(M, t, px, py, pz)
-        if not (_clear_of(px, py, pz, qx, qy, qz, r, cap0, cap1, rad0, rad1, plist,
+        qx, qy, qz = (px, py, pz) if still[f] else _moved(rot[f], trans[f], px, py, pz)
+        if not (_clear_of(px, py, pz, qx, qy, qz, rad[v], cap0, cap1, rad0, rad1, plist,
                           pstart[f], pstart[f + 1])
-                and _clear_of_boxes(px, py, pz, qx, qy, qz, r, boxes)):
+                and _clear_of_boxes(px, py, pz, qx, qy, qz, rad[v], boxes, still[f])):
             continue
         out_body[v] = f
         out_res[v], out_nev[v], out_path[v] = res_prev[v], 0, path_prev[v]
         count += 1
         out_s[v, 0], out_s[v, 1], out_s[v, 2] = qx, qy, qz
-        out_x[v, 0], out_x[v, 1], out_x[v, 2] = _moved(M, t, x_prev[v, 0], x_prev[v, 1],
-                                                       x_prev[v, 2])
-        nx, ny, nz = _rotated(M, n_prev[v, 0], n_prev[v, 1], n_prev[v, 2])
-        out_n[v, 0], out_n[v, 1], out_n[v, 2] = nx, ny, nz
+        _carry_into(v, rot[f], trans[f], still[f], x_prev, n_prev, out_x, out_n)
     return count
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _identities(rot, trans):
+    """Which motions ``x -> rot x + trans`` (B, 3, 3), (B, 3) are exactly the identity
+    (a still body: its carry is a copy), (B,) bool."""
+    out = np.empty(rot.shape[0], dtype=np.bool_)
+    for b in range(rot.shape[0]):
+        same = trans[b, 0] == 0.0 and trans[b, 1] == 0.0 and trans[b, 2] == 0.0
+        for i in range(3):
+            for j in range(3):
+                same = same and rot[b, i, j] == (1.0 if i == j else 0.0)
+        out[b] = same
+    return out
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _carry_into(v, M, t, still, x_prev, n_prev, out_x, out_n):
+    """Row v of ``out_x``, ``out_n``: the last position moved with ``x -> M x + t`` and
+    the last normal rotated; copied where the motion is the identity (``still``: the same
+    values up to the sign of a zero)."""
+    if still:
+        out_x[v, 0], out_x[v, 1], out_x[v, 2] = x_prev[v, 0], x_prev[v, 1], x_prev[v, 2]
+        out_n[v, 0], out_n[v, 1], out_n[v, 2] = n_prev[v, 0], n_prev[v, 1], n_prev[v, 2]
+        return
+    out_x[v, 0], out_x[v, 1], out_x[v, 2] = _moved(M, t, x_prev[v, 0], x_prev[v, 1],
+                                                   x_prev[v, 2])
+    out_n[v, 0], out_n[v, 1], out_n[v, 2] = _rotated(M, n_prev[v, 0], n_prev[v, 1],
+                                                     n_prev[v, 2])
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
@@ -1344,9 +1373,10 @@ def _carry_bodies(vset, sets, body, prim_frame, prim_skel, eps_prev, eps_now, ra
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def _body_boxes(s_prev, rad, vbody, rot, trans):
+def _body_boxes(s_prev, rad, vbody, rot, trans, still):
     """Per body, the box ``[lo, hi]`` (B, 6) holding the balls of radius ``rad`` about its
-    vertices' last starts and about those moved with it (empty: lo > hi)."""
+    vertices' last starts and about those moved with it (empty: lo > hi; ``still``: (B,)
+    bool the bodies that did not move, :func:`_identities`)."""
     box = np.empty((rot.shape[0], 6))
     for b in range(rot.shape[0]):
         for a in range(3):
@@ -1356,7 +1386,8 @@ def _body_boxes(s_prev, rad, vbody, rot, trans):
         if f < 0:
             continue
         r = rad[v]
-        q = _moved(rot[f], trans[f], s_prev[v, 0], s_prev[v, 1], s_prev[v, 2])
+        q = (s_prev[v, 0], s_prev[v, 1], s_prev[v, 2]) if still[f] else \
+            _moved(rot[f], trans[f], s_prev[v, 0], s_prev[v, 1], s_prev[v, 2])
         for a in range(3):
             box[f, a] = min(box[f, a], s_prev[v, a] - r, q[a] - r)
             box[f, 3 + a] = max(box[f, 3 + a], s_prev[v, a] + r, q[a] + r)
@@ -1411,10 +1442,11 @@ def _clear_of(px, py, pz, qx, qy, qz, r, cap0, cap1, rad0, rad1, plist, t0, t1):
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def _clear_of_boxes(px, py, pz, qx, qy, qz, r, boxes):
-    """True if no box of ``boxes`` (K, 6) comes within r of P or of Q."""
+def _clear_of_boxes(px, py, pz, qx, qy, qz, r, boxes, same):
+    """True if no box of ``boxes`` (K, 6) comes within r of P or of Q (``same``: Q is P)."""
     for k in range(boxes.shape[0]):
-        if _box_dist2(px, py, pz, boxes[k]) <= r * r or _box_dist2(qx, qy, qz, boxes[k]) <= r * r:
+        if _box_dist2(px, py, pz, boxes[k]) <= r * r or (
+                not same and _box_dist2(qx, qy, qz, boxes[k]) <= r * r):
             return False
     return True
 
@@ -1672,6 +1704,7 @@ class TrackedSkin:
         self._slots = None  # per sheet (skeleton slot, group slot) maps, on first use
         self._slots_graph = None  # the blending graph they were made for
         self._stack = None  # (the slots, them stacked) for _project_sheets
+        self._scratch = None  # (sizes, the Newton walks' scratch, (V,) scratch), _kit
         self.evaluations = 0.0  # field evaluations per vertex in the last update
         self.blend = None  # (frames, weights, rest points, rest normals) of a blended carry
         self._carry_sets = None  # carry_sets of the binding, on first use
@@ -1733,11 +1766,24 @@ class TrackedSkin:
         np.cumsum(np.bincount(sheet, minlength=len(self.sheet_drop)), out=at[1:])
         return np.ascontiguousarray(idx[np.argsort(sheet, kind="stable")]), at
 
-    def _project_world(self, layer: Layer, x0, n0, which=None, out=None):
+    def _kit(self, layer: Layer) -> tuple:
+        """What :func:`_project_sheets` reads besides the vertices, for one update (the
+        layer's state does not change within it): (the part's bundle, :meth:`_sheet_stack`,
+        the Newton walks' scratch, (V,) int64 scratch), the scratch kept between updates."""
+        F = layer.part_bundle(self.part)
+        P, g, V = len(F.layer.prims), len(F.vals), len(self.local)
+        if self._scratch is None or self._scratch[0] != (P, g, V):
+            self._scratch = ((P, g, V), (np.empty(P, dtype=np.int64), np.empty(g, dtype=np.int64),
+                                         np.empty(g, dtype=np.int64), np.empty(g, dtype=np.int64)),
+                             np.empty(V, dtype=np.int64))
+        return F, self._sheet_stack(layer), self._scratch[1], self._scratch[2]
+
+    def _project_world(self, layer: Layer, x0, n0, which=None, out=None, kit=None):
         """Project carried world points (V, 3) (carried normals n0 for the fallback bracket)
         onto their sheets' surfaces: (V, 3) points, (V, 3) normals, (V,) residuals, (V,)
         evaluations, (V,) Newton walk lengths (m, :func:`_newton`). ``which``: only these
-        vertices (:meth:`_by_sheet`; default all), written into ``out`` (the five arrays)."""
+        vertices (:meth:`_by_sheet`; default all), written into ``out`` (the five arrays);
+        ``kit``: :meth:`_kit` of this layer state (default made here)."""
         V = len(x0)
         if out is None:
             out = (np.empty((V, 3)), np.empty((V, 3)), np.empty(V), np.zeros(V, dtype=np.int64),
@@ -1745,19 +1791,16 @@ class TrackedSkin:
         x, n, res, nev, path = out
         start = (np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(n0, dtype=float),
                  self.max_step, self.bracket, self.skeleton)
-        F = layer.part_bundle(self.part)
-        g = len(F.vals)
-        walk = (np.empty(len(F.layer.prims), dtype=np.int64),  # scratch of the Newton walks
-                np.empty(g, dtype=np.int64), np.empty(g, dtype=np.int64),
-                np.empty(g, dtype=np.int64))
+        F, stack, walk, lost = self._kit(layer) if kit is None else kit
         idx, at = self._all if which is None else which
-        _project_sheets(idx, at, self._sheet_stack(layer), start, self.tol, TRACK_NEWTON_ITERS,
-                        F, walk, np.empty(V, dtype=np.int64), x, n, res, nev, path)
+        _project_sheets(idx, at, stack, start, self.tol, TRACK_NEWTON_ITERS, F, walk, lost, x, n,
+                        res, nev, path)
         return x, n, res, nev, path
 
-    def _relax(self, layer: Layer, x, n, res, nev) -> None:
+    def _relax(self, layer: Layer, x, n, res, nev, kit=None) -> None:
         """Relax, in place, the projected vertices near over-stretched edges toward their
-        rest lengths within the surface (:mod:`flesh.relax`), each round projected back."""
+        rest lengths within the surface (:mod:`flesh.relax`), each round projected back
+        (``kit``: :meth:`_kit`)."""
         start, nbr, rest = self._neighbours
         if self._stretched is None or len(self._stretched) != len(x):
             self._stretched = np.zeros(len(x), dtype=np.bool_)
@@ -1767,10 +1810,12 @@ class TrackedSkin:
             return
         which = self._by_sheet(idx)
         spent = nev[idx]
+        kit = self._kit(layer) if kit is None else kit
+        path = np.empty(len(x))
         for _ in range(RELAX_ROUNDS):
             relax.sweep(x, n, idx, start, nbr, rest, RELAX_SWEEPS, 1.0)
             # in place: the kernel reads a vertex's start before it writes the vertex
-            self._project_world(layer, x, n, which, (x, n, res, nev, np.empty(len(x))))
+            self._project_world(layer, x, n, which, (x, n, res, nev, path), kit)
             spent += nev[idx]
         nev[idx] = spent
 
@@ -1809,12 +1854,8 @@ class TrackedSkin:
             return x, n
         fr, w, x0, n0 = self.blend
         real, dual = carry.frame_motions(*self._rest_frames, layer.frame_pos, layer.frame_mat)
-        if which is None:
-            carry.blend_into(real, dual, fr, w, x0, n0, np.arange(V, dtype=np.int64), x, n)
-            return x, n
-        xs, ns = np.empty((len(which), 3)), np.empty((len(which), 3))
-        carry.blend_into(real, dual, fr, w, x0, n0, which, xs, ns)
-        x[which], n[which] = xs, ns
+        carry.blend_into(real, dual, fr, w, x0, n0, self._all[0] if which is None else which,
+                         x, n)
         return x, n
 
     def _bind(self, layer: Layer, v, n) -> None:
@@ -1885,8 +1926,9 @@ class TrackedSkin:
         """Keep the main projection (from ``x0``, before relaxation) and the layer state it
         saw."""
         x, n, res, _, path = out
+        # path: not written after the main projection (the relaxation projects with its own)
         self._last = dict(layer=layer, graph=layer.graph, start=x0, x=x.copy(), n=n.copy(),
-                          res=res.copy(), path=path.copy(), prims=layer.prims.copy(),
+                          res=res.copy(), path=path, prims=layer.prims.copy(),
                           eps=layer.eps.copy(), frame_pos=layer.frame_pos.copy(),
                           frame_mat=layer.frame_mat.copy(), boxes=layer.deformation_boxes())
 
@@ -1911,10 +1953,11 @@ class TrackedSkin:
                 self._start(layer, None, (x0, n0))
             else:
                 self._start(layer, which[0], (x0, n0))
-            x, n, res, nev, path = self._project_world(layer, x0, n0, which, out)
+            kit = self._kit(layer)
+            x, n, res, nev, path = self._project_world(layer, x0, n0, which, out, kit)
             self._remember(layer, x0, out)
             if self._neighbours is not None:
-                self._relax(layer, x, n, res, nev)
+                self._relax(layer, x, n, res, nev, kit)
             if self.warm_start:  # the next frame starts from this one's result
                 self._bind(layer, x, n)
             self.evaluations = float(nev.mean())

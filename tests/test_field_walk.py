@@ -147,3 +147,53 @@ def test_walk_field_equals_the_per_point_field_on_sheets_with_eps(case):
     assert np.array_equal(got[:, :4], want)
     assert got[:, 4].mean() > REUSED_MIN
     assert np.count_nonzero(want[:, 0]) > len(P) // 4
+
+
+def test_walk_field_of_one_group_deformed_equals_the_per_point_field():
+    """A one-group part deformed (its sums and deformations kept in registers,
+    flesh.field._deform_one; a sphere's distance inlined, flesh.obstacles.table_sdf_inline):
+    the per-point field's values bit for bit, inside and outside the boxes of a sphere, a box
+    (behind the call) and a layer partner (another part's group), anisotropic rows included."""
+    sk = [make_skeleton("a0", "point", [0.0, 0.0, 0.0], KERNEL),
+          make_skeleton("a1", "segment", [[0.02, 0, 0], [0.09, 0.01, 0]], KERNEL,
+                        radii=[0.03, 0.015]),
+          make_skeleton("b0", "point", [0.06, 0.06, 0.0], KERNEL)]
+    layer = Layer(sk, build_graph([s.name for s in sk], groups={"a": ["a0", "a1"], "b": ["b0"]}))
+    ga = layer.graph.group_names.index("a")
+    part = next(i for i, p in enumerate(layer.parts) if list(p.groups) == [ga])
+    params = DeformParams.from_fractions(C)
+    kap = float(np.mean(layer.k))
+    ball, cube = np.array([0.0, -0.05, 0.0]), np.array([0.09, 0.0, 0.04])
+    pslot = np.full(layer.n_skeletons, -1, np.int64)
+    pslot[2] = 0  # b's skeleton: partner slot 0
+    rows = [deformation_row(ga, PartnerKind.OBSTACLE, 0, params, np.zeros(3), ball - 0.06,
+                            ball + 0.06, kap),
+            deformation_row(ga, PartnerKind.OBSTACLE, 1, params, np.array([0.0, 0.3, 0.0]),
+                            cube - 0.05, cube + 0.05, kap),
+            deformation_row(ga, PartnerKind.LAYER, 0, params, np.array([0.1, -0.2, 0.0]),
+                            np.array([0.0, 0.0, -0.05]), np.array([0.1, 0.1, 0.05]))]
+    layer.set_deformations(make_table(rows, layer.n_skeletons, pslot=pslot,
+                                      obstacles=pack_obstacles(
+                                          [Obstacle("sphere", [0.03, 0, 0], pos=ball),
+                                           Obstacle("box", [0.02, 0.02, 0.02], pos=cube)])))
+    F = layer.part_bundle(part)
+    assert len(F.vals) == 1 and F.deform.rows.shape[0] == 3
+    rng = np.random.default_rng(7)
+    lo, hi = layer.part_bounds(part)
+    P = rng.uniform(lo, hi, size=(4000, 3))
+    P[:3] = ball  # at the sphere's centre: its distance has no direction
+    Q = P + rng.normal(scale=0.3 * PAD, size=P.shape)
+    Q[:3] = ball
+    walk = (np.empty(len(F.layer.prims), np.int64), np.empty(1, np.int64),
+            np.empty(1, np.int64), np.empty(1, np.int64))
+    got = np.full((len(P), 5), np.nan)
+    want = np.full((len(P), 4), np.nan)
+    _walk_values(P, Q, F, PAD, walk, got)
+    _direct_values(Q, F, want)
+    assert np.array_equal(got[:, :4], want)
+    undeformed = np.full((len(P), 4), np.nan)
+    _direct_values(Q, layer.part_bundle(part, deformed=False), undeformed)
+    changed = np.any(undeformed != want, axis=1)
+    assert changed.sum() > 200  # the deformations act at these points
+    for box in (ball, cube):  # and each obstacle's box holds some of them
+        assert np.all(np.abs(Q - box) < 0.05, axis=1).sum() > 20

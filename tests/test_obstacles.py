@@ -3,6 +3,7 @@ a deformable part pressed on each geom type never sinks into it (section 3.1, ri
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 import pytest
 import trimesh
@@ -14,7 +15,7 @@ from flesh.deform import DeformParams
 from flesh.errors import SpecError
 from flesh.field import Layer
 from flesh.kernels import make_kernel
-from flesh.obstacles import TYPES, Obstacle
+from flesh.obstacles import TYPES, Obstacle, pack_obstacles, table_sdf, table_sdf_inline
 from flesh.skeletons import make_skeleton
 
 C = 0.5
@@ -170,3 +171,29 @@ def test_pressed_part_never_sinks_into_the_obstacle(kind):
     assert -d.min() <= SINK_TOL
     # the skin rests on the obstacle over the patch (it follows the surface)
     assert np.sum(np.abs(d) < 1e-4) > 10
+
+
+@nb.njit(cache=False, _nrt=False, error_model="numpy")
+def _both_sdfs(P, obst, out):
+    for m in range(P.shape[0]):
+        for k in range(obst.rows.shape[0]):
+            out[m, k, 0], out[m, k, 1], out[m, k, 2], out[m, k, 3] = table_sdf_inline(
+                P[m, 0], P[m, 1], P[m, 2], obst, k)
+            out[m, k, 4], out[m, k, 5], out[m, k, 6], out[m, k, 7] = table_sdf(
+                P[m, 0], P[m, 1], P[m, 2], obst, k)
+
+
+def test_inlined_table_sdf_is_the_call_bit_for_bit():
+    """flesh.obstacles.table_sdf_inline (a sphere's arithmetic inlined into the tracked skin's
+    deformed field) gives table_sdf's values bit for bit, for every type, at random points,
+    at a rotated sphere's centre and on its surface."""
+    obs = list(obstacles().values()) + [Obstacle("sphere", [0.07, 0, 0], [0.01, 0.02, 0.03],
+                                                 TILT)]
+    T = pack_obstacles(obs)
+    rng = np.random.default_rng(3)
+    P = rng.uniform(-0.3, 0.3, size=(3000, 3))
+    P[0], P[1] = obs[-1].pos, obs[-1].pos + obs[-1].mat @ [0.07, 0.0, 0.0]
+    out = np.full((len(P), len(obs), 8), np.nan)
+    _both_sdfs(P, T, out)
+    assert out[:, :, :4].tobytes() == out[:, :, 4:].tobytes()
+    assert np.all(np.isfinite(out))

@@ -524,12 +524,14 @@ def test_tracked_skin_projects_blended_carries_whose_frames_moved_apart():
     assert np.abs(ts.vertices - full.vertices).max() < 1e-9 * e
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_rigid_carry_selects_as_the_brute_force_rule(seed):
+@pytest.mark.parametrize("seed, motion", [(0, "moved"), (1, "moved"), (2, "moved"),
+                                          (3, "one still"), (4, "one body, still")])
+def test_rigid_carry_selects_as_the_brute_force_rule(seed, motion):
     """The rigid carry's choice of vertices (its pruned lists of other bodies' primitives)
     is the rule tested against every primitive (the NumPy oracle), on random layers,
     bodies, motions, walks, eps changes and deformation boxes; the carried rows are the
-    last results moved with their body."""
+    last results moved with their body. A still body (the identity motion: its rows
+    copied) and a layer that is one body (no primitive of another: no lists) included."""
     from oracles import rigid_carry_skip, support_capsules
 
     from flesh.polygonize import _rigid_carry, carry_sets
@@ -548,6 +550,12 @@ def test_rigid_carry_selects_as_the_brute_force_rule(seed):
     B = 3
     rot = np.stack([np.linalg.qr(rng.normal(size=(3, 3)))[0] for _ in range(B)])
     trans = rng.normal(scale=0.05, size=(B, 3))
+    if motion == "one still":
+        rot[1], trans[1] = np.eye(3), 0.0
+    elif motion == "one body, still":
+        body[:], B = 0, 1
+        rot, trans = np.eye(3)[None].copy(), np.zeros((1, 3))
+        prims_prev = layer.prims.copy()  # nothing moved
     V = 3000
     vfr = rng.integers(0, 4, size=(V, 2))
     s_prev = centre[body[vfr[:, 0]]] + rng.uniform(-0.25, 0.25, size=(V, 3))
@@ -564,7 +572,7 @@ def test_rigid_carry_selects_as_the_brute_force_rule(seed):
     out_s = np.full((V, 3), np.nan)
     res_prev = rng.random(V)
     out_res, out_nev, out_path = np.full(V, np.nan), np.full(V, -1), np.full(V, np.nan)
-    for eps1 in (eps_prev, eps_now):
+    for eps1 in (eps_prev, eps_now) if B > 1 else (eps_prev,):
         # the walk's length is rad itself here (no tolerance added)
         count = _rigid_carry((s_prev, rad, x_prev, n_prev, res_prev), 0.0,
                              *carry_sets(vfr, vw), body, layer.prim_frame,
