@@ -1655,6 +1655,7 @@ class TrackedSkin:
         self.part = layer.part(part).index
         self.relax_from = float(relax_from)
         self._neighbours = None  # (flesh.relax.neighbours) once the rest lengths are known
+        self._weights = None  # their flesh.relax.weights
         self.warm_start = bool(warm_start)
         p = layer.parts[self.part]
         if sheets is not None:
@@ -1741,6 +1742,7 @@ class TrackedSkin:
                                            - x[self._rest_edges[:, 1]], axis=1)
         if self.relax_from > 0 and len(self._rest_edges):
             self._neighbours = relax.neighbours(self._rest_edges, self._rest_length, len(x))
+            self._weights = relax.weights(self._neighbours[2])
 
     def rest_edges(self) -> tuple[np.ndarray, np.ndarray]:
         """The mesh's edges (E, 2) and their rest lengths (E,), m (for the skin quality)."""
@@ -1813,7 +1815,7 @@ class TrackedSkin:
         kit = self._kit(layer) if kit is None else kit
         path = np.empty(len(x))
         for _ in range(RELAX_ROUNDS):
-            relax.sweep(x, n, idx, start, nbr, rest, RELAX_SWEEPS, 1.0)
+            relax.sweep(x, n, idx, start, nbr, rest, self._weights, RELAX_SWEEPS, 1.0)
             # in place: the kernel reads a vertex's start before it writes the vertex
             self._project_world(layer, x, n, which, (x, n, res, nev, path), kit)
             spent += nev[idx]

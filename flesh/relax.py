@@ -43,6 +43,13 @@ def neighbours(edges: np.ndarray, rest_length: np.ndarray, n_vertices: int):
     return start, np.ascontiguousarray(b[order]), np.ascontiguousarray(length[order])
 
 
+def weights(rest: np.ndarray) -> np.ndarray:
+    """The weight ``1 / L^2`` of each neighbour entry (:func:`neighbours`' rest lengths L),
+    for :func:`sweep`: computed once, not a division per entry and sweep (the same values)."""
+    with np.errstate(divide="ignore"):  # a zero rest length: inf, as the division gave
+        return 1.0 / (rest * rest)
+
+
 @nb.njit(cache=True, error_model="numpy")
 def active(x, start, nbr, rest, threshold, rings, carried, stretched):
     """Vertices within ``rings`` edges of an edge longer than ``threshold`` times its rest
@@ -134,13 +141,13 @@ def _to_measure(start, nbr, carried):
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
-def sweep(x, n, idx, start, nbr, rest, sweeps, omega):
+def sweep(x, n, idx, start, nbr, rest, weight, sweeps, omega):
     """Gauss-Seidel sweeps over ``idx`` toward the rest lengths, moving in the tangent plane.
 
     Args:
         x: (V, 3) positions, m, moved in place (rows ``idx``). n: (V, 3) unit normals.
         idx: (m,) int64 vertices to move (the others hold).
-        start, nbr, rest: :func:`neighbours`.
+        start, nbr, rest: :func:`neighbours`; weight: their :func:`weights`.
         sweeps: passes over ``idx``. omega: fraction of the step toward the mean taken.
     """
     for _ in range(sweeps):
@@ -154,7 +161,7 @@ def sweep(x, n, idx, start, nbr, rest, sweeps, omega):
                 ln = math.sqrt(dx * dx + dy * dy + dz * dz)
                 if ln <= 0.0:
                     continue
-                w = 1.0 / (rest[k] * rest[k])
+                w = weight[k]
                 s = rest[k] / ln
                 sx += w * (x[j, 0] + s * dx)
                 sy += w * (x[j, 1] + s * dy)
