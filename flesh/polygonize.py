@@ -1888,15 +1888,12 @@ class TrackedSkin:
         the others (:meth:`_by_sheet`; None: all, when there is no last projection on this
         layer, graph and deformations)."""
         last = self._last
-        self.carried = np.zeros(len(self.local), dtype=bool)
-        self._carried_body = np.full(len(self.local), -1, dtype=np.int64)
         if (last is None or self.warm_start or last["layer"] is not layer
-                or last["graph"] is not layer.graph or not self.carry_rigid):
-            return None
-        if not np.any(layer.eps == last["eps"]):
-            # every skeleton's eps changed (a volume controller at work): no body kept its
-            # field, so none is carried (the kernel's rule, decided without its passes)
-            return None
+                or last["graph"] is not layer.graph or not self.carry_rigid
+                or not np.any(layer.eps == last["eps"])):
+            # (every skeleton's eps changed, a volume controller at work: no body kept its
+            # field, so none is carried; the kernel's rule, decided without its passes)
+            return self._carry_none()
         x, n, res, nev, path = out
         rot = np.einsum("fij,fkj->fik", layer.frame_mat, last["frame_mat"])
         trans = layer.frame_pos - np.einsum("fij,fj->fi", rot, last["frame_pos"])
@@ -1919,10 +1916,15 @@ class TrackedSkin:
                             layer.kern, last["eps"], layer.eps, np.ascontiguousarray(rot[first]),
                             np.ascontiguousarray(trans[first]), boxes,
                             (x, n, res, nev, path, cbody, start)):
-            return None
+            return self._carry_none()
         skip = cbody >= 0
         self.carried, self._carried_body = skip, cbody
         return self._by_sheet(np.flatnonzero(~skip))
+
+    def _carry_none(self) -> None:
+        """No vertex carried (:meth:`_carry_rigid`): every one is projected."""
+        self.carried = np.zeros(len(self.local), dtype=bool)
+        self._carried_body = np.full(len(self.local), -1, dtype=np.int64)
 
     def _remember(self, layer: Layer, x0, out) -> None:
         """Keep the main projection (from ``x0``, before relaxation) and the layer state it
