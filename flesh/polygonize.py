@@ -1706,6 +1706,7 @@ class TrackedSkin:
         self._slots_graph = None  # the blending graph they were made for
         self._stack = None  # (the slots, them stacked) for _project_sheets
         self._scratch = None  # (sizes, the Newton walks' scratch, (V,) scratch), _kit
+        self._every = None  # (V,) int64 0 .. V - 1, for the blend of every vertex
         self.evaluations = 0.0  # field evaluations per vertex in the last update
         self.blend = None  # (frames, weights, rest points, rest normals) of a blended carry
         self._carry_sets = None  # carry_sets of the binding, on first use
@@ -1856,8 +1857,11 @@ class TrackedSkin:
             return x, n
         fr, w, x0, n0 = self.blend
         real, dual = carry.frame_motions(*self._rest_frames, layer.frame_pos, layer.frame_mat)
-        carry.blend_into(real, dual, fr, w, x0, n0, self._all[0] if which is None else which,
-                         x, n)
+        if which is None:  # every vertex, in index order (sequential rows)
+            if self._every is None or len(self._every) != V:
+                self._every = np.arange(V, dtype=np.int64)
+            which = self._every
+        carry.blend_into(real, dual, fr, w, x0, n0, which, x, n)
         return x, n
 
     def _bind(self, layer: Layer, v, n) -> None:
