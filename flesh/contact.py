@@ -80,6 +80,7 @@ from flesh.layout import (
     DEF_KIND,
     INLINED,
     ContactWork,
+    GridWork,
     PairColumns,
     PartnerKind,
     SampleFields,
@@ -230,16 +231,6 @@ class Contact:
     side2: tuple
 
 
-def _grid(lo, hi, dims):
-    axes = [np.linspace(lo[a], hi[a], dims[a]) for a in range(3)]
-    X, Y, Z = np.meshgrid(*axes, indexing="ij")
-    return np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
-
-
-def _norm(v):
-    return np.sqrt(np.einsum("ij,ij->i", v, v))
-
-
 def _vnorm(v: np.ndarray) -> float:
     """``float(np.linalg.norm(v))`` of a (3,) float64 array, bit for bit (its dot and
     sqrt), without its argument handling."""
@@ -270,15 +261,19 @@ def _lin(i, n, lo, hi):
     return i * ((hi - lo) / (n - 1)) + lo
 
 
+_AXIS_PAD = 1e-4  # cells: the index range's pad, far above the rounding of a point or a chord
+
+
 @nb.njit(**_NBI)
 def _axis_range(a, b, lo, hi, n):
     """Indices [i0, i1] of the points of ``np.linspace(lo, hi, n)`` in [a, b], widened by
-    one (a point just outside a support adds nothing), clipped to [0, n - 1]."""
+    _AXIS_PAD of a cell (the rounding of the points and of the interval; a point just
+    outside a support adds nothing), clipped to [0, n - 1]."""
     h = (hi - lo) / (n - 1)
     if not h > 0.0:
         return 0, n - 1
-    i0 = int(math.floor((max(a, lo) - lo) / h)) - 1
-    i1 = int(math.ceil((min(b, hi) - lo) / h)) + 1
+    i0 = int(math.ceil((max(a, lo) - lo) / h - _AXIS_PAD))
+    i1 = int(math.floor((min(b, hi) - lo) / h + _AXIS_PAD))
     return max(i0, 0), min(i1, n - 1)
 
 
@@ -323,9 +318,6 @@ def _row_reach(L, s, p0, p1, pa, pb, a, b, w):
             za = min(za, min(prim[1 + w], min(prim[4 + w], prim[7 + w])) - ext)
             zb = max(zb, max(prim[1 + w], max(prim[4 + w], prim[7 + w])) + ext)
     return za, zb
-
-
-_NO_BOX = np.array([0, -1, 0, -1, 0, -1], dtype=np.int64)  # an empty index box
 
 
 def _full_box(d0, d1, d2) -> np.ndarray:
@@ -442,13 +434,13 @@ def _lattice_line(lo, hi, dims, axes, i, j, k0, k1, L, nr, C, f, g):
 
 
 @nb.njit(**_NB)
-def _lattice_box(lo, hi, dims, ib, skip, L, slot, f, g, C):
+def _lattice_box(lo, hi, dims, ib, L, slot, f, g, C):
     """The undeformed field sum of the skeletons with ``slot >= 0`` (a group's own sum,
     section 2.1) and its gradient at the points of the lattice ``dims`` (3,) int64 over
     [lo, hi] (C order as ``np.meshgrid(indexing="ij")`` of ``np.linspace`` axes) whose
-    indices lie in the box ``ib`` = (i0, i1, j0, j1, k0, k1) (inclusive) and not in the box
-    ``skip`` (points already written), into f (N,), g (N, 3) (the other points are left as
-    they are; C: a :class:`~flesh.layout.ContactWork`, the scratch): line by line along
+    indices lie in the box ``ib`` = (i0, i1, j0, j1, k0, k1) (inclusive), into f (N,),
+    g (N, 3) (the other points are left as they are; C: a
+    :class:`~flesh.layout.ContactWork`, the scratch): line by line along
     the box's longest axis, each skeleton over the points of a line its support reaches.
 
     The formulas and order of :func:`flesh.field.eval_point` (prim_sdf, the min over a
@@ -470,15 +462,33 @@ def _lattice_box(lo, hi, dims, ib, skip, L, slot, f, g, C):
     nr = _lattice_runs(lo, hi, dims, a, b, L, slot, C.runs)
     for i in range(ib[2 * a], ib[2 * a + 1] + 1):
         for j in range(ib[2 * b], ib[2 * b + 1] + 1):
-            k0, k1 = ib[2 * w], ib[2 * w + 1]
-            # the line less the skipped points: up to two pieces (one call site: the
-            # inlined loops are compiled once)
-            cut = (skip[2 * a] <= i <= skip[2 * a + 1] and skip[2 * b] <= j <= skip[2 * b + 1]
-                   and skip[2 * w] <= skip[2 * w + 1])
-            for piece in range(2 if cut else 1):
-                q0 = k0 if piece == 0 else max(k0, skip[2 * w + 1] + 1)
-                q1 = min(k1, skip[2 * w] - 1) if cut and piece == 0 else k1
-                _lattice_line(lo, hi, dims, axes, i, j, q0, q1, L, nr, C, f, g)
+            _lattice_line(lo, hi, dims, axes, i, j, ib[2 * w], ib[2 * w + 1], L, nr, C, f, g)
+
+
+@nb.njit(**_NB)
+def _lattice_ring(lo, hi, dims, outer, inner, L, slot, f, g, C, slab):
+    """:func:`_lattice_box` over the points of the index box ``outer`` not in ``inner``
+    (already written), as up to six slabs (slab: (6,) int64 scratch), each read along its
+    own longest axis: a line cut by ``inner`` into two short pieces would pay each
+    skeleton's per-line tests twice for a point or two."""
+    for a in range(3):
+        lo_a = max(inner[2 * a], outer[2 * a])
+        hi_a = min(inner[2 * a + 1], outer[2 * a + 1])
+        if lo_a > hi_a:  # inner misses outer: the whole box
+            _lattice_box(lo, hi, dims, outer, L, slot, f, g, C)
+            return
+    for q in range(6):
+        slab[q] = outer[q]
+    for a in range(3):  # below and above inner along axis a, the axes before it clipped
+        lo_a = max(inner[2 * a], outer[2 * a])
+        hi_a = min(inner[2 * a + 1], outer[2 * a + 1])
+        for side in range(2):
+            if side == 0:
+                slab[2 * a], slab[2 * a + 1] = outer[2 * a], lo_a - 1
+            else:
+                slab[2 * a], slab[2 * a + 1] = hi_a + 1, outer[2 * a + 1]
+            _lattice_box(lo, hi, dims, slab, L, slot, f, g, C)
+        slab[2 * a], slab[2 * a + 1] = lo_a, hi_a
 
 
 @nb.njit(**_NBI)
@@ -759,45 +769,169 @@ def _rigid_tally(lo, hi, dims, c, rh, msp, min_inside, C, vol, mask, done, box, 
 
 
 @nb.njit(**_NB)
-def _coarse_pass(lo, hi, dims, full, none, c, r, rigid, O, L1, slot1, L2, slot2, C, ib,
-                 box):
-    """The coarse grid's candidates over [lo, hi] (``dims`` = (n, n, n), ``full`` its whole
-    index box, ``none`` an empty one; cell bound r, m), in one call: side 1's lattice field,
-    the points that pass its bound (their index box into ib), side 2's lattice field over
-    that box only (the tally reads it nowhere else) and :func:`_coarse_tally`. Returns the
-    candidates' count (0: box set to the empty box)."""
-    _lattice_box(lo, hi, dims, full, none, L1, slot1, C.f1, C.g1, C)
-    n = dims[0]
-    if not _any_near(n, c, r, C, ib):
+def _coarse_pass(lo, hi, r, sides, G, C):
+    """The coarse grid's candidates over [lo, hi] (``G.coarse`` points per axis; cell bound
+    r, m), in one call: side 1's lattice field, the points that pass its bound (their index
+    box into G.ib), side 2's lattice field over that box only (the tally reads it nowhere
+    else) and :func:`_coarse_tally`, the candidates' box into G.box. Returns their count
+    (0: G.box set to the empty box)."""
+    (L1, slot1), (L2, slot2) = sides.a1, sides.a2
+    _lattice_box(lo, hi, G.cdims, G.cfull, L1, slot1, C.f1, C.g1, C)
+    n = G.coarse
+    if not _any_near(n, G.c, r, C, G.ib):
         for a in range(3):
-            box[a] = np.inf
-            box[3 + a] = -np.inf
+            G.box[a] = np.inf
+            G.box[3 + a] = -np.inf
         return 0
-    if not rigid:
-        _lattice_box(lo, hi, dims, ib, none, L2, slot2, C.f2, C.g2, C)
-    return _coarse_tally(lo, hi, n, c, r, rigid, O, C, box)
+    if not sides.rigid:
+        _lattice_box(lo, hi, G.cdims, G.ib, L2, slot2, C.f2, C.g2, C)
+    return _coarse_tally(lo, hi, n, G.c, r, sides.rigid, sides.obst, C, G.box)
 
 
 @nb.njit(**_NB)
-def _fine_pass(tlo, thi, dims, full, none, c, rh, msp, min_inside, rigid, O, L1, slot1, L2,
-               slot2, C, vol, mask, done, box, counts, ib, ib2):
-    """One fine grid in one call (``dims`` (3,), ``full`` its whole index box, ``none`` an
-    empty one): :func:`_fine_masks` / :func:`_tally` / :func:`_fine_complete` between layers,
+def _fine_pass(tlo, thi, rh, msp, min_inside, sides, G, C):
+    """One fine grid (``G.dims``, ``G.full`` its whole index box) over [tlo, thi] in one
+    call: :func:`_fine_masks` / :func:`_tally` / :func:`_fine_complete` between layers,
     :func:`_rigid_sdf` / :func:`_rigid_tally` against an obstacle, each side's lattice field
-    only over the index box of the points the tests read (ib, ib2: scratch)."""
-    if rigid:
-        if _rigid_sdf(tlo, thi, dims, rh, O, C, vol, mask, done, ib):
-            _lattice_box(tlo, thi, dims, ib, none, L1, slot1, C.f1, C.g1, C)
+    only over the index box of the points the tests read (G.ib, G.ib2, G.slab: scratch)."""
+    (L1, slot1), (L2, slot2) = sides.a1, sides.a2
+    dims, c = G.dims, G.c
+    vol, mask, done, box, counts = G.vol, G.mask, G.done, G.box, G.counts
+    if sides.rigid:
+        if _rigid_sdf(tlo, thi, dims, rh, sides.obst, C, vol, mask, done, G.ib):
+            _lattice_box(tlo, thi, dims, G.ib, L1, slot1, C.f1, C.g1, C)
         _rigid_tally(tlo, thi, dims, c, rh, msp, min_inside, C, vol, mask, done, box, counts)
         return
-    _lattice_box(tlo, thi, dims, full, none, L1, slot1, C.f1, C.g1, C)
-    if _fine_masks(dims, c, rh, msp, C, mask, done, ib, ib2):
-        _lattice_box(tlo, thi, dims, ib, none, L2, slot2, C.f2, C.g2, C)
+    _lattice_box(tlo, thi, dims, G.full, L1, slot1, C.f1, C.g1, C)
+    if _fine_masks(dims, c, rh, msp, C, mask, done, G.ib, G.ib2):
+        _lattice_box(tlo, thi, dims, G.ib, L2, slot2, C.f2, C.g2, C)
     if _tally(tlo, thi, dims, c, rh, msp, False, C, vol, mask, done, box, counts, min_inside):
         # completed: marching cubes also reads f1 - f2 at the corners of masked cells (the
         # done box is written already)
-        _lattice_box(tlo, thi, dims, ib2, ib, L2, slot2, C.f2, C.g2, C)
+        _lattice_ring(tlo, thi, dims, G.ib2, G.ib, L2, slot2, C.f2, C.g2, C, G.slab)
         _fine_complete(dims, C, vol, mask, done)
+
+
+@nb.njit(**_NBI)
+def _vnorm3(x, y, z):
+    """:func:`_vnorm` of (x, y, z), bit for bit (BLAS's dot of three: left to right)."""
+    return math.sqrt(x * x + y * y + z * z)
+
+
+@nb.njit(**_NBI)
+def _np_max(a, b):
+    """np.maximum of two floats that are not NaN (the first of equals, as NumPy)."""
+    return a if a >= b else b
+
+
+@nb.njit(**_NBI)
+def _np_min(a, b):
+    return a if a <= b else b
+
+
+@nb.njit(**_NBI)
+def _fine_dims(tlo, thi, res, dims, full):
+    """About res^3 points over [tlo, thi] with near-cubic cells: the lattice's dims and
+    whole index box into dims, full; returns its number of points."""
+    e0 = max(thi[0] - tlo[0], 1e-12)
+    e1 = max(thi[1] - tlo[1], 1e-12)
+    e2 = max(thi[2] - tlo[2], 1e-12)
+    h = (e0 * e1 * e2 / (res - 1) ** 3) ** (1.0 / 3.0)
+    h = max(h, max(e0, max(e1, e2)) / (4 * res))  # a flat box: keep the count bounded
+    dims[0] = max(3, math.ceil(e0 / h) + 1)
+    dims[1] = max(3, math.ceil(e1 / h) + 1)
+    dims[2] = max(3, math.ceil(e2 / h) + 1)
+    for a in range(3):
+        full[2 * a] = 0
+        full[2 * a + 1] = dims[a] - 1
+    return dims[0] * dims[1] * dims[2]
+
+
+@nb.njit(**_NBI)
+def _coarse_cell(lo, hi, n):
+    """The cell sides of an n^3 lattice over [lo, hi], m (``(hi - lo) / (n - 1)``)."""
+    return (hi[0] - lo[0]) / (n - 1), (hi[1] - lo[1]) / (n - 1), (hi[2] - lo[2]) / (n - 1)
+
+
+@nb.njit(**_NBI)
+def _coarse_step(lo, hi, h, sides, G, C):
+    """One coarse pass over [lo, hi] (cells h; lo, hi may be G.tlo, G.thi) and the box of
+    its candidates grown by a cell, clipped to [lo, hi], into G.tlo, G.thi (np.maximum and
+    np.minimum); False where there are none."""
+    if _coarse_pass(lo, hi, _vnorm3(h[0], h[1], h[2]), sides, G, C) == 0:
+        return False
+    for a in range(3):
+        G.tlo[a] = _np_max(G.box[a] - h[a], lo[a])
+        G.thi[a] = _np_min(G.box[3 + a] + h[a], hi[a])
+    return True
+
+
+@nb.njit(**_NB)
+def _candidates_pass(lo, hi, sides, G, C):
+    """The box (G.tlo, G.thi) around the coarse grid points that may be in contact; False
+    where there are none. A second coarse pass, on the candidate box with as much smaller
+    cells, settles near misses (a hand hanging beside a thigh) before the fine grid."""
+    h = _coarse_cell(lo, hi, G.coarse)
+    if not _coarse_step(lo, hi, h, sides, G, C):
+        return False
+    h2 = _coarse_cell(G.tlo, G.thi, G.coarse)
+    if _vnorm3(h2[0], h2[1], h2[2]) < _SECOND_PASS * _vnorm3(h[0], h[1], h[2]):
+        return _coarse_step(G.tlo, G.thi, h2, sides, G, C)
+    return True
+
+
+@nb.njit(**_NB)
+def _may_emit(vol, n):
+    """Marching cubes can emit a triangle from vol[:n]: the values are not all > 0 or all
+    < 0 (NumPy's min and max, NaN propagating, as the wrapper's check reads them)."""
+    mn = mx = vol[0]
+    for m in range(n):
+        v = vol[m]
+        if v != v:
+            return True
+        mn = min(mn, v)
+        mx = max(mx, v)
+    return not (0.0 < mn or 0.0 > mx)
+
+
+@nb.njit(**_NB)
+def _grids_kernel(lo, hi, sides, G, C):
+    """The narrow phase's grids over the overlap box [lo, hi] in one call: the coarse
+    candidates (:func:`_candidates_pass`), then the fine grid of f1 - f2 (rigid: the
+    obstacle's sdf) over their box (:func:`_fine_pass`), zoomed onto the near-contact
+    region while fewer than _MIN_INSIDE points lie inside both objects (at most _REFINE
+    times). Returns 1 with the completed grid in G (dims, vol, mask, tlo, spacing;
+    G.counts[3]: marching cubes may emit, G.counts[4]: points evaluated), 0 when no point
+    is inside both, or -N when a fine grid of N points does not fit G's or C's scratch
+    (nothing is kept: grow them and call again)."""
+    if not _candidates_pass(lo, hi, sides, G, C):
+        return 0
+    tlo, thi, sp, box, counts = G.tlo, G.thi, G.spacing, G.box, G.counts
+    n_points = G.coarse ** 3
+    N = _fine_dims(tlo, thi, G.resolution, G.dims, G.full)
+    for refine in range(_REFINE + 1):
+        if N > G.vol.shape[0] or N > C.f1.shape[0]:
+            return -N
+        n_points += N
+        for a in range(3):
+            sp[a] = max(thi[a] - tlo[a], 1e-12) / (G.dims[a] - 1)
+        # a lens thinner than a cell holds no grid point: test within half a cell
+        # diagonal to first order (false positives die later: depth > 0 on the surface)
+        msp = _vnorm3(sp[0], sp[1], sp[2])
+        _fine_pass(tlo, thi, 0.5 * msp, msp, _MIN_INSIDE if refine < _REFINE else 0, sides,
+                   G, C)
+        if counts[0] == 0:
+            return 0
+        if counts[2]:  # vol completed: enough points inside both, or the last zoom
+            counts[3] = _may_emit(G.vol, N)
+            counts[4] = n_points
+            return 1
+        # too few grid points inside both: zoom the grid onto the near-contact region
+        for a in range(3):
+            tlo[a] = _np_max(box[a] - sp[a], lo[a])
+            thi[a] = _np_min(box[3 + a] + sp[a], hi[a])
+        N = _fine_dims(tlo, thi, G.resolution, G.dims, G.full)
+    return 0  # unreachable: the last zoom always completes
 
 
 @nb.njit(**_NBI)
@@ -843,18 +977,20 @@ def _block_bounds(blk, n):
 
 
 @nb.njit(**_NBI)
-def _column_block(L, t, cols, bb, blk, col, n):
+def _column_block(L, t, cols, bb, blk, col, n, fresh):
     """Column t's skeleton contribution (layer L) and its gradient at the block's n points
-    into col's four rows (0 + each value: as eval_point adds it to a zero); False, col
-    untouched, when the block's box bb misses the support's box (every value is 0)."""
+    added to col's four rows (with ``fresh``, zeroed first: 0 + each value, as eval_point
+    adds it to a zero); False, col untouched, when the block's box bb misses the support's
+    box (every value is 0)."""
     b = cols.boxes[t]
     if bb[0] > b[3] or bb[3] < b[0] or bb[1] > b[4] or bb[4] < b[1] or bb[2] > b[5] \
             or bb[5] < b[2]:
         return False
     p0, p1 = cols.spans[t, 0], cols.spans[t, 1]
     s = L.prim_skel[p0]
-    for k in range(n):
-        col[k] = col[BLOCK + k] = col[2 * BLOCK + k] = col[3 * BLOCK + k] = 0.0
+    if fresh:
+        for k in range(n):
+            col[k] = col[BLOCK + k] = col[2 * BLOCK + k] = col[3 * BLOCK + k] = 0.0
     _skeleton_add(L, s, p0, p1, blk, col, n)
     return True
 
@@ -863,19 +999,22 @@ def _column_block(L, t, cols, bb, blk, col, n):
 def _side_block(L, t0, order, cols, bb, C, S, W, m0, n, write):
     """One side's sum and gradient at the block's points into S's four rows: its columns
     t0 + order[q] added in that (increasing skeleton) order, as eval_point adds the
-    skeletons; with ``write`` each column's values also into W[m0:m0 + n]."""
+    skeletons; with ``write`` each column's values also into W[m0:m0 + n] (each column
+    into a zeroed scratch first, then added: the same sums, S + (0 + v) = S + v, as S is
+    never -0)."""
     col = C.acc
+    dst = col if write else S  # one call site of the inlined loops
     for k in range(n):
         S[k] = S[BLOCK + k] = S[2 * BLOCK + k] = S[3 * BLOCK + k] = 0.0
     for q in range(order.shape[0]):
         t = t0 + order[q]
-        if _column_block(L, t, cols, bb, C.block, col, n):
-            for k in range(n):
-                S[k] += col[k]
-                S[BLOCK + k] += col[BLOCK + k]
-                S[2 * BLOCK + k] += col[2 * BLOCK + k]
-                S[3 * BLOCK + k] += col[3 * BLOCK + k]
+        if _column_block(L, t, cols, bb, C.block, dst, n, write):
             if write:
+                for k in range(n):
+                    S[k] += col[k]
+                    S[BLOCK + k] += col[BLOCK + k]
+                    S[2 * BLOCK + k] += col[2 * BLOCK + k]
+                    S[3 * BLOCK + k] += col[3 * BLOCK + k]
                 for k in range(n):
                     W[m0 + k, t] = col[k]
         elif write:
@@ -1007,24 +1146,61 @@ def _exit_kernel(x0, n0, sign, span, c, lin,
 @nb.njit(**_NB)
 def _lens_kernel(x0, n0, rigid, span, c, lin, L1, slot1, L2, slot2, vb, gb, pen, pen2):
     """The penetration along -n0 from x0 out of side 1 (:func:`_exit_kernel`) into pen and,
-    between layers, along +n0 out of side 2 into pen2, added to pen (the lens's thickness)."""
+    between layers, along +n0 out of side 2 into pen2, added to pen (the lens's thickness).
+    Returns the largest."""
     _exit_kernel(x0, n0, -1.0, span, c, lin, L1, slot1, vb, gb, pen)
     if not rigid:
         _exit_kernel(x0, n0, 1.0, span, c, lin, L2, slot2, vb, gb, pen2)
         for m in range(pen.shape[0]):
             pen[m] = pen[m] + pen2[m]
+    top = pen[0]  # their max (NumPy's: a NaN wins)
+    for m in range(pen.shape[0]):
+        if not pen[m] <= top:
+            top = pen[m]
+            if top != top:
+                break
+    return top
+
+
+@nb.njit(nb.float64(nb.float64[::1], nb.int64, nb.int64), **_NB)
+def _pairwise_sum(a, i0, n):
+    """NumPy's pairwise sum of a[i0:i0 + n] (its float64 add reduction, bit for bit, as
+    ``W.sum(axis=1)`` sums a row: eight accumulators over up to 128 values, halves above)."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[i0 + i]
+        return res
+    if n > 128:
+        n2 = n // 2
+        n2 -= n2 % 8
+        return _pairwise_sum(a, i0, n2) + _pairwise_sum(a, i0 + n2, n - n2)
+    r0, r1, r2, r3 = a[i0], a[i0 + 1], a[i0 + 2], a[i0 + 3]
+    r4, r5, r6, r7 = a[i0 + 4], a[i0 + 5], a[i0 + 6], a[i0 + 7]
+    i = 8
+    while i < n - (n % 8):
+        r0, r1, r2, r3 = r0 + a[i0 + i], r1 + a[i0 + i + 1], r2 + a[i0 + i + 2], \
+            r3 + a[i0 + i + 3]
+        r4, r5, r6, r7 = r4 + a[i0 + i + 4], r5 + a[i0 + i + 5], r6 + a[i0 + i + 6], \
+            r7 + a[i0 + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[i0 + i]
+        i += 1
+    return res
 
 
 @nb.njit(**_NB)
-def _side_kernel(W, t0, tot, v, has_v, sk, x, Wn, out):
+def _side_kernel(W, t0, v, has_v, sk, x, Wn, out):
     """One side of a patch: its skeletons' weights Wn (K, s) at the samples, W's columns
-    [t0, t0 + s) normalised by their sums tot (K,) (uniform where no skeleton contributes;
-    a single skeleton: all ones), and the samples' velocity out (K, 3) = sum_j Wn[:, j]
-    (v_j + omega_j x (x - o_j)), rows v[sk[j]] = [v, omega, o], skeletons in column order
-    (zeros without ``has_v``)."""
+    [t0, t0 + s) normalised by their sums (NumPy's row sums, :func:`_pairwise_sum`;
+    uniform where no skeleton contributes; a single skeleton: all ones), and the samples'
+    velocity out (K, 3) = sum_j Wn[:, j] (v_j + omega_j x (x - o_j)), rows v[sk[j]] =
+    [v, omega, o], skeletons in column order (zeros without ``has_v``)."""
     ns = sk.shape[0]
     for k in range(x.shape[0]):
-        t = tot[k] if ns > 1 else 1.0
+        t = _pairwise_sum(W[k], t0, ns) if ns > 1 else 1.0
         den = max(t, _TINY)
         o0 = o1 = o2 = 0.0
         for j in range(ns):
@@ -1113,15 +1289,29 @@ def _tri_kernel(verts, faces, sp, tlo, x, areas):
 
 
 @nb.njit(**_NB)
+def _unit_rows(g, k, n):
+    """n[:k] = g[:k] / max(|g|, _TINY) row by row, as NumPy's
+    ``g / np.maximum(np.sqrt(np.einsum("ij,ij->i", g, g)), _TINY)[:, None]`` rounds it
+    (einsum sums a row of three as (x^2 + z^2) + y^2)."""
+    for m in range(k):
+        gx, gy, gz = g[m, 0], g[m, 1], g[m, 2]
+        d = max(math.sqrt((gx * gx + gz * gz) + gy * gy), _TINY)
+        n[m, 0], n[m, 1], n[m, 2] = gx / d, gy / d, gz / d
+
+
+@nb.njit(**_NB)
 def _surface_kernel(verts, faces, sp, tlo, rigid, same, c, cols, L1, L2, O, C, F, x, areas,
-                    depth):
+                    depth, n):
     """The contact-surface samples of one fine grid in one call: the triangles' centroids
     and areas (:func:`_tri_kernel`), a Newton step and both sides' fields and per-skeleton
-    weights (:func:`_samples_kernel`, into F), and the samples inside both objects moved to
-    the front (:func:`_keep_inside`, their depth). Returns how many."""
+    weights (:func:`_samples_kernel`, into F), the samples inside both objects moved to
+    the front (:func:`_keep_inside`, their depth) and their unit normals into n. Returns
+    how many."""
     _tri_kernel(verts, faces, sp, tlo, x, areas)
     _samples_kernel(x, rigid, same, cols, L1, L2, O, C, F)
-    return _keep_inside(rigid, c, F, x, areas, depth)
+    k = _keep_inside(rigid, c, F, x, areas, depth)
+    _unit_rows(F.g1, k, n)
+    return k
 
 
 @nb.njit(**_NB)
@@ -1438,11 +1628,8 @@ class ContactSolver:
         self._bodies: dict[int, np.ndarray] = {}
         self._plans: dict = {}
         self._cwork: ContactWork | None = None  # the batched grids' scratch (_work)
+        self._gwork: GridWork | None = None  # the grids' scratch (_grid_work)
         self.pruned = 0  # pairs of the last step the exact broad-phase prunes dropped
-        self._ib = np.empty(6, dtype=np.int64)  # lattice index boxes (_coarse, _fine)
-        self._ib2 = np.empty(6, dtype=np.int64)
-        self._fulls: dict = {}
-        self._dimsd: dict = {}
         self._core_pts = self._core_rad = self._core_d = None  # the obstacle prune's scratch
 
     # -- materials and friction (validated, and pair_mu's cache cleared, when assigned) ---
@@ -1720,71 +1907,14 @@ class ContactSolver:
                        obst.compiled_args() if rigid else _NO_OBSTACLE, rigid)
         lo = np.maximum(A[:3], B[:3])
         hi = np.minimum(A[3:], B[3:])
-        box = self._candidates(lo, hi, sides, plan)
-        if box is None:
-            return None
-        grid = self._fine_grid(lo, hi, *box, sides, plan)
+        grid = self._fine_grid(lo, hi, sides)
         if grid is None:
             return None
         s = self._surface_samples(grid, sides, plan, la == lb and not rigid)
         if s is None:
             return None
-        return self._patch(la, a, lb, b, obst, A, B, vels, sides, plan, s, grid.n_points)
-
-    def _candidates(self, lo, hi, sides, plan):
-        """The box (tlo, thi) around the coarse grid points that may be in contact, or None.
-
-        A second coarse pass, on the candidate box with as much smaller cells, settles near
-        misses (a hand hanging beside a thigh) before the fine grid."""
-        nc = self.params.coarse
-        box = np.empty(6)
-        C = self._work(nc ** 3)
-        hc = (hi - lo) / (nc - 1)
-        r = _vnorm(hc)
-        if self._coarse(lo, hi, r, sides, C, box) == 0:
-            return None
-        tlo = np.maximum(box[:3] - hc, lo)
-        thi = np.minimum(box[3:] + hc, hi)
-        hc2 = (thi - tlo) / (nc - 1)
-        r2 = _vnorm(hc2)
-        if r2 < _SECOND_PASS * r:
-            if self._coarse(tlo, thi, r2, sides, C, box) == 0:
-                return None
-            tlo = np.maximum(box[:3] - hc2, tlo)
-            thi = np.minimum(box[3:] + hc2, thi)
-        return tlo, thi
-
-    def _coarse(self, lo, hi, r, sides, C, box) -> int:
-        """The coarse grid's candidates over [lo, hi] (cell bound r, m): their count and
-        bounding box (:func:`_coarse_pass`, one compiled call)."""
-        n = self.params.coarse
-        (L1, slot1), (L2, slot2) = sides.a1, sides.a2
-        return _coarse_pass(lo, hi, self._dims(n, n, n), self._full(n, n, n), _NO_BOX, self.c,
-                            r, sides.rigid, sides.obst, L1, slot1, L2, slot2, C, self._ib, box)
-
-    def _dims(self, d0, d1, d2) -> np.ndarray:
-        """A lattice's dims as a (3,) int64 array (cached)."""
-        key = (d0, d1, d2)
-        dd = self._dimsd.get(key)
-        if dd is None:
-            dd = self._dimsd[key] = np.array(key, dtype=np.int64)
-        return dd
-
-    def _full(self, d0, d1, d2) -> np.ndarray:
-        """The whole lattice's index box (cached by dims)."""
-        key = (d0, d1, d2)
-        ib = self._fulls.get(key)
-        if ib is None:
-            ib = self._fulls[key] = _full_box(d0, d1, d2)
-        return ib
-
-    def _fine(self, tlo, thi, dims, rh, msp, min_inside, sides, C, vol, mask, done, box,
-              counts) -> None:
-        """One fine grid (:func:`_fine_pass`, one compiled call)."""
-        (L1, slot1), (L2, slot2) = sides.a1, sides.a2
-        _fine_pass(tlo, thi, self._dims(*dims), self._full(*dims), _NO_BOX, self.c, rh, msp,
-                   min_inside, sides.rigid, sides.obst, L1, slot1, L2, slot2, C, vol, mask,
-                   done, box, counts, self._ib, self._ib2)
+        return self._patch(la, a, lb, b, obst, A, B, lo, hi, vels, sides, plan, s,
+                           grid.n_points)
 
     def _work(self, n_points: int) -> ContactWork:
         """The lattice fields' scratch, grown (geometrically) to n_points points and the
@@ -1799,48 +1929,38 @@ class ContactSolver:
                                           np.zeros((P, 7), np.int64))
         return C
 
-    def _fine_dims(self, tlo, thi):
-        """(extent (3,), dims): about resolution^3 points over the box, near-cubic cells."""
-        # Python floats: the same IEEE operations as on the (3,) arrays, without their cost
-        ext = [max(b - a, 1e-12) for a, b in zip(tlo.tolist(), thi.tolist(), strict=True)]
-        res = self.params.resolution
-        h = (ext[0] * ext[1] * ext[2] / (res - 1) ** 3) ** (1.0 / 3.0)
-        h = max(h, max(ext) / (4 * res))  # a flat box: keep the count bounded
-        return ext, tuple(int(max(3, math.ceil(e / h) + 1)) for e in ext)
+    def _grid_work(self, n_points: int) -> GridWork:
+        """The grids' scratch (:class:`~flesh.layout.GridWork`), grown (geometrically) to
+        a fine grid of n_points points."""
+        G = self._gwork
+        if G is None or len(G.vol) < n_points:
+            N = n_points if G is None else max(n_points, 2 * len(G.vol))
+            n = self.params.coarse
+            i6 = [np.zeros(6, dtype=np.int64) for _ in range(3)]
+            G = self._gwork = GridWork(
+                self.c, n, self.params.resolution, np.zeros(N, dtype=np.float32),
+                np.zeros(N, dtype=np.bool_), np.zeros(N, dtype=np.bool_),
+                np.array([n, n, n], dtype=np.int64), _full_box(n, n, n),
+                np.zeros(3, dtype=np.int64), np.zeros(6, dtype=np.int64), np.zeros(6),
+                np.zeros(5, dtype=np.int64), *i6, np.zeros(3), np.zeros(3), np.zeros(3))
+        return G
 
-    def _fine_grid(self, lo, hi, tlo, thi, sides, plan):
-        """The fine grid of f1 - f2 (rigid: the obstacle's sdf) over the candidate box,
-        zoomed onto the near-contact region while fewer than _MIN_INSIDE points lie inside
-        both objects (at most _REFINE times); None when no point is inside both."""
-        ext, dims = self._fine_dims(tlo, thi)
-        n_points = self.params.coarse ** 3
-        counts = np.zeros(3, dtype=np.int64)
-        box = np.empty(6)
-        for refine in range(_REFINE + 1):
-            N = dims[0] * dims[1] * dims[2]
-            C = self._work(N)
-            vol = np.empty(dims, dtype=np.float32)
-            mask = np.empty(dims, dtype=np.bool_)
-            need = np.empty(N, dtype=np.bool_)
-            n_points += N
-            spacing = tuple(float(e / (n - 1)) for e, n in zip(ext, dims, strict=True))
-            sp = np.array(spacing)
-            # a lens thinner than a cell holds no grid point: test within half a cell
-            # diagonal to first order (false positives die later: depth > 0 on the surface)
-            msp = _vnorm(sp)
-            rh = 0.5 * msp
-            min_inside = _MIN_INSIDE if refine < _REFINE else 0
-            self._fine(tlo, thi, dims, rh, msp, min_inside, sides, C, vol.reshape(-1),
-                       mask.reshape(-1), need, box, counts)
-            if counts[0] == 0:
-                return None
-            if counts[2]:  # vol completed: enough points inside both, or the last zoom
-                return _FineGrid(vol, mask, spacing, tlo, n_points)
-            # too few grid points inside both: zoom the grid onto the near-contact region
-            tlo = np.maximum(box[:3] - sp, lo)
-            thi = np.minimum(box[3:] + sp, hi)
-            ext, dims = self._fine_dims(tlo, thi)
-        raise AssertionError("unreachable: the last zoom always returns")
+    def _fine_grid(self, lo, hi, sides):
+        """The completed fine grid of the pair over the overlap box [lo, hi]
+        (:func:`_grids_kernel`, one compiled call), or None where no point is inside both
+        objects or marching cubes cannot emit."""
+        G = self._grid_work(self.params.coarse ** 3)
+        C = self._work(self.params.coarse ** 3)
+        st = _grids_kernel(lo, hi, sides, G, C)
+        while st < 0:  # a fine grid larger than any before: grow the scratch, again
+            G, C = self._grid_work(-st), self._work(-st)
+            st = _grids_kernel(lo, hi, sides, G, C)
+        if st == 0 or not G.counts[3]:
+            return None
+        dims = tuple(G.dims.tolist())
+        N = dims[0] * dims[1] * dims[2]
+        return _FineGrid(G.vol[:N].reshape(dims), G.mask[:N].reshape(dims), G.spacing, G.tlo,
+                         int(G.counts[4]))
 
     def _surface_samples(self, grid, sides, plan, same):
         """Samples of the contact surface f1 = f2 (rigid: sdf = 0) from the fine grid, one
@@ -1848,10 +1968,8 @@ class ContactSolver:
         per-skeleton weights; only those inside both objects (depth > 0). None if none."""
         # skimage.measure.marching_cubes less its wrapper (Lewiner, masked; the wrapper's
         # flips and spacing are applied by _tri_kernel): the wrapper's own checks first
-        vol = grid.vol
-        if 0.0 < vol.min() or 0.0 > vol.max():
-            return None
-        verts, faces, _, _ = _mc_lewiner(vol, 0.0, _MC_LUTS, 1, False, grid.mask)
+        # (its check that vol has both signs: GridWork.counts[3])
+        verts, faces, _, _ = _mc_lewiner(grid.vol, 0.0, _MC_LUTS, 1, False, grid.mask)
         K = len(faces) // 3
         if len(verts) == 0 or K == 0:
             return None
@@ -1864,18 +1982,18 @@ class ContactSolver:
         Wall = np.empty((K, plan.S))
         F = SampleFields(f1, g1, f2, g2, Wall)
         depth = np.empty(K)
+        n = np.empty((K, 3))
         k = _surface_kernel(verts, faces, grid.spacing, grid.tlo, sides.rigid, same, self.c,
                             plan.cols, sides.a1[0], sides.a2[0], sides.obst, self._work(0), F,
-                            x, areas, depth)
+                            x, areas, depth, n)
         if k == 0:
             return None
-        gs = g1[:k]  # the normal's direction (numpy's norm: its rounding)
-        n = gs / np.maximum(_norm(gs), _TINY)[:, None]
-        return _Samples(x[:k], areas[:k], depth[:k], n, Wall[:k])
+        return _Samples(x[:k], areas[:k], depth[:k], n[:k], Wall[:k])
 
-    def _patch(self, la, a, lb, b, obst, A, B, vels, sides, plan, s, n_points):
+    def _patch(self, la, a, lb, b, obst, A, B, lo, hi, vels, sides, plan, s, n_points):
         """Pressure with damping, friction, forces distributed to both sides and the
-        deformation installed, from the samples ``s`` of one pair's contact surface."""
+        deformation installed, from the samples ``s`` of one pair's contact surface (boxes
+        A, B, their overlap [lo, hi])."""
         rigid = sides.rigid
         x, areas, depth, n = s.x, s.areas, s.depth, s.n
         m1 = self.materials[la]
@@ -1904,7 +2022,7 @@ class ContactSolver:
             fk = fk + areas[:, None] * fr[0]
         total = fk.sum(axis=0)
         max_pen = self._penetration(sides.a1, sides.a2, plan.vb, plan.gb, rigid, x, n, depth,
-                                    A, B)
+                                    lo, hi)
         F1 = self._distribute(la, plan.g1, W1, x, fk)
         if rigid:
             F2 = ContactForce(-1, np.full(len(x), -1, dtype=np.int64),
@@ -1914,7 +2032,7 @@ class ContactSolver:
         # section 3.3: the relative velocity of side 2, averaged over the patch
         wts = areas * pressure
         wn = wts / wts.sum() if wts.sum() > 0 else np.full(len(x), 1.0 / len(x))
-        self._install(la, a, lb, b, A, B, wn @ (v2 - v1))
+        self._install(la, a, lb, b, A, B, lo, hi, wn @ (v2 - v1))
         side2 = ("obstacle", b) if rigid else ("layer", lb, b)
         if fr is None:
             return ContactPatch(("layer", la, a), side2, x, areas, n, depth, pressure, total,
@@ -2021,7 +2139,7 @@ class ContactSolver:
             bodies = self._bodies[li] = np.array([s.body for s in L.skeletons], dtype=np.int64)
         return bodies
 
-    def _penetration(self, A1, A2, vb, gb, rigid, x, n, depth, A, B) -> float:
+    def _penetration(self, A1, A2, vb, gb, rigid, x, n, depth, lo, hi) -> float:
         """Largest interpenetration of the undeformed objects, m, measured along the contact
         normal through the deepest samples: rigid, the distance from the obstacle's surface
         to side 1's surface (f1 = c) inside the obstacle; deformable, the thickness of the
@@ -2033,12 +2151,10 @@ class ContactSolver:
         top = np.argsort(depth)[-_PEN_SAMPLES:]
         x0, n0 = x[top], n[top]
         # np.linalg.norm of a vector is this sqrt of its dot, bit for bit
-        span = _vnorm(np.minimum(A[3:], B[3:]) - np.maximum(A[:3], B[:3]))
+        span = _vnorm(hi - lo)
         pen = np.empty(len(x0))
-        pen2 = np.empty(len(x0))
-        _lens_kernel(x0, n0, rigid, span, self.c, _PEN_LIN, A1[0], A1[1], A2[0], A2[1], vb, gb,
-                     pen, pen2)
-        return float(pen.max())
+        return _lens_kernel(x0, n0, rigid, span, self.c, _PEN_LIN, A1[0], A1[1], A2[0], A2[1],
+                            vb, gb, pen, np.empty(len(x0)))
 
     def skin_overlap(self, patches: Sequence[ContactPatch]) -> float:
         """Largest overlap of the deformed skins, m: what a user sees (the undeformed
@@ -2093,10 +2209,10 @@ class ContactSolver:
         _distribute_kernel(sk, bodies, w, x, fk, o_sk, o_body, o_x, o_f)
         return ContactForce(li, o_sk, o_body, o_x, o_f)
 
-    def _install(self, la, a, lb, b, A, B, D2) -> None:
+    def _install(self, la, a, lb, b, A, B, lo, hi, D2) -> None:
         """Queue the deformation rows of one patch (installed by :meth:`_install_tables`):
         side 1's group a against obstacle ``b`` (``lb = -1``) or both groups of a
-        deformable pair against each other."""
+        deformable pair against each other (boxes A, B; their overlap [lo, hi])."""
         c = self.c
         m1 = self.materials[la]
         if lb < 0:
@@ -2110,8 +2226,6 @@ class ContactSolver:
             self._rows[la].append(deformation_row(a, PartnerKind.OBSTACLE, b, m1.deform, D2, lo,
                                                   hi, kappa))
             return
-        lo = np.maximum(A[:3], B[:3])
-        hi = np.minimum(A[3:], B[3:])
         for li, g, lj, h, D, mat in ((la, a, lb, b, D2, m1), (lb, b, la, a, -D2,
                                                               self.materials[lb])):
             if mat.deform is None:
@@ -2179,9 +2293,7 @@ def _side_motion(W, t0, t1, v, sk, x):
     """(weights (K, s), velocities (K, 3)) of one side's samples (:func:`_side_kernel`):
     its columns [t0, t1) of W normalised, v None (at rest) or the (n, 9) table of its
     layer's rigid-body velocity fields."""
-    w = W[:, t0:t1]
-    tot = w.sum(axis=1) if t1 - t0 > 1 else _NO_VEL[0]  # numpy's sums (its rounding)
-    Wn = np.empty(w.shape)
+    Wn = np.empty((W.shape[0], t1 - t0))
     out = np.empty_like(x)
-    _side_kernel(W, t0, tot, _NO_VEL if v is None else v, v is not None, sk, x, Wn, out)
+    _side_kernel(W, t0, _NO_VEL if v is None else v, v is not None, sk, x, Wn, out)
     return Wn, out

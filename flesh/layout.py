@@ -478,3 +478,44 @@ class MCWork(NamedTuple):
     faces: np.ndarray
     v: np.ndarray
     n: np.ndarray
+
+
+class GridWork(NamedTuple):
+    """The contact narrow phase's grids in one compiled call (:mod:`flesh.contact`'s
+    ``_grids_kernel``): the solver's discretisation and the grids' scratch, built once per
+    solver and grown (geometrically) to the largest fine grid so far (N points).
+
+    Attributes:
+        c: the isovalue; coarse: points per axis of the coarse grid; resolution: about
+            resolution^3 points per fine grid (:class:`~flesh.contact.ContactParams`).
+        vol: (N,) float32 the fine grid's marching-cubes volume (f1 - f2, or the obstacle's
+            sdf), flat in C order of its dims; mask, done: (N,) bool its marching-cubes mask
+            and the points whose side 2 was read.
+        cdims, cfull: (3,), (6,) int64 the coarse lattice's dims and whole index box;
+        dims, full: the current fine lattice's.
+        box: (6,) float64 the candidates' (coarse) or near points' (fine) box, lo then hi.
+        counts: (5,) int64 the fine tally's (near, both, completed), then whether the
+            volume has values of both signs (or 0, or NaN: marching cubes may emit) and the
+            grid points evaluated in all.
+        ib, ib2, slab: (6,) int64 lattice index boxes (i0, i1, j0, j1, k0, k1), scratch.
+        tlo, thi, spacing: (3,) float64 the fine grid's box and cell sides, m.
+    """
+
+    c: float
+    coarse: int
+    resolution: int
+    vol: np.ndarray
+    mask: np.ndarray
+    done: np.ndarray
+    cdims: np.ndarray
+    cfull: np.ndarray
+    dims: np.ndarray
+    full: np.ndarray
+    box: np.ndarray
+    counts: np.ndarray
+    ib: np.ndarray
+    ib2: np.ndarray
+    slab: np.ndarray
+    tlo: np.ndarray
+    thi: np.ndarray
+    spacing: np.ndarray

@@ -17,11 +17,11 @@ from oracles import fine_grid, fine_grid_rigid, lattice
 
 from flesh.blending import build_graph
 from flesh.contact import (
-    _NO_BOX,
     _NO_OBSTACLE,
     ContactSolver,
     _full_box,
     _lattice_box,
+    _lattice_ring,
     _Sides,
 )
 from flesh.field import Layer
@@ -81,7 +81,7 @@ def _check_lattice(L, group, lo, hi, dims):
     pts = lattice(lo, hi, dims)
     f = np.full(len(pts), np.nan)
     g = np.full((len(pts), 3), np.nan)
-    _lattice_box(lo, hi, np.asarray(dims, dtype=np.int64), _full_box(*dims), _NO_BOX, L.arrays,
+    _lattice_box(lo, hi, np.asarray(dims, dtype=np.int64), _full_box(*dims), L.arrays,
                  _one_slot(L, group), f, g, _scratch(L))
     v, gr, _ = L.group_sums(pts, [group], deformed=False)
     assert np.array_equal(f, v[:, 0]) and np.array_equal(g, gr[:, 0])
@@ -129,9 +129,9 @@ def _index_box(rng, dims):
 @pytest.mark.parametrize("seed", [0, 3])
 def test_lattice_box_writes_the_whole_lattice_values_inside_its_box_only(seed):
     """The narrow phase reads each side only over the index box of the points its tests
-    read, and skips points written before: over a box less a skipped box, _lattice_box must
-    write the whole lattice's values bit for bit (a point's value does not depend on the
-    boxes) and nothing elsewhere (poison kept)."""
+    read, and skips points written before: over a box (_lattice_box) or a box less a skipped
+    box (_lattice_ring, in slabs) it must write the whole lattice's values bit for bit (a
+    point's value does not depend on the boxes) and nothing elsewhere (poison kept)."""
     L = _layer()
     rng = np.random.default_rng(seed)
     skipped = 0
@@ -140,11 +140,14 @@ def test_lattice_box_writes_the_whole_lattice_values_inside_its_box_only(seed):
             dims = rng.integers(3, 17, 3)
             ref = _check_lattice(L, group, lo, hi, dims)[:, 0]
             a, ib = _index_box(rng, dims)
-            b, skip = _index_box(rng, dims) if rng.uniform() < 0.7 else (None, _NO_BOX)
+            b, skip = _index_box(rng, dims) if rng.uniform() < 0.7 else (None, None)
             f = np.full(len(ref), 7.0)  # finite poison: an addition outside would show
             g = np.full((len(ref), 3), 7.0)
-            _lattice_box(lo, hi, dims, ib, skip, L.arrays, _one_slot(L, group), f, g,
-                         _scratch(L))
+            if b is None:
+                _lattice_box(lo, hi, dims, ib, L.arrays, _one_slot(L, group), f, g, _scratch(L))
+            else:
+                _lattice_ring(lo, hi, dims, ib, skip, L.arrays, _one_slot(L, group), f, g,
+                              _scratch(L), np.empty(6, dtype=np.int64))
             idx = np.indices(dims).reshape(3, -1)
             write = np.all((idx >= a[:, :1]) & (idx <= a[:, 1:]), axis=0)
             if b is not None:
@@ -174,12 +177,24 @@ def test_lattice_lines_longer_than_a_block(dims):
         skip[2 * w], skip[2 * w + 1] = dims[w] // 3, dims[w] // 2
         f = np.full(len(ref), 7.0)
         g = np.full((len(ref), 3), 7.0)
-        _lattice_box(lo, hi, dims, _full_box(*dims), skip, L.arrays, _one_slot(L, group), f, g,
-                     _scratch(L))
+        _lattice_ring(lo, hi, dims, _full_box(*dims), skip, L.arrays, _one_slot(L, group), f, g,
+                      _scratch(L), np.empty(6, dtype=np.int64))
         k = np.indices(dims).reshape(3, -1)[w]
         held = (k >= skip[2 * w]) & (k <= skip[2 * w + 1])
         assert np.array_equal(f[~held], ref[~held]) and (ref[~held] > 0).sum() > 100
         assert (f[held] == 7.0).all() and (g[held] == 7.0).all()
+
+
+def _fine(S, lo, hi, dims, rh, msp, min_inside, sides, W, vol, mask, done, box, counts):
+    """One fine grid (_fine_pass) through the solver's GridWork, on the given arrays."""
+    from flesh.contact import _fine_pass
+
+    dims = np.asarray(dims, dtype=np.int64)
+    G = S._grid_work(1)._replace(vol=vol, mask=mask, done=done, dims=dims,
+                                 full=_full_box(*dims), box=box, counts=np.zeros(5, np.int64))
+    _fine_pass(np.asarray(lo, dtype=float), np.asarray(hi, dtype=float), rh, msp, min_inside,
+               sides, G, W)
+    counts[:] = G.counts[:3]
 
 
 def test_fine_grid_equals_the_oracle():
@@ -206,8 +221,7 @@ def test_fine_grid_equals_the_oracle():
         done = np.zeros(N, dtype=bool)
         box = np.empty(6)
         counts = np.zeros(3, dtype=np.int64)
-        S._fine(lo, hi, tuple(int(d) for d in dims), rh, msp, min_inside, sides, W, vol, mask,
-                done, box, counts)
+        _fine(S, lo, hi, dims, rh, msp, min_inside, sides, W, vol, mask, done, box, counts)
         v, g, _ = L.group_sums(pts, [0, 1], deformed=False)
         o_counts, o_box, o_mask, o_done, o_vol = fine_grid(
             v[:, 0], g[:, 0], v[:, 1], g[:, 1], pts, dims, C, rh, msp, min_inside)
@@ -245,8 +259,8 @@ def test_rigid_fine_grid_equals_the_oracle():
         done = np.zeros(N, dtype=bool)
         box = np.empty(6)
         counts = np.zeros(3, dtype=np.int64)
-        S._fine(lo, hi, dims, 0.5 * msp, msp, min_inside, sides, S._work(N), vol, mask, done,
-                box, counts)
+        _fine(S, lo, hi, dims, 0.5 * msp, msp, min_inside, sides, S._work(N), vol, mask, done,
+              box, counts)
         v, g, _ = L.group_sums(pts, [0], deformed=False)
         o_counts, o_box, o_mask, o_done, o_vol = fine_grid_rigid(
             v[:, 0], g[:, 0], ball.sdf(pts)[0], dims, C, 0.5 * msp, msp, min_inside, pts)
@@ -326,18 +340,35 @@ def test_side_motion_equals_the_oracle(seed):
     from flesh.contact import _side_motion
 
     rng = np.random.default_rng(seed)
-    K, S, n = 300, 9, 12
+    K, S, n = 300, 309, 320
     W = rng.uniform(0.0, 1.0, (K, S)) * (rng.uniform(size=(K, S)) < 0.6)
+    W *= 10.0 ** rng.uniform(-8, 2, (K, S))  # sums whose rounding depends on their order
     W[:7, 2:6] = 0.0  # no contribution from side 1's skeletons at these samples
     x = rng.normal(0.0, 0.1, (K, 3))
     v = rng.normal(0.0, 1.0, (n, 9))
-    for t0, t1 in ((0, 1), (2, 6), (6, 9)):
+    # NumPy sums a row pairwise (8 accumulators, halves past 128): sides of 1 to 300 columns
+    for t0, t1 in ((0, 1), (2, 6), (6, 9), (9, 29), (29, 170), (9, 309)):
         sk = rng.choice(n, t1 - t0, replace=False).astype(np.int64)
         for vel in (v, None):
             wn, out = _side_motion(W, t0, t1, vel, sk, x)
             o_wn, o_out = side_motion(W, t0, t1, vel, sk, x)
             assert np.array_equal(wn, o_wn) and np.array_equal(out, o_out)
     assert (W[:7, 2:6].sum(axis=1) == 0).all()
+
+
+def test_unit_normals_equal_numpys():
+    """The samples' unit normals (compiled, _unit_rows) equal NumPy's
+    ``g / np.maximum(np.sqrt(np.einsum("ij,ij->i", g, g)), tiny)`` bit for bit, over many
+    magnitudes and at zero."""
+    from flesh.contact import _TINY, _unit_rows
+
+    rng = np.random.default_rng(6)
+    g = rng.normal(size=(20000, 3)) * 10.0 ** rng.uniform(-160, 3, (20000, 1))
+    g[:5] = 0.0
+    ref = g / np.maximum(np.sqrt(np.einsum("ij,ij->i", g, g)), _TINY)[:, None]
+    n = np.full((len(g) + 3, 3), np.nan)
+    _unit_rows(g, len(g), n)
+    assert np.array_equal(n[:len(g)], ref) and np.isnan(n[len(g):]).all()
 
 
 @pytest.mark.parametrize("rigid", [False, True])
