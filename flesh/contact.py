@@ -262,6 +262,7 @@ def _lin(i, n, lo, hi):
 
 
 _AXIS_PAD = 1e-4  # cells: the index range's pad, far above the rounding of a point or a chord
+_PAD_RUN = 4  # points: a lattice run's length is rounded up to this many (AVX2's doubles)
 
 
 @nb.njit(**_NBI)
@@ -411,8 +412,13 @@ def _lattice_chunk(lo, hi, dims, axes, i, j, c0, n, nr, L, C):
         k1 = min(k1, c0 + n - 1)
         if k0 > k1:
             continue
+        # the run padded to whole vectors of _PAD_RUN points within the chunk (a point
+        # beyond the support adds an exact 0): no scalar remainder in the loops
+        m = min(-(-(k1 - k0 + 1) // _PAD_RUN) * _PAD_RUN, n)
+        k1 = min(k0 + m - 1, c0 + n - 1)
+        k0 = k1 - m + 1
         # views: the loops' rows at constant offsets (field_batch)
-        _skeleton_add(L, s, p0, p1, blk[k0 - c0:], acc[k0 - c0:], k1 - k0 + 1)
+        _skeleton_add(L, s, p0, p1, blk[k0 - c0:], acc[k0 - c0:], m)
 
 
 @nb.njit(**_NBI)
