@@ -2018,12 +2018,15 @@ class ContactSolver:
         # per-sample rigid velocities would make a rolling ball's leading half push harder
         # than its trailing half, a rolling resistance of ~0.2 m g at auto-coat damping
         wd = areas * depth
-        vbar = (wd @ (v2 - v1)) / max(float(wd.sum()), _TINY)
+        dv = v2 - v1
+        vbar = (wd @ dv) / max(float(wd.sum()), _TINY)
         vapp = n @ vbar
         pressure = np.maximum(P * depth + D * vapp, 0.0)
-        fk = (areas * pressure)[:, None] * n
-        fr = self._friction(la, a, lb, b, obst, x, n, areas, pressure, v1 - v2,
-                            (plan.g1, W1), None if rigid else (plan.g2, W2))
+        load = areas * pressure
+        fk = load[:, None] * n
+        fr = None if self._dt is None else self._friction(
+            la, a, lb, b, obst, x, n, areas, pressure, v1 - v2, (plan.g1, W1),
+            None if rigid else (plan.g2, W2))
         if fr is not None:
             fk = fk + areas[:, None] * fr[0]
         total = fk.sum(axis=0)
@@ -2036,9 +2039,9 @@ class ContactSolver:
         else:
             F2 = self._distribute(lb, plan.g2, W2, x, -fk)
         # section 3.3: the relative velocity of side 2, averaged over the patch
-        wts = areas * pressure
-        wn = wts / wts.sum() if wts.sum() > 0 else np.full(len(x), 1.0 / len(x))
-        self._install(la, a, lb, b, A, B, lo, hi, wn @ (v2 - v1))
+        tot = load.sum()
+        wn = load / tot if tot > 0 else np.full(len(x), 1.0 / len(x))
+        self._install(la, a, lb, b, A, B, lo, hi, wn @ dv)
         side2 = ("obstacle", b) if rigid else ("layer", lb, b)
         if fr is None:
             return ContactPatch(("layer", la, a), side2, x, areas, n, depth, pressure, total,
