@@ -887,6 +887,25 @@ def _candidates_pass(lo, hi, sides, G, C):
 
 
 @nb.njit(**_NB)
+def _crossed_mask(dims, vol, mask):
+    """Marching cubes' mask narrowed to the cells it can emit from: scikit-image's Lewiner
+    routine reads a cell's mask at the cell's far corner (i + 1, j + 1, k + 1) and emits
+    nothing from a cell whose corners are all > 0 or all < 0 (neither a sign change nor a
+    0 or a NaN), so the mask is cleared there and on the lattice's first planes (no cell's
+    far corner): the same vertices and triangles in the same order, bit for bit, without
+    its visits of the cells that emit nothing."""
+    d0, d1, d2 = dims[0], dims[1], dims[2]
+    m = np.int64(0)
+    for i in range(d0):
+        for j in range(d1):
+            for k in range(d2):
+                if mask[m] and (i == 0 or j == 0 or k == 0
+                                or not _sign_change(vol, m - (d1 + 1) * d2 - 1, d1, d2)):
+                    mask[m] = False
+                m += 1
+
+
+@nb.njit(**_NB)
 def _may_emit(vol, n):
     """Marching cubes can emit a triangle from vol[:n]: the values are not all > 0 or all
     < 0 (NumPy's min and max, NaN propagating, as the wrapper's check reads them)."""
@@ -931,6 +950,7 @@ def _grids_kernel(lo, hi, sides, G, C):
         if counts[2]:  # vol completed: enough points inside both, or the last zoom
             counts[3] = _may_emit(G.vol, N)
             counts[4] = n_points
+            _crossed_mask(G.dims, G.vol, G.mask)
             return 1
         # too few grid points inside both: zoom the grid onto the near-contact region
         for a in range(3):

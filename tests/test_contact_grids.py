@@ -235,6 +235,66 @@ def test_fine_grid_equals_the_oracle():
     assert completed == {True, False}
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_narrowed_marching_cubes_mask_keeps_every_sample(seed):
+    """_crossed_mask narrows marching cubes' mask to the cells it can emit from (read at a
+    cell's far corner; a sign change, a 0 or a NaN among its corners): from completed fine
+    grids of random contacts (another layer's group B moved, or one layer's, every
+    primitive kind; an obstacle), the samples (inside both objects) must be those of the
+    whole mask, bit for bit and in order, while the narrowed mask visits fewer cells."""
+    from flesh.contact import _MC_LUTS, _crossed_mask, _FineGrid, _mc_lewiner
+    from flesh.obstacles import Obstacle
+
+    rng = np.random.default_rng(seed)
+    kept = narrowed = 0
+    for trial in range(9):
+        L, L2 = _layer(), _layer()  # side 2: layer 2's group B, moved (or one layer's B)
+        L2.set_frames(L2.frame_pos + rng.normal(0.0, 0.01, 3), L2.frame_mat)
+        rigid = trial % 3 == 2
+        ball = Obstacle("sphere", np.array([0.03, 0.0, 0.0]),
+                        pos=np.array([0.05, 0.0, -0.02]) + rng.normal(0.0, 0.01, 3))
+        S = ContactSolver([L, L2], obstacles=[ball])
+        args = (0, 0, -1, 0) if rigid else (0, 0, trial % 2, 1)
+        plan = S._plan(*args, rigid)
+        Lb = L if rigid else S.layers[args[2]]
+        sides = _Sides((L.arrays, plan.one1), (Lb.arrays, plan.one1 if rigid else plan.one2),
+                       ball.compiled_args() if rigid else _NO_OBSTACLE, rigid)
+        lo, hi = L.group_bounds(0)
+        if rigid:
+            lo, hi = np.maximum(lo, ball.pos - 0.04), np.minimum(hi, ball.pos + 0.04)
+        else:
+            lo = np.maximum(lo, Lb.group_bounds(1)[0])
+            hi = np.minimum(hi, Lb.group_bounds(1)[1])
+        dims = rng.integers(9, 24, 3)
+        N = int(np.prod(dims))
+        msp = float(np.linalg.norm((hi - lo) / (dims - 1)))
+        vol = np.zeros(N, dtype=np.float32)
+        mask = np.zeros(N, dtype=bool)
+        done = np.zeros(N, dtype=bool)
+        _fine(S, lo, hi, dims, 0.5 * msp, msp, 0, sides, S._work(N), vol, mask, done,
+              np.empty(6), np.zeros(3, dtype=np.int64))
+        if not (vol.min() <= 0.0 <= vol.max()):
+            continue
+        crossed = mask.copy()
+        _crossed_mask(np.asarray(dims, dtype=np.int64), vol, crossed)
+        mcs = [_mc_lewiner(vol.reshape(dims), 0.0, _MC_LUTS, 1, False, m.reshape(dims))
+               for m in (mask, crossed)]
+        assert all(np.array_equal(a, c) for a, c in zip(*mcs, strict=True))  # vertices, faces
+        sp = (hi - lo) / (dims - 1)
+        out = []
+        for m in (mask, crossed):
+            grid = _FineGrid(vol.reshape(dims), m.reshape(dims), sp, lo, 0)
+            out.append(S._surface_samples(grid, sides, plan, args[2] == 0))
+        if out[0] is None:
+            assert out[1] is None
+            continue
+        for a, c in zip(out[0], out[1], strict=True):
+            assert np.array_equal(a, c)
+        kept += len(out[0].x)
+        narrowed += int(mask.sum() - crossed.sum())
+    assert kept > 0 and narrowed > 0
+
+
 def test_rigid_fine_grid_equals_the_oracle():
     """Against an obstacle (a ball pressed into group A): the sdf everywhere, side 1's
     lattice field only where the sdf is within half a cell diagonal of 0, the tests and the
