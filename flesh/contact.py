@@ -18,9 +18,9 @@ layer group and an :class:`~flesh.obstacles.Obstacle`):
    about ``ContactParams.resolution^3`` points over the candidate box decides: no fine
    point with ``f1 >= c`` and ``f2 >= c`` means no contact.
 3. Contact surface: ``{f1 = f2}`` within ``f1 >= c`` (rigid: ``{sdf = 0}``), extracted with
-   scikit-image's Lewiner marching cubes (its compiled routine, as
-   ``skimage.measure.marching_cubes`` calls it) of ``f1 - f2`` (rigid: ``sdf``) masked to
-   ``f1 >= c - margin``; triangle centroids are snapped onto the surface with one Newton step.
+   Lewiner marching cubes (:func:`flesh.marching.lewiner`, scikit-image's vertices and
+   faces bit for bit) of ``f1 - f2`` (rigid: ``sdf``) masked to ``f1 >= c - margin``;
+   triangle centroids are snapped onto the surface with one Newton step.
 4. Reaction (section 3.1, ``R1 = (f2 - c) N1 = -R2``): sample k carries area ``A_k`` (m^2), depth
    ``f_k - c`` (field units; deformable: ``(f1 + f2)/2 - c``, equal to ``f1 - c = f2 - c`` on the
    surface; rigid: ``f1 - c``) and unit normal ``n_k`` pushing side 1 away from side 2
@@ -57,9 +57,8 @@ from typing import NamedTuple
 
 import numba as nb
 import numpy as np
-from skimage.measure._marching_cubes_lewiner import _get_mc_luts
-from skimage.measure._marching_cubes_lewiner_cy import marching_cubes as _mc_lewiner
 
+from flesh import marching
 from flesh.deform import DeformParams, deformation_row, make_table
 from flesh.errors import SpecError
 from flesh.field import eval_layer, kernel_eval, merge_layers
@@ -1284,25 +1283,43 @@ def _bounds_kernel(prims, prim_skel, kern, eps, skel_group, out):
             out[g, 3 + a] = max(out[g, 3 + a], mx + ext)
 
 
+def march_surface(vol: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lewiner marching cubes of a fine grid at 0 over its masked cells
+    (:func:`flesh.marching.lewiner`): what scikit-image's routine returns for ``mask``
+    (which it reads at a cell's far corner), bit for bit.
+
+    Args:
+        vol: (n0, n1, n2) float32, C order; mask: (n0, n1, n2) bool.
+
+    Returns:
+        ((V, 3) float32 vertices in index units, axis order; (3 T,) int64 faces, ascent order).
+    """
+    # C order (argwhere's rows), as lewiner needs: the cells whose far corner is masked
+    cells = np.ascontiguousarray(np.argwhere(mask[1:, 1:, 1:]))
+    n0, n1, n2 = vol.shape
+    W = marching.work(n2, n1, max(len(cells), 1))
+    nv, nf = marching.lewiner(vol, cells, marching.tables(), W)
+    return W.verts[:nv], W.faces[:3 * nf]
+
+
 @nb.njit(**_NB)
 def _tri_kernel(verts, faces, sp, tlo, x, areas):
     """Centroids x (T, 3) and areas (T,) of the marching-cubes triangles as
-    ``skimage.measure.marching_cubes(..., spacing=sp)`` returns them, from its compiled
-    routine's own output: verts (V, 3) float32 in (axis 2, axis 1, axis 0) order and index
-    units, faces (3 T,) int32 in ascent order. As the wrapper does: vertices flipped to
-    (axis 0, 1, 2) and times sp in float64, faces reversed (gradient_direction="descent");
-    then tlo (3,) added, the grid origin."""
+    ``skimage.measure.marching_cubes(..., spacing=sp)`` returns them, from
+    :func:`march_surface`: verts (V, 3) float32 in index units, faces (3 T,) in ascent
+    order. As the wrapper does: vertices times sp in float64, faces reversed
+    (gradient_direction="descent"); then tlo (3,) added, the grid origin."""
     for t in range(x.shape[0]):
         a, b, d = faces[3 * t + 2], faces[3 * t + 1], faces[3 * t]
-        ax = np.float64(verts[a, 2]) * sp[0] + tlo[0]
+        ax = np.float64(verts[a, 0]) * sp[0] + tlo[0]
         ay = np.float64(verts[a, 1]) * sp[1] + tlo[1]
-        az = np.float64(verts[a, 0]) * sp[2] + tlo[2]
-        bx = np.float64(verts[b, 2]) * sp[0] + tlo[0]
+        az = np.float64(verts[a, 2]) * sp[2] + tlo[2]
+        bx = np.float64(verts[b, 0]) * sp[0] + tlo[0]
         by = np.float64(verts[b, 1]) * sp[1] + tlo[1]
-        bz = np.float64(verts[b, 0]) * sp[2] + tlo[2]
-        cx = np.float64(verts[d, 2]) * sp[0] + tlo[0]
+        bz = np.float64(verts[b, 2]) * sp[2] + tlo[2]
+        cx = np.float64(verts[d, 0]) * sp[0] + tlo[0]
         cy = np.float64(verts[d, 1]) * sp[1] + tlo[1]
-        cz = np.float64(verts[d, 0]) * sp[2] + tlo[2]
+        cz = np.float64(verts[d, 2]) * sp[2] + tlo[2]
         x[t, 0] = (ax + bx + cx) / 3.0
         x[t, 1] = (ay + by + cy) / 3.0
         x[t, 2] = (az + bz + cz) / 3.0
@@ -1525,7 +1542,6 @@ def _skin_clear_kernel(L, slot, plane, c, O, pts, rad, d):
 
 
 _NO_ANCHOR = np.zeros(3)  # a new contact's anchor (unread)
-_MC_LUTS = _get_mc_luts()  # scikit-image's Lewiner tables (its wrapper fetches them per call)
 _NO_OBSTACLE = Obstacle("sphere", [1.0, 0.0, 0.0]).compiled_args()
 
 
@@ -1992,10 +2008,9 @@ class ContactSolver:
         """Samples of the contact surface f1 = f2 (rigid: sdf = 0) from the fine grid, one
         per marching-cubes triangle, stepped onto the surface, with both fields and the
         per-skeleton weights; only those inside both objects (depth > 0). None if none."""
-        # skimage.measure.marching_cubes less its wrapper (Lewiner, masked; the wrapper's
-        # flips and spacing are applied by _tri_kernel): the wrapper's own checks first
-        # (its check that vol has both signs: GridWork.counts[3])
-        verts, faces, _, _ = _mc_lewiner(grid.vol, 0.0, _MC_LUTS, 1, False, grid.mask)
+        # the grid already passed skimage.measure.marching_cubes' own check that vol has
+        # both signs (GridWork.counts[3]); spacing and the wrapper's flips: _tri_kernel
+        verts, faces = march_surface(grid.vol, grid.mask)
         K = len(faces) // 3
         if len(verts) == 0 or K == 0:
             return None

@@ -242,7 +242,10 @@ def test_narrowed_marching_cubes_mask_keeps_every_sample(seed):
     grids of random contacts (another layer's group B moved, or one layer's, every
     primitive kind; an obstacle), the samples (inside both objects) must be those of the
     whole mask, bit for bit and in order, while the narrowed mask visits fewer cells."""
-    from flesh.contact import _MC_LUTS, _crossed_mask, _FineGrid, _mc_lewiner
+    from skimage.measure._marching_cubes_lewiner import _get_mc_luts
+    from skimage.measure._marching_cubes_lewiner_cy import marching_cubes as _mc_lewiner
+
+    from flesh.contact import _crossed_mask, _FineGrid
     from flesh.obstacles import Obstacle
 
     rng = np.random.default_rng(seed)
@@ -277,7 +280,8 @@ def test_narrowed_marching_cubes_mask_keeps_every_sample(seed):
             continue
         crossed = mask.copy()
         _crossed_mask(np.asarray(dims, dtype=np.int64), vol, crossed)
-        mcs = [_mc_lewiner(vol.reshape(dims), 0.0, _MC_LUTS, 1, False, m.reshape(dims))
+        luts = _get_mc_luts()  # scikit-image's own routine: the mask's meaning
+        mcs = [_mc_lewiner(vol.reshape(dims), 0.0, luts, 1, False, m.reshape(dims))
                for m in (mask, crossed)]
         assert all(np.array_equal(a, c) for a, c in zip(*mcs, strict=True))  # vertices, faces
         sp = (hi - lo) / (dims - 1)

@@ -1,6 +1,7 @@
-"""The contact surface's triangles (section 3.1, step 3): the narrow phase calls scikit-image's
-compiled Lewiner routine directly and applies the public wrapper's flips and spacing itself
-(:func:`flesh.contact._tri_kernel`); the centroids and areas must be those of
+"""The contact surface's triangles (section 3.1, step 3): the narrow phase marches its masked
+cells with flesh's compiled Lewiner (:func:`flesh.contact.march_surface`) and applies the
+public wrapper's flips and spacing itself (:func:`flesh.contact._tri_kernel`); the centroids
+and areas must be those of
 ``skimage.measure.marching_cubes`` bit for bit (tests/oracles.py), on masked grids like the
 narrow phase's (f1 - f2 read only near the surface, float32), and "no surface" must agree."""
 
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 from oracles import surface_triangles
 
-from flesh.contact import _MC_LUTS, _mc_lewiner, _tri_kernel
+from flesh.contact import _tri_kernel, march_surface
 
 
 def _grid(rng, shape):
@@ -33,7 +34,7 @@ def test_direct_lewiner_triangles_equal_scikit_images_marching_cubes(seed):
     spacing = tuple(float(s) for s in rng.uniform(1e-3, 2e-2, 3))
     tlo = rng.normal(size=3)
     want = surface_triangles(vol, mask, spacing, tlo)
-    verts, faces, _, _ = _mc_lewiner(vol, 0.0, _MC_LUTS, 1, False, mask)
+    verts, faces = march_surface(vol, mask)
     K = len(faces) // 3
     if want is None or K == 0:
         assert want is None and K == 0
