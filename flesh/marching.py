@@ -4,8 +4,10 @@ The narrow band (:func:`flesh.polygonize.skin_arrays`) hands marching cubes a vo
 ~500k points of which ~13k cells change sign. ``skimage.measure.marching_cubes`` with a
 mask scans every cell's mask entry, and per visited cell it also interpolates a gradient
 and a value for every vertex, which the skin does not read (its normals are the field's
-analytic gradient). :func:`lewiner` visits a list of cells and computes the same vertices
-and faces, in the same order and to the same bits, and nothing else: the same case table,
+analytic gradient). The contact surface (:func:`flesh.contact.march_surface`) marches its
+fine grids' masked cells with it too. :func:`lewiner` visits a list of cells and computes
+the same vertices and faces, in the same order and to the same bits, and nothing else: the
+same case table,
 ambiguity tests and tilings (Lewiner et al. 2003, "Efficient implementation of Marching
 Cubes' cases with topological guarantees"), read from scikit-image's own lookup tables
 (:func:`tables`), the same vertex interpolation in float64 rounded to float32, and the
