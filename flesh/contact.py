@@ -1296,10 +1296,8 @@ def march_surface(vol: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.nda
     """
     # C order (argwhere's rows), as lewiner needs: the cells whose far corner is masked
     cells = np.ascontiguousarray(np.argwhere(mask[1:, 1:, 1:]))
-    n0, n1, n2 = vol.shape
-    W = marching.work(n2, n1, max(len(cells), 1))
-    nv, nf = marching.lewiner(vol, cells, marching.tables(), W)
-    return W.verts[:nv], W.faces[:3 * nf]
+    verts, faces = marching.march(vol, cells)  # views: used before the next march
+    return verts, faces.reshape(-1)
 
 
 @nb.njit(**_NB)

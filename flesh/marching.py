@@ -24,6 +24,8 @@ Must not import mujoco or rerun.
 
 from __future__ import annotations
 
+import threading
+
 import numba as nb
 import numpy as np
 from skimage.measure import _marching_cubes_lewiner as _skl
@@ -90,6 +92,40 @@ def tables() -> MCTables:
                  np.array(_AT_OFFSET, dtype=np.int64))
     _TABLES.append(T)
     return T
+
+
+_BUFFERS = threading.local()  # per thread, by name: reused buffers, grown as needed
+
+
+def scratch(name: str, n: int, dtype) -> np.ndarray:
+    """A reused 1-D buffer of ``n`` items (contents undefined) kept per thread under
+    ``name``: fresh large arrays each call cost page faults (~2 us each here)."""
+    buf = getattr(_BUFFERS, name, None)
+    if buf is None or buf.size < n:
+        buf = np.empty(n + n // 4, dtype=dtype)
+        setattr(_BUFFERS, name, buf)
+    return buf[:n]
+
+
+def march(vol: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`lewiner` into buffers kept per thread (fresh ones each call cost page faults:
+    the narrow band marches ~13k cells a frame, contact a few grids a step).
+
+    Args:
+        vol: (n0, n1, n2) float32, C order; cells: (K, 3) int64 min corners in C order.
+
+    Returns:
+        ((V, 3) float32 vertices in index units, axis order; (F, 3) int64 faces, ascent
+        order): views of the buffers, valid until this thread's next call.
+    """
+    n0, n1, n2 = vol.shape
+    k = max(len(cells), 1)
+    W = MCWork(scratch("mc_layers", 8 * n1 * n2, np.int64).reshape(2, 4 * n1 * n2),
+               scratch("mc_verts", 39 * k, np.float32).reshape(13 * k, 3),
+               scratch("mc_faces", 36 * k, np.int64), scratch("mc_v", 8, np.float64),
+               scratch("mc_n", 2, np.int64))
+    nv, nf = lewiner(vol, cells, tables(), W)
+    return W.verts[:nv], W.faces[:3 * nf].reshape(nf, 3)
 
 
 def work(nx: int, ny: int, cells: int) -> MCWork:

@@ -24,7 +24,6 @@ Must not import mujoco or rerun.
 from __future__ import annotations
 
 import math
-import threading
 from typing import TYPE_CHECKING, NamedTuple
 
 import numba as nb
@@ -62,7 +61,6 @@ from flesh.layout import (
     NOT_INLINED,
     BandBounds,
     BandWork,
-    MCWork,
     PartField,
     PartnerKind,
 )
@@ -637,7 +635,7 @@ def _mesh_from_volume(layer: Layer, part, vol: np.ndarray, origin, h,
             return _empty_arrays()
         verts = np.ascontiguousarray(verts)  # one specialisation of the kernels below
     else:
-        verts, faces = _march_band(vol, cells)
+        verts, faces = marching.march(vol, cells)
     if len(faces) == 0:
         return _empty_arrays()
     # weld: a grid point exactly at f = c is emitted once per edge that meets it; only such
@@ -657,19 +655,6 @@ def _mesh_from_volume(layer: Layer, part, vol: np.ndarray, origin, h,
     n = _normals(layer, v, part)
     # "ascent" with f - c larger inside gives outward winding (volume > 0; tested)
     return SkinArrays(v, faces, n)
-
-
-def _march_band(vol: np.ndarray, cells: np.ndarray):
-    """:func:`flesh.marching.lewiner` into buffers kept per thread: ((V, 3) float32 vertices
-    in grid index units, (F, 3) int64 faces), views of the buffers."""
-    n0, n1, n2 = vol.shape
-    crossed = len(cells)
-    W = MCWork(_scratch("mc_layers", 8 * n1 * n2, np.int64).reshape(2, 4 * n1 * n2),
-               _scratch("mc_verts", 39 * crossed, np.float32).reshape(13 * crossed, 3),
-               _scratch("mc_faces", 36 * crossed, np.int64), _scratch("mc_v", 8, np.float64),
-               _scratch("mc_n", 2, np.int64))
-    nv, nf = marching.lewiner(vol, cells, marching.tables(), W)
-    return W.verts[:nv], W.faces[:3 * nf].reshape(nf, 3)
 
 
 def full_grid_skin(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
@@ -696,17 +681,11 @@ def full_grid_skin(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     return as_trimesh(_mesh_from_volume(layer, p.index, vol, origin, h, None))
 
 
-_SCRATCH = threading.local()  # per thread: the narrow band's buffers, reused across calls
-
-
 def _scratch(name: str, n: int, dtype) -> np.ndarray:
-    """A reused 1-D buffer of ``n`` items (contents undefined): a fresh band volume, cell and
-    point list each call cost ~1500 page faults, 2-5 ms of system time at 128^3."""
-    buf = getattr(_SCRATCH, name, None)
-    if buf is None or buf.size < n:
-        buf = np.empty(n + n // 4, dtype=dtype)
-        setattr(_SCRATCH, name, buf)
-    return buf[:n]
+    """The narrow band's reused buffers (:func:`flesh.marching.scratch`): a fresh band
+    volume, cell and point list each call cost ~1500 page faults, 2-5 ms of system time at
+    128^3."""
+    return marching.scratch("band_" + name, n, dtype)
 
 
 def _band_work(G: int, P: int, levels: np.ndarray) -> BandWork:
