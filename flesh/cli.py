@@ -406,9 +406,15 @@ def _run(args, interrupt) -> int:
         interrupt.exit_now = stopped_loading
         if interrupt.signum is not None:
             stopped_loading()
-    if sys.stderr.isatty() and not args.quiet and _kernels_cold():
-        print("flesh: compiling the kernels (first run only; later runs start in seconds)",
-              file=sys.stderr)
+    helper = None
+    if _kernels_cold():
+        from flesh import prewarm
+
+        # the step's kernels compile on a second core while this run compiles its skins'
+        helper = prewarm.spawn(args.scene or "character")
+        if sys.stderr.isatty() and not args.quiet:
+            print("flesh: compiling the kernels (first run only; later runs start in seconds"
+                  + (", a second process helps" if helper else "") + ")", file=sys.stderr)
     from flesh.record import Recorder  # rerun: 1-2 s
 
     if interrupt is not None:
@@ -471,6 +477,8 @@ def _run(args, interrupt) -> int:
         sim = Simulation(scene, fps=args.fps, recorder=recorder, export_dir=args.export,
                          export_format=args.format, skin=args.skin,
                          mesh=_mesh_path(args.mesh))
+        if helper is not None:
+            prewarm.wait_stepped(helper)  # it compiled the step's kernels meanwhile
         frames = args.frames
         if frames is None:  # frame k renders at (k + 1) / fps
             frames = max(1, round((args.duration or scene.duration) * sim.fps))
@@ -532,6 +540,9 @@ def _stopped_loading(args, out: Path, interrupt) -> int:
 def _leave(code: int) -> None:
     """End the process now with ``code``: the outputs are written and closed; flush what the
     terminal and the log handlers still hold, skip the interpreter's teardown."""
+    prewarm = sys.modules.get("flesh.prewarm")
+    if prewarm is not None:  # os._exit skips atexit: stop a compiling helper here
+        prewarm.stop()
     logging.shutdown()
     for stream in (sys.stdout, sys.stderr):
         try:

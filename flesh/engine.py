@@ -210,15 +210,17 @@ class Engine:
         self._mocap_prev = None
         self._anchor_vel = None  # (N, 3) anchor velocities of this step's inputs, m/s
         self._pose_layer()
+        # skins before volumes: on a first run a helper process compiles the volumes' and
+        # the step's kernels meanwhile (flesh.prewarm); neither reads what the other makes
+        self.skins = {}  # part name -> TrackedSkin (tracked skins only; meshes(): any kind)
+        if self.skin_kind == "tracked":
+            for p in self.layer.parts:
+                self.skins[p.name] = self._new_skin(p)
         self.rest_volume = self.volumes.compute(self.layer)
         self.rest_part_volume = self.volumes.part_volumes(self.layer, self.rest_volume)
         if scene.volume.enabled:
             self.controller = VolumeController(self.layer, scene.volume.alpha, scene.volume.beta,
                                                targets=self.rest_volume.copy())
-        self.skins = {}  # part name -> TrackedSkin (tracked skins only; meshes(): any kind)
-        if self.skin_kind == "tracked":
-            for p in self.layer.parts:
-                self.skins[p.name] = self._new_skin(p)
         # a soft substance (section 6): particle forces and a time-varying blending graph
         self.substance = None
         if getattr(scene, "substance", None) is not None:
