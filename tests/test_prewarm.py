@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import select
 import subprocess
 import sys
 
@@ -79,3 +80,30 @@ def test_helper_process_exits_by_itself(monkeypatch):
     assert bad.wait(timeout=900) == 1
     prewarm.stop()  # both ended: nothing left to stop
     assert not prewarm._running
+
+
+def _fake_helper(script: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", script], stdin=subprocess.DEVNULL,
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+
+
+def test_wait_stepped_returns_on_the_helpers_line_its_end_or_the_timeout():
+    """The run waits for the helper's line (the helper still runs afterwards), for its end
+    when it ends without one, and never past the timeout."""
+    told = _fake_helper("import sys, time\nsys.stdout.write('stepped\\n')\nsys.stdout.flush()\n"
+                        "time.sleep(60)")
+    silent_end = _fake_helper("import sys, time\ntime.sleep(0.5)\nsys.exit(1)")
+    silent = _fake_helper("import time\ntime.sleep(60)")
+    try:
+        prewarm.wait_stepped(told, timeout=50.0)
+        assert told.poll() is None  # returned on the line, not at the helper's end
+        prewarm.wait_stepped(silent_end, timeout=50.0)
+        ready, _, _ = select.select([silent_end.stdout], [], [], 0.0)
+        assert ready and silent_end.stdout.read() == b""  # returned at its end (EOF)
+        prewarm.wait_stepped(silent, timeout=0.3)
+        assert silent.poll() is None  # the timeout, not an end
+        prewarm.wait_stepped(None)  # no helper: nothing to wait for
+    finally:
+        for p in (told, silent_end, silent):
+            p.kill()
+            p.wait()
