@@ -423,10 +423,11 @@ def _clear(run: Run) -> None:
 
 
 def _worker_env() -> None:
-    """One Numba thread per worker (one run per core); headless MuJoCo; MuJoCo's own warning
+    """One Numba thread per worker (one run per core); MuJoCo without GL; MuJoCo's own warning
     text to the debug log (the run's row reports the divergence)."""
     os.environ.update(WORKER_THREADS)  # read when numba / BLAS first load in this process
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    # flesh draws nothing with MuJoCo's renderer: skip importing a GL context (EGL: ~40 ms)
+    os.environ.setdefault("MUJOCO_GL", "disable")
     import mujoco
 
     mlog = logging.getLogger("flesh.mujoco")

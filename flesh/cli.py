@@ -383,7 +383,8 @@ def _kernels_cold() -> bool:
 
 
 def _run(args, interrupt) -> int:
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    # flesh draws nothing with MuJoCo's renderer: skip importing a GL context (EGL: ~40 ms)
+    os.environ.setdefault("MUJOCO_GL", "disable")
     _check_numbers(args)
     if not args.no_record:
         _check_output_file(args.out, "--out")
