@@ -919,16 +919,21 @@ def _may_emit(vol, n):
 
 
 @nb.njit(**_NB)
-def _grids_kernel(lo, hi, sides, G, C):
+def _grids_kernel(lo, hi, sides, G, C, cand, given):
     """The narrow phase's grids over the overlap box [lo, hi] in one call: the coarse
-    candidates (:func:`_candidates_pass`), then the fine grid of f1 - f2 (rigid: the
+    candidates (:func:`_candidates_pass`; with ``given``, their box (tlo, thi) as that pass
+    left it, ``cand`` (6,), from :func:`_coarse_alive`), then the fine grid of f1 - f2 (rigid: the
     obstacle's sdf) over their box (:func:`_fine_pass`), zoomed onto the near-contact
     region while fewer than _MIN_INSIDE points lie inside both objects (at most _REFINE
     times). Returns 1 with the completed grid in G (dims, vol, mask, tlo, spacing;
     G.counts[3]: marching cubes may emit, G.counts[4]: points evaluated), 0 when no point
     is inside both, or -N when a fine grid of N points does not fit G's or C's scratch
     (nothing is kept: grow them and call again)."""
-    if not _candidates_pass(lo, hi, sides, G, C):
+    if given:
+        for a in range(3):
+            G.tlo[a] = cand[a]
+            G.thi[a] = cand[3 + a]
+    elif not _candidates_pass(lo, hi, sides, G, C):
         return 0
     tlo, thi, sp, box, counts = G.tlo, G.thi, G.spacing, G.box, G.counts
     n_points = G.coarse ** 3
@@ -957,6 +962,24 @@ def _grids_kernel(lo, hi, sides, G, C):
             thi[a] = _np_min(box[3 + a] + sp[a], hi[a])
         N = _fine_dims(tlo, thi, G.resolution, G.dims, G.full)
     return 0  # unreachable: the last zoom always completes
+
+
+@nb.njit(**_NB)
+def _coarse_alive(lo, hi, L1, slots1, L2, slots2, obst, rigid, G, C, alive, cand):
+    """:func:`_candidates_pass` of several pairs of one pair of layers in one call, into
+    alive (Q,) bool and, where alive, the candidates' box it leaves (G.tlo, G.thi) into
+    cand (Q, 6): pair q's overlap box [lo[q], hi[q]] (Q, 3) and one-slot maps slots1[q],
+    slots2[q] ((Q, n1), (Q, n2) int64), its sides as :class:`_Sides` with ``obst`` and
+    ``rigid`` (the layer pairs' :data:`_NO_OBSTACLE`, False). A pair without candidates
+    ends the narrow phase there (:func:`_grids_kernel` returns 0 first); this way it costs
+    no dispatch of the grids' bundles (~60 arrays, ~10-15 us a call)."""
+    for q in range(lo.shape[0]):
+        sides = _Sides((L1, slots1[q]), (L2, slots2[q]), obst, rigid)
+        alive[q] = _candidates_pass(lo[q], hi[q], sides, G, C)
+        if alive[q]:
+            for a in range(3):
+                cand[q, a] = G.tlo[a]
+                cand[q, 3 + a] = G.thi[a]
 
 
 @nb.njit(**_NBI)
@@ -1541,6 +1564,7 @@ def _skin_clear_kernel(L, slot, plane, c, O, pts, rad, d):
 
 _NO_ANCHOR = np.zeros(3)  # a new contact's anchor (unread)
 _NO_OBSTACLE = Obstacle("sphere", [1.0, 0.0, 0.0]).compiled_args()
+_NO_CANDIDATES = np.zeros(6)  # _grids_kernel's cand where it runs the coarse pass itself
 
 
 class _PairPlan(NamedTuple):
@@ -1835,16 +1859,18 @@ class ContactSolver:
         patches = []
         self.pruned = 0
         n_over = _overlapping(self._boxes, self._pair_rows, self._keep)
+        near = []
         for q in self._keep[:n_over].tolist():
             la, a, lb, b = self._pairs[q]
-            A = self._bounds[la][1][a]
-            B = self._bounds[lb][1][b]
             plan = self._plan(la, a, lb, b, False)
             if _supports_apart(self.layers[la].arrays, plan.one1, self.layers[lb].arrays,
                                plan.one2):
                 self.pruned += 1
                 continue
-            p = self._narrow(la, a, lb, b, None, A, B, vels)
+            near.append((la, a, lb, b, plan))
+        for la, a, lb, b, cand in self._with_candidates(near):
+            p = self._narrow(la, a, lb, b, None, self._bounds[la][1][a], self._bounds[lb][1][b],
+                             vels, cand)
             if p is not None:
                 patches.append(p)
         if self.obstacles:
@@ -1872,6 +1898,33 @@ class ContactSolver:
         self._anchors = {k: v for k, v in self._anchors.items() if k in self._seen}
         self._install_tables()
         return patches
+
+    def _with_candidates(self, near):
+        """The layer pairs ``near`` ((la, a, lb, b, plan) rows, in order) whose coarse pass
+        finds candidates, as (la, a, lb, b, their candidates' box (6,) or None): the others'
+        narrow phase would end there with no patch. Two or more pairs are tested in one
+        compiled call per pair of layers (:func:`_coarse_alive`); a single one is left to
+        its grids' call (None: :func:`_grids_kernel` runs the pass itself)."""
+        if len(near) < 2:
+            return [(*r[:4], None) for r in near]
+        G = self._grid_work(self.params.coarse ** 3)
+        C = self._work(self.params.coarse ** 3)
+        alive = np.zeros(len(near), dtype=np.bool_)
+        cand = np.empty((len(near), 6))
+        for la, lb in dict.fromkeys((r[0], r[2]) for r in near):
+            rows = [i for i, r in enumerate(near) if r[0] == la and r[2] == lb]
+            A = np.array([self._bounds[la][1][near[i][1]] for i in rows])
+            B = np.array([self._bounds[lb][1][near[i][3]] for i in rows])
+            out = np.zeros(len(rows), dtype=np.bool_)
+            box = np.empty((len(rows), 6))
+            # the overlap boxes as _narrow computes them (np.maximum, np.minimum)
+            _coarse_alive(np.maximum(A[:, :3], B[:, :3]), np.minimum(A[:, 3:], B[:, 3:]),
+                          self.layers[la].arrays, np.stack([near[i][4].one1 for i in rows]),
+                          self.layers[lb].arrays, np.stack([near[i][4].one2 for i in rows]),
+                          _NO_OBSTACLE, False, G, C, out, box)
+            alive[rows] = out
+            cand[rows] = box
+        return [(*r[:4], cand[i]) for i, r in enumerate(near) if alive[i]]
 
     def _skin_clear(self, la, a, oi, obst) -> bool:
         """The obstacle prune: no point within _PRUNE_GAP of the obstacle's surface can have
@@ -1931,7 +1984,7 @@ class ContactSolver:
         self._plans[key] = (L1.graph, L2.graph, plan)
         return plan
 
-    def _narrow(self, la, a, lb, b, obst, A, B, vels):
+    def _narrow(self, la, a, lb, b, obst, A, B, vels, cand=None):
         """One pair's contact patch (section 3.1), or None where the pair does not touch.
 
         Group ``a`` of layer ``la`` against group ``b`` of layer ``lb``, or against the
@@ -1947,7 +2000,7 @@ class ContactSolver:
                        obst.compiled_args() if rigid else _NO_OBSTACLE, rigid)
         lo = np.maximum(A[:3], B[:3])
         hi = np.minimum(A[3:], B[3:])
-        grid = self._fine_grid(lo, hi, sides)
+        grid = self._fine_grid(lo, hi, sides, cand)
         if grid is None:
             return None
         s = self._surface_samples(grid, sides, plan, la == lb and not rigid)
@@ -1985,16 +2038,19 @@ class ContactSolver:
                 np.zeros(5, dtype=np.int64), *i6, np.zeros(3), np.zeros(3), np.zeros(3))
         return G
 
-    def _fine_grid(self, lo, hi, sides):
+    def _fine_grid(self, lo, hi, sides, cand=None):
         """The completed fine grid of the pair over the overlap box [lo, hi]
-        (:func:`_grids_kernel`, one compiled call), or None where no point is inside both
-        objects or marching cubes cannot emit."""
+        (:func:`_grids_kernel`, one compiled call; ``cand``: the candidates' box of
+        :func:`_coarse_alive`, None to find it there), or None where no point is inside
+        both objects or marching cubes cannot emit."""
         G = self._grid_work(self.params.coarse ** 3)
         C = self._work(self.params.coarse ** 3)
-        st = _grids_kernel(lo, hi, sides, G, C)
+        given = cand is not None
+        cand = cand if given else _NO_CANDIDATES
+        st = _grids_kernel(lo, hi, sides, G, C, cand, given)
         while st < 0:  # a fine grid larger than any before: grow the scratch, again
             G, C = self._grid_work(-st), self._work(-st)
-            st = _grids_kernel(lo, hi, sides, G, C)
+            st = _grids_kernel(lo, hi, sides, G, C, cand, given)
         if st == 0 or not G.counts[3]:
             return None
         dims = tuple(G.dims.tolist())

@@ -191,3 +191,50 @@ def _layer_pruned(S, monkeypatch):
         m.setattr(ContactSolver, "_skin_clear", lambda *a: False)
         S.step(None, S.obstacles)
         return S.pruned
+
+
+def _layer_of_groups(rng, offsets):
+    """One group per offset (none blends with another), 1-3 random skeletons each."""
+    sk, groups = [], {}
+    for g, off in enumerate(offsets):
+        names = [f"g{g}s{i}" for i in range(rng.integers(1, 4))]
+        sk += [_skeleton(rng, n, off) for n in names]
+        groups[f"G{g}"] = names
+    return Layer(sk, build_graph([s.name for s in sk], groups=groups))
+
+
+def test_pairs_tested_together_give_each_pairs_own_narrow_phase(monkeypatch):
+    """Several layer pairs in one step have their coarse candidates tested in one compiled
+    call (ContactSolver._with_candidates): the same patches, bit for bit, as each pair's
+    grids call finding its candidates itself; and among the pairs tested, some have none
+    (their narrow phase ends there) and some touch."""
+    rng = np.random.default_rng(3)
+    tested = dropped = touching = 0
+    calls = []
+    orig = contact._coarse_alive
+
+    def counted(*args):
+        orig(*args)
+        calls.append(args[10].copy())  # the alive flags
+
+    for trial in range(30):
+        offsets = rng.normal(0.0, 1.0, (4, 3))
+        offsets *= rng.uniform(0.01, 0.07, (4, 1)) / np.linalg.norm(offsets, axis=1,
+                                                                     keepdims=True)
+        layers = [_layer_of_groups(rng, offsets)] if trial % 3 else \
+            [_layer_of_groups(rng, offsets[:2]), _layer_of_groups(rng, offsets[2:])]
+        S = _solver(layers)
+        with monkeypatch.context() as m:
+            m.setattr(contact, "_coarse_alive", counted)
+            calls.clear()
+            got = S.step()
+        with monkeypatch.context() as m:  # every pair's own candidates pass
+            m.setattr(ContactSolver, "_with_candidates",
+                      lambda self, near: [(*r[:4], None) for r in near])
+            _same(got, S.step())
+        for alive in calls:
+            tested += len(alive)
+            dropped += int((~alive).sum())
+        touching += len(got)
+    print(f"\ntested {tested}, without candidates {dropped}, patches {touching}")
+    assert tested >= 40 and dropped >= 10 and touching >= 10
