@@ -17,14 +17,17 @@ Must not import mujoco or rerun.
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
 
-from flesh.field import Layer, bundle_field
+from flesh.field import Layer, _part_fields_into, bundle_field
+from flesh.field_batch import make_work
+from flesh.layout import DEF_GROUP, DEF_HI, DEF_LO
 from flesh.polygonize import sheet_bundle
-from flesh.sheets import bridge_faces, edges
+from flesh.sheets import edges
 
 # Bounds of a skin that holds up in a viewer (issue 13), checked by the tests and warned
 # about once per run by flesh.sim: an edge at most 2.5x its rest length, edge midpoints within
@@ -150,23 +153,32 @@ def measure(layer: Layer, part: int, vertices: np.ndarray, faces: np.ndarray,
     sheet = np.zeros(len(v), np.int64) if vertex_sheet is None else \
         np.ascontiguousarray(vertex_sheet, dtype=np.int64)
     n_sheets = int(sheet.max(initial=0)) + 1
-    mids, mid_th, mid_at = _points_by_sheet(v, E, sheet, e_v, n_sheets)
-    cens, cen_th, cen_at = _points_by_sheet(v, f, sheet, e_v, n_sheets)
+    pts, th, at = _rows_by_sheet(v, E, f, sheet, e_v, n_sheets)
+    fv, g = np.empty(len(pts)), np.empty((len(pts), 3))
+    F = layer.part_bundle(part)
+    rows = F.deform.rows
+    W = _work(F, len(pts))
+    for k in range(n_sheets):  # the sheet's midpoints and centroids in one batched call
+        lo, hi = at[2 * k], at[2 * k + 2]
+        if hi > lo:
+            Fk = F if vertex_sheet is None else _sheet_field(
+                layer, part, F, sheet_drops[k], None if sheet_cuts is None else sheet_cuts[k])
+            boxes = rows[Fk.gslot[rows[:, DEF_GROUP].astype(np.int64)] >= 0, DEF_LO:DEF_HI + 3]
+            _part_fields_into(pts[lo:hi], Fk, np.ascontiguousarray(boxes), W, fv[lo:hi],
+                              g[lo:hi])
+    worst = _worst_by_row_set(fv, g, th, at, F.c)
     mid = cen = 0.0
     for k in range(n_sheets):  # NaN (or inf) wins, as in an array's max
-        if mid_at[k] == mid_at[k + 1] and cen_at[k] == cen_at[k + 1]:
+        if at[2 * k] == at[2 * k + 2]:
             continue
-        F = sheet_bundle(layer, part) if vertex_sheet is None else sheet_bundle(
-            layer, part, sheet_drops[k], None if sheet_cuts is None else sheet_cuts[k])
-        m = _worst(_relative_distances(F, mids[mid_at[k]:mid_at[k + 1]],
-                                       mid_th[mid_at[k]:mid_at[k + 1]]))
-        c = _worst(_relative_distances(F, cens[cen_at[k]:cen_at[k + 1]],
-                                       cen_th[cen_at[k]:cen_at[k + 1]]))
+        m, c = worst[2 * k], worst[2 * k + 1]
         mid = m if not m <= mid else mid
         cen = c if not c <= cen else cen
     groups = layer.skel_group[vertex_skeleton]
+    blend = np.asarray(layer.graph.adjacency, dtype=np.bool_) | np.eye(
+        len(layer.graph.adjacency), dtype=np.bool_)
     return SkinQuality(stretch, float(mid), float(cen),
-                       int(bridge_faces(f, groups, layer.graph.adjacency).sum()))
+                       _count_bridges(f, np.ascontiguousarray(groups, dtype=np.int64), blend))
 
 
 @nb.njit(cache=True)
@@ -184,36 +196,109 @@ def _max_stretch(v, E, rest):
     return out
 
 
+_WORK: dict = {}  # the batched field's scratch of the last shapes measured (_work)
+_SHEETS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""layer -> (its blending graph, {(part, drop, cut): a sheet's (slot, gslot, adj)})"""
+
+
+def _work(F, rows: int):
+    """The batched field's scratch (:func:`flesh.field_batch.make_work`) for ``rows``
+    points of the bundle ``F``, kept between calls of the same shapes (the kernels set
+    every entry they read: :func:`flesh.field.bundle_field` makes a fresh one each call)."""
+    key = (int(np.prod(F.layer.dims)), len(F.layer.prims), len(F.adj), rows)
+    if key not in _WORK:
+        _WORK.clear()
+        _WORK[key] = make_work(*key)
+    return _WORK[key]
+
+
+def _sheet_field(layer: Layer, part: int, F, drop: np.ndarray, cut: np.ndarray | None):
+    """:func:`flesh.polygonize.sheet_bundle` of one sheet, its slots and adjacency (which
+    depend only on the layer's blending graph, the part and the sheet) made once per graph
+    and put into the current part bundle ``F``."""
+    graph, made = _SHEETS.get(layer, (None, None))
+    if graph is not layer.graph:
+        made = {}
+        _SHEETS[layer] = (layer.graph, made)
+    key = (part, np.asarray(drop, dtype=bool).tobytes(),
+           None if cut is None else np.asarray(cut, dtype=bool).tobytes())
+    hit = made.get(key)
+    if hit is None:
+        S = sheet_bundle(layer, part, drop, cut)
+        hit = made[key] = (S.slot, S.gslot, S.adj)
+    return F._replace(slot=hit[0], gslot=hit[1], adj=hit[2])
+
+
 @nb.njit(cache=True)
-def _points_by_sheet(v, rows, sheet, e_v, n_sheets):
-    """The means of the vertices of each row of ``rows`` (edges (E, 2): midpoints; triangles
-    (T, 3): centroids, summed in index order and divided, as NumPy's ``(a + b + c) / 3``) and
-    the least thickness of their vertices, grouped by the sheet of the row's first vertex,
-    rows in their order within a sheet (a counting sort): ((R, 3) points, (R,) thicknesses,
-    (n_sheets + 1,) start of each sheet's rows)."""
-    R, k = rows.shape
-    at = np.zeros(n_sheets + 1, np.int64)
-    for r in range(R):
-        at[sheet[rows[r, 0]] + 1] += 1
-    for s in range(n_sheets):
+def _rows_by_sheet(v, E, T, sheet, e_v, n_sheets):
+    """The edge midpoints (``0.5 (a + b)``) and triangle centroids (``(a + b + c) / 3``, as
+    NumPy sums them) and the least thickness of their vertices, grouped by the sheet of the
+    row's first vertex, each sheet's midpoints then its centroids, rows in their order within
+    a group (a counting sort): ((R, 3) points, (R,) thicknesses, (2 n_sheets + 1,) starts:
+    sheet k's midpoints at ``[at[2k], at[2k + 1])``, its centroids up to ``at[2k + 2]``)."""
+    at = np.zeros(2 * n_sheets + 1, np.int64)
+    for r in range(E.shape[0]):
+        at[2 * sheet[E[r, 0]] + 1] += 1
+    for r in range(T.shape[0]):
+        at[2 * sheet[T[r, 0]] + 2] += 1
+    for s in range(2 * n_sheets):
         at[s + 1] += at[s]
-    fill = at[:n_sheets].copy()
+    fill = at[:2 * n_sheets].copy()
+    R = E.shape[0] + T.shape[0]
     pts = np.empty((R, 3))
     th = np.empty(R)
-    for r in range(R):
-        j = fill[sheet[rows[r, 0]]]
-        fill[sheet[rows[r, 0]]] += 1
-        t = e_v[rows[r, 0]]
-        for i in range(1, k):
-            t = min(t, e_v[rows[r, i]])
-        th[j] = t
+    for r in range(E.shape[0]):
+        a, b = E[r, 0], E[r, 1]
+        j = fill[2 * sheet[a]]
+        fill[2 * sheet[a]] += 1
+        th[j] = min(e_v[a], e_v[b])
         for d in range(3):
-            x = v[rows[r, 0], d] + v[rows[r, 1], d]
-            if k == 2:
-                pts[j, d] = 0.5 * x
-            else:
-                pts[j, d] = (x + v[rows[r, 2], d]) / 3.0
+            pts[j, d] = 0.5 * (v[a, d] + v[b, d])
+    for r in range(T.shape[0]):
+        a, b, c = T[r, 0], T[r, 1], T[r, 2]
+        j = fill[2 * sheet[a] + 1]
+        fill[2 * sheet[a] + 1] += 1
+        th[j] = min(min(e_v[a], e_v[b]), e_v[c])
+        for d in range(3):
+            pts[j, d] = (v[a, d] + v[b, d] + v[c, d]) / 3.0
     return pts, th, at
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _worst_by_row_set(fv, g, th, at, c):
+    """Per row set ``[at[s], at[s + 1])`` the largest ``|f - c| / |grad f| / thickness``
+    (:func:`_relative_distances` then :func:`_worst`: inf where grad f vanishes off the
+    surface, 0 for an empty set, NaN if any is NaN), (S,)."""
+    out = np.zeros(at.shape[0] - 1)
+    for s in range(at.shape[0] - 1):
+        worst = 0.0
+        for i in range(at[s], at[s + 1]):
+            d = abs(fv[i] - c)
+            gn = math.sqrt(g[i, 0] * g[i, 0] + g[i, 1] * g[i, 1] + g[i, 2] * g[i, 2])
+            if gn > 0.0:
+                r = d / gn
+            else:
+                r = 0.0 if d == 0.0 else math.inf
+            r = r / th[i]
+            if math.isnan(r):
+                worst = r
+                break
+            if i == at[s] or r > worst:
+                worst = r
+        out[s] = worst
+    return out
+
+
+@nb.njit(cache=True)
+def _count_bridges(T, groups, blend):
+    """How many triangles join vertices whose groups do not blend
+    (:func:`flesh.sheets.bridge_faces`' count; ``blend`` (G, G) bool, its diagonal set)."""
+    n = 0
+    for r in range(T.shape[0]):
+        a, b, c = groups[T[r, 0]], groups[T[r, 1]], groups[T[r, 2]]
+        if not (blend[a, b] and blend[b, c] and blend[c, a]):
+            n += 1
+    return n
 
 
 def _relative_distances(F, pts: np.ndarray, thickness: np.ndarray) -> np.ndarray:
