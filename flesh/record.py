@@ -159,7 +159,9 @@ TF_BUFFER_FRAMES = 300
 batcher: one call a frame was one chunk, and one footer entry, a frame); 1 for live sinks.
 The plots' scalars are buffered as many frames and sent as one column per series: a
 ``log`` call per series and frame cost about 70 us each (0.9 ms a frame for the
-character's 13 series)."""
+character's 13 series). The skeletons' and contacts' batches likewise, a chunk per entity
+(or one per :data:`FILE_FLUSH_BYTES` of them): their four ``log`` calls cost the
+character's frame about 0.6 ms."""
 
 _BATCHER_ENV = {"flush_tick": "RERUN_FLUSH_TICK_SECS", "flush_num_bytes": "RERUN_FLUSH_NUM_BYTES",
                 "flush_num_rows": "RERUN_FLUSH_NUM_ROWS"}
@@ -337,6 +339,8 @@ class Recorder:
         self._tf_rows: list[tuple[int, float, np.ndarray, np.ndarray]] = []
         self._scalar_rows: dict[tuple[str, ...], list[tuple[int, float, float]]] = {}
         self._scalar_frames = 0  # log_scalars calls (one a frame) buffered in _scalar_rows
+        # skeletons and contacts: entity -> (archetype, [(frame, time, {field: array})], bytes)
+        self._batch_rows: dict[str, tuple[type, list, int]] = {}
         self._tf_links: tuple[str, list[str], list[str]] | None = None  # entity, parents, children
         self._wrenches_idle = False  # the last wrenches logged were all zero
         if not enabled:
@@ -409,6 +413,7 @@ class Recorder:
         if self._rec is not None:
             self._send_transforms()
             self._send_scalars()
+            self._send_batches()
             self._rec.flush()
 
     def close(self) -> None:
@@ -419,7 +424,10 @@ class Recorder:
             try:
                 self._send_transforms()
             finally:  # the scalars too when the transforms failed: they are still buffered
-                self._send_scalars()
+                try:
+                    self._send_scalars()
+                finally:
+                    self._send_batches()
         finally:
             rec, self._rec = self._rec, None
             try:
@@ -895,11 +903,9 @@ class Recorder:
         s = _array("skeleton segments", segments, (None, 2, 3), np.float32)
         if self._rec is None:
             return
-        self._rec.log(self._world("world/skeletons/points"), rr.Points3D(p, radii=r))
-        self._rec.log(
-            self._world("world/skeletons/segments"),
-            rr.LineStrips3D(s, radii=np.full(len(s), SKELETON_SEGMENT_RADIUS, np.float32)),
-        )
+        self._batched("world/skeletons/points", rr.Points3D, positions=p, radii=r)
+        self._batched("world/skeletons/segments", rr.LineStrips3D, strips=s,
+                      radii=np.full(len(s), SKELETON_SEGMENT_RADIUS, np.float32))
 
     def log_contacts(
         self, points: npt.ArrayLike, forces: npt.ArrayLike, scale: float = 0.01
@@ -922,18 +928,48 @@ class Recorder:
             raise SpecError(f"contact scale: expected a finite float, got {scale}")
         if self._rec is None:
             return
-        self._rec.log(
-            self._world("world/contacts/points"),
-            rr.Points3D(p, radii=np.full(len(p), CONTACT_POINT_RADIUS, np.float32)),
-        )
-        self._rec.log(
-            self._world("world/contacts/forces"),
-            rr.Arrows3D(
-                origins=p,
-                vectors=(f * scale).astype(np.float32),
-                radii=np.full(len(p), FORCE_ARROW_RADIUS, np.float32),
-            ),
-        )
+        self._batched("world/contacts/points", rr.Points3D, positions=p,
+                      radii=np.full(len(p), CONTACT_POINT_RADIUS, np.float32))
+        self._batched("world/contacts/forces", rr.Arrows3D, origins=p,
+                      vectors=(f * scale).astype(np.float32),
+                      radii=np.full(len(p), FORCE_ARROW_RADIUS, np.float32))
+
+    def _batched(self, entity: str, archetype: type, **fields: np.ndarray) -> None:
+        """Log one frame's batch of ``archetype`` (its fields: arrays of as many rows) at
+        ``entity``, buffered as the transforms are (:data:`TF_BUFFER_FRAMES` frames, or
+        :data:`FILE_FLUSH_BYTES`, in one ``send_columns`` chunk; one a frame for a live sink):
+        a ``log`` call cost about 90-140 us of the frame each, the same rows read back."""
+        path = self._world(entity)
+        if self._time is None:  # no frame yet: on Rerun's own log timelines
+            self._rec.log(path, archetype(**fields))
+            return
+        kind, rows, size = self._batch_rows.get(entity, (archetype, [], 0))
+        if kind is not archetype:  # not buffered with rows of another kind
+            self._send_batches(entity)
+            kind, rows, size = archetype, [], 0
+        rows.append((*self._time, fields))
+        size += sum(a.nbytes for a in fields.values())
+        self._batch_rows[entity] = (kind, rows, size)
+        if len(rows) >= self._tf_frames or size >= FILE_FLUSH_BYTES:
+            self._send_batches(entity)
+
+    def _send_batches(self, only: str | None = None) -> None:
+        """Send the buffered batches (of entity ``only``, default all) as one chunk each: a
+        row per frame, each row that frame's batch (``partition``)."""
+        for entity in [only] if only is not None else list(self._batch_rows):
+            kind, rows, _ = self._batch_rows.pop(entity, (None, [], 0))
+            if not rows or self._rec is None:
+                continue
+            names = list(rows[0][2])
+            lengths = [len(r[2][names[0]]) for r in rows]
+            columns = kind.columns(**{k: np.concatenate([r[2][k] for r in rows])
+                                      for k in names}).partition(lengths)
+            self._rec.send_columns(
+                entity,
+                indexes=[rr.TimeColumn("frame", sequence=np.asarray([r[0] for r in rows],
+                                                                    np.int64)),
+                         rr.TimeColumn("sim_time", duration=np.asarray([r[1] for r in rows]))],
+                columns=columns)
 
     def log_scalars(self, values: Mapping[str, float]) -> None:
         """Log scalar time series at the current time, each at ``plots/<key>``.

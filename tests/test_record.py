@@ -284,10 +284,10 @@ def test_a_file_alone_gets_few_big_chunks_and_every_frame(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, env_rows: str | None
 ) -> None:
     """The file sink keeps an index entry of every chunk in memory until the footer: a file
-    alone batches an entity's rows into few chunks (the moving links' transforms and the
-    plots' scalars too, which ``send_columns`` sent as a chunk a frame, or a ``log`` a series
-    and frame); Rerun's own environment variable still wins for what the batcher chunks.
-    Every frame's transforms read back as logged."""
+    alone batches an entity's rows into few chunks (the moving links' transforms, the
+    skeletons, the contacts and the plots' scalars too, which ``send_columns`` sent as a
+    chunk a frame, or a ``log`` a series and frame); Rerun's own environment variable still
+    wins for what the batcher chunks. Every frame's transforms read back as logged."""
     import mujoco
 
     from flesh import bodytree
@@ -310,13 +310,16 @@ def test_a_file_alone_gets_few_big_chunks_and_every_frame(
             poses.append((p, q))
             rec.log_body_poses(tree, p, q)
             rec.log_scalars({"energy/kinetic": float(i)})
-            rec.log_skeletons(p[:1], np.ones(1), np.zeros((0, 2, 3)))  # through the batcher
+            rec.log_skeletons(p[:1], np.ones(1), np.zeros((0, 2, 3)))  # buffered likewise
+            rec.log_wrenches(p[:1], np.ones((1, 6)), 1.0, 1.0)  # through the batcher
     counts = _chunk_counts(path)
     assert counts["two/tf"] == 2  # one per TF_BUFFER_FRAMES frames (send_columns, no batcher)
     # the scalars likewise (send_columns per series, buffered as the transforms are)
     assert counts["plots/energy/kinetic"] == 2
     rows = FILE_FLUSH_ROWS if env_rows is None else int(env_rows)
-    assert counts["world/skeletons/points"] == -(-n // rows)  # ceil: no tick in this loop
+    assert counts["world/xfrc"] == -(-n // rows)  # ceil: no tick in this loop
+    # skeletons and contacts are buffered as the transforms are
+    assert counts["world/skeletons/points"] == counts["world/skeletons/segments"] == 2
     # ... each value at its frame and simulated time, as logged
     from rerun.chunk import RrdReader
 
@@ -378,3 +381,57 @@ def test_rerun_allocator_purges_freed_memory(user_value: str | None) -> None:
     assert delays, res.stderr[-2000:]  # Rerun's core (and pyarrow's, here) print theirs
     assert set(delays) == {ALLOCATOR_ENV["MIMALLOC_PURGE_DELAY"] if user_value is None
                            else user_value}
+
+
+@pytest.mark.parametrize("flush_bytes", [None, 64])
+def test_buffered_skeletons_and_contacts_read_back_as_logged(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, flush_bytes: int | None
+) -> None:
+    """Skeletons and contacts are buffered and sent as columns (a row per frame, each that
+    frame's batch): every frame reads back as logged, empty batches included, also when
+    the buffer is sent by its size; a batch logged before any frame is kept too."""
+    from rerun.chunk import RrdReader
+
+    from flesh import record
+
+    if flush_bytes is not None:
+        monkeypatch.setattr(record, "FILE_FLUSH_BYTES", flush_bytes)
+    rng = np.random.default_rng(4)
+    path = tmp_path / "batches.rrd"
+    logged: dict[str, dict[int, dict[str, np.ndarray]]] = {}
+    with Recorder(path) as rec:
+        rec.log_skeletons(np.ones((2, 3)), np.ones(2), np.zeros((1, 2, 3)))  # no frame yet
+        for i in range(40):
+            rec.set_time(i, i * DT)
+            p, r = rng.normal(size=(3, 3)), rng.uniform(0.01, 0.1, 3)
+            s = rng.normal(size=(i % 3, 2, 3))
+            rec.log_skeletons(p, r, s)
+            k = 0 if i % 4 == 0 else int(rng.integers(1, 6))
+            cp, cf = rng.normal(size=(k, 3)), rng.normal(size=(k, 3))
+            rec.log_contacts(cp, cf, scale=0.5)
+            logged.setdefault("world/skeletons/points", {})[i] = {
+                "Points3D:positions": p, "Points3D:radii": r}
+            logged.setdefault("world/skeletons/segments", {})[i] = {"LineStrips3D:strips": s}
+            logged.setdefault("world/contacts/points", {})[i] = {"Points3D:positions": cp}
+            logged.setdefault("world/contacts/forces", {})[i] = {
+                "Arrows3D:origins": cp, "Arrows3D:vectors": cf * 0.5}
+    got: dict[str, dict[int, dict]] = {}
+    untimed = 0
+    for c in RrdReader(path).stream():
+        entity = c.entity_path.lstrip("/")
+        if entity not in logged or c.is_static:
+            continue
+        b = c.to_record_batch()
+        if "frame" not in b.schema.names:
+            untimed += 1
+            continue
+        for j, fr in enumerate(b.column("frame").to_pylist()):
+            got.setdefault(entity, {})[fr] = {n: b.column(n)[j].as_py() for n in b.schema.names
+                                              if ":" in n}
+    assert untimed >= 2  # the skeletons' points and segments before any frame
+    for entity, frames in logged.items():
+        assert sorted(got[entity]) == sorted(frames)
+        for fr, fields in frames.items():
+            for name, value in fields.items():
+                back = np.array(got[entity][fr][name], dtype=np.float64).reshape(value.shape)
+                np.testing.assert_array_equal(back, value.astype(np.float32))
