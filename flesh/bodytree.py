@@ -21,9 +21,11 @@ Reads ``MjModel`` only; world poses come from :func:`flesh.coupling.body_poses`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
+import numba as nb
 import numpy as np
 
 from flesh.coupling import GEOM_TYPE_NAMES
@@ -205,11 +207,39 @@ def relative_poses(xpos: np.ndarray, xquat: np.ndarray, parent: np.ndarray, bodi
     Returns:
         ((M, 3) positions in the parent frame, m; (M, 4) wxyz orientations in the parent).
     """
-    p = parent[bodies]
-    qp_inv = xquat[p] * np.array([1.0, -1.0, -1.0, -1.0])
-    pos = rotate(qp_inv, xpos[bodies] - xpos[p])
-    quat = _quat_mul(qp_inv, xquat[bodies])
-    return pos, quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    b = np.ascontiguousarray(bodies, dtype=np.int64)
+    pos, quat = np.empty((len(b), 3)), np.empty((len(b), 4))
+    _relative_into(np.ascontiguousarray(xpos, dtype=float),
+                   np.ascontiguousarray(xquat, dtype=float),
+                   np.ascontiguousarray(parent, dtype=np.int64), b, pos, quat)
+    return pos, quat
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _relative_into(xpos, xquat, parent, bodies, pos, quat):
+    """:func:`relative_poses` into ``pos`` (M, 3), ``quat`` (M, 4): the parent's inverse
+    rotation applied as :func:`flesh.vec.rotate` applies it (``v + w t + u x t``, ``t = 2 u
+    x v``), the Hamilton product of :func:`_quat_mul` and NumPy's row norm (the squares
+    summed in order), operation for operation: the NumPy expressions' values bit for bit
+    (a call of ~20 small array operations cost ~0.15 ms a frame)."""
+    for i in range(bodies.shape[0]):
+        b = bodies[i]
+        p = parent[b]
+        w1, x1, y1, z1 = xquat[p, 0], -xquat[p, 1], -xquat[p, 2], -xquat[p, 3]
+        vx, vy, vz = xpos[b, 0] - xpos[p, 0], xpos[b, 1] - xpos[p, 1], xpos[b, 2] - xpos[p, 2]
+        tx = 2.0 * (y1 * vz - z1 * vy)
+        ty = 2.0 * (z1 * vx - x1 * vz)
+        tz = 2.0 * (x1 * vy - y1 * vx)
+        pos[i, 0] = vx + w1 * tx + (y1 * tz - z1 * ty)
+        pos[i, 1] = vy + w1 * ty + (z1 * tx - x1 * tz)
+        pos[i, 2] = vz + w1 * tz + (x1 * ty - y1 * tx)
+        w2, x2, y2, z2 = xquat[b, 0], xquat[b, 1], xquat[b, 2], xquat[b, 3]
+        qw = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
+        qx = w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2
+        qy = w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2
+        qz = w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2
+        n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3] = qw / n, qx / n, qy / n, qz / n
 
 
 def world_poses(tree: BodyTree, pos_rel: np.ndarray, quat_rel: np.ndarray) -> tuple[

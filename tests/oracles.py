@@ -791,3 +791,16 @@ def surface_triangles(vol, mask, spacing, tlo):
     ny = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
     nz = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
     return x, 0.5 * np.sqrt(nx * nx + ny * ny + nz * nz)
+
+
+def relative_poses(xpos, xquat, parent, bodies):
+    """:func:`flesh.bodytree.relative_poses` in NumPy (the NumPy expressions it replaced):
+    each body's pose in its parent's frame, ((M, 3), (M, 4) wxyz)."""
+    from flesh.bodytree import _quat_mul
+    from flesh.vec import rotate
+
+    p = parent[bodies]
+    qp_inv = xquat[p] * np.array([1.0, -1.0, -1.0, -1.0])
+    pos = rotate(qp_inv, xpos[bodies] - xpos[p])
+    quat = _quat_mul(qp_inv, xquat[bodies])
+    return pos, quat / np.linalg.norm(quat, axis=1, keepdims=True)

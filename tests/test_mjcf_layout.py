@@ -64,6 +64,23 @@ def test_relative_poses_compose_back_to_mujocos():
     assert np.allclose(np.abs(np.sum(xquat * data.xquat, axis=1)), 1.0, atol=1e-12)
 
 
+@pytest.mark.parametrize("n", [1, 2, 5, 16, 40])
+def test_relative_poses_equal_the_numpy_expressions(n):
+    """The compiled relative poses are the NumPy expressions' (tests/oracles.py) bit for bit,
+    on random trees and poses of 1 to 40 bodies (and a subset of the bodies)."""
+    from oracles import relative_poses
+
+    rng = np.random.default_rng(n)
+    parent = np.array([0] + [int(rng.integers(0, b)) for b in range(1, n)])
+    xpos = rng.normal(size=(n, 3)) * rng.uniform(0.01, 10.0, size=(n, 1))
+    xquat = rng.normal(size=(n, 4))
+    xquat /= np.linalg.norm(xquat, axis=1, keepdims=True)
+    for bodies in (np.arange(n), rng.permutation(n)[: max(1, n // 2)]):
+        p, q = bodytree.relative_poses(xpos, xquat, parent, bodies)
+        p0, q0 = relative_poses(xpos, xquat, parent, bodies)
+        assert np.array_equal(p, p0) and np.array_equal(q, q0)
+
+
 FRAMES = 3
 BALL_START = -0.15  # m, the ball's slide below its rest height 0.3: in the block at frame 0
 
