@@ -947,7 +947,8 @@ class Recorder:
         if kind is not archetype:  # not buffered with rows of another kind
             self._send_batches(entity)
             kind, rows, size = archetype, [], 0
-        rows.append((*self._time, fields))
+        # copies: a float32 array given is not converted, and the caller may reuse it
+        rows.append((*self._time, {k: a.copy() for k, a in fields.items()}))
         size += sum(a.nbytes for a in fields.values())
         self._batch_rows[entity] = (kind, rows, size)
         if len(rows) >= self._tf_frames or size >= FILE_FLUSH_BYTES:

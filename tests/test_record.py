@@ -389,7 +389,8 @@ def test_buffered_skeletons_and_contacts_read_back_as_logged(
 ) -> None:
     """Skeletons and contacts are buffered and sent as columns (a row per frame, each that
     frame's batch): every frame reads back as logged, empty batches included, also when
-    the buffer is sent by its size; a batch logged before any frame is kept too."""
+    the buffer is sent by its size, and when the caller reuses a float32 array it gave; a
+    batch logged before any frame is kept too."""
     from rerun.chunk import RrdReader
 
     from flesh import record
@@ -408,7 +409,9 @@ def test_buffered_skeletons_and_contacts_read_back_as_logged(
             rec.log_skeletons(p, r, s)
             k = 0 if i % 4 == 0 else int(rng.integers(1, 6))
             cp, cf = rng.normal(size=(k, 3)), rng.normal(size=(k, 3))
-            rec.log_contacts(cp, cf, scale=0.5)
+            given = cp.astype(np.float32)  # float32: logged without a conversion
+            rec.log_contacts(given, cf, scale=0.5)
+            given[:] = 99.0  # a caller's buffer reused for the next frame
             logged.setdefault("world/skeletons/points", {})[i] = {
                 "Points3D:positions": p, "Points3D:radii": r}
             logged.setdefault("world/skeletons/segments", {})[i] = {"LineStrips3D:strips": s}
