@@ -159,9 +159,9 @@ TF_BUFFER_FRAMES = 300
 batcher: one call a frame was one chunk, and one footer entry, a frame); 1 for live sinks.
 The plots' scalars are buffered as many frames and sent as one column per series: a
 ``log`` call per series and frame cost about 70 us each (0.9 ms a frame for the
-character's 13 series). The skeletons' and contacts' batches likewise, a chunk per entity
-(or one per :data:`FILE_FLUSH_BYTES` of them): their four ``log`` calls cost the
-character's frame about 0.6 ms."""
+character's 13 series). The skeletons', contacts' and wrenches' batches likewise, a chunk
+per entity (or one per :data:`FILE_FLUSH_BYTES` of them): their five ``log`` calls cost
+the character's frame about 0.7 ms."""
 
 _BATCHER_ENV = {"flush_tick": "RERUN_FLUSH_TICK_SECS", "flush_num_bytes": "RERUN_FLUSH_NUM_BYTES",
                 "flush_num_rows": "RERUN_FLUSH_NUM_ROWS"}
@@ -726,14 +726,13 @@ class Recorder:
         if idle and self._wrenches_idle:
             return  # nothing applied, and the viewer already shows nothing: no chunk
         self._wrenches_idle = idle
-        # force then torque arrows in one batch (one chunk per frame, not two)
+        # force then torque arrows in one batch (one row per frame, not two)
         vec = np.concatenate([w[:, :3] * force_scale, w[:, 3:] * torque_scale])
         colors = np.concatenate([np.tile(_rgba8(FORCE_COLOR, FORCE_COLOR), (len(p), 1)),
                                  np.tile(_rgba8(TORQUE_COLOR, TORQUE_COLOR), (len(p), 1))])
-        self._rec.log(self._world(["world", "xfrc"]),
-                      rr.Arrows3D(origins=np.concatenate([p, p]), vectors=vec.astype(np.float32),
-                                  radii=np.full(2 * len(p), FORCE_ARROW_RADIUS, np.float32),
-                                  colors=colors))
+        self._batched("world/xfrc", rr.Arrows3D, origins=np.concatenate([p, p]),
+                      vectors=vec.astype(np.float32),
+                      radii=np.full(2 * len(p), FORCE_ARROW_RADIUS, np.float32), colors=colors)
 
     # -- skins ------------------------------------------------------------------------------
 

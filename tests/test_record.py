@@ -285,7 +285,7 @@ def test_a_file_alone_gets_few_big_chunks_and_every_frame(
 ) -> None:
     """The file sink keeps an index entry of every chunk in memory until the footer: a file
     alone batches an entity's rows into few chunks (the moving links' transforms, the
-    skeletons, the contacts and the plots' scalars too, which ``send_columns`` sent as a
+    skeletons, contacts, wrenches and the plots' scalars too, which ``send_columns`` sent as a
     chunk a frame, or a ``log`` a series and frame); Rerun's own environment variable still
     wins for what the batcher chunks. Every frame's transforms read back as logged."""
     import mujoco
@@ -311,15 +311,17 @@ def test_a_file_alone_gets_few_big_chunks_and_every_frame(
             rec.log_body_poses(tree, p, q)
             rec.log_scalars({"energy/kinetic": float(i)})
             rec.log_skeletons(p[:1], np.ones(1), np.zeros((0, 2, 3)))  # buffered likewise
-            rec.log_wrenches(p[:1], np.ones((1, 6)), 1.0, 1.0)  # through the batcher
+            rec.log_wrenches(p[:1], np.ones((1, 6)), 1.0, 1.0)  # buffered likewise
+            rec.log_skin("probe", p[:3], np.array([[0, 1, 2]]))  # through the batcher
     counts = _chunk_counts(path)
     assert counts["two/tf"] == 2  # one per TF_BUFFER_FRAMES frames (send_columns, no batcher)
     # the scalars likewise (send_columns per series, buffered as the transforms are)
     assert counts["plots/energy/kinetic"] == 2
     rows = FILE_FLUSH_ROWS if env_rows is None else int(env_rows)
-    assert counts["world/xfrc"] == -(-n // rows)  # ceil: no tick in this loop
-    # skeletons and contacts are buffered as the transforms are
+    assert counts["world/skin/probe"] == -(-n // rows)  # ceil: no tick in this loop
+    # skeletons, contacts and wrenches are buffered as the transforms are
     assert counts["world/skeletons/points"] == counts["world/skeletons/segments"] == 2
+    assert counts["world/xfrc"] == 2
     # ... each value at its frame and simulated time, as logged
     from rerun.chunk import RrdReader
 
@@ -387,7 +389,7 @@ def test_rerun_allocator_purges_freed_memory(user_value: str | None) -> None:
 def test_buffered_skeletons_and_contacts_read_back_as_logged(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, flush_bytes: int | None
 ) -> None:
-    """Skeletons and contacts are buffered and sent as columns (a row per frame, each that
+    """Skeletons, contacts and wrenches are buffered and sent as columns (a row per frame, each that
     frame's batch): every frame reads back as logged, empty batches included, also when
     the buffer is sent by its size, and when the caller reuses a float32 array it gave; a
     batch logged before any frame is kept too."""
@@ -412,6 +414,13 @@ def test_buffered_skeletons_and_contacts_read_back_as_logged(
             given = cp.astype(np.float32)  # float32: logged without a conversion
             rec.log_contacts(given, cf, scale=0.5)
             given[:] = 99.0  # a caller's buffer reused for the next frame
+            com = rng.normal(size=(2, 3))
+            w = np.zeros((2, 6)) if 5 <= i <= 7 else rng.normal(size=(2, 6))
+            rec.log_wrenches(com, w, 0.1, 0.2)
+            if not 6 <= i <= 7:  # all-zero wrenches after all-zero ones are not logged
+                logged.setdefault("world/xfrc", {})[i] = {
+                    "Arrows3D:origins": np.concatenate([com, com]),
+                    "Arrows3D:vectors": np.concatenate([w[:, :3] * 0.1, w[:, 3:] * 0.2])}
             logged.setdefault("world/skeletons/points", {})[i] = {
                 "Points3D:positions": p, "Points3D:radii": r}
             logged.setdefault("world/skeletons/segments", {})[i] = {"LineStrips3D:strips": s}
