@@ -30,6 +30,10 @@ from flesh.skeletons import _any_perpendicular, closest_point_on_triangle
 
 _NB = dict(cache=True, _nrt=False, error_model="numpy")
 _NBI = dict(cache=True, **INLINED, error_model="numpy")
+# A block's loops run over whole vectors of LANES points (AVX2 doubles): a block of n points
+# is padded to the next multiple with copies of its last point, whose values are dropped, so
+# no loop ends in a scalar tail (one scalar iteration costs about as much as a vector one).
+LANES = 4
 
 
 # Offsets of the block's rows in the flat scratch ``FieldWork.block``: one base array with
@@ -72,17 +76,21 @@ def sort_by_cell(points, geo, dims, boxes, counts, order, cell):
     for c in range(ncell + 3):
         counts[c] = 0
     inv_h = geo[3]
+    # the cell's indices as floats (whole numbers, exact), one conversion to int: as the int
+    # indices for every finite point; one outside the grid (or NaN) fails a test either way
+    d0, d1, d2 = float(dims[0]), float(dims[1]), float(dims[2])
+    ox, oy, oz, out = geo[0], geo[1], geo[2], float(ncell)
+    for m in range(points.shape[0]):  # no branch; the boxes and the counts in a second loop
+        i = math.floor((points[m, 0] - ox) * inv_h)
+        j = math.floor((points[m, 1] - oy) * inv_h)
+        k = math.floor((points[m, 2] - oz) * inv_h)
+        inside = (0.0 <= i) & (i < d0) & (0.0 <= j) & (j < d1) & (0.0 <= k) & (k < d2)
+        cell[m] = int((i * d1 + j) * d2 + k if inside else out)
     for m in range(points.shape[0]):
-        px, py, pz = points[m, 0], points[m, 1], points[m, 2]
-        i = int(math.floor((px - geo[0]) * inv_h))
-        j = int(math.floor((py - geo[1]) * inv_h))
-        k = int(math.floor((pz - geo[2]) * inv_h))
-        c = ncell
-        if 0 <= i < dims[0] and 0 <= j < dims[1] and 0 <= k < dims[2]:
-            c = (i * dims[1] + j) * dims[2] + k
-        if boxes.shape[0] and _in_boxes(px, py, pz, boxes):
+        c = cell[m]
+        if boxes.shape[0] and _in_boxes(points[m, 0], points[m, 1], points[m, 2], boxes):
             c = ncell + 1
-        cell[m] = c
+            cell[m] = c
         counts[c + 1] += 1
     for c in range(ncell + 2):
         counts[c + 1] += counts[c]
@@ -246,9 +254,8 @@ def block_sums(L, slot, W, nr, ng, n):
     points of one cell, whose skeleton runs are ``W.run0/run1/run_s[:nr]``. A call of its
     own: LLVM vectorizes its loops only outside the big caller."""
     blk, S = W.block, W.sums
-    for g in range(ng):
-        for k in range(4 * BLOCK):
-            S[g * 4 * BLOCK + k] = 0.0
+    for g in range(ng):  # the block's n points only: a fixed 4 BLOCK costs small blocks
+        _fill4(S[g * 4 * BLOCK:(g + 1) * 4 * BLOCK], 0.0, n)
     for r in range(nr):
         s = W.run_s[r]
         t0, t1 = W.run0[r], W.run1[r]
@@ -436,8 +443,12 @@ def _cell_fields(points, L, slot, adj, idx, t0, t1, W, out_f, out_g):
         for k in range(n):
             m = idx[q0 + k]
             blk[_X + k], blk[_Y + k], blk[_Z + k] = points[m, 0], points[m, 1], points[m, 2]
-        block_sums(L, slot, W, nr, ng, n)
-        which = block_blend(adj, W, ng, nc, n)
+        nv = -(-n // LANES) * LANES  # whole vectors: copies of the last point after n
+        for k in range(n, nv):
+            blk[_X + k], blk[_Y + k], blk[_Z + k] = blk[_X + n - 1], blk[_Y + n - 1], \
+                blk[_Z + n - 1]
+        block_sums(L, slot, W, nr, ng, nv)
+        which = block_blend(adj, W, ng, nc, nv)
         B = W.best if which == 0 else (W.best2 if which == 1 else W.acc)
         for k in range(n):
             m = idx[q0 + k]
