@@ -18,7 +18,7 @@ from flesh.blending import build_graph
 from flesh.contact import ContactSolver, Material
 from flesh.deform import DeformParams
 from flesh.field import Layer, _part_fields_into, part_field_call
-from flesh.field_batch import make_work
+from flesh.field_batch import make_work, sort_by_cell
 from flesh.kernels import make_kernel
 from flesh.layout import DEF_GROUP, DEF_HI, DEF_LO
 from flesh.skeletons import make_skeleton
@@ -105,6 +105,38 @@ def test_batched_part_field_writes_every_output():
     _part_fields_into(pts, F, np.zeros((0, 6)), W, f, g)
     fo, go = _scalar(layer, pts, 0)
     assert np.array_equal(f, fo) and np.array_equal(g, go)
+
+
+def test_counting_sort_buckets_match_numpy():
+    """sort_by_cell's buckets and stable order against NumPy's integer cell indices: points
+    inside, on cell faces, outside each side of the grid, far away, NaN, in a box."""
+    layer = _mixed_layer()
+    L = layer.arrays
+    geo, dims = L.geo, L.dims
+    h = 1.0 / geo[3]
+    rng = np.random.default_rng(5)
+    ext = dims * h
+    faces = geo[:3] + rng.integers(0, dims + 1, size=(300, 3)) * h  # exactly on cell faces
+    pts = np.vstack([geo[:3] + rng.uniform(-0.2, 1.2, size=(3000, 3)) * ext, faces,
+                     [[np.nan, 0.0, 0.0], [0.0, np.inf, 0.0], [1e300, -1e300, 0.0]]])
+    boxes = np.array([np.r_[geo[:3] + 0.2 * ext, geo[:3] + 0.6 * ext]])
+    for bx in (np.zeros((0, 6)), boxes):
+        W = make_work(int(np.prod(dims)), len(L.prims), 1, len(pts))
+        sort_by_cell(pts, geo, dims, bx, W.counts, W.order, W.cell)
+        ncell = int(np.prod(dims))
+        with np.errstate(invalid="ignore"):
+            fl = np.floor((pts - geo[:3]) * geo[3])
+            inside = np.all((fl >= 0) & (fl < dims), axis=1)
+        ijk = np.where(inside[:, None], fl, 0).astype(np.int64)
+        want = np.where(inside, (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2], ncell)
+        if len(bx):
+            in_box = np.all((pts >= bx[0, :3]) & (pts <= bx[0, 3:]), axis=1)
+            assert in_box.sum() > 10
+            want[in_box] = ncell + 1
+        assert np.array_equal(W.cell, want)
+        assert np.array_equal(W.order, np.argsort(want, kind="stable"))
+        ends = np.cumsum(np.bincount(want, minlength=ncell + 2))
+        assert np.array_equal(W.counts[:ncell + 2], ends)
 
 
 @pytest.mark.parametrize("aniso", [False, True], ids=["iso", "aniso"])
