@@ -1689,6 +1689,8 @@ class ContactSolver:
         self._bounds: list = [None] * len(self.layers)
         self._graphs: list = [None] * len(self.layers)
         self._pairs: list = []
+        self._slots_for: list | None = None  # the pair list _slot_mats was made for
+        self._slot_mats: dict = {}
         self._bodies: dict[int, np.ndarray] = {}
         self._plans: dict = {}
         self._cwork: ContactWork | None = None  # the batched grids' scratch (_work)
@@ -1867,8 +1869,9 @@ class ContactSolver:
                                plan.one2):
                 self.pruned += 1
                 continue
-            near.append((la, a, lb, b, plan))
-        for la, a, lb, b, cand in self._with_candidates(near):
+            near.append(q)
+        for q, cand in self._with_candidates(near):
+            la, a, lb, b = self._pairs[q]
             p = self._narrow(la, a, lb, b, None, self._bounds[la][1][a], self._bounds[lb][1][b],
                              vels, cand)
             if p is not None:
@@ -1900,31 +1903,55 @@ class ContactSolver:
         return patches
 
     def _with_candidates(self, near):
-        """The layer pairs ``near`` ((la, a, lb, b, plan) rows, in order) whose coarse pass
-        finds candidates, as (la, a, lb, b, their candidates' box (6,) or None): the others'
+        """The layer pairs ``near`` (indices into the pair list, in order) whose coarse pass
+        finds candidates, as (index, their candidates' box (6,) or None): the others'
         narrow phase would end there with no patch. Two or more pairs are tested in one
         compiled call per pair of layers (:func:`_coarse_alive`); a single one is left to
         its grids' call (None: :func:`_grids_kernel` runs the pass itself)."""
         if len(near) < 2:
-            return [(*r[:4], None) for r in near]
+            return [(q, None) for q in near]
         G = self._grid_work(self.params.coarse ** 3)
         C = self._work(self.params.coarse ** 3)
-        alive = np.zeros(len(near), dtype=np.bool_)
-        cand = np.empty((len(near), 6))
-        for la, lb in dict.fromkeys((r[0], r[2]) for r in near):
-            rows = [i for i, r in enumerate(near) if r[0] == la and r[2] == lb]
-            A = np.array([self._bounds[la][1][near[i][1]] for i in rows])
-            B = np.array([self._bounds[lb][1][near[i][3]] for i in rows])
-            out = np.zeros(len(rows), dtype=np.bool_)
-            box = np.empty((len(rows), 6))
-            # the overlap boxes as _narrow computes them (np.maximum, np.minimum)
-            _coarse_alive(np.maximum(A[:, :3], B[:, :3]), np.minimum(A[:, 3:], B[:, 3:]),
-                          self.layers[la].arrays, np.stack([near[i][4].one1 for i in rows]),
-                          self.layers[lb].arrays, np.stack([near[i][4].one2 for i in rows]),
-                          _NO_OBSTACLE, False, G, C, out, box)
-            alive[rows] = out
-            cand[rows] = box
-        return [(*r[:4], cand[i]) for i, r in enumerate(near) if alive[i]]
+        qs = np.asarray(near, dtype=np.int64)
+        rows = self._pair_rows[qs]
+        # the overlap boxes as _narrow computes them (np.maximum, np.minimum of the bounds)
+        A, B = self._boxes[rows[:, 0]], self._boxes[rows[:, 1]]
+        lo, hi = np.maximum(A[:, :3], B[:, :3]), np.minimum(A[:, 3:], B[:, 3:])
+        alive = np.zeros(len(qs), dtype=np.bool_)
+        cand = np.empty((len(qs), 6))
+        groups = self._pair_slots()
+        for (la, lb), (S1, S2, mine) in groups.items():
+            if len(groups) == 1:  # one layer: every pair is its
+                _coarse_alive(lo, hi, self.layers[la].arrays, S1[qs], self.layers[lb].arrays,
+                              S2[qs], _NO_OBSTACLE, False, G, C, alive, cand)
+                break
+            sel = np.flatnonzero(mine[qs])
+            if len(sel):
+                out, box = alive[sel], cand[sel]
+                _coarse_alive(lo[sel], hi[sel], self.layers[la].arrays, S1[qs[sel]],
+                              self.layers[lb].arrays, S2[qs[sel]], _NO_OBSTACLE, False, G, C,
+                              out, box)
+                alive[sel], cand[sel] = out, box
+        return [(q, cand[i]) for i, q in enumerate(near) if alive[i]]
+
+    def _pair_slots(self) -> dict:
+        """Per pair of layers (la, lb): every pair's one-slot maps as rows of two matrices
+        (all pairs, n_skeletons of la and lb; -1 rows for the other layers' pairs) and a
+        mask of its pairs; made once per pair list (the blending graphs)."""
+        if self._slots_for is self._pairs:
+            return self._slot_mats
+        mats = {}
+        P = len(self._pairs)
+        for k, (la, a, lb, b) in enumerate(self._pairs):
+            if (la, lb) not in mats:
+                mats[(la, lb)] = (np.full((P, self.layers[la].n_skeletons), -1, np.int64),
+                                  np.full((P, self.layers[lb].n_skeletons), -1, np.int64),
+                                  np.zeros(P, dtype=np.bool_))
+            S1, S2, mine = mats[(la, lb)]
+            plan = self._plan(la, a, lb, b, False)
+            S1[k], S2[k], mine[k] = plan.one1, plan.one2, True
+        self._slot_mats, self._slots_for = mats, self._pairs
+        return mats
 
     def _skin_clear(self, la, a, oi, obst) -> bool:
         """The obstacle prune: no point within _PRUNE_GAP of the obstacle's surface can have

@@ -230,7 +230,7 @@ def test_pairs_tested_together_give_each_pairs_own_narrow_phase(monkeypatch):
             got = S.step()
         with monkeypatch.context() as m:  # every pair's own candidates pass
             m.setattr(ContactSolver, "_with_candidates",
-                      lambda self, near: [(*r[:4], None) for r in near])
+                      lambda self, near: [(q, None) for q in near])
             _same(got, S.step())
         for alive in calls:
             tested += len(alive)
