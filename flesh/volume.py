@@ -61,10 +61,12 @@ the first inside-to-outside bracket is refined to the tolerance of ``N_BISECT`` 
 ``min(f - c, f_i - max_j f_j)``, which needs 3-6 evaluations instead of 16. A feature thinner
 than a step that a ray crosses and re-enters is stepped over (the ray's first *sampled* exit
 is kept). Later calls start each ray from its previous length (warm start,
-:func:`march_all`): ~3 evaluations per moving ray instead of ~12; ``warm=False`` restores the
-cold march every call. A skeleton whose rays would read nothing that changed since (its
-frame, primitives, kernel and eps, and every primitive and deformation box within reach of
-its last lengths, bit for bit) keeps them instead (:func:`_kept_skeletons`; a cold march
+:func:`march_all`): 2 evaluations per ray at rest, ~3-5 per moving ray instead of ~12 (a
+bisection where the inside function has a tie plateau); the call after a new blending graph
+(fusion, separation) marches cold; ``warm=False`` restores the cold march every call. A
+skeleton whose rays would read nothing that changed since (its frame, primitives, kernel and
+eps, and every primitive and deformation box within reach of its last lengths, bit for bit)
+keeps them instead (:func:`_kept_skeletons`; a cold march
 would find the same lengths bit for bit); ``keep=False`` marches every ray every call.
 
 Contact deformations (section 3): the blended field a ray searches is the deformed one (the
@@ -124,6 +126,7 @@ _SHARE_MAX = 1.0  # a ray's candidates reach the next ray's start if it is withi
 # 0.35-2 on the soft scenes, see the README's Speed section)
 
 _STALL = 3  # Illinois steps without halving the bracket before one bisection (safeguard)
+_STILL = 0.49  # a ray at rest is re-bracketed by +-_STILL tol: one bracket under tol wide
 N_BISECT = 16  # step / 2^16: ray length error ~1e-6 e, far below the quadrature error
 MIN_RAYS = 8  # fewer rays cannot cover a sphere
 _MIN_PHI = 6  # perpendicular rays per station: a hexagon at least
@@ -825,8 +828,11 @@ def _next_estimate(q, tol, n_bisect):
     if hi - lo <= tol or q[_Q_IT] >= 2 * n_bisect:
         _search_done(q, 0.5 * (lo + hi))
         return
-    den = q[_Q_GLO] - q[_Q_GHI]
-    if den > 0.0 and q[_Q_STALL] < _STALL:
+    glo, ghi = q[_Q_GLO], q[_Q_GHI]
+    den = glo - ghi
+    # an end on a tie plateau (g exactly 0 or -_TIE over an interval: coincident or saturated
+    # contributions) leaves the Illinois estimate at that end: bisect
+    if den > 0.0 and q[_Q_STALL] < _STALL and glo > 2.0 * _TIE and ghi < -2.0 * _TIE:
         tn = lo + (hi - lo) * q[_Q_GLO] / den
         tn += 0.4 * tol * q[_Q_SIDE]
     else:
@@ -852,6 +858,21 @@ def _ray_world(r, R, frame_pos, frame_mat):
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
+def _warm_bracket(tp, dt, tol, h):
+    """The warm search's centre and half-width (m) from the previous length ``tp`` and its
+    last signed change ``dt``: a ray that moved by less than half the tolerance (its length
+    is the last bracket's midpoint, within tol / 2 of the crossing) is re-bracketed by
+    ``[tp - _STILL tol, tp + _STILL tol]``, which closes at once if the crossing stayed there
+    (2 evaluations, and the same length: a ray at rest stays at rest instead of jittering by
+    its tolerance from call to call); a moving one is bracketed around the extrapolated
+    ``tp + dt`` by half its last change (the change's own change is far smaller)."""
+    d = abs(dt)
+    if d <= 0.5 * tol:
+        return tp, _STILL * tol
+    return tp + dt, min(0.5 * d + 0.5 * tol, 0.5 * h)
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _march_ray(r, p, s0, ng, adj, P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm,
                t_io, dt_io, W, L, D, share):
     """The length of ray ``r`` of part ``p`` (:func:`march_all`), m; candidates gathered
@@ -869,8 +890,7 @@ def _march_ray(r, p, s0, ng, adj, P, R, frame_pos, frame_mat, c, n_march, n_bise
     kmax = _MARCH_OVERSHOOT * n_march
     tol = h * 0.5 ** n_bisect
     tlim = kmax * h
-    tp = t_io[r]
-    delta = min(2.0 * dt_io[r] + 0.5 * tol, 0.5 * h)
+    tp, delta = _warm_bracket(t_io[r], dt_io[r], tol, h)
     q = W.search
     _search_start(q, warm, tp, delta, tlim)
     # the candidates serve the evaluations within pad of where they were gathered: a warm
@@ -921,17 +941,20 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
     midpoint.
 
     * Cold (``warm`` false, or no previous length): the origin, then equal steps h.
-    * Warm: the previous length ``t_p`` and its last change ``d`` give the bracket
-      ``[t_p - delta, t_p + delta]``, ``delta = min(2 d + tol / 2, h / 2)``; an end on the
-      wrong side is pushed outward in doubling steps (at most h) until the bracket holds; a
-      backward search reaching the origin falls back to the cold march. This follows the
+    * Warm: the previous length ``t_p`` and its last signed change ``d`` give the bracket
+      (:func:`_warm_bracket`) ``[t_p - 0.49 tol, t_p + 0.49 tol]`` when ``|d| <= tol / 2`` (at
+      rest: it closes at once and the length stays), else ``[t_p + d - delta, t_p + d +
+      delta]``, ``delta = min(|d| / 2 + tol / 2, h / 2)``; an end on the wrong side is pushed
+      outward in doubling steps (at most h) until the bracket holds; a backward search
+      reaching the origin falls back to the cold march. This follows the
       crossing found last time: a new exit that opens before it (a thin neck appearing along
       the ray) is not seen until the bracket fails, where the cold march would see it once it
       is wider than a step. A static ray costs 2 evaluations, a moving one 3-5, a cold one
       ~15.
     * Refinement: Illinois (regula falsi halving the stale end, :func:`_illinois`), with one
       bisection after ``_STALL`` steps that did not halve the bracket (or when g is flat),
-      :func:`_next_estimate`.
+      :func:`_next_estimate`; bisection while an end lies on a tie plateau (g exactly 0 or
+      ``-_TIE``: coincident or saturated contributions, where Illinois cannot move).
 
     Args:
         P: the parts' ray and skeleton lists (:class:`~flesh.layout.RayParts`).
@@ -939,7 +962,8 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
         frame_pos, frame_mat: (F, 3) and (F, 3, 3) world poses of the frames.
         c: isovalue. n_march, n_bisect: step and tolerance counts. warm: use t_io, dt_io.
         t_io: (N,) ray lengths (m), read as the warm start and written.
-        dt_io: (N,) last change of each length (m), read and written.
+        dt_io: (N,) last signed change of each length (m; 0 after a cold march), read and
+            written.
         vol_out: (n_skeletons,) volumes accumulated, m^3.
         W: work buffers and counters (:class:`~flesh.layout.MarchWork`).
         L: the layer's :class:`~flesh.layout.LayerArrays`.
@@ -966,7 +990,7 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
             t = _march_ray(r, p, s0, ng, adj, P, R, frame_pos, frame_mat, c, n_march,
                            n_bisect, warm, t_io, dt_io, W, L, D, share)
             # a length without history (0) or a cold march tells nothing about the motion
-            dt_io[r] = abs(t - t_io[r]) if t_io[r] > 0.0 else 0.0
+            dt_io[r] = t - t_io[r] if warm and t_io[r] > 0.0 else 0.0
             t_io[r] = t
         for j in range(s1 - s0):
             W.skel_slot[P.skels[s0 + j]] = -1
@@ -986,7 +1010,7 @@ def _share_pad(r, rn, R, frame_pos, frame_mat, t_io, dt_io):
     nx, ny, nz, vx, vy, vz = _ray_world(rn, R, frame_pos, frame_mat)
     a, b = t_io[r], t_io[rn]
     dx, dy, dz = nx + b * vx - ox - a * ux, ny + b * vy - oy - a * uy, nz + b * vz - oz - a * uz
-    d = math.sqrt(dx * dx + dy * dy + dz * dz) + 4.0 * (dt_io[r] + dt_io[rn])
+    d = math.sqrt(dx * dx + dy * dy + dz * dz) + 4.0 * (abs(dt_io[r]) + abs(dt_io[rn]))
     return d if d < _SHARE_MAX * a else 0.0
 
 
@@ -1128,7 +1152,7 @@ class LocalVolumes:
         self.keep = bool(keep)
         self.rays = RaySet(layer, self.n_rays)
         self.t = np.zeros(self.rays.n)  # last ray lengths, m (the warm start)
-        self.dt = np.zeros(self.rays.n)  # their last change, m (the warm bracket's half-width)
+        self.dt = np.zeros(self.rays.n)  # their last signed change, m (the warm bracket)
         self.stats = np.zeros(2, dtype=np.int64)  # [field evaluations, cold marches], cumulative
         self.kept = 0  # skeletons whose rays kept their lengths at the last call
         self._skel_frame = np.array([s.frame for s in layer.skeletons], dtype=np.int64)
@@ -1208,6 +1232,9 @@ class LocalVolumes:
             (n_skeletons,) volumes, m^3.
         """
         self._check(layer)
+        # a new blending graph (section 6's fusion or separation) can open a crossing nearer
+        # than a ray's last length, which a warm bracket would not see: march every ray cold
+        regraphed = self._graph is not None and layer.graph is not self._graph
         self._parts(layer)
         vol = np.zeros(layer.n_skeletons)
         rows = layer.deform.rows
@@ -1220,7 +1247,8 @@ class LocalVolumes:
         keep = self._keep_mask(layer, fp, fm)
         parts = RayParts(*self._parts_csr, self._part_gslot, has_def, keep)
         march_all(parts, self._ray_arrays, fp, fm, float(layer.c), self.n_march, self.n_bisect,
-                  self.warm, self.t, self.dt, vol, self._work, layer.arrays, layer.deform)
+                  self.warm and not regraphed, self.t, self.dt, vol, self._work, layer.arrays,
+                  layer.deform)
         self._last = None  # what this march read, for the next call's keep mask
         if self.keep:
             D = layer.deform

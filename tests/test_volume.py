@@ -416,3 +416,66 @@ def test_kept_rays_equal_a_march_of_every_ray(warm):
             assert np.array_equal(v, ref) and np.array_equal(kept.t, every.t), name
     assert n_kept[1] == 6 and max(n_kept[2:]) < 6  # at rest all kept; after a change, not all
     assert kept.stats[0] < every.stats[0]
+
+
+def test_rays_at_rest_keep_their_lengths_in_two_evaluations():
+    """A warm march of a scene that did not move (every ray marched, ``keep=False``) brackets
+    each ray by under a tolerance around its last length: the lengths stay bit for bit the
+    same from call to call (no jitter by the tolerance) at 2 evaluations a ray, and equal
+    the cold march to the bisection tolerance."""
+    layer = two_points(0.15)
+    warm = LocalVolumes(layer, n_rays=60, keep=False)
+    cold = LocalVolumes(layer, n_rays=60, warm=False)
+    warm.compute(layer)
+    warm.compute(layer)
+    t = warm.t.copy()
+    n0 = warm.stats[0]
+    for _ in range(3):
+        v = warm.compute(layer)
+        assert np.array_equal(warm.t, t)
+    assert warm.stats[0] - n0 == 3 * 2 * warm.rays.n
+    assert np.allclose(v, cold.compute(layer), rtol=1e-5, atol=0.0)
+
+
+def test_a_tie_plateau_is_refined_to_the_tolerance():
+    """Two coincident points (their contributions tie everywhere: the territory's term is
+    exactly 0 over the whole blob, an inside end Illinois cannot move from) and a third
+    blending with them, eps growing: the warm march bisects on the plateau and closes every
+    bracket, giving the cold march's volumes to the bisection tolerance in ~6 evaluations a
+    ray (the Illinois steps stalled to the refinement cap: ~12 a ray, 2.4e-4 off)."""
+    k = make_kernel("poly", c=0.5, e=E, R=0.25)
+    layer = Layer([make_skeleton(n, "point", [0, 0, 0], k, frame=i) for i, n in enumerate("abc")])
+    layer.set_frames(np.array([[0, 0, 0], [0, 0, 0], [0.15, 0, 0]]), np.tile(np.eye(3), (3, 1, 1)))
+    warm = LocalVolumes(layer, n_rays=50, keep=False)
+    cold = LocalVolumes(layer, n_rays=50, warm=False)
+    warm.compute(layer)
+    n0 = warm.stats[0]
+    for i in range(5):
+        layer.set_eps(np.array([1e-4, 1e-4, 0.0]) * (i + 1))
+        assert np.allclose(warm.compute(layer), cold.compute(layer), rtol=1e-5, atol=0.0), i
+    assert warm.stats[0] - n0 < 8 * 5 * warm.rays.n
+
+
+@pytest.mark.parametrize("blended_first", [True, False])
+def test_a_new_blending_graph_is_marched_cold(blended_first):
+    """Section 6's separation and fusion change the blending graph: a separation opens a
+    crossing nearer than a ray's last length (the peanut's waist becomes two balls' gap),
+    which a warm bracket need not see. The call after a new graph marches every ray from
+    its origin: the cold march's lengths bit for bit, then warm again."""
+    from flesh.blending import build_graph
+
+    layer = two_points(0.22)
+    one = build_graph(["a", "b"])  # one group: the two balls blend into a peanut
+    two = build_graph(["a", "b"], groups={"a": ["a"], "b": ["b"]})  # two balls
+    layer.set_graph(one if blended_first else two)
+    warm = LocalVolumes(layer, n_rays=60)
+    for _ in range(3):
+        warm.compute(layer)
+    layer.set_graph(two if blended_first else one)
+    cold = LocalVolumes(layer, n_rays=60, warm=False)
+    v = warm.compute(layer)
+    assert np.array_equal(v, cold.compute(layer)) and np.array_equal(warm.t, cold.t)
+    assert np.abs(v - march_volumes(cold, layer)).max() <= 1e-5 * v.max()
+    n0 = warm.stats[0]
+    assert np.allclose(warm.compute(layer), v, rtol=1e-5, atol=0.0)
+    assert warm.stats[0] - n0 <= 2 * warm.rays.n  # warm again: a bracket a ray
