@@ -14,7 +14,8 @@ Rows ``{"name", "flesh_ms", "baseline_ms", "value", "target", "ok"}``:
   mesh's caches filled by a first run off the clock): median wall seconds of 5 runs, and
   their median CPU seconds (target about 1.7 s, issue 8 item 4);
 * the cold first run, ``flesh run --frames 1`` in a subprocess with an empty Numba cache
-  (``NUMBA_CACHE_DIR``): wall seconds, compilation included (target <= 30 s).
+  (``NUMBA_CACHE_DIR``) and rest-mesh cache (``FLESH_CACHE_DIR``), as from a fresh clone:
+  wall seconds, compilation included (target <= 30 s).
 """
 
 from __future__ import annotations
@@ -139,12 +140,15 @@ def bench_warm_start(scene="character", runs=5):
 
 
 def bench_cold_start():
-    """Wall seconds of a first run, and the CPU seconds it used (user + system, which a
-    job on the other core does not inflate as much: the wall time counts waiting too)."""
+    """Wall seconds of a first run, and the CPU seconds it used (user + system, its
+    first-run helper's included: flesh.prewarm), as from a fresh clone: Numba's cache and
+    the rest-mesh cache both empty (until the eleventh session the rest meshes were read
+    from the warm cache, which skipped the band's compilation)."""
     import resource
 
     with tempfile.TemporaryDirectory() as tmp:
-        env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "numba"))
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "numba"),
+                   FLESH_CACHE_DIR=str(Path(tmp) / "rest"))
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t = time.perf_counter()
         subprocess.run([sys.executable, "-m", "flesh.cli", "run", "--frames", "1", "--out",
