@@ -123,7 +123,7 @@ PTS_WIDTH = _PT_KERN + len(_PT_COLS)
 
 _SHARE_MAX = 1.0  # a ray's candidates reach the next ray's start if it is within this
 # multiple of the ray's length (the list grows by up to ~(1 + t / R)^3; measured best of
-# 0.35-2 on the soft scenes, see the README's Speed section)
+# 0.35-2 on the soft scenes, see docs/speed-history.md)
 
 _STALL = 3  # Illinois steps without halving the bracket before one bisection (safeguard)
 _STILL = 0.49  # a ray at rest is re-bracketed by +-_STILL tol: one bracket under tol wide
@@ -454,7 +454,7 @@ def _ray_candidates(px, py, pz, sl, pad, s0, part_skel_group, L, skel_slot, W):
     are megabytes that every gather would read from beyond the L2 cache.
 
     Behind a call, not inlined: once per ray the call costs nothing measurable, and an
-    inlined copy made the march's first compilation seconds longer (README, Speed).
+    inlined copy made the march's first compilation seconds longer (docs/speed-history.md).
     """
     c = point_cell(px, py, pz, L)
     n = 0

@@ -316,8 +316,8 @@ def test_tracked_skin_midpoints_within_the_issue_bound(run):
     crease of the shoulders' S + max(T, A) slides onto the arm's sheet (S + A). Each frame's
     mesh refined afresh brings the edges off the seams within 1.5-3.0 %; vertices moved onto
     the union of the two sheets, fields cut by the bound group's partners, or a sheet chosen
-    per vertex by the groups the sheets differ by leave the seams at 4.1-26 % (README,
-    "Tracked skins and their triangles").
+    per vertex by the groups the sheets differ by leave the seams at 4.1-26 %
+    (docs/skin-history.md).
     Session 7 (every 10th frame): the run's worst, 9.84 % at 2.33 s, is inside the right
     arm's sheet (forearm edges at the bent elbow, 2.41x); the shoulders' seam with the arm
     8.47 % at 1.17 s. 160 or 192 cells with a stronger relaxation: 6.57 % and 7.08 %, then on
