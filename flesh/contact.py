@@ -1919,12 +1919,7 @@ class ContactSolver:
         lo, hi = np.maximum(A[:, :3], B[:, :3]), np.minimum(A[:, 3:], B[:, 3:])
         alive = np.zeros(len(qs), dtype=np.bool_)
         cand = np.empty((len(qs), 6))
-        groups = self._pair_slots()
-        for (la, lb), (S1, S2, mine) in groups.items():
-            if len(groups) == 1:  # one layer: every pair is its
-                _coarse_alive(lo, hi, self.layers[la].arrays, S1[qs], self.layers[lb].arrays,
-                              S2[qs], _NO_OBSTACLE, False, G, C, alive, cand)
-                break
+        for (la, lb), (S1, S2, mine) in self._pair_slots().items():
             sel = np.flatnonzero(mine[qs])
             if len(sel):
                 out, box = alive[sel], cand[sel]

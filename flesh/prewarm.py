@@ -1,18 +1,18 @@
 """The first run's compilation on a second core: a helper process that compiles the step's
 kernels while the run compiles its skin's.
 
-On a first run Numba compiles every kernel flesh uses (about 100 s for the default scene on
-one core of the development machine). A run compiles them in the order it needs them:
-scene, skins (the rest mesh's band and marching cubes, the tracked skin's projection), then
-the step's (local volumes, contact with friction, coupling). :func:`spawn` starts one helper
-process (``python -m flesh.prewarm SCENE``) that builds the same scene's engine without a
-skin and steps it, so the volumes' and contact's kernels land in Numba's on-disk cache
-while the run itself is busy with its skins; when the run reaches them, Numba loads them
-from the cache instead of compiling. Before its first step the run waits for the helper's
-first steps (:func:`wait_stepped`) rather than compile the same kernels beside it. The
-helper's results are only files in Numba's cache, which Numba writes by atomic renames: a
-kernel both processes compile is simply compiled twice, and whichever is written last is
-kept.
+On a first run Numba compiles every kernel flesh uses (115-123 s for the default scene with
+both caches empty on the 2-core development machine, 69-78 s with this helper). A run
+compiles them in the order it needs them: scene, skins (the rest mesh's band and marching
+cubes, the tracked skin's projection), then the step's (local volumes, contact with
+friction, coupling). :func:`spawn` starts one helper process (``python -m flesh.prewarm
+SCENE``) that builds the same scene's engine without a skin and steps it, so the volumes'
+and contact's kernels land in Numba's on-disk cache while the run itself is busy with its
+skins; when the run reaches them, Numba loads them from the cache instead of compiling.
+Before its first step the run waits for the helper's first steps (:func:`wait_stepped`)
+rather than compile the same kernels beside it. The helper's results are only files in
+Numba's cache, which Numba writes by atomic renames: a kernel both processes compile is
+simply compiled twice, and whichever is written last is kept.
 
 Used only when the cache is cold, more than one CPU is available to the process, and
 ``FLESH_PREWARM`` is not ``0``. The helper prints nothing, stops by itself within
@@ -36,6 +36,9 @@ FIRST_STEPS = 2  # steps after which the helper tells the run (wait_stepped)
 WAIT_LIMIT = 120.0  # s: the run waits at most this long for them
 MAX_STEPS = 5000  # physics steps the helper takes at most, waiting for a first contact
 AFTER_CONTACT = 2  # steps after the first contact patch (the next one reads its anchors)
+
+
+_running: list[subprocess.Popen] = []  # helpers started by spawn and not yet stopped
 
 
 def _cpus() -> int:
@@ -63,9 +66,6 @@ def spawn(scene: str) -> subprocess.Popen | None:
     return proc
 
 
-_running: list[subprocess.Popen] = []
-
-
 def stop() -> None:
     """Terminate the helpers still running (at interpreter exit, or before ``os._exit``).
     A helper in the run's process group also gets the terminal's Ctrl-C."""
@@ -82,8 +82,8 @@ def stop() -> None:
 def wait_stepped(proc: subprocess.Popen | None, timeout: float = WAIT_LIMIT) -> None:
     """Before a run's first step: wait until the helper has taken its first steps (their
     kernels are then in Numba's cache), has ended, or ``timeout`` s passed. The helper
-    started on them while the run built its skins, so waiting is never longer than
-    compiling them again here."""
+    began on them while the run built its skins, so it is normally nearer done with them
+    than a compilation started here would be."""
     if proc is None or proc.stdout is None or os.name != "posix":
         return
     deadline = time.monotonic() + timeout
