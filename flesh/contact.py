@@ -80,9 +80,13 @@ from flesh.layout import (
     INLINED,
     ContactWork,
     GridWork,
+    LayerArrays,
+    MCTables,
+    MCWork,
     PairColumns,
     PartnerKind,
     SampleFields,
+    SurfaceWork,
 )
 from flesh.obstacles import Obstacle, pack_obstacles, plane_sdf, sdf_point
 
@@ -919,7 +923,17 @@ def _may_emit(vol, n):
 
 
 @nb.njit(**_NB)
-def _grids_kernel(lo, hi, sides, G, C, cand, given):
+def _grids_kernel(lo, hi, a1, a2, obst, rigid, G, C, cand, given):
+    """:func:`_grids` from plain tuples (Python's side of a call types a plain tuple's
+    arrays in Numba's C dispatcher, a NamedTuple's in Python at ~0.15 us an array): each
+    side ``(tuple(LayerArrays), slot map)``, ``tuple(GridWork)``, ``tuple(ContactWork)``;
+    the bundles are rebuilt here."""
+    sides = _Sides((LayerArrays(*a1[0]), a1[1]), (LayerArrays(*a2[0]), a2[1]), obst, rigid)
+    return _grids(lo, hi, sides, GridWork(*G), ContactWork(*C), cand, given)
+
+
+@nb.njit(**_NB)
+def _grids(lo, hi, sides, G, C, cand, given):
     """The narrow phase's grids over the overlap box [lo, hi] in one call: the coarse
     candidates (:func:`_candidates_pass`; with ``given``, their box (tlo, thi) as that pass
     left it, ``cand`` (6,), from :func:`_coarse_alive`), then the fine grid of f1 - f2 (rigid: the
@@ -1245,16 +1259,25 @@ def _side_kernel(W, t0, v, has_v, sk, x, Wn, out):
     [t0, t0 + s) normalised by their sums (NumPy's row sums, :func:`_pairwise_sum`;
     uniform where no skeleton contributes; a single skeleton: all ones), and the samples'
     velocity out (K, 3) = sum_j Wn[:, j] (v_j + omega_j x (x - o_j)), rows v[sk[j]] =
-    [v, omega, o], skeletons in column order (zeros without ``has_v``)."""
+    [v, omega, o], skeletons in column order (zeros without ``has_v``). The weights' cases
+    are decided per sample, outside the loops over its skeletons."""
     ns = sk.shape[0]
     for k in range(x.shape[0]):
-        t = _pairwise_sum(W[k], t0, ns) if ns > 1 else 1.0
-        den = max(t, _TINY)
+        if ns == 1:
+            Wn[k, 0] = 1.0
+        else:
+            t = _pairwise_sum(W[k], t0, ns)
+            if t > 0:
+                den = max(t, _TINY)
+                for j in range(ns):
+                    Wn[k, j] = W[k, t0 + j] / den
+            else:
+                for j in range(ns):
+                    Wn[k, j] = 1.0 / ns
         o0 = o1 = o2 = 0.0
-        for j in range(ns):
-            ww = 1.0 if ns == 1 else (W[k, t0 + j] / den if t > 0 else 1.0 / ns)
-            Wn[k, j] = ww
-            if has_v:
+        if has_v:
+            for j in range(ns):
+                ww = Wn[k, j]
                 r = v[sk[j]]
                 dx, dy, dz = x[k, 0] - r[6], x[k, 1] - r[7], x[k, 2] - r[8]
                 o0 += ww * (r[0] + (r[4] * dz - r[5] * dy))
@@ -1304,6 +1327,16 @@ def _bounds_kernel(prims, prim_skel, kern, eps, skel_group, out):
                 mx = max(mx, prims[p, 1 + 3 * q + a])
             out[g, a] = min(out[g, a], mn - ext)
             out[g, 3 + a] = max(out[g, 3 + a], mx + ext)
+
+
+_MC_TABLES: list = []
+
+
+def _mc_tables() -> tuple:
+    """:func:`flesh.marching.tables` as a plain tuple (the compiled entries' form)."""
+    if not _MC_TABLES:
+        _MC_TABLES.append(tuple(marching.tables()))
+    return _MC_TABLES[0]
 
 
 def march_surface(vol: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -1363,18 +1396,66 @@ def _unit_rows(g, k, n):
         n[m, 0], n[m, 1], n[m, 2] = gx / d, gy / d, gz / d
 
 
+@nb.njit(**_NBI)
+def _masked_cells(mask, cells):
+    """The cells whose far corner is masked, as their min corners in C order, into cells
+    (what ``np.argwhere(mask[1:, 1:, 1:])`` lists: the cells scikit-image's routine visits
+    for ``mask``); returns how many."""
+    d0, d1, d2 = mask.shape
+    n = 0
+    for i in range(1, d0):
+        for j in range(1, d1):
+            for k in range(1, d2):
+                if mask[i, j, k]:
+                    cells[n, 0], cells[n, 1], cells[n, 2] = i - 1, j - 1, k - 1
+                    n += 1
+    return n
+
+
 @nb.njit(**_NB)
-def _surface_kernel(verts, faces, sp, tlo, rigid, same, c, cols, L1, L2, O, C, F, x, areas,
-                    depth, n):
-    """The contact-surface samples of one fine grid in one call: the triangles' centroids
-    and areas (:func:`_tri_kernel`), a Newton step and both sides' fields and per-skeleton
-    weights (:func:`_samples_kernel`, into F), the samples inside both objects moved to
-    the front (:func:`_keep_inside`, their depth) and their unit normals into n. Returns
-    how many."""
-    _tri_kernel(verts, faces, sp, tlo, x, areas)
+def _surface_kernel(vol, mask, sp, tlo, rigid, same, c, cols, L1, L2, O, C, T, SW):
+    """:func:`_surface` from plain tuples of the bundles (cols, L1, L2, C, T, SW; see
+    :func:`_grids_kernel`), rebuilt here."""
+    return _surface(vol, mask, sp, tlo, rigid, same, c, PairColumns(*cols), LayerArrays(*L1),
+                    LayerArrays(*L2), O, ContactWork(*C), MCTables(*T), SurfaceWork(*SW))
+
+
+@nb.njit(**_NB)
+def _surface(vol, mask, sp, tlo, rigid, same, c, cols, L1, L2, O, C, T, SW):
+    """The contact-surface samples of one fine grid (vol, mask: (n0, n1, n2); spacing sp,
+    origin tlo) in one call: Lewiner marching cubes of vol at 0 over the cells whose far
+    corner is masked (:func:`march_surface`'s triangles, bit for bit; T:
+    :func:`flesh.marching.tables`), the triangles' centroids and areas (:func:`_tri_kernel`),
+    a Newton step and both sides' fields and per-skeleton weights (:func:`_samples_kernel`),
+    the samples inside both objects moved to the front (:func:`_keep_inside`, their depth)
+    and their unit normals. Into SW (:class:`~flesh.layout.SurfaceWork`, whose cells hold a
+    row per grid point); returns how many samples, or -1 when a buffer is too small (then
+    SW.need says what is needed: grow and call again)."""
+    n1, n2 = vol.shape[1], vol.shape[2]
+    nc = _masked_cells(mask, SW.cells)
+    m = max(nc, 1)
+    for a in range(3):
+        SW.need[a] = 0
+    if 8 * n1 * n2 > SW.layers.shape[0] or 39 * m > SW.verts.shape[0] \
+            or 36 * m > SW.faces.shape[0]:
+        SW.need[0], SW.need[1] = 8 * n1 * n2, m
+        return -1
+    W = MCWork(SW.layers[:8 * n1 * n2].reshape(2, 4 * n1 * n2),
+               SW.verts[:39 * m].reshape(13 * m, 3), SW.faces[:36 * m], SW.v, SW.n)
+    nv, nf = marching.lewiner(vol, SW.cells[:nc], T, W)
+    if nv == 0 or nf == 0:
+        return 0
+    S = cols.spans.shape[0]
+    if nf > SW.x.shape[0] or nf * S > SW.W.shape[0]:
+        SW.need[2] = nf
+        return -1
+    x, areas = SW.x[:nf], SW.areas[:nf]
+    F = SampleFields(SW.f1[:nf], SW.g1[:nf], SW.f2[:nf], SW.g2[:nf],
+                     SW.W[:nf * S].reshape(nf, S))
+    _tri_kernel(W.verts[:nv], W.faces[:3 * nf], sp, tlo, x, areas)
     _samples_kernel(x, rigid, same, cols, L1, L2, O, C, F)
-    k = _keep_inside(rigid, c, F, x, areas, depth)
-    _unit_rows(F.g1, k, n)
+    k = _keep_inside(rigid, c, F, x, areas, SW.depth[:nf])
+    _unit_rows(F.g1, k, SW.nrm)
     return k
 
 
@@ -1695,6 +1776,7 @@ class ContactSolver:
         self._plans: dict = {}
         self._cwork: ContactWork | None = None  # the batched grids' scratch (_work)
         self._gwork: GridWork | None = None  # the grids' scratch (_grid_work)
+        self._swork: SurfaceWork | None = None  # the contact surface's (_surface_work)
         self.pruned = 0  # pairs of the last step the exact broad-phase prunes dropped
         self._core_pts = self._core_rad = self._core_d = None  # the obstacle prune's scratch
 
@@ -2042,6 +2124,7 @@ class ContactSolver:
                                           np.zeros((N, 3)), np.zeros(BLK_WIDTH * BLOCK),
                                           np.zeros(4 * BLOCK), np.zeros(8 * BLOCK),
                                           np.zeros((P, 7), np.int64))
+            self._ctuple = tuple(C)  # the compiled entries' plain form
         return C
 
     def _grid_work(self, n_points: int) -> GridWork:
@@ -2058,6 +2141,7 @@ class ContactSolver:
                 np.array([n, n, n], dtype=np.int64), _full_box(n, n, n),
                 np.zeros(3, dtype=np.int64), np.zeros(6, dtype=np.int64), np.zeros(6),
                 np.zeros(5, dtype=np.int64), *i6, np.zeros(3), np.zeros(3), np.zeros(3))
+            self._gtuple = tuple(G)
         return G
 
     def _fine_grid(self, lo, hi, sides, cand=None):
@@ -2065,14 +2149,20 @@ class ContactSolver:
         (:func:`_grids_kernel`, one compiled call; ``cand``: the candidates' box of
         :func:`_coarse_alive`, None to find it there), or None where no point is inside
         both objects or marching cubes cannot emit."""
-        G = self._grid_work(self.params.coarse ** 3)
-        C = self._work(self.params.coarse ** 3)
+        n = self.params.coarse ** 3
         given = cand is not None
         cand = cand if given else _NO_CANDIDATES
-        st = _grids_kernel(lo, hi, sides, G, C, cand, given)
-        while st < 0:  # a fine grid larger than any before: grow the scratch, again
-            G, C = self._grid_work(-st), self._work(-st)
-            st = _grids_kernel(lo, hi, sides, G, C, cand, given)
+        a1 = (tuple(sides.a1[0]), sides.a1[1])
+        a2 = a1 if sides.a2[0] is sides.a1[0] and sides.a2[1] is sides.a1[1] else \
+            (tuple(sides.a2[0]), sides.a2[1])
+        while True:  # -N: a fine grid larger than any before: grow the scratch, again
+            G = self._grid_work(n)
+            self._work(n)
+            st = _grids_kernel(lo, hi, a1, a2, sides.obst, sides.rigid, self._gtuple,
+                               self._ctuple, cand, given)
+            if st >= 0:
+                break
+            n = -st
         if st == 0 or not G.counts[3]:
             return None
         dims = tuple(G.dims.tolist())
@@ -2086,26 +2176,55 @@ class ContactSolver:
         per-skeleton weights; only those inside both objects (depth > 0). None if none."""
         # the grid already passed skimage.measure.marching_cubes' own check that vol has
         # both signs (GridWork.counts[3]); spacing and the wrapper's flips: _tri_kernel
-        verts, faces = march_surface(grid.vol, grid.mask)
-        K = len(faces) // 3
-        if len(verts) == 0 or K == 0:
-            return None
-        x = np.empty((K, 3))
-        areas = np.empty(K)
-        f1 = np.empty(K)
-        g1 = np.empty((K, 3))
-        f2 = np.empty(K)
-        g2 = np.empty((K, 3))
-        Wall = np.empty((K, plan.S))
-        F = SampleFields(f1, g1, f2, g2, Wall)
-        depth = np.empty(K)
-        n = np.empty((K, 3))
-        k = _surface_kernel(verts, faces, grid.spacing, grid.tlo, sides.rigid, same, self.c,
-                            plan.cols, sides.a1[0], sides.a2[0], sides.obst, self._work(0), F,
-                            x, areas, depth, n)
+        SW = self._surface_work(grid.vol.size, plan.S)
+        self._work(0)
+        L1 = tuple(sides.a1[0])
+        L2 = L1 if sides.a2[0] is sides.a1[0] else tuple(sides.a2[0])
+        cols = tuple(plan.cols)
+        while True:
+            k = _surface_kernel(grid.vol, grid.mask, grid.spacing, grid.tlo, sides.rigid, same,
+                                self.c, cols, L1, L2, sides.obst, self._ctuple, _mc_tables(),
+                                self._stuple)
+            if k >= 0:
+                break
+            SW = self._surface_work(grid.vol.size, plan.S, SW.need)
         if k == 0:
             return None
-        return _Samples(x[:k], areas[:k], depth[:k], n[:k], Wall[:k])
+        S = plan.S
+        return _Samples(SW.x[:k].copy(), SW.areas[:k].copy(), SW.depth[:k].copy(),
+                        SW.nrm[:k].copy(), SW.W[:k * S].reshape(k, S).copy())
+
+    def _surface_work(self, n_points: int, S: int, need=None) -> SurfaceWork:
+        """The contact surface's scratch (:class:`~flesh.layout.SurfaceWork`), grown
+        (geometrically) to a grid of n_points points and what ``need`` asks for (SW.need
+        of a call that did not fit), with W room for S columns."""
+        SW = self._swork
+        if SW is not None and need is None and len(SW.cells) >= n_points:
+            return SW
+        old = SW
+        nd = (0, 0, 0) if need is None else tuple(int(v) for v in need[:3])
+
+        def size(cur, want):
+            return cur if cur >= want else max(want, 2 * cur)
+
+        cells = 1024 if old is None else len(old.cells)
+        lay = 8 * 1024 if old is None else len(old.layers)
+        mc = 512 if old is None else len(old.faces) // 36
+        K = 512 if old is None else len(old.x)
+        cells, lay, mc = size(cells, n_points), size(lay, nd[0]), size(mc, nd[1])
+        K = size(K, nd[2])
+        nW = size(0 if old is None else len(old.W), K * S)
+        if old is not None and (cells, lay, mc, K, nW) == (
+                len(old.cells), len(old.layers), len(old.faces) // 36, len(old.x), len(old.W)):
+            return old
+        SW = self._swork = SurfaceWork(
+            np.zeros((cells, 3), np.int64), np.zeros(lay, np.int64),
+            np.zeros(39 * mc, np.float32), np.zeros(36 * mc, np.int64), np.zeros(8),
+            np.zeros(2, np.int64), np.zeros((K, 3)), np.zeros(K), np.zeros(K),
+            np.zeros((K, 3)), np.zeros(K), np.zeros((K, 3)), np.zeros(K), np.zeros((K, 3)),
+            np.zeros(nW), np.zeros(4, np.int64))
+        self._stuple = tuple(SW)
+        return SW
 
     def _patch(self, la, a, lb, b, obst, A, B, lo, hi, vels, sides, plan, s, n_points):
         """Pressure with damping, friction, forces distributed to both sides and the

@@ -519,3 +519,39 @@ class GridWork(NamedTuple):
     tlo: np.ndarray
     thi: np.ndarray
     spacing: np.ndarray
+
+
+class SurfaceWork(NamedTuple):
+    """Scratch of the contact surface in one compiled call (:mod:`flesh.contact`'s
+    ``_surface_kernel``: the marched cells, :func:`flesh.marching.lewiner`'s buffers and
+    the samples), built once per solver and grown (geometrically) to the largest grid and
+    sample count so far; the samples are copied out of it.
+
+    Attributes:
+        cells: (N, 3) int64 the fine grid's cells whose far corner is masked (min corners,
+            C order), at most one per grid point.
+        layers, verts, faces: flat buffers of :class:`MCWork`'s (int64, float32, int64),
+            reshaped per grid; v: (8,), n: (2,) int64 as MCWork's.
+        x, areas, depth, nrm: (K, 3), (K,), (K,), (K, 3) the samples (points, areas, depth,
+            unit normals); f1, g1, f2, g2: (K,), (K, 3) their fields (:class:`SampleFields`);
+            W: (K S,) flat, their per-skeleton weights, reshaped (K, S) per pair.
+        need: (4,) int64 what a call found too small: cells per grid (layers' 4 n1 n2 per
+            plane), the cells marched and the samples; 0 where it fitted.
+    """
+
+    cells: np.ndarray
+    layers: np.ndarray
+    verts: np.ndarray
+    faces: np.ndarray
+    v: np.ndarray
+    n: np.ndarray
+    x: np.ndarray
+    areas: np.ndarray
+    depth: np.ndarray
+    nrm: np.ndarray
+    f1: np.ndarray
+    g1: np.ndarray
+    f2: np.ndarray
+    g2: np.ndarray
+    W: np.ndarray
+    need: np.ndarray

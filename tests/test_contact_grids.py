@@ -456,3 +456,79 @@ def test_kept_samples_equal_the_oracle(rigid):
     assert 0 < k < K and k == len(ref[0])
     for a, b in zip((xs[:k], ar[:k], depth[:k], F.g1[:k], F.W[:k]), ref, strict=True):
         assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_surface_in_one_call_equals_its_steps(seed):
+    """The contact surface's one compiled call (``_surface_kernel``: the masked cells,
+    Lewiner, centroids, the Newton step and fields, the kept samples, unit normals) gives
+    the samples of its steps called one by one from Python (:func:`march_surface`, which
+    lists the cells with ``np.argwhere``, then each kernel), bit for bit and in order, on the
+    completed fine grids of random contacts; its scratch starts too small and grows."""
+    from flesh.contact import (
+        _crossed_mask,
+        _FineGrid,
+        _keep_inside,
+        _samples_kernel,
+        _tri_kernel,
+        _unit_rows,
+        march_surface,
+    )
+    from flesh.obstacles import Obstacle
+
+    rng = np.random.default_rng(100 + seed)
+    compared = 0
+    for trial in range(9):
+        L, L2 = _layer(), _layer()
+        L2.set_frames(L2.frame_pos + rng.normal(0.0, 0.01, 3), L2.frame_mat)
+        rigid = trial % 3 == 2
+        ball = Obstacle("sphere", np.array([0.03, 0.0, 0.0]),
+                        pos=np.array([0.05, 0.0, -0.02]) + rng.normal(0.0, 0.01, 3))
+        S = ContactSolver([L, L2], obstacles=[ball])
+        args = (0, 0, -1, 0) if rigid else (0, 0, trial % 2, 1)
+        plan = S._plan(*args, rigid)
+        Lb = L if rigid else S.layers[args[2]]
+        sides = _Sides((L.arrays, plan.one1), (Lb.arrays, plan.one1 if rigid else plan.one2),
+                       ball.compiled_args() if rigid else _NO_OBSTACLE, rigid)
+        lo, hi = L.group_bounds(0)
+        if rigid:
+            lo, hi = np.maximum(lo, ball.pos - 0.04), np.minimum(hi, ball.pos + 0.04)
+        else:
+            lo = np.maximum(lo, Lb.group_bounds(1)[0])
+            hi = np.minimum(hi, Lb.group_bounds(1)[1])
+        dims = rng.integers(9, 24, 3)
+        N = int(np.prod(dims))
+        msp = float(np.linalg.norm((hi - lo) / (dims - 1)))
+        vol = np.zeros(N, dtype=np.float32)
+        mask = np.zeros(N, dtype=bool)
+        done = np.zeros(N, dtype=bool)
+        _fine(S, lo, hi, dims, 0.5 * msp, msp, 0, sides, S._work(N), vol, mask, done,
+              np.empty(6), np.zeros(3, dtype=np.int64))
+        _crossed_mask(np.asarray(dims, dtype=np.int64), vol, mask)
+        sp = (hi - lo) / (dims - 1)
+        grid = _FineGrid(vol.reshape(dims), mask.reshape(dims), sp, lo, 0)
+        S._swork = None
+        S._surface_work(1, 1)  # a grid of one point, one column: every buffer grows
+        got = S._surface_samples(grid, sides, plan, args[2] == 0)
+        verts, faces = march_surface(grid.vol, grid.mask)
+        K = len(faces) // 3
+        if K == 0:
+            assert got is None
+            continue
+        x, areas = np.empty((K, 3)), np.empty(K)
+        _tri_kernel(verts, faces, sp, lo, x, areas)
+        F = SampleFields(np.empty(K), np.empty((K, 3)), np.empty(K), np.empty((K, 3)),
+                         np.empty((K, plan.S)))
+        _samples_kernel(x, rigid, args[2] == 0, plan.cols, sides.a1[0], sides.a2[0],
+                        sides.obst, S._work(0), F)
+        depth, n = np.empty(K), np.empty((K, 3))
+        k = _keep_inside(rigid, C, F, x, areas, depth)
+        _unit_rows(F.g1, k, n)
+        if k == 0:
+            assert got is None
+            continue
+        want = (x[:k], areas[:k], depth[:k], n[:k], F.W[:k])
+        for a, b in zip(got, want, strict=True):
+            assert np.array_equal(a, b)
+        compared += k
+    assert compared > 0
