@@ -979,14 +979,17 @@ def _grids(lo, hi, sides, G, C, cand, given):
 
 
 @nb.njit(**_NB)
-def _coarse_alive(lo, hi, L1, slots1, L2, slots2, obst, rigid, G, C, alive, cand):
+def _coarse_alive(lo, hi, L1t, slots1, L2t, slots2, obst, rigid, Gt, Ct, alive, cand):
     """:func:`_candidates_pass` of several pairs of one pair of layers in one call, into
     alive (Q,) bool and, where alive, the candidates' box it leaves (G.tlo, G.thi) into
     cand (Q, 6): pair q's overlap box [lo[q], hi[q]] (Q, 3) and one-slot maps slots1[q],
     slots2[q] ((Q, n1), (Q, n2) int64), its sides as :class:`_Sides` with ``obst`` and
     ``rigid`` (the layer pairs' :data:`_NO_OBSTACLE`, False). A pair without candidates
     ends the narrow phase there (:func:`_grids_kernel` returns 0 first); this way it costs
-    no dispatch of the grids' bundles (~60 arrays, ~10-15 us a call)."""
+    no dispatch of the grids' bundles. L1t, L2t, Gt, Ct: plain tuples of the layers'
+    LayerArrays, the GridWork and the ContactWork (see :func:`_grids_kernel`)."""
+    L1, L2 = LayerArrays(*L1t), LayerArrays(*L2t)
+    G, C = GridWork(*Gt), ContactWork(*Ct)
     for q in range(lo.shape[0]):
         sides = _Sides((L1, slots1[q]), (L2, slots2[q]), obst, rigid)
         alive[q] = _candidates_pass(lo[q], hi[q], sides, G, C)
@@ -1206,10 +1209,11 @@ def _exit_kernel(x0, n0, sign, span, c, lin,
 
 
 @nb.njit(**_NB)
-def _lens_kernel(x0, n0, rigid, span, c, lin, L1, slot1, L2, slot2, vb, gb, pen, pen2):
+def _lens_kernel(x0, n0, rigid, span, c, lin, L1t, slot1, L2t, slot2, vb, gb, pen, pen2):
     """The penetration along -n0 from x0 out of side 1 (:func:`_exit_kernel`) into pen and,
     between layers, along +n0 out of side 2 into pen2, added to pen (the lens's thickness).
-    Returns the largest."""
+    Returns the largest. L1t, L2t: the sides' ``tuple(LayerArrays)``."""
+    L1, L2 = LayerArrays(*L1t), LayerArrays(*L2t)
     _exit_kernel(x0, n0, -1.0, span, c, lin, L1, slot1, vb, gb, pen)
     if not rigid:
         _exit_kernel(x0, n0, 1.0, span, c, lin, L2, slot2, vb, gb, pen2)
@@ -1549,10 +1553,12 @@ def _segment_distance(ax, ay, az, bx, by, bz, cx, cy, cz, dx, dy, dz):
 
 
 @nb.njit(**_NB)
-def _supports_apart(L1, slot1, L2, slot2):
+def _supports_apart(L1t, slot1, L2t, slot2):
     """The supports of the skeletons with slot1 >= 0 (layer L1) and slot2 >= 0 (L2) are
     disjoint: then every point of the coarse grid has f1 = |grad f1| = 0 or f2 = |grad f2|
-    = 0 and the narrow phase finds no candidate (c > 0)."""
+    = 0 and the narrow phase finds no candidate (c > 0). L1t, L2t: the layers'
+    ``tuple(LayerArrays)`` (plain tuples: see :func:`_grids_kernel`)."""
+    L1, L2 = LayerArrays(*L1t), LayerArrays(*L2t)
     for p in range(L1.prims.shape[0]):
         s = L1.prim_skel[p]
         if slot1[s] < 0:
@@ -1633,10 +1639,11 @@ def _clear_bound(L, slot, c, d, rad):
 
 
 @nb.njit(**_NB)
-def _skin_clear_kernel(L, slot, plane, c, O, pts, rad, d):
+def _skin_clear_kernel(Lt, slot, plane, c, O, pts, rad, d):
     """The obstacle prune of :meth:`ContactSolver._skin_clear` in one call: the cores'
     points (:func:`_core_points`, into pts and rad), the obstacle's distance there (into d)
-    and the bound (:func:`_clear_bound`)."""
+    and the bound (:func:`_clear_bound`). Lt: the layer's ``tuple(LayerArrays)``."""
+    L = LayerArrays(*Lt)
     m = _core_points(L, slot, plane, pts, rad)
     for q in range(m):
         d[q], _gx, _gy, _gz = _obstacle_sdf(pts[q, 0], pts[q, 1], pts[q, 2], O)
@@ -1947,8 +1954,8 @@ class ContactSolver:
         for q in self._keep[:n_over].tolist():
             la, a, lb, b = self._pairs[q]
             plan = self._plan(la, a, lb, b, False)
-            if _supports_apart(self.layers[la].arrays, plan.one1, self.layers[lb].arrays,
-                               plan.one2):
+            if _supports_apart(tuple(self.layers[la].arrays), plan.one1,
+                               tuple(self.layers[lb].arrays), plan.one2):
                 self.pruned += 1
                 continue
             near.append(q)
@@ -1992,8 +1999,8 @@ class ContactSolver:
         its grids' call (None: :func:`_grids_kernel` runs the pass itself)."""
         if len(near) < 2:
             return [(q, None) for q in near]
-        G = self._grid_work(self.params.coarse ** 3)
-        C = self._work(self.params.coarse ** 3)
+        self._grid_work(self.params.coarse ** 3)  # the scratch (_gtuple, _ctuple)
+        self._work(self.params.coarse ** 3)
         qs = np.asarray(near, dtype=np.int64)
         rows = self._pair_rows[qs]
         # the overlap boxes as _narrow computes them (np.maximum, np.minimum of the bounds)
@@ -2005,9 +2012,10 @@ class ContactSolver:
             sel = np.flatnonzero(mine[qs])
             if len(sel):
                 out, box = alive[sel], cand[sel]
-                _coarse_alive(lo[sel], hi[sel], self.layers[la].arrays, S1[qs[sel]],
-                              self.layers[lb].arrays, S2[qs[sel]], _NO_OBSTACLE, False, G, C,
-                              out, box)
+                L1 = tuple(self.layers[la].arrays)
+                L2 = L1 if lb == la else tuple(self.layers[lb].arrays)
+                _coarse_alive(lo[sel], hi[sel], L1, S1[qs[sel]], L2, S2[qs[sel]], _NO_OBSTACLE,
+                              False, self._gtuple, self._ctuple, out, box)
                 alive[sel], cand[sel] = out, box
         return [(q, cand[i]) for i, q in enumerate(near) if alive[i]]
 
@@ -2045,7 +2053,7 @@ class ContactSolver:
         if self._core_pts is None or len(self._core_pts) < n:
             self._core_pts, self._core_rad, self._core_d = np.empty((n, 3)), np.empty(n), \
                 np.empty(n)
-        return bool(_skin_clear_kernel(L.arrays, slot, obst.type == "plane", self.c,
+        return bool(_skin_clear_kernel(tuple(L.arrays), slot, obst.type == "plane", self.c,
                                        obst.compiled_args(), self._core_pts, self._core_rad,
                                        self._core_d))
 
@@ -2392,8 +2400,10 @@ class ContactSolver:
         # np.linalg.norm of a vector is this sqrt of its dot, bit for bit
         span = _vnorm(hi - lo)
         pen = np.empty(len(x0))
-        return _lens_kernel(x0, n0, rigid, span, self.c, _PEN_LIN, A1[0], A1[1], A2[0], A2[1],
-                            vb, gb, pen, np.empty(len(x0)))
+        L1 = tuple(A1[0])
+        L2 = L1 if A2[0] is A1[0] else tuple(A2[0])
+        return _lens_kernel(x0, n0, rigid, span, self.c, _PEN_LIN, L1, A1[1], L2, A2[1], vb, gb,
+                            pen, np.empty(len(x0)))
 
     def skin_overlap(self, patches: Sequence[ContactPatch]) -> float:
         """Largest overlap of the deformed skins, m: what a user sees (the undeformed

@@ -235,6 +235,41 @@ def test_fine_grid_equals_the_oracle():
     assert completed == {True, False}
 
 
+def _random_contact(rng, trial):
+    """A completed fine grid of a random contact (as the narrow phase makes it): layer
+    1's group A against layer 2's group B moved, or one layer's B, every primitive kind;
+    every third trial a sphere obstacle. Returns (S, plan, sides, same, rigid, lo, hi,
+    dims, vol, mask)."""
+    from flesh.obstacles import Obstacle
+
+    L, L2 = _layer(), _layer()  # side 2: layer 2's group B, moved (or one layer's B)
+    L2.set_frames(L2.frame_pos + rng.normal(0.0, 0.01, 3), L2.frame_mat)
+    rigid = trial % 3 == 2
+    ball = Obstacle("sphere", np.array([0.03, 0.0, 0.0]),
+                    pos=np.array([0.05, 0.0, -0.02]) + rng.normal(0.0, 0.01, 3))
+    S = ContactSolver([L, L2], obstacles=[ball])
+    args = (0, 0, -1, 0) if rigid else (0, 0, trial % 2, 1)
+    plan = S._plan(*args, rigid)
+    Lb = L if rigid else S.layers[args[2]]
+    sides = _Sides((L.arrays, plan.one1), (Lb.arrays, plan.one1 if rigid else plan.one2),
+                   ball.compiled_args() if rigid else _NO_OBSTACLE, rigid)
+    lo, hi = L.group_bounds(0)
+    if rigid:
+        lo, hi = np.maximum(lo, ball.pos - 0.04), np.minimum(hi, ball.pos + 0.04)
+    else:
+        lo = np.maximum(lo, Lb.group_bounds(1)[0])
+        hi = np.minimum(hi, Lb.group_bounds(1)[1])
+    dims = rng.integers(9, 24, 3)
+    N = int(np.prod(dims))
+    msp = float(np.linalg.norm((hi - lo) / (dims - 1)))
+    vol = np.zeros(N, dtype=np.float32)
+    mask = np.zeros(N, dtype=bool)
+    done = np.zeros(N, dtype=bool)
+    _fine(S, lo, hi, dims, 0.5 * msp, msp, 0, sides, S._work(N), vol, mask, done,
+          np.empty(6), np.zeros(3, dtype=np.int64))
+    return S, plan, sides, args[2] == 0, rigid, lo, hi, dims, vol, mask
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_narrowed_marching_cubes_mask_keeps_every_sample(seed):
     """_crossed_mask narrows marching cubes' mask to the cells it can emit from (read at a
@@ -246,36 +281,11 @@ def test_narrowed_marching_cubes_mask_keeps_every_sample(seed):
     from skimage.measure._marching_cubes_lewiner_cy import marching_cubes as _mc_lewiner
 
     from flesh.contact import _crossed_mask, _FineGrid
-    from flesh.obstacles import Obstacle
 
     rng = np.random.default_rng(seed)
     kept = narrowed = 0
     for trial in range(9):
-        L, L2 = _layer(), _layer()  # side 2: layer 2's group B, moved (or one layer's B)
-        L2.set_frames(L2.frame_pos + rng.normal(0.0, 0.01, 3), L2.frame_mat)
-        rigid = trial % 3 == 2
-        ball = Obstacle("sphere", np.array([0.03, 0.0, 0.0]),
-                        pos=np.array([0.05, 0.0, -0.02]) + rng.normal(0.0, 0.01, 3))
-        S = ContactSolver([L, L2], obstacles=[ball])
-        args = (0, 0, -1, 0) if rigid else (0, 0, trial % 2, 1)
-        plan = S._plan(*args, rigid)
-        Lb = L if rigid else S.layers[args[2]]
-        sides = _Sides((L.arrays, plan.one1), (Lb.arrays, plan.one1 if rigid else plan.one2),
-                       ball.compiled_args() if rigid else _NO_OBSTACLE, rigid)
-        lo, hi = L.group_bounds(0)
-        if rigid:
-            lo, hi = np.maximum(lo, ball.pos - 0.04), np.minimum(hi, ball.pos + 0.04)
-        else:
-            lo = np.maximum(lo, Lb.group_bounds(1)[0])
-            hi = np.minimum(hi, Lb.group_bounds(1)[1])
-        dims = rng.integers(9, 24, 3)
-        N = int(np.prod(dims))
-        msp = float(np.linalg.norm((hi - lo) / (dims - 1)))
-        vol = np.zeros(N, dtype=np.float32)
-        mask = np.zeros(N, dtype=bool)
-        done = np.zeros(N, dtype=bool)
-        _fine(S, lo, hi, dims, 0.5 * msp, msp, 0, sides, S._work(N), vol, mask, done,
-              np.empty(6), np.zeros(3, dtype=np.int64))
+        S, plan, sides, same, rigid, lo, hi, dims, vol, mask = _random_contact(rng, trial)
         if not (vol.min() <= 0.0 <= vol.max()):
             continue
         crossed = mask.copy()
@@ -288,7 +298,7 @@ def test_narrowed_marching_cubes_mask_keeps_every_sample(seed):
         out = []
         for m in (mask, crossed):
             grid = _FineGrid(vol.reshape(dims), m.reshape(dims), sp, lo, 0)
-            out.append(S._surface_samples(grid, sides, plan, args[2] == 0))
+            out.append(S._surface_samples(grid, sides, plan, same))
         if out[0] is None:
             assert out[1] is None
             continue
@@ -474,42 +484,17 @@ def test_surface_in_one_call_equals_its_steps(seed):
         _unit_rows,
         march_surface,
     )
-    from flesh.obstacles import Obstacle
 
     rng = np.random.default_rng(100 + seed)
     compared = 0
     for trial in range(9):
-        L, L2 = _layer(), _layer()
-        L2.set_frames(L2.frame_pos + rng.normal(0.0, 0.01, 3), L2.frame_mat)
-        rigid = trial % 3 == 2
-        ball = Obstacle("sphere", np.array([0.03, 0.0, 0.0]),
-                        pos=np.array([0.05, 0.0, -0.02]) + rng.normal(0.0, 0.01, 3))
-        S = ContactSolver([L, L2], obstacles=[ball])
-        args = (0, 0, -1, 0) if rigid else (0, 0, trial % 2, 1)
-        plan = S._plan(*args, rigid)
-        Lb = L if rigid else S.layers[args[2]]
-        sides = _Sides((L.arrays, plan.one1), (Lb.arrays, plan.one1 if rigid else plan.one2),
-                       ball.compiled_args() if rigid else _NO_OBSTACLE, rigid)
-        lo, hi = L.group_bounds(0)
-        if rigid:
-            lo, hi = np.maximum(lo, ball.pos - 0.04), np.minimum(hi, ball.pos + 0.04)
-        else:
-            lo = np.maximum(lo, Lb.group_bounds(1)[0])
-            hi = np.minimum(hi, Lb.group_bounds(1)[1])
-        dims = rng.integers(9, 24, 3)
-        N = int(np.prod(dims))
-        msp = float(np.linalg.norm((hi - lo) / (dims - 1)))
-        vol = np.zeros(N, dtype=np.float32)
-        mask = np.zeros(N, dtype=bool)
-        done = np.zeros(N, dtype=bool)
-        _fine(S, lo, hi, dims, 0.5 * msp, msp, 0, sides, S._work(N), vol, mask, done,
-              np.empty(6), np.zeros(3, dtype=np.int64))
+        S, plan, sides, same, rigid, lo, hi, dims, vol, mask = _random_contact(rng, trial)
         _crossed_mask(np.asarray(dims, dtype=np.int64), vol, mask)
         sp = (hi - lo) / (dims - 1)
         grid = _FineGrid(vol.reshape(dims), mask.reshape(dims), sp, lo, 0)
         S._swork = None
         S._surface_work(1, 1)  # a grid of one point, one column: every buffer grows
-        got = S._surface_samples(grid, sides, plan, args[2] == 0)
+        got = S._surface_samples(grid, sides, plan, same)
         verts, faces = march_surface(grid.vol, grid.mask)
         K = len(faces) // 3
         if K == 0:
@@ -519,7 +504,7 @@ def test_surface_in_one_call_equals_its_steps(seed):
         _tri_kernel(verts, faces, sp, lo, x, areas)
         F = SampleFields(np.empty(K), np.empty((K, 3)), np.empty(K), np.empty((K, 3)),
                          np.empty((K, plan.S)))
-        _samples_kernel(x, rigid, args[2] == 0, plan.cols, sides.a1[0], sides.a2[0],
+        _samples_kernel(x, rigid, same, plan.cols, sides.a1[0], sides.a2[0],
                         sides.obst, S._work(0), F)
         depth, n = np.empty(K), np.empty((K, 3))
         k = _keep_inside(rigid, C, F, x, areas, depth)
