@@ -531,8 +531,23 @@ def _grow(box, px, py, pz):
 
 
 @nb.njit(**_NBI)
+def _gnorm2(g, m):
+    return g[m, 0] * g[m, 0] + g[m, 1] * g[m, 1] + g[m, 2] * g[m, 2]
+
+
+@nb.njit(**_NBI)
 def _gnorm(g, m):
-    return math.sqrt(g[m, 0] * g[m, 0] + g[m, 1] * g[m, 1] + g[m, 2] * g[m, 2])
+    return math.sqrt(_gnorm2(g, m))
+
+
+@nb.njit(**_NBI)
+def _bound_holds(v, g, m, c, r):
+    """``v + _gnorm(g, m) * r >= c`` (r > 0), without the square root where v >= c decides
+    it alone (a norm that is not NaN: v + a non-negative >= v)."""
+    s2 = _gnorm2(g, m)
+    if v >= c and s2 == s2:
+        return True
+    return v + math.sqrt(s2) * r >= c
 
 
 @nb.njit(**_NBI)
@@ -562,7 +577,7 @@ def _any_near(n, c, r, C, ib):
     for i in range(n):
         for j in range(n):
             for k in range(n):
-                if C.f1[m] + _gnorm(C.g1, m) * r >= c:
+                if _bound_holds(C.f1[m], C.g1, m, c, r):
                     _grow_ib(ib, i, j, k)
                 m += 1
     return ib[1] >= 0
@@ -583,13 +598,13 @@ def _coarse_tally(lo, hi, n, c, r, rigid, O, C, box):
         for j in range(n):
             py = _lin(j, n, lo[1], hi[1])
             for k in range(n):
-                if C.f1[m] + _gnorm(C.g1, m) * r >= c:
+                if _bound_holds(C.f1[m], C.g1, m, c, r):
                     pz = _lin(k, n, lo[2], hi[2])
                     if rigid:
                         f2, _gx, _gy, _gz = _obstacle_sdf(px, py, pz, O)
                         ok = f2 - r <= 0.0
                     else:
-                        ok = C.f2[m] + _gnorm(C.g2, m) * r >= c
+                        ok = _bound_holds(C.f2[m], C.g2, m, c, r)
                     if ok:
                         cnt += 1
                         _grow(box, px, py, pz)
@@ -616,24 +631,30 @@ def _tally(lo, hi, dims, c, rh, msp, rigid, C, vol, mask, done, box, counts, min
         px = _lin(i, d0, lo[0], hi[0])
         for j in range(d1):
             py = _lin(j, d1, lo[1], hi[1])
+            k0 = k1 = np.int64(-1)  # the line's first and last near points (k grows)
             for k in range(d2):
                 if done[m]:
                     v1 = f1[m]
-                    n1 = _gnorm(g1, m)
                     v2 = f2[m]
                     if rigid:
+                        n1 = _gnorm(g1, m)
                         mask[m] = v1 + n1 * msp >= c
                         near = v1 + n1 * rh >= c
                         both = v1 >= c and v2 <= 0.0
                     else:
                         vol[m] = v1 - v2
-                        near = v1 + n1 * rh >= c and v2 + _gnorm(g2, m) * rh >= c
+                        near = _bound_holds(v1, g1, m, c, rh) and _bound_holds(v2, g2, m, c, rh)
                         both = v1 >= c and v2 >= c
                     if near:
                         nn += 1
-                        _grow(box, px, py, _lin(k, d2, lo[2], hi[2]))
+                        if k0 < 0:
+                            k0 = k
+                        k1 = k
                     nb_ += both
                 m += 1
+            if k0 >= 0:  # the line's near points grow the box as each of them would
+                _grow(box, px, py, _lin(k0, d2, lo[2], hi[2]))
+                _grow(box, px, py, _lin(k1, d2, lo[2], hi[2]))
     counts[0] = nn
     counts[1] = nb_
     counts[2] = nn > 0 and nb_ >= min_inside
@@ -686,19 +707,38 @@ def _fine_masks(dims, c, rh, msp, C, mask, done, ib_done, ib_read):
     _empty_ib(ib_read)
     nd = 0
     m = np.int64(0)
+    f1, g1 = C.f1, C.g1
     for i in range(d0):
         for j in range(d1):
+            # the line's extents of each box in registers (k grows along the line)
+            r0 = r1 = e0 = e1 = np.int64(-1)
             for k in range(d2):
-                v = C.f1[m]
-                g = _gnorm(C.g1, m)
-                mask[m] = v + g * msp >= c
-                done[m] = v + g * rh >= c
-                if mask[m]:
-                    _grow_ib(ib_read, i, j, k)
-                if done[m]:
-                    _grow_ib(ib_done, i, j, k)
+                v = f1[m]
+                s2 = _gnorm2(g1, m)
+                if v >= c and s2 == s2:  # both hold: v + a non-negative >= v
+                    mk = dn = True
+                else:
+                    g = math.sqrt(s2)
+                    mk = v + g * msp >= c
+                    dn = v + g * rh >= c
+                mask[m] = mk
+                done[m] = dn
+                if mk:
+                    if r0 < 0:
+                        r0 = k
+                    r1 = k
+                if dn:
+                    if e0 < 0:
+                        e0 = k
+                    e1 = k
                     nd += 1
                 m += 1
+            if r0 >= 0:
+                _grow_ib(ib_read, i, j, r0)
+                _grow_ib(ib_read, i, j, r1)
+            if e0 >= 0:
+                _grow_ib(ib_done, i, j, e0)
+                _grow_ib(ib_done, i, j, e1)
     if ib_read[1] >= 0:  # a masked origin's cell reaches one index further
         ib_read[1] = min(ib_read[1] + 1, d0 - 1)
         ib_read[3] = min(ib_read[3] + 1, d1 - 1)
