@@ -67,6 +67,7 @@ from flesh.friction import (
     FRICTION_DAMPING,
     FRICTION_STIFFNESS,
     combine_mu,
+    pairwise_sum,
     patch_tractions,
     side_bodies,
     stable_gains,
@@ -1268,39 +1269,10 @@ def _lens_kernel(x0, n0, rigid, span, c, lin, L1t, slot1, L2t, slot2, vb, gb, pe
     return top
 
 
-@nb.njit(nb.float64(nb.float64[::1], nb.int64, nb.int64), **_NB)
-def _pairwise_sum(a, i0, n):
-    """NumPy's pairwise sum of a[i0:i0 + n] (its float64 add reduction, bit for bit, as
-    ``W.sum(axis=1)`` sums a row: eight accumulators over up to 128 values, halves above)."""
-    if n < 8:
-        res = 0.0
-        for i in range(n):
-            res += a[i0 + i]
-        return res
-    if n > 128:
-        n2 = n // 2
-        n2 -= n2 % 8
-        return _pairwise_sum(a, i0, n2) + _pairwise_sum(a, i0 + n2, n - n2)
-    r0, r1, r2, r3 = a[i0], a[i0 + 1], a[i0 + 2], a[i0 + 3]
-    r4, r5, r6, r7 = a[i0 + 4], a[i0 + 5], a[i0 + 6], a[i0 + 7]
-    i = 8
-    while i < n - (n % 8):
-        r0, r1, r2, r3 = r0 + a[i0 + i], r1 + a[i0 + i + 1], r2 + a[i0 + i + 2], \
-            r3 + a[i0 + i + 3]
-        r4, r5, r6, r7 = r4 + a[i0 + i + 4], r5 + a[i0 + i + 5], r6 + a[i0 + i + 6], \
-            r7 + a[i0 + i + 7]
-        i += 8
-    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < n:
-        res += a[i0 + i]
-        i += 1
-    return res
-
-
 @nb.njit(**_NB)
 def _side_kernel(W, t0, v, has_v, sk, x, Wn, out):
     """One side of a patch: its skeletons' weights Wn (K, s) at the samples, W's columns
-    [t0, t0 + s) normalised by their sums (NumPy's row sums, :func:`_pairwise_sum`;
+    [t0, t0 + s) normalised by their sums (NumPy's row sums, :func:`flesh.friction.pairwise_sum`;
     uniform where no skeleton contributes; a single skeleton: all ones), and the samples'
     velocity out (K, 3) = sum_j Wn[:, j] (v_j + omega_j x (x - o_j)), rows v[sk[j]] =
     [v, omega, o], skeletons in column order (zeros without ``has_v``). The weights' cases
@@ -1310,7 +1282,7 @@ def _side_kernel(W, t0, v, has_v, sk, x, Wn, out):
         if ns == 1:
             Wn[k, 0] = 1.0
         else:
-            t = _pairwise_sum(W[k], t0, ns)
+            t = pairwise_sum(W[k], t0, ns)
             if t > 0:
                 den = max(t, _TINY)
                 for j in range(ns):

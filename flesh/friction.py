@@ -41,8 +41,8 @@ import math
 import numba as nb
 import numpy as np
 
-__all__ = ["FRICTION_DAMPING", "FRICTION_STIFFNESS", "combine_mu", "patch_tractions",
-           "side_bodies", "stable_gains"]
+__all__ = ["FRICTION_DAMPING", "FRICTION_STIFFNESS", "combine_mu", "pairwise_sum",
+           "patch_tractions", "side_bodies", "stable_gains"]
 
 FRICTION_DAMPING = 0.5  # beta: half the slip velocity removed per step (deadbeat is 1)
 FRICTION_STIFFNESS = 0.09  # gamma = (omega h)^2: the anchor at omega h = 0.3 (docs/friction.md)
@@ -72,12 +72,43 @@ def combine_mu(mu1: float, prio1: int, mu2: float, prio2: int) -> float:
     return float(max(mu1, mu2))
 
 
+@nb.njit(nb.float64(nb.float64[::1], nb.int64, nb.int64), cache=True, _nrt=False,
+         error_model="numpy")
+def pairwise_sum(a, i0, n):
+    """NumPy's pairwise sum of a[i0:i0 + n] (its float64 add reduction, bit for bit, as
+    ``W.sum(axis=1)`` sums a row: eight accumulators over up to 128 values, halves above)."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[i0 + i]
+        return res
+    if n > 128:
+        n2 = n // 2
+        n2 -= n2 % 8
+        return pairwise_sum(a, i0, n2) + pairwise_sum(a, i0 + n2, n - n2)
+    r0, r1, r2, r3 = a[i0], a[i0 + 1], a[i0 + 2], a[i0 + 3]
+    r4, r5, r6, r7 = a[i0 + 4], a[i0 + 5], a[i0 + 6], a[i0 + 7]
+    i = 8
+    while i < n - (n % 8):
+        r0, r1, r2, r3 = r0 + a[i0 + i], r1 + a[i0 + i + 1], r2 + a[i0 + i + 2], \
+            r3 + a[i0 + i + 3]
+        r4, r5, r6, r7 = r4 + a[i0 + i + 4], r5 + a[i0 + i + 5], r6 + a[i0 + i + 6], \
+            r7 + a[i0 + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[i0 + i]
+        i += 1
+    return res
+
+
 def side_bodies(bodies: np.ndarray, w: np.ndarray, c: np.ndarray, x: np.ndarray, sign: float):
     """One side of a patch as (body ids, signed weights, points) for ``mobility``.
 
     The patch's mean velocity ``sum_k c_k v(x_k)`` with ``v(x_k) = sum_j w[k, j] v_j(x_k)``:
     a rigid-body velocity is affine in the point, so each body j contributes with weight
-    ``W_j = sum_k c_k w[k, j]`` at the point ``sum_k c_k w[k, j] x_k / W_j``.
+    ``W_j = sum_k c_k w[k, j]`` at the point ``sum_k c_k w[k, j] x_k / W_j``; columns of one
+    body are summed in column order, bodies in increasing id.
 
     Args:
         bodies: (s,) int64 body of each column of w (-1 or 0: the world, left out).
@@ -85,27 +116,79 @@ def side_bodies(bodies: np.ndarray, w: np.ndarray, c: np.ndarray, x: np.ndarray,
         c: (K,) sample weights summing to 1.
         x: (K, 3) sample points, m.
         sign: +1 for side 1, -1 for side 2 (the relative velocity is side 1 minus side 2).
+
+    The sums are NumPy's (``(c[:, None] * w).sum(axis=0)``, its matmul for the points:
+    tests/oracles.py's ``side_bodies``), bit for bit.
     """
-    cw = c[:, None] * w  # (K, s)
-    W = cw.sum(axis=0)
-    ok = (W > 0) & (bodies > 0)
-    if not ok.any():
+    K, s = w.shape
+    cw = np.empty((K, s))
+    W = np.empty(s)
+    ok = np.empty(s, dtype=np.bool_)
+    if not _side_weights(w, c, bodies, cw, W, ok):
         return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 3))
     Wk = W[ok]
-    pts = (cw[:, ok].T @ x) / Wk[:, None]
-    # per body, in column order (np.add.at's sums, without its cost on a few columns)
-    acc: dict = {}
-    for b, wj, wp in zip(bodies[ok].tolist(), Wk.tolist(), (Wk[:, None] * pts).tolist(),
-                         strict=True):
-        t = acc.setdefault(b, [0.0, 0.0, 0.0, 0.0])
-        t[0] += wj
-        t[1] += wp[0]
-        t[2] += wp[1]
-        t[3] += wp[2]
-    ub = sorted(acc)
-    Wb = np.array([acc[b][0] for b in ub])
-    Pb = np.array([acc[b][1:] for b in ub])
-    return np.array(ub, dtype=np.int64), sign * Wb, Pb / Wb[:, None]
+    pts = (cw[:, ok].T @ x) / Wk[:, None]  # NumPy's matmul (BLAS): kept as it rounds
+    n = len(Wk)
+    ub, Wb, Pb = np.empty(n, dtype=np.int64), np.empty(n), np.empty((n, 3))
+    m = _body_sums(bodies[ok], Wk, pts, sign, ub, Wb, Pb)
+    return ub[:m], Wb[:m], Pb[:m]
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _side_weights(w, c, bodies, cw, W, ok):
+    """cw = c[:, None] * w, W = cw.sum(axis=0) in NumPy's order (row by row from the first
+    row; a single column is contiguous: its pairwise sum), ok = (W > 0) & (bodies > 0).
+    Returns how many are ok."""
+    K, s = w.shape
+    for k in range(K):
+        for j in range(s):
+            cw[k, j] = c[k] * w[k, j]
+    if K == 0:
+        for j in range(s):
+            W[j] = 0.0
+    elif s == 1:
+        W[0] = pairwise_sum(cw.reshape(K), 0, K)
+    else:
+        for j in range(s):
+            W[j] = cw[0, j]
+        for k in range(1, K):
+            for j in range(s):
+                W[j] += cw[k, j]
+    n = 0
+    for j in range(s):
+        ok[j] = W[j] > 0 and bodies[j] > 0
+        n += ok[j]
+    return n
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _body_sums(bk, Wk, pts, sign, ub, Wb, Pb):
+    """Per body, in increasing id, the columns' weights Wk summed in column order (from 0.0)
+    and their weighted points ``Wk pts`` likewise, divided by the body's weight: into ub,
+    Wb (signed), Pb. Returns the number of bodies."""
+    nu = 0
+    for j in range(bk.shape[0]):  # the distinct bodies, sorted (insertion: a few columns)
+        b = bk[j]
+        q = 0
+        while q < nu and ub[q] < b:
+            q += 1
+        if q < nu and ub[q] == b:
+            continue
+        for r in range(nu, q, -1):
+            ub[r] = ub[r - 1]
+        ub[q] = b
+        nu += 1
+    for u in range(nu):
+        t0 = t1 = t2 = t3 = 0.0
+        for j in range(bk.shape[0]):
+            if bk[j] == ub[u]:
+                t0 += Wk[j]
+                t1 += Wk[j] * pts[j, 0]
+                t2 += Wk[j] * pts[j, 1]
+                t3 += Wk[j] * pts[j, 2]
+        Wb[u] = sign * t0
+        Pb[u, 0], Pb[u, 1], Pb[u, 2] = t1 / t0, t2 / t0, t3 / t0
+    return nu
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")

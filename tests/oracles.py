@@ -804,3 +804,28 @@ def relative_poses(xpos, xquat, parent, bodies):
     pos = rotate(qp_inv, xpos[bodies] - xpos[p])
     quat = _quat_mul(qp_inv, xquat[bodies])
     return pos, quat / np.linalg.norm(quat, axis=1, keepdims=True)
+
+
+def side_bodies(bodies, w, c, x, sign):
+    """NumPy reference of :func:`flesh.friction.side_bodies` (its previous NumPy form): one
+    side of a patch as (body ids, signed weights, points), NumPy's column sums and matmul,
+    each body's columns added in column order as Python floats."""
+    cw = c[:, None] * w  # (K, s)
+    W = cw.sum(axis=0)
+    ok = (W > 0) & (bodies > 0)
+    if not ok.any():
+        return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 3))
+    Wk = W[ok]
+    pts = (cw[:, ok].T @ x) / Wk[:, None]
+    acc: dict = {}
+    for b, wj, wp in zip(bodies[ok].tolist(), Wk.tolist(), (Wk[:, None] * pts).tolist(),
+                         strict=True):
+        t = acc.setdefault(b, [0.0, 0.0, 0.0, 0.0])
+        t[0] += wj
+        t[1] += wp[0]
+        t[2] += wp[1]
+        t[3] += wp[2]
+    ub = sorted(acc)
+    Wb = np.array([acc[b][0] for b in ub])
+    Pb = np.array([acc[b][1:] for b in ub])
+    return np.array(ub, dtype=np.int64), sign * Wb, Pb / Wb[:, None]

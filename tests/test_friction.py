@@ -423,3 +423,32 @@ def test_pair_mu_follows_reassigned_materials_friction_and_pairs():
     with pytest.raises(SpecError, match="expected 1 materials"):
         S.materials = []
     assert S.pair_mu(0, 0, -1, 0, floor) == 0.25  # a refused assignment changes nothing
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_side_bodies_equal_the_numpy_reference(seed):
+    """flesh.friction.side_bodies (compiled sums around NumPy's matmul) gives the NumPy
+    reference's bodies, signed weights and points bit for bit: one or many columns (one
+    column's sum is NumPy's pairwise one, several are summed row by row), bodies repeated
+    and unsorted, the world (0, -1) left out, columns that get no weight, pressures of
+    -0.0 and patches from 1 to 300 samples."""
+    from oracles import side_bodies as reference
+
+    from flesh.friction import side_bodies
+
+    rng = np.random.default_rng(seed)
+    for _ in range(40):
+        K = int(rng.choice([1, 2, 7, 9, 64, 129, 300]))
+        s = int(rng.integers(1, 12))
+        bodies = rng.integers(-1, 5, s).astype(np.int64)
+        w = rng.random((K, s)) * (rng.random((K, s)) < 0.7)
+        w[:, rng.random(s) < 0.2] = 0.0
+        load = rng.random(K) ** 2
+        load[rng.random(K) < 0.1] = -0.0
+        c = load / max(load.sum(), 1e-300)
+        x = rng.normal(size=(K, 3))
+        sign = float(rng.choice([1.0, -1.0]))
+        got, want = side_bodies(bodies, w, c, x, sign), reference(bodies, w, c, x, sign)
+        for a, b in zip(got, want, strict=True):
+            assert a.dtype == b.dtype and a.shape == b.shape
+            assert np.array_equal(a, b)
