@@ -385,6 +385,11 @@ def _kernels_cold() -> bool:
 def _run(args, interrupt) -> int:
     # flesh draws nothing with MuJoCo's renderer: skip importing a GL context (EGL: ~40 ms)
     os.environ.setdefault("MUJOCO_GL", "disable")
+    pause = None
+    if interrupt is not None and interrupt.leave_process:  # flesh's own process
+        from flesh.collector import LoadingPause
+
+        pause = LoadingPause()  # ends once the simulation is built
     _check_numbers(args)
     if not args.no_record:
         _check_output_file(args.out, "--out")
@@ -478,6 +483,8 @@ def _run(args, interrupt) -> int:
         sim = Simulation(scene, fps=args.fps, recorder=recorder, export_dir=args.export,
                          export_format=args.format, skin=args.skin,
                          mesh=_mesh_path(args.mesh))
+        if pause is not None:
+            pause.end()
         if helper is not None:
             prewarm.wait_stepped(helper)  # it compiled the step's kernels meanwhile
         frames = args.frames
