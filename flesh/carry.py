@@ -136,7 +136,8 @@ def _dq_rigid(rw, rx, ry, rz, dw, dx, dy, dz):
     return r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", _nrt=True)
+
 def blend_into(real, dual, frames, weights, x0, n0, idx, out_x, out_n):
     """Carry rest points and normals by their frames' motions blended as dual quaternions.
 

@@ -182,7 +182,8 @@ def write_xfrc(data, owned_body_ids: np.ndarray, wrenches: np.ndarray) -> None:
                         f"(owned: {owned.tolist()}): {wrenches[stray]}")
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, _nrt=True, error_model="python")
+
 def _write_owned(wrenches, owned, xfrc):
     """Copy the owned rows of ``wrenches`` into ``xfrc``, unless another row is non-zero:
     then write nothing and return that row (else -1)."""
@@ -381,7 +382,8 @@ def body_velocities(model, data, body_ids: np.ndarray) -> np.ndarray:
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, _nrt=True, error_model="python")
+
 def _velocities_into(cvel, subtree_com, rootid, b, out):
     """:func:`body_velocities`' rows into ``out`` (zeros where ``b < 0``)."""
     for k in range(len(b)):
@@ -861,7 +863,8 @@ def _each_within(a, bound):
     return True
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, _nrt=True, error_model="python")
+
 def _within(a, bound):
     """Every entry finite and within ``+-bound`` (a NaN fails both comparisons)."""
     for x in a:

@@ -131,7 +131,7 @@ class DeformParams:
                 f"partner's at the contact border), got {self.h!r}")
 
 
-@nb.njit(cache=True, forceinline=False, error_model="numpy")
+@nb.njit(cache=True, forceinline=False, _nrt=False, error_model="numpy")
 def phi_at(x, c, c1, m, h):
     """The deformation term phi(x) and phi'(x) of sections 3.1-3.2 at one argument.
 

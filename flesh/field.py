@@ -44,6 +44,7 @@ from flesh.layout import (
     DEF_PARTNER,
     DEF_WIDTH,
     INLINED,
+    INLINED_NRT,
     NOT_INLINED,
     DeformTable,
     LayerArrays,
@@ -103,7 +104,7 @@ def kernel_eval(row, r):
     return v, d
 
 
-@nb.njit(cache=True, **INLINED)
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _cell_index(x, n):
     """Cell index of a grid coordinate x (cells), clamped to [0, n - 1]; NaN gives 0.
 
@@ -115,7 +116,8 @@ def _cell_index(x, n):
     return int(x)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, _nrt=True, error_model="python")
+
 def _median(x):
     """``np.median`` of a 1-D float array (NaN-free), by a Shell sort of a copy: NumPy's
     median compiles a partition-based selection that took ~5 s to compile, for arrays of
@@ -137,7 +139,8 @@ def _median(x):
     return (a[n // 2 - 1] + a[n // 2]) / 2.0
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, _nrt=True, error_model="python")
+
 def build_grid(prims, prim_skel, kern, eps, margin, cell_rel, max_cells):
     """Uniform culling grid over the primitives' supports, each grown by ``margin``.
 
@@ -193,7 +196,7 @@ def build_grid(prims, prim_skel, kern, eps, margin, cell_rel, max_cells):
     return geo, dims, counts, items, item_sph
 
 
-@nb.njit(cache=True, **INLINED)
+@nb.njit(cache=True, **INLINED_NRT, error_model="numpy")
 def _support_bounds(prims, prim_skel, kern, eps, margin):
     """Each primitive's support (:func:`build_grid`): (P, 3) box corners ``lo``, ``hi``
     (grown by ``margin`` (P,) m), (P,) reach (m, without the margin) and (P, CULL_WIDTH) bounding
@@ -242,7 +245,7 @@ def _support_bounds(prims, prim_skel, kern, eps, margin):
     return lo, hi, reach, sph
 
 
-@nb.njit(cache=True, **INLINED)
+@nb.njit(cache=True, **INLINED_NRT, error_model="numpy")
 def _fill_cells(lo, hi, sph, glo, h, dims):
     """The CSR lists of :func:`build_grid`: ``(ncell + 1,)`` offsets and the primitive of
     each entry, increasing within a cell (two passes over the capsule tests, counting then
@@ -434,7 +437,7 @@ _LAYER = int(PartnerKind.LAYER)
 _OBSTACLE = int(PartnerKind.OBSTACLE)
 
 
-@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _partner_sums(px, py, pz, L, D, pv, pg):
     """The undeformed sums of every partner slot at one point (``D.pslot`` over this layer,
     ``D.fslot`` over the foreign layers) into ``pv`` (S,), ``pg`` (S, 3). A call of its own,
@@ -449,7 +452,7 @@ def _partner_sums(px, py, pz, L, D, pv, pg):
     eval_layer(px, py, pz, D.foreign, D.fslot, pv, pg)
 
 
-@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def apply_deformations(px, py, pz, c, L, gslot, D, vals, grads):
     """Add the contact deformations (section 3) to the undeformed group sums at one point.
 
@@ -730,7 +733,7 @@ def _kernel_sel(row, r):
     return (0.0 if out else v), (0.0 if out else d)
 
 
-@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _prim_sdf_call(prim, px, py, pz):
     """:func:`flesh.skeletons.prim_sdf` (sdf, gradient) behind a call: triangles are rare,
     and an inlined copy of every piece in each caller costs compilation."""

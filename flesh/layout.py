@@ -71,10 +71,20 @@ OBS_WIDTH = 18
 # Numba options of a helper that only compiled code calls, inlined by LLVM into each caller:
 # no CPython or C entry wrappers (unboxing every array of a bundle argument, they were about a
 # fifth of the LLVM IR a first run compiles; nothing calls these helpers from Python).
-INLINED = dict(forceinline=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
+# No reference counting, set here rather than inherited: a flag a function leaves unset is
+# taken from the first caller that compiles it, and that one build is cached and shared by
+# every caller (a signature's build does not depend on the caller's flags). A helper first
+# compiled by a reference-counting kernel was counted for all of them: 4x slower field
+# helpers after the test suite's kernels (docs/speed-history.md, eighth session), the
+# block's contact stage 12-14 or 27-30 ms from one fresh cache to another (eleventh).
+# Helpers with these options allocate nothing; one that must says ``_nrt=True``.
+INLINED = dict(forceinline=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=False)
 # ... and of one that stays a call (the deformations, obstacle distances, ray-march steps):
 # forceinline=False, because Numba's flags are inherited by what a function compiles first.
-NOT_INLINED = dict(forceinline=False, no_cpython_wrapper=True, no_cfunc_wrapper=True)
+NOT_INLINED = dict(forceinline=False, no_cpython_wrapper=True, no_cfunc_wrapper=True,
+                   _nrt=False)
+# An inlined helper that allocates (returns new arrays): reference counted, also set here.
+INLINED_NRT = {**INLINED, "_nrt": True}
 
 
 class LayerArrays(NamedTuple):

@@ -34,7 +34,7 @@ from skimage.measure import _marching_cubes_lewiner_luts as _luts
 from flesh.layout import INLINED, NOT_INLINED, MCTables, MCWork
 
 _NBI = dict(cache=True, **INLINED, error_model="numpy")
-_NBC = dict(cache=True, _nrt=False, **NOT_INLINED, error_model="numpy")  # called, not inlined
+_NBC = dict(cache=True, **NOT_INLINED, error_model="numpy")  # called, not inlined
 _EPS = float(np.spacing(1.0))  # the tables' tests' tolerance (scikit-image's FLT_EPSILON)
 
 # the tilings, in the order of MCTables.tile_off (cases 10 and 12: their five in one order)

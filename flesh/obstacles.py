@@ -482,7 +482,7 @@ def sdf_into(P, t, size, pos, mat, hn, hoff, htri, d, g):
                                                     mat, hn, hoff, htri)
 
 
-@nb.njit(cache=True, **NOT_INLINED)
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _closest_on_triangle(px, py, pz, t):
     """Closest point of triangle t (3, 3) to P."""
     return closest_point_on_triangle(px, py, pz, t[0, 0], t[0, 1], t[0, 2], t[1, 0], t[1, 1],

@@ -58,6 +58,7 @@ from flesh.layout import (
     DEF_KIND,
     DEF_LO,
     INLINED,
+    INLINED_NRT,
     NOT_INLINED,
     BandBounds,
     BandWork,
@@ -512,7 +513,8 @@ def _crossed_in_row(vol, i, j, ks, r, nk, sub, cells, kept):
     return kept
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, _nrt=True, error_model="python")
+
 def _any_on_grid(verts):
     """True if a vertex has integer coordinates (a grid point at f = c)."""
     for i in range(verts.shape[0]):
@@ -522,7 +524,8 @@ def _any_on_grid(verts):
     return False
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, _nrt=True, error_model="python")
+
 def _compact_mesh(verts, faces, origin, h):
     """Drop degenerate faces and unused vertices; world vertices ``origin + v h``.
 
@@ -1011,7 +1014,7 @@ def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F, walk, pad):
             t_prev = 0.0
 
 
-@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _toward_skeleton(x, y, z, L, s):
     """The direction from (x, y, z) to the nearest primitive of skeleton s (minus the unit
     gradient of its distance, the first nearest on a tie) and how far along it the
@@ -1034,7 +1037,7 @@ def _toward_skeleton(x, y, z, L, s):
     return dx, dy, dz, max(best + L.kern[s, 2] - L.eps[s], 0.0)
 
 
-@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _skeleton_search(x, y, z, fv, s, F):
     """The bracket search and bisection of :func:`_bracket_bisect` along the direction to
     skeleton s (:func:`_toward_skeleton`), with the field of :func:`part_field_call`: for a
@@ -1224,7 +1227,8 @@ def _alike(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.array(first, dtype=np.int64), group
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", _nrt=True)
+
 def _rigid_carry(prev, tol, vset, sets, body, prim_frame, prims_prev, prims_now, prim_skel, kern,
                  eps_prev, eps_now, rot, trans, boxes, out):
     """The vertices whose projection is their last one carried by their frame's motion.
@@ -1299,7 +1303,7 @@ def _rigid_carry(prev, tol, vset, sets, body, prim_frame, prims_prev, prims_now,
     return count
 
 
-@nb.njit(cache=True, **INLINED, error_model="numpy")
+@nb.njit(cache=True, **INLINED_NRT, error_model="numpy")
 def _identities(rot, trans):
     """Which motions ``x -> rot x + trans`` (B, 3, 3), (B, 3) are exactly the identity
     (a still body: its carry is a copy), (B,) bool."""
@@ -1328,7 +1332,7 @@ def _carry_into(v, M, t, still, x_prev, n_prev, out_x, out_n):
                                                      n_prev[v, 2])
 
 
-@nb.njit(cache=True, **INLINED, error_model="numpy")
+@nb.njit(cache=True, **INLINED_NRT, error_model="numpy")
 def _carry_bodies(vset, sets, body, prim_frame, prim_skel, eps_prev, eps_now, rad, nbody):
     """The body each vertex's carry rides on alone (:func:`_rigid_carry`), (V,) int64; -1
     where its frames are on several bodies, its walk is unknown (``rad`` inf) or its body's
@@ -1351,7 +1355,7 @@ def _carry_bodies(vset, sets, body, prim_frame, prim_skel, eps_prev, eps_now, ra
     return vbody
 
 
-@nb.njit(cache=True, **INLINED, error_model="numpy")
+@nb.njit(cache=True, **INLINED_NRT, error_model="numpy")
 def _body_boxes(s_prev, rad, vbody, rot, trans, still):
     """Per body, the box ``[lo, hi]`` (B, 6) holding the balls of radius ``rad`` about its
     vertices' last starts and about those moved with it (empty: lo > hi; ``still``: (B,)
@@ -1373,7 +1377,7 @@ def _body_boxes(s_prev, rad, vbody, rot, trans, still):
     return box
 
 
-@nb.njit(cache=True, **INLINED, error_model="numpy")
+@nb.njit(cache=True, **INLINED_NRT, error_model="numpy")
 def _foreign_prims(vbox, cap0, cap1, body, prim_frame):
     """Per body b, the primitives of other bodies whose support capsule (then or now) meets
     b's box (:func:`_body_boxes`): ``plist[pstart[b]:pstart[b + 1]]``, increasing. The

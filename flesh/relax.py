@@ -22,7 +22,7 @@ import math
 import numba as nb
 import numpy as np
 
-from flesh.layout import INLINED
+from flesh.layout import INLINED_NRT
 
 
 def neighbours(edges: np.ndarray, rest_length: np.ndarray, n_vertices: int):
@@ -50,7 +50,8 @@ def weights(rest: np.ndarray) -> np.ndarray:
         return 1.0 / (rest * rest)
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", _nrt=True)
+
 def active(x, start, nbr, rest, threshold, rings, carried, stretched):
     """Vertices within ``rings`` edges of an edge longer than ``threshold`` times its rest
     length, (m,) int64 increasing (empty when none is).
@@ -104,7 +105,7 @@ def active(x, start, nbr, rest, threshold, rings, carried, stretched):
     return out
 
 
-@nb.njit(cache=True, **INLINED, error_model="numpy")
+@nb.njit(cache=True, **INLINED_NRT, error_model="numpy")
 def _to_measure(start, nbr, carried):
     """Which vertices' edges :func:`active` measures, (V,) bool: all but those carried with
     the same body as all their neighbours. With one body among the carried vertices (a

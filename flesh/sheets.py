@@ -201,7 +201,8 @@ def variant_field(sums: np.ndarray, closed_adjacency: np.ndarray,
     return val, arg
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, _nrt=True, error_model="python")
+
 def _variant_into(sums, adj, drop, val, arg):
     # per point, only the kept groups with a non-zero sum enter (most points see one or two)
     g = sums.shape[1]

@@ -319,7 +319,7 @@ def prim_sdf(prim, px, py, pz):
     return -prim[10], 0.0, 0.0, 0.0, qx, qy, qz
 
 
-@nb.njit(cache=True, **NOT_INLINED)
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _any_perpendicular(ux, uy, uz):
     if abs(ux) < 0.9:
         px, py, pz = 0.0, -uz, uy  # cross(u, x)
@@ -329,7 +329,8 @@ def _any_perpendicular(ux, uy, uz):
     return px / n, py / n, pz / n
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, _nrt=True, error_model="python")
+
 def prim_sdf_batch(prim, points):
     """(M,) signed distances, (M, 3) gradients and (M, 3) foot points for one primitive."""
     m = points.shape[0]
@@ -390,7 +391,8 @@ _POINT_COLUMNS = (1, 4, 7)  # A, B, C of a primitive row: points, turned and mov
 _AXIS_COLUMN = 12  # u: a direction, turned only
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, _nrt=True, error_model="python")
+
 def _transform_into(prims_local, prim_frame, frame_pos, frame_mat, out):
     """:func:`transform_prims` into ``out``: one pass instead of four einsums."""
     for p in range(prims_local.shape[0]):
@@ -403,7 +405,7 @@ def _transform_into(prims_local, prim_frame, frame_pos, frame_mat, out):
         _turn(frame_mat, f, prims_local, p, _AXIS_COLUMN, out)
 
 
-@nb.njit(**INLINED)
+@nb.njit(**INLINED, error_model="numpy")
 def _turn(frame_mat, f, rows, p, j, out):
     """``out[p, j:j+3] = frame_mat[f] @ rows[p, j:j+3]``, summed as NumPy's einsum sums
     three terms (first and third, then the second), so the rows are the same bit for bit."""

@@ -181,7 +181,8 @@ def measure(layer: Layer, part: int, vertices: np.ndarray, faces: np.ndarray,
                        _count_bridges(f, np.ascontiguousarray(groups, dtype=np.int64), blend))
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, _nrt=True, error_model="python")
+
 def _max_stretch(v, E, rest):
     """The largest edge length over its rest length (NaN wins, as in an array's max)."""
     out = 0.0
@@ -229,7 +230,8 @@ def _sheet_field(layer: Layer, part: int, F, drop: np.ndarray, cut: np.ndarray |
     return F._replace(slot=hit[0], gslot=hit[1], adj=hit[2])
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, _nrt=True, error_model="python")
+
 def _rows_by_sheet(v, E, T, sheet, e_v, n_sheets):
     """The edge midpoints (``0.5 (a + b)``) and triangle centroids (``(a + b + c) / 3``, as
     NumPy sums them) and the least thickness of their vertices, grouped by the sheet of the
@@ -264,7 +266,8 @@ def _rows_by_sheet(v, E, T, sheet, e_v, n_sheets):
     return pts, th, at
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", _nrt=True)
+
 def _worst_by_row_set(fv, g, th, at, c):
     """Per row set ``[at[s], at[s + 1])`` the largest ``|f - c| / |grad f| / thickness``
     (:func:`_relative_distances` then :func:`_worst`: inf where grad f vanishes off the
@@ -289,7 +292,8 @@ def _worst_by_row_set(fv, g, th, at, c):
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, _nrt=True, error_model="python")
+
 def _count_bridges(T, groups, blend):
     """How many triangles join vertices whose groups do not blend
     (:func:`flesh.sheets.bridge_faces`' count; ``blend`` (G, G) bool, its diagonal set)."""

@@ -97,7 +97,8 @@ class Event:
     force: float = 0.0
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", _nrt=True)
+
 def pair_forces(pos, vel, pairs, k, r0, rc, mu):
     """Pair forces (module docstring) on every particle.
 
@@ -143,7 +144,8 @@ def pair_forces(pos, vel, pairs, k, r0, rc, mu):
     return plus - minus
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", _nrt=True)
+
 def neighbour_pairs(pos, part, rc):
     """The pairs (i < j) of particles of one part closer than rc, by a cell list.
 

@@ -420,7 +420,7 @@ def _triangle_rays(P: np.ndarray, e: float, n_rays: int) -> dict:
 # --------------------------------------------------------------------------------------
 
 
-@nb.njit(cache=True, **INLINED)
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _owned(px, py, pz, own0, own1, p_lo, p_hi, prims):
     """Voronoi clipping: ``min_{q not in own0..own1} sdf_q - min_{own} sdf`` (m), >= 0 where
     no piece of the skeleton outside rows own0..own1 is closer to P; +inf if unclipped."""
@@ -436,7 +436,7 @@ def _owned(px, py, pz, own0, own1, p_lo, p_hi, prims):
     return other - so
 
 
-@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _ray_candidates(px, py, pz, sl, pad, s0, part_skel_group, L, skel_slot, W):
     """Gather the candidates of a ray's evaluations near P into ``W.cand`` / ``W.cstate`` /
     ``W.cpt`` (:class:`~flesh.layout.MarchWork`): the primitives of P's culling cell with a
@@ -706,7 +706,7 @@ SEARCH_WIDTH = 13
 _PH_ORIGIN, _PH_COLD, _PH_WARM_LO, _PH_WARM_HI, _PH_REFINE, _PH_BACK, _PH_DONE = range(7)
 
 
-@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _search_start(q, warm, tp, delta, tlim):
     """Reset the search row ``q``: from the warm bracket's lower end ``tp - delta`` when the
     previous length ``tp`` (m) is usable, else from the origin (a cold march)."""
@@ -717,20 +717,20 @@ def _search_start(q, warm, tp, delta, tlim):
         q[_Q_TN] = tp - delta
 
 
-@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _search_done(q, t):
     q[_Q_PHASE] = _PH_DONE
     q[_Q_T] = t
 
 
-@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _bracketed(q, tn, g):
     """The first outside point ``tn`` after an inside one: refinement starts."""
     q[_Q_HI], q[_Q_GHI], q[_Q_PHASE] = tn, g, _PH_REFINE
     q[_Q_WIDTH] = q[_Q_HI] - q[_Q_LO]
 
 
-@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _back_step(q, h):
     """Step the warm search backward from its outside end, doubling up to h; back at the
     origin it becomes a cold march."""
@@ -741,7 +741,7 @@ def _back_step(q, h):
         q[_Q_TN] = 0.0
 
 
-@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _after_search(q, g, tp, delta, h, tlim, kmax):
     """Advance a bracketing phase (origin, cold march, warm ends, backward search) with
     ``g`` at ``q[_Q_TN]``. Returns True when a bracket was just found (refinement next)."""
@@ -795,7 +795,7 @@ def _after_search(q, g, tp, delta, h, tlim, kmax):
     return False
 
 
-@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _illinois(q, g):
     """Refinement: move the end on ``g``'s side to ``q[_Q_TN]``, halving the stale end's g
     when the same end moves twice (Illinois); count stalls (no halving of the bracket)."""
@@ -818,7 +818,7 @@ def _illinois(q, g):
         q[_Q_STALL] += 1.0
 
 
-@nb.njit(cache=True, **NOT_INLINED, _nrt=False, error_model="numpy")
+@nb.njit(cache=True, **NOT_INLINED, error_model="numpy")
 def _next_estimate(q, tol, n_bisect):
     """Close the bracket (length: its midpoint) once within ``tol`` or after 2 n_bisect
     refinements; else the next point: the Illinois estimate nudged by 0.4 tol toward the
@@ -1019,7 +1019,8 @@ def _share_pad(r, rn, R, frame_pos, frame_mat, t_io, dt_io):
 _KEEP_MAX_CHANGED = 64
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", _nrt=True)
+
 def _kept_skeletons(prims0, eps0, kern0, prims, eps, kern, prim_skel, moved, boxes, R, t_io,
                     n_march, keep):
     """Which skeletons' rays can keep their last lengths: nothing a march of them reads
@@ -1109,7 +1110,7 @@ def _kept_skeletons(prims0, eps0, kern0, prims, eps, kern, prim_skel, moved, box
     return kept
 
 
-@nb.njit(cache=True, **INLINED)
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _boxes_meet(alo, ahi, blo, bhi):
     return (alo[0] <= bhi[0] and blo[0] <= ahi[0] and alo[1] <= bhi[1] and blo[1] <= ahi[1]
             and alo[2] <= bhi[2] and blo[2] <= ahi[2])
