@@ -137,7 +137,6 @@ def _dq_rigid(rw, rx, ry, rz, dw, dx, dy, dz):
 
 
 @nb.njit(cache=True, error_model="numpy", _nrt=True)
-
 def blend_into(real, dual, frames, weights, x0, n0, idx, out_x, out_n):
     """Carry rest points and normals by their frames' motions blended as dual quaternions.
 

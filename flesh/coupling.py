@@ -25,7 +25,7 @@ import numpy as np
 from flesh.errors import SceneError, SpecError
 from flesh.fleshpoints import FleshPoint
 from flesh.layout import INLINED
-from flesh.vec import cross, rotate
+from flesh.vec import rotate
 
 __all__ = [
     "AnchorIndex",
@@ -183,7 +183,6 @@ def write_xfrc(data, owned_body_ids: np.ndarray, wrenches: np.ndarray) -> None:
 
 
 @nb.njit(cache=True, _nrt=True, error_model="python")
-
 def _write_owned(wrenches, owned, xfrc):
     """Copy the owned rows of ``wrenches`` into ``xfrc``, unless another row is non-zero:
     then write nothing and return that row (else -1)."""
@@ -383,7 +382,6 @@ def body_velocities(model, data, body_ids: np.ndarray) -> np.ndarray:
 
 
 @nb.njit(cache=True, _nrt=True, error_model="python")
-
 def _velocities_into(cvel, subtree_com, rootid, b, out):
     """:func:`body_velocities`' rows into ``out`` (zeros where ``b < 0``)."""
     for k in range(len(b)):
@@ -499,13 +497,14 @@ def read_obstacles(model, data, desc: ObstacleGeoms, cache: list | None = None) 
         if cache is not None:
             cache.clear()
         return [] if cache is None else cache
-    vel = body_velocities(model, data, desc.body)
     fresh = cache is None or len(cache) != len(desc.geom_id)
     out = [] if fresh else cache
-    xpos = data.geom_xpos[desc.geom_id]  # copies (fancy indexing), one per step for all
-    xmat = data.geom_xmat[desc.geom_id].reshape(-1, 3, 3)
-    ang = vel[:, 3:6].copy()
-    lin_all = vel[:, 0:3] + cross(ang, xpos - vel[:, 6:9])  # at each geom's centre
+    n = len(desc.geom_id)
+    # new arrays every step (a record's arrays are never written after it was handed out)
+    xpos, xmat, lin_all, ang = np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3)), \
+        np.empty((n, 3))
+    _obstacle_motion_into(data.geom_xpos, data.geom_xmat, data.cvel, data.subtree_com,
+                          model.body_rootid, desc.geom_id, desc.body, xpos, xmat, lin_all, ang)
     for i, g in enumerate(desc.geom_id):
         pos, mat, lin, w = xpos[i], xmat[i], lin_all[i], ang[i]
         if fresh:
@@ -850,6 +849,50 @@ def first_invalid(model, data, fields=("ctrl", "mocap_pos", "mocap_quat", "qpos"
     return None
 
 
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _obstacle_motion_into(geom_xpos, geom_xmat, cvel, subtree_com, rootid, geom, body, pos,
+                          mat, lin, ang):
+    """:func:`read_obstacles`' poses and velocities in one pass (after ``mj_step1``): (n, 3)
+    ``pos`` (m), (n, 3, 3) ``mat``, (n, 3) ``lin`` (m/s, at the geom's centre) and ``ang``
+    (rad/s) of the geoms ``geom`` on the bodies ``body`` (>= 0), as
+    :func:`body_velocities` and :func:`flesh.vec.cross` compute them, in their order."""
+    for i in range(geom.shape[0]):
+        g, b = geom[i], body[i]
+        r = rootid[b]
+        for k in range(3):
+            pos[i, k] = geom_xpos[g, k]
+            ang[i, k] = cvel[b, k]
+        for a in range(3):
+            for c in range(3):
+                mat[i, a, c] = geom_xmat[g, 3 * a + c]
+        dx = pos[i, 0] - subtree_com[r, 0]
+        dy = pos[i, 1] - subtree_com[r, 1]
+        dz = pos[i, 2] - subtree_com[r, 2]
+        wx, wy, wz = ang[i, 0], ang[i, 1], ang[i, 2]
+        lin[i, 0] = cvel[b, 3] + (wy * dz - wz * dy)
+        lin[i, 1] = cvel[b, 4] + (wz * dx - wx * dz)
+        lin[i, 2] = cvel[b, 5] + (wx * dy - wy * dx)
+
+
+def pose_valid(pos: np.ndarray, mat: np.ndarray, vel: np.ndarray, angvel: np.ndarray,
+               bound: float) -> bool:
+    """True when a rigid pose and velocity are finite with ``|pos| <= bound`` (m): (3,)
+    ``pos``, (3, 3) ``mat``, (3,) ``vel`` and ``angvel`` (an obstacle's, every step)."""
+    return _pose_valid(pos, mat, vel, angvel, bound)
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _pose_valid(pos, mat, vel, angvel, bound):
+    for k in range(3):
+        if not (abs(pos[k]) <= bound and abs(vel[k]) < math.inf
+                and abs(angvel[k]) < math.inf):
+            return False
+        for c in range(3):
+            if not abs(mat[k, c]) < math.inf:
+                return False
+    return True
+
+
 def each_within(a: np.ndarray, bound: np.ndarray) -> bool:
     """True if ``|a[i]| <= bound[i]`` for every i of two (n,) float64 arrays (a NaN fails)."""
     return _each_within(a, bound)
@@ -864,7 +907,6 @@ def _each_within(a, bound):
 
 
 @nb.njit(cache=True, _nrt=True, error_model="python")
-
 def _within(a, bound):
     """Every entry finite and within ``+-bound`` (a NaN fails both comparisons)."""
     for x in a:

@@ -436,9 +436,7 @@ class Engine:
         self._pose_layer()
         obstacles = coupling.read_obstacles(m, d, self.obstacle_desc, self._obstacles)
         for ob in obstacles:  # they enter the compiled contact kernels
-            # one reduction per array: a NaN or inf anywhere makes the sum non-finite
-            rest = float(ob.mat.sum()) + float(ob.vel.sum()) + float(ob.angvel.sum())
-            if not (float(np.abs(ob.pos).max()) <= MAX_COORD and math.isfinite(rest)):
+            if not coupling.pose_valid(ob.pos, ob.mat, ob.vel, ob.angvel, MAX_COORD):
                 raise self._failure(f"obstacle {ob.name!r} at {ob.pos.tolist()} m has an "
                                     f"invalid pose or velocity (expected finite, within "
                                     f"+-{MAX_COORD:g} m)")

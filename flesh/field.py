@@ -117,7 +117,6 @@ def _cell_index(x, n):
 
 
 @nb.njit(cache=True, _nrt=True, error_model="python")
-
 def _median(x):
     """``np.median`` of a 1-D float array (NaN-free), by a Shell sort of a copy: NumPy's
     median compiles a partition-based selection that took ~5 s to compile, for arrays of
@@ -140,7 +139,6 @@ def _median(x):
 
 
 @nb.njit(cache=True, _nrt=True, error_model="python")
-
 def build_grid(prims, prim_skel, kern, eps, margin, cell_rel, max_cells):
     """Uniform culling grid over the primitives' supports, each grown by ``margin``.
 

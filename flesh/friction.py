@@ -169,7 +169,6 @@ def _immovable(mu, n, areas, pressure, vrel, N, tau, anchor_out):
 
 
 @nb.njit(cache=True, error_model="numpy", _nrt=True)
-
 def patch_tractions(mu, beta, gamma, h, n, areas, pressure, vrel, Ainv, anchor, has_anchor,
                     Mt, tau, anchor_out):
     """Friction tractions of one patch (the module docstring's law).

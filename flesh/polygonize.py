@@ -514,7 +514,6 @@ def _crossed_in_row(vol, i, j, ks, r, nk, sub, cells, kept):
 
 
 @nb.njit(cache=True, _nrt=True, error_model="python")
-
 def _any_on_grid(verts):
     """True if a vertex has integer coordinates (a grid point at f = c)."""
     for i in range(verts.shape[0]):
@@ -525,7 +524,6 @@ def _any_on_grid(verts):
 
 
 @nb.njit(cache=True, _nrt=True, error_model="python")
-
 def _compact_mesh(verts, faces, origin, h):
     """Drop degenerate faces and unused vertices; world vertices ``origin + v h``.
 
@@ -1228,7 +1226,6 @@ def _alike(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @nb.njit(cache=True, error_model="numpy", _nrt=True)
-
 def _rigid_carry(prev, tol, vset, sets, body, prim_frame, prims_prev, prims_now, prim_skel, kern,
                  eps_prev, eps_now, rot, trans, boxes, out):
     """The vertices whose projection is their last one carried by their frame's motion.

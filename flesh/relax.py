@@ -51,7 +51,6 @@ def weights(rest: np.ndarray) -> np.ndarray:
 
 
 @nb.njit(cache=True, error_model="numpy", _nrt=True)
-
 def active(x, start, nbr, rest, threshold, rings, carried, stretched):
     """Vertices within ``rings`` edges of an edge longer than ``threshold`` times its rest
     length, (m,) int64 increasing (empty when none is).

@@ -202,7 +202,6 @@ def variant_field(sums: np.ndarray, closed_adjacency: np.ndarray,
 
 
 @nb.njit(cache=True, _nrt=True, error_model="python")
-
 def _variant_into(sums, adj, drop, val, arg):
     # per point, only the kept groups with a non-zero sum enter (most points see one or two)
     g = sums.shape[1]

@@ -330,7 +330,6 @@ def _any_perpendicular(ux, uy, uz):
 
 
 @nb.njit(cache=True, _nrt=True, error_model="python")
-
 def prim_sdf_batch(prim, points):
     """(M,) signed distances, (M, 3) gradients and (M, 3) foot points for one primitive."""
     m = points.shape[0]
@@ -392,7 +391,6 @@ _AXIS_COLUMN = 12  # u: a direction, turned only
 
 
 @nb.njit(cache=True, _nrt=True, error_model="python")
-
 def _transform_into(prims_local, prim_frame, frame_pos, frame_mat, out):
     """:func:`transform_prims` into ``out``: one pass instead of four einsums."""
     for p in range(prims_local.shape[0]):

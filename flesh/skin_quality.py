@@ -182,7 +182,6 @@ def measure(layer: Layer, part: int, vertices: np.ndarray, faces: np.ndarray,
 
 
 @nb.njit(cache=True, _nrt=True, error_model="python")
-
 def _max_stretch(v, E, rest):
     """The largest edge length over its rest length (NaN wins, as in an array's max)."""
     out = 0.0
@@ -231,7 +230,6 @@ def _sheet_field(layer: Layer, part: int, F, drop: np.ndarray, cut: np.ndarray |
 
 
 @nb.njit(cache=True, _nrt=True, error_model="python")
-
 def _rows_by_sheet(v, E, T, sheet, e_v, n_sheets):
     """The edge midpoints (``0.5 (a + b)``) and triangle centroids (``(a + b + c) / 3``, as
     NumPy sums them) and the least thickness of their vertices, grouped by the sheet of the
@@ -267,7 +265,6 @@ def _rows_by_sheet(v, E, T, sheet, e_v, n_sheets):
 
 
 @nb.njit(cache=True, error_model="numpy", _nrt=True)
-
 def _worst_by_row_set(fv, g, th, at, c):
     """Per row set ``[at[s], at[s + 1])`` the largest ``|f - c| / |grad f| / thickness``
     (:func:`_relative_distances` then :func:`_worst`: inf where grad f vanishes off the
@@ -293,7 +290,6 @@ def _worst_by_row_set(fv, g, th, at, c):
 
 
 @nb.njit(cache=True, _nrt=True, error_model="python")
-
 def _count_bridges(T, groups, blend):
     """How many triangles join vertices whose groups do not blend
     (:func:`flesh.sheets.bridge_faces`' count; ``blend`` (G, G) bool, its diagonal set)."""

@@ -98,7 +98,6 @@ class Event:
 
 
 @nb.njit(cache=True, error_model="numpy", _nrt=True)
-
 def pair_forces(pos, vel, pairs, k, r0, rc, mu):
     """Pair forces (module docstring) on every particle.
 
@@ -145,7 +144,6 @@ def pair_forces(pos, vel, pairs, k, r0, rc, mu):
 
 
 @nb.njit(cache=True, error_model="numpy", _nrt=True)
-
 def neighbour_pairs(pos, part, rc):
     """The pairs (i < j) of particles of one part closer than rc, by a cell list.
 

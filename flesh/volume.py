@@ -1020,7 +1020,6 @@ _KEEP_MAX_CHANGED = 64
 
 
 @nb.njit(cache=True, error_model="numpy", _nrt=True)
-
 def _kept_skeletons(prims0, eps0, kern0, prims, eps, kern, prim_skel, moved, boxes, R, t_io,
                     n_march, keep):
     """Which skeletons' rays can keep their last lengths: nothing a march of them reads

@@ -299,6 +299,7 @@ def test_earlier_frames_skins_are_freed_in_a_long_run(skin):
     import weakref
 
     sim = Simulation(load_scene("ball"), recorder=None, skin=skin, resolution=24)
+    sim.render_frame()  # a first frame compiles what a cold cache lacks (its garbage is cyclic)
     n = 121
     refs = []
     gc.collect()
