@@ -616,14 +616,15 @@ def as_trimesh(arrays: SkinArrays) -> trimesh.Trimesh:
 
 
 def _mesh_from_volume(layer: Layer, part, vol: np.ndarray, origin, h,
-                      cells: np.ndarray | None) -> SkinArrays:
+                      cells: np.ndarray | None, keep: list | None = None) -> SkinArrays:
     """Marching cubes of ``vol = f - c`` (inside > 0), normals from the analytic gradient.
 
     ``cells``: (K, 3) the cells to visit in C order, each with corners on both sides (the
     narrow band's), marched by :func:`flesh.marching.lewiner` (scikit-image's vertices and
     faces, without its per-vertex gradients and values); None: every cell, by
     ``skimage.measure.marching_cubes`` (the reference), the volume first checked for both
-    signs."""
+    signs. ``keep``: if given, the welded index-space vertices (float32) and int64 faces
+    are appended to it (copies), which :func:`_world_mesh` makes the same arrays from."""
     if cells is None:
         vmax, vmin = vol.max(), vol.min()
         if not (vmax >= 0.0 and vmin <= 0.0) or vmax == vmin:
@@ -648,8 +649,17 @@ def _mesh_from_volume(layer: Layer, part, vol: np.ndarray, origin, h,
         remap[on_pt] = on_pt[first][inv.reshape(-1)]
         faces = remap[faces]
     # int64 faces whether or not they were welded: one compiled specialisation
-    v, faces = _compact_mesh(verts, np.ascontiguousarray(faces, dtype=np.int64),
-                             np.asarray(origin, float), float(h))
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    if keep is not None:
+        keep += [verts.copy(), faces.copy()]
+    return _world_mesh(layer, part, verts, faces, origin, h)
+
+
+def _world_mesh(layer: Layer, part, verts, faces, origin, h) -> SkinArrays:
+    """The skin of welded marching-cubes output (index-space vertices (V, 3), int64 faces
+    (T, 3)) on the grid ``origin + i h``: degenerate faces and unused vertices dropped, world
+    vertices, analytic normals (empty arrays if no face is left)."""
+    v, faces = _compact_mesh(verts, faces, np.asarray(origin, float), float(h))
     if len(faces) == 0:
         return _empty_arrays()
     n = _normals(layer, v, part)
@@ -766,12 +776,17 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
         outward winding (volume > 0), watertight for a surface inside the grid, analytic
         vertex normals; empty arrays when the part has no surface.
     """
-    resolution = _check_resolution(resolution)
-    p = layer.part(part)
-    rows = _part_prims(layer, p)
-    origin, h, nb_ = _grid(layer, p.index, resolution, block, rows)
+    return _band_skin(layer, layer.part(part), _check_resolution(resolution), block, stats)[0]
+
+
+def _band_skin(layer: Layer, p, resolution: int, block: int, stats: dict | None = None,
+               keep: bool = False) -> tuple[SkinArrays, RestBand | None]:
+    """:func:`skin_arrays` of part ``p``, and with ``keep`` its :class:`RestBand` (None
+    without ``keep`` or when the part has no surface)."""
+    prim_rows = _part_prims(layer, p)
+    origin, h, nb_ = _grid(layer, p.index, resolution, block, prim_rows)
     c = layer.c
-    side, sub = _classify(layer, p, origin, h, nb_, block, rows)
+    side, sub = _classify(layer, p, origin, h, nb_, block, prim_rows)
     nsub = np.array(side.shape, dtype=np.int64)
     active = side == 0
     if stats is not None:
@@ -779,7 +794,7 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     if not active.any():
         if stats is not None:
             stats["evaluated_points"] = 0
-        return _empty_arrays()
+        return _empty_arrays(), None
     shape = tuple(int(b) * sub + 1 for b in nsub)
     n = int(np.prod(shape))
     vol = _scratch("vol", n, np.float32).reshape(shape)
@@ -798,8 +813,144 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     if stats is not None:
         stats.update(evaluated_points=int(npts), crossed_cells=int(crossed))
     if crossed == 0:  # no cell changes sign: no surface
-        return _empty_arrays()
-    return _mesh_from_volume(layer, p.index, vol, origin, h, cells[:crossed])
+        return _empty_arrays(), None
+    mesh: list | None = [] if keep else None
+    out = _mesh_from_volume(layer, p.index, vol, origin, h, cells[:crossed], mesh)
+    if not keep or len(out.faces) == 0:
+        return out, None
+    return out, RestBand(layer.prims[prim_rows], layer.eps[p.skeletons].copy(),
+                         np.asarray(origin, float).copy(), float(h), nb_.copy(),
+                         idx[:npts].copy(), f.copy(), *mesh)
+
+
+# ---------------------------------------------------------------------------------------
+# A part's band kept through ulp-sized motion (fusion's particles at rest)
+# ---------------------------------------------------------------------------------------
+# The band's field values are kept while the part's point primitives moved and its eps
+# changed by so little that the field at every band point moved by at most ``bound`` (field
+# units): ``S (m + d_eps + g) + round``, S the part's slope bound (|F_i'| summed, times the
+# blend's largest weight), m the largest move of a primitive, d_eps the largest change of
+# eps, g the largest move of a grid point, ``round`` the rounding of two evaluations. Kept
+# only while ``bound`` is under this share of the classification's margin, so every box the
+# kept classification decided is still on its side of c (the margin covered the rounding).
+_REST_MARGIN_SHARE = 0.25
+# Rounding of one evaluation of a part's field at a point, in units of the unit roundoff u
+# per primitive: each point primitive's term (a distance of ~4 roundings, times |F'| R <= 3,
+# the kernel's polynomial ~10 roundings) <= ~25 u, and the sums over the part's P primitives
+# add <= P u each (terms <= 1): |f^ - f| <= u P (25 + P); doubled for the two evaluations,
+# and 4x on top.
+_REST_ROUND_SAFETY = 8.0
+_U = float(np.finfo(np.float64).eps) / 2.0
+
+
+class RestBand(NamedTuple):
+    """What a part's narrow band read and made (:func:`_band_skin` with ``keep``).
+
+    Attributes:
+        prims: (P, PRIM_WIDTH) the part's primitive rows (:func:`_part_prims`) it read.
+        eps: (n_part,) its skeletons' eps, m.
+        origin, h, nblocks: its grid (:func:`_grid`).
+        idx: (M, 3) int64 the band's grid points; f: (M,) their field values.
+        verts: (V, 3) float32 welded marching-cubes vertices, index units;
+        faces: (T, 3) int64 their faces (before :func:`_world_mesh`).
+    """
+
+    prims: np.ndarray
+    eps: np.ndarray
+    origin: np.ndarray
+    h: float
+    nblocks: np.ndarray
+    idx: np.ndarray
+    f: np.ndarray
+    verts: np.ndarray
+    faces: np.ndarray
+
+
+def _rest_slope(layer: Layer, p) -> float:
+    """S of the rest bound: the part's field moves by at most S per m any of its
+    primitives, its eps or the query point moves (:func:`kernel_slope_bounds`)."""
+    adj = float(np.max(p.closed_adjacency)) if p.closed_adjacency.size else 1.0
+    return max(adj, 1.0) * float(kernel_slope_bounds(layer)[p.skeletons].sum())
+
+
+def _rest_round(P: int) -> float:
+    """The ``round`` term of the rest bound for P primitives (field units)."""
+    return _REST_ROUND_SAFETY * _U * P * (25.0 + P)
+
+
+def _rest_kept(layer: Layer, p, rest: RestBand, resolution: int) -> SkinArrays | None:
+    """The part's skin from its kept band if that is bit for bit the skin a fresh march
+    would make now, else None.
+
+    The field at each band point moved by at most ``bound`` (above); a point whose float32
+    ``f - c`` is the same at both ends of ``f_kept +- 2 bound`` has that value now (rounding
+    is monotone), the others are evaluated again (the batched field gives a point the same
+    value whatever the batch). If every value is the kept one, marching cubes would read
+    the same volume at the same crossed cells (the kept classification still holds: bound
+    is under the margin's share), so its vertices and faces are the kept ones; only the
+    world vertices (the grid may have moved by ulps) and the normals are made again."""
+    rows = _part_prims(layer, p)
+    prims = layer.prims[rows]
+    if prims.shape != rest.prims.shape or np.any(prims[:, 0] != 0.0) \
+            or not np.array_equal(prims[:, 10:], rest.prims[:, 10:]):
+        return None  # not points only, or radii changed
+    d = prims[:, 1:10] - rest.prims[:, 1:10]
+    move = float(np.sqrt((d.reshape(-1, 3, 3) ** 2).sum(axis=2)).max())
+    d_eps = float(np.abs(layer.eps[p.skeletons] - rest.eps).max())
+    origin, h, nb_ = _grid(layer, p.index, resolution, BLOCK, rows)
+    if not np.array_equal(nb_, rest.nblocks):
+        return None
+    n_max = float(nb_.max() * BLOCK)
+    far = float(np.abs(origin).max()) + n_max * h
+    g = float(np.abs(origin - rest.origin).max()) + n_max * abs(h - rest.h) + 8.0 * _U * far
+    bound = _rest_slope(layer, p) * (move + d_eps + g) + _rest_round(len(rows))
+    c = float(layer.c)
+    if not bound <= _REST_MARGIN_SHARE * _INTERVAL_MARGIN_REL * c:
+        return None
+    M = len(rest.f)
+    which = _scratch("rest_which", M, np.int64)
+    nw = _unsure_f32(rest.f, c, 2.0 * bound, which)
+    if nw:
+        pts = _scratch("rest_pts", 3 * nw, np.float64).reshape(nw, 3)
+        _gather_points(rest.idx, which[:nw], origin, float(h), pts)
+        f, _ = _band_field(layer, p.index, pts, "rest")
+        if not _same_f32(f, rest.f, which[:nw], c):
+            return None
+    return _world_mesh(layer, p.index, rest.verts, rest.faces, origin, h)
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _unsure_f32(f, c, r, which):
+    """Lists into ``which`` the m whose ``float32(f' - c)`` may differ from
+    ``float32(f[m] - c)`` for some ``|f' - f[m]| < r / 2`` (or is a zero, whose sign a
+    change could flip); returns how many."""
+    n = 0
+    for m in range(f.shape[0]):
+        lo = np.float32((f[m] - r) - c)
+        hi = np.float32((f[m] + r) - c)
+        if lo != hi or lo == 0.0:
+            which[n] = m
+            n += 1
+    return n
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _gather_points(idx, which, origin, h, pts):
+    """``pts[t] = origin + idx[which[t]] h`` as :func:`_band_grid` computes them (m)."""
+    for t in range(which.shape[0]):
+        for a in range(3):
+            pts[t, a] = origin[a] + idx[which[t], a] * h
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _same_f32(f, f_kept, which, c):
+    """True if ``float32(f[t] - c)`` is ``float32(f_kept[which[t]] - c)`` bit for bit."""
+    for t in range(which.shape[0]):
+        a = np.float32(f[t] - c)
+        b = np.float32(f_kept[which[t]] - c)
+        if a != b or (a == 0.0 and np.signbit(a) != np.signbit(b)):
+            return False
+    return True
 
 
 def skin(layer: Layer, resolution: int = DEFAULT_RESOLUTION) -> dict[str, trimesh.Trimesh]:
@@ -813,20 +964,27 @@ class MarchedSkins:
     waiting for a contact): the part's primitives, eps and kernels, the isovalue, the
     blending graph, and its groups' deformation rows with the obstacles they name, each
     bit for bit. A part deformed by a layer or foreign partner (whose sum can change with
-    no row changing) is marched every frame.
+    no row changing) is marched every frame. A part of point primitives with no
+    deformation row whose primitives and eps moved by ulps (fusion's particles at rest,
+    pushed by rounding-sized pair forces) keeps its band's values, vertices and faces while
+    they are provably what a fresh march would give (:func:`_rest_kept`): only its world
+    vertices and normals are made again.
 
     Args:
         resolution: cells across a part's largest support extent (:func:`skin_arrays`).
 
     Attributes:
         marched: how many part meshes were marched (not kept) since construction.
+        rested: how many were made from a kept band (:func:`_rest_kept`).
     """
 
     def __init__(self, resolution: int = DEFAULT_RESOLUTION):
         self.resolution = _check_resolution(resolution)
         self.marched = 0
+        self.rested = 0
         self._rows: tuple = (None, None, {})  # (graph, prim_skel, part -> its rows)
         self._last: dict[int, tuple] = {}  # part -> (what its field read, its arrays)
+        self._rest: dict[int, tuple] = {}  # part -> (the key it was marched at, RestBand)
 
     def arrays(self, layer: Layer, part=0) -> SkinArrays:
         """The part's skin now: :func:`skin_arrays`' arrays (fresh copies when kept)."""
@@ -835,13 +993,32 @@ class MarchedSkins:
         last = self._last.get(p.index)
         if key is not None and last is not None and _same_key(key, last[0]):
             return SkinArrays(*(a.copy() for a in last[1]))
-        out = skin_arrays(layer, p.index, self.resolution)
-        self.marched += 1
+        out = None
+        rest = self._rest.get(p.index)
+        if key is not None and rest is not None and _rest_alike(key, rest[0]):
+            out = _rest_kept(layer, p, rest[1], self.resolution)
+            self.rested += out is not None
+        if out is None:
+            self._rest.pop(p.index, None)
+            keep = key is not None and self._may_rest(layer, p, key)
+            out, band = _band_skin(layer, p, self.resolution, BLOCK, keep=keep)
+            self.marched += 1
+            if band is not None:
+                self._rest[p.index] = (key, band)
         if key is None:
             self._last.pop(p.index, None)
         else:
             self._last[p.index] = (key, SkinArrays(*(a.copy() for a in out)))
         return out
+
+    def _may_rest(self, layer: Layer, p, key: tuple) -> bool:
+        """A fresh band of the part is worth keeping (:func:`_rest_kept` could use it):
+        point primitives only, no deformation row, the rounding alone under the bound's
+        share of the margin."""
+        prims = key[2]
+        return len(key[5]) == 0 and bool(np.all(prims[:, 0] == 0.0)) and \
+            _rest_round(len(prims)) < 0.5 * _REST_MARGIN_SHARE * _INTERVAL_MARGIN_REL * \
+            float(layer.c)
 
     def _key(self, layer: Layer, p) -> tuple | None:
         """What the part's narrow band reads (copies), or None if it cannot be kept."""
@@ -858,6 +1035,14 @@ class MarchedSkins:
         obs = tuple(np.array(a, copy=True) for a in D.obstacles) if len(drows) else ()
         return (layer.graph, float(layer.c), layer.prims[rows], layer.eps[p.skeletons],
                 layer.kern[p.skeletons], drows, *obs)
+
+
+def _rest_alike(key: tuple, rest_key: tuple) -> bool:
+    """A part's :meth:`MarchedSkins._key` now and at its kept band's march agree in all but
+    the primitives and eps (which :func:`_rest_kept` bounds): the same graph, isovalue and
+    kernels, no deformation row then or now."""
+    return key[0] is rest_key[0] and key[1] == rest_key[1] and len(key[5]) == 0 \
+        and len(rest_key[5]) == 0 and np.array_equal(key[4], rest_key[4])
 
 
 def _same_key(a: tuple, b: tuple) -> bool:

@@ -752,3 +752,104 @@ def test_marched_skins_keep_a_part_at_rest_and_equal_a_fresh_march():
             assert len(ref.faces) > 0
             for x, y in zip(g, ref, strict=True):
                 assert np.array_equal(x, y), (name, p.name)
+
+
+def _particle_block(n=(3, 3, 2), spacing=0.03, e=0.03):
+    """Point skeletons on a lattice in one group (fusion's blocks, smaller), one frame each:
+    (layer, frame positions (F, 3), frame matrices)."""
+    k = make_kernel(e=e, R=2.5 * e)
+    idx = np.stack(np.meshgrid(*[np.arange(a) for a in n], indexing="ij"), -1).reshape(-1, 3)
+    pos = 0.3 + idx * spacing
+    names = [f"p{i}" for i in range(len(pos))]
+    skels = [make_skeleton(nm, "point", [0.0, 0, 0], k, frame=i) for i, nm in enumerate(names)]
+    layer = Layer(skels, build_graph(names, groups={"g": names}, blend=[]))
+    mat = np.tile(np.eye(3), (len(pos), 1, 1))
+    layer.set_frames(pos, mat)
+    return layer, pos, mat
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_marched_skins_keep_a_band_through_ulp_motion(seed):
+    """A part of point skeletons whose frames move by an ulp or two (fusion's particles at
+    rest under rounding-sized pair forces) keeps its band (``MarchedSkins.rested``) and its
+    arrays still equal a fresh :func:`skin_arrays` bit for bit; a move the bound cannot
+    cover (1e-9 m) marches it again; eps changes by an ulp are kept too."""
+    from flesh.polygonize import MarchedSkins, skin_arrays
+
+    rng = np.random.default_rng(seed)
+    layer, pos, mat = _particle_block()
+    mc = MarchedSkins(48)
+    start = pos.copy()
+    plan = ["first"] + ["ulps"] * 6 + ["eps ulp", "ulps", "far", "ulps", "ulps"]
+    for name in plan:
+        if name == "ulps":
+            step = rng.integers(-2, 3, size=pos.shape)
+            pos = start.copy()
+            for _ in range(2):
+                pos = np.where(step > 0, np.nextafter(pos, np.inf),
+                               np.where(step < 0, np.nextafter(pos, -np.inf), pos))
+                step = np.sign(step) * (np.abs(step) - 1)
+            layer.set_frames(pos, mat)
+        elif name == "eps ulp":
+            layer.set_eps(np.nextafter(layer.eps, 1.0))
+        elif name == "far":
+            start = start + rng.normal(scale=1e-9, size=start.shape)
+            layer.set_frames(start, mat)
+        before = (mc.marched, mc.rested)
+        got = mc.arrays(layer, 0)
+        ref = skin_arrays(layer, 0, 48)
+        assert len(ref.faces) > 0
+        for x, y in zip(got, ref, strict=True):
+            assert np.array_equal(x, y), name
+        if name in ("first", "far"):
+            assert (mc.marched - before[0], mc.rested - before[1]) == (1, 0), name
+        elif name != "ulps" or not np.array_equal(pos, start):
+            assert (mc.marched - before[0], mc.rested - before[1]) == (0, 1), name
+
+
+def test_rest_round_bounds_the_batched_field():
+    """The rounding term of the kept band's bound (``_rest_round``, 8x its estimate) covers
+    the batched field's error at a point: against the same sums in 80-bit long double, at
+    band points of a particle block, the error stays under an eighth of it."""
+    from flesh.polygonize import _band_field, _rest_round
+
+    layer, pos, _ = _particle_block((4, 4, 4))
+    rng = np.random.default_rng(0)
+    pts = pos.mean(axis=0) + rng.uniform(-0.09, 0.09, size=(4000, 3))
+    f, _ = _band_field(layer, 0, np.ascontiguousarray(pts), "test")
+    row = layer.kern[0]
+    e, R = np.longdouble(row[2]), np.longdouble(row[4])
+    d = np.sqrt(((pts[:, None, :].astype(np.longdouble)
+                  - layer.prims[None, :, 1:4].astype(np.longdouble)) ** 2).sum(axis=2))
+    r = np.maximum(d - layer.prims[None, :, 10].astype(np.longdouble) + e
+                   - layer.eps[None, :].astype(np.longdouble), 0)
+    s = (R - r) / (R - e)
+    outer = np.where(r < R, row[5] * s**3 + row[6] * s**4, 0)
+    inner = row[7] + row[8] * r**2 + row[9] * r**3
+    exact = np.where(r < e, inner, outer).sum(axis=1)
+    assert np.count_nonzero(exact > 0.1) > 1000
+    err = np.abs(f.astype(np.longdouble) - exact).max()
+    assert err <= _rest_round(len(layer.prims)) / 8, float(err)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_unsure_f32_lists_every_value_whose_float32_can_change(seed):
+    """``_unsure_f32``: a value it does not list rounds to the same float32 (same sign of
+    zero) for every f' within r / 2 of it (both ends and samples between, as f' - c)."""
+    from flesh.polygonize import _unsure_f32
+
+    rng = np.random.default_rng(seed)
+    c = 0.5
+    f = c + np.concatenate([rng.normal(scale=1e-3, size=3000), rng.normal(scale=1e-9, size=500),
+                            np.zeros(3), np.nextafter(np.full(3, c), 0) - c])
+    r = 2e-12
+    which = np.empty(len(f), dtype=np.int64)
+    n = _unsure_f32(f, c, r, which)
+    listed = np.zeros(len(f), dtype=bool)
+    listed[which[:n]] = True
+    assert 0 < n < len(f)
+    for t in np.linspace(-0.5, 0.5, 21):
+        a = np.float32((f + t * r) - c)
+        b = np.float32(f - c)
+        same = (a.view(np.int32) == b.view(np.int32))
+        assert np.all(same[~listed]), t
