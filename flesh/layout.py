@@ -174,6 +174,17 @@ class PartField(NamedTuple):
     touched: np.ndarray
 
 
+# -- the narrow band's deformation rows (flesh.polygonize._band_boxes): BandBounds.boxes ----
+BOX_LO = 0  # 3 columns: the row's world box [lo, hi] (DEF_LO, DEF_HI), m
+BOX_HI = 3
+BOX_SLOT = 6  # slot of the deformed group in the part (its rank)
+BOX_KAPPA = 7  # obstacle rows with a 1-Lipschitz distance: DEF_KAPPA; -1: no lower bound
+BOX_OBST = 8  # obstacle rows: the obstacle's row in BandBounds.obstacles
+BOX_UP = 9  # at most what the row adds to its group's sum (the dilation's peak), >= 0
+BOX_DOWN = 10  # at least what it adds outside its interpenetration region, <= 0
+BOX_WIDTH = 11
+
+
 class BandBounds(NamedTuple):
     """One part's field as the narrow band's interval bound reads it
     (:func:`flesh.polygonize._classify_blocks`).
@@ -185,8 +196,10 @@ class BandBounds(NamedTuple):
         slot: (n,) int64 slot of each skeleton (its group's rank in the part), -1 outside.
         adj: (g, g) the part's closed adjacency (section 5.1), float64.
         c: isovalue; margin: a box is decided only this far (field units) from c.
-        boxes: (K, 6) the part's deformation boxes ``[lo, hi]`` (m): a box meeting one is
-            not decided (the bound does not see deformations).
+        boxes: (K, BOX_WIDTH) the part's deformation rows as the bound reads them (BOX_*
+            columns, in the deformation table's order): a box meeting one widens its
+            group's range by what the row can add or take away.
+        obstacles: the deformation table's :class:`ObstacleTable` (BOX_OBST rows).
     """
 
     layer: LayerArrays
@@ -198,6 +211,7 @@ class BandBounds(NamedTuple):
     c: float
     margin: float
     boxes: np.ndarray
+    obstacles: ObstacleTable
 
 
 class BandWork(NamedTuple):

@@ -50,20 +50,35 @@ from flesh.field import (
 from flesh.field_batch import make_work
 from flesh.kernels import evaluate
 from flesh.layout import (
+    BOX_DOWN,
+    BOX_HI,
+    BOX_KAPPA,
+    BOX_LO,
+    BOX_OBST,
+    BOX_SLOT,
+    BOX_UP,
+    BOX_WIDTH,
     CULL_A,
     CULL_AB,
     CULL_R2,
+    DEF_ANISO,
     DEF_GROUP,
+    DEF_H,
     DEF_HI,
+    DEF_KAPPA,
     DEF_KIND,
     DEF_LO,
+    DEF_M,
+    DEF_PARTNER,
     INLINED,
     NOT_INLINED,
+    OBS_TYPE,
     BandBounds,
     BandWork,
     PartField,
     PartnerKind,
 )
+from flesh.obstacles import table_sdf
 from flesh.skeletons import prim_sdf
 
 if TYPE_CHECKING:
@@ -289,9 +304,38 @@ def _block_interval(px, py, pz, rho, hx, hy, hz, ncand, B, S):
         else:
             cur_lo = min(cur_lo, dlo)
             cur_hi = min(cur_hi, dhi)
+    if B.boxes.shape[0]:
+        _deformed_bounds(px, py, pz, rho, hx, hy, hz, B, slo, shi)
     if G == 1:
         return slo[0], shi[0]
     return _hood_bounds(slo, shi, B.adj, S.gnz)
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _deformed_bounds(px, py, pz, rho, hx, hy, hz, B, slo, shi):
+    """Widen the group sums' ranges ``slo, shi`` over a box (centre P, half-extents hx, hy,
+    hz, in the ball of radius rho) by the contact deformations whose row box meets it, in
+    row order as the field applies them (section 3; :class:`~flesh.layout.BandBounds`
+    ``boxes``). A row adds phi(x) to its group's sum v: at most ``BOX_UP`` (the dilation's
+    peak bound), at least ``BOX_DOWN`` where ``x < c``; where ``x >= c`` (interpenetration)
+    the sum becomes ``v + c - x``, which is below v, and for an obstacle ``c + kappa sdf``,
+    above ``c + kappa (sdf(P) - rho)`` (a 1-Lipschitz distance); other rows' compression is
+    unbounded here (a partner's sum), so their groups are never decided inside."""
+    boxes = B.boxes
+    for b in range(boxes.shape[0]):
+        row = boxes[b]
+        if px - hx > row[BOX_HI] or px + hx < row[BOX_LO] or py - hy > row[BOX_HI + 1] \
+                or py + hy < row[BOX_LO + 1] or pz - hz > row[BOX_HI + 2] \
+                or pz + hz < row[BOX_LO + 2]:
+            continue
+        g = int(row[BOX_SLOT])
+        shi[g] += row[BOX_UP]
+        kap = row[BOX_KAPPA]
+        if kap < 0.0:
+            slo[g] = _NO_LOWER
+        else:
+            d = table_sdf(px, py, pz, B.obstacles, int(row[BOX_OBST]))[0]
+            slo[g] = min(slo[g] + row[BOX_DOWN], B.c + kap * (d - rho * (1.0 + 1e-12)))
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
@@ -323,9 +367,9 @@ def _hood_bounds(slo, shi, adj, nz):
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
 def _test_box(lo0, lo1, lo2, hi0, hi1, hi2, lev, B, S):
-    """Classify one box of octree level ``lev``: (-1 outside, +1 inside, 0 undecided, 2
-    meets a deformation box; the number of candidates kept in ``S.q[lev + 1]``: the
-    part-prim positions of ``S.q[lev, :S.nq[lev]]`` whose support meets it)."""
+    """Classify one box of octree level ``lev``: (-1 outside, +1 inside, 0 undecided; the
+    number of candidates kept in ``S.q[lev + 1]``: the part-prim positions of
+    ``S.q[lev, :S.nq[lev]]`` whose support meets it)."""
     px, py, pz = 0.5 * (lo0 + hi0), 0.5 * (lo1 + hi1), 0.5 * (lo2 + hi2)
     rho = 0.5 * math.sqrt((hi0 - lo0) ** 2 + (hi1 - lo1) ** 2 + (hi2 - lo2) ** 2) \
         * (1.0 + 1e-12)
@@ -339,11 +383,6 @@ def _test_box(lo0, lo1, lo2, hi0, hi1, hi2, lev, B, S):
             q_out[n] = u
             cand[n] = part_prims[u]
             n += 1
-    boxes = B.boxes
-    for b in range(boxes.shape[0]):
-        if lo0 <= boxes[b, 3] and hi0 >= boxes[b, 0] and lo1 <= boxes[b, 4] \
-                and hi1 >= boxes[b, 1] and lo2 <= boxes[b, 5] and hi2 >= boxes[b, 2]:
-            return 2, n
     # half-extents grown like rho: the grid's points (origin + i h) may round past the box's
     # corners (origin + i (sub h)) by an ulp
     hx = 0.5 * (hi0 - lo0) + 1e-12 * (abs(px) + hi0 - lo0)
@@ -712,6 +751,49 @@ def _band_work(G: int, P: int, levels: np.ndarray) -> BandWork:
                     np.empty(P, dtype=np.int64), np.empty((rows, 4), dtype=np.int64))
 
 
+# Obstacle types (flesh.obstacles.TYPE_CODE) whose signed distance is 1-Lipschitz as
+# computed: plane, sphere, capsule, box, cylinder, convex hull (exact distances); not the
+# ellipsoid's (an approximation) nor the height field's.
+_LIPSCHITZ_OBSTACLES = (0, 1, 2, 4, 5, 6)
+_NO_LOWER = -1e300  # a group sum's lower bound when none is known (finite: times 0 is 0)
+
+
+def _band_boxes(layer: Layer, p) -> np.ndarray:
+    """The part's deformation rows as the band's bound reads them: (K, BOX_WIDTH)
+    (:class:`~flesh.layout.BandBounds` ``boxes``, :func:`_deformed_bounds`).
+
+    The dilation b of section 3.2 (``flesh.deform.phi_at``) lies in ``[min(0, h), max(0, h)
+    + 4 L / 27]`` (L = c - m: its second piece adds ``L t^2 (1 - t) <= 4 L / 27``); an
+    anisotropic row's h is clipped to ``[L / 3, 2 L / 3]``. A row with ``m >= c`` is given
+    no bound at all."""
+    D = layer.deform
+    rows = D.rows[layer.group_part[D.rows[:, DEF_GROUP].astype(np.int64)] == p.index]
+    out = np.zeros((len(rows), BOX_WIDTH))
+    if not len(rows):
+        return out
+    _, gslot = layer.slots(p.groups)
+    c = float(layer.c)
+    for k, row in enumerate(rows):
+        out[k, BOX_LO:BOX_HI + 3] = row[DEF_LO:DEF_HI + 3]
+        out[k, BOX_SLOT] = gslot[int(row[DEF_GROUP])]
+        L, h = c - row[DEF_M], row[DEF_H]
+        kap = -1.0
+        if int(row[DEF_KIND]) == PartnerKind.OBSTACLE and row[DEF_KAPPA] >= 0.0 and int(
+                D.obstacles.rows[int(row[DEF_PARTNER]), OBS_TYPE]) in _LIPSCHITZ_OBSTACLES:
+            kap = row[DEF_KAPPA]
+            out[k, BOX_OBST] = row[DEF_PARTNER]
+        if not L > 0.0:
+            out[k, BOX_UP], kap = -_NO_LOWER, -1.0
+        else:
+            if row[DEF_ANISO] != 0.0:
+                h = max(h, 2.0 * L / 3.0)
+            out[k, BOX_UP] = (max(h, 0.0) + 4.0 * L / 27.0) * (1.0 + 1e-9)
+            out[k, BOX_DOWN] = min(row[DEF_H], 0.0) * (1.0 + 1e-9) if row[DEF_ANISO] == 0.0 \
+                else 0.0
+        out[k, BOX_KAPPA] = kap
+    return out
+
+
 def _classify(layer: Layer, p, origin, h, nb_, block: int, part_prims=None):
     """The sub-blocks of a part's grid (:func:`_grid`) that can straddle c
     (:func:`_classify_blocks`): (side (a, b, d) int8: 0 active, -1 outside, +1 inside, sub
@@ -723,7 +805,7 @@ def _classify(layer: Layer, p, origin, h, nb_, block: int, part_prims=None):
     c = float(layer.c)
     B = BandBounds(layer.arrays, part_prims, sc, sr, slot,
                    np.ascontiguousarray(p.closed_adjacency), c, _INTERVAL_MARGIN_REL * c,
-                   layer.deformation_boxes(p.index))
+                   _band_boxes(layer, p), layer.deform.obstacles)
     sub = SUB_BLOCK if block % SUB_BLOCK == 0 else block
     nsub = (nb_ * (block // sub)).astype(np.int64)
     side = np.empty(tuple(int(b) for b in nsub), dtype=np.int8)
@@ -759,7 +841,9 @@ def skin_arrays(layer: Layer, part=0, resolution: int = DEFAULT_RESOLUTION,
     whose corners change sign (the others emit nothing), in C order, and reads nothing
     else. The mesh is
     *identical* to :func:`full_grid_skin`'s (tested). With contact deformations (section 3)
-    the bound holds outside their boxes: boxes meeting one are evaluated.
+    a box meeting a row's box has its group's range widened by what the row can add (the
+    dilation's peak) or take away (an obstacle's compression, bounded by its distance;
+    a partner's, unbounded: such a box is never decided inside), :func:`_deformed_bounds`.
 
     Args:
         layer: the implicit layer.

@@ -853,3 +853,74 @@ def test_unsure_f32_lists_every_value_whose_float32_can_change(seed):
         b = np.float32(f - c)
         same = (a.view(np.int32) == b.view(np.int32))
         assert np.all(same[~listed]), t
+
+
+def _deformation_rows(layer, kinds):
+    """Deformation rows pressing into group 0 of ``layer``: a ball (anisotropic dilation),
+    a box (isotropic, negative-free h), an ellipsoid (a distance without a Lipschitz bound),
+    and group 1 as a layer partner, as ``kinds`` names them."""
+    from flesh.deform import DeformParams, deformation_row, make_table
+    from flesh.layout import PartnerKind
+    from flesh.obstacles import Obstacle, pack_obstacles
+
+    obst, rows = [], []
+    k = layer.k[0]
+    shapes = {"ball": ("sphere", [0.04, 0, 0], [0.15, 0.0, 0.08], True),
+              "box": ("box", [0.03, 0.05, 0.02], [0.05, 0.0, -0.09], False),
+              "ellipsoid": ("ellipsoid", [0.03, 0.04, 0.05], [0.25, 0.04, 0.0], True)}
+    for kind in kinds:
+        if kind == "partner":
+            params = DeformParams.from_fractions(layer.c, anisotropic=False)
+            rows.append(deformation_row(0, PartnerKind.LAYER, 0, params, np.zeros(3),
+                                        [-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]))
+            continue
+        typ, size, pos, aniso = shapes[kind]
+        params = DeformParams.from_fractions(layer.c, anisotropic=aniso)
+        pos = np.asarray(pos, float)
+        rows.append(deformation_row(0, PartnerKind.OBSTACLE, len(obst), params,
+                                    np.array([0.3, -0.2, 0.1]), pos - 0.1, pos + 0.1, k))
+        obst.append(Obstacle(typ, size, pos=pos))
+    pslot = np.full(layer.n_skeletons, -1, dtype=np.int64)
+    pslot[layer.skel_group == 1] = 0
+    return make_table(rows, layer.n_skeletons, pslot=pslot,
+                      obstacles=pack_obstacles(obst) if obst else None)
+
+
+@pytest.mark.parametrize("kinds", [("ball",), ("box", "ball"), ("ellipsoid",), ("partner",),
+                                   ("box", "partner")])
+def test_narrow_band_bounds_deformations_and_equals_full_grid(kinds, monkeypatch):
+    """The band's interval bound widened by each deformation row (``_deformed_bounds``:
+    the dilation's peak, an obstacle's compression by its distance, a partner's
+    unbounded) gives the full grid's mesh bit for bit, and decides boxes inside the rows'
+    boxes (fewer active sub-blocks than evaluating every box a row's box meets)."""
+    from flesh import polygonize as pg
+
+    layer, e = _blended_limb()
+    if "partner" in kinds:
+        k = make_kernel(e=0.06)
+        names = ["a", "b", "s"]
+        skels = [make_skeleton("a", "segment", [[0.0, 0, 0], [0.3, 0, 0]], k),
+                 make_skeleton("b", "point", [0.15, 0.0, 0.1], k),
+                 make_skeleton("s", "point", [0.6, 0.0, 0.0], k)]
+        layer = Layer(skels, build_graph(names, groups={"a": ["a"], "b": ["b"], "s": ["s"]},
+                                         blend=[]))
+        assert list(layer.part(0).groups) == [0]
+    layer.set_deformations(_deformation_rows(layer, kinds))
+    stats = {}
+    nb = skin_part(layer, 0, 48, stats=stats)
+    full = full_grid_skin(layer, 0, 48)
+    assert len(full.faces) > 0
+    assert np.array_equal(nb.faces, full.faces) and np.array_equal(nb.vertices, full.vertices)
+    assert np.array_equal(nb.vertex_normals, full.vertex_normals)
+    undecided = pg._band_boxes
+
+    def every_box(layer, p):
+        out = undecided(layer, p)
+        out[:, pg.BOX_UP], out[:, pg.BOX_KAPPA] = 1e300, -1.0
+        return out
+
+    monkeypatch.setattr(pg, "_band_boxes", every_box)
+    wide = {}
+    again = skin_part(layer, 0, 48, stats=wide)
+    assert np.array_equal(again.vertices, nb.vertices)
+    assert stats["active_blocks"] < wide["active_blocks"]
