@@ -32,8 +32,7 @@ This module owns three things:
   up to ``2 R`` (beyond which the midpoint gets no field) that join two of them are tested
   too: a split is declared only when no particle pair of one piece and the other encloses
   its midpoint (consistent with contact: overlapping pieces are still one). A union-find
-  (``scipy.sparse.csgraph.connected_components``) over the connected pairs gives the
-  components; when a group has several, :meth:`flesh.blending.BlendingGraph.split` gives one
+  over the connected pairs (:func:`_components`, compiled) gives the components; when a group has several, :meth:`flesh.blending.BlendingGraph.split` gives one
   group per component (largest first, keeping the name), so the blending lists shrink and
   chunks that come back together collide instead of blending.
 * **fusion** (:meth:`Substance.fuse`, at every physics step; pieces that just tore apart
@@ -63,8 +62,6 @@ from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from flesh.errors import SpecError
@@ -222,6 +219,41 @@ def neighbour_pairs(pos, part, rc):
 # decide the link without the full field: it covers the rounding of the full sum, which adds
 # the same two terms (and others >= 0) in another order.
 _OWN_MARGIN_REL = 1e-9
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _components(n, pairs, lab):
+    """Connected components of n nodes linked by ``pairs`` (P, 2) int64 (a union-find with
+    path halving): ``lab`` (n,) out, each node's component, numbered 0, 1, ... in the order
+    of their smallest nodes (as ``scipy.sparse.csgraph.connected_components``); returns
+    the number of components."""
+    for i in range(n):
+        lab[i] = i
+    for k in range(pairs.shape[0]):
+        a, b = pairs[k, 0], pairs[k, 1]
+        while lab[a] != a:
+            lab[a] = lab[lab[a]]
+            a = lab[a]
+        while lab[b] != b:
+            lab[b] = lab[lab[b]]
+            b = lab[b]
+        if a < b:
+            lab[b] = a
+        elif b < a:
+            lab[a] = b
+    nc = 0
+    # a root is its component's smallest node and every parent is below its child, so a
+    # node's parent is numbered before it (numbers stored as -1 - label until the end)
+    for i in range(n):
+        p = lab[i]
+        if p == i:
+            lab[i] = -1 - nc
+            nc += 1
+        else:
+            lab[i] = lab[p]
+    for i in range(n):
+        lab[i] = -1 - lab[i]
+    return nc
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
@@ -395,9 +427,9 @@ class Substance:
             return pairs[sure]
 
         def label(pairs):
-            A = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)) \
-                if len(pairs) else coo_matrix((n, n))
-            return connected_components(A, directed=False)
+            lab = np.empty(n, dtype=np.int64)
+            nc = _components(n, np.ascontiguousarray(pairs, dtype=np.int64).reshape(-1, 2), lab)
+            return nc, lab
 
         edges = linked(tree.query_pairs(self.d_conn, output_type="ndarray"))
         nc, lab = label(edges)

@@ -399,3 +399,24 @@ def test_a_fusion_inside_the_step_drops_the_deformations_of_the_old_groups():
     vol = sim.volumes.compute(sim.layer)  # raised IndexError before the fix
     assert vol.shape == (sim.layer.n_skeletons,) and vol.sum() > 0
     sim.step()  # the next contact step installs deformations for the new groups
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_components_match_scipy(seed):
+    """``_components`` (the split test's union-find) labels random graphs as
+    ``scipy.sparse.csgraph.connected_components`` does: the same count, the same labels
+    (components numbered by their smallest node)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from flesh.substance import _components
+
+    rng = np.random.default_rng(seed)
+    for n, m in ((1, 0), (5, 0), (40, 25), (200, 150), (200, 400)):
+        pairs = rng.integers(0, n, size=(m, 2)).astype(np.int64)
+        lab = np.empty(n, dtype=np.int64)
+        nc = _components(n, pairs, lab)
+        A = coo_matrix((np.ones(m), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+        nc_ref, lab_ref = connected_components(A, directed=False)
+        assert nc == nc_ref
+        assert np.array_equal(lab, lab_ref)
