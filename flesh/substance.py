@@ -32,9 +32,10 @@ This module owns three things:
   up to ``2 R`` (beyond which the midpoint gets no field) that join two of them are tested
   too: a split is declared only when no particle pair of one piece and the other encloses
   its midpoint (consistent with contact: overlapping pieces are still one). A union-find
-  over the connected pairs (:func:`_components`, compiled) gives the components; when a group has several, :meth:`flesh.blending.BlendingGraph.split` gives one
-  group per component (largest first, keeping the name), so the blending lists shrink and
-  chunks that come back together collide instead of blending.
+  over the connected pairs (:func:`_components`, compiled) gives the components; when a
+  group has several, :meth:`flesh.blending.BlendingGraph.split` gives one group per
+  component (largest first, keeping the name), so the blending lists shrink and chunks that
+  come back together collide instead of blending.
 * **fusion** (:meth:`Substance.fuse`, at every physics step; pieces that just tore apart
   must first lose contact once, so that a piece on the verge of tearing does not flicker
   between split and fused): when the compression force
