@@ -48,7 +48,7 @@ from flesh.field import (
     point_cell,
 )
 from flesh.field_batch import make_work
-from flesh.kernels import evaluate
+from flesh.kernels import FAMILY_POLY, evaluate
 from flesh.layout import (
     BOX_DOWN,
     BOX_HI,
@@ -912,9 +912,10 @@ def _band_skin(layer: Layer, p, resolution: int, block: int, stats: dict | None 
 # ---------------------------------------------------------------------------------------
 # The band's field values are kept while the part's point primitives moved and its eps
 # changed by so little that the field at every band point moved by at most ``bound`` (field
-# units): ``S (m + d_eps + g) + round``, S the part's slope bound (|F_i'| summed, times the
-# blend's largest weight), m the largest move of a primitive, d_eps the largest change of
-# eps, g the largest move of a grid point, ``round`` the rounding of two evaluations. Kept
+# units): ``S (m + d_eps + g) + round``, S the part's slope bound (|F_i'| capped and
+# summed, times the blend's largest weight), m the largest move of a primitive, d_eps the
+# largest change of eps, g the largest move of a grid point, ``round`` the rounding of two
+# evaluations. Kept
 # only while ``bound`` is under this share of the classification's margin, so every box the
 # kept classification decided is still on its side of c (the margin covered the rounding).
 _REST_MARGIN_SHARE = 0.25
@@ -952,9 +953,31 @@ class RestBand(NamedTuple):
 
 def _rest_slope(layer: Layer, p) -> float:
     """S of the rest bound: the part's field moves by at most S per m any of its
-    primitives, its eps or the query point moves (:func:`kernel_slope_bounds`)."""
+    primitives, its eps or the query point moves (:func:`kernel_slope_cap` summed)."""
     adj = float(np.max(p.closed_adjacency)) if p.closed_adjacency.size else 1.0
-    return max(adj, 1.0) * float(kernel_slope_bounds(layer)[p.skeletons].sum())
+    return max(adj, 1.0) * sum(kernel_slope_cap(layer.kern[s]) for s in p.skeletons)
+
+
+def kernel_slope_cap(row: np.ndarray) -> float:
+    """An upper bound of ``|F'|`` on ``[0, R]`` from a packed kernel's coefficients (the
+    triangle inequality on each polynomial piece of :func:`flesh.kernels.evaluate`; no
+    sampling, so no NumPy evaluation of the kernel while frames run), field units per m.
+    Looser than :func:`kernel_slope_bounds` (fusion's kernel: 111 against 22.5)."""
+    key = row.tobytes()
+    cap = _CAP_CACHE.get(key)
+    if cap is None:
+        R = float(row[4])
+        if int(row[0]) == FAMILY_POLY:
+            e = float(row[2])
+            cap = max((3.0 * abs(row[5]) + 4.0 * abs(row[6])) / (R - e),
+                      2.0 * abs(row[8]) * e + 3.0 * abs(row[9]) * e * e)
+        else:
+            cap = abs(row[5]) * (44.0 + 68.0 + 24.0) / 9.0 / R
+        cap = _CAP_CACHE[key] = float(cap) * (1.0 + 1e-9)
+    return cap
+
+
+_CAP_CACHE: dict[bytes, float] = {}  # packed kernel row -> kernel_slope_cap
 
 
 def _rest_round(P: int) -> float:

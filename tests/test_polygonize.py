@@ -924,3 +924,17 @@ def test_narrow_band_bounds_deformations_and_equals_full_grid(kinds, monkeypatch
     again = skin_part(layer, 0, 48, stats=wide)
     assert np.array_equal(again.vertices, nb.vertices)
     assert stats["active_blocks"] < wide["active_blocks"]
+
+
+@pytest.mark.parametrize("family", ["poly", "wyvill"])
+def test_kernel_slope_cap_bounds_the_derivative(family):
+    """``kernel_slope_cap`` (the kept band's slope bound, from the coefficients) is above
+    ``|F'|`` on a fine sampling of ``[0, R]`` for kernels of several shapes."""
+    from flesh.kernels import evaluate
+    from flesh.polygonize import kernel_slope_cap
+
+    for e, R in ((0.03, 0.075), (0.1, 0.2), (0.05, 0.3)):
+        row = make_kernel(family, e=e, R=R).packed()
+        _, d = evaluate(row, np.linspace(0.0, R, 20001))
+        assert np.abs(d).max() <= kernel_slope_cap(row)
+        assert kernel_slope_cap(row) < 20 * np.abs(d).max()
