@@ -938,3 +938,24 @@ def test_kernel_slope_cap_bounds_the_derivative(family):
         _, d = evaluate(row, np.linspace(0.0, R, 20001))
         assert np.abs(d).max() <= kernel_slope_cap(row)
         assert kernel_slope_cap(row) < 20 * np.abs(d).max()
+
+
+def test_kept_band_is_dropped_when_a_value_evaluated_again_differs():
+    """``_rest_kept`` evaluates again the band values near a float32 rounding boundary (a
+    kept value exactly at c is one) and gives up (None: a fresh march) when one of them
+    rounds otherwise now; with the true values kept it returns the fresh march's arrays."""
+    from flesh.polygonize import _band_skin, _rest_kept
+
+    layer, pos, mat = _particle_block()
+    p = layer.part(0)
+    fresh, band = _band_skin(layer, p, 48, 4, keep=True)
+    layer.set_frames(np.nextafter(pos, np.inf), mat)
+    now = _band_skin(layer, p, 48, 4)[0]
+    kept = _rest_kept(layer, p, band, 48)
+    assert kept is not None
+    for x, y in zip(kept, now, strict=True):
+        assert np.array_equal(x, y)
+    m = int(np.argmin(np.abs(band.f - layer.c)))
+    f = band.f.copy()
+    f[m] = layer.c
+    assert _rest_kept(layer, p, band._replace(f=f), 48) is None
