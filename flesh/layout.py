@@ -75,9 +75,10 @@ OBS_WIDTH = 18
 # taken from the first caller that compiles it, and that one build is cached and shared by
 # every caller (a signature's build does not depend on the caller's flags). A helper first
 # compiled by a reference-counting kernel was counted for all of them: 4x slower field
-# helpers after the test suite's kernels (docs/speed-history.md, eighth session), the
-# block's contact stage 12-14 or 27-30 ms from one fresh cache to another (eleventh).
-# Helpers with these options allocate nothing; one that must says ``_nrt=True``.
+# helpers after the test suite's kernels (docs/speed-history.md, eighth session); perhaps
+# also the block's contact stage at 12-14 or 27-30 ms from one fresh cache to another
+# (eleventh session, not reproduced since).
+# Helpers with these options allocate nothing; one that must takes INLINED_NRT.
 INLINED = dict(forceinline=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=False)
 # ... and of one that stays a call (the deformations, obstacle distances, ray-march steps):
 # forceinline=False, because Numba's flags are inherited by what a function compiles first.
