@@ -1355,30 +1355,13 @@ def _mc_tables() -> tuple:
     return _MC_TABLES[0]
 
 
-def march_surface(vol: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Lewiner marching cubes of a fine grid at 0 over its masked cells
-    (:func:`flesh.marching.lewiner`): what scikit-image's routine returns for ``mask``
-    (which it reads at a cell's far corner), bit for bit.
-
-    Args:
-        vol: (n0, n1, n2) float32, C order; mask: (n0, n1, n2) bool.
-
-    Returns:
-        ((V, 3) float32 vertices in index units, axis order; (3 T,) int64 faces, ascent order).
-    """
-    # C order (argwhere's rows), as lewiner needs: the cells whose far corner is masked
-    cells = np.ascontiguousarray(np.argwhere(mask[1:, 1:, 1:]))
-    verts, faces = marching.march(vol, cells)  # views: used before the next march
-    return verts, faces.reshape(-1)
-
-
 @nb.njit(**_NB)
 def _tri_kernel(verts, faces, sp, tlo, x, areas):
     """Centroids x (T, 3) and areas (T,) of the marching-cubes triangles as
-    ``skimage.measure.marching_cubes(..., spacing=sp)`` returns them, from
-    :func:`march_surface`: verts (V, 3) float32 in index units, faces (3 T,) in ascent
-    order. As the wrapper does: vertices times sp in float64, faces reversed
-    (gradient_direction="descent"); then tlo (3,) added, the grid origin."""
+    ``skimage.measure.marching_cubes(..., spacing=sp)`` returns them, from Lewiner's
+    output (:func:`flesh.marching.lewiner`): verts (V, 3) float32 in index units, faces
+    (3 T,) in ascent order. As the wrapper does: vertices times sp in float64, faces
+    reversed (gradient_direction="descent"); then tlo (3,) added, the grid origin."""
     for t in range(x.shape[0]):
         a, b, d = faces[3 * t + 2], faces[3 * t + 1], faces[3 * t]
         ax = np.float64(verts[a, 0]) * sp[0] + tlo[0]
@@ -1440,7 +1423,7 @@ def _surface_kernel(vol, mask, sp, tlo, rigid, same, c, cols, L1, L2, O, C, T, S
 def _surface(vol, mask, sp, tlo, rigid, same, c, cols, L1, L2, O, C, T, SW):
     """The contact-surface samples of one fine grid (vol, mask: (n0, n1, n2); spacing sp,
     origin tlo) in one call: Lewiner marching cubes of vol at 0 over the cells whose far
-    corner is masked (:func:`march_surface`'s triangles, bit for bit; T:
+    corner is masked (scikit-image's triangles for that mask, bit for bit; T:
     :func:`flesh.marching.tables`), the triangles' centroids and areas (:func:`_tri_kernel`),
     a Newton step and both sides' fields and per-skeleton weights (:func:`_samples_kernel`),
     the samples inside both objects moved to the front (:func:`_keep_inside`, their depth)

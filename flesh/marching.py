@@ -4,7 +4,7 @@ The narrow band (:func:`flesh.polygonize.skin_arrays`) hands marching cubes a vo
 ~500k points of which ~13k cells change sign. ``skimage.measure.marching_cubes`` with a
 mask scans every cell's mask entry, and per visited cell it also interpolates a gradient
 and a value for every vertex, which the skin does not read (its normals are the field's
-analytic gradient). The contact surface (:func:`flesh.contact.march_surface`) marches its
+analytic gradient). The contact surface (:func:`flesh.contact._surface`) marches its
 fine grids' masked cells with it too. :func:`lewiner` visits a list of cells and computes
 the same vertices and faces, in the same order and to the same bits, and nothing else: the
 same case table,

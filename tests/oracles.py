@@ -20,7 +20,9 @@ clarity, vectorised over points, and are compared with it in the tests:
 * :func:`side_motion`: one side of a contact patch, its skeletons' normalised weights and
   the samples' rigid-body velocities; :func:`inside_samples`: the samples kept (depth > 0);
 * :func:`surface_triangles`: the contact surface's triangle centroids and areas from
-  ``skimage.measure.marching_cubes`` itself (the narrow phase calls its compiled routine).
+  ``skimage.measure.marching_cubes`` itself (the narrow phase calls its compiled routine);
+  :func:`march_surface`: the compiled Lewiner called from Python on the cells the narrow
+  phase's one-call surface lists itself (its step-by-step form).
 """
 
 from __future__ import annotations
@@ -829,3 +831,23 @@ def side_bodies(bodies, w, c, x, sign):
     Wb = np.array([acc[b][0] for b in ub])
     Pb = np.array([acc[b][1:] for b in ub])
     return np.array(ub, dtype=np.int64), sign * Wb, Pb / Wb[:, None]
+
+
+def march_surface(vol: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lewiner marching cubes of a fine grid at 0 over its masked cells
+    (:func:`flesh.marching.march`), called step by step: what scikit-image's routine
+    returns for ``mask`` (which it reads at a cell's far corner), bit for bit, and what
+    :func:`flesh.contact._surface` marches in one call.
+
+    Args:
+        vol: (n0, n1, n2) float32, C order; mask: (n0, n1, n2) bool.
+
+    Returns:
+        ((V, 3) float32 vertices in index units, axis order; (3 T,) int64 faces, ascent order).
+    """
+    from flesh import marching
+
+    # C order (argwhere's rows), as lewiner needs: the cells whose far corner is masked
+    cells = np.ascontiguousarray(np.argwhere(mask[1:, 1:, 1:]))
+    verts, faces = marching.march(vol, cells)  # views: used before the next march
+    return verts.copy(), faces.reshape(-1).copy()

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from oracles import fine_grid, fine_grid_rigid, lattice
+from oracles import fine_grid, fine_grid_rigid, lattice, march_surface
 
 from flesh.blending import build_graph
 from flesh.contact import (
@@ -472,8 +472,9 @@ def test_kept_samples_equal_the_oracle(rigid):
 def test_surface_in_one_call_equals_its_steps(seed):
     """The contact surface's one compiled call (``_surface_kernel``: the masked cells,
     Lewiner, centroids, the Newton step and fields, the kept samples, unit normals) gives
-    the samples of its steps called one by one from Python (:func:`march_surface`, which
-    lists the cells with ``np.argwhere``, then each kernel), bit for bit and in order, on the
+    the samples of its steps called one by one from Python (tests/oracles.py's
+    :func:`march_surface`, which lists the cells with ``np.argwhere``, then each kernel),
+    bit for bit and in order, on the
     completed fine grids of random contacts; its scratch starts too small and grows."""
     from flesh.contact import (
         _crossed_mask,
@@ -482,7 +483,6 @@ def test_surface_in_one_call_equals_its_steps(seed):
         _samples_kernel,
         _tri_kernel,
         _unit_rows,
-        march_surface,
     )
 
     rng = np.random.default_rng(100 + seed)

@@ -1,17 +1,18 @@
 """The contact surface's triangles (section 3.1, step 3): the narrow phase marches its masked
-cells with flesh's compiled Lewiner (:func:`flesh.contact.march_surface`) and applies the
-public wrapper's flips and spacing itself (:func:`flesh.contact._tri_kernel`); the centroids
-and areas must be those of
-``skimage.measure.marching_cubes`` bit for bit (tests/oracles.py), on masked grids like the
-narrow phase's (f1 - f2 read only near the surface, float32), and "no surface" must agree."""
+cells with flesh's compiled Lewiner (:func:`flesh.marching.lewiner`; its step-by-step form
+is tests/oracles.py's :func:`march_surface`) and applies the public wrapper's flips and
+spacing itself (:func:`flesh.contact._tri_kernel`); the centroids and areas must be those
+of ``skimage.measure.marching_cubes`` bit for bit (tests/oracles.py), on masked grids like
+the narrow phase's (f1 - f2 read only near the surface, float32), and "no surface" must
+agree."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from oracles import surface_triangles
+from oracles import march_surface, surface_triangles
 
-from flesh.contact import _tri_kernel, march_surface
+from flesh.contact import _tri_kernel
 
 
 def _grid(rng, shape):
