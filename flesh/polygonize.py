@@ -48,7 +48,7 @@ from flesh.field import (
     point_cell,
 )
 from flesh.field_batch import make_work
-from flesh.kernels import FAMILY_POLY, evaluate
+from flesh.kernels import FAMILY_POLY
 from flesh.layout import (
     BOX_DOWN,
     BOX_HI,
@@ -105,8 +105,6 @@ SUB_BLOCK = 2
 _INTERVAL_MARGIN_REL = 1e-9
 # Samples of F' over [0, R] for the bound on |F'|; the bound adds the largest change between
 # consecutive samples, which covers the variation of the C1 piecewise polynomial in between.
-_DERIV_SAMPLES = 4097
-_LIPSCHITZ_SAFETY = 1.01  # relative margin on top of the sampled bound
 
 # Tracked skin: Newton stops when the distance estimate |f - c| / |grad f| drops below
 # TRACK_TOL_REL * e_min (100x below the 1e-6 e the tests ask for; 1-3 steps).
@@ -135,30 +133,6 @@ RELAX_SWEEPS = 4
 # ---------------------------------------------------------------------------------------
 # Grid and Lipschitz bounds
 # ---------------------------------------------------------------------------------------
-def kernel_slope_bounds(layer: Layer) -> np.ndarray:
-    """Upper bounds of ``|F_i'|`` on ``[0, R_i]`` for every skeleton (field units per m).
-
-    Each skeleton's distance ``d_i`` is 1-Lipschitz (a signed distance, or a minimum of them,
-    :mod:`flesh.skeletons`), and ``f_i = F_i(d_i - eps_i)`` (section 4.2) with ``F_i'(0) = 0``
-    below 0, so ``|grad f_i| <= max |F_i'|``. A group's sum and the blended maximum of section
-    5.1 are then Lipschitz with the sum of these over the skeletons that reach a region.
-
-    Returns:
-        (n,) float64 bounds.
-    """
-    out = np.empty(layer.n_skeletons)
-    for i, row in enumerate(layer.kern):
-        key = row.tobytes()
-        if key not in _SLOPE_CACHE:
-            _, d = evaluate(row, np.linspace(0.0, row[4], _DERIV_SAMPLES))
-            _SLOPE_CACHE[key] = _LIPSCHITZ_SAFETY * (np.abs(d).max() + np.abs(np.diff(d)).max())
-        out[i] = _SLOPE_CACHE[key]
-    return out
-
-
-_SLOPE_CACHE: dict[bytes, float] = {}  # packed kernel row -> bound (kernels are immutable)
-
-
 def skeleton_support_bounds(layer: Layer) -> tuple[np.ndarray, np.ndarray]:
     """World AABBs of every skeleton's support (f_i = 0 outside), (n, 3) lo and hi, m."""
     n = layer.n_skeletons
@@ -963,7 +937,12 @@ def kernel_slope_cap(row: np.ndarray) -> float:
     """An upper bound of ``|F'|`` on ``[0, R]`` from a packed kernel's coefficients (the
     triangle inequality on each polynomial piece of :func:`flesh.kernels.evaluate`; no
     sampling, so no NumPy evaluation of the kernel while frames run), field units per m.
-    Looser than :func:`kernel_slope_bounds` (fusion's kernel: 111 against 22.5)."""
+    Looser than the sampled maximum (fusion's kernel: 111 against 22.5).
+
+    Each skeleton's distance ``d_i`` is 1-Lipschitz (a signed distance, or a minimum of them,
+    :mod:`flesh.skeletons`), and ``f_i = F_i(d_i - eps_i)`` (section 4.2) with ``F_i'(0) = 0``
+    below 0, so ``|grad f_i| <= max |F_i'|``: a group's sum and the blended maximum of section
+    5.1 are Lipschitz with the sum of these caps over the skeletons that reach a region."""
     key = row.tobytes()
     cap = _CAP_CACHE.get(key)
     if cap is None:

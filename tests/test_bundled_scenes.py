@@ -30,8 +30,10 @@ def test_bundled_scene_runs_a_few_frames(name, monkeypatch):
 
     sim = Simulation(load_scene(name), resolution=16)
     calls = []
-    for mod, fn in ((flesh.kernels, "evaluate"), (flesh.polygonize, "evaluate"),
-                    (flesh.skeletons, "skeleton_distance")):
+    # the skins import no NumPy kernel evaluation at all (their slope caps come from the
+    # coefficients), so only the defining modules need watching
+    assert not hasattr(flesh.polygonize, "evaluate")
+    for mod, fn in ((flesh.kernels, "evaluate"), (flesh.skeletons, "skeleton_distance")):
         orig = getattr(mod, fn)
         monkeypatch.setattr(mod, fn, lambda *a, _o=orig, _m=fn, **k:
                             calls.append(_m) or _o(*a, **k))

@@ -15,7 +15,7 @@ from flesh.polygonize import (
     DEFAULT_RESOLUTION,
     TrackedSkin,
     full_grid_skin,
-    kernel_slope_bounds,
+    kernel_slope_cap,
     skin,
     skin_part,
 )
@@ -100,7 +100,7 @@ def test_narrow_band_with_other_octree_levels_equals_full_grid(levels, monkeypat
 
 def test_lipschitz_bound_holds():
     layer = _blobby(1)
-    G = kernel_slope_bounds(layer).sum()
+    G = sum(kernel_slope_cap(row) for row in layer.kern)
     pts = np.random.default_rng(2).normal(scale=0.15, size=(4000, 3))
     _, g = layer.field(pts)
     assert np.linalg.norm(g, axis=1).max() <= G
