@@ -77,7 +77,6 @@ from flesh.layout import (
     BLK_WIDTH,
     BLK_X,
     BLOCK,
-    DEF_KIND,
     INLINED,
     ContactWork,
     GridWork,
@@ -1303,6 +1302,68 @@ def _side_kernel(W, t0, v, has_v, sk, x, Wn, out):
 
 
 @nb.njit(**_NB)
+def _patch_pressure(areas, depth, n, v1, v2, P, D, dv, pressure, load, fk):
+    """Section 3.1's pressure with damping at a patch's K samples, in one pass: dv (K, 3) =
+    v2 - v1 (m/s), the patch's mean approach vbar = sum_k w_k dv_k / max(sum_k w_k, _TINY)
+    with w = areas depth (their sum NumPy's pairwise one, the weighted sum in sample
+    order), pressure (K,) = max(P depth + D n . vbar, 0) (Pa; NaN kept and -0 made +0, as
+    ``np.maximum``), load (K,) = areas pressure (N) and fk (K, 3) = load n (N).
+
+    Damping acts on the depth-weighted mean approach, not per sample: per-sample rigid
+    velocities would make a rolling ball's leading half push harder than its trailing
+    half, a rolling resistance of ~0.2 m g at auto-coat damping."""
+    K = areas.shape[0]
+    s0 = s1 = s2 = 0.0
+    for k in range(K):
+        w = areas[k] * depth[k]
+        load[k] = w  # the weights, summed pairwise below (load is written again after)
+        d0, d1, d2 = v2[k, 0] - v1[k, 0], v2[k, 1] - v1[k, 1], v2[k, 2] - v1[k, 2]
+        dv[k, 0], dv[k, 1], dv[k, 2] = d0, d1, d2
+        s0 += w * d0
+        s1 += w * d1
+        s2 += w * d2
+    den = pairwise_sum(load, 0, K)
+    den = _TINY if _TINY > den else den  # Python's max(den, _TINY), a NaN kept
+    b0, b1, b2 = s0 / den, s1 / den, s2 / den
+    for k in range(K):
+        q = P * depth[k] + D * (n[k, 0] * b0 + n[k, 1] * b1 + n[k, 2] * b2)
+        p = q if (q > 0.0 or q != q) else 0.0
+        pressure[k] = p
+        ld = areas[k] * p
+        load[k] = ld
+        fk[k, 0], fk[k, 1], fk[k, 2] = ld * n[k, 0], ld * n[k, 1], ld * n[k, 2]
+
+
+@nb.njit(**_NB)
+def _patch_totals(areas, tau, has_tau, load, dv, fk, out):
+    """A patch's totals after friction: fk (K, 3) += areas tau (the tractions' forces, N;
+    with ``has_tau``), out[0:3] = sum_k fk (N), out[3:6] = sum_k areas tau (N; zeros
+    without ``has_tau``), both in sample order (NumPy's axis-0 sums), and out[6:9] = section
+    3.3's relative velocity of side 2, sum_k wn_k dv_k with wn = load / sum load (pairwise;
+    uniform 1/K where the load does not sum to > 0), m/s."""
+    K = areas.shape[0]
+    for a in range(9):
+        out[a] = 0.0
+    for k in range(K):
+        if has_tau:
+            a = areas[k]
+            t0, t1, t2 = a * tau[k, 0], a * tau[k, 1], a * tau[k, 2]
+            fk[k, 0], fk[k, 1], fk[k, 2] = fk[k, 0] + t0, fk[k, 1] + t1, fk[k, 2] + t2
+            out[3] += t0
+            out[4] += t1
+            out[5] += t2
+        out[0] += fk[k, 0]
+        out[1] += fk[k, 1]
+        out[2] += fk[k, 2]
+    tot = pairwise_sum(load, 0, K)
+    for k in range(K):
+        wn = load[k] / tot if tot > 0 else 1.0 / K
+        out[6] += wn * dv[k, 0]
+        out[7] += wn * dv[k, 1]
+        out[8] += wn * dv[k, 2]
+
+
+@nb.njit(**_NB)
 def _overlapping(boxes, rows, keep):
     """The broad phase of the layer pairs: the indices q (in order) of the pairs whose
     support boxes ``boxes[rows[q, 0]]`` and ``boxes[rows[q, 1]]`` (lo, hi) overlap, into
@@ -1772,6 +1833,7 @@ class ContactSolver:
         self._bounds: list = [None] * len(self.layers)
         self._graphs: list = [None] * len(self.layers)
         self._pairs: list = []
+        self._pairs_exclude = None  # the exclude set self._pairs was made with (None: none yet)
         self._slots_for: list | None = None  # the pair list _slot_mats was made for
         self._slot_mats: dict = {}
         self._bodies: dict[int, np.ndarray] = {}
@@ -1864,7 +1926,9 @@ class ContactSolver:
                 self._graphs[li] = L.graph
                 changed = True
                 self._anchors = {}  # pair keys name groups the new graph renumbers
-        if changed or not self._pairs:
+        # the pair list is made again only when a graph or the exclusions changed (a list
+        # with no pair, a scene whose only contacts are obstacles, is kept too)
+        if changed or self._pairs_exclude is not self.exclude:
             pairs = []
             for li, L in enumerate(self.layers):
                 pairs += [(li, a, li, b) for a, b in L.graph.contact_pairs()]
@@ -1876,6 +1940,7 @@ class ContactSolver:
             if self.exclude:
                 pairs = [q for q in pairs if self._named(*q) not in self.exclude]
             self._pairs = pairs
+            self._pairs_exclude = self.exclude
             # each pair's rows in the layers' bounds stacked (_overlapping)
             off = np.cumsum([0] + [L.graph.n_groups for L in self.layers])
             self._pair_rows = np.array([(off[la] + a, off[lb] + b) for la, a, lb, b in pairs],
@@ -1897,6 +1962,7 @@ class ContactSolver:
         """Start this step's deformation rows (the layers keep the last step's tables until
         :meth:`_install_tables` replaces them: the narrow phase reads undeformed fields)."""
         self._rows = [[] for _ in self.layers]
+        self._obstacle_rows = [False] * len(self.layers)  # an OBSTACLE row among _rows[li]
         self._pslot = [np.full(L.n_skeletons, -1, dtype=np.int64) for L in self.layers]
         self._foreign = [{} for _ in self.layers]
 
@@ -2247,22 +2313,16 @@ class ContactSolver:
             v2 = obst.velocity_at(x)
         else:
             W2, v2 = _side_motion(s.W, n1, s.W.shape[1], vels[lb], plan.g2, x)
-        # damping on the patch's mean approach (velocities at the depth-weighted centroid):
-        # per-sample rigid velocities would make a rolling ball's leading half push harder
-        # than its trailing half, a rolling resistance of ~0.2 m g at auto-coat damping
-        wd = areas * depth
-        dv = v2 - v1
-        vbar = (wd @ dv) / max(float(wd.sum()), _TINY)
-        vapp = n @ vbar
-        pressure = np.maximum(P * depth + D * vapp, 0.0)
-        load = areas * pressure
-        fk = load[:, None] * n
+        K = len(x)
+        dv, fk, pressure, load = np.empty((K, 3)), np.empty((K, 3)), np.empty(K), np.empty(K)
+        _patch_pressure(areas, depth, n, v1, v2, float(P), float(D), dv, pressure, load, fk)
         fr = None if self._dt is None else self._friction(
-            la, a, lb, b, obst, x, n, areas, pressure, v1 - v2, (plan.g1, W1),
+            la, a, lb, b, obst, x, n, areas, pressure, load, v1 - v2, (plan.g1, W1),
             None if rigid else (plan.g2, W2))
-        if fr is not None:
-            fk = fk + areas[:, None] * fr[0]
-        total = fk.sum(axis=0)
+        sums = np.empty(9)
+        _patch_totals(areas, _NO_TAU if fr is None else fr[0], fr is not None, load, dv, fk,
+                      sums)
+        total = sums[0:3]
         max_pen = self._penetration(sides.a1, sides.a2, plan.vb, plan.gb, rigid, x, n, depth,
                                     lo, hi)
         F1 = self._distribute(la, plan.g1, W1, x, fk)
@@ -2271,17 +2331,14 @@ class ContactSolver:
                               np.full(len(x), obst.body, dtype=np.int64), x, -fk)
         else:
             F2 = self._distribute(lb, plan.g2, W2, x, -fk)
-        # section 3.3: the relative velocity of side 2, averaged over the patch
-        tot = load.sum()
-        wn = load / tot if tot > 0 else np.full(len(x), 1.0 / len(x))
-        self._install(la, a, lb, b, A, B, lo, hi, wn @ dv)
+        # section 3.3: the relative velocity of side 2, averaged over the patch by load
+        self._install(la, a, lb, b, A, B, lo, hi, sums[6:9])
         side2 = ("obstacle", b) if rigid else ("layer", lb, b)
         if fr is None:
             return ContactPatch(("layer", la, a), side2, x, areas, n, depth, pressure, total,
                                 max_pen, F1, F2, n_points, np.zeros_like(x))
         return ContactPatch(("layer", la, a), side2, x, areas, n, depth, pressure, total,
-                            max_pen, F1, F2, n_points, fr[0],
-                            (areas[:, None] * fr[0]).sum(axis=0), fr[1], fr[2])
+                            max_pen, F1, F2, n_points, fr[0], sums[3:6], fr[1], fr[2])
 
     def _named(self, la, a, lb, b) -> frozenset:
         """The pair's names: group names, or a group and an obstacle name (lb = -1)."""
@@ -2337,8 +2394,9 @@ class ContactSolver:
         top = rows[:, 1].max()
         return float(rows[rows[:, 1] == top, 0].max()), int(top)
 
-    def _friction(self, la, a, lb, b, obst, x, n, areas, pressure, vrel, side1, side2):
-        """(tau (K, 3) Pa, slip m/s) of one patch and its anchor updated, or None."""
+    def _friction(self, la, a, lb, b, obst, x, n, areas, pressure, load, vrel, side1, side2):
+        """(tau (K, 3) Pa, slip m/s) of one patch and its anchor updated, or None (load:
+        the samples' normal loads areas pressure, N)."""
         if self._dt is None:
             return None
         mu = self.pair_mu(la, a, lb, b, obst)
@@ -2349,7 +2407,6 @@ class ContactSolver:
         m2 = m1 if obst is not None else self.materials[lb]
         beta = 0.5 * (m1.friction_damping + m2.friction_damping)
         gamma = 0.5 * (m1.friction_stiffness + m2.friction_stiffness)
-        load = areas * pressure
         tot = float(load.sum())
         if not tot > 0.0:
             return None
@@ -2467,6 +2524,7 @@ class ContactSolver:
             grow = _GROW_RIGID * c / kappa
             lo = np.maximum(A[:3], np.asarray(B[:3]) - grow)
             hi = np.minimum(A[3:], np.asarray(B[3:]) + grow)
+            self._obstacle_rows[la] = True
             self._rows[la].append(deformation_row(a, PartnerKind.OBSTACLE, b, m1.deform, D2, lo,
                                                   hi, kappa))
             return
@@ -2503,8 +2561,7 @@ class ContactSolver:
                     L.clear_deformations()
                     self._installed_on.discard(li)
                 continue
-            if obst is None and self.obstacles and any(
-                    r[DEF_KIND] == PartnerKind.OBSTACLE for r in self._rows[li]):
+            if obst is None and self.obstacles and self._obstacle_rows[li]:
                 obst = pack_obstacles(self.obstacles)  # only obstacle rows read it
             foreign = fslot = None
             if self._foreign[li]:
@@ -2531,6 +2588,7 @@ def _inside_length(g: np.ndarray, t: np.ndarray) -> float:
 
 
 _NO_VEL = np.zeros((1, 9))
+_NO_TAU = np.zeros((0, 3))  # _patch_totals without friction
 
 
 def _side_motion(W, t0, t1, v, sk, x):

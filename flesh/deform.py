@@ -215,16 +215,21 @@ def make_table(rows, n_skeletons: int, pslot=None, foreign: LayerArrays | None =
         obstacles: the obstacles OBSTACLE rows name.
     """
     R = np.asarray(rows, dtype=float).reshape(-1, DEF_WIDTH)
-    if len(R):  # stable: obstacle rows first (they read the owner's value as it stands)
-        R = R[np.argsort(R[:, DEF_KIND] != int(PartnerKind.OBSTACLE), kind="stable")]
+    # stable: obstacle rows first (they read the owner's value as it stands); a table
+    # already in that order (one row, or a contact step's usual few) is kept as it is
+    later = [k != int(PartnerKind.OBSTACLE) for k in R[:, DEF_KIND].tolist()]
+    if any(a and not b for a, b in zip(later[:-1], later[1:], strict=True)):
+        R = R[np.argsort(np.asarray(later), kind="stable")]
     pslot = np.full(n_skeletons, -1, np.int64) if pslot is None else np.asarray(pslot,
                                                                                 np.int64)
     if foreign is None:
         foreign, fslot = _EMPTY_LAYER, np.zeros(0, np.int64)
-    n_partner = int(max(pslot.max(initial=-1), np.max(fslot, initial=-1)) + 1)
+    fslot = np.asarray(fslot, np.int64)
+    n_partner = 1 + max(int(pslot.max()) if len(pslot) else -1,
+                        int(fslot.max()) if len(fslot) else -1)
     P = max(n_partner, 1)
     return DeformTable(np.ascontiguousarray(R), n_partner, np.ascontiguousarray(pslot), foreign,
-                       np.ascontiguousarray(np.asarray(fslot, np.int64)),
+                       np.ascontiguousarray(fslot),
                        obstacles if obstacles is not None else _NO_OBSTACLES,
                        np.zeros(P), np.zeros((P, 3)))
 

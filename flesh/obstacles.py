@@ -54,7 +54,6 @@ from flesh.layout import (
     empty_obstacles,
 )
 from flesh.skeletons import closest_point_on_triangle
-from flesh.vec import cross
 
 TYPES = ("plane", "sphere", "capsule", "ellipsoid", "box", "cylinder", "mesh", "hfield")
 _TINY = 1e-12  # m: below this a distance has no direction
@@ -158,8 +157,16 @@ class Obstacle:
 
     # -- geometry ------------------------------------------------------------------------
     def velocity_at(self, points: np.ndarray) -> np.ndarray:
-        """(M, 3) rigid-body velocity of the obstacle at world points (M, 3), m/s."""
-        return self.vel + cross(self.angvel, points - self.pos)
+        """(M, 3) rigid-body velocity of the obstacle at world points (M, 3) (one point (3,):
+        (3,)), m/s: ``vel + angvel x (x - pos)``, bit for bit ``vel + np.cross(angvel, x -
+        pos)`` (:func:`_rigid_velocity_into`)."""
+        x = np.asarray(points, dtype=float)
+        pts = np.ascontiguousarray(x).reshape(-1, 3)
+        out = np.empty_like(pts)
+        _rigid_velocity_into(np.asarray(self.vel, dtype=float),
+                             np.asarray(self.angvel, dtype=float),
+                             np.asarray(self.pos, dtype=float), pts, out)
+        return out.reshape(x.shape)
 
     def aabb(self) -> tuple[np.ndarray, np.ndarray]:
         """Conservative world AABB (lo, hi) of the solid, m (planes: infinite but along an
@@ -450,6 +457,20 @@ def table_sdf_inline(px, py, pz, obst, k):
     d = n - row[OBS_SIZE]
     gx, gy, gz = (qx / n, qy / n, qz / n) if n > _TINY else (0.0, 0.0, 1.0)
     return d, m0 * gx + m1 * gy + m2 * gz, m3 * gx + m4 * gy + m5 * gz, m6 * gx + m7 * gy + m8 * gz
+
+
+@nb.njit(cache=True, _nrt=False, error_model="numpy")
+def _rigid_velocity_into(vel, w, pos, points, out):
+    """out (M, 3) = vel + w x (points - pos): the rigid-body velocity field at points (M, 3),
+    each component's products and difference in :func:`flesh.vec.cross`'s (and
+    ``np.cross``'s) order, so the values are NumPy's bit for bit (no contraction into fused
+    multiply-adds: Numba compiles without fast-math). One call per contact patch against a
+    moving obstacle, where the NumPy expression cost ~17 us of array handling."""
+    for k in range(points.shape[0]):
+        rx, ry, rz = points[k, 0] - pos[0], points[k, 1] - pos[1], points[k, 2] - pos[2]
+        out[k, 0] = vel[0] + (w[1] * rz - w[2] * ry)
+        out[k, 1] = vel[1] + (w[2] * rx - w[0] * rz)
+        out[k, 2] = vel[2] + (w[0] * ry - w[1] * rx)
 
 
 def pack_obstacles(obstacles) -> ObstacleTable:

@@ -19,6 +19,8 @@ clarity, vectorised over points, and are compared with it in the tests:
   per-point fields (section 3.1);
 * :func:`side_motion`: one side of a contact patch, its skeletons' normalised weights and
   the samples' rigid-body velocities; :func:`inside_samples`: the samples kept (depth > 0);
+  :func:`patch_pressure`: a patch's damped pressure, loads, forces and totals (NumPy's
+  matrix products);
 * :func:`surface_triangles`: the contact surface's triangle centroids and areas from
   ``skimage.measure.marching_cubes`` itself (the narrow phase calls its compiled routine);
   :func:`march_surface`: the compiled Lewiner called from Python on the cells the narrow
@@ -734,6 +736,26 @@ def side_motion(W, t0, t1, v, sk, x):
                             r[3] * d[:, 1] - r[4] * d[:, 0]], axis=1)
             out += wn[:, j:j + 1] * (r[0:3] + rot)
     return wn, out
+
+
+def patch_pressure(areas, depth, n, v1, v2, P, D, tau=None):
+    """A contact patch's pressure and forces as NumPy writes them (section 3.1, the damping
+    on the depth-weighted mean approach; section 3.3's load-weighted relative velocity):
+    (pressure (K,), load (K,), fk (K, 3) with friction's ``areas tau`` added, total (3,),
+    friction total (3,), relative velocity of side 2 (3,))."""
+    wd = areas * depth
+    dv = v2 - v1
+    vbar = (wd @ dv) / max(float(wd.sum()), 1e-300)
+    pressure = np.maximum(P * depth + D * (n @ vbar), 0.0)
+    load = areas * pressure
+    fk = load[:, None] * n
+    ft = np.zeros(3)
+    if tau is not None:
+        fk = fk + areas[:, None] * tau
+        ft = (areas[:, None] * tau).sum(axis=0)
+    tot = load.sum()
+    wn = load / tot if tot > 0 else np.full(len(areas), 1.0 / len(areas))
+    return pressure, load, fk, fk.sum(axis=0), ft, wn @ dv
 
 
 def inside_samples(rigid, c, f1, g1, f2, g2, W, x, areas):

@@ -517,3 +517,57 @@ def test_surface_in_one_call_equals_its_steps(seed):
             assert np.array_equal(a, b)
         compared += k
     assert compared > 0
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_patch_pressure_and_totals_equal_the_oracle(seed):
+    """A patch's damped pressure, loads, forces and totals (two compiled passes) against the
+    NumPy formulas: the same up to the rounding of NumPy's BLAS products (the mean approach
+    ``wd @ dv``, ``n @ vbar``, the load-weighted ``wn @ dv``), which the passes sum in sample
+    order; the element-wise values and the axis-0 sums, which both compute in one order,
+    bit for bit where no product feeds them. Samples pulling apart get no pressure (the
+    max with 0), a patch with no load averages uniformly."""
+    from oracles import patch_pressure
+
+    from flesh.contact import _NO_TAU, _patch_pressure, _patch_totals
+
+    rng = np.random.default_rng(seed)
+    damping = (0.0, 40.0, 4e4)  # 4e4: the mean approach outweighs the depth at some samples
+    for i, K in enumerate((1, 2, 7, 8, 9, 130, 700)):
+        areas = rng.uniform(0.0, 1e-5, K)
+        depth = rng.uniform(0.0, 2e-3, K)
+        n = rng.normal(size=(K, 3))
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        v1, v2 = rng.normal(0.0, 0.3, (K, 3)), rng.normal(0.0, 0.3, (K, 3))
+        tau = rng.normal(0.0, 500.0, (K, 3))
+        P, D = 2e4, damping[i % 3]
+        for t in (None, tau):
+            dv, fk, pr, ld = np.empty((K, 3)), np.empty((K, 3)), np.empty(K), np.empty(K)
+            _patch_pressure(areas, depth, n, v1, v2, P, D, dv, pr, ld, fk)
+            sums = np.empty(9)
+            _patch_totals(areas, _NO_TAU if t is None else t, t is not None, ld, dv, fk, sums)
+            o_pr, o_ld, o_fk, o_tot, o_ft, o_rel = patch_pressure(areas, depth, n, v1, v2, P,
+                                                                  D, t)
+            np.testing.assert_array_equal(dv, v2 - v1)
+            scale = P * depth.max() + abs(D) * 2.0
+            np.testing.assert_allclose(pr, o_pr, rtol=1e-12, atol=1e-12 * scale)
+            np.testing.assert_allclose(ld, o_ld, rtol=1e-12, atol=1e-12 * scale * 1e-5)
+            np.testing.assert_allclose(fk, o_fk, rtol=1e-12, atol=1e-12 * np.abs(o_fk).max())
+            np.testing.assert_allclose(sums[0:3], o_tot, rtol=1e-11,
+                                       atol=1e-12 * np.abs(o_fk).sum())
+            np.testing.assert_allclose(sums[6:9], o_rel, rtol=1e-11, atol=1e-12)
+            np.testing.assert_array_equal(sums[3:6], o_ft)  # no product: NumPy's order
+            if D == 0.0:  # no damping: the pressure is P depth exactly
+                np.testing.assert_array_equal(pr, P * depth)
+        if i == 5:  # K = 130 with D = 4e4: some samples pull apart, others press
+            assert D == 4e4 and (pr == 0).any() and (pr > 0).any()
+    # no load anywhere: side 2's relative velocity is the plain mean of dv
+    z = np.zeros(5)
+    dv, fk, pr, ld = np.empty((5, 3)), np.empty((5, 3)), np.empty(5), np.empty(5)
+    v2 = rng.normal(size=(5, 3))
+    _patch_pressure(np.ones(5), z, np.tile([0.0, 0.0, 1.0], (5, 1)), np.zeros((5, 3)), v2,
+                    1e4, 0.0, dv, pr, ld, fk)
+    sums = np.empty(9)
+    _patch_totals(np.ones(5), _NO_TAU, False, ld, dv, fk, sums)
+    np.testing.assert_allclose(sums[6:9], v2.mean(axis=0), rtol=1e-14, atol=1e-15)
+    assert not pr.any() and not sums[0:6].any()

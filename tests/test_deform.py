@@ -279,3 +279,25 @@ def test_vertical_approach_gives_symmetric_bump():
     print(f"left: height {hl:.3e} extent {wl:.3e}; right: height {hr:.3e} extent {wr:.3e}")
     assert abs(hl - hr) <= 1e-6 * max(hl, hr) + 1e-12
     assert np.max(np.abs(dl - dr)) < 1e-9
+
+
+def test_make_table_puts_obstacle_rows_first_in_a_stable_order():
+    """Obstacle rows come first (they read the owner's value as it stands), every other row
+    after them, each kind in the order given: NumPy's stable argsort as the oracle, over
+    tables of 0-8 rows of random kinds (a table already in order is kept as given)."""
+    from flesh.layout import DEF_KIND, DEF_PARTNER, DEF_WIDTH
+    rng = np.random.default_rng(7)
+    pslot = np.full(6, -1, np.int64)
+    for k in range(9):
+        for _ in range(40):
+            R = rng.normal(size=(k, DEF_WIDTH))
+            R[:, DEF_KIND] = rng.integers(0, len(PartnerKind), k)
+            R[:, DEF_PARTNER] = 0
+            want = R[np.argsort(R[:, DEF_KIND] != int(PartnerKind.OBSTACLE), kind="stable")]
+            t = make_table(list(R), 6, pslot)
+            np.testing.assert_array_equal(t.rows, want)
+            assert t.rows.shape == (k, DEF_WIDTH) and t.rows.flags.c_contiguous
+    slots = np.array([-1, 0, 2, -1, 1, -1])
+    assert make_table((), 6, slots).n_partner == 3
+    assert make_table((), 6, pslot).n_partner == 0
+    assert make_table((), 6, pslot, None, np.array([4, -1])).n_partner == 0  # no foreign layer

@@ -197,3 +197,19 @@ def test_inlined_table_sdf_is_the_call_bit_for_bit():
     _both_sdfs(P, T, out)
     assert out[:, :, :4].tobytes() == out[:, :, 4:].tobytes()
     assert np.all(np.isfinite(out))
+
+
+def test_velocity_at_is_the_rigid_field_bit_for_bit():
+    """``Obstacle.velocity_at`` (compiled) is ``vel + np.cross(angvel, x - pos)`` exactly, and
+    a rigid-body field: the relative velocity of two points is normal to their offset
+    (``angvel x r`` is orthogonal to r)."""
+    rng = np.random.default_rng(3)
+    o = Obstacle("sphere", [0.1, 0, 0], pos=rng.normal(size=3), mat=TILT,
+                 vel=rng.normal(size=3), angvel=rng.normal(size=3) * 5, name="b")
+    x = rng.normal(size=(257, 3))
+    v = o.velocity_at(x)
+    np.testing.assert_array_equal(v, o.vel + np.cross(o.angvel, x - o.pos))
+    dv, dx = v[1:] - v[:-1], x[1:] - x[:-1]
+    assert np.max(np.abs(np.sum(dv * dx, axis=1))) < 1e-12 * np.max(np.abs(v)) * 10
+    assert o.velocity_at(x[:0]).shape == (0, 3)
+    np.testing.assert_array_equal(o.velocity_at(x[3]), v[3])
