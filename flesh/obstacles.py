@@ -170,7 +170,19 @@ class Obstacle:
 
     def aabb(self) -> tuple[np.ndarray, np.ndarray]:
         """Conservative world AABB (lo, hi) of the solid, m (planes: infinite but along an
-        axis-aligned normal, where the half-space is bounded above)."""
+        axis-aligned normal, where the half-space is bounded above). Kept while the type,
+        pose, size and shape arrays are the same (a static obstacle's box, asked for at
+        every physics step, is made once); fresh copies are returned."""
+        key = (self.type, np.asarray(self.pos, float).tobytes(),
+               np.asarray(self.mat, float).tobytes(), np.asarray(self.size, float).tobytes(),
+               id(self.vertices), id(self.heights))
+        hit = self.__dict__.get("_aabb")
+        if hit is None or hit[0] != key:
+            hit = self._aabb = (key, self._world_aabb())
+        return hit[1][0].copy(), hit[1][1].copy()
+
+    def _world_aabb(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`aabb`, computed."""
         A = np.abs(self.mat)
         t = self.type
         if t == "plane":
