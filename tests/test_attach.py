@@ -8,9 +8,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from flesh.models import __file__ as _models_init
 
 import flesh
-from flesh.models import __file__ as _models_init
 from flesh.scene import load_scene
 from flesh.sim import Simulation
 
