@@ -1274,7 +1274,8 @@ def _side_kernel(W, t0, v, has_v, sk, x, Wn, out):
     [t0, t0 + s) normalised by their sums (NumPy's row sums, :func:`flesh.friction.pairwise_sum`;
     uniform where no skeleton contributes; a single skeleton: all ones), and the samples'
     velocity out (K, 3) = sum_j Wn[:, j] (v_j + omega_j x (x - o_j)), rows v[sk[j]] =
-    [v, omega, o], skeletons in column order (zeros without ``has_v``). The weights' cases
+    [v, omega, o], skeletons in column order (zeros without ``has_v``), skipping the
+    skeletons with no weight at the sample (their terms are exact zeros). The weights' cases
     are decided per sample, outside the loops over its skeletons."""
     ns = sk.shape[0]
     for k in range(x.shape[0]):
@@ -1293,6 +1294,8 @@ def _side_kernel(W, t0, v, has_v, sk, x, Wn, out):
         if has_v:
             for j in range(ns):
                 ww = Wn[k, j]
+                if ww == 0.0:  # adds an exact 0 (the velocities are finite: step checks
+                    continue  # them): most of a big group's skeletons miss a sample
                 r = v[sk[j]]
                 dx, dy, dz = x[k, 0] - r[6], x[k, 1] - r[7], x[k, 2] - r[8]
                 o0 += ww * (r[0] + (r[4] * dz - r[5] * dy))
