@@ -1145,14 +1145,30 @@ def _same_key(a: tuple, b: tuple) -> bool:
 # Tracked skin
 # ---------------------------------------------------------------------------------------
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def _walk_lists(x, y, z, F, pad, walk):
+def _walk_lists(x, y, z, F, pad, walk, ng_old, nh_old):
     """A Newton walk's candidate primitives, their groups and the neighbourhoods those reach
     at (x, y, z) (:func:`flesh.field.cell_candidates`, :func:`flesh.field.hood_candidates`)
-    into ``walk``: (primitives, groups, neighbourhoods, the cell or -1)."""
+    into ``walk``: (primitives, groups, neighbourhoods, the cell or -1).
+
+    ``ng_old``, ``nh_old``: the group and neighbourhood counts of the lists these replace,
+    whose groups and neighbourhoods ``walk`` still holds (``ng_old`` -1: none, the walk's
+    first lists). The neighbourhoods depend only on the groups (and the sheet's adjacency,
+    the same within a walk): where the new lists hold the same groups (most remakes, from
+    one vertex to the next), the old neighbourhoods are kept, not searched again."""
     cand, groups, hoods, mask = walk
+    if F.adj.shape[0] <= 1:
+        nc, ng, cell = cell_candidates(x, y, z, F.layer, F.slot, pad, cand, groups)
+        return nc, ng, np.int64(0), cell
+    for i in range(ng_old):  # the old groups, before cell_candidates overwrites them
+        mask[i] = groups[i]
     nc, ng, cell = cell_candidates(x, y, z, F.layer, F.slot, pad, cand, groups)
-    nh = hood_candidates(F.adj, groups, ng, hoods, mask) if F.adj.shape[0] > 1 else 0
-    return nc, ng, nh, cell
+    if ng == ng_old:
+        same = True
+        for i in range(ng):
+            same &= groups[i] == mask[i]
+        if same:
+            return nc, ng, nh_old, cell
+    return nc, ng, hood_candidates(F.adj, groups, ng, hoods, mask), cell
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
@@ -1167,7 +1183,8 @@ def _walk_field(x, y, z, F, pad, walk, lists):
     nc, ng, nh, cell, cx, cy, cz, cpad = lists
     ox, oy, oz = x - cx, y - cy, z - cz
     if ox * ox + oy * oy + oz * oz > cpad * cpad or point_cell(x, y, z, F.layer) != cell:
-        nc, ng, nh, cell = _walk_lists(x, y, z, F, pad, walk)
+        # lists made by this walk (not _walk_start's, cell -2) leave their groups in walk
+        nc, ng, nh, cell = _walk_lists(x, y, z, F, pad, walk, ng if cell != -2 else -1, nh)
         cx, cy, cz, cpad = x, y, z, pad
     cand, groups, hoods, _ = walk
     fv, gx, gy, gz = part_field_cand(x, y, z, F, cand, nc, groups, ng, hoods, nh)
@@ -1537,11 +1554,14 @@ def _rigid_carry(prev, tol, vset, sets, body, prim_frame, prims_prev, prims_now,
     s_prev, path_prev, x_prev, n_prev, res_prev = prev
     out_x, out_n, out_res, out_nev, out_path, out_body, out_s = out
     rad = path_prev + tol  # every point the last walk evaluated (+ rounding)
+    vbody = _carry_bodies(vset, sets, body, prim_frame, prim_skel, eps_prev, eps_now, rad,
+                          rot.shape[0])
+    if vbody.shape[0] == 0 or vbody.max() < 0:  # no vertex on one body that kept its eps
+        out_body[:] = -1
+        return 0
     none = np.zeros(prims_prev.shape[0])  # no margin: the supports as they are
     _, _, _, cap0 = _support_bounds(prims_prev, prim_skel, kern, eps_prev, none)
     _, _, _, cap1 = _support_bounds(prims_now, prim_skel, kern, eps_now, none)
-    vbody = _carry_bodies(vset, sets, body, prim_frame, prim_skel, eps_prev, eps_now, rad,
-                          rot.shape[0])
     still = _identities(rot, trans)
     if rot.shape[0] > 1:
         vbox = _body_boxes(s_prev, rad, vbody, rot, trans, still)
@@ -1907,6 +1927,7 @@ class TrackedSkin:
         self.relax_from = float(relax_from)
         self._neighbours = None  # (flesh.relax.neighbours) once the rest lengths are known
         self._weights = None  # their flesh.relax.weights
+        self._upper = None  # and flesh.relax.upper
         self.warm_start = bool(warm_start)
         p = layer.parts[self.part]
         if sheets is not None:
@@ -1995,6 +2016,7 @@ class TrackedSkin:
         if self.relax_from > 0 and len(self._rest_edges):
             self._neighbours = relax.neighbours(self._rest_edges, self._rest_length, len(x))
             self._weights = relax.weights(self._neighbours[2])
+            self._upper = relax.upper(*self._neighbours[:2])
 
     def rest_edges(self) -> tuple[np.ndarray, np.ndarray]:
         """The mesh's edges (E, 2) and their rest lengths (E,), m (for the skin quality)."""
@@ -2058,7 +2080,7 @@ class TrackedSkin:
         start, nbr, rest = self._neighbours
         if self._stretched is None or len(self._stretched) != len(x):
             self._stretched = np.zeros(len(x), dtype=np.bool_)
-        idx = relax.active(x, start, nbr, rest, self.relax_from, RELAX_RINGS,
+        idx = relax.active(x, start, self._upper, nbr, rest, self.relax_from, RELAX_RINGS,
                            self._carried_body, self._stretched)
         if not len(idx):
             return

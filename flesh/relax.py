@@ -50,34 +50,38 @@ def weights(rest: np.ndarray) -> np.ndarray:
         return 1.0 / (rest * rest)
 
 
+def upper(start: np.ndarray, nbr: np.ndarray) -> np.ndarray:
+    """Where each vertex's row of :func:`neighbours` passes the vertex itself: (V,) int64,
+    the first entry ``k`` of row v with ``nbr[k] > v`` (a row is increasing), so that
+    :func:`active` measures each edge once, from its lower end, without a branch."""
+    V = len(start) - 1
+    row = np.repeat(np.arange(V, dtype=np.int64), np.diff(start))
+    below = np.bincount(row[nbr < row], minlength=V).astype(np.int64)
+    return np.ascontiguousarray(start[:-1] + below)
+
+
 @nb.njit(cache=True, error_model="numpy", _nrt=True)
-def active(x, start, nbr, rest, threshold, rings, carried, stretched):
+def active(x, start, upper, nbr, rest, threshold, rings, carried, stretched):
     """Vertices within ``rings`` edges of an edge longer than ``threshold`` times its rest
     length, (m,) int64 increasing (empty when none is).
 
-    ``carried``: (V,) int64 the rigid body each vertex was carried with since the last call
-    (-1: projected anew); ``stretched``: (V,) bool, whether each vertex had an edge past the
-    threshold at the last call, rewritten for every vertex. A vertex carried with the same
-    body as all its neighbours keeps its edges' lengths (up to rounding), so its flag is
-    read, not measured (a still body in contact: most of the mesh).
+    ``upper``: :func:`upper` of ``start``, ``nbr``. ``carried``: (V,) int64 the rigid body
+    each vertex was carried with since the last call (-1: projected anew); ``stretched``:
+    (V,) bool, whether each vertex had an edge past the threshold at the last call,
+    rewritten for every vertex. A vertex carried with the same body as all its neighbours
+    keeps its edges' lengths (up to rounding), so its flag is read, not measured (a still
+    body in contact: most of the mesh).
     """
     V = start.shape[0] - 1
     measure = _to_measure(start, nbr, carried)
+    hit = _long_edges(x, start, upper, nbr, rest, threshold, measure)
     mark = np.zeros(V, dtype=np.int64)  # ring + 1 at which a vertex was reached, 0: not
     front = np.empty(V, dtype=np.int64)
     nf = 0
-    for v in range(V):  # each edge is seen from both ends: marking v alone marks both
-        if not measure[v]:
-            hit = stretched[v]
-        else:
-            px, py, pz = x[v, 0], x[v, 1], x[v, 2]
-            hit = False
-            for k in range(start[v], start[v + 1]):  # no branch on j < v: it mispredicted
-                j = nbr[k]
-                dx, dy, dz = px - x[j, 0], py - x[j, 1], pz - x[j, 2]
-                hit |= dx * dx + dy * dy + dz * dz > (threshold * rest[k]) ** 2
-            stretched[v] = hit
-        if hit:
+    for v in range(V):
+        if measure[v]:
+            stretched[v] = hit[v]
+        if stretched[v]:
             mark[v] = 1
             front[nf] = v
             nf += 1
@@ -102,6 +106,34 @@ def active(x, start, nbr, rest, threshold, rings, carried, stretched):
             out[n] = v
             n += 1
     return out
+
+
+@nb.njit(cache=True, **INLINED_NRT, error_model="numpy")
+def _long_edges(x, start, upper, nbr, rest, threshold, measure):
+    """Whether each vertex has an edge longer than ``threshold`` times its rest length,
+    (V,) bool, for the vertices ``measure`` marks (the others' entries are not read).
+
+    Each edge is measured once, from its lower end (``upper``), and marks both ends: its
+    squared length from either end is the same number (``a - b`` is ``-(b - a)`` exactly),
+    as is its rest length, so the flags are those of measuring every row whole. A row of
+    edges none of whose ends is measured is skipped."""
+    V = start.shape[0] - 1
+    hit = np.zeros(V, dtype=np.bool_)
+    for v in range(V):
+        need = measure[v]
+        if not need:
+            for k in range(upper[v], start[v + 1]):
+                need |= measure[nbr[k]]
+        if not need:
+            continue
+        px, py, pz = x[v, 0], x[v, 1], x[v, 2]
+        for k in range(upper[v], start[v + 1]):  # every edge of the row, no test per edge
+            j = nbr[k]
+            dx, dy, dz = px - x[j, 0], py - x[j, 1], pz - x[j, 2]
+            if dx * dx + dy * dy + dz * dz > (threshold * rest[k]) ** 2:
+                hit[v] = True
+                hit[j] = True
+    return hit
 
 
 @nb.njit(cache=True, **INLINED_NRT, error_model="numpy")

@@ -598,6 +598,22 @@ def test_rigid_carry_selects_as_the_brute_force_rule(seed, motion):
         np.testing.assert_array_equal(out_res[skip], res_prev[skip])
         np.testing.assert_array_equal(out_path[skip], rad[skip])
         assert np.all(out_nev[skip] == 0)
+    # every body with a skeleton whose eps changed (skeleton i rides frame i % 4): no vertex
+    # can be carried, and the kernel says so before it bounds any support
+    eps_all = eps_prev.copy()
+    eps_all[[0, 2, 3]] = 0.001
+    out_body[:] = 7
+    prev_rows = [a.copy() for a in (out_x, out_n, out_res, out_nev, out_path, out_s)]
+    assert _rigid_carry((s_prev, rad, x_prev, n_prev, res_prev), 0.0, *carry_sets(vfr, vw), body,
+                        layer.prim_frame, prims_prev, layer.prims, layer.prim_skel, layer.kern,
+                        eps_prev, eps_all, rot, trans, boxes,
+                        (out_x, out_n, out_res, out_nev, out_path, out_body, out_s)) == 0
+    assert np.all(out_body == -1)
+    for a, b in zip((out_x, out_n, out_res, out_nev, out_path, out_s), prev_rows, strict=True):
+        np.testing.assert_array_equal(a, b)  # no row written
+    cap1 = support_capsules(layer.prims, layer.prim_skel, layer.kern, eps_all)
+    assert not rigid_carry_skip(s_prev, rad, vfr, vw, body, layer.prim_frame, layer.prim_skel,
+                                eps_prev, eps_all, cap0, cap1, rot, trans, boxes).any()
 
 
 @pytest.mark.parametrize("deformed", [False, True])
@@ -665,6 +681,26 @@ def test_alike_groups_rows_as_numpy_unique_does():
                                               for g in range(len(first))])
 
 
+def test_relax_upper_starts_each_row_past_its_vertex():
+    """``relax.upper``: the first entry of each vertex's row of neighbours greater than the
+    vertex (rows increasing), so that ``relax.active`` measures each edge once."""
+    import trimesh
+
+    from flesh import relax
+    from flesh.sheets import edges
+
+    mesh = trimesh.creation.icosphere(subdivisions=2)
+    V = len(mesh.vertices)
+    E = edges(mesh.faces)
+    start, nbr, _ = relax.neighbours(E, np.ones(len(E)), V)
+    up = relax.upper(start, nbr)
+    for v in range(V):
+        row = nbr[start[v]:start[v + 1]]
+        assert np.all(np.diff(row) > 0)
+        assert up[v] == start[v] + np.count_nonzero(row < v)
+    assert np.sum(start[1:] - up) == len(E)  # each edge once, from its lower end
+
+
 @pytest.mark.parametrize("bodies", [0, 1, 3])
 def test_relax_active_set_reads_the_flags_of_rigidly_carried_vertices(bodies):
     """``relax.active`` measures a vertex's edges unless it and all its neighbours were
@@ -709,7 +745,8 @@ def test_relax_active_set_reads_the_flags_of_rigidly_carried_vertices(bodies):
             np.logical_or.at(grow, E[:, 1], mark[E[:, 0]])
             mark = grow
         stretched = flags.copy()
-        out = relax.active(x, start, nbr, rl, 1.3, rings, body.astype(np.int64), stretched)
+        out = relax.active(x, start, relax.upper(start, nbr), nbr, rl, 1.3, rings,
+                           body.astype(np.int64), stretched)
         np.testing.assert_array_equal(out, np.flatnonzero(mark))
         np.testing.assert_array_equal(stretched, hit)
 
