@@ -111,28 +111,40 @@ def active(x, start, upper, nbr, rest, threshold, rings, carried, stretched):
 @nb.njit(cache=True, **INLINED_NRT, error_model="numpy")
 def _long_edges(x, start, upper, nbr, rest, threshold, measure):
     """Whether each vertex has an edge longer than ``threshold`` times its rest length,
-    (V,) bool, for the vertices ``measure`` marks (the others' entries are not read).
+    (V,) bool, for the vertices ``measure`` marks (the others' entries are False, unread).
 
-    Each edge is measured once, from its lower end (``upper``), and marks both ends: its
-    squared length from either end is the same number (``a - b`` is ``-(b - a)`` exactly),
-    as is its rest length, so the flags are those of measuring every row whole. A row of
-    edges none of whose ends is measured is skipped."""
+    With every vertex measured (none carried: a moving character), each edge is measured
+    once, from its lower end (``upper``), and marks both ends: its squared length from
+    either end is the same number (``a - b`` is ``-(b - a)`` exactly), as is its rest
+    length, so the flags are those of measuring every row whole, which is what is done
+    otherwise, for the measured rows only."""
     V = start.shape[0] - 1
     hit = np.zeros(V, dtype=np.bool_)
+    every = True
     for v in range(V):
-        need = measure[v]
-        if not need:
+        if not measure[v]:
+            every = False
+            break
+    if every:
+        for v in range(V):
+            px, py, pz = x[v, 0], x[v, 1], x[v, 2]
             for k in range(upper[v], start[v + 1]):
-                need |= measure[nbr[k]]
-        if not need:
+                j = nbr[k]
+                dx, dy, dz = px - x[j, 0], py - x[j, 1], pz - x[j, 2]
+                if dx * dx + dy * dy + dz * dz > (threshold * rest[k]) ** 2:
+                    hit[v] = True
+                    hit[j] = True
+        return hit
+    for v in range(V):
+        if not measure[v]:
             continue
         px, py, pz = x[v, 0], x[v, 1], x[v, 2]
-        for k in range(upper[v], start[v + 1]):  # every edge of the row, no test per edge
+        h = False
+        for k in range(start[v], start[v + 1]):
             j = nbr[k]
             dx, dy, dz = px - x[j, 0], py - x[j, 1], pz - x[j, 2]
-            if dx * dx + dy * dy + dz * dz > (threshold * rest[k]) ** 2:
-                hit[v] = True
-                hit[j] = True
+            h |= dx * dx + dy * dy + dz * dz > (threshold * rest[k]) ** 2
+        hit[v] = h
     return hit
 
 
