@@ -114,10 +114,9 @@ TRACK_MAX_STEP_REL = 0.5  # a Newton step moves at most this many thicknesses e 
 TRACK_BRACKET_REL = 2.0  # the fallback searches +-this many thicknesses along the normal
 _TRACK_BRACKET_SAMPLES = 16  # samples per side of the bracket search
 _TRACK_BISECTIONS = 60  # halves the bracket to below 1e-18 of its length
-# A Newton walk reuses the primitives it found where it started while it stays in that
-# culling cell and within this many step bounds of the start (flesh.field.cell_candidates):
-# larger lists cost more per evaluation, smaller ones are remade more often.
-TRACK_CAND_PAD_REL = 0.25
+# The Newton walks read each culling cell's candidate lists (every primitive of the cell),
+# made once per projection call and cell and cached in up to this many rows (then made again)
+WALK_CACHE_ROWS = 1024
 _GRAD_TINY = 1e-24  # |grad f|^2 below this: no direction (deep inside a uniform core)
 # Tangential relaxation after the projection (flesh.relax), where an edge passes RELAX_FROM
 # times its rest length: the vertices within RELAX_RINGS edges of it, RELAX_ROUNDS rounds of
@@ -1144,69 +1143,91 @@ def _same_key(a: tuple, b: tuple) -> bool:
 # ---------------------------------------------------------------------------------------
 # Tracked skin
 # ---------------------------------------------------------------------------------------
-@nb.njit(cache=True, **INLINED, error_model="numpy")
-def _walk_lists(x, y, z, F, pad, walk, ng_old, nh_old):
-    """A Newton walk's candidate primitives, their groups and the neighbourhoods those reach
-    at (x, y, z) (:func:`flesh.field.cell_candidates`, :func:`flesh.field.hood_candidates`)
-    into ``walk``: (primitives, groups, neighbourhoods, the cell or -1).
+def walk_scratch(P: int, g: int, cells: int) -> tuple:
+    """The Newton walks' scratch (:func:`_walk_field`): a cache of the candidate lists of
+    the culling cells the walks visit, for a layer of P primitives, g groups and ``cells``
+    culling cells.
 
-    ``ng_old``, ``nh_old``: the group and neighbourhood counts of the lists these replace,
-    whose groups and neighbourhoods ``walk`` still holds (``ng_old`` -1: none, the walk's
-    first lists). The neighbourhoods depend only on the groups (and the sheet's adjacency,
-    the same within a walk): where the new lists hold the same groups (most remakes, from
-    one vertex to the next), the old neighbourhoods are kept, not searched again."""
-    cand, groups, hoods, mask = walk
-    if F.adj.shape[0] <= 1:
-        nc, ng, cell = cell_candidates(x, y, z, F.layer, F.slot, pad, cand, groups)
-        return nc, ng, np.int64(0), cell
-    for i in range(ng_old):  # the old groups, before cell_candidates overwrites them
-        mask[i] = groups[i]
-    nc, ng, cell = cell_candidates(x, y, z, F.layer, F.slot, pad, cand, groups)
-    if ng == ng_old:
-        same = True
-        for i in range(ng):
-            same &= groups[i] == mask[i]
-        if same:
-            return nc, ng, nh_old, cell
-    return nc, ng, hood_candidates(F.adj, groups, ng, hoods, mask), cell
+    Returns:
+        (cand (K, P) int64, groups (K, g) int64, hoods (K, g) int64 the lists of K cached
+        cells, counts (K, 3) int64 their lengths, mask (g,) int64 scratch, row (cells + 1,)
+        int64 the row of each cell (the cell -1, outside the grid, first), made (cells + 1,)
+        int64 the generation it was made in, state (2,) int64 the generation and the rows
+        used): K = min(cells + 1, WALK_CACHE_ROWS).
+    """
+    K = min(cells + 1, WALK_CACHE_ROWS)
+    return (np.empty((K, P), dtype=np.int64), np.empty((K, g), dtype=np.int64),
+            np.empty((K, g), dtype=np.int64), np.empty((K, 3), dtype=np.int64),
+            np.empty(g, dtype=np.int64), np.zeros(cells + 1, dtype=np.int64),
+            np.full(cells + 1, -1, dtype=np.int64), np.zeros(2, dtype=np.int64))
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def _walk_field(x, y, z, F, pad, walk, lists):
-    """The field at (x, y, z) from a walk's candidate lists (:func:`_walk_lists`), remade
-    first where the point left their cell or moved more than ``pad`` (m) from where they
-    were made: (f, gx, gy, gz, lists), the values of :func:`flesh.field.part_field_at`.
-
-    ``lists``: (candidates, groups, neighbourhoods, cell, made at x, y, z with a pad of
-    cpad): valid within cpad of where they were made, whoever made them (a walk hands them
-    on to the next vertex's, :func:`_project_compiled`)."""
-    nc, ng, nh, cell, cx, cy, cz, cpad = lists
-    ox, oy, oz = x - cx, y - cy, z - cz
-    if ox * ox + oy * oy + oz * oz > cpad * cpad or point_cell(x, y, z, F.layer) != cell:
-        # lists made by this walk (not _walk_start's, cell -2) leave their groups in walk
-        nc, ng, nh, cell = _walk_lists(x, y, z, F, pad, walk, ng if cell != -2 else -1, nh)
-        cx, cy, cz, cpad = x, y, z, pad
-    cand, groups, hoods, _ = walk
-    fv, gx, gy, gz = part_field_cand(x, y, z, F, cand, nc, groups, ng, hoods, nh)
-    return fv, gx, gy, gz, (nc, ng, nh, cell, cx, cy, cz, cpad)
+def _walk_reset(walk):
+    """Forget every cached cell list of ``walk`` (:func:`walk_scratch`): a new generation.
+    Before the walks of another sheet or layer state (the lists depend on both)."""
+    state = walk[7]
+    state[0] += 1
+    state[1] = 0
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def _walk_start(x, y, z):
-    """The ``lists`` of :func:`_walk_field` before a walk at (x, y, z): marked as made in no
-    cell (-2), so its first evaluation makes them (one inlined copy of the making)."""
-    # int64, not literals: the lists' type is the same as _walk_lists makes (one specialisation)
-    return np.int64(0), np.int64(0), np.int64(0), np.int64(-2), x, y, z, 0.0
+def _cell_lists(x, y, z, c, F, walk):
+    """The row of ``walk`` (:func:`walk_scratch`) holding cell c's candidate lists, made at
+    (x, y, z) in c if this generation has not made them: every primitive of the cell (with
+    a slot in F), their groups and the neighbourhoods those reach
+    (:func:`flesh.field.cell_candidates` with an unbounded pad,
+    :func:`flesh.field.hood_candidates`). A list holding every primitive of the cell is
+    valid at every point of it (each one the per-point evaluator does not cull there is in
+    it; the others add exact zeros). A full cache starts a new generation."""
+    cand, groups, hoods, counts, mask, row, made, state = walk
+    if made[c + 1] == state[0]:
+        return row[c + 1]
+    k = state[1]
+    if k == cand.shape[0]:
+        _walk_reset(walk)
+        k = 0
+    state[1] = k + 1
+    ck, gk = cand[k], groups[k]
+    nc, ng, _ = cell_candidates(x, y, z, F.layer, F.slot, math.inf, ck, gk)
+    nh = hood_candidates(F.adj, gk, ng, hoods[k], mask) if F.adj.shape[0] > 1 else 0
+    counts[k, 0], counts[k, 1], counts[k, 2] = nc, ng, nh
+    row[c + 1], made[c + 1] = k, state[0]
+    return k
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad, lists):
+def _walk_field(x, y, z, F, walk, lists):
+    """The field at (x, y, z) from the candidate lists of its culling cell
+    (:func:`_cell_lists`, cached in ``walk``): (f, gx, gy, gz, lists), the values of
+    :func:`flesh.field.part_field_at`.
+
+    ``lists``: (row of ``walk``, cell) of the last evaluation, handed from walk to walk
+    (:func:`_project_compiled`): a point in the same cell reads the same row."""
+    k, cell = lists
+    c = point_cell(x, y, z, F.layer)
+    if c != cell:
+        k, cell = _cell_lists(x, y, z, c, F, walk), c
+    cand, groups, hoods, counts = walk[0], walk[1], walk[2], walk[3]
+    fv, gx, gy, gz = part_field_cand(x, y, z, F, cand[k], counts[k, 0], groups[k],
+                                     counts[k, 1], hoods[k], counts[k, 2])
+    return fv, gx, gy, gz, (k, cell)
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _walk_start():
+    """The ``lists`` of :func:`_walk_field` before a walk: marked as of no cell (-2), so its
+    first evaluation looks its cell's lists up."""
+    return np.int64(-1), np.int64(-2)
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _newton(x, y, z, maxstep, tol, n_newton, F, walk, lists):
     """Damped Newton steps toward f = c from (x, y, z) (a worsening step is halved).
 
-    The field comes from candidate lists (:func:`_walk_field`, scratch ``walk``; ``lists``
-    as the last walk left them) remade only when the point leaves their cell or moves
-    farther than their pad from where they were made (then with ``pad``, m): the values
-    of :func:`flesh.field.part_field_at` without the grid walk, the culling tests and the
+    The field comes from its culling cell's candidate lists (:func:`_walk_field`, cached
+    in ``walk``; ``lists`` as the last walk left them): the values of
+    :func:`flesh.field.part_field_at` without the grid walk, the culling tests and the
     groups and neighbourhoods that cannot contribute, at every step.
 
     Returns:
@@ -1221,7 +1242,7 @@ def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad, lists):
     sx = sy = sz = 0.0
     prev = math.inf
     for it in range(n_newton + 1):
-        fv, gx, gy, gz, lists = _walk_field(x, y, z, F, pad, walk, lists)
+        fv, gx, gy, gz, lists = _walk_field(x, y, z, F, walk, lists)
         nev += 1
         fv -= c
         gg = gx * gx + gy * gy + gz * gz
@@ -1250,7 +1271,7 @@ def _newton(x, y, z, maxstep, tol, n_newton, F, walk, pad, lists):
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F, walk, pad):
+def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F, walk):
     """Search f = c along +-(dx, dy, dz) up to ``half`` (+ side first), then bisect; the
     field from candidate lists as in :func:`_newton`, read at one place in the loop (one
     inlined copy of the evaluator).
@@ -1261,7 +1282,7 @@ def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F, walk, pad):
     c = F.c
     nev = 0
     t_in = t_out = 0.0
-    lists = _walk_start(x, y, z)
+    lists = _walk_start()
     side = 0  # 0, 1: searching the + then the - side; 2: bisecting
     j = 1
     halvings = 0
@@ -1272,7 +1293,7 @@ def _bracket_bisect(x, y, z, fv, dx, dy, dz, half, F, walk, pad):
             t = (1.0 if side == 0 else -1.0) * half * j / _TRACK_BRACKET_SAMPLES
         else:
             t = 0.5 * (t_in + t_out)
-        f, _, _, _, lists = _walk_field(x + t * dx, y + t * dy, z + t * dz, F, pad, walk, lists)
+        f, _, _, _, lists = _walk_field(x + t * dx, y + t * dy, z + t * dz, F, walk, lists)
         nev += 1
         if side == 2:
             if f >= c:
@@ -1373,10 +1394,10 @@ def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res,
     Per vertex: damped Newton (:func:`_newton`) from where its carry put it; if that
     fails, a bracket search along the carried rest normal and bisection
     (:func:`_bracket_bisect`); where that finds no crossing too, the caller searches
-    toward the vertex's own skeleton (:func:`_rescue_lost`). A walk's candidate lists
-    serve the next vertex's while its start lies within their pad and cell (its field
-    values are the same from any list valid there). No allocation in the loop
-    (``_nrt=False``).
+    toward the vertex's own skeleton (:func:`_rescue_lost`). The walks read the candidate
+    lists of the culling cell they are in, made once per call and cell
+    (:func:`_cell_lists`; the field values are those of the per-point evaluator). No
+    allocation in the loop (``_nrt=False``).
 
     Args:
         idx: (m,) int64 the vertices to project (one sheet's).
@@ -1385,8 +1406,8 @@ def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res,
             skel (V,) int64 each vertex's bound skeleton).
         tol: stop distance |f - c| / |grad f|, m. n_newton: Newton iterations.
         F: the sheet's :class:`~flesh.layout.PartField`.
-        walk: ((P,), (g,), (g,), (g,)) int64 scratch of the Newton walks
-            (:func:`_walk_lists`), P the layer's primitives, g the part's groups.
+        walk: the Newton walks' scratch (:func:`walk_scratch`), its cache forgotten here
+            (the lists are the sheet's).
         out_x, out_n: (V, 3) projected positions (m), outward unit normals; rows ``idx``.
         out_res: (V,) final |f - c| / |grad f|, m (inf where grad f = 0 and f != c).
         out_nev: (V,) int64 field evaluations. out_path: (V,) the Newton walk's length
@@ -1395,16 +1416,16 @@ def _project_compiled(idx, start, tol, n_newton, F, walk, out_x, out_n, out_res,
     """
     c = F.c
     x0, n0, vmaxstep, bracket, skel = start
-    lists = _walk_start(0.0, 0.0, 0.0)  # handed from walk to walk while they hold
+    _walk_reset(walk)
+    lists = _walk_start()  # handed from walk to walk
     for i in range(idx.shape[0]):
         v = idx[i]
-        pad = TRACK_CAND_PAD_REL * vmaxstep[v]
         x, y, z, fv, gx, gy, gz, ok, nev, out_path[v], lists = _newton(
-            x0[v, 0], x0[v, 1], x0[v, 2], vmaxstep[v], tol, n_newton, F, walk, pad, lists)
+            x0[v, 0], x0[v, 1], x0[v, 2], vmaxstep[v], tol, n_newton, F, walk, lists)
         if not ok:
-            lists = _walk_start(0.0, 0.0, 0.0)  # the bracket's lists overwrite the scratch
+            lists = _walk_start()
             dx, dy, dz = n0[v, 0], n0[v, 1], n0[v, 2]
-            t, found, n2 = _bracket_bisect(x, y, z, fv, dx, dy, dz, bracket[v], F, walk, pad)
+            t, found, n2 = _bracket_bisect(x, y, z, fv, dx, dy, dz, bracket[v], F, walk)
             out_path[v] = math.inf if found else -1.0
             x, y, z = x + t * dx, y + t * dy, z + t * dz
             fv, gx, gy, gz = part_field_call(x, y, z, F)
@@ -2048,10 +2069,9 @@ class TrackedSkin:
         the Newton walks' scratch, (V,) int64 scratch), the scratch kept between updates."""
         F = layer.part_bundle(self.part)
         P, g, V = len(F.layer.prims), len(F.vals), len(self.local)
-        if self._scratch is None or self._scratch[0] != (P, g, V):
-            self._scratch = ((P, g, V), (np.empty(P, dtype=np.int64), np.empty(g, dtype=np.int64),
-                                         np.empty(g, dtype=np.int64), np.empty(g, dtype=np.int64)),
-                             np.empty(V, dtype=np.int64))
+        C = int(np.prod(F.layer.dims))
+        if self._scratch is None or self._scratch[0] != (P, g, V, C):
+            self._scratch = ((P, g, V, C), walk_scratch(P, g, C), np.empty(V, dtype=np.int64))
         return F, self._sheet_stack(layer), self._scratch[1], self._scratch[2]
 
     def _project_world(self, layer: Layer, x0, n0, which=None, out=None, kit=None):

@@ -2,10 +2,11 @@
 cell_candidates / part_field_cand, flesh.polygonize._walk_field): the oracle is the plain
 per-point evaluator (part_field_call), which walks the culling grid at every point.
 
-The lists are made at a point P and reused at Q while Q stays in P's cell within ``pad``;
-the claim is equality, not closeness: the same primitives in the same order, every other one
-adding an exact zero. Layers of three groups (two blends, one pair that does not), points,
-round-cone segments and a triangle, with an obstacle deformation over part of the points.
+A culling cell's lists (every primitive of the cell) are made when a walk first evaluates a
+point of it, cached, and read at every other point of it; the claim is equality, not
+closeness: the same primitives in the same order, every other one adding an exact zero.
+Layers of three groups (two blends, one pair that does not), points, round-cone segments
+and a triangle, with an obstacle deformation over part of the points.
 """
 
 from __future__ import annotations
@@ -20,14 +21,14 @@ from flesh.field import Layer, part_field_call
 from flesh.kernels import make_kernel
 from flesh.layout import PartnerKind
 from flesh.obstacles import Obstacle, pack_obstacles
-from flesh.polygonize import _walk_field, _walk_start
+from flesh.polygonize import _walk_field, _walk_start, walk_scratch
 from flesh.skeletons import make_skeleton
 
 C = 0.5
 KERNEL = make_kernel("poly", c=C, e=0.05)
 WYVILL = make_kernel("wyvill", c=C, e=0.05)
-PAD = 0.01  # m: about the 0.25 step bounds of the skin's e = 0.05 skeletons
-REUSED_MIN = 0.5  # most Q must be evaluated from lists made at P, or the test tests little
+PAD = 0.01  # m: how far most Q lie from P
+REUSED_MIN = 0.5  # most Q must be evaluated from P's cell's lists, or the test tests little
 # The test kernels take the package's hot callers' flags: Numba compiles (and caches) an
 # inlined helper with the flags of the kernel that compiles it first, and with NRT on that
 # copy counts references on every array it is passed (the tracked skin's projection, linked
@@ -51,16 +52,23 @@ def _layer() -> Layer:
 
 
 @nb.njit(cache=False, **_CALLER)
-def _walk_values(P, Q, F, pad, walk, out):
-    """Per row: the field at Q from lists made at P (remade by _walk_field if Q left them),
-    and 1 where they were not remade, into out (M, 5)."""
+def _walk_values(P, Q, F, walk, out):
+    """Per row: the field at Q from the lists of P's cell, read at P first (Q's own cell's
+    if Q left it: cached, or made then), and 1 where Q read P's, into out (M, 5)."""
     for m in range(P.shape[0]):
-        lists = _walk_start(P[m, 0], P[m, 1], P[m, 2])  # made at the first evaluation:
-        lists = _walk_field(P[m, 0], P[m, 1], P[m, 2], F, pad, walk, lists)[4]  # at P
-        f, gx, gy, gz, lists = _walk_field(Q[m, 0], Q[m, 1], Q[m, 2], F, pad, walk, lists)
+        lists = _walk_start()  # looked up (or made) at the first evaluation:
+        lists = _walk_field(P[m, 0], P[m, 1], P[m, 2], F, walk, lists)[4]  # at P
+        k = lists[0]
+        f, gx, gy, gz, lists = _walk_field(Q[m, 0], Q[m, 1], Q[m, 2], F, walk, lists)
         out[m, 0], out[m, 1], out[m, 2], out[m, 3] = f, gx, gy, gz
-        out[m, 4] = 1.0 if (lists[4] == P[m, 0] and lists[5] == P[m, 1]
-                            and lists[6] == P[m, 2]) else 0.0
+        out[m, 4] = 1.0 if lists[0] == k else 0.0
+
+
+def _walk(F, rows=None):
+    """The walks' scratch of F's layer; ``rows``: its cache cut to that many rows (a full
+    cache starts a new generation, and the lists are made again)."""
+    walk = walk_scratch(len(F.layer.prims), len(F.vals), int(np.prod(F.layer.dims)))
+    return walk if rows is None else tuple(a[:rows] for a in walk[:4]) + walk[4:]
 
 
 @nb.njit(cache=False, **_CALLER)
@@ -70,9 +78,10 @@ def _direct_values(Q, F, out):
                                                                      Q[m, 2], F)
 
 
+@pytest.mark.parametrize("rows", [None, 2], ids=["cache", "two rows"])
 @pytest.mark.parametrize("deformed", [False, True], ids=["plain", "obstacle"])
 @pytest.mark.parametrize("seed", [0, 1])
-def test_walk_field_equals_the_per_point_field(seed, deformed):
+def test_walk_field_equals_the_per_point_field(seed, deformed, rows):
     layer = _layer()
     rng = np.random.default_rng(seed)
     lo, hi = layer.part_bounds(0)
@@ -92,11 +101,10 @@ def test_walk_field_equals_the_per_point_field(seed, deformed):
             [Obstacle("sphere", [0.03, 0, 0], pos=centre)])))
     F = layer.part_bundle(0)
     assert F.adj.shape == (3, 3) and F.deform.rows.shape[0] == (1 if deformed else 0)
-    walk = (np.empty(len(F.layer.prims), np.int64), np.empty(3, np.int64),
-            np.empty(3, np.int64), np.empty(3, np.int64))
+    walk = _walk(F, rows)
     got = np.full((len(P), 5), np.nan)  # poisoned: a value not written fails
     want = np.full((len(P), 4), np.nan)
-    _walk_values(P, Q, F, PAD, walk, got)
+    _walk_values(P, Q, F, walk, got)
     _direct_values(Q, F, want)
     assert np.array_equal(got[:, :4], want)  # -0.0 == 0.0: equal up to the sign of zero
     assert got[:, 4].mean() > REUSED_MIN
@@ -137,12 +145,10 @@ def test_walk_field_equals_the_per_point_field_on_sheets_with_eps(case):
                                                                       keepdims=True)
     step[::4, 1:] = 0.0  # along a cell plane of a corner (or through one)
     Q = P + step
-    G = len(F.vals)
-    walk = (np.empty(len(F.layer.prims), np.int64), np.empty(G, np.int64),
-            np.empty(G, np.int64), np.empty(G, np.int64))
+    walk = _walk(F)
     got = np.full((len(P), 5), np.nan)
     want = np.full((len(P), 4), np.nan)
-    _walk_values(P, Q, F, PAD, walk, got)
+    _walk_values(P, Q, F, walk, got)
     _direct_values(Q, F, want)
     assert np.array_equal(got[:, :4], want)
     assert got[:, 4].mean() > REUSED_MIN
@@ -184,11 +190,10 @@ def test_walk_field_of_one_group_deformed_equals_the_per_point_field():
     P[:3] = ball  # at the sphere's centre: its distance has no direction
     Q = P + rng.normal(scale=0.3 * PAD, size=P.shape)
     Q[:3] = ball
-    walk = (np.empty(len(F.layer.prims), np.int64), np.empty(1, np.int64),
-            np.empty(1, np.int64), np.empty(1, np.int64))
+    walk = _walk(F)
     got = np.full((len(P), 5), np.nan)
     want = np.full((len(P), 4), np.nan)
-    _walk_values(P, Q, F, PAD, walk, got)
+    _walk_values(P, Q, F, walk, got)
     _direct_values(Q, F, want)
     assert np.array_equal(got[:, :4], want)
     undeformed = np.full((len(P), 4), np.nan)

@@ -618,11 +618,11 @@ def test_rigid_carry_selects_as_the_brute_force_rule(seed, motion):
 
 @pytest.mark.parametrize("deformed", [False, True])
 def test_tracked_projection_hands_candidate_lists_on_as_fresh_ones(deformed):
-    """A Newton walk's candidate lists serve the next vertex's while they hold there (pads of
-    two thicknesses, blended groups, a deformation box): the projection of every vertex in
-    one call, in their order and in a spatial order that hands lists on more often, is bit
-    for bit that of each vertex alone (fresh lists)."""
-    from flesh.polygonize import TRACK_NEWTON_ITERS, _project_compiled
+    """A Newton walk reads its culling cell's candidate lists, cached for the call: made
+    for one vertex, read by the next ones in that cell (blended groups, a deformation box):
+    the projection of every vertex in one call, in their order and in a spatial order, is
+    bit for bit that of each vertex alone (lists made for it only)."""
+    from flesh.polygonize import TRACK_NEWTON_ITERS, _project_compiled, walk_scratch
 
     names = [f"s{i}" for i in range(8)]  # a chain of small blobs: lists hold few of them
     sk = [make_skeleton(nm, "segment" if i % 2 else "point",
@@ -642,8 +642,7 @@ def test_tracked_projection_hands_candidate_lists_on_as_fresh_ones(deformed):
     start = (x0, n0, ts.max_step, ts.bracket, ts.skeleton)
     F = layer.part_bundle(0)
     G = len(F.vals)
-    walk = (np.empty(len(layer.prims), dtype=np.int64), np.empty(G, dtype=np.int64),
-            np.empty(G, dtype=np.int64), np.empty(G, dtype=np.int64))
+    walk = walk_scratch(len(layer.prims), G, int(np.prod(F.layer.dims)))
 
     def project(order, alone):
         out = (np.full((V, 3), np.nan), np.full((V, 3), np.nan), np.full(V, np.nan),
