@@ -124,6 +124,10 @@ PTS_WIDTH = _PT_KERN + len(_PT_COLS)
 _SHARE_MAX = 1.0  # a ray's candidates reach the next ray's start if it is within this
 # multiple of the ray's length (the list grows by up to ~(1 + t / R)^3; measured best of
 # 0.35-2 on the soft scenes, see docs/speed-history.md)
+_SHARE_PT_N = 3  # a point table's list reaches the next rays' ends, up to this many ...
+_SHARE_PT_MAX = 2.0  # ... each within this multiple of the ray's length (a point candidate
+# costs ~3 ns an evaluation, a gather ~1.5 us: measured best of 1-2 and 3-12 on the substance)
+_SHARE_PT_CROWD = 32  # ... when it holds this many candidates (fewer: a gather costs little)
 
 _STALL = 3  # Illinois steps without halving the bracket before one bisection (safeguard)
 _STILL = 0.49  # a ray at rest is re-bracketed by +-_STILL tol: one bracket under tol wide
@@ -556,7 +560,9 @@ def _run_max(v, t0, t1, m):
 @nb.njit(cache=True, **INLINED, error_model="numpy")
 def _candidates_hold(px, py, pz, L, W):
     """True if the gathered candidates serve P: same cell, within their pad of where they
-    were gathered (outside the grid every point has none)."""
+    were gathered (outside the grid every point has none). Another cell's point is not
+    served even within the pad: the grid lists a primitive only in the cells its support's
+    box meets, so P's cell may lack one whose support holds a point just outside it."""
     c = W.cstate[1]
     if c == -2 or point_cell(px, py, pz, L) != c:
         return False
@@ -623,6 +629,8 @@ def _point_sums(px, py, pz, sl, ng, n, W, gsum, lo_max, hi_max):
     k, own = W.cstate[5], W.cstate[6]  # val[:k] are below sl, val[k] is sl's own if listed
     fs = val[k] if own else 0.0
     return fs, _run_max(val, 0, k, lo_max), _run_max(val, k + own, n, hi_max)
+
+
 @nb.njit(cache=True, **INLINED, error_model="numpy")
 def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L, skel_slot, D,
             W):
@@ -929,7 +937,7 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
     preallocated by the caller, and ``W.skel_slot`` (all -1 on entry and on exit) is set to
     the part's slots while its rays are marched, so one call covers every part. Rays are
     marched in the parts' order (``P.rays``: each skeleton's as ``RaySet.visit`` chains
-    them; a ray's candidates are gathered wide enough, :func:`_share_pad`, for the next ray
+    them; a ray's candidates are gathered wide enough, :func:`_share`, for the next rays
     of its skeleton to start from them) and their volumes summed in ray order afterwards.
     The rays of a skeleton with ``P.keep`` set are not marched: their last lengths stand
     (:meth:`LocalVolumes.compute` sets it where nothing a march would read changed).
@@ -984,9 +992,8 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
                 continue
             if k == P.rays_ptr[p] or R.skel[P.rays[k - 1]] != R.skel[r]:
                 W.cstate[1] = -2  # a new skeleton: its slot decides the candidates' flags
-            share = 0.0
-            if k + 1 < k1 and R.skel[P.rays[k + 1]] == R.skel[r]:
-                share = _share_pad(r, P.rays[k + 1], R, frame_pos, frame_mat, t_io, dt_io)
+            crowd = W.cstate[4] != 0 and W.cstate[0] >= _SHARE_PT_CROWD
+            share = _share(k, k1, P.rays, crowd, R, frame_pos, frame_mat, t_io, dt_io)
             t = _march_ray(r, p, s0, ng, adj, P, R, frame_pos, frame_mat, c, n_march,
                            n_bisect, warm, t_io, dt_io, W, L, D, share)
             # a length without history (0) or a cold march tells nothing about the motion
@@ -1001,17 +1008,38 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def _share_pad(r, rn, R, frame_pos, frame_mat, t_io, dt_io):
-    """How far ray ``r``'s candidates should reach so that the next ray ``rn`` (of the same
-    skeleton, marched next) can start from them: the distance between their last lengths'
-    end points and their brackets (m); 0 when they are far apart (a list that wide would
-    cost more at every evaluation than a second gather)."""
+def _share(k, k1, rays, points, R, frame_pos, frame_mat, t_io, dt_io):
+    """How far the candidates gathered for ray ``rays[k]`` should reach (m) so that the next
+    rays of its skeleton (marched next, up to ``rays[k1 - 1]``) can start from them: the
+    next one's distance (:func:`_share_pad`), or with ``points`` (the last gather was a
+    point table, whose candidates cost little at each evaluation) the largest over the next
+    ``_SHARE_PT_N`` in a row within ``_SHARE_PT_MAX`` ray lengths. Any reach gives the same
+    values; it only trades gathers against longer lists."""
+    r = rays[k]
+    n_next, lim = (_SHARE_PT_N, _SHARE_PT_MAX) if points else (1, _SHARE_MAX)
+    share = 0.0
+    for m in range(k + 1, min(k1, k + 1 + n_next)):
+        if R.skel[rays[m]] != R.skel[r]:
+            break
+        d = _share_pad(r, rays[m], R, frame_pos, frame_mat, t_io, dt_io, lim)
+        if d == 0.0:
+            break
+        share = max(share, d)
+    return share
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _share_pad(r, rn, R, frame_pos, frame_mat, t_io, dt_io, lim):
+    """How far ray ``r``'s candidates should reach so that a later ray ``rn`` (of the same
+    skeleton) can start from them: the distance between their last lengths' end points and
+    their brackets (m); 0 when they are more than ``lim`` ray lengths apart (a list that wide
+    would cost more at every evaluation than a second gather)."""
     ox, oy, oz, ux, uy, uz = _ray_world(r, R, frame_pos, frame_mat)
     nx, ny, nz, vx, vy, vz = _ray_world(rn, R, frame_pos, frame_mat)
     a, b = t_io[r], t_io[rn]
     dx, dy, dz = nx + b * vx - ox - a * ux, ny + b * vy - oy - a * uy, nz + b * vz - oz - a * uz
     d = math.sqrt(dx * dx + dy * dy + dz * dz) + 4.0 * (abs(dt_io[r]) + abs(dt_io[rn]))
-    return d if d < _SHARE_MAX * a else 0.0
+    return d if d < lim * a else 0.0
 
 
 # Above this many changed primitives every skeleton is marched again: the test below costs

@@ -309,6 +309,34 @@ def test_a_crowd_of_points_matches_the_numpy_oracle(rng):
     assert np.diff(layer.arrays.cell_start).max() > 20  # crowded cells
 
 
+def _block_of_points(dims, spacing, n_rays):
+    """A block of point skeletons (one frame each, e = E, supports of 0.25 m) on a lattice
+    of ``dims`` points ``spacing`` m apart: (points, layer, its LocalVolumes)."""
+    k = make_kernel("poly", e=E, R=0.25)
+    ijk = np.array(list(np.ndindex(*dims)), float)
+    pts = ijk * spacing
+    skels = [make_skeleton(f"p{i}", "point", [0, 0, 0], k, frame=i) for i in range(len(pts))]
+    layer = Layer(skels)
+    return pts, layer, LocalVolumes(layer, n_rays=n_rays)
+
+
+def test_a_dense_crowd_shares_lists_and_matches_the_numpy_oracle(rng):
+    """A crowd dense enough that every point's list holds more than ``_SHARE_PT_CROWD``
+    point candidates (a 4x4x4 block, 0.05 m apart, supports of 0.25 m): a list gathered for
+    one ray reaches the ends of the next rays of its skeleton (:func:`flesh.volume._share`),
+    which changes only how often the march gathers; moved and marched warm, the volumes
+    equal the NumPy oracle's after every move."""
+    from flesh.volume import _SHARE_PT_CROWD
+
+    pts, layer, lv = _block_of_points((4, 4, 4), 0.05, 40)
+    for step in range(4):
+        layer.set_frames(pts + rng.normal(scale=0.003, size=pts.shape) * (step > 0),
+                         np.tile(np.eye(3), (len(pts), 1, 1)))
+        v = lv.compute(layer)
+        assert np.allclose(v, march_volumes(lv, layer), rtol=1e-5, atol=0.0), step
+    assert lv._work.cstate[4] == 1 and lv._work.cstate[0] >= _SHARE_PT_CROWD  # a crowd's list
+
+
 def test_a_chain_of_many_groups_matches_the_numpy_oracle(rng):
     """Seven groups of one segment each, blended only with their neighbours in the chain
     (a limb-like graph: a ray's point sees one to three of the seven group sums, the others
@@ -341,12 +369,7 @@ def test_a_crowd_carried_across_grid_rebuilds_matches_the_numpy_oracle(rng):
     (``MarchWork.caps``, remade when the layer rebuilds its culling grid): a crowd of points
     whose members move by more than the grid's margin, so that the grid is rebuilt between
     calls, gives the NumPy oracle's volumes after every move."""
-    k = make_kernel("poly", e=E, R=0.25)
-    ijk = np.array([(i, j, m) for i in range(3) for j in range(3) for m in range(2)], float)
-    pts = ijk * 0.09
-    skels = [make_skeleton(f"p{i}", "point", [0, 0, 0], k, frame=i) for i in range(len(pts))]
-    layer = Layer(skels)
-    lv = LocalVolumes(layer, n_rays=16)
+    pts, layer, lv = _block_of_points((3, 3, 2), 0.09, 16)
     grids = []  # the grids' capsule arrays, one per rebuild
     for step in range(4):
         pts = pts + rng.normal(scale=0.03, size=pts.shape) * (step > 0)
