@@ -468,17 +468,15 @@ def _ray_candidates(px, py, pz, sl, pad, s0, part_skel_group, L, skel_slot, W):
         t0, t1 = L.cell_start[c], L.cell_start[c + 1]
         # (r + pad)^2 <= r^2 + pad (2 r_max + pad): a superset without a root per entry
         grow = pad * (2.0 * W.cpt[4] + pad) * (1.0 + 1e-9)
-        for t in range(t0, t1):  # the capsule first: one row of the primitive's own
-            p = L.cell_items[t]
+        for t in range(t0, t1):  # without branches: an entry is written, then counted
+            p = L.cell_items[t]  # if its capsule (one row of the primitive's own) holds P
             cap = W.caps[p]
-            if _dist2_to_axis(px, py, pz, cap) < cap[CULL_R2] + grow:
-                j = skel_slot[L.prim_skel[p]]
-                if j < 0:
-                    continue
-                lo |= j < sl
-                hi |= j > sl
-                W.cand[n] = p
-                n += 1
+            j = skel_slot[L.prim_skel[p]]
+            keep = (_dist2_to_axis(px, py, pz, cap) < cap[CULL_R2] + grow) & (j >= 0)
+            lo |= keep & (j < sl)
+            hi |= keep & (j > sl)
+            W.cand[n] = p
+            n += keep
         if lo == 0 or hi == 0:  # rare in a crowd: a side only culled skeletons may hold
             for t in range(t0, t1):
                 j = skel_slot[L.prim_skel[L.cell_items[t]]]
@@ -495,8 +493,11 @@ def _point_table(n, sl, s0, part_skel_group, L, skel_slot, W):
     a point primitive of a piecewise-polynomial kernel (kind 0) and their slots increase
     (one primitive per skeleton), so that :func:`_point_sums` reads contiguous vectors and
     finds the skeletons below and above slot ``sl`` as two runs (``W.cstate[5]`` splits
-    them). Returns 1 if so, else 0 (:func:`_general_sums` then reads the packed rows)."""
+    them); the kernel columns only if the part's skeletons have more than one kernel
+    (``W.cstate[7]``, :func:`_one_kernel`). Returns 1 if so, else 0 (:func:`_general_sums`
+    then reads the packed rows)."""
     T = W.pts
+    one = W.cstate[7]
     last = -1
     split = n
     W.cstate[6] = 0
@@ -514,30 +515,48 @@ def _point_table(n, sl, s0, part_skel_group, L, skel_slot, W):
         T[_PT_X, t], T[_PT_Y, t], T[_PT_Z, t] = L.prims[p, 1], L.prims[p, 2], L.prims[p, 3]
         T[_PT_RAD, t] = L.prims[p, 10]
         T[_PT_EPS, t] = L.eps[s]
-        for a in range(_PT_KERN, PTS_WIDTH):
-            T[a, t] = L.kern[s, _PT_COLS[a - _PT_KERN]]
+        if one == 0:  # else every candidate has the part's one kernel (_one_kernel)
+            for a in range(_PT_KERN, PTS_WIDTH):
+                T[a, t] = L.kern[s, _PT_COLS[a - _PT_KERN]]
     W.cstate[5] = split
     return 1
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
+def _point_value(dx, dy, dz, rad, eps, e, rr, k5, k6, k7, k8, k9, inv):
+    """A point candidate's field value at offset (dx, dy, dz) from its centre: ``prim_sdf``
+    of a point and :func:`flesh.field._kernel_sel` of kind 0 in the same operations (the
+    same values), without branches (selects), so that the loops below vectorise."""
+    r = math.sqrt(dx * dx + dy * dy + dz * dz) - rad + e - eps
+    r = r if r > 0.0 else 0.0
+    s = (rr - r) * inv
+    s2 = s * s
+    v = k7 + k8 * r * r + k9 * r * r * r if r < e else k5 * s2 * s + k6 * s2 * s2
+    return 0.0 if r >= rr else v
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _point_values(px, py, pz, T, n, out):
-    """Each point candidate's field value at P into ``out[:n]``: ``prim_sdf`` of a point and
-    :func:`flesh.field._kernel_sel` of kind 0 in the same operations (the same values), in
-    one loop without branches over contiguous columns (LLVM vectorises it)."""
+    """Each point candidate's field value at P into ``out[:n]`` (:func:`_point_value`), in
+    one loop over contiguous columns (LLVM vectorises it)."""
     X, Y, Z, RAD, EPS = T[_PT_X], T[_PT_Y], T[_PT_Z], T[_PT_RAD], T[_PT_EPS]
     E, RR, K5, K6, K7, K8, K9, INV = (T[_PT_KERN], T[_PT_KERN + 1], T[_PT_KERN + 2],
                                       T[_PT_KERN + 3], T[_PT_KERN + 4], T[_PT_KERN + 5],
                                       T[_PT_KERN + 6], T[_PT_KERN + 7])
     for t in range(n):
-        dx, dy, dz = px - X[t], py - Y[t], pz - Z[t]
-        r = math.sqrt(dx * dx + dy * dy + dz * dz) - RAD[t] + E[t] - EPS[t]
-        r = r if r > 0.0 else 0.0
-        s = (RR[t] - r) * INV[t]
-        s2 = s * s
-        v = K7[t] + K8[t] * r * r + K9[t] * r * r * r if r < E[t] else \
-            K5[t] * s2 * s + K6[t] * s2 * s2
-        out[t] = 0.0 if r >= RR[t] else v
+        out[t] = _point_value(px - X[t], py - Y[t], pz - Z[t], RAD[t], EPS[t], E[t], RR[t],
+                              K5[t], K6[t], K7[t], K8[t], K9[t], INV[t])
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _point_values_one(px, py, pz, T, n, out, k):
+    """:func:`_point_values` when every candidate has the kernel row ``k`` (the table then
+    holds no kernel columns): the same values, five columns read instead of thirteen."""
+    X, Y, Z, RAD, EPS = T[_PT_X], T[_PT_Y], T[_PT_Z], T[_PT_RAD], T[_PT_EPS]
+    e, rr, k5, k6, k7, k8, k9, inv = k[2], k[4], k[5], k[6], k[7], k[8], k[9], k[10]
+    for t in range(n):
+        out[t] = _point_value(px - X[t], py - Y[t], pz - Z[t], RAD[t], EPS[t], e, rr, k5, k6,
+                              k7, k8, k9, inv)
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
@@ -612,12 +631,15 @@ def _general_sums(px, py, pz, sl, s0, part_skel_group, L, skel_slot, cand, n, gs
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def _point_sums(px, py, pz, sl, ng, n, W, gsum, lo_max, hi_max):
+def _point_sums(px, py, pz, sl, ng, n, W, gsum, lo_max, hi_max, kern):
     """:func:`_general_sums` over a table of point candidates (:func:`_point_table`): the
     values first (:func:`_point_values`), the group sums in the same order, and the
     territory's maxima over the runs below and above slot ``sl``."""
     val = W.pval
-    _point_values(px, py, pz, W.pts, n, val)
+    if W.cstate[7] != 0:  # one kernel in the part: the row of its first skeleton
+        _point_values_one(px, py, pz, W.pts, n, val, kern[W.cstate[8]])
+    else:
+        _point_values(px, py, pz, W.pts, n, val)
     if ng == 1:  # one group: the sum in a register, in the list's order
         acc = 0.0
         for t in range(n):
@@ -657,7 +679,8 @@ def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L,
     hi_max = 0.0 if W.cstate[3] != 0 else -np.inf
     n = W.cstate[0]
     if W.cstate[4] != 0:
-        fs, lo_max, hi_max = _point_sums(px, py, pz, sl, ng, n, W, gsum, lo_max, hi_max)
+        fs, lo_max, hi_max = _point_sums(px, py, pz, sl, ng, n, W, gsum, lo_max, hi_max,
+                                         L.kern)
     else:
         fs, lo_max, hi_max = _general_sums(px, py, pz, sl, s0, part_skel_group, L, skel_slot,
                                            W.cand, n, gsum, lo_max, hi_max)
@@ -981,6 +1004,8 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
         s0, s1 = P.skel_ptr[p], P.skel_ptr[p + 1]
         for j in range(s1 - s0):
             W.skel_slot[P.skels[s0 + j]] = j
+        W.cstate[7] = _one_kernel(P.skels, s0, s1, L.kern)
+        W.cstate[8] = P.skels[s0] if s1 > s0 else 0
         a0 = P.adj_ptr[p]
         ng = int(round(math.sqrt(P.adj_ptr[p + 1] - a0)))
         adj = P.adj_flat[a0:a0 + ng * ng]
@@ -1005,6 +1030,22 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
         t = t_io[r]
         pw = R.power[r]
         vol_out[R.skel[r]] += R.weight[r] * (t if pw == 1 else (t * t if pw == 2 else t * t * t))
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _one_kernel(skels, s0, s1, kern):
+    """1 if the skeletons ``skels[s0:s1]`` (a part's) all have the same kernel row, bit for
+    bit (eps aside, which is per skeleton), else 0: their point tables then hold no kernel
+    columns (:func:`_point_table`)."""
+    if s1 <= s0:
+        return 0
+    a = skels[s0]
+    for j in range(s0 + 1, s1):
+        b = skels[j]
+        for c in range(kern.shape[1]):
+            if not kern[b, c] == kern[a, c]:  # a NaN differs
+                return 0
+    return 1
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
@@ -1216,7 +1257,7 @@ class LocalVolumes:
             npr = max(len(layer.prims), 1)
             self._work = MarchWork(np.zeros(ng), np.zeros((ng, 3)), self._slot, self.stats,
                                    np.zeros(SEARCH_WIDTH),
-                                   np.zeros(npr, dtype=np.int64), np.zeros(7, dtype=np.int64),
+                                   np.zeros(npr, dtype=np.int64), np.zeros(9, dtype=np.int64),
                                    np.zeros(5), np.zeros((PTS_WIDTH, npr)),
                                    np.zeros(npr, dtype=np.int64), np.zeros(npr),
                                    np.zeros(ng, dtype=np.int64), np.zeros((npr, CULL_WIDTH)))

@@ -309,32 +309,37 @@ def test_a_crowd_of_points_matches_the_numpy_oracle(rng):
     assert np.diff(layer.arrays.cell_start).max() > 20  # crowded cells
 
 
-def _block_of_points(dims, spacing, n_rays):
-    """A block of point skeletons (one frame each, e = E, supports of 0.25 m) on a lattice
-    of ``dims`` points ``spacing`` m apart: (points, layer, its LocalVolumes)."""
-    k = make_kernel("poly", e=E, R=0.25)
+def _block_of_points(dims, spacing, n_rays, n_kernels=1):
+    """A block of point skeletons (one frame each, supports of 0.25 m; e = E, and with two
+    kernels every other one 0.9 E) on a lattice of ``dims`` points ``spacing`` m apart:
+    (points, layer, its LocalVolumes)."""
+    ks = [make_kernel("poly", e=E * (1.0 - 0.1 * a), R=0.25) for a in range(n_kernels)]
     ijk = np.array(list(np.ndindex(*dims)), float)
     pts = ijk * spacing
-    skels = [make_skeleton(f"p{i}", "point", [0, 0, 0], k, frame=i) for i in range(len(pts))]
+    skels = [make_skeleton(f"p{i}", "point", [0, 0, 0], ks[i % n_kernels], frame=i)
+             for i in range(len(pts))]
     layer = Layer(skels)
     return pts, layer, LocalVolumes(layer, n_rays=n_rays)
 
 
-def test_a_dense_crowd_shares_lists_and_matches_the_numpy_oracle(rng):
+@pytest.mark.parametrize("n_kernels", [1, 2])
+def test_a_dense_crowd_shares_lists_and_matches_the_numpy_oracle(rng, n_kernels):
     """A crowd dense enough that every point's list holds more than ``_SHARE_PT_CROWD``
     point candidates (a 4x4x4 block, 0.05 m apart, supports of 0.25 m): a list gathered for
     one ray reaches the ends of the next rays of its skeleton (:func:`flesh.volume._share`),
-    which changes only how often the march gathers; moved and marched warm, the volumes
-    equal the NumPy oracle's after every move."""
+    which changes only how often the march gathers; with one kernel the point table holds
+    no kernel columns (:func:`flesh.volume._point_values_one`), with two it does. Moved and
+    marched warm, the volumes equal the NumPy oracle's after every move."""
     from flesh.volume import _SHARE_PT_CROWD
 
-    pts, layer, lv = _block_of_points((4, 4, 4), 0.05, 40)
+    pts, layer, lv = _block_of_points((4, 4, 4), 0.05, 40, n_kernels)
     for step in range(4):
         layer.set_frames(pts + rng.normal(scale=0.003, size=pts.shape) * (step > 0),
                          np.tile(np.eye(3), (len(pts), 1, 1)))
         v = lv.compute(layer)
         assert np.allclose(v, march_volumes(lv, layer), rtol=1e-5, atol=0.0), step
     assert lv._work.cstate[4] == 1 and lv._work.cstate[0] >= _SHARE_PT_CROWD  # a crowd's list
+    assert lv._work.cstate[7] == (n_kernels == 1)  # one kernel: no kernel columns
 
 
 def test_a_chain_of_many_groups_matches_the_numpy_oracle(rng):
