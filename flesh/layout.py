@@ -345,12 +345,13 @@ class MarchWork(NamedTuple):
         search: (flesh.volume.SEARCH_WIDTH,) the search state of the ray being marched.
         cand: (P,) int64 the candidate primitives of the ray being marched
             (:func:`flesh.volume._ray_candidates`), increasing.
-        cstate: (9,) int64 [number of candidates, their culling cell (-1 outside the grid,
+        cstate: (10,) int64 [number of candidates, their culling cell (-1 outside the grid,
             -2 none yet), a listed skeleton below the ray's slot is in the cell (0/1), one
             above it (0/1), the candidates are in ``pts`` (0/1), the first of them whose
             slot is not below the ray's, that one is the ray's own skeleton (0/1), the
             part's skeletons all have one kernel row (0/1: the table holds no kernel
-            columns), its first skeleton (whose row that is)].
+            columns), its first skeleton (whose row that is), the part's skeletons are each
+            one point of that kernel in one group (0/1: :func:`flesh.volume._crowd_table`)].
         cpt: (5,) where the candidates were gathered (m), their pad (m), and the largest
             capsule radius of the culling grid (m, set per call).
         pts: (flesh.volume.PTS_WIDTH, P) point candidates column by column (centre, radius,

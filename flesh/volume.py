@@ -484,7 +484,36 @@ def _ray_candidates(px, py, pz, sl, pad, s0, part_skel_group, L, skel_slot, W):
                 hi |= j > sl
     W.cstate[0], W.cstate[1], W.cstate[2], W.cstate[3] = n, c, lo, hi
     W.cpt[0], W.cpt[1], W.cpt[2], W.cpt[3] = px, py, pz, pad
-    W.cstate[4] = _point_table(n, sl, s0, part_skel_group, L, skel_slot, W)
+    if W.cstate[9] != 0:
+        W.cstate[4] = _crowd_table(n, sl, L, skel_slot, W)
+    else:
+        W.cstate[4] = _point_table(n, sl, s0, part_skel_group, L, skel_slot, W)
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _crowd_table(n, sl, L, skel_slot, W):
+    """:func:`_point_table` for a part whose skeletons are each one point primitive of one
+    kind-0 kernel, in increasing order, and one group (``W.cstate[9]``, :func:`_point_part`):
+    the candidates need no checks, their slots increase with their index (the first not
+    below ``sl`` found by bisection) and the table holds the centres, radii and eps only.
+    Returns 1."""
+    T = W.pts
+    cand, prims, prim_skel, eps = W.cand, L.prims, L.prim_skel, L.eps
+    a, b = 0, n  # the first candidate whose slot is not below sl: in [a, b]
+    while a < b:
+        m = (a + b) >> 1
+        if skel_slot[prim_skel[cand[m]]] < sl:
+            a = m + 1
+        else:
+            b = m
+    W.cstate[5] = a
+    W.cstate[6] = 1 if a < n and skel_slot[prim_skel[cand[a]]] == sl else 0
+    X, Y, Z, RAD, EPS = T[_PT_X], T[_PT_Y], T[_PT_Z], T[_PT_RAD], T[_PT_EPS]
+    for t in range(n):
+        p = cand[t]
+        X[t], Y[t], Z[t], RAD[t] = prims[p, 1], prims[p, 2], prims[p, 3], prims[p, 10]
+        EPS[t] = eps[prim_skel[p]]
+    return 1
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
@@ -1008,6 +1037,7 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
         W.cstate[8] = P.skels[s0] if s1 > s0 else 0
         a0 = P.adj_ptr[p]
         ng = int(round(math.sqrt(P.adj_ptr[p + 1] - a0)))
+        W.cstate[9] = W.cstate[7] != 0 and ng == 1 and _point_part(P.skels, s0, s1, L, R)
         adj = P.adj_flat[a0:a0 + ng * ng]
         k1 = P.rays_ptr[p + 1]
         for k in range(P.rays_ptr[p], k1):
@@ -1030,6 +1060,21 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
         t = t_io[r]
         pw = R.power[r]
         vol_out[R.skel[r]] += R.weight[r] * (t if pw == 1 else (t * t if pw == 2 else t * t * t))
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _point_part(skels, s0, s1, L, R):
+    """True if the skeletons ``skels[s0:s1]`` (a part's) increase and are each one point
+    primitive of a kind-0 kernel (:func:`_crowd_table`)."""
+    last = -1
+    for j in range(s0, s1):
+        s = skels[j]
+        p = R.pstart[s]
+        if s <= last or R.pstart[s + 1] != p + 1 or L.prims[p, 0] != 0.0 \
+                or L.kern[s, 0] != 0.0:
+            return False
+        last = s
+    return True
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
@@ -1257,7 +1302,7 @@ class LocalVolumes:
             npr = max(len(layer.prims), 1)
             self._work = MarchWork(np.zeros(ng), np.zeros((ng, 3)), self._slot, self.stats,
                                    np.zeros(SEARCH_WIDTH),
-                                   np.zeros(npr, dtype=np.int64), np.zeros(9, dtype=np.int64),
+                                   np.zeros(npr, dtype=np.int64), np.zeros(10, dtype=np.int64),
                                    np.zeros(5), np.zeros((PTS_WIDTH, npr)),
                                    np.zeros(npr, dtype=np.int64), np.zeros(npr),
                                    np.zeros(ng, dtype=np.int64), np.zeros((npr, CULL_WIDTH)))

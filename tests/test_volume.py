@@ -328,8 +328,9 @@ def test_a_dense_crowd_shares_lists_and_matches_the_numpy_oracle(rng, n_kernels)
     point candidates (a 4x4x4 block, 0.05 m apart, supports of 0.25 m): a list gathered for
     one ray reaches the ends of the next rays of its skeleton (:func:`flesh.volume._share`),
     which changes only how often the march gathers; with one kernel the point table holds
-    no kernel columns (:func:`flesh.volume._point_values_one`), with two it does. Moved and
-    marched warm, the volumes equal the NumPy oracle's after every move."""
+    no kernel columns (:func:`flesh.volume._point_values_one`, and the part's one group
+    skips the per-candidate checks, :func:`flesh.volume._crowd_table`), with two it does.
+    Moved and marched warm, the volumes equal the NumPy oracle's after every move."""
     from flesh.volume import _SHARE_PT_CROWD
 
     pts, layer, lv = _block_of_points((4, 4, 4), 0.05, 40, n_kernels)
@@ -340,6 +341,7 @@ def test_a_dense_crowd_shares_lists_and_matches_the_numpy_oracle(rng, n_kernels)
         assert np.allclose(v, march_volumes(lv, layer), rtol=1e-5, atol=0.0), step
     assert lv._work.cstate[4] == 1 and lv._work.cstate[0] >= _SHARE_PT_CROWD  # a crowd's list
     assert lv._work.cstate[7] == (n_kernels == 1)  # one kernel: no kernel columns
+    assert lv._work.cstate[9] == (n_kernels == 1)  # and one group: _crowd_table
 
 
 def test_a_chain_of_many_groups_matches_the_numpy_oracle(rng):
