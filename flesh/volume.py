@@ -96,6 +96,7 @@ from flesh.field import (
     point_cell,
 )
 from flesh.layout import (
+    CULL_A,
     CULL_R2,
     CULL_WIDTH,
     DEF_GROUP,
@@ -468,15 +469,10 @@ def _ray_candidates(px, py, pz, sl, pad, s0, part_skel_group, L, skel_slot, W):
         t0, t1 = L.cell_start[c], L.cell_start[c + 1]
         # (r + pad)^2 <= r^2 + pad (2 r_max + pad): a superset without a root per entry
         grow = pad * (2.0 * W.cpt[4] + pad) * (1.0 + 1e-9)
-        for t in range(t0, t1):  # without branches: an entry is written, then counted
-            p = L.cell_items[t]  # if its capsule (one row of the primitive's own) holds P
-            cap = W.caps[p]
-            j = skel_slot[L.prim_skel[p]]
-            keep = (_dist2_to_axis(px, py, pz, cap) < cap[CULL_R2] + grow) & (j >= 0)
-            lo |= keep & (j < sl)
-            hi |= keep & (j > sl)
-            W.cand[n] = p
-            n += keep
+        if W.cstate[9] != 0:  # a crowd of points (_point_part): their capsules are balls
+            n, lo, hi = _scan_cell(px, py, pz, t0, t1, sl, grow, L, skel_slot, W, True)
+        else:
+            n, lo, hi = _scan_cell(px, py, pz, t0, t1, sl, grow, L, skel_slot, W, False)
         if lo == 0 or hi == 0:  # rare in a crowd: a side only culled skeletons may hold
             for t in range(t0, t1):
                 j = skel_slot[L.prim_skel[L.cell_items[t]]]
@@ -488,6 +484,34 @@ def _ray_candidates(px, py, pz, sl, pad, s0, part_skel_group, L, skel_slot, W):
         W.cstate[4] = _crowd_table(n, sl, L, skel_slot, W)
     else:
         W.cstate[4] = _point_table(n, sl, s0, part_skel_group, L, skel_slot, W)
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _scan_cell(px, py, pz, t0, t1, sl, grow, L, skel_slot, W, balls):
+    """:func:`_ray_candidates`' walk over the cell entries ``t0:t1``, without branches: an
+    entry is written, then counted if it has a slot and its capsule (one row of the
+    primitive's own, grown by ``grow``) holds P. With ``balls`` (every primitive of the part
+    a point, ``W.cstate[9]``) a capsule is a ball: the clamp of :func:`_dist2_to_axis` gives
+    0 for it, so the squared distance without it is the same bits (an entry of another part
+    has no slot and is not counted whatever its shape). Returns (n, lo, hi)."""
+    n = 0
+    lo = 0
+    hi = 0
+    caps = W.caps
+    for t in range(t0, t1):
+        p = L.cell_items[t]
+        j = skel_slot[L.prim_skel[p]]
+        if balls:
+            dx, dy, dz = px - caps[p, CULL_A], py - caps[p, CULL_A + 1], pz - caps[p, CULL_A + 2]
+            d2 = dx * dx + dy * dy + dz * dz
+        else:
+            d2 = _dist2_to_axis(px, py, pz, caps[p])
+        keep = (d2 < caps[p, CULL_R2] + grow) & (j >= 0)
+        lo |= keep & (j < sl)
+        hi |= keep & (j > sl)
+        W.cand[n] = p
+        n += keep
+    return n, lo, hi
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
