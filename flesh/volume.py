@@ -1122,9 +1122,11 @@ def _share(k, k1, rays, points, R, frame_pos, frame_mat, t_io, dt_io):
     """How far the candidates gathered for ray ``rays[k]`` should reach (m) so that the next
     rays of its skeleton (marched next, up to ``rays[k1 - 1]``) can start from them: the
     next one's distance (:func:`_share_pad`), or with ``points`` (the last gather was a
-    point table, whose candidates cost little at each evaluation) the largest over the next
+    point table of ``_SHARE_PT_CROWD`` candidates or more: a crowd, where a gather walks a
+    long cell and a candidate costs little at each evaluation) the largest over the next
     ``_SHARE_PT_N`` in a row within ``_SHARE_PT_MAX`` ray lengths. Any reach gives the same
-    values; it only trades gathers against longer lists."""
+    values (sums over the candidates in increasing order; the extra ones add exact zeros);
+    it only trades gathers against longer lists."""
     r = rays[k]
     n_next, lim = (_SHARE_PT_N, _SHARE_PT_MAX) if points else (1, _SHARE_MAX)
     share = 0.0
