@@ -96,6 +96,7 @@ from flesh.field import (
     point_cell,
 )
 from flesh.layout import (
+    CULL_A,
     CULL_R2,
     CULL_WIDTH,
     DEF_GROUP,
@@ -124,6 +125,10 @@ PTS_WIDTH = _PT_KERN + len(_PT_COLS)
 _SHARE_MAX = 1.0  # a ray's candidates reach the next ray's start if it is within this
 # multiple of the ray's length (the list grows by up to ~(1 + t / R)^3; measured best of
 # 0.35-2 on the soft scenes, see docs/speed-history.md)
+_SHARE_PT_N = 3  # a point table's list reaches the next rays' ends, up to this many ...
+_SHARE_PT_MAX = 2.0  # ... each within this multiple of the ray's length (a point candidate
+# costs ~3 ns an evaluation, a gather ~1.5 us: measured best of 1-2 and 3-12 on the substance)
+_SHARE_PT_CROWD = 32  # ... when it holds this many candidates (fewer: a gather costs little)
 
 _STALL = 3  # Illinois steps without halving the bracket before one bisection (safeguard)
 _STILL = 0.49  # a ray at rest is re-bracketed by +-_STILL tol: one bracket under tol wide
@@ -464,17 +469,10 @@ def _ray_candidates(px, py, pz, sl, pad, s0, part_skel_group, L, skel_slot, W):
         t0, t1 = L.cell_start[c], L.cell_start[c + 1]
         # (r + pad)^2 <= r^2 + pad (2 r_max + pad): a superset without a root per entry
         grow = pad * (2.0 * W.cpt[4] + pad) * (1.0 + 1e-9)
-        for t in range(t0, t1):  # the capsule first: one row of the primitive's own
-            p = L.cell_items[t]
-            cap = W.caps[p]
-            if _dist2_to_axis(px, py, pz, cap) < cap[CULL_R2] + grow:
-                j = skel_slot[L.prim_skel[p]]
-                if j < 0:
-                    continue
-                lo |= j < sl
-                hi |= j > sl
-                W.cand[n] = p
-                n += 1
+        if W.cstate[9] != 0:  # a crowd of points (_point_part): their capsules are balls
+            n, lo, hi = _scan_cell(px, py, pz, t0, t1, sl, grow, L, skel_slot, W, True)
+        else:
+            n, lo, hi = _scan_cell(px, py, pz, t0, t1, sl, grow, L, skel_slot, W, False)
         if lo == 0 or hi == 0:  # rare in a crowd: a side only culled skeletons may hold
             for t in range(t0, t1):
                 j = skel_slot[L.prim_skel[L.cell_items[t]]]
@@ -482,7 +480,64 @@ def _ray_candidates(px, py, pz, sl, pad, s0, part_skel_group, L, skel_slot, W):
                 hi |= j > sl
     W.cstate[0], W.cstate[1], W.cstate[2], W.cstate[3] = n, c, lo, hi
     W.cpt[0], W.cpt[1], W.cpt[2], W.cpt[3] = px, py, pz, pad
-    W.cstate[4] = _point_table(n, sl, s0, part_skel_group, L, skel_slot, W)
+    if W.cstate[9] != 0:
+        W.cstate[4] = _crowd_table(n, sl, L, skel_slot, W)
+    else:
+        W.cstate[4] = _point_table(n, sl, s0, part_skel_group, L, skel_slot, W)
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _scan_cell(px, py, pz, t0, t1, sl, grow, L, skel_slot, W, balls):
+    """:func:`_ray_candidates`' walk over the cell entries ``t0:t1``, without branches: an
+    entry is written, then counted if it has a slot and its capsule (one row of the
+    primitive's own, grown by ``grow``) holds P. With ``balls`` (every primitive of the part
+    a point, ``W.cstate[9]``) a capsule is a ball: the clamp of :func:`_dist2_to_axis` gives
+    0 for it, so the squared distance without it is the same bits (an entry of another part
+    has no slot and is not counted whatever its shape). Returns (n, lo, hi)."""
+    n = 0
+    lo = 0
+    hi = 0
+    caps = W.caps
+    for t in range(t0, t1):
+        p = L.cell_items[t]
+        j = skel_slot[L.prim_skel[p]]
+        if balls:
+            dx, dy, dz = px - caps[p, CULL_A], py - caps[p, CULL_A + 1], pz - caps[p, CULL_A + 2]
+            d2 = dx * dx + dy * dy + dz * dz
+        else:
+            d2 = _dist2_to_axis(px, py, pz, caps[p])
+        keep = (d2 < caps[p, CULL_R2] + grow) & (j >= 0)
+        lo |= keep & (j < sl)
+        hi |= keep & (j > sl)
+        W.cand[n] = p
+        n += keep
+    return n, lo, hi
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _crowd_table(n, sl, L, skel_slot, W):
+    """:func:`_point_table` for a part whose skeletons are each one point primitive of one
+    kind-0 kernel, in increasing order, and one group (``W.cstate[9]``, :func:`_point_part`):
+    the candidates need no checks, their slots increase with their index (the first not
+    below ``sl`` found by bisection) and the table holds the centres, radii and eps only.
+    Returns 1."""
+    T = W.pts
+    cand, prims, prim_skel, eps = W.cand, L.prims, L.prim_skel, L.eps
+    a, b = 0, n  # the first candidate whose slot is not below sl: in [a, b]
+    while a < b:
+        m = (a + b) >> 1
+        if skel_slot[prim_skel[cand[m]]] < sl:
+            a = m + 1
+        else:
+            b = m
+    W.cstate[5] = a
+    W.cstate[6] = 1 if a < n and skel_slot[prim_skel[cand[a]]] == sl else 0
+    X, Y, Z, RAD, EPS = T[_PT_X], T[_PT_Y], T[_PT_Z], T[_PT_RAD], T[_PT_EPS]
+    for t in range(n):
+        p = cand[t]
+        X[t], Y[t], Z[t], RAD[t] = prims[p, 1], prims[p, 2], prims[p, 3], prims[p, 10]
+        EPS[t] = eps[prim_skel[p]]
+    return 1
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
@@ -491,8 +546,11 @@ def _point_table(n, sl, s0, part_skel_group, L, skel_slot, W):
     a point primitive of a piecewise-polynomial kernel (kind 0) and their slots increase
     (one primitive per skeleton), so that :func:`_point_sums` reads contiguous vectors and
     finds the skeletons below and above slot ``sl`` as two runs (``W.cstate[5]`` splits
-    them). Returns 1 if so, else 0 (:func:`_general_sums` then reads the packed rows)."""
+    them); the kernel columns only if the part's skeletons have more than one kernel
+    (``W.cstate[7]``, :func:`_one_kernel`). Returns 1 if so, else 0 (:func:`_general_sums`
+    then reads the packed rows)."""
     T = W.pts
+    one = W.cstate[7]
     last = -1
     split = n
     W.cstate[6] = 0
@@ -510,30 +568,48 @@ def _point_table(n, sl, s0, part_skel_group, L, skel_slot, W):
         T[_PT_X, t], T[_PT_Y, t], T[_PT_Z, t] = L.prims[p, 1], L.prims[p, 2], L.prims[p, 3]
         T[_PT_RAD, t] = L.prims[p, 10]
         T[_PT_EPS, t] = L.eps[s]
-        for a in range(_PT_KERN, PTS_WIDTH):
-            T[a, t] = L.kern[s, _PT_COLS[a - _PT_KERN]]
+        if one == 0:  # else every candidate has the part's one kernel (_one_kernel)
+            for a in range(_PT_KERN, PTS_WIDTH):
+                T[a, t] = L.kern[s, _PT_COLS[a - _PT_KERN]]
     W.cstate[5] = split
     return 1
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
+def _point_value(dx, dy, dz, rad, eps, e, rr, k5, k6, k7, k8, k9, inv):
+    """A point candidate's field value at offset (dx, dy, dz) from its centre: ``prim_sdf``
+    of a point and :func:`flesh.field._kernel_sel` of kind 0 in the same operations (the
+    same values), without branches (selects), so that the loops below vectorise."""
+    r = math.sqrt(dx * dx + dy * dy + dz * dz) - rad + e - eps
+    r = r if r > 0.0 else 0.0
+    s = (rr - r) * inv
+    s2 = s * s
+    v = k7 + k8 * r * r + k9 * r * r * r if r < e else k5 * s2 * s + k6 * s2 * s2
+    return 0.0 if r >= rr else v
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
 def _point_values(px, py, pz, T, n, out):
-    """Each point candidate's field value at P into ``out[:n]``: ``prim_sdf`` of a point and
-    :func:`flesh.field._kernel_sel` of kind 0 in the same operations (the same values), in
-    one loop without branches over contiguous columns (LLVM vectorises it)."""
+    """Each point candidate's field value at P into ``out[:n]`` (:func:`_point_value`), in
+    one loop over contiguous columns (LLVM vectorises it)."""
     X, Y, Z, RAD, EPS = T[_PT_X], T[_PT_Y], T[_PT_Z], T[_PT_RAD], T[_PT_EPS]
     E, RR, K5, K6, K7, K8, K9, INV = (T[_PT_KERN], T[_PT_KERN + 1], T[_PT_KERN + 2],
                                       T[_PT_KERN + 3], T[_PT_KERN + 4], T[_PT_KERN + 5],
                                       T[_PT_KERN + 6], T[_PT_KERN + 7])
     for t in range(n):
-        dx, dy, dz = px - X[t], py - Y[t], pz - Z[t]
-        r = math.sqrt(dx * dx + dy * dy + dz * dz) - RAD[t] + E[t] - EPS[t]
-        r = r if r > 0.0 else 0.0
-        s = (RR[t] - r) * INV[t]
-        s2 = s * s
-        v = K7[t] + K8[t] * r * r + K9[t] * r * r * r if r < E[t] else \
-            K5[t] * s2 * s + K6[t] * s2 * s2
-        out[t] = 0.0 if r >= RR[t] else v
+        out[t] = _point_value(px - X[t], py - Y[t], pz - Z[t], RAD[t], EPS[t], E[t], RR[t],
+                              K5[t], K6[t], K7[t], K8[t], K9[t], INV[t])
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _point_values_one(px, py, pz, T, n, out, k):
+    """:func:`_point_values` when every candidate has the kernel row ``k`` (the table then
+    holds no kernel columns): the same values, five columns read instead of thirteen."""
+    X, Y, Z, RAD, EPS = T[_PT_X], T[_PT_Y], T[_PT_Z], T[_PT_RAD], T[_PT_EPS]
+    e, rr, k5, k6, k7, k8, k9, inv = k[2], k[4], k[5], k[6], k[7], k[8], k[9], k[10]
+    for t in range(n):
+        out[t] = _point_value(px - X[t], py - Y[t], pz - Z[t], RAD[t], EPS[t], e, rr, k5, k6,
+                              k7, k8, k9, inv)
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
@@ -556,7 +632,9 @@ def _run_max(v, t0, t1, m):
 @nb.njit(cache=True, **INLINED, error_model="numpy")
 def _candidates_hold(px, py, pz, L, W):
     """True if the gathered candidates serve P: same cell, within their pad of where they
-    were gathered (outside the grid every point has none)."""
+    were gathered (outside the grid every point has none). Another cell's point is not
+    served even within the pad: the grid lists a primitive only in the cells its support's
+    box meets, so P's cell may lack one whose support holds a point just outside it."""
     c = W.cstate[1]
     if c == -2 or point_cell(px, py, pz, L) != c:
         return False
@@ -606,12 +684,15 @@ def _general_sums(px, py, pz, sl, s0, part_skel_group, L, skel_slot, cand, n, gs
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def _point_sums(px, py, pz, sl, ng, n, W, gsum, lo_max, hi_max):
+def _point_sums(px, py, pz, sl, ng, n, W, gsum, lo_max, hi_max, kern):
     """:func:`_general_sums` over a table of point candidates (:func:`_point_table`): the
     values first (:func:`_point_values`), the group sums in the same order, and the
     territory's maxima over the runs below and above slot ``sl``."""
     val = W.pval
-    _point_values(px, py, pz, W.pts, n, val)
+    if W.cstate[7] != 0:  # one kernel in the part: the row of its first skeleton
+        _point_values_one(px, py, pz, W.pts, n, val, kern[W.cstate[8]])
+    else:
+        _point_values(px, py, pz, W.pts, n, val)
     if ng == 1:  # one group: the sum in a register, in the list's order
         acc = 0.0
         for t in range(n):
@@ -623,6 +704,8 @@ def _point_sums(px, py, pz, sl, ng, n, W, gsum, lo_max, hi_max):
     k, own = W.cstate[5], W.cstate[6]  # val[:k] are below sl, val[k] is sl's own if listed
     fs = val[k] if own else 0.0
     return fs, _run_max(val, 0, k, lo_max), _run_max(val, k + own, n, hi_max)
+
+
 @nb.njit(cache=True, **INLINED, error_model="numpy")
 def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L, skel_slot, D,
             W):
@@ -649,7 +732,8 @@ def _inside(px, py, pz, sl, s0, ng, adj, part_skel_group, gslot, deformed, c, L,
     hi_max = 0.0 if W.cstate[3] != 0 else -np.inf
     n = W.cstate[0]
     if W.cstate[4] != 0:
-        fs, lo_max, hi_max = _point_sums(px, py, pz, sl, ng, n, W, gsum, lo_max, hi_max)
+        fs, lo_max, hi_max = _point_sums(px, py, pz, sl, ng, n, W, gsum, lo_max, hi_max,
+                                         L.kern)
     else:
         fs, lo_max, hi_max = _general_sums(px, py, pz, sl, s0, part_skel_group, L, skel_slot,
                                            W.cand, n, gsum, lo_max, hi_max)
@@ -929,7 +1013,7 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
     preallocated by the caller, and ``W.skel_slot`` (all -1 on entry and on exit) is set to
     the part's slots while its rays are marched, so one call covers every part. Rays are
     marched in the parts' order (``P.rays``: each skeleton's as ``RaySet.visit`` chains
-    them; a ray's candidates are gathered wide enough, :func:`_share_pad`, for the next ray
+    them; a ray's candidates are gathered wide enough, :func:`_share`, for the next rays
     of its skeleton to start from them) and their volumes summed in ray order afterwards.
     The rays of a skeleton with ``P.keep`` set are not marched: their last lengths stand
     (:meth:`LocalVolumes.compute` sets it where nothing a march would read changed).
@@ -973,8 +1057,11 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
         s0, s1 = P.skel_ptr[p], P.skel_ptr[p + 1]
         for j in range(s1 - s0):
             W.skel_slot[P.skels[s0 + j]] = j
+        W.cstate[7] = _one_kernel(P.skels, s0, s1, L.kern)
+        W.cstate[8] = P.skels[s0] if s1 > s0 else 0
         a0 = P.adj_ptr[p]
         ng = int(round(math.sqrt(P.adj_ptr[p + 1] - a0)))
+        W.cstate[9] = W.cstate[7] != 0 and ng == 1 and _point_part(P.skels, s0, s1, L, R)
         adj = P.adj_flat[a0:a0 + ng * ng]
         k1 = P.rays_ptr[p + 1]
         for k in range(P.rays_ptr[p], k1):
@@ -984,9 +1071,8 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
                 continue
             if k == P.rays_ptr[p] or R.skel[P.rays[k - 1]] != R.skel[r]:
                 W.cstate[1] = -2  # a new skeleton: its slot decides the candidates' flags
-            share = 0.0
-            if k + 1 < k1 and R.skel[P.rays[k + 1]] == R.skel[r]:
-                share = _share_pad(r, P.rays[k + 1], R, frame_pos, frame_mat, t_io, dt_io)
+            crowd = W.cstate[4] != 0 and W.cstate[0] >= _SHARE_PT_CROWD
+            share = _share(k, k1, P.rays, crowd, R, frame_pos, frame_mat, t_io, dt_io)
             t = _march_ray(r, p, s0, ng, adj, P, R, frame_pos, frame_mat, c, n_march,
                            n_bisect, warm, t_io, dt_io, W, L, D, share)
             # a length without history (0) or a cold march tells nothing about the motion
@@ -1001,17 +1087,71 @@ def march_all(P, R, frame_pos, frame_mat, c, n_march, n_bisect, warm, t_io, dt_i
 
 
 @nb.njit(cache=True, **INLINED, error_model="numpy")
-def _share_pad(r, rn, R, frame_pos, frame_mat, t_io, dt_io):
-    """How far ray ``r``'s candidates should reach so that the next ray ``rn`` (of the same
-    skeleton, marched next) can start from them: the distance between their last lengths'
-    end points and their brackets (m); 0 when they are far apart (a list that wide would
-    cost more at every evaluation than a second gather)."""
+def _point_part(skels, s0, s1, L, R):
+    """True if the skeletons ``skels[s0:s1]`` (a part's) increase and are each one point
+    primitive of a kind-0 kernel (:func:`_crowd_table`)."""
+    last = -1
+    for j in range(s0, s1):
+        s = skels[j]
+        p = R.pstart[s]
+        if s <= last or R.pstart[s + 1] != p + 1 or L.prims[p, 0] != 0.0 \
+                or L.kern[s, 0] != 0.0:
+            return False
+        last = s
+    return True
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _one_kernel(skels, s0, s1, kern):
+    """1 if the skeletons ``skels[s0:s1]`` (a part's) all have the same kernel row, bit for
+    bit (eps aside, which is per skeleton), else 0: their point tables then hold no kernel
+    columns (:func:`_point_table`)."""
+    if s1 <= s0:
+        return 0
+    a = skels[s0]
+    for j in range(s0 + 1, s1):
+        b = skels[j]
+        for c in range(kern.shape[1]):
+            if not kern[b, c] == kern[a, c]:  # a NaN differs
+                return 0
+    return 1
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _share(k, k1, rays, points, R, frame_pos, frame_mat, t_io, dt_io):
+    """How far the candidates gathered for ray ``rays[k]`` should reach (m) so that the next
+    rays of its skeleton (marched next, up to ``rays[k1 - 1]``) can start from them: the
+    next one's distance (:func:`_share_pad`), or with ``points`` (the last gather was a
+    point table of ``_SHARE_PT_CROWD`` candidates or more: a crowd, where a gather walks a
+    long cell and a candidate costs little at each evaluation) the largest over the next
+    ``_SHARE_PT_N`` in a row within ``_SHARE_PT_MAX`` ray lengths. Any reach gives the same
+    values (sums over the candidates in increasing order; the extra ones add exact zeros);
+    it only trades gathers against longer lists."""
+    r = rays[k]
+    n_next, lim = (_SHARE_PT_N, _SHARE_PT_MAX) if points else (1, _SHARE_MAX)
+    share = 0.0
+    for m in range(k + 1, min(k1, k + 1 + n_next)):
+        if R.skel[rays[m]] != R.skel[r]:
+            break
+        d = _share_pad(r, rays[m], R, frame_pos, frame_mat, t_io, dt_io, lim)
+        if d == 0.0:
+            break
+        share = max(share, d)
+    return share
+
+
+@nb.njit(cache=True, **INLINED, error_model="numpy")
+def _share_pad(r, rn, R, frame_pos, frame_mat, t_io, dt_io, lim):
+    """How far ray ``r``'s candidates should reach so that a later ray ``rn`` (of the same
+    skeleton) can start from them: the distance between their last lengths' end points and
+    their brackets (m); 0 when they are more than ``lim`` ray lengths apart (a list that wide
+    would cost more at every evaluation than a second gather)."""
     ox, oy, oz, ux, uy, uz = _ray_world(r, R, frame_pos, frame_mat)
     nx, ny, nz, vx, vy, vz = _ray_world(rn, R, frame_pos, frame_mat)
     a, b = t_io[r], t_io[rn]
     dx, dy, dz = nx + b * vx - ox - a * ux, ny + b * vy - oy - a * uy, nz + b * vz - oz - a * uz
     d = math.sqrt(dx * dx + dy * dy + dz * dz) + 4.0 * (abs(dt_io[r]) + abs(dt_io[rn]))
-    return d if d < _SHARE_MAX * a else 0.0
+    return d if d < lim * a else 0.0
 
 
 # Above this many changed primitives every skeleton is marched again: the test below costs
@@ -1188,7 +1328,7 @@ class LocalVolumes:
             npr = max(len(layer.prims), 1)
             self._work = MarchWork(np.zeros(ng), np.zeros((ng, 3)), self._slot, self.stats,
                                    np.zeros(SEARCH_WIDTH),
-                                   np.zeros(npr, dtype=np.int64), np.zeros(7, dtype=np.int64),
+                                   np.zeros(npr, dtype=np.int64), np.zeros(10, dtype=np.int64),
                                    np.zeros(5), np.zeros((PTS_WIDTH, npr)),
                                    np.zeros(npr, dtype=np.int64), np.zeros(npr),
                                    np.zeros(ng, dtype=np.int64), np.zeros((npr, CULL_WIDTH)))
