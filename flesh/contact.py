@@ -61,7 +61,7 @@ import numpy as np
 from flesh import marching
 from flesh.deform import DeformParams, deformation_row, make_table
 from flesh.errors import SpecError
-from flesh.field import eval_layer, kernel_eval, merge_layers
+from flesh.field import all_finite, eval_layer, kernel_eval, merge_layers
 from flesh.field_batch import poly_add, prim_min, wyvill_add
 from flesh.friction import (
     FRICTION_DAMPING,
@@ -1523,6 +1523,17 @@ def _surface(vol, mask, sp, tlo, rigid, same, c, cols, L1, L2, O, C, T, SW):
 
 
 @nb.njit(**_NB)
+def _count_positive(w):
+    """How many entries of w (K, s) are > 0 (``np.count_nonzero(w > 0)``, without its
+    (K, s) temporary): the rows :func:`_distribute_kernel` writes."""
+    n = 0
+    for k in range(w.shape[0]):
+        for j in range(w.shape[1]):
+            n += w[k, j] > 0
+    return n
+
+
+@nb.njit(**_NB)
 def _distribute_kernel(sk, bodies, w, x, fk, o_sk, o_body, o_x, o_f):
     """Rows (sample k, skeleton j) with w[k, j] > 0, in row-major order: skeleton, body,
     point x[k] and force w[k, j] fk[k]. Returns the number of rows written."""
@@ -1776,7 +1787,7 @@ def _check_velocity(v, n_skel, li):
     if a.ndim != 2 or a.shape[0] != n_skel or a.shape[1] not in (3, 9):
         raise SpecError(f"contact: velocities[{li}] must have shape ({n_skel}, 3) or "
                         f"({n_skel}, 9) [v, w, origin], one row per skeleton, got {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not all_finite(a.reshape(-1)):  # one compiled pass when all's well
         row = int(np.nonzero(~np.isfinite(a).all(axis=1))[0][0])
         raise SpecError(f"contact: velocities[{li}] must be finite (m/s, rad/s, m), skeleton "
                         f"{row} is {a[row].tolist()}")
@@ -1967,6 +1978,7 @@ class ContactSolver:
         self._rows = [[] for _ in self.layers]
         self._obstacle_rows = [False] * len(self.layers)  # an OBSTACLE row among _rows[li]
         self._pslot = [np.full(L.n_skeletons, -1, dtype=np.int64) for L in self.layers]
+        self._pslot_max = [-1] * len(self.layers)  # the largest of each _pslot's entries
         self._foreign = [{} for _ in self.layers]
 
     # -- step ----------------------------------------------------------------------------
@@ -2505,7 +2517,7 @@ class ContactSolver:
         if bodies is None or len(bodies) != L.n_skeletons:
             bodies = self._bodies[li] = np.array([s.body for s in L.skeletons], dtype=np.int64)
         w = np.ascontiguousarray(w)
-        m = int(np.count_nonzero(w > 0))  # the rows written: fresh pages cost page faults
+        m = int(_count_positive(w))  # the rows written: fresh pages cost page faults
         o_sk = np.empty(m, dtype=np.int64)
         o_body = np.empty(m, dtype=np.int64)
         o_x = np.empty((m, 3))
@@ -2540,7 +2552,8 @@ class ContactSolver:
                 sk = self.layers[li].graph.groups[h]
                 ps = self._pslot[li]
                 if ps[sk[0]] < 0:
-                    ps[sk] = self._n_slots(li)
+                    ps[sk] = n = self._n_slots(li)
+                    self._pslot_max[li] = max(self._pslot_max[li], n)
                 slot = int(ps[sk[0]])
             else:
                 kind = PartnerKind.FOREIGN
@@ -2552,7 +2565,7 @@ class ContactSolver:
 
     def _n_slots(self, li) -> int:
         """Partner slots of layer li handed out so far."""
-        return int(self._pslot[li].max(initial=-1) + 1) + len(self._foreign[li])
+        return self._pslot_max[li] + 1 + len(self._foreign[li])
 
     def _install_tables(self) -> None:
         """Give each layer its :class:`~flesh.layout.DeformTable` of this step (the

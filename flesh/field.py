@@ -302,7 +302,7 @@ def _culled(px, py, pz, cap):
 
 
 @nb.njit(cache=True, _nrt=False, error_model="numpy")
-def _all_finite(a):
+def all_finite(a):
     """Every entry of a flat array finite (one pass; a NaN fails the comparison)."""
     for x in a:
         if not abs(x) < math.inf:
@@ -1046,7 +1046,7 @@ class Layer:
                 f"layer.set_frames: expected frame_pos ({self.n_frames}, 3) and frame_mat "
                 f"({self.n_frames}, 3, 3), got {pos.shape} and {mat.shape}")
         for what, a in (("frame_pos", pos), ("frame_mat", mat)):
-            if not _all_finite(a.reshape(-1)):  # compiled code bins and indexes by these
+            if not all_finite(a.reshape(-1)):  # compiled code bins and indexes by these
                 bad = np.argwhere(~np.isfinite(a))[0]
                 raise SpecError(f"layer.set_frames: expected finite {what}, got "
                                 f"{a[tuple(bad)]} at frame {bad[0]}")

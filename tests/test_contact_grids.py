@@ -571,3 +571,15 @@ def test_patch_pressure_and_totals_equal_the_oracle(seed):
     _patch_totals(np.ones(5), _NO_TAU, False, ld, dv, fk, sums)
     np.testing.assert_allclose(sums[6:9], v2.mean(axis=0), rtol=1e-14, atol=1e-15)
     assert not pr.any() and not sums[0:6].any()
+
+
+def test_count_positive_is_numpys_count():
+    """The rows a patch side's distribution writes: ``np.count_nonzero(w > 0)``, with zeros,
+    negative zeros and NaN (not counted) among the weights."""
+    from flesh.contact import _count_positive
+
+    rng = np.random.default_rng(4)
+    w = rng.uniform(-1.0, 1.0, (97, 13)) * (rng.uniform(size=(97, 13)) < 0.4)
+    w[0, :3] = (-0.0, np.nan, 5e-324)
+    assert _count_positive(w) == np.count_nonzero(w > 0)
+    assert _count_positive(np.zeros((0, 5))) == 0
