@@ -211,3 +211,15 @@ def test_skin_penetration_vs_compression_depth(rigid):
           f"{skin * 1e3:.4f} mm")
     assert abs(p.max_penetration - 0.01) <= COMPRESSION_TOL
     assert 0.0 <= skin <= GAP_TOL
+
+
+def test_exclusions_set_between_steps_take_effect():
+    """The layer pairs are kept from step to step while the graphs stay: an exclusion set on
+    the solver between steps still drops its pair (and lifting it brings the pair back),
+    as MuJoCo's <exclude> would from then on."""
+    S = ContactSolver([chain_pair()], materials=[Material(1e4, 0.0, DEF)])
+    assert len(S.step()) == 1
+    S.exclude = frozenset({frozenset(("A", "B"))})
+    assert S.step() == []
+    S.exclude = frozenset()
+    assert len(S.step()) == 1

@@ -213,3 +213,21 @@ def test_velocity_at_is_the_rigid_field_bit_for_bit():
     assert np.max(np.abs(np.sum(dv * dx, axis=1))) < 1e-12 * np.max(np.abs(v)) * 10
     assert o.velocity_at(x[:0]).shape == (0, 3)
     np.testing.assert_array_equal(o.velocity_at(x[3]), v[3])
+
+
+def test_aabb_follows_the_pose_and_its_copies_are_the_callers():
+    """The box is kept while the pose is the same, made again when the pose, the size or
+    the mesh changes, and the arrays returned are the caller's: mutating them leaves the
+    next answer alone."""
+    o = Obstacle("box", [0.1, 0.2, 0.3], pos=[0.0, 0.0, 0.0], mat=TILT, name="b")
+    lo, hi = o.aabb()
+    want = o._world_aabb()
+    np.testing.assert_array_equal(lo, want[0])
+    lo[:] = 99.0
+    np.testing.assert_array_equal(o.aabb()[0], want[0])
+    o.pos = np.array([1.0, -2.0, 0.5])
+    lo2, hi2 = o.aabb()
+    np.testing.assert_allclose(lo2, want[0] + o.pos, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(hi2, want[1] + o.pos, rtol=0, atol=1e-15)
+    o.size = np.array([0.2, 0.2, 0.3])
+    assert o.aabb()[1][0] > hi2[0]  # a larger box along x
