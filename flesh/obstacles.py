@@ -476,8 +476,8 @@ def _rigid_velocity_into(vel, w, pos, points, out):
     """out (M, 3) = vel + w x (points - pos): the rigid-body velocity field at points (M, 3),
     each component's products and difference in :func:`flesh.vec.cross`'s (and
     ``np.cross``'s) order, so the values are NumPy's bit for bit (no contraction into fused
-    multiply-adds: Numba compiles without fast-math). One call per contact patch against a
-    moving obstacle, where the NumPy expression cost ~17 us of array handling."""
+    multiply-adds: Numba compiles without fast-math). One call per contact patch against an
+    obstacle, where the NumPy expression cost ~17 us of array handling."""
     for k in range(points.shape[0]):
         rx, ry, rz = points[k, 0] - pos[0], points[k, 1] - pos[1], points[k, 2] - pos[2]
         out[k, 0] = vel[0] + (w[1] * rz - w[2] * ry)
